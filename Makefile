@@ -1,0 +1,89 @@
+# mountlab - build, test and run.
+#
+#   make          build ./mountlab (installs missing Debian packages first)
+#   make run      build and open the console on the virtual rig
+#   make test     build and run every test (unit, pty, SQLite, tmux console)
+#   make asan     the same suite under AddressSanitizer + UBSan
+#   make fuzz     libFuzzer targets for every parser, bounded time
+#   make bench    benchmarks beside the scipy peer
+#   make layers   check the layering walls (also part of make test)
+#
+# Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
+# into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
+# programs, one per module; tests/e2e_*.sh are end-to-end scripts.
+
+CC      ?= cc
+BUILD   ?= build
+OPT     ?= -O2
+SAN     ?=
+PKGS    := gsl libserialport sqlite3 ncursesw
+CFLAGS  := -std=c11 -Wall -Wextra -Werror -Wshadow -Wno-missing-field-initializers -Wno-format-truncation \
+           $(OPT) -g -D_GNU_SOURCE -I. $(SAN)
+LDLIBS  := -lm -lpthread
+
+DEPS_OK := $(shell scripts/deps.sh build >&2 && echo ok)
+ifneq ($(DEPS_OK),ok)
+$(error could not install the build dependencies; see the message above)
+endif
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS))
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS))
+
+LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c ui/*.c)
+LIB_OBJ := $(LIB_SRC:%.c=$(BUILD)/%.o)
+TEST_SRC := $(wildcard tests/test_*.c)
+TEST_BIN := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
+HELPER_SRC := $(wildcard tests/helpers/*.c)
+HELPER_OBJ := $(HELPER_SRC:%.c=$(BUILD)/%.o)
+
+.PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-test
+all: mountlab
+
+mountlab: $(BUILD)/mountlab
+	@cp $< $@
+
+$(BUILD)/mountlab: $(BUILD)/main.o $(BUILD)/libmountlab.a
+	$(CC) $(CFLAGS) -o $@ $^ $(PKG_LIBS) $(LDLIBS)
+
+$(BUILD)/libmountlab.a: $(LIB_OBJ)
+	@rm -f $@
+	ar rcs $@ $^
+
+$(BUILD)/%.o: %.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) $(PKG_CFLAGS) -MMD -MP -c -o $@ $<
+
+$(BUILD)/tests/%: tests/%.c $(HELPER_OBJ) $(BUILD)/libmountlab.a
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) $(PKG_CFLAGS) $(shell pkg-config --cflags cmocka) -o $@ $< $(HELPER_OBJ) \
+	    $(BUILD)/libmountlab.a $(PKG_LIBS) $(shell pkg-config --libs cmocka) $(LDLIBS)
+
+-include $(LIB_OBJ:.o=.d) $(BUILD)/main.d
+
+run: mountlab
+	./mountlab
+
+deps-test:
+	@scripts/deps.sh test
+
+test: deps-test layers
+	@$(MAKE) --no-print-directory mountlab $(TEST_BIN)
+	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
+
+asan:
+	@scripts/deps.sh test
+	@$(MAKE) --no-print-directory BUILD=build-asan OPT=-O1 \
+	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all" test
+
+fuzz:
+	@scripts/deps.sh fuzz
+	@scripts/fuzz.sh $(or $(FUZZ_SECONDS),20)
+
+bench: mountlab
+	@scripts/deps.sh bench
+	@scripts/bench.sh
+
+layers:
+	@scripts/layers.sh
+
+clean:
+	rm -rf build build-asan build-fuzz mountlab

@@ -1,0 +1,160 @@
+/*
+ * effects.c - the effect catalogue of effects.md, as data.
+ */
+#include "core/effects.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "core/params.h"
+
+const effect_desc effects_table[EFF_COUNT] = {
+    [EFF_SQUARE_LAW] = {"square_law", 1, {{"kappa", "N/A^2", 3.2, 0.5, 20, 0}}, 1, 0, 1,
+                        EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
+                        "F_mag = -kappa*(i^2 - i_bias^2), eq. 3.12 unlinearised",
+                        "actuator gain proportional to bias; 2nd harmonic of force"},
+    [EFF_CORE_SATURATION] = {"core_saturation", 1, {{"i_sat", "A", 0.5, 0.05, 5, 1}}, 1, 1, 1,
+                             EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
+                             "F_mag = -G_s*i_sat*tanh((i - i_bias)/i_sat)",
+                             "gain falls with oscillation amplitude; 3rd harmonic"},
+    [EFF_MAGNETIC_STIFFNESS] = {"magnetic_stiffness", 1, {{"k_mag", "N/mm", 1.0, 0.01, 20, 0}}, 1, 0, 0,
+                                EFF_SHOWS_ALL,
+                                "F_mag gains +k_mag*(i_bias/1 A)^2*x_s, a negative stiffness",
+                                "actuator resonance moves down with bias"},
+    [EFF_EDDY_LAG] = {"eddy_lag", 1, {{"tau_e", "s", 1e-3, 1e-5, 2e-2, 1}}, 1, 0, 0,
+                      EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
+                      "tau_e*dF/dt + F = F_mag; F acts on the plunger and in F_T",
+                      "actuator phase lag and roll-off with frequency"},
+    [EFF_BOTTOM_OUT] = {"bottom_out", 1, {{"x_gap", "mm", 0.5, 0.02, 5, 1}}, 0, 1, 1,
+                        EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
+                        "end stop 1000 N/mm*max(0, -x_gap - x_s) on the plunger, reaction in F_T",
+                        "clipping, harmonics at large plunger travel"},
+    [EFF_TURBULENT_TRACK] = {"turbulent_track", 1, {{"R_q", "N*s^2/mm^8", 1e-12, 1e-15, 1e-10, 1}}, 0, 1, 1,
+                             EFF_SHOWS_STIFFNESS | EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING,
+                             "I_i*dq/dt = p1 - p2 - R_i*q - R_q*q*|q|",
+                             "stiffness peak and damping change with amplitude"},
+    [EFF_RUBBER_VISCOELASTIC] = {"rubber_viscoelastic", 2,
+                                 {{"k_m", "N/mm", 20, 0.5, 500, 1}, {"tau_m", "s", 5e-3, 2e-4, 0.2, 1}}, 1, 0, 0, EFF_SHOWS_STIFFNESS | EFF_SHOWS_TUNING,
+                                 "Maxwell element beside the rubber: df_m/dt = k_m*dx_e/dt - f_m/tau_m",
+                                 "stiffness rises and damping bumps around 1/(2*pi*tau_m)"},
+    [EFF_FIXTURE_COMPLIANCE] = {"fixture_compliance", 1, {{"k_f", "N/mm", 5000, 100, 1e6, 1}}, 1, 0, 0,
+                                EFF_SHOWS_STIFFNESS | EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING,
+                                "x_e = x_table - F_T/k_f; the displacement sensor reads x_table",
+                                "measured stiffness low where the mount is stiff: K*k_f/(K + k_f)"},
+    [EFF_SENSOR_DELAY] = {"sensor_delay", 1, {{"tau_d", "s", 5e-4, 1e-6, 1e-2, 1}}, 1, 0, 0,
+                          EFF_SHOWS_STIFFNESS | EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING,
+                          "F_measured(t) = F_T(t - tau_d)",
+                          "phase error growing linearly with frequency, in every test"},
+};
+
+effect_set effects_none(void)
+{
+    effect_set s;
+    memset(&s, 0, sizeof s);
+    for (int i = 0; i < EFF_COUNT; i++)
+        for (int k = 0; k < effects_table[i].nparams; k++)
+            s.v[i][k] = effects_table[i].p[k].def;
+    return s;
+}
+
+int effects_find(const char *name)
+{
+    for (int i = 0; i < EFF_COUNT; i++)
+        if (strcmp(effects_table[i].name, name) == 0)
+            return i;
+    return -1;
+}
+
+int effects_find_param(effect_id id, const char *pname)
+{
+    for (int k = 0; k < effects_table[id].nparams; k++)
+        if (strcmp(effects_table[id].p[k].name, pname) == 0)
+            return k;
+    return -1;
+}
+
+void effects_enable(effect_set *s, effect_id id) { s->on |= 1u << id; }
+
+ml_status effects_parse(effect_set *s, const char *spec, ml_err *e)
+{
+    char buf[256];
+    if (strlen(spec) >= sizeof buf)
+        return ml_err_set(e, ML_EINVAL, "effect '%.40s...': too long", spec);
+    strcpy(buf, spec);
+    char *colon = strchr(buf, ':');
+    if (colon)
+        *colon = 0;
+    int id = effects_find(buf);
+    if (id < 0) {
+        char names[400] = "";
+        for (int i = 0; i < EFF_COUNT; i++) {
+            strcat(names, i ? ", " : "");
+            strcat(names, effects_table[i].name);
+        }
+        return ml_err_set(e, ML_ENOTFOUND, "unknown effect '%s' (known: %s)", buf, names);
+    }
+    effect_set t = *s;
+    const effect_desc *d = &effects_table[id];
+    if (colon && colon[1]) {
+        char *save = NULL;
+        for (char *kv = strtok_r(colon + 1, ",", &save); kv; kv = strtok_r(NULL, ",", &save)) {
+            char *eq = strchr(kv, '=');
+            if (!eq)
+                return ml_err_set(e, ML_EPARSE, "effect %s: '%s' is not PARAM=VALUE", d->name, kv);
+            *eq = 0;
+            int k = effects_find_param((effect_id)id, kv);
+            if (k < 0)
+                return ml_err_set(e, ML_ENOTFOUND, "effect %s has no parameter '%s'", d->name, kv);
+            double v;
+            if (params_parse_double(eq + 1, &v) != 0)
+                return ml_err_set(e, ML_EPARSE, "effect %s: %s='%s' is not a finite number", d->name, kv,
+                                  eq + 1);
+            if (v < d->p[k].lo || v > d->p[k].hi)
+                return ml_err_set(e, ML_ERANGE, "effect %s: %s=%g is outside its range [%g, %g] %s",
+                                  d->name, kv, v, d->p[k].lo, d->p[k].hi, d->p[k].unit);
+            t.v[id][k] = v;
+        }
+    }
+    effects_enable(&t, (effect_id)id);
+    *s = t;
+    return ML_OK;
+}
+
+int effects_format(const effect_set *s, char *buf, int len)
+{
+    int n = 0;
+    if (len > 0)
+        buf[0] = 0;
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (!effects_is_on(s, (effect_id)i))
+            continue;
+        const effect_desc *d = &effects_table[i];
+        int w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s:", n ? ";" : "",
+                         d->name);
+        n += w;
+        for (int k = 0; k < d->nparams; k++) {
+            w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s=%.17g",
+                         k ? "," : "", d->p[k].name, s->v[i][k]);
+            n += w;
+        }
+    }
+    return n;
+}
+
+ml_status effects_parse_list(effect_set *s, const char *text, ml_err *e)
+{
+    effect_set t = effects_none();
+    char buf[1024];
+    if (strlen(text) >= sizeof buf)
+        return ml_err_set(e, ML_EINVAL, "effect list too long");
+    strcpy(buf, text);
+    char *save = NULL;
+    for (char *one = strtok_r(buf, ";", &save); one; one = strtok_r(NULL, ";", &save)) {
+        ml_status st = effects_parse(&t, one, e);
+        if (st != ML_OK)
+            return st;
+    }
+    *s = t;
+    return ML_OK;
+}
