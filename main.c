@@ -1,9 +1,78 @@
-#include "core/mount.h"
+/*
+ * main.c - mountlab's dispatcher: global options, then one command.
+ *
+ *     mountlab [--db PATH] [--port PORT] [COMMAND ARGS...]
+ *
+ * With no command the console opens.  The commands and their contracts are
+ * ../shared/spec/cli.md; each lives in ui/cli_<name>.c.
+ */
 #include <stdio.h>
-#include <math.h>
-int main(void){ mount_params p=params_nominal(); double complex k=mount_passive(&p,0); printf("%g %g\n", creal(k), creal(mount_passive(&p, 2e4*I))); 
- double w=sqrt((1/p.C1+1/p.C2)/p.I_i); printf("w0 %g f %g\n", w, w/2/M_PI);
- double best=0,bf=0; for(double f=1;f<100;f+=0.01){double m=cabs(mount_passive(&p,2*M_PI*f*I)); if(m>best){best=m;bf=f;}} printf("peak %g at %g\n",best,bf);
- printf("plunger %g\n", sqrt(p.k_s/p.m_s_bare));
- double complex c=mount_c_ftis(&p, 2*M_PI*40*I); printf("ftis40 %g %g\n", cabs(c), carg(c)*180/M_PI);
- return 0;}
+#include <string.h>
+
+#include "ui/cli.h"
+
+typedef struct command {
+    const char *name;
+    int (*fn)(cli_ctx *, int, char **);
+    const char *summary;
+} command;
+
+static const command commands[] = {
+    {"run", cli_run, "run SCRIPT: execute a console script headless (- = stdin)"},
+    {"probe", cli_probe, "probe [--seconds N] [--json]: check the rig's protocol and stream"},
+    {"import", cli_import, "import FILE [--json]: import a raw CSV as a new session"},
+    {"export", cli_export, "export SESSION --csv FILE: write a session as raw CSV"},
+    {"sessions", cli_sessions, "sessions [--json]: list stored sessions"},
+    {"diagnose", cli_diagnose, "diagnose SESSION [--json] [--adopt]: find and name what the model misses"},
+    {"identify", cli_identify, "identify SESSION [--what passive|solenoid] [--json]: fit parameters"},
+    {"model", cli_model, "model TEST --freq F1,F2,... [options]: model prediction"},
+    {"rig", cli_rig, "rig [--effect NAME:P=V] [--seed N]: serve the virtual rig on a pty"},
+    {"ports", cli_ports, "ports: list serial ports with USB descriptions"},
+    {"bench", cli_bench, "bench [--json] [--quick]: performance benchmarks"},
+};
+#define NCOMMANDS (sizeof commands / sizeof commands[0])
+
+static void usage(FILE *f)
+{
+    fprintf(f, "usage: mountlab [--db PATH] [--port PORT] [COMMAND ARGS...]\n"
+               "With no command, opens the console (--ascii for plain ASCII plots).\n\ncommands:\n");
+    for (size_t i = 0; i < NCOMMANDS; i++)
+        fprintf(f, "  %s\n", commands[i].summary);
+    fprintf(f, "\n--port: a serial device, a pseudo-terminal path, or 'sim' (default).\n"
+               "--db: the session store (default $XDG_DATA_HOME/mountlab/sessions.db).\n"
+               "Exit status: 0 done, 1 failed at run time, 2 refused.\n");
+}
+
+int main(int argc, char **argv)
+{
+    cli_ctx ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.port = "sim";
+    int i = 1;
+    for (; i < argc; i++) {
+        if (strcmp(argv[i], "--db") == 0 || strcmp(argv[i], "--port") == 0) {
+            if (i + 1 >= argc) {
+                fprintf(stderr, "mountlab: %s needs a value\n", argv[i]);
+                return 2;
+            }
+            if (argv[i][2] == 'd')
+                ctx.db_path = argv[i + 1];
+            else
+                ctx.port = argv[i + 1];
+            i++;
+        } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
+            usage(stdout);
+            return 0;
+        } else {
+            break;
+        }
+    }
+    if (i >= argc || argv[i][0] == '-')
+        return console_main(&ctx, argc - i, argv + i);
+    for (size_t k = 0; k < NCOMMANDS; k++)
+        if (strcmp(argv[i], commands[k].name) == 0)
+            return commands[k].fn(&ctx, argc - i, argv + i);
+    fprintf(stderr, "mountlab: unknown command '%s'\n", argv[i]);
+    usage(stderr);
+    return 2;
+}

@@ -1,6 +1,3 @@
-build/main.o: main.c core/mount.h core/effects.h core/ml_err.h \
- core/params.h
-core/mount.h:
-core/effects.h:
+build/main.o: main.c ui/cli.h core/ml_err.h
+ui/cli.h:
 core/ml_err.h:
-core/params.h:

@@ -1,0 +1,80 @@
+/*
+ * cli.c - what the headless commands share: the store path, messages.
+ */
+#include "ui/cli.h"
+
+#include <errno.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "core/params.h"
+
+static int mkdir_p(char *path)
+{
+    for (char *s = path + 1; *s; s++) {
+        if (*s != '/')
+            continue;
+        *s = 0;
+        int r = mkdir(path, 0755);
+        *s = '/';
+        if (r != 0 && errno != EEXIST)
+            return -1;
+    }
+    return (mkdir(path, 0755) == 0 || errno == EEXIST) ? 0 : -1;
+}
+
+const char *cli_db_path(cli_ctx *c, ml_err *e)
+{
+    if (c->db_path)
+        return c->db_path;
+    const char *xdg = getenv("XDG_DATA_HOME"), *home = getenv("HOME");
+    char dir[3500];
+    if (xdg && *xdg)
+        snprintf(dir, sizeof dir, "%s/mountlab", xdg);
+    else if (home && *home)
+        snprintf(dir, sizeof dir, "%s/.local/share/mountlab", home);
+    else {
+        ml_err_set(e, ML_EINVAL, "no --db given and neither XDG_DATA_HOME nor HOME is set");
+        return NULL;
+    }
+    if (mkdir_p(dir) != 0) {
+        ml_err_set(e, ML_EIO, "create %s: %s", dir, strerror(errno));
+        return NULL;
+    }
+    snprintf(c->db_buf, sizeof c->db_buf, "%s/sessions.db", dir);
+    c->db_path = c->db_buf;
+    return c->db_path;
+}
+
+int cli_fail(const ml_err *e)
+{
+    fprintf(stderr, "mountlab: %s\n", e->msg[0] ? e->msg : ml_status_str(e->code));
+    return ml_status_exit(e->code);
+}
+
+int cli_usage(const char *cmd, const char *fmt, ...)
+{
+    va_list ap;
+    fprintf(stderr, "mountlab %s: ", cmd);
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputc('\n', stderr);
+    return 2;
+}
+
+int cli_number(const char *cmd, const char *opt, const char *s, double *out)
+{
+    if (!s) {
+        cli_usage(cmd, "%s needs a number", opt);
+        return -1;
+    }
+    if (params_parse_double(s, out) != 0) {
+        cli_usage(cmd, "%s: '%s' is not a finite number", opt, s);
+        return -1;
+    }
+    return 0;
+}

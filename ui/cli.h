@@ -1,0 +1,51 @@
+/*
+ * cli.h - the headless commands of ../shared/spec/cli.md.
+ *
+ * main.c parses the global options (--db PATH, --port PORT) and dispatches to
+ * one cli_* function per command; each lives in its own ui/cli_<name>.c,
+ * parses its own arguments, prints results on stdout and messages on stderr,
+ * and returns the process exit status (0 done, 1 failed at run time,
+ * 2 refused: cli.md).  Nothing here draws; the console is console_main().
+ */
+#ifndef ML_CLI_H
+#define ML_CLI_H
+
+#include "core/ml_err.h"
+
+typedef struct cli_ctx {
+    const char *db_path;  /* --db, or NULL for the default (cli_db_path) */
+    const char *port;     /* --port, default "sim" */
+    char db_buf[4096];
+} cli_ctx;
+
+/* Each takes argv[0] = the command name; returns the exit status. */
+int cli_model(cli_ctx *c, int argc, char **argv);
+int cli_run(cli_ctx *c, int argc, char **argv);
+int cli_probe(cli_ctx *c, int argc, char **argv);
+int cli_import(cli_ctx *c, int argc, char **argv);
+int cli_export(cli_ctx *c, int argc, char **argv);
+int cli_sessions(cli_ctx *c, int argc, char **argv);
+int cli_diagnose(cli_ctx *c, int argc, char **argv);
+int cli_identify(cli_ctx *c, int argc, char **argv);
+int cli_rig(cli_ctx *c, int argc, char **argv);
+int cli_ports(cli_ctx *c, int argc, char **argv);
+int cli_bench(cli_ctx *c, int argc, char **argv);
+/* The ncurses console (no command); argv holds console options (--ascii). */
+int console_main(cli_ctx *c, int argc, char **argv);
+
+/* The store's path: --db, else $XDG_DATA_HOME/mountlab/sessions.db, else
+ * ~/.local/share/mountlab/sessions.db; creates the folder.  NULL + *e on
+ * failure. */
+const char *cli_db_path(cli_ctx *c, ml_err *e);
+
+/* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
+int cli_fail(const ml_err *e);
+
+/* Print "mountlab CMD: <msg>" for a usage error and return 2. */
+int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* Parse a finite number argument for option opt; on failure prints a message
+ * naming opt and returns -1. */
+int cli_number(const char *cmd, const char *opt, const char *s, double *out);
+
+#endif
