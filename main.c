@@ -28,6 +28,7 @@ static const command commands[] = {
     {"model", cli_model, "model TEST --freq F1,F2,... [options]: model prediction"},
     {"rig", cli_rig, "rig [--effect NAME:P=V] [--seed N]: serve the virtual rig on a pty"},
     {"ports", cli_ports, "ports: list serial ports with USB descriptions"},
+    {"simulate", cli_simulate, "simulate --csv FILE [--effect ...] [--seed N] [--plan SPEC]: synthetic sweeps as raw CSV"},
     {"bench", cli_bench, "bench [--json] [--quick]: performance benchmarks"},
 };
 #define NCOMMANDS (sizeof commands / sizeof commands[0])

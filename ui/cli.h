@@ -30,6 +30,8 @@ int cli_identify(cli_ctx *c, int argc, char **argv);
 int cli_rig(cli_ctx *c, int argc, char **argv);
 int cli_ports(cli_ctx *c, int argc, char **argv);
 int cli_bench(cli_ctx *c, int argc, char **argv);
+/* Extension: synthetic sweeps from the model with noise, written as raw CSV. */
+int cli_simulate(cli_ctx *c, int argc, char **argv);
 /* The ncurses console (no command); argv holds console options (--ascii). */
 int console_main(cli_ctx *c, int argc, char **argv);
 
