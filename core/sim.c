@@ -1,0 +1,585 @@
+/*
+ * sim.c - RK4 integration of physics.md's equations with the effects of
+ * effects.md, sampled like the rig's sensors.
+ *
+ * The state vector holds every state any configuration can need; the flags
+ * computed in sim_new decide which ones move.  One right-hand side, rhs(),
+ * serves the integrator, the output function and the linearisation behind
+ * sim_warm_start(), so the three can never disagree.
+ */
+#include "core/sim.h"
+
+#include <complex.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <gsl/gsl_complex.h>
+#include <gsl/gsl_complex_math.h>
+#include <gsl/gsl_linalg.h>
+#include <gsl/gsl_matrix_complex_double.h>
+#include <gsl/gsl_permutation.h>
+
+enum { Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE, Z_C0, NZ = Z_C0 + SIM_CTRL_MAX };
+enum { W_XT, W_VT, W_I, W_FE, NW }; /* inputs: table displacement/velocity, drive current, engine force */
+
+#define STOP_K 1000.0 /* bottom_out end-stop stiffness, N/mm (effects.md) */
+
+struct sim {
+    sim_config c;
+    double dt;
+    int nsub;          /* substeps per output step from the static modes */
+    double lam_osc, lam_real; /* fastest oscillatory and real modes, rad/s and 1/s */
+    /* what moves */
+    int bare, engine, fixture, eddy, maxwell, ctrl_ct, ctrl_dt;
+    double m;          /* plunger mass in use */
+    /* excitation */
+    double phase;      /* rad, at the current output time */
+    long long k;       /* output steps taken */
+    double z[NZ];
+    /* discrete controller: DF2T states and the held output */
+    double sos_s[SIM_SOS_MAX][2];
+    double u_hold;
+    /* sensor_delay: ring of past F_T at output instants */
+    double *fbuf;
+    int fcap, fhead; /* fhead: index of the newest */
+    long long fcount;
+};
+
+typedef struct sim_out {
+    double ft;    /* F_T, N */
+    double i;     /* coil current, A */
+    double xmeas; /* displacement sensor, mm */
+    double acc;   /* plunger acceleration, mm/s^2 */
+} sim_out;
+
+sim_config sim_config_default(void)
+{
+    sim_config c;
+    memset(&c, 0, sizeof c);
+    c.p = params_nominal();
+    c.eff = effects_none();
+    c.drive.test = TEST_STIFFNESS;
+    c.drive.bias_a = 1.0;
+    return c;
+}
+
+/* --- the equations ------------------------------------------------------ */
+
+/* The inputs at the phase whose sine and cosine are sn, cs. */
+static void inputs_sc(const sim *s, double sn, double cs, double w[NW])
+{
+    const sim_drive *d = &s->c.drive;
+    double om = 2 * M_PI * d->freq_hz;
+    w[W_XT] = w[W_VT] = w[W_I] = w[W_FE] = 0;
+    switch (d->test) {
+    case TEST_STIFFNESS:
+    case TEST_TUNING:
+        w[W_XT] = d->disp_mm * sn;
+        w[W_VT] = d->disp_mm * om * cs;
+        break;
+    case TEST_ACTUATOR:
+    case TEST_PLUNGER:
+        w[W_I] = d->osc_a * sn;
+        break;
+    case TEST_TRANSMISSIBILITY:
+        w[W_FE] = d->force_n * sn;
+        break;
+    default:
+        break;
+    }
+}
+
+/* The inputs at phase ph (rad) for the drive in force. */
+static void inputs_at(const sim *s, double ph, double w[NW]) { inputs_sc(s, sin(ph), cos(ph), w); }
+
+/* Magnetic force on the plunger for current excursion u = i - i_bias (A). */
+static double f_mag(const sim *s, double u, double xs)
+{
+    const effect_set *e = &s->c.eff;
+    double b = s->c.drive.bias_a, f;
+    if (effects_is_on(e, EFF_CORE_SATURATION)) {
+        double isat = e->v[EFF_CORE_SATURATION][0];
+        u = isat * tanh(u / isat);
+    }
+    if (effects_is_on(e, EFF_SQUARE_LAW))
+        f = -e->v[EFF_SQUARE_LAW][0] * (2 * b * u + u * u);
+    else
+        f = -s->c.p.G_s * u;
+    if (effects_is_on(e, EFF_MAGNETIC_STIFFNESS))
+        f += e->v[EFF_MAGNETIC_STIFFNESS][0] * b * b * xs;
+    return f;
+}
+
+/* dz = f(z, w); fills *o with the sensors' view.  u_hold is the discrete
+ * controller's held output (0 without one). */
+static void rhs(const sim *s, const double *z, const double w[NW], double *dz, sim_out *o)
+{
+    const mount_params *p = &s->c.p;
+    const effect_set *e = &s->c.eff;
+    double xe, ve = 0, p1 = s->bare ? 0 : z[Z_P1], q = z[Z_Q];
+    double xs = z[Z_XS], vs = z[Z_VS];
+
+    if (s->engine || s->fixture)
+        xe = z[Z_XE];
+    else
+        xe = w[W_XT];
+    if (s->engine)
+        ve = z[Z_VE];
+    else if (!s->fixture)
+        ve = w[W_VT];
+
+    /* the coil current */
+    double u = w[W_I] + s->u_hold;
+    if (s->ctrl_ct) {
+        const sim_ctrl_ss *c = &s->c.ctrl;
+        double y = c->d * w[W_XT];
+        for (int j = 0; j < c->n; j++)
+            y += c->c[j] * z[Z_C0 + j];
+        u += y;
+        for (int j = 0; j < c->n; j++) {
+            double a = c->b[j] * w[W_XT];
+            for (int k = 0; k < c->n; k++)
+                a += c->a[j][k] * z[Z_C0 + k];
+            dz[Z_C0 + j] = a;
+        }
+    }
+    double b = s->c.drive.bias_a, i = b + u;
+    if (s->c.current_limit_a > 0) {
+        if (i < 0)
+            i = 0;
+        if (i > s->c.current_limit_a)
+            i = s->c.current_limit_a;
+        u = i - b;
+    }
+
+    double fm_inst = f_mag(s, u, xs);
+    double fmag = s->eddy ? z[Z_F] : fm_inst;
+    double stop = 0;
+    if (effects_is_on(e, EFF_BOTTOM_OUT)) {
+        double pen = -e->v[EFF_BOTTOM_OUT][0] - xs;
+        stop = pen > 0 ? STOP_K * pen : 0;
+    }
+    double fmx = s->maxwell ? z[Z_FM] : 0;
+    double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fmx;
+    if (s->fixture)
+        ve = (e->v[EFF_FIXTURE_COMPLIANCE][0] * (w[W_XT] - xe) - p->K_r * xe - rest) / p->B_r;
+    if (s->bare)
+        rest = p->k_s * xs + p->b_s * vs - fmag - stop;
+
+    double acc = (fmag + stop - p->A_s * p1 - p->k_s * xs - p->b_s * vs) / s->m;
+    dz[Z_XS] = vs;
+    dz[Z_VS] = acc;
+    if (!s->bare) {
+        double rq = effects_is_on(e, EFF_TURBULENT_TRACK) ? e->v[EFF_TURBULENT_TRACK][0] * fabs(q) : 0;
+        dz[Z_P1] = (-p->A_r * ve + p->A_s * vs - q) / p->C1;
+        dz[Z_P2] = q / p->C2;
+        dz[Z_Q] = (p1 - z[Z_P2] - (p->R_i + rq) * q) / p->I_i;
+    } else {
+        dz[Z_P1] = dz[Z_P2] = dz[Z_Q] = 0;
+    }
+    dz[Z_F] = s->eddy ? (fm_inst - z[Z_F]) / e->v[EFF_EDDY_LAG][0] : 0;
+    dz[Z_FM] = s->maxwell ? e->v[EFF_RUBBER_VISCOELASTIC][0] * ve - z[Z_FM] / e->v[EFF_RUBBER_VISCOELASTIC][1] : 0;
+    if (s->engine) {
+        dz[Z_XE] = ve;
+        dz[Z_VE] = (w[W_FE] - p->K_r * xe - p->B_r * ve + p->A_r * p1 - fmx) / p->M_e;
+    } else if (s->fixture) {
+        dz[Z_XE] = ve;
+        dz[Z_VE] = 0;
+    } else {
+        dz[Z_XE] = dz[Z_VE] = 0;
+    }
+    if (!s->ctrl_ct)
+        for (int j = 0; j < SIM_CTRL_MAX; j++)
+            dz[Z_C0 + j] = 0;
+    if (o) {
+        o->ft = s->bare ? rest : p->K_r * xe + p->B_r * ve + rest;
+        o->i = i;
+        o->xmeas = s->engine ? xe : w[W_XT];
+        o->acc = acc;
+    }
+}
+
+/* --- set-up ------------------------------------------------------------- */
+
+static double ctrl_norm(const sim_ctrl_ss *c)
+{
+    double m = 0;
+    for (int j = 0; j < c->n; j++) {
+        double r = 0;
+        for (int k = 0; k < c->n; k++)
+            r += fabs(c->a[j][k]);
+        if (r > m)
+            m = r;
+    }
+    return m;
+}
+
+static void plan_substeps(sim *s)
+{
+    const mount_params *p = &s->c.p;
+    const effect_set *e = &s->c.eff;
+    double kc = s->bare ? 0 : p->A_s * p->A_s / p->C1;
+    double lo = sqrt((p->k_s + kc) / s->m);
+    lo = fmax(lo, p->b_s / s->m);
+    if (!s->bare) {
+        lo = fmax(lo, sqrt((1 / p->C1 + 1 / p->C2) / p->I_i));
+        lo = fmax(lo, p->R_i / p->I_i);
+    }
+    if (effects_is_on(e, EFF_BOTTOM_OUT))
+        lo = fmax(lo, sqrt((p->k_s + kc + STOP_K) / s->m));
+    if (s->engine)
+        lo = fmax(lo, sqrt((p->K_r + p->A_r * p->A_r / p->C1) / p->M_e));
+    double lr = 0;
+    if (s->fixture)
+        lr = fmax(lr, (p->K_r + p->A_r * p->A_r / p->C1 + e->v[EFF_FIXTURE_COMPLIANCE][0]) / p->B_r);
+    if (s->eddy)
+        lr = fmax(lr, 1 / e->v[EFF_EDDY_LAG][0]);
+    if (s->maxwell)
+        lr = fmax(lr, 1 / e->v[EFF_RUBBER_VISCOELASTIC][1]);
+    if (s->ctrl_ct)
+        lr = fmax(lr, ctrl_norm(&s->c.ctrl));
+    s->lam_osc = lo;
+    s->lam_real = lr;
+    /* RK4: |lambda*h| <= 0.3 keeps oscillatory modes accurate to ~1e-7 a
+     * radian; real decaying modes only need stability margin (<= 1.2). */
+    int n1 = (int)ceil(s->dt * lo / 0.3), n2 = (int)ceil(s->dt * lr / 1.2);
+    s->nsub = n1 > n2 ? n1 : n2;
+    if (s->nsub < 1)
+        s->nsub = 1;
+}
+
+sim *sim_new(const sim_config *c, double dt, ml_err *e)
+{
+    if (!(dt > 0) || !isfinite(dt)) {
+        ml_err_set(e, ML_EINVAL, "simulation step %g s must be positive", dt);
+        return NULL;
+    }
+    mount_test t = c->drive.test;
+    if (t != TEST_STIFFNESS && t != TEST_ACTUATOR && t != TEST_TUNING && t != TEST_PLUNGER &&
+        t != TEST_TRANSMISSIBILITY) {
+        ml_err_set(e, ML_EINVAL, "the time simulation cannot run test '%s'", mount_test_name(t));
+        return NULL;
+    }
+    if (c->ctrl.n < 0 || c->ctrl.n > SIM_CTRL_MAX || c->sos.nsec < 0 || c->sos.nsec > SIM_SOS_MAX) {
+        ml_err_set(e, ML_EINVAL, "controller too large (at most %d states or %d sections)", SIM_CTRL_MAX,
+                   SIM_SOS_MAX);
+        return NULL;
+    }
+    if (effects_is_on(&c->eff, EFF_MAGNETIC_STIFFNESS)) {
+        double b = c->drive.bias_a, km = c->eff.v[EFF_MAGNETIC_STIFFNESS][0];
+        double margin = c->p.k_s - km * b * b + c->p.A_s * c->p.A_s / (c->p.C1 + c->p.C2);
+        if (margin <= 0) {
+            ml_err_set(e, ML_ERANGE,
+                       "magnetic_stiffness k_mag=%g at %g A bias leaves the plunger unstable "
+                       "(k_s - k_mag*i_bias^2 + A_s^2/(C1+C2) = %g N/mm <= 0)",
+                       km, b, margin);
+            return NULL;
+        }
+    }
+    sim *s = calloc(1, sizeof *s);
+    if (!s) {
+        ml_err_set(e, ML_ENOMEM, "out of memory for the simulation");
+        return NULL;
+    }
+    s->c = *c;
+    s->dt = dt;
+    s->bare = t == TEST_PLUNGER;
+    s->engine = t == TEST_TRANSMISSIBILITY;
+    s->fixture = !s->engine && !s->bare && effects_is_on(&c->eff, EFF_FIXTURE_COMPLIANCE);
+    s->eddy = effects_is_on(&c->eff, EFF_EDDY_LAG);
+    s->maxwell = !s->bare && effects_is_on(&c->eff, EFF_RUBBER_VISCOELASTIC);
+    s->ctrl_dt = t == TEST_TUNING && c->sos.nsec > 0;
+    s->ctrl_ct = t == TEST_TUNING && !s->ctrl_dt && (c->ctrl.n > 0 || c->ctrl.d != 0);
+    s->m = s->bare ? c->p.m_s_bare : c->p.m_s;
+    if (effects_is_on(&c->eff, EFF_SENSOR_DELAY)) {
+        s->fcap = (int)ceil(c->eff.v[EFF_SENSOR_DELAY][0] / dt) + 8;
+        s->fbuf = calloc((size_t)s->fcap, sizeof *s->fbuf);
+        if (!s->fbuf) {
+            free(s);
+            ml_err_set(e, ML_ENOMEM, "out of memory for the sensor-delay buffer");
+            return NULL;
+        }
+    }
+    plan_substeps(s);
+    return s;
+}
+
+void sim_free(sim *s)
+{
+    if (!s)
+        return;
+    free(s->fbuf);
+    free(s);
+}
+
+int sim_substeps(const sim *s) { return s->nsub; }
+double sim_phase(const sim *s) { return s->phase; }
+const sim_drive *sim_get_drive(const sim *s) { return &s->c.drive; }
+
+void sim_set_drive(sim *s, const sim_drive *d)
+{
+    mount_test t = s->c.drive.test;
+    s->c.drive = *d;
+    s->c.drive.test = t; /* the configuration (which states move) is fixed at sim_new */
+}
+
+void sim_set_sos(sim *s, const sim_ctrl_sos *sos)
+{
+    s->c.sos = *sos;
+    memset(s->sos_s, 0, sizeof s->sos_s);
+    s->u_hold = 0;
+    s->ctrl_dt = s->c.drive.test == TEST_TUNING && sos->nsec > 0;
+    s->ctrl_ct = s->c.drive.test == TEST_TUNING && !s->ctrl_dt && (s->c.ctrl.n > 0 || s->c.ctrl.d != 0);
+}
+
+/* --- discrete controller ------------------------------------------------ */
+
+static double sos_run(sim *s, double x)
+{
+    const sim_ctrl_sos *f = &s->c.sos;
+    double y = x * f->gain;
+    for (int k = 0; k < f->nsec; k++) {
+        double *st = s->sos_s[k], in = y;
+        y = f->b[k][0] * in + st[0];
+        st[0] = f->b[k][1] * in - f->a[k][1] * y + st[1];
+        st[1] = f->b[k][2] * in - f->a[k][2] * y;
+    }
+    return y;
+}
+
+/* Frequency response of the discrete controller at z = e^{j*w*dt}, with the
+ * zero-order hold's (1 - z^-1)/(j*w*dt). */
+static double complex sos_response_zoh(const sim *s, double om)
+{
+    const sim_ctrl_sos *f = &s->c.sos;
+    double complex zi = cexp(-I * om * s->dt), h = f->gain;
+    for (int k = 0; k < f->nsec; k++)
+        h *= (f->b[k][0] + f->b[k][1] * zi + f->b[k][2] * zi * zi) /
+             (1.0 + f->a[k][1] * zi + f->a[k][2] * zi * zi);
+    if (om > 0)
+        h *= (1.0 - zi) / (I * om * s->dt);
+    return h;
+}
+
+/* --- warm start ----------------------------------------------------------- */
+
+static const double zscale[NZ] = {1e-2, 1e-2, 1e5, 1, 1e2, 10, 10, 1, 1e2, 1, 1, 1, 1, 1, 1};
+
+void sim_warm_start(sim *s)
+{
+    double om = 2 * M_PI * s->c.drive.freq_hz;
+    memset(s->z, 0, sizeof s->z);
+    memset(s->sos_s, 0, sizeof s->sos_s);
+    s->u_hold = 0;
+    if (!(om > 0))
+        return;
+    /* A = df/dz, B = df/dw at the bias point, by central differences in
+     * scaled variables (the equations are linear there but for the
+     * nonlinear effects, which this linearises). */
+    double z0[NZ] = {0}, w0[NW] = {0}, dp[NZ], dm[NZ];
+    double wscale[NW] = {1, 1e2, 1, 10};
+    gsl_matrix_complex *m = gsl_matrix_complex_alloc(NZ, NZ);
+    gsl_vector_complex *rhs_v = gsl_vector_complex_alloc(NZ), *x = gsl_vector_complex_alloc(NZ);
+    gsl_permutation *perm = gsl_permutation_alloc(NZ);
+    if (!m || !rhs_v || !x || !perm)
+        goto out;
+    double complex wph[NW] = {0};
+    const sim_drive *d = &s->c.drive;
+    switch (d->test) {
+    case TEST_STIFFNESS:
+    case TEST_TUNING:
+        wph[W_XT] = d->disp_mm;
+        wph[W_VT] = I * om * d->disp_mm;
+        break;
+    case TEST_ACTUATOR:
+    case TEST_PLUNGER:
+        wph[W_I] = d->osc_a;
+        break;
+    case TEST_TRANSMISSIBILITY:
+        wph[W_FE] = d->force_n;
+        break;
+    default:
+        break;
+    }
+    /* with a discrete controller, the held current it produces */
+    if (s->ctrl_dt)
+        wph[W_I] += sos_response_zoh(s, om) * d->disp_mm;
+    /* scaled system: (j*w*I - D^-1 A D) y = D^-1 B w, z = D y */
+    double a[NZ][NZ];
+    for (int j = 0; j < NZ; j++) {
+        double h = 1e-6 * zscale[j];
+        z0[j] = h;
+        rhs(s, z0, w0, dp, NULL);
+        z0[j] = -h;
+        rhs(s, z0, w0, dm, NULL);
+        z0[j] = 0;
+        for (int r = 0; r < NZ; r++)
+            a[r][j] = (dp[r] - dm[r]) / (2 * h) * zscale[j] / zscale[r];
+    }
+    double complex bw[NZ] = {0};
+    for (int j = 0; j < NW; j++) {
+        if (wph[j] == 0)
+            continue;
+        double h = 1e-6 * wscale[j];
+        w0[j] = h;
+        rhs(s, z0, w0, dp, NULL);
+        w0[j] = -h;
+        rhs(s, z0, w0, dm, NULL);
+        w0[j] = 0;
+        for (int r = 0; r < NZ; r++)
+            bw[r] += (dp[r] - dm[r]) / (2 * h) * wph[j];
+    }
+    /* states that never move have zero rows: pin them to zero */
+    for (int r = 0; r < NZ; r++) {
+        int any = 0;
+        for (int j = 0; j < NZ; j++)
+            any |= a[r][j] != 0;
+        for (int j = 0; j < NZ; j++)
+            gsl_matrix_complex_set(m, r, j, gsl_complex_rect(-a[r][j], r == j && any ? om : 0));
+        if (!any)
+            gsl_matrix_complex_set(m, r, r, gsl_complex_rect(1, 0));
+        gsl_vector_complex_set(rhs_v, r, gsl_complex_rect(creal(bw[r]) / zscale[r], cimag(bw[r]) / zscale[r]));
+    }
+    int sg;
+    if (gsl_linalg_complex_LU_decomp(m, perm, &sg) != 0 || gsl_linalg_complex_LU_solve(m, perm, rhs_v, x) != 0)
+        goto out;
+    double complex zp[NZ];
+    for (int r = 0; r < NZ; r++) {
+        gsl_complex v = gsl_vector_complex_get(x, r);
+        zp[r] = (GSL_REAL(v) + I * GSL_IMAG(v)) * zscale[r];
+        if (!isfinite(creal(zp[r])) || !isfinite(cimag(zp[r])))
+            goto out;
+    }
+    double complex e0 = cexp(I * s->phase);
+    for (int r = 0; r < NZ; r++)
+        s->z[r] = cimag(zp[r] * e0);
+    if (s->ctrl_dt) {
+        /* DF2T states at steady state for the sampled input x_n = X sin(phase_n) */
+        double complex zi = cexp(-I * om * s->dt), u = d->disp_mm * s->c.sos.gain;
+        for (int k = 0; k < s->c.sos.nsec; k++) {
+            const double *bb = s->c.sos.b[k], *aa = s->c.sos.a[k];
+            double complex y = u * (bb[0] + bb[1] * zi + bb[2] * zi * zi) / (1.0 + aa[1] * zi + aa[2] * zi * zi);
+            double complex s2 = bb[2] * u - aa[2] * y, s1 = bb[1] * u - aa[1] * y + s2 * zi;
+            /* states after processing sample n-1, seen at sample n */
+            s->sos_s[k][0] = cimag(s1 * e0 * zi);
+            s->sos_s[k][1] = cimag(s2 * e0 * zi);
+            u = y;
+        }
+    }
+    /* sensor_delay history: the steady-state F_T at past output instants */
+    if (s->fbuf) {
+        double z1[NZ], w[NW], dz[NZ];
+        sim_out o;
+        for (int k = s->fcap - 1; k >= 0; k--) {
+            double ph = s->phase - om * s->dt * k;
+            double complex ek = cexp(I * ph);
+            for (int r = 0; r < NZ; r++)
+                z1[r] = cimag(zp[r] * ek);
+            inputs_at(s, ph, w);
+            rhs(s, z1, w, dz, &o);
+            s->fhead = (s->fhead + 1) % s->fcap;
+            s->fbuf[s->fhead] = o.ft;
+        }
+        s->fcount = s->fcap;
+    }
+out:
+    gsl_permutation_free(perm);
+    gsl_vector_complex_free(x);
+    gsl_vector_complex_free(rhs_v);
+    gsl_matrix_complex_free(m);
+}
+
+/* --- stepping ------------------------------------------------------------- */
+
+/* F_T delayed by tau_d, by cubic Lagrange interpolation in the ring. */
+static double delayed_force(const sim *s, double ft_now)
+{
+    double tau = s->c.eff.v[EFF_SENSOR_DELAY][0] / s->dt; /* in samples */
+    long long avail = s->fcount < s->fcap ? s->fcount : s->fcap;
+    if (avail < 4)
+        return ft_now;
+    int m = (int)floor(tau);
+    double fr = tau - m; /* want sample at index (newest - m - fr) */
+    /* four points newest-m+1 .. newest-m-2 when possible (centred), shifted
+     * to stay inside what is stored */
+    int base = m - 1; /* offset of the first point from newest */
+    if (base < 0)
+        base = 0;
+    if (base + 3 >= avail)
+        base = (int)avail - 4;
+    double x = tau - base; /* position in offsets from point 0 */
+    double y[4];
+    for (int j = 0; j < 4; j++)
+        y[j] = s->fbuf[((s->fhead - base - j) % s->fcap + s->fcap) % s->fcap];
+    (void)fr;
+    double l0 = (x - 1) * (x - 2) * (x - 3) / -6.0, l1 = x * (x - 2) * (x - 3) / 2.0;
+    double l2 = x * (x - 1) * (x - 3) / -2.0, l3 = x * (x - 1) * (x - 2) / 6.0;
+    return l0 * y[0] + l1 * y[1] + l2 * y[2] + l3 * y[3];
+}
+
+void sim_step(sim *s, sim_sample *out)
+{
+    double om = 2 * M_PI * s->c.drive.freq_hz;
+    if (s->ctrl_dt) {
+        double w[NW];
+        inputs_at(s, s->phase, w);
+        s->u_hold = sos_run(s, w[W_XT]);
+    }
+    int n = s->nsub;
+    if (effects_is_on(&s->c.eff, EFF_TURBULENT_TRACK) && !s->bare) {
+        /* the quadratic loss stiffens the flow equation as |q| grows */
+        double lt = 2 * s->c.eff.v[EFF_TURBULENT_TRACK][0] * fabs(s->z[Z_Q]) / s->c.p.I_i;
+        int nt = (int)ceil(s->dt * lt / 1.2);
+        if (nt > n)
+            n = nt;
+    }
+    double h = s->dt / n, dph = om * h;
+    double k1[NZ], k2[NZ], k3[NZ], k4[NZ], zt[NZ], w[NW];
+    double *z = s->z, ph = s->phase;
+    /* the excitation's sine and cosine advance by rotation, re-anchored on
+     * every substep so no error accumulates */
+    double ch = cos(0.5 * dph), sh = sin(0.5 * dph);
+    for (int j = 0; j < n; j++) {
+        double sn0 = sin(ph), cs0 = cos(ph);
+        double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
+        double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
+        inputs_sc(s, sn0, cs0, w);
+        rhs(s, z, w, k1, NULL);
+        for (int r = 0; r < NZ; r++)
+            zt[r] = z[r] + 0.5 * h * k1[r];
+        inputs_sc(s, sn1, cs1, w);
+        rhs(s, zt, w, k2, NULL);
+        for (int r = 0; r < NZ; r++)
+            zt[r] = z[r] + 0.5 * h * k2[r];
+        rhs(s, zt, w, k3, NULL);
+        for (int r = 0; r < NZ; r++)
+            zt[r] = z[r] + h * k3[r];
+        inputs_sc(s, sn2, cs2, w);
+        rhs(s, zt, w, k4, NULL);
+        for (int r = 0; r < NZ; r++)
+            z[r] += h / 6.0 * (k1[r] + 2 * k2[r] + 2 * k3[r] + k4[r]);
+        ph += dph;
+    }
+    s->phase = fmod(ph, 2 * M_PI);
+    if (s->phase < 0)
+        s->phase += 2 * M_PI;
+    s->k++;
+    sim_out o;
+    inputs_at(s, s->phase, w);
+    rhs(s, z, w, k1, &o);
+    double fmeas = o.ft;
+    if (s->fbuf) {
+        s->fhead = (s->fhead + 1) % s->fcap;
+        s->fbuf[s->fhead] = o.ft;
+        s->fcount++;
+        fmeas = delayed_force(s, o.ft);
+    }
+    out->t = (double)s->k * s->dt;
+    out->current_a = o.i;
+    out->disp_mm = o.xmeas;
+    out->force_n = fmeas;
+    out->accel_ms2 = o.acc * 1e-3;
+    out->x_s = z[Z_XS];
+    out->q = z[Z_Q];
+}
