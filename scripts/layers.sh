@@ -4,7 +4,8 @@
 # only ui/ draws.  Prints each breach with its file and fails.
 bad=0
 breach() { # folder, regex, what
-    hits=$(grep -nE "$2" "$1"/*.[ch] 2>/dev/null)
+    # comment lines (usage examples in headers) do not count
+    hits=$(grep -nE "$2" "$1"/*.[ch] 2>/dev/null | grep -vE '^[^:]+:[0-9]+:[[:space:]]*(\*|//|/\*)')
     if [ -n "$hits" ]; then
         echo "layering: $1/ $3:"; echo "$hits" | sed 's/^/  /'; bad=1
     fi
