@@ -57,6 +57,11 @@ $(BUILD)/tests/%: tests/%.c $(HELPER_OBJ) $(BUILD)/libmountlab.a
 	$(CC) $(CFLAGS) $(PKG_CFLAGS) $(shell pkg-config --cflags cmocka) -o $@ $< $(HELPER_OBJ) \
 	    $(BUILD)/libmountlab.a $(PKG_LIBS) $(shell pkg-config --libs cmocka) $(LDLIBS)
 
+# The numerical core is worth the vectoriser (frequency responses, the sine
+# fit's loops); the rest stays at OPT.
+CORE_OPT ?= -O3
+$(filter $(BUILD)/core/%,$(LIB_OBJ)): CFLAGS += $(CORE_OPT)
+
 -include $(LIB_OBJ:.o=.d) $(BUILD)/main.d
 
 run: mountlab
@@ -71,7 +76,7 @@ test: deps-test layers
 
 asan:
 	@scripts/deps.sh test
-	@$(MAKE) --no-print-directory BUILD=build-asan OPT=-O1 \
+	@$(MAKE) --no-print-directory BUILD=build-asan OPT=-O1 CORE_OPT= \
 	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all" test
 
 fuzz:

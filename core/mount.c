@@ -93,6 +93,20 @@ double complex mount_passive(const mount_params *p, double complex s)
     return p->K_r + p->B_r * s + p->A_r * p->A_r * mount_psi(p, s);
 }
 
+void mount_passive_curve(const mount_params *p, const double *f_hz, int n, double complex *out)
+{
+    /* K = K_r + j*w*B_r + A_r^2 * D/(C2 + C1*D), D = 1 - I_i*C2*w^2 + j*R_i*C2*w */
+    const double a2 = p->A_r * p->A_r, ic2 = p->I_i * p->C2, rc2 = p->R_i * p->C2;
+    for (int k = 0; k < n; k++) {
+        double w = 2 * M_PI * f_hz[k];
+        double dr = 1 - ic2 * w * w, di = rc2 * w;
+        double mr = p->C2 + p->C1 * dr, mi = p->C1 * di;
+        double inv = a2 / (mr * mr + mi * mi);
+        double re = (dr * mr + di * mi) * inv, im = (di * mr - dr * mi) * inv;
+        out[k] = CMPLX(p->K_r + re, p->B_r * w + im);
+    }
+}
+
 double complex mount_c_ftxe(const mount_params *p, double complex s)
 {
     lin l = lin_nominal(p, s);

@@ -51,6 +51,11 @@ const char *mount_test_unit(mount_test t);
 double complex mount_psi(const mount_params *p, double complex s);
 /* Eq. 2.13: passive dynamic stiffness F_T/X_e, N/mm. */
 double complex mount_passive(const mount_params *p, double complex s);
+/* Eq. 2.13 over a frequency grid: out[k] = K(j*2*pi*f_hz[k]), N/mm.  Real
+ * arithmetic on the j*omega axis (no general complex division): the hot loop
+ * behind the console's model curves and `mountlab bench`'s frf figure.
+ * Agrees with mount_passive to rounding. */
+void mount_passive_curve(const mount_params *p, const double *f_hz, int n, double complex *out);
 /* Eq. 4.23: F_T/X_e of the active mount at zero current, N/mm. */
 double complex mount_c_ftxe(const mount_params *p, double complex s);
 /* Eq. 4.24: F_T/I_s with x_e = 0, N/A. */

@@ -1,0 +1,146 @@
+#!/usr/bin/python3
+"""peer.py DIR [--quick] - the same computations as `mountlab bench`, written
+the way a competent numpy/scipy user would, on identical inputs.
+
+Prints "key value" lines: figures with the same names as mountlab's
+(frf_ns_per_point, sim_nonlinear_rtf, sine_fit_us, ...) and check_N outputs
+that mountlab compares with its own to show the work was equal.
+Run by `mountlab bench` under Debian's /usr/bin/python3 (python3-scipy).
+"""
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import scipy.integrate
+import scipy.signal
+
+KG = 1e-3
+P = dict(K_r=180.0, B_r=0.19, A_r=3650.0, C1=2.39e5, C2=2.03e7, I_i=3.2e-10, R_i=2.9e-8,
+         A_s=2897.0, m_s=0.261 * KG, k_s=5.9, b_s=0.03, G_s=6.4, M_e=100 * KG)
+
+
+def median_time(fn, reps):
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    ts.sort()
+    return ts[len(ts) // 2]
+
+
+def emit(key, value):
+    print(f"{key} {value:.17g}")
+
+
+# --- frequency response: eq. 2.13 vectorised, and scipy.signal.freqresp ----
+def frf(quick):
+    n = 2000 if quick else 10000
+    f = np.logspace(-1, 3, n)
+    p = P
+    s = 2j * np.pi * f
+
+    def numpy_eq213():
+        d = p["I_i"] * s**2 + p["R_i"] * s + 1 / p["C1"] + 1 / p["C2"]
+        return p["K_r"] + p["B_r"] * s + p["A_r"]**2 / p["C1"] * (p["I_i"] * s**2 + p["R_i"] * s + 1 / p["C2"]) / d
+
+    reps = 20 if quick else 50
+    t = median_time(numpy_eq213, reps)
+    k = numpy_eq213()
+    emit("frf_ns_per_point", t / n * 1e9)
+    emit("check_0", float(np.sum(k.real)))
+    # The same model as a state space for freqresp: the hydraulic part with
+    # states p1, p2, q driven by the displacement's velocity (eq. 2.1, 2.2,
+    # 2.6), F_T = K_r x + B_r v - A_r p1; freqresp gives the part per unit
+    # velocity, times j*w per unit displacement.
+    A = np.array([[0, 0, -1 / p["C1"]], [0, 0, 1 / p["C2"]], [1 / p["I_i"], -1 / p["I_i"], -p["R_i"] / p["I_i"]]])
+    B = np.array([[-p["A_r"] / p["C1"]], [0], [0]])
+    C = np.array([[-p["A_r"], 0, 0]])
+    D = np.array([[0.0]])
+    sys_ss = scipy.signal.StateSpace(A, B, C, D)
+    w = 2 * np.pi * f
+
+    def freqresp():
+        _, h = scipy.signal.freqresp(sys_ss, w)
+        return p["K_r"] + 1j * w * p["B_r"] + h * 1j * w
+
+    t2 = median_time(freqresp, 3 if quick else 5)
+    emit("frf_freqresp_ns_per_point", t2 / n * 1e9)
+
+
+# --- nonlinear simulation: solve_ivp on the same equations ----------------
+def sim_rhs(t, z, p, om, osc, tau_e, r_q, kappa, bias):
+    p1, p2, q, xs, vs, F = z
+    u = osc * math.sin(om * t)
+    fm = -kappa * (2 * bias * u + u * u)
+    dF = (fm - F) / tau_e
+    acc = (F - p["A_s"] * p1 - p["k_s"] * xs - p["b_s"] * vs) / p["m_s"]
+    return [(p["A_s"] * vs - q) / p["C1"], q / p["C2"],
+            (p1 - p2 - (p["R_i"] + r_q * abs(q)) * q) / p["I_i"], vs, acc, dF]
+
+
+def sim_force(z, p):
+    p1, p2, q, xs, vs, F = z
+    return -p["A_r"] * p1 + p["k_s"] * xs + p["b_s"] * vs - F
+
+
+def sim_nonlinear(quick):
+    p = P
+    om, osc, tau_e, r_q, kappa, bias = 2 * math.pi * 40, 0.4, 0.0015, 1e-12, 3.2, 1.0
+    secs = 0.1 if quick else 0.5
+    t_eval = np.arange(1, int(round(secs * 1e4)) + 1) * 1e-4
+    t0 = time.perf_counter()
+    sol = scipy.integrate.solve_ivp(sim_rhs, (0, secs), np.zeros(6), method="RK45", t_eval=t_eval,
+                                    args=(p, om, osc, tau_e, r_q, kappa, bias), rtol=1e-8, atol=1e-12)
+    dt = time.perf_counter() - t0
+    emit("sim_nonlinear_rtf", secs / dt)
+    # from rest, F_T at t = 0.05 s (sensor_delay off for the check)
+    i = int(round(0.05 * 1e4)) - 1
+    emit("check_2", float(sim_force(sol.y[:, i], p)))
+
+
+# --- sine fit: least squares with numpy ------------------------------------
+def sine_fit(d, quick):
+    data = np.loadtxt(os.path.join(d, "sine.txt"))
+    t, y = data[:, 0], data[:, 1]
+    w = 2 * np.pi * 23.7
+
+    def fit():
+        cols = [np.ones_like(t)]
+        for h in range(1, 6):
+            cols += [np.sin(h * w * t), np.cos(h * w * t)]
+        a = np.column_stack(cols)
+        c, *_ = np.linalg.lstsq(a, y, rcond=None)
+        return c
+
+    reps = 200 if quick else 2000
+    tm = median_time(fit, 5) if quick else None
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        c = fit()
+    tm = (time.perf_counter() - t0) / reps
+    emit("sine_fit_us", tm * 1e6)
+    emit("check_1", float(math.hypot(c[1], c[2])))
+
+
+def main():
+    if len(sys.argv) < 2:
+        sys.exit("usage: peer.py DIR [--quick]")
+    d = sys.argv[1]
+    quick = "--quick" in sys.argv[2:]
+    frf(quick)
+    sine_fit(d, quick)
+    sim_nonlinear(quick)
+    extra = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peer_more.py")
+    if os.path.exists(extra):
+        import importlib.util
+        spec = importlib.util.spec_from_file_location("peer_more", extra)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        mod.run(d, quick, emit, P)
+
+
+if __name__ == "__main__":
+    main()
