@@ -1,0 +1,163 @@
+/*
+ * shell.h - the imperative shell: the rig link, the recorder, the sweep
+ * engine and the per-step analysis behind one poll() wait point.
+ *
+ * Both faces of mountlab use it: the headless `mountlab run` (ui/cli_run)
+ * and the ncurses console (ui/console).  The shell owns
+ *   - the link to the rig (drivers/link: "sim" or a port path), whose
+ *     samples feed a ring buffer for the scope and the sweep engine;
+ *   - the sweep engine (core/sweep), whose rig commands it sends and whose
+ *     acks it returns;
+ *   - the live recorder (db/): one session per shell, a run per sweep run, a
+ *     step per recorded window with its samples, its fitted result and the
+ *     model's prediction, and every event;
+ *   - the analysis of each step (core/phasor) and the adopted model's
+ *     prediction for it (core/mount mount_response);
+ * and waits in exactly one place, shell_poll(), on the link's descriptor, a
+ * timer and whatever descriptors the caller adds (the console's terminal
+ * and its signal self-pipe).  The data flows one way: link -> ring -> engine
+ * -> analysis -> store and the screen's read-only views.
+ *
+ * Every operator action is a line of the script grammar (core/script.h):
+ * shell_command("set bias 1.0") goes through the same parser and the same
+ * interlocks as a script, so the console can do nothing a script cannot.
+ *
+ * Usage (headless):
+ *     shell_opts o = shell_opts_default();  o.port = "sim"; o.db_path = path;
+ *     shell *sh = shell_new(&o, &e);
+ *     if (shell_load_script(sh, text, "sweep.txt", &e) != ML_OK) ...   // exit 2, nothing moved
+ *     while (!(shell_poll(sh, 100, NULL, 0, &e) & SHELL_FINISHED)) ...
+ *     ml_status st = shell_program_status(sh, &e);
+ *     shell_free(sh);
+ *
+ * Not thread-safe: one thread calls everything.  Units: A, mm, N, Hz, s.
+ */
+#ifndef ML_SHELL_H
+#define ML_SHELL_H
+
+#include <complex.h>
+#include <poll.h>
+#include <stddef.h>
+
+#include "core/ml_err.h"
+#include "core/mount.h"
+#include "core/sweep.h"
+
+typedef struct shell_opts {
+    const char *port;        /* "sim" (the built-in virtual rig) or a device/pty path */
+    const char *db_path;     /* the session store; NULL: record nothing (tests, dry runs) */
+    const char *operator_name; /* recorded with the session; NULL = $USER */
+    const char *session_note;  /* recorded with the session; NULL = none */
+    size_t ring_samples;     /* scope ring capacity in samples (default 65536) */
+    int defer_session;       /* 1: create the store session only when the first
+                                program starts (run: a refused script leaves the
+                                store unchanged); 0: at shell_new */
+} shell_opts;
+
+shell_opts shell_opts_default(void);
+
+typedef struct shell shell;
+
+/* Open the link (and the store, when db_path is set) and start the engine
+ * idle.  NULL + *e when the port or the store cannot be opened (ML_EIO,
+ * ML_ELINK, ML_EPROTO, ML_EDB). */
+shell *shell_new(const shell_opts *o, ml_err *e);
+/* Closes the session, returns the rig to rest if a program was running. */
+void shell_free(shell *sh);
+
+/* shell_poll's flags: what changed this turn (redraw once per turn). */
+#define SHELL_SAMPLES   0x01u  /* new samples in the scope ring */
+#define SHELL_STEP      0x02u  /* a new step result (shell_result_count grew) */
+#define SHELL_STATE     0x04u  /* engine state, progress or status changed */
+#define SHELL_EVENT     0x08u  /* a new event or note (shell_event_count grew) */
+#define SHELL_FINISHED  0x10u  /* a program ended (this turn) */
+#define SHELL_ABORTED   0x20u  /* ... and it did not end well: shell_program_status */
+#define SHELL_EXTRA     0x40u  /* one of the caller's extra descriptors has revents */
+#define SHELL_LINK_DOWN 0x80u  /* the link failed (stays set once it has) */
+
+/* Wait up to timeout_ms (the shell shortens it to its own timers) on the
+ * link, the timer and extra[0..nextra) (their revents are filled in), then
+ * do the turn's work: read samples, feed the engine, send its commands,
+ * analyse and record finished steps.  Returns SHELL_* flags; a failure of
+ * the link or the store is reported through the flags and *e (the program,
+ * if any, stops: exit 1), never by returning early without the flags. */
+unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra, ml_err *e);
+
+/* ---- operator commands ---------------------------------------------- */
+
+/* Parse and check a whole script (core/script: every line, every interlock,
+ * simulated from the present set-points), then start it as one program that
+ * ends with the rig at rest.  ML_EPARSE / ML_EINTERLOCK with
+ * "NAME:LINE: what" (every bad line, one per line of e->msg) and nothing sent
+ * when it is refused. */
+ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_err *e);
+
+/* One console command line (script grammar): `set ...` applies at once,
+ * `sweep ...`, `stream`, `wait`, `zero` start a one-line program (the rig is
+ * not returned to rest afterwards), `note` is recorded at once.  Also the
+ * console-only words `stop`, `hold`, `resume`.  While a program runs only
+ * note/stop/hold/resume are accepted (ML_EINVAL otherwise). */
+ml_status shell_command(shell *sh, const char *line, ml_err *e);
+
+void shell_stop(shell *sh);
+void shell_hold(shell *sh);
+void shell_resume(shell *sh);
+
+/* How the last program ended (ML_OK while none has failed). */
+ml_status shell_program_status(const shell *sh, ml_err *e);
+/* 1 while a program runs. */
+int shell_busy(const shell *sh);
+
+/* ---- read-only views for the screen -------------------------------- */
+
+typedef struct shell_status {
+    char port[256];          /* what was opened */
+    int link_up;             /* 1 while the link works */
+    double rate_hz;          /* measured sample rate */
+    unsigned long long samples, crc_errors, dropped; /* link counters */
+    int store_open;          /* 1 when recording */
+    long long session_id;    /* store session, 0 = none yet */
+    char db_path[256];
+    char last_error[ML_ERR_MSG]; /* "" = none */
+} shell_status;
+
+void shell_get_status(const shell *sh, shell_status *out);
+void shell_get_progress(const shell *sh, sweep_progress *out);
+
+/* Copy the newest n (at most max) samples of the scope ring into out,
+ * oldest first; returns n. */
+size_t shell_scope(const shell *sh, sweep_sample *out, size_t max);
+
+/* A step's result: the measured transfer function with its standard error,
+ * the model's prediction and their normalised distance. */
+typedef struct shell_result {
+    long long step_id;         /* store id, 0 if not recorded */
+    int run_no, step_no;
+    mount_test test;
+    sweep_setpoints sp;        /* freq_hz is the step's frequency */
+    size_t nsamples;
+    double complex meas;       /* F/X (N/mm) or F/I (N/A): mount_test_unit(test) */
+    double se;                 /* standard error of Re and of Im of meas, same unit */
+    double complex model;      /* mount_response with the adopted model */
+    double resid;              /* |meas - model| / se (normalised residual) */
+    double thd;                /* force harmonic distortion, 1 */
+    int ok;                    /* 0: the fit failed (too few samples); meas invalid */
+} shell_result;
+
+size_t shell_result_count(const shell *sh);
+/* i in 0..count-1, oldest first; NULL if out of range.  Valid until the
+ * next shell_poll. */
+const shell_result *shell_result_at(const shell *sh, size_t i);
+
+/* Events and notes, oldest first (the last SHELL_EVENT_KEEP are kept). */
+#define SHELL_EVENT_KEEP 64
+typedef struct shell_event {
+    double t_host;             /* seconds since shell_new */
+    sweep_level level;
+    int line;                  /* program line, 0 = none */
+    char text[SWEEP_TEXT_LEN];
+} shell_event;
+size_t shell_event_count(const shell *sh);   /* total ever, not only kept */
+const shell_event *shell_event_at(const shell *sh, size_t i); /* i < count, NULL if dropped */
+
+#endif
