@@ -1,0 +1,464 @@
+/*
+ * rawcsv.c - strict reader and exact writer of raw sweep CSV v1 (rawcsv.h).
+ *
+ * Workload: files of ~80k rows x 11 columns, imported whole.  The reader
+ * copies one line at a time into a scratch buffer, cuts it at the commas in
+ * place and converts each field with strtod (end pointer and isfinite
+ * checked), so it allocates only the dataset itself.  Any bytes at all may
+ * arrive (it is fuzzed), so every field is checked before it is trusted.
+ */
+#include "db/rawcsv.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const char *const required[] = {"run",     "test",  "step", "freq_hz",
+                                       "bias_a",  "osc_a", "disp_amp_mm", "t_s",
+                                       "current_a", "displacement_mm", "force_n"};
+enum { NREQ = sizeof required / sizeof required[0], MAXCOL = NREQ + DS_MAX_EXTRA };
+
+typedef struct parser {
+    const char *name;
+    size_t line;
+    dataset *d;
+    char *buf;            /* the current line, NUL-terminated, cut at commas */
+    size_t cap;
+    int ncol;             /* columns of the header; 0 before it */
+    double last_t;
+    int have_t;
+    ds_run *run;
+    ds_step *step;
+    ml_err *e;
+} parser;
+
+static ml_status fail(parser *p, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+static ml_status fail(parser *p, const char *fmt, ...)
+{
+    char what[384];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(what, sizeof what, fmt, ap);
+    va_end(ap);
+    return ml_err_set(p->e, ML_EPARSE, "%s:%zu: %s", p->name, p->line, what);
+}
+
+/* A finite double occupying all of s. */
+static int parse_num(const char *s, double *out)
+{
+    if (!*s || isspace((unsigned char)*s))
+        return -1;
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (*end || end == s || !isfinite(v))
+        return -1;
+    *out = v;
+    return 0;
+}
+
+/* A positive decimal integer occupying all of s. */
+static int parse_pos_int(const char *s, int *out)
+{
+    if (!isdigit((unsigned char)*s))
+        return -1;
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (*end || errno == ERANGE || v < 1 || v > INT_MAX)
+        return -1;
+    *out = (int)v;
+    return 0;
+}
+
+static int is_ident(const char *s)
+{
+    if (!*s)
+        return 0;
+    for (; *s; s++)
+        if (!isalnum((unsigned char)*s) && *s != '_' && *s != '.' && *s != '-')
+            return 0;
+    return 1;
+}
+
+/* "# key=value": metadata when key is an identifier; any other comment is
+ * ignored. */
+static ml_status comment_line(parser *p, char *s)
+{
+    s++;
+    while (*s == ' ' || *s == '\t')
+        s++;
+    char *eq = strchr(s, '=');
+    if (!eq)
+        return ML_OK;
+    char *kend = eq;
+    while (kend > s && (kend[-1] == ' ' || kend[-1] == '\t'))
+        kend--;
+    char save = *kend;
+    *kend = 0;
+    if (!is_ident(s)) {
+        *kend = save;
+        return ML_OK;
+    }
+    const char *val = eq + 1;
+    if (strlen(s) >= DS_NAME_LEN)
+        return fail(p, "metadata key '%s' is too long", s);
+    if (strcmp(s, "sample_rate_hz") == 0) {
+        double v;
+        if (parse_num(val, &v) != 0 || v <= 0)
+            return fail(p, "sample_rate_hz '%s' is not a positive number", val);
+        if (p->d->sample_rate_hz != 0)
+            return fail(p, "metadata '%s' given twice", s);
+        p->d->sample_rate_hz = v;
+        return ML_OK;
+    }
+    if (ds_get_meta(p->d, s))
+        return fail(p, "metadata '%s' given twice", s);
+    ml_status st = ds_set_meta(p->d, s, val);
+    if (st == ML_ERANGE)
+        return fail(p, "more than %s metadata entries", "32");
+    if (st != ML_OK)
+        return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+    return ML_OK;
+}
+
+/* Cut s at commas; returns the field count (MAXCOL + 1 means too many). */
+static int split(char *s, char **f)
+{
+    int n = 0;
+    for (;;) {
+        if (n == MAXCOL + 1)
+            return n;
+        f[n++] = s;
+        char *c = strchr(s, ',');
+        if (!c)
+            return n;
+        *c = 0;
+        s = c + 1;
+    }
+}
+
+static ml_status header_line(parser *p, char *s)
+{
+    char *f[MAXCOL + 1];
+    int n = split(s, f);
+    for (int i = 0; i < NREQ; i++) {
+        if (i >= n)
+            return fail(p, "bad header: column '%s' is missing", required[i]);
+        if (strcmp(f[i], required[i]) != 0) {
+            char what[160];
+            snprintf(what, sizeof what, "bad header: column %d must be '%s', found '%.64s'", i + 1,
+                     required[i], f[i]);
+            return fail(p, "%s", what);
+        }
+    }
+    if (n > MAXCOL)
+        return fail(p, "bad header: more than %s extra columns", "4");
+    for (int i = NREQ; i < n; i++) {
+        if (!is_ident(f[i]) || strlen(f[i]) >= DS_NAME_LEN)
+            return fail(p, "bad header: extra column name '%.64s' is not a short identifier", f[i]);
+        for (int j = 0; j < i; j++)
+            if (strcmp(f[i], f[j]) == 0)
+                return fail(p, "bad header: column '%.64s' appears twice", f[i]);
+        strcpy(p->d->extra_name[i - NREQ], f[i]);
+    }
+    p->d->nextra = n - NREQ;
+    p->ncol = n;
+    return ML_OK;
+}
+
+static ml_status data_line(parser *p, char *s)
+{
+    char *f[MAXCOL + 1];
+    int n = split(s, f);
+    if (n != p->ncol) {
+        char what[96];
+        snprintf(what, sizeof what, "%d columns, the header has %d", n > MAXCOL ? n - 1 : n,
+                 p->ncol);
+        return fail(p, n > MAXCOL ? "more than %s" : "%s", what);
+    }
+    int run_no, step_no;
+    if (parse_pos_int(f[0], &run_no) != 0)
+        return fail(p, "run '%.40s' is not a positive integer", f[0]);
+    int test = mount_test_parse(f[1], 1);
+    if (test < 0)
+        return fail(p, "unknown test '%.40s'", f[1]);
+    if (parse_pos_int(f[2], &step_no) != 0)
+        return fail(p, "step '%.40s' is not a positive integer", f[2]);
+    double v[MAXCOL];
+    for (int i = 3; i < n; i++) {
+        if (parse_num(f[i], &v[i]) != 0) {
+            char what[128];
+            snprintf(what, sizeof what, "%s '%.40s' is not a finite number",
+                     i < NREQ ? required[i] : p->d->extra_name[i - NREQ], f[i]);
+            return fail(p, "%s", what);
+        }
+    }
+    if (p->have_t && !(v[7] > p->last_t)) {
+        char what[96];
+        snprintf(what, sizeof what, "t_s %.17g does not rise (previous %.17g)", v[7], p->last_t);
+        return fail(p, "%s", what);
+    }
+    p->last_t = v[7];
+    p->have_t = 1;
+
+    dataset *d = p->d;
+    if (!p->run || p->run->run_no != run_no) {
+        for (size_t i = 0; i < d->nruns; i++)
+            if (d->runs[i].run_no == run_no)
+                return fail(p, "run %s appears again after other runs", f[0]);
+        p->run = ds_add_run(d, run_no, (mount_test)test);
+        p->step = NULL;
+        if (!p->run)
+            return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+    } else if ((int)p->run->test != test) {
+        char what[128];
+        snprintf(what, sizeof what, "test changes from %s to %.40s within run %d",
+                 mount_test_name(p->run->test), f[1], run_no);
+        return fail(p, "%s", what);
+    }
+    if (!p->step || p->step->step_no != step_no) {
+        for (size_t j = 0; j < p->run->nsteps; j++)
+            if (p->run->steps[j].step_no == step_no)
+                return fail(p, "step %s appears again in its run after other steps", f[2]);
+        p->step = ds_add_step(p->run, step_no, v[3], v[4], v[5], v[6]);
+        if (!p->step)
+            return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+    } else {
+        const double sp[4] = {p->step->freq_hz, p->step->bias_a, p->step->osc_a,
+                              p->step->disp_amp_mm};
+        for (int i = 0; i < 4; i++)
+            if (sp[i] != v[3 + i])
+                return fail(p, "set-point %s changes within the step", required[3 + i]);
+    }
+    if (ds_add_sample(d, p->step, v[7], v[8], v[9], v[10], v + NREQ) != ML_OK)
+        return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+    return ML_OK;
+}
+
+static ml_status one_line(parser *p, char *s, size_t len)
+{
+    if (len && s[len - 1] == '\r')
+        s[--len] = 0;
+    if (memchr(s, 0, len))
+        return fail(p, "%s", "NUL byte in the line");
+    if (p->line == 1)
+        return strcmp(s, RAWCSV_MAGIC) == 0
+                   ? ML_OK
+                   : fail(p, "not a mountlab raw CSV (the first line must be '%s')", RAWCSV_MAGIC);
+    if (len == 0)
+        return fail(p, "%s", "empty line");
+    if (s[0] == '#')
+        return comment_line(p, s);
+    return p->ncol ? data_line(p, s) : header_line(p, s);
+}
+
+ml_status rawcsv_parse(const char *text, size_t len, const char *name, dataset **out, ml_err *e)
+{
+    *out = NULL;
+    parser p = {.name = name ? name : "raw CSV", .e = e};
+    p.d = ds_new();
+    if (!p.d)
+        return ml_err_set(e, ML_ENOMEM, "%s: out of memory", p.name);
+    ml_status s = ML_OK;
+    size_t off = 0;
+    while (s == ML_OK && (off < len || p.line == 0)) {
+        const char *nl = off < len ? memchr(text + off, '\n', len - off) : NULL;
+        size_t l = nl ? (size_t)(nl - (text + off)) : len - off;
+        if (l + 1 > p.cap) {
+            size_t ncap = p.cap ? p.cap : 256;
+            while (ncap < l + 1)
+                ncap *= 2;
+            char *b = realloc(p.buf, ncap);
+            if (!b) {
+                s = ml_err_set(e, ML_ENOMEM, "%s: out of memory", p.name);
+                break;
+            }
+            p.buf = b;
+            p.cap = ncap;
+        }
+        if (l)
+            memcpy(p.buf, text + off, l);
+        p.buf[l] = 0;
+        p.line++;
+        s = one_line(&p, p.buf, l);
+        off += l + 1;
+    }
+    if (s == ML_OK && ds_count_samples(p.d) == 0)
+        s = fail(&p, "%s", p.ncol ? "no samples" : "no header line");
+    free(p.buf);
+    if (s != ML_OK) {
+        ds_free(p.d);
+        return s;
+    }
+    *out = p.d;
+    return ML_OK;
+}
+
+ml_status rawcsv_read(FILE *f, const char *name, dataset **out, ml_err *e)
+{
+    *out = NULL;
+    size_t n = 0, cap = 1 << 20;
+    char *buf = malloc(cap);
+    if (!buf)
+        return ml_err_set(e, ML_ENOMEM, "%s: out of memory", name);
+    for (;;) {
+        if (n == cap) {
+            char *b = realloc(buf, cap * 2);
+            if (!b) {
+                free(buf);
+                return ml_err_set(e, ML_ENOMEM, "%s: out of memory", name);
+            }
+            buf = b;
+            cap *= 2;
+        }
+        size_t got = fread(buf + n, 1, cap - n, f);
+        n += got;
+        if (got == 0)
+            break;
+    }
+    if (ferror(f)) {
+        free(buf);
+        return ml_err_set(e, ML_EIO, "read %s: %s", name, strerror(errno));
+    }
+    ml_status s = rawcsv_parse(buf, n, name, out, e);
+    free(buf);
+    return s;
+}
+
+/* ---- writer -------------------------------------------------------------- */
+
+int rawcsv_format_double(char *buf, double v)
+{
+    int n = 0;
+    for (int prec = 15; prec <= 17; prec++) {
+        n = snprintf(buf, 32, "%.*g", prec, v);
+        if (strtod(buf, NULL) == v)
+            break;
+    }
+    return n;
+}
+
+typedef struct writer {
+    FILE *f;
+    char buf[1 << 16];
+    size_t n;
+    int err;
+} writer;
+
+static void w_flush(writer *w)
+{
+    if (w->n && !w->err && fwrite(w->buf, 1, w->n, w->f) != w->n)
+        w->err = errno ? errno : EIO;
+    w->n = 0;
+}
+
+static void w_put(writer *w, const char *s, size_t len)
+{
+    if (w->n + len > sizeof w->buf)
+        w_flush(w);
+    if (len > sizeof w->buf) {
+        if (!w->err && fwrite(s, 1, len, w->f) != len)
+            w->err = errno ? errno : EIO;
+        return;
+    }
+    memcpy(w->buf + w->n, s, len);
+    w->n += len;
+}
+
+static void w_str(writer *w, const char *s)
+{
+    w_put(w, s, strlen(s));
+}
+
+static void w_num(writer *w, double v)
+{
+    char b[32];
+    w_put(w, b, (size_t)rawcsv_format_double(b, v));
+}
+
+ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
+{
+    for (int k = 0; k < d->nmeta; k++) {
+        const char *v = d->meta_val[k] ? d->meta_val[k] : "";
+        if (!is_ident(d->meta_key[k]) || strcmp(d->meta_key[k], "sample_rate_hz") == 0 ||
+            strpbrk(v, "\r\n"))
+            return ml_err_set(e, ML_EINVAL,
+                              "export: metadata '%s' cannot be written as one '# key=value' line",
+                              d->meta_key[k]);
+    }
+    for (size_t i = 0; i < d->nruns; i++)
+        if ((int)d->runs[i].test < 0 || d->runs[i].test >= TEST_RIG_COUNT)
+            return ml_err_set(e, ML_EINVAL, "export: run %d is not a rig test",
+                              d->runs[i].run_no);
+    writer *w = malloc(sizeof *w);
+    if (!w)
+        return ml_err_set(e, ML_ENOMEM, "export: out of memory");
+    w->f = f;
+    w->n = 0;
+    w->err = 0;
+    w_str(w, RAWCSV_MAGIC "\n");
+    if (d->sample_rate_hz > 0) {
+        w_str(w, "# sample_rate_hz=");
+        w_num(w, d->sample_rate_hz);
+        w_str(w, "\n");
+    }
+    for (int k = 0; k < d->nmeta; k++) {
+        w_str(w, "# ");
+        w_str(w, d->meta_key[k]);
+        w_str(w, "=");
+        w_str(w, d->meta_val[k] ? d->meta_val[k] : "");
+        w_str(w, "\n");
+    }
+    for (int i = 0; i < NREQ; i++) {
+        w_str(w, i ? "," : "");
+        w_str(w, required[i]);
+    }
+    for (int k = 0; k < d->nextra; k++) {
+        w_str(w, ",");
+        w_str(w, d->extra_name[k]);
+    }
+    w_str(w, "\n");
+    for (size_t i = 0; i < d->nruns; i++) {
+        const ds_run *r = &d->runs[i];
+        for (size_t j = 0; j < r->nsteps; j++) {
+            const ds_step *s = &r->steps[j];
+            char pre[256];
+            int np = snprintf(pre, sizeof pre, "%d,%s,%d,", r->run_no, mount_test_name(r->test),
+                              s->step_no);
+            const double sp[4] = {s->freq_hz, s->bias_a, s->osc_a, s->disp_amp_mm};
+            for (int k = 0; k < 4; k++) {
+                np += rawcsv_format_double(pre + np, sp[k]);
+                pre[np++] = ',';
+            }
+            for (size_t m = 0; m < s->n; m++) {
+                w_put(w, pre, (size_t)np);
+                w_num(w, s->t[m]);
+                w_str(w, ",");
+                w_num(w, s->current_a[m]);
+                w_str(w, ",");
+                w_num(w, s->disp_mm[m]);
+                w_str(w, ",");
+                w_num(w, s->force_n[m]);
+                for (int k = 0; k < d->nextra; k++) {
+                    w_str(w, ",");
+                    w_num(w, s->extra[k][m]);
+                }
+                w_str(w, "\n");
+            }
+        }
+    }
+    w_flush(w);
+    if (!w->err && fflush(f) != 0)
+        w->err = errno ? errno : EIO;
+    int err = w->err;
+    free(w);
+    if (err)
+        return ml_err_set(e, ML_EIO, "export: write: %s", strerror(err));
+    return ML_OK;
+}
