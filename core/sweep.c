@@ -62,7 +62,7 @@ static const char *const channel_names[SWEEP_CH_COUNT] = {"force", "disp", "curr
 static const char *const channel_units[SWEEP_CH_COUNT] = {"N", "mm", "A"};
 static const char *const action_names[SWEEP_LIM_ACTION_COUNT] = {"warn", "hold", "stop", "zero"};
 static const char *const cmd_names[SWEEP_CMD_KIND_COUNT] = {"test", "bias", "osc", "amp",
-                                                            "freq", "controller", "stream", "zero"};
+                                                            "freq", "controller", "stream", "tare", "safe"};
 static const char *const state_names[SWEEP_STATE_COUNT] = {"idle",    "config",  "settle",    "record",
                                                            "waiting", "held",    "finishing", "done"};
 static const char *const level_names[] = {"info", "warn", "alarm"};
@@ -246,8 +246,8 @@ struct sweep {
 
     /* timing */
     double host_now;
-    int have_ref;
-    double t_ref, t0, t_last;
+    int have_ref, have_effect;
+    double t_ref, t0, t_last, t_effect;
     double wait_start, wait_end, wait_left;
     unsigned long long nsamples, nsamples_at_tick;
     double last_progress;
@@ -382,7 +382,7 @@ static void await(sweep *sw, after_ack then)
     sw->after = then;
     sw->state = SWEEP_CONFIG;
     if (sw->nout == 0)
-        sweep_on_ack(sw, 0, 1, sw->host_now);
+        sweep_on_ack(sw, 0, 1, NAN, sw->host_now);
 }
 
 static void excitation_off(sweep *sw)
@@ -407,7 +407,7 @@ static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
     sw->nout = 0; /* what is outstanding no longer matters; the rest commands do */
     if (sw->rest_at_end || zero_coil) {
         excitation_off(sw);
-        send(sw, SWEEP_CMD_ZERO, 0, NULL);
+        send(sw, SWEEP_CMD_SAFE, 0, NULL);
         sw->rig.osc_a = sw->rig.amp_mm = sw->rig.bias_a = 0;
         sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
         if (zero_coil && st != ML_OK)
@@ -421,7 +421,7 @@ static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
     sw->after = AFTER_FINISH;
     sw->state = SWEEP_FINISHING;
     if (sw->nout == 0)
-        sweep_on_ack(sw, 0, 1, sw->host_now);
+        sweep_on_ack(sw, 0, 1, NAN, sw->host_now);
 }
 
 static void begin_step(sweep *sw)
@@ -437,6 +437,7 @@ static void begin_step(sweep *sw)
         sw->step_settle = sw->now.settle_s;
         sw->step_win = sweep_window_s(&sw->now, sw->step_sp.freq_hz);
     }
+    sw->have_effect = 0;
     send_setpoints(sw, &sw->step_sp);
     await(sw, AFTER_SETTLE);
 }
@@ -516,8 +517,12 @@ static void run_ops(sweep *sw)
         case SWEEP_OP_STREAM:
             begin_run(sw);
             return;
-        case SWEEP_OP_ZERO:
-            send(sw, SWEEP_CMD_ZERO, 0, NULL);
+        case SWEEP_OP_TARE:
+            send(sw, SWEEP_CMD_TARE, 0, NULL);
+            await(sw, AFTER_NEXT_OP);
+            return;
+        case SWEEP_OP_SAFE:
+            send(sw, SWEEP_CMD_SAFE, 0, NULL);
             sw->rig.osc_a = sw->rig.amp_mm = sw->rig.bias_a = sw->rig.freq_hz = 0;
             sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
             await(sw, AFTER_NEXT_OP);
@@ -663,6 +668,8 @@ int sweep_on_sample(sweep *sw, const sweep_sample *s)
     if (check_limits(sw, s))
         return 0;
     if (sw->state == SWEEP_SETTLE) {
+        if (sw->have_ref && s->t < sw->t_ref)
+            return 0; /* taken before the set-points were in effect */
         if (!sw->have_ref) {
             sw->have_ref = 1;
             sw->t_ref = s->t;
@@ -694,11 +701,13 @@ static int take_ack(sweep *sw, uint32_t seq)
     return 0;
 }
 
-void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double now_s)
+void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double t_effect, double now_s)
 {
     sw->host_now = now_s;
     if (seq != 0 && !take_ack(sw, seq))
         return; /* stale: sent before an abort */
+    if (isfinite(t_effect) && (!sw->have_effect || t_effect > sw->t_effect))
+        sw->t_effect = t_effect, sw->have_effect = 1;
     if (!ok) {
         if (sw->state == SWEEP_FINISHING) {
             if (sw->status == ML_OK) {
@@ -725,7 +734,8 @@ void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double now_s)
         break;
     case AFTER_SETTLE:
         sw->state = SWEEP_SETTLE;
-        sw->have_ref = 0;
+        sw->have_ref = sw->have_effect;
+        sw->t_ref = sw->t_effect;
         sw->last_progress = now_s;
         sw->nsamples_at_tick = sw->nsamples;
         break;

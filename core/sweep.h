@@ -182,7 +182,8 @@ typedef enum sweep_op_kind {
     SWEEP_OP_NOTE,      /* record op.text */
     SWEEP_OP_STREAM,    /* record op.seconds of samples at the present set-points: one
                            run of one step (analysed when freq_hz > 0) */
-    SWEEP_OP_ZERO,      /* excitation off, coil to zero current, rig zeroes its offsets */
+    SWEEP_OP_TARE,      /* the rig zeroes its force and displacement offsets */
+    SWEEP_OP_SAFE,      /* excitation off, coil to zero current (the script's `safe`) */
     SWEEP_OP_KIND_COUNT
 } sweep_op_kind;
 
@@ -223,7 +224,8 @@ typedef enum sweep_cmd_kind {
     SWEEP_CMD_FREQ,        /* Hz (0: excitation off) */
     SWEEP_CMD_CONTROLLER,  /* text = H(s), "" removes it */
     SWEEP_CMD_STREAM,      /* value 1 on, 0 off */
-    SWEEP_CMD_ZERO,        /* coil to zero current, excitation off, offsets zeroed */
+    SWEEP_CMD_TARE,        /* zero the force and displacement offsets */
+    SWEEP_CMD_SAFE,        /* drive off now: bias, oscillation, shaker to 0 */
     SWEEP_CMD_KIND_COUNT
 } sweep_cmd_kind;
 
@@ -328,8 +330,11 @@ ml_status sweep_start(sweep *sw, const sweep_program *prog, double now_s, ml_err
 int sweep_on_sample(sweep *sw, const sweep_sample *s);
 
 /* The rig acknowledged (ok = 1) or refused (ok = 0: the program stops with
- * ML_EPROTO, coil zeroed) command seq, at host time now_s. */
-void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double now_s);
+ * ML_EPROTO, coil zeroed) command seq, at host time now_s.  t_effect is the
+ * rig time of the first sample taken with the command in effect (NAN when
+ * unknown: then the first sample after the last ack counts); the settle time
+ * runs from the latest t_effect of a step's commands. */
+void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double t_effect, double now_s);
 
 /* Time passes (host monotonic clock, s): waits end, ack timeouts
  * (ML_ETIMEOUT) and stalls (no sample for stall_s while stepping: ML_ELINK)
