@@ -44,6 +44,11 @@ struct sim {
     double *fbuf;
     int fcap, fhead; /* fhead: index of the newest */
     long long fcount;
+    /* the output evaluation at the end of a step is the next step's first
+     * RK4 stage when nothing changed in between */
+    double k1[NZ];
+    int k1_valid;
+    int nz; /* states that can move: the integrator skips the rest */
 };
 
 typedef struct sim_out {
@@ -301,6 +306,7 @@ sim *sim_new(const sim_config *c, double dt, ml_err *e)
             return NULL;
         }
     }
+    s->nz = Z_C0 + (s->ctrl_ct ? c->ctrl.n : 0);
     plan_substeps(s);
     return s;
 }
@@ -322,6 +328,7 @@ void sim_set_drive(sim *s, const sim_drive *d)
     mount_test t = s->c.drive.test;
     s->c.drive = *d;
     s->c.drive.test = t; /* the configuration (which states move) is fixed at sim_new */
+    s->k1_valid = 0;
 }
 
 void sim_set_sos(sim *s, const sim_ctrl_sos *sos)
@@ -331,6 +338,8 @@ void sim_set_sos(sim *s, const sim_ctrl_sos *sos)
     s->u_hold = 0;
     s->ctrl_dt = s->c.drive.test == TEST_TUNING && sos->nsec > 0;
     s->ctrl_ct = s->c.drive.test == TEST_TUNING && !s->ctrl_dt && (s->c.ctrl.n > 0 || s->c.ctrl.d != 0);
+    s->nz = Z_C0 + (s->ctrl_ct ? s->c.ctrl.n : 0);
+    s->k1_valid = 0;
 }
 
 /* --- discrete controller ------------------------------------------------ */
@@ -372,6 +381,7 @@ void sim_warm_start(sim *s)
     memset(s->z, 0, sizeof s->z);
     memset(s->sos_s, 0, sizeof s->sos_s);
     s->u_hold = 0;
+    s->k1_valid = 0;
     if (!(om > 0))
         return;
     /* A = df/dz, B = df/dw at the bias point, by central differences in
@@ -525,6 +535,7 @@ void sim_step(sim *s, sim_sample *out)
         double w[NW];
         inputs_at(s, s->phase, w);
         s->u_hold = sos_run(s, w[W_XT]);
+        s->k1_valid = 0;
     }
     int n = s->nsub;
     if (effects_is_on(&s->c.eff, EFF_TURBULENT_TRACK) && !s->bare) {
@@ -536,7 +547,9 @@ void sim_step(sim *s, sim_sample *out)
     }
     double h = s->dt / n, dph = om * h;
     double k1[NZ], k2[NZ], k3[NZ], k4[NZ], zt[NZ], w[NW];
+    memcpy(zt, s->z, sizeof zt);
     double *z = s->z, ph = s->phase;
+    const int nz = s->nz;
     /* the excitation's sine and cosine advance by rotation, re-anchored on
      * every substep so no error accumulates */
     double ch = cos(0.5 * dph), sh = sin(0.5 * dph);
@@ -544,20 +557,24 @@ void sim_step(sim *s, sim_sample *out)
         double sn0 = sin(ph), cs0 = cos(ph);
         double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
         double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
-        inputs_sc(s, sn0, cs0, w);
-        rhs(s, z, w, k1, NULL);
-        for (int r = 0; r < NZ; r++)
+        if (j == 0 && s->k1_valid) {
+            memcpy(k1, s->k1, sizeof k1);
+        } else {
+            inputs_sc(s, sn0, cs0, w);
+            rhs(s, z, w, k1, NULL);
+        }
+        for (int r = 0; r < nz; r++)
             zt[r] = z[r] + 0.5 * h * k1[r];
         inputs_sc(s, sn1, cs1, w);
         rhs(s, zt, w, k2, NULL);
-        for (int r = 0; r < NZ; r++)
+        for (int r = 0; r < nz; r++)
             zt[r] = z[r] + 0.5 * h * k2[r];
         rhs(s, zt, w, k3, NULL);
-        for (int r = 0; r < NZ; r++)
+        for (int r = 0; r < nz; r++)
             zt[r] = z[r] + h * k3[r];
         inputs_sc(s, sn2, cs2, w);
         rhs(s, zt, w, k4, NULL);
-        for (int r = 0; r < NZ; r++)
+        for (int r = 0; r < nz; r++)
             z[r] += h / 6.0 * (k1[r] + 2 * k2[r] + 2 * k3[r] + k4[r]);
         ph += dph;
     }
@@ -567,7 +584,8 @@ void sim_step(sim *s, sim_sample *out)
     s->k++;
     sim_out o;
     inputs_at(s, s->phase, w);
-    rhs(s, z, w, k1, &o);
+    rhs(s, z, w, s->k1, &o);
+    s->k1_valid = 1;
     double fmeas = o.ft;
     if (s->fbuf) {
         s->fhead = (s->fhead + 1) % s->fcap;
