@@ -97,7 +97,8 @@ void sim_free(sim *s);
 void sim_warm_start(sim *s);
 
 /* Change the drive; takes effect from the next step, the excitation phase
- * continuing without a jump. */
+ * continuing without a jump.  d->test is ignored: which states move is fixed
+ * at sim_new, so changing the test means a new sim. */
 void sim_set_drive(sim *s, const sim_drive *d);
 const sim_drive *sim_get_drive(const sim *s);
 
