@@ -161,6 +161,8 @@ ml_status store_open(store **out, const char *path, unsigned flags, ml_err *e)
         s = exec(st, "PRAGMA journal_mode=WAL", e);
     if (s == ML_OK)
         s = exec(st, "PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL", e);
+    if (s == ML_OK && (flags & STORE_NO_AUTOCHECKPOINT))
+        s = exec(st, "PRAGMA wal_autocheckpoint=0", e);
     if (s == ML_OK && !st->readonly)
         s = schema_migrate(st->db, e);
     if (s == ML_OK && st->readonly) {
@@ -193,6 +195,12 @@ void store_close(store *st)
     sqlite3_close(st->db);
     free(st->buf);
     free(st);
+}
+
+ml_status store_checkpoint(store *st, ml_err *e)
+{
+    int rc = sqlite3_wal_checkpoint_v2(st->db, NULL, SQLITE_CHECKPOINT_PASSIVE, NULL, NULL);
+    return rc == SQLITE_OK || rc == SQLITE_BUSY ? ML_OK : db_fail(st, e, "checkpoint");
 }
 
 int store_schema_version(store *st)
@@ -272,6 +280,12 @@ static int fits_float(const double *v, size_t n)
     return 1;
 }
 
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#define LITTLE_ENDIAN_HOST 1
+#else
+#define LITTLE_ENDIAN_HOST 0
+#endif
+
 static void put_le(unsigned char *p, uint64_t u, int bytes)
 {
     for (int b = 0; b < bytes; b++)
@@ -300,14 +314,18 @@ static size_t chunk_encode(store *st, const double *const *ch, int nch, size_t n
     size_t off = 0;
     *enc = 0;
     for (int c = 0; c < nch; c++) {
-        if (fits_float(ch[c], n)) {
-            *enc |= 1u << c;
+        int f32 = fits_float(ch[c], n);
+        *enc |= (unsigned)f32 << c;
+        if (f32) {
             for (size_t i = 0; i < n; i++, off += 4) {
                 float f = (float)ch[c][i];
                 uint32_t u;
                 memcpy(&u, &f, 4);
                 put_le(st->buf + off, u, 4);
             }
+        } else if (LITTLE_ENDIAN_HOST) { /* the file's byte order already */
+            memcpy(st->buf + off, ch[c], n * 8);
+            off += n * 8;
         } else {
             for (size_t i = 0; i < n; i++, off += 8) {
                 uint64_t u;
@@ -339,6 +357,11 @@ static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char 
         double *dst = c == 0 ? s->t : c == 1 ? s->current_a : c == 2 ? s->disp_mm
                     : c == 3 ? s->force_n : s->extra[c - 4];
         int w = (enc >> c & 1) ? 4 : 8;
+        if (w == 8 && LITTLE_ENDIAN_HOST) {
+            memcpy(&dst[base], p + off, n * 8);
+            off += n * 8;
+            continue;
+        }
         for (size_t i = 0; i < n; i++, off += w) {
             uint64_t u = get_le(p + off, w);
             if (w == 4) {
@@ -362,7 +385,7 @@ static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double
     if (!len)
         return ml_err_set(e, ML_ENOMEM, "store samples: out of memory");
     sqlite3_stmt *q = cached(st, Q_CHUNK,
-                             "INSERT INTO samples(step_id, seq, n, nch, enc, data)"
+                             "INSERT OR REPLACE INTO samples(step_id, seq, n, nch, enc, data)"
                              " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
                              e);
     if (!q)
@@ -566,6 +589,20 @@ ml_status store_append_samples(store *st, int64_t step, const double *t, const d
             ch[k] = extra[k - 4] + off;
         s = insert_chunk(st, step, seq, ch, nch, m, e);
     }
+    return auto_end(st, began, s, e);
+}
+
+ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch,
+                            size_t n, ml_err *e)
+{
+    if (nch < 4 || nch > 4 + DS_MAX_EXTRA || n == 0)
+        return ml_err_set(e, ML_EINVAL, "write chunk: %d channels of %zu samples", nch, n);
+    int began;
+    ml_status s = auto_begin(st, &began, e);
+    if (s == ML_OK)
+        s = insert_chunk(st, step, seq, ch, nch, n, e);
+    if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
+        s = ml_err_set(e, ML_ENOTFOUND, "write chunk: no step %lld", (long long)step);
     return auto_end(st, began, s, e);
 }
 

@@ -49,6 +49,8 @@ typedef struct store store;
 
 enum {
     STORE_READONLY = 1u << 0, /* open an existing file read-only (no migration) */
+    STORE_NO_AUTOCHECKPOINT = 1u << 1, /* commits never copy the WAL back into the file:
+                                          another connection calls store_checkpoint */
 };
 
 #define STORE_CHUNK 1000   /* samples per BLOB chunk written by the store */
@@ -59,6 +61,10 @@ enum {
  * older or newer schema is refused (ML_EDB, says which version). */
 ml_status store_open(store **st, const char *path, unsigned flags, ml_err *e);
 void store_close(store *st);  /* NULL is fine */
+/* Copy committed WAL content back into the database file without blocking
+ * writers (a passive checkpoint); for a helper thread beside a writer opened
+ * with STORE_NO_AUTOCHECKPOINT. */
+ml_status store_checkpoint(store *st, ml_err *e);
 /* The schema version of the open file (PRAGMA user_version). */
 int store_schema_version(store *st);
 
@@ -150,6 +156,12 @@ ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, 
 ml_status store_append_samples(store *st, int64_t step, const double *t, const double *current_a,
                                const double *disp_mm, const double *force_n,
                                const double *const *extra, size_t n, ml_err *e);
+/* Write (or rewrite, same seq) chunk seq of a step from n values of each of
+ * the session's channels (t, current, displacement, force, extras...).
+ * For writers that batch on their own (db/ingest rewrites the growing
+ * last chunk at each commit); n <= STORE_CHUNK is advised, not required. */
+ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch,
+                            size_t n, ml_err *e);
 /* Close a step: records its window (first and last t) and, if r != NULL,
  * its results (store_put_result). */
 struct store_result;

@@ -1,0 +1,750 @@
+/*
+ * ingest.c - the store's writer thread for live recording (see ingest.h).
+ *
+ * Two FIFOs under one mutex: a ring of messages and a ring of samples (one
+ * array per channel).  A sample batch is a message holding only a count; its
+ * values are the next ones in the sample ring, so the producer coalesces
+ * consecutive batches into the queue's tail message and a burst of small
+ * hand-ins costs one message.  The producer copies into free ring space
+ * without the lock (only it writes there, and the writer never reads past
+ * what has been published); the writer copies out into its chunk buffer,
+ * then frees the space.
+ *
+ * The writer opens a transaction at the first message after a commit and
+ * commits when commit_ms has passed since it began, immediately for the
+ * synchronous requests (session start, end, flush), and when stopping.
+ */
+#include "db/ingest.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+enum msg_kind { M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_EVENT, M_END_SESSION, M_FLUSH };
+
+typedef struct msg {
+    enum msg_kind kind;
+    double arrival;                 /* monotonic s, when handed in */
+    uint64_t ticket;                /* synchronous requests: what to acknowledge */
+    union {
+        struct { int run_no; mount_test test; char plan[STORE_TEXT]; } run;
+        struct { int step_no; double freq_hz, bias_a, osc_a, disp_amp_mm; } step;
+        size_t n;                   /* M_SAMPLES: values waiting in the sample ring */
+        struct { int has; store_result r; } end;
+        struct { store_event_kind kind; double t_s; char text[STORE_TEXT]; } ev;
+    } u;
+} msg;
+
+enum { NCH_MAX = 4 + DS_MAX_EXTRA };
+
+struct ingest {
+    pthread_t thread, ckpt_thread;
+    int ckpt_running;
+    pthread_mutex_t mu;
+    pthread_cond_t more;            /* to the writer: queued, or stop */
+    pthread_cond_t space;           /* to the producer: queue space freed */
+    pthread_cond_t acked;           /* to the producer: a synchronous request done */
+    char *path;
+    ingest_opts o;
+    msg *q;
+    size_t qcap, qhead, qn;
+    double *ring[NCH_MAX];
+    size_t rcap, rhead, rn;
+    int nch;                        /* channels of the current session */
+    int stop, opened;               /* opened: 1 ok, -1 failed */
+    uint64_t next_ticket, done_ticket;
+    /* the session being started (M_SESSION), copied from the caller */
+    store_session_spec spec;
+    char spec_op[256], spec_note[2048], spec_extra[DS_MAX_EXTRA][DS_NAME_LEN];
+    mount_params spec_params;
+    effect_set spec_effects;
+    int64_t new_session;
+    ingest_stats st;                /* under mu */
+    ml_err fail;                    /* the writer's failure (st.last_code) */
+    /* producer-side state, for refusing calls out of order */
+    int p_session, p_run, p_step;
+};
+
+/* ---- time -------------------------------------------------------------- */
+
+static double mono(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static void abs_deadline(struct timespec *ts, double at)
+{
+    ts->tv_sec = (time_t)at;
+    ts->tv_nsec = (long)((at - (double)ts->tv_sec) * 1e9);
+    if (ts->tv_nsec >= 1000000000L) {
+        ts->tv_sec++;
+        ts->tv_nsec -= 1000000000L;
+    }
+}
+
+/* ---- the writer -------------------------------------------------------- */
+
+typedef struct writer {
+    ingest *g;
+    store *st;
+    int in_tx;
+    double tx_start, tx_oldest;
+    uint64_t tx_samples;
+    int64_t session, run, step;
+    int step_open;
+    double acc[NCH_MAX][STORE_CHUNK]; /* the step's growing chunk */
+    size_t acc_n;
+    int acc_dirty;                  /* acc holds samples not yet written */
+    int64_t seq;
+    ml_err e;
+} writer;
+
+static ml_status write_acc(writer *w)
+{
+    if (!w->acc_dirty || w->acc_n == 0)
+        return ML_OK;
+    const double *ch[NCH_MAX];
+    for (int c = 0; c < w->g->nch; c++)
+        ch[c] = w->acc[c];
+    ml_status s = store_write_chunk(w->st, w->step, w->seq, ch, w->g->nch, w->acc_n, &w->e);
+    w->acc_dirty = 0;
+    if (w->acc_n == STORE_CHUNK) {
+        w->seq++;
+        w->acc_n = 0;
+    }
+    return s;
+}
+
+static ml_status commit(writer *w)
+{
+    if (!w->in_tx)
+        return ML_OK;
+    ml_status s = write_acc(w);
+    if (s == ML_OK)
+        s = store_tx_commit(w->st, &w->e);
+    w->in_tx = 0;
+    if (s != ML_OK)
+        return s;
+    double lat = mono() - w->tx_oldest;
+    pthread_mutex_lock(&w->g->mu);
+    w->g->st.committed += w->tx_samples;
+    w->g->st.commits++;
+    w->g->st.last_latency_s = lat;
+    if (lat > w->g->st.max_latency_s)
+        w->g->st.max_latency_s = lat;
+    pthread_mutex_unlock(&w->g->mu);
+    w->tx_samples = 0;
+    return ML_OK;
+}
+
+static ml_status close_step(writer *w, const store_result *r)
+{
+    if (!w->step_open)
+        return ML_OK;
+    ml_status s = write_acc(w);
+    if (s == ML_OK)
+        s = store_end_step(w->st, w->step, r, &w->e);
+    w->step_open = 0;
+    w->acc_n = 0;
+    return s;
+}
+
+/* Move n samples from the ring into the step's chunks, then free them. */
+static ml_status take_samples(writer *w, size_t n, int discard)
+{
+    ingest *g = w->g;
+    size_t pos = g->rhead, left = n; /* rhead is only moved by this thread */
+    ml_status s = ML_OK;
+    while (left && !discard && s == ML_OK) {
+        size_t k = STORE_CHUNK - w->acc_n;
+        if (k > left)
+            k = left;
+        if (k > g->rcap - pos)
+            k = g->rcap - pos;
+        for (int c = 0; c < g->nch; c++)
+            memcpy(&w->acc[c][w->acc_n], &g->ring[c][pos], k * sizeof(double));
+        w->acc_n += k;
+        w->acc_dirty = 1;
+        pos = (pos + k) % g->rcap;
+        left -= k;
+        if (w->acc_n == STORE_CHUNK)
+            s = write_acc(w);
+    }
+    if (!discard)
+        w->tx_samples += n;
+    pthread_mutex_lock(&g->mu);
+    g->rhead = (g->rhead + n) % g->rcap;
+    g->rn -= n;
+    pthread_cond_signal(&g->space);
+    pthread_mutex_unlock(&g->mu);
+    return s;
+}
+
+static ml_status handle(writer *w, msg *m)
+{
+    ingest *g = w->g;
+    ml_status s = ML_OK;
+    switch (m->kind) {
+    case M_SESSION:
+        s = close_step(w, NULL);
+        if (s == ML_OK)
+            s = store_begin_session(w->st, &g->spec, &w->session, &w->e);
+        if (s == ML_OK)
+            s = commit(w);
+        break;
+    case M_RUN:
+        s = close_step(w, NULL);
+        if (s == ML_OK)
+            s = store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan,
+                                &w->run, &w->e);
+        break;
+    case M_STEP:
+        s = close_step(w, NULL);
+        if (s == ML_OK)
+            s = store_begin_step(w->st, w->run, m->u.step.step_no, m->u.step.freq_hz,
+                                 m->u.step.bias_a, m->u.step.osc_a, m->u.step.disp_amp_mm,
+                                 &w->step, &w->e);
+        w->step_open = s == ML_OK;
+        w->seq = 0;
+        w->acc_n = 0;
+        w->acc_dirty = 0;
+        break;
+    case M_SAMPLES:
+        s = take_samples(w, m->u.n, 0);
+        break;
+    case M_END_STEP:
+        s = close_step(w, m->u.end.has ? &m->u.end.r : NULL);
+        break;
+    case M_EVENT:
+        s = store_add_event(w->st, w->session, m->u.ev.kind, m->u.ev.t_s, m->u.ev.text, &w->e);
+        break;
+    case M_END_SESSION:
+        s = close_step(w, NULL);
+        if (s == ML_OK && w->session)
+            s = store_end_session(w->st, w->session, &w->e);
+        if (s == ML_OK)
+            s = commit(w);
+        break;
+    case M_FLUSH:
+        s = commit(w);
+        break;
+    }
+    return s;
+}
+
+static void writer_failed(writer *w, ml_status s)
+{
+    ingest *g = w->g;
+    if (w->in_tx)
+        store_tx_rollback(w->st);
+    w->in_tx = 0;
+    pthread_mutex_lock(&g->mu);
+    if (g->st.last_code == ML_OK) {
+        g->fail = w->e;
+        g->fail.code = s;
+        g->st.last_code = s;
+        snprintf(g->st.last_error, sizeof g->st.last_error, "%s", w->e.msg);
+    }
+    pthread_cond_broadcast(&g->acked);
+    pthread_cond_broadcast(&g->space);
+    pthread_mutex_unlock(&g->mu);
+}
+
+static void *writer_main(void *arg)
+{
+    ingest *g = arg;
+    writer *w = calloc(1, sizeof *w);
+    ml_err e = {0};
+    store *st = NULL;
+    ml_status s = w ? store_open(&st, g->path, STORE_NO_AUTOCHECKPOINT, &e)
+                    : ml_err_set(&e, ML_ENOMEM, "ingest: out of memory");
+    pthread_mutex_lock(&g->mu);
+    g->opened = s == ML_OK ? 1 : -1;
+    if (s != ML_OK)
+        g->fail = e;
+    pthread_cond_broadcast(&g->acked);
+    pthread_mutex_unlock(&g->mu);
+    if (s != ML_OK) {
+        free(w);
+        return NULL;
+    }
+    w->g = g;
+    w->st = st;
+    double commit_s = g->o.commit_ms / 1e3;
+    int failed = 0;
+    pthread_mutex_lock(&g->mu);
+    for (;;) {
+        while (g->qn == 0 && !g->stop) {
+            if (!w->in_tx) {
+                pthread_cond_wait(&g->more, &g->mu);
+                continue;
+            }
+            double due = w->tx_start + commit_s;
+            if (mono() >= due)
+                break;
+            struct timespec ts;
+            abs_deadline(&ts, due);
+            pthread_cond_timedwait(&g->more, &g->mu, &ts);
+        }
+        if (g->qn == 0) { /* the commit is due, or stopping */
+            int stopping = g->stop;
+            pthread_mutex_unlock(&g->mu);
+            if (!failed && (s = commit(w)) != ML_OK) {
+                writer_failed(w, s);
+                failed = 1;
+            }
+            pthread_mutex_lock(&g->mu);
+            if (stopping && g->qn == 0)
+                break;
+            continue;
+        }
+        msg m = g->q[g->qhead];
+        g->qhead = (g->qhead + 1) % g->qcap;
+        g->qn--;
+        pthread_cond_signal(&g->space);
+        pthread_mutex_unlock(&g->mu);
+
+        if (failed) {
+            if (m.kind == M_SAMPLES)
+                take_samples(w, m.u.n, 1);
+        } else {
+            s = ML_OK;
+            int handled = 0;
+            if (!w->in_tx) {
+                s = store_tx_begin(st, &w->e);
+                w->in_tx = s == ML_OK;
+                w->tx_start = mono();
+                w->tx_oldest = m.arrival;
+            }
+            if (s == ML_OK) {
+                handled = 1;
+                s = handle(w, &m);
+            }
+            if (s == ML_OK && w->in_tx &&
+                (w->tx_samples >= g->o.commit_samples || mono() - w->tx_start >= commit_s))
+                s = commit(w);
+            if (s != ML_OK) {
+                if (m.kind == M_SAMPLES && !handled) /* free its ring space */
+                    take_samples(w, m.u.n, 1);
+                writer_failed(w, s);
+                failed = 1;
+            }
+        }
+        pthread_mutex_lock(&g->mu);
+        if (m.ticket) {
+            if (m.kind == M_SESSION)
+                g->new_session = failed ? 0 : w->session;
+            g->done_ticket = m.ticket;
+            pthread_cond_broadcast(&g->acked);
+        }
+    }
+    pthread_mutex_unlock(&g->mu);
+    store_close(st);
+    free(w);
+    return NULL;
+}
+
+/* The checkpointer: copies the WAL back into the file every 100 ms from
+ * its own connection, so the writer's commits never pay for it (with
+ * autocheckpoint on, every ~4 MB a commit stalls to copy and fsync). */
+static void *ckpt_main(void *arg)
+{
+    ingest *g = arg;
+    store *st;
+    ml_err e = {0};
+    if (store_open(&st, g->path, 0, &e) != ML_OK)
+        return NULL; /* the WAL then grows until the writer closes; no data lost */
+    pthread_mutex_lock(&g->mu);
+    while (!g->stop) {
+        struct timespec ts;
+        abs_deadline(&ts, mono() + 0.1);
+        pthread_cond_timedwait(&g->acked, &g->mu, &ts);
+        if (g->stop)
+            break;
+        pthread_mutex_unlock(&g->mu);
+        store_checkpoint(st, &e);
+        pthread_mutex_lock(&g->mu);
+    }
+    pthread_mutex_unlock(&g->mu);
+    store_close(st);
+    return NULL;
+}
+
+/* ---- the producer side ------------------------------------------------- */
+
+static void ingest_free(ingest *g)
+{
+    for (int c = 0; c < NCH_MAX; c++)
+        free(g->ring[c]);
+    free(g->q);
+    free(g->path);
+    pthread_mutex_destroy(&g->mu);
+    pthread_cond_destroy(&g->more);
+    pthread_cond_destroy(&g->space);
+    pthread_cond_destroy(&g->acked);
+    free(g);
+}
+
+ml_status ingest_start(ingest **out, const char *path, const ingest_opts *opts, ml_err *e)
+{
+    *out = NULL;
+    ingest *g = calloc(1, sizeof *g);
+    if (!g)
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory");
+    if (opts)
+        g->o = *opts;
+    if (!g->o.queue_samples)
+        g->o.queue_samples = 1u << 17;
+    if (!g->o.queue_msgs)
+        g->o.queue_msgs = 4096;
+    if (g->o.commit_ms <= 0)
+        g->o.commit_ms = 100;
+    if (g->o.commit_ms > 250)
+        g->o.commit_ms = 250;
+    if (!g->o.commit_samples)
+        g->o.commit_samples = 1u << 17;
+    if (g->o.block_ms <= 0)
+        g->o.block_ms = 2000;
+    pthread_mutex_init(&g->mu, NULL);
+    pthread_condattr_t ca;
+    pthread_condattr_init(&ca);
+    pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
+    pthread_cond_init(&g->more, &ca);
+    pthread_cond_init(&g->space, &ca);
+    pthread_cond_init(&g->acked, &ca);
+    pthread_condattr_destroy(&ca);
+    g->path = strdup(path);
+    g->qcap = g->o.queue_msgs;
+    g->q = calloc(g->qcap, sizeof *g->q);
+    g->rcap = g->o.queue_samples;
+    int ok = g->path && g->q;
+    /* pages are touched only for the channels a session records */
+    for (int c = 0; c < NCH_MAX && ok; c++)
+        ok = (g->ring[c] = malloc(g->rcap * sizeof(double))) != NULL;
+    g->nch = 4;
+    if (!ok) {
+        ingest_free(g);
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for a %zu-sample queue",
+                          opts ? opts->queue_samples : 0);
+    }
+    if (pthread_create(&g->thread, NULL, writer_main, g) != 0) {
+        ingest_free(g);
+        return ml_err_set(e, ML_EIO, "ingest: cannot start the writer thread");
+    }
+    pthread_mutex_lock(&g->mu);
+    while (!g->opened)
+        pthread_cond_wait(&g->acked, &g->mu);
+    pthread_mutex_unlock(&g->mu);
+    if (g->opened < 0) {
+        if (e)
+            *e = g->fail;
+        pthread_join(g->thread, NULL);
+        ml_status s = g->fail.code;
+        ingest_free(g);
+        return s;
+    }
+    g->ckpt_running = pthread_create(&g->ckpt_thread, NULL, ckpt_main, g) == 0;
+    *out = g;
+    return ML_OK;
+}
+
+ml_status ingest_stop(ingest *g, ml_err *e)
+{
+    if (!g)
+        return ML_OK;
+    pthread_mutex_lock(&g->mu);
+    g->stop = 1;
+    pthread_cond_signal(&g->more);
+    pthread_mutex_unlock(&g->mu);
+    pthread_cond_broadcast(&g->acked);
+    pthread_join(g->thread, NULL);
+    if (g->ckpt_running)
+        pthread_join(g->ckpt_thread, NULL);
+    ml_status s = g->st.last_code;
+    if (s != ML_OK && e)
+        *e = g->fail;
+    ingest_free(g);
+    return s;
+}
+
+/* Under mu: the writer's failure, if any, copied to e. */
+static ml_status failed_locked(ingest *g, ml_err *e)
+{
+    if (g->st.last_code == ML_OK)
+        return ML_OK;
+    if (e)
+        *e = g->fail;
+    return g->st.last_code;
+}
+
+/* Under mu: wait for a free message slot (or failure / timeout). */
+static ml_status wait_slot(ingest *g, int need_samples, ml_err *e)
+{
+    struct timespec ts;
+    abs_deadline(&ts, mono() + g->o.block_ms / 1e3);
+    for (;;) {
+        ml_status s = failed_locked(g, e);
+        if (s != ML_OK)
+            return s;
+        int tail_samples = g->qn && g->q[(g->qhead + g->qn - 1) % g->qcap].kind == M_SAMPLES;
+        if (need_samples ? g->rn < g->rcap && (g->qn < g->qcap || tail_samples)
+                         : g->qn < g->qcap)
+            return ML_OK;
+        if (pthread_cond_timedwait(&g->space, &g->mu, &ts) == ETIMEDOUT)
+            return ml_err_set(e, ML_ETIMEOUT,
+                              "the store's writer is %d ms behind; recording cannot keep up",
+                              g->o.block_ms);
+    }
+}
+
+/* Queue m (a copy); if sync, wait until the writer has handled it. */
+static ml_status post(ingest *g, msg *m, int sync, ml_err *e)
+{
+    pthread_mutex_lock(&g->mu);
+    ml_status s = wait_slot(g, 0, e);
+    if (s == ML_OK) {
+        m->arrival = mono();
+        m->ticket = sync ? ++g->next_ticket : 0;
+        g->q[(g->qhead + g->qn) % g->qcap] = *m;
+        g->qn++;
+        pthread_cond_signal(&g->more);
+        while (sync && g->done_ticket < m->ticket && g->st.last_code == ML_OK)
+            pthread_cond_wait(&g->acked, &g->mu);
+        s = failed_locked(g, e);
+    }
+    pthread_mutex_unlock(&g->mu);
+    return s;
+}
+
+ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id,
+                               ml_err *e)
+{
+    if (!spec || spec->nextra < 0 || spec->nextra > DS_MAX_EXTRA)
+        return ml_err_set(e, ML_EINVAL, "ingest: bad session description");
+    pthread_mutex_lock(&g->mu);
+    int busy = g->qn > 0 || g->rn > 0;
+    pthread_mutex_unlock(&g->mu);
+    if (busy && ingest_flush(g, e) != ML_OK)
+        return e ? e->code : ML_EDB;
+    /* the writer is idle now: the spec and nch may change under it */
+    g->spec = *spec;
+    snprintf(g->spec_op, sizeof g->spec_op, "%s", spec->operator_ ? spec->operator_ : "");
+    snprintf(g->spec_note, sizeof g->spec_note, "%s", spec->note ? spec->note : "");
+    g->spec.operator_ = g->spec_op;
+    g->spec.note = g->spec_note;
+    for (int k = 0; k < spec->nextra; k++) {
+        snprintf(g->spec_extra[k], DS_NAME_LEN, "%s", spec->extra_name[k] ? spec->extra_name[k] : "");
+        g->spec.extra_name[k] = g->spec_extra[k];
+    }
+    if (spec->params) {
+        g->spec_params = *spec->params;
+        g->spec.params = &g->spec_params;
+    }
+    if (spec->effects) {
+        g->spec_effects = *spec->effects;
+        g->spec.effects = &g->spec_effects;
+    }
+    g->nch = 4 + spec->nextra;
+    msg m = {.kind = M_SESSION};
+    ml_status s = post(g, &m, 1, e);
+    if (s == ML_OK) {
+        pthread_mutex_lock(&g->mu);
+        *session_id = g->st.session = g->new_session;
+        pthread_mutex_unlock(&g->mu);
+        g->p_session = 1;
+        g->p_run = g->p_step = 0;
+    }
+    return s;
+}
+
+ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e)
+{
+    if (!g->p_session)
+        return ml_err_set(e, ML_EINVAL, "ingest: run %d begun outside a session", run_no);
+    msg m = {.kind = M_RUN};
+    m.u.run.run_no = run_no;
+    m.u.run.test = test;
+    snprintf(m.u.run.plan, sizeof m.u.run.plan, "%s", plan ? plan : "");
+    ml_status s = post(g, &m, 0, e);
+    g->p_run = s == ML_OK;
+    g->p_step = 0;
+    return s;
+}
+
+ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
+                            double disp_amp_mm, ml_err *e)
+{
+    if (!g->p_run)
+        return ml_err_set(e, ML_EINVAL, "ingest: step %d begun outside a run", step_no);
+    msg m = {.kind = M_STEP};
+    m.u.step.step_no = step_no;
+    m.u.step.freq_hz = freq_hz;
+    m.u.step.bias_a = bias_a;
+    m.u.step.osc_a = osc_a;
+    m.u.step.disp_amp_mm = disp_amp_mm;
+    ml_status s = post(g, &m, 0, e);
+    g->p_step = s == ML_OK;
+    return s;
+}
+
+ml_status ingest_samples(ingest *g, const double *t, const double *current_a,
+                         const double *disp_mm, const double *force_n,
+                         const double *const *extra, size_t n, ml_err *e)
+{
+    if (!g->p_step)
+        return ml_err_set(e, ML_EINVAL, "ingest: samples outside a step");
+    if (g->nch > 4 && !extra)
+        return ml_err_set(e, ML_EINVAL, "ingest: the session records %d extra channels",
+                          g->nch - 4);
+    const double *src[NCH_MAX] = {t, current_a, disp_mm, force_n};
+    for (int c = 4; c < g->nch; c++)
+        src[c] = extra[c - 4];
+    size_t off = 0;
+    while (off < n) {
+        pthread_mutex_lock(&g->mu);
+        ml_status s = wait_slot(g, 1, e);
+        if (s != ML_OK) {
+            pthread_mutex_unlock(&g->mu);
+            return s;
+        }
+        size_t k = g->rcap - g->rn, wpos = (g->rhead + g->rn) % g->rcap;
+        pthread_mutex_unlock(&g->mu);
+        if (k > n - off)
+            k = n - off;
+        for (size_t done = 0; done < k;) { /* free space may wrap around */
+            size_t run = k - done;
+            size_t p = (wpos + done) % g->rcap;
+            if (run > g->rcap - p)
+                run = g->rcap - p;
+            for (int c = 0; c < g->nch; c++)
+                memcpy(&g->ring[c][p], src[c] + off + done, run * sizeof(double));
+            done += run;
+        }
+        pthread_mutex_lock(&g->mu);
+        g->rn += k;
+        g->st.received += k;
+        msg *tail = g->qn ? &g->q[(g->qhead + g->qn - 1) % g->qcap] : NULL;
+        if (tail && tail->kind == M_SAMPLES) {
+            tail->u.n += k;
+        } else {
+            msg *m = &g->q[(g->qhead + g->qn) % g->qcap];
+            memset(m, 0, offsetof(msg, u));
+            m->kind = M_SAMPLES;
+            m->arrival = mono();
+            m->u.n = k;
+            g->qn++;
+        }
+        pthread_cond_signal(&g->more);
+        pthread_mutex_unlock(&g->mu);
+        off += k;
+    }
+    return ML_OK;
+}
+
+ml_status ingest_end_step(ingest *g, const store_result *r, ml_err *e)
+{
+    if (!g->p_step)
+        return ml_err_set(e, ML_EINVAL, "ingest: no step to end");
+    msg m = {.kind = M_END_STEP};
+    m.u.end.has = r != NULL;
+    if (r)
+        m.u.end.r = *r;
+    g->p_step = 0;
+    return post(g, &m, 0, e);
+}
+
+ml_status ingest_event(ingest *g, store_event_kind kind, double t_s, const char *text, ml_err *e)
+{
+    if ((int)kind < 0 || kind >= STORE_EV_COUNT)
+        return ml_err_set(e, ML_EINVAL, "ingest: unknown event kind %d", (int)kind);
+    msg m = {.kind = M_EVENT};
+    m.u.ev.kind = kind;
+    m.u.ev.t_s = t_s;
+    snprintf(m.u.ev.text, sizeof m.u.ev.text, "%s", text ? text : "");
+    return post(g, &m, 0, e);
+}
+
+ml_status ingest_end_session(ingest *g, ml_err *e)
+{
+    if (!g->p_session)
+        return ml_err_set(e, ML_EINVAL, "ingest: no session to end");
+    msg m = {.kind = M_END_SESSION};
+    g->p_session = g->p_run = g->p_step = 0;
+    ml_status s = post(g, &m, 1, e);
+    pthread_mutex_lock(&g->mu);
+    g->st.session = 0;
+    pthread_mutex_unlock(&g->mu);
+    return s;
+}
+
+ml_status ingest_flush(ingest *g, ml_err *e)
+{
+    msg m = {.kind = M_FLUSH};
+    return post(g, &m, 1, e);
+}
+
+void ingest_get_stats(ingest *g, ingest_stats *out)
+{
+    pthread_mutex_lock(&g->mu);
+    *out = g->st;
+    out->queued_msgs = g->qn;
+    out->queued_samples = g->rn;
+    pthread_mutex_unlock(&g->mu);
+}
+
+/* ---- benchmark --------------------------------------------------------- */
+
+ml_status ingest_bench(const char *path, size_t nsamples, double *rate, double *max_latency_s,
+                       ml_err *e)
+{
+    enum { BLOCK = 1000, PER_STEP = 100000 };
+    ingest *g;
+    ml_status s = ingest_start(&g, path, NULL, e);
+    if (s != ML_OK)
+        return s;
+    static double t[BLOCK], i_a[BLOCK], x[BLOCK], f[BLOCK];
+    for (int k = 0; k < BLOCK; k++) { /* values that need float64, as CSV imports do */
+        double ph = 2 * M_PI * 37.0 * k / BLOCK;
+        i_a[k] = 1.0 + 0.2 * sin(ph) + 1e-9 * k;
+        x[k] = 0.05 * sin(ph + 0.1);
+        f[k] = 9.3 * sin(ph + 0.3) + 0.01;
+    }
+    store_session_spec sp = {.operator_ = "bench", .note = "ingest_bench", .sample_rate_hz = 1e6};
+    int64_t sid;
+    double t0 = mono();
+    s = ingest_begin_session(g, &sp, &sid, e);
+    if (s == ML_OK)
+        s = ingest_begin_run(g, 1, TEST_STIFFNESS, "bench", e);
+    size_t done = 0;
+    for (int step = 1; s == ML_OK && done < nsamples; step++) {
+        s = ingest_begin_step(g, step, step, 1, 0, 0.05, e);
+        for (size_t in = 0; s == ML_OK && in < PER_STEP && done < nsamples; in += BLOCK) {
+            size_t n = nsamples - done < BLOCK ? nsamples - done : BLOCK;
+            for (size_t k = 0; k < n; k++)
+                t[k] = (double)(done + k) * 1e-6;
+            s = ingest_samples(g, t, i_a, x, f, NULL, n, e);
+            done += n;
+        }
+        if (s == ML_OK)
+            s = ingest_end_step(g, NULL, e);
+    }
+    if (s == ML_OK)
+        s = ingest_end_session(g, e);
+    double t1 = mono();
+    ingest_stats st;
+    ingest_get_stats(g, &st);
+    ml_status s2 = ingest_stop(g, s == ML_OK ? e : NULL);
+    if (s == ML_OK)
+        s = s2;
+    if (s == ML_OK) {
+        *rate = (double)done / (t1 - t0);
+        *max_latency_s = st.max_latency_s;
+    }
+    return s;
+}

@@ -1,0 +1,101 @@
+/*
+ * ingest.h - live recording into the store, off the console's event loop.
+ *
+ * One writer thread with its own store connection takes what the loop hands
+ * it (session, run and step boundaries, samples, results, events) through a
+ * bounded queue and writes it in transactions committed at least every
+ * commit_ms (default 100 ms) and sooner once commit_samples are pending
+ * (bounding the size, hence the duration, of a commit), so a crash, a SIGKILL or a power cut loses at
+ * most the last interval (synchronous=FULL: a commit is on disk).  Samples
+ * are gathered into chunks of STORE_CHUNK per step; the growing last chunk is
+ * rewritten at each commit, so chunks stay ~1000 samples at any rate.
+ *
+ * Memory is bounded: the queue holds at most queue_samples samples and
+ * queue_msgs messages; when full, the producer waits up to block_ms (default
+ * 2000 ms) and then gets ML_ETIMEOUT (the disk cannot keep up).  After a
+ * store failure the writer rolls back the open transaction, stops writing
+ * and every later call returns that failure (ingest_stats says why), so the
+ * loop learns of it at the next call; what was committed before stays.
+ *
+ * One producer thread (the loop) calls everything below; ingest_stats may be
+ * called from any thread.
+ *
+ * Usage:
+ *     ingest *g;
+ *     ingest_start(&g, path, NULL, &e);
+ *     ingest_begin_session(g, &spec, &sid, &e);
+ *     ingest_begin_run(g, 1, TEST_STIFFNESS, "5..80 Hz, 16 log", &e);
+ *     ingest_begin_step(g, 1, 5.0, 1.0, 0.0, 0.05, &e);
+ *     ingest_samples(g, t, i, x, f, NULL, n, &e);      // as they arrive
+ *     ingest_end_step(g, &result, &e);
+ *     ingest_end_session(g, &e);
+ *     ingest_stop(g, &e);
+ */
+#ifndef ML_INGEST_H
+#define ML_INGEST_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "core/ml_err.h"
+#include "db/store.h"
+
+typedef struct ingest ingest;
+
+typedef struct ingest_opts {
+    size_t queue_samples;   /* samples the queue holds; 0: 1 << 17 (~40 ms at 3 MS/s) */
+    size_t queue_msgs;      /* messages (boundaries, events, sample batches); 0: 4096 */
+    int commit_ms;          /* commit interval; 0: 100; at most 250 */
+    size_t commit_samples;  /* commit sooner once this many are pending; 0: 1 << 17 */
+    int block_ms;           /* how long a full queue blocks the producer; 0: 2000 */
+} ingest_opts;
+
+typedef struct ingest_stats {
+    int64_t session;            /* the session being recorded, 0 if none */
+    size_t queued_msgs;         /* waiting in the queue */
+    size_t queued_samples;
+    uint64_t received;          /* samples handed in */
+    uint64_t committed;         /* samples durable in the store */
+    uint64_t commits;
+    double last_latency_s;      /* oldest arrival to durable, last commit */
+    double max_latency_s;       /* the worst so far */
+    ml_status last_code;        /* ML_OK, or the failure that stopped the writer */
+    char last_error[ML_ERR_MSG];
+} ingest_stats;
+
+/* Start the writer on the store at path (created/upgraded as store_open).
+ * opts may be NULL. */
+ml_status ingest_start(ingest **out, const char *path, const ingest_opts *opts, ml_err *e);
+/* Write everything queued, commit, stop the thread, close; NULL is fine.
+ * Returns the writer's failure, if any. */
+ml_status ingest_stop(ingest *g, ml_err *e);
+
+/* Synchronous: returns when the session row is committed (its id is known). */
+ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id,
+                               ml_err *e);
+ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e);
+ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
+                            double disp_amp_mm, ml_err *e);
+/* Copies n samples (units as store_append_samples; extra[k] for each of the
+ * session's extra channels, or NULL if none) into the queue. */
+ml_status ingest_samples(ingest *g, const double *t, const double *current_a,
+                         const double *disp_mm, const double *force_n,
+                         const double *const *extra, size_t n, ml_err *e);
+/* Close the current step; r (copied) may be NULL. */
+ml_status ingest_end_step(ingest *g, const store_result *r, ml_err *e);
+ml_status ingest_event(ingest *g, store_event_kind kind, double t_s, const char *text, ml_err *e);
+ml_status ingest_end_session(ingest *g, ml_err *e);
+/* Wait until everything handed in so far is committed. */
+ml_status ingest_flush(ingest *g, ml_err *e);
+
+void ingest_get_stats(ingest *g, ingest_stats *out);
+
+/* For `mountlab bench`: record nsamples synthetic samples (steps of 100k,
+ * values that need float64) into a new session of the store at path, as
+ * fast as the writer takes them.  *rate = samples per second from the first
+ * hand-in to the last commit; *max_latency_s = the worst arrival-to-durable
+ * delay of any commit. */
+ml_status ingest_bench(const char *path, size_t nsamples, double *rate, double *max_latency_s,
+                       ml_err *e);
+
+#endif
