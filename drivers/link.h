@@ -29,7 +29,7 @@
  * to UP is the cue.
  *
  * Usage (headless):
- *     link *l; link_opts o = link_opts_default(); ml_err e = {0};
+ *     ml_link *l; link_opts o = link_opts_default(); ml_err e = {0};
  *     if (link_open(&l, "sim", &o, &e) != ML_OK) return cli_fail(&e);
  *     link_ack a;
  *     if (link_command(l, &(proto_cmd){.id = PROTO_SET_BIAS, .u.value = 1.0}, 2.0, &a, &e)
@@ -44,6 +44,9 @@
  *         if (ev & LINK_EV_STATE && link_state_of(l) == LINK_LOST) ...  // e.msg says why
  *     }
  *     link_close(l);
+ *
+ * The type is ml_link, not "link": POSIX's link(2) in <unistd.h> owns that
+ * name, and every file with a poll loop includes <unistd.h>.
  *
  * Units: s, A, mm, N, m/s^2, Hz.
  */
@@ -67,7 +70,7 @@
 #define LINK_FAULTQ 16         /* faults kept until read */
 #define LINK_CMDQ 32           /* commands queued, one in flight */
 
-typedef struct link link;
+typedef struct ml_link ml_link;
 
 typedef enum link_state {
     LINK_CONNECTING, /* port open, HELLO sent, no DESCRIPTOR yet */
@@ -143,15 +146,15 @@ link_opts link_opts_default(void);
  * opts may be NULL (defaults).  Errors: ML_ENOTFOUND no such port, ML_EIO
  * open/configure failed (OS text), ML_ETIMEOUT no DESCRIPTOR, ML_EPROTO a
  * different protocol version, ML_ENOMEM. */
-ml_status link_open(link **out, const char *port, const link_opts *opts, ml_err *e);
+ml_status link_open(ml_link **out, const char *port, const link_opts *opts, ml_err *e);
 
 /* Close the port (sending SAFE first when UP), stop a built-in rig, free all.
  * NULL is fine. */
-void link_close(link *l);
+void link_close(ml_link *l);
 
 /* The descriptor to poll for input, or -1 while LOST with the port closed.
  * It may change after a reconnect: fetch it every turn. */
-int link_fd(const link *l);
+int link_fd(const ml_link *l);
 
 /* Monotonic clock, s (CLOCK_MONOTONIC); what link_poll expects as now_s. */
 double link_now(void);
@@ -160,37 +163,37 @@ double link_now(void);
  * samples/acks/faults, send due heartbeats and command (re)sends, detect
  * timeouts, reopen a lost port.  Returns LINK_EV_* flags (0: nothing new).
  * When it reports a change to LOST, *e (may be NULL) says why. */
-int link_poll(link *l, double now_s, ml_err *e);
+int link_poll(ml_link *l, double now_s, ml_err *e);
 
-link_state link_state_of(const link *l);
-const proto_desc *link_desc(const link *l);   /* valid once UP has been reached */
-void link_get_stats(const link *l, link_stats *out);
+link_state link_state_of(const ml_link *l);
+const proto_desc *link_desc(const ml_link *l);   /* valid once UP has been reached */
+void link_get_stats(const ml_link *l, link_stats *out);
 
 /* Move up to max samples, oldest first, from the ring into buf; returns how
  * many.  Samples are never duplicated or reordered; every loss is counted in
  * the stats (samples_lost, ring_overflow). */
-size_t link_read_samples(link *l, link_sample *buf, size_t max);
+size_t link_read_samples(ml_link *l, link_sample *buf, size_t max);
 /* Samples waiting in the ring. */
-size_t link_samples_ready(const link *l);
+size_t link_samples_ready(const ml_link *l);
 
 /* Queue a command (c->tag is ignored: the link assigns one and returns it in
  * *tag, which may be NULL).  Commands go out in order, one in flight at a
  * time, each resent after PROTO_ACK_TIMEOUT_S up to PROTO_RETRIES times; the
  * outcome arrives as a link_ack (LINK_EV_ACK).  Fails (ML_EINVAL) for a
  * non-command id, ML_ELINK when not UP, ML_ERANGE when LINK_CMDQ are queued. */
-ml_status link_send(link *l, const proto_cmd *c, uint16_t *tag, ml_err *e);
+ml_status link_send(ml_link *l, const proto_cmd *c, uint16_t *tag, ml_err *e);
 
 /* Next outcome, oldest first; returns 1 and fills *out, or 0 when none. */
-int link_next_ack(link *l, link_ack *out);
+int link_next_ack(ml_link *l, link_ack *out);
 /* Next fault frame, oldest first; returns 1 and fills *out, or 0 when none. */
-int link_next_fault(link *l, proto_fault *out);
+int link_next_fault(ml_link *l, proto_fault *out);
 
 /* Blocking convenience for the headless mode: send c and poll the link until
  * its ack arrives or timeout_s passes.  Samples keep flowing into the ring
  * meanwhile; other commands' acks stay queued.  Returns the ack's status
  * (refusals as ML_EINTERLOCK/ML_ERANGE/ML_EINVAL with a sentence naming the
  * command, the value and the limit).  ack may be NULL. */
-ml_status link_command(link *l, const proto_cmd *c, double timeout_s, link_ack *ack, ml_err *e);
+ml_status link_command(ml_link *l, const proto_cmd *c, double timeout_s, link_ack *ack, ml_err *e);
 
 /* Convenience constructors for link_send / link_command. */
 proto_cmd link_cmd_test(mount_test t);

@@ -12,7 +12,7 @@
 /* Payload sizes, in one place: the table below and the codec use them. */
 enum {
     SZ_HELLO = 2,
-    SZ_DESC = 2 + 1 + 1 + 1 + 1 + 1 + 4 + PROTO_FW_LEN + 8 * PROTO_CHANNELS + 8 * 4,
+    SZ_DESC = 2 + 1 + 1 + 1 + 1 + 1 + 4 + PROTO_FW_LEN + 8 * PROTO_CHANNELS + 8 * 5,
     SZ_HB = 12,
     SZ_ACK = 16,
     SZ_SAMPLES_HDR = 6,
@@ -238,6 +238,7 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
             put_f64(q, d->scale[c]);
         put_f64(q, d->coil_limit_a); put_f64(q + 8, d->gap_current_a);
         put_f64(q + 16, d->travel_mm); put_f64(q + 24, d->freq_max_hz);
+        put_f64(q + 32, d->plunger_travel_mm);
         return SZ_DESC;
     }
     case PROTO_HEARTBEAT:
@@ -355,6 +356,7 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
             d->scale[c] = get_f64(q);
         d->coil_limit_a = get_f64(q); d->gap_current_a = get_f64(q + 8);
         d->travel_mm = get_f64(q + 16); d->freq_max_hz = get_f64(q + 24);
+        d->plunger_travel_mm = get_f64(q + 32);
         if (d->max_batch == 0 || d->max_batch > PROTO_MAX_BATCH || d->nchannels < 3 ||
             d->nchannels > PROTO_CHANNELS || d->sos_max > PROTO_SOS_MAX || d->rate_hz == 0)
             return PROTO_E_VALUE;

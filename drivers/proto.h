@@ -165,6 +165,7 @@ typedef struct proto_desc {
     double coil_limit_a;        /* coil continuous rating: |current| never above, A */
     double gap_current_a;       /* bias + osc must stay below this (air gap closes), A */
     double travel_mm;           /* shaker displacement amplitude limit, mm */
+    double plunger_travel_mm;   /* plunger travel beyond +-this trips PROTO_FAULT_TRAVEL, mm */
     double freq_max_hz;         /* highest excitation frequency accepted, Hz */
 } proto_desc;
 

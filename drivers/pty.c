@@ -89,10 +89,8 @@ ssize_t pty_read(int fd, void *buf, size_t n, ml_err *e)
     ssize_t r = read(fd, buf, n);
     if (r > 0)
         return r;
-    if (r == 0) {
-        ml_err_set(e, ML_ELINK, "the port hung up (end of file)");
-        return -1;
-    }
+    if (r == 0)
+        return 0; /* raw mode, VMIN = VTIME = 0: "no data", not end of file; a hangup is EIO */
     if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)
         return 0;
     ml_err_set(e, errno == EIO ? ML_ELINK : ML_EIO, "read: %s", strerror(errno));

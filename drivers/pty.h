@@ -38,7 +38,7 @@ ml_status pty_set_raw(int fd, ml_err *e);
 int pty_is_pty(const char *path);
 
 /* Non-blocking read/write.  Return bytes moved (0: nothing now), or -1 with
- * *e set: ML_ELINK on hangup (EIO/EOF), ML_EIO on other failures. */
+ * *e set: ML_ELINK on hangup (EIO), ML_EIO on other failures. */
 ssize_t pty_read(int fd, void *buf, size_t n, ml_err *e);
 ssize_t pty_write(int fd, const void *buf, size_t n, ml_err *e);
 

@@ -61,7 +61,7 @@ static proto_frame sample_frame(uint8_t id, uint16_t seq)
     case PROTO_HELLO: f.u.hello_version = PROTO_VERSION; break;
     case PROTO_DESCRIPTOR:
         f.u.desc = (proto_desc){PROTO_VERSION, 4, 25, 0x0F, 0x07, 3, 10000, "vrig-test", {1e-4, 6e-5, 0.015, 0.02},
-                                2.6, 2.2, 2.0, 500};
+                                2.6, 2.2, 2.0, 500, 3.0};
         break;
     case PROTO_HEARTBEAT: f.u.hb = (proto_heartbeat){123456, 5, 1, 7, 99999}; break;
     case PROTO_ACK: f.u.ack = (proto_ack){4242, PROTO_SET_BIAS, PROTO_ST_INTERLOCK, 777, 2.2}; break;

@@ -1,0 +1,713 @@
+/*
+ * link.c - the console's side of the protocol: transports behind one
+ * interface, the handshake, heartbeats, stop-and-wait commands with
+ * resends, loss accounting and the sample ring.
+ *
+ * Transports are chosen at open time (as Redis's ae picks a backend): "sim"
+ * and pseudo-terminals go through drivers/pty.c, real ports through
+ * drivers/serial.c; above transport_read/transport_write nothing knows
+ * which.  Commands are stop-and-wait, one in flight: set-points are
+ * checked by the rig against each other (osc below bias), so their order
+ * must be the order the caller sent them in.
+ */
+#include "drivers/link.h"
+
+#include <math.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "drivers/pty.h"
+#include "drivers/rig.h"
+#include "drivers/serial.h"
+
+enum { T_SIM, T_PTY, T_SERIAL };
+#define TXBUF 8192
+#define READ_MAX (64 * 1024) /* bytes per link_poll at most: the caller's loop stays live */
+
+struct ml_link {
+    char port[256];
+    link_opts o;
+    int kind;
+    rig *rig;              /* T_SIM: the built-in rig */
+    int fd;                /* T_SIM/T_PTY: the tty, -1 when closed */
+    serial *ser;           /* T_SERIAL */
+    link_state state;
+    proto_desc desc;
+    int have_desc, was_up;
+    ml_status fatal;       /* a handshake refusal (version) that reopening cannot fix */
+    ml_err loss;           /* why the link went LOST */
+    proto_decoder dec;
+    proto_seq rxseq;
+    uint16_t tx_seq;
+    uint8_t tx[TXBUF];
+    size_t txn;
+    double last_rx, last_hb, last_hello, last_reopen;
+    /* sample index, extended to 64 bits */
+    int have_index;
+    uint64_t next_index;
+    /* ring */
+    link_sample *ring;
+    size_t cap, head, count;
+    /* commands */
+    proto_cmd q[LINK_CMDQ];
+    size_t qh, qn;
+    uint16_t next_tag;
+    int inflight, tries;
+    double sent_at;
+    link_ack acks[LINK_ACKQ];
+    size_t ah, an;
+    proto_fault faults[LINK_FAULTQ];
+    size_t fh, fn;
+    int have_fc;
+    uint16_t rig_fc;       /* the rig's fault count as last seen */
+    link_stats st;
+};
+
+const char *link_state_str(link_state s)
+{
+    static const char *const n[] = {"connecting", "up", "lost"};
+    return (unsigned)s <= LINK_LOST ? n[s] : "?";
+}
+
+link_opts link_opts_default(void)
+{
+    link_opts o;
+    memset(&o, 0, sizeof o);
+    o.params = params_nominal();
+    o.effects = effects_none();
+    o.seed = 1;
+    o.rate_hz = RIG_RATE_DEFAULT;
+    o.baud = 921600;
+    o.open_timeout_s = 2.0;
+    o.ring_samples = LINK_RING_DEFAULT;
+    return o;
+}
+
+double link_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* --- transport ------------------------------------------------------------------ */
+
+static ml_status transport_open(ml_link *l, ml_err *e)
+{
+    switch (l->kind) {
+    case T_SIM:
+        return pty_open(rig_port(l->rig), &l->fd, e);
+    case T_PTY:
+        return pty_open(l->port, &l->fd, e);
+    default:
+        return serial_open(&l->ser, l->port, l->o.baud, e);
+    }
+}
+
+static void transport_close(ml_link *l)
+{
+    if (l->kind == T_SERIAL) {
+        serial_close(l->ser);
+        l->ser = NULL;
+    } else {
+        pty_close(l->fd);
+        l->fd = -1;
+    }
+}
+
+static int transport_is_open(const ml_link *l) { return l->kind == T_SERIAL ? l->ser != NULL : l->fd >= 0; }
+
+static ssize_t transport_read(ml_link *l, void *b, size_t n, ml_err *e)
+{
+    return l->kind == T_SERIAL ? serial_read(l->ser, b, n, e) : pty_read(l->fd, b, n, e);
+}
+
+static ssize_t transport_write(ml_link *l, const void *b, size_t n, ml_err *e)
+{
+    return l->kind == T_SERIAL ? serial_write(l->ser, b, n, e) : pty_write(l->fd, b, n, e);
+}
+
+int link_fd(const ml_link *l)
+{
+    if (!transport_is_open(l))
+        return -1;
+    return l->kind == T_SERIAL ? serial_fd(l->ser) : l->fd;
+}
+
+/* --- small queues ------------------------------------------------------------------ */
+
+static void push_ack(ml_link *l, const link_ack *a)
+{
+    if (l->an == LINK_ACKQ) { /* the caller is not reading acks: keep the newest */
+        l->ah = (l->ah + 1) % LINK_ACKQ;
+        l->an--;
+    }
+    l->acks[(l->ah + l->an++) % LINK_ACKQ] = *a;
+}
+
+static void push_fault(ml_link *l, const proto_fault *f)
+{
+    if (l->fn == LINK_FAULTQ) {
+        l->fh = (l->fh + 1) % LINK_FAULTQ;
+        l->fn--;
+    }
+    l->faults[(l->fh + l->fn++) % LINK_FAULTQ] = *f;
+    l->st.has_fault = 1;
+    l->st.last_fault = *f;
+}
+
+static void push_sample(ml_link *l, const link_sample *s)
+{
+    if (l->count == l->cap) {
+        l->head = (l->head + 1) % l->cap;
+        l->count--;
+        l->st.ring_overflow++;
+    }
+    l->ring[(l->head + l->count++) % l->cap] = *s;
+}
+
+/* --- output ---------------------------------------------------------------------- */
+
+static void flush_tx(ml_link *l)
+{
+    size_t done = 0;
+    while (done < l->txn && transport_is_open(l)) {
+        ssize_t n = transport_write(l, l->tx + done, l->txn - done, NULL);
+        if (n <= 0)
+            break; /* full now (or failing: the read side will notice the hangup) */
+        done += (size_t)n;
+    }
+    memmove(l->tx, l->tx + done, l->txn - done);
+    l->txn -= done;
+    l->st.bytes_tx += done;
+}
+
+static void send_frame(ml_link *l, proto_frame *f)
+{
+    uint8_t w[PROTO_MAX_WIRE];
+    size_t n;
+    f->seq = l->tx_seq++;
+    if (proto_encode(f, w, sizeof w, &n) != PROTO_OK || l->txn + n > TXBUF)
+        return;
+    memcpy(l->tx + l->txn, w, n);
+    l->txn += n;
+    flush_tx(l);
+}
+
+static void send_hello(ml_link *l, double now)
+{
+    proto_frame f = {.id = PROTO_HELLO, .u.hello_version = PROTO_VERSION};
+    send_frame(l, &f);
+    l->last_hello = now;
+}
+
+static void send_cmd(ml_link *l, const proto_cmd *c, double now)
+{
+    proto_frame f = {.id = c->id};
+    f.u.cmd = *c;
+    send_frame(l, &f);
+    l->sent_at = now;
+}
+
+/* --- state ------------------------------------------------------------------------ */
+
+static void fail_commands(ml_link *l, ml_status why)
+{
+    while (l->qn) {
+        proto_cmd *c = &l->q[l->qh];
+        link_ack a = {c->tag, c->id, why, PROTO_ST_OK, NAN, 0};
+        push_ack(l, &a);
+        l->st.cmd_failed++;
+        l->qh = (l->qh + 1) % LINK_CMDQ;
+        l->qn--;
+    }
+    l->inflight = 0;
+}
+
+static int go_lost(ml_link *l, double now, ml_status code, const char *why)
+{
+    ml_err_set(&l->loss, code, "link to %s lost: %s", l->port, why);
+    transport_close(l);
+    l->state = LINK_LOST;
+    l->last_reopen = now;
+    l->txn = 0;
+    fail_commands(l, ML_ELINK);
+    return LINK_EV_STATE | LINK_EV_ACK;
+}
+
+static void begin_handshake(ml_link *l, double now)
+{
+    l->state = LINK_CONNECTING;
+    l->have_index = 0;
+    l->rxseq.started = 0;
+    l->have_fc = 0;
+    l->dec.n = 0;
+    l->dec.overflow = 0;
+    l->last_rx = now;
+    l->last_hb = now;
+    send_hello(l, now);
+}
+
+/* --- input ------------------------------------------------------------------------- */
+
+static ml_status ack_status(proto_status s)
+{
+    switch (s) {
+    case PROTO_ST_OK: return ML_OK;
+    case PROTO_ST_INTERLOCK: return ML_EINTERLOCK;
+    case PROTO_ST_RANGE: return ML_ERANGE;
+    default: return ML_EINVAL;
+    }
+}
+
+static int on_samples(ml_link *l, const proto_samples *s)
+{
+    uint64_t at;
+    if (!l->have_index) {
+        l->have_index = 1;
+        at = s->first_index;
+    } else {
+        int32_t delta = (int32_t)(s->first_index - (uint32_t)l->next_index);
+        if (delta < 0) {
+            l->st.stale++; /* samples we already have: never accept them twice */
+            return 0;
+        }
+        l->st.samples_lost += (uint64_t)delta;
+        at = l->next_index + (uint64_t)delta;
+    }
+    l->next_index = at + s->count;
+    double rate = (double)l->desc.rate_hz;
+    for (int k = 0; k < s->count; k++) {
+        const int16_t *v = s->v[k];
+        link_sample x = {(double)(at + (uint64_t)k) / rate, v[0] * l->desc.scale[0], v[1] * l->desc.scale[1],
+                         v[2] * l->desc.scale[2], s->nchannels > 3 ? v[3] * l->desc.scale[3] : NAN};
+        push_sample(l, &x);
+    }
+    l->st.samples += s->count;
+    return LINK_EV_SAMPLES;
+}
+
+static int on_ack(ml_link *l, const proto_ack *a)
+{
+    if (!l->inflight || l->q[l->qh].tag != a->tag)
+        return 0; /* an answer to a resend we no longer wait for */
+    link_ack r = {a->tag, a->cmd, ack_status((proto_status)a->status), (proto_status)a->status,
+                  (double)a->sample_index / (double)l->desc.rate_hz, a->detail};
+    push_ack(l, &r);
+    l->qh = (l->qh + 1) % LINK_CMDQ;
+    l->qn--;
+    l->inflight = 0;
+    return LINK_EV_ACK;
+}
+
+static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
+{
+    if (l->state == LINK_CONNECTING) {
+        if (f->id != PROTO_DESCRIPTOR)
+            return 0; /* leftovers of an earlier session */
+        if (f->u.desc.version != PROTO_VERSION) {
+            char why[128];
+            snprintf(why, sizeof why, "the rig speaks protocol version %u, this console %u", f->u.desc.version,
+                     PROTO_VERSION);
+            int ev = go_lost(l, now, ML_EPROTO, why);
+            l->fatal = ML_EPROTO;
+            if (e)
+                *e = l->loss;
+            return ev;
+        }
+        l->desc = f->u.desc;
+        l->have_desc = 1;
+        uint32_t gap;
+        proto_seq_check(&l->rxseq, f->seq, &gap);
+        l->state = LINK_UP;
+        l->last_rx = now;
+        if (l->was_up)
+            l->st.reconnects++;
+        l->was_up = 1;
+        return LINK_EV_STATE;
+    }
+    uint32_t gap;
+    l->last_rx = now;
+    if (!proto_seq_check(&l->rxseq, f->seq, &gap)) {
+        l->st.stale++;
+        return 0;
+    }
+    l->st.dropped += gap;
+    switch (f->id) {
+    case PROTO_SAMPLES:
+        return on_samples(l, &f->u.samples);
+    case PROTO_ACK:
+        return on_ack(l, &f->u.ack);
+    case PROTO_FAULT:
+        l->st.faults++;
+        l->have_fc = 1;
+        l->rig_fc = f->u.fault.count;
+        push_fault(l, &f->u.fault);
+        return LINK_EV_FAULT;
+    case PROTO_HEARTBEAT:
+        if (l->have_fc && f->u.hb.fault_count != l->rig_fc) {
+            /* a FAULT frame was lost: report what the heartbeat knows of it */
+            proto_fault x = {f->u.hb.last_fault, 1, f->u.hb.fault_count, f->u.hb.sample_index, NAN, NAN};
+            l->rig_fc = f->u.hb.fault_count;
+            push_fault(l, &x);
+            return LINK_EV_FAULT;
+        }
+        l->have_fc = 1;
+        l->rig_fc = f->u.hb.fault_count;
+        return 0;
+    default:
+        return 0;
+    }
+}
+
+static int read_input(ml_link *l, double now, ml_err *e)
+{
+    uint8_t buf[4096];
+    int ev = 0;
+    size_t total = 0;
+    while (transport_is_open(l) && total < READ_MAX) {
+        ml_err re = {0};
+        ssize_t n = transport_read(l, buf, sizeof buf, &re);
+        if (n < 0) {
+            ev |= go_lost(l, now, re.code, re.msg);
+            if (e)
+                *e = l->loss;
+            break;
+        }
+        if (n == 0)
+            break;
+        total += (size_t)n;
+        l->st.bytes_rx += (uint64_t)n;
+        for (ssize_t i = 0; i < n && transport_is_open(l); i++) {
+            proto_frame f;
+            if (proto_decoder_push(&l->dec, buf[i], &f) == PROTO_OK) {
+                l->st.frames++;
+                ev |= on_frame(l, &f, now, e);
+            }
+        }
+    }
+    l->st.crc_errors = l->dec.crc_errors;
+    l->st.bad_frames = l->dec.bad_frames;
+    return ev;
+}
+
+/* --- the public loop ----------------------------------------------------------------- */
+
+static int pump_commands(ml_link *l, double now)
+{
+    if (l->state != LINK_UP || !l->qn)
+        return 0;
+    if (!l->inflight) {
+        l->inflight = 1;
+        l->tries = 0;
+        send_cmd(l, &l->q[l->qh], now);
+        return 0;
+    }
+    if (now - l->sent_at < PROTO_ACK_TIMEOUT_S)
+        return 0;
+    if (l->tries < PROTO_RETRIES) {
+        l->tries++;
+        l->st.retries++;
+        send_cmd(l, &l->q[l->qh], now);
+        return 0;
+    }
+    proto_cmd *c = &l->q[l->qh];
+    link_ack a = {c->tag, c->id, ML_ETIMEOUT, PROTO_ST_OK, NAN, 0};
+    push_ack(l, &a);
+    l->st.cmd_failed++;
+    l->qh = (l->qh + 1) % LINK_CMDQ;
+    l->qn--;
+    l->inflight = 0;
+    return LINK_EV_ACK;
+}
+
+int link_poll(ml_link *l, double now, ml_err *e)
+{
+    int ev = 0;
+    if (l->state == LINK_LOST) {
+        if (l->fatal || now - l->last_reopen < LINK_REOPEN_S)
+            return 0;
+        l->last_reopen = now;
+        if (transport_open(l, NULL) != ML_OK)
+            return 0;
+        begin_handshake(l, now);
+        return LINK_EV_STATE;
+    }
+    ev |= read_input(l, now, e);
+    if (l->state == LINK_LOST)
+        return ev;
+    if (l->state == LINK_CONNECTING && now - l->last_hello >= PROTO_HELLO_PERIOD_S)
+        send_hello(l, now);
+    if (l->state == LINK_UP && !l->o.no_heartbeat && now - l->last_hb >= PROTO_HEARTBEAT_S) {
+        proto_frame f = {.id = PROTO_HEARTBEAT};
+        f.u.hb.uptime_ms = (uint32_t)(now * 1000);
+        send_frame(l, &f);
+        l->last_hb = now;
+    }
+    ev |= pump_commands(l, now);
+    if (l->state == LINK_UP && now - l->last_rx > PROTO_LINK_TIMEOUT_S) {
+        char why[96];
+        snprintf(why, sizeof why, "no frame from the rig for %.2f s", now - l->last_rx);
+        ev |= go_lost(l, now, ML_ELINK, why);
+        if (e)
+            *e = l->loss;
+    }
+    if (l->txn)
+        flush_tx(l);
+    return ev;
+}
+
+ml_status link_open(ml_link **out, const char *port, const link_opts *opts, ml_err *e)
+{
+    ml_link *l = calloc(1, sizeof *l);
+    if (!l)
+        return ml_err_set(e, ML_ENOMEM, "open %s: out of memory", port);
+    l->o = opts ? *opts : link_opts_default();
+    if (l->o.open_timeout_s <= 0)
+        l->o.open_timeout_s = 2.0;
+    if (l->o.ring_samples == 0)
+        l->o.ring_samples = LINK_RING_DEFAULT;
+    if (l->o.baud <= 0)
+        l->o.baud = 921600;
+    snprintf(l->port, sizeof l->port, "%s", port);
+    l->fd = -1;
+    l->cap = l->o.ring_samples;
+    l->ring = malloc(l->cap * sizeof *l->ring);
+    proto_decoder_init(&l->dec);
+    if (!l->ring) {
+        free(l);
+        return ml_err_set(e, ML_ENOMEM, "open %s: out of memory for the sample ring", port);
+    }
+    ml_status st = ML_OK;
+    if (strcmp(port, "sim") == 0) {
+        l->kind = T_SIM;
+        rig_opts ro = rig_opts_default();
+        ro.params = l->o.params;
+        ro.effects = l->o.effects;
+        ro.seed = l->o.seed;
+        if (l->o.rate_hz > 0)
+            ro.rate_hz = l->o.rate_hz;
+        st = rig_new(&l->rig, &ro, e);
+        if (st == ML_OK)
+            st = rig_start(l->rig, e);
+    } else {
+        l->kind = pty_is_pty(port) ? T_PTY : T_SERIAL;
+    }
+    if (st == ML_OK)
+        st = transport_open(l, e);
+    if (st != ML_OK) {
+        link_close(l);
+        return st;
+    }
+    double t0 = link_now();
+    begin_handshake(l, t0);
+    while (l->state != LINK_UP) {
+        double now = link_now();
+        if (l->state == LINK_LOST || now - t0 > l->o.open_timeout_s) {
+            if (l->state == LINK_LOST)
+                *e = l->loss;
+            else
+                ml_err_set(e, ML_ETIMEOUT, "open %s: no answer to HELLO within %.1f s (is a rig there?)", port,
+                           l->o.open_timeout_s);
+            st = l->state == LINK_LOST ? l->loss.code : ML_ETIMEOUT;
+            link_close(l);
+            return st;
+        }
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 20);
+        link_poll(l, link_now(), NULL);
+    }
+    *out = l;
+    return ML_OK;
+}
+
+void link_close(ml_link *l)
+{
+    if (!l)
+        return;
+    if (l->state == LINK_UP && transport_is_open(l)) {
+        proto_cmd c = {.id = PROTO_SAFE, .tag = (uint16_t)(l->next_tag + 1)};
+        send_cmd(l, &c, 0);
+        for (int i = 0; i < 20 && l->txn; i++) {
+            struct pollfd p = {link_fd(l), POLLOUT, 0};
+            poll(&p, 1, 5);
+            flush_tx(l);
+        }
+    }
+    if (transport_is_open(l))
+        transport_close(l);
+    rig_free(l->rig);
+    free(l->ring);
+    free(l);
+}
+
+link_state link_state_of(const ml_link *l) { return l->state; }
+const proto_desc *link_desc(const ml_link *l) { return l->have_desc ? &l->desc : NULL; }
+
+void link_get_stats(const ml_link *l, link_stats *out)
+{
+    *out = l->st;
+    out->state = l->state;
+    out->last_rx_s = l->last_rx;
+}
+
+size_t link_read_samples(ml_link *l, link_sample *buf, size_t max)
+{
+    size_t n = 0;
+    while (n < max && l->count) {
+        buf[n++] = l->ring[l->head];
+        l->head = (l->head + 1) % l->cap;
+        l->count--;
+    }
+    return n;
+}
+
+size_t link_samples_ready(const ml_link *l) { return l->count; }
+
+ml_status link_send(ml_link *l, const proto_cmd *c, uint16_t *tag, ml_err *e)
+{
+    const proto_msg_desc *md = proto_msg_find(c->id);
+    if (!md || !md->is_command)
+        return ml_err_set(e, ML_EINVAL, "message 0x%02x is not a command", c->id);
+    if (l->state != LINK_UP)
+        return ml_err_set(e, ML_ELINK, "link to %s is %s: cannot send %s", l->port, link_state_str(l->state),
+                          md->name);
+    if (c->id == PROTO_SET_SOS && c->u.sos.nsec > PROTO_SOS_MAX)
+        return ml_err_set(e, ML_EINVAL, "controller of %d sections: the protocol carries at most %d",
+                          c->u.sos.nsec, PROTO_SOS_MAX);
+    if (l->qn == LINK_CMDQ)
+        return ml_err_set(e, ML_ERANGE, "link to %s: %d commands already queued", l->port, LINK_CMDQ);
+    proto_cmd q = *c;
+    q.tag = ++l->next_tag;
+    l->q[(l->qh + l->qn++) % LINK_CMDQ] = q;
+    if (tag)
+        *tag = q.tag;
+    pump_commands(l, link_now());
+    return ML_OK;
+}
+
+int link_next_ack(ml_link *l, link_ack *out)
+{
+    if (!l->an)
+        return 0;
+    *out = l->acks[l->ah];
+    l->ah = (l->ah + 1) % LINK_ACKQ;
+    l->an--;
+    return 1;
+}
+
+int link_next_fault(ml_link *l, proto_fault *out)
+{
+    if (!l->fn)
+        return 0;
+    *out = l->faults[l->fh];
+    l->fh = (l->fh + 1) % LINK_FAULTQ;
+    l->fn--;
+    return 1;
+}
+
+/* Remove and return the ack for tag, leaving the others queued in order. */
+static int take_ack(ml_link *l, uint16_t tag, link_ack *out)
+{
+    for (size_t i = 0; i < l->an; i++) {
+        size_t k = (l->ah + i) % LINK_ACKQ;
+        if (l->acks[k].tag != tag)
+            continue;
+        *out = l->acks[k];
+        for (size_t j = i; j + 1 < l->an; j++)
+            l->acks[(l->ah + j) % LINK_ACKQ] = l->acks[(l->ah + j + 1) % LINK_ACKQ];
+        l->an--;
+        return 1;
+    }
+    return 0;
+}
+
+static const char *cmd_unit(uint8_t id)
+{
+    switch (id) {
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: return "A";
+    case PROTO_SET_FREQ: return "Hz";
+    case PROTO_SET_SHAKER: return "mm";
+    default: return "";
+    }
+}
+
+void link_cmd_describe(const proto_cmd *c, char *buf, size_t len)
+{
+    const proto_msg_desc *md = proto_msg_find(c->id);
+    const char *name = md ? md->name : "?";
+    switch (c->id) {
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+        snprintf(buf, len, "%s %g %s", name, c->u.value, cmd_unit(c->id));
+        break;
+    case PROTO_SET_TEST:
+        snprintf(buf, len, "%s %s", name, mount_test_name((mount_test)c->u.test));
+        break;
+    case PROTO_STREAM:
+        snprintf(buf, len, "%s %s", name, c->u.on ? "on" : "off");
+        break;
+    case PROTO_SET_SOS:
+        snprintf(buf, len, "%s (%d sections)", name, c->u.sos.nsec);
+        break;
+    default:
+        snprintf(buf, len, "%s", name);
+    }
+}
+
+ml_status link_command(ml_link *l, const proto_cmd *c, double timeout_s, link_ack *ack, ml_err *e)
+{
+    uint16_t tag;
+    ml_status st = link_send(l, c, &tag, e);
+    if (st != ML_OK)
+        return st;
+    char what[96];
+    link_cmd_describe(c, what, sizeof what);
+    double t0 = link_now();
+    link_ack a;
+    for (;;) {
+        ml_err pe = {0};
+        int ev = link_poll(l, link_now(), &pe);
+        if (take_ack(l, tag, &a))
+            break;
+        if ((ev & LINK_EV_STATE) && l->state == LINK_LOST)
+            return e ? (*e = l->loss, l->loss.code) : l->loss.code;
+        if (link_now() - t0 > timeout_s)
+            return ml_err_set(e, ML_ETIMEOUT, "%s: no acknowledgement from the rig within %.1f s", what, timeout_s);
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 10);
+    }
+    if (ack)
+        *ack = a;
+    if (a.status == ML_OK)
+        return ML_OK;
+    if (a.status == ML_ETIMEOUT)
+        return ml_err_set(e, ML_ETIMEOUT, "%s: no acknowledgement after %d resends", what, PROTO_RETRIES);
+    if (a.status == ML_ELINK)
+        return ml_err_set(e, ML_ELINK, "%s: the link was lost before the rig answered", what);
+    if (a.detail != 0)
+        return ml_err_set(e, a.status, "the rig refused %s: %s (limit %g %s)", what,
+                          proto_status_str(a.rig_status), a.detail, cmd_unit(c->id));
+    return ml_err_set(e, a.status, "the rig refused %s: %s", what, proto_status_str(a.rig_status));
+}
+
+proto_cmd link_cmd_test(mount_test t) { return (proto_cmd){.id = PROTO_SET_TEST, .u.test = (uint8_t)t}; }
+proto_cmd link_cmd_value(proto_msg id, double v) { return (proto_cmd){.id = (uint8_t)id, .u.value = v}; }
+proto_cmd link_cmd_stream(int on) { return (proto_cmd){.id = PROTO_STREAM, .u.on = (uint8_t)(on != 0)}; }
+proto_cmd link_cmd_plain(proto_msg id) { return (proto_cmd){.id = (uint8_t)id}; }
+
+proto_cmd link_cmd_sos(const sim_ctrl_sos *s)
+{
+    proto_cmd c = {.id = PROTO_SET_SOS};
+    int n = s->nsec < 0 ? 0 : s->nsec > PROTO_SOS_MAX ? PROTO_SOS_MAX + 1 : s->nsec;
+    c.u.sos.nsec = (uint8_t)n; /* an oversized controller stays oversized: the encoder refuses it */
+    c.u.sos.gain = s->gain;
+    for (int k = 0; k < SIM_SOS_MAX && k < PROTO_SOS_MAX; k++)
+        for (int j = 0; j < 3; j++) {
+            c.u.sos.b[k][j] = s->b[k][j];
+            c.u.sos.a[k][j] = s->a[k][j];
+        }
+    return c;
+}

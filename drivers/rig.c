@@ -1,0 +1,574 @@
+/*
+ * rig.c - the virtual rig: protocol server, real-time pacing, sensors,
+ * interlocks and watchdog around core/sim.
+ *
+ * The work is split so the part that decides (commands, interlocks, the
+ * watchdog, sample generation) never touches a descriptor: it appends
+ * frames to a byte queue, and the serving loop (rig_run) moves that queue
+ * to the pty.  The benchmark drives the same deciding part with no pty.
+ */
+#include "drivers/rig.h"
+
+#include <errno.h>
+#include <math.h>
+#include <poll.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "core/rng.h"
+#include "core/sim.h"
+#include "drivers/pty.h"
+
+#define TXQ_CAP (64 * 1024)
+
+struct rig {
+    rig_opts o;
+    double dt;
+    proto_desc desc;
+    sim_config cfg;
+    sim *s;
+    rng noise;
+    /* pty */
+    int master, keep;
+    char path[128];
+    /* protocol */
+    proto_decoder dec;
+    uint16_t tx_seq;
+    uint8_t txq[TXQ_CAP];
+    size_t txn;
+    /* state */
+    uint64_t index;          /* next sample index */
+    int streaming;
+    int armed;               /* a console has said HELLO */
+    int tripped;             /* watchdog tripped and not yet cleared */
+    uint64_t last_rx_index;  /* index when the console was last heard */
+    int have_last;           /* last command's tag and answer, for resends */
+    uint16_t last_tag;
+    uint8_t last_cmd;
+    proto_ack last_ack;
+    uint16_t fault_count;
+    uint8_t last_fault;
+    int clamp_active;
+    uint64_t clamp_quiet;    /* samples since the clamp last bit */
+    double avg[2], offset[2]; /* displacement, force: running mean and tare */
+    proto_samples batch;
+    uint64_t hb_period;      /* samples between heartbeats */
+    double t_start;          /* wall clock at index_start */
+    uint64_t index_start;
+    /* thread */
+    pthread_t thread;
+    int started;
+    volatile sig_atomic_t stop;
+    pthread_mutex_t mu;
+    rig_stats st;
+};
+
+rig_opts rig_opts_default(void)
+{
+    rig_opts o;
+    memset(&o, 0, sizeof o);
+    o.params = params_nominal();
+    o.effects = effects_none();
+    o.seed = 1;
+    o.rate_hz = RIG_RATE_DEFAULT;
+    o.noise = 1;
+    return o;
+}
+
+static double mono_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void desc_init(rig *r)
+{
+    proto_desc *d = &r->desc;
+    memset(d, 0, sizeof *d);
+    d->version = PROTO_VERSION;
+    d->nchannels = 4;
+    d->max_batch = RIG_BATCH;
+    d->tests = 0x0F; /* stiffness, actuator, tuning, plunger */
+    d->caps = PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER;
+    d->sos_max = SIM_SOS_MAX < PROTO_SOS_MAX ? SIM_SOS_MAX : PROTO_SOS_MAX;
+    d->rate_hz = (uint32_t)lround(r->o.rate_hz);
+    memcpy(d->fw, "mountlab-vrig 1", 16);
+    d->scale[0] = RIG_RANGE_A / 32767.0;
+    d->scale[1] = RIG_RANGE_MM / 32767.0;
+    d->scale[2] = RIG_RANGE_N / 32767.0;
+    d->scale[3] = RIG_RANGE_MS2 / 32767.0;
+    d->coil_limit_a = RIG_COIL_A;
+    d->gap_current_a = RIG_GAP_A;
+    d->travel_mm = RIG_TRAVEL_MM;
+    d->freq_max_hz = RIG_FREQ_MAX_HZ;
+    d->plunger_travel_mm = RIG_PLUNGER_MM;
+}
+
+/* --- output ----------------------------------------------------------------- */
+
+static void send_frame(rig *r, proto_frame *f)
+{
+    uint8_t w[PROTO_MAX_WIRE];
+    size_t n;
+    f->seq = r->tx_seq++; /* a dropped frame still uses its number: the console counts it */
+    if (proto_encode(f, w, sizeof w, &n) != PROTO_OK)
+        return;
+    if (r->txn + n > TXQ_CAP) {
+        r->st.frames_dropped++;
+        return;
+    }
+    memcpy(r->txq + r->txn, w, n);
+    r->txn += n;
+    r->st.frames_tx++;
+}
+
+static void raise_fault(rig *r, proto_fault_code code, int active, double value, double limit)
+{
+    proto_frame f = {.id = PROTO_FAULT};
+    if (active) {
+        r->fault_count++;
+        r->last_fault = (uint8_t)code;
+    }
+    f.u.fault = (proto_fault){(uint8_t)code, (uint8_t)active, r->fault_count, (uint32_t)r->index, value, limit};
+    send_frame(r, &f);
+}
+
+static void send_heartbeat(rig *r)
+{
+    proto_frame f = {.id = PROTO_HEARTBEAT};
+    const sim_drive *d = &r->cfg.drive;
+    f.u.hb.uptime_ms = (uint32_t)(r->index * 1000 / r->desc.rate_hz);
+    f.u.hb.flags = (uint8_t)((r->streaming ? PROTO_HB_STREAMING : 0) |
+                             (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 ? PROTO_HB_DRIVE : 0) |
+                             (r->tripped ? PROTO_HB_TRIPPED : 0));
+    f.u.hb.last_fault = r->last_fault;
+    f.u.hb.fault_count = r->fault_count;
+    f.u.hb.sample_index = (uint32_t)r->index;
+    send_frame(r, &f);
+}
+
+/* --- commands ------------------------------------------------------------------ */
+
+static void drive_off(rig *r)
+{
+    r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = 0;
+    sim_set_drive(r->s, &r->cfg.drive);
+}
+
+static int rebuild_sim(rig *r, mount_test t)
+{
+    sim_config c = r->cfg;
+    c.drive.test = t;
+    sim *s = sim_new(&c, r->dt, NULL);
+    if (!s)
+        return -1;
+    sim_warm_start(s);
+    sim_free(r->s);
+    r->s = s;
+    r->cfg = c;
+    return 0;
+}
+
+/* Check and apply one command; returns its status, *detail the limit. */
+static proto_status apply(rig *r, const proto_cmd *c, double *detail)
+{
+    sim_drive d = r->cfg.drive;
+    double v = c->u.value;
+    *detail = 0;
+    switch (c->id) {
+    case PROTO_SET_TEST:
+        if (c->u.test >= TEST_RIG_COUNT || !(r->desc.tests & (1u << c->u.test)))
+            return PROTO_ST_UNSUPPORTED;
+        if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
+            return PROTO_ST_RANGE;
+        return PROTO_ST_OK;
+    case PROTO_SET_BIAS:
+        if (!isfinite(v) || v < 0)
+            return PROTO_ST_BADARG;
+        if (v > RIG_COIL_A)
+            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+        if (d.osc_a > 0 && d.osc_a >= v)
+            return *detail = d.osc_a, PROTO_ST_INTERLOCK;   /* bias must exceed osc */
+        if (v + d.osc_a >= RIG_GAP_A)
+            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+        d.bias_a = v;
+        break;
+    case PROTO_SET_OSC:
+        if (!isfinite(v) || v < 0)
+            return PROTO_ST_BADARG;
+        if (d.bias_a + v > RIG_COIL_A)
+            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+        if (v > 0 && v >= d.bias_a)
+            return *detail = d.bias_a, PROTO_ST_INTERLOCK;
+        if (d.bias_a + v >= RIG_GAP_A)
+            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+        d.osc_a = v;
+        break;
+    case PROTO_SET_FREQ:
+        if (!isfinite(v) || v < 0)
+            return PROTO_ST_BADARG;
+        if (v > RIG_FREQ_MAX_HZ)
+            return *detail = RIG_FREQ_MAX_HZ, PROTO_ST_RANGE;
+        d.freq_hz = v;
+        break;
+    case PROTO_SET_SHAKER:
+        if (!isfinite(v) || v < 0)
+            return PROTO_ST_BADARG;
+        if (v > RIG_TRAVEL_MM)
+            return *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
+        d.disp_mm = v;
+        break;
+    case PROTO_SET_SOS: {
+        const proto_sos *q = &c->u.sos;
+        if (q->nsec > r->desc.sos_max)
+            return *detail = r->desc.sos_max, PROTO_ST_BADARG;
+        sim_ctrl_sos so = {.nsec = q->nsec, .gain = q->gain};
+        if (!isfinite(q->gain))
+            return PROTO_ST_BADARG;
+        for (int k = 0; k < q->nsec; k++)
+            for (int j = 0; j < 3; j++) {
+                if (!isfinite(q->b[k][j]) || !isfinite(q->a[k][j]) || (j == 0 && q->a[k][0] != 1.0))
+                    return PROTO_ST_BADARG;
+                so.b[k][j] = q->b[k][j];
+                so.a[k][j] = q->a[k][j];
+            }
+        r->cfg.sos = so;
+        sim_set_sos(r->s, &so);
+        return PROTO_ST_OK;
+    }
+    case PROTO_STREAM:
+        r->streaming = c->u.on != 0;
+        r->batch.count = 0; /* a stream starts on a fresh batch */
+        return PROTO_ST_OK;
+    case PROTO_ZERO:
+        r->offset[0] = r->avg[0];
+        r->offset[1] = r->avg[1];
+        return PROTO_ST_OK;
+    case PROTO_SAFE:
+        drive_off(r);
+        return PROTO_ST_OK;
+    default:
+        return PROTO_ST_UNSUPPORTED;
+    }
+    r->cfg.drive = d;
+    sim_set_drive(r->s, &d);
+    return PROTO_ST_OK;
+}
+
+static void handle_command(rig *r, const proto_cmd *c)
+{
+    proto_frame f = {.id = PROTO_ACK};
+    if (r->have_last && c->tag == r->last_tag && c->id == r->last_cmd) {
+        f.u.ack = r->last_ack; /* a resend: our ACK was lost; answer again, do not redo */
+        send_frame(r, &f);
+        return;
+    }
+    double detail;
+    r->st.commands++;
+    proto_status st = apply(r, c, &detail);
+    f.u.ack = (proto_ack){c->tag, c->id, (uint8_t)st, (uint32_t)r->index, detail};
+    r->have_last = 1;
+    r->last_tag = c->tag;
+    r->last_cmd = c->id;
+    r->last_ack = f.u.ack;
+    send_frame(r, &f);
+    if (st != PROTO_ST_OK) {
+        r->st.refused++;
+        if (st == PROTO_ST_INTERLOCK)
+            raise_fault(r, PROTO_FAULT_INTERLOCK, 1, c->u.value, detail);
+    }
+}
+
+static void handle_frame(rig *r, const proto_frame *f)
+{
+    r->st.frames_rx++;
+    r->last_rx_index = r->index;
+    if (r->tripped) {
+        r->tripped = 0;
+        raise_fault(r, PROTO_FAULT_WATCHDOG, 0, 0, PROTO_WATCHDOG_S);
+    }
+    const proto_msg_desc *md = proto_msg_find(f->id);
+    if (f->id == PROTO_HELLO) {
+        proto_frame d = {.id = PROTO_DESCRIPTOR};
+        drive_off(r);
+        r->streaming = 0;
+        r->armed = 1;
+        r->have_last = 0;
+        if (r->cfg.drive.test != TEST_STIFFNESS)
+            rebuild_sim(r, TEST_STIFFNESS);
+        d.u.desc = r->desc;
+        send_frame(r, &d);
+    } else if (md && md->is_command && (md->dir & PROTO_DIR_C2R)) {
+        handle_command(r, &f->u.cmd);
+    }
+    /* HEARTBEAT: being heard is all it is for */
+}
+
+/* --- samples -------------------------------------------------------------------- */
+
+static int16_t adc(double v, double scale)
+{
+    double c = nearbyint(v / scale);
+    if (c > 32767)
+        c = 32767;
+    if (c < -32767)
+        c = -32767;
+    return (int16_t)c;
+}
+
+static void watchdog(rig *r)
+{
+    if (!r->armed || r->tripped)
+        return;
+    double silent = (double)(r->index - r->last_rx_index) / r->o.rate_hz;
+    if (silent > PROTO_WATCHDOG_S) {
+        drive_off(r);
+        r->tripped = 1;
+        r->st.watchdog_trips++;
+        raise_fault(r, PROTO_FAULT_WATCHDOG, 1, silent, PROTO_WATCHDOG_S);
+    }
+}
+
+static void one_sample(rig *r)
+{
+    watchdog(r);
+    sim_sample o;
+    sim_step(r->s, &o);
+    r->st.samples++;
+    const sim_drive *d = &r->cfg.drive;
+    int clamped = o.current_a >= RIG_COIL_A * (1 - 1e-12) || (o.current_a <= 0 && d->bias_a > 0);
+    if (clamped) {
+        r->clamp_quiet = 0;
+        if (!r->clamp_active) {
+            r->clamp_active = 1;
+            raise_fault(r, PROTO_FAULT_CLAMP, 1, o.current_a, RIG_COIL_A);
+        }
+    } else if (r->clamp_active && ++r->clamp_quiet > r->hb_period) {
+        r->clamp_active = 0;
+        raise_fault(r, PROTO_FAULT_CLAMP, 0, o.current_a, RIG_COIL_A);
+    }
+    if (fabs(o.x_s) > RIG_PLUNGER_MM && (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0)) {
+        drive_off(r);
+        raise_fault(r, PROTO_FAULT_TRAVEL, 1, o.x_s, RIG_PLUNGER_MM);
+    }
+    double a = 1.0 / (0.05 * r->o.rate_hz); /* 50 ms running mean for ZERO */
+    r->avg[0] += a * (o.disp_mm - r->avg[0]);
+    r->avg[1] += a * (o.force_n - r->avg[1]);
+    if (r->streaming) {
+        double nz = r->o.noise ? 1.0 : 0.0;
+        proto_samples *b = &r->batch;
+        if (b->count == 0)
+            b->first_index = (uint32_t)r->index;
+        int16_t *v = b->v[b->count++];
+        v[0] = adc(o.current_a + nz * 1e-3 * rng_normal(&r->noise), r->desc.scale[0]);
+        v[1] = adc(o.disp_mm - r->offset[0] + nz * 2e-4 * rng_normal(&r->noise), r->desc.scale[1]);
+        v[2] = adc(o.force_n - r->offset[1] + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[2]);
+        v[3] = adc(o.accel_ms2 + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[3]);
+        b->nchannels = 4;
+        if (b->count == RIG_BATCH) {
+            proto_frame f = {.id = PROTO_SAMPLES};
+            f.u.samples = *b;
+            send_frame(r, &f);
+            b->count = 0;
+        }
+    }
+    r->index++;
+    if (r->index % r->hb_period == 0)
+        send_heartbeat(r);
+}
+
+/* --- life cycle ------------------------------------------------------------------- */
+
+static ml_status rig_init(rig *r, const rig_opts *o, ml_err *e)
+{
+    memset(r, 0, sizeof *r);
+    r->o = o ? *o : rig_opts_default();
+    r->master = r->keep = -1;
+    if (!(r->o.rate_hz >= 1000 && r->o.rate_hz <= 50000))
+        return ml_err_set(e, ML_EINVAL, "rig sample rate %g Hz is outside 1000..50000", r->o.rate_hz);
+    r->dt = 1.0 / r->o.rate_hz;
+    r->hb_period = (uint64_t)llround(PROTO_HEARTBEAT_S * r->o.rate_hz);
+    desc_init(r);
+    r->cfg = sim_config_default();
+    r->cfg.p = r->o.params;
+    r->cfg.eff = r->o.effects;
+    r->cfg.drive.test = TEST_STIFFNESS;
+    r->cfg.drive.bias_a = 0;
+    r->cfg.current_limit_a = RIG_COIL_A;
+    r->s = sim_new(&r->cfg, r->dt, e);
+    if (!r->s)
+        return ml_err_prefix(e, "virtual rig: ");
+    sim_warm_start(r->s);
+    rng_seed(&r->noise, r->o.seed);
+    proto_decoder_init(&r->dec);
+    pthread_mutex_init(&r->mu, NULL);
+    return ML_OK;
+}
+
+ml_status rig_new(rig **out, const rig_opts *o, ml_err *e)
+{
+    rig *r = malloc(sizeof *r);
+    if (!r)
+        return ml_err_set(e, ML_ENOMEM, "virtual rig: out of memory");
+    ml_status st = rig_init(r, o, e);
+    if (st == ML_OK)
+        st = pty_open_pair(&r->master, &r->keep, r->path, sizeof r->path, e);
+    if (st != ML_OK) {
+        sim_free(r->s);
+        free(r);
+        return st;
+    }
+    *out = r;
+    return ML_OK;
+}
+
+const char *rig_port(const rig *r) { return r->path; }
+
+static void read_input(rig *r)
+{
+    uint8_t buf[4096];
+    for (;;) {
+        ssize_t n = pty_read(r->master, buf, sizeof buf, NULL);
+        if (n <= 0)
+            return;
+        for (ssize_t i = 0; i < n; i++) {
+            proto_frame f;
+            if (proto_decoder_push(&r->dec, buf[i], &f) == PROTO_OK)
+                handle_frame(r, &f);
+        }
+    }
+}
+
+static void flush_tx(rig *r)
+{
+    size_t done = 0;
+    while (done < r->txn) {
+        ssize_t n = pty_write(r->master, r->txq + done, r->txn - done, NULL);
+        if (n <= 0)
+            break;
+        done += (size_t)n;
+    }
+    memmove(r->txq, r->txq + done, r->txn - done);
+    r->txn -= done;
+}
+
+/* One turn: input, then the samples that are due, then output. */
+static void turn(rig *r)
+{
+    read_input(r);
+    double now = mono_s();
+    uint64_t due = r->index_start + (uint64_t)((now - r->t_start) * r->o.rate_hz);
+    uint64_t lag_max = (uint64_t)(RIG_MAX_LAG_S * r->o.rate_hz);
+    if (due > r->index + lag_max) {
+        /* the machine stalled us: skip ahead rather than fall ever further behind */
+        uint64_t skip = due - r->index - RIG_BATCH;
+        r->index += skip;
+        r->last_rx_index += skip; /* our stall is not the console's silence */
+        r->batch.count = 0;
+        r->st.overrun_samples += skip;
+        raise_fault(r, PROTO_FAULT_OVERRUN, 1, (double)skip, (double)lag_max);
+    }
+    while (r->index < due)
+        one_sample(r);
+    flush_tx(r);
+    r->st.crc_errors = r->dec.crc_errors;
+    r->st.bad_frames = r->dec.bad_frames;
+}
+
+ml_status rig_run(rig *r, volatile sig_atomic_t *stop, ml_err *e)
+{
+    (void)e;
+    r->t_start = mono_s();
+    r->index_start = r->index;
+    while (!*stop) {
+        pthread_mutex_lock(&r->mu);
+        turn(r);
+        uint64_t next = r->index + RIG_BATCH;
+        double wait = r->t_start + (double)(next - r->index_start) / r->o.rate_hz - mono_s();
+        int txpend = r->txn > 0;
+        pthread_mutex_unlock(&r->mu);
+        int ms = wait <= 0 ? 0 : (int)ceil(wait * 1e3);
+        if (ms > 10)
+            ms = 10;
+        struct pollfd p = {r->master, (short)(POLLIN | (txpend ? POLLOUT : 0)), 0};
+        if (poll(&p, 1, ms) < 0 && errno != EINTR)
+            return ml_err_set(e, ML_EIO, "virtual rig: poll: %s", strerror(errno));
+    }
+    return ML_OK;
+}
+
+static void *rig_thread(void *arg)
+{
+    rig *r = arg;
+    rig_run(r, &r->stop, NULL);
+    return NULL;
+}
+
+ml_status rig_start(rig *r, ml_err *e)
+{
+    r->stop = 0;
+    if (pthread_create(&r->thread, NULL, rig_thread, r) != 0)
+        return ml_err_set(e, ML_EIO, "virtual rig: cannot start its thread");
+    r->started = 1;
+    return ML_OK;
+}
+
+void rig_free(rig *r)
+{
+    if (!r)
+        return;
+    if (r->started) {
+        r->stop = 1;
+        pthread_join(r->thread, NULL);
+    }
+    pty_close(r->keep);
+    pty_close(r->master);
+    sim_free(r->s);
+    pthread_mutex_destroy(&r->mu);
+    free(r);
+}
+
+void rig_get_stats(rig *r, rig_stats *out)
+{
+    pthread_mutex_lock(&r->mu);
+    *out = r->st;
+    pthread_mutex_unlock(&r->mu);
+}
+
+double rig_bench_headroom(const rig_opts *o, double sim_s, ml_err *e)
+{
+    rig *r = malloc(sizeof *r);
+    if (!r) {
+        ml_err_set(e, ML_ENOMEM, "rig benchmark: out of memory");
+        return -1;
+    }
+    if (rig_init(r, o, e) != ML_OK) {
+        free(r);
+        return -1;
+    }
+    double detail;
+    proto_cmd c = {.id = PROTO_SET_TEST, .u.test = TEST_ACTUATOR};
+    apply(r, &c, &detail);
+    c = (proto_cmd){.id = PROTO_SET_BIAS, .u.value = 1.0};
+    apply(r, &c, &detail);
+    c = (proto_cmd){.id = PROTO_SET_OSC, .u.value = 0.4};
+    apply(r, &c, &detail);
+    c = (proto_cmd){.id = PROTO_SET_FREQ, .u.value = 40};
+    apply(r, &c, &detail);
+    r->streaming = 1;
+    uint64_t n = (uint64_t)(sim_s * r->o.rate_hz);
+    double t0 = mono_s();
+    for (uint64_t k = 0; k < n; k++) {
+        one_sample(r);
+        if (r->txn > TXQ_CAP / 2)
+            r->txn = 0; /* no port: the bytes are made, then discarded */
+    }
+    double wall = mono_s() - t0;
+    sim_free(r->s);
+    pthread_mutex_destroy(&r->mu);
+    free(r);
+    return wall > 0 ? sim_s / wall : 1e9;
+}
