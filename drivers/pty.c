@@ -5,6 +5,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -89,8 +90,16 @@ ssize_t pty_read(int fd, void *buf, size_t n, ml_err *e)
     ssize_t r = read(fd, buf, n);
     if (r > 0)
         return r;
-    if (r == 0)
-        return 0; /* raw mode, VMIN = VTIME = 0: "no data", not end of file; a hangup is EIO */
+    if (r == 0) {
+        /* Raw mode with VMIN = VTIME = 0 reads 0 both for "nothing yet" and
+         * for a slave whose master has gone (Linux); only poll tells them apart. */
+        struct pollfd p = {fd, POLLIN, 0};
+        if (poll(&p, 1, 0) == 1 && (p.revents & (POLLHUP | POLLERR))) {
+            ml_err_set(e, ML_ELINK, "the port hung up (the other end closed or died)");
+            return -1;
+        }
+        return 0;
+    }
     if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)
         return 0;
     ml_err_set(e, errno == EIO ? ML_ELINK : ML_EIO, "read: %s", strerror(errno));

@@ -1,0 +1,554 @@
+/*
+ * test_link.c - the console's link to a rig over real pseudo-terminals.
+ *
+ * Every scenario runs the real virtual rig (drivers/rig.c) on its own pty
+ * and the real link (drivers/link.c) on the other end; the hostile ones put
+ * a relay between two pty pairs that corrupts, drops, duplicates and
+ * reorders bytes, or goes silent, while the test watches what the link
+ * accepts and counts.  No assertion depends on timing: latencies are
+ * printed, and "within" bounds are taken from the rig's sample clock.
+ */
+#include <math.h>
+#include <poll.h>
+#include <pthread.h>
+#include <setjmp.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmocka.h>
+
+#include "core/mount.h"
+#include "core/rng.h"
+#include "core/sine.h"
+#include "drivers/link.h"
+#include "drivers/pty.h"
+#include "drivers/rig.h"
+
+/* Poll the link for secs seconds (wall), draining samples into *buf (cap). */
+static size_t run_for(ml_link *l, double secs, link_sample *buf, size_t cap, int *events)
+{
+    size_t n = 0;
+    double t0 = link_now();
+    while (link_now() - t0 < secs) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 10);
+        int ev = link_poll(l, link_now(), NULL);
+        if (events)
+            *events |= ev;
+        link_sample tmp[1024];
+        size_t k;
+        while ((k = link_read_samples(l, tmp, 1024)) > 0) {
+            for (size_t i = 0; i < k && buf && n < cap; i++)
+                buf[n++] = tmp[i];
+            if (!buf)
+                n += k;
+        }
+    }
+    return n;
+}
+
+static rig *start_rig(int noise, const effect_set *eff)
+{
+    rig_opts o = rig_opts_default();
+    o.noise = noise;
+    if (eff)
+        o.effects = *eff;
+    rig *r;
+    ml_err e = {0};
+    assert_int_equal(rig_new(&r, &o, &e), ML_OK);
+    assert_int_equal(rig_start(r, &e), ML_OK);
+    return r;
+}
+
+static ml_link *open_link(const char *port, int no_heartbeat)
+{
+    link_opts o = link_opts_default();
+    o.no_heartbeat = no_heartbeat;
+    ml_link *l = NULL;
+    ml_err e = {0};
+    ml_status st = link_open(&l, port, &o, &e);
+    if (st != ML_OK)
+        fprintf(stderr, "link_open: %s\n", e.msg);
+    assert_int_equal(st, ML_OK);
+    return l;
+}
+
+static void cmd_ok(ml_link *l, proto_cmd c)
+{
+    ml_err e = {0};
+    ml_status st = link_command(l, &c, 3.0, NULL, &e);
+    if (st != ML_OK)
+        fprintf(stderr, "command: %s\n", e.msg);
+    assert_int_equal(st, ML_OK);
+}
+
+/* Handshake over a real pty: the descriptor arrives intact and says what
+ * the rig is (protocol version, 4 channels, 10 kHz, the coil's 2.6 A). */
+static void test_handshake_descriptor(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    ml_link *l = open_link(rig_port(r), 0);
+    const proto_desc *d = link_desc(l);
+    assert_non_null(d);
+    assert_int_equal(link_state_of(l), LINK_UP);
+    assert_int_equal(d->version, PROTO_VERSION);
+    assert_int_equal(d->nchannels, 4);
+    assert_int_equal(d->rate_hz, 10000);
+    assert_true(d->coil_limit_a == RIG_COIL_A && d->gap_current_a == RIG_GAP_A);
+    assert_string_equal(d->fw, "mountlab-vrig 1");
+    link_close(l);
+    rig_free(r);
+}
+
+/* Commands are acknowledged; refusals come back as the right ml_status with
+ * the limit, and an interlock refusal also raises a FAULT frame. */
+static void test_commands_acked_and_refused(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    ml_link *l = open_link(rig_port(r), 0);
+    cmd_ok(l, link_cmd_test(TEST_ACTUATOR));
+    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.0));
+    link_ack a;
+    ml_err e = {0};
+    proto_cmd c = link_cmd_value(PROTO_SET_OSC, 1.0); /* osc == bias */
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINTERLOCK);
+    assert_int_equal(a.rig_status, PROTO_ST_INTERLOCK);
+    assert_non_null(strstr(e.msg, "SET_OSC 1 A"));
+    c = link_cmd_value(PROTO_SET_BIAS, 3.0); /* above the coil rating */
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_ERANGE);
+    assert_true(a.detail == RIG_COIL_A);
+    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.9));
+    c = link_cmd_value(PROTO_SET_OSC, 0.5); /* 2.4 A: over the gap current, within the rating */
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINTERLOCK);
+    assert_true(a.detail == RIG_GAP_A);
+    c = link_cmd_value(PROTO_SET_OSC, 0.8); /* 2.7 A: over the coil rating */
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_ERANGE);
+    c = link_cmd_value(PROTO_SET_FREQ, NAN);
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINVAL);
+    c = link_cmd_test((mount_test)7);
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINVAL);
+    cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0.2));
+    int ev = 0;
+    run_for(l, 0.3, NULL, 0, &ev);
+    proto_fault f;
+    int interlocks = 0;
+    while (link_next_fault(l, &f))
+        interlocks += f.code == PROTO_FAULT_INTERLOCK && f.active;
+    assert_int_equal(interlocks, 2);
+    link_close(l);
+    rig_free(r);
+}
+
+/* A stream at the full 10 kHz for 2 s over a clean pty: every sample
+ * arrives, on the rig's exact time grid, with zero drops and zero CRC
+ * errors; and the actuator test's force per ampere at 40 Hz matches the
+ * closed-form eq. 4.24 (mount_c_ftis) within 2% in magnitude and 2 degrees. */
+static void test_full_rate_stream_and_actuator_physics(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    ml_link *l = open_link(rig_port(r), 0);
+    cmd_ok(l, link_cmd_test(TEST_ACTUATOR));
+    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.0));
+    cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0.4));
+    cmd_ok(l, link_cmd_value(PROTO_SET_FREQ, 40));
+    cmd_ok(l, link_cmd_stream(1));
+    static link_sample s[40000];
+    size_t n = run_for(l, 2.0, s, 40000, NULL);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    fprintf(stderr, "# streamed %zu samples, %llu frames, %llu bytes\n", n, (unsigned long long)ls.frames,
+            (unsigned long long)ls.bytes_rx);
+    assert_true(n > 5000);
+    assert_int_equal(ls.crc_errors, 0);
+    assert_int_equal(ls.bad_frames, 0);
+    assert_int_equal(ls.dropped, 0);
+    assert_int_equal(ls.samples_lost, 0);
+    assert_int_equal(ls.ring_overflow, 0);
+    for (size_t k = 1; k < n; k++)
+        assert_true(fabs(s[k].t - s[k - 1].t - 1e-4) < 1e-9);
+    static double t[40000], fi[40000], ff[40000];
+    for (size_t k = 0; k < n; k++) {
+        t[k] = s[k].t;
+        fi[k] = s[k].current_a;
+        ff[k] = s[k].force_n;
+    }
+    sine_fit fc, fF;
+    ml_err e = {0};
+    assert_int_equal(sine_fit_channel(t, fi, n, 40, 3, &fc, &e), ML_OK);
+    assert_int_equal(sine_fit_channel(t, ff, n, 40, 3, &fF, &e), ML_OK);
+    double complex h = sine_ratio(&fF, 0, &fc, NULL);
+    mount_params p = params_nominal();
+    double complex want = mount_c_ftis(&p, I * 2 * M_PI * 40);
+    fprintf(stderr, "# F/I at 40 Hz: measured %.4f N/A at %.2f deg, model %.4f at %.2f\n", cabs(h),
+            carg(h) * 180 / M_PI, cabs(want), carg(want) * 180 / M_PI);
+    assert_true(fabs(cabs(fc.ph[0]) - 0.4) < 0.004);
+    assert_true(fabs(cabs(h) / cabs(want) - 1) < 0.02);
+    assert_true(fabs(carg(h / want)) * 180 / M_PI < 2);
+    link_close(l);
+    rig_free(r);
+}
+
+/* --- a relay between two pty pairs --------------------------------------------------- */
+
+enum { RELAY_PASS, RELAY_CORRUPT, RELAY_SILENT };
+
+typedef struct relay {
+    int up;              /* the rig's pty, as a client */
+    int down, keep;      /* the console's pty pair (master + kept slave) */
+    char path[128];      /* what the link opens */
+    volatile int mode;
+    volatile int stop;
+    rng r;
+    pthread_t th;
+    unsigned long long flipped, deleted, duplicated, reordered;
+} relay;
+
+static void write_all(int fd, const uint8_t *b, size_t n)
+{
+    while (n) {
+        ssize_t w = pty_write(fd, b, n, NULL);
+        if (w < 0)
+            return;
+        if (w == 0) {
+            struct pollfd p = {fd, POLLOUT, 0};
+            poll(&p, 1, 5);
+            continue;
+        }
+        b += w;
+        n -= (size_t)w;
+    }
+}
+
+/* Damage a chunk: per byte, bit flips, deletions, duplications; per chunk,
+ * sometimes held back and sent after the next one (reordering). */
+static size_t mangle(relay *x, const uint8_t *in, size_t n, uint8_t *out, double p)
+{
+    size_t m = 0;
+    for (size_t i = 0; i < n; i++) {
+        double u = rng_uniform(&x->r);
+        if (u < p) {
+            out[m++] = in[i] ^ (uint8_t)(1u << (rng_u64(&x->r) % 8));
+            x->flipped++;
+        } else if (u < 2 * p) {
+            x->deleted++;
+        } else if (u < 3 * p) {
+            out[m++] = in[i];
+            out[m++] = in[i];
+            x->duplicated++;
+        } else
+            out[m++] = in[i];
+    }
+    return m;
+}
+
+static void *relay_main(void *arg)
+{
+    relay *x = arg;
+    uint8_t buf[4096], out[8192 + 4096], held[8192 + 4096];
+    size_t nheld = 0;
+    while (!x->stop) {
+        struct pollfd p[2] = {{x->up, POLLIN, 0}, {x->down, POLLIN, 0}};
+        poll(p, 2, 10);
+        for (int dir = 0; dir < 2; dir++) {
+            int from = dir == 0 ? x->up : x->down, to = dir == 0 ? x->down : x->up;
+            ssize_t n = pty_read(from, buf, sizeof buf, NULL);
+            if (n <= 0 || x->mode == RELAY_SILENT)
+                continue;
+            if (x->mode == RELAY_PASS) {
+                write_all(to, buf, (size_t)n);
+                continue;
+            }
+            /* rig -> console heavily, console -> rig lightly (resends must cope) */
+            size_t m = mangle(x, buf, (size_t)n, out, dir == 0 ? 2e-4 : 1e-2);
+            if (dir == 0 && nheld == 0 && m < sizeof held && rng_uniform(&x->r) < 0.02) {
+                memcpy(held, out, m); /* hold this chunk back: it goes after the next */
+                nheld = m;
+                x->reordered++;
+                continue;
+            }
+            write_all(to, out, m);
+            if (dir == 0 && nheld) {
+                write_all(to, held, nheld);
+                nheld = 0;
+            }
+            if (dir == 0 && rng_uniform(&x->r) < 0.01) {
+                write_all(to, out, m); /* a whole chunk delivered twice */
+                x->duplicated++;
+            }
+        }
+    }
+    return NULL;
+}
+
+static void relay_start(relay *x, const char *rig_path)
+{
+    memset(x, 0, sizeof *x);
+    ml_err e = {0};
+    assert_int_equal(pty_open(rig_path, &x->up, &e), ML_OK);
+    assert_int_equal(pty_open_pair(&x->down, &x->keep, x->path, sizeof x->path, &e), ML_OK);
+    rng_seed(&x->r, 99);
+    assert_int_equal(pthread_create(&x->th, NULL, relay_main, x), 0);
+}
+
+static void relay_stop(relay *x)
+{
+    x->stop = 1;
+    pthread_join(x->th, NULL);
+    pty_close(x->up);
+    pty_close(x->down);
+    pty_close(x->keep);
+}
+
+/* Corrupted, dropped, duplicated and reordered bytes in both directions for
+ * 3 s of streaming.  The rig is idle with its noise off, so every genuine
+ * sample is exactly zero: any damaged sample that slipped through would show.
+ * No bad sample is accepted, no sample is seen twice or out of order, every
+ * loss is counted (CRC, framing, sequence gaps, sample gaps), commands
+ * still get through by resending, and the link stays up by itself. */
+static void test_hostile_relay_no_bad_sample_every_loss_counted(void **st)
+{
+    (void)st;
+    rig *r = start_rig(0, NULL);
+    relay x;
+    relay_start(&x, rig_port(r));
+    ml_link *l = open_link(x.path, 0);
+    cmd_ok(l, link_cmd_stream(1));
+    x.mode = RELAY_CORRUPT;
+    static link_sample s[60000];
+    size_t n = 0;
+    int commands_ok = 0;
+    for (int round = 0; round < 12; round++) {
+        n += run_for(l, 0.25, s + n, 60000 - n, NULL);
+        proto_cmd c = link_cmd_value(PROTO_SET_FREQ, 10 + round);
+        ml_err e = {0};
+        commands_ok += link_command(l, &c, 5.0, NULL, &e) == ML_OK;
+    }
+    x.mode = RELAY_PASS;
+    n += run_for(l, 0.3, s + n, 60000 - n, NULL);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    fprintf(stderr,
+            "# relay: %llu flips, %llu deletions, %llu duplications, %llu reorders; link: %zu samples, "
+            "%llu crc, %llu bad, %llu dropped, %llu stale, %llu samples lost, %llu retries, state %s\n",
+            x.flipped, x.deleted, x.duplicated, x.reordered, n, (unsigned long long)ls.crc_errors,
+            (unsigned long long)ls.bad_frames, (unsigned long long)ls.dropped, (unsigned long long)ls.stale,
+            (unsigned long long)ls.samples_lost, (unsigned long long)ls.retries, link_state_str(ls.state));
+    assert_true(x.flipped + x.deleted > 20); /* the scenario did damage the stream */
+    assert_true(n > 1000);
+    for (size_t k = 0; k < n; k++) {
+        assert_true(s[k].current_a == 0 && s[k].disp_mm == 0 && s[k].force_n == 0 && s[k].accel_ms2 == 0);
+        if (k)
+            assert_true(s[k].t > s[k - 1].t); /* never twice, never backwards */
+    }
+    /* accounting: samples received + samples lost spans the whole index range */
+    uint64_t span = (uint64_t)llround((s[n - 1].t - s[0].t) * 1e4) + 1;
+    assert_true(ls.samples + 0 >= n);
+    assert_true(n + ls.samples_lost >= span);
+    assert_true(ls.crc_errors + ls.bad_frames > 0);
+    assert_true(ls.dropped > 0 && ls.samples_lost > 0);
+    assert_true(ls.stale > 0);
+    assert_int_equal(commands_ok, 12);
+    assert_true(ls.retries > 0); /* commands were damaged and resent */
+    assert_int_equal(link_state_of(l), LINK_UP);
+    link_close(l);
+    relay_stop(&x);
+    rig_free(r);
+}
+
+/* The rig goes silent (relay drops everything): the link reports LOST by
+ * heartbeat timeout, and when the rig is back it reconnects by itself,
+ * redoes the handshake and streams again. */
+static void test_silent_rig_lost_then_reconnects(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    relay x;
+    relay_start(&x, rig_port(r));
+    ml_link *l = open_link(x.path, 0);
+    cmd_ok(l, link_cmd_stream(1));
+    run_for(l, 0.3, NULL, 0, NULL);
+    x.mode = RELAY_SILENT;
+    double t0 = link_now(), t_lost = -1;
+    ml_err e = {0};
+    while (link_now() - t0 < 5 && t_lost < 0) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 10);
+        int ev = link_poll(l, link_now(), &e);
+        if ((ev & LINK_EV_STATE) && link_state_of(l) == LINK_LOST)
+            t_lost = link_now();
+    }
+    assert_true(t_lost > 0);
+    fprintf(stderr, "# silence reported after %.3f s: %s\n", t_lost - t0, e.msg);
+    assert_int_equal(e.code, ML_ELINK);
+    assert_non_null(strstr(e.msg, "no frame from the rig"));
+    x.mode = RELAY_PASS;
+    t0 = link_now();
+    while (link_now() - t0 < 5 && link_state_of(l) != LINK_UP)
+        run_for(l, 0.05, NULL, 0, NULL);
+    assert_int_equal(link_state_of(l), LINK_UP);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    assert_int_equal(ls.reconnects, 1);
+    cmd_ok(l, link_cmd_stream(1)); /* HELLO put the rig in its safe state */
+    size_t n = run_for(l, 0.3, NULL, 0, NULL);
+    assert_true(n > 0);
+    link_close(l);
+    relay_stop(&x);
+    rig_free(r);
+}
+
+/* `mountlab rig` as a separate process, killed with SIGKILL mid-stream: the
+ * console's side reports the loss (hangup on the pty). */
+static void test_rig_process_killed_reported(void **st)
+{
+    (void)st;
+    int pfd[2];
+    assert_int_equal(pipe(pfd), 0);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        close(pfd[0]);
+        rig *r;
+        rig_opts o = rig_opts_default();
+        if (rig_new(&r, &o, NULL) != ML_OK)
+            _exit(1);
+        dprintf(pfd[1], "%s\n", rig_port(r));
+        close(pfd[1]);
+        static volatile sig_atomic_t never;
+        rig_run(r, &never, NULL);
+        _exit(0);
+    }
+    close(pfd[1]);
+    char path[128] = {0};
+    FILE *f = fdopen(pfd[0], "r");
+    assert_non_null(fgets(path, sizeof path, f));
+    fclose(f);
+    path[strcspn(path, "\n")] = 0;
+    ml_link *l = open_link(path, 0);
+    cmd_ok(l, link_cmd_stream(1));
+    size_t n = run_for(l, 0.3, NULL, 0, NULL);
+    assert_true(n > 0);
+    double t_kill = link_now(), t_lost = -1;
+    kill(pid, SIGKILL);
+    waitpid(pid, NULL, 0);
+    ml_err e = {0};
+    while (link_now() - t_kill < 5 && t_lost < 0) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 10);
+        int ev = link_poll(l, link_now(), &e);
+        if ((ev & LINK_EV_STATE) && link_state_of(l) == LINK_LOST)
+            t_lost = link_now();
+    }
+    assert_true(t_lost > 0);
+    fprintf(stderr, "# rig killed: loss reported after %.3f s: %s\n", t_lost - t_kill, e.msg);
+    assert_int_equal(e.code, ML_ELINK);
+    /* commands now fail at once rather than hang */
+    proto_cmd c = link_cmd_stream(0);
+    assert_int_equal(link_send(l, &c, NULL, &e), ML_ELINK);
+    link_close(l);
+}
+
+/* The console stops its heartbeats (link opened with no_heartbeat): the
+ * rig's watchdog turns the coil current off within 0.5 s of the last frame
+ * it heard, on its own sample clock, and says so in a FAULT frame. */
+static void test_console_silent_watchdog_zeroes_current(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    ml_link *l = open_link(rig_port(r), 1);
+    cmd_ok(l, link_cmd_test(TEST_ACTUATOR));
+    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.2));
+    cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0.3));
+    cmd_ok(l, link_cmd_value(PROTO_SET_FREQ, 30));
+    link_ack a;
+    ml_err e = {0};
+    proto_cmd c = link_cmd_stream(1);
+    assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_OK);
+    double t_last_heard = a.t_effect; /* the console's last frame, in rig time */
+    static link_sample s[30000];
+    size_t n = run_for(l, 1.2, s, 30000, NULL);
+    proto_fault f;
+    int tripped = 0;
+    double t_trip = 0;
+    while (link_next_fault(l, &f))
+        if (f.code == PROTO_FAULT_WATCHDOG && f.active) {
+            tripped = 1;
+            t_trip = f.sample_index / 1e4;
+        }
+    assert_true(tripped);
+    fprintf(stderr, "# watchdog tripped %.4f s (rig time) after the last frame\n", t_trip - t_last_heard);
+    assert_true(t_trip - t_last_heard <= 0.5);
+    assert_true(t_trip - t_last_heard >= PROTO_WATCHDOG_S);
+    int before = 0, after = 0;
+    for (size_t k = 0; k < n; k++) {
+        if (s[k].t < t_trip - 0.01 && s[k].current_a > 0.5)
+            before++;
+        if (s[k].t >= t_trip + 1e-4) {
+            after++;
+            assert_true(fabs(s[k].current_a) < 0.006); /* 0 A plus 1 mA noise */
+        }
+    }
+    assert_true(before > 100 && after > 100);
+    link_close(l);
+    rig_free(r);
+}
+
+/* "sim": the built-in rig on a thread behind a pty pair, with an effect
+ * hidden through link_opts: streams like any other port. */
+static void test_sim_port(void **st)
+{
+    (void)st;
+    ml_link *l = open_link("sim", 0);
+    cmd_ok(l, link_cmd_stream(1));
+    size_t n = run_for(l, 0.5, NULL, 0, NULL);
+    assert_true(n > 1000);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    assert_int_equal(ls.crc_errors + ls.dropped + ls.samples_lost, 0);
+    link_close(l);
+}
+
+/* Nothing listening: the open fails with a message naming the port. */
+static void test_open_failures(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, "/dev/pts/nonexistent-9999", NULL, &e), ML_ENOTFOUND);
+    assert_non_null(strstr(e.msg, "nonexistent"));
+    /* a pty pair with no rig behind it: the handshake times out */
+    int m, k;
+    char path[128];
+    assert_int_equal(pty_open_pair(&m, &k, path, sizeof path, &e), ML_OK);
+    link_opts o = link_opts_default();
+    o.open_timeout_s = 0.4;
+    assert_int_equal(link_open(&l, path, &o, &e), ML_ETIMEOUT);
+    pty_close(m);
+    pty_close(k);
+}
+
+int main(void)
+{
+    signal(SIGPIPE, SIG_IGN);
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_handshake_descriptor),
+        cmocka_unit_test(test_commands_acked_and_refused),
+        cmocka_unit_test(test_full_rate_stream_and_actuator_physics),
+        cmocka_unit_test(test_hostile_relay_no_bad_sample_every_loss_counted),
+        cmocka_unit_test(test_silent_rig_lost_then_reconnects),
+        cmocka_unit_test(test_rig_process_killed_reported),
+        cmocka_unit_test(test_console_silent_watchdog_zeroes_current),
+        cmocka_unit_test(test_sim_port),
+        cmocka_unit_test(test_open_failures),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
