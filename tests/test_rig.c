@@ -1,0 +1,355 @@
+/*
+ * test_rig.c - the virtual rig as firmware: what it refuses, what it
+ * measures, and how it behaves to a raw protocol client on its pty.
+ *
+ * The raw client below speaks drivers/proto directly (no link), so these
+ * tests see exactly the rig's frames: a resent tag, the interlock table,
+ * the sensor noise and ADC steps, the travel trip, the uploaded controller.
+ */
+#include <math.h>
+#include <poll.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "core/mount.h"
+#include "core/sine.h"
+#include "drivers/link.h"
+#include "drivers/proto.h"
+#include "drivers/pty.h"
+#include "drivers/rig.h"
+
+typedef struct client {
+    int fd;
+    proto_decoder d;
+    uint16_t seq;
+    uint8_t buf[4096];
+    size_t n, pos; /* bytes read and not yet decoded: buf[pos..n) */
+} client;
+
+static void c_send(client *c, proto_frame *f)
+{
+    uint8_t w[PROTO_MAX_WIRE];
+    size_t n;
+    f->seq = c->seq++;
+    assert_int_equal(proto_encode(f, w, sizeof w, &n), PROTO_OK);
+    assert_int_equal(pty_write(c->fd, w, n, NULL), (ssize_t)n);
+}
+
+/* The next good frame from the rig (waiting up to 3 s); 0 on timeout. */
+static int c_next(client *c, proto_frame *out)
+{
+    for (int turns = 0; turns < 300;) {
+        while (c->pos < c->n)
+            if (proto_decoder_push(&c->d, c->buf[c->pos++], out) == PROTO_OK)
+                return 1;
+        ssize_t k = pty_read(c->fd, c->buf, sizeof c->buf, NULL);
+        assert_true(k >= 0);
+        c->n = (size_t)k;
+        c->pos = 0;
+        if (k == 0) {
+            struct pollfd p = {c->fd, POLLIN, 0};
+            poll(&p, 1, 10);
+            turns++;
+        }
+    }
+    return 0;
+}
+
+/* Wait for the next frame with id `want`; frames before it go to `each`
+ * (may be NULL). */
+static int c_wait(client *c, uint8_t want, proto_frame *out, void (*each)(const proto_frame *, void *), void *arg)
+{
+    while (c_next(c, out)) {
+        if (out->id == want)
+            return 1;
+        if (each)
+            each(out, arg);
+    }
+    return 0;
+}
+
+static void c_open(client *c, rig *r)
+{
+    memset(c, 0, sizeof *c);
+    ml_err e = {0};
+    assert_int_equal(pty_open(rig_port(r), &c->fd, &e), ML_OK);
+    proto_decoder_init(&c->d);
+    proto_frame f = {.id = PROTO_HELLO, .u.hello_version = PROTO_VERSION}, g;
+    c_send(c, &f);
+    assert_true(c_wait(c, PROTO_DESCRIPTOR, &g, NULL, NULL));
+}
+
+static proto_ack c_cmd(client *c, uint8_t id, uint16_t tag, double v)
+{
+    proto_frame f = {.id = id}, g;
+    f.u.cmd.id = id;
+    f.u.cmd.tag = tag;
+    if (id == PROTO_SET_TEST || id == PROTO_STREAM)
+        f.u.cmd.u.test = (uint8_t)v;
+    else
+        f.u.cmd.u.value = v;
+    c_send(c, &f);
+    for (;;) {
+        assert_true(c_wait(c, PROTO_ACK, &g, NULL, NULL));
+        if (g.u.ack.tag == tag)
+            return g.u.ack;
+    }
+}
+
+static rig *new_rig(int noise, const char *effect)
+{
+    rig_opts o = rig_opts_default();
+    o.noise = noise;
+    ml_err e = {0};
+    if (effect)
+        assert_int_equal(effects_parse(&o.effects, effect, &e), ML_OK);
+    rig *r;
+    assert_int_equal(rig_new(&r, &o, &e), ML_OK);
+    assert_int_equal(rig_start(r, &e), ML_OK);
+    return r;
+}
+
+/* The interlocks of physics.md and the rig's ranges, one row per refusal
+ * (and the acceptances around them), in order on one rig. */
+static void test_interlock_table(void **st)
+{
+    (void)st;
+    rig *r = new_rig(0, NULL);
+    client c;
+    c_open(&c, r);
+    static const struct {
+        uint8_t id;
+        double v;
+        proto_status want;
+        double detail;
+    } rows[] = {
+        {PROTO_SET_OSC, 0.2, PROTO_ST_INTERLOCK, 0},        /* no bias yet: osc >= bias */
+        {PROTO_SET_BIAS, -0.1, PROTO_ST_BADARG, 0},
+        {PROTO_SET_BIAS, 2.7, PROTO_ST_RANGE, RIG_COIL_A},  /* coil rating */
+        {PROTO_SET_BIAS, 2.2, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* at the gap current */
+        {PROTO_SET_BIAS, 1.0, PROTO_ST_OK, 0},
+        {PROTO_SET_OSC, 1.0, PROTO_ST_INTERLOCK, 1.0},      /* osc == bias */
+        {PROTO_SET_OSC, 0.6, PROTO_ST_OK, 0},
+        {PROTO_SET_BIAS, 0.5, PROTO_ST_INTERLOCK, 0.6},     /* bias may not drop under osc */
+        {PROTO_SET_BIAS, 1.7, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* 1.7 + 0.6 > 2.2 */
+        {PROTO_SET_BIAS, 1.5, PROTO_ST_OK, 0},
+        {PROTO_SET_SHAKER, 2.5, PROTO_ST_RANGE, RIG_TRAVEL_MM},
+        {PROTO_SET_SHAKER, 0.5, PROTO_ST_OK, 0},
+        {PROTO_SET_FREQ, 600, PROTO_ST_RANGE, RIG_FREQ_MAX_HZ},
+        {PROTO_SET_FREQ, INFINITY, PROTO_ST_BADARG, 0},
+        {PROTO_SET_FREQ, 25, PROTO_ST_OK, 0},
+        {PROTO_SET_TEST, 4, PROTO_ST_UNSUPPORTED, 0},       /* passive is model-only */
+        {PROTO_SET_TEST, TEST_PLUNGER, PROTO_ST_OK, 0},
+    };
+    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
+        proto_ack a = c_cmd(&c, rows[i].id, (uint16_t)(100 + i), rows[i].v);
+        if (a.status != rows[i].want)
+            fprintf(stderr, "row %zu: status %d, want %d\n", i, a.status, rows[i].want);
+        assert_int_equal(a.status, rows[i].want);
+        assert_int_equal(a.cmd, rows[i].id);
+        if (rows[i].detail != 0)
+            assert_true(fabs(a.detail - rows[i].detail) < 1e-12);
+    }
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.refused, 11);
+    pty_close(c.fd);
+    rig_free(r);
+}
+
+/* A command resent with the same tag (its ACK was lost) is answered again
+ * and not executed twice: the second SET_BIAS 2.0 under tag 7 is the resend
+ * of SET_BIAS 1.0, so the bias stays 1.0 A (seen in the current samples). */
+static void handle_samples(const proto_frame *f, void *arg)
+{
+    double *acc = arg; /* [sum, n] of current, A */
+    if (f->id != PROTO_SAMPLES)
+        return;
+    for (int k = 0; k < f->u.samples.count; k++) {
+        acc[0] += f->u.samples.v[k][0] * (RIG_RANGE_A / 32767.0);
+        acc[1] += 1;
+    }
+}
+
+static void test_resent_tag_not_executed_twice(void **st)
+{
+    (void)st;
+    rig *r = new_rig(0, NULL);
+    client c;
+    c_open(&c, r);
+    proto_ack a = c_cmd(&c, PROTO_SET_BIAS, 7, 1.0);
+    assert_int_equal(a.status, PROTO_ST_OK);
+    proto_ack b = c_cmd(&c, PROTO_SET_BIAS, 7, 2.0);
+    assert_int_equal(b.status, PROTO_ST_OK);
+    assert_int_equal(b.sample_index, a.sample_index); /* the same answer, replayed */
+    a = c_cmd(&c, PROTO_STREAM, 8, 1);
+    double acc[2] = {0, 0};
+    proto_frame g;
+    for (int i = 0; i < 20; i++)
+        assert_true(c_wait(&c, PROTO_SAMPLES, &g, handle_samples, acc)), handle_samples(&g, acc);
+    assert_true(acc[1] > 100);
+    assert_true(fabs(acc[0] / acc[1] - 1.0) < 1e-3);
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.commands, 2); /* SET_BIAS once, STREAM once */
+    pty_close(c.fd);
+    rig_free(r);
+}
+
+/* Sensor noise and ADC: an idle rig (nothing moving) streams pure noise;
+ * its standard deviations match the data README's 0.05 N, 2e-4 mm, 1e-3 A
+ * within 10% (thousands of samples: a few % sampling error), and every value
+ * sits on its ADC step. */
+static void test_noise_levels_and_quantisation(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    link_opts o = link_opts_default();
+    o.seed = 42;
+    assert_int_equal(link_open(&l, "sim", &o, &e), ML_OK);
+    proto_cmd on = link_cmd_stream(1);
+    assert_int_equal(link_command(l, &on, 3, NULL, &e), ML_OK);
+    static link_sample s[20000];
+    size_t n = 0;
+    double t0 = link_now();
+    while (n < 8000 && link_now() - t0 < 10) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 10);
+        link_poll(l, link_now(), NULL);
+        n += link_read_samples(l, s + n, 20000 - n);
+    }
+    assert_true(n >= 8000);
+    const proto_desc *d = link_desc(l);
+    double sum[3] = {0}, sq[3] = {0};
+    for (size_t k = 0; k < n; k++) {
+        double v[3] = {s[k].current_a, s[k].disp_mm, s[k].force_n};
+        for (int ch = 0; ch < 3; ch++) {
+            sum[ch] += v[ch];
+            sq[ch] += v[ch] * v[ch];
+            double steps = v[ch] / d->scale[ch];
+            assert_true(fabs(steps - nearbyint(steps)) < 1e-6);
+        }
+    }
+    const double want[3] = {1e-3, 2e-4, 0.05};
+    for (int ch = 0; ch < 3; ch++) {
+        double m = sum[ch] / n, sd = sqrt(sq[ch] / n - m * m);
+        /* quantisation adds scale^2/12 to the variance */
+        double expect = sqrt(want[ch] * want[ch] + d->scale[ch] * d->scale[ch] / 12);
+        fprintf(stderr, "# channel %d: sd %.4g, expected %.4g\n", ch, sd, expect);
+        assert_true(fabs(sd / expect - 1) < 0.1);
+        assert_true(fabs(m) < 5 * expect / sqrt((double)n) + 1e-12);
+    }
+    link_close(l);
+}
+
+/* magnetic_stiffness hidden at its largest (k_mag = 20 N/mm) makes the
+ * plunger unstable at 1.9 A bias (k_s - k_mag*i^2 + A_s^2/(C1+C2) < 0): the
+ * plunger runs away, the rig trips on plunger travel and turns the drive off. */
+static void test_travel_limit_trips(void **st)
+{
+    (void)st;
+    rig *r = new_rig(0, "magnetic_stiffness:k_mag=20");
+    client c;
+    c_open(&c, r);
+    assert_int_equal(c_cmd(&c, PROTO_SET_TEST, 1, TEST_ACTUATOR).status, PROTO_ST_OK);
+    assert_int_equal(c_cmd(&c, PROTO_SET_FREQ, 2, 10).status, PROTO_ST_OK);
+    assert_int_equal(c_cmd(&c, PROTO_SET_BIAS, 3, 1.9).status, PROTO_ST_OK);
+    assert_int_equal(c_cmd(&c, PROTO_SET_OSC, 4, 0.1).status, PROTO_ST_OK);
+    proto_frame f;
+    int travel = 0;
+    for (int i = 0; i < 5 && !travel; i++) {
+        if (!c_wait(&c, PROTO_FAULT, &f, NULL, NULL))
+            break;
+        if (f.u.fault.code == PROTO_FAULT_TRAVEL) {
+            travel = 1;
+            assert_true(fabs(f.u.fault.value) > RIG_PLUNGER_MM);
+            assert_true(f.u.fault.limit == RIG_PLUNGER_MM);
+        }
+    }
+    assert_true(travel);
+    proto_frame hb;
+    assert_true(c_wait(&c, PROTO_HEARTBEAT, &hb, NULL, NULL));
+    assert_true(c_wait(&c, PROTO_HEARTBEAT, &hb, NULL, NULL));
+    assert_int_equal(hb.u.hb.flags & PROTO_HB_DRIVE, 0); /* drive off */
+    assert_int_equal(hb.u.hb.last_fault, PROTO_FAULT_TRAVEL);
+    pty_close(c.fd);
+    rig_free(r);
+}
+
+/* The tuning test runs the uploaded controller: a pure gain H = g (one
+ * pass-through biquad) makes the current i = bias + g*x, so the current's
+ * fundamental is g times the displacement's. */
+static void test_uploaded_controller_runs(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
+    sim_ctrl_sos so = {.nsec = 1, .gain = 0.5, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}};
+    proto_cmd cmds[] = {link_cmd_test(TEST_TUNING), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
+                        link_cmd_value(PROTO_SET_SHAKER, 0.2), link_cmd_value(PROTO_SET_FREQ, 20),
+                        link_cmd_stream(1)};
+    link_ack a;
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
+        assert_int_equal(link_command(l, &cmds[i], 3, &a, &e), ML_OK);
+    static link_sample s[12000];
+    static double t[12000], x[12000], cur[12000];
+    size_t n = 0;
+    double t0 = link_now();
+    while (n < 6000 && link_now() - t0 < 10) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 10);
+        link_poll(l, link_now(), NULL);
+        n += link_read_samples(l, s + n, 12000 - n);
+    }
+    assert_true(n >= 6000);
+    for (size_t k = 0; k < n; k++) {
+        t[k] = s[k].t;
+        x[k] = s[k].disp_mm;
+        cur[k] = s[k].current_a;
+    }
+    sine_fit fx, fi;
+    assert_int_equal(sine_fit_channel(t, x, n, 20, 1, &fx, &e), ML_OK);
+    assert_int_equal(sine_fit_channel(t, cur, n, 20, 1, &fi, &e), ML_OK);
+    double complex g = fi.ph[0] / fx.ph[0];
+    fprintf(stderr, "# controller gain seen: %.4f A/mm at %.2f deg\n", cabs(g), carg(g) * 180 / M_PI);
+    assert_true(fabs(cabs(g) - 0.5) < 0.01);
+    /* one sample of hold (ZOH) at 20 Hz: about 0.7 degrees of lag at most */
+    assert_true(fabs(carg(g)) * 180 / M_PI < 2);
+    assert_true(fabs(fi.offset - 1.0) < 0.01);
+    link_close(l);
+}
+
+/* The benchmark hook runs the rig's whole per-sample work and reports a
+ * positive headroom (simulated seconds per wall second). */
+static void test_headroom_hook(void **st)
+{
+    (void)st;
+    ml_err e = {0};
+    rig_opts o = rig_opts_default();
+    double h = rig_bench_headroom(&o, 0.2, &e);
+    fprintf(stderr, "# rig headroom: %.1f x real time\n", h);
+    assert_true(h > 0);
+    o.rate_hz = 10;
+    assert_true(rig_bench_headroom(&o, 0.2, &e) < 0);
+    assert_int_equal(e.code, ML_EINVAL);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_interlock_table),
+        cmocka_unit_test(test_resent_tag_not_executed_twice),
+        cmocka_unit_test(test_noise_levels_and_quantisation),
+        cmocka_unit_test(test_travel_limit_trips),
+        cmocka_unit_test(test_uploaded_controller_runs),
+        cmocka_unit_test(test_headroom_hook),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
