@@ -834,6 +834,8 @@ void sweep_fail(sweep *sw, ml_status st, const char *msg, double now_s)
         finish(sw, st, 1, "%s", msg ? msg : ml_status_str(st));
 }
 
+void sweep_rig_reset(sweep *sw) { sw->rig_known = 0; }
+
 int sweep_next_action(sweep *sw, sweep_action *out)
 {
     if (sw->qn == 0)

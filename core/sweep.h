@@ -350,6 +350,10 @@ void sweep_hold(sweep *sw, double now_s);
 void sweep_resume(sweep *sw, double now_s);
 void sweep_fail(sweep *sw, ml_status st, const char *msg, double now_s);
 
+/* The rig lost its state (a reconnect: its HELLO puts it in its safe
+ * state): the next program tells it every set-point again. */
+void sweep_rig_reset(sweep *sw);
+
 /* Pop the oldest queued action into *out; 1 if there was one.  Drain after
  * every call above. */
 int sweep_next_action(sweep *sw, sweep_action *out);

@@ -73,7 +73,7 @@ void shell_free(shell *sh);
 #define SHELL_FINISHED  0x10u  /* a program ended (this turn) */
 #define SHELL_ABORTED   0x20u  /* ... and it did not end well: shell_program_status */
 #define SHELL_EXTRA     0x40u  /* one of the caller's extra descriptors has revents */
-#define SHELL_LINK_DOWN 0x80u  /* the link failed (stays set once it has) */
+#define SHELL_LINK_DOWN 0x80u  /* the link is down (set every turn until it is back UP) */
 
 /* Wait up to timeout_ms (the shell shortens it to its own timers) on the
  * link, the timer and extra[0..nextra) (their revents are filled in), then

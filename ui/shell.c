@@ -1,0 +1,749 @@
+/*
+ * shell.c - the imperative shell around the sweep engine.
+ *
+ * One turn of shell_poll: wait on the link (and the caller's descriptors)
+ * at most until the link's next housekeeping is due, let the link do its
+ * work, then push what arrived through the engine in arrival order -
+ * samples, then acks, then faults, then a tick - and carry out whatever the
+ * engine asked after each: send commands, open runs, analyse and record
+ * finished steps, record events.  Nothing here decides what the rig does;
+ * core/sweep does.
+ *
+ * Recording: a step's window is kept in memory while it is taken and
+ * written as one transaction when it closes (set-points, samples, fits and
+ * result), so the store never holds half a step and the loop never waits on
+ * SQLite more than once per step.
+ */
+#include "ui/shell.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/phasor.h"
+#include "core/script.h"
+#include "core/sine.h"
+#include "core/tf.h"
+#include "db/store.h"
+#include "drivers/link.h"
+
+#define READ_BATCH 512
+#define MAX_PEND 64
+#define NHARM 3
+
+typedef struct pend {
+    uint16_t tag;
+    uint32_t seq;
+} pend;
+
+struct shell {
+    shell_opts o;
+    char port[256], db_path[256];
+    link *ln;
+    int link_down;
+    double rate_hz;
+
+    store *st;
+    int64_t session, run_id, model_id;
+    mount_params params;
+    effect_set eff;
+
+    sweep *sw;
+    sweep_interlock il;
+    int busy;
+    ml_status prog_status;
+    char prog_msg[ML_ERR_MSG];
+    mount_test run_test;
+
+    sweep_sample *ring;
+    size_t rcap, rhead, rn;
+
+    double *bt, *bi, *bx, *bf, *ba;  /* the step being recorded */
+    size_t bn, bcap;
+
+    pend pend[MAX_PEND];
+    int npend;
+
+    shell_result *res;
+    size_t nres, rescap;
+    shell_event ev[SHELL_EVENT_KEEP];
+    size_t nev;
+
+    double t0;
+    char last_error[ML_ERR_MSG];
+    unsigned flags;            /* accumulated during a turn */
+};
+
+shell_opts shell_opts_default(void)
+{
+    shell_opts o;
+    memset(&o, 0, sizeof o);
+    o.port = "sim";
+    o.ring_samples = 65536;
+    return o;
+}
+
+/* ---- small helpers ---------------------------------------------------- */
+
+static double host_s(const shell *sh) { return link_now() - sh->t0; }
+
+static void remember_error(shell *sh, const ml_err *e)
+{
+    snprintf(sh->last_error, sizeof sh->last_error, "%s", e->msg[0] ? e->msg : ml_status_str(e->code));
+}
+
+static void log_event(shell *sh, sweep_level lv, int line, const char *text)
+{
+    shell_event *x = &sh->ev[sh->nev % SHELL_EVENT_KEEP];
+    x->t_host = host_s(sh);
+    x->level = lv;
+    x->line = line;
+    snprintf(x->text, sizeof x->text, "%s", text);
+    sh->nev++;
+    sh->flags |= SHELL_EVENT;
+}
+
+/* Record in the store (when a session is open) and in the event list. */
+static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int line, double t_rig, const char *text)
+{
+    log_event(sh, lv, line, text);
+    if (sh->st && sh->session) {
+        ml_err e = {0};
+        if (store_add_event(sh->st, sh->session, kind, t_rig, text, &e) != ML_OK)
+            remember_error(sh, &e);
+    }
+}
+
+static ml_status grow_buffer(shell *sh)
+{
+    size_t cap = sh->bcap ? 2 * sh->bcap : 16384;
+    double **arrs[5] = {&sh->bt, &sh->bi, &sh->bx, &sh->bf, &sh->ba};
+    for (int k = 0; k < 5; k++) {
+        double *p = realloc(*arrs[k], cap * sizeof **arrs[k]);
+        if (!p)
+            return ML_ENOMEM;
+        *arrs[k] = p;
+    }
+    sh->bcap = cap;
+    return ML_OK;
+}
+
+/* ---- the session ----------------------------------------------------- */
+
+static ml_status ensure_session(shell *sh, ml_err *e)
+{
+    if (!sh->st || sh->session)
+        return ML_OK;
+    const proto_desc *d = link_desc(sh->ln);
+    char json[512];
+    int64_t rig_id = 0;
+    if (d) {
+        char fw[PROTO_FW_LEN + 1];
+        memcpy(fw, d->fw, PROTO_FW_LEN);
+        fw[PROTO_FW_LEN] = 0;
+        snprintf(json, sizeof json,
+                 "{\"fw\": \"%s\", \"version\": %u, \"rate_hz\": %u, \"tests\": %u, \"caps\": %u, "
+                 "\"coil_limit_a\": %.17g, \"gap_current_a\": %.17g, \"travel_mm\": %.17g, \"freq_max_hz\": %.17g}",
+                 fw, (unsigned)d->version, (unsigned)d->rate_hz, (unsigned)d->tests, (unsigned)d->caps,
+                 d->coil_limit_a, d->gap_current_a, d->travel_mm, d->freq_max_hz);
+        if (store_add_rig(sh->st, fw, json, &rig_id, e) != ML_OK)
+            return e->code;
+    }
+    const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
+    store_session_spec spec = {
+        .operator_ = op,
+        .note = sh->o.session_note,
+        .rig_id = rig_id,
+        .sample_rate_hz = sh->rate_hz,
+        .params = &sh->params,
+        .effects = &sh->eff,
+        .model_id = sh->model_id,
+    };
+    return store_begin_session(sh->st, &spec, &sh->session, e);
+}
+
+/* ---- rig commands ----------------------------------------------------- */
+
+static ml_status to_proto(shell *sh, const sweep_cmd *c, proto_cmd *out, ml_err *e)
+{
+    switch (c->kind) {
+    case SWEEP_CMD_TEST:
+        *out = link_cmd_test((mount_test)(int)c->value);
+        return ML_OK;
+    case SWEEP_CMD_BIAS:
+        *out = link_cmd_value(PROTO_SET_BIAS, c->value);
+        return ML_OK;
+    case SWEEP_CMD_OSC:
+        *out = link_cmd_value(PROTO_SET_OSC, c->value);
+        return ML_OK;
+    case SWEEP_CMD_AMP:
+        *out = link_cmd_value(PROTO_SET_SHAKER, c->value);
+        return ML_OK;
+    case SWEEP_CMD_FREQ:
+        *out = link_cmd_value(PROTO_SET_FREQ, c->value);
+        return ML_OK;
+    case SWEEP_CMD_STREAM:
+        *out = link_cmd_stream(c->value != 0);
+        return ML_OK;
+    case SWEEP_CMD_TARE:
+        *out = link_cmd_plain(PROTO_ZERO);
+        return ML_OK;
+    case SWEEP_CMD_SAFE:
+        *out = link_cmd_plain(PROTO_SAFE);
+        return ML_OK;
+    case SWEEP_CMD_CONTROLLER: {
+        /* the rig runs what its firmware runs: Tustin biquads at its own rate */
+        sim_ctrl_sos sos;
+        memset(&sos, 0, sizeof sos);
+        if (c->text[0]) {
+            tf h;
+            if (tf_parse(&h, c->text, e) != ML_OK ||
+                tf_tustin(&h, sh->rate_hz > 0 ? sh->rate_hz : 10000, 0, &sos, e) != ML_OK)
+                return ml_err_prefix(e, "controller '%s': ", c->text);
+        }
+        *out = link_cmd_sos(&sos);
+        return ML_OK;
+    }
+    default:
+        return ml_err_set(e, ML_EINVAL, "unknown rig command %d", (int)c->kind);
+    }
+}
+
+static void send_cmd(shell *sh, const sweep_action *a)
+{
+    proto_cmd pc;
+    uint16_t tag = 0;
+    ml_err e = {0};
+    double now = host_s(sh);
+    if (to_proto(sh, &a->cmd, &pc, &e) != ML_OK || link_send(sh->ln, &pc, &tag, &e) != ML_OK ||
+        sh->npend >= MAX_PEND) {
+        if (e.code == ML_OK)
+            ml_err_set(&e, ML_EIO, "too many commands in flight");
+        remember_error(sh, &e);
+        if (sweep_get_state(sh->sw) == SWEEP_FINISHING)
+            sweep_on_ack(sh->sw, a->seq, 1, NAN, now); /* going to rest regardless: the rig's watchdog
+                                                          drops the drive when the link is gone */
+        else
+            sweep_fail(sh->sw, e.code == ML_EINTERLOCK || e.code == ML_ERANGE ? ML_EPROTO : e.code, e.msg, now);
+        return;
+    }
+    sh->pend[sh->npend++] = (pend){tag, a->seq};
+}
+
+/* ---- steps ------------------------------------------------------------ */
+
+static void analyse_step(shell *sh, const sweep_action *a)
+{
+    shell_result r;
+    memset(&r, 0, sizeof r);
+    r.run_no = a->run_no;
+    r.step_no = a->step_no;
+    r.test = a->sp.test;
+    r.sp = a->sp;
+    r.nsamples = sh->bn;
+    ml_err e = {0};
+    store_result sr;
+    memset(&sr, 0, sizeof sr);
+    int have_fit = 0;
+    if (a->sp.freq_hz > 0 && sh->bn > 4 * NHARM + 4) {
+        const double *in = (r.test == TEST_STIFFNESS || r.test == TEST_TUNING) ? sh->bx : sh->bi;
+        const double *out = r.test == TEST_PLUNGER ? sh->ba : sh->bf;
+        phasor_step ps;
+        if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, sh->bt, in, out,
+                                  r.test == TEST_TUNING ? sh->bi : NULL, sh->bn, NHARM, &ps, &e) == ML_OK) {
+            phasor_predict(&ps, &sh->params, &sh->eff);
+            r.meas = ps.h[0].v;
+            r.se = ps.h[0].se;
+            r.model = ps.pred[0];
+            r.resid = phasor_nresid(&ps, 0);
+            r.thd = ps.thd;
+            r.ok = 1;
+            have_fit = sine_fit_channel(sh->bt, sh->bi, sh->bn, a->sp.freq_hz, NHARM, &sr.current, NULL) == ML_OK &&
+                       sine_fit_channel(sh->bt, sh->bx, sh->bn, a->sp.freq_hz, NHARM, &sr.disp, NULL) == ML_OK &&
+                       sine_fit_channel(sh->bt, sh->bf, sh->bn, a->sp.freq_hz, NHARM, &sr.force, NULL) == ML_OK;
+            sr.tf = r.meas;
+            sr.tf_se = r.se;
+            sr.derived = cabs(r.meas);
+        } else {
+            char msg[ML_ERR_MSG + 64];
+            snprintf(msg, sizeof msg, "step %d.%d at %g Hz not analysed: %s", a->run_no, a->step_no, a->sp.freq_hz,
+                     e.msg);
+            record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
+        }
+    }
+    if (sh->st && sh->run_id) {
+        int64_t step_id = 0;
+        ml_err se = {0};
+        ml_status st = store_tx_begin(sh->st, &se);
+        if (st == ML_OK)
+            st = store_begin_step(sh->st, sh->run_id, a->step_no, a->sp.freq_hz, a->sp.bias_a, a->sp.osc_a,
+                                  a->sp.amp_mm, &step_id, &se);
+        if (st == ML_OK && sh->bn)
+            st = store_append_samples(sh->st, step_id, sh->bt, sh->bi, sh->bx, sh->bf, NULL, sh->bn, &se);
+        if (st == ML_OK)
+            st = store_end_step(sh->st, step_id, have_fit ? &sr : NULL, &se);
+        if (st == ML_OK)
+            st = store_tx_commit(sh->st, &se);
+        if (st != ML_OK) {
+            store_tx_rollback(sh->st);
+            remember_error(sh, &se);
+            sweep_fail(sh->sw, ML_EDB, se.msg, host_s(sh));
+        } else {
+            r.step_id = step_id;
+        }
+    }
+    if (sh->nres == sh->rescap) {
+        size_t cap = sh->rescap ? 2 * sh->rescap : 64;
+        shell_result *p = realloc(sh->res, cap * sizeof *p);
+        if (!p) {
+            sweep_fail(sh->sw, ML_ENOMEM, "out of memory for step results", host_s(sh));
+            return;
+        }
+        sh->res = p;
+        sh->rescap = cap;
+    }
+    sh->res[sh->nres++] = r;
+    sh->flags |= SHELL_STEP;
+}
+
+static void begin_run(shell *sh, const sweep_action *a)
+{
+    sh->run_test = a->sp.test;
+    sh->run_id = 0;
+    if (!sh->st)
+        return;
+    ml_err e = {0};
+    char plan[160];
+    snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)", mount_test_name(a->sp.test),
+             a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
+    if (ensure_session(sh, &e) != ML_OK ||
+        store_begin_run(sh->st, sh->session, a->run_no, a->sp.test, plan, &sh->run_id, &e) != ML_OK) {
+        remember_error(sh, &e);
+        sweep_fail(sh->sw, ML_EDB, e.msg, host_s(sh));
+    }
+}
+
+static void finished(shell *sh)
+{
+    ml_err e = {0};
+    sh->prog_status = sweep_status(sh->sw, &e);
+    snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
+    sh->busy = 0;
+    sh->flags |= SHELL_FINISHED | SHELL_STATE;
+    if (sh->prog_status != ML_OK)
+        sh->flags |= SHELL_ABORTED;
+}
+
+static void handle(shell *sh, const sweep_action *a)
+{
+    switch (a->kind) {
+    case SWEEP_ACT_SEND:
+        send_cmd(sh, a);
+        break;
+    case SWEEP_ACT_RUN_BEGIN:
+        begin_run(sh, a);
+        sh->flags |= SHELL_STATE;
+        break;
+    case SWEEP_ACT_STEP:
+        analyse_step(sh, a);
+        sh->bn = 0;
+        sh->flags |= SHELL_STATE;
+        break;
+    case SWEEP_ACT_RUN_END:
+        break;
+    case SWEEP_ACT_EVENT:
+        record_event(sh, strncmp(a->text, "limit", 5) == 0 ? STORE_EV_LIMIT : STORE_EV_INFO, a->level, a->line,
+                     NAN, a->text);
+        break;
+    case SWEEP_ACT_NOTE:
+        log_event(sh, SWEEP_INFO, a->line, a->text);
+        if (sh->st && sh->session) {
+            ml_err e = {0};
+            if (store_add_note(sh->st, sh->session, a->text, &e) != ML_OK)
+                remember_error(sh, &e);
+        }
+        break;
+    case SWEEP_ACT_FINISHED:
+        finished(sh);
+        break;
+    default:
+        break;
+    }
+}
+
+static void drain(shell *sh)
+{
+    sweep_action a;
+    while (sweep_next_action(sh->sw, &a))
+        handle(sh, &a);
+}
+
+/* ---- new / free --------------------------------------------------------- */
+
+/* The rig may be stricter than the table: take the tighter of each limit. */
+static void tighten(sweep_interlock *il, const proto_desc *d)
+{
+    if (!d)
+        return;
+    if (d->coil_limit_a > 0 && d->coil_limit_a < il->coil_rating_a)
+        il->coil_rating_a = d->coil_limit_a;
+    if (d->gap_current_a > 0 && d->gap_current_a < il->gap_close_a)
+        il->gap_close_a = d->gap_current_a;
+    if (d->travel_mm > 0 && d->travel_mm < il->shaker_max_mm)
+        il->shaker_max_mm = d->travel_mm;
+    if (d->freq_max_hz > 0 && d->freq_max_hz < il->freq_max_hz)
+        il->freq_max_hz = d->freq_max_hz;
+}
+
+shell *shell_new(const shell_opts *o, ml_err *e)
+{
+    shell *sh = calloc(1, sizeof *sh);
+    if (!sh) {
+        ml_err_set(e, ML_ENOMEM, "out of memory for the shell");
+        return NULL;
+    }
+    sh->o = *o;
+    sh->t0 = link_now();
+    snprintf(sh->port, sizeof sh->port, "%s", o->port ? o->port : "sim");
+    if (o->db_path)
+        snprintf(sh->db_path, sizeof sh->db_path, "%s", o->db_path);
+    sh->rcap = o->ring_samples ? o->ring_samples : 65536;
+    sh->ring = calloc(sh->rcap, sizeof *sh->ring);
+    sh->params = params_nominal();
+    sh->eff = effects_none();
+    if (!sh->ring || grow_buffer(sh) != ML_OK) {
+        ml_err_set(e, ML_ENOMEM, "out of memory for the sample buffers");
+        goto fail;
+    }
+    if (o->db_path) {
+        if (store_open(&sh->st, o->db_path, 0, e) != ML_OK)
+            goto fail;
+        if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, e) != ML_OK)
+            goto fail;
+    }
+    link_opts lo = link_opts_default();
+    if (link_open(&sh->ln, sh->port, &lo, e) != ML_OK) {
+        ml_err_prefix(e, "rig %s: ", sh->port);
+        goto fail;
+    }
+    const proto_desc *d = link_desc(sh->ln);
+    sh->rate_hz = d ? d->rate_hz : 0;
+    sh->il = sweep_interlock_default();
+    tighten(&sh->il, d);
+    sweep_config cfg = sweep_config_default();
+    cfg.interlock = sh->il;
+    cfg.start = sweep_settings_default(&sh->il);
+    sh->sw = sweep_new(&cfg, e);
+    if (!sh->sw)
+        goto fail;
+    if (!o->defer_session && ensure_session(sh, e) != ML_OK)
+        goto fail;
+    return sh;
+fail:
+    shell_free(sh);
+    return NULL;
+}
+
+void shell_free(shell *sh)
+{
+    if (!sh)
+        return;
+    if (sh->ln && sh->sw && sh->busy) {
+        /* return the rig to rest before leaving: a bounded wait for the acks */
+        sweep_fail(sh->sw, ML_ECANCEL, "the shell closed with a program running", host_s(sh));
+        drain(sh);
+        for (int i = 0; i < 100 && sh->busy; i++)
+            shell_poll(sh, 20, NULL, 0, NULL);
+    }
+    link_close(sh->ln);
+    if (sh->st) {
+        if (sh->session) {
+            ml_err e = {0};
+            store_end_session(sh->st, sh->session, &e);
+        }
+        store_close(sh->st);
+    }
+    sweep_free(sh->sw);
+    free(sh->ring);
+    free(sh->bt), free(sh->bi), free(sh->bx), free(sh->bf), free(sh->ba);
+    free(sh->res);
+    free(sh);
+}
+
+/* ---- the turn ------------------------------------------------------------ */
+
+static void take_samples(shell *sh)
+{
+    link_sample buf[READ_BATCH];
+    size_t n;
+    while ((n = link_read_samples(sh->ln, buf, READ_BATCH)) > 0) {
+        for (size_t k = 0; k < n; k++) {
+            sweep_sample s = {buf[k].t, buf[k].current_a, buf[k].disp_mm, buf[k].force_n};
+            sh->ring[sh->rhead] = s;
+            sh->rhead = (sh->rhead + 1) % sh->rcap;
+            if (sh->rn < sh->rcap)
+                sh->rn++;
+            int in = sweep_on_sample(sh->sw, &s);
+            if (in == SWEEP_IN_FIRST)
+                sh->bn = 0;
+            if (in) {
+                if (sh->bn == sh->bcap && grow_buffer(sh) != ML_OK) {
+                    sweep_fail(sh->sw, ML_ENOMEM, "out of memory for a step's samples", host_s(sh));
+                } else {
+                    sh->bt[sh->bn] = s.t;
+                    sh->bi[sh->bn] = s.current_a;
+                    sh->bx[sh->bn] = s.disp_mm;
+                    sh->bf[sh->bn] = s.force_n;
+                    sh->ba[sh->bn] = buf[k].accel_ms2;
+                    sh->bn++;
+                }
+            }
+            drain(sh);
+        }
+        sh->flags |= SHELL_SAMPLES;
+    }
+}
+
+static void take_acks(shell *sh)
+{
+    link_ack a;
+    while (link_next_ack(sh->ln, &a)) {
+        uint32_t seq = 0;
+        for (int i = 0; i < sh->npend; i++)
+            if (sh->pend[i].tag == a.tag) {
+                seq = sh->pend[i].seq;
+                sh->pend[i] = sh->pend[--sh->npend];
+                break;
+            }
+        if (!seq)
+            continue;
+        if (a.status != ML_OK) {
+            char what[64], msg[SWEEP_TEXT_LEN];
+            proto_cmd pc = {.id = a.cmd};
+            link_cmd_describe(&pc, what, sizeof what);
+            snprintf(msg, sizeof msg, "the rig refused %s (%s, limit %g)", what, ml_status_str(a.status), a.detail);
+            record_event(sh, STORE_EV_FAULT, SWEEP_ALARM, 0, NAN, msg);
+        }
+        sweep_on_ack(sh->sw, seq, a.status == ML_OK, a.t_effect, host_s(sh));
+        drain(sh);
+    }
+}
+
+static void take_faults(shell *sh)
+{
+    proto_fault f;
+    while (link_next_fault(sh->ln, &f)) {
+        static const char *const names[] = {"none", "watchdog", "clamp", "interlock", "travel", "overrun"};
+        char msg[SWEEP_TEXT_LEN];
+        snprintf(msg, sizeof msg, "rig fault %s %s: value %g, limit %g", f.code < 6 ? names[f.code] : "?",
+                 f.active ? "raised" : "cleared", f.value, f.limit);
+        record_event(sh, STORE_EV_FAULT, f.active ? SWEEP_ALARM : SWEEP_INFO, 0,
+                     sh->rate_hz > 0 ? f.sample_index / sh->rate_hz : NAN, msg);
+        /* the rig has turned its drive off (watchdog, travel): the program cannot go on */
+        if (f.active && (f.code == PROTO_FAULT_WATCHDOG || f.code == PROTO_FAULT_TRAVEL))
+            sweep_fail(sh->sw, ML_ELIMIT, msg, host_s(sh));
+        drain(sh);
+    }
+}
+
+unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra, ml_err *e)
+{
+    struct pollfd fds[17];
+    int n = 0, lfd = link_fd(sh->ln);
+    if (lfd >= 0)
+        fds[n++] = (struct pollfd){lfd, POLLIN, 0};
+    int first_extra = n;
+    for (int i = 0; i < nextra && n < 17; i++) {
+        fds[n] = extra[i];
+        fds[n++].revents = 0;
+    }
+    int cap = (int)(LINK_POLL_MAX_S * 1000);
+    if (timeout_ms < 0 || timeout_ms > cap)
+        timeout_ms = cap;
+    sh->flags = 0;
+    if (poll(fds, (nfds_t)n, timeout_ms) < 0 && errno != EINTR) {
+        ml_err_set(e, ML_EIO, "poll: %s", strerror(errno));
+        return 0;
+    }
+    for (int i = 0; i < nextra && first_extra + i < n; i++) {
+        extra[i].revents = fds[first_extra + i].revents;
+        if (extra[i].revents)
+            sh->flags |= SHELL_EXTRA;
+    }
+    ml_err le = {0};
+    link_state before = link_state_of(sh->ln);
+    int ev = link_poll(sh->ln, link_now(), &le);
+    if (ev & LINK_EV_STATE) {
+        link_state now = link_state_of(sh->ln);
+        sh->flags |= SHELL_STATE;
+        if (now == LINK_LOST && before != LINK_LOST) {
+            char msg[SWEEP_TEXT_LEN];
+            snprintf(msg, sizeof msg, "link lost: %s", le.msg[0] ? le.msg : "the rig went silent");
+            sh->link_down = 1;
+            remember_error(sh, &le);
+            record_event(sh, STORE_EV_LINK, SWEEP_ALARM, 0, NAN, msg);
+            sweep_fail(sh->sw, ML_ELINK, msg, host_s(sh));
+            drain(sh);
+        } else if (now == LINK_UP) {
+            sweep_rig_reset(sh->sw);
+            sh->link_down = 0;
+            record_event(sh, STORE_EV_LINK, SWEEP_INFO, 0, NAN, "link up");
+        }
+    }
+    take_samples(sh);
+    take_acks(sh);
+    take_faults(sh);
+    sweep_on_tick(sh->sw, host_s(sh));
+    drain(sh);
+    if (sh->link_down)
+        sh->flags |= SHELL_LINK_DOWN;
+    if ((sh->flags & SHELL_ABORTED) && e)
+        ml_err_set(e, sh->prog_status, "%s", sh->prog_msg);
+    return sh->flags;
+}
+
+/* ---- operator commands --------------------------------------------------- */
+
+static ml_status start_program(shell *sh, const sweep_program *p, ml_err *e)
+{
+    if (sh->link_down)
+        return ml_err_set(e, ML_ELINK, "the link to the rig is down");
+    if (ensure_session(sh, e) != ML_OK)
+        return e->code;
+    if (sweep_start(sh->sw, p, host_s(sh), e) != ML_OK)
+        return e->code;
+    sh->busy = 1;
+    sh->prog_status = ML_OK;
+    sh->prog_msg[0] = 0;
+    drain(sh);
+    return ML_OK;
+}
+
+static sweep_settings present(const shell *sh)
+{
+    sweep_progress pr;
+    sweep_get_progress(sh->sw, &pr);
+    return pr.now;
+}
+
+ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_err *e)
+{
+    if (sh->busy)
+        return ml_err_set(e, ML_EINVAL, "a program is running");
+    sweep_program p;
+    sweep_settings now = present(sh);
+    if (script_parse(text, name, &now, &sh->il, &p, NULL, e) != ML_OK)
+        return e->code;
+    ml_status st = start_program(sh, &p, e);
+    sweep_program_free(&p);
+    return st;
+}
+
+ml_status shell_command(shell *sh, const char *line, ml_err *e)
+{
+    char word[16] = "";
+    sscanf(line, " %15s", word);
+    if (strcmp(word, "stop") == 0) {
+        shell_stop(sh);
+        return ML_OK;
+    }
+    if (strcmp(word, "hold") == 0) {
+        shell_hold(sh);
+        return ML_OK;
+    }
+    if (strcmp(word, "resume") == 0) {
+        shell_resume(sh);
+        return ML_OK;
+    }
+    sweep_program p;
+    sweep_settings now = present(sh);
+    if (script_parse_line(line, &now, &sh->il, &p, e) != ML_OK)
+        return e->code;
+    ml_status st = ML_OK;
+    if (sh->busy) {
+        if (p.nops == 1 && p.ops[0].kind == SWEEP_OP_NOTE) {
+            record_event(sh, STORE_EV_NOTE, SWEEP_INFO, 0, NAN, p.ops[0].text);
+            if (sh->st && sh->session) {
+                ml_err ne = {0};
+                if (store_add_note(sh->st, sh->session, p.ops[0].text, &ne) != ML_OK)
+                    remember_error(sh, &ne);
+            }
+        } else {
+            st = ml_err_set(e, ML_EINVAL, "a program is running: only note, stop, hold and resume now");
+        }
+    } else {
+        st = start_program(sh, &p, e);
+    }
+    sweep_program_free(&p);
+    return st;
+}
+
+void shell_stop(shell *sh)
+{
+    sweep_stop(sh->sw, host_s(sh));
+    drain(sh);
+}
+void shell_hold(shell *sh)
+{
+    sweep_hold(sh->sw, host_s(sh));
+    drain(sh);
+}
+void shell_resume(shell *sh)
+{
+    sweep_resume(sh->sw, host_s(sh));
+    drain(sh);
+}
+
+ml_status shell_program_status(const shell *sh, ml_err *e)
+{
+    if (sh->prog_status != ML_OK)
+        return ml_err_set(e, sh->prog_status, "%s", sh->prog_msg);
+    return ML_OK;
+}
+
+int shell_busy(const shell *sh) { return sh->busy; }
+
+/* ---- views ------------------------------------------------------------------- */
+
+void shell_get_status(const shell *sh, shell_status *out)
+{
+    memset(out, 0, sizeof *out);
+    snprintf(out->port, sizeof out->port, "%s", sh->port);
+    link_stats ls;
+    link_get_stats(sh->ln, &ls);
+    out->link_up = ls.state == LINK_UP;
+    out->rate_hz = sh->rate_hz;
+    out->samples = ls.samples;
+    out->crc_errors = ls.crc_errors;
+    out->dropped = ls.dropped + ls.samples_lost;
+    out->store_open = sh->st != NULL;
+    out->session_id = sh->session;
+    snprintf(out->db_path, sizeof out->db_path, "%s", sh->db_path);
+    snprintf(out->last_error, sizeof out->last_error, "%s", sh->last_error);
+}
+
+void shell_get_progress(const shell *sh, sweep_progress *out) { sweep_get_progress(sh->sw, out); }
+
+size_t shell_scope(const shell *sh, sweep_sample *out, size_t max)
+{
+    size_t n = sh->rn < max ? sh->rn : max;
+    size_t start = (sh->rhead + sh->rcap - n) % sh->rcap;
+    for (size_t k = 0; k < n; k++)
+        out[k] = sh->ring[(start + k) % sh->rcap];
+    return n;
+}
+
+size_t shell_result_count(const shell *sh) { return sh->nres; }
+
+const shell_result *shell_result_at(const shell *sh, size_t i) { return i < sh->nres ? &sh->res[i] : NULL; }
+
+size_t shell_event_count(const shell *sh) { return sh->nev; }
+
+const shell_event *shell_event_at(const shell *sh, size_t i)
+{
+    if (i >= sh->nev || sh->nev - i > SHELL_EVENT_KEEP)
+        return NULL;
+    return &sh->ev[i % SHELL_EVENT_KEEP];
+}
