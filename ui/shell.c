@@ -41,7 +41,7 @@ typedef struct pend {
 struct shell {
     shell_opts o;
     char port[256], db_path[256];
-    link *ln;
+    ml_link *ln;
     int link_down;
     double rate_hz;
 

@@ -1,0 +1,305 @@
+/*
+ * cli_run.c - `mountlab run SCRIPT`: a console script, headless.
+ *
+ *     mountlab [--db PATH] [--port PORT] run SCRIPT|- [--json] [--quiet]
+ *
+ * The whole script is parsed and checked first (core/script): a bad line or
+ * an interlock refuses it with exit status 2, every bad line named
+ * ("sweep.txt:7: ..."), before the rig is opened or the store touched.
+ * Otherwise one run is one session: the shell (ui/shell) opens the rig and
+ * the store, runs the program, records every step, and returns the rig to
+ * rest.  Progress goes to stderr, one line per step; the results to stdout,
+ * a table per run (frequency, measured transfer function with standard
+ * errors, the adopted model's value, the normalised residual), or one JSON
+ * object with --json.  Exit 0 done, 1 failed at run time (link lost, a
+ * limit tripped: the event is recorded and the coil zeroed), 2 refused.
+ */
+#include <errno.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/script.h"
+#include "ui/cli.h"
+#include "ui/shell.h"
+
+#define SCRIPT_MAX (1u << 20)
+
+static volatile sig_atomic_t interrupted;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    interrupted = 1;
+}
+
+static char *read_script(const char *path, ml_err *e)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f) {
+        ml_err_set(e, ML_EINVAL, "open %s: %s", path, strerror(errno));
+        return NULL;
+    }
+    char *buf = malloc(SCRIPT_MAX + 1);
+    size_t n = buf ? fread(buf, 1, SCRIPT_MAX + 1, f) : 0;
+    int bad = !buf || ferror(f);
+    if (f != stdin)
+        fclose(f);
+    if (bad) {
+        free(buf);
+        ml_err_set(e, buf ? ML_EIO : ML_ENOMEM, "read %s failed", path);
+        return NULL;
+    }
+    if (n > SCRIPT_MAX) {
+        free(buf);
+        ml_err_set(e, ML_EINVAL, "%s: longer than %u bytes", path, SCRIPT_MAX);
+        return NULL;
+    }
+    if (memchr(buf, 0, n)) {
+        free(buf);
+        ml_err_set(e, ML_EPARSE, "%s: contains a NUL byte (not a text file)", path);
+        return NULL;
+    }
+    buf[n] = 0;
+    return buf;
+}
+
+/* Every line of a multi-line message, prefixed. */
+static int refuse(const ml_err *e)
+{
+    const char *p = e->msg;
+    while (*p) {
+        const char *nl = strchr(p, '\n');
+        int len = nl ? (int)(nl - p) : (int)strlen(p);
+        fprintf(stderr, "mountlab run: %.*s\n", len, p);
+        p += len + (nl != NULL);
+    }
+    return ml_status_exit(e->code);
+}
+
+static double deg(double complex z) { return carg(z) * 180.0 / M_PI; }
+
+static void print_json_string(const char *s)
+{
+    putchar('"');
+    for (; *s; s++) {
+        unsigned char c = (unsigned char)*s;
+        if (c == '"' || c == '\\')
+            printf("\\%c", c);
+        else if (c < 0x20)
+            printf("\\u%04x", c);
+        else
+            putchar(c);
+    }
+    putchar('"');
+}
+
+static void print_tables(const shell *sh)
+{
+    int run = -1;
+    for (size_t i = 0; i < shell_result_count(sh); i++) {
+        const shell_result *r = shell_result_at(sh, i);
+        if (r->run_no != run) {
+            run = r->run_no;
+            printf("%s# run %d: %s, bias %g A, osc %g A, amp %g mm; %s in %s\n", i ? "\n" : "", run,
+                   mount_test_name(r->test), r->sp.bias_a, r->sp.osc_a, r->sp.amp_mm,
+                   r->test == TEST_ACTUATOR || r->test == TEST_PLUNGER ? "|F/I|" : "|K|", mount_test_unit(r->test));
+            printf("%10s %12s %10s %10s %9s %12s %10s %8s\n", "freq_hz", "mag", "mag_se", "phase_deg", "phase_se",
+                   "model_mag", "model_deg", "resid");
+        }
+        if (!r->ok) {
+            printf("%10.4g %12s\n", r->sp.freq_hz, "(no fit)");
+            continue;
+        }
+        double mag = cabs(r->meas);
+        printf("%10.4g %12.6g %10.3g %10.4f %9.4f %12.6g %10.4f %8.3f\n", r->sp.freq_hz, mag, r->se, deg(r->meas),
+               mag > 0 ? r->se / mag * 180 / M_PI : NAN, cabs(r->model), deg(r->model), r->resid);
+    }
+}
+
+static void print_num(const char *key, double v, int comma)
+{
+    if (isfinite(v))
+        printf("\"%s\": %.10g%s", key, v, comma ? ", " : "");
+    else
+        printf("\"%s\": null%s", key, comma ? ", " : "");
+}
+
+static void print_json(const shell *sh, int code, const ml_err *e)
+{
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    printf("{\"session\": %lld, \"exit\": %d, \"error\": ", (long long)ss.session_id, code);
+    if (code)
+        print_json_string(e->msg);
+    else
+        printf("null");
+    printf(", \"runs\": [");
+    int run = -1;
+    for (size_t i = 0; i < shell_result_count(sh); i++) {
+        const shell_result *r = shell_result_at(sh, i);
+        if (r->run_no != run) {
+            printf("%s{\"run\": %d, \"test\": \"%s\", \"unit\": \"%s\", ", run >= 0 ? "]}, " : "", r->run_no,
+                   mount_test_name(r->test), mount_test_unit(r->test));
+            print_num("bias_a", r->sp.bias_a, 1);
+            print_num("osc_a", r->sp.osc_a, 1);
+            print_num("amp_mm", r->sp.amp_mm, 1);
+            printf("\"steps\": [");
+            run = r->run_no;
+        } else {
+            printf(", ");
+        }
+        double mag = cabs(r->meas);
+        printf("{\"step\": %d, \"n\": %zu, \"ok\": %s, ", r->step_no, r->nsamples, r->ok ? "true" : "false");
+        print_num("freq_hz", r->sp.freq_hz, 1);
+        print_num("re", creal(r->meas), 1);
+        print_num("im", cimag(r->meas), 1);
+        print_num("se", r->se, 1);
+        print_num("mag", mag, 1);
+        print_num("phase_deg", deg(r->meas), 1);
+        print_num("phase_se_deg", mag > 0 ? r->se / mag * 180 / M_PI : NAN, 1);
+        print_num("model_re", creal(r->model), 1);
+        print_num("model_im", cimag(r->model), 1);
+        print_num("model_mag", cabs(r->model), 1);
+        print_num("model_phase_deg", deg(r->model), 1);
+        print_num("resid", r->ok ? r->resid : NAN, 1);
+        print_num("thd", r->thd, 0);
+        printf("}");
+    }
+    printf("%s], \"events\": [", run >= 0 ? "]}" : "");
+    int first = 1;
+    for (size_t i = 0; i < shell_event_count(sh); i++) {
+        const shell_event *ev = shell_event_at(sh, i);
+        if (!ev)
+            continue;
+        printf("%s{\"level\": \"%s\", \"line\": %d, \"text\": ", first ? "" : ", ", sweep_level_name(ev->level),
+               ev->line);
+        print_json_string(ev->text);
+        printf("}");
+        first = 0;
+    }
+    printf("]}\n");
+}
+
+static void progress(const shell *sh, size_t *shown_res, size_t *shown_ev, int quiet)
+{
+    for (; *shown_ev < shell_event_count(sh); (*shown_ev)++) {
+        const shell_event *ev = shell_event_at(sh, *shown_ev);
+        if (ev)
+            fprintf(stderr, "mountlab run: [%s]%s%.0d %s\n", sweep_level_name(ev->level), ev->line ? " line " : "",
+                    ev->line, ev->text);
+    }
+    for (; *shown_res < shell_result_count(sh); (*shown_res)++) {
+        const shell_result *r = shell_result_at(sh, *shown_res);
+        if (quiet)
+            continue;
+        sweep_progress pr;
+        shell_get_progress(sh, &pr);
+        fprintf(stderr, "mountlab run: run %d step %d (%d/%d) %s %.4g Hz: %.5g %s at %.2f deg, resid %.2f; %.0f s left\n",
+                r->run_no, r->step_no, pr.steps_done, pr.steps_total, mount_test_name(r->test), r->sp.freq_hz,
+                cabs(r->meas), mount_test_unit(r->test), deg(r->meas), r->resid, pr.remaining_s);
+    }
+}
+
+int cli_run(cli_ctx *c, int argc, char **argv)
+{
+    const char *path = NULL;
+    int json = 0, quiet = 0;
+    for (int i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--json") == 0)
+            json = 1;
+        else if (strcmp(argv[i], "--quiet") == 0)
+            quiet = 1;
+        else if (strcmp(argv[i], "-") == 0 || argv[i][0] != '-') {
+            if (path)
+                return cli_usage("run", "one SCRIPT only ('%s' and '%s')", path, argv[i]);
+            path = argv[i];
+        } else
+            return cli_usage("run", "unknown option '%s' (run SCRIPT|- [--json] [--quiet])", argv[i]);
+    }
+    if (!path)
+        return cli_usage("run", "needs a SCRIPT (a file, or - for stdin)");
+    ml_err e = {0};
+    char *text = read_script(path, &e);
+    if (!text)
+        return cli_fail(&e);
+
+    /* refuse a bad script before anything is opened, with the table's limits */
+    sweep_interlock il = sweep_interlock_default();
+    sweep_settings rest = sweep_settings_default(&il);
+    sweep_program check;
+    if (script_parse(text, path, &rest, &il, &check, NULL, &e) != ML_OK) {
+        free(text);
+        return refuse(&e);
+    }
+    int steps = sweep_program_steps(&check);
+    double dur = sweep_program_duration(&check, &rest);
+    sweep_program_free(&check);
+
+    const char *db = cli_db_path(c, &e);
+    if (!db) {
+        free(text);
+        return cli_fail(&e);
+    }
+    shell_opts o = shell_opts_default();
+    o.port = c->port;
+    o.db_path = db;
+    o.defer_session = 1;
+    char note[160];
+    snprintf(note, sizeof note, "mountlab run %s", path);
+    o.session_note = note;
+    shell *sh = shell_new(&o, &e);
+    if (!sh) {
+        free(text);
+        return cli_fail(&e);
+    }
+    /* again, now with the rig's own limits (it may be stricter) */
+    if (shell_load_script(sh, text, path, &e) != ML_OK) {
+        free(text);
+        shell_free(sh);
+        return refuse(&e);
+    }
+    free(text);
+    if (!quiet)
+        fprintf(stderr, "mountlab run: %s: %d steps, about %.0f s, on %s\n", path, steps, dur, c->port);
+
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+
+    size_t shown_res = 0, shown_ev = 0;
+    int stopping = 0;
+    for (;;) {
+        unsigned f = shell_poll(sh, 50, NULL, 0, NULL);
+        progress(sh, &shown_res, &shown_ev, quiet);
+        if (f & SHELL_FINISHED)
+            break;
+        if (interrupted && !stopping) {
+            stopping = 1;
+            fprintf(stderr, "mountlab run: interrupted: stopping\n");
+            shell_stop(sh);
+        }
+    }
+    progress(sh, &shown_res, &shown_ev, quiet);
+    ml_status st = shell_program_status(sh, &e);
+    int code = ml_status_exit(st);
+    if (st != ML_OK && code == 2)
+        code = 1; /* a refusal by the rig at run time is a run-time failure */
+    if (json)
+        print_json(sh, code, &e);
+    else
+        print_tables(sh);
+    fflush(stdout);
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    if (st != ML_OK)
+        fprintf(stderr, "mountlab run: failed: %s\n", e.msg);
+    else if (!quiet)
+        fprintf(stderr, "mountlab run: done: session %lld in %s\n", (long long)ss.session_id, ss.db_path);
+    shell_free(sh);
+    return code;
+}
