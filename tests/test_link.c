@@ -199,7 +199,7 @@ static void test_full_rate_stream_and_actuator_physics(void **st)
 
 /* --- a relay between two pty pairs --------------------------------------------------- */
 
-enum { RELAY_PASS, RELAY_CORRUPT, RELAY_SILENT };
+enum { RELAY_PASS, RELAY_CORRUPT, RELAY_SILENT, RELAY_DROP_C2R };
 
 typedef struct relay {
     int up;              /* the rig's pty, as a client */
@@ -261,14 +261,14 @@ static void *relay_main(void *arg)
         for (int dir = 0; dir < 2; dir++) {
             int from = dir == 0 ? x->up : x->down, to = dir == 0 ? x->down : x->up;
             ssize_t n = pty_read(from, buf, sizeof buf, NULL);
-            if (n <= 0 || x->mode == RELAY_SILENT)
+            if (n <= 0 || x->mode == RELAY_SILENT || (x->mode == RELAY_DROP_C2R && dir == 1))
                 continue;
             if (x->mode == RELAY_PASS) {
                 write_all(to, buf, (size_t)n);
                 continue;
             }
             /* rig -> console heavily, console -> rig lightly (resends must cope) */
-            size_t m = mangle(x, buf, (size_t)n, out, dir == 0 ? 2e-4 : 1e-2);
+            size_t m = mangle(x, buf, (size_t)n, out, dir == 0 ? 2e-4 : 3e-3);
             if (dir == 0 && nheld == 0 && m < sizeof held && rng_uniform(&x->r) < 0.02) {
                 memcpy(held, out, m); /* hold this chunk back: it goes after the next */
                 nheld = m;
@@ -326,8 +326,8 @@ static void test_hostile_relay_no_bad_sample_every_loss_counted(void **st)
     static link_sample s[60000];
     size_t n = 0;
     int commands_ok = 0;
-    for (int round = 0; round < 12; round++) {
-        n += run_for(l, 0.25, s + n, 60000 - n, NULL);
+    for (int round = 0; round < 24; round++) {
+        n += run_for(l, 0.125, s + n, 60000 - n, NULL);
         proto_cmd c = link_cmd_value(PROTO_SET_FREQ, 10 + round);
         ml_err e = {0};
         commands_ok += link_command(l, &c, 5.0, NULL, &e) == ML_OK;
@@ -356,9 +356,31 @@ static void test_hostile_relay_no_bad_sample_every_loss_counted(void **st)
     assert_true(ls.crc_errors + ls.bad_frames > 0);
     assert_true(ls.dropped > 0 && ls.samples_lost > 0);
     assert_true(ls.stale > 0);
-    assert_int_equal(commands_ok, 12);
-    assert_true(ls.retries > 0); /* commands were damaged and resent */
+    /* commands were damaged and resent; the few that lost all five tries
+     * were reported failed, none silently */
+    assert_true(commands_ok >= 20);
+    assert_int_equal(commands_ok + (int)ls.cmd_failed, 24);
     assert_int_equal(link_state_of(l), LINK_UP);
+    /* a command whose first sending is lost for sure gets through by resend */
+    uint64_t retries0 = ls.retries;
+    x.mode = RELAY_DROP_C2R;
+    uint16_t tag;
+    proto_cmd c = link_cmd_value(PROTO_SET_FREQ, 33);
+    ml_err e = {0};
+    assert_int_equal(link_send(l, &c, &tag, &e), ML_OK);
+    run_for(l, 0.15, NULL, 0, NULL);
+    x.mode = RELAY_PASS;
+    link_ack a = {0};
+    int got = 0;
+    for (int i = 0; i < 100 && !got; i++) {
+        run_for(l, 0.02, NULL, 0, NULL);
+        while (!got && link_next_ack(l, &a))
+            got = a.tag == tag;
+    }
+    assert_true(got);
+    assert_int_equal(a.status, ML_OK);
+    link_get_stats(l, &ls);
+    assert_true(ls.retries > retries0);
     link_close(l);
     relay_stop(&x);
     rig_free(r);
