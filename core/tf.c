@@ -592,6 +592,12 @@ double complex tf_sos_response(const sim_ctrl_sos *c, double fs, double freq_hz)
     return tf_sos_eval(c, z) * zoh;
 }
 
+double complex tf_sos_sampled(const sim_ctrl_sos *c, double fs, double freq_hz)
+{
+    double complex z = cexp(I * 2 * M_PI * freq_hz / fs);
+    return tf_sos_eval(c, z) / z;
+}
+
 /* --- text ------------------------------------------------------------------- */
 
 static int put_poly(char *buf, int len, int at, const double *c, int deg)

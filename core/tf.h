@@ -99,6 +99,16 @@ double complex tf_sos_eval(const sim_ctrl_sos *c, double complex z);
  * images at w + 2 pi k/T are the plant's to filter). */
 double complex tf_sos_response(const sim_ctrl_sos *c, double fs, double freq_hz);
 
+/* The same output as a channel sampled at the controller's ticks reads it:
+ * the sample at t_{k+1} sees the value held since t_k, H_d(e^{jwT}) e^{-jwT}.
+ * Why it matters: the mount's force has a direct term G_s*i (eq. 4.24 tends
+ * to G_s), which the load cell, sampled in lockstep, reads as samples of the
+ * staircase rather than as its fundamental.  The tuning test's sampled
+ * F_T/X_e is then C_FTXe + (C_FTIs - G_s)*tf_sos_response + G_s*tf_sos_sampled
+ * (tests/test_tf.c checks it against sim.h to 1e-4); using tf_sos_response
+ * alone is within ~0.5% at 40 Hz, 2 kHz. */
+double complex tf_sos_sampled(const sim_ctrl_sos *c, double fs, double freq_hz);
+
 /* Write H as text that tf_parse reads back to the same coefficients
  * ("(0.3*s^2+4*s+5000)/(s^2+13.33*s+17333)", %.17g).  Returns the length
  * written, snprintf semantics. */

@@ -80,6 +80,12 @@ a=$("$M" model tuning --freq 100 --controller "0.5" --csv | csvf re 1)
 b=$("$M" model tuning --freq 100 --controller "0.5" --fs 1000 --csv | csvf re 1)
 awk -v a="$a" -v b="$b" 'BEGIN { exit !(a != b) }' && ok "--fs predicts with the sampled controller" || nok "--fs" "$a $b"
 
+# --fs against the virtual rig's time simulation (sim.h, measured by hand: 163.1595+79.9484j at 40 Hz,
+# controller at 2 kHz pre-warped at 40 Hz); the continuous H would give 163.003+78.862j
+out=$("$M" model tuning --freq 40 --controller "-(s+90)^2/(s*(s+240))" --fs 2000:40 --csv)
+re=$(printf '%s\n' "$out" | csvf re 1); im=$(printf '%s\n' "$out" | csvf im 1)
+near "$re" 163.1595 0.01 && near "$im" 79.9484 0.01 && ok "--fs matches the time simulation of the discrete controller" || nok "--fs vs sim" "$out"
+
 # --params: a file overrides the table (K_r only moves the real part)
 printf '# softer rubber\nK_r = 170\n' > "$tmp/p.txt"
 a=$("$M" model passive --freq 0.0001 --csv | csvf re 1)

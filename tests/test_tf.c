@@ -10,6 +10,8 @@
 
 #include <cmocka.h>
 
+#include "core/mount.h"
+#include "core/sim.h"
 #include "core/tf.h"
 
 static double rel(double complex a, double complex b) { return cabs(a - b) / cabs(b); }
@@ -243,12 +245,60 @@ static void test_sos_filter_run(void **st)
     assert_true(rel(meas, tf_eval(&h, I * 2 * M_PI * f)) < 1e-6);
 }
 
+/* What the rig runs is what the prediction uses: the virtual rig's time
+ * simulation (sim.h) with the Tustin sections uploaded measures F_T/X_e
+ * as the closed form predicts with H replaced by the held controller
+ * (tf_sos_response) for the plant's dynamics, and by the sampled staircase
+ * (tf_sos_sampled) for the coil's direct force G_s*i, which the force
+ * channel, sampled at the controller's ticks, reads without filtering. */
+static void test_discrete_controller_in_sim(void **st)
+{
+    (void)st;
+    ml_err e = {0};
+    tf h;
+    assert_int_equal(tf_parse(&h, "-(s+90)^2/(s*(s+240))", &e), ML_OK);
+    double dt = 1.0 / 2000, f = 40;
+    sim_config c = sim_config_default();
+    c.drive.test = TEST_TUNING;
+    c.drive.bias_a = 1.0;
+    c.drive.disp_mm = 0.05;
+    c.drive.freq_hz = f;
+    assert_int_equal(tf_tustin(&h, 1 / dt, f, &c.sos, &e), ML_OK);
+    sim *sm = sim_new(&c, dt, &e);
+    assert_non_null(sm);
+    sim_warm_start(sm);
+    sim_sample o;
+    int per = 50, n = per * 40; /* 40 periods of 50 samples */
+    for (int k = 0; k < 20 * per; k++)
+        sim_step(sm, &o);
+    double complex fx = 0, xx = 0;
+    for (int k = 0; k < n; k++) {
+        sim_step(sm, &o);
+        double complex ph = cexp(-I * 2 * M_PI * f * o.t);
+        fx += o.force_n * ph;
+        xx += o.disp_mm * ph;
+    }
+    sim_free(sm);
+    double complex meas = fx / xx, sc = I * 2 * M_PI * f;
+    double complex hz = tf_sos_response(&c.sos, 1 / dt, f), hs = tf_sos_sampled(&c.sos, 1 / dt, f);
+    double complex K = mount_c_ftxe(&c.p, sc), C = mount_c_ftis(&c.p, sc), G = c.p.G_s;
+    double complex want = K + (C - G) * hz + G * hs, held = mount_tuning(&c.p, sc, hz);
+    double complex cont = mount_tuning(&c.p, sc, tf_eval(&h, sc));
+    if (!(cabs(meas - want) < 1e-4 * cabs(want)))
+        fail_msg("sim measures %g%+gj, the sampled prediction is %g%+gj (held: %g%+gj, continuous H: %g%+gj)",
+                 creal(meas), cimag(meas), creal(want), cimag(want), creal(held), cimag(held), creal(cont),
+                 cimag(cont));
+    assert_true(cabs(held - meas) < 5e-3 * cabs(meas));    /* the hold alone: within 0.5% */
+    assert_true(cabs(cont - meas) > 10 * cabs(meas - want)); /* the continuous H is visibly off */
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_parse_examples), cmocka_unit_test(test_parse_refusals),
         cmocka_unit_test(test_format_roundtrip), cmocka_unit_test(test_to_ss),
         cmocka_unit_test(test_tustin), cmocka_unit_test(test_sos_filter_run),
+        cmocka_unit_test(test_discrete_controller_in_sim),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -14,7 +14,8 @@
  *                           mm (stiffness, tuning), A (actuator, plunger), N (transmissibility)
  *   --controller "H(s)"     tuning: I_s/X_e in A/mm; transmissibility: I_s/F_e in A/N
  *   --fs HZ[:WARP]          predict with the discrete controller the rig runs:
- *                           Tustin at HZ (pre-warped at WARP Hz), zero-order hold
+ *                           Tustin at HZ (pre-warped at WARP Hz), zero-order hold,
+ *                           the force sampled at the controller's ticks
  *   --effect NAME[:P=V,...] switch an effect on (repeatable; effects.md)
  *   --params FILE           "name = value" lines over the nominal parameters
  *   --json | --csv          machine-readable output (default: a table)
@@ -331,6 +332,25 @@ static void print_results(const model_opts *o, const double complex *r)
     }
 }
 
+/* With --fs the force is sampled at the controller's ticks: the coil's direct
+ * force (the high-frequency limit of the actuator path, G_s nominally, 0
+ * with eddy_lag) is read as samples of the held staircase, H_d e^{-jwT},
+ * rather than as its fundamental H_d ZOH (tf.h, tf_sos_sampled).  The
+ * difference passes through the fixture and the force channel's delay like
+ * any force on the chassis. */
+static double complex sampled_feedthrough(const model_opts *o, const sim_ctrl_sos *sos, double complex s,
+                                          double freq_hz, const mount_drive *d)
+{
+    effect_set bare = o->eff;
+    bare.on &= ~((1u << EFF_SENSOR_DELAY) | (1u << EFF_FIXTURE_COMPLIANCE));
+    mount_drive da = *d;
+    da.amp = cabs(d->h) * o->amp; /* the coil's current amplitude, for core_saturation */
+    double complex gff = mount_response(&o->p, &bare, TEST_ACTUATOR, I * 1e9, &da);
+    double complex path = mount_response(&o->p, &o->eff, TEST_STIFFNESS, s, d) /
+                          mount_response(&o->p, &bare, TEST_STIFFNESS, s, d);
+    return gff * (tf_sos_sampled(sos, o->fs, freq_hz) - tf_sos_response(sos, o->fs, freq_hz)) * path;
+}
+
 int cli_model(cli_ctx *c, int argc, char **argv)
 {
     (void)c;
@@ -362,6 +382,8 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         if (o.controller)
             d.h = o.fs > 0 ? tf_sos_response(&sos, o.fs, o.freq[k]) : tf_eval(&h, s);
         r[k] = mount_response(&o.p, &o.eff, o.test, s, &d);
+        if (o.fs > 0 && o.test == TEST_TUNING)
+            r[k] += sampled_feedthrough(&o, &sos, s, o.freq[k], &d);
         if (!isfinite(creal(r[k])) || !isfinite(cimag(r[k]))) {
             fprintf(stderr, "mountlab model: the prediction is not finite at %g Hz (a pole of H(s) or of the "
                             "model there)\n", o.freq[k]);
