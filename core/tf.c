@@ -101,7 +101,10 @@ typedef struct parser {
     size_t pos;
     ml_err *e;
     ml_status st; /* first error, sticky */
+    int depth;    /* nesting of '(' and unary signs: bounded, so hostile text cannot exhaust the stack */
 } parser;
+
+#define TF_MAX_DEPTH 64
 
 static void skip_blanks(parser *ps)
 {
@@ -173,6 +176,16 @@ static int rat_add(parser *ps, rat *a, const rat *b, double sign, size_t at)
 
 static int parse_expr(parser *ps, rat *out);
 
+static int enter(parser *ps)
+{
+    if (++ps->depth <= TF_MAX_DEPTH)
+        return 0;
+    if (ps->st == ML_OK)
+        ps->st = ml_err_set(ps->e, ML_ERANGE, "H(s) column %zu: nested deeper than %d levels", ps->pos + 1,
+                            TF_MAX_DEPTH);
+    return -1;
+}
+
 static int parse_primary(parser *ps, rat *out)
 {
     skip_blanks(ps);
@@ -188,9 +201,12 @@ static int parse_primary(parser *ps, rat *out)
         return 0;
     }
     if (ch == '(') {
+        if (enter(ps) != 0)
+            return -1;
         ps->pos++;
         if (parse_expr(ps, out) != 0)
             return -1;
+        ps->depth--;
         skip_blanks(ps);
         if (ps->txt[ps->pos] != ')')
             return fail(ps, ML_EPARSE, ps->pos, "an operator or ')'"), -1;
@@ -252,9 +268,12 @@ static int parse_unary(parser *ps, rat *out)
     skip_blanks(ps);
     char ch = ps->txt[ps->pos];
     if (ch == '+' || ch == '-') {
+        if (enter(ps) != 0)
+            return -1;
         ps->pos++;
         if (parse_unary(ps, out) != 0)
             return -1;
+        ps->depth--;
         if (ch == '-')
             for (int i = 0; i <= out->n.deg; i++)
                 out->n.c[i] = -out->n.c[i];
@@ -306,7 +325,7 @@ static int parse_expr(parser *ps, rat *out)
 
 ml_status tf_parse(tf *h, const char *text, ml_err *e)
 {
-    parser ps = {text, 0, e, ML_OK};
+    parser ps = {text, 0, e, ML_OK, 0};
     rat r;
     skip_blanks(&ps);
     if (text[ps.pos] == 0)
@@ -335,6 +354,9 @@ ml_status tf_parse(tf *h, const char *text, ml_err *e)
     for (int i = 0; i <= r.n.deg; i++)
         t.num[i] = r.n.c[i] / lead;
     t.den[t.nd] = 1.0;
+    for (int i = 0; i <= TF_MAX_DEG; i++)
+        if (!isfinite(t.num[i]) || !isfinite(t.den[i]))
+            return ml_err_set(e, ML_ERANGE, "H(s): a coefficient overflows double precision once expanded");
     *h = t;
     return ML_OK;
 }

@@ -62,6 +62,56 @@ static void test_parse_examples(void **st)
     assert_true(h.num[1] == 2.5e-4 && h.num[0] == 0.5);
 }
 
+/* Hostile text: deep nesting is refused (no stack exhaustion), and random
+ * strings over the grammar's alphabet either parse to something tf_format
+ * writes back identically or are refused with a column.  Seeded, so it is
+ * the same run every time. */
+static void test_parse_hostile(void **st)
+{
+    (void)st;
+    static char deep[20001];
+    ml_err e = {0};
+    tf h;
+    memset(deep, '(', 20000);
+    deep[20000] = 0;
+    assert_int_equal(tf_parse(&h, deep, &e), ML_ERANGE);
+    assert_non_null(strstr(e.msg, "nested deeper"));
+    memset(deep, '-', 20000);
+    assert_int_equal(tf_parse(&h, deep, &e), ML_ERANGE);
+    memset(deep, '(', 64);
+    strcpy(deep + 64, "s");
+    memset(deep + 65, ')', 64);
+    deep[129] = 0;
+    assert_int_equal(tf_parse(&h, deep, &e), ML_OK); /* 64 levels are fine */
+
+    static const char alpha[] = "s0123456789.+-*/^()  e";
+    unsigned long long x = 88172645463325252ull;
+    int accepted = 0;
+    for (int it = 0; it < 100000; it++) {
+        char buf[40];
+        x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+        int len = (int)(x % 24);
+        for (int k = 0; k < len; k++) {
+            x ^= x << 13, x ^= x >> 7, x ^= x << 17;
+            buf[k] = alpha[x % (sizeof alpha - 1)];
+        }
+        buf[len] = 0;
+        ml_err pe = {0};
+        if (tf_parse(&h, buf, &pe) == ML_OK) {
+            accepted++;
+            char out[1024];
+            tf b;
+            tf_format(&h, out, sizeof out);
+            if (tf_parse(&b, out, &pe) != ML_OK)
+                fail_msg("'%s' parsed, but its formatted form '%s' does not: %s", buf, out, pe.msg);
+            assert_true(b.nn == h.nn && b.nd == h.nd);
+        } else if (!strstr(pe.msg, "H(s)")) {
+            fail_msg("'%s' refused without naming H(s): %s", buf, pe.msg);
+        }
+    }
+    assert_true(accepted > 100); /* the generator does reach valid text */
+}
+
 typedef struct bad_case {
     const char *text;
     ml_status code;
@@ -89,6 +139,7 @@ static void test_parse_refusals(void **st)
         {"s^13", ML_ERANGE, "exponent above 12"},
         {"(s+1)^7*(s+1)^7", ML_ERANGE, "degree exceeds 12"},
         {"s\x01", ML_EPARSE, "byte 0x01"},
+        {"49ss2e55^7", ML_ERANGE, "overflows"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         ml_err e = {0};
@@ -296,6 +347,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_parse_examples), cmocka_unit_test(test_parse_refusals),
+        cmocka_unit_test(test_parse_hostile),
         cmocka_unit_test(test_format_roundtrip), cmocka_unit_test(test_to_ss),
         cmocka_unit_test(test_tustin), cmocka_unit_test(test_sos_filter_run),
         cmocka_unit_test(test_discrete_controller_in_sim),
