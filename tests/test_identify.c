@@ -26,6 +26,7 @@
 #include "core/phasor.h"
 #include "core/rng.h"
 #include "core/sim.h"
+#include "tests/helpers/phasor_testcsv.h"
 
 static const mount_test models[] = {TEST_STIFFNESS, TEST_PASSIVE, TEST_ACTUATOR, TEST_PLUNGER};
 
@@ -319,6 +320,49 @@ static void test_sim_chain(void **st)
     ds_free(d);
 }
 
+/* The independent simulator's nominal data (shared/data): identification
+ * gets physics.md's values back from the stiffness runs (passive) and the
+ * actuator runs (solenoid), each within 3.3 of its standard errors (one
+ * draw of ten parameters: a 99.9% band each; the 95% coverage itself is
+ * test_passive_recovery_coverage's business). */
+static void test_data_nominal(void **st)
+{
+    (void)st;
+    char path[512];
+    ml_err e = {0};
+    dataset *d = phasor_testcsv_read_gz(phasor_testcsv_data_path("nominal.csv.gz", path, sizeof path), &e);
+    if (!d)
+        fail_msg("%s", e.msg);
+    size_t n = ds_count_steps(d), m = 0;
+    phasor_step *ps = calloc(n, sizeof *ps);
+    for (size_t i = 0; i < d->nruns; i++)
+        for (size_t j = 0; j < d->runs[i].nsteps; j++)
+            assert_int_equal(phasor_analyse(d, &d->runs[i], &d->runs[i].steps[j], 5, &ps[m++], &e),
+                             ML_OK);
+    mount_params nom = params_nominal(), start = nom;
+    start.K_r *= 1.15, start.C1 *= 0.8, start.I_i *= 1.2, start.G_s *= 0.8, start.b_s *= 1.5;
+    identify_result res;
+    for (int w = 0; w < 2; w++) {
+        mount_params s0 = start;
+        if (w == 0) /* the passive fit holds the solenoid at its values, and vice versa */
+            s0.G_s = nom.G_s, s0.b_s = nom.b_s;
+        else
+            s0.K_r = nom.K_r, s0.C1 = nom.C1, s0.I_i = nom.I_i;
+        assert_int_equal(identify_steps(ps, m, w ? IDENTIFY_SOLENOID : IDENTIFY_PASSIVE, &s0, &res, &e),
+                         ML_OK);
+        print_message("%s: %d fitted, gap %.3f\n", w ? "solenoid" : "passive", res.nfit, res.gap);
+        assert_true(res.gap < 1.2);
+        for (int i = 0; i < PARAM_COUNT; i++)
+            if (res.role[i] == IDENTIFY_FITTED &&
+                fabs(log(params_get(&res.p, i) / params_get(&nom, i))) > 3.3 * res.sd_log[i])
+                fail_msg("%s = %g (sd_log %g) misses %g", params_table[i].name,
+                         params_get(&res.p, i), res.sd_log[i], params_get(&nom, i));
+        assert_int_equal(res.nfit, w ? 4 : 6);
+    }
+    free(ps);
+    ds_free(d);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -331,6 +375,7 @@ int main(void)
         cmocka_unit_test(test_far_start_restarts),
         cmocka_unit_test(test_refusals),
         cmocka_unit_test(test_sim_chain),
+        cmocka_unit_test(test_data_nominal),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

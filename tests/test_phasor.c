@@ -222,8 +222,7 @@ static void test_tuning_ctrl(void **st)
 static void data_gap(const char *file, double *g_both, double *g_out, size_t *nsteps)
 {
     char path[512];
-    const char *shared = getenv("SHARED_DIR");
-    snprintf(path, sizeof path, "%s/data/%s", shared ? shared : "/work/shared", file);
+    phasor_testcsv_data_path(file, path, sizeof path);
     ml_err e = {0};
     dataset *d = phasor_testcsv_read_gz(path, &e);
     if (!d)

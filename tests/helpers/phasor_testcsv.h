@@ -1,16 +1,18 @@
 /*
- * phasor_testcsv.h - a small raw-CSV reader for the analysis tests only.
+ * phasor_testcsv.h - read shared/data's gzip-compressed raw CSV in tests.
  *
- * Reads shared/data's gzip-compressed raw CSV (raw-csv.md) into a dataset
- * through `gzip -dc`, trusting the file (no validation beyond numbers):
- * a stand-in until db/rawcsv is published, then the tests switch to it.
+ * `gzip -dc` piped into db/rawcsv's strict reader (the product's own), for
+ * the analysis tests that check the model against the independent data.
  */
 #ifndef ML_PHASOR_TESTCSV_H
 #define ML_PHASOR_TESTCSV_H
 
 #include "core/dataset.h"
 
-/* NULL on failure with e filled. */
+/* The dataset of the .csv.gz at path; NULL on failure with e filled. */
 dataset *phasor_testcsv_read_gz(const char *path, ml_err *e);
+
+/* path of file name in $SHARED_DIR/data (default /work/shared/data), in buf. */
+const char *phasor_testcsv_data_path(const char *name, char *buf, size_t len);
 
 #endif
