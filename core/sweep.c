@@ -193,8 +193,9 @@ static double op_duration(const sweep_op *op, const sweep_settings *s)
     case SWEEP_OP_SWEEP:
         return plan_duration(&op->plan, s);
     case SWEEP_OP_WAIT:
-    case SWEEP_OP_STREAM:
         return op->seconds;
+    case SWEEP_OP_STREAM:
+        return s->settle_s + op->seconds;
     default:
         return 0;
     }
@@ -430,7 +431,7 @@ static void begin_step(sweep *sw)
     memset(sw->warned, 0, sizeof sw->warned);
     if (op->kind == SWEEP_OP_STREAM) {
         sw->step_sp = sw->now.sp;
-        sw->step_settle = 0;
+        sw->step_settle = sw->now.settle_s; /* a set freq just before may still ring */
         sw->step_win = op->seconds;
     } else {
         sw->step_sp.freq_hz = op->plan.freq_hz[sw->ifr];

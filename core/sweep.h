@@ -180,8 +180,9 @@ typedef enum sweep_op_kind {
     SWEEP_OP_SWEEP,     /* run op.plan */
     SWEEP_OP_WAIT,      /* op.seconds of host time, set-points held */
     SWEEP_OP_NOTE,      /* record op.text */
-    SWEEP_OP_STREAM,    /* record op.seconds of samples at the present set-points: one
-                           run of one step (analysed when freq_hz > 0) */
+    SWEEP_OP_STREAM,    /* after the settle time, record op.seconds of samples at the
+                           present set-points: one run of one step (analysed when
+                           freq_hz > 0) */
     SWEEP_OP_TARE,      /* the rig zeroes its force and displacement offsets */
     SWEEP_OP_SAFE,      /* excitation off, coil to zero current (the script's `safe`) */
     SWEEP_OP_KIND_COUNT

@@ -151,6 +151,34 @@ if [ $rc -eq 1 ] && [ "$nrows" -ge 3 ] && [ "$nrows" -lt 6 ] && printf '%s' "$ev
     ok "force limit tripped in run 2: exit 1, $nrows steps kept, limit event, coil zeroed"
 else nok "limit trip (rc $rc, rows $nrows)" "$(cat "$tmp/err"; echo "$ev")"; fi
 
+# --- the rig goes away mid-sweep: exit 1, the loss recorded
+cat >"$tmp/long.txt" <<'EOF2'
+set settle 0.2
+set dwell 0.5
+set bias 1
+set osc 0.2
+sweep actuator 10 80 12
+EOF2
+start_rig --seed 3
+if [ -n "$rigport" ]; then
+    "$M" --db "$tmp/d.db" --port "$rigport" run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
+    runpid=$!
+    sleep 2; stop_rig
+    wait $runpid; rc=$?
+    ev=$(sqlite3 "$tmp/d.db" "SELECT count(*) FROM events WHERE kind = 'link'" 2>&1)
+    if [ $rc -eq 1 ] && grep -q "failed: .*link lost" "$tmp/err" && [ "$ev" -ge 1 ]; then
+        ok "rig killed mid-sweep: exit 1, link loss recorded"
+    else nok "rig killed mid-sweep (rc $rc, link events $ev)" "$(tail -5 "$tmp/err")"; fi
+else nok "mountlab rig printed no port (link loss test)"; fi
+
+# --- SIGINT stops the program: exit 1, the rig put at rest
+"$M" --db "$tmp/e.db" --port sim run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
+runpid=$!
+sleep 1.5; kill -INT $runpid
+wait $runpid; rc=$?
+[ $rc -eq 1 ] && grep -q "interrupted" "$tmp/err" && grep -q "stopped by the operator" "$tmp/err" \
+    && ok "SIGINT: program stopped, exit 1" || nok "SIGINT (rc $rc)" "$(tail -5 "$tmp/err")"
+
 # usage
 "$M" run 2>/dev/null; [ $? -eq 2 ] && ok "run without a script: exit 2" || nok "run without a script"
 "$M" run "$tmp/none.txt" 2>/dev/null; [ $? -eq 2 ] && ok "missing script file: exit 2" || nok "missing script file"
