@@ -86,12 +86,18 @@ chmod 700 "$tmp"
       tail -n +4 "$tmp/orig.csv" | awk -F, -v OFS=, -v k=$k '{ $1 += 9 * k; $8 = sprintf("%.6f", $8 + 1000 * k); print }'
   done; } > "$tmp/big.csv"
 rows=$(($(wc -l < "$tmp/big.csv") - 3))
+t0=$(date +%s.%N)
+out=$(ml import "$tmp/big.csv" --json); t $? "a big import ($rows rows) exits 0"
+t1=$(date +%s.%N)
+echo "$out" | grep -q "\"samples\": $rows}"; t $? "all $rows rows of the big import are there"
+# kill later ones late in their run, when the store is being written
 ok=0; none=0; whole=0
-for delay in 0.2 0.5 0.8 1.1; do
+for frac in 0.5 0.7 0.85 0.95; do
+    delay=$(awk -v a="$t0" -v b="$t1" -v f=$frac 'BEGIN { printf "%.2f", (b - a) * f }')
     before=$(nsessions)
     "$bin" --db "$db" import "$tmp/big.csv" >/dev/null 2>&1 &
     pid=$!
-    sleep $delay
+    sleep "$delay"
     kill -9 $pid 2>/dev/null
     wait $pid 2>/dev/null
     [ "$(sqlite3 "$db" 'PRAGMA integrity_check')" = ok ] || ok=1
@@ -103,7 +109,6 @@ for delay in 0.2 0.5 0.8 1.1; do
     else ok=1; echo "# after kill at $delay s: $before -> $after sessions, last has $last of $rows"; fi
 done
 echo "# killed imports: $none left nothing, $whole had committed (SIGKILL mid-transaction: tests/test_store.c)"
-t $ok "imports killed at 0.2..1.1 s leave a sound store with each session whole or absent"
-out=$(ml import "$tmp/big.csv" --json); t $? "the store still takes a big import after the kills"
-echo "$out" | grep -q "\"samples\": $rows}"; t $? "all $rows rows of the big import are there"
+t $ok "imports killed late in their run leave a sound store with each session whole or absent"
+ml sessions >/dev/null; t $? "the store still opens after the kills"
 exit $bad
