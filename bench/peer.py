@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import scipy.integrate
+import scipy.optimize
 import scipy.signal
 
 KG = 1e-3
@@ -125,6 +126,77 @@ def sine_fit(d, quick):
     emit("check_1", float(math.hypot(c[1], c[2])))
 
 
+# --- linear simulation: scipy.signal.lsim on the 7-state engine model -------
+def engine_model(p):
+    """x' = A x + B u with x = (x_e, v_e, p1, p2, x_s, v_s, q), u = (F_e, i - i_bias);
+    y = F_T.  Written from physics.md's equations (as mountlab's ss.c)."""
+    Me, ms = p["M_e"], p["m_s"]
+    A = np.zeros((7, 7))
+    A[0, 1] = 1
+    A[1, :] = [-p["K_r"] / Me, -p["B_r"] / Me, p["A_r"] / Me, 0, 0, 0, 0]
+    A[2, :] = [0, -p["A_r"] / p["C1"], 0, 0, 0, p["A_s"] / p["C1"], -1 / p["C1"]]
+    A[3, 6] = 1 / p["C2"]
+    A[4, 5] = 1
+    A[5, :] = [0, 0, -p["A_s"] / ms, 0, -p["k_s"] / ms, -p["b_s"] / ms, 0]
+    A[6, :] = [0, 0, 1 / p["I_i"], -1 / p["I_i"], 0, 0, -p["R_i"] / p["I_i"]]
+    B = np.zeros((7, 2))
+    B[1, 0] = 1 / Me
+    B[5, 1] = -p["G_s"] / ms
+    C = np.array([[p["K_r"], p["B_r"], -p["A_r"], 0, p["k_s"], p["b_s"], 0]])
+    D = np.array([[0.0, p["G_s"]]])
+    return A, B, C, D
+
+
+def sim_linear(quick):
+    secs = 0.5 if quick else 2.0
+    n = int(round(secs * 1e4))
+    t = np.arange(n) * 1e-4
+    u = np.column_stack([50 * np.sin(2 * np.pi * 20 * t), 0.3 * np.sin(2 * np.pi * 40 * t)])
+    sysl = scipy.signal.StateSpace(*engine_model(P))
+    t0 = time.perf_counter()
+    _, y, _ = scipy.signal.lsim(sysl, u, t, interp=False)
+    dt = time.perf_counter() - t0
+    emit("sim_linear_rtf", secs / dt)
+    emit("check_3", float(y[-1]))
+
+
+# --- identification: scipy.optimize.least_squares on the same points -------
+def eq423(p, s):
+    d = p["I_i"] * p["C2"] * s**2 + p["R_i"] * p["C2"] * s + 1
+    psi = d / (p["C2"] + p["C1"] * d)
+    dp = p["m_s"] * s**2 + p["b_s"] * s + p["k_s"] + p["A_s"]**2 * psi
+    ar, a_s = p["A_r"], p["A_s"]
+    return (p["K_r"] + p["B_r"] * s + ar**2 * psi
+            + ((p["k_s"] + p["b_s"] * s) * (a_s * ar * psi) - a_s**2 * ar**2 * psi**2) / dp)
+
+
+def identify(d, quick):
+    with open(os.path.join(d, "identify.txt")) as fh:
+        names = fh.readline().split()[1:]
+        start = dict(kv.split("=") for kv in fh.readline().split()[1:])
+        start = {k: float(v) for k, v in start.items()}
+        pts = np.loadtxt(fh)
+    f, h, se = pts[:, 0], pts[:, 1] + 1j * pts[:, 2], pts[:, 3]
+    s = 2j * np.pi * f
+
+    def resid(x):
+        p = dict(start)
+        for k, v in zip(names, x):
+            p[k] = math.exp(v)
+        r = (eq423(p, s) - h) / se
+        return np.concatenate([r.real, r.imag])
+
+    x0 = np.log([start[k] for k in names])
+    reps = 3 if quick else 10
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        sol = scipy.optimize.least_squares(resid, x0, method="trf", x_scale="jac")
+    dt = (time.perf_counter() - t0) / reps
+    emit("identify_ms", dt * 1e3)
+    if "K_r" in names:
+        emit("check_4", math.exp(sol.x[names.index("K_r")]))
+
+
 def main():
     if len(sys.argv) < 2:
         sys.exit("usage: peer.py DIR [--quick]")
@@ -133,6 +205,8 @@ def main():
     frf(quick)
     sine_fit(d, quick)
     sim_nonlinear(quick)
+    sim_linear(quick)
+    identify(d, quick)
     extra = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peer_more.py")
     if os.path.exists(extra):
         import importlib.util

@@ -17,7 +17,14 @@
 #include <string.h>
 #include <time.h>
 
+#include <poll.h>
+
+#include "core/identify.h"
 #include "core/mount.h"
+#include "core/ss.h"
+#include "drivers/link.h"
+#include "drivers/proto.h"
+#include "drivers/rig.h"
 #include "core/rng.h"
 #include "core/sim.h"
 #include "core/sine.h"
@@ -146,6 +153,178 @@ static double bench_sine(bench_ctx *c, ml_err *e)
     return dt / reps * 1e6;
 }
 
+/* --- linear simulation ------------------------------------------------------ */
+
+/* The 7-state model with the engine mass (inputs F_e, i - i_bias) at a
+ * 10 kHz output rate, driven by F_e = 50 sin(2 pi 20 t) N and
+ * i - i_bias = 0.3 sin(2 pi 40 t) A held over each step (the peer's
+ * lsim(..., interp=False) is the same zero-order hold).  Check: F_T at the
+ * last step. */
+static double lin_secs(const bench_ctx *c) { return c->quick ? 0.5 : 2.0; }
+
+static double bench_sim_linear(bench_ctx *c, ml_err *e)
+{
+    mount_params p = params_nominal();
+    ss_model m;
+    ss_disc d;
+    ss_mount_engine(&p, &m);
+    if (ss_c2d_zoh(&m, 1e-4, &d, e) != ML_OK)
+        return NAN;
+    size_t n = (size_t)lround(lin_secs(c) * 1e4);
+    double *u = malloc(sizeof *u * 2 * n), *y = malloc(sizeof *y * n);
+    if (!u || !y) {
+        free(u);
+        free(y);
+        ml_err_set(e, ML_ENOMEM, "out of memory");
+        return NAN;
+    }
+    for (size_t k = 0; k < n; k++) {
+        double t = k * 1e-4;
+        u[2 * k] = 50 * sin(2 * M_PI * 20 * t);
+        u[2 * k + 1] = 0.3 * sin(2 * M_PI * 40 * t);
+    }
+    double x[SS_NMAX] = {0};
+    double t0 = now_s();
+    ss_sim_run(&d, x, u, y, 1, n);
+    double dt = now_s() - t0;
+    c->check[3] = y[n - 1];
+    free(u);
+    free(y);
+    return lin_secs(c) / dt;
+}
+
+/* --- identification ---------------------------------------------------------- */
+
+/* A passive identification on a 60-step stiffness sweep (eq. 4.23, 2-100 Hz
+ * log-spaced, nominal mount, Gaussian noise of 0.3% on each component,
+ * seed 3), started 25% off.  The points, the start and the parameters
+ * mountlab fitted go to identify.txt so the peer solves the same problem. */
+#define ID_N 60
+static identify_point id_pts[ID_N];
+static mount_params id_start;
+
+static void identify_problem(void)
+{
+    mount_params p = params_nominal();
+    rng r;
+    rng_seed(&r, 3);
+    for (int k = 0; k < ID_N; k++) {
+        double f = 2 * pow(50.0, (double)k / (ID_N - 1));
+        double complex h = mount_c_ftxe(&p, 2 * M_PI * f * I);
+        double se = 0.003 * cabs(h);
+        id_pts[k] = (identify_point){TEST_STIFFNESS, f, h + se * (rng_normal(&r) + I * rng_normal(&r)), se};
+    }
+    id_start = p;
+    id_start.K_r *= 1.25;
+    id_start.B_r *= 0.75;
+    id_start.C1 *= 1.25;
+    id_start.I_i *= 0.8;
+    id_start.R_i *= 1.25;
+}
+
+static double bench_identify(bench_ctx *c, ml_err *e)
+{
+    int reps = c->quick ? 5 : 20;
+    identify_result res;
+    double t0 = now_s();
+    for (int k = 0; k < reps; k++)
+        if (identify_fit(id_pts, ID_N, IDENTIFY_PASSIVE, &id_start, &res, e) != ML_OK)
+            return NAN;
+    double dt = now_s() - t0;
+    c->check[4] = res.p.K_r;
+    return dt / reps * 1e3;
+}
+
+/* --- the link ---------------------------------------------------------------- */
+
+/* Decoder throughput: a 4 MB buffer of SAMPLES frames (32 samples of 4
+ * channels each), decoded byte by byte by proto_decode_buffer. */
+static double bench_decoder(bench_ctx *c, ml_err *e)
+{
+    size_t cap = c->quick ? (1u << 20) : (4u << 20), len = 0;
+    uint8_t *buf = malloc(cap);
+    if (!buf) {
+        ml_err_set(e, ML_ENOMEM, "out of memory");
+        return NAN;
+    }
+    proto_frame f;
+    memset(&f, 0, sizeof f);
+    f.id = PROTO_SAMPLES;
+    f.u.samples.count = PROTO_MAX_BATCH;
+    f.u.samples.nchannels = PROTO_CHANNELS;
+    size_t frames = 0;
+    for (uint16_t seq = 0;; seq++) {
+        f.seq = seq;
+        f.u.samples.first_index = (uint32_t)frames * PROTO_MAX_BATCH;
+        for (int k = 0; k < PROTO_MAX_BATCH; k++)
+            for (int ch = 0; ch < PROTO_CHANNELS; ch++)
+                f.u.samples.v[k][ch] = (int16_t)((k * 977 + ch * 131 + seq) & 0x7fff);
+        size_t n;
+        if (len + PROTO_MAX_WIRE > cap || proto_encode(&f, buf + len, cap - len, &n) != PROTO_OK)
+            break;
+        len += n;
+        frames++;
+    }
+    proto_decoder d;
+    double t0 = now_s();
+    size_t good = proto_decode_buffer(buf, len, &d);
+    double dt = now_s() - t0;
+    free(buf);
+    if (good != frames) {
+        ml_err_set(e, ML_EPROTO, "decoder accepted %zu of %zu frames", good, frames);
+        return NAN;
+    }
+    return len / dt / 1e6;
+}
+
+/* Sustained samples per second from the built-in virtual rig over its
+ * pseudo-terminal at its fastest advertised rate, with zero loss (any
+ * drop, CRC error or gap fails the figure). */
+static double bench_link(bench_ctx *c, ml_err *e)
+{
+    ml_link *l;
+    link_opts o = link_opts_default();
+    o.rate_hz = 50000;
+    if (link_open(&l, "sim", &o, e) != ML_OK)
+        return NAN;
+    proto_cmd on = link_cmd_stream(1);
+    if (link_command(l, &on, 2.0, NULL, e) != ML_OK) {
+        link_close(l);
+        return NAN;
+    }
+    static link_sample buf[8192];
+    double secs = c->quick ? 1.0 : 3.0, t0 = link_now();
+    uint64_t got = 0;
+    while (link_now() - t0 < secs) {
+        struct pollfd pf = {link_fd(l), POLLIN, 0};
+        poll(&pf, 1, 20);
+        link_poll(l, link_now(), e);
+        size_t k;
+        while ((k = link_read_samples(l, buf, 8192)) > 0)
+            got += k;
+    }
+    double dt = link_now() - t0;
+    link_stats st;
+    link_get_stats(l, &st);
+    link_close(l);
+    if (st.crc_errors || st.dropped || st.samples_lost || st.ring_overflow) {
+        ml_err_set(e, ML_EPROTO, "loss at 50 kHz: %llu CRC errors, %llu dropped, %llu samples lost",
+                   (unsigned long long)st.crc_errors, (unsigned long long)st.dropped,
+                   (unsigned long long)st.samples_lost);
+        return NAN;
+    }
+    return got / dt;
+}
+
+/* The rig's real-time headroom: simulated seconds per wall second of its
+ * whole per-sample work (simulation, noise, ADC, framing) at 10 kHz. */
+static double bench_rig(bench_ctx *c, ml_err *e)
+{
+    rig_opts o = rig_opts_default();
+    double r = rig_bench_headroom(&o, c->quick ? 1.0 : 5.0, e);
+    return r > 0 ? r : NAN;
+}
+
 /* --- inputs ----------------------------------------------------------------- */
 
 ml_status bench_write_inputs(bench_ctx *c, ml_err *e)
@@ -160,6 +339,29 @@ ml_status bench_write_inputs(bench_ctx *c, ml_err *e)
         fprintf(f, "%.17g %.17g\n", sine_t[k], sine_y[k]);
     if (fclose(f) != 0)
         return ml_err_set(e, ML_EIO, "write %s: %s", path, strerror(errno));
+
+    /* identification: the points, the start and the parameters mountlab fits */
+    identify_problem();
+    identify_result res;
+    if (identify_fit(id_pts, ID_N, IDENTIFY_PASSIVE, &id_start, &res, e) != ML_OK)
+        return ml_err_prefix(e, "bench identification: ");
+    snprintf(path, sizeof path, "%s/identify.txt", c->dir);
+    f = fopen(path, "w");
+    if (!f)
+        return ml_err_set(e, ML_EIO, "write %s: %s", path, strerror(errno));
+    fprintf(f, "fit");
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (res.role[i] == IDENTIFY_FITTED)
+            fprintf(f, " %s", params_table[i].name);
+    fprintf(f, "\nstart");
+    for (int i = 0; i < PARAM_COUNT; i++)
+        fprintf(f, " %s=%.17g", params_table[i].name, params_get(&id_start, i));
+    fprintf(f, "\n");
+    for (int k = 0; k < ID_N; k++)
+        fprintf(f, "%.17g %.17g %.17g %.17g\n", id_pts[k].freq_hz, creal(id_pts[k].h), cimag(id_pts[k].h),
+                id_pts[k].se);
+    if (fclose(f) != 0)
+        return ml_err_set(e, ML_EIO, "write %s: %s", path, strerror(errno));
     return ML_OK;
 }
 
@@ -167,7 +369,8 @@ const double bench_check_tol[16] = {
     1e-9, /* 0: sum of Re K(eq. 2.13) over the grid */
     1e-6, /* 1: fitted fundamental amplitude */
     1e-4, /* 2: nonlinear F_T at 0.05 s from rest (RK4 at 1e-4 s vs RK45 rtol 1e-8) */
-    1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6,
+    1e-6, /* 3: linear F_T at the last step (both exact ZOH) */
+    1e-4, /* 4: fitted K_r (trust-region LM both; stopping rules differ) */ 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6,
 };
 
 const bench_desc bench_table[] = {
@@ -176,6 +379,12 @@ const bench_desc bench_table[] = {
     {"frf_freqresp_ns_per_point", "ns/point", 0, "the same (peer: scipy.signal.freqresp)", bench_frf},
     {"sim_nonlinear_rtf", "x real time", 1, "nonlinear simulation, 4 effects on, 10 kHz output",
      bench_sim_nonlinear},
+    {"sim_linear_rtf", "x real time", 1, "linear 7-state simulation, exact ZOH, 10 kHz output",
+     bench_sim_linear},
     {"sine_fit_us", "us", 0, "5-harmonic sine fit of a 1000-sample step", bench_sine},
+    {"identify_ms", "ms", 0, "passive identification, 60-step stiffness sweep", bench_identify},
+    {"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte", bench_decoder},
+    {"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss", bench_link},
+    {"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz", bench_rig},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];
