@@ -213,6 +213,7 @@ void plot_init(plot *p, plot_cell *cells, int w, int h, int ascii)
     p->x = (plot_axis){0, 1, 0};
     p->y = (plot_axis){0, 1, 0};
     p->flags = 0;
+    p->label_w = 0;
     plot_clear(p);
 }
 
@@ -395,6 +396,30 @@ void plot_vline(plot *p, double x, int role)
     dot_line(p, dx, 0, dx, p->ah * 4 - 1, role);
 }
 
+/* The y ticks plot_frame uses for ah rows, their labels, and the widest. */
+static int y_labels(const plot *p, int ah, double *yt, char lab[][16], int *ny)
+{
+    int want = ah / 2 + 1;
+    *ny = plot_ticks(&p->y, want > 6 ? 6 : want, yt, PLOT_MAX_TICKS);
+    double ystep = (!p->y.log && *ny > 1) ? yt[1] - yt[0] : 0;
+    int lw = 1;
+    for (int i = 0; i < *ny; i++) {
+        plot_tick_label(yt[i], ystep, lab[i], 16);
+        int l = (int)strlen(lab[i]);
+        if (l > lw)
+            lw = l;
+    }
+    return lw;
+}
+
+int plot_label_width(const plot *p, int ah)
+{
+    double yt[PLOT_MAX_TICKS];
+    char lab[PLOT_MAX_TICKS][16];
+    int ny;
+    return y_labels(p, ah, yt, lab, &ny);
+}
+
 void plot_frame(plot *p, const char *xlabel, const char *ylabel, int role)
 {
     int top = ylabel ? 1 : 0, bottom = (p->flags & PLOT_HIDE_X) ? 0 : 2;
@@ -402,17 +427,11 @@ void plot_frame(plot *p, const char *xlabel, const char *ylabel, int role)
     if (ah < 1)
         ah = 1;
     double yt[PLOT_MAX_TICKS], xt[PLOT_MAX_TICKS];
-    int want = ah / 2 + 1;
-    int ny = plot_ticks(&p->y, want > 6 ? 6 : want, yt, PLOT_MAX_TICKS);
-    double ystep = (!p->y.log && ny > 1) ? yt[1] - yt[0] : 0;
     char lab[PLOT_MAX_TICKS][16];
-    int lw = 1;
-    for (int i = 0; i < ny; i++) {
-        plot_tick_label(yt[i], ystep, lab[i], sizeof lab[i]);
-        int l = (int)strlen(lab[i]);
-        if (l > lw)
-            lw = l;
-    }
+    int ny;
+    int lw = y_labels(p, ah, yt, lab, &ny);
+    if (lw < p->label_w)
+        lw = p->label_w;
     if (lw > p->w / 3)
         lw = p->w / 3;
     plot_set_area(p, lw + 1, top, p->w - lw - 1, ah);

@@ -90,6 +90,8 @@ typedef struct plot {
     int ax, ay, aw, ah;     /* data area in cells (set by plot_frame or plot_set_area) */
     plot_axis x, y;         /* the axes the drawing functions map through */
     unsigned flags;         /* PLOT_HIDE_X */
+    int label_w;            /* plot_frame: y labels take at least this many cells
+                               (aligns stacked charts); 0 = as wide as needed */
 } plot;
 
 /* --- axes ---------------------------------------------------------------- */
@@ -144,6 +146,10 @@ void plot_set_area(plot *p, int ax, int ay, int aw, int ah);
  * below it, ylabel (unit) above the y labels and xlabel at the right of the
  * x labels.  Sets the data area to what remains.  Either label may be NULL. */
 void plot_frame(plot *p, const char *xlabel, const char *ylabel, int role);
+
+/* Width the y tick labels of the current y axis need for a data area of ah
+ * rows (what plot_frame would use), for aligning stacked charts. */
+int plot_label_width(const plot *p, int ah);
 
 /* Data-area dot coordinate of data value v along x / y (may be outside the
  * area; NaN when plot_axis_frac is). */
