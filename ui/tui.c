@@ -190,7 +190,10 @@ unsigned tui_signals(void)
 void tui_resize(void)
 {
     struct winsize ws;
-    if (ioctl(STDOUT_FILENO, TIOCGWINSZ, &ws) == 0 && ws.ws_row > 0 && ws.ws_col > 0)
+    /* resizeterm queues a KEY_RESIZE; callers treat that as "redraw" only,
+     * so a resize cannot feed itself. */
+    if (ioctl(STDOUT_FILENO, TIOCGWINSZ, &ws) == 0 && ws.ws_row > 0 && ws.ws_col > 0 &&
+        (ws.ws_row != LINES || ws.ws_col != COLS))
         resizeterm(ws.ws_row, ws.ws_col);
     clearok(curscr, TRUE);
 }

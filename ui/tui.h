@@ -75,7 +75,7 @@ enum {
     TUI_KEY_TAB,
     TUI_KEY_BTAB,
     TUI_KEY_F1,
-    TUI_KEY_RESIZE, /* curses noticed a size change itself */
+    TUI_KEY_RESIZE, /* the size changed (already applied): redraw, nothing else */
 };
 
 /* tui_signals() bits */

@@ -20,11 +20,14 @@
 static const struct {
     const char *name, *unit;
     int role;
-    double span; /* default half-height when not autoscaled */
+    double span;     /* default half-height when not autoscaled */
+    double min_span; /* autoscale never zooms past this: a constant channel (the
+                        coil at bias in a stiffness test) shows as a line, not
+                        as its noise magnified to full height */
 } chan[VIEW_NCH] = {
-    [VIEW_CH_FORCE] = {"F", "N", TUI_FORCE, 100},
-    [VIEW_CH_DISP] = {"x", "mm", TUI_DISP, 1},
-    [VIEW_CH_CURR] = {"i", "A", TUI_CURR, 0.5},
+    [VIEW_CH_FORCE] = {"F", "N", TUI_FORCE, 100, 2},
+    [VIEW_CH_DISP] = {"x", "mm", TUI_DISP, 1, 0.02},
+    [VIEW_CH_CURR] = {"i", "A", TUI_CURR, 0.5, 0.05},
 };
 
 void view_scope_state_init(view_scope_state *s)
@@ -95,6 +98,11 @@ static plot_axis channel_axis(const view_scope_state *s, const view_scope_data *
     plot_axis ax;
     if (s->autoscale[c]) {
         plot_autoscale(&ax, d->ch[c] + a, b - a, 0);
+        double mid = (ax.lo + ax.hi) / 2;
+        if (ax.hi - mid < chan[c].min_span) {
+            double r[2] = {mid - chan[c].min_span, mid + chan[c].min_span};
+            plot_autoscale(&ax, r, 2, 0);
+        }
         return ax;
     }
     double sum = 0;
