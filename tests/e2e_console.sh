@@ -101,7 +101,10 @@ restored() { cmp -s "$tmp/$1.before" "$tmp/$1.after"; }
 start main 100 30
 check "console starts on the virtual rig (link up, live page)" \
     'wait_for main "LINK UP" 15 && cap main | grep -q "Controls" && cap main | grep -q "Scope"'
-check "the scope shows samples (braille traces)" 'cap main | LC_ALL=C grep -q "$braille"'
+cmdline main "set amp 0.5"
+cmdline main "set freq 10"
+check "continuous excitation shows on the scope (braille traces at 10 Hz)" \
+    'wait_for main "Shaker amp *0.500 mm" 5 && wait_for main "10 Hz" 5 && cap main | LC_ALL=C grep -q "$braille"'
 
 cmdline main "set bias 1.2"
 check "the bias changes through the command line" 'wait_for main "Bias *1.200 A" 5'

@@ -45,6 +45,7 @@
 
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/script.h"
 #include "ui/cli.h"
 #include "ui/shell.h"
 #include "ui/tui.h"
@@ -94,24 +95,33 @@ static const view_key keys[] = {
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
-/* The command-line words: the script grammar (cli.md), then the console's. */
-static const char *const cmd_words[] = {
-    "set bias A            coil bias current",
-    "set osc A             oscillation amplitude of the coil current",
-    "set amp MM            shaker displacement amplitude",
-    "set freq HZ           excitation frequency (continuous excitation)",
-    "sweep TEST FROM TO POINTS [log|lin]   stepped-sine sweep",
-    "wait SECONDS          hold the set-points",
-    "note TEXT             record a note in the session",
-    "stop | hold | resume  the running program",
+/* The console's own command-line words; every other line goes to the
+ * shell, whose grammar is core/script.h's script_commands[] table (the help
+ * page lists that table, so it cannot drift from the parser). */
+static const char *const console_words[] = {
     "live | review | diag  switch page",
-    "open ID               open a stored session (review)",
-    "compare A B           overlay two stored sessions",
-    "search TEXT           filter the session list",
-    "diagnose [ID]         diagnose a session (default: the live one)",
+    "search TEXT           filter the session list (review)",
+    "help                  this page",
     "quit                  leave (asks first while a sweep runs)",
 };
-#define NCMDS (sizeof cmd_words / sizeof cmd_words[0])
+#define NWORDS (sizeof console_words / sizeof console_words[0])
+#define NCMDS_MAX 64
+static const char *cmd_words[NCMDS_MAX];
+static char cmd_text[NCMDS_MAX][160];
+static size_t ncmds;
+
+static void build_cmd_words(void)
+{
+    ncmds = 0;
+    for (size_t i = 0; i < script_ncommands && ncmds < NCMDS_MAX - NWORDS; i++) {
+        snprintf(cmd_text[ncmds], sizeof cmd_text[0], "%-44s %s", script_commands[i].synopsis,
+                 script_commands[i].help);
+        cmd_words[ncmds] = cmd_text[ncmds];
+        ncmds++;
+    }
+    for (size_t i = 0; i < NWORDS; i++)
+        cmd_words[ncmds++] = console_words[i];
+}
 
 /* ---- state ----------------------------------------------------------- */
 
@@ -189,13 +199,14 @@ static mount_test live_test(const console *c)
 {
     sweep_progress pg;
     shell_get_progress(c->sh, &pg);
-    return shell_busy(c->sh) ? pg.now.sp.test : c->ctl.test;
+    return pg.now.sp.test;
 }
 
 static void refresh_controls(console *c)
 {
     sweep_progress pg;
     shell_get_progress(c->sh, &pg);
+    c->ctl.test = pg.now.sp.test;
     c->ctl.bias_a = pg.now.sp.bias_a;
     c->ctl.osc_a = pg.now.sp.osc_a;
     c->ctl.amp_mm = pg.now.sp.amp_mm;
@@ -375,7 +386,7 @@ static void draw(console *c)
     int bh = h - 3;
     draw_title(c, w);
     if (c->help)
-        view_help_draw((view_rect){1, 0, w, bh}, keys, NKEYS, cmd_words, NCMDS, c->help_scroll);
+        view_help_draw((view_rect){1, 0, w, bh}, keys, NKEYS, cmd_words, ncmds, c->help_scroll);
     else if (c->page == PAGE_LIVE)
         draw_live(c, w, bh);
     else if (c->page == PAGE_REVIEW)
@@ -580,7 +591,10 @@ static void key_live(console *c, int k)
     case TUI_KEY_ENTER:
         if (v->sel == VIEW_F_TEST) {
             int d = k == TUI_KEY_LEFT ? TEST_RIG_COUNT - 1 : 1;
-            v->test = (mount_test)((v->test + d) % TEST_RIG_COUNT);
+            char line[64];
+            snprintf(line, sizeof line, "set test %s",
+                     mount_test_name((mount_test)((v->test + d) % TEST_RIG_COUNT)));
+            shell_line(c, line);
         } else if (v->sel == VIEW_F_SPACING) {
             v->log_spacing = !v->log_spacing;
         } else if (k == TUI_KEY_ENTER) {
@@ -785,10 +799,12 @@ static int loop(console *c, double t_end)
             c->dirty = 1;
         if (fl & SHELL_FINISHED) {
             ml_err pe = {0};
+            sweep_progress pg;
+            shell_get_progress(c->sh, &pg);
             if (shell_program_status(c->sh, &pe) != ML_OK)
-                say(c, TUI_ERR, "sweep ended: %s", pe.msg[0] ? pe.msg : ml_status_str(pe.code));
-            else
-                say(c, TUI_OK, "sweep done");
+                say(c, TUI_ERR, "program ended: %s", pe.msg[0] ? pe.msg : ml_status_str(pe.code));
+            else if (pg.steps_total > 0)
+                say(c, TUI_OK, "sweep done: %d steps", pg.steps_done);
         }
         now = now_s();
         if (t_end > 0 && now >= t_end)
@@ -815,6 +831,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     static console con;
     console *c = &con;
     console_init(c);
+    build_cmd_words();
     const char *exec = NULL;
     int rc = parse_args(c, argc, argv, &exec); /* main passes the options only */
     if (rc)
@@ -842,6 +859,14 @@ int console_main(cli_ctx *cx, int argc, char **argv)
         shell_free(c->sh);
         return cli_fail(&e);
     }
+    /* Re-assert the present bias: nothing moves, but the engine switches
+     * the stream on, so the scope is live from the start. */
+    sweep_progress pg;
+    shell_get_progress(c->sh, &pg);
+    char line[64];
+    snprintf(line, sizeof line, "set bias %.6g", pg.now.sp.bias_a);
+    shell_line(c, line);
+    c->msg[0] = 0;
     if (exec)
         run_exec(c, exec);
     double bench = c->bench_s;

@@ -82,16 +82,23 @@ void view_controls_draw(view_rect r, const view_controls *c)
     if (row < end)
         tui_put(row++, r.col, TUI_KEY, r.w, c->busy ? "x stop  h hold" : "s start sweep");
     if (c->refusal && row < end) {
-        /* Wrap the refusal over the remaining rows: it must be read whole. */
+        /* Wrap the refusal at blanks over the remaining rows: it must be read whole. */
         const char *s = c->refusal;
-        size_t len = strlen(s);
-        while (len > 0 && row < end) {
-            int n = (int)len < r.w ? (int)len : r.w;
+        while (*s && row < end) {
+            int len = (int)strlen(s), n = len < r.w ? len : r.w;
+            if (n < len) {
+                int b = n;
+                while (b > 0 && s[b] != ' ')
+                    b--;
+                if (b > 0)
+                    n = b;
+            }
             char line[256];
             snprintf(line, sizeof line, "%.*s", n, s);
             tui_put(row++, r.col, TUI_ERR, r.w, line);
             s += n;
-            len -= (size_t)n;
+            while (*s == ' ')
+                s++;
         }
     }
 }
