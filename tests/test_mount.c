@@ -10,6 +10,8 @@
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -358,6 +360,152 @@ static void test_effect_core_saturation(void **st)
     }
 }
 
+/* --- an independent reading of the same contracts ---------------------- */
+
+/* One recorded step of shared/data/ (raw-csv.md), reduced to the measured
+ * fundamental of the force over that of its input by a least-squares fit of
+ * sin, cos and an offset at the step's frequency. */
+typedef struct data_step {
+    int actuator;
+    double freq, bias, amp;
+    double complex h; /* measured transfer function */
+    double se;        /* its standard error per component, from the force residual */
+} data_step;
+
+typedef struct lsq {
+    double m[3][3], vx[3], vf[3], ff, xx;
+    double sumf, n;
+} lsq;
+
+static void lsq_fit(const lsq *a, const double *v, double *c)
+{
+    double m[3][4];
+    for (int i = 0; i < 3; i++) {
+        for (int k = 0; k < 3; k++)
+            m[i][k] = a->m[i][k];
+        m[i][3] = v[i];
+    }
+    for (int col = 0; col < 3; col++)
+        for (int i = col + 1; i < 3; i++) {
+            double f = m[i][col] / m[col][col];
+            for (int k = col; k < 4; k++)
+                m[i][k] -= f * m[col][k];
+        }
+    for (int i = 2; i >= 0; i--) {
+        double t = m[i][3];
+        for (int k = i + 1; k < 3; k++)
+            t -= m[i][k] * c[k];
+        c[i] = t / m[i][i];
+    }
+}
+
+/* Reads a gzip'ed raw CSV through gzip -dc into steps[]; returns the count
+ * or -1 when the file is not there. */
+static int load_steps(const char *name, data_step *steps, int max)
+{
+    const char *dir = getenv("SHARED_DIR");
+    char cmd[1200];
+    snprintf(cmd, sizeof cmd, "gzip -dc '%s/data/%s' 2>/dev/null", dir && *dir ? dir : "../shared", name);
+    FILE *f = popen(cmd, "r");
+    if (!f)
+        return -1;
+    char line[512];
+    int n = -1, cur_run = -1, cur_step = -1;
+    lsq a;
+    double wsum = 0;
+    /* The fit for the step just finished: force and input fundamentals. */
+#define FINISH()                                                                                             \
+    do {                                                                                                     \
+        if (n >= 0 && n < max) {                                                                             \
+            double cf[3], cx[3];                                                                             \
+            lsq_fit(&a, a.vf, cf);                                                                           \
+            lsq_fit(&a, a.vx, cx);                                                                           \
+            double complex F = cf[1] - I * cf[0], X = cx[1] - I * cx[0]; /* a sin + b cos = Re((b - ja) e^jwt) */ \
+            double res = a.ff - (cf[0] * a.vf[0] + cf[1] * a.vf[1] + cf[2] * a.vf[2]);                       \
+            double sigma = sqrt(fmax(res, 0) / (a.n - 3));                                                   \
+            steps[n].h = F / X;                                                                              \
+            steps[n].se = sigma * sqrt(2.0 / a.n) / cabs(X);                                                 \
+        }                                                                                                    \
+    } while (0)
+    while (fgets(line, sizeof line, f)) {
+        if (line[0] == '#' || strncmp(line, "run,", 4) == 0)
+            continue;
+        int run, step;
+        char test[32];
+        double freq, bias, osc, damp, t, cur, disp, force;
+        if (sscanf(line, "%d,%31[^,],%d,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &run, test, &step, &freq, &bias, &osc,
+                   &damp, &t, &cur, &disp, &force) != 11)
+            continue;
+        if (run != cur_run || step != cur_step) {
+            FINISH();
+            n++;
+            cur_run = run;
+            cur_step = step;
+            memset(&a, 0, sizeof a);
+            if (n < max) {
+                steps[n].actuator = strcmp(test, "actuator") == 0;
+                steps[n].freq = freq;
+                steps[n].bias = bias;
+                steps[n].amp = steps[n].actuator ? osc : damp;
+            }
+        }
+        double w = 2 * M_PI * freq, r[3] = {sin(w * t), cos(w * t), 1.0};
+        double x = n < max && steps[n].actuator ? cur - bias : disp;
+        for (int i = 0; i < 3; i++) {
+            for (int k = 0; k < 3; k++)
+                a.m[i][k] += r[i] * r[k];
+            a.vf[i] += r[i] * force;
+            a.vx[i] += r[i] * x;
+        }
+        a.ff += force * force;
+        a.n += 1;
+        wsum += 1;
+    }
+    FINISH();
+#undef FINISH
+    pclose(f);
+    return wsum > 0 ? (n + 1 < max ? n + 1 : max) : -1;
+}
+
+/* The gap of effects.md: rms of |measured - predicted| / (sqrt(2) se). */
+static double data_gap(const data_step *st, int n, const effect_set *eff)
+{
+    mount_params p = params_nominal();
+    double sum = 0;
+    for (int k = 0; k < n; k++) {
+        mount_drive d = {st[k].bias, st[k].amp, 0};
+        double complex pred =
+            mount_response(&p, eff, st[k].actuator ? TEST_ACTUATOR : TEST_STIFFNESS, HZ(st[k].freq), &d);
+        double r = cabs(st[k].h - pred) / st[k].se;
+        sum += r * r / 2;
+    }
+    return sqrt(sum / n);
+}
+
+/* shared/data/ holds sweeps from a simulator written apart from the project
+ * from the same contracts.  The nominal model explains the nominal file to
+ * its noise (the README's gap 1.09), misses the eddy_lag file badly (234),
+ * and explains that one too once eddy_lag with its hidden tau_e = 1.5 ms is
+ * switched on: two readings of physics.md and effects.md agree. */
+static void test_independent_simulator(void **st)
+{
+    (void)st;
+    static data_step nom[400], eddy[400];
+    int nn = load_steps("nominal.csv.gz", nom, 400), ne = load_steps("eddy_lag.csv.gz", eddy, 400);
+    if (nn < 0 || ne < 0)
+        fail_msg("cannot read shared/data (SHARED_DIR=%s)", getenv("SHARED_DIR") ? getenv("SHARED_DIR") : "unset");
+    assert_int_equal(nn, 144); /* 9 runs of 16 steps */
+    assert_int_equal(ne, 144);
+    effect_set none = effects_none(), lag = effects_none();
+    effects_enable(&lag, EFF_EDDY_LAG);
+    lag.v[EFF_EDDY_LAG][0] = 0.0015;
+    double g_nom = data_gap(nom, nn, &none), g_miss = data_gap(eddy, ne, &none), g_hit = data_gap(eddy, ne, &lag);
+    print_message("gaps: nominal %.3f, eddy data nominal model %.1f, with eddy_lag %.3f\n", g_nom, g_miss, g_hit);
+    if (!(g_nom < 1.5 && g_miss > 100 && g_hit < 1.5))
+        fail_msg("gaps: nominal data %.3g (want ~1.09), eddy data with the nominal model %.3g (want ~234), "
+                 "with eddy_lag 1.5 ms %.3g (want ~1)", g_nom, g_miss, g_hit);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -367,6 +515,7 @@ int main(void)
         cmocka_unit_test(test_effect_fixture_compliance), cmocka_unit_test(test_effect_eddy_lag),
         cmocka_unit_test(test_effect_magnetic_stiffness), cmocka_unit_test(test_effect_rubber_viscoelastic),
         cmocka_unit_test(test_effect_square_law),         cmocka_unit_test(test_effect_core_saturation),
+        cmocka_unit_test(test_independent_simulator),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
