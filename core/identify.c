@@ -197,26 +197,32 @@ static int fit_f(const gsl_vector *xv, void *data, gsl_vector *f)
     fitctx *c = data;
     ctx_set(c, xv);
     double complex d[PARAM_COUNT];
+    double pv[PARAM_COUNT];
+    for (int k = 0; k < c->nfree; k++)
+        pv[k] = params_get(&c->p, c->fidx[k]);
+    /* Straight to the arrays: this loop is the fit's inner loop. */
+    double *fv = f->data, *jm = c->jc->data;
+    const size_t fs = f->stride, tda = c->jc->tda;
+    int finite = 1;
     for (size_t i = 0; i < c->n; i++) {
         const identify_point *pt = &c->pts[c->use[i]];
+        const double w = 1.0 / pt->se;
         const double complex m = model_eval(&c->x, pt->test, &c->p, 2.0 * M_PI * pt->freq_hz, d);
-        const double complex r = (m - pt->h) / pt->se;
-        gsl_vector_set(f, 2 * i, creal(r));
-        gsl_vector_set(f, 2 * i + 1, cimag(r));
+        const double complex r = (m - pt->h) * w;
+        fv[2 * i * fs] = creal(r);
+        fv[(2 * i + 1) * fs] = cimag(r);
+        finite &= isfinite(creal(r)) && isfinite(cimag(r));
+        double *j0 = jm + 2 * i * tda, *j1 = j0 + tda;
         for (int k = 0; k < c->nfree; k++) {
-            const int j = c->fidx[k];
-            const double complex g = d[j] * params_get(&c->p, j) / pt->se;
-            gsl_matrix_set(c->jc, 2 * i, (size_t)k, creal(g));
-            gsl_matrix_set(c->jc, 2 * i + 1, (size_t)k, cimag(g));
+            const double complex g = d[c->fidx[k]] * (pv[k] * w);
+            j0[k] = creal(g);
+            j1[k] = cimag(g);
         }
     }
     for (int k = 0; k < c->nfree; k++)
         c->xc[k] = gsl_vector_get(xv, (size_t)k);
     c->have_j = 1;
-    for (size_t i = 0; i < f->size; i++)
-        if (!isfinite(gsl_vector_get(f, i)))
-            return GSL_EDOM;
-    return GSL_SUCCESS;
+    return finite ? GSL_SUCCESS : GSL_EDOM;
 }
 
 static int fit_df(const gsl_vector *xv, void *data, gsl_matrix *J)
