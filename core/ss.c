@@ -336,70 +336,90 @@ static inline __attribute__((always_inline)) void run_body(const ss_disc *d, dou
  * columns) to halve the step's dependency chain. */
 typedef double v2d __attribute__((vector_size(16)));
 
-static void run_vec(const ss_disc *d, double *x0, const double *restrict u, double *restrict y, int nout,
-                    size_t nsteps)
+static inline __attribute__((always_inline)) void run_vec_t(const ss_disc *d, double *x0, const double *restrict u,
+                                                            double *restrict y, int nout, size_t nsteps,
+                                                            const int N, const int NIN)
 {
-    enum { NV = SS_NMAX / 2 };
-    const int n = d->n, nin = d->nin;
-    v2d acol[SS_NMAX][NV], bcol[SS_INMAX][NV];
+    enum { NVMAX = SS_NMAX / 2 };
+    const int NV = (N + 1) / 2;
+    v2d acol[SS_NMAX][NVMAX], bcol[SS_INMAX][NVMAX];
     double c[SS_OUTMAX][SS_NMAX], dd[SS_OUTMAX][SS_INMAX];
     memset(acol, 0, sizeof acol);
     memset(bcol, 0, sizeof bcol);
-    for (int j = 0; j < n; j++)
-        for (int i = 0; i < n; i++)
+    for (int j = 0; j < N; j++)
+        for (int i = 0; i < N; i++)
             acol[j][i / 2][i % 2] = d->ad[i][j];
-    for (int j = 0; j < nin; j++)
-        for (int i = 0; i < n; i++)
+    for (int j = 0; j < NIN; j++)
+        for (int i = 0; i < N; i++)
             bcol[j][i / 2][i % 2] = d->bd[i][j];
     memcpy(c, d->c, sizeof c);
     memcpy(dd, d->d, sizeof dd);
-    union {
-        v2d v[NV];
-        double s[SS_NMAX];
-    } x;
-    memset(&x, 0, sizeof x);
-    for (int i = 0; i < n; i++)
-        x.s[i] = x0[i];
+    v2d x[NVMAX];
+    for (int q = 0; q < NVMAX; q++)
+        x[q] = (v2d){0, 0};
+    for (int i = 0; i < N; i++)
+        x[i / 2][i % 2] = x0[i];
     for (size_t k = 0; k < nsteps; k++) {
-        const double *uk = u + k * (size_t)nin;
+        const double *uk = u + k * (size_t)NIN;
         double *yk = y + k * (size_t)nout;
+        double xs[SS_NMAX];
+        for (int i = 0; i < N; i++)
+            xs[i] = x[i / 2][i % 2];
         for (int o = 0; o < nout; o++) {
             double v0 = 0, v1 = 0;
-            for (int i = 0; i + 1 < SS_NMAX; i += 2) {
-                v0 += c[o][i] * x.s[i];
-                v1 += c[o][i + 1] * x.s[i + 1];
+            for (int i = 0; i < N; i += 2) {
+                v0 += c[o][i] * xs[i];
+                if (i + 1 < N)
+                    v1 += c[o][i + 1] * xs[i + 1];
             }
-            for (int j = 0; j < nin; j++)
+            for (int j = 0; j < NIN; j++)
                 v0 += dd[o][j] * uk[j];
             yk[o] = v0 + v1;
         }
-        v2d e[NV], f[NV];
+        /* x' = Ad x + Bd u by columns, in two independent chains */
+        v2d e[NVMAX], f[NVMAX];
         for (int q = 0; q < NV; q++) {
             e[q] = bcol[0][q] * uk[0];
-            f[q] = acol[SS_NMAX - 1][q] * x.s[SS_NMAX - 1];
+            f[q] = NIN > 1 ? bcol[1][q] * uk[1] : (v2d){0, 0};
+            if (NIN > 2)
+                e[q] += bcol[2][q] * uk[2];
         }
-        for (int j = 1; j < SS_INMAX; j++)
-            if (j < nin)
-                for (int q = 0; q < NV; q++)
-                    f[q] += bcol[j][q] * uk[j];
-        for (int j = 0; j + 1 < SS_NMAX; j += 2)
+        for (int j = 0; j < N; j += 2)
             for (int q = 0; q < NV; q++) {
-                e[q] += acol[j][q] * x.s[j];
-                f[q] += acol[j + 1][q] * x.s[j + 1];
+                e[q] += acol[j][q] * xs[j];
+                if (j + 1 < N)
+                    f[q] += acol[j + 1][q] * xs[j + 1];
             }
         for (int q = 0; q < NV; q++)
-            x.v[q] = e[q] + f[q];
+            x[q] = e[q] + f[q];
     }
-    for (int i = 0; i < n; i++)
-        x0[i] = x.s[i];
+    for (int i = 0; i < N; i++)
+        x0[i] = x[i / 2][i % 2];
+}
+
+/* The mount models' loop: Ad stored by columns and processed two rows at a
+ * time with GCC/Clang vector extensions (SSE2 on any x86-64, NEON on arm64),
+ * the column sum split in two chains (even and odd columns) to halve the
+ * step's dependency chain; sizes fixed at compile time for the two mount
+ * models so everything unrolls into registers. */
+static void run_7_2(const ss_disc *d, double *x, const double *u, double *y, int nout, size_t nsteps)
+{
+    run_vec_t(d, x, u, y, nout, nsteps, 7, 2);
+}
+
+static void run_5_3(const ss_disc *d, double *x, const double *u, double *y, int nout, size_t nsteps)
+{
+    run_vec_t(d, x, u, y, nout, nsteps, 5, 3);
 }
 
 void ss_sim_run(const ss_disc *d, double *x, const double *u, double *y, int nout_used, size_t nsteps)
 {
     if (nout_used > d->nout)
         nout_used = d->nout;
-    if (d->nin >= 1)
-        run_vec(d, x, u, y, nout_used, nsteps);
+    if (d->n == 7 && d->nin == 2)
+        run_7_2(d, x, u, y, nout_used, nsteps);
+    else if (d->n == 5 && d->nin == 3)
+        run_5_3(d, x, u, y, nout_used, nsteps);
     else
         run_body(d, x, u, y, nout_used, nsteps, d->n, d->nin);
 }

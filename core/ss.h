@@ -42,7 +42,8 @@
  *     the closed form is a loop over mount_c_ftxe() (mount.h);
  *   - the linear simulation over N steps: ss_c2d_zoh() once, then
  *     ss_sim_run(&d, x, u, y, 1, N) with u holding N*nin inputs (target
- *     ~25 ns per step for the 7-state model on one core).
+ *     ~25 ns per step for the 7-state model on one core; measured ~13 ns on
+ *     the shared EPYC, built as the Makefile builds core/).
  *
  * All functions are pure; none allocates except ss_c2d_zoh (GSL matrices,
  * freed before it returns).  Units: N, mm, s, A as params.h.

@@ -233,12 +233,90 @@ static void test_zoh_semigroup(void **st)
     assert_int_equal(ss_c2d_zoh(&m, 0, &d1, &e), ML_EINVAL);
 }
 
+/* The vectorised loop computes the textbook recursion x <- Ad x + Bd u,
+ * y = C x + D u (both mount models, all outputs, a rich input), and a
+ * model of another size takes the generic path with the same result. */
+static void check_loop(const ss_disc *d, int nsteps)
+{
+    size_t ny = (size_t)(nsteps * d->nout);
+    double *u = malloc(sizeof(double) * (size_t)(nsteps * d->nin)), *y = malloc(sizeof(double) * ny),
+           *yr = malloc(sizeof(double) * ny);
+    for (int k = 0; k < nsteps * d->nin; k++)
+        u[k] = sin(0.37 * k) + 0.2 * cos(1.91 * k);
+    double x[SS_NMAX] = {0}, xr[SS_NMAX] = {0};
+    ss_sim_run(d, x, u, y, d->nout, (size_t)nsteps);
+    for (int k = 0; k < nsteps; k++) {
+        const double *uk = u + k * d->nin;
+        for (int o = 0; o < d->nout; o++) {
+            double v = 0;
+            for (int i = 0; i < d->n; i++)
+                v += d->c[o][i] * xr[i];
+            for (int j = 0; j < d->nin; j++)
+                v += d->d[o][j] * uk[j];
+            yr[k * d->nout + o] = v;
+        }
+        double xn[SS_NMAX];
+        for (int i = 0; i < d->n; i++) {
+            double v = 0;
+            for (int j = 0; j < d->n; j++)
+                v += d->ad[i][j] * xr[j];
+            for (int j = 0; j < d->nin; j++)
+                v += d->bd[i][j] * uk[j];
+            xn[i] = v;
+        }
+        memcpy(xr, xn, sizeof xn);
+    }
+    /* the same to rounding, normwise per output over the run (summation
+     * order differs, and slow modes carry rounding along) */
+    for (int o = 0; o < d->nout; o++) {
+        double scale = 0, err = 0;
+        for (int k = 0; k < nsteps; k++) {
+            scale = fmax(scale, fabs(yr[k * d->nout + o]));
+            err = fmax(err, fabs(y[k * d->nout + o] - yr[k * d->nout + o]));
+        }
+        if (!(err <= 1e-11 * scale))
+            fail_msg("n=%d output %d: loop and recursion differ by %g of %g", d->n, o, err, scale);
+    }
+    free(u);
+    free(y);
+    free(yr);
+}
+
+static void test_loop_matches_recursion(void **st)
+{
+    (void)st;
+    mount_params p = params_nominal();
+    ss_model me, mi, m3;
+    ml_err e = {0};
+    ss_disc d;
+    ss_mount_engine(&p, &me);
+    ss_mount_imposed(&p, &mi);
+    assert_int_equal(ss_c2d_zoh(&me, 1e-4, &d, &e), ML_OK);
+    check_loop(&d, 2000);
+    assert_int_equal(ss_c2d_zoh(&mi, 1e-4, &d, &e), ML_OK);
+    check_loop(&d, 2000);
+    /* a damped 3-state chain, built by hand: the generic path */
+    memset(&m3, 0, sizeof m3);
+    m3.n = 3, m3.nin = 1, m3.nout = 2;
+    double a3[3][3] = {{-1, 2, 0}, {-2, -1, 1}, {0, -3, -5}};
+    for (int i = 0; i < 3; i++) {
+        for (int k = 0; k < 3; k++)
+            m3.a[i][k] = a3[i][k];
+        m3.tx[i] = 1;
+    }
+    m3.b[2][0] = 1;
+    m3.c[0][0] = 1, m3.c[1][2] = 1, m3.d[1][0] = 0.5;
+    ss_balance(&m3);
+    assert_int_equal(ss_c2d_zoh(&m3, 0.01, &d, &e), ML_OK);
+    check_loop(&d, 500);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_freqresp_matches_closed_form), cmocka_unit_test(test_balance_and_null_vector),
         cmocka_unit_test(test_zoh_step_vs_ode),              cmocka_unit_test(test_zoh_statics),
-        cmocka_unit_test(test_zoh_semigroup),
+        cmocka_unit_test(test_zoh_semigroup),                cmocka_unit_test(test_loop_matches_recursion),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
