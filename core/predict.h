@@ -1,0 +1,99 @@
+/*
+ * predict.h - what the model says one sweep step measures, harmonics included.
+ *
+ * The diagnosis compares every recorded step with the model thousands of
+ * times per session, so this module answers one question fast: for a rig
+ * test at one set-point (frequency, bias, drive amplitude) and a model
+ * (mount_params + effect_set), what are the phasors of the measured output's
+ * fundamental and of its harmonics 2..PREDICT_NHARM, relative to the input's
+ * fundamental?
+ *
+ *  - Only linear (closed-form) effects on: mount_response() (mount.h), exact,
+ *    harmonics zero.
+ *  - Effects whose nonlinearity acts on the drive only (square_law,
+ *    core_saturation: the coil current is imposed in every rig test): the
+ *    magnetic force's harmonics are computed from the imposed current and
+ *    pushed through the linear mount at each harmonic's frequency: exact.
+ *  - turbulent_track, whose nonlinearity acts on a state (the track flow q):
+ *    harmonic balance.  The periodic steady state is sought as a truncated
+ *    Fourier series of q (PREDICT_HB_HARM harmonics, q*|q| evaluated on
+ *    4K+4 points per cycle), solved by Newton's method with an analytic
+ *    Jacobian, warm-started from the caller's last solution.  It is the
+ *    steady state a warm-started time simulation (sim.h) settles to, reached
+ *    without integrating the transient: that is what makes a full-catalogue
+ *    diagnosis take seconds.  Truncation error below 1e-6 of the fundamental
+ *    (tests/test_predict.c checks it against a time integration).
+ *  - bottom_out (a hard end stop on x_s): its force is a train of sharp
+ *    pulses whose harmonics fall off slowly, where a truncated balance
+ *    converges poorly, so the model is integrated in time (RK4) from its
+ *    linear steady state past the transient and its last cycle analysed;
+ *    only when the linear plunger travel comes near the stop (otherwise the
+ *    stop never touches and the balance or closed form is exact).
+ *    bottom_out with fixture_compliance is not modelled (ML_EINVAL).
+
+ * Phasor convention (sine.h): a signal Y*sin(w t + phi) has phasor Y*e^{j phi}.
+ * The outputs are h[k] = F_{k+1} / X_1 with the time origin where the input's
+ * fundamental has phase 0: h[0] is the transfer function mount_response()
+ * returns (N/mm for stiffness and tuning, N/A for actuator), h[k] the
+ * (k+1)-th harmonic of the force per unit input amplitude.
+ *
+ * Pure and thread-safe; the caller owns any warm-start state.
+ * Units: N, mm, s, A; Hz for frequencies.
+ */
+#ifndef ML_PREDICT_H
+#define ML_PREDICT_H
+
+#include <complex.h>
+
+#include "core/effects.h"
+#include "core/ml_err.h"
+#include "core/mount.h"
+#include "core/params.h"
+
+#define PREDICT_NHARM 5       /* fundamental + harmonics 2..5 */
+#define PREDICT_HB_HARM 12 /* harmonics kept in the balance */
+#define PREDICT_HB_VARS 1  /* nonlinear states in the balance: q (turbulent_track) */
+#define PREDICT_HB_N (2 * PREDICT_HB_HARM + 1)
+
+/* One sweep step's set-point, as the model needs it. */
+typedef struct predict_point {
+    mount_test test;     /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TUNING */
+    double freq_hz;      /* excitation frequency, Hz (> 0) */
+    double bias_a;       /* coil bias current, A */
+    double amp;          /* input amplitude: shaker mm (stiffness, tuning), coil A (actuator) */
+    double complex h;    /* tuning only: controller I_s/X_e at the fundamental, A/mm */
+} predict_point;
+
+/* Warm start for the harmonic balance: the last solution found for a step.
+ * Zero it (or set valid = 0) for a cold start; predict_point_response()
+ * updates it.  Reusing it while a fit moves the parameters a little cuts the
+ * Newton iterations to one or two. */
+typedef struct predict_warm {
+    int valid;
+    unsigned on;                                /* effect bits the solution belongs to */
+    int K;                                      /* harmonics of the solution */
+    double z[PREDICT_HB_VARS][PREDICT_HB_N];    /* Fourier coefficients (DC, cos, sin ...) */
+} predict_warm;
+
+/* Whether eff needs more than mount_response (harmonic or state-nonlinear
+ * effects on). */
+int predict_needs_balance(const effect_set *eff);
+
+/* Predicted h[0..PREDICT_NHARM) for one step (see above).  warm may be NULL.
+ * Refuses (ML_EINVAL) a test other than stiffness/actuator/tuning when a
+ * nonlinear effect is on, a non-positive frequency or amplitude;
+ * ML_ENUMERIC when the balance does not converge (a plunger driven into
+ * instability, say). */
+ml_status predict_point_response(const mount_params *p, const effect_set *eff, const predict_point *pt,
+                                 predict_warm *warm, double complex h[PREDICT_NHARM], ml_err *e);
+
+/* The fundamental transfer function test t measures at freq_hz with drive
+ * d (d->amp the drive amplitude, mm or A; d->bias_a; d->h for tuning), with
+ * every effect of eff, closed-form or not: `mountlab model` calls this.
+ * For closed-form effect sets it is mount_response(); otherwise the harmonic
+ * balance at amplitude d->amp (which must then be > 0).  *out in
+ * mount_test_unit(t). */
+ml_status predict_response(const mount_params *p, const effect_set *eff, mount_test t, double freq_hz,
+                           const mount_drive *d, double complex *out, ml_err *e);
+
+#endif
