@@ -711,3 +711,45 @@ proto_cmd link_cmd_sos(const sim_ctrl_sos *s)
         }
     return c;
 }
+
+ml_status link_bench_stream(const char *port, const link_opts *opts, double seconds, link_bench *out, ml_err *e)
+{
+    ml_link *l;
+    ml_status st = link_open(&l, port, opts, e);
+    if (st != ML_OK)
+        return st;
+    proto_cmd on = link_cmd_stream(1);
+    if ((st = link_command(l, &on, 2.0, NULL, e)) != ML_OK) {
+        link_close(l);
+        return st;
+    }
+    link_sample buf[2048];
+    uint64_t n = 0;
+    double t0 = link_now(), now = t0;
+    while ((now = link_now()) - t0 < seconds) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 10);
+        ml_err pe = {0};
+        int ev = link_poll(l, link_now(), &pe);
+        size_t k;
+        while ((k = link_read_samples(l, buf, 2048)) > 0)
+            n += k;
+        if ((ev & LINK_EV_STATE) && l->state == LINK_LOST) {
+            if (e)
+                *e = pe;
+            link_close(l);
+            return pe.code ? pe.code : ML_ELINK;
+        }
+    }
+    memset(out, 0, sizeof *out);
+    out->seconds = now - t0;
+    out->rate_hz = (double)n / out->seconds;
+    out->samples = n;
+    out->samples_lost = l->st.samples_lost;
+    out->dropped = l->st.dropped;
+    out->crc_errors = l->st.crc_errors;
+    out->bad_frames = l->st.bad_frames;
+    out->ring_overflow = l->st.ring_overflow;
+    link_close(l);
+    return ML_OK;
+}

@@ -13,6 +13,7 @@
 #include <math.h>
 #include <poll.h>
 #include <pthread.h>
+#include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -60,7 +61,7 @@ struct rig {
     /* thread */
     pthread_t thread;
     int started;
-    volatile sig_atomic_t stop;
+    atomic_int quit;         /* rig_free asks a started thread to stop */
     pthread_mutex_t mu;
     rig_stats st;
 };
@@ -483,7 +484,7 @@ ml_status rig_run(rig *r, volatile sig_atomic_t *stop, ml_err *e)
     (void)e;
     r->t_start = mono_s();
     r->index_start = r->index;
-    while (!*stop) {
+    while (!*stop && !atomic_load(&r->quit)) {
         pthread_mutex_lock(&r->mu);
         turn(r);
         uint64_t next = r->index + RIG_BATCH;
@@ -503,13 +504,14 @@ ml_status rig_run(rig *r, volatile sig_atomic_t *stop, ml_err *e)
 static void *rig_thread(void *arg)
 {
     rig *r = arg;
-    rig_run(r, &r->stop, NULL);
+    static volatile sig_atomic_t never;
+    rig_run(r, &never, NULL);
     return NULL;
 }
 
 ml_status rig_start(rig *r, ml_err *e)
 {
-    r->stop = 0;
+    atomic_store(&r->quit, 0);
     if (pthread_create(&r->thread, NULL, rig_thread, r) != 0)
         return ml_err_set(e, ML_EIO, "virtual rig: cannot start its thread");
     r->started = 1;
@@ -521,7 +523,7 @@ void rig_free(rig *r)
     if (!r)
         return;
     if (r->started) {
-        r->stop = 1;
+        atomic_store(&r->quit, 1);
         pthread_join(r->thread, NULL);
     }
     pty_close(r->keep);

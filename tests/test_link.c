@@ -13,6 +13,7 @@
 #include <pthread.h>
 #include <setjmp.h>
 #include <signal.h>
+#include <stdatomic.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -205,8 +206,8 @@ typedef struct relay {
     int up;              /* the rig's pty, as a client */
     int down, keep;      /* the console's pty pair (master + kept slave) */
     char path[128];      /* what the link opens */
-    volatile int mode;
-    volatile int stop;
+    atomic_int mode;     /* RELAY_*, set by the test while the relay runs */
+    atomic_int stop;
     rng r;
     pthread_t th;
     unsigned long long flipped, deleted, duplicated, reordered;
@@ -539,6 +540,22 @@ static void test_sim_port(void **st)
     link_close(l);
 }
 
+/* The sustained-rate benchmark hook at 50 kHz over the built-in rig's pty:
+ * it measures, and what it measures here is lossless. */
+static void test_bench_stream_hook(void **st)
+{
+    (void)st;
+    link_opts o = link_opts_default();
+    o.rate_hz = 50000;
+    link_bench b;
+    ml_err e = {0};
+    assert_int_equal(link_bench_stream("sim", &o, 1.0, &b, &e), ML_OK);
+    fprintf(stderr, "# 50 kHz for %.2f s: %.0f samples/s, lost %llu, crc %llu\n", b.seconds, b.rate_hz,
+            (unsigned long long)b.samples_lost, (unsigned long long)b.crc_errors);
+    assert_true(b.samples > 10000);
+    assert_int_equal(b.samples_lost + b.dropped + b.crc_errors + b.bad_frames + b.ring_overflow, 0);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -570,6 +587,7 @@ int main(void)
         cmocka_unit_test(test_rig_process_killed_reported),
         cmocka_unit_test(test_console_silent_watchdog_zeroes_current),
         cmocka_unit_test(test_sim_port),
+        cmocka_unit_test(test_bench_stream_hook),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

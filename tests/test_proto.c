@@ -8,6 +8,8 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -384,6 +386,32 @@ static void test_duplicates_and_reorder_rejected_by_seq(void **st)
     assert_int_equal(gaps, 1);      /* 8 counted lost when 9 came */
 }
 
+/* docs/protocol.md lists the message table row for row: id, name, payload
+ * size and direction exactly as proto_msgs[] has them (one source of truth). */
+static void test_docs_follow_the_table(void **st)
+{
+    (void)st;
+    FILE *f = fopen("docs/protocol.md", "rb");
+    assert_non_null(f);
+    static char doc[64 * 1024];
+    size_t n = fread(doc, 1, sizeof doc - 1, f);
+    fclose(f);
+    doc[n] = 0;
+    for (size_t i = 0; i < proto_nmsgs; i++) {
+        const proto_msg_desc *m = &proto_msgs[i];
+        char row[128];
+        const char *dir = m->dir == (PROTO_DIR_C2R | PROTO_DIR_R2C) ? "both" : m->dir == PROTO_DIR_C2R ? "C->R" : "R->C";
+        if (m->per_item)
+            snprintf(row, sizeof row, "| 0x%02X | %s | %u + %u x count x nch | %s |", m->id, m->name, m->size,
+                     m->per_item, dir);
+        else
+            snprintf(row, sizeof row, "| 0x%02X | %s | %u | %s |", m->id, m->name, m->size, dir);
+        if (!strstr(doc, row))
+            fprintf(stderr, "docs/protocol.md lacks the row: %s\n", row);
+        assert_non_null(strstr(doc, row));
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -396,6 +424,7 @@ int main(void)
         cmocka_unit_test(test_truncation_and_garbage_resync),
         cmocka_unit_test(test_sequence_gaps_duplicates_wrap),
         cmocka_unit_test(test_duplicates_and_reorder_rejected_by_seq),
+        cmocka_unit_test(test_docs_follow_the_table),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
