@@ -403,7 +403,9 @@ static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double
 
 static void params_to_json(const mount_params *p, char *buf, size_t cap);
 
-static ml_status insert_session(store *st, const store_session_spec *sp, int64_t *sid, ml_err *e)
+/* ended: 1 for an import (complete when committed), 0 for a live session. */
+static ml_status insert_session(store *st, const store_session_spec *sp, int ended, int64_t *sid,
+                                ml_err *e)
 {
     char channels[DS_MAX_EXTRA * DS_NAME_LEN + DS_MAX_EXTRA] = "";
     for (int k = 0; k < sp->nextra && k < DS_MAX_EXTRA; k++) {
@@ -420,7 +422,8 @@ static ml_status insert_session(store *st, const store_session_spec *sp, int64_t
     sqlite3_stmt *q;
     if (prep(st,
              "INSERT INTO sessions(started, operator, note, rig_id, model_id, sample_rate_hz,"
-             " channels, params, effects) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+             " channels, params, effects, ended)"
+             " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, CASE WHEN ?10 THEN ?1 END)",
              &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, (int64_t)now_unix());
@@ -434,6 +437,7 @@ static ml_status insert_session(store *st, const store_session_spec *sp, int64_t
     bind_text(q, 7, channels);
     bind_text(q, 8, sp->params ? params : NULL);
     bind_text(q, 9, sp->effects ? effects : NULL);
+    sqlite3_bind_int(q, 10, ended);
     ml_status s = done(st, q, "begin session", e);
     sqlite3_finalize(q);
     if (s == ML_OK)
@@ -447,7 +451,7 @@ ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t
     int began;
     ml_status s = auto_begin(st, &began, e);
     if (s == ML_OK)
-        s = insert_session(st, spec, session_id, e);
+        s = insert_session(st, spec, 0, session_id, e);
     return auto_end(st, began, s, e);
 }
 
@@ -721,7 +725,7 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
     int64_t sid = 0;
     ml_status s = auto_begin(st, &began, e);
     if (s == ML_OK)
-        s = insert_session(st, &sp, &sid, e);
+        s = insert_session(st, &sp, 1, &sid, e);
     if (s == ML_OK)
         s = import_meta(st, sid, d, e);
     int nch = 4 + d->nextra;

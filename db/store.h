@@ -101,7 +101,8 @@ typedef struct store_session {
     int64_t id;
     int64_t started;               /* Unix s */
     char started_iso[24];          /* "2026-12-14T01:02:03Z" */
-    int64_t ended;                 /* Unix s; 0 while recording or if it crashed */
+    int64_t ended;                 /* Unix s (an import: its start); 0 while a live
+                                      recording runs, or if it was interrupted */
     char operator_[64];
     char note[STORE_TEXT];         /* the session note, truncated to fit */
     char tests[64];                /* the tests of its runs, "stiffness,actuator" */

@@ -45,6 +45,19 @@ out=$(ml import "$tmp/out.csv" --json --operator bob --note second); t $? "the e
 ml export 2 --csv "$tmp/out2.csv.gz" && gzip -dc "$tmp/out2.csv.gz" | cmp -s - "$tmp/out.csv"
 t $? "re-export (to .gz) is byte-identical to the first export"
 
+# 3b. the other shared examples round-trip too
+for f in eddy_lag turbulent_track; do
+    tdb=$tmp/$f.db
+    "$bin" --db "$tdb" import "$shared/data/$f.csv.gz" >/dev/null &&
+        "$bin" --db "$tdb" export 1 --csv "$tmp/$f.1.csv" &&
+        "$bin" --db "$tdb" import "$tmp/$f.1.csv" >/dev/null &&
+        "$bin" --db "$tdb" export 2 --csv "$tmp/$f.2.csv" &&
+        cmp -s "$tmp/$f.1.csv" "$tmp/$f.2.csv" &&
+        [ "$(grep -vc '^#' "$tmp/$f.1.csv")" = "$(gzip -dc "$shared/data/$f.csv.gz" | grep -vc '^#')" ]
+    t $? "$f.csv.gz: import, export, re-import, re-export identical, every row kept"
+    rm -f "$tmp/$f".*
+done
+
 # 4. listing
 js=$(ml sessions --json); t $? "sessions --json exits 0"
 echo "$js" | grep -q '^\[{"session": 1, "started": "[0-9-]*T[0-9:]*Z", "operator": "ada", "runs": 9, "note": "first look"},$'

@@ -504,6 +504,7 @@ static void test_events_reports_filters(void **state)
     store_filter f = {.operator_ = "bob"};
     assert_int_equal(store_list_sessions(st, &f, &ls, &n, &e), ML_OK);
     assert_true(n == 1 && ls[0].id == b && ls[0].nruns == 2);
+    assert_true(ls[0].ended == ls[0].started); /* an import is complete when committed */
     assert_string_equal(ls[0].note, "Seal replaced");
     assert_string_equal(ls[0].tests, "stiffness,actuator");
     free(ls);

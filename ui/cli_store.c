@@ -338,7 +338,7 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
                     *p = ' ';
             printf("%7lld  %-20s  %-12s %4d %5zu %9zu  %-20s %s%s\n", (long long)ls[i].id,
                    ls[i].started_iso, ls[i].operator_, ls[i].nruns, ls[i].nsteps, ls[i].nsamples,
-                   ls[i].tests, note, ls[i].ended || ls[i].nruns ? "" : " (empty)");
+                   ls[i].tests, note, ls[i].ended ? "" : " (open or interrupted)");
         }
     }
     free(ls);
