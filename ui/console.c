@@ -45,7 +45,9 @@
 
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/phasor.h"
 #include "core/script.h"
+#include "db/store.h"
 #include "ui/cli.h"
 #include "ui/shell.h"
 #include "ui/tui.h"
@@ -88,6 +90,8 @@ static const view_key keys[] = {
     {"Enter", "review", "open the selected session's curves"},
     {"m", "review", "mark the selected session to compare with the opened one"},
     {"n", "review", "add a note to the selected session"},
+    {"r", "review", "reload the session list"},
+    {"b", "review", "magnitude and phase / real and imaginary parts"},
     {"d", "review", "diagnose the selected session"},
     {"Enter d", "diagnosis", "run the diagnosis on the session shown"},
     {"Up Down", "diagnosis", "select a candidate effect (its curve is overlaid)"},
@@ -101,6 +105,8 @@ static const view_key keys[] = {
 static const char *const console_words[] = {
     "live | review | diag  switch page",
     "search TEXT           filter the session list (review)",
+    "open ID               open stored session ID's curves (review)",
+    "compare A B           overlay sessions A and B (review)",
     "help                  this page",
     "quit                  leave (asks first while a sweep runs)",
 };
@@ -155,9 +161,20 @@ typedef struct console {
     int nhist, hist_pos;
     char msg[ML_ERR_MSG];
     int msg_role;
-    /* review and diagnosis (wired to the store and core/diagnose when built in) */
+    /* review: a second, reading connection to the store the shell records in */
+    const char *db_path;
+    store *st;
     view_review rv;
-    char rv_search[128];
+    view_session *sessions;
+    char rv_search[128], rv_error[ML_ERR_MSG], rv_title[128], rv_label[2][32];
+    char *rv_notes;
+    view_point *rv_pts[2];
+    size_t rv_npts[2];
+    mount_test rv_test;
+    double rv_model_f[CONSOLE_MODEL_N];
+    double complex rv_model_h[CONSOLE_MODEL_N];
+    int rv_stale;           /* reload the list before the next draw */
+    int note_on;            /* the bottom line takes a note for the selected session */
     view_diag dg;
 } console;
 
@@ -286,6 +303,172 @@ static void refresh_bode(console *c)
     model_curve(c, t, lo, hi);
 }
 
+/* ---- review: the store ----------------------------------------------- */
+
+static int review_store(console *c)
+{
+    if (c->st)
+        return 0;
+    ml_err e = {0};
+    if (store_open(&c->st, c->db_path, 0, &e) != ML_OK) {
+        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
+        c->rv.error = c->rv_error;
+        c->st = NULL;
+        return -1;
+    }
+    return 0;
+}
+
+static void review_load(console *c)
+{
+    c->rv_stale = 0;
+    if (review_store(c) != 0)
+        return;
+    store_filter f = {.search = c->rv_search[0] ? c->rv_search : NULL};
+    store_session *ss = NULL;
+    size_t n = 0;
+    ml_err e = {0};
+    if (store_list_sessions(c->st, &f, &ss, &n, &e) != ML_OK) {
+        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
+        c->rv.error = c->rv_error;
+        return;
+    }
+    view_session *v = n ? calloc(n, sizeof *v) : NULL;
+    if (n && !v)
+        n = 0;
+    for (size_t i = 0; i < n; i++) {
+        v[i].id = ss[i].id;
+        snprintf(v[i].started, sizeof v[i].started, "%s", ss[i].started_iso);
+        snprintf(v[i].operator_, sizeof v[i].operator_, "%s", ss[i].operator_);
+        snprintf(v[i].tests, sizeof v[i].tests, "%s", ss[i].tests);
+        v[i].nruns = ss[i].nruns;
+        v[i].nsteps = ss[i].nsteps;
+        snprintf(v[i].note, sizeof v[i].note, "%s", ss[i].note);
+    }
+    free(ss);
+    free(c->sessions);
+    c->sessions = v;
+    c->rv.s = v;
+    c->rv.n = n;
+    c->rv.error = NULL;
+}
+
+/* The points of a session: the runs of its first run's test at its first
+ * run's bias (one curve against one model), from the stored results, or,
+ * for a session stored without them (an import), analysed from its samples
+ * here (core/phasor, as the live shell does). */
+static size_t detail_points(store *st, const store_detail *d, mount_test *test, view_point **out)
+{
+    size_t n = 0, k = 0;
+    *out = NULL;
+    if (d->nruns == 0 || d->runs[0].nsteps == 0)
+        return 0;
+    *test = d->runs[0].test;
+    double bias = d->runs[0].steps[0].bias_a;
+    for (size_t r = 0; r < d->nruns; r++)
+        n += d->runs[r].nsteps;
+    if (!(*out = calloc(n, sizeof **out)))
+        return 0;
+    for (size_t r = 0; r < d->nruns; r++) {
+        const store_run_info *ri = &d->runs[r];
+        for (size_t i = 0; ri->test == *test && i < ri->nsteps; i++)
+            if (ri->steps[i].has_result && ri->steps[i].bias_a == bias)
+                (*out)[k++] = (view_point){ri->steps[i].freq_hz, ri->steps[i].result.tf,
+                                           ri->steps[i].result.tf_se};
+    }
+    if (k > 0)
+        return k;
+    dataset *ds = NULL;
+    ml_err e = {0};
+    if (store_load_session(st, d->s.id, &ds, &e) != ML_OK)
+        return 0;
+    for (size_t r = 0; r < ds->nruns; r++) {
+        const ds_run *run = &ds->runs[r];
+        for (size_t i = 0; run->test == *test && i < run->nsteps && k < n; i++) {
+            phasor_step ps;
+            if (run->steps[i].bias_a == bias &&
+                phasor_analyse(ds, run, &run->steps[i], 1, &ps, &e) == ML_OK)
+                (*out)[k++] = (view_point){ps.freq_hz, ps.h[0].v, ps.h[0].se};
+        }
+    }
+    ds_free(ds);
+    return k;
+}
+
+/* Open session id (slot 0) and, if another is marked, overlay it (slot 1). */
+static void review_open(console *c)
+{
+    if (review_store(c) != 0 || c->rv.open_id <= 0)
+        return;
+    ml_err e = {0};
+    store_detail *d[2] = {NULL, NULL};
+    long long ids[2] = {c->rv.open_id, c->rv.mark_id != c->rv.open_id ? c->rv.mark_id : 0};
+    ml_status st = ids[1] > 0 ? store_get_pair(c->st, ids[0], ids[1], &d[0], &d[1], &e)
+                              : store_get_detail(c->st, ids[0], &d[0], &e);
+    for (int k = 0; k < 2; k++) {
+        free(c->rv_pts[k]);
+        c->rv_pts[k] = NULL;
+        c->rv_npts[k] = 0;
+    }
+    free(c->rv_notes);
+    c->rv_notes = NULL;
+    c->rv.notes = NULL;
+    if (st != ML_OK) {
+        say(c, TUI_ERR, "open session %lld: %s", ids[0], e.msg);
+        return;
+    }
+    c->rv_test = TEST_STIFFNESS;
+    for (int k = 0; k < 2; k++)
+        if (d[k]) {
+            mount_test t = c->rv_test;
+            c->rv_npts[k] = detail_points(c->st, d[k], k == 0 ? &c->rv_test : &t, &c->rv_pts[k]);
+            snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
+        }
+    if (d[0]->notes) {
+        c->rv_notes = strdup(d[0]->notes);
+        c->rv.notes = c->rv_notes;
+    }
+    /* The model in force when it was recorded, over the measured range. */
+    mount_params p = d[0]->has_params ? d[0]->params : params_nominal();
+    effect_set ef = d[0]->has_params ? d[0]->effects : effects_none();
+    double lo = INFINITY, hi = -INFINITY, bias = 1;
+    for (size_t i = 0; i < c->rv_npts[0]; i++) {
+        lo = fmin(lo, c->rv_pts[0][i].freq_hz);
+        hi = fmax(hi, c->rv_pts[0][i].freq_hz);
+    }
+    if (d[0]->nruns && d[0]->runs[0].nsteps)
+        bias = d[0]->runs[0].steps[0].bias_a;
+    if (!(hi > lo))
+        lo = 1, hi = 100;
+    mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
+    for (int i = 0; i < CONSOLE_MODEL_N; i++) {
+        double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
+        c->rv_model_f[i] = f;
+        c->rv_model_h[i] = mount_response(&p, &ef, c->rv_test, I * 2 * M_PI * f, &dr);
+    }
+    if (ids[1] > 0)
+        snprintf(c->rv_title, sizeof c->rv_title, "session %lld vs %lld", ids[0], ids[1]);
+    else
+        snprintf(c->rv_title, sizeof c->rv_title, "session %lld", ids[0]);
+    store_detail_free(d[0]);
+    store_detail_free(d[1]);
+}
+
+static void review_note(console *c, const char *text)
+{
+    if (!c->rv.n || review_store(c) != 0 || !*text)
+        return;
+    ml_err e = {0};
+    long long id = c->rv.s[c->rv.sel].id;
+    if (store_add_note(c->st, id, text, &e) != ML_OK)
+        say(c, TUI_ERR, "note: %s", e.msg);
+    else
+        say(c, TUI_OK, "note added to session %lld", id);
+    c->rv_stale = 1;
+    if (c->rv.open_id == id)
+        review_open(c);
+}
+
 /* ---- drawing ---------------------------------------------------------- */
 
 static void draw_title(console *c, int w)
@@ -311,11 +494,13 @@ static void draw_bottom(console *c, int w, int h)
                       .paused = c->scope.paused};
     view_status_draw((view_rect){h - 2, 0, w, 1}, &vs);
     if (c->cmd_on) {
-        tui_put(h - 1, 0, TUI_KEY, 1, ":");
+        const char *prompt = c->note_on ? "note: " : ":";
+        int pl = (int)strlen(prompt);
+        tui_put(h - 1, 0, TUI_KEY, pl, prompt);
         /* Show the tail when the line is longer than the screen. */
-        size_t skip = c->cmd_len + 3 > (size_t)w ? c->cmd_len + 3 - (size_t)w : 0;
-        tui_put(h - 1, 1, TUI_NORMAL, w - 1, c->cmd + skip);
-        tui_cursor(h - 1, 1 + (int)(c->cmd_len - skip));
+        size_t skip = c->cmd_len + pl + 2 > (size_t)w ? c->cmd_len + pl + 2 - (size_t)w : 0;
+        tui_put(h - 1, pl, TUI_NORMAL, w - pl, c->cmd + skip);
+        tui_cursor(h - 1, pl + (int)(c->cmd_len - skip));
         return;
     }
     tui_cursor(-1, 0);
@@ -364,9 +549,21 @@ static void draw_live(console *c, int w, int bh)
 
 static void draw_review(console *c, int w, int bh)
 {
+    if (c->rv_stale)
+        review_load(c);
     c->rv.search = c->rv_search;
-    int used = view_review_draw((view_rect){1, 0, w, bh > 12 ? bh / 2 : bh}, &c->rv);
-    (void)used;
+    int list_h = c->rv.open_id > 0 && bh > 14 ? bh * 2 / 5 : bh;
+    int used = view_review_draw((view_rect){1, 0, w, list_h}, &c->rv);
+    if (c->rv.open_id <= 0 || bh - used < 8)
+        return;
+    view_bode_data bd = {.test = c->rv_test, .pts = c->rv_pts[0], .npts = c->rv_npts[0],
+                         .pts2 = c->rv_pts[1], .npts2 = c->rv_npts[1],
+                         .model_f = c->rv_model_f, .model_h = c->rv_model_h,
+                         .nmodel = CONSOLE_MODEL_N, .title = c->rv_title,
+                         .label1 = c->rv_label[0], .label2 = c->rv_label[1]};
+    if (!c->rv_pts[1])
+        bd.pts2 = NULL;
+    view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
 }
 
 static void draw_diag(console *c, int w, int bh)
@@ -421,14 +618,28 @@ static int console_word(console *c, const char *line)
     else if (!strcmp(w, "live"))
         c->page = PAGE_LIVE;
     else if (!strcmp(w, "review"))
-        c->page = PAGE_REVIEW;
+        c->page = PAGE_REVIEW, c->rv_stale = 1;
     else if (!strcmp(w, "diag") || !strcmp(w, "diagnose"))
         c->page = PAGE_DIAG;
     else if (!strcmp(w, "help"))
         c->help = 1;
+    else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
+        long long a = 0, b = 0;
+        int n = sscanf(arg, "%lld %lld", &a, &b);
+        if (n < 1 || a <= 0 || (!strcmp(w, "compare") && (n < 2 || b <= 0))) {
+            say(c, TUI_ERR, "usage: open ID | compare A B (session ids)");
+            return 1;
+        }
+        c->page = PAGE_REVIEW;
+        c->rv_stale = 1;
+        c->rv.open_id = a;
+        c->rv.mark_id = !strcmp(w, "compare") ? b : 0;
+        review_open(c);
+    }
     else if (!strcmp(w, "search")) {
         snprintf(c->rv_search, sizeof c->rv_search, "%s", arg);
         c->page = PAGE_REVIEW;
+        c->rv_stale = 1;
     } else
         return 0;
     c->dirty = 1;
@@ -449,10 +660,15 @@ static void key_cmdline(console *c, int k)
 {
     if (k == TUI_KEY_ESC) {
         c->cmd_on = 0;
+        c->note_on = 0;
     } else if (k == TUI_KEY_ENTER) {
         c->cmd_on = 0;
         c->cmd[c->cmd_len] = 0;
-        run_cmdline(c, c->cmd);
+        if (c->note_on)
+            review_note(c, c->cmd);
+        else
+            run_cmdline(c, c->cmd);
+        c->note_on = 0;
     } else if (k == TUI_KEY_BACKSPACE) {
         if (c->cmd_len)
             c->cmd[--c->cmd_len] = 0;
@@ -631,6 +847,7 @@ static void key_review(console *c, int k)
     view_review *v = &c->rv;
     if (v->searching) {
         size_t n = strlen(c->rv_search);
+        c->rv_stale = 1;
         if (k == TUI_KEY_ENTER)
             v->searching = 0;
         else if (k == TUI_KEY_ESC)
@@ -646,8 +863,16 @@ static void key_review(console *c, int k)
     case TUI_KEY_UP: if (v->sel > 0) v->sel--; break;
     case TUI_KEY_DOWN: if (v->sel + 1 < v->n) v->sel++; break;
     case '/': v->searching = 1; break;
-    case TUI_KEY_ENTER: if (v->n) v->open_id = v->s[v->sel].id; break;
-    case 'm': if (v->n) v->mark_id = v->s[v->sel].id; break;
+    case TUI_KEY_ENTER: if (v->n) { v->open_id = v->s[v->sel].id; review_open(c); } break;
+    case 'm':
+        if (v->n) {
+            v->mark_id = v->mark_id == v->s[v->sel].id ? 0 : v->s[v->sel].id;
+            review_open(c);
+        }
+        break;
+    case 'n': if (v->n) { c->note_on = 1; c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; } break;
+    case 'r': c->rv_stale = 1; break;
+    case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
     case 'd': c->page = PAGE_DIAG; break;
     default: return;
     }
@@ -696,7 +921,7 @@ static void on_key(console *c, int k)
         case 'q': request_quit(c); return;
         case ':': c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; c->hist_pos = c->nhist; return;
         case '1': c->page = PAGE_LIVE; return;
-        case '2': c->page = PAGE_REVIEW; return;
+        case '2': c->page = PAGE_REVIEW; c->rv_stale = 1; return;
         case '3': c->page = PAGE_DIAG; return;
         case 12: tui_repaint(); return; /* Ctrl-L */
         case TUI_KEY_RESIZE: return; /* already applied; c->dirty is set */
@@ -759,7 +984,7 @@ static void console_init(console *c)
     c->params = params_nominal();
     c->effects = effects_none();
     c->bode_test = TEST_STIFFNESS;
-    c->rv.error = "session review: the store is not built into this version yet";
+    c->rv_stale = 1;
     c->dg.status = "the diagnosis is not built into this version yet (mountlab diagnose SESSION)";
     c->dirty = 1;
 }
@@ -843,6 +1068,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     shell_opts o = shell_opts_default();
     o.port = cx->port;
     o.db_path = db;
+    c->db_path = db;
     c->sh = shell_new(&o, &e);
     if (!c->sh)
         return cli_fail(&e);
@@ -874,6 +1100,11 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     loop(c, bench > 0 ? now_s() + bench : 0);
     tui_close();
     shell_free(c->sh);
+    store_close(c->st);
+    free(c->sessions);
+    free(c->rv_notes);
+    free(c->rv_pts[0]);
+    free(c->rv_pts[1]);
     if (bench > 0)
         fprintf(stderr, "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f\n", c->bench_s,
                 c->frames, c->nscope, (double)(clock() - cpu0) / CLOCKS_PER_SEC);
