@@ -68,6 +68,7 @@ static void test_console_lines(void **st)
     shell_status ss;
     shell_get_status(sh, &ss);
     assert_true(ss.link_up);
+    assert_string_equal(ss.link_state, "up");
     assert_true(ss.rate_hz > 0);
     assert_true(ss.session_id > 0); /* the console's session opens at once */
     ml_err e = {0};

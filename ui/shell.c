@@ -714,6 +714,7 @@ void shell_get_status(const shell *sh, shell_status *out)
     link_stats ls;
     link_get_stats(sh->ln, &ls);
     out->link_up = ls.state == LINK_UP;
+    snprintf(out->link_state, sizeof out->link_state, "%s", link_state_str(ls.state));
     out->rate_hz = sh->rate_hz;
     out->samples = ls.samples;
     out->crc_errors = ls.crc_errors;

@@ -113,6 +113,7 @@ int shell_busy(const shell *sh);
 typedef struct shell_status {
     char port[256];          /* what was opened */
     int link_up;             /* 1 while the link works */
+    char link_state[16];     /* "connecting", "up", "lost" (link_state_str) */
     double rate_hz;          /* measured sample rate */
     unsigned long long samples, crc_errors, dropped; /* link counters */
     int store_open;          /* 1 when recording */
