@@ -36,17 +36,44 @@ static double complex fit_num(const fit_data *f, const double *th, double comple
     return v;
 }
 
-/* D(p) from its stable factored parameters g (nd of them): quadratics
- * p^2 + e^g0 p + e^g1, and p + e^g for an odd order.  Positive coefficients
- * keep every pole in the left half-plane whatever the optimiser does. */
+/* The denominator's parameters g (nd of them) are bounded by construction:
+ * each quadratic factor p^2 + 2 z r p + r^2 has its natural frequency
+ * r = POLE_SPAN^tanh(g0) within a factor POLE_SPAN of the band's centre and
+ * its damping z in [Z_MIN, Z_MAX] (a logistic of g1); a first-order factor
+ * p + r likewise.  So every pole stays in the left half-plane AND near the
+ * band (a real pair splits r by at most z + sqrt(z^2 - 1) = 3.73 either way,
+ * so within a factor 75 of the centre): an unconstrained fit happily parks a pole at 1e-6 of the band
+ * (a near-integrator, DC gain ~1e8 A/mm) where no data sees it. */
+#define POLE_SPAN 20.0
+#define Z_MIN 0.05
+#define Z_MAX 2.0
+
+static double g_radius(double g) { return pow(POLE_SPAN, tanh(g)); }
+static double g_damping(double g) { return Z_MIN + (Z_MAX - Z_MIN) / (1.0 + exp(-g)); }
+
+/* factor k of the denominator: coefficients c0 + c1 p (+ p^2) */
+static int den_factor_coeffs(int nd, const double *g, int k, double *c0, double *c1)
+{
+    if (k + 1 < nd) {
+        double r = g_radius(g[k]), z = g_damping(g[k + 1]);
+        *c0 = r * r;
+        *c1 = 2 * z * r;
+        return 2;
+    }
+    *c0 = g_radius(g[k]);
+    *c1 = 1.0;
+    return 1;
+}
+
 static double complex fit_den(int nd, const double *g, double complex p)
 {
     double complex v = 1.0;
-    int k = 0;
-    for (; k + 1 < nd; k += 2)
-        v *= p * p + exp(g[k]) * p + exp(g[k + 1]);
-    if (k < nd)
-        v *= p + exp(g[k]);
+    for (int k = 0; k < nd;) {
+        double c0, c1;
+        int w = den_factor_coeffs(nd, g, k, &c0, &c1);
+        v *= w == 2 ? p * p + c1 * p + c0 : p + c0;
+        k += w;
+    }
     return v;
 }
 
@@ -68,12 +95,10 @@ static void den_coeffs(int nd, const double *g, double *c)
     double t[SIM_CTRL_MAX + 1] = {1.0};
     int deg = 0;
     for (int k = 0; k < nd;) {
-        double f[3];
-        int fd;
-        if (k + 1 < nd)
-            f[0] = exp(g[k + 1]), f[1] = exp(g[k]), f[2] = 1, fd = 2, k += 2;
-        else
-            f[0] = exp(g[k]), f[1] = 1, fd = 1, k += 1;
+        double f[3], c0, c1;
+        int fd = den_factor_coeffs(nd, g, k, &c0, &c1);
+        f[0] = c0, f[1] = c1, f[2] = 1;
+        k += fd;
         double u[SIM_CTRL_MAX + 1] = {0};
         for (int i = 0; i <= deg; i++)
             for (int j = 0; j <= fd; j++)
@@ -125,13 +150,19 @@ static void den_factor(int nd, const double *c, double *g)
     for (int i = 0; i < nd; i++)
         if (!used[i])
             ord[k++] = creal(r[i]);
+    /* invert the bounded maps, clamping into their ranges */
     for (int q = 0; q < nd;) {
         if (q + 1 < nd) {
-            g[q] = log(-creal(ord[q] + ord[q + 1]));
-            g[q + 1] = log(creal(ord[q] * ord[q + 1]));
+            double c0 = creal(ord[q] * ord[q + 1]), c1 = -creal(ord[q] + ord[q + 1]);
+            double rad = sqrt(c0), zeta = c1 / (2 * rad);
+            double t = fmin(fmax(log(rad) / log(POLE_SPAN), -0.99), 0.99);
+            double u = fmin(fmax((zeta - Z_MIN) / (Z_MAX - Z_MIN), 0.01), 0.99);
+            g[q] = atanh(t);
+            g[q + 1] = log(u / (1 - u));
             q += 2;
         } else {
-            g[q] = log(-creal(ord[q]));
+            double t = fmin(fmax(log(-creal(ord[q])) / log(POLE_SPAN), -0.99), 0.99);
+            g[q] = atanh(t);
             q += 1;
         }
     }

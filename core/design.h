@@ -18,9 +18,11 @@
  * trust-region nonlinear least squares (gsl_multifit_nlinear) on the
  * relative complex error (H(jw) - h(jw))/|h(jw)|, in frequency normalised by
  * the band's geometric centre so the coefficients are of order one.  The
- * denominator is parameterised as quadratic factors p^2 + e^g0 p + e^g1 (and
- * p + e^g): the fitted H is stable by construction (poles may at worst
- * approach the imaginary axis, which `stable` reports).
+ * denominator is parameterised as quadratic factors p^2 + 2 z r p + r^2 (and
+ * p + r) with r within a factor 20 of the band's centre and the damping z in
+ * [0.05, 2]: the fitted H is stable by construction, and no pole hides far
+ * outside the band (every pole within a factor 75 of the centre) where nothing constrains it (a near-integrator there
+ * would ask for amperes per micrometre of drift).
  *
  * Why not always second order: over the bands of interest the requirement's
  * phase rises with frequency (the mount's actuator path has its resonance at

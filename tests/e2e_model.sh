@@ -103,6 +103,18 @@ cnt=$("$M" model stiffness --freq-range 10:20:3:lin --csv | awk -F, 'NR > 1 { pr
 out=$("$M" model actuator --freq 40)
 printf '%s\n' "$out" | head -1 | grep -q '^# actuator, N/A, bias 1 A' && ok "table header names test and unit" || nok "table" "$out"
 
+# --design: the designed controller makes the tuning stiffness 0.6 x the passive over the band
+for f in 36 48 59; do
+    a=$("$M" model tuning --design 0.6:35:60 --amp 0.05 --freq $f --csv 2>"$tmp/design.err" | csvf mag 1)
+    b=$("$M" model passive --freq $f --csv | csvf mag 1)
+    r=$(awk -v a="$a" -v b="$b" 'BEGIN { print a / b }')
+    near "$r" 0.6 0.03 && grep -q "designed H(s) = " "$tmp/design.err" &&
+        ok "--design 0.6:35:60 gives |K| = $r x passive at $f Hz" || nok "--design at $f Hz" "$r $(cat "$tmp/design.err")"
+done
+"$M" model tuning --design 0.6:35:60:2 --amp 0.5 --freq 40 >/dev/null 2>"$tmp/design.err"
+grep -q "warning: the current law needs .* not below the 1 A bias" "$tmp/design.err" &&
+    ok "--design warns when the rig's interlocks would refuse the law" || nok "--design warning" "$(cat "$tmp/design.err")"
+
 # --- refusals: exit 2, a message naming what and where -----------------------
 refuse() { # what, expected message substring, args...
     what=$1; want=$2; shift 2
@@ -137,6 +149,10 @@ refuse "tuning without a controller" "the tuning test needs --controller" tuning
 refuse "a controller on the stiffness test" "--controller applies to the tuning and transmissibility tests, not stiffness" stiffness --freq 10 --controller 1
 refuse "a bad --fs" "--fs: pre-warp frequency 'x' is not a number" tuning --freq 10 --controller 1 --fs 1000:x
 refuse "a pre-warp at Nyquist" "pre-warp frequency 500 Hz is not in" tuning --freq 10 --controller 1 --fs 1000:500
+refuse "a malformed --design" "--design: '0.6:35' is not ZETA:F1:F2[:ORDER]" tuning --freq 40 --design 0.6:35
+refuse "--design with --controller" "--design and --controller exclude each other" tuning --freq 40 --design 0.6:35:60 --controller 1
+refuse "--design on the actuator test" "--design applies to the tuning and transmissibility tests, not actuator" actuator --freq 40 --design 0.6:35:60
+refuse "a bad design band" "--design 0.6:60:35: design: band [60, 35] Hz is not 0 < f1 < f2" tuning --freq 40 --design 0.6:60:35
 refuse "--json with --csv" "--json and --csv exclude each other" stiffness --freq 10 --json --csv
 refuse "an unreadable params file" "--params: cannot read $tmp/none.txt: No such file or directory" stiffness --freq 10 --params "$tmp/none.txt"
 refuse "an unknown parameter in the file" "--params: $tmp/bad.txt:2: unknown parameter 'Kr'" stiffness --freq 10 --params "$tmp/bad.txt"

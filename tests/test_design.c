@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include <cmocka.h>
+#include <gsl/gsl_poly.h>
 
 #include "core/design.h"
 #include "core/mount.h"
@@ -86,6 +87,17 @@ static void test_design_stiffness(void **st)
         assert_true(r.current_ok);
         assert_true(r.peak_osc_a > 0 && r.peak_osc_a < 1.0);
         assert_true(tf_is_proper(&r.h));
+        /* no pole parked far outside the band (where nothing constrains it) */
+        double z[2 * TF_MAX_DEG], wc = 2 * M_PI * sqrt(s.f1 * s.f2);
+        gsl_poly_complex_workspace *w = gsl_poly_complex_workspace_alloc((size_t)r.h.nd + 1);
+        assert_int_equal(gsl_poly_complex_solve(r.h.den, (size_t)r.h.nd + 1, w, z), 0);
+        gsl_poly_complex_workspace_free(w);
+        for (int k = 0; k < r.h.nd; k++) {
+            double mag = hypot(z[2 * k], z[2 * k + 1]);
+            if (!(z[2 * k] < 0 && mag > wc / 75 && mag < wc * 75))
+                fail_msg("zeta_k %g: pole %g%+gj outside [wc/75, 75 wc], wc = %g rad/s", s.zeta, z[2 * k],
+                         z[2 * k + 1], wc);
+        }
     }
 }
 

@@ -13,6 +13,11 @@
  *   --amp X                 drive amplitude for amplitude-dependent effects:
  *                           mm (stiffness, tuning), A (actuator, plunger), N (transmissibility)
  *   --controller "H(s)"     tuning: I_s/X_e in A/mm; transmissibility: I_s/F_e in A/N
+ *   --design ZETA:F1:F2[:ORDER]  design the controller instead (design.h): tuning,
+ *                           stiffness ZETA times the passive over F1-F2 Hz (eq. 4.28);
+ *                           transmissibility scaled by ZETA (eq. 4.32); ORDER 2-6
+ *                           (default: the lowest that achieves ZETA within 2%);
+ *                           the designed H(s) and its checks go to stderr
  *   --fs HZ[:WARP]          predict with the discrete controller the rig runs:
  *                           Tustin at HZ (pre-warped at WARP Hz), zero-order hold,
  *                           the force sampled at the controller's ticks
@@ -29,6 +34,7 @@
 
 #include <gsl/gsl_errno.h>
 
+#include "core/design.h"
 #include "core/effects.h"
 #include "core/mount.h"
 #include "core/params.h"
@@ -46,6 +52,8 @@ typedef struct model_opts {
     size_t nfreq;
     double bias, amp;
     const char *controller;
+    const char *design;
+    char design_text[1024];
     double fs, warp;
     effect_set eff;
     mount_params p;
@@ -188,7 +196,8 @@ static int is_opt(const char *arg, const char *name)
 static void usage_line(void)
 {
     fprintf(stderr, "usage: mountlab model TEST (--freq F1,F2,... | --freq-range F1:F2:N[:log|lin])\n"
-                    "         [--bias A] [--amp X] [--controller \"H(s)\"] [--fs HZ[:WARP]]\n"
+                    "         [--bias A] [--amp X] [--controller \"H(s)\" | --design ZETA:F1:F2[:ORDER]]\n"
+                    "         [--fs HZ[:WARP]]\n"
                     "         [--effect NAME[:PARAM=VALUE,...]]... [--params FILE] [--json | --csv]\n"
                     "TEST: stiffness, actuator, tuning, plunger, passive, transmissibility\n");
 }
@@ -217,6 +226,9 @@ static int parse_args(model_opts *o, int argc, char **argv)
                 return cli_usage(CMD, "--amp: %g is negative", o->amp), -1;
         } else if (is_opt(a, "--controller")) {
             if (!(o->controller = opt_value(argc, argv, &i, "--controller")))
+                return -1;
+        } else if (is_opt(a, "--design")) {
+            if (!(o->design = opt_value(argc, argv, &i, "--design")))
                 return -1;
         } else if (is_opt(a, "--fs")) {
             if (!(v = opt_value(argc, argv, &i, "--fs")))
@@ -271,15 +283,68 @@ static int parse_args(model_opts *o, int argc, char **argv)
     return 0;
 }
 
+/* --design: run the designer, report on stderr, and use its H(s) as the
+ * controller from here on. */
+static int run_design(model_opts *o)
+{
+    if (o->controller)
+        return cli_usage(CMD, "--design and --controller exclude each other"), -1;
+    if (o->test != TEST_TUNING && o->test != TEST_TRANSMISSIBILITY)
+        return cli_usage(CMD, "--design applies to the tuning and transmissibility tests, not %s",
+                         mount_test_name(o->test)), -1;
+    char buf[256];
+    snprintf(buf, sizeof buf, "%s", o->design);
+    char *part[4] = {0};
+    int np = 0;
+    for (char *s = buf; s && np < 4;) {
+        part[np++] = s;
+        char *c = strchr(s, ':');
+        if (c)
+            *c++ = 0;
+        s = c;
+    }
+    design_spec sp = {0};
+    double ord = 0;
+    if (np < 3 || params_parse_double(part[0], &sp.zeta) != 0 || params_parse_double(part[1], &sp.f1) != 0 ||
+        params_parse_double(part[2], &sp.f2) != 0 || (np == 4 && params_parse_double(part[3], &ord) != 0))
+        return cli_usage(CMD, "--design: '%s' is not ZETA:F1:F2[:ORDER] with finite numbers", o->design), -1;
+    if (np == 4 && (ord != floor(ord) || ord < 1 || ord > SIM_CTRL_MAX))
+        return cli_usage(CMD, "--design: order '%s' is not a whole number from 1 to %d", part[3], SIM_CTRL_MAX), -1;
+    sp.nn = sp.nd = (int)ord;
+    sp.bias_a = o->bias;
+    sp.amp = o->amp;
+    design_result r;
+    ml_err e = {0};
+    ml_status st = o->test == TEST_TUNING ? design_stiffness(&o->p, &sp, &r, &e)
+                                          : design_transmissibility(&o->p, &sp, &r, &e);
+    if (st != ML_OK)
+        return cli_usage(CMD, "--design %s: %s", o->design, e.msg), ml_status_exit(st) == 2 ? -1 : -2;
+    tf_format(&r.h, o->design_text, sizeof o->design_text);
+    o->controller = o->design_text;
+    fprintf(stderr, "mountlab model: designed H(s) = %s\n", o->design_text);
+    fprintf(stderr, "mountlab model: order %d/%d, fit within %.2g%%, achieves %s %g within %.2g%% over %g-%g Hz, "
+                    "%s; peak oscillation %.3g A at %.4g Hz\n", r.h.nn, r.h.nd, 100 * r.fit_err,
+            o->test == TEST_TUNING ? "zeta_k" : "zeta_Tr", sp.zeta, 100 * r.achieved_err, sp.f1, sp.f2,
+            r.stable ? "stable" : "NOT STABLE", r.peak_osc_a, r.peak_freq_hz);
+    if (!r.current_ok)
+        fprintf(stderr, "mountlab model: warning: %s (the rig's interlocks would refuse it)\n", r.why);
+    return 0;
+}
+
 /* Refuse what the closed forms cannot answer, before computing anything. */
 static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
 {
     int wants_h = o->test == TEST_TUNING || o->test == TEST_TRANSMISSIBILITY;
+    if (o->design) {
+        int rc = run_design(o);
+        if (rc != 0)
+            return rc;
+    }
     if (o->controller && !wants_h)
         return cli_usage(CMD, "--controller applies to the tuning and transmissibility tests, not %s",
                          mount_test_name(o->test)), -1;
     if (o->test == TEST_TUNING && !o->controller)
-        return cli_usage(CMD, "the tuning test needs --controller \"H(s)\" (I_s/X_e in A/mm)"), -1;
+        return cli_usage(CMD, "the tuning test needs --controller \"H(s)\" (I_s/X_e in A/mm) or --design"), -1;
     if (o->fs > 0 && !o->controller)
         return cli_usage(CMD, "--fs discretises the controller: give --controller too"), -1;
     if (o->controller) {
@@ -368,7 +433,7 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         rc = check_model(&o, &h, &sos);
     if (rc != 0) {
         free(o.freq);
-        return rc > 0 ? 0 : 2;
+        return rc > 0 ? 0 : rc == -2 ? 1 : 2;
     }
     double complex *r = malloc(sizeof(double complex) * o.nfreq);
     if (!r) {
