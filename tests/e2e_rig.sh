@@ -32,7 +32,7 @@ check "rig prints 'port PATH' first, and PATH is a tty" '[ -n "$port" ] && [ -c 
 rc=$?
 check "probe over the rig's pty exits 0" '[ $rc -eq 0 ]'
 check "probe reports protocol 1, no CRC errors, nothing dropped" \
-    'grep -q "\"protocol\": 1," "$tmp/probe.json" && grep -q "\"crc_errors\": 0," "$tmp/probe.json" && grep -q "\"dropped\": 0}" "$tmp/probe.json"'
+    'grep -q "\"protocol\": 1," "$tmp/probe.json" && grep -q "\"crc_errors\": 0," "$tmp/probe.json" && grep -q "\"dropped\": 0," "$tmp/probe.json" && grep -q "\"samples_lost\": 0," "$tmp/probe.json"'
 samples=$(sed -n 's/.*"samples": \([0-9]*\),.*/\1/p' "$tmp/probe.json")
 check "probe streamed thousands of samples ($samples)" '[ "${samples:-0}" -gt 5000 ]'
 check "probe's descriptor names the firmware and the coil limit" \
@@ -60,5 +60,14 @@ check "probe on the default port (sim) exits 0" '[ $rc -eq 0 ] && grep -q "0 CRC
 check "ports exits 0" '[ $rc -eq 0 ]'
 "$bin" --port /dev/does-not-exist probe >/dev/null 2>"$tmp/e3"; rc=$?
 check "probe on a missing port is refused, naming it" '[ $rc -ne 0 ] && grep -q "does-not-exist" "$tmp/e3"'
+
+# 6. drivers/proto.c is firmware code: it compiles freestanding and needs
+#    nothing from a C library but memcpy/memset (no malloc, no stdio, no libm)
+if cc -std=c11 -ffreestanding -Wall -Wextra -Werror -I. -c drivers/proto.c -o "$tmp/proto.o" 2>"$tmp/cc.err"; then
+    undef=$(nm -u "$tmp/proto.o" | awk '{print $2}' | grep -v -E '^(memcpy|memset)$' | tr '\n' ' ')
+    check "proto.c compiles freestanding and uses only memcpy/memset${undef:+ (also: $undef)}" '[ -z "$undef" ]'
+else
+    notok "proto.c compiles freestanding ($(head -1 "$tmp/cc.err"))"
+fi
 
 exit $fail

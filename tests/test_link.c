@@ -30,6 +30,7 @@
 #include "drivers/link.h"
 #include "drivers/pty.h"
 #include "drivers/rig.h"
+#include "drivers/serial.h"
 
 /* Poll the link for secs seconds (wall), draining samples into *buf (cap). */
 static size_t run_for(ml_link *l, double secs, link_sample *buf, size_t cap, int *events)
@@ -556,6 +557,30 @@ static void test_bench_stream_hook(void **st)
     assert_int_equal(b.samples_lost + b.dropped + b.crc_errors + b.bad_frames + b.ring_overflow, 0);
 }
 
+/* Why the link picks the transport: libserialport refuses a pseudo-terminal
+ * (by design), so a pty path must go through termios; the link does that
+ * by itself, and the same path through serial_open is refused cleanly. */
+static void test_pty_goes_through_termios_not_libserialport(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    assert_true(pty_is_pty(rig_port(r)));
+    serial *s = NULL;
+    ml_err e = {0};
+    assert_int_not_equal(serial_open(&s, rig_port(r), 115200, &e), ML_OK);
+    assert_null(s);
+    assert_non_null(strstr(e.msg, rig_port(r)));
+    ml_link *l = open_link(rig_port(r), 0);
+    assert_int_equal(link_state_of(l), LINK_UP);
+    link_close(l);
+    serial_info ports[16];
+    size_t n = 99;
+    assert_int_equal(serial_list(ports, 16, &n, &e), ML_OK); /* whatever is fitted, listing works */
+    assert_true(n < 99);
+    assert_false(pty_is_pty("/dev/null"));
+    rig_free(r);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -588,6 +613,7 @@ int main(void)
         cmocka_unit_test(test_console_silent_watchdog_zeroes_current),
         cmocka_unit_test(test_sim_port),
         cmocka_unit_test(test_bench_stream_hook),
+        cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -211,9 +211,11 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
                "\"freq_max_hz\": %g}, ",
                d->scale[0], d->scale[1], d->scale[2], d->scale[3], d->coil_limit_a, d->gap_current_a, d->travel_mm,
                d->plunger_travel_mm, d->freq_max_hz);
-        printf("\"protocol\": %u, \"samples\": %llu, \"rate_hz\": %.1f, \"crc_errors\": %llu, \"dropped\": %llu}\n",
+        /* dropped: frames lost (sequence gaps); samples_lost also counts a rig's overruns */
+        printf("\"protocol\": %u, \"samples\": %llu, \"rate_hz\": %.1f, \"crc_errors\": %llu, \"dropped\": %llu, "
+               "\"samples_lost\": %llu, \"retries\": %llu}\n",
                d->version, (unsigned long long)n, rate, (unsigned long long)st.crc_errors,
-               (unsigned long long)(st.dropped + st.samples_lost));
+               (unsigned long long)st.dropped, (unsigned long long)st.samples_lost, (unsigned long long)st.retries);
     } else {
         printf("rig %s on %s: protocol %u, %u channels at %u Hz\n", d->fw, port, d->version, d->nchannels,
                d->rate_hz);
