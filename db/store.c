@@ -4,7 +4,9 @@
  * Hot path: store_append_samples during live recording (db/ingest) and
  * store_import_dataset; both encode chunks into one reusable buffer and bind
  * them to cached prepared statements.  Everything else is rare and simple.
- * Listings, results, models, reports and events follow, in that order.
+ * The records beside the samples (listings, details, results, events,
+ * models, reports) are in store_records.c; what both share is in
+ * store_impl.h.
  */
 #include "db/store.h"
 
@@ -16,33 +18,23 @@
 #include <sys/time.h>
 
 #include "db/schema.h"
-
-enum { Q_CHUNK, Q_STEP, Q_RUN, Q_CHUNK_SEQ, Q_COUNT };
-
-struct store {
-    sqlite3 *db;
-    int readonly;
-    int in_tx;                 /* an explicit store_tx_begin is open */
-    sqlite3_stmt *q[Q_COUNT];  /* cached hot statements */
-    unsigned char *buf;        /* chunk encoding buffer */
-    size_t bufcap;
-};
+#include "db/store_impl.h"
 
 /* ---- small helpers ----------------------------------------------------- */
 
-static ml_status db_fail(store *st, ml_err *e, const char *what)
+ml_status store_fail_db(store *st, ml_err *e, const char *what)
 {
     return ml_err_set(e, ML_EDB, "%s: %s", what, sqlite3_errmsg(st->db));
 }
 
-static double now_unix(void)
+double store_now(void)
 {
     struct timeval tv;
     gettimeofday(&tv, NULL);
     return tv.tv_sec + tv.tv_usec * 1e-6;
 }
 
-static ml_status exec(store *st, const char *sql, ml_err *e)
+ml_status store_exec(store *st, const char *sql, ml_err *e)
 {
     char *msg = NULL;
     if (sqlite3_exec(st->db, sql, NULL, NULL, &msg) == SQLITE_OK)
@@ -52,20 +44,20 @@ static ml_status exec(store *st, const char *sql, ml_err *e)
     return ML_EDB;
 }
 
-static ml_status prep(store *st, const char *sql, sqlite3_stmt **q, ml_err *e)
+ml_status store_prep(store *st, const char *sql, sqlite3_stmt **q, ml_err *e)
 {
     if (sqlite3_prepare_v2(st->db, sql, -1, q, NULL) != SQLITE_OK)
-        return db_fail(st, e, "prepare");
+        return store_fail_db(st, e, "prepare");
     return ML_OK;
 }
 
 /* A cached statement, reset and with its bindings cleared. */
-static sqlite3_stmt *cached(store *st, int which, const char *sql, ml_err *e)
+sqlite3_stmt *store_cached(store *st, int which, const char *sql, ml_err *e)
 {
     if (!st->q[which]) {
         if (sqlite3_prepare_v3(st->db, sql, -1, SQLITE_PREPARE_PERSISTENT, &st->q[which], NULL) !=
             SQLITE_OK) {
-            db_fail(st, e, "prepare");
+            store_fail_db(st, e, "prepare");
             return NULL;
         }
     }
@@ -75,11 +67,11 @@ static sqlite3_stmt *cached(store *st, int which, const char *sql, ml_err *e)
 }
 
 /* Step q to completion (an INSERT/UPDATE); ML_EDB with what on failure. */
-static ml_status done(store *st, sqlite3_stmt *q, const char *what, ml_err *e)
+ml_status store_done(store *st, sqlite3_stmt *q, const char *what, ml_err *e)
 {
     int rc = sqlite3_step(q);
     if (rc != SQLITE_DONE && rc != SQLITE_ROW) {
-        ml_status s = db_fail(st, e, what);
+        ml_status s = store_fail_db(st, e, what);
         sqlite3_reset(q);
         return s;
     }
@@ -87,7 +79,7 @@ static ml_status done(store *st, sqlite3_stmt *q, const char *what, ml_err *e)
     return ML_OK;
 }
 
-static void bind_text(sqlite3_stmt *q, int i, const char *s)
+void store_bind_text(sqlite3_stmt *q, int i, const char *s)
 {
     if (s)
         sqlite3_bind_text(q, i, s, -1, SQLITE_TRANSIENT);
@@ -95,40 +87,40 @@ static void bind_text(sqlite3_stmt *q, int i, const char *s)
         sqlite3_bind_null(q, i);
 }
 
-static void copy_col(char *dst, size_t cap, sqlite3_stmt *q, int col)
+void store_copy_col(char *dst, size_t cap, sqlite3_stmt *q, int col)
 {
     const unsigned char *s = sqlite3_column_text(q, col);
     snprintf(dst, cap, "%s", s ? (const char *)s : "");
 }
 
 /* Implicit transactions: a write outside store_tx_begin is its own. */
-static ml_status auto_begin(store *st, int *began, ml_err *e)
+ml_status store_begin_auto(store *st, int *began, ml_err *e)
 {
     *began = 0;
     if (st->readonly)
         return ml_err_set(e, ML_EINVAL, "the store is open read-only");
     if (st->in_tx)
         return ML_OK;
-    if (exec(st, "BEGIN IMMEDIATE", e) != ML_OK)
+    if (store_exec(st, "BEGIN IMMEDIATE", e) != ML_OK)
         return ML_EDB;
     *began = 1;
     st->in_tx = 1; /* calls made inside join this transaction */
     return ML_OK;
 }
 
-static ml_status auto_end(store *st, int began, ml_status s, ml_err *e)
+ml_status store_end_auto(store *st, int began, ml_status s, ml_err *e)
 {
     if (!began)
         return s;
     st->in_tx = 0;
-    if (s == ML_OK && exec(st, "COMMIT", e) == ML_OK)
+    if (s == ML_OK && store_exec(st, "COMMIT", e) == ML_OK)
         return ML_OK;
     sqlite3_exec(st->db, "ROLLBACK", NULL, NULL, NULL);
     return s == ML_OK ? ML_EDB : s;
 }
 
 /* Shortest %.Ng (15..17) that parses back to exactly v. */
-static void fmt_double(char *buf, size_t cap, double v)
+void store_fmt_double(char *buf, size_t cap, double v)
 {
     for (int prec = 15; prec <= 17; prec++) {
         snprintf(buf, cap, "%.*g", prec, v);
@@ -158,11 +150,11 @@ ml_status store_open(store **out, const char *path, unsigned flags, ml_err *e)
     ml_status s = ML_OK;
     /* WAL: readers never block the writer; FULL: a returned commit is on disk. */
     if (!st->readonly)
-        s = exec(st, "PRAGMA journal_mode=WAL", e);
+        s = store_exec(st, "PRAGMA journal_mode=WAL", e);
     if (s == ML_OK)
-        s = exec(st, "PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL", e);
+        s = store_exec(st, "PRAGMA foreign_keys=ON; PRAGMA synchronous=FULL", e);
     if (s == ML_OK && (flags & STORE_NO_AUTOCHECKPOINT))
-        s = exec(st, "PRAGMA wal_autocheckpoint=0", e);
+        s = store_exec(st, "PRAGMA wal_autocheckpoint=0", e);
     if (s == ML_OK && !st->readonly)
         s = schema_migrate(st->db, e);
     if (s == ML_OK && st->readonly) {
@@ -200,7 +192,7 @@ void store_close(store *st)
 ml_status store_checkpoint(store *st, ml_err *e)
 {
     int rc = sqlite3_wal_checkpoint_v2(st->db, NULL, SQLITE_CHECKPOINT_PASSIVE, NULL, NULL);
-    return rc == SQLITE_OK || rc == SQLITE_BUSY ? ML_OK : db_fail(st, e, "checkpoint");
+    return rc == SQLITE_OK || rc == SQLITE_BUSY ? ML_OK : store_fail_db(st, e, "checkpoint");
 }
 
 int store_schema_version(store *st)
@@ -214,7 +206,7 @@ ml_status store_tx_begin(store *st, ml_err *e)
         return ml_err_set(e, ML_EINVAL, "store transaction already open");
     if (st->readonly)
         return ml_err_set(e, ML_EINVAL, "the store is open read-only");
-    if (exec(st, "BEGIN IMMEDIATE", e) != ML_OK)
+    if (store_exec(st, "BEGIN IMMEDIATE", e) != ML_OK)
         return ML_EDB;
     st->in_tx = 1;
     return ML_OK;
@@ -224,7 +216,7 @@ ml_status store_tx_commit(store *st, ml_err *e)
 {
     if (!st->in_tx)
         return ml_err_set(e, ML_EINVAL, "no store transaction open");
-    ml_status s = exec(st, "COMMIT", e);
+    ml_status s = store_exec(st, "COMMIT", e);
     if (s != ML_OK)
         sqlite3_exec(st->db, "ROLLBACK", NULL, NULL, NULL);
     st->in_tx = 0;
@@ -246,28 +238,28 @@ ml_status store_add_rig(store *st, const char *name, const char *descriptor_json
     int began;
     if (!descriptor_json)
         return ml_err_set(e, ML_EINVAL, "add rig: no descriptor");
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = prep(st,
+    s = store_prep(st,
              "INSERT INTO rigs(name, descriptor, first_seen) VALUES(?1, ?2, ?3)"
              " ON CONFLICT(descriptor) DO UPDATE SET name = name RETURNING id",
              &q, e);
     if (s == ML_OK) {
-        bind_text(q, 1, name ? name : "");
-        bind_text(q, 2, descriptor_json);
-        sqlite3_bind_int64(q, 3, (int64_t)now_unix());
+        store_bind_text(q, 1, name ? name : "");
+        store_bind_text(q, 2, descriptor_json);
+        sqlite3_bind_int64(q, 3, (int64_t)store_now());
         int rc = sqlite3_step(q);
         if (rc == SQLITE_ROW)
             *rig_id = sqlite3_column_int64(q, 0);
         else if (rc == SQLITE_CONSTRAINT_CHECK)
             s = ml_err_set(e, ML_EINVAL, "add rig: the descriptor is not valid JSON");
         else
-            s = db_fail(st, e, "add rig");
+            s = store_fail_db(st, e, "add rig");
         sqlite3_finalize(q);
     }
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 /* ---- sample chunks ----------------------------------------------------- */
@@ -286,13 +278,13 @@ static int fits_float(const double *v, size_t n)
 #define LITTLE_ENDIAN_HOST 0
 #endif
 
-static void put_le(unsigned char *p, uint64_t u, int bytes)
+void store_put_le(unsigned char *p, uint64_t u, int bytes)
 {
     for (int b = 0; b < bytes; b++)
         p[b] = (unsigned char)(u >> (8 * b));
 }
 
-static uint64_t get_le(const unsigned char *p, int bytes)
+uint64_t store_get_le(const unsigned char *p, int bytes)
 {
     uint64_t u = 0;
     for (int b = 0; b < bytes; b++)
@@ -321,7 +313,7 @@ static size_t chunk_encode(store *st, const double *const *ch, int nch, size_t n
                 float f = (float)ch[c][i];
                 uint32_t u;
                 memcpy(&u, &f, 4);
-                put_le(st->buf + off, u, 4);
+                store_put_le(st->buf + off, u, 4);
             }
         } else if (LITTLE_ENDIAN_HOST) { /* the file's byte order already */
             memcpy(st->buf + off, ch[c], n * 8);
@@ -330,7 +322,7 @@ static size_t chunk_encode(store *st, const double *const *ch, int nch, size_t n
             for (size_t i = 0; i < n; i++, off += 8) {
                 uint64_t u;
                 memcpy(&u, &ch[c][i], 8);
-                put_le(st->buf + off, u, 8);
+                store_put_le(st->buf + off, u, 8);
             }
         }
     }
@@ -363,7 +355,7 @@ static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char 
             continue;
         }
         for (size_t i = 0; i < n; i++, off += w) {
-            uint64_t u = get_le(p + off, w);
+            uint64_t u = store_get_le(p + off, w);
             if (w == 4) {
                 uint32_t u32 = (uint32_t)u;
                 float f;
@@ -384,7 +376,7 @@ static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double
     size_t len = chunk_encode(st, ch, nch, n, &enc);
     if (!len)
         return ml_err_set(e, ML_ENOMEM, "store samples: out of memory");
-    sqlite3_stmt *q = cached(st, Q_CHUNK,
+    sqlite3_stmt *q = store_cached(st, Q_CHUNK,
                              "INSERT OR REPLACE INTO samples(step_id, seq, n, nch, enc, data)"
                              " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
                              e);
@@ -396,12 +388,52 @@ static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double
     sqlite3_bind_int(q, 4, nch);
     sqlite3_bind_int(q, 5, (int)enc);
     sqlite3_bind_blob(q, 6, st->buf, (int)len, SQLITE_STATIC);
-    return done(st, q, "store samples", e);
+    return store_done(st, q, "store samples", e);
+}
+
+/* ---- model parameters as JSON ------------------------------------------ */
+
+void store_params_json(const mount_params *p, char *buf, size_t cap)
+{
+    size_t off = 0;
+    off += snprintf(buf, cap, "{");
+    for (int i = 0; i < PARAM_COUNT && off < cap; i++) {
+        char num[32];
+        store_fmt_double(num, sizeof num, params_get(p, i));
+        off += snprintf(buf + off, cap - off, "%s\"%s\":%s", i ? "," : "", params_table[i].name, num);
+    }
+    if (off < cap)
+        snprintf(buf + off, cap - off, "}");
+}
+
+/* {"K_r":180,...} as written by insert_session / store_add_model. */
+int store_params_from_json(const char *js, mount_params *p)
+{
+    *p = params_nominal();
+    if (!js || *js != '{')
+        return -1;
+    const char *c = js + 1;
+    while (*c == '"') {
+        const char *name = c + 1, *q = strchr(name, '"');
+        if (!q || q[1] != ':')
+            return -1;
+        char key[32], num[64];
+        snprintf(key, sizeof key, "%.*s", (int)(q - name), name);
+        c = q + 2;
+        size_t len = strcspn(c, ",}");
+        snprintf(num, sizeof num, "%.*s", (int)len, c);
+        double v;
+        int i = params_find(key);
+        if (i >= 0 && params_parse_double(num, &v) == 0)
+            params_set(p, i, v);
+        c += len;
+        if (*c == ',')
+            c++;
+    }
+    return *c == '}' ? 0 : -1;
 }
 
 /* ---- sessions, runs, steps ----------------------------------------------- */
-
-static void params_to_json(const mount_params *p, char *buf, size_t cap);
 
 /* ended: 1 for an import (complete when committed), 0 for a live session. */
 static ml_status insert_session(store *st, const store_session_spec *sp, int ended, int64_t *sid,
@@ -415,30 +447,30 @@ static ml_status insert_session(store *st, const store_session_spec *sp, int end
     }
     char params[PARAM_COUNT * 48 + 4];
     if (sp->params)
-        params_to_json(sp->params, params, sizeof params);
+        store_params_json(sp->params, params, sizeof params);
     char effects[2048] = "";
     if (sp->effects)
         effects_format(sp->effects, effects, sizeof effects);
     sqlite3_stmt *q;
-    if (prep(st,
+    if (store_prep(st,
              "INSERT INTO sessions(started, operator, note, rig_id, model_id, sample_rate_hz,"
              " channels, params, effects, ended)"
              " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, CASE WHEN ?10 THEN ?1 END)",
              &q, e) != ML_OK)
         return ML_EDB;
-    sqlite3_bind_int64(q, 1, (int64_t)now_unix());
-    bind_text(q, 2, sp->operator_ ? sp->operator_ : "");
-    bind_text(q, 3, sp->note ? sp->note : "");
+    sqlite3_bind_int64(q, 1, (int64_t)store_now());
+    store_bind_text(q, 2, sp->operator_ ? sp->operator_ : "");
+    store_bind_text(q, 3, sp->note ? sp->note : "");
     if (sp->rig_id)
         sqlite3_bind_int64(q, 4, sp->rig_id);
     if (sp->model_id)
         sqlite3_bind_int64(q, 5, sp->model_id);
     sqlite3_bind_double(q, 6, sp->sample_rate_hz);
-    bind_text(q, 7, channels);
-    bind_text(q, 8, sp->params ? params : NULL);
-    bind_text(q, 9, sp->effects ? effects : NULL);
+    store_bind_text(q, 7, channels);
+    store_bind_text(q, 8, sp->params ? params : NULL);
+    store_bind_text(q, 9, sp->effects ? effects : NULL);
     sqlite3_bind_int(q, 10, ended);
-    ml_status s = done(st, q, "begin session", e);
+    ml_status s = store_done(st, q, "begin session", e);
     sqlite3_finalize(q);
     if (s == ML_OK)
         *sid = sqlite3_last_insert_rowid(st->db);
@@ -449,29 +481,29 @@ ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t
                               ml_err *e)
 {
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = insert_session(st, spec, 0, session_id, e);
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 ml_status store_end_session(store *st, int64_t session, ml_err *e)
 {
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = prep(st, "UPDATE sessions SET ended = ?2 WHERE id = ?1", &q, e);
+    s = store_prep(st, "UPDATE sessions SET ended = ?2 WHERE id = ?1", &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, session);
-        sqlite3_bind_int64(q, 2, (int64_t)now_unix());
-        s = done(st, q, "end session", e);
+        sqlite3_bind_int64(q, 2, (int64_t)store_now());
+        s = store_done(st, q, "end session", e);
         if (s == ML_OK && sqlite3_changes(st->db) == 0)
             s = ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session);
         sqlite3_finalize(q);
     }
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 static ml_status insert_run(store *st, int64_t session, int run_no, mount_test test,
@@ -480,16 +512,16 @@ static ml_status insert_run(store *st, int64_t session, int run_no, mount_test t
     const char *name = mount_test_name(test);
     if (!name || (int)test < 0 || (int)test >= TEST_COUNT)
         return ml_err_set(e, ML_EINVAL, "begin run %d: unknown test %d", run_no, (int)test);
-    sqlite3_stmt *q = cached(st, Q_RUN,
+    sqlite3_stmt *q = store_cached(st, Q_RUN,
                              "INSERT INTO runs(session_id, run_no, test, plan) VALUES(?1, ?2, ?3, ?4)",
                              e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     sqlite3_bind_int(q, 2, run_no);
-    bind_text(q, 3, name);
-    bind_text(q, 4, plan ? plan : "");
-    ml_status s = done(st, q, "begin run", e);
+    store_bind_text(q, 3, name);
+    store_bind_text(q, 4, plan ? plan : "");
+    ml_status s = store_done(st, q, "begin run", e);
     if (s == ML_OK)
         *run_id = sqlite3_last_insert_rowid(st->db);
     return s;
@@ -499,16 +531,16 @@ ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test tes
                           const char *plan, int64_t *run_id, ml_err *e)
 {
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = insert_run(st, session, run_no, test, plan, run_id, e);
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t0, double t1,
                              int64_t *step_id, ml_err *e)
 {
-    sqlite3_stmt *q = cached(st, Q_STEP,
+    sqlite3_stmt *q = store_cached(st, Q_STEP,
                              "INSERT INTO steps(run_id, step_no, freq_hz, bias_a, osc_a,"
                              " disp_amp_mm, t0, t1) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
                              e);
@@ -524,7 +556,7 @@ static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t
         sqlite3_bind_double(q, 7, t0);
     if (isfinite(t1))
         sqlite3_bind_double(q, 8, t1);
-    ml_status s = done(st, q, "begin step", e);
+    ml_status s = store_done(st, q, "begin step", e);
     if (s == ML_OK)
         *step_id = sqlite3_last_insert_rowid(st->db);
     return s;
@@ -536,16 +568,16 @@ ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, 
     ds_step sp = {.step_no = step_no, .freq_hz = freq_hz, .bias_a = bias_a, .osc_a = osc_a,
                   .disp_amp_mm = disp_amp_mm};
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = insert_step(st, run, &sp, NAN, NAN, step_id, e);
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 /* The step's next chunk number and its channel count (from its session). */
 static ml_status step_tail(store *st, int64_t step, int64_t *seq, int *nch, ml_err *e)
 {
-    sqlite3_stmt *q = cached(st, Q_CHUNK_SEQ,
+    sqlite3_stmt *q = store_cached(st, Q_CHUNK_SEQ,
                              "SELECT (SELECT coalesce(max(seq) + 1, 0) FROM samples WHERE step_id = ?1),"
                              " s.channels FROM steps JOIN runs r ON steps.run_id = r.id"
                              " JOIN sessions s ON r.session_id = s.id WHERE steps.id = ?1",
@@ -557,7 +589,7 @@ static ml_status step_tail(store *st, int64_t step, int64_t *seq, int *nch, ml_e
     if (rc != SQLITE_ROW) {
         ml_status s = rc == SQLITE_DONE
                           ? ml_err_set(e, ML_ENOTFOUND, "no step %lld", (long long)step)
-                          : db_fail(st, e, "find step");
+                          : store_fail_db(st, e, "find step");
         sqlite3_reset(q);
         return s;
     }
@@ -579,7 +611,7 @@ ml_status store_append_samples(store *st, int64_t step, const double *t, const d
 {
     int64_t seq = 0;
     int nch = 4, began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = step_tail(st, step, &seq, &nch, e);
     if (s == ML_OK && nch > 4 && !extra)
@@ -593,7 +625,7 @@ ml_status store_append_samples(store *st, int64_t step, const double *t, const d
             ch[k] = extra[k - 4] + off;
         s = insert_chunk(st, step, seq, ch, nch, m, e);
     }
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch,
@@ -602,24 +634,24 @@ ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *
     if (nch < 4 || nch > 4 + DS_MAX_EXTRA || n == 0)
         return ml_err_set(e, ML_EINVAL, "write chunk: %d channels of %zu samples", nch, n);
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = insert_chunk(st, step, seq, ch, nch, n, e);
     if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
         s = ml_err_set(e, ML_ENOTFOUND, "write chunk: no step %lld", (long long)step);
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err *e)
 {
     int began;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s != ML_OK)
         return s;
     /* The window's ends are the first value of the first chunk and the last
      * of the last: decode just those two numbers. */
     sqlite3_stmt *q;
-    s = prep(st, "SELECT n, enc, data FROM samples WHERE step_id = ?1 AND seq IN"
+    s = store_prep(st, "SELECT n, enc, data FROM samples WHERE step_id = ?1 AND seq IN"
                  " ((SELECT min(seq) FROM samples WHERE step_id = ?1),"
                  "  (SELECT max(seq) FROM samples WHERE step_id = ?1)) ORDER BY seq",
              &q, e);
@@ -633,7 +665,7 @@ ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err 
             if (!p || n == 0 || (size_t)sqlite3_column_bytes(q, 2) < n * w)
                 continue;
             for (int end = 0; end < 2; end++) {
-                uint64_t u = get_le(p + (end ? (n - 1) * w : 0), w);
+                uint64_t u = store_get_le(p + (end ? (n - 1) * w : 0), w);
                 double v;
                 if (w == 4) {
                     uint32_t u32 = (uint32_t)u;
@@ -650,7 +682,7 @@ ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err 
             }
         }
         sqlite3_finalize(q);
-        s = prep(st, "UPDATE steps SET t0 = ?2, t1 = ?3 WHERE id = ?1", &q, e);
+        s = store_prep(st, "UPDATE steps SET t0 = ?2, t1 = ?3 WHERE id = ?1", &q, e);
     }
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, step);
@@ -658,21 +690,21 @@ ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err 
             sqlite3_bind_double(q, 2, t0);
             sqlite3_bind_double(q, 3, t1);
         }
-        s = done(st, q, "end step", e);
+        s = store_done(st, q, "end step", e);
         if (s == ML_OK && sqlite3_changes(st->db) == 0)
             s = ml_err_set(e, ML_ENOTFOUND, "no step %lld", (long long)step);
         sqlite3_finalize(q);
     }
     if (s == ML_OK && r)
         s = store_put_result(st, step, r, e);
-    return auto_end(st, began, s, e);
+    return store_end_auto(st, began, s, e);
 }
 
 ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id,
                           ml_err *e)
 {
     sqlite3_stmt *q;
-    if (prep(st, "SELECT steps.id FROM steps JOIN runs ON steps.run_id = runs.id"
+    if (store_prep(st, "SELECT steps.id FROM steps JOIN runs ON steps.run_id = runs.id"
                  " WHERE runs.session_id = ?1 AND runs.run_no = ?2 AND steps.step_no = ?3",
              &q, e) != ML_OK)
         return ML_EDB;
@@ -687,7 +719,7 @@ ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, i
         s = ml_err_set(e, ML_ENOTFOUND, "session %lld has no run %d step %d", (long long)session,
                        run_no, step_no);
     else
-        s = db_fail(st, e, "find step");
+        s = store_fail_db(st, e, "find step");
     sqlite3_finalize(q);
     return s;
 }
@@ -697,16 +729,16 @@ ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, i
 static ml_status import_meta(store *st, int64_t sid, const dataset *d, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (prep(st, "UPDATE sessions SET meta = json_insert(meta, '$[#]', json_array(?2, ?3))"
+    if (store_prep(st, "UPDATE sessions SET meta = json_insert(meta, '$[#]', json_array(?2, ?3))"
                  " WHERE id = ?1",
              &q, e) != ML_OK)
         return ML_EDB;
     ml_status s = ML_OK;
     for (int k = 0; s == ML_OK && k < d->nmeta; k++) {
         sqlite3_bind_int64(q, 1, sid);
-        bind_text(q, 2, d->meta_key[k]);
-        bind_text(q, 3, d->meta_val[k] ? d->meta_val[k] : "");
-        s = done(st, q, "store metadata", e);
+        store_bind_text(q, 2, d->meta_key[k]);
+        store_bind_text(q, 3, d->meta_val[k] ? d->meta_val[k] : "");
+        s = store_done(st, q, "store metadata", e);
     }
     sqlite3_finalize(q);
     return s;
@@ -723,7 +755,7 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
         sp.extra_name[k] = d->extra_name[k];
     int began;
     int64_t sid = 0;
-    ml_status s = auto_begin(st, &began, e);
+    ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
         s = insert_session(st, &sp, 1, &sid, e);
     if (s == ML_OK)
@@ -751,7 +783,7 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
         if (s != ML_OK && !strstr(e ? e->msg : "", "run "))
             ml_err_prefix(e, "run %d: ", r->run_no);
     }
-    s = auto_end(st, began, s, e);
+    s = store_end_auto(st, began, s, e);
     if (s == ML_OK)
         *session_id = sid;
     else
@@ -763,7 +795,7 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
 static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (prep(st, "SELECT sample_rate_hz, channels, operator, note FROM sessions WHERE id = ?1", &q,
+    if (store_prep(st, "SELECT sample_rate_hz, channels, operator, note FROM sessions WHERE id = ?1", &q,
              e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
@@ -771,7 +803,7 @@ static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
     if (rc != SQLITE_ROW) {
         sqlite3_finalize(q);
         return rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session)
-                                 : db_fail(st, e, "load session");
+                                 : store_fail_db(st, e, "load session");
     }
     d->sample_rate_hz = sqlite3_column_double(q, 0);
     const char *ch = (const char *)sqlite3_column_text(q, 1);
@@ -781,10 +813,10 @@ static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
         ch += len + (ch[len] == ',');
     }
     char op[256], note[4096];
-    copy_col(op, sizeof op, q, 2);
-    copy_col(note, sizeof note, q, 3);
+    store_copy_col(op, sizeof op, q, 2);
+    store_copy_col(note, sizeof note, q, 3);
     sqlite3_finalize(q);
-    if (prep(st, "SELECT json_extract(value, '$[0]'), json_extract(value, '$[1]')"
+    if (store_prep(st, "SELECT json_extract(value, '$[0]'), json_extract(value, '$[1]')"
                  " FROM sessions, json_each(sessions.meta) WHERE sessions.id = ?1 ORDER BY key",
              &q, e) != ML_OK)
         return ML_EDB;
@@ -797,7 +829,7 @@ static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
             s = ml_err_set(e, ML_ENOMEM, "load metadata '%s'", k);
     }
     if (s == ML_OK && rc != SQLITE_DONE)
-        s = db_fail(st, e, "load metadata");
+        s = store_fail_db(st, e, "load metadata");
     sqlite3_finalize(q);
     if (s == ML_OK && *op && !ds_get_meta(d, "operator"))
         s = ds_set_meta(d, "operator", op);
@@ -817,12 +849,12 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     if (!d)
         return ml_err_set(e, ML_ENOMEM, "load session: out of memory");
     int snap = !st->in_tx; /* read in one snapshot */
-    ml_status s = snap ? exec(st, "BEGIN", e) : ML_OK;
+    ml_status s = snap ? store_exec(st, "BEGIN", e) : ML_OK;
     if (s == ML_OK)
         s = load_header(st, session, d, e);
     sqlite3_stmt *q = NULL;
     if (s == ML_OK)
-        s = prep(st,
+        s = store_prep(st,
                  "SELECT r.run_no, r.test, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
                  " c.n, c.nch, c.enc, c.data, p.id, r.id"
                  " FROM runs r JOIN steps p ON p.run_id = r.id"
@@ -860,7 +892,7 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
                                  (unsigned)sqlite3_column_int(q, 9), e);
         }
         if (s == ML_OK && rc != SQLITE_DONE)
-            s = db_fail(st, e, "load samples");
+            s = store_fail_db(st, e, "load samples");
     }
     sqlite3_finalize(q);
     if (snap)
@@ -873,717 +905,3 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     return ML_OK;
 }
 
-/* ---- listing ----------------------------------------------------------- */
-
-#define SESSION_COLS                                                                              \
-    "s.id, s.started, strftime('%Y-%m-%dT%H:%M:%SZ', s.started, 'unixepoch'),"                    \
-    " coalesce(s.ended, 0), s.operator, s.note,"                                                  \
-    " (SELECT group_concat(test) FROM (SELECT test FROM runs WHERE session_id = s.id"             \
-    "   GROUP BY test ORDER BY min(run_no))),"                                                    \
-    " (SELECT count(*) FROM runs WHERE session_id = s.id),"                                       \
-    " (SELECT count(*) FROM steps JOIN runs r ON steps.run_id = r.id WHERE r.session_id = s.id)," \
-    " (SELECT coalesce(sum(c.n), 0) FROM samples c JOIN steps p ON c.step_id = p.id"              \
-    "   JOIN runs r ON p.run_id = r.id WHERE r.session_id = s.id),"                               \
-    " coalesce(s.rig_id, 0), coalesce(s.model_id, 0)"
-
-static void read_session(sqlite3_stmt *q, store_session *o)
-{
-    memset(o, 0, sizeof *o);
-    o->id = sqlite3_column_int64(q, 0);
-    o->started = sqlite3_column_int64(q, 1);
-    copy_col(o->started_iso, sizeof o->started_iso, q, 2);
-    o->ended = sqlite3_column_int64(q, 3);
-    copy_col(o->operator_, sizeof o->operator_, q, 4);
-    copy_col(o->note, sizeof o->note, q, 5);
-    copy_col(o->tests, sizeof o->tests, q, 6);
-    o->nruns = sqlite3_column_int(q, 7);
-    o->nsteps = (size_t)sqlite3_column_int64(q, 8);
-    o->nsamples = (size_t)sqlite3_column_int64(q, 9);
-    o->rig_id = sqlite3_column_int64(q, 10);
-    o->model_id = sqlite3_column_int64(q, 11);
-}
-
-ml_status store_list_sessions(store *st, const store_filter *f, store_session **out, size_t *n,
-                              ml_err *e)
-{
-    static const store_filter all = {0};
-    if (!f)
-        f = &all;
-    *out = NULL;
-    *n = 0;
-    sqlite3_stmt *q;
-    if (prep(st,
-             "SELECT " SESSION_COLS " FROM sessions s"
-             " WHERE (?1 = 0 OR s.started >= ?1) AND (?2 = 0 OR s.started < ?2)"
-             " AND (?3 IS NULL OR s.operator = ?3)"
-             " AND (?4 IS NULL OR EXISTS (SELECT 1 FROM runs WHERE session_id = s.id AND test = ?4))"
-             " AND (?5 IS NULL OR instr(lower(s.note), lower(?5)) > 0"
-             "  OR instr(lower(s.meta), lower(?5)) > 0"
-             "  OR EXISTS (SELECT 1 FROM events WHERE session_id = s.id"
-             "   AND instr(lower(text), lower(?5)) > 0))"
-             " ORDER BY s.started, s.id",
-             &q, e) != ML_OK)
-        return ML_EDB;
-    sqlite3_bind_int64(q, 1, f->since);
-    sqlite3_bind_int64(q, 2, f->until);
-    bind_text(q, 3, f->operator_);
-    bind_text(q, 4, f->test);
-    bind_text(q, 5, f->search && *f->search ? f->search : NULL);
-    size_t cap = 0;
-    int rc;
-    ml_status s = ML_OK;
-    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
-        if (*n == cap) {
-            size_t ncap = cap ? 2 * cap : 16;
-            store_session *p = realloc(*out, ncap * sizeof *p);
-            if (!p) {
-                s = ml_err_set(e, ML_ENOMEM, "list sessions: out of memory");
-                break;
-            }
-            *out = p;
-            cap = ncap;
-        }
-        read_session(q, &(*out)[(*n)++]);
-    }
-    if (s == ML_OK && rc != SQLITE_DONE)
-        s = db_fail(st, e, "list sessions");
-    sqlite3_finalize(q);
-    if (s != ML_OK) {
-        free(*out);
-        *out = NULL;
-        *n = 0;
-    }
-    return s;
-}
-
-ml_status store_add_note(store *st, int64_t session, const char *text, ml_err *e)
-{
-    if (!text)
-        return ml_err_set(e, ML_EINVAL, "add note: no text");
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st,
-             "UPDATE sessions SET note = CASE WHEN note = '' THEN ?2 ELSE note || char(10) || ?2 END"
-             " WHERE id = ?1",
-             &q, e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, session);
-        bind_text(q, 2, text);
-        s = done(st, q, "add note", e);
-        if (s == ML_OK && sqlite3_changes(st->db) == 0)
-            s = ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session);
-        sqlite3_finalize(q);
-    }
-    if (s == ML_OK)
-        s = store_add_event(st, session, STORE_EV_NOTE, NAN, text, e);
-    return auto_end(st, began, s, e);
-}
-
-/* ---- results ----------------------------------------------------------- */
-
-enum { FIT_DOUBLES = 3 + 3 * SINE_MAX_HARM + 2, FITS_BYTES = 3 * FIT_DOUBLES * 8 };
-
-static void fit_pack(const sine_fit *f, unsigned char *p)
-{
-    double v[FIT_DOUBLES];
-    int k = 0;
-    v[k++] = f->nharm;
-    v[k++] = f->offset;
-    for (int h = 0; h < SINE_MAX_HARM; h++)
-        v[k++] = creal(f->ph[h]);
-    for (int h = 0; h < SINE_MAX_HARM; h++)
-        v[k++] = cimag(f->ph[h]);
-    for (int h = 0; h < SINE_MAX_HARM; h++)
-        v[k++] = f->se[h];
-    v[k++] = f->sigma;
-    v[k++] = f->thd;
-    v[k++] = (double)f->n;
-    for (int i = 0; i < FIT_DOUBLES; i++) {
-        uint64_t u;
-        memcpy(&u, &v[i], 8);
-        put_le(p + 8 * i, u, 8);
-    }
-}
-
-static void fit_unpack(const unsigned char *p, sine_fit *f)
-{
-    double v[FIT_DOUBLES];
-    for (int i = 0; i < FIT_DOUBLES; i++) {
-        uint64_t u = get_le(p + 8 * i, 8);
-        memcpy(&v[i], &u, 8);
-    }
-    int k = 0;
-    memset(f, 0, sizeof *f);
-    f->nharm = (int)v[k++];
-    f->offset = v[k++];
-    for (int h = 0; h < SINE_MAX_HARM; h++)
-        f->ph[h] = v[k + h] + I * v[k + SINE_MAX_HARM + h];
-    k += 2 * SINE_MAX_HARM;
-    for (int h = 0; h < SINE_MAX_HARM; h++)
-        f->se[h] = v[k++];
-    f->sigma = v[k++];
-    f->thd = v[k++];
-    f->n = (size_t)v[k++];
-}
-
-ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_err *e)
-{
-    unsigned char fits[FITS_BYTES];
-    fit_pack(&r->current, fits);
-    fit_pack(&r->disp, fits + FITS_BYTES / 3);
-    fit_pack(&r->force, fits + 2 * FITS_BYTES / 3);
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st, "INSERT OR REPLACE INTO results(step_id, tf_re, tf_im, tf_se, derived, nharm,"
-                 " fits, computed) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
-             &q, e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, step);
-        sqlite3_bind_double(q, 2, creal(r->tf));
-        sqlite3_bind_double(q, 3, cimag(r->tf));
-        sqlite3_bind_double(q, 4, r->tf_se);
-        sqlite3_bind_double(q, 5, r->derived);
-        sqlite3_bind_int(q, 6, r->force.nharm);
-        sqlite3_bind_blob(q, 7, fits, sizeof fits, SQLITE_STATIC);
-        sqlite3_bind_int64(q, 8, (int64_t)now_unix());
-        s = done(st, q, "store result", e);
-        if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
-            s = ml_err_set(e, ML_ENOTFOUND, "store result: no step %lld", (long long)step);
-        sqlite3_finalize(q);
-    }
-    return auto_end(st, began, s, e);
-}
-
-/* Columns tf_re, tf_im, tf_se, derived, fits starting at col. */
-static int read_result(sqlite3_stmt *q, int col, store_result *r)
-{
-    memset(r, 0, sizeof *r);
-    if (sqlite3_column_type(q, col) == SQLITE_NULL ||
-        sqlite3_column_bytes(q, col + 4) != FITS_BYTES)
-        return 0;
-    r->tf = sqlite3_column_double(q, col) + I * sqlite3_column_double(q, col + 1);
-    r->tf_se = sqlite3_column_double(q, col + 2);
-    r->derived = sqlite3_column_double(q, col + 3);
-    const unsigned char *p = sqlite3_column_blob(q, col + 4);
-    fit_unpack(p, &r->current);
-    fit_unpack(p + FITS_BYTES / 3, &r->disp);
-    fit_unpack(p + 2 * FITS_BYTES / 3, &r->force);
-    return 1;
-}
-
-ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
-{
-    sqlite3_stmt *q;
-    if (prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits FROM results WHERE step_id = ?1", &q,
-             e) != ML_OK)
-        return ML_EDB;
-    sqlite3_bind_int64(q, 1, step);
-    int rc = sqlite3_step(q);
-    ml_status s = ML_OK;
-    if (rc == SQLITE_ROW) {
-        if (!read_result(q, 0, r))
-            s = ml_err_set(e, ML_EDB, "step %lld: corrupt result", (long long)step);
-    } else {
-        s = rc == SQLITE_DONE
-                ? ml_err_set(e, ML_ENOTFOUND, "step %lld has no result", (long long)step)
-                : db_fail(st, e, "read result");
-    }
-    sqlite3_finalize(q);
-    return s;
-}
-
-/* ---- detail ------------------------------------------------------------ */
-
-/* {"K_r":180,...} as written by insert_session / store_add_model. */
-static int params_from_json(const char *js, mount_params *p)
-{
-    *p = params_nominal();
-    if (!js || *js != '{')
-        return -1;
-    const char *c = js + 1;
-    while (*c == '"') {
-        const char *name = c + 1, *q = strchr(name, '"');
-        if (!q || q[1] != ':')
-            return -1;
-        char key[32], num[64];
-        snprintf(key, sizeof key, "%.*s", (int)(q - name), name);
-        c = q + 2;
-        size_t len = strcspn(c, ",}");
-        snprintf(num, sizeof num, "%.*s", (int)len, c);
-        double v;
-        int i = params_find(key);
-        if (i >= 0 && params_parse_double(num, &v) == 0)
-            params_set(p, i, v);
-        c += len;
-        if (*c == ',')
-            c++;
-    }
-    return *c == '}' ? 0 : -1;
-}
-
-static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
-{
-    sqlite3_stmt *q;
-    if (prep(st,
-             "SELECT p.id, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
-             " coalesce(p.t0, 'nan'), coalesce(p.t1, 'nan'),"
-             " (SELECT coalesce(sum(n), 0) FROM samples WHERE step_id = p.id),"
-             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits"
-             " FROM steps p LEFT JOIN results x ON x.step_id = p.id"
-             " WHERE p.run_id = ?1 ORDER BY p.step_no, p.id",
-             &q, e) != ML_OK)
-        return ML_EDB;
-    sqlite3_bind_int64(q, 1, r->id);
-    size_t cap = 0;
-    int rc;
-    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
-        if (r->nsteps == cap) {
-            cap = cap ? 2 * cap : 16;
-            store_step_info *p = realloc(r->steps, cap * sizeof *p);
-            if (!p) {
-                sqlite3_finalize(q);
-                return ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
-            }
-            r->steps = p;
-        }
-        store_step_info *s = &r->steps[r->nsteps++];
-        s->id = sqlite3_column_int64(q, 0);
-        s->step_no = sqlite3_column_int(q, 1);
-        s->freq_hz = sqlite3_column_double(q, 2);
-        s->bias_a = sqlite3_column_double(q, 3);
-        s->osc_a = sqlite3_column_double(q, 4);
-        s->disp_amp_mm = sqlite3_column_double(q, 5);
-        s->t0 = sqlite3_column_type(q, 6) == SQLITE_FLOAT ? sqlite3_column_double(q, 6) : NAN;
-        s->t1 = sqlite3_column_type(q, 7) == SQLITE_FLOAT ? sqlite3_column_double(q, 7) : NAN;
-        s->nsamples = (size_t)sqlite3_column_int64(q, 8);
-        s->has_result = read_result(q, 9, &s->result);
-    }
-    sqlite3_finalize(q);
-    return rc == SQLITE_DONE ? ML_OK : db_fail(st, e, "session detail");
-}
-
-static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_err *e)
-{
-    *out = NULL;
-    store_detail *d = calloc(1, sizeof *d);
-    if (!d)
-        return ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
-    sqlite3_stmt *q;
-    ml_status s = prep(st, "SELECT " SESSION_COLS ", s.note, s.sample_rate_hz, s.params, s.effects"
-                           " FROM sessions s WHERE s.id = ?1",
-                       &q, e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, session);
-        int rc = sqlite3_step(q);
-        if (rc == SQLITE_ROW) {
-            read_session(q, &d->s);
-            d->notes = strdup((const char *)sqlite3_column_text(q, 12));
-            d->sample_rate_hz = sqlite3_column_double(q, 13);
-            d->params = params_nominal();
-            d->effects = effects_none();
-            if (sqlite3_column_type(q, 14) != SQLITE_NULL) {
-                d->has_params =
-                    params_from_json((const char *)sqlite3_column_text(q, 14), &d->params) == 0;
-                const char *ef = (const char *)sqlite3_column_text(q, 15);
-                if (ef && effects_parse_list(&d->effects, ef, NULL) != ML_OK)
-                    d->effects = effects_none();
-            }
-            if (!d->notes)
-                s = ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
-        } else {
-            s = rc == SQLITE_DONE
-                    ? ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session)
-                    : db_fail(st, e, "session detail");
-        }
-        sqlite3_finalize(q);
-    }
-    if (s == ML_OK)
-        s = prep(st, "SELECT id, run_no, test, plan FROM runs WHERE session_id = ?1"
-                     " ORDER BY run_no, id",
-                 &q, e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, session);
-        size_t cap = 0;
-        int rc;
-        while (s == ML_OK && (rc = sqlite3_step(q)) == SQLITE_ROW) {
-            if (d->nruns == cap) {
-                cap = cap ? 2 * cap : 8;
-                store_run_info *p = realloc(d->runs, cap * sizeof *p);
-                if (!p) {
-                    s = ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
-                    break;
-                }
-                d->runs = p;
-            }
-            store_run_info *r = &d->runs[d->nruns++];
-            memset(r, 0, sizeof *r);
-            r->id = sqlite3_column_int64(q, 0);
-            r->run_no = sqlite3_column_int(q, 1);
-            int t = mount_test_parse((const char *)sqlite3_column_text(q, 2), 0);
-            r->test = t < 0 ? TEST_STIFFNESS : (mount_test)t;
-            copy_col(r->plan, sizeof r->plan, q, 3);
-            s = load_steps(st, r, e);
-        }
-        sqlite3_finalize(q);
-    }
-    if (s != ML_OK) {
-        store_detail_free(d);
-        return s;
-    }
-    *out = d;
-    return ML_OK;
-}
-
-ml_status store_get_detail(store *st, int64_t session, store_detail **out, ml_err *e)
-{
-    int snap = !st->in_tx;
-    if (snap && exec(st, "BEGIN", e) != ML_OK)
-        return ML_EDB;
-    ml_status s = load_detail(st, session, out, e);
-    if (snap)
-        sqlite3_exec(st->db, "COMMIT", NULL, NULL, NULL);
-    return s;
-}
-
-ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db,
-                         ml_err *e)
-{
-    *da = *db = NULL;
-    int snap = !st->in_tx;
-    if (snap && exec(st, "BEGIN", e) != ML_OK)
-        return ML_EDB;
-    ml_status s = load_detail(st, a, da, e);
-    if (s == ML_OK && (s = load_detail(st, b, db, e)) != ML_OK) {
-        store_detail_free(*da);
-        *da = NULL;
-    }
-    if (snap)
-        sqlite3_exec(st->db, "COMMIT", NULL, NULL, NULL);
-    return s;
-}
-
-void store_detail_free(store_detail *d)
-{
-    if (!d)
-        return;
-    for (size_t i = 0; i < d->nruns; i++)
-        free(d->runs[i].steps);
-    free(d->runs);
-    free(d->notes);
-    free(d);
-}
-
-/* ---- events ------------------------------------------------------------ */
-
-static const char *const event_names[STORE_EV_COUNT] = {"note", "limit", "fault", "link", "info"};
-
-const char *store_event_name(store_event_kind k)
-{
-    return (int)k >= 0 && k < STORE_EV_COUNT ? event_names[k] : "?";
-}
-
-ml_status store_add_event(store *st, int64_t session, store_event_kind kind, double t_s,
-                          const char *text, ml_err *e)
-{
-    if ((int)kind < 0 || kind >= STORE_EV_COUNT)
-        return ml_err_set(e, ML_EINVAL, "add event: unknown kind %d", (int)kind);
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st, "INSERT INTO events(session_id, at, t_s, kind, text) VALUES(?1, ?2, ?3, ?4, ?5)",
-             &q, e);
-    if (s == ML_OK) {
-        if (session)
-            sqlite3_bind_int64(q, 1, session);
-        sqlite3_bind_double(q, 2, floor(now_unix() * 1e3) / 1e3);
-        if (isfinite(t_s))
-            sqlite3_bind_double(q, 3, t_s);
-        bind_text(q, 4, event_names[kind]);
-        bind_text(q, 5, text ? text : "");
-        s = done(st, q, "add event", e);
-        if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
-            s = ml_err_set(e, ML_ENOTFOUND, "add event: no session %lld", (long long)session);
-        sqlite3_finalize(q);
-    }
-    return auto_end(st, began, s, e);
-}
-
-ml_status store_list_events(store *st, int64_t session, store_event **out, size_t *n, ml_err *e)
-{
-    *out = NULL;
-    *n = 0;
-    sqlite3_stmt *q;
-    if (prep(st, "SELECT id, at, coalesce(t_s, 'nan'), kind, text FROM events"
-                 " WHERE session_id IS ?1 ORDER BY at, id",
-             &q, e) != ML_OK)
-        return ML_EDB;
-    if (session)
-        sqlite3_bind_int64(q, 1, session);
-    size_t cap = 0;
-    int rc;
-    ml_status s = ML_OK;
-    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
-        if (*n == cap) {
-            cap = cap ? 2 * cap : 16;
-            store_event *p = realloc(*out, cap * sizeof *p);
-            if (!p) {
-                s = ml_err_set(e, ML_ENOMEM, "list events: out of memory");
-                break;
-            }
-            *out = p;
-        }
-        store_event *v = &(*out)[(*n)++];
-        v->id = sqlite3_column_int64(q, 0);
-        v->at = sqlite3_column_double(q, 1);
-        v->t_s = sqlite3_column_type(q, 2) == SQLITE_FLOAT ? sqlite3_column_double(q, 2) : NAN;
-        v->kind = STORE_EV_INFO;
-        const char *k = (const char *)sqlite3_column_text(q, 3);
-        for (int i = 0; k && i < STORE_EV_COUNT; i++)
-            if (strcmp(k, event_names[i]) == 0)
-                v->kind = (store_event_kind)i;
-        copy_col(v->text, sizeof v->text, q, 4);
-    }
-    if (s == ML_OK && rc != SQLITE_DONE)
-        s = db_fail(st, e, "list events");
-    sqlite3_finalize(q);
-    if (s != ML_OK) {
-        free(*out);
-        *out = NULL;
-        *n = 0;
-    }
-    return s;
-}
-
-/* ---- models ------------------------------------------------------------ */
-
-static void params_to_json(const mount_params *p, char *buf, size_t cap)
-{
-    size_t off = 0;
-    off += snprintf(buf, cap, "{");
-    for (int i = 0; i < PARAM_COUNT && off < cap; i++) {
-        char num[32];
-        fmt_double(num, sizeof num, params_get(p, i));
-        off += snprintf(buf + off, cap - off, "%s\"%s\":%s", i ? "," : "", params_table[i].name, num);
-    }
-    if (off < cap)
-        snprintf(buf + off, cap - off, "}");
-}
-
-ml_status store_add_model(store *st, int64_t parent, const mount_params *p, const effect_set *eff,
-                          const char *origin, int64_t session, int64_t *id, ml_err *e)
-{
-    if (!p)
-        return ml_err_set(e, ML_EINVAL, "add model: no parameters");
-    char params[PARAM_COUNT * 48 + 4], effects[2048] = "";
-    params_to_json(p, params, sizeof params);
-    if (eff)
-        effects_format(eff, effects, sizeof effects);
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st, "INSERT INTO models(parent_id, created, origin, session_id, params, effects)"
-                 " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
-             &q, e);
-    if (s == ML_OK) {
-        if (parent)
-            sqlite3_bind_int64(q, 1, parent);
-        sqlite3_bind_int64(q, 2, (int64_t)now_unix());
-        bind_text(q, 3, origin ? origin : "");
-        if (session)
-            sqlite3_bind_int64(q, 4, session);
-        bind_text(q, 5, params);
-        bind_text(q, 6, effects);
-        s = done(st, q, "add model", e);
-        if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
-            s = ml_err_set(e, ML_ENOTFOUND, "add model: no parent model %lld or session %lld",
-                           (long long)parent, (long long)session);
-        if (s == ML_OK && id)
-            *id = sqlite3_last_insert_rowid(st->db);
-        sqlite3_finalize(q);
-    }
-    return auto_end(st, began, s, e);
-}
-
-ml_status store_adopt_model(store *st, int64_t id, ml_err *e)
-{
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st, "SELECT 1 FROM models WHERE id = ?1", &q, e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, id);
-        if (sqlite3_step(q) != SQLITE_ROW)
-            s = ml_err_set(e, ML_ENOTFOUND, "no model version %lld", (long long)id);
-        sqlite3_finalize(q);
-    }
-    if (s == ML_OK)
-        s = exec(st, "UPDATE models SET adopted = 0 WHERE adopted = 1", e);
-    if (s == ML_OK && (s = prep(st, "UPDATE models SET adopted = 1 WHERE id = ?1", &q, e)) == ML_OK) {
-        sqlite3_bind_int64(q, 1, id);
-        s = done(st, q, "adopt model", e);
-        sqlite3_finalize(q);
-    }
-    return auto_end(st, began, s, e);
-}
-
-#define MODEL_COLS "id, coalesce(parent_id, 0), coalesce(session_id, 0), created, origin, adopted, params, effects"
-
-static void read_model(sqlite3_stmt *q, store_model *m)
-{
-    memset(m, 0, sizeof *m);
-    m->id = sqlite3_column_int64(q, 0);
-    m->parent = sqlite3_column_int64(q, 1);
-    m->session = sqlite3_column_int64(q, 2);
-    m->created = sqlite3_column_int64(q, 3);
-    copy_col(m->origin, sizeof m->origin, q, 4);
-    m->adopted = sqlite3_column_int(q, 5);
-    params_from_json((const char *)sqlite3_column_text(q, 6), &m->params);
-    m->effects = effects_none();
-    const char *ef = (const char *)sqlite3_column_text(q, 7);
-    if (ef && effects_parse_list(&m->effects, ef, NULL) != ML_OK)
-        m->effects = effects_none();
-}
-
-static ml_status one_model(store *st, const char *where, int64_t id, store_model *m, int *found,
-                           ml_err *e)
-{
-    char sql[256];
-    snprintf(sql, sizeof sql, "SELECT " MODEL_COLS " FROM models WHERE %s", where);
-    sqlite3_stmt *q;
-    if (prep(st, sql, &q, e) != ML_OK)
-        return ML_EDB;
-    if (id)
-        sqlite3_bind_int64(q, 1, id);
-    int rc = sqlite3_step(q);
-    *found = rc == SQLITE_ROW;
-    if (*found)
-        read_model(q, m);
-    sqlite3_finalize(q);
-    return rc == SQLITE_ROW || rc == SQLITE_DONE ? ML_OK : db_fail(st, e, "read model");
-}
-
-ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, int64_t *id,
-                                  ml_err *e)
-{
-    store_model m;
-    int found;
-    ml_status s = one_model(st, "adopted = 1", 0, &m, &found, e);
-    if (s != ML_OK)
-        return s;
-    if (p)
-        *p = found ? m.params : params_nominal();
-    if (eff)
-        *eff = found ? m.effects : effects_none();
-    if (id)
-        *id = found ? m.id : 0;
-    return ML_OK;
-}
-
-ml_status store_get_model(store *st, int64_t id, store_model *out, ml_err *e)
-{
-    int found;
-    ml_status s = one_model(st, "id = ?1", id ? id : -1, out, &found, e);
-    if (s == ML_OK && !found)
-        s = ml_err_set(e, ML_ENOTFOUND, "no model version %lld", (long long)id);
-    return s;
-}
-
-ml_status store_list_models(store *st, store_model **out, size_t *n, ml_err *e)
-{
-    *out = NULL;
-    *n = 0;
-    sqlite3_stmt *q;
-    if (prep(st, "SELECT " MODEL_COLS " FROM models ORDER BY id", &q, e) != ML_OK)
-        return ML_EDB;
-    size_t cap = 0;
-    int rc;
-    ml_status s = ML_OK;
-    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
-        if (*n == cap) {
-            cap = cap ? 2 * cap : 8;
-            store_model *p = realloc(*out, cap * sizeof *p);
-            if (!p) {
-                s = ml_err_set(e, ML_ENOMEM, "list models: out of memory");
-                break;
-            }
-            *out = p;
-        }
-        read_model(q, &(*out)[(*n)++]);
-    }
-    if (s == ML_OK && rc != SQLITE_DONE)
-        s = db_fail(st, e, "list models");
-    sqlite3_finalize(q);
-    if (s != ML_OK) {
-        free(*out);
-        *out = NULL;
-        *n = 0;
-    }
-    return s;
-}
-
-/* ---- reports ----------------------------------------------------------- */
-
-ml_status store_add_report(store *st, int64_t session, const char *kind, const char *json,
-                           ml_err *e)
-{
-    if (!kind || !json)
-        return ml_err_set(e, ML_EINVAL, "add report: no kind or body");
-    int began;
-    ml_status s = auto_begin(st, &began, e);
-    if (s != ML_OK)
-        return s;
-    sqlite3_stmt *q;
-    s = prep(st, "INSERT INTO reports(session_id, kind, created, body) VALUES(?1, ?2, ?3, ?4)", &q,
-             e);
-    if (s == ML_OK) {
-        sqlite3_bind_int64(q, 1, session);
-        bind_text(q, 2, kind);
-        sqlite3_bind_int64(q, 3, (int64_t)now_unix());
-        bind_text(q, 4, json);
-        s = done(st, q, "add report", e);
-        int x = sqlite3_extended_errcode(st->db);
-        if (s == ML_EDB && x == SQLITE_CONSTRAINT_CHECK)
-            s = ml_err_set(e, ML_EINVAL, "add report: the %s report is not valid JSON", kind);
-        else if (s == ML_EDB && x == SQLITE_CONSTRAINT_FOREIGNKEY)
-            s = ml_err_set(e, ML_ENOTFOUND, "add report: no session %lld", (long long)session);
-        sqlite3_finalize(q);
-    }
-    return auto_end(st, began, s, e);
-}
-
-ml_status store_get_report(store *st, int64_t session, const char *kind, char **json, ml_err *e)
-{
-    *json = NULL;
-    sqlite3_stmt *q;
-    if (prep(st, "SELECT body FROM reports WHERE session_id = ?1 AND kind = ?2"
-                 " ORDER BY id DESC LIMIT 1",
-             &q, e) != ML_OK)
-        return ML_EDB;
-    sqlite3_bind_int64(q, 1, session);
-    bind_text(q, 2, kind ? kind : "");
-    int rc = sqlite3_step(q);
-    ml_status s = ML_OK;
-    if (rc == SQLITE_ROW) {
-        *json = strdup((const char *)sqlite3_column_text(q, 0));
-        if (!*json)
-            s = ml_err_set(e, ML_ENOMEM, "read report: out of memory");
-    } else {
-        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "session %lld has no %s report",
-                                           (long long)session, kind ? kind : "")
-                              : db_fail(st, e, "read report");
-    }
-    sqlite3_finalize(q);
-    return s;
-}
