@@ -16,12 +16,14 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <poll.h>
 
 #include "core/identify.h"
 #include "core/mount.h"
 #include "core/ss.h"
+#include "db/ingest.h"
 #include "drivers/link.h"
 #include "drivers/proto.h"
 #include "drivers/rig.h"
@@ -293,7 +295,7 @@ static double bench_link(bench_ctx *c, ml_err *e)
         return NAN;
     }
     static link_sample buf[8192];
-    double secs = c->quick ? 1.0 : 3.0, t0 = link_now();
+    double secs = c->quick ? 0.5 : 3.0, t0 = link_now();
     uint64_t got = 0;
     while (link_now() - t0 < secs) {
         struct pollfd pf = {link_fd(l), POLLIN, 0};
@@ -323,6 +325,95 @@ static double bench_rig(bench_ctx *c, ml_err *e)
     rig_opts o = rig_opts_default();
     double r = rig_bench_headroom(&o, c->quick ? 1.0 : 5.0, e);
     return r > 0 ? r : NAN;
+}
+
+/* --- the store ---------------------------------------------------------------- */
+
+/* Samples per second recorded durably through the live writer (db/ingest:
+ * its own thread, BLOB chunks, a commit at least every 250 ms) into a new
+ * real SQLite file; the worst arrival-to-durable latency goes to check 5
+ * (reported, not compared). */
+static double bench_store(bench_ctx *c, ml_err *e)
+{
+    char path[4200];
+    snprintf(path, sizeof path, "%s/store-bench.db", c->dir);
+    remove(path);
+    double rate = NAN, lat = NAN;
+    if (ingest_bench(path, c->quick ? 1000000 : 10000000, &rate, &lat, e) != ML_OK)
+        return NAN;
+    c->latency_ms[0] = lat * 1e3;
+    char wal[4300];
+    remove(path);
+    snprintf(wal, sizeof wal, "%s-wal", path);
+    remove(wal);
+    snprintf(wal, sizeof wal, "%s-shm", path);
+    remove(wal);
+    return rate;
+}
+
+static double bench_store_latency(bench_ctx *c, ml_err *e)
+{
+    if (!isfinite(c->latency_ms[0]) && !isfinite(bench_store(c, e)))
+        return NAN;
+    double v = c->latency_ms[0];
+    c->latency_ms[0] = NAN;
+    return v;
+}
+
+/* --- the console ---------------------------------------------------------------- */
+
+/* CPU used by the real console, in a real terminal (tmux), streaming from
+ * the virtual rig at 10 kS/s with the scope and Bode views live during a
+ * sweep, over a few seconds: CPU seconds / wall seconds, in percent of one
+ * core (the console's own `--bench-seconds` report). */
+static double bench_console(bench_ctx *c, ml_err *e)
+{
+    if (system("command -v tmux >/dev/null 2>&1") != 0) {
+        ml_err_set(e, ML_ENOTFOUND, "tmux is not installed (make bench installs it)");
+        return NAN;
+    }
+    if (!c->exe) {
+        ml_err_set(e, ML_ENOTFOUND, "cannot find this program's path");
+        return NAN;
+    }
+    double secs = c->quick ? 1.5 : 8;
+    char out[4200], cmd[13000];
+    snprintf(out, sizeof out, "%s/console-bench.txt", c->dir);
+    remove(out);
+    snprintf(cmd, sizeof cmd,
+             "tmux -L mountlab-bench-%d new-session -d -x 120 -y 40 "
+             "\"'%s' --db '%s/console.db' --exec 'sweep stiffness 5 80 40 log' --bench-seconds %g 2>'%s'\"",
+             (int)getpid(), c->exe, c->dir, secs, out);
+    if (system(cmd) != 0) {
+        ml_err_set(e, ML_EIO, "could not start the console under tmux");
+        return NAN;
+    }
+    double t0 = now_s(), cpu = NAN, wall = NAN;
+    while (now_s() - t0 < secs + 20) {
+        struct timespec ts = {0, 200000000};
+        nanosleep(&ts, NULL);
+        FILE *f = fopen(out, "r");
+        if (!f)
+            continue;
+        char line[512];
+        unsigned long frames;
+        size_t samples;
+        while (fgets(line, sizeof line, f))
+            if (sscanf(line, "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf", &wall, &frames,
+                       &samples, &cpu) == 4)
+                break;
+        fclose(f);
+        if (isfinite(cpu))
+            break;
+    }
+    snprintf(cmd, sizeof cmd, "tmux -L mountlab-bench-%d kill-server >/dev/null 2>&1", (int)getpid());
+    if (system(cmd) != 0) { /* already gone: the console quit by itself */
+    }
+    if (!isfinite(cpu) || !(wall > 0)) {
+        ml_err_set(e, ML_ETIMEOUT, "the console did not report (see %s)", out);
+        return NAN;
+    }
+    return 100.0 * cpu / wall;
 }
 
 /* --- inputs ----------------------------------------------------------------- */
@@ -386,5 +477,8 @@ const bench_desc bench_table[] = {
     {"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte", bench_decoder},
     {"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss", bench_link},
     {"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz", bench_rig},
+    {"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread", bench_store},
+    {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording", bench_store_latency},
+    {"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live", bench_console},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];

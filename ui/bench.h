@@ -18,6 +18,7 @@ typedef struct bench_ctx {
     int quick;            /* tiny sizes: the whole run under ~20 s */
     const char *dir;      /* folder with the shared inputs (bench_write_inputs) */
     const char *exe;      /* this binary, for figures that run a child process */
+    double latency_ms[2]; /* side results carried from one figure to the next */
     double check[16];     /* outputs for the equal-work checks (bench_check_tol) */
 } bench_ctx;
 

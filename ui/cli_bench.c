@@ -132,7 +132,12 @@ int cli_bench(cli_ctx *cc, int argc, char **argv)
         fprintf(stderr, "mountlab bench: cannot create a temporary folder: %s\n", strerror(errno));
         return 1;
     }
-    bench_ctx c = {.quick = quick, .dir = dir};
+    static char exe[PATH_MAX];
+    ssize_t nexe = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    if (nexe > 0)
+        exe[nexe] = 0;
+    bench_ctx c = {.quick = quick, .dir = dir, .exe = nexe > 0 ? exe : NULL};
+    c.latency_ms[0] = c.latency_ms[1] = NAN;
     for (int k = 0; k < 16; k++)
         c.check[k] = NAN;
     ml_err e = {0};
