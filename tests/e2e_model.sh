@@ -115,6 +115,19 @@ done
 grep -q "warning: the current law needs .* not below the 1 A bias" "$tmp/design.err" &&
     ok "--design warns when the rig's interlocks would refuse the law" || nok "--design warning" "$(cat "$tmp/design.err")"
 
+# effects without a closed form, through core/predict.h: nominal while the nonlinearity is idle,
+# different once it acts
+a=$("$M" model actuator --freq 30 --csv | csvf re 1)
+b=$("$M" model actuator --freq 30 --amp 0.1 --effect bottom_out:x_gap=0.05 --csv | csvf re 1)
+c=$("$M" model actuator --freq 30 --amp 2 --effect bottom_out:x_gap=0.05 --csv | csvf re 1)
+near "$a" "$b" 1e-6 && awk -v a="$a" -v c="$c" 'BEGIN { exit !(c < 0.95 * a) }' &&
+    ok "bottom_out: nominal while the plunger clears the stop, lower force per ampere at 2 A" || nok "bottom_out" "$a $b $c"
+a=$("$M" model stiffness --freq 10 --csv | csvf im 1)
+b=$("$M" model stiffness --freq 10 --amp 0.0005 --effect turbulent_track:R_q=1e-12 --csv | csvf im 1)
+c=$("$M" model stiffness --freq 10 --amp 2 --effect turbulent_track:R_q=1e-12 --csv | csvf im 1)
+near "$a" "$b" 0.01 && awk -v a="$a" -v c="$c" 'BEGIN { exit !(c < 0.95 * a) }' &&
+    ok "turbulent_track: nominal damping at 0.5 um, changed at 2 mm" || nok "turbulent_track" "$a $b $c"
+
 # --- refusals: exit 2, a message naming what and where -----------------------
 refuse() { # what, expected message substring, args...
     what=$1; want=$2; shift 2
@@ -139,8 +152,8 @@ refuse "an extra argument" "unexpected argument 'actuator'" stiffness actuator -
 refuse "an unknown effect" "unknown effect 'eddy'" actuator --freq 10 --effect eddy:tau_e=1e-3
 refuse "an unknown effect parameter" "effect eddy_lag has no parameter 'tau'" actuator --freq 10 --effect eddy_lag:tau=1e-3
 refuse "an effect value out of range" "outside its range" actuator --freq 10 --effect eddy_lag:tau_e=5
-refuse "an effect without a closed form" "--effect bottom_out has no closed form" actuator --freq 10 --effect bottom_out:x_gap=0.5
-refuse "turbulent_track (time simulation)" "--effect turbulent_track has no closed form" stiffness --freq 10 --effect turbulent_track
+refuse "an amplitude-dependent effect without --amp" "--effect turbulent_track depends on the drive amplitude: give --amp > 0" stiffness --freq 10 --effect turbulent_track
+refuse "bottom_out on a test predict.h does not cover" "--effect bottom_out has no closed form, and its prediction covers the stiffness, actuator and tuning tests only, not plunger" plunger --freq 10 --amp 1 --effect bottom_out
 refuse "an unstable magnetic stiffness" "leaves the plunger unstable" actuator --freq 10 --bias 1.5 --effect magnetic_stiffness:k_mag=10
 refuse "a malformed H(s)" "H(s) column 4: expected a number, 's' or '(' but found ')'" tuning --freq 10 --controller "(s+)"
 refuse "an unbalanced H(s)" "H(s) column 12: expected an operator or ')' but found the end" tuning --freq 10 --controller "(s+90)^2/(s"

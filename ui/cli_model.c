@@ -21,7 +21,9 @@
  *   --fs HZ[:WARP]          predict with the discrete controller the rig runs:
  *                           Tustin at HZ (pre-warped at WARP Hz), zero-order hold,
  *                           the force sampled at the controller's ticks
- *   --effect NAME[:P=V,...] switch an effect on (repeatable; effects.md)
+ *   --effect NAME[:P=V,...] switch an effect on (repeatable; effects.md); those
+ *                           without a closed form (bottom_out, turbulent_track) are
+ *                           predicted by core/predict.h at the drive amplitude --amp
  *   --params FILE           "name = value" lines over the nominal parameters
  *   --json | --csv          machine-readable output (default: a table)
  * Every refusal exits 2 with a message naming the option and the value.
@@ -38,6 +40,7 @@
 #include "core/effects.h"
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/predict.h"
 #include "core/tf.h"
 #include "ui/cli.h"
 
@@ -54,6 +57,7 @@ typedef struct model_opts {
     const char *controller;
     const char *design;
     char design_text[1024];
+    int nonlinear; /* an effect without a closed form is on: predict.h */
     double fs, warp;
     effect_set eff;
     mount_params p;
@@ -357,10 +361,19 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
         if (o->fs > 0 && tf_tustin(h, o->fs, o->warp, sos, &e) != ML_OK)
             return cli_usage(CMD, "--fs %g: %s", o->fs, e.msg), -1;
     }
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(&o->eff, (effect_id)i) && !effects_table[i].closed_form)
-            return cli_usage(CMD, "--effect %s has no closed form: its fundamental needs the time simulation, "
-                                  "which this build's model command does not run yet", effects_table[i].name), -1;
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (!effects_is_on(&o->eff, (effect_id)i) || effects_table[i].closed_form)
+            continue;
+        /* no closed form: predict.h's harmonic balance or time integration */
+        if (o->test != TEST_STIFFNESS && o->test != TEST_ACTUATOR && o->test != TEST_TUNING)
+            return cli_usage(CMD, "--effect %s has no closed form, and its prediction covers the stiffness, "
+                                  "actuator and tuning tests only, not %s", effects_table[i].name,
+                             mount_test_name(o->test)), -1;
+        if (!(o->amp > 0))
+            return cli_usage(CMD, "--effect %s depends on the drive amplitude: give --amp > 0 (%s)",
+                             effects_table[i].name, o->test == TEST_ACTUATOR ? "A" : "mm"), -1;
+        o->nonlinear = 1;
+    }
     if (effects_is_on(&o->eff, EFF_MAGNETIC_STIFFNESS)) {
         double kmag = o->eff.v[EFF_MAGNETIC_STIFFNESS][0];
         double net = o->p.k_s - kmag * o->bias * o->bias + o->p.A_s * o->p.A_s / (o->p.C1 + o->p.C2);
@@ -446,7 +459,18 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         mount_drive d = {o.bias, o.amp, 0};
         if (o.controller)
             d.h = o.fs > 0 ? tf_sos_response(&sos, o.fs, o.freq[k]) : tf_eval(&h, s);
-        r[k] = mount_response(&o.p, &o.eff, o.test, s, &d);
+        if (o.nonlinear) {
+            ml_err e = {0};
+            ml_status st = predict_response(&o.p, &o.eff, o.test, o.freq[k], &d, &r[k], &e);
+            if (st != ML_OK) {
+                fprintf(stderr, "mountlab model: at %g Hz: %s\n", o.freq[k], e.msg);
+                free(r);
+                free(o.freq);
+                return ml_status_exit(st);
+            }
+        } else {
+            r[k] = mount_response(&o.p, &o.eff, o.test, s, &d);
+        }
         if (o.fs > 0 && o.test == TEST_TUNING)
             r[k] += sampled_feedthrough(&o, &sos, s, o.freq[k], &d);
         if (!isfinite(creal(r[k])) || !isfinite(cimag(r[k]))) {
