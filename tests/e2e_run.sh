@@ -32,6 +32,8 @@ start_rig() {
         i=$((i + 1))
     done
 }
+# wait (up to 15 s) until FILE holds PATTERN: no timed assertions, only a bound
+wait_for() { i=0; while [ $i -lt 150 ] && ! grep -q "$1" "$2" 2>/dev/null; do sleep 0.1; i=$((i + 1)); done; }
 stop_rig() { [ -n "$rigpid" ] && kill "$rigpid" 2>/dev/null; wait "$rigpid" 2>/dev/null; rigpid=""; }
 
 cat >"$tmp/nominal.txt" <<'EOF'
@@ -163,7 +165,7 @@ start_rig --seed 3
 if [ -n "$rigport" ]; then
     "$M" --db "$tmp/d.db" --port "$rigport" run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
     runpid=$!
-    sleep 2; stop_rig
+    wait_for 'run 1 step 1 ' "$tmp/err"; stop_rig
     wait $runpid; rc=$?
     ev=$(sqlite3 "$tmp/d.db" "SELECT count(*) FROM events WHERE kind = 'link'" 2>&1)
     if [ $rc -eq 1 ] && grep -q "failed: .*link lost" "$tmp/err" && [ "$ev" -ge 1 ]; then
@@ -174,7 +176,7 @@ else nok "mountlab rig printed no port (link loss test)"; fi
 # --- SIGINT stops the program: exit 1, the rig put at rest
 "$M" --db "$tmp/e.db" --port sim run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
 runpid=$!
-sleep 1.5; kill -INT $runpid
+wait_for 'run 1 step 1 ' "$tmp/err"; kill -INT $runpid
 wait $runpid; rc=$?
 [ $rc -eq 1 ] && grep -q "interrupted" "$tmp/err" && grep -q "stopped by the operator" "$tmp/err" \
     && ok "SIGINT: program stopped, exit 1" || nok "SIGINT (rc $rc)" "$(tail -5 "$tmp/err")"

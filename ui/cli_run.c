@@ -243,6 +243,12 @@ int cli_run(cli_ctx *c, int argc, char **argv)
         free(text);
         return cli_fail(&e);
     }
+    /* from here on an interrupt stops the program cleanly (the rig put at rest) */
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
     shell_opts o = shell_opts_default();
     o.port = c->port;
     o.db_path = db;
@@ -264,12 +270,6 @@ int cli_run(cli_ctx *c, int argc, char **argv)
     free(text);
     if (!quiet)
         fprintf(stderr, "mountlab run: %s: %d steps, about %.0f s, on %s\n", path, steps, dur, c->port);
-
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGINT, &sa, NULL);
-    sigaction(SIGTERM, &sa, NULL);
 
     size_t shown_res = 0, shown_ev = 0;
     int stopping = 0;
