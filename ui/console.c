@@ -37,12 +37,15 @@
  */
 #include <math.h>
 #include <poll.h>
+#include <pthread.h>
+#include <unistd.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#include "core/diagnose.h"
 #include "core/mount.h"
 #include "core/params.h"
 #include "core/phasor.h"
@@ -106,6 +109,7 @@ static const char *const console_words[] = {
     "live | review | diag  switch page",
     "search TEXT           filter the session list (review)",
     "open ID               open stored session ID's curves (review)",
+    "diagnose [ID]         diagnose session ID (default: the opened or the live one)",
     "compare A B           overlay sessions A and B (review)",
     "help                  this page",
     "quit                  leave (asks first while a sweep runs)",
@@ -175,7 +179,28 @@ typedef struct console {
     double complex rv_model_h[CONSOLE_MODEL_N];
     int rv_stale;           /* reload the list before the next draw */
     int note_on;            /* the bottom line takes a note for the selected session */
+    /* diagnosis: a worker thread (seconds of fitting must not stop the loop) */
     view_diag dg;
+    struct {
+        pthread_t th;
+        int running, pipe[2];
+        char db_path[4096];
+        long long session;
+        mount_params p;
+        effect_set eff;
+        long long model_id;
+        diag_report rep;
+        ml_status st;
+        ml_err e;
+    } job;
+    int have_rep, confirm_adopt;
+    diag_report rep;
+    char dg_status[ML_ERR_MSG];
+    view_point *dg_pts;
+    size_t dg_npts;
+    mount_test dg_test;
+    double dg_f[CONSOLE_MODEL_N];
+    double complex dg_h[2][CONSOLE_MODEL_N];
 } console;
 
 static double now_s(void)
@@ -357,14 +382,20 @@ static void review_load(console *c)
  * run's bias (one curve against one model), from the stored results, or,
  * for a session stored without them (an import), analysed from its samples
  * here (core/phasor, as the live shell does). */
-static size_t detail_points(store *st, const store_detail *d, mount_test *test, view_point **out)
+static size_t detail_points(store *st, const store_detail *d, int want, mount_test *test,
+                            view_point **out)
 {
-    size_t n = 0, k = 0;
+    size_t n = 0, k = 0, first = 0;
     *out = NULL;
-    if (d->nruns == 0 || d->runs[0].nsteps == 0)
+    for (size_t r = 0; want >= 0 && r < d->nruns; r++)
+        if ((int)d->runs[r].test == want && d->runs[r].nsteps) {
+            first = r;
+            break;
+        }
+    if (d->nruns == 0 || d->runs[first].nsteps == 0)
         return 0;
-    *test = d->runs[0].test;
-    double bias = d->runs[0].steps[0].bias_a;
+    *test = d->runs[first].test;
+    double bias = d->runs[first].steps[0].bias_a;
     for (size_t r = 0; r < d->nruns; r++)
         n += d->runs[r].nsteps;
     if (!(*out = calloc(n, sizeof **out)))
@@ -421,7 +452,8 @@ static void review_open(console *c)
     for (int k = 0; k < 2; k++)
         if (d[k]) {
             mount_test t = c->rv_test;
-            c->rv_npts[k] = detail_points(c->st, d[k], k == 0 ? &c->rv_test : &t, &c->rv_pts[k]);
+            c->rv_npts[k] = detail_points(c->st, d[k], k == 0 ? -1 : (int)c->rv_test,
+                                          k == 0 ? &c->rv_test : &t, &c->rv_pts[k]);
             snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
         }
     if (d[0]->notes) {
@@ -469,6 +501,210 @@ static void review_note(console *c, const char *text)
         review_open(c);
 }
 
+/* ---- diagnosis: core/diagnose on a worker thread ---------------------- */
+
+/* The worker: its own store connection (SQLite connections are not shared
+ * across threads), the session's samples, the workflow; then one byte on
+ * the pipe wakes the loop.  It touches nothing but c->job. */
+static void *diag_worker(void *arg)
+{
+    console *c = arg;
+    store *st = NULL;
+    dataset *ds = NULL;
+    diag_data *dd = NULL;
+    ml_err *e = &c->job.e;
+    c->job.st = store_open(&st, c->job.db_path, STORE_READONLY, e);
+    if (c->job.st == ML_OK)
+        c->job.st = store_load_session(st, c->job.session, &ds, e);
+    if (c->job.st == ML_OK)
+        c->job.st = diagnose_prepare(ds, &dd, e);
+    if (c->job.st == ML_OK)
+        c->job.st = diagnose_run(dd, &c->job.p, &c->job.eff, NULL, &c->job.rep, e);
+    diagnose_free(dd);
+    ds_free(ds);
+    store_close(st);
+    char b = 'd';
+    if (write(c->job.pipe[1], &b, 1) < 0) {
+        /* the loop also polls job.running; nothing else to do */
+    }
+    return NULL;
+}
+
+static void diag_start(console *c, long long session)
+{
+    if (c->job.running) {
+        say(c, TUI_WARN, "a diagnosis is already running");
+        return;
+    }
+    if (session <= 0) {
+        shell_status ss;
+        shell_get_status(c->sh, &ss);
+        session = c->rv.open_id > 0 ? c->rv.open_id : ss.session_id;
+    }
+    if (session <= 0 || review_store(c) != 0) {
+        say(c, TUI_ERR, "diagnose: no session to diagnose (open one in review, or record one)");
+        return;
+    }
+    ml_err e = {0};
+    int64_t mid = 0;
+    if (store_get_adopted_model(c->st, &c->job.p, &c->job.eff, &mid, &e) != ML_OK) {
+        say(c, TUI_ERR, "diagnose: %s", e.msg);
+        return;
+    }
+    c->job.model_id = mid;
+    c->job.session = session;
+    snprintf(c->job.db_path, sizeof c->job.db_path, "%s", c->db_path);
+    memset(&c->job.e, 0, sizeof c->job.e);
+    if (pthread_create(&c->job.th, NULL, diag_worker, c) != 0) {
+        say(c, TUI_ERR, "diagnose: cannot start a worker thread");
+        return;
+    }
+    c->job.running = 1;
+    c->page = PAGE_DIAG;
+    c->dg.session_id = session;
+    c->dg.have = 0;
+    snprintf(c->dg_status, sizeof c->dg_status,
+             "diagnosing session %lld: fitting every effect of the catalogue (the console stays live) ...",
+             session);
+    c->dg.status = c->dg_status;
+    c->dirty = 1;
+}
+
+static void fmt_effect(const diag_effect *ef, char *buf, size_t len)
+{
+    const effect_desc *d = &effects_table[ef->id];
+    size_t n = 0;
+    buf[0] = 0;
+    for (int k = 0; k < d->nparams && n < len; k++)
+        n += (size_t)snprintf(buf + n, len - n, "%s%s=%.4g %s (95%%: %.4g..%.4g)", k ? ", " : "", d->p[k].name,
+                              ef->v[k], d->p[k].unit, ef->ci_lo[k], ef->ci_hi[k]);
+}
+
+/* The worker is done: join it and turn the report into the view. */
+static void diag_finish(console *c)
+{
+    char b[8];
+    if (read(c->job.pipe[0], b, sizeof b) <= 0 || !c->job.running)
+        return;
+    pthread_join(c->job.th, NULL);
+    c->job.running = 0;
+    view_diag *d = &c->dg;
+    long long sid = c->job.session;
+    memset(d, 0, sizeof *d);
+    d->session_id = sid;
+    if (c->job.st != ML_OK) {
+        snprintf(c->dg_status, sizeof c->dg_status, "diagnosis failed: %s", c->job.e.msg);
+        d->status = c->dg_status;
+        return;
+    }
+    c->rep = c->job.rep;
+    c->have_rep = 1;
+    const diag_report *r = &c->rep;
+    d->have = 1;
+    snprintf(c->dg_status, sizeof c->dg_status, "%s", r->summary);
+    d->status = c->dg_status;
+    snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
+    if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
+        size_t n = 0;
+        for (int i = 0; i < r->neffects; i++)
+            n += (size_t)snprintf(d->effect + n, sizeof d->effect - n, "%s%s", i ? "+" : "",
+                                  effects_table[r->effects[i].id].name);
+        fmt_effect(&r->effects[0], d->effect_params, sizeof d->effect_params);
+    }
+    size_t n = 0;
+    for (int i = 0; i < r->nrefit && n < sizeof d->refit; i++)
+        n += (size_t)snprintf(d->refit + n, sizeof d->refit - n, "%s%s=%.4g", i ? ", " : "",
+                              params_table[r->refit_idx[i]].name, r->refit_val[i]);
+    d->gap_before = r->gap_before;
+    d->gap_after = r->gap_after;
+    for (int i = 0; i < r->nwhere && d->nwhere < VIEW_DIAG_MAX; i++) {
+        view_diag_where *w = &d->where[d->nwhere++];
+        snprintf(w->test, sizeof w->test, "%s", mount_test_name(r->where[i].test));
+        w->f_lo = r->where[i].f_lo, w->f_hi = r->where[i].f_hi;
+        w->bias_lo = r->where[i].b_lo, w->bias_hi = r->where[i].b_hi;
+        snprintf(w->what, sizeof w->what, "%s", r->where[i].what);
+    }
+    for (int i = 0; i < r->ncand && d->ncand < VIEW_DIAG_MAX; i++) {
+        const diag_candidate *k = &r->cand[i];
+        view_diag_cand *v = &d->cand[d->ncand++];
+        const effect_desc *ed = &effects_table[k->id];
+        snprintf(v->name, sizeof v->name, "%s", ed->name);
+        v->gap = k->ok ? k->gap : INFINITY;
+        v->bic = k->ok ? k->bic : INFINITY;
+        size_t m = 0;
+        for (int p = 0; p < ed->nparams && m < sizeof v->params; p++)
+            m += (size_t)snprintf(v->params + m, sizeof v->params - m, "%s%s=%.3g", p ? " " : "",
+                                  ed->p[p].name, k->v[p]);
+    }
+    /* The report goes on the session, as `mountlab diagnose` stores it. */
+    char json[16384];
+    if (review_store(c) == 0 && diagnose_json(r, json, sizeof json) < (int)sizeof json) {
+        ml_err e = {0};
+        if (store_add_report(c->st, sid, "diagnose", json, &e) != ML_OK)
+            say(c, TUI_WARN, "diagnosis not stored: %s", e.msg);
+    }
+    /* Curves: the session's points, the model before and the proposed one. */
+    store_detail *det = NULL;
+    ml_err e = {0};
+    free(c->dg_pts);
+    c->dg_pts = NULL;
+    c->dg_npts = 0;
+    if (c->st && store_get_detail(c->st, sid, &det, &e) == ML_OK) {
+        c->dg_test = TEST_STIFFNESS;
+        /* Show the test where model and data disagree most visibly. */
+        int want = r->nwhere > 0 ? (int)r->where[0].test : -1;
+        c->dg_npts = detail_points(c->st, det, want, &c->dg_test, &c->dg_pts);
+        double lo = INFINITY, hi = -INFINITY, bias = 1;
+        for (size_t i = 0; i < c->dg_npts; i++) {
+            lo = fmin(lo, c->dg_pts[i].freq_hz);
+            hi = fmax(hi, c->dg_pts[i].freq_hz);
+        }
+        for (size_t i = 0; i < det->nruns; i++)
+            if (det->runs[i].test == c->dg_test && det->runs[i].nsteps) {
+                bias = det->runs[i].steps[0].bias_a;
+                break;
+            }
+        if (!(hi > lo))
+            lo = 1, hi = 100;
+        mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
+        for (int i = 0; i < CONSOLE_MODEL_N; i++) {
+            double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
+            c->dg_f[i] = f;
+            c->dg_h[0][i] = mount_response(&r->p_before, &r->eff_before, c->dg_test, I * 2 * M_PI * f, &dr);
+            c->dg_h[1][i] = mount_response(&r->p_after, &r->eff_after, c->dg_test, I * 2 * M_PI * f, &dr);
+        }
+        store_detail_free(det);
+    }
+    say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
+}
+
+/* Store the proposed model as a new version (parent: the one in force) and
+ * adopt it; the console's curves use it from now on. */
+static void diag_adopt(console *c)
+{
+    if (!c->have_rep || review_store(c) != 0)
+        return;
+    if (c->rep.verdict == DIAG_NONE) {
+        say(c, TUI_WARN, "nothing to adopt: the model in force explains the data");
+        return;
+    }
+    mount_params p;
+    effect_set ef;
+    diagnose_extended_model(&c->rep, &p, &ef);
+    ml_err e = {0};
+    int64_t id = 0;
+    if (store_add_model(c->st, c->job.model_id, &p, &ef, "diagnose", c->job.session, &id, &e) != ML_OK ||
+        store_adopt_model(c->st, id, &e) != ML_OK) {
+        say(c, TUI_ERR, "adopt: %s", e.msg);
+        return;
+    }
+    c->params = p;
+    c->effects = ef;
+    c->dg.adopted = 1;
+    say(c, TUI_OK, "model version %lld adopted (the live shell's predictions use it from its next start)",
+        (long long)id);
+}
+
 /* ---- drawing ---------------------------------------------------------- */
 
 static void draw_title(console *c, int w)
@@ -506,6 +742,8 @@ static void draw_bottom(console *c, int w, int h)
     tui_cursor(-1, 0);
     if (c->confirm_quit)
         tui_put(h - 1, 0, TUI_WARN, w, "A sweep is running: stop it and quit? (y/n)");
+    else if (c->confirm_adopt)
+        tui_put(h - 1, 0, TUI_WARN, w, "Adopt the diagnosed model as the model in force? (y/n)");
     else if (c->msg[0])
         tui_put(h - 1, 0, c->msg_role, w, c->msg);
     else if (st.last_error[0])
@@ -568,7 +806,15 @@ static void draw_review(console *c, int w, int bh)
 
 static void draw_diag(console *c, int w, int bh)
 {
-    view_diag_draw((view_rect){1, 0, w, bh}, &c->dg);
+    int used = view_diag_draw((view_rect){1, 0, w, bh}, &c->dg);
+    if (!c->dg.have || bh - used < 8)
+        return;
+    char title[64];
+    snprintf(title, sizeof title, "session %lld: model before and after", c->dg.session_id);
+    view_bode_data bd = {.test = c->dg_test, .pts = c->dg_pts, .npts = c->dg_npts,
+                         .model_f = c->dg_f, .model_h = c->dg_h[0], .nmodel = CONSOLE_MODEL_N,
+                         .model2_h = c->dg_h[1], .title = title};
+    view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
 }
 
 static void draw(console *c)
@@ -619,8 +865,10 @@ static int console_word(console *c, const char *line)
         c->page = PAGE_LIVE;
     else if (!strcmp(w, "review"))
         c->page = PAGE_REVIEW, c->rv_stale = 1;
-    else if (!strcmp(w, "diag") || !strcmp(w, "diagnose"))
+    else if (!strcmp(w, "diag"))
         c->page = PAGE_DIAG;
+    else if (!strcmp(w, "diagnose"))
+        diag_start(c, atoll(arg));
     else if (!strcmp(w, "help"))
         c->help = 1;
     else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
@@ -873,7 +1121,7 @@ static void key_review(console *c, int k)
     case 'n': if (v->n) { c->note_on = 1; c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; } break;
     case 'r': c->rv_stale = 1; break;
     case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
-    case 'd': c->page = PAGE_DIAG; break;
+    case 'd': if (v->n) diag_start(c, v->s[v->sel].id); break;
     default: return;
     }
     c->dirty = 1;
@@ -885,6 +1133,13 @@ static void key_diag(console *c, int k)
     switch (k) {
     case TUI_KEY_UP: if (d->sel > 0) d->sel--; break;
     case TUI_KEY_DOWN: if (d->sel + 1 < d->ncand) d->sel++; break;
+    case TUI_KEY_ENTER:
+    case 'd': diag_start(c, d->session_id); break;
+    case 'a':
+        if (c->have_rep && !d->adopted)
+            c->confirm_adopt = 1;
+        break;
+    case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
     default: return;
     }
     c->dirty = 1;
@@ -899,6 +1154,12 @@ static void on_key(console *c, int k)
             c->quit = 1;
         }
         c->confirm_quit = 0;
+        return;
+    }
+    if (c->confirm_adopt) {
+        if (k == 'y' || k == 'Y')
+            diag_adopt(c);
+        c->confirm_adopt = 0;
         return;
     }
     if (c->cmd_on) {
@@ -985,7 +1246,8 @@ static void console_init(console *c)
     c->effects = effects_none();
     c->bode_test = TEST_STIFFNESS;
     c->rv_stale = 1;
-    c->dg.status = "the diagnosis is not built into this version yet (mountlab diagnose SESSION)";
+    c->dg.status = "no diagnosis yet: Enter diagnoses the opened (review) or the live session";
+    c->job.pipe[0] = c->job.pipe[1] = -1;
     c->dirty = 1;
 }
 
@@ -1005,8 +1267,13 @@ static int loop(console *c, double t_end)
             timeout = next_frame > now ? (int)((next_frame - now) * 1e3) + 1 : 0;
         if (t_end > 0 && (t_end - now) * 1e3 < timeout)
             timeout = t_end > now ? (int)((t_end - now) * 1e3) + 1 : 0;
-        struct pollfd extra[2] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0}};
-        unsigned fl = shell_poll(c->sh, timeout, extra, 2, &e);
+        struct pollfd extra[3] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0},
+                                  {c->job.pipe[0], POLLIN, 0}};
+        unsigned fl = shell_poll(c->sh, timeout, extra, 3, &e);
+        if (extra[2].revents & POLLIN) {
+            diag_finish(c);
+            c->dirty = 1;
+        }
         unsigned sig = tui_signals();
         if (sig & TUI_SIG_QUIT) {
             shell_stop(c->sh);
@@ -1080,6 +1347,11 @@ int console_main(cli_ctx *cx, int argc, char **argv)
         ml_err_set(&e, ML_ENOMEM, "console: out of memory for the scope buffer");
         return cli_fail(&e);
     }
+    if (pipe(c->job.pipe) != 0) {
+        shell_free(c->sh);
+        ml_err_set(&e, ML_EIO, "console: cannot create the worker pipe");
+        return cli_fail(&e);
+    }
     tui_opts to = {.ascii = c->ascii, .mono = c->mono};
     if (tui_open(&to, &e) != ML_OK) {
         shell_free(c->sh);
@@ -1099,8 +1371,13 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     clock_t cpu0 = clock();
     loop(c, bench > 0 ? now_s() + bench : 0);
     tui_close();
+    if (c->job.running) /* a diagnosis still fitting: let it finish, it holds no rig */
+        pthread_join(c->job.th, NULL);
+    close(c->job.pipe[0]);
+    close(c->job.pipe[1]);
     shell_free(c->sh);
     store_close(c->st);
+    free(c->dg_pts);
     free(c->sessions);
     free(c->rv_notes);
     free(c->rv_pts[0]);

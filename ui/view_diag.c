@@ -36,7 +36,9 @@ int view_diag_draw(view_rect r, const view_diag *d)
     }
     if (row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  after %.4g%s", d->gap_before,
-                   d->gap_after, d->adopted ? "   [adopted: the new model is in force]" : "   (a: adopt)");
+                   d->gap_after,
+                   d->adopted ? "   [adopted: the new model is in force]"
+                   : d->verdict[0] == 'n' ? "" : "   (a: adopt the new model)");
     if (d->refit[0] && row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "refit: %s", d->refit);
     if (d->nwhere && row < end)
