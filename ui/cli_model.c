@@ -13,10 +13,17 @@
  *   --amp X                 drive amplitude for amplitude-dependent effects:
  *                           mm (stiffness, tuning), A (actuator, plunger), N (transmissibility)
  *   --controller "H(s)"     tuning: I_s/X_e in A/mm; transmissibility: I_s/F_e in A/N
+ *   --design ZETA:F1:F2[:ORDER]  design the controller instead (design.h): tuning,
+ *                           stiffness ZETA times the passive over F1-F2 Hz (eq. 4.28);
+ *                           transmissibility scaled by ZETA (eq. 4.32); ORDER 2-6
+ *                           (default: the lowest that achieves ZETA within 2%);
+ *                           the designed H(s) and its checks go to stderr
  *   --fs HZ[:WARP]          predict with the discrete controller the rig runs:
  *                           Tustin at HZ (pre-warped at WARP Hz), zero-order hold,
  *                           the force sampled at the controller's ticks
- *   --effect NAME[:P=V,...] switch an effect on (repeatable; effects.md)
+ *   --effect NAME[:P=V,...] switch an effect on (repeatable; effects.md); those
+ *                           without a closed form (bottom_out, turbulent_track) are
+ *                           predicted by core/predict.h at the drive amplitude --amp
  *   --params FILE           "name = value" lines over the nominal parameters
  *   --json | --csv          machine-readable output (default: a table)
  * Every refusal exits 2 with a message naming the option and the value.
@@ -29,9 +36,11 @@
 
 #include <gsl/gsl_errno.h>
 
+#include "core/design.h"
 #include "core/effects.h"
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/predict.h"
 #include "core/tf.h"
 #include "ui/cli.h"
 
@@ -46,6 +55,9 @@ typedef struct model_opts {
     size_t nfreq;
     double bias, amp;
     const char *controller;
+    const char *design;
+    char design_text[1024];
+    int nonlinear; /* an effect without a closed form is on: predict.h */
     double fs, warp;
     effect_set eff;
     mount_params p;
@@ -188,7 +200,8 @@ static int is_opt(const char *arg, const char *name)
 static void usage_line(void)
 {
     fprintf(stderr, "usage: mountlab model TEST (--freq F1,F2,... | --freq-range F1:F2:N[:log|lin])\n"
-                    "         [--bias A] [--amp X] [--controller \"H(s)\"] [--fs HZ[:WARP]]\n"
+                    "         [--bias A] [--amp X] [--controller \"H(s)\" | --design ZETA:F1:F2[:ORDER]]\n"
+                    "         [--fs HZ[:WARP]]\n"
                     "         [--effect NAME[:PARAM=VALUE,...]]... [--params FILE] [--json | --csv]\n"
                     "TEST: stiffness, actuator, tuning, plunger, passive, transmissibility\n");
 }
@@ -217,6 +230,9 @@ static int parse_args(model_opts *o, int argc, char **argv)
                 return cli_usage(CMD, "--amp: %g is negative", o->amp), -1;
         } else if (is_opt(a, "--controller")) {
             if (!(o->controller = opt_value(argc, argv, &i, "--controller")))
+                return -1;
+        } else if (is_opt(a, "--design")) {
+            if (!(o->design = opt_value(argc, argv, &i, "--design")))
                 return -1;
         } else if (is_opt(a, "--fs")) {
             if (!(v = opt_value(argc, argv, &i, "--fs")))
@@ -271,15 +287,68 @@ static int parse_args(model_opts *o, int argc, char **argv)
     return 0;
 }
 
+/* --design: run the designer, report on stderr, and use its H(s) as the
+ * controller from here on. */
+static int run_design(model_opts *o)
+{
+    if (o->controller)
+        return cli_usage(CMD, "--design and --controller exclude each other"), -1;
+    if (o->test != TEST_TUNING && o->test != TEST_TRANSMISSIBILITY)
+        return cli_usage(CMD, "--design applies to the tuning and transmissibility tests, not %s",
+                         mount_test_name(o->test)), -1;
+    char buf[256];
+    snprintf(buf, sizeof buf, "%s", o->design);
+    char *part[4] = {0};
+    int np = 0;
+    for (char *s = buf; s && np < 4;) {
+        part[np++] = s;
+        char *c = strchr(s, ':');
+        if (c)
+            *c++ = 0;
+        s = c;
+    }
+    design_spec sp = {0};
+    double ord = 0;
+    if (np < 3 || params_parse_double(part[0], &sp.zeta) != 0 || params_parse_double(part[1], &sp.f1) != 0 ||
+        params_parse_double(part[2], &sp.f2) != 0 || (np == 4 && params_parse_double(part[3], &ord) != 0))
+        return cli_usage(CMD, "--design: '%s' is not ZETA:F1:F2[:ORDER] with finite numbers", o->design), -1;
+    if (np == 4 && (ord != floor(ord) || ord < 1 || ord > SIM_CTRL_MAX))
+        return cli_usage(CMD, "--design: order '%s' is not a whole number from 1 to %d", part[3], SIM_CTRL_MAX), -1;
+    sp.nn = sp.nd = (int)ord;
+    sp.bias_a = o->bias;
+    sp.amp = o->amp;
+    design_result r;
+    ml_err e = {0};
+    ml_status st = o->test == TEST_TUNING ? design_stiffness(&o->p, &sp, &r, &e)
+                                          : design_transmissibility(&o->p, &sp, &r, &e);
+    if (st != ML_OK)
+        return cli_usage(CMD, "--design %s: %s", o->design, e.msg), ml_status_exit(st) == 2 ? -1 : -2;
+    tf_format(&r.h, o->design_text, sizeof o->design_text);
+    o->controller = o->design_text;
+    fprintf(stderr, "mountlab model: designed H(s) = %s\n", o->design_text);
+    fprintf(stderr, "mountlab model: order %d/%d, fit within %.2g%%, achieves %s %g within %.2g%% over %g-%g Hz, "
+                    "%s; peak oscillation %.3g A at %.4g Hz\n", r.h.nn, r.h.nd, 100 * r.fit_err,
+            o->test == TEST_TUNING ? "zeta_k" : "zeta_Tr", sp.zeta, 100 * r.achieved_err, sp.f1, sp.f2,
+            r.stable ? "stable" : "NOT STABLE", r.peak_osc_a, r.peak_freq_hz);
+    if (!r.current_ok)
+        fprintf(stderr, "mountlab model: warning: %s (the rig's interlocks would refuse it)\n", r.why);
+    return 0;
+}
+
 /* Refuse what the closed forms cannot answer, before computing anything. */
 static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
 {
     int wants_h = o->test == TEST_TUNING || o->test == TEST_TRANSMISSIBILITY;
+    if (o->design) {
+        int rc = run_design(o);
+        if (rc != 0)
+            return rc;
+    }
     if (o->controller && !wants_h)
         return cli_usage(CMD, "--controller applies to the tuning and transmissibility tests, not %s",
                          mount_test_name(o->test)), -1;
     if (o->test == TEST_TUNING && !o->controller)
-        return cli_usage(CMD, "the tuning test needs --controller \"H(s)\" (I_s/X_e in A/mm)"), -1;
+        return cli_usage(CMD, "the tuning test needs --controller \"H(s)\" (I_s/X_e in A/mm) or --design"), -1;
     if (o->fs > 0 && !o->controller)
         return cli_usage(CMD, "--fs discretises the controller: give --controller too"), -1;
     if (o->controller) {
@@ -292,10 +361,19 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
         if (o->fs > 0 && tf_tustin(h, o->fs, o->warp, sos, &e) != ML_OK)
             return cli_usage(CMD, "--fs %g: %s", o->fs, e.msg), -1;
     }
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(&o->eff, (effect_id)i) && !effects_table[i].closed_form)
-            return cli_usage(CMD, "--effect %s has no closed form: its fundamental needs the time simulation, "
-                                  "which this build's model command does not run yet", effects_table[i].name), -1;
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (!effects_is_on(&o->eff, (effect_id)i) || effects_table[i].closed_form)
+            continue;
+        /* no closed form: predict.h's harmonic balance or time integration */
+        if (o->test != TEST_STIFFNESS && o->test != TEST_ACTUATOR && o->test != TEST_TUNING)
+            return cli_usage(CMD, "--effect %s has no closed form, and its prediction covers the stiffness, "
+                                  "actuator and tuning tests only, not %s", effects_table[i].name,
+                             mount_test_name(o->test)), -1;
+        if (!(o->amp > 0))
+            return cli_usage(CMD, "--effect %s depends on the drive amplitude: give --amp > 0 (%s)",
+                             effects_table[i].name, o->test == TEST_ACTUATOR ? "A" : "mm"), -1;
+        o->nonlinear = 1;
+    }
     if (effects_is_on(&o->eff, EFF_MAGNETIC_STIFFNESS)) {
         double kmag = o->eff.v[EFF_MAGNETIC_STIFFNESS][0];
         double net = o->p.k_s - kmag * o->bias * o->bias + o->p.A_s * o->p.A_s / (o->p.C1 + o->p.C2);
@@ -368,7 +446,7 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         rc = check_model(&o, &h, &sos);
     if (rc != 0) {
         free(o.freq);
-        return rc > 0 ? 0 : 2;
+        return rc > 0 ? 0 : rc == -2 ? 1 : 2;
     }
     double complex *r = malloc(sizeof(double complex) * o.nfreq);
     if (!r) {
@@ -381,7 +459,18 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         mount_drive d = {o.bias, o.amp, 0};
         if (o.controller)
             d.h = o.fs > 0 ? tf_sos_response(&sos, o.fs, o.freq[k]) : tf_eval(&h, s);
-        r[k] = mount_response(&o.p, &o.eff, o.test, s, &d);
+        if (o.nonlinear) {
+            ml_err e = {0};
+            ml_status st = predict_response(&o.p, &o.eff, o.test, o.freq[k], &d, &r[k], &e);
+            if (st != ML_OK) {
+                fprintf(stderr, "mountlab model: at %g Hz: %s\n", o.freq[k], e.msg);
+                free(r);
+                free(o.freq);
+                return ml_status_exit(st);
+            }
+        } else {
+            r[k] = mount_response(&o.p, &o.eff, o.test, s, &d);
+        }
         if (o.fs > 0 && o.test == TEST_TUNING)
             r[k] += sampled_feedthrough(&o, &sos, s, o.freq[k], &d);
         if (!isfinite(creal(r[k])) || !isfinite(cimag(r[k]))) {
