@@ -20,6 +20,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cmocka.h>
@@ -581,6 +582,148 @@ static void test_pty_goes_through_termios_not_libserialport(void **st)
     rig_free(r);
 }
 
+/* --- a scripted rig: a test double speaking raw frames ------------------------------ */
+
+typedef struct script {
+    int master, keep;
+    char path[128];
+    uint16_t version;       /* what its DESCRIPTOR claims */
+    uint8_t nch;
+    proto_frame frames[16]; /* sent after the DESCRIPTOR, in order (seq as given) */
+    int nframes;
+    atomic_int stop;
+    pthread_t th;
+} script;
+
+static void script_send(script *sc, const proto_frame *f)
+{
+    uint8_t w[PROTO_MAX_WIRE];
+    size_t n;
+    assert_int_equal(proto_encode(f, w, sizeof w, &n), PROTO_OK);
+    write_all(sc->master, w, n);
+}
+
+static void *script_main(void *arg)
+{
+    script *sc = arg;
+    proto_decoder d;
+    proto_decoder_init(&d);
+    int hello = 0;
+    while (!hello && !atomic_load(&sc->stop)) {
+        uint8_t b[512];
+        ssize_t n = pty_read(sc->master, b, sizeof b, NULL);
+        for (ssize_t i = 0; i < n; i++) {
+            proto_frame f;
+            if (proto_decoder_push(&d, b[i], &f) == PROTO_OK && f.id == PROTO_HELLO)
+                hello = 1;
+        }
+        if (n <= 0) {
+            struct pollfd p = {sc->master, POLLIN, 0};
+            poll(&p, 1, 5);
+        }
+    }
+    proto_frame f = {.id = PROTO_DESCRIPTOR, .seq = 100}; /* frames[] continue from 101 */
+    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, 0, 0, 1000, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
+                            2.6, 2.2, 2.0, 500, 3.0};
+    script_send(sc, &f);
+    for (int i = 0; i < sc->nframes; i++)
+        script_send(sc, &sc->frames[i]);
+    uint16_t seq = (uint16_t)(sc->nframes ? sc->frames[sc->nframes - 1].seq + 1 : 101); /* continuing */
+    while (!atomic_load(&sc->stop)) { /* stay alive: heartbeats, fault count 2 */
+        proto_frame hb = {.id = PROTO_HEARTBEAT, .seq = seq++};
+        hb.u.hb = (proto_heartbeat){0, 0, PROTO_FAULT_CLAMP, 2, 0};
+        script_send(sc, &hb);
+        uint8_t b[512];
+        pty_read(sc->master, b, sizeof b, NULL); /* swallow the console's heartbeats */
+        struct timespec ts = {0, 50 * 1000 * 1000};
+        nanosleep(&ts, NULL);
+    }
+    return NULL;
+}
+
+static void script_start(script *sc)
+{
+    ml_err e = {0};
+    assert_int_equal(pty_open_pair(&sc->master, &sc->keep, sc->path, sizeof sc->path, &e), ML_OK);
+    atomic_store(&sc->stop, 0);
+    assert_int_equal(pthread_create(&sc->th, NULL, script_main, sc), 0);
+}
+
+static void script_stop(script *sc)
+{
+    atomic_store(&sc->stop, 1);
+    pthread_join(sc->th, NULL);
+    pty_close(sc->master);
+    pty_close(sc->keep);
+}
+
+static proto_frame samples_frame(uint16_t seq, uint32_t first, int count, int nch)
+{
+    proto_frame f = {.id = PROTO_SAMPLES, .seq = seq};
+    f.u.samples.first_index = first;
+    f.u.samples.count = (uint8_t)count;
+    f.u.samples.nchannels = (uint8_t)nch;
+    for (int k = 0; k < count; k++)
+        for (int c = 0; c < nch; c++)
+            f.u.samples.v[k][c] = (int16_t)(first + (uint32_t)k);
+    return f;
+}
+
+/* Sample indices across the 32-bit wrap (after 4.97 days at 10 kHz) stay
+ * continuous in 64 bits; a repeated batch under a new sequence number is not
+ * accepted twice; a skipped batch is counted; a 3-channel rig gives NAN
+ * acceleration; a FAULT frame lost on the way is noticed from the
+ * heartbeat's fault count. */
+static void test_scripted_rig_index_wrap_duplicates_lost_fault(void **st)
+{
+    (void)st;
+    script sc = {.version = PROTO_VERSION, .nch = 3};
+    uint32_t w = 0xFFFFFFFEu;
+    sc.frames[0] = samples_frame(101, w, 4, 3);      /* indices 2^32-2 .. 2^32+1 */
+    sc.frames[1] = samples_frame(102, w + 4, 4, 3);  /* 2 .. 5 (wrapped) */
+    sc.frames[2] = samples_frame(103, w + 4, 4, 3);  /* the same batch again, new seq */
+    sc.frames[3] = samples_frame(105, w + 12, 4, 3); /* frame 104 (indices 6..9) lost */
+    sc.frames[4] = (proto_frame){.id = PROTO_FAULT, .seq = 106};
+    sc.frames[4].u.fault = (proto_fault){PROTO_FAULT_INTERLOCK, 1, 1, 3, 3.0, 2.6};
+    sc.nframes = 5; /* its heartbeats then say fault_count 2: one FAULT we never saw */
+    script_start(&sc);
+    ml_link *l = open_link(sc.path, 0);
+    static link_sample s[64];
+    size_t n = run_for(l, 0.4, s, 64, NULL);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    assert_int_equal(n, 12);
+    for (size_t k = 1; k < n; k++)
+        assert_true(s[k].t > s[k - 1].t);
+    assert_true(fabs(s[4].t - 4294967298.0 / 1000) < 1e-6); /* index 2^32+2, not 2 */
+    assert_true(isnan(s[0].accel_ms2));
+    assert_int_equal(ls.stale, 1);        /* the repeated batch */
+    assert_int_equal(ls.samples_lost, 4); /* frame 104's samples */
+    assert_int_equal(ls.dropped, 1);      /* frame 104 itself */
+    proto_fault f;
+    assert_true(link_next_fault(l, &f));
+    assert_int_equal(f.code, PROTO_FAULT_INTERLOCK);
+    assert_true(link_next_fault(l, &f)); /* reconstructed from the heartbeat */
+    assert_int_equal(f.code, PROTO_FAULT_CLAMP);
+    assert_int_equal(f.count, 2);
+    assert_true(isnan(f.value));
+    link_close(l);
+    script_stop(&sc);
+}
+
+/* A rig on another protocol version is refused at the handshake (ML_EPROTO). */
+static void test_scripted_rig_other_version_refused(void **st)
+{
+    (void)st;
+    script sc = {.version = PROTO_VERSION + 1, .nch = 4};
+    script_start(&sc);
+    ml_link *l = NULL;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, sc.path, NULL, &e), ML_EPROTO);
+    assert_non_null(strstr(e.msg, "version"));
+    script_stop(&sc);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -614,6 +757,8 @@ int main(void)
         cmocka_unit_test(test_sim_port),
         cmocka_unit_test(test_bench_stream_hook),
         cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
+        cmocka_unit_test(test_scripted_rig_index_wrap_duplicates_lost_fault),
+        cmocka_unit_test(test_scripted_rig_other_version_refused),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
