@@ -155,6 +155,7 @@ refuse "an effect value out of range" "outside its range" actuator --freq 10 --e
 refuse "an amplitude-dependent effect without --amp" "--effect turbulent_track depends on the drive amplitude: give --amp > 0" stiffness --freq 10 --effect turbulent_track
 refuse "bottom_out on a test predict.h does not cover" "--effect bottom_out has no closed form, and its prediction covers the stiffness, actuator and tuning tests only, not plunger" plunger --freq 10 --amp 1 --effect bottom_out
 refuse "an unstable magnetic stiffness" "leaves the plunger unstable" actuator --freq 10 --bias 1.5 --effect magnetic_stiffness:k_mag=10
+refuse "a bare plunger past its snap-in" "net stiffness -0.1 N/mm" plunger --freq 10 --bias 1 --effect magnetic_stiffness:k_mag=6
 refuse "a malformed H(s)" "H(s) column 4: expected a number, 's' or '(' but found ')'" tuning --freq 10 --controller "(s+)"
 refuse "an unbalanced H(s)" "H(s) column 12: expected an operator or ')' but found the end" tuning --freq 10 --controller "(s+90)^2/(s"
 refuse "an improper H(s)" "H(s) is improper" tuning --freq 10 --controller "0.3s^2+4s+5000"

@@ -343,6 +343,42 @@ static void test_discrete_controller_in_sim(void **st)
     assert_true(cabs(cont - meas) > 10 * cabs(meas - want)); /* the continuous H is visibly off */
 }
 
+/* The continuous realisation drives the time simulation as H itself: sim.h
+ * with tf_to_ss's controller measures the closed form of eq. 4.18. */
+static void test_continuous_controller_in_sim(void **st)
+{
+    (void)st;
+    ml_err e = {0};
+    tf h;
+    assert_int_equal(tf_parse(&h, "-(s+90)^2/((s+2)*(s+240))", &e), ML_OK);
+    double dt = 1.0 / 5000, f = 47;
+    sim_config c = sim_config_default();
+    c.drive.test = TEST_TUNING;
+    c.drive.bias_a = 1.0;
+    c.drive.disp_mm = 0.05;
+    c.drive.freq_hz = f;
+    assert_int_equal(tf_to_ss(&h, &c.ctrl, &e), ML_OK);
+    sim *sm = sim_new(&c, dt, &e);
+    assert_non_null(sm);
+    sim_warm_start(sm);
+    sim_sample o;
+    int n = 5000; /* 1 s = 47 periods */
+    for (int k = 0; k < 2500; k++)
+        sim_step(sm, &o);
+    double complex fx = 0, xx = 0;
+    for (int k = 0; k < n; k++) {
+        sim_step(sm, &o);
+        double complex ph = cexp(-I * 2 * M_PI * f * o.t);
+        fx += o.force_n * ph;
+        xx += o.disp_mm * ph;
+    }
+    sim_free(sm);
+    double complex meas = fx / xx, sc = I * 2 * M_PI * f, want = mount_tuning(&c.p, sc, tf_eval(&h, sc));
+    if (!(cabs(meas - want) < 1e-4 * cabs(want)))
+        fail_msg("sim measures %g%+gj, eq. 4.18 with H gives %g%+gj", creal(meas), cimag(meas), creal(want),
+                 cimag(want));
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -350,7 +386,7 @@ int main(void)
         cmocka_unit_test(test_parse_hostile),
         cmocka_unit_test(test_format_roundtrip), cmocka_unit_test(test_to_ss),
         cmocka_unit_test(test_tustin), cmocka_unit_test(test_sos_filter_run),
-        cmocka_unit_test(test_discrete_controller_in_sim),
+        cmocka_unit_test(test_discrete_controller_in_sim), cmocka_unit_test(test_continuous_controller_in_sim),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -376,8 +376,10 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
     }
     if (effects_is_on(&o->eff, EFF_MAGNETIC_STIFFNESS)) {
         double kmag = o->eff.v[EFF_MAGNETIC_STIFFNESS][0];
-        double net = o->p.k_s - kmag * o->bias * o->bias + o->p.A_s * o->p.A_s / (o->p.C1 + o->p.C2);
-        if (!(net > 0))
+        /* effects.md's range; the bare plunger lacks the fluid's A_s^2/(C1+C2) */
+        double fluid = o->test == TEST_PLUNGER ? 0.0 : o->p.A_s * o->p.A_s / (o->p.C1 + o->p.C2);
+        double net = o->p.k_s - kmag * o->bias * o->bias + fluid;
+        if (!(net > 0) && o->test != TEST_PASSIVE)
             return cli_usage(CMD, "--effect magnetic_stiffness: k_mag=%g at %g A bias leaves the plunger unstable "
                                   "(net stiffness %.3g N/mm); no linear prediction exists", kmag, o->bias, net), -1;
     }
