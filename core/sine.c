@@ -21,10 +21,12 @@
  */
 #include "core/sine.h"
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
 #define SINE_M (2 * SINE_MAX_HARM + 1)
+#define SINE_ANCHOR 32 /* samples between exact sincos anchors */
 
 /* The basis at one centred time: a[0] = 1, a[2k-1] = cos(k th), a[2k] = sin(k th). */
 static void sine_basis(double th, int nharm, double *a)
@@ -101,12 +103,32 @@ sine_accumulate(const double *t, const double *y, size_t n, double w, double t0,
     double c[2 * SINE_MAX_HARM + 1] = {0}, s[2 * SINE_MAX_HARM + 1] = {0};
     double yc[SINE_MAX_HARM + 1] = {0}, ys[SINE_MAX_HARM + 1] = {0};
     double yy = 0.0;
+    /* e^{j th} for evenly spaced samples by rotation (z <- z e^{j w dt}),
+     * re-anchored with sincos every SINE_ANCHOR samples and wherever a
+     * sample's time departs from the even grid by more than a few ulps of
+     * the timestamps (below that the grid is as good as the timestamp
+     * itself): the sincos was the loop's main cost.  Uneven times simply
+     * fall back to sincos at every sample. */
+    const double dt = (t[n - 1] - t[0]) / (double)(n - 1);
+    const double tol = 8.0 * DBL_EPSILON * fmax(fabs(t[0]), fabs(t[n - 1]));
+    double rs, rc;
+    sincos(w * dt, &rs, &rc);
+    double c1 = 1.0, s1 = 0.0, ta = 0.0;
+    size_t ia = 0;
     for (size_t i = 0; i < n; i++) {
         /* Powers of z = e^{j th} by halving, z^m = z^(m/2) z^(m - m/2): a
          * dependency chain of depth log2(2 nh) rather than 2 nh. */
         double zc[2 * SINE_MAX_HARM + 1], zs[2 * SINE_MAX_HARM + 1];
-        double c1, s1;
-        sincos(w * (t[i] - t0), &s1, &c1);
+        const double ti = t[i] - t0;
+        if (i % SINE_ANCHOR == 0 || !(fabs(ti - (ta + (double)(i - ia) * dt)) <= tol)) {
+            sincos(w * ti, &s1, &c1);
+            ta = ti;
+            ia = i;
+        } else {
+            const double cn = c1 * rc - s1 * rs;
+            s1 = s1 * rc + c1 * rs;
+            c1 = cn;
+        }
         zc[1] = c1;
         zs[1] = s1;
 #pragma GCC unroll 10

@@ -112,6 +112,27 @@ static void test_exact_jittered_times(void **st)
         assert_true(cabs(fit.ph[k] - rich.ph[k]) < 1e-12 * 150);
 }
 
+/* An even grid with a gap (dropped samples) and one late sample: the fast
+ * rotation must re-anchor there rather than assume the grid. */
+static void test_exact_grid_with_gap(void **st)
+{
+    (void)st;
+    static double t[NMAX], y[NMAX];
+    size_t n = 0;
+    for (size_t i = 0; i < 1000; i++) {
+        if (i >= 300 && i < 317)
+            continue;
+        t[n] = 0.25 + 1e-3 * (double)i + (i == 640 ? 3e-4 : 0.0);
+        y[n] = sig_eval(&rich, 17.3, t[n]);
+        n++;
+    }
+    sine_fit fit;
+    assert_int_equal(sine_fit_channel(t, y, n, 17.3, 5, &fit, NULL), ML_OK);
+    for (int k = 0; k < 5; k++)
+        assert_true(cabs(fit.ph[k] - rich.ph[k]) < 1e-12 * 150);
+    assert_true(fabs(fit.offset - rich.off) < 1e-12 * 150);
+}
+
 /* THD = sqrt(sum |H_k|^2, k >= 2) / |H_1| of the fitted harmonics. */
 static void test_thd(void **st)
 {
@@ -267,6 +288,7 @@ int main(void)
         cmocka_unit_test(test_exact_noninteger_cycles),
         cmocka_unit_test(test_exact_large_timestamps),
         cmocka_unit_test(test_exact_jittered_times),
+        cmocka_unit_test(test_exact_grid_with_gap),
         cmocka_unit_test(test_thd),
         cmocka_unit_test(test_crb_integer_cycles),
         cmocka_unit_test(test_crb_noninteger_cycles),
