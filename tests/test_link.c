@@ -13,6 +13,7 @@
 #include <pthread.h>
 #include <setjmp.h>
 #include <signal.h>
+#include <stdatomic.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -29,6 +30,7 @@
 #include "drivers/link.h"
 #include "drivers/pty.h"
 #include "drivers/rig.h"
+#include "drivers/serial.h"
 
 /* Poll the link for secs seconds (wall), draining samples into *buf (cap). */
 static size_t run_for(ml_link *l, double secs, link_sample *buf, size_t cap, int *events)
@@ -205,8 +207,8 @@ typedef struct relay {
     int up;              /* the rig's pty, as a client */
     int down, keep;      /* the console's pty pair (master + kept slave) */
     char path[128];      /* what the link opens */
-    volatile int mode;
-    volatile int stop;
+    atomic_int mode;     /* RELAY_*, set by the test while the relay runs */
+    atomic_int stop;
     rng r;
     pthread_t th;
     unsigned long long flipped, deleted, duplicated, reordered;
@@ -539,6 +541,46 @@ static void test_sim_port(void **st)
     link_close(l);
 }
 
+/* The sustained-rate benchmark hook at 50 kHz over the built-in rig's pty:
+ * it measures, and what it measures here is lossless. */
+static void test_bench_stream_hook(void **st)
+{
+    (void)st;
+    link_opts o = link_opts_default();
+    o.rate_hz = 50000;
+    link_bench b;
+    ml_err e = {0};
+    assert_int_equal(link_bench_stream("sim", &o, 1.0, &b, &e), ML_OK);
+    fprintf(stderr, "# 50 kHz for %.2f s: %.0f samples/s, lost %llu, crc %llu\n", b.seconds, b.rate_hz,
+            (unsigned long long)b.samples_lost, (unsigned long long)b.crc_errors);
+    assert_true(b.samples > 10000);
+    assert_int_equal(b.samples_lost + b.dropped + b.crc_errors + b.bad_frames + b.ring_overflow, 0);
+}
+
+/* Why the link picks the transport: libserialport refuses a pseudo-terminal
+ * (by design), so a pty path must go through termios; the link does that
+ * by itself, and the same path through serial_open is refused cleanly. */
+static void test_pty_goes_through_termios_not_libserialport(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    assert_true(pty_is_pty(rig_port(r)));
+    serial *s = NULL;
+    ml_err e = {0};
+    assert_int_not_equal(serial_open(&s, rig_port(r), 115200, &e), ML_OK);
+    assert_null(s);
+    assert_non_null(strstr(e.msg, rig_port(r)));
+    ml_link *l = open_link(rig_port(r), 0);
+    assert_int_equal(link_state_of(l), LINK_UP);
+    link_close(l);
+    serial_info ports[16];
+    size_t n = 99;
+    assert_int_equal(serial_list(ports, 16, &n, &e), ML_OK); /* whatever is fitted, listing works */
+    assert_true(n < 99);
+    assert_false(pty_is_pty("/dev/null"));
+    rig_free(r);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -570,6 +612,8 @@ int main(void)
         cmocka_unit_test(test_rig_process_killed_reported),
         cmocka_unit_test(test_console_silent_watchdog_zeroes_current),
         cmocka_unit_test(test_sim_port),
+        cmocka_unit_test(test_bench_stream_hook),
+        cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
