@@ -181,6 +181,12 @@ wait $runpid; rc=$?
 [ $rc -eq 1 ] && grep -q "interrupted" "$tmp/err" && grep -q "stopped by the operator" "$tmp/err" \
     && ok "SIGINT: program stopped, exit 1" || nok "SIGINT (rc $rc)" "$(tail -5 "$tmp/err")"
 
+# --check: the plan, nothing opened
+out=$("$M" --db "$tmp/chk.db" --port /nonexistent/rig run "$tmp/nominal.txt" --check); rc=$?
+if [ $rc -eq 0 ] && printf '%s' "$out" | grep -q "nominal.txt: ok: 7 steps" && [ ! -e "$tmp/chk.db" ]; then
+    ok "--check prints the plan (7 steps) and opens nothing"
+else nok "--check (rc $rc)" "$out"; fi
+
 # usage
 "$M" run 2>/dev/null; [ $? -eq 2 ] && ok "run without a script: exit 2" || nok "run without a script"
 "$M" run "$tmp/none.txt" 2>/dev/null; [ $? -eq 2 ] && ok "missing script file: exit 2" || nok "missing script file"

@@ -33,6 +33,9 @@ typedef struct fake {
     double force_amp;         /* force = force_amp * sin(...) */
     int ack_ok;               /* 0: NAK everything */
     int no_acks;              /* 1: acks never come */
+    double effect_delay;      /* > 0: acks report t_effect = now + this (rig time) */
+    double last_effect;       /* the latest t_effect reported */
+    double step_t0[64];
 } fake;
 
 static void drain(fake *f)
@@ -43,8 +46,12 @@ static void drain(fake *f)
         case SWEEP_ACT_SEND:
             f->nsend[a.cmd.kind]++;
             f->last[a.cmd.kind] = a.cmd.value;
-            if (!f->no_acks)
-                sweep_on_ack(f->sw, a.seq, f->ack_ok, NAN, f->t);
+            if (!f->no_acks) {
+                double te = f->effect_delay > 0 ? f->t + f->effect_delay : NAN;
+                if (f->effect_delay > 0)
+                    f->last_effect = te;
+                sweep_on_ack(f->sw, a.seq, f->ack_ok, te, f->t);
+            }
             break;
         case SWEEP_ACT_RUN_BEGIN:
             if (f->nruns < 16)
@@ -55,6 +62,7 @@ static void drain(fake *f)
             if (f->nsteps < 64) {
                 f->step_samples[f->nsteps] = f->in_window;
                 f->step_freq[f->nsteps] = a.sp.freq_hz;
+                f->step_t0[f->nsteps] = a.t0;
             }
             f->nsteps++;
             f->in_window = 0;
@@ -417,6 +425,30 @@ static void test_stop_and_wait(void **st)
     sweep_program_free(&q);
 }
 
+/* The settle time runs from the rig time at which the last command took
+ * effect (the ack's t_effect), not from when the ack arrived: samples
+ * taken before it never count. */
+static void test_settle_from_t_effect(void **st)
+{
+    (void)st;
+    fake f = {.ack_ok = 1, .effect_delay = 0.25};
+    sweep_program p = stiffness_program(0.3);
+    start(&f, &p);
+    double effect_of_step1 = NAN;
+    while (!sweep_finished(f.sw) && f.t < 20) {
+        if (f.nsteps == 0 && sweep_get_state(f.sw) == SWEEP_SETTLE && isnan(effect_of_step1))
+            effect_of_step1 = f.last_effect;
+        step_rig(&f);
+    }
+    assert_int_equal(sweep_status(f.sw, NULL), ML_OK);
+    assert_false(isnan(effect_of_step1));
+    /* window opens at the first sample at or after t_effect + settle */
+    assert_true(f.step_t0[0] >= effect_of_step1 + 0.3 - 1e-9);
+    assert_true(f.step_t0[0] < effect_of_step1 + 0.3 + 1.5 / RATE);
+    sweep_free(f.sw);
+    sweep_program_free(&p);
+}
+
 /* No samples while stepping for stall_s: the link is taken as lost. */
 static void test_stall(void **st)
 {
@@ -444,7 +476,7 @@ int main(void)
         cmocka_unit_test(test_command_order_safe), cmocka_unit_test(test_limit_trip_zero),
         cmocka_unit_test(test_limit_warn_and_hold), cmocka_unit_test(test_nak_and_timeout),
         cmocka_unit_test(test_progress),           cmocka_unit_test(test_stop_and_wait),
-        cmocka_unit_test(test_stall),
+        cmocka_unit_test(test_stall),              cmocka_unit_test(test_settle_from_t_effect),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

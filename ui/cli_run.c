@@ -1,8 +1,10 @@
 /*
  * cli_run.c - `mountlab run SCRIPT`: a console script, headless.
  *
- *     mountlab [--db PATH] [--port PORT] run SCRIPT|- [--json] [--quiet]
+ *     mountlab [--db PATH] [--port PORT] run SCRIPT|- [--json] [--quiet] [--check]
  *
+ * --check parses and checks the script, prints its plan and exits (0 or 2)
+ * without opening the rig or the store.
  * The whole script is parsed and checked first (core/script): a bad line or
  * an interlock refuses it with exit status 2, every bad line named
  * ("sweep.txt:7: ..."), before the rig is opened or the store touched.
@@ -183,6 +185,51 @@ static void print_json(const shell *sh, int code, const ml_err *e)
     printf("]}\n");
 }
 
+/* --check: what the script will do, without opening anything. */
+static void print_plan(const sweep_program *p, const sweep_settings *rest, const char *path)
+{
+    sweep_settings s = *rest;
+    for (size_t i = 0; i < p->nops; i++) {
+        const sweep_op *op = &p->ops[i];
+        switch (op->kind) {
+        case SWEEP_OP_SET:
+            s = op->set;
+            printf("%s:%d: set: test %s, bias %g A, osc %g A, amp %g mm, freq %g Hz, settle %g s, dwell %g s/%g cycles\n",
+                   path, op->line, mount_test_name(s.sp.test), s.sp.bias_a, s.sp.osc_a, s.sp.amp_mm, s.sp.freq_hz,
+                   s.settle_s, s.dwell_s, s.dwell_cycles);
+            break;
+        case SWEEP_OP_SWEEP: {
+            const sweep_plan *pl = &op->plan;
+            double d = 0;
+            for (int k = 0; k < pl->nfreq; k++)
+                d += s.settle_s + sweep_window_s(&s, pl->freq_hz[k]);
+            printf("%s:%d: sweep %s: %d runs x %d steps, %g..%g Hz, about %.1f s\n", path, op->line,
+                   mount_test_name(pl->test), sweep_plan_runs(pl), pl->nfreq, pl->freq_hz[0],
+                   pl->freq_hz[pl->nfreq - 1], d * sweep_plan_runs(pl));
+            break;
+        }
+        case SWEEP_OP_WAIT:
+            printf("%s:%d: wait %g s\n", path, op->line, op->seconds);
+            break;
+        case SWEEP_OP_STREAM:
+            printf("%s:%d: stream %g s\n", path, op->line, op->seconds);
+            break;
+        case SWEEP_OP_NOTE:
+            printf("%s:%d: note\n", path, op->line);
+            break;
+        case SWEEP_OP_TARE:
+            printf("%s:%d: tare\n", path, op->line);
+            break;
+        case SWEEP_OP_SAFE:
+            printf("%s:%d: safe\n", path, op->line);
+            break;
+        default:
+            break;
+        }
+    }
+    printf("%s: ok: %d steps, about %.0f s\n", path, sweep_program_steps(p), sweep_program_duration(p, rest));
+}
+
 static void progress(const shell *sh, size_t *shown_res, size_t *shown_ev, int quiet)
 {
     for (; *shown_ev < shell_event_count(sh); (*shown_ev)++) {
@@ -206,10 +253,12 @@ static void progress(const shell *sh, size_t *shown_res, size_t *shown_ev, int q
 int cli_run(cli_ctx *c, int argc, char **argv)
 {
     const char *path = NULL;
-    int json = 0, quiet = 0;
+    int json = 0, quiet = 0, check_only = 0;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--json") == 0)
             json = 1;
+        else if (strcmp(argv[i], "--check") == 0)
+            check_only = 1;
         else if (strcmp(argv[i], "--quiet") == 0)
             quiet = 1;
         else if (strcmp(argv[i], "-") == 0 || argv[i][0] != '-') {
@@ -217,7 +266,7 @@ int cli_run(cli_ctx *c, int argc, char **argv)
                 return cli_usage("run", "one SCRIPT only ('%s' and '%s')", path, argv[i]);
             path = argv[i];
         } else
-            return cli_usage("run", "unknown option '%s' (run SCRIPT|- [--json] [--quiet])", argv[i]);
+            return cli_usage("run", "unknown option '%s' (run SCRIPT|- [--json] [--quiet] [--check])", argv[i]);
     }
     if (!path)
         return cli_usage("run", "needs a SCRIPT (a file, or - for stdin)");
@@ -236,7 +285,13 @@ int cli_run(cli_ctx *c, int argc, char **argv)
     }
     int steps = sweep_program_steps(&check);
     double dur = sweep_program_duration(&check, &rest);
+    if (check_only)
+        print_plan(&check, &rest, path);
     sweep_program_free(&check);
+    if (check_only) {
+        free(text);
+        return 0;
+    }
 
     const char *db = cli_db_path(c, &e);
     if (!db) {
