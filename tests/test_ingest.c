@@ -7,8 +7,9 @@
  * queue applies back-pressure instead of losing or growing; commits happen
  * on their own without a flush; a store failure stops the writer and is
  * reported to the next call; a recorder SIGKILLed mid-stream leaves a
- * consistent file holding at least everything it had flushed, as a prefix;
- * a reader in another process connection sees the recording grow.
+ * consistent file holding at least everything it had flushed, as a prefix,
+ * and a reader in another process sees the recording grow meanwhile; a
+ * reader connection in the recording process sees it too.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -271,19 +272,23 @@ static void test_writer_failure(void **state)
 }
 
 /* Scenario: a recorder process streams continuously, reporting after each
- * flush how many samples it has made durable, and is SIGKILLed mid-stream.
+ * flush how many samples it has made durable, while this process reviews
+ * the session read-only; then the recorder is SIGKILLed mid-stream.
  * The file passes integrity_check, holds at least the last reported count,
  * and what it holds is exactly the first N samples in order. */
 static void test_sigkill_recorder(void **state)
 {
     (void)state;
     const char *path = tmp_path("kill.db");
-    int pfd[2];
+    int pfd[2], gofd[2]; /* reports child -> parent; "go on" parent -> child */
     assert_int_equal(pipe(pfd), 0);
+    assert_int_equal(pipe(gofd), 0);
     pid_t pid = fork();
     assert_true(pid >= 0);
     if (pid == 0) {
         close(pfd[0]);
+        close(gofd[1]);
+        int rounds = 0;
         ingest *g;
         ml_err e = {0};
         store_session_spec sp = {.operator_ = "kill"};
@@ -300,19 +305,46 @@ static void test_sigkill_recorder(void **state)
                 if (ingest_flush(g, &e) != ML_OK)
                     _exit(5);
                 uint64_t durable = k + 700;
+                char go;
                 if (write(pfd[1], &durable, sizeof durable) != sizeof durable)
                     _exit(6);
+                if (rounds++ < 10 && read(gofd[0], &go, 1) != 1) /* then free-run */
+                    _exit(7);
             }
         }
     }
     close(pfd[1]);
+    close(gofd[0]);
     uint64_t durable = 0;
-    for (int i = 0; i < 10; i++)
+    /* meanwhile this process reviews read-only: it sees the recording grow,
+     * each snapshot an exact prefix of what was handed in */
+    store *rv = NULL;
+    ml_err re = {0};
+    size_t seen = 0;
+    for (int i = 0; i < 10; i++) {
         assert_int_equal(read(pfd[0], &durable, sizeof durable), sizeof durable);
+        if (!rv)
+            assert_int_equal(store_open(&rv, path, STORE_READONLY, &re), ML_OK);
+        dataset *d;
+        assert_int_equal(store_load_session(rv, 1, &d, &re), ML_OK);
+        const ds_step *p = &d->runs[0].steps[0];
+        assert_true(p->n >= durable && p->n >= seen);
+        seen = p->n;
+        for (size_t m = 0; m < p->n; m += 997) {
+            double v[5];
+            sample(m, v);
+            assert_true(p->t[m] == v[0] && p->disp_mm[m] == v[2]);
+        }
+        ds_free(d);
+        assert_int_equal(write(gofd[1], "g", 1), 1);
+    }
+    store_close(rv);
+    sleep_ms(30); /* let it stream past its last flush */
     kill(pid, SIGKILL);
     int status;
     waitpid(pid, &status, 0);
     close(pfd[0]);
+    close(gofd[1]);
     assert_true(WIFSIGNALED(status));
 
     sqlite3 *db;
