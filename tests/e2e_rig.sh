@@ -53,6 +53,17 @@ check "rig refuses an unknown effect with exit 2" '[ $rc -eq 2 ] && grep -q "no_
 "$bin" rig --rate 10 >/dev/null 2>"$tmp/e2"; rc=$?
 check "rig refuses a 10 Hz rate with exit 2" '[ $rc -eq 2 ] && grep -q "rate" "$tmp/e2"'
 
+printf 'K_r = 200\n# a stiffer rubber\n' >"$tmp/good.params"
+printf 'K_r = lots\n' >"$tmp/bad.params"
+start_rig --params "$tmp/good.params" --rate 5000 --seed 1
+check "rig takes --params FILE and --rate 5000" '[ -n "$port" ]'
+"$bin" --port "$port" probe --seconds 0.5 --json >"$tmp/p5.json" 2>&1
+check "and advertises 5000 Hz" 'grep -q "\"rate_hz\": 5000," "$tmp/p5.json"'
+kill "$rigpid"; wait "$rigpid" 2>/dev/null; rc=$?; rigpid=""
+check "rig exits 0 on SIGTERM" '[ $rc -eq 0 ]'
+"$bin" rig --params "$tmp/bad.params" >/dev/null 2>"$tmp/e4"; rc=$?
+check "rig refuses a bad parameter file with exit 2, naming file and line" '[ $rc -eq 2 ] && grep -q "bad.params:1" "$tmp/e4"'
+
 # 5. the default port is the built-in rig; ports lists without failing
 "$bin" probe --seconds 0.5 >"$tmp/p3.out" 2>&1; rc=$?
 check "probe on the default port (sim) exits 0" '[ $rc -eq 0 ] && grep -q "0 CRC errors" "$tmp/p3.out"'

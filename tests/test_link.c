@@ -153,7 +153,7 @@ static void test_commands_acked_and_refused(void **st)
 /* A stream at the full 10 kHz for 2 s over a clean pty: every sample
  * arrives, on the rig's exact time grid, with zero drops and zero CRC
  * errors; and the actuator test's force per ampere at 40 Hz matches the
- * closed-form eq. 4.24 (mount_c_ftis) within 2% in magnitude and 2 degrees. */
+ * closed-form eq. 4.24 (mount_c_ftis) within 1% in magnitude and 1 degree. */
 static void test_full_rate_stream_and_actuator_physics(void **st)
 {
     (void)st;
@@ -178,12 +178,17 @@ static void test_full_rate_stream_and_actuator_physics(void **st)
     assert_int_equal(ls.ring_overflow, 0);
     for (size_t k = 1; k < n; k++)
         assert_true(fabs(s[k].t - s[k - 1].t - 1e-4) < 1e-9);
+    /* fit after the set-points' transient (0.5 s: the fluid's slow modes) */
     static double t[40000], fi[40000], ff[40000];
-    for (size_t k = 0; k < n; k++) {
-        t[k] = s[k].t;
-        fi[k] = s[k].current_a;
-        ff[k] = s[k].force_n;
-    }
+    size_t m = 0;
+    for (size_t k = 0; k < n; k++)
+        if (s[k].t >= s[0].t + 0.5) {
+            t[m] = s[k].t;
+            fi[m] = s[k].current_a;
+            ff[m] = s[k].force_n;
+            m++;
+        }
+    n = m;
     sine_fit fc, fF;
     ml_err e = {0};
     assert_int_equal(sine_fit_channel(t, fi, n, 40, 3, &fc, &e), ML_OK);
@@ -194,8 +199,8 @@ static void test_full_rate_stream_and_actuator_physics(void **st)
     fprintf(stderr, "# F/I at 40 Hz: measured %.4f N/A at %.2f deg, model %.4f at %.2f\n", cabs(h),
             carg(h) * 180 / M_PI, cabs(want), carg(want) * 180 / M_PI);
     assert_true(fabs(cabs(fc.ph[0]) - 0.4) < 0.004);
-    assert_true(fabs(cabs(h) / cabs(want) - 1) < 0.02);
-    assert_true(fabs(carg(h / want)) * 180 / M_PI < 2);
+    assert_true(fabs(cabs(h) / cabs(want) - 1) < 0.01);
+    assert_true(fabs(carg(h / want)) * 180 / M_PI < 1);
     link_close(l);
     rig_free(r);
 }

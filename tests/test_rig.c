@@ -326,6 +326,85 @@ static void test_uploaded_controller_runs(void **st)
     link_close(l);
 }
 
+/* Collect n samples of a test from the built-in rig ("sim", effects from
+ * link_opts) after the given set-points; fits the fundamental of force over
+ * displacement (stiffness) or over current (actuator). */
+static double complex measure(const char *effect, mount_test t, double bias, double osc, double disp, double f_hz)
+{
+    ml_link *l;
+    ml_err e = {0};
+    link_opts o = link_opts_default();
+    if (effect)
+        assert_int_equal(effects_parse(&o.effects, effect, &e), ML_OK);
+    assert_int_equal(link_open(&l, "sim", &o, &e), ML_OK);
+    proto_cmd cmds[] = {link_cmd_test(t), link_cmd_value(PROTO_SET_BIAS, bias), link_cmd_value(PROTO_SET_OSC, osc),
+                        link_cmd_value(PROTO_SET_SHAKER, disp), link_cmd_value(PROTO_SET_FREQ, f_hz),
+                        link_cmd_stream(1)};
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
+        assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
+    static link_sample s[15000];
+    static double tt[15000], in[15000], fo[15000];
+    size_t n = 0;
+    double t0 = link_now();
+    /* the set-points' transient (the fluid's slow modes) has gone after 0.5 s:
+     * fit the second after that */
+    while (n < 15000 && link_now() - t0 < 10) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 10);
+        link_poll(l, link_now(), NULL);
+        n += link_read_samples(l, s + n, 15000 - n);
+    }
+    assert_true(n >= 15000);
+    link_close(l);
+    size_t m = 0;
+    for (size_t k = 5000; k < n; k++, m++) {
+        tt[m] = s[k].t;
+        in[m] = t == TEST_STIFFNESS ? s[k].disp_mm : s[k].current_a;
+        fo[m] = s[k].force_n;
+    }
+    n = m;
+    sine_fit fi, ff;
+    assert_int_equal(sine_fit_channel(tt, in, n, f_hz, 3, &fi, &e), ML_OK);
+    assert_int_equal(sine_fit_channel(tt, fo, n, f_hz, 3, &ff, &e), ML_OK);
+    return sine_ratio(&ff, 0, &fi, NULL);
+}
+
+/* The rig's shaker path: dynamic stiffness at 0.25 mm, 15 Hz against eq.
+ * 4.23 (mount_c_ftxe): 1% in magnitude, 1 degree (noise: 0.05 N on ~45 N). */
+static void test_stiffness_matches_closed_form(void **st)
+{
+    (void)st;
+    double complex k = measure(NULL, TEST_STIFFNESS, 1.0, 0, 0.25, 15);
+    mount_params p = params_nominal();
+    double complex want = mount_c_ftxe(&p, I * 2 * M_PI * 15);
+    fprintf(stderr, "# K at 15 Hz: %.2f N/mm at %.2f deg, model %.2f at %.2f\n", cabs(k), carg(k) * 180 / M_PI,
+            cabs(want), carg(want) * 180 / M_PI);
+    assert_true(fabs(cabs(k) / cabs(want) - 1) < 0.01);
+    assert_true(fabs(carg(k / want)) * 180 / M_PI < 1);
+}
+
+/* An effect hidden through link_opts reaches the rig's simulation:
+ * eddy_lag tau_e = 2 ms lags the actuator's force by what mount_response
+ * predicts at 60 Hz (about 37 degrees more than nominal): within 1 degree
+ * and 1% in magnitude. */
+static void test_hidden_effect_shows(void **st)
+{
+    (void)st;
+    double complex h = measure("eddy_lag:tau_e=0.002", TEST_ACTUATOR, 1.0, 0.4, 0, 60);
+    mount_params p = params_nominal();
+    effect_set eff = effects_none();
+    ml_err e = {0};
+    assert_int_equal(effects_parse(&eff, "eddy_lag:tau_e=0.002", &e), ML_OK);
+    mount_drive d = {1.0, 0.4, 0};
+    double complex want = mount_response(&p, &eff, TEST_ACTUATOR, I * 2 * M_PI * 60, &d);
+    double complex nominal = mount_c_ftis(&p, I * 2 * M_PI * 60);
+    fprintf(stderr, "# eddy_lag: %.2f N/A at %.2f deg; model %.2f at %.2f; nominal phase %.2f\n", cabs(h),
+            carg(h) * 180 / M_PI, cabs(want), carg(want) * 180 / M_PI, carg(nominal) * 180 / M_PI);
+    assert_true(fabs(carg(want / nominal)) * 180 / M_PI > 10); /* the scenario is a visible effect */
+    assert_true(fabs(carg(h / want)) * 180 / M_PI < 1);
+    assert_true(fabs(cabs(h) / cabs(want) - 1) < 0.01);
+}
+
 /* The benchmark hook runs the rig's whole per-sample work and reports a
  * positive headroom (simulated seconds per wall second). */
 static void test_headroom_hook(void **st)
@@ -349,6 +428,8 @@ int main(void)
         cmocka_unit_test(test_noise_levels_and_quantisation),
         cmocka_unit_test(test_travel_limit_trips),
         cmocka_unit_test(test_uploaded_controller_runs),
+        cmocka_unit_test(test_stiffness_matches_closed_form),
+        cmocka_unit_test(test_hidden_effect_shows),
         cmocka_unit_test(test_headroom_hook),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
