@@ -119,6 +119,21 @@ check "the Bode view shows measured points beside the model curve" \
     '[ "$(cap main | grep -o "●" | wc -l)" -ge 4 ] && cap main | grep -q "run 1" && cap main | grep -q "model"'
 screen live_100x30 main
 
+keys main 2
+check "review lists the recorded session" 'wait_for main "Sessions (1)" 5 && cap main | grep -q "stiffness"'
+keys main Enter
+check "Enter opens its curves (points against the model in force)" \
+    'wait_for main "Bode stiffness  session 1" 5 && [ "$(cap main | grep -o "●" | wc -l)" -ge 4 ]'
+screen review_100x30 main
+keys main n
+T send-keys -t main -l "e2e note"; T send-keys -t main Enter; sleep 0.5
+check "n adds a note to the selected session" 'wait_for main "e2e note" 5'
+keys main 3
+keys main Enter
+check "the diagnosis runs on the session without blocking, and reports" \
+    'wait_for main "diagnosing session\|verdict\|diagnosis failed" 5 && wait_for main "verdict: \|diagnosis failed" 60'
+keys main 1
+
 keys main "?"
 check "? opens the help with every key" 'wait_for main "Keys (Esc" 5 && cap main | grep -q "quit (asks first"'
 screen help_100x30 main
