@@ -9,10 +9,12 @@
  * finished steps, record events.  Nothing here decides what the rig does;
  * core/sweep does.
  *
- * Recording: a step's window is kept in memory while it is taken and
- * written as one transaction when it closes (set-points, samples, fits and
- * result), so the store never holds half a step and the loop never waits on
- * SQLite more than once per step.
+ * Recording: a step's window is kept in memory while it is taken and handed
+ * whole to the live recorder (db/ingest, a writer thread with its own
+ * connection) when it closes - set-points, samples, fits and result - so the
+ * loop never waits on SQLite and a held step that restarts leaves nothing
+ * half-written.  A second, read-mostly connection (db/store) reads the
+ * adopted model, records the rig's descriptor and appends notes.
  */
 #include "ui/shell.h"
 
@@ -26,6 +28,7 @@
 #include "core/script.h"
 #include "core/sine.h"
 #include "core/tf.h"
+#include "db/ingest.h"
 #include "db/store.h"
 #include "drivers/link.h"
 
@@ -45,8 +48,11 @@ struct shell {
     int link_down;
     double rate_hz;
 
-    store *st;
-    int64_t session, run_id, model_id;
+    store *st;                 /* reads, the rig row, notes */
+    ingest *g;                 /* every other write, off the loop */
+    int64_t session, model_id;
+    int run_open;
+    size_t first_unsynced;     /* results whose step ids are not looked up yet */
     mount_params params;
     effect_set eff;
 
@@ -109,9 +115,9 @@ static void log_event(shell *sh, sweep_level lv, int line, const char *text)
 static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int line, double t_rig, const char *text)
 {
     log_event(sh, lv, line, text);
-    if (sh->st && sh->session) {
+    if (sh->g && sh->session) {
         ml_err e = {0};
-        if (store_add_event(sh->st, sh->session, kind, t_rig, text, &e) != ML_OK)
+        if (ingest_event(sh->g, kind, t_rig, text, &e) != ML_OK)
             remember_error(sh, &e);
     }
 }
@@ -161,7 +167,7 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         .effects = &sh->eff,
         .model_id = sh->model_id,
     };
-    return store_begin_session(sh->st, &spec, &sh->session, e);
+    return ingest_begin_session(sh->g, &spec, &sh->session, e);
 }
 
 /* ---- rig commands ----------------------------------------------------- */
@@ -273,25 +279,17 @@ static void analyse_step(shell *sh, const sweep_action *a)
             record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
         }
     }
-    if (sh->st && sh->run_id) {
-        int64_t step_id = 0;
+    if (sh->g && sh->run_open) {
         ml_err se = {0};
-        ml_status st = store_tx_begin(sh->st, &se);
-        if (st == ML_OK)
-            st = store_begin_step(sh->st, sh->run_id, a->step_no, a->sp.freq_hz, a->sp.bias_a, a->sp.osc_a,
-                                  a->sp.amp_mm, &step_id, &se);
+        ml_status st = ingest_begin_step(sh->g, a->step_no, a->sp.freq_hz, a->sp.bias_a, a->sp.osc_a,
+                                         a->sp.amp_mm, &se);
         if (st == ML_OK && sh->bn)
-            st = store_append_samples(sh->st, step_id, sh->bt, sh->bi, sh->bx, sh->bf, NULL, sh->bn, &se);
+            st = ingest_samples(sh->g, sh->bt, sh->bi, sh->bx, sh->bf, NULL, sh->bn, &se);
         if (st == ML_OK)
-            st = store_end_step(sh->st, step_id, have_fit ? &sr : NULL, &se);
-        if (st == ML_OK)
-            st = store_tx_commit(sh->st, &se);
+            st = ingest_end_step(sh->g, have_fit ? &sr : NULL, &se);
         if (st != ML_OK) {
-            store_tx_rollback(sh->st);
             remember_error(sh, &se);
             sweep_fail(sh->sw, ML_EDB, se.msg, host_s(sh));
-        } else {
-            r.step_id = step_id;
         }
     }
     if (sh->nres == sh->rescap) {
@@ -311,23 +309,44 @@ static void analyse_step(shell *sh, const sweep_action *a)
 static void begin_run(shell *sh, const sweep_action *a)
 {
     sh->run_test = a->sp.test;
-    sh->run_id = 0;
-    if (!sh->st)
+    sh->run_open = 0;
+    if (!sh->g)
         return;
     ml_err e = {0};
     char plan[160];
     snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)", mount_test_name(a->sp.test),
              a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
-    if (ensure_session(sh, &e) != ML_OK ||
-        store_begin_run(sh->st, sh->session, a->run_no, a->sp.test, plan, &sh->run_id, &e) != ML_OK) {
+    if (ensure_session(sh, &e) != ML_OK || ingest_begin_run(sh->g, a->run_no, a->sp.test, plan, &e) != ML_OK) {
         remember_error(sh, &e);
         sweep_fail(sh->sw, ML_EDB, e.msg, host_s(sh));
+        return;
     }
+    sh->run_open = 1;
+}
+
+/* The writer assigns step ids: once a program's steps are committed, look
+ * them up for the results view. */
+static void sync_step_ids(shell *sh)
+{
+    ml_err e = {0};
+    if (!sh->g || !sh->session || sh->first_unsynced >= sh->nres)
+        return;
+    if (ingest_flush(sh->g, &e) != ML_OK) {
+        remember_error(sh, &e);
+        return;
+    }
+    for (size_t i = sh->first_unsynced; i < sh->nres; i++) {
+        int64_t id = 0;
+        if (store_find_step(sh->st, sh->session, sh->res[i].run_no, sh->res[i].step_no, &id, &e) == ML_OK)
+            sh->res[i].step_id = id;
+    }
+    sh->first_unsynced = sh->nres;
 }
 
 static void finished(shell *sh)
 {
     ml_err e = {0};
+    sync_step_ids(sh);
     sh->prog_status = sweep_status(sh->sw, &e);
     snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
     sh->busy = 0;
@@ -422,6 +441,8 @@ shell *shell_new(const shell_opts *o, ml_err *e)
             goto fail;
         if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, e) != ML_OK)
             goto fail;
+        if (ingest_start(&sh->g, o->db_path, NULL, e) != ML_OK)
+            goto fail;
     }
     link_opts lo = link_opts_default();
     if (link_open(&sh->ln, sh->port, &lo, e) != ML_OK) {
@@ -458,13 +479,13 @@ void shell_free(shell *sh)
             shell_poll(sh, 20, NULL, 0, NULL);
     }
     link_close(sh->ln);
-    if (sh->st) {
-        if (sh->session) {
-            ml_err e = {0};
-            store_end_session(sh->st, sh->session, &e);
-        }
-        store_close(sh->st);
+    if (sh->g) {
+        ml_err e = {0};
+        if (sh->session)
+            ingest_end_session(sh->g, &e);
+        ingest_stop(sh->g, &e);
     }
+    store_close(sh->st);
     sweep_free(sh->sw);
     free(sh->ring);
     free(sh->bt), free(sh->bi), free(sh->bx), free(sh->bf), free(sh->ba);
@@ -664,7 +685,7 @@ ml_status shell_command(shell *sh, const char *line, ml_err *e)
     ml_status st = ML_OK;
     if (sh->busy) {
         if (p.nops == 1 && p.ops[0].kind == SWEEP_OP_NOTE) {
-            record_event(sh, STORE_EV_NOTE, SWEEP_INFO, 0, NAN, p.ops[0].text);
+            log_event(sh, SWEEP_INFO, 0, p.ops[0].text); /* store_add_note logs the event */
             if (sh->st && sh->session) {
                 ml_err ne = {0};
                 if (store_add_note(sh->st, sh->session, p.ops[0].text, &ne) != ML_OK)

@@ -132,7 +132,8 @@ size_t shell_scope(const shell *sh, sweep_sample *out, size_t max);
 /* A step's result: the measured transfer function with its standard error,
  * the model's prediction and their normalised distance. */
 typedef struct shell_result {
-    long long step_id;         /* store id, 0 if not recorded */
+    long long step_id;         /* store id once the program has ended (the writer assigns
+                                  it), 0 before or if not recorded */
     int run_no, step_no;
     mount_test test;
     sweep_setpoints sp;        /* freq_hz is the step's frequency */
