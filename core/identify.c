@@ -165,9 +165,9 @@ double complex identify_model(mount_test test, const mount_params *p, double fre
 
 int identify_uses(identify_what what, mount_test test)
 {
-    if (what == IDENTIFY_PASSIVE)
-        return test == TEST_STIFFNESS || test == TEST_PASSIVE;
-    return test == TEST_ACTUATOR || test == TEST_PLUNGER;
+    const int pas = test == TEST_STIFFNESS || test == TEST_PASSIVE;
+    const int sol = test == TEST_ACTUATOR || test == TEST_PLUNGER;
+    return what == IDENTIFY_PASSIVE ? pas : what == IDENTIFY_SOLENOID ? sol : pas || sol;
 }
 
 /* ---- the fit ------------------------------------------------------------ */
@@ -248,8 +248,10 @@ static int fix_rank(const pix *x, identify_what what, int i)
 {
     const int pas[] = {x->C2, x->A_r, x->I_i, x->R_i, x->B_r, x->C1, x->K_r};
     const int sol[] = {x->m_s_bare, x->m_s, x->k_s, x->b_s, x->G_s};
-    const int *o = what == IDENTIFY_PASSIVE ? pas : sol;
-    const int n = what == IDENTIFY_PASSIVE ? 7 : 5;
+    const int all[] = {x->C2, x->A_r, x->m_s_bare, x->m_s, x->k_s, x->I_i,
+                       x->R_i, x->b_s, x->B_r, x->C1, x->G_s, x->K_r};
+    const int *o = what == IDENTIFY_PASSIVE ? pas : what == IDENTIFY_SOLENOID ? sol : all;
+    const int n = what == IDENTIFY_PASSIVE ? 7 : what == IDENTIFY_SOLENOID ? 5 : 12;
     for (int k = 0; k < n; k++)
         if (o[k] == i)
             return k;
@@ -260,20 +262,34 @@ static int fix_rank(const pix *x, identify_what what, int i)
 static int candidates(const pix *x, identify_what what, int has[TEST_COUNT], int *idx)
 {
     int n = 0;
-    if (what == IDENTIFY_PASSIVE) {
+    if (what != IDENTIFY_SOLENOID && (has[TEST_STIFFNESS] || has[TEST_PASSIVE])) {
         const int c[] = {x->K_r, x->B_r, x->C1, x->C2, x->I_i, x->R_i};
         for (int k = 0; k < 6; k++)
             idx[n++] = c[k];
-        return n;
     }
-    idx[n++] = x->G_s;
-    idx[n++] = x->b_s;
-    idx[n++] = x->k_s;
-    if (has[TEST_ACTUATOR])
-        idx[n++] = x->m_s;
-    if (has[TEST_PLUNGER])
-        idx[n++] = x->m_s_bare;
+    if (what != IDENTIFY_PASSIVE && (has[TEST_ACTUATOR] || has[TEST_PLUNGER])) {
+        idx[n++] = x->G_s;
+        idx[n++] = x->b_s;
+        idx[n++] = x->k_s;
+        if (has[TEST_ACTUATOR])
+            idx[n++] = x->m_s;
+        if (has[TEST_PLUNGER])
+            idx[n++] = x->m_s_bare;
+    }
     return n;
+}
+
+/* Sum of squared residuals at the context's parameters as they are. */
+static double chi2_model(const fitctx *c)
+{
+    double s = 0.0;
+    for (size_t i = 0; i < c->n; i++) {
+        const identify_point *pt = &c->pts[c->use[i]];
+        const double complex r =
+            (model_eval(&c->x, pt->test, &c->p, 2.0 * M_PI * pt->freq_hz, NULL) - pt->h) / pt->se;
+        s += creal(r) * creal(r) + cimag(r) * cimag(r);
+    }
+    return s;
 }
 
 static double chi2_at(fitctx *c, gsl_vector *xv, gsl_vector *f)
@@ -523,7 +539,9 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
             nuse++;
             has[pts[i].test] = 1;
         }
-    const char *need = what == IDENTIFY_PASSIVE ? "stiffness" : "actuator or plunger";
+    const char *need = what == IDENTIFY_PASSIVE    ? "stiffness"
+                       : what == IDENTIFY_SOLENOID ? "actuator or plunger"
+                                                   : "stiffness, actuator or plunger";
     if (nuse == 0)
         return ml_err_set(e, ML_EINVAL, "identify: no %s steps to fit", need);
 
@@ -542,7 +560,7 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
     c.nfree = candidates(&c.x, what, has, c.fidx);
     for (int k = 0; k < c.nfree; k++)
         out->role[c.fidx[k]] = IDENTIFY_FITTED;
-    if (what == IDENTIFY_PASSIVE) {
+    if (what != IDENTIFY_SOLENOID && (has[TEST_STIFFNESS] || has[TEST_PASSIVE])) {
         out->role[c.x.A_r] = IDENTIFY_FIXED;
         snprintf(out->why[c.x.A_r], IDENTIFY_WHY,
                  "enters a stiffness sweep only with the compliances (A_r^2/C1, physics.md); "
@@ -552,19 +570,7 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
     ml_status rc = ML_OK;
     gsl_error_handler_t *old = gsl_set_error_handler_off();
 
-    /* gap before: the start parameters */
-    {
-        gsl_matrix_view jv = gsl_matrix_submatrix(jc, 0, 0, 2 * nuse, 1);
-        c.jc = &jv.matrix;
-        int nf = c.nfree;
-        c.nfree = 0;
-        gsl_vector *f = gsl_vector_alloc(2 * nuse);
-        gsl_vector *x0 = gsl_vector_alloc(1);
-        out->gap_before = f && x0 ? sqrt(chi2_at(&c, x0, f) / (2.0 * (double)nuse)) : NAN;
-        gsl_vector_free(f);
-        gsl_vector_free(x0);
-        c.nfree = nf;
-    }
+    out->gap_before = sqrt(chi2_model(&c) / (2.0 * (double)nuse));
 
     double chi2 = INFINITY;
     double sdlog[PARAM_COUNT];
@@ -602,15 +608,8 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
         out->p = c.p;
         out->nfit = c.nfree;
         out->dof = (int)(2 * nuse) - c.nfree;
-        if (c.nfree == 0) {
-            gsl_matrix_view jv = gsl_matrix_submatrix(jc, 0, 0, 2 * nuse, 1);
-            c.jc = &jv.matrix;
-            gsl_vector *f = gsl_vector_alloc(2 * nuse);
-            gsl_vector *x0 = gsl_vector_alloc(1);
-            chi2 = f && x0 ? chi2_at(&c, x0, f) : NAN;
-            gsl_vector_free(f);
-            gsl_vector_free(x0);
-        }
+        if (c.nfree == 0)
+            chi2 = chi2_model(&c);
         out->chi2 = chi2;
         out->chi2_red = chi2 / (double)out->dof;
         out->gap = sqrt(chi2 / (2.0 * (double)nuse));

@@ -12,6 +12,10 @@
  *                     held (physics.md: only combinations with A_r^2 show).
  *   IDENTIFY_SOLENOID from actuator sweeps (eq. 4.24: G_s, b_s, k_s, m_s) or
  *                     bare-plunger sweeps (eq. 3.19: G_s, b_s, k_s, m_s_bare).
+ *   IDENTIFY_ALL      both at once on every such point: the stiffness test
+ *                     depends on the plunger and the actuator test on the
+ *                     hydraulics, so a joint fit is the consistent one (the
+ *                     diagnosis's "refit").
  * Every other parameter is held at the value in *start.
  *
  * Method (docs/analysis.md): weighted least squares on the real and
@@ -44,6 +48,7 @@
 typedef enum identify_what {
     IDENTIFY_PASSIVE,
     IDENTIFY_SOLENOID,
+    IDENTIFY_ALL,
 } identify_what;
 
 /* One measured point: the in-memory input (the bench times this path). */

@@ -66,6 +66,11 @@ check "the result is stored as a model version" 'echo "$json" | grep -q "\"model
 json2=$("$M" --db "$DB" identify 1 --json --no-store)
 check "--no-store stores nothing" 'echo "$json2" | grep -q "\"model\": 0"'
 
+json3=$("$M" --db "$DB" identify 1 --what all --json --no-store)
+# six intervals and the "fixed" list open a bracket after a key
+check "--what all on a stiffness-only session fits the passive six" \
+    'echo "$json3" | grep -q "\"fixed\": \[\"A_r\"\]" && [ "$(echo "$json3" | grep -o "\"[A-Za-z_0-9]*\": \[" | wc -l)" -eq 7 ]'
+
 human=$("$M" --db "$DB" identify 1 --no-store)
 check "the human report names the fixed parameter and why" \
     'echo "$human" | grep -q "A_r *fixed: enters a stiffness sweep only"'

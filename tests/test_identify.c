@@ -220,6 +220,34 @@ static void test_solenoid_plunger_mass_fixed(void **st)
     assert_true(fabs(res.p.b_s / (truth.b_s * s) - 1.0) < 0.01);
 }
 
+/* Stiffness and actuator sweeps of a mount off in both halves: each
+ * half-fit, holding the other half at nominal, is biased and misfits; the
+ * joint fit gets all ten back. */
+static void test_joint_fit(void **st)
+{
+    (void)st;
+    mount_params truth = passive_truth(), start = params_nominal();
+    truth.G_s *= 1.2, truth.b_s *= 1.5, truth.k_s *= 0.8, truth.m_s *= 1.1;
+    identify_point pts[80];
+    rng r;
+    rng_seed(&r, 21);
+    sweep(TEST_STIFFNESS, &truth, 40, 0.1, &r, pts);
+    sweep(TEST_ACTUATOR, &truth, 40, 0.02, &r, pts + 40);
+    identify_result res;
+    ml_err e = {0};
+    assert_int_equal(identify_fit(pts, 80, IDENTIFY_PASSIVE, &start, &res, &e), ML_OK);
+    assert_true(res.gap > 3.0); /* the plunger held wrong shows */
+    assert_int_equal(identify_fit(pts, 80, IDENTIFY_ALL, &start, &res, &e), ML_OK);
+    assert_int_equal(res.nfit, 10);
+    assert_true(res.gap < 1.3);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (res.role[i] == IDENTIFY_FITTED) {
+            double z = log(params_get(&res.p, i) / params_get(&truth, i)) / res.sd_log[i];
+            if (fabs(z) > 4.0)
+                fail_msg("%s off by %.1f sd", params_table[i].name, z);
+        }
+}
+
 /* A start far from the truth: the resonance is 30% off in frequency. */
 static void test_far_start_restarts(void **st)
 {
@@ -342,6 +370,16 @@ static void test_data_nominal(void **st)
     mount_params nom = params_nominal(), start = nom;
     start.K_r *= 1.15, start.C1 *= 0.8, start.I_i *= 1.2, start.G_s *= 0.8, start.b_s *= 1.5;
     identify_result res;
+    /* Jointly: all ten from the start, both tests at once. */
+    assert_int_equal(identify_steps(ps, m, IDENTIFY_ALL, &start, &res, &e), ML_OK);
+    print_message("all: %d fitted, gap %.3f\n", res.nfit, res.gap);
+    assert_int_equal(res.nfit, 10);
+    assert_true(res.gap < 1.2);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (res.role[i] == IDENTIFY_FITTED &&
+            fabs(log(params_get(&res.p, i) / params_get(&nom, i))) > 3.3 * res.sd_log[i])
+            fail_msg("joint: %s = %g (sd_log %g) misses %g", params_table[i].name,
+                     params_get(&res.p, i), res.sd_log[i], params_get(&nom, i));
     for (int w = 0; w < 2; w++) {
         mount_params s0 = start;
         if (w == 0) /* the passive fit holds the solenoid at its values, and vice versa */
@@ -372,6 +410,7 @@ int main(void)
         cmocka_unit_test(test_passive_eq213_fixes_c2),
         cmocka_unit_test(test_solenoid_actuator),
         cmocka_unit_test(test_solenoid_plunger_mass_fixed),
+        cmocka_unit_test(test_joint_fit),
         cmocka_unit_test(test_far_start_restarts),
         cmocka_unit_test(test_refusals),
         cmocka_unit_test(test_sim_chain),

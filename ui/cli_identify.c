@@ -1,12 +1,13 @@
 /*
  * cli_identify.c - `identify`: fit the nominal parameters to a stored session.
  *
- *     mountlab identify SESSION [--what passive|solenoid] [--params FILE]
+ *     mountlab identify SESSION [--what passive|solenoid|all] [--params FILE]
  *                      [--no-store] [--json]
  *
  * Loads the session's samples, analyses every step of the tests the problem
  * uses (core/phasor: stiffness for passive, actuator and plunger for
- * solenoid), fits (core/identify) starting from the adopted model version
+ * solenoid, all of them for all: one joint fit, an extension of cli.md),
+ * fits (core/identify) starting from the adopted model version
  * (or nominal, or --params FILE over nominal), stores the result as a new
  * model version with origin "identify" and its parent the adopted one (not
  * adopted itself), and the JSON report on the session (kind "identify").
@@ -31,7 +32,8 @@
 #include "ui/cli.h"
 
 #define CMD "identify"
-#define USAGE "usage: identify SESSION [--what passive|solenoid] [--params FILE] [--no-store] [--json]"
+#define USAGE \
+    "usage: identify SESSION [--what passive|solenoid|all] [--params FILE] [--no-store] [--json]"
 
 typedef struct id_opts {
     long long session;
@@ -56,8 +58,10 @@ static int parse_opts(int argc, char **argv, id_opts *o)
                 o->what = IDENTIFY_PASSIVE;
             else if (strcmp(w, "solenoid") == 0)
                 o->what = IDENTIFY_SOLENOID;
+            else if (strcmp(w, "all") == 0)
+                o->what = IDENTIFY_ALL;
             else
-                return cli_usage(CMD, "--what is passive or solenoid, not '%s'", w);
+                return cli_usage(CMD, "--what is passive, solenoid or all, not '%s'", w);
         } else if (strcmp(a, "--params") == 0 && i + 1 < argc)
             o->params_file = argv[++i];
         else if (a[0] != '-' && !sess)
@@ -188,7 +192,8 @@ static void print_human(const identify_result *r, identify_what what, size_t nst
                         long long sid, long long model)
 {
     printf("identify %s on session %lld: %zu steps, %d parameters fitted\n",
-           what == IDENTIFY_PASSIVE ? "passive" : "solenoid", sid, nsteps, r->nfit);
+           what == IDENTIFY_PASSIVE ? "passive" : what == IDENTIFY_SOLENOID ? "solenoid" : "all",
+           sid, nsteps, r->nfit);
     printf("  %-9s %14s   %-31s %s\n", "parameter", "value", "95% interval", "unit");
     for (int i = 0; i < PARAM_COUNT; i++)
         if (r->role[i] == IDENTIFY_FITTED)
