@@ -503,10 +503,14 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
     double x[TD_NS] = {cimag(o[OUT_XS]), cimag(s * o[OUT_XS]), cimag(o[OUT_P1]), cimag(o[OUT_P2]),
                        cimag(o[OUT_Q]), cimag(o[OUT_FL]), cimag(o[OUT_FMX])};
     double T = 1.0 / pt->freq_hz;
-    int nper = (int)ceil(T / 5e-5); /* the stop's mode, 1960 rad/s, wants <= 0.1 ms */
+    int nper = (int)ceil(T / 5e-5); /* the stop's mode, 1960 rad/s: 64 steps a period */
     if (nper < 256)
         nper = 256;
     double dt = T / nper;
+    /* always from the linear start, never from a previous solution: the
+     * result must be a smooth function of the parameters for the fits'
+     * finite differences, and a start from elsewhere leaves a transient that
+     * depends on where it came from */
     int settle = (int)ceil(0.3 / T);
     if (settle < 3)
         settle = 3;

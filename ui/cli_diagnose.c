@@ -1,0 +1,160 @@
+/*
+ * cli_diagnose.c - `diagnose`: the discrepancy workflow on a stored session.
+ *
+ *     mountlab diagnose SESSION [--json] [--adopt]
+ *
+ * Loads the session from the store, diagnoses it against the adopted model
+ * version (the nominal model when none is adopted; core/diagnose.h), stores
+ * the JSON report on the session (kind "diagnose"), and prints either that
+ * object (--json, cli.md's contract) or a readable report with the model
+ * before and after side by side.  --adopt stores the verdict's model as a
+ * new model version whose parent is the one diagnosed against, and adopts
+ * it (nothing is stored as a model when the verdict is `none`).
+ *
+ * Exit status: 0 done (whatever the verdict); 2 refused (bad arguments, no
+ * such session, a session with nothing to compare); 1 a store or numerical
+ * failure.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/diagnose.h"
+#include "db/store.h"
+#include "ui/cli.h"
+
+#define CMD "diagnose"
+
+static void print_effects(const effect_set *eff)
+{
+    char buf[512];
+    effects_format(eff, buf, sizeof buf);
+    printf("%s", buf[0] ? buf : "none");
+}
+
+static void print_text(const diag_report *r, long long sid, int64_t model_id)
+{
+    printf("session %lld: %zu steps compared, against %s\n", sid, r->nsteps,
+           model_id ? "the adopted model version" : "the nominal model (none adopted)");
+    printf("gap %.4g over %zu terms (fundamentals and the harmonics the data resolve; about 1 = explained "
+           "to the noise)\n",
+           r->gap_before, r->nterms);
+    if (r->nwhere) {
+        printf("\nwhere the model and the data disagree:\n");
+        for (int i = 0; i < r->nwhere; i++) {
+            const diag_where *w = &r->where[i];
+            printf("  %-9s %5.3g-%-5.3g Hz  bias %.3g-%.3g A: %s\n", mount_test_name(w->test), w->f_lo, w->f_hi,
+                   w->b_lo, w->b_hi, w->what);
+        }
+    }
+    if (r->verdict != DIAG_NONE)
+        printf("\nrefit of the nominal parameters alone: gap %.4g, BIC %.6g (model in force: BIC %.6g)\n",
+               r->gap_refit, r->bic_refit, r->bic_before);
+    if (r->ncand) {
+        printf("\ncandidates, best first:\n  %-20s %10s %14s\n", "effect", "gap", "BIC");
+        for (int i = 0; i < r->ncand; i++)
+            printf("  %-20s %10.4g %14.6g\n", effects_table[r->cand[i].id].name, r->cand[i].gap, r->cand[i].bic);
+    }
+    printf("\nverdict: %s -- %s\n", diagnose_verdict_name(r->verdict), r->summary);
+    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
+        const effect_desc *d = &effects_table[r->effects[i].id];
+        for (int k = 0; k < d->nparams; k++)
+            printf("  %s.%s = %.4g %s   (95%%: %.4g .. %.4g)\n", d->name, d->p[k].name, r->effects[i].v[k],
+                   d->p[k].unit, r->effects[i].ci_lo[k], r->effects[i].ci_hi[k]);
+    }
+    if (r->verdict == DIAG_NONE)
+        return;
+    printf("\n  %-12s %-24s %-24s\n", "", "before", "after");
+    printf("  %-12s ", "effects");
+    print_effects(&r->eff_before);
+    printf("  ->  ");
+    print_effects(&r->eff_after);
+    printf("\n");
+    for (int i = 0; i < PARAM_COUNT; i++) {
+        double a = params_get(&r->p_before, i), b = params_get(&r->p_after, i);
+        if (a != b)
+            printf("  %-12s %-24.6g %-24.6g %s\n", params_table[i].name, a, b, params_table[i].unit);
+    }
+    printf("  %-12s %-24.4g %-24.4g\n", "gap", r->gap_before, r->gap_after);
+}
+
+int cli_diagnose(cli_ctx *c, int argc, char **argv)
+{
+    const char *sess = NULL;
+    int json = 0, adopt = 0;
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--json"))
+            json = 1;
+        else if (!strcmp(argv[i], "--adopt"))
+            adopt = 1;
+        else if (argv[i][0] != '-' && !sess)
+            sess = argv[i];
+        else
+            return cli_usage(CMD, "unexpected argument '%s' (usage: diagnose SESSION [--json] [--adopt])", argv[i]);
+    }
+    char *end = NULL;
+    long long sid = sess ? strtoll(sess, &end, 10) : 0;
+    if (!sess || !*sess || *end || sid < 1)
+        return cli_usage(CMD, "SESSION must be a session number (see `mountlab sessions`)");
+    ml_err e = {0};
+    const char *path = cli_db_path(c, &e);
+    if (!path)
+        return cli_fail(&e);
+    store *st = NULL;
+    if (store_open(&st, path, 0, &e) != ML_OK)
+        return cli_fail(&e);
+    dataset *d = NULL;
+    diag_data *dd = NULL;
+    diag_report *r = calloc(1, sizeof *r);
+    char *js = NULL;
+    int rc = 0;
+    mount_params p;
+    effect_set eff;
+    int64_t model_id = 0;
+    if (!r) {
+        ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
+        goto fail;
+    }
+    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK ||
+        diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
+        goto fail;
+    int n = diagnose_json(r, NULL, 0);
+    js = malloc((size_t)n + 1);
+    if (!js) {
+        ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
+        goto fail;
+    }
+    diagnose_json(r, js, (size_t)n + 1);
+    if (store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
+        goto fail;
+    int64_t new_id = 0;
+    if (adopt && r->verdict != DIAG_NONE) {
+        mount_params pa;
+        effect_set ea;
+        diagnose_extended_model(r, &pa, &ea);
+        if (store_add_model(st, model_id, &pa, &ea, "diagnose", sid, &new_id, &e) != ML_OK ||
+            store_adopt_model(st, new_id, &e) != ML_OK)
+            goto fail;
+    }
+    if (json) {
+        printf("%s\n", js);
+    } else {
+        print_text(r, sid, model_id);
+        if (adopt)
+            new_id ? printf("\nadopted as model version %lld (parent %lld)\n", (long long)new_id, (long long)model_id)
+                   : printf("\nnothing to adopt: the model in force stays\n");
+    }
+    if (json && adopt && new_id)
+        fprintf(stderr, "mountlab diagnose: adopted as model version %lld (parent %lld)\n", (long long)new_id,
+                (long long)model_id);
+    goto done;
+fail:
+    rc = cli_fail(&e);
+done:
+    free(js);
+    free(r);
+    diagnose_free(dd);
+    ds_free(d);
+    store_close(st);
+    return rc;
+}

@@ -1,0 +1,103 @@
+/*
+ * cli_simulate.c - `simulate`: a synthetic session as raw CSV (docs/diagnose.md).
+ *
+ *     mountlab simulate --csv FILE [--effect NAME:P=V[,P=V]]... [--seed N]
+ *                       [--params FILE] [--plan stiffness|actuator|full]
+ *
+ * The sweeps of the shared example data (core/synth.h: 9 runs, 16 log-spaced
+ * frequencies 5-80 Hz, 1 kHz, its noise), simulated from the nominal model
+ * (or --params) with the effects given hidden in it, written in the raw CSV
+ * of raw-csv.md, so that tests and people can take data in which they know
+ * the answer through `import` and `diagnose`.  FILE "-" is stdout.
+ *
+ * Exit status: 0 done; 2 refused (bad arguments, an unknown effect or
+ * parameter, a value out of range); 1 the file could not be written.
+ */
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "core/synth.h"
+#include "db/rawcsv.h"
+#include "ui/cli.h"
+
+#define CMD "simulate"
+
+static int read_params(mount_params *p, const char *path)
+{
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return cli_usage(CMD, "--params: cannot read %s: %s", path, strerror(errno));
+    char *text = malloc(1 << 16);
+    size_t len = text ? fread(text, 1, (1 << 16) - 1, f) : 0;
+    int bad = !text || ferror(f) || !feof(f);
+    fclose(f);
+    if (bad) {
+        free(text);
+        return cli_usage(CMD, "--params: cannot read %s (larger than 64 KiB or an I/O error)", path);
+    }
+    text[len] = 0;
+    ml_err e = {0};
+    ml_status st = params_parse(p, text, path, &e);
+    free(text);
+    return st == ML_OK ? 0 : cli_usage(CMD, "--params: %s", e.msg);
+}
+
+int cli_simulate(cli_ctx *c, int argc, char **argv)
+{
+    (void)c;
+    const char *file = NULL, *plan_name = "full";
+    mount_params p = params_nominal();
+    effect_set eff = effects_none();
+    unsigned long long seed = 1;
+    ml_err e = {0};
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        if (i + 1 >= argc && (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--seed") ||
+                              !strcmp(a, "--params") || !strcmp(a, "--plan")))
+            return cli_usage(CMD, "%s needs a value", a);
+        if (!strcmp(a, "--csv")) {
+            file = argv[++i];
+        } else if (!strcmp(a, "--effect")) {
+            if (effects_parse(&eff, argv[++i], &e) != ML_OK)
+                return cli_usage(CMD, "--effect: %s", e.msg);
+        } else if (!strcmp(a, "--seed")) {
+            char *end = NULL;
+            errno = 0;
+            seed = strtoull(argv[++i], &end, 10);
+            if (errno || !*argv[i] || *end || argv[i][0] == '-')
+                return cli_usage(CMD, "--seed: '%s' is not a non-negative integer", argv[i]);
+        } else if (!strcmp(a, "--params")) {
+            if (read_params(&p, argv[++i]) != 0)
+                return 2;
+        } else if (!strcmp(a, "--plan")) {
+            plan_name = argv[++i];
+        } else {
+            return cli_usage(CMD, "unexpected argument '%s' (usage: simulate --csv FILE [--effect NAME:P=V]... "
+                                  "[--seed N] [--params FILE] [--plan stiffness|actuator|full])",
+                             a);
+        }
+    }
+    if (!file)
+        return cli_usage(CMD, "where to? (usage: simulate --csv FILE ...)");
+    synth_plan plan;
+    if (synth_plan_named(plan_name, &plan, &e) != ML_OK)
+        return cli_usage(CMD, "--plan: %s", e.msg);
+    dataset *d = NULL;
+    if (synth_session(&p, &eff, &plan, NULL, seed, &d, &e) != ML_OK)
+        return cli_fail(&e);
+    FILE *f = strcmp(file, "-") == 0 ? stdout : fopen(file, "w");
+    if (!f) {
+        ml_err_set(&e, ML_EIO, "simulate: cannot write %s: %s", file, strerror(errno));
+        ds_free(d);
+        return cli_fail(&e);
+    }
+    ml_status st = rawcsv_write(f, d, &e);
+    int to_stdout = f == stdout;
+    int closed = to_stdout ? fflush(f) : fclose(f);
+    if (closed != 0 && st == ML_OK)
+        st = ml_err_set(&e, ML_EIO, "simulate: writing %s: %s", to_stdout ? "stdout" : file, strerror(errno));
+    ds_free(d);
+    return st == ML_OK ? 0 : cli_fail(&e);
+}
