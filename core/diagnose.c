@@ -759,7 +759,12 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
         ref.bic = sref_all.bic;
     int accepted = 0;
     double gap_now = s0.gap;
-    for (int round = 0; !(opts && opts->no_candidates) && round < maxe && gap_now > DIAG_GAP_NOISE; round++) {
+    /* a further round only while the gap is still far from the noise: each
+     * costs a full catalogue, and a gap already near the noise leaves no room
+     * for a second effect to be told from the model's own approximations */
+    for (int round = 0; !(opts && opts->no_candidates) && round < maxe &&
+                        gap_now > (round == 0 ? DIAG_GAP_NOISE : DIAG_GAP_CLOSE);
+         round++) {
         diag_candidate cand[EFF_COUNT];
         fctx cf[EFF_COUNT];
         int nc = 0;

@@ -429,6 +429,7 @@ typedef struct td {
     double w, bias, xamp;   /* drive */
     double complex cur;     /* current phasor (i - i_bias), A */
     double rq, gap, kmb, tau_e, km, tau_m;
+    double fm0;             /* the magnetic force at the bias, removed (an offset) */
 } td;
 
 enum { TD_XS, TD_VS, TD_P1, TD_P2, TD_Q, TD_F, TD_FM, TD_NS };
@@ -439,7 +440,7 @@ static void td_deriv(const td *m, double t, const double *x, double *dx, double 
     double sn = sin(m->w * t), cs = cos(m->w * t);
     double xe = m->xamp * sn, dxe = m->xamp * m->w * cs;
     double di = creal(m->cur) * sn + cimag(m->cur) * cs;
-    double fmag = mag_force(p, m->eff, m->bias, di) - mag_force(p, m->eff, m->bias, 0) + m->kmb * x[TD_XS];
+    double fmag = (di != 0 ? mag_force(p, m->eff, m->bias, di) - m->fm0 : 0) + m->kmb * x[TD_XS];
     double f = m->tau_e > 0 ? x[TD_F] : fmag;
     double pen = -m->gap - x[TD_XS], fb = pen > 0 ? STOP_K * pen : 0;
     double q = x[TD_Q];
@@ -477,7 +478,8 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
 {
     if (effects_is_on(eff, EFF_FIXTURE_COMPLIANCE))
         return ml_err_set(e, ML_EINVAL, "predict: bottom_out together with fixture_compliance is not modelled");
-    td m = {p, eff, 2 * M_PI * pt->freq_hz, pt->bias_a, creal(xt), cur, 0, 0, 0, 0, 0, 0};
+    td m = {p, eff, 2 * M_PI * pt->freq_hz, pt->bias_a, creal(xt), cur, 0, 0, 0, 0, 0, 0, 0};
+    m.fm0 = mag_force(p, eff, pt->bias_a, 0);
     m.rq = effects_is_on(eff, EFF_TURBULENT_TRACK) ? eff->v[EFF_TURBULENT_TRACK][0] : 0;
     m.gap = eff->v[EFF_BOTTOM_OUT][0];
     m.kmb = effects_is_on(eff, EFF_MAGNETIC_STIFFNESS) ? eff->v[EFF_MAGNETIC_STIFFNESS][0] * pt->bias_a * pt->bias_a : 0;

@@ -5,7 +5,7 @@
  * state: a step of a real sweep starts after the rig's settling time, and
  * the file holds only the steady-state window (raw-csv.md), so nothing of
  * the previous step should leak in.  With a nonlinear effect on, the warm
- * start is only close, and SETTLE_S of simulated time passes first (e^-9
+ * start is only close, and SETTLE_S of simulated time passes first (e^-22
  * of the slowest mode, the track's at 45 1/s, whose start error is itself a
  * fraction of the signal).
  */
@@ -19,7 +19,7 @@
 #include "core/sim.h"
 
 #define SIM_RATE 10000.0 /* internal output rate, Hz */
-#define SETTLE_S 0.2
+#define SETTLE_S 0.5
 
 synth_plan synth_plan_default(void)
 {
