@@ -32,7 +32,7 @@ check "rig prints 'port PATH' first, and PATH is a tty" '[ -n "$port" ] && [ -c 
 rc=$?
 check "probe over the rig's pty exits 0" '[ $rc -eq 0 ]'
 check "probe reports protocol 1, no CRC errors, nothing dropped" \
-    'grep -q "\"protocol\": 1," "$tmp/probe.json" && grep -q "\"crc_errors\": 0," "$tmp/probe.json" && grep -q "\"dropped\": 0}" "$tmp/probe.json"'
+    'grep -q "\"protocol\": 1," "$tmp/probe.json" && grep -q "\"crc_errors\": 0," "$tmp/probe.json" && grep -q "\"dropped\": 0," "$tmp/probe.json" && grep -q "\"samples_lost\": 0," "$tmp/probe.json"'
 samples=$(sed -n 's/.*"samples": \([0-9]*\),.*/\1/p' "$tmp/probe.json")
 check "probe streamed thousands of samples ($samples)" '[ "${samples:-0}" -gt 5000 ]'
 check "probe's descriptor names the firmware and the coil limit" \
@@ -53,6 +53,17 @@ check "rig refuses an unknown effect with exit 2" '[ $rc -eq 2 ] && grep -q "no_
 "$bin" rig --rate 10 >/dev/null 2>"$tmp/e2"; rc=$?
 check "rig refuses a 10 Hz rate with exit 2" '[ $rc -eq 2 ] && grep -q "rate" "$tmp/e2"'
 
+printf 'K_r = 200\n# a stiffer rubber\n' >"$tmp/good.params"
+printf 'K_r = lots\n' >"$tmp/bad.params"
+start_rig --params "$tmp/good.params" --rate 5000 --seed 1
+check "rig takes --params FILE and --rate 5000" '[ -n "$port" ]'
+"$bin" --port "$port" probe --seconds 0.5 --json >"$tmp/p5.json" 2>&1
+check "and advertises 5000 Hz" 'grep -q "\"rate_hz\": 5000," "$tmp/p5.json"'
+kill "$rigpid"; wait "$rigpid" 2>/dev/null; rc=$?; rigpid=""
+check "rig exits 0 on SIGTERM" '[ $rc -eq 0 ]'
+"$bin" rig --params "$tmp/bad.params" >/dev/null 2>"$tmp/e4"; rc=$?
+check "rig refuses a bad parameter file with exit 2, naming file and line" '[ $rc -eq 2 ] && grep -q "bad.params:1" "$tmp/e4"'
+
 # 5. the default port is the built-in rig; ports lists without failing
 "$bin" probe --seconds 0.5 >"$tmp/p3.out" 2>&1; rc=$?
 check "probe on the default port (sim) exits 0" '[ $rc -eq 0 ] && grep -q "0 CRC errors" "$tmp/p3.out"'
@@ -60,5 +71,14 @@ check "probe on the default port (sim) exits 0" '[ $rc -eq 0 ] && grep -q "0 CRC
 check "ports exits 0" '[ $rc -eq 0 ]'
 "$bin" --port /dev/does-not-exist probe >/dev/null 2>"$tmp/e3"; rc=$?
 check "probe on a missing port is refused, naming it" '[ $rc -ne 0 ] && grep -q "does-not-exist" "$tmp/e3"'
+
+# 6. drivers/proto.c is firmware code: it compiles freestanding and needs
+#    nothing from a C library but memcpy/memset (no malloc, no stdio, no libm)
+if cc -std=c11 -ffreestanding -Wall -Wextra -Werror -I. -c drivers/proto.c -o "$tmp/proto.o" 2>"$tmp/cc.err"; then
+    undef=$(nm -u "$tmp/proto.o" | awk '{print $2}' | grep -v -E '^(memcpy|memset)$' | tr '\n' ' ')
+    check "proto.c compiles freestanding and uses only memcpy/memset${undef:+ (also: $undef)}" '[ -z "$undef" ]'
+else
+    notok "proto.c compiles freestanding ($(head -1 "$tmp/cc.err"))"
+fi
 
 exit $fail
