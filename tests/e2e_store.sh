@@ -87,11 +87,10 @@ msg=$(ml import "$tmp/bad3.csv.gz" 2>&1); rc=$?
 ml import "$tmp/missing.csv" >/dev/null 2>&1; [ $? -eq 2 ]; t $? "a missing file is refused with 2"
 ml export 99 --csv "$tmp/x.csv" >/dev/null 2>&1; [ $? -eq 2 ] && [ ! -e "$tmp/x.csv" ]
 t $? "export of an unknown session is refused with 2 and writes nothing"
-chmod 000 "$tmp" 2>/dev/null
-if [ "$(id -u)" != 0 ]; then
-    "$bin" --db "$tmp/sub/none.db" sessions >/dev/null 2>&1; [ $? -eq 1 ]; t $? "an unusable store fails with 1"
-fi
-chmod 700 "$tmp"
+mkdir "$tmp/adir"
+msg=$("$bin" --db "$tmp/adir" sessions 2>&1); [ $? -eq 1 ]; t $? "a store path that cannot be a database fails with 1 ($msg)"
+printf 'not a database, just text\n%.0s' 1 2 3 4 5 6 7 8 9 > "$tmp/junk.db"
+msg=$("$bin" --db "$tmp/junk.db" import "$tmp/out.csv" 2>&1); [ $? -eq 1 ]; t $? "a file that is not a store fails with 1 ($msg)"
 
 # 6. SIGKILL during a big import: all of the session or none of it
 { head -3 "$tmp/orig.csv"
