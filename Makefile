@@ -74,10 +74,13 @@ test: deps-test layers
 	@$(MAKE) --no-print-directory mountlab $(TEST_BIN)
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 
+# -Wno-restrict: at -O1 with the sanitizers, gcc 12 inlines snprintf into
+# callers and reports overlaps between distinct members of one static object
+# (a known false positive); the -O2 build keeps the warning as an error.
 asan:
 	@scripts/deps.sh test
 	@$(MAKE) --no-print-directory BUILD=build-asan OPT=-O1 CORE_OPT= \
-	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all" test
+	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all -Wno-restrict" test
 
 fuzz:
 	@scripts/deps.sh fuzz
