@@ -202,7 +202,8 @@ static double current_amp(mount_test t, const mount_drive *d)
     case TEST_PLUNGER:
         return d->amp;
     case TEST_TUNING:
-        return cabs(d->h) * d->amp;
+    case TEST_TRANSMISSIBILITY:
+        return cabs(d->h) * d->amp; /* |I_s/X_e|*X or |I_s/F_e|*F_e */
     default:
         return 0;
     }
@@ -256,6 +257,8 @@ double complex mount_response(const mount_params *p, const effect_set *eff, moun
         r = cx = l.zr + p->A_r * p->A_r * l.psi;
         break;
     case TEST_TRANSMISSIBILITY:
+        /* a model quantity (F_T over the engine force), not a rig measurement:
+         * the sensor and fixture effects belong to the rig's tests */
         return lin_tr(p, &l, d->h);
     default:
         return NAN;

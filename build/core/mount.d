@@ -1,6 +1,0 @@
-build/core/mount.o: core/mount.c core/mount.h core/effects.h \
- core/ml_err.h core/params.h
-core/mount.h:
-core/effects.h:
-core/ml_err.h:
-core/params.h:
