@@ -101,6 +101,24 @@ static void test_design_stiffness(void **st)
     }
 }
 
+/* A fixed order too low for the band is reported honestly, not refused:
+ * second order softening to 0.6 over 35-60 Hz misses by more than 5%, and
+ * the report says by how much (to the finer grid's resolution). */
+static void test_low_order_reported(void **st)
+{
+    (void)st;
+    mount_params p = params_nominal();
+    ml_err e = {0};
+    design_spec s = {0.6, 35, 60, 1.0, 0.05, 2, 2};
+    design_result r;
+    assert_int_equal(design_stiffness(&p, &s, &r, &e), ML_OK);
+    assert_int_equal(r.h.nd, 2);
+    double got = achieved_stiffness(&p, &r.h, s.f1, s.f2, s.zeta);
+    assert_true(got > 0.05);
+    assert_true(fabs(got - r.achieved_err) < 0.1 * got);
+    assert_true(r.stable);
+}
+
 /* Eq. 4.32: halving the transmissibility over 20-50 Hz at 50 N of engine
  * force, within 5%. */
 static void test_design_transmissibility(void **st)
@@ -178,6 +196,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_fit_recovers_known),      cmocka_unit_test(test_design_stiffness),
         cmocka_unit_test(test_design_transmissibility), cmocka_unit_test(test_current_limits),
+        cmocka_unit_test(test_low_order_reported),
         cmocka_unit_test(test_bad_specs),               cmocka_unit_test(test_eq_4_35_sign),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
