@@ -54,13 +54,14 @@ static int cmp_double(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-/* The median measured peak-to-peak displacement of the sweep, mm. */
+/* The median measured peak-to-peak displacement of the sweep, mm (of at
+ * most 256 steps spread evenly over a longer sweep: no allocation). */
 static double median_pp(const phasor_step *s, size_t n)
 {
     double buf[256];
     const size_t m = n < 256 ? n : 256;
     for (size_t i = 0; i < m; i++)
-        buf[i] = 2.0 * s[i].in_amp;
+        buf[i] = 2.0 * s[i * n / m].in_amp;
     qsort(buf, m, sizeof buf[0], cmp_double);
     return m % 2 ? buf[m / 2] : 0.5 * (buf[m / 2 - 1] + buf[m / 2]);
 }
