@@ -257,12 +257,39 @@ static void test_help_table(void **st)
     assert_true(strlen(small) < sizeof small);
 }
 
+/* docs/script.md lists every command of the table, synopsis verbatim (the
+ * markdown's escaped bars aside), so the reference cannot drift from the
+ * parser.  Run from the repository root, as make test does. */
+static void test_docs_list_every_command(void **st)
+{
+    (void)st;
+    FILE *f = fopen("docs/script.md", "rb");
+    if (!f)
+        skip(); /* not run from the repository root */
+    static char doc[65536];
+    size_t n = fread(doc, 1, sizeof doc - 1, f);
+    fclose(f);
+    doc[n] = 0;
+    size_t w = 0;
+    for (size_t i = 0; i < n; i++)
+        if (!(doc[i] == '\\' && doc[i + 1] == '|'))
+            doc[w++] = doc[i];
+    doc[w] = 0;
+    for (size_t i = 0; i < script_ncommands; i++) {
+        char want[256];
+        snprintf(want, sizeof want, "`%s`", script_commands[i].synopsis);
+        if (!strstr(doc, want))
+            fail_msg("docs/script.md does not list '%s'", script_commands[i].synopsis);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_every_command),     cmocka_unit_test(test_bad_lines),
         cmocka_unit_test(test_interlocks_refused), cmocka_unit_test(test_all_bad_lines_reported),
         cmocka_unit_test(test_console_line),      cmocka_unit_test(test_help_table),
+        cmocka_unit_test(test_docs_list_every_command),
     };
     return cmocka_run_group_tests(tests, setup, NULL);
 }
