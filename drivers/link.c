@@ -234,8 +234,9 @@ static int go_lost(ml_link *l, double now, ml_status code, const char *why)
     l->state = LINK_LOST;
     l->last_reopen = now;
     l->txn = 0;
+    int had = l->qn > 0;
     fail_commands(l, ML_ELINK);
-    return LINK_EV_STATE | LINK_EV_ACK;
+    return LINK_EV_STATE | (had ? LINK_EV_ACK : 0);
 }
 
 static void begin_handshake(ml_link *l, double now)
