@@ -129,6 +129,10 @@ static ml_status exec(sqlite3 *db, const char *sql, const char *what, ml_err *e)
 
 ml_status schema_migrate(sqlite3 *db, ml_err *e)
 {
+    /* The common case takes no write lock, so opening beside a recorder
+     * does not wait for it. */
+    if (schema_version(db) == SCHEMA_VERSION)
+        return ML_OK;
     /* IMMEDIATE: two processes opening an old file at once upgrade it once. */
     if (exec(db, "BEGIN IMMEDIATE", "schema upgrade", e) != ML_OK)
         return ML_EDB;

@@ -280,6 +280,13 @@ static void test_reader_while_recording(void **state)
     assert_int_equal(store_append_samples(w, step, t, y, y, y, NULL, 10, &e), ML_OK);
     store_session *ls;
     size_t n;
+    /* a read-write open (`mountlab sessions` beside a recorder) takes no
+     * write lock when the schema is current: it does not wait for w */
+    store *rw;
+    assert_int_equal(store_open(&rw, path, 0, &e), ML_OK);
+    assert_int_equal(store_list_sessions(rw, NULL, &ls, &n, &e), ML_OK);
+    free(ls);
+    store_close(rw);
     assert_int_equal(store_list_sessions(r, NULL, &ls, &n, &e), ML_OK);
     assert_int_equal(n, 1);
     assert_int_equal(ls[0].nsamples, 10); /* the open transaction is invisible */
