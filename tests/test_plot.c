@@ -15,6 +15,7 @@
 #include <cmocka.h>
 
 #include "ui/plot.h"
+#include "ui/views.h"
 
 #define EPS 1e-12
 
@@ -395,6 +396,42 @@ static void test_tiny(void **st)
     assert_true(plot_row_utf8(&p, 0, row, 4) <= 3);
 }
 
+/* The scope's trigger (ui/view_scope.c), the time-axis geometry of the
+ * live scope: it starts the window on a rising crossing of the reference
+ * through its mean, with a full window after it, and moves by whole periods
+ * as samples arrive, so a periodic trace stands still. */
+static void test_scope_trigger(void **st)
+{
+    (void)st;
+    enum { N = 12000 };
+    static double t[N], y[N];
+    const double f = 10, fs = 10000, ph = 0.3, win = 0.3;
+    for (int i = 0; i < N; i++) {
+        t[i] = i / fs;
+        y[i] = 0.5 + 2 * sin(2 * M_PI * f * t[i] + ph);
+    }
+    size_t n1 = 10000, k1 = view_scope_trigger(t, y, n1, f, win);
+    assert_true(t[n1 - 1] - t[k1] >= win - 1 / fs);
+    assert_true(y[k1 - 1] < 0.5 && y[k1] >= 0.5); /* rising, through the mean */
+    double phase = fmod(2 * M_PI * f * t[k1] + ph, 2 * M_PI);
+    assert_true(phase < 2 * M_PI / fs * f * 1.5 || phase > 2 * M_PI - 1e-9);
+    /* 1370 samples later the window has moved by a whole number of periods. */
+    size_t k2 = view_scope_trigger(t, y, n1 + 1370, f, win);
+    double periods = (t[k2] - t[k1]) * f;
+    assert_true(k2 > k1);
+    assert_true(fabs(periods - round(periods)) < 1.5 * f / fs);
+    /* A flat reference: the rig clock's phase (t * f an integer). */
+    for (int i = 0; i < N; i++)
+        y[i] = 1.0;
+    size_t k3 = view_scope_trigger(t, y, n1, f, win);
+    assert_true(fabs(t[k3] * f - round(t[k3] * f)) < 1.5 * f / fs);
+    /* No excitation: the newest full window. */
+    size_t k4 = view_scope_trigger(t, y, n1, 0, win);
+    assert_true(t[n1 - 1] - t[k4] >= win && t[n1 - 1] - t[k4] < win + 2 / fs);
+    /* Too few samples: the start. */
+    assert_int_equal(view_scope_trigger(t, y, 1, f, win), 0);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -405,6 +442,7 @@ int main(void)
         cmocka_unit_test(test_ascii_dots),     cmocka_unit_test(test_lines),
         cmocka_unit_test(test_clipping),       cmocka_unit_test(test_errbar_marker_log),
         cmocka_unit_test(test_frame_layout),   cmocka_unit_test(test_tiny),
+        cmocka_unit_test(test_scope_trigger),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

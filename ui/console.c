@@ -33,7 +33,7 @@
  * `--exec "set amp 0.5; set freq 20"` it streams at the rig's rate with the
  * scope and the Bode views live, e.g.
  *     tmux new-session -d -x 120 -y 40 \
- *       'mountlab --db /tmp/b.db --exec "sweep stiffness 5 80 12 log" --bench-seconds 10 2>/tmp/b.txt'
+ *       'mountlab --db /tmp/b.db --exec "set amp 0.5; set freq 20" --bench-seconds 10 2>/tmp/b.txt'
  */
 #include <math.h>
 #include <poll.h>
@@ -85,7 +85,7 @@ static const view_key keys[] = {
     {"+ -", "scope", "zoom the selected channel in / out (fixed scale)"},
     {"a", "scope", "autoscale the selected channel"},
     {"t T", "scope", "fewer / more cycles shown"},
-    {", .", "scope", "move the cursor left / right (shows the readout)"},
+    {"< >", "scope", "move the cursor left / right (shows the readout)"},
     {"Esc", "scope", "hide the cursor"},
     {"b", "bode", "magnitude and phase / real and imaginary parts (K', K'')"},
     {"Up Down", "review", "select a session"},
@@ -138,6 +138,7 @@ static void build_cmd_words(void)
 typedef struct console {
     shell *sh;
     int quit, confirm_quit, page, help, help_scroll, dirty;
+    const char *exec;        /* --exec lines not yet run */
     int ascii, mono;
     double bench_s;
     unsigned long frames;
@@ -1017,10 +1018,10 @@ static void key_scope(console *c, int k)
     case 'a': s->autoscale[s->sel] = 1; break;
     case 't': s->cycles = s->cycles > 1 ? s->cycles / 2 : 1; break;
     case 'T': s->cycles = s->cycles < 50 ? s->cycles * 2 : 50; break;
-    case ',':
-    case '.':
+    case '<':
+    case '>':
         s->cursor_on = 1;
-        s->cursor += k == ',' ? -0.02 : 0.02;
+        s->cursor += k == '<' ? -0.02 : 0.02;
         s->cursor = s->cursor < 0 ? 0 : s->cursor > 1 ? 1 : s->cursor;
         break;
     case TUI_KEY_ESC: s->cursor_on = 0; break;
@@ -1219,12 +1220,18 @@ static int parse_args(console *c, int argc, char **argv, const char **exec)
     return 0;
 }
 
-/* --exec "a; b; c": each line through the command line, in order. */
-static void run_exec(console *c, const char *exec)
+/* --exec "a; b; c": each line through the command line, in order, each
+ * once the previous one's program has ended (a set-point line is a short
+ * program: the rig acknowledges it). */
+static void run_exec(console *c)
 {
-    char buf[1024];
-    snprintf(buf, sizeof buf, "%s", exec);
-    for (char *save = NULL, *l = strtok_r(buf, ";", &save); l; l = strtok_r(NULL, ";", &save)) {
+    while (c->exec && *c->exec && !shell_busy(c->sh)) {
+        const char *end = strchr(c->exec, ';');
+        size_t n = end ? (size_t)(end - c->exec) : strlen(c->exec);
+        char line[256];
+        snprintf(line, sizeof line, "%.*s", (int)(n < sizeof line ? n : sizeof line - 1), c->exec);
+        c->exec += n + (end ? 1 : 0);
+        char *l = line;
         while (*l == ' ')
             l++;
         if (*l)
@@ -1287,6 +1294,8 @@ static int loop(console *c, double t_end)
         }
         for (int k; (k = tui_key()) != TUI_KEY_NONE;)
             on_key(c, k);
+        if (c->exec)
+            run_exec(c);
         if (fl & (SHELL_SAMPLES | SHELL_STEP | SHELL_STATE | SHELL_EVENT | SHELL_FINISHED))
             c->dirty = 1;
         if (fl & SHELL_FINISHED) {
@@ -1365,8 +1374,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     snprintf(line, sizeof line, "set bias %.6g", pg.now.sp.bias_a);
     shell_line(c, line);
     c->msg[0] = 0;
-    if (exec)
-        run_exec(c, exec);
+    c->exec = exec;
     double bench = c->bench_s;
     clock_t cpu0 = clock();
     loop(c, bench > 0 ? now_s() + bench : 0);
