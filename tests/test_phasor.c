@@ -23,6 +23,7 @@
 #include "core/dataset.h"
 #include "core/phasor.h"
 #include "core/rng.h"
+#include "core/sim.h"
 #include "tests/helpers/phasor_testcsv.h"
 
 #define N 800
@@ -216,6 +217,51 @@ static void test_tuning_ctrl(void **st)
     assert_true(cabs(ps.h[0].v - ps.pred[0]) < 1e-9 * cabs(K));
 }
 
+/* The harmonic convention against physics: square_law makes
+ * F_mag = -kappa (i^2 - i_b^2), whose second harmonic +j kappa I^2/2 (cos 2wt)
+ * reaches the load cell through the same linear path as the fundamental,
+ * F_T/F_mag = -C_ftis/G_s with G_s = 2 kappa i_b.  So h[1] (the force's 2nd
+ * harmonic per ampere of the current's fundamental) must be
+ * -j C_ftis(2jw) I / (4 i_b), and h[0] = C_ftis(jw): checked on the nonlinear
+ * time simulation (sim.h), an independent path to the same equations. */
+static void test_square_law_second_harmonic(void **st)
+{
+    (void)st;
+    const double f = 20.0, ib = 1.0, amp = 0.4, kappa = 3.2;
+    sim_config c = sim_config_default();
+    effects_enable(&c.eff, EFF_SQUARE_LAW);
+    c.eff.v[EFF_SQUARE_LAW][0] = kappa;
+    c.drive.test = TEST_ACTUATOR;
+    c.drive.bias_a = ib, c.drive.osc_a = amp, c.drive.freq_hz = f;
+    ml_err e = {0};
+    sim *s = sim_new(&c, 1e-4, &e);
+    assert_non_null(s);
+    sim_warm_start(s);
+    enum { SKIP = 3000, M = 5000 };
+    static double t[M], i_a[M], fo[M];
+    for (int k = 0; k < SKIP + M; k++) {
+        sim_sample o;
+        sim_step(s, &o);
+        if (k >= SKIP)
+            t[k - SKIP] = o.t, i_a[k - SKIP] = o.current_a, fo[k - SKIP] = o.force_n;
+    }
+    sim_free(s);
+    phasor_step ps;
+    assert_int_equal(phasor_analyse_arrays(TEST_ACTUATOR, f, ib, t, i_a, fo, NULL, M, 3, &ps, &e),
+                     ML_OK);
+    mount_params p = params_nominal();
+    p.G_s = 2 * kappa * ib;
+    const double w = 2 * M_PI * f;
+    const double complex h1 = mount_c_ftis(&p, I * w);
+    const double complex h2 = -I * mount_c_ftis(&p, 2 * I * w) * amp / (4 * ib);
+    print_message("square_law: h1 %.5g%+.5gi (want %.5g%+.5gi), h2 %.5g%+.5gi (want %.5g%+.5gi)\n",
+                  creal(ps.h[0].v), cimag(ps.h[0].v), creal(h1), cimag(h1), creal(ps.h[1].v),
+                  cimag(ps.h[1].v), creal(h2), cimag(h2));
+    assert_true(cabs(ps.h[0].v - h1) < 1e-4 * cabs(h1));
+    assert_true(cabs(ps.h[1].v - h2) < 1e-4 * cabs(h2));
+    assert_true(fabs(ps.thd - cabs(h2) / cabs(h1)) < 1e-3 * ps.thd);
+}
+
 /* The nominal model against the independent simulator's data, over
  * fundamentals: gap with the honest both-channel se and with the output's
  * se alone (the reading that reproduces the data README's figures). */
@@ -287,6 +333,7 @@ int main(void)
         cmocka_unit_test(test_gap_pure_noise),
         cmocka_unit_test(test_dataset_channels),
         cmocka_unit_test(test_tuning_ctrl),
+        cmocka_unit_test(test_square_law_second_harmonic),
         cmocka_unit_test(test_data_nominal_gap),
         cmocka_unit_test(test_data_effect_gaps),
     };
