@@ -436,8 +436,9 @@ static void test_silent_rig_lost_then_reconnects(void **st)
     rig_free(r);
 }
 
-/* `mountlab rig` as a separate process, killed with SIGKILL mid-stream: the
- * console's side reports the loss (hangup on the pty). */
+/* The rig as a separate process (as `mountlab rig` runs it): stalled by
+ * SIGSTOP it reports an overrun and the console counts the gap; killed with
+ * SIGKILL mid-stream, the console's side reports the loss (pty hangup). */
 static void test_rig_process_killed_reported(void **st)
 {
     (void)st;
@@ -467,6 +468,26 @@ static void test_rig_process_killed_reported(void **st)
     cmd_ok(l, link_cmd_stream(1));
     size_t n = run_for(l, 0.3, NULL, 0, NULL);
     assert_true(n > 0);
+    /* first a stall: the rig process stopped for 0.35 s (more than its 0.25 s
+     * lag limit, less than the link timeout) skips ahead and says so; the
+     * console counts every skipped sample */
+    kill(pid, SIGSTOP);
+    struct timespec stall = {0, 350 * 1000 * 1000};
+    nanosleep(&stall, NULL);
+    kill(pid, SIGCONT);
+    run_for(l, 0.3, NULL, 0, NULL);
+    proto_fault pf;
+    double skipped = 0;
+    while (link_next_fault(l, &pf))
+        if (pf.code == PROTO_FAULT_OVERRUN)
+            skipped += pf.value;
+    link_stats ls;
+    link_get_stats(l, &ls);
+    fprintf(stderr, "# stall: rig skipped %.0f samples, link counted %llu lost, state %s\n", skipped,
+            (unsigned long long)ls.samples_lost, link_state_str(ls.state));
+    assert_true(skipped >= 0.1 * 1e4);
+    assert_true((double)ls.samples_lost >= skipped);
+    assert_int_equal(link_state_of(l), LINK_UP);
     double t_kill = link_now(), t_lost = -1;
     kill(pid, SIGKILL);
     waitpid(pid, NULL, 0);

@@ -405,6 +405,46 @@ static void test_hidden_effect_shows(void **st)
     assert_true(fabs(cabs(h) / cabs(want) - 1) < 0.01);
 }
 
+/* A controller asking for more than the coil can take (0.2 mm at 20 A/mm on
+ * 1 A bias: 1 +- 4 A) is clamped to [0, 2.6] A by the rig, which raises
+ * PROTO_FAULT_CLAMP; no current sample exceeds the rating (plus noise). */
+static void test_current_clamp_fault(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
+    sim_ctrl_sos so = {.nsec = 1, .gain = 20, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}};
+    proto_cmd cmds[] = {link_cmd_test(TEST_TUNING), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
+                        link_cmd_value(PROTO_SET_FREQ, 20), link_cmd_stream(1),
+                        link_cmd_value(PROTO_SET_SHAKER, 0.2)};
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
+        assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
+    static link_sample s[8000];
+    size_t n = 0;
+    double t0 = link_now();
+    while (n < 5000 && link_now() - t0 < 10) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 10);
+        link_poll(l, link_now(), NULL);
+        n += link_read_samples(l, s + n, 8000 - n);
+    }
+    double imax = -1, imin = 9;
+    for (size_t k = 0; k < n; k++) {
+        imax = fmax(imax, s[k].current_a);
+        imin = fmin(imin, s[k].current_a);
+    }
+    proto_fault f;
+    int clamp = 0;
+    while (link_next_fault(l, &f))
+        clamp += f.code == PROTO_FAULT_CLAMP && f.active && f.limit == RIG_COIL_A;
+    fprintf(stderr, "# clamped current between %.4f and %.4f A\n", imin, imax);
+    assert_true(clamp >= 1);
+    assert_true(imax < RIG_COIL_A + 0.006 && imax > RIG_COIL_A - 0.006); /* reaches the rating, never beyond */
+    assert_true(imin > -0.006 && imin < 0.006);
+    link_close(l);
+}
+
 /* The benchmark hook runs the rig's whole per-sample work and reports a
  * positive headroom (simulated seconds per wall second). */
 static void test_headroom_hook(void **st)
@@ -430,6 +470,7 @@ int main(void)
         cmocka_unit_test(test_uploaded_controller_runs),
         cmocka_unit_test(test_stiffness_matches_closed_form),
         cmocka_unit_test(test_hidden_effect_shows),
+        cmocka_unit_test(test_current_clamp_fault),
         cmocka_unit_test(test_headroom_hook),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
