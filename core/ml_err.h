@@ -11,7 +11,7 @@
  *
  * Usage:
  *     ml_err e = {0};
- *     if (store_open(&st, path, &e) != ML_OK) {
+ *     if (store_open(&st, path, 0, &e) != ML_OK) {
  *         fprintf(stderr, "mountlab: %s\n", e.msg);
  *         return ml_status_exit(e.code);
  *     }

@@ -23,6 +23,11 @@
 
 #include <complex.h>
 
+/* C11's CMPLX; clang 14 (the fuzz build) lacks it. */
+#ifndef CMPLX
+#define CMPLX(x, y) __builtin_complex((double)(x), (double)(y))
+#endif
+
 #include "core/effects.h"
 #include "core/params.h"
 
