@@ -254,6 +254,7 @@ struct sweep {
     double last_progress;
 
     int warned[SWEEP_MAX_LIMITS];
+    int retakes;              /* of the step in hand */
 
     ml_status status;
     char msg[ML_ERR_MSG];
@@ -429,6 +430,7 @@ static void begin_step(sweep *sw)
 {
     const sweep_op *op = &sw->prog.ops[sw->op];
     memset(sw->warned, 0, sizeof sw->warned);
+    sw->retakes = 0;
     if (op->kind == SWEEP_OP_STREAM) {
         sw->step_sp = sw->now.sp;
         sw->step_settle = sw->now.settle_s; /* a set freq just before may still ring */
@@ -833,6 +835,24 @@ void sweep_fail(sweep *sw, ml_status st, const char *msg, double now_s)
     sw->host_now = now_s;
     if (running(sw))
         finish(sw, st, 1, "%s", msg ? msg : ml_status_str(st));
+}
+
+void sweep_retake_step(sweep *sw, const char *why, double now_s)
+{
+    sw->host_now = now_s;
+    if (sw->state != SWEEP_SETTLE && sw->state != SWEEP_RECORD)
+        return;
+    if (sw->retakes >= SWEEP_MAX_RETAKES) {
+        if (sw->retakes++ == SWEEP_MAX_RETAKES)
+            event(sw, SWEEP_WARN, "step %d at %g Hz kept despite %s (retaken %d times already)", sw->step_no + 1,
+                  sw->step_sp.freq_hz, why, SWEEP_MAX_RETAKES);
+        return;
+    }
+    sw->retakes++;
+    event(sw, SWEEP_WARN, "step %d at %g Hz retaken: %s", sw->step_no + 1, sw->step_sp.freq_hz, why);
+    sw->state = SWEEP_SETTLE;
+    sw->have_ref = 0;
+    sw->last_progress = now_s;
 }
 
 void sweep_rig_reset(sweep *sw) { sw->rig_known = 0; }

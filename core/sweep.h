@@ -351,6 +351,15 @@ void sweep_hold(sweep *sw, double now_s);
 void sweep_resume(sweep *sw, double now_s);
 void sweep_fail(sweep *sw, ml_status st, const char *msg, double now_s);
 
+/* The samples of the step being taken are not to be trusted (the rig
+ * skipped samples, the link lost some): the step goes back to its settle
+ * and records a fresh window (the next in-window sample is SWEEP_IN_FIRST),
+ * with an event naming why.  At most SWEEP_MAX_RETAKES per step; after that
+ * the window is kept as it is (and the event says so).  No effect outside
+ * a step. */
+#define SWEEP_MAX_RETAKES 3
+void sweep_retake_step(sweep *sw, const char *why, double now_s);
+
 /* The rig lost its state (a reconnect: its HELLO puts it in its safe
  * state): the next program tells it every set-point again. */
 void sweep_rig_reset(sweep *sw);

@@ -23,6 +23,8 @@ sessions() { sqlite3 "$1" 'SELECT count(*) FROM sessions' 2>/dev/null || echo 0;
 
 # start `mountlab rig [ARGS]` in the background; sets $rigport and $rigpid
 start_rig() {
+    rm -f "$tmp/rig.out"   # never read the previous rig's port
+    : >"$tmp/rig.out"
     "$M" rig "$@" >"$tmp/rig.out" 2>"$tmp/rig.err" &
     rigpid=$!
     i=0; rigport=""

@@ -449,6 +449,48 @@ static void test_settle_from_t_effect(void **st)
     sweep_program_free(&p);
 }
 
+/* A step whose samples are suspect is retaken from its settle with a fresh
+ * window (SWEEP_IN_FIRST resets the shell's buffer), at most
+ * SWEEP_MAX_RETAKES times, each an event. */
+static void test_retake_step(void **st)
+{
+    (void)st;
+    fake f = {.ack_ok = 1};
+    sweep_program p = stiffness_program(0.1);
+    start(&f, &p);
+    while (sweep_get_state(f.sw) != SWEEP_RECORD)
+        step_rig(&f);
+    for (int i = 0; i < 100; i++)
+        step_rig(&f);
+    int ev0 = f.nevents;
+    sweep_retake_step(f.sw, "test", f.t);
+    drain(&f);
+    assert_int_equal(sweep_get_state(f.sw), SWEEP_SETTLE);
+    assert_int_equal(f.nevents, ev0 + 1);
+    assert_non_null(strstr(f.event[ev0], "retaken: test"));
+    run_until_done(&f, 20);
+    assert_int_equal(sweep_status(f.sw, NULL), ML_OK);
+    assert_int_equal(f.nsteps, 4);
+    assert_true(abs(f.step_samples[0] - 600) <= 1); /* the whole fresh window only */
+    sweep_free(f.sw);
+
+    fake g = {.ack_ok = 1};
+    start(&g, &p);
+    while (sweep_get_state(g.sw) != SWEEP_RECORD)
+        step_rig(&g);
+    for (int k = 0; k < SWEEP_MAX_RETAKES + 2; k++) {
+        sweep_retake_step(g.sw, "again", g.t);
+        drain(&g);
+        step_rig(&g);
+    }
+    assert_int_equal(g.nevents, SWEEP_MAX_RETAKES + 1); /* the last: "kept despite" */
+    assert_non_null(strstr(g.event[SWEEP_MAX_RETAKES], "kept despite"));
+    run_until_done(&g, 20);
+    assert_int_equal(g.nsteps, 4);
+    sweep_free(g.sw);
+    sweep_program_free(&p);
+}
+
 /* No samples while stepping for stall_s: the link is taken as lost. */
 static void test_stall(void **st)
 {
@@ -477,6 +519,7 @@ int main(void)
         cmocka_unit_test(test_limit_warn_and_hold), cmocka_unit_test(test_nak_and_timeout),
         cmocka_unit_test(test_progress),           cmocka_unit_test(test_stop_and_wait),
         cmocka_unit_test(test_stall),              cmocka_unit_test(test_settle_from_t_effect),
+        cmocka_unit_test(test_retake_step),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -78,6 +78,7 @@ struct shell {
     size_t nev;
 
     double t0;
+    uint64_t lost_seen;        /* link samples lost or overwritten, as last seen */
     char last_error[ML_ERR_MSG];
     unsigned flags;            /* accumulated during a turn */
 };
@@ -565,6 +566,8 @@ static void take_faults(shell *sh)
         /* the rig has turned its drive off (watchdog, travel): the program cannot go on */
         if (f.active && (f.code == PROTO_FAULT_WATCHDOG || f.code == PROTO_FAULT_TRAVEL))
             sweep_fail(sh->sw, ML_ELIMIT, msg, host_s(sh));
+        else if (f.active && f.code == PROTO_FAULT_OVERRUN)
+            sweep_retake_step(sh->sw, "the rig fell behind and skipped samples", host_s(sh));
         drain(sh);
     }
 }
@@ -614,6 +617,16 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
         }
     }
     take_samples(sh);
+    link_stats ls;
+    link_get_stats(sh->ln, &ls);
+    uint64_t lost = ls.samples_lost + ls.ring_overflow;
+    if (lost > sh->lost_seen) {
+        char why[64];
+        snprintf(why, sizeof why, "%llu samples lost on the link", (unsigned long long)(lost - sh->lost_seen));
+        sweep_retake_step(sh->sw, why, host_s(sh));
+        sh->lost_seen = lost;
+        drain(sh);
+    }
     take_acks(sh);
     take_faults(sh);
     sweep_on_tick(sh->sw, host_s(sh));
