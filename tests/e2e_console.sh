@@ -158,6 +158,7 @@ keys main q
 keys main y
 check "q then y quits with exit status 0" 'wait_exit "$tmp/main.rc" 10 && [ "$(cat "$tmp/main.rc")" = 0 ]'
 check "the terminal is restored after q (stty identical)" 'restored main'
+check "the console wrote nothing on stderr (no sanitizer report, no stray output)" '[ ! -s "$tmp/main.err" ]'
 
 # ---- SIGTERM restores the terminal ------------------------------------------
 start term 100 30

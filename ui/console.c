@@ -581,6 +581,17 @@ static void fmt_effect(const diag_effect *ef, char *buf, size_t len)
                               ef->v[k], d->p[k].unit, ef->ci_lo[k], ef->ci_hi[k]);
 }
 
+/* Bounded copy (source and destination both live in the one console
+ * struct, which snprintf's restrict qualifiers forbid). */
+static void copy_str(char *dst, size_t cap, const char *src)
+{
+    size_t n = strlen(src);
+    if (n >= cap)
+        n = cap - 1;
+    memmove(dst, src, n);
+    dst[n] = 0;
+}
+
 /* The worker is done: join it and turn the report into the view. */
 static void diag_finish(console *c)
 {
@@ -602,7 +613,7 @@ static void diag_finish(console *c)
     c->have_rep = 1;
     const diag_report *r = &c->rep;
     d->have = 1;
-    snprintf(c->dg_status, sizeof c->dg_status, "%s", r->summary);
+    copy_str(c->dg_status, sizeof c->dg_status, r->summary);
     d->status = c->dg_status;
     snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
     if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
@@ -623,7 +634,7 @@ static void diag_finish(console *c)
         snprintf(w->test, sizeof w->test, "%s", mount_test_name(r->where[i].test));
         w->f_lo = r->where[i].f_lo, w->f_hi = r->where[i].f_hi;
         w->bias_lo = r->where[i].b_lo, w->bias_hi = r->where[i].b_hi;
-        snprintf(w->what, sizeof w->what, "%s", r->where[i].what);
+        copy_str(w->what, sizeof w->what, r->where[i].what);
     }
     for (int i = 0; i < r->ncand && d->ncand < VIEW_DIAG_MAX; i++) {
         const diag_candidate *k = &r->cand[i];
