@@ -48,6 +48,8 @@ struct diag_data {
     dstep *s;
     unsigned tests;              /* EFF_SHOWS_* bits present */
     size_t nterms;               /* reported-gap terms */
+    size_t nskipped;             /* steps the analysis refused */
+    char skip_msg[200];          /* why, for the last of them */
 };
 
 static unsigned test_bit(mount_test t)
@@ -72,6 +74,7 @@ const char *diagnose_verdict_name(diag_verdict v)
 }
 
 size_t diagnose_nsteps(const diag_data *dd) { return dd->n; }
+size_t diagnose_nskipped(const diag_data *dd) { return dd->nskipped; }
 
 void diagnose_free(diag_data *dd)
 {
@@ -98,7 +101,13 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             const ds_step *st = &run->steps[i];
             phasor_step ps;
             ml_err pe = {0};
-            if (phasor_analyse(d, run, st, NH, &ps, &pe) != ML_OK) {
+            ml_status as = phasor_analyse(d, run, st, NH, &ps, &pe);
+            if (as == ML_EINVAL) { /* a step with no usable input (a dropped window): leave it out */
+                dd->nskipped++;
+                snprintf(dd->skip_msg, sizeof dd->skip_msg, "%s", pe.msg);
+                continue;
+            }
+            if (as != ML_OK) {
                 diagnose_free(dd);
                 return ml_err_set(e, pe.code, "diagnose: %s", pe.msg);
             }
@@ -128,8 +137,10 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
         }
     }
     if (dd->n == 0) {
+        ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness or actuator step to compare%s%s",
+                   dd->nskipped ? ": " : "", dd->nskipped ? dd->skip_msg : "");
         diagnose_free(dd);
-        return ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness or actuator step to compare");
+        return ML_EINVAL;
     }
     *out = dd;
     return ML_OK;
@@ -717,6 +728,7 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     r->eff_before = r->eff_after = *e0;
     r->nsteps = dd->n;
     r->nterms = dd->nterms;
+    r->nskipped = dd->nskipped;
     r->tests_seen = (int)dd->tests;
     for (size_t i = 0; i < dd->n; i++)
         dd->s[i].warm.valid = 0;
@@ -822,6 +834,17 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     }
     summarise(r);
     return ML_OK;
+}
+
+ml_status diagnose_session(const dataset *d, const mount_params *p, const effect_set *eff, diag_report *r,
+                           ml_err *e)
+{
+    diag_data *dd = NULL;
+    ml_status st = diagnose_prepare(d, &dd, e);
+    if (st == ML_OK)
+        st = diagnose_run(dd, p, eff, NULL, r, e);
+    diagnose_free(dd);
+    return st;
 }
 
 void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *eff)

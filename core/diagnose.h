@@ -102,6 +102,7 @@ typedef struct diag_report {
     int ncand;                       /* the first round's candidates, best (lowest BIC) first */
     diag_candidate cand[EFF_COUNT];
     size_t nsteps, nterms;           /* steps used, terms of the reported gap */
+    size_t nskipped;                 /* steps left out (input within the noise) */
     int tests_seen;                  /* EFF_SHOWS_* bits of the tests in the data */
     char summary[DIAG_TEXT * 2];     /* one line for a human */
 } diag_report;
@@ -113,11 +114,13 @@ typedef struct diag_opts {
 
 /* Analyse every stiffness and actuator step of d (phasors with five
  * harmonics; tuning and plunger runs are skipped: the catalogue's models of
- * them are not compared here).  Refuses a dataset with no usable step
- * (ML_EINVAL, says why). */
+ * them are not compared here; so is a step whose input the analysis finds
+ * within the noise).  Refuses a dataset with no usable step (ML_EINVAL,
+ * says why). */
 ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e);
 void diagnose_free(diag_data *dd);
-size_t diagnose_nsteps(const diag_data *dd);
+size_t diagnose_nsteps(const diag_data *dd);    /* steps compared */
+size_t diagnose_nskipped(const diag_data *dd);  /* steps left out */
 
 /* The gap of a model on the data: effects.md's (fundamentals + the
  * harmonics the data resolve, full errors), or with fund_only the data
@@ -128,6 +131,13 @@ ml_status diagnose_gap(diag_data *dd, const mount_params *p, const effect_set *e
 /* The whole workflow against the model (p, eff) in force.  opts may be NULL. */
 ml_status diagnose_run(diag_data *dd, const mount_params *p, const effect_set *eff, const diag_opts *opts,
                        diag_report *r, ml_err *e);
+
+/* prepare + run + free in one call, against (p, eff): what the bench times
+ * on the 144-step synthetic session (synth_session with the default plan;
+ * about 1-2 s on one core with one closed-form or turbulent effect hidden,
+ * 3-5 s with bottom_out). */
+ml_status diagnose_session(const dataset *d, const mount_params *p, const effect_set *eff, diag_report *r,
+                           ml_err *e);
 
 /* The verdict's model: p_after/eff_after (for `--adopt`: the caller stores
  * it as a new version whose parent is the model in force). */

@@ -15,6 +15,7 @@
  *  - two effects hidden together (eddy_lag with turbulent_track): both named;
  *  - a sweep that cannot reveal the effect (stiffness runs only, eddy_lag
  *    hidden): it is not named;
+ *  - a step with no input left is left out, a session of such steps refused;
  *  - the JSON object has cli.md's keys, in order, and round-trips the numbers.
  */
 #include <complex.h>
@@ -205,6 +206,41 @@ static void test_unrevealable_not_named(void **state)
     assert_int_equal(r.neffects, 0);
 }
 
+/* A step whose input is lost (a dropped shaker window) is left out, not
+ * allowed to stop the diagnosis of the rest. */
+static void test_dead_step_left_out(void **state)
+{
+    (void)state;
+    synth_plan plan;
+    ml_err e = {0};
+    assert_int_equal(synth_plan_named("actuator", &plan, &e), ML_OK);
+    mount_params p = params_nominal();
+    effect_set none = effects_none();
+    dataset *d = NULL;
+    assert_int_equal(synth_session(&p, &none, &plan, NULL, 3, &d, &e), ML_OK);
+    ds_step *st = &d->runs[1].steps[4];
+    for (size_t k = 0; k < st->n; k++)
+        st->current_a[k] = st->bias_a; /* no oscillation recorded */
+    diag_data *dd = NULL;
+    assert_int_equal(diagnose_prepare(d, &dd, &e), ML_OK);
+    assert_int_equal(diagnose_nskipped(dd), 1);
+    assert_int_equal(diagnose_nsteps(dd), 6 * 16 - 1);
+    diag_report r;
+    assert_int_equal(diagnose_run(dd, &p, &none, NULL, &r, &e), ML_OK);
+    assert_int_equal(r.verdict, DIAG_NONE);
+    assert_int_equal(r.nskipped, 1);
+    diagnose_free(dd);
+    /* every step dead: refused, saying why */
+    for (size_t i = 0; i < d->nruns; i++)
+        for (size_t j = 0; j < d->runs[i].nsteps; j++)
+            for (size_t k = 0; k < d->runs[i].steps[j].n; k++)
+                d->runs[i].steps[j].current_a[k] = 1.0;
+    assert_int_equal(diagnose_prepare(d, &dd, &e), ML_EINVAL);
+    assert_null(dd);
+    assert_non_null(strstr(e.msg, "noise"));
+    ds_free(d);
+}
+
 static void test_json_contract(void **state)
 {
     (void)state;
@@ -244,6 +280,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_json_contract),
+        cmocka_unit_test(test_dead_step_left_out),
         cmocka_unit_test(test_shared_gaps),
         cmocka_unit_test(test_none_without_effect),
         cmocka_unit_test(test_each_effect_named),

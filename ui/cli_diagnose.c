@@ -36,6 +36,8 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
 {
     printf("session %lld: %zu steps compared, against %s\n", sid, r->nsteps,
            model_id ? "the adopted model version" : "the nominal model (none adopted)");
+    if (r->nskipped)
+        printf("(%zu steps left out: their input is within the noise)\n", r->nskipped);
     printf("gap %.4g over %zu terms (fundamentals and the harmonics the data resolve; about 1 = explained "
            "to the noise)\n",
            r->gap_before, r->nterms);
