@@ -25,11 +25,21 @@
 
 #define CMD "diagnose"
 
-static void print_effects(const effect_set *eff)
+/* An effect set for people, into buf: 4 significant digits
+ * (effects_format keeps 17, for machines). */
+static const char *effects_text(const effect_set *eff, char *buf, size_t len)
 {
-    char buf[512];
-    effects_format(eff, buf, sizeof buf);
-    printf("%s", buf[0] ? buf : "none");
+    size_t w = 0;
+    buf[0] = 0;
+    for (int i = 0; i < EFF_COUNT && w < len; i++) {
+        if (!effects_is_on(eff, (effect_id)i))
+            continue;
+        const effect_desc *d = &effects_table[i];
+        w += (size_t)snprintf(buf + w, len - w, "%s%s:", w ? ";" : "", d->name);
+        for (int k = 0; k < d->nparams && w < len; k++)
+            w += (size_t)snprintf(buf + w, len - w, "%s%s=%.4g", k ? "," : "", d->p[k].name, eff->v[i][k]);
+    }
+    return buf[0] ? buf : "none";
 }
 
 static void print_text(const diag_report *r, long long sid, int64_t model_id)
@@ -67,11 +77,9 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
     if (r->verdict == DIAG_NONE)
         return;
     printf("\n  %-12s %-24s %-24s\n", "", "before", "after");
-    printf("  %-12s ", "effects");
-    print_effects(&r->eff_before);
-    printf("  ->  ");
-    print_effects(&r->eff_after);
-    printf("\n");
+    char b1[256], b2[256];
+    printf("  %-12s %-24s %-24s\n", "effects", effects_text(&r->eff_before, b1, sizeof b1),
+           effects_text(&r->eff_after, b2, sizeof b2));
     for (int i = 0; i < PARAM_COUNT; i++) {
         double a = params_get(&r->p_before, i), b = params_get(&r->p_after, i);
         if (a != b)
