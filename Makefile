@@ -70,8 +70,9 @@ run: mountlab
 deps-test:
 	@scripts/deps.sh test
 
+# ./mountlab is the default build's; other builds (asan) test their own binary.
 test: deps-test layers
-	@$(MAKE) --no-print-directory mountlab $(TEST_BIN)
+	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(TEST_BIN)
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 
 # -Wno-restrict: at -O1 with the sanitizers, gcc 12 inlines snprintf into
