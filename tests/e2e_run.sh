@@ -189,6 +189,18 @@ if [ $rc -eq 0 ] && printf '%s' "$out" | grep -q "nominal.txt: ok: 7 steps" && [
     ok "--check prints the plan (7 steps) and opens nothing"
 else nok "--check (rc $rc)" "$out"; fi
 
+# the GM requirement check (thesis Figure 2-15) follows a stiffness run's table
+cat >"$tmp/gm.txt" <<'GM'
+set bias 1
+set amp 0.05
+sweep stiffness 2 60 5 log
+GM
+out=$("$M" --db "$tmp/gm.db" --port sim run "$tmp/gm.txt" 2>/dev/null); rc=$?
+if [ $rc -eq 0 ] && printf '%s' "$out" | grep -q "^# GM requirement 3 .*: pass: |K| .* limit 3" &&
+    printf '%s' "$out" | grep -q "^# GM requirement 4 .*: pass"; then
+    ok "stiffness run reports GM requirements 3 and 4 (high/low |K| ratio under 3): pass"
+else nok "GM requirement check (rc $rc)" "$out"; fi
+
 # usage
 "$M" run 2>/dev/null; [ $? -eq 2 ] && ok "run without a script: exit 2" || nok "run without a script"
 "$M" run "$tmp/none.txt" 2>/dev/null; [ $? -eq 2 ] && ok "missing script file: exit 2" || nok "missing script file"

@@ -23,6 +23,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/gmreq.h"
+#include "core/phasor.h"
 #include "core/script.h"
 #include "ui/cli.h"
 #include "ui/shell.h"
@@ -98,12 +100,48 @@ static void print_json_string(const char *s)
     putchar('"');
 }
 
+/* The GM requirement check (core/gmreq, thesis Figure 2-15) of one
+ * stiffness run, from its step results: the criteria with a number are
+ * pass/fail with the figures; the others print nothing here. */
+static void print_requirements(const shell *sh, int run)
+{
+    phasor_step ps[256];
+    size_t n = 0;
+    for (size_t i = 0; i < shell_result_count(sh) && n < 256; i++) {
+        const shell_result *r = shell_result_at(sh, i);
+        if (r->run_no != run || !r->ok || (r->test != TEST_STIFFNESS && r->test != TEST_TUNING))
+            continue;
+        phasor_step *p = &ps[n++];
+        memset(p, 0, sizeof *p);
+        p->test = r->test;
+        p->freq_hz = r->sp.freq_hz;
+        p->omega = 2 * M_PI * r->sp.freq_hz;
+        p->bias_a = r->sp.bias_a;
+        p->in_amp = r->sp.amp_mm;
+        p->mag.v = cabs(r->meas);
+        p->mag.se = r->se;
+        p->k_re.v = creal(r->meas);
+        p->k_im.v = cimag(r->meas);
+        p->loss.v = creal(r->meas) != 0 ? cimag(r->meas) / creal(r->meas) : NAN;
+    }
+    gmreq_check c[GMREQ_COUNT];
+    ml_err e = {0};
+    if (n < 2 || gmreq_evaluate(ps, n, 0, c, &e) != ML_OK)
+        return;
+    for (int k = 0; k < GMREQ_COUNT; k++)
+        if (gmreq_table[k].ratio_check && c[k].verdict != GMREQ_NOT_MEASURABLE)
+            printf("# GM requirement %d (%s): %s: %s\n", c[k].number, gmreq_table[k].condition,
+                   gmreq_verdict_name(c[k].verdict), c[k].note);
+}
+
 static void print_tables(const shell *sh)
 {
     int run = -1;
     for (size_t i = 0; i < shell_result_count(sh); i++) {
         const shell_result *r = shell_result_at(sh, i);
         if (r->run_no != run) {
+            if (run >= 0)
+                print_requirements(sh, run);
             run = r->run_no;
             printf("%s# run %d: %s, bias %g A, osc %g A, amp %g mm; %s in %s\n", i ? "\n" : "", run,
                    mount_test_name(r->test), r->sp.bias_a, r->sp.osc_a, r->sp.amp_mm,
@@ -119,6 +157,8 @@ static void print_tables(const shell *sh)
         printf("%10.4g %12.6g %10.3g %10.4f %9.4f %12.6g %10.4f %8.3f\n", r->sp.freq_hz, mag, r->se, deg(r->meas),
                mag > 0 ? r->se / mag * 180 / M_PI : NAN, cabs(r->model), deg(r->model), r->resid);
     }
+    if (run >= 0)
+        print_requirements(sh, run);
 }
 
 static void print_num(const char *key, double v, int comma)
