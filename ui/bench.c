@@ -20,7 +20,10 @@
 
 #include <poll.h>
 
+#include "core/dataset.h"
+#include "core/diagnose.h"
 #include "core/identify.h"
+#include "core/synth.h"
 #include "core/mount.h"
 #include "core/ss.h"
 #include "db/ingest.h"
@@ -327,6 +330,37 @@ static double bench_rig(bench_ctx *c, ml_err *e)
     return r > 0 ? r : NAN;
 }
 
+/* --- diagnosis ------------------------------------------------------------------ */
+
+/* A whole diagnosis over the full catalogue of a 144-step session (the
+ * shared data's plan: 3 stiffness runs, 6 actuator runs, 16 frequencies
+ * each, 1 kHz, noise as the data README), synthesised with eddy_lag hidden
+ * (tau_e = 1.5 ms, seed 11).  The session is made once; each repetition is
+ * prepare + run.  The verdict goes to check 6 (1 when it names eddy_lag). */
+static dataset *diag_ds;
+
+static double bench_diagnose(bench_ctx *c, ml_err *e)
+{
+    mount_params p = params_nominal();
+    effect_set none = effects_none();
+    if (!diag_ds) {
+        effect_set hidden = effects_none();
+        if (effects_parse(&hidden, "eddy_lag:tau_e=0.0015", e) != ML_OK)
+            return NAN;
+        synth_plan plan = synth_plan_default();
+        if (synth_session(&p, &hidden, &plan, NULL, 11, &diag_ds, e) != ML_OK)
+            return NAN;
+    }
+    (void)c;
+    static diag_report rep;
+    double t0 = now_s();
+    if (diagnose_session(diag_ds, &p, &none, &rep, e) != ML_OK)
+        return NAN;
+    double dt = now_s() - t0;
+    c->check[6] = rep.verdict == DIAG_EFFECT && rep.neffects >= 1 && rep.effects[0].id == EFF_EDDY_LAG;
+    return dt;
+}
+
 /* --- the store ---------------------------------------------------------------- */
 
 /* Samples per second recorded durably through the live writer (db/ingest:
@@ -376,7 +410,7 @@ static double bench_console(bench_ctx *c, ml_err *e)
         ml_err_set(e, ML_ENOTFOUND, "cannot find this program's path");
         return NAN;
     }
-    double secs = c->quick ? 1.5 : 8;
+    double secs = c->quick ? 1.0 : 8;
     char out[4200], cmd[13000];
     snprintf(out, sizeof out, "%s/console-bench.txt", c->dir);
     remove(out);
@@ -477,6 +511,7 @@ const bench_desc bench_table[] = {
     {"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte", bench_decoder},
     {"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss", bench_link},
     {"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz", bench_rig},
+    {"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue", bench_diagnose},
     {"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread", bench_store},
     {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording", bench_store_latency},
     {"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live", bench_console},
