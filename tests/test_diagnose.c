@@ -16,6 +16,8 @@
  *  - a sweep that cannot reveal the effect (stiffness runs only, eddy_lag
  *    hidden): it is not named;
  *  - a step with no input left is left out, a session of such steps refused;
+ *  - core/fit (its fitter) recovers an analytic model within its intervals,
+ *    stops on a bound the truth lies beyond, refuses a start out of bounds;
  *  - the JSON object has cli.md's keys, in order, and round-trips the numbers.
  */
 #include <complex.h>
@@ -206,6 +208,50 @@ static void test_unrevealable_not_named(void **state)
     assert_int_equal(r.neffects, 0);
 }
 
+/* core/fit, the diagnosis's fitter, on an analytic problem: y = a e^{-b t}
+ * with unit Gaussian noise (weights 1): the truth inside the 95% intervals,
+ * chi2/dof about 1, BIC = chi2 + k ln n; a truth beyond a bound ends on the
+ * bound, flagged. */
+typedef struct expctx {
+    double y[200];
+} expctx;
+
+static ml_status exp_resid(const double *x, double *r, void *ctx, ml_err *e)
+{
+    (void)e;
+    const expctx *c = ctx;
+    for (int i = 0; i < 200; i++)
+        r[i] = c->y[i] - x[0] * exp(-x[1] * i * 0.02);
+    return ML_OK;
+}
+
+static void test_fit_helper(void **state)
+{
+    (void)state;
+    expctx c;
+    rng g;
+    rng_seed(&g, 99);
+    for (int i = 0; i < 200; i++)
+        c.y[i] = 50 * exp(-0.8 * i * 0.02) + rng_normal(&g);
+    fit_param p[2] = {{"a", 5, 1, 1000, 1}, {"b", 0.1, 0.01, 10, 0}};
+    fit_result fr;
+    ml_err e = {0};
+    assert_int_equal(fit_run(p, 2, 200, exp_resid, &c, NULL, &fr, &e), ML_OK);
+    print_message("fit: a = %.4g [%.4g, %.4g], b = %.4g [%.4g, %.4g], chi2/dof %.3f\n", fr.x[0], fr.ci_lo[0],
+                  fr.ci_hi[0], fr.x[1], fr.ci_lo[1], fr.ci_hi[1], fr.redchi2);
+    assert_true(50 >= fr.ci_lo[0] && 50 <= fr.ci_hi[0]);
+    assert_true(0.8 >= fr.ci_lo[1] && 0.8 <= fr.ci_hi[1]);
+    assert_true(fr.ci_hi[1] - fr.ci_lo[1] < 0.2); /* and informative */
+    assert_true(fabs(fr.redchi2 - 1) < 0.25);
+    assert_true(fabs(fr.bic - (fr.chi2 + 2 * log(200.0))) < 1e-9);
+    assert_false(fr.at_bound[0] || fr.at_bound[1]);
+    fit_param q[2] = {{"a", 5, 1, 30, 0}, {"b", 0.1, 0.01, 10, 0}}; /* a's truth, 50, out of bounds */
+    assert_int_equal(fit_run(q, 2, 200, exp_resid, &c, NULL, &fr, &e), ML_OK);
+    assert_true(fr.x[0] <= 30 && fr.x[0] > 29.99 && fr.at_bound[0]);
+    fit_param bad[1] = {{"a", 0.5, 1, 30, 0}};
+    assert_int_equal(fit_run(bad, 1, 200, exp_resid, &c, NULL, &fr, &e), ML_EINVAL);
+}
+
 /* A step whose input is lost (a dropped shaker window) is left out, not
  * allowed to stop the diagnosis of the rest. */
 static void test_dead_step_left_out(void **state)
@@ -281,6 +327,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_json_contract),
         cmocka_unit_test(test_dead_step_left_out),
+        cmocka_unit_test(test_fit_helper),
         cmocka_unit_test(test_shared_gaps),
         cmocka_unit_test(test_none_without_effect),
         cmocka_unit_test(test_each_effect_named),
