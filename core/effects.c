@@ -26,8 +26,10 @@ const effect_desc effects_table[EFF_COUNT] = {
                       EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
                       "tau_e*dF/dt + F = F_mag; F acts on the plunger and in F_T",
                       "actuator phase lag and roll-off with frequency"},
+    /* the plunger travels about 1.1 mm per mm of shaker in a stiffness test,
+     * so the stop can show there too */
     [EFF_BOTTOM_OUT] = {"bottom_out", 1, {{"x_gap", "mm", 0.5, 0.02, 5, 1}}, 0, 1, 1,
-                        EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
+                        EFF_SHOWS_ALL,
                         "end stop 1000 N/mm*max(0, -x_gap - x_s) on the plunger, reaction in F_T",
                         "clipping, harmonics at large plunger travel"},
     [EFF_TURBULENT_TRACK] = {"turbulent_track", 1, {{"R_q", "N*s^2/mm^8", 1e-12, 1e-15, 1e-10, 1}}, 0, 1, 1,

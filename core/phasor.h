@@ -67,7 +67,11 @@ typedef struct phasor_step {
     double in_amp_se;
     int nharm;               /* harmonics fitted and held, 1..SINE_MAX_HARM */
     sine_fit in, out;        /* the two channel fits (channel units) */
-    phasor_c h[SINE_MAX_HARM]; /* output harmonic k+1 over input fundamental */
+    phasor_c h[SINE_MAX_HARM]; /* output harmonic k+1 over input fundamental: the
+                                  complex ratio, NOT rotated by k times the input's
+                                  phase (so for k >= 1 it depends on where the window
+                                  starts); core/diagnose rotates it to the input's
+                                  phase before comparing with core/predict */
     double thd;              /* THD of the output channel (force or acceleration), 1 */
     phasor_c ctrl;           /* tuning only: the measured current law I/X, A/mm (else 0) */
 
