@@ -36,7 +36,9 @@ static const command commands[] = {
 static void usage(FILE *f)
 {
     fprintf(f, "usage: mountlab [--db PATH] [--port PORT] [COMMAND ARGS...]\n"
-               "With no command, opens the console (--ascii for plain ASCII plots).\n\ncommands:\n");
+               "With no command, opens the console: --ascii (plain ASCII plots), --mono (no colour),\n"
+               "--exec \"LINE; LINE\" (script lines to run at start), --bench-seconds N (run N s, report CPU).\n"
+               "\ncommands:\n");
     for (size_t i = 0; i < NCOMMANDS; i++)
         fprintf(f, "  %s\n", commands[i].summary);
     fprintf(f, "\n--port: a serial device, a pseudo-terminal path, or 'sim' (default).\n"

@@ -172,7 +172,7 @@ if [ -n "$rigport" ]; then
     ev=$(sqlite3 "$tmp/d.db" "SELECT count(*) FROM events WHERE kind = 'link'" 2>&1)
     if [ $rc -eq 1 ] && grep -q "failed: .*link lost" "$tmp/err" && [ "$ev" -ge 1 ]; then
         ok "rig killed mid-sweep: exit 1, link loss recorded"
-    else nok "rig killed mid-sweep (rc $rc, link events $ev)" "$(tail -5 "$tmp/err")"; fi
+    else nok "rig killed mid-sweep (rc $rc, link events $ev)" "$(tail -5 "$tmp/err"; echo "rig said:"; cat "$tmp/rig.err")"; fi
 else nok "mountlab rig printed no port (link loss test)"; fi
 
 # --- SIGINT stops the program: exit 1, the rig put at rest
