@@ -1079,7 +1079,12 @@ static void key_live(console *c, int k)
         }
         break;
     case 's': start_sweep(c); break;
-    case 'x': shell_stop(c->sh); say(c, TUI_WARN, "sweep stopped"); break;
+    case 'x':
+        if (v->busy) {
+            shell_stop(c->sh);
+            say(c, TUI_WARN, "sweep stopped: excitation off, coil kept at bias");
+        }
+        break;
     case 'h':
         if (v->busy && strcmp(v->state ? v->state : "", "held") == 0) {
             shell_resume(c->sh);
@@ -1386,6 +1391,14 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     shell_line(c, line);
     c->msg[0] = 0;
     c->exec = exec;
+    /* The live curves use the adopted model, as the shell's predictions do. */
+    if (review_store(c) == 0) {
+        ml_err me = {0};
+        if (store_get_adopted_model(c->st, &c->params, &c->effects, NULL, &me) != ML_OK) {
+            c->params = params_nominal();
+            c->effects = effects_none();
+        }
+    }
     double bench = c->bench_s;
     clock_t cpu0 = clock();
     loop(c, bench > 0 ? now_s() + bench : 0);
