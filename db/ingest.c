@@ -24,7 +24,9 @@
 #include <string.h>
 #include <time.h>
 
-enum msg_kind { M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_EVENT, M_END_SESSION, M_FLUSH };
+enum msg_kind {
+    M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_ABORT_STEP, M_EVENT, M_END_SESSION, M_FLUSH
+};
 
 typedef struct msg {
     enum msg_kind kind;
@@ -98,6 +100,7 @@ typedef struct writer {
     uint64_t tx_samples;
     int64_t session, run, step;
     int step_open;
+    uint64_t step_samples;          /* handed in for the open step */
     double acc[NCH_MAX][STORE_CHUNK]; /* the step's growing chunk */
     size_t acc_n;
     int acc_dirty;                  /* acc holds samples not yet written */
@@ -176,8 +179,10 @@ static ml_status take_samples(writer *w, size_t n, int discard)
         if (w->acc_n == STORE_CHUNK)
             s = write_acc(w);
     }
-    if (!discard)
+    if (!discard) {
         w->tx_samples += n;
+        w->step_samples += n;
+    }
     pthread_mutex_lock(&g->mu);
     g->rhead = (g->rhead + n) % g->rcap;
     g->rn -= n;
@@ -211,6 +216,7 @@ static ml_status handle(writer *w, msg *m)
                                  m->u.step.bias_a, m->u.step.osc_a, m->u.step.disp_amp_mm,
                                  &w->step, &w->e);
         w->step_open = s == ML_OK;
+        w->step_samples = 0;
         w->seq = 0;
         w->acc_n = 0;
         w->acc_dirty = 0;
@@ -220,6 +226,22 @@ static ml_status handle(writer *w, msg *m)
         break;
     case M_END_STEP:
         s = close_step(w, m->u.end.has ? &m->u.end.r : NULL);
+        break;
+    case M_ABORT_STEP:
+        /* Everything of the step, committed or not: the deletion commits
+         * with this transaction, so a crash leaves the step either as it
+         * was (a partial window, never ended) or gone - never half-deleted. */
+        if (w->step_open) {
+            s = store_delete_step(w->st, w->step, &w->e);
+            w->step_open = 0;
+            w->acc_n = 0;
+            w->acc_dirty = 0;
+            if (s == ML_OK) {
+                pthread_mutex_lock(&g->mu);
+                g->st.aborted += w->step_samples;
+                pthread_mutex_unlock(&g->mu);
+            }
+        }
         break;
     case M_EVENT:
         s = store_add_event(w->st, w->session, m->u.ev.kind, m->u.ev.t_s, m->u.ev.text, &w->e);
@@ -655,6 +677,15 @@ ml_status ingest_end_step(ingest *g, const store_result *r, ml_err *e)
     m.u.end.has = r != NULL;
     if (r)
         m.u.end.r = *r;
+    g->p_step = 0;
+    return post(g, &m, 0, e);
+}
+
+ml_status ingest_abort_step(ingest *g, ml_err *e)
+{
+    if (!g->p_step)
+        return ml_err_set(e, ML_EINVAL, "ingest: no step to abort");
+    msg m = {.kind = M_ABORT_STEP};
     g->p_step = 0;
     return post(g, &m, 0, e);
 }

@@ -5,10 +5,15 @@
  * it (session, run and step boundaries, samples, results, events) through a
  * bounded queue and writes it in transactions committed at least every
  * commit_ms (default 100 ms) and sooner once commit_samples are pending
- * (bounding the size, hence the duration, of a commit), so a crash, a SIGKILL or a power cut loses at
- * most the last interval (synchronous=FULL: a commit is on disk).  Samples
- * are gathered into chunks of STORE_CHUNK per step; the growing last chunk is
- * rewritten at each commit, so chunks stay ~1000 samples at any rate.
+ * (bounding the size, hence the duration, of a commit), so a crash, a
+ * SIGKILL or a power cut loses at most the last interval (synchronous=FULL:
+ * a commit is on disk).  A step's samples are written as they are handed
+ * in, not when the step ends: a kill in the middle of a step keeps its
+ * window up to the last commit, as a step never ended (no window times, no
+ * result).  A step that must be recorded again is dropped whole with
+ * ingest_abort_step.  Samples are gathered into chunks of STORE_CHUNK per
+ * step; the growing last chunk is rewritten at each commit, so chunks stay
+ * ~1000 samples at any rate.
  *
  * Memory is bounded: the queue holds at most queue_samples samples and
  * queue_msgs messages; when full, the producer waits up to block_ms (default
@@ -27,7 +32,7 @@
  *     ingest_begin_run(g, 1, TEST_STIFFNESS, "5..80 Hz, 16 log", &e);
  *     ingest_begin_step(g, 1, 5.0, 1.0, 0.0, 0.05, &e);
  *     ingest_samples(g, t, i, x, f, NULL, n, &e);      // as they arrive
- *     ingest_end_step(g, &result, &e);
+ *     ingest_end_step(g, &result, &e);   // or ingest_abort_step(g, &e): drop it
  *     ingest_end_session(g, &e);
  *     ingest_stop(g, &e);
  */
@@ -55,7 +60,8 @@ typedef struct ingest_stats {
     size_t queued_msgs;         /* waiting in the queue */
     size_t queued_samples;
     uint64_t received;          /* samples handed in */
-    uint64_t committed;         /* samples durable in the store */
+    uint64_t committed;         /* samples durable in the store (aborted ones included) */
+    uint64_t aborted;           /* samples of aborted steps, deleted again */
     uint64_t commits;
     double last_latency_s;      /* oldest arrival to durable, last commit */
     double max_latency_s;       /* the worst so far */
@@ -83,6 +89,12 @@ ml_status ingest_samples(ingest *g, const double *t, const double *current_a,
                          const double *const *extra, size_t n, ml_err *e);
 /* Close the current step; r (copied) may be NULL. */
 ml_status ingest_end_step(ingest *g, const store_result *r, ml_err *e);
+/* Drop the current step (a retaken window): the writer deletes its row and
+ * every sample of it - also those already committed - in its transaction
+ * (store_delete_step), so after the next commit nothing of it is left, and
+ * the same step_no may be begun again.  A crash before that commit leaves
+ * the step as it was last committed.  ML_EINVAL when no step is open. */
+ml_status ingest_abort_step(ingest *g, ml_err *e);
 ml_status ingest_event(ingest *g, store_event_kind kind, double t_s, const char *text, ml_err *e);
 ml_status ingest_end_session(ingest *g, ml_err *e);
 /* Wait until everything handed in so far is committed. */

@@ -700,6 +700,31 @@ ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err 
     return store_end_auto(st, began, s, e);
 }
 
+ml_status store_delete_step(store *st, int64_t step, ml_err *e)
+{
+    /* Explicit rather than by ON DELETE CASCADE, so it holds on a
+     * connection with foreign keys off too. */
+    static const char *const sql[] = {
+        "DELETE FROM samples WHERE step_id = ?1",
+        "DELETE FROM results WHERE step_id = ?1",
+        "DELETE FROM steps WHERE id = ?1",
+    };
+    int began;
+    ml_status s = store_begin_auto(st, &began, e);
+    for (size_t k = 0; s == ML_OK && k < sizeof sql / sizeof *sql; k++) {
+        sqlite3_stmt *q;
+        s = store_prep(st, sql[k], &q, e);
+        if (s != ML_OK)
+            break;
+        sqlite3_bind_int64(q, 1, step);
+        s = store_done(st, q, "delete step", e);
+        if (s == ML_OK && k == 2 && sqlite3_changes(st->db) == 0)
+            s = ml_err_set(e, ML_ENOTFOUND, "delete step: no step %lld", (long long)step);
+        sqlite3_finalize(q);
+    }
+    return store_end_auto(st, began, s, e);
+}
+
 ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id,
                           ml_err *e)
 {

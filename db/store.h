@@ -168,6 +168,10 @@ ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *
 struct store_result;
 ml_status store_end_step(store *st, int64_t step, const struct store_result *r, ml_err *e);
 
+/* Delete a step with its samples and results (a live recording's retaken
+ * window: db/ingest's ingest_abort_step).  ML_ENOTFOUND for an unknown id. */
+ml_status store_delete_step(store *st, int64_t step, ml_err *e);
+
 /* The id of step step_no of run run_no of a session (e.g. to attach results
  * to an imported session). */
 ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id,

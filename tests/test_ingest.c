@@ -9,7 +9,9 @@
  * reported to the next call; a recorder SIGKILLed mid-stream leaves a
  * consistent file holding at least everything it had flushed, as a prefix,
  * and a reader in another process sees the recording grow meanwhile; a
- * reader connection in the recording process sees it too.
+ * reader connection in the recording process sees it too; an aborted
+ * (retaken) step leaves nothing behind, whether its samples were committed
+ * already or not, and the step recorded again is its only copy.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -372,6 +374,86 @@ static void test_sigkill_recorder(void **state)
     store_close(st);
 }
 
+/* Scenario: a step retaken twice - once after part of it was committed
+ * (the deletion must come with a later commit), once before any commit -
+ * and each time recorded again under the same step number; a kill after
+ * the aborts' commit finds only the final copies. */
+static void test_abort_step(void **state)
+{
+    (void)state;
+    const char *path = tmp_path("abort.db");
+    ingest *g;
+    ml_err e = {0};
+    assert_int_equal(ingest_start(&g, path, NULL, &e), ML_OK);
+    store_session_spec sp = {.operator_ = "retake", .nextra = 1, .extra_name = {"accel_ms2"}};
+    int64_t sid;
+    assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
+    assert_int_equal(ingest_begin_run(g, 1, TEST_ACTUATOR, "retakes", &e), ML_OK);
+    assert_int_equal(ingest_abort_step(g, &e), ML_EINVAL); /* no step open */
+    store_result r = {.tf = 9 + 1 * I, .tf_se = 0.01, .derived = 9.05};
+    /* step 1 whole: samples 0..1500 */
+    assert_int_equal(ingest_begin_step(g, 1, 10, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(feed(g, 0, 1500, 1, &e), ML_OK);
+    assert_int_equal(ingest_end_step(g, &r, &e), ML_OK);
+    /* step 2: 2500 samples committed, then aborted, then 2000 others */
+    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(feed(g, 1500, 4000, 1, &e), ML_OK);
+    assert_int_equal(ingest_flush(g, &e), ML_OK);
+    assert_int_equal(count(path, "SELECT sum(n) FROM samples"), 4000);
+    assert_int_equal(ingest_abort_step(g, &e), ML_OK);
+    assert_int_equal(ingest_abort_step(g, &e), ML_EINVAL);
+    assert_int_equal(ingest_samples(g, NULL, NULL, NULL, NULL, NULL, 1, &e), ML_EINVAL);
+    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(feed(g, 10000, 12000, 1, &e), ML_OK);
+    assert_int_equal(ingest_end_step(g, &r, &e), ML_OK);
+    /* step 3: aborted before anything of it was committed */
+    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(feed(g, 20000, 20700, 1, &e), ML_OK);
+    assert_int_equal(ingest_abort_step(g, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(feed(g, 30000, 31200, 1, &e), ML_OK);
+    assert_int_equal(ingest_end_step(g, NULL, &e), ML_OK);
+    assert_int_equal(ingest_flush(g, &e), ML_OK);
+    ingest_stats s;
+    ingest_get_stats(g, &s);
+    assert_int_equal(s.received, 1500 + 2500 + 2000 + 700 + 1200);
+    assert_int_equal(s.aborted, 2500 + 700);
+    assert_int_equal(s.last_code, ML_OK);
+    /* the file as a kill now would leave it: the aborts are committed */
+    assert_int_equal(count(path, "SELECT count(*) FROM steps"), 3);
+    assert_int_equal(count(path, "SELECT sum(n) FROM samples"), 1500 + 2000 + 1200);
+    assert_int_equal(count(path, "SELECT count(*) FROM results"), 2);
+    assert_int_equal(ingest_end_session(g, &e), ML_OK);
+    assert_int_equal(ingest_stop(g, &e), ML_OK);
+
+    store *st;
+    assert_int_equal(store_open(&st, path, STORE_READONLY, &e), ML_OK);
+    dataset *d;
+    assert_int_equal(store_load_session(st, sid, &d, &e), ML_OK);
+    assert_int_equal(d->nruns, 1);
+    assert_int_equal(d->runs[0].nsteps, 3);
+    const size_t first[3] = {0, 10000, 30000}, n[3] = {1500, 2000, 1200};
+    for (int k = 0; k < 3; k++) {
+        const ds_step *p = &d->runs[0].steps[k];
+        assert_int_equal(p->step_no, k + 1);
+        assert_int_equal(p->n, n[k]);
+        for (size_t m = 0; m < p->n; m++) {
+            double v[5];
+            sample(first[k] + m, v);
+            if (p->t[m] != v[0] || p->force_n[m] != v[3] || p->extra[0][m] != v[4])
+                fail_msg("step %d sample %zu is not the %zu-th handed in", k + 1, m, first[k] + m);
+        }
+    }
+    ds_free(d);
+    store_detail *det;
+    assert_int_equal(store_get_detail(st, sid, &det, &e), ML_OK);
+    assert_int_equal(det->runs[0].steps[1].has_result, 1);
+    assert_true(det->runs[0].steps[1].t0 == 10000 * 1e-3); /* the window of the second copy */
+    assert_true(det->runs[0].steps[1].t1 == 11999 * 1e-3);
+    store_detail_free(det);
+    store_close(st);
+}
+
 /* Scenario: the console's review connection (read-only, this process)
  * watches a recording grow while the writer thread keeps writing. */
 static void test_reader_during_recording(void **state)
@@ -411,6 +493,7 @@ int main(void)
         cmocka_unit_test(test_periodic_commit),
         cmocka_unit_test(test_writer_failure),
         cmocka_unit_test(test_sigkill_recorder),
+        cmocka_unit_test(test_abort_step),
         cmocka_unit_test(test_reader_during_recording),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

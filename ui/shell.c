@@ -68,6 +68,12 @@ struct shell {
 
     double *bt, *bi, *bx, *bf, *ba;  /* the step being recorded */
     size_t bn, bcap;
+    size_t bsent;              /* ... of which handed to the recorder */
+    int accel;                 /* the session records accel_ms2 (the rig has it) */
+    sweep_setpoints run_sp;    /* the open run's set-points (its steps vary freq_hz) */
+    int step_open;             /* a step is begun in the recorder, not ended: */
+    int win_run, win_step;     /*  its numbers and set-points */
+    sweep_setpoints win_sp;
 
     pend pend[MAX_PEND];
     int npend;
@@ -168,6 +174,12 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         .effects = &sh->eff,
         .model_id = sh->model_id,
     };
+    /* the plunger test's output; recorded whenever the rig has the channel */
+    if (d && (d->caps & PROTO_CAP_ACCEL)) {
+        spec.nextra = 1;
+        spec.extra_name[0] = "accel_ms2";
+    }
+    sh->accel = spec.nextra == 1;
     return ingest_begin_session(sh->g, &spec, &sh->session, e);
 }
 
@@ -241,6 +253,105 @@ static void send_cmd(shell *sh, const sweep_action *a)
 
 /* ---- steps ------------------------------------------------------------ */
 
+/* The recorder failed: the program cannot go on (what is committed stays). */
+static ml_status abort_window(shell *sh, ml_err *e);
+
+static void record_failed(shell *sh, const ml_err *e)
+{
+    ml_err ae = {0};
+    remember_error(sh, e);
+    abort_window(sh, &ae); /* when the writer is only behind, not stopped */
+    sweep_fail(sh->sw, ML_EDB, e->msg, host_s(sh));
+}
+
+/* Hand the window's samples not handed yet to the recorder. */
+static ml_status stream_window(shell *sh, ml_err *e)
+{
+    if (!sh->step_open || sh->bsent >= sh->bn)
+        return ML_OK;
+    size_t k = sh->bsent, n = sh->bn - k;
+    const double *extra[1] = {sh->ba + k};
+    ml_status st = ingest_samples(sh->g, sh->bt + k, sh->bi + k, sh->bx + k, sh->bf + k,
+                                  sh->accel ? extra : NULL, n, e);
+    if (st == ML_OK)
+        sh->bsent = sh->bn;
+    return st;
+}
+
+/* Drop the step open in the recorder, committed samples and all: its window
+ * restarts (a retake, a resume after hold) or never completes (the program
+ * stopped or failed first). */
+static ml_status abort_window(shell *sh, ml_err *e)
+{
+    if (!sh->step_open)
+        return ML_OK;
+    sh->step_open = 0;
+    return ingest_abort_step(sh->g, e);
+}
+
+/* Begin the recorder's step with these numbers and set-points. */
+static ml_status open_window(shell *sh, int run_no, int step_no, const sweep_setpoints *sp, ml_err *e)
+{
+    ml_status st = abort_window(sh, e);
+    if (st == ML_OK)
+        st = ingest_begin_step(sh->g, step_no, sp->freq_hz, sp->bias_a, sp->osc_a, sp->amp_mm, e);
+    if (st != ML_OK)
+        return st;
+    sh->step_open = 1;
+    sh->win_run = run_no;
+    sh->win_step = step_no;
+    sh->win_sp = *sp;
+    sh->bsent = 0;
+    return ML_OK;
+}
+
+/* The first sample of a window (SWEEP_IN_FIRST): a fresh step, or the same
+ * step again - then what was recorded of it is dropped first.  The engine
+ * numbers a step when it completes: this one will be step_no + 1 of the
+ * open run, at the run's set-points and the step's frequency. */
+static void begin_window(shell *sh)
+{
+    sh->bn = 0;
+    sh->bsent = 0;
+    if (!sh->g || !sh->run_open)
+        return;
+    sweep_progress pr;
+    sweep_get_progress(sh->sw, &pr);
+    sweep_setpoints sp = sh->run_sp;
+    sp.freq_hz = pr.step_freq_hz;
+    ml_err e = {0};
+    if (open_window(sh, pr.run_no, pr.step_no + 1, &sp, &e) != ML_OK)
+        record_failed(sh, &e);
+}
+
+static int same_setpoints(const sweep_setpoints *a, const sweep_setpoints *b)
+{
+    return a->freq_hz == b->freq_hz && a->bias_a == b->bias_a && a->osc_a == b->osc_a && a->amp_mm == b->amp_mm;
+}
+
+/* The window is complete: the rest of its samples and its result to the
+ * recorder.  Should the streamed step not be this one (never so far: a
+ * guard against the engine's numbering changing), it is recorded afresh
+ * from the in-memory copy, whole. */
+static void record_step(shell *sh, const sweep_action *a, const store_result *r)
+{
+    if (!sh->g || !sh->run_open)
+        return;
+    ml_err e = {0};
+    ml_status st = ML_OK;
+    if (!sh->step_open || sh->win_run != a->run_no || sh->win_step != a->step_no ||
+        !same_setpoints(&sh->win_sp, &a->sp))
+        st = open_window(sh, a->run_no, a->step_no, &a->sp, &e);
+    if (st == ML_OK)
+        st = stream_window(sh, &e);
+    if (st == ML_OK) {
+        sh->step_open = 0;
+        st = ingest_end_step(sh->g, r, &e);
+    }
+    if (st != ML_OK)
+        record_failed(sh, &e);
+}
+
 static void analyse_step(shell *sh, const sweep_action *a)
 {
     shell_result r;
@@ -280,19 +391,7 @@ static void analyse_step(shell *sh, const sweep_action *a)
             record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
         }
     }
-    if (sh->g && sh->run_open) {
-        ml_err se = {0};
-        ml_status st = ingest_begin_step(sh->g, a->step_no, a->sp.freq_hz, a->sp.bias_a, a->sp.osc_a,
-                                         a->sp.amp_mm, &se);
-        if (st == ML_OK && sh->bn)
-            st = ingest_samples(sh->g, sh->bt, sh->bi, sh->bx, sh->bf, NULL, sh->bn, &se);
-        if (st == ML_OK)
-            st = ingest_end_step(sh->g, have_fit ? &sr : NULL, &se);
-        if (st != ML_OK) {
-            remember_error(sh, &se);
-            sweep_fail(sh->sw, ML_EDB, se.msg, host_s(sh));
-        }
-    }
+    record_step(sh, a, have_fit ? &sr : NULL);
     if (sh->nres == sh->rescap) {
         size_t cap = sh->rescap ? 2 * sh->rescap : 64;
         shell_result *p = realloc(sh->res, cap * sizeof *p);
@@ -310,10 +409,15 @@ static void analyse_step(shell *sh, const sweep_action *a)
 static void begin_run(shell *sh, const sweep_action *a)
 {
     sh->run_test = a->sp.test;
+    sh->run_sp = a->sp;
     sh->run_open = 0;
     if (!sh->g)
         return;
     ml_err e = {0};
+    if (abort_window(sh, &e) != ML_OK) { /* none is open between runs; a guard */
+        record_failed(sh, &e);
+        return;
+    }
     char plan[160];
     snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)", mount_test_name(a->sp.test),
              a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
@@ -347,6 +451,8 @@ static void sync_step_ids(shell *sh)
 static void finished(shell *sh)
 {
     ml_err e = {0};
+    if (abort_window(sh, &e) != ML_OK) /* the program ended inside a window */
+        remember_error(sh, &e);
     sync_step_ids(sh);
     sh->prog_status = sweep_status(sh->sw, &e);
     snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
@@ -368,7 +474,7 @@ static void handle(shell *sh, const sweep_action *a)
         break;
     case SWEEP_ACT_STEP:
         analyse_step(sh, a);
-        sh->bn = 0;
+        sh->bn = sh->bsent = 0;
         sh->flags |= SHELL_STATE;
         break;
     case SWEEP_ACT_RUN_END:
@@ -482,6 +588,7 @@ void shell_free(shell *sh)
     link_close(sh->ln);
     if (sh->g) {
         ml_err e = {0};
+        abort_window(sh, &e); /* the rig would not go to rest in time */
         if (sh->session)
             ingest_end_session(sh->g, &e);
         ingest_stop(sh->g, &e);
@@ -509,7 +616,7 @@ static void take_samples(shell *sh)
                 sh->rn++;
             int in = sweep_on_sample(sh->sw, &s);
             if (in == SWEEP_IN_FIRST)
-                sh->bn = 0;
+                begin_window(sh);
             if (in) {
                 if (sh->bn == sh->bcap && grow_buffer(sh) != ML_OK) {
                     sweep_fail(sh->sw, ML_ENOMEM, "out of memory for a step's samples", host_s(sh));
@@ -524,6 +631,11 @@ static void take_samples(shell *sh)
             }
             drain(sh);
         }
+        /* this batch's part of the window to the recorder, now: a kill loses
+           at most what its writer has not committed yet */
+        ml_err e = {0};
+        if (stream_window(sh, &e) != ML_OK)
+            record_failed(sh, &e);
         sh->flags |= SHELL_SAMPLES;
     }
 }
