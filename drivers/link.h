@@ -102,7 +102,8 @@ typedef struct link_ack {
     ml_status status;    /* ML_OK; ML_EINTERLOCK/ML_ERANGE/ML_EINVAL refused by the rig;
                             ML_ETIMEOUT no ack after PROTO_RETRIES resends; ML_ELINK link lost */
     proto_status rig_status; /* the rig's own code (PROTO_ST_OK when not refused) */
-    double t_effect;     /* rig time (s) of the first sample with the command in effect */
+    double t_effect;     /* rig time (s) of the first sample with the command in effect;
+                            NAN when the command failed (timeout, link lost) */
     double detail;       /* on refusal: the limit that refused it (A, mm, Hz) */
 } link_ack;
 
