@@ -37,7 +37,7 @@ struct ml_link {
     link_state state;
     proto_desc desc;
     int have_desc, was_up;
-    ml_status fatal;       /* a handshake refusal (version) that reopening cannot fix */
+    ml_status fatal;       /* a loss reopening cannot fix: a version refusal, a hung-up pty */
     ml_err loss;           /* why the link went LOST */
     proto_decoder dec;
     proto_seq rxseq;
@@ -373,6 +373,10 @@ static int read_input(ml_link *l, double now, ml_err *e)
         ml_err re = {0};
         ssize_t n = transport_read(l, buf, sizeof buf, &re);
         if (n < 0) {
+            /* A pty whose other end closed is gone for good: the kernel hands
+             * its name to the next terminal opened, which is not our rig. */
+            if (l->kind == T_PTY)
+                l->fatal = re.code;
             ev |= go_lost(l, now, re.code, re.msg);
             if (e)
                 *e = l->loss;

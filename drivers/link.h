@@ -24,6 +24,9 @@
  * PROTO_LINK_TIMEOUT_S (0.5 s: a dead rig is reported within 1 s) or the
  * port hung up or failed; while LOST, link_poll tries to reopen the same
  * port every LINK_REOPEN_S and redoes the handshake (CONNECTING, then UP).
+ * Not so a pseudo-terminal whose other end has closed: the kernel gives its
+ * name to the next terminal anyone opens, which is not our rig, so that
+ * loss is final (a new `mountlab rig` has a new path: link_open it).
  * A HELLO puts the rig in its safe state (no drive, not streaming), so after
  * a reconnect the caller re-sends its set-points and STREAM: a state change
  * to UP is the cue.

@@ -505,6 +505,19 @@ static void test_rig_process_killed_reported(void **st)
     /* commands now fail at once rather than hang */
     proto_cmd c = link_cmd_stream(0);
     assert_int_equal(link_send(l, &c, NULL, &e), ML_ELINK);
+    /* and the dead pty's name is never reopened: a new pty (often given the
+     * same name by the kernel) belongs to someone else */
+    int m2, k2;
+    char p2[128];
+    assert_int_equal(pty_open_pair(&m2, &k2, p2, sizeof p2, &e), ML_OK);
+    fprintf(stderr, "# new pty %s after the rig's %s\n", p2, path);
+    run_for(l, LINK_REOPEN_S * 3, NULL, 0, NULL);
+    assert_int_equal(link_state_of(l), LINK_LOST);
+    assert_int_equal(link_fd(l), -1);
+    uint8_t junk[64];
+    assert_int_equal(pty_read(m2, junk, sizeof junk, NULL), 0); /* no HELLO sent to a stranger */
+    pty_close(m2);
+    pty_close(k2);
     link_close(l);
 }
 
