@@ -17,7 +17,8 @@ start_rig() { # args: extra options; sets rigpid and port
     rigpid=$!
     port=""
     for _ in $(seq 1 50); do
-        port=$(sed -n '1s/^port //p' "$tmp/rig.out")
+        # only a complete line: a read can land between the bytes of the write
+        [ "$(head -n 1 "$tmp/rig.out" | wc -l)" -eq 1 ] && port=$(sed -n '1s/^port //p' "$tmp/rig.out")
         [ -n "$port" ] && break
         sleep 0.1
     done

@@ -29,7 +29,9 @@ start_rig() {
     rigpid=$!
     i=0; rigport=""
     while [ $i -lt 50 ] && [ -z "$rigport" ]; do
-        rigport=$(awk '$1 == "port" { print $2; exit }' "$tmp/rig.out" 2>/dev/null)
+        # only a complete line: a read can land between the bytes of the write
+        [ "$(tail -c 1 "$tmp/rig.out" 2>/dev/null | od -An -tx1 | tr -d ' ')" = 0a ] &&
+            rigport=$(awk '$1 == "port" { print $2; exit }' "$tmp/rig.out" 2>/dev/null)
         [ -z "$rigport" ] && sleep 0.1
         i=$((i + 1))
     done
