@@ -10,6 +10,8 @@
 #ifndef ML_CLI_H
 #define ML_CLI_H
 
+#include <stdio.h>
+
 #include "core/ml_err.h"
 
 typedef struct cli_ctx {
@@ -45,6 +47,10 @@ int cli_fail(const ml_err *e);
 
 /* Print "mountlab CMD: <msg>" for a usage error and return 2. */
 int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* Write s to f as a JSON string literal, quotes included (", \ and control
+ * characters escaped). */
+void cli_json_str(FILE *f, const char *s);
 
 /* Parse a finite number argument for option opt; on failure prints a message
  * naming opt and returns -1. */

@@ -120,20 +120,6 @@ static phasor_step *analyse(const dataset *d, identify_what what, size_t *n, ml_
     return ps;
 }
 
-static void json_str(FILE *f, const char *s)
-{
-    fputc('"', f);
-    for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
-        if (*c == '"' || *c == '\\')
-            fprintf(f, "\\%c", *c);
-        else if (*c < 0x20)
-            fprintf(f, "\\u%04x", *c);
-        else
-            fputc(*c, f);
-    }
-    fputc('"', f);
-}
-
 /* The report as JSON into a malloc'ed string (stored and printed). */
 static char *report_json(const identify_result *r, size_t nsteps, long long model)
 {
@@ -176,7 +162,7 @@ static char *report_json(const identify_result *r, size_t nsteps, long long mode
     for (int i = 0; i < PARAM_COUNT; i++)
         if (r->role[i] == IDENTIFY_FIXED) {
             fprintf(f, "%s\"%s\": ", sep, params_table[i].name);
-            json_str(f, r->why[i]);
+            cli_json_str(f, r->why[i]);
             sep = ", ";
         }
     fprintf(f, "}, \"gap\": %.6g, \"gap_before\": %.6g, \"steps\": %zu, \"model\": %lld}",

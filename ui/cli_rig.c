@@ -127,20 +127,6 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
     return 0;
 }
 
-static void json_str(const char *s)
-{
-    putchar('"');
-    for (; *s; s++) {
-        if (*s == '"' || *s == '\\')
-            printf("\\%c", *s);
-        else if ((unsigned char)*s < 0x20)
-            printf("\\u%04x", (unsigned char)*s);
-        else
-            putchar(*s);
-    }
-    putchar('"');
-}
-
 int cli_probe(cli_ctx *c, int argc, char **argv)
 {
     double seconds = 3;
@@ -196,7 +182,7 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
     double rate = n > 1 && t_last > t_first ? (double)(n - 1) / (t_last - t_first) : 0;
     if (json) {
         printf("{\"rig\": {\"firmware\": ");
-        json_str(d->fw);
+        cli_json_str(stdout, d->fw);
         printf(", \"rate_hz\": %u, \"channels\": %u, \"accel\": %s, \"controller_sections\": %u, "
                "\"max_batch\": %u, \"tests\": [",
                d->rate_hz, d->nchannels, d->caps & PROTO_CAP_ACCEL ? "true" : "false", d->sos_max, d->max_batch);

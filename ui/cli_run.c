@@ -85,21 +85,6 @@ static int refuse(const ml_err *e)
 
 static double deg(double complex z) { return carg(z) * 180.0 / M_PI; }
 
-static void print_json_string(const char *s)
-{
-    putchar('"');
-    for (; *s; s++) {
-        unsigned char c = (unsigned char)*s;
-        if (c == '"' || c == '\\')
-            printf("\\%c", c);
-        else if (c < 0x20)
-            printf("\\u%04x", c);
-        else
-            putchar(c);
-    }
-    putchar('"');
-}
-
 /* The GM requirement check (core/gmreq, thesis Figure 2-15) of one
  * stiffness run, from its step results: the criteria with a number are
  * pass/fail with the figures; the others print nothing here. */
@@ -175,7 +160,7 @@ static void print_json(const shell *sh, int code, const ml_err *e)
     shell_get_status(sh, &ss);
     printf("{\"session\": %lld, \"exit\": %d, \"error\": ", (long long)ss.session_id, code);
     if (code)
-        print_json_string(e->msg);
+        cli_json_str(stdout, e->msg);
     else
         printf("null");
     printf(", \"runs\": [");
@@ -218,7 +203,7 @@ static void print_json(const shell *sh, int code, const ml_err *e)
             continue;
         printf("%s{\"level\": \"%s\", \"line\": %d, \"text\": ", first ? "" : ", ", sweep_level_name(ev->level),
                ev->line);
-        print_json_string(ev->text);
+        cli_json_str(stdout, ev->text);
         printf("}");
         first = 0;
     }

@@ -107,20 +107,6 @@ static ml_status read_csv(const char *path, dataset **d, ml_err *e)
     return s;
 }
 
-static void json_str(FILE *f, const char *s)
-{
-    fputc('"', f);
-    for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
-        if (*c == '"' || *c == '\\')
-            fprintf(f, "\\%c", *c);
-        else if (*c < 0x20)
-            fprintf(f, "\\u%04x", *c);
-        else
-            fputc(*c, f);
-    }
-    fputc('"', f);
-}
-
 static int open_store(cli_ctx *c, store **st, ml_err *e)
 {
     const char *path = cli_db_path(c, e);
@@ -319,11 +305,11 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         printf("[");
         for (size_t i = 0; i < n; i++) {
             printf("%s{\"session\": %lld, \"started\": ", i ? ",\n " : "", (long long)ls[i].id);
-            json_str(stdout, ls[i].started_iso);
+            cli_json_str(stdout, ls[i].started_iso);
             printf(", \"operator\": ");
-            json_str(stdout, ls[i].operator_);
+            cli_json_str(stdout, ls[i].operator_);
             printf(", \"runs\": %d, \"note\": ", ls[i].nruns);
-            json_str(stdout, ls[i].note);
+            cli_json_str(stdout, ls[i].note);
             printf("}");
         }
         printf("]\n");
