@@ -21,11 +21,11 @@
 sweep_interlock sweep_interlock_default(void)
 {
     sweep_interlock il = {
-        .coil_rating_a = 2.6,
-        .gap_close_a = 2.0,
-        .shaker_max_mm = 2.0,
-        .freq_min_hz = 0.1,
-        .freq_max_hz = 250.0,
+        .coil_rating_a = SWEEP_IL_COIL_A,
+        .gap_close_a = SWEEP_IL_GAP_A,
+        .shaker_max_mm = SWEEP_IL_SHAKER_MM,
+        .freq_min_hz = SWEEP_IL_FREQ_MIN_HZ,
+        .freq_max_hz = SWEEP_IL_FREQ_MAX_HZ,
     };
     return il;
 }

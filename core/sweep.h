@@ -73,6 +73,14 @@ typedef struct sweep_interlock {
     double freq_max_hz;     /*  always allowed) */
 } sweep_interlock;
 
+/* The table's values, as constants for code that needs them at compile
+ * time (the virtual rig's firmware tables). */
+#define SWEEP_IL_COIL_A 2.6
+#define SWEEP_IL_GAP_A 2.0
+#define SWEEP_IL_SHAKER_MM 2.0
+#define SWEEP_IL_FREQ_MIN_HZ 0.1
+#define SWEEP_IL_FREQ_MAX_HZ 250.0
+
 /* The table: coil 2.6 A, gap 2.0 A, shaker 2 mm, 0.1..250 Hz.  physics.md
  * names no gap-closing current; 2.0 A sits above the largest the thesis and
  * the shared data drive (1.5 A bias + 0.4 A = 1.9 A) and below the rating. */

@@ -39,15 +39,18 @@
 #include "core/effects.h"
 #include "core/ml_err.h"
 #include "core/params.h"
+#include "core/sweep.h"
 #include "drivers/proto.h"
 
 #define RIG_RATE_DEFAULT 10000.0 /* Hz */
 #define RIG_BATCH 25             /* samples per SAMPLES frame */
-#define RIG_COIL_A 2.6           /* coil continuous rating, A */
-#define RIG_GAP_A 2.2            /* bias + oscillation that closes the air gap, A */
-#define RIG_TRAVEL_MM 2.0        /* shaker amplitude limit, mm */
-#define RIG_PLUNGER_MM 3.0       /* plunger travel limit, mm */
-#define RIG_FREQ_MAX_HZ 500.0    /* highest excitation frequency, Hz */
+/* The hard limits are the project's one interlock table (core/sweep.h), so
+ * the firmware refuses exactly what the script checker and the console do. */
+#define RIG_COIL_A SWEEP_IL_COIL_A         /* coil continuous rating, A */
+#define RIG_GAP_A SWEEP_IL_GAP_A           /* bias + oscillation that closes the air gap, A */
+#define RIG_TRAVEL_MM SWEEP_IL_SHAKER_MM   /* shaker amplitude limit, mm */
+#define RIG_FREQ_MAX_HZ SWEEP_IL_FREQ_MAX_HZ /* highest excitation frequency, Hz */
+#define RIG_PLUNGER_MM 3.0       /* plunger travel limit, mm (the rig's own trip) */
 #define RIG_RANGE_A 4.0          /* ADC full scale: current +-4 A */
 #define RIG_RANGE_MM 2.5         /* displacement +-2.5 mm */
 #define RIG_RANGE_N 500.0        /* force +-500 N */

@@ -128,11 +128,11 @@ static void test_commands_acked_and_refused(void **st)
     c = link_cmd_value(PROTO_SET_BIAS, 3.0); /* above the coil rating */
     assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_ERANGE);
     assert_true(a.detail == RIG_COIL_A);
-    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.9));
-    c = link_cmd_value(PROTO_SET_OSC, 0.5); /* 2.4 A: over the gap current, within the rating */
+    cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 1.7));
+    c = link_cmd_value(PROTO_SET_OSC, 0.5); /* 2.2 A: over the gap current, within the rating */
     assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINTERLOCK);
     assert_true(a.detail == RIG_GAP_A);
-    c = link_cmd_value(PROTO_SET_OSC, 0.8); /* 2.7 A: over the coil rating */
+    c = link_cmd_value(PROTO_SET_OSC, 1.0); /* 2.7 A: over the coil rating */
     assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_ERANGE);
     c = link_cmd_value(PROTO_SET_FREQ, NAN);
     assert_int_equal(link_command(l, &c, 3.0, &a, &e), ML_EINVAL);

@@ -136,8 +136,8 @@ static void test_interlock_table(void **st)
         {PROTO_SET_OSC, 1.0, PROTO_ST_INTERLOCK, 1.0},      /* osc == bias */
         {PROTO_SET_OSC, 0.6, PROTO_ST_OK, 0},
         {PROTO_SET_BIAS, 0.5, PROTO_ST_INTERLOCK, 0.6},     /* bias may not drop under osc */
-        {PROTO_SET_BIAS, 1.7, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* 1.7 + 0.6 > 2.2 */
-        {PROTO_SET_BIAS, 1.5, PROTO_ST_OK, 0},
+        {PROTO_SET_BIAS, 1.5, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* 1.5 + 0.6 >= 2.0 */
+        {PROTO_SET_BIAS, 1.3, PROTO_ST_OK, 0},
         {PROTO_SET_SHAKER, 2.5, PROTO_ST_RANGE, RIG_TRAVEL_MM},
         {PROTO_SET_SHAKER, 0.5, PROTO_ST_OK, 0},
         {PROTO_SET_FREQ, 600, PROTO_ST_RANGE, RIG_FREQ_MAX_HZ},
@@ -249,7 +249,7 @@ static void test_noise_levels_and_quantisation(void **st)
 }
 
 /* magnetic_stiffness hidden at its largest (k_mag = 20 N/mm) makes the
- * plunger unstable at 1.9 A bias (k_s - k_mag*i^2 + A_s^2/(C1+C2) < 0): the
+ * plunger unstable at 1.8 A bias (k_s - k_mag*i^2 + A_s^2/(C1+C2) < 0): the
  * plunger runs away, the rig trips on plunger travel and turns the drive off. */
 static void test_travel_limit_trips(void **st)
 {
@@ -259,7 +259,7 @@ static void test_travel_limit_trips(void **st)
     c_open(&c, r);
     assert_int_equal(c_cmd(&c, PROTO_SET_TEST, 1, TEST_ACTUATOR).status, PROTO_ST_OK);
     assert_int_equal(c_cmd(&c, PROTO_SET_FREQ, 2, 10).status, PROTO_ST_OK);
-    assert_int_equal(c_cmd(&c, PROTO_SET_BIAS, 3, 1.9).status, PROTO_ST_OK);
+    assert_int_equal(c_cmd(&c, PROTO_SET_BIAS, 3, 1.8).status, PROTO_ST_OK);
     assert_int_equal(c_cmd(&c, PROTO_SET_OSC, 4, 0.1).status, PROTO_ST_OK);
     proto_frame f;
     int travel = 0;
