@@ -55,15 +55,7 @@
 #include "ui/shell.h"
 #include "ui/tui.h"
 #include "ui/views.h"
-
-#define CONSOLE_FRAME_MS 33      /* at most 30 redraws a second */
-#define CONSOLE_IDLE_MS 250      /* wait when nothing is pending */
-#define CONSOLE_SCOPE_MAX 65536  /* samples copied for the scope at most */
-#define CONSOLE_MODEL_N 160      /* points of the model curve */
-#define CONSOLE_MAX_PTS 1024     /* Bode points shown */
-#define CONSOLE_HIST 32          /* command-line history */
-
-enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
+#include "ui/console.h"
 
 /* ---- the key table: dispatch and help from one source ----------------- */
 
@@ -133,77 +125,6 @@ static void build_cmd_words(void)
         cmd_words[ncmds++] = console_words[i];
 }
 
-/* ---- state ----------------------------------------------------------- */
-
-typedef struct console {
-    shell *sh;
-    int quit, confirm_quit, page, help, help_scroll, dirty;
-    const char *exec;        /* --exec lines not yet run */
-    int ascii, mono;
-    double bench_s;
-    unsigned long frames;
-    /* live */
-    view_controls ctl;
-    char refusal[ML_ERR_MSG];
-    view_scope_state scope;
-    sweep_sample *ring;
-    double *col[4]; /* t, F, x, i */
-    size_t nscope;
-    view_bode_mode bode_mode;
-    view_point pts[CONSOLE_MAX_PTS];
-    size_t npts;
-    int bode_run;   /* run_no shown */
-    mount_test bode_test;
-    double model_f[CONSOLE_MODEL_N];
-    double complex model_h[CONSOLE_MODEL_N];
-    mount_params params;
-    effect_set effects;
-    /* command line and messages */
-    int cmd_on;
-    char cmd[256];
-    size_t cmd_len;
-    char hist[CONSOLE_HIST][256];
-    int nhist, hist_pos;
-    char msg[ML_ERR_MSG];
-    int msg_role;
-    /* review: a second, reading connection to the store the shell records in */
-    const char *db_path;
-    store *st;
-    view_review rv;
-    view_session *sessions;
-    char rv_search[128], rv_error[ML_ERR_MSG], rv_title[128], rv_label[2][32];
-    char *rv_notes;
-    view_point *rv_pts[2];
-    size_t rv_npts[2];
-    mount_test rv_test;
-    double rv_model_f[CONSOLE_MODEL_N];
-    double complex rv_model_h[CONSOLE_MODEL_N];
-    int rv_stale;           /* reload the list before the next draw */
-    int note_on;            /* the bottom line takes a note for the selected session */
-    /* diagnosis: a worker thread (seconds of fitting must not stop the loop) */
-    view_diag dg;
-    struct {
-        pthread_t th;
-        int running, pipe[2];
-        char db_path[4096];
-        long long session;
-        mount_params p;
-        effect_set eff;
-        long long model_id;
-        diag_report rep;
-        ml_status st;
-        ml_err e;
-    } job;
-    int have_rep, confirm_adopt;
-    diag_report rep;
-    char dg_status[ML_ERR_MSG];
-    view_point *dg_pts;
-    size_t dg_npts;
-    mount_test dg_test;
-    double dg_f[CONSOLE_MODEL_N];
-    double complex dg_h[2][CONSOLE_MODEL_N];
-} console;
-
 static double now_s(void)
 {
     struct timespec ts;
@@ -211,8 +132,7 @@ static double now_s(void)
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-static void say(console *c, int role, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void say(console *c, int role, const char *fmt, ...)
+void console_say(console *c, int role, const char *fmt, ...)
 {
     va_list ap;
     va_start(ap, fmt);
@@ -228,11 +148,11 @@ static int shell_line(console *c, const char *line)
     ml_err e = {0};
     if (shell_command(c->sh, line, &e) != ML_OK) {
         snprintf(c->refusal, sizeof c->refusal, "%s", e.msg[0] ? e.msg : ml_status_str(e.code));
-        say(c, TUI_ERR, "refused: %s", c->refusal);
+        console_say(c, TUI_ERR, "refused: %s", c->refusal);
         return -1;
     }
     c->refusal[0] = 0;
-    say(c, TUI_OK, "%s", line);
+    console_say(c, TUI_OK, "%s", line);
     return 0;
 }
 
@@ -329,394 +249,6 @@ static void refresh_bode(console *c)
     model_curve(c, t, lo, hi);
 }
 
-/* ---- review: the store ----------------------------------------------- */
-
-static int review_store(console *c)
-{
-    if (c->st)
-        return 0;
-    ml_err e = {0};
-    if (store_open(&c->st, c->db_path, 0, &e) != ML_OK) {
-        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
-        c->rv.error = c->rv_error;
-        c->st = NULL;
-        return -1;
-    }
-    return 0;
-}
-
-static void review_load(console *c)
-{
-    c->rv_stale = 0;
-    if (review_store(c) != 0)
-        return;
-    store_filter f = {.search = c->rv_search[0] ? c->rv_search : NULL};
-    store_session *ss = NULL;
-    size_t n = 0;
-    ml_err e = {0};
-    if (store_list_sessions(c->st, &f, &ss, &n, &e) != ML_OK) {
-        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
-        c->rv.error = c->rv_error;
-        return;
-    }
-    view_session *v = n ? calloc(n, sizeof *v) : NULL;
-    if (n && !v)
-        n = 0;
-    for (size_t i = 0; i < n; i++) {
-        v[i].id = ss[i].id;
-        snprintf(v[i].started, sizeof v[i].started, "%s", ss[i].started_iso);
-        snprintf(v[i].operator_, sizeof v[i].operator_, "%s", ss[i].operator_);
-        snprintf(v[i].tests, sizeof v[i].tests, "%s", ss[i].tests);
-        v[i].nruns = ss[i].nruns;
-        v[i].nsteps = ss[i].nsteps;
-        snprintf(v[i].note, sizeof v[i].note, "%s", ss[i].note);
-    }
-    free(ss);
-    free(c->sessions);
-    c->sessions = v;
-    c->rv.s = v;
-    c->rv.n = n;
-    c->rv.error = NULL;
-}
-
-/* The points of a session: the runs of its first run's test at its first
- * run's bias (one curve against one model), from the stored results, or,
- * for a session stored without them (an import), analysed from its samples
- * here (core/phasor, as the live shell does). */
-static size_t detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                            view_point **out)
-{
-    size_t n = 0, k = 0, first = 0;
-    *out = NULL;
-    for (size_t r = 0; want >= 0 && r < d->nruns; r++)
-        if ((int)d->runs[r].test == want && d->runs[r].nsteps) {
-            first = r;
-            break;
-        }
-    if (d->nruns == 0 || d->runs[first].nsteps == 0)
-        return 0;
-    *test = d->runs[first].test;
-    double bias = d->runs[first].steps[0].bias_a;
-    for (size_t r = 0; r < d->nruns; r++)
-        n += d->runs[r].nsteps;
-    if (!(*out = calloc(n, sizeof **out)))
-        return 0;
-    for (size_t r = 0; r < d->nruns; r++) {
-        const store_run_info *ri = &d->runs[r];
-        for (size_t i = 0; ri->test == *test && i < ri->nsteps; i++)
-            if (ri->steps[i].has_result && ri->steps[i].bias_a == bias)
-                (*out)[k++] = (view_point){ri->steps[i].freq_hz, ri->steps[i].result.tf,
-                                           ri->steps[i].result.tf_se};
-    }
-    if (k > 0)
-        return k;
-    dataset *ds = NULL;
-    ml_err e = {0};
-    if (store_load_session(st, d->s.id, &ds, &e) != ML_OK)
-        return 0;
-    for (size_t r = 0; r < ds->nruns; r++) {
-        const ds_run *run = &ds->runs[r];
-        for (size_t i = 0; run->test == *test && i < run->nsteps && k < n; i++) {
-            phasor_step ps;
-            if (run->steps[i].bias_a == bias &&
-                phasor_analyse(ds, run, &run->steps[i], 1, &ps, &e) == ML_OK)
-                (*out)[k++] = (view_point){ps.freq_hz, ps.h[0].v, ps.h[0].se};
-        }
-    }
-    ds_free(ds);
-    return k;
-}
-
-/* Open session id (slot 0) and, if another is marked, overlay it (slot 1). */
-static void review_open(console *c)
-{
-    if (review_store(c) != 0 || c->rv.open_id <= 0)
-        return;
-    ml_err e = {0};
-    store_detail *d[2] = {NULL, NULL};
-    long long ids[2] = {c->rv.open_id, c->rv.mark_id != c->rv.open_id ? c->rv.mark_id : 0};
-    ml_status st = ids[1] > 0 ? store_get_pair(c->st, ids[0], ids[1], &d[0], &d[1], &e)
-                              : store_get_detail(c->st, ids[0], &d[0], &e);
-    for (int k = 0; k < 2; k++) {
-        free(c->rv_pts[k]);
-        c->rv_pts[k] = NULL;
-        c->rv_npts[k] = 0;
-    }
-    free(c->rv_notes);
-    c->rv_notes = NULL;
-    c->rv.notes = NULL;
-    if (st != ML_OK) {
-        say(c, TUI_ERR, "open session %lld: %s", ids[0], e.msg);
-        return;
-    }
-    c->rv_test = TEST_STIFFNESS;
-    for (int k = 0; k < 2; k++)
-        if (d[k]) {
-            mount_test t = c->rv_test;
-            c->rv_npts[k] = detail_points(c->st, d[k], k == 0 ? -1 : (int)c->rv_test,
-                                          k == 0 ? &c->rv_test : &t, &c->rv_pts[k]);
-            snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
-        }
-    if (d[0]->notes) {
-        c->rv_notes = strdup(d[0]->notes);
-        c->rv.notes = c->rv_notes;
-    }
-    /* The model in force when it was recorded, over the measured range. */
-    mount_params p = d[0]->has_params ? d[0]->params : params_nominal();
-    effect_set ef = d[0]->has_params ? d[0]->effects : effects_none();
-    double lo = INFINITY, hi = -INFINITY, bias = 1;
-    for (size_t i = 0; i < c->rv_npts[0]; i++) {
-        lo = fmin(lo, c->rv_pts[0][i].freq_hz);
-        hi = fmax(hi, c->rv_pts[0][i].freq_hz);
-    }
-    if (d[0]->nruns && d[0]->runs[0].nsteps)
-        bias = d[0]->runs[0].steps[0].bias_a;
-    if (!(hi > lo))
-        lo = 1, hi = 100;
-    mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
-    for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-        double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-        c->rv_model_f[i] = f;
-        c->rv_model_h[i] = mount_response(&p, &ef, c->rv_test, I * 2 * M_PI * f, &dr);
-    }
-    if (ids[1] > 0)
-        snprintf(c->rv_title, sizeof c->rv_title, "session %lld vs %lld", ids[0], ids[1]);
-    else
-        snprintf(c->rv_title, sizeof c->rv_title, "session %lld", ids[0]);
-    store_detail_free(d[0]);
-    store_detail_free(d[1]);
-}
-
-static void review_note(console *c, const char *text)
-{
-    if (!c->rv.n || review_store(c) != 0 || !*text)
-        return;
-    ml_err e = {0};
-    long long id = c->rv.s[c->rv.sel].id;
-    if (store_add_note(c->st, id, text, &e) != ML_OK)
-        say(c, TUI_ERR, "note: %s", e.msg);
-    else
-        say(c, TUI_OK, "note added to session %lld", id);
-    c->rv_stale = 1;
-    if (c->rv.open_id == id)
-        review_open(c);
-}
-
-/* ---- diagnosis: core/diagnose on a worker thread ---------------------- */
-
-/* The worker: its own store connection (SQLite connections are not shared
- * across threads), the session's samples, the workflow; then one byte on
- * the pipe wakes the loop.  It touches nothing but c->job. */
-static void *diag_worker(void *arg)
-{
-    console *c = arg;
-    store *st = NULL;
-    dataset *ds = NULL;
-    diag_data *dd = NULL;
-    ml_err *e = &c->job.e;
-    c->job.st = store_open(&st, c->job.db_path, STORE_READONLY, e);
-    if (c->job.st == ML_OK)
-        c->job.st = store_load_session(st, c->job.session, &ds, e);
-    if (c->job.st == ML_OK)
-        c->job.st = diagnose_prepare(ds, &dd, e);
-    if (c->job.st == ML_OK)
-        c->job.st = diagnose_run(dd, &c->job.p, &c->job.eff, NULL, &c->job.rep, e);
-    diagnose_free(dd);
-    ds_free(ds);
-    store_close(st);
-    char b = 'd';
-    if (write(c->job.pipe[1], &b, 1) < 0) {
-        /* the loop also polls job.running; nothing else to do */
-    }
-    return NULL;
-}
-
-static void diag_start(console *c, long long session)
-{
-    if (c->job.running) {
-        say(c, TUI_WARN, "a diagnosis is already running");
-        return;
-    }
-    if (session <= 0) {
-        shell_status ss;
-        shell_get_status(c->sh, &ss);
-        session = c->rv.open_id > 0 ? c->rv.open_id : ss.session_id;
-    }
-    if (session <= 0 || review_store(c) != 0) {
-        say(c, TUI_ERR, "diagnose: no session to diagnose (open one in review, or record one)");
-        return;
-    }
-    ml_err e = {0};
-    int64_t mid = 0;
-    if (store_get_adopted_model(c->st, &c->job.p, &c->job.eff, &mid, &e) != ML_OK) {
-        say(c, TUI_ERR, "diagnose: %s", e.msg);
-        return;
-    }
-    c->job.model_id = mid;
-    c->job.session = session;
-    snprintf(c->job.db_path, sizeof c->job.db_path, "%s", c->db_path);
-    memset(&c->job.e, 0, sizeof c->job.e);
-    if (pthread_create(&c->job.th, NULL, diag_worker, c) != 0) {
-        say(c, TUI_ERR, "diagnose: cannot start a worker thread");
-        return;
-    }
-    c->job.running = 1;
-    c->page = PAGE_DIAG;
-    c->dg.session_id = session;
-    c->dg.have = 0;
-    snprintf(c->dg_status, sizeof c->dg_status,
-             "diagnosing session %lld: fitting every effect of the catalogue (the console stays live) ...",
-             session);
-    c->dg.status = c->dg_status;
-    c->dirty = 1;
-}
-
-static void fmt_effect(const diag_effect *ef, char *buf, size_t len)
-{
-    const effect_desc *d = &effects_table[ef->id];
-    size_t n = 0;
-    buf[0] = 0;
-    for (int k = 0; k < d->nparams && n < len; k++)
-        n += (size_t)snprintf(buf + n, len - n, "%s%s=%.4g %s (95%%: %.4g..%.4g)", k ? ", " : "", d->p[k].name,
-                              ef->v[k], d->p[k].unit, ef->ci_lo[k], ef->ci_hi[k]);
-}
-
-/* Bounded copy (source and destination both live in the one console
- * struct, which snprintf's restrict qualifiers forbid). */
-static void copy_str(char *dst, size_t cap, const char *src)
-{
-    size_t n = strlen(src);
-    if (n >= cap)
-        n = cap - 1;
-    memmove(dst, src, n);
-    dst[n] = 0;
-}
-
-/* The worker is done: join it and turn the report into the view. */
-static void diag_finish(console *c)
-{
-    char b[8];
-    if (read(c->job.pipe[0], b, sizeof b) <= 0 || !c->job.running)
-        return;
-    pthread_join(c->job.th, NULL);
-    c->job.running = 0;
-    view_diag *d = &c->dg;
-    long long sid = c->job.session;
-    memset(d, 0, sizeof *d);
-    d->session_id = sid;
-    if (c->job.st != ML_OK) {
-        snprintf(c->dg_status, sizeof c->dg_status, "diagnosis failed: %s", c->job.e.msg);
-        d->status = c->dg_status;
-        return;
-    }
-    c->rep = c->job.rep;
-    c->have_rep = 1;
-    const diag_report *r = &c->rep;
-    d->have = 1;
-    copy_str(c->dg_status, sizeof c->dg_status, r->summary);
-    d->status = c->dg_status;
-    snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
-    if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
-        size_t n = 0;
-        for (int i = 0; i < r->neffects; i++)
-            n += (size_t)snprintf(d->effect + n, sizeof d->effect - n, "%s%s", i ? "+" : "",
-                                  effects_table[r->effects[i].id].name);
-        fmt_effect(&r->effects[0], d->effect_params, sizeof d->effect_params);
-    }
-    size_t n = 0;
-    for (int i = 0; i < r->nrefit && n < sizeof d->refit; i++)
-        n += (size_t)snprintf(d->refit + n, sizeof d->refit - n, "%s%s=%.4g", i ? ", " : "",
-                              params_table[r->refit_idx[i]].name, r->refit_val[i]);
-    d->gap_before = r->gap_before;
-    d->gap_after = r->gap_after;
-    for (int i = 0; i < r->nwhere && d->nwhere < VIEW_DIAG_MAX; i++) {
-        view_diag_where *w = &d->where[d->nwhere++];
-        snprintf(w->test, sizeof w->test, "%s", mount_test_name(r->where[i].test));
-        w->f_lo = r->where[i].f_lo, w->f_hi = r->where[i].f_hi;
-        w->bias_lo = r->where[i].b_lo, w->bias_hi = r->where[i].b_hi;
-        copy_str(w->what, sizeof w->what, r->where[i].what);
-    }
-    for (int i = 0; i < r->ncand && d->ncand < VIEW_DIAG_MAX; i++) {
-        const diag_candidate *k = &r->cand[i];
-        view_diag_cand *v = &d->cand[d->ncand++];
-        const effect_desc *ed = &effects_table[k->id];
-        snprintf(v->name, sizeof v->name, "%s", ed->name);
-        v->gap = k->ok ? k->gap : INFINITY;
-        v->bic = k->ok ? k->bic : INFINITY;
-        size_t m = 0;
-        for (int p = 0; p < ed->nparams && m < sizeof v->params; p++)
-            m += (size_t)snprintf(v->params + m, sizeof v->params - m, "%s%s=%.3g", p ? " " : "",
-                                  ed->p[p].name, k->v[p]);
-    }
-    /* The report goes on the session, as `mountlab diagnose` stores it. */
-    char json[16384];
-    if (review_store(c) == 0 && diagnose_json(r, json, sizeof json) < (int)sizeof json) {
-        ml_err e = {0};
-        if (store_add_report(c->st, sid, "diagnose", json, &e) != ML_OK)
-            say(c, TUI_WARN, "diagnosis not stored: %s", e.msg);
-    }
-    /* Curves: the session's points, the model before and the proposed one. */
-    store_detail *det = NULL;
-    ml_err e = {0};
-    free(c->dg_pts);
-    c->dg_pts = NULL;
-    c->dg_npts = 0;
-    if (c->st && store_get_detail(c->st, sid, &det, &e) == ML_OK) {
-        c->dg_test = TEST_STIFFNESS;
-        /* Show the test where model and data disagree most visibly. */
-        int want = r->nwhere > 0 ? (int)r->where[0].test : -1;
-        c->dg_npts = detail_points(c->st, det, want, &c->dg_test, &c->dg_pts);
-        double lo = INFINITY, hi = -INFINITY, bias = 1;
-        for (size_t i = 0; i < c->dg_npts; i++) {
-            lo = fmin(lo, c->dg_pts[i].freq_hz);
-            hi = fmax(hi, c->dg_pts[i].freq_hz);
-        }
-        for (size_t i = 0; i < det->nruns; i++)
-            if (det->runs[i].test == c->dg_test && det->runs[i].nsteps) {
-                bias = det->runs[i].steps[0].bias_a;
-                break;
-            }
-        if (!(hi > lo))
-            lo = 1, hi = 100;
-        mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
-        for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-            double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-            c->dg_f[i] = f;
-            c->dg_h[0][i] = mount_response(&r->p_before, &r->eff_before, c->dg_test, I * 2 * M_PI * f, &dr);
-            c->dg_h[1][i] = mount_response(&r->p_after, &r->eff_after, c->dg_test, I * 2 * M_PI * f, &dr);
-        }
-        store_detail_free(det);
-    }
-    say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
-}
-
-/* Store the proposed model as a new version (parent: the one in force) and
- * adopt it; the console's curves use it from now on. */
-static void diag_adopt(console *c)
-{
-    if (!c->have_rep || review_store(c) != 0)
-        return;
-    if (c->rep.verdict == DIAG_NONE) {
-        say(c, TUI_WARN, "nothing to adopt: the model in force explains the data");
-        return;
-    }
-    mount_params p;
-    effect_set ef;
-    diagnose_extended_model(&c->rep, &p, &ef);
-    ml_err e = {0};
-    int64_t id = 0;
-    if (store_add_model(c->st, c->job.model_id, &p, &ef, "diagnose", c->job.session, &id, &e) != ML_OK ||
-        store_adopt_model(c->st, id, &e) != ML_OK) {
-        say(c, TUI_ERR, "adopt: %s", e.msg);
-        return;
-    }
-    c->params = p;
-    c->effects = ef;
-    c->dg.adopted = 1;
-    say(c, TUI_OK, "model version %lld adopted (the live shell's predictions use it from its next start)",
-        (long long)id);
-}
-
 /* ---- drawing ---------------------------------------------------------- */
 
 static void draw_title(console *c, int w)
@@ -800,7 +332,7 @@ static void draw_live(console *c, int w, int bh)
 static void draw_review(console *c, int w, int bh)
 {
     if (c->rv_stale)
-        review_load(c);
+        console_review_load(c);
     c->rv.search = c->rv_search;
     int list_h = c->rv.open_id > 0 && bh > 14 ? bh * 2 / 5 : bh;
     int used = view_review_draw((view_rect){1, 0, w, list_h}, &c->rv);
@@ -880,21 +412,21 @@ static int console_word(console *c, const char *line)
     else if (!strcmp(w, "diag"))
         c->page = PAGE_DIAG;
     else if (!strcmp(w, "diagnose"))
-        diag_start(c, atoll(arg));
+        console_diag_start(c, atoll(arg));
     else if (!strcmp(w, "help"))
         c->help = 1;
     else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
         long long a = 0, b = 0;
         int n = sscanf(arg, "%lld %lld", &a, &b);
         if (n < 1 || a <= 0 || (!strcmp(w, "compare") && (n < 2 || b <= 0))) {
-            say(c, TUI_ERR, "usage: open ID | compare A B (session ids)");
+            console_say(c, TUI_ERR, "usage: open ID | compare A B (session ids)");
             return 1;
         }
         c->page = PAGE_REVIEW;
         c->rv_stale = 1;
         c->rv.open_id = a;
         c->rv.mark_id = !strcmp(w, "compare") ? b : 0;
-        review_open(c);
+        console_review_open(c);
     }
     else if (!strcmp(w, "search")) {
         snprintf(c->rv_search, sizeof c->rv_search, "%s", arg);
@@ -925,7 +457,7 @@ static void key_cmdline(console *c, int k)
         c->cmd_on = 0;
         c->cmd[c->cmd_len] = 0;
         if (c->note_on)
-            review_note(c, c->cmd);
+            console_review_note(c, c->cmd);
         else
             run_cmdline(c, c->cmd);
         c->note_on = 0;
@@ -960,7 +492,7 @@ static void commit_field(console *c)
     double x;
     if (params_parse_double(v->edit, &x) != 0) {
         snprintf(c->refusal, sizeof c->refusal, "'%s' is not a number", v->edit);
-        say(c, TUI_ERR, "refused: %s", c->refusal);
+        console_say(c, TUI_ERR, "refused: %s", c->refusal);
         return;
     }
     char line[128];
@@ -973,7 +505,7 @@ static void commit_field(console *c)
     case VIEW_F_TO:
         if (!(x > 0)) {
             snprintf(c->refusal, sizeof c->refusal, "a sweep frequency must be positive");
-            say(c, TUI_ERR, "refused: %s", c->refusal);
+            console_say(c, TUI_ERR, "refused: %s", c->refusal);
             return;
         }
         *(v->sel == VIEW_F_FROM ? &v->from_hz : &v->to_hz) = x;
@@ -983,7 +515,7 @@ static void commit_field(console *c)
         if (x < 1 || x > SWEEP_MAX_FREQ || x != floor(x)) {
             snprintf(c->refusal, sizeof c->refusal, "points must be a whole number in 1..%d",
                      SWEEP_MAX_FREQ);
-            say(c, TUI_ERR, "refused: %s", c->refusal);
+            console_say(c, TUI_ERR, "refused: %s", c->refusal);
             return;
         }
         v->points = (int)x;
@@ -1082,16 +614,16 @@ static void key_live(console *c, int k)
     case 'x':
         if (v->busy) {
             shell_stop(c->sh);
-            say(c, TUI_WARN, "sweep stopped: excitation off, coil kept at bias");
+            console_say(c, TUI_WARN, "sweep stopped: excitation off, coil kept at bias");
         }
         break;
     case 'h':
         if (v->busy && strcmp(v->state ? v->state : "", "held") == 0) {
             shell_resume(c->sh);
-            say(c, TUI_OK, "resumed");
+            console_say(c, TUI_OK, "resumed");
         } else {
             shell_hold(c->sh);
-            say(c, TUI_WARN, "held: excitation off until h again");
+            console_say(c, TUI_WARN, "held: excitation off until h again");
         }
         break;
     default:
@@ -1128,17 +660,17 @@ static void key_review(console *c, int k)
     case TUI_KEY_UP: if (v->sel > 0) v->sel--; break;
     case TUI_KEY_DOWN: if (v->sel + 1 < v->n) v->sel++; break;
     case '/': v->searching = 1; break;
-    case TUI_KEY_ENTER: if (v->n) { v->open_id = v->s[v->sel].id; review_open(c); } break;
+    case TUI_KEY_ENTER: if (v->n) { v->open_id = v->s[v->sel].id; console_review_open(c); } break;
     case 'm':
         if (v->n) {
             v->mark_id = v->mark_id == v->s[v->sel].id ? 0 : v->s[v->sel].id;
-            review_open(c);
+            console_review_open(c);
         }
         break;
     case 'n': if (v->n) { c->note_on = 1; c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; } break;
     case 'r': c->rv_stale = 1; break;
     case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
-    case 'd': if (v->n) diag_start(c, v->s[v->sel].id); break;
+    case 'd': if (v->n) console_diag_start(c, v->s[v->sel].id); break;
     default: return;
     }
     c->dirty = 1;
@@ -1151,7 +683,7 @@ static void key_diag(console *c, int k)
     case TUI_KEY_UP: if (d->sel > 0) d->sel--; break;
     case TUI_KEY_DOWN: if (d->sel + 1 < d->ncand) d->sel++; break;
     case TUI_KEY_ENTER:
-    case 'd': diag_start(c, d->session_id); break;
+    case 'd': console_diag_start(c, d->session_id); break;
     case 'a':
         if (c->have_rep && !d->adopted)
             c->confirm_adopt = 1;
@@ -1175,7 +707,7 @@ static void on_key(console *c, int k)
     }
     if (c->confirm_adopt) {
         if (k == 'y' || k == 'Y')
-            diag_adopt(c);
+            console_diag_adopt(c);
         c->confirm_adopt = 0;
         return;
     }
@@ -1294,7 +826,7 @@ static int loop(console *c, double t_end)
                                   {c->job.pipe[0], POLLIN, 0}};
         unsigned fl = shell_poll(c->sh, timeout, extra, 3, &e);
         if (extra[2].revents & POLLIN) {
-            diag_finish(c);
+            console_diag_finish(c);
             c->dirty = 1;
         }
         unsigned sig = tui_signals();
@@ -1319,9 +851,9 @@ static int loop(console *c, double t_end)
             sweep_progress pg;
             shell_get_progress(c->sh, &pg);
             if (shell_program_status(c->sh, &pe) != ML_OK)
-                say(c, TUI_ERR, "program ended: %s", pe.msg[0] ? pe.msg : ml_status_str(pe.code));
+                console_say(c, TUI_ERR, "program ended: %s", pe.msg[0] ? pe.msg : ml_status_str(pe.code));
             else if (pg.steps_total > 0)
-                say(c, TUI_OK, "sweep done: %d steps", pg.steps_done);
+                console_say(c, TUI_OK, "sweep done: %d steps", pg.steps_done);
         }
         now = now_s();
         if (t_end > 0 && now >= t_end)
@@ -1392,7 +924,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     c->msg[0] = 0;
     c->exec = exec;
     /* The live curves use the adopted model, as the shell's predictions do. */
-    if (review_store(c) == 0) {
+    if (console_review_store(c) == 0) {
         ml_err me = {0};
         if (store_get_adopted_model(c->st, &c->params, &c->effects, NULL, &me) != ML_OK) {
             c->params = params_nominal();
