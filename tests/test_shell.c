@@ -1,19 +1,29 @@
 /*
  * test_shell.c - the imperative shell against the built-in virtual rig
  * ("sim": the real protocol over a real pseudo-terminal) and a real SQLite
- * file: the console's path, one command line at a time.
+ * file: the console's path, one command line at a time; and the recording
+ * it makes: a recorder SIGKILLed inside a step's window keeps that window
+ * up to its last commit, a retaken window is stored once, a program stopped
+ * inside a window leaves no partial step, and the rig's acceleration
+ * channel is stored.
  */
 #include <math.h>
 #include <setjmp.h>
+#include <signal.h>
 #include <stdarg.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <cmocka.h>
+#include <sqlite3.h>
 
+#include "db/store.h"
 #include "ui/shell.h"
 
 static char dbpath[256];
@@ -37,6 +47,66 @@ static shell *open_shell(void)
     if (!sh)
         fail_msg("shell_new: %s", e.msg);
     return sh;
+}
+
+/* One number from the store at path, read-only from a connection of its
+ * own (as a second process reviewing would); -1 if it cannot be read yet. */
+static int64_t query1(const char *path, const char *sql, int64_t arg)
+{
+    sqlite3 *db;
+    sqlite3_stmt *q = NULL;
+    int64_t v = -1;
+    if (sqlite3_open_v2(path, &db, SQLITE_OPEN_READONLY, NULL) == SQLITE_OK) {
+        sqlite3_busy_timeout(db, 2000);
+        if (sqlite3_prepare_v2(db, sql, -1, &q, NULL) == SQLITE_OK) {
+            if (sqlite3_bind_parameter_count(q) > 0)
+                sqlite3_bind_int64(q, 1, arg);
+            if (sqlite3_step(q) == SQLITE_ROW)
+                v = sqlite3_column_int64(q, 0);
+        }
+        sqlite3_finalize(q);
+    }
+    sqlite3_close(db);
+    return v;
+}
+
+/* Samples committed of steps begun but not ended (window times unset). */
+#define OPEN_STEP_SAMPLES                                                                          \
+    "SELECT coalesce(sum(samples.n), 0) FROM samples JOIN steps ON samples.step_id = steps.id"    \
+    " WHERE steps.t0 IS NULL"
+
+static void sleep_ms(int ms)
+{
+    struct timespec ts = {ms / 1000, (ms % 1000) * 1000000L};
+    nanosleep(&ts, NULL);
+}
+
+/* The step's samples are one gapless stretch of the rig's clock. */
+static void assert_contiguous(const ds_step *p, double rate_hz)
+{
+    assert_true(rate_hz > 0);
+    for (size_t m = 1; m < p->n; m++) {
+        double dt = p->t[m] - p->t[m - 1];
+        if (fabs(dt * rate_hz - 1) > 1e-6)
+            fail_msg("step %d: samples %zu and %zu are %g s apart, not 1/%g s", p->step_no, m - 1, m, dt,
+                     rate_hz);
+    }
+}
+
+/* The rig's acceleration is stored as the extra channel accel_ms2: real
+ * numbers (sensor noise alone makes them vary). */
+static void assert_accel(const dataset *d, const ds_step *p)
+{
+    assert_int_equal(d->nextra, 1);
+    assert_string_equal(d->extra_name[0], "accel_ms2");
+    assert_non_null(p->extra[0]);
+    double lo = INFINITY, hi = -INFINITY;
+    for (size_t m = 0; m < p->n; m++) {
+        assert_true(isfinite(p->extra[0][m]));
+        lo = fmin(lo, p->extra[0][m]);
+        hi = fmax(hi, p->extra[0][m]);
+    }
+    assert_true(hi > lo);
 }
 
 static int setup(void **st)
@@ -157,6 +227,192 @@ static void test_hold_resume_stop(void **st)
     shell_free(sh);
 }
 
+/* Scenario: the recording process is SIGKILLed in the middle of a step's
+ * window (the second of two, 1.5 s each).  Reopened: the file is sound, the
+ * first step is whole with its result, and the interrupted step holds at
+ * least every sample a reader had seen committed before the kill, as one
+ * gapless stretch from chunk 0 - the window up to the last commit, not
+ * nothing as when windows were written only once complete. */
+static void test_sigkill_mid_step(void **st)
+{
+    (void)st;
+    char path[300];
+    snprintf(path, sizeof path, "%s.kill", dbpath);
+    unlink(path);
+    pid_t pid = fork();
+    assert_true(pid >= 0);
+    if (pid == 0) {
+        shell_opts o = shell_opts_default();
+        o.port = "sim";
+        o.db_path = path;
+        ml_err e = {0};
+        shell *sh = shell_new(&o, &e);
+        if (!sh || shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1.5\n"
+                                         "sweep actuator at 40,20\n", "kill.txt", &e) != ML_OK)
+            _exit(3);
+        alarm(30); /* should the parent not kill it */
+        while (shell_busy(sh))
+            shell_poll(sh, 50, NULL, 0, NULL);
+        _exit(4); /* never reached in time: the parent kills it first */
+    }
+    int64_t seen = 0;
+    for (int i = 0; i < 1500; i++) { /* 15 s at most */
+        if (query1(path, "SELECT count(*) FROM steps WHERE t0 IS NOT NULL", 0) >= 1 &&
+            (seen = query1(path, OPEN_STEP_SAMPLES, 0)) >= 2000)
+            break;
+        int status;
+        if (waitpid(pid, &status, WNOHANG) == pid)
+            fail_msg("the recorder ended by itself (status %d) before a step was half recorded", status);
+        sleep_ms(10);
+    }
+    kill(pid, SIGKILL);
+    int status;
+    assert_int_equal(waitpid(pid, &status, 0), pid);
+    assert_true(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL);
+    if (seen < 2000)
+        fail_msg("never saw a step half recorded (%lld samples)", (long long)seen);
+
+    sqlite3 *db;
+    sqlite3_stmt *q;
+    assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
+    assert_int_equal(sqlite3_prepare_v2(db, "PRAGMA integrity_check", -1, &q, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_step(q), SQLITE_ROW);
+    assert_string_equal((const char *)sqlite3_column_text(q, 0), "ok");
+    sqlite3_finalize(q);
+    sqlite3_close(db);
+
+    int64_t open_id = query1(path, "SELECT id FROM steps WHERE t0 IS NULL", 0);
+    assert_true(open_id > 0);
+    assert_int_equal(query1(path, "SELECT count(*) FROM steps", 0), 2);
+    /* its chunks are 0..k-1, none missing */
+    assert_int_equal(query1(path, "SELECT max(seq) + 1 - count(*) FROM samples WHERE step_id = ?1", open_id), 0);
+    assert_int_equal(query1(path, "SELECT count(*) FROM results", 0), 1);
+
+    store *sto;
+    ml_err e = {0};
+    assert_int_equal(store_open(&sto, path, 0, &e), ML_OK);
+    dataset *d;
+    assert_int_equal(store_load_session(sto, 1, &d, &e), ML_OK);
+    assert_int_equal(d->nruns, 1);
+    assert_int_equal(d->runs[0].nsteps, 2);
+    const ds_step *whole = &d->runs[0].steps[0], *cut = &d->runs[0].steps[1];
+    assert_true(whole->freq_hz == 40 && cut->freq_hz == 20);
+    assert_true(fabs(whole->n / d->sample_rate_hz - 1.5) < 0.01); /* the whole window */
+    assert_contiguous(whole, d->sample_rate_hz);
+    assert_true(cut->n >= (size_t)seen);
+    assert_true(cut->n < whole->n); /* cut short */
+    assert_true(cut->t[0] > whole->t[whole->n - 1]);
+    assert_contiguous(cut, d->sample_rate_hz);
+    assert_accel(d, cut);
+    ds_free(d);
+    store_close(sto);
+    char p[320];
+    unlink(path);
+    snprintf(p, sizeof p, "%s-wal", path);
+    unlink(p);
+    snprintf(p, sizeof p, "%s-shm", path);
+    unlink(p);
+}
+
+/* Scenario: a hold in the middle of a window whose first part is already
+ * committed, then resume: the window is recorded again from its start and
+ * the store keeps exactly one copy of the step - the retaken window, as
+ * analysed, with the acceleration channel - and nothing of the first. */
+static void test_retake_one_copy(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    int64_t sid = ss.session_id;
+    ml_err e = {0};
+    assert_int_equal(shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
+                                           "sweep actuator at 30\n", "retake.txt", &e),
+                     ML_OK);
+    int64_t part = 0;
+    for (int i = 0; i < 400 && part < 1000; i++) {
+        shell_poll(sh, 20, NULL, 0, NULL);
+        part = query1(dbpath, OPEN_STEP_SAMPLES, 0);
+    }
+    assert_true(part >= 1000);
+    sweep_progress pr;
+    shell_get_progress(sh, &pr);
+    assert_int_equal(pr.state, SWEEP_RECORD); /* still inside the window */
+    assert_int_equal(pr.steps_done, 0);
+    /* the last sample of the first try, as committed */
+    store *rv;
+    assert_int_equal(store_open(&rv, dbpath, STORE_READONLY, &e), ML_OK);
+    dataset *d;
+    assert_int_equal(store_load_session(rv, sid, &d, &e), ML_OK);
+    assert_int_equal(d->nruns, 1);
+    assert_int_equal(d->runs[0].nsteps, 1);
+    assert_true(d->runs[0].steps[0].n >= 1000);
+    double first_try_end = d->runs[0].steps[0].t[d->runs[0].steps[0].n - 1];
+    ds_free(d);
+
+    shell_hold(sh);
+    for (int i = 0; i < 4; i++)
+        shell_poll(sh, 50, NULL, 0, NULL);
+    shell_resume(sh);
+    unsigned f = run_until_idle(sh, 400);
+    assert_true(f & SHELL_FINISHED);
+    assert_int_equal(shell_program_status(sh, NULL), ML_OK);
+    assert_int_equal(shell_result_count(sh), 1);
+    const shell_result *r = shell_result_at(sh, 0);
+    assert_true(r->ok && r->step_id > 0);
+    size_t nsamples = r->nsamples;
+    long long step_id = r->step_id;
+    shell_free(sh); /* the writer commits all and stops */
+
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                                    " WHERE runs.session_id = ?1", sid), 1);
+    assert_int_equal(query1(dbpath, "SELECT sum(n) FROM samples WHERE step_id = ?1", step_id), (int64_t)nsamples);
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM samples WHERE step_id NOT IN (SELECT id FROM steps)", 0),
+                     0);
+    assert_int_equal(store_load_session(rv, sid, &d, &e), ML_OK);
+    const ds_step *p = &d->runs[0].steps[0];
+    assert_int_equal(p->n, nsamples);
+    assert_true(p->t[0] > first_try_end); /* the retaken window, begun after the hold */
+    assert_contiguous(p, d->sample_rate_hz);
+    assert_accel(d, p);
+    ds_free(d);
+    store_detail *det;
+    assert_int_equal(store_get_detail(rv, sid, &det, &e), ML_OK);
+    assert_int_equal(det->runs[0].steps[0].has_result, 1);
+    store_detail_free(det);
+    store_close(rv);
+}
+
+/* Scenario: a program stopped inside a window: the incomplete window is
+ * dropped from the store as it was from the analysis (no step is left
+ * begun and never ended). */
+static void test_stop_mid_window(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    int64_t sid = ss.session_id;
+    ml_err e = {0};
+    assert_int_equal(shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
+                                           "sweep actuator at 30,60\n", "stop.txt", &e),
+                     ML_OK);
+    int64_t part = 0;
+    for (int i = 0; i < 400 && part < 500; i++) {
+        shell_poll(sh, 20, NULL, 0, NULL);
+        part = query1(dbpath, OPEN_STEP_SAMPLES, 0);
+    }
+    assert_true(part >= 500);
+    shell_stop(sh);
+    unsigned f = run_until_idle(sh, 100);
+    assert_true(f & SHELL_ABORTED);
+    assert_int_equal(shell_result_count(sh), 0);
+    shell_free(sh);
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                                    " WHERE runs.session_id = ?1", sid), 0);
+    assert_int_equal(query1(dbpath, OPEN_STEP_SAMPLES, 0), 0);
+}
+
 /* A refused script sends nothing and starts nothing. */
 static void test_refused_script(void **st)
 {
@@ -176,6 +432,9 @@ int main(void)
         cmocka_unit_test(test_console_lines),
         cmocka_unit_test(test_hold_resume_stop),
         cmocka_unit_test(test_refused_script),
+        cmocka_unit_test(test_sigkill_mid_step),
+        cmocka_unit_test(test_retake_one_copy),
+        cmocka_unit_test(test_stop_mid_window),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -9,12 +9,28 @@
  * finished steps, record events.  Nothing here decides what the rig does;
  * core/sweep does.
  *
- * Recording: a step's window is kept in memory while it is taken and handed
- * whole to the live recorder (db/ingest, a writer thread with its own
- * connection) when it closes - set-points, samples, fits and result - so the
- * loop never waits on SQLite and a held step that restarts leaves nothing
- * half-written.  A second, read-mostly connection (db/store) reads the
- * adopted model, records the rig's descriptor and appends notes.
+ * Recording goes to the live recorder (db/ingest: a writer thread with its
+ * own connection, committing at least every 100 ms), so the loop never
+ * waits on SQLite.  A step is streamed: its first in-window sample
+ * (SWEEP_IN_FIRST) begins it in the recorder, each turn's in-window samples
+ * are handed over as they arrive, and when the window closes its result
+ * ends it.  What is guaranteed:
+ *   - a crash or SIGKILL loses at most the samples of the last commit
+ *     interval (<= 250 ms; the link's and the queue's backlog aside); a
+ *     step it interrupts is kept as far as it was committed, as a step
+ *     never ended (no window times, no result);
+ *   - a window that restarts (a retake after lost or skipped samples, a
+ *     resume after hold) first drops what was recorded of it, committed or
+ *     not (ingest_abort_step), so the store keeps exactly one copy: the
+ *     window that was analysed;
+ *   - a program that ends inside a window (stop, a limit, the link lost)
+ *     drops that window too: only complete windows remain after an orderly
+ *     end, as in the analysis;
+ *   - the rig's acceleration is stored as the extra channel accel_ms2
+ *     whenever its descriptor has PROTO_CAP_ACCEL.
+ * The window is also kept in memory for the step's analysis.  A second,
+ * read-mostly connection (db/store) reads the adopted model, records the
+ * rig's descriptor and appends notes.
  */
 #include "ui/shell.h"
 
