@@ -432,10 +432,14 @@ static double bench_console(bench_ctx *c, ml_err *e)
         char line[512];
         unsigned long frames;
         size_t samples;
+        double lmean = NAN, lmax = NAN;
         while (fgets(line, sizeof line, f))
-            if (sscanf(line, "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf", &wall, &frames,
-                       &samples, &cpu) == 4)
+            if (sscanf(line, "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf latency_ms_mean %lf "
+                             "latency_ms_max %lf",
+                       &wall, &frames, &samples, &cpu, &lmean, &lmax) >= 4) {
+                c->latency_ms[1] = lmax;
                 break;
+            }
         fclose(f);
         if (isfinite(cpu))
             break;
@@ -448,6 +452,20 @@ static double bench_console(bench_ctx *c, ml_err *e)
         return NAN;
     }
     return 100.0 * cpu / wall;
+}
+
+/* The worst sample-to-screen delay of the same run (the console measures it:
+ * from the turn that read samples off the link to the end of the redraw
+ * that shows them). */
+static double bench_console_latency(bench_ctx *c, ml_err *e)
+{
+    if (!isfinite(c->latency_ms[1]) && !isfinite(bench_console(c, e)))
+        return NAN;
+    double v = c->latency_ms[1];
+    c->latency_ms[1] = NAN;
+    if (!isfinite(v))
+        ml_err_set(e, ML_EPROTO, "the console reported no latency");
+    return v;
 }
 
 /* --- inputs ----------------------------------------------------------------- */
@@ -515,5 +533,6 @@ const bench_desc bench_table[] = {
     {"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread", bench_store},
     {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording", bench_store_latency},
     {"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live", bench_console},
+    {"console_latency_ms", "ms", 0, "worst sample-to-screen delay in that run", bench_console_latency},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];

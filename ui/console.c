@@ -28,8 +28,10 @@
  * Benchmarking headless: `--bench-seconds N` runs the real loop (real
  * terminal, e.g. under tmux) for N seconds, then quits and prints on stderr,
  * after the terminal is restored, one line
- *     console-bench: seconds S frames F samples K cpu_s C
- * (F redraws, K samples received, C CPU seconds of the process).  With
+ *     console-bench: seconds S frames F samples K cpu_s C latency_ms_mean L latency_ms_max M
+ * (F redraws, K samples received, C CPU seconds of the process, L and M the
+ * mean and worst sample-to-screen delay: from the turn that read samples off
+ * the link to the end of the redraw that shows them).  With
  * `--exec "set amp 0.5; set freq 20"` it streams at the rig's rate with the
  * scope and the Bode views live, e.g.
  *     tmux new-session -d -x 120 -y 40 \
@@ -815,6 +817,7 @@ static int loop(console *c, double t_end)
     shell_get_status(c->sh, &st);
     samples0 = st.samples;
     double t0 = now_s();
+    double unshown = 0; /* when samples not yet on screen were read, 0 if none */
     while (!c->quit) {
         double now = now_s();
         int timeout = CONSOLE_IDLE_MS;
@@ -846,6 +849,8 @@ static int loop(console *c, double t_end)
             run_exec(c);
         if (fl & (SHELL_SAMPLES | SHELL_STEP | SHELL_STATE | SHELL_EVENT | SHELL_FINISHED))
             c->dirty = 1;
+        if ((fl & SHELL_SAMPLES) && unshown == 0)
+            unshown = now_s();
         if (fl & SHELL_FINISHED) {
             ml_err pe = {0};
             sweep_progress pg;
@@ -865,6 +870,14 @@ static int loop(console *c, double t_end)
             draw(c);
             c->dirty = 0;
             next_frame = now + CONSOLE_FRAME_MS / 1e3;
+            if (unshown > 0) { /* sample-to-screen: read from the link to drawn */
+                double lat = now_s() - unshown;
+                c->lat_sum += lat;
+                c->lat_n++;
+                if (lat > c->lat_max)
+                    c->lat_max = lat;
+                unshown = 0;
+            }
         }
     }
     shell_get_status(c->sh, &st);
@@ -947,8 +960,11 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     free(c->rv_pts[0]);
     free(c->rv_pts[1]);
     if (bench > 0)
-        fprintf(stderr, "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f\n", c->bench_s,
-                c->frames, c->nscope, (double)(clock() - cpu0) / CLOCKS_PER_SEC);
+        fprintf(stderr,
+                "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f latency_ms_mean %.2f "
+                "latency_ms_max %.2f\n",
+                c->bench_s, c->frames, c->nscope, (double)(clock() - cpu0) / CLOCKS_PER_SEC,
+                c->lat_n ? 1e3 * c->lat_sum / c->lat_n : NAN, 1e3 * c->lat_max);
     free(c->ring);
     for (int k = 0; k < 4; k++)
         free(c->col[k]);

@@ -40,6 +40,8 @@ typedef struct console {
     int ascii, mono;
     double bench_s;
     unsigned long frames;
+    double lat_sum, lat_max; /* sample-to-screen delays, s (--bench-seconds) */
+    unsigned long lat_n;
     /* live */
     view_controls ctl;
     char refusal[ML_ERR_MSG];
