@@ -120,12 +120,12 @@ static int setup(void **st)
 static int teardown(void **st)
 {
     (void)st;
-    char p[300];
-    unlink(dbpath);
-    snprintf(p, sizeof p, "%s-wal", dbpath);
-    unlink(p);
-    snprintf(p, sizeof p, "%s-shm", dbpath);
-    unlink(p);
+    static const char *const ends[] = {"", "-wal", "-shm", ".kill", ".kill-wal", ".kill-shm"};
+    for (size_t k = 0; k < sizeof ends / sizeof *ends; k++) {
+        char p[300];
+        snprintf(p, sizeof p, "%s%s", dbpath, ends[k]);
+        unlink(p);
+    }
     return 0;
 }
 
@@ -306,12 +306,6 @@ static void test_sigkill_mid_step(void **st)
     assert_accel(d, cut);
     ds_free(d);
     store_close(sto);
-    char p[320];
-    unlink(path);
-    snprintf(p, sizeof p, "%s-wal", path);
-    unlink(p);
-    snprintf(p, sizeof p, "%s-shm", path);
-    unlink(p);
 }
 
 /* Scenario: a hold in the middle of a window whose first part is already
