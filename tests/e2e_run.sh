@@ -29,7 +29,9 @@ start_rig() {
     rigpid=$!
     i=0; rigport=""
     while [ $i -lt 50 ] && [ -z "$rigport" ]; do
-        rigport=$(awk '$1 == "port" { print $2; exit }' "$tmp/rig.out" 2>/dev/null)
+        # only a complete line: a read can land between the bytes of the write
+        [ "$(tail -c 1 "$tmp/rig.out" 2>/dev/null | od -An -tx1 | tr -d ' ')" = 0a ] &&
+            rigport=$(awk '$1 == "port" { print $2; exit }' "$tmp/rig.out" 2>/dev/null)
         [ -z "$rigport" ] && sleep 0.1
         i=$((i + 1))
     done
@@ -172,7 +174,7 @@ if [ -n "$rigport" ]; then
     ev=$(sqlite3 "$tmp/d.db" "SELECT count(*) FROM events WHERE kind = 'link'" 2>&1)
     if [ $rc -eq 1 ] && grep -q "failed: .*link lost" "$tmp/err" && [ "$ev" -ge 1 ]; then
         ok "rig killed mid-sweep: exit 1, link loss recorded"
-    else nok "rig killed mid-sweep (rc $rc, link events $ev)" "$(tail -5 "$tmp/err")"; fi
+    else nok "rig killed mid-sweep (rc $rc, link events $ev)" "$(tail -5 "$tmp/err"; echo "rig said:"; cat "$tmp/rig.err")"; fi
 else nok "mountlab rig printed no port (link loss test)"; fi
 
 # --- SIGINT stops the program: exit 1, the rig put at rest
