@@ -167,6 +167,9 @@ sweep actuator 10 80 12
 EOF2
 start_rig --seed 3
 if [ -n "$rigport" ]; then
+    # empty the log first: wait_for must not find the previous test's lines
+    # (it did, and killed the rig before this run had opened it)
+    : >"$tmp/err"
     "$M" --db "$tmp/d.db" --port "$rigport" run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
     runpid=$!
     wait_for 'run 1 step 1 ' "$tmp/err"; stop_rig
@@ -178,6 +181,7 @@ if [ -n "$rigport" ]; then
 else nok "mountlab rig printed no port (link loss test)"; fi
 
 # --- SIGINT stops the program: exit 1, the rig put at rest
+: >"$tmp/err" # as above: SIGINT must reach this run, after its handler is in place
 "$M" --db "$tmp/e.db" --port sim run "$tmp/long.txt" >"$tmp/out" 2>"$tmp/err" &
 runpid=$!
 wait_for 'run 1 step 1 ' "$tmp/err"; kill -INT $runpid
