@@ -188,6 +188,37 @@ static void test_console_lines(void **st)
     shell_free(sh);
 }
 
+/* A model adopted while the console runs is the one the next steps are
+ * predicted with (shell_set_model): with G_s 30% high the actuator points
+ * stop agreeing, and back on the true model they agree again. */
+static void test_adopted_model_used_at_once(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    ml_err e = {0};
+    assert_int_equal(shell_command(sh, "set bias 1", &e), ML_OK);
+    run_until_idle(sh, 100);
+    assert_int_equal(shell_command(sh, "set osc 0.2", &e), ML_OK);
+    run_until_idle(sh, 100);
+    mount_params wrong = params_nominal();
+    wrong.G_s *= 1.3;
+    effect_set none = effects_none();
+    shell_set_model(sh, &wrong, &none, 99);
+    assert_int_equal(shell_command(sh, "sweep actuator at 20", &e), ML_OK);
+    run_until_idle(sh, 400);
+    size_t n = shell_result_count(sh);
+    assert_true(n >= 1);
+    const shell_result *r = shell_result_at(sh, n - 1);
+    assert_true(r->ok && r->resid > 50);
+    mount_params right = params_nominal();
+    shell_set_model(sh, &right, &none, 100);
+    assert_int_equal(shell_command(sh, "sweep actuator at 20", &e), ML_OK);
+    run_until_idle(sh, 400);
+    r = shell_result_at(sh, shell_result_count(sh) - 1);
+    assert_true(r->ok && r->resid < 5);
+    shell_free(sh);
+}
+
 /* Hold and resume from the console; stop ends the program with ML_ECANCEL. */
 static void test_hold_resume_stop(void **st)
 {
@@ -425,6 +456,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_console_lines),
         cmocka_unit_test(test_hold_resume_stop),
+        cmocka_unit_test(test_adopted_model_used_at_once),
         cmocka_unit_test(test_refused_script),
         cmocka_unit_test(test_sigkill_mid_step),
         cmocka_unit_test(test_retake_one_copy),

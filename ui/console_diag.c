@@ -225,6 +225,6 @@ void console_diag_adopt(console *c)
     c->params = p;
     c->effects = ef;
     c->dg.adopted = 1;
-    console_say(c, TUI_OK, "model version %lld adopted (the live shell's predictions use it from its next start)",
-        (long long)id);
+    shell_set_model(c->sh, &p, &ef, id);
+    console_say(c, TUI_OK, "model version %lld adopted: predictions use it from now on", (long long)id);
 }

@@ -910,3 +910,10 @@ const shell_event *shell_event_at(const shell *sh, size_t i)
         return NULL;
     return &sh->ev[i % SHELL_EVENT_KEEP];
 }
+
+void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, long long model_id)
+{
+    sh->params = *p;
+    sh->eff = *eff;
+    sh->model_id = model_id;
+}

@@ -100,6 +100,11 @@ ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_er
 ml_status shell_command(shell *sh, const char *line, ml_err *e);
 
 void shell_stop(shell *sh);
+
+/* Use this model (an adopted version, id as in the store) for every
+ * prediction from now on: the console calls it when the operator adopts
+ * what a diagnosis found, so the next step's residual is against it. */
+void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, long long model_id);
 void shell_hold(shell *sh);
 void shell_resume(shell *sh);
 
