@@ -298,6 +298,9 @@ static int on_ack(ml_link *l, const proto_ack *a)
     link_ack r = {a->tag, a->cmd, ack_status((proto_status)a->status), (proto_status)a->status,
                   (double)a->sample_index / (double)l->desc.rate_hz, a->detail};
     push_ack(l, &r);
+    const proto_cmd *c = &l->q[l->qh];
+    if (c->id == PROTO_STREAM && !c->u.on && a->status == PROTO_ST_OK)
+        l->have_index = 0; /* a stop is no loss: the next stream's first index starts afresh */
     l->qh = (l->qh + 1) % LINK_CMDQ;
     l->qn--;
     l->inflight = 0;

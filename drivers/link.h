@@ -119,7 +119,8 @@ typedef struct link_stats {
     uint64_t bad_frames;      /* malformed frames (COBS, size, unknown id) */
     uint64_t dropped;         /* frames lost: gaps in the rig's sequence numbers */
     uint64_t stale;           /* duplicate or out-of-order frames discarded */
-    uint64_t samples_lost;    /* gaps in the sample index (lost frames, rig overruns) */
+    uint64_t samples_lost;    /* gaps in the sample index (lost frames, rig overruns);
+                                 a STREAM 0 then 1 is not one: the index starts afresh */
     uint64_t ring_overflow;   /* samples overwritten before the caller read them */
     uint64_t retries;         /* command resends */
     uint64_t cmd_failed;      /* commands never acknowledged */

@@ -126,6 +126,17 @@ static void send_frame(rig *r, proto_frame *f)
     r->st.frames_tx++;
 }
 
+/* Send the samples collected so far as a (possibly short) SAMPLES frame. */
+static void flush_batch(rig *r)
+{
+    if (r->batch.count == 0)
+        return;
+    proto_frame f = {.id = PROTO_SAMPLES};
+    f.u.samples = r->batch;
+    send_frame(r, &f);
+    r->batch.count = 0;
+}
+
 static void raise_fault(rig *r, proto_fault_code code, int active, double value, double limit)
 {
     proto_frame f = {.id = PROTO_FAULT};
@@ -241,8 +252,17 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
         return PROTO_ST_OK;
     }
     case PROTO_STREAM:
+        /* Idempotent, as firmware must be: a STREAM 1 while streaming (the
+         * console sends one with every program) changes nothing.  Resetting
+         * the batch here threw away up to RIG_BATCH - 1 samples whose index
+         * was already spent, which the console counted as lost.  A stop
+         * sends the short batch it holds, before the ACK, so every sample
+         * up to the stop arrives. */
+        if (c->u.on && !r->streaming)
+            r->batch.count = 0;
+        else if (!c->u.on && r->streaming)
+            flush_batch(r);
         r->streaming = c->u.on != 0;
-        r->batch.count = 0; /* a stream starts on a fresh batch */
         return PROTO_ST_OK;
     case PROTO_ZERO:
         r->offset[0] = r->avg[0];
@@ -296,6 +316,7 @@ static void handle_frame(rig *r, const proto_frame *f)
         proto_frame d = {.id = PROTO_DESCRIPTOR};
         drive_off(r);
         r->streaming = 0;
+        r->batch.count = 0; /* a new session: the old one's partial batch is nobody's */
         r->armed = 1;
         r->have_last = 0;
         if (r->cfg.drive.test != TEST_STIFFNESS)
@@ -369,12 +390,8 @@ static void one_sample(rig *r)
         v[2] = adc(o.force_n - r->offset[1] + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[2]);
         v[3] = adc(o.accel_ms2 + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[3]);
         b->nchannels = 4;
-        if (b->count == RIG_BATCH) {
-            proto_frame f = {.id = PROTO_SAMPLES};
-            f.u.samples = *b;
-            send_frame(r, &f);
-            b->count = 0;
-        }
+        if (b->count == RIG_BATCH)
+            flush_batch(r);
     }
     r->index++;
     if (r->index % r->hb_period == 0)
@@ -466,9 +483,9 @@ static void turn(rig *r)
     if (due > r->index + lag_max) {
         /* the machine stalled us: skip ahead rather than fall ever further behind */
         uint64_t skip = due - r->index - RIG_BATCH;
+        flush_batch(r); /* what was made is sent; only the skipped samples are lost */
         r->index += skip;
         r->last_rx_index += skip; /* our stall is not the console's silence */
-        r->batch.count = 0;
         r->st.overrun_samples += skip;
         raise_fault(r, PROTO_FAULT_OVERRUN, 1, (double)skip, (double)lag_max);
     }

@@ -25,6 +25,9 @@
  *     drive stays off until commanded again).  Measured on the rig's sample
  *     clock, so "within 0.5 s" holds in the sample record itself.
  * HELLO resets it to safe: drive off, not streaming, test stiffness.
+ * STREAM is idempotent: a STREAM 1 while streaming changes nothing (no
+ * sample is skipped), and a STREAM 0 first sends the short batch it holds,
+ * so the last sample before the ACK's sample index arrives.
  *
  * Two ways to run it: rig_run() serves on the calling thread until *stop
  * (`mountlab rig`); rig_start() serves on a new thread until rig_free()

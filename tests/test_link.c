@@ -581,6 +581,108 @@ static void test_sim_port(void **st)
     link_close(l);
 }
 
+/* Samples in buf[0..n) carry consecutive rig sample indices (none skipped,
+ * none repeated); returns the number of breaks. */
+static size_t index_breaks(const link_sample *buf, size_t n, double rate)
+{
+    size_t breaks = 0;
+    for (size_t i = 1; i < n; i++)
+        if (llround(buf[i].t * rate) != llround(buf[i - 1].t * rate) + 1)
+            breaks++;
+    return breaks;
+}
+
+/* The console's `:set amp 0.1` / `:set freq 20` regression: the shell runs
+ * every set-point change as a program through core/sweep, and each program
+ * opens with STREAM 1 while the rig is already streaming, then SET_FREQ,
+ * SET_OSC, SET_SHAKER, SET_TEST, SET_BIAS, SET_SOS (the order recorded from
+ * the real console).  The rig used to restart its batch on every STREAM 1,
+ * throwing away the up to 24 samples it held: their indices were spent, so
+ * the link counted them lost and the console showed "drop 21", "drop 24".
+ * Over real ptys, ten such programs at uneven moments (a partial batch is
+ * pending at almost every one) must lose nothing: no sequence gap, no index
+ * gap, and the samples received are one unbroken run of indices. */
+static void test_console_programs_restreaming_lose_no_sample(void **st)
+{
+    (void)st;
+    rig *r = start_rig(1, NULL);
+    ml_link *l = open_link(rig_port(r), 0);
+    const double rate = link_desc(l)->rate_hz;
+    size_t cap = 200000, n = 0;
+    link_sample *buf = malloc(cap * sizeof *buf);
+    assert_non_null(buf);
+    cmd_ok(l, link_cmd_stream(1));
+    n += run_for(l, 0.1, buf + n, cap - n, NULL);
+    for (int k = 0; k < 10; k++) {
+        double amp = 0.05 * (k % 3), f = 10.0 + 3.0 * k;
+        cmd_ok(l, link_cmd_stream(1));
+        cmd_ok(l, link_cmd_value(PROTO_SET_FREQ, f));
+        cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0));
+        cmd_ok(l, link_cmd_value(PROTO_SET_SHAKER, amp));
+        cmd_ok(l, link_cmd_test(TEST_STIFFNESS));
+        cmd_ok(l, link_cmd_value(PROTO_SET_BIAS, 0));
+        sim_ctrl_sos none;
+        memset(&none, 0, sizeof none);
+        cmd_ok(l, link_cmd_sos(&none));
+        /* an uneven pause (7..43 ms), so the programs fall at different
+         * points of the rig's 25-sample batch */
+        n += run_for(l, 0.007 + 0.004 * k, buf + n, cap - n, NULL);
+    }
+    n += run_for(l, 0.1, buf + n, cap - n, NULL);
+    link_stats ls;
+    link_get_stats(l, &ls);
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    fprintf(stderr, "# restreaming: %zu samples, dropped %llu, samples_lost %llu, rig frames_dropped %llu\n", n,
+            (unsigned long long)ls.dropped, (unsigned long long)ls.samples_lost,
+            (unsigned long long)rs.frames_dropped);
+    assert_true(n > 1000 && n < cap);
+    assert_int_equal(ls.dropped, 0);
+    assert_int_equal(ls.samples_lost, 0);
+    assert_int_equal(ls.ring_overflow, 0);
+    assert_int_equal(rs.frames_dropped, 0);
+    assert_int_equal(rs.overrun_samples, 0);
+    assert_int_equal(index_breaks(buf, n, rate), 0);
+    free(buf);
+    link_close(l);
+    rig_free(r);
+}
+
+/* A stream stopped and started again is no loss: the stop delivers every
+ * sample before the command took effect (the rig sends its short batch
+ * ahead of the ACK: the last sample is the one just before t_effect), and
+ * the index jump to the restart is not counted as lost samples. */
+static void test_stream_stop_start_delivers_all_counts_no_loss(void **st)
+{
+    (void)st;
+    rig *r = start_rig(0, NULL);
+    ml_link *l = open_link(rig_port(r), 0);
+    const double rate = link_desc(l)->rate_hz;
+    size_t cap = 100000;
+    link_sample *buf = malloc(cap * sizeof *buf);
+    assert_non_null(buf);
+    for (int k = 0; k < 4; k++) {
+        cmd_ok(l, link_cmd_stream(1));
+        size_t n = run_for(l, 0.031 + 0.006 * k, buf, cap, NULL);
+        proto_cmd off = link_cmd_stream(0);
+        link_ack a;
+        ml_err e = {0};
+        assert_int_equal(link_command(l, &off, 3.0, &a, &e), ML_OK);
+        n += run_for(l, 0.02, buf + n, cap - n, NULL);
+        assert_true(n > 0);
+        assert_int_equal(index_breaks(buf, n, rate), 0);
+        /* the last sample delivered is the last one made before the stop */
+        assert_int_equal(llround(buf[n - 1].t * rate) + 1, llround(a.t_effect * rate));
+    }
+    link_stats ls;
+    link_get_stats(l, &ls);
+    assert_int_equal(ls.dropped, 0);
+    assert_int_equal(ls.samples_lost, 0);
+    free(buf);
+    link_close(l);
+    rig_free(r);
+}
+
 /* The sustained-rate benchmark hook at 50 kHz over the built-in rig's pty:
  * it measures, and what it measures here is lossless. */
 static void test_bench_stream_hook(void **st)
@@ -794,6 +896,8 @@ int main(void)
         cmocka_unit_test(test_rig_process_killed_reported),
         cmocka_unit_test(test_console_silent_watchdog_zeroes_current),
         cmocka_unit_test(test_sim_port),
+        cmocka_unit_test(test_console_programs_restreaming_lose_no_sample),
+        cmocka_unit_test(test_stream_stop_start_delivers_all_counts_no_loss),
         cmocka_unit_test(test_bench_stream_hook),
         cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
         cmocka_unit_test(test_scripted_rig_index_wrap_duplicates_lost_fault),
