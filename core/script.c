@@ -339,6 +339,11 @@ static ml_status check_sweep(line_ctx *c, const sweep_op *op)
                                 mount_test_name(pl->test));
                 for (int k = 0; k < pl->nfreq; k++) {
                     sp.freq_hz = pl->freq_hz[k];
+                    /* 0 Hz means "no excitation" to the interlocks, but a
+                     * sweep step must excite (found by fuzz_script) */
+                    if (!(sp.freq_hz > 0))
+                        return fail(c, ML_ERANGE, "a sweep step at %g Hz: every frequency must be above 0",
+                                    sp.freq_hz);
                     char where[96];
                     snprintf(where, sizeof where, "at %g Hz, bias %g A, osc %g A, amp %g mm: ", sp.freq_hz,
                              sp.bias_a, sp.osc_a, sp.amp_mm);

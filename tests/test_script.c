@@ -124,6 +124,9 @@ static void test_bad_lines(void **st)
         {"sweep stiffness 5 80 0", ML_ERANGE, "whole number"},
         {"sweep stiffness 0 80 16 log", ML_ERANGE, "positive ends"},
         {"sweep stiffness 5 80 16 cubic", ML_EPARSE, "unexpected 'cubic'"},
+        /* found by fuzz_script: an explicit list could hold 0 Hz ("00"),
+         * which the interlocks read as "no excitation" */
+        {"sweep stiffness at 10,00", ML_ERANGE, "every frequency must be above 0"},
         {"sweep stiffness 5 80 16 amps", ML_EPARSE, "needs a comma-separated list"},
         {"sweep stiffness 5 80 16 amps 0.1,x", ML_EPARSE, "'x' is not a number"},
         {"sweep actuator 5 80 16", ML_ERANGE, "needs an oscillation amplitude"},
