@@ -357,6 +357,16 @@ ml_status tf_parse(tf *h, const char *text, ml_err *e)
     for (int i = 0; i <= TF_MAX_DEG; i++)
         if (!isfinite(t.num[i]) || !isfinite(t.den[i]))
             return ml_err_set(e, ML_ERANGE, "H(s): a coefficient overflows double precision once expanded");
+    /* Normalising by a huge leading coefficient can flush others to zero;
+     * then the ratio is no longer the one written (found by fuzz_tf: a
+     * numerator left with a zero leading coefficient). */
+    for (int i = 0; i <= r.n.deg; i++)
+        if (r.n.c[i] != 0.0 && t.num[i] == 0.0)
+            return ml_err_set(e, ML_ERANGE, "H(s): a numerator coefficient underflows double precision once normalised");
+    for (int i = 0; i <= t.nd; i++)
+        if (r.d.c[i] != 0.0 && t.den[i] == 0.0)
+            return ml_err_set(e, ML_ERANGE,
+                              "H(s): a denominator coefficient underflows double precision once normalised");
     *h = t;
     return ML_OK;
 }

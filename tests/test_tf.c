@@ -140,6 +140,8 @@ static void test_parse_refusals(void **st)
         {"(s+1)^7*(s+1)^7", ML_ERANGE, "degree exceeds 12"},
         {"s\x01", ML_EPARSE, "byte 0x01"},
         {"49ss2e55^7", ML_ERANGE, "overflows"},
+        /* found by fuzz_tf: normalising flushed the numerator to zero */
+        {"1e-200/(1e200*s)", ML_ERANGE, "underflows"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         ml_err e = {0};
