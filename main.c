@@ -9,6 +9,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include <gsl/gsl_errno.h>
+
 #include "ui/cli.h"
 
 typedef struct command {
@@ -48,6 +50,9 @@ static void usage(FILE *f)
 
 int main(int argc, char **argv)
 {
+    /* GSL's default handler aborts on any error; the project's code checks
+     * GSL's return codes and reports through ml_err instead. */
+    gsl_set_error_handler_off();
     cli_ctx ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.port = "sim";

@@ -12,9 +12,22 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <gsl/gsl_errno.h>
+
 #include "core/script.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+int LLVMFuzzerInitialize(int *argc, char ***argv);
+
+/* As main() does: GSL reports through return codes, never aborts (found by
+ * fuzz_tf: a root finder that did not converge aborted the process). */
+int LLVMFuzzerInitialize(int *argc, char ***argv)
+{
+    (void)argc;
+    (void)argv;
+    gsl_set_error_handler_off();
+    return 0;
+}
 
 static void check_accepted(const sweep_program *p, int nlines, const sweep_interlock *il)
 {
