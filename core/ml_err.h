@@ -11,10 +11,8 @@
  *
  * Usage:
  *     ml_err e = {0};
- *     if (store_open(&st, path, 0, &e) != ML_OK) {
- *         fprintf(stderr, "mountlab: %s\n", e.msg);
- *         return ml_status_exit(e.code);
- *     }
+ *     if (store_open(&st, path, 0, &e) != ML_OK)
+ *         return cli_fail(&e);   // ui/: "mountlab: <e.msg>" on stderr, exit 1 or 2
  */
 #ifndef ML_ERR_H
 #define ML_ERR_H

@@ -97,7 +97,7 @@ typedef struct phasor_step {
  * a step the sine fit refuses, or a zero input.  Example:
  *     phasor_step ps;
  *     if (phasor_analyse(d, run, &run->steps[i], 5, &ps, &e) != ML_OK) ...
- *     printf("%g N/mm at %g deg\n", ps.mag.v, ps.phase_deg.v);    (ui/ only) */
+ *     // ps.mag.v N/mm at ps.phase_deg.v degrees, each with its .se */
 ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st, int nharm,
                          phasor_step *out, ml_err *e);
 
