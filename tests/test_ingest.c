@@ -30,29 +30,20 @@
 #include <unistd.h>
 
 #include "db/ingest.h"
+#include "tests/helpers/test_tmpdir.h"
 
-static char dir[256];
-
-static const char *tmp_path(const char *name)
-{
-    static char p[512];
-    snprintf(p, sizeof p, "%s/%s", dir, name);
-    return p;
-}
+#define tmp_path test_tmpdir_path
 
 static int setup(void **state)
 {
     (void)state;
-    snprintf(dir, sizeof dir, "/tmp/test_ingest.XXXXXX");
-    return mkdtemp(dir) ? 0 : -1;
+    return test_tmpdir_setup("test_ingest");
 }
 
 static int teardown(void **state)
 {
     (void)state;
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    return system(cmd) == 0 ? 0 : -1;
+    return test_tmpdir_teardown();
 }
 
 static int64_t count(const char *path, const char *sql)

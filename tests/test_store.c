@@ -26,29 +26,20 @@
 
 #include "db/schema.h"
 #include "db/store.h"
+#include "tests/helpers/test_tmpdir.h"
 
-static char dir[256];
-
-static const char *tmp_path(const char *name)
-{
-    static char p[512];
-    snprintf(p, sizeof p, "%s/%s", dir, name);
-    return p;
-}
+#define tmp_path test_tmpdir_path
 
 static int setup(void **state)
 {
     (void)state;
-    snprintf(dir, sizeof dir, "/tmp/test_store.XXXXXX");
-    return mkdtemp(dir) ? 0 : -1;
+    return test_tmpdir_setup("test_store");
 }
 
 static int teardown(void **state)
 {
     (void)state;
-    char cmd[300];
-    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
-    return system(cmd) == 0 ? 0 : -1;
+    return test_tmpdir_teardown();
 }
 
 /* A dataset of nruns runs x nsteps steps x n samples; values chosen so that
