@@ -35,6 +35,7 @@ TEST_BIN := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 HELPER_SRC := $(wildcard tests/helpers/*.c)
 HELPER_OBJ := $(HELPER_SRC:%.c=$(BUILD)/%.o)
 
+.SECONDARY: $(HELPER_OBJ)
 .PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-test
 all: mountlab
 

@@ -5,7 +5,7 @@ build=$1; shift
 pass=0; fail=0; failed=""
 export MOUNTLAB_BIN="$(pwd)/$build/mountlab"
 [ -x "$MOUNTLAB_BIN" ] || MOUNTLAB_BIN="$(pwd)/mountlab"
-export SHARED_DIR="${SHARED_DIR:-$(cd "$(dirname "$0")/../.." && pwd)/shared}"
+export MOUNTLAB_TESTDATA="$(cd "$(dirname "$0")/.." && pwd)/tests/data"
 for t in "$@"; do
     name=$(basename "$t")
     out=$(mktemp)

@@ -1,7 +1,7 @@
 #!/bin/sh
 # e2e_diagnose.sh - the discrepancy workflow end to end through the CLI:
 # `simulate --csv` (effects hidden) -> `import` -> `diagnose --json` on a
-# real store, and the shared example data of an independent simulator.
+# real store, and the example sweeps of an independent simulator (tests/data).
 # Each hidden effect must be named (and only it) with its true value inside
 # the reported 95% interval and the gap brought from well above the noise to
 # near it; nothing hidden gives `none`; an off-nominal C1 gives `refit`
@@ -11,7 +11,7 @@
 # draw beside tests/test_diagnose.c's.
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
-S=${SHARED_DIR:-/work/shared}
+D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 DB="$T/s.db"
@@ -37,18 +37,18 @@ diag() { # FILE -> JSON of its diagnosis
     [ -n "$sid" ] && "$M" --db "$DB" diagnose "$sid" --json
 }
 
-# --- the shared data (an independent simulator) ----------------------------
-j=$(diag "$S/data/nominal.csv.gz"); echo "# nominal: $j"
-check "shared nominal.csv.gz: verdict none" '[ "$(verdict "$j")" = none ]'
-j=$(diag "$S/data/eddy_lag.csv.gz"); echo "# eddy_lag: $j"
-check "shared eddy_lag.csv.gz: eddy_lag named, alone" '[ "$(named "$j")" = eddy_lag ]'
-check "shared eddy_lag.csv.gz: tau_e = 0.0015 inside its 95% interval ($(ci "$j" tau_e))" 'inside "$j" tau_e 0.0015'
-check "shared eddy_lag.csv.gz: gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
+# --- tests/data (an independent simulator) -------------------------------
+j=$(diag "$D/nominal.csv.gz"); echo "# nominal: $j"
+check "nominal.csv.gz (independent simulator): verdict none" '[ "$(verdict "$j")" = none ]'
+j=$(diag "$D/eddy_lag.csv.gz"); echo "# eddy_lag: $j"
+check "eddy_lag.csv.gz (independent simulator): eddy_lag named, alone" '[ "$(named "$j")" = eddy_lag ]'
+check "eddy_lag.csv.gz (independent simulator): tau_e = 0.0015 inside its 95% interval ($(ci "$j" tau_e))" 'inside "$j" tau_e 0.0015'
+check "eddy_lag.csv.gz (independent simulator): gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
     'lt 100 "$(num "$j" gap_before)" && lt "$(num "$j" gap_after)" 1.6'
-j=$(diag "$S/data/turbulent_track.csv.gz"); echo "# turbulent_track: $j"
-check "shared turbulent_track.csv.gz: turbulent_track named, alone" '[ "$(named "$j")" = turbulent_track ]'
-check "shared turbulent_track.csv.gz: R_q = 1e-12 inside its 95% interval ($(ci "$j" R_q))" 'inside "$j" R_q 1e-12'
-check "shared turbulent_track.csv.gz: gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
+j=$(diag "$D/turbulent_track.csv.gz"); echo "# turbulent_track: $j"
+check "turbulent_track.csv.gz (independent simulator): turbulent_track named, alone" '[ "$(named "$j")" = turbulent_track ]'
+check "turbulent_track.csv.gz (independent simulator): R_q = 1e-12 inside its 95% interval ($(ci "$j" R_q))" 'inside "$j" R_q 1e-12'
+check "turbulent_track.csv.gz (independent simulator): gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
     'lt 100 "$(num "$j" gap_before)" && lt "$(num "$j" gap_after)" 1.6'
 
 # --- synthetic sessions through simulate -> import -> diagnose --------------

@@ -1,13 +1,13 @@
 #!/bin/sh
 # e2e_store.sh - `import`, `export` and `sessions` end to end on real files:
-# the shared example sweep (gzip) imports with the right counts, exports to
+# the example sweep of tests/data (gzip) imports with the right counts, exports to
 # the same numbers, and export -> import -> export is byte-identical; bad
 # files are refused with exit 2 and FILE:LINE, leaving the store as it was;
 # an import SIGKILLed at any moment leaves a sound store holding all of the
 # session or none of it; filters and --json listing follow cli.md.
 bin=${MOUNTLAB_BIN:-./mountlab}
-shared=${SHARED_DIR:-../shared}
-nominal=$shared/data/nominal.csv.gz
+data=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
+nominal=$data/nominal.csv.gz
 n=0; bad=0
 t() { n=$((n + 1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; bad=1; fi; }
 tmp=$(mktemp -d /tmp/e2e_store.XXXXXX) || exit 1
@@ -16,7 +16,7 @@ db=$tmp/s.db
 ml() { "$bin" --db "$db" "$@"; }
 nsessions() { sqlite3 "$db" "SELECT count(*) FROM sessions"; }
 
-# 1. the shared example, gzip-compressed, with operator and note
+# 1. the nominal example, gzip-compressed, with operator and note
 out=$(ml import "$nominal" --json --operator ada --note "first look"); rc=$?
 t $rc "import nominal.csv.gz exits 0"
 [ "$out" = '{"session": 1, "runs": 9, "steps": 144, "samples": 78885}' ]
@@ -45,15 +45,15 @@ out=$(ml import "$tmp/out.csv" --json --operator bob --note second); t $? "the e
 ml export 2 --csv "$tmp/out2.csv.gz" && gzip -dc "$tmp/out2.csv.gz" | cmp -s - "$tmp/out.csv"
 t $? "re-export (to .gz) is byte-identical to the first export"
 
-# 3b. the other shared examples round-trip too
+# 3b. the other examples round-trip too
 for f in eddy_lag turbulent_track; do
     tdb=$tmp/$f.db
-    "$bin" --db "$tdb" import "$shared/data/$f.csv.gz" >/dev/null &&
+    "$bin" --db "$tdb" import "$data/$f.csv.gz" >/dev/null &&
         "$bin" --db "$tdb" export 1 --csv "$tmp/$f.1.csv" &&
         "$bin" --db "$tdb" import "$tmp/$f.1.csv" >/dev/null &&
         "$bin" --db "$tdb" export 2 --csv "$tmp/$f.2.csv" &&
         cmp -s "$tmp/$f.1.csv" "$tmp/$f.2.csv" &&
-        [ "$(grep -vc '^#' "$tmp/$f.1.csv")" = "$(gzip -dc "$shared/data/$f.csv.gz" | grep -vc '^#')" ]
+        [ "$(grep -vc '^#' "$tmp/$f.1.csv")" = "$(gzip -dc "$data/$f.csv.gz" | grep -vc '^#')" ]
     t $? "$f.csv.gz: import, export, re-import, re-export identical, every row kept"
     rm -f "$tmp/$f".*
 done

@@ -18,6 +18,7 @@
 #include <gsl/gsl_integration.h>
 
 #include "core/mount.h"
+#include "tests/helpers/phasor_testcsv.h"
 
 #define HZ(f) (I * 2 * M_PI * (f))
 
@@ -403,9 +404,8 @@ static void lsq_fit(const lsq *a, const double *v, double *c)
  * or -1 when the file is not there. */
 static int load_steps(const char *name, data_step *steps, int max)
 {
-    const char *dir = getenv("SHARED_DIR");
-    char cmd[1200];
-    snprintf(cmd, sizeof cmd, "gzip -dc '%s/data/%s' 2>/dev/null", dir && *dir ? dir : "../shared", name);
+    char path[1024], cmd[1200];
+    snprintf(cmd, sizeof cmd, "gzip -dc '%s' 2>/dev/null", phasor_testcsv_data_path(name, path, sizeof path));
     FILE *f = popen(cmd, "r");
     if (!f)
         return -1;
@@ -493,7 +493,7 @@ static void test_independent_simulator(void **st)
     static data_step nom[400], eddy[400];
     int nn = load_steps("nominal.csv.gz", nom, 400), ne = load_steps("eddy_lag.csv.gz", eddy, 400);
     if (nn < 0 || ne < 0)
-        fail_msg("cannot read shared/data (SHARED_DIR=%s)", getenv("SHARED_DIR") ? getenv("SHARED_DIR") : "unset");
+        fail_msg("cannot read tests/data (MOUNTLAB_TESTDATA=%s)", getenv("MOUNTLAB_TESTDATA") ? getenv("MOUNTLAB_TESTDATA") : "unset");
     assert_int_equal(nn, 144); /* 9 runs of 16 steps */
     assert_int_equal(ne, 144);
     effect_set none = effects_none(), lag = effects_none();

@@ -29,7 +29,7 @@ dataset *phasor_testcsv_read_gz(const char *path, ml_err *e)
 
 const char *phasor_testcsv_data_path(const char *name, char *buf, size_t len)
 {
-    const char *shared = getenv("SHARED_DIR");
-    snprintf(buf, len, "%s/data/%s", shared ? shared : "/work/shared", name);
+    const char *dir = getenv("MOUNTLAB_TESTDATA");
+    snprintf(buf, len, "%s/%s", dir && *dir ? dir : "tests/data", name);
     return buf;
 }

@@ -1,5 +1,5 @@
 /*
- * phasor_testcsv.h - read shared/data's gzip-compressed raw CSV in tests.
+ * phasor_testcsv.h - read the example sweeps of tests/data (gzip-compressed raw CSV).
  *
  * `gzip -dc` piped into db/rawcsv's strict reader (the product's own), for
  * the analysis tests that check the model against the independent data.
@@ -12,7 +12,8 @@
 /* The dataset of the .csv.gz at path; NULL on failure with e filled. */
 dataset *phasor_testcsv_read_gz(const char *path, ml_err *e);
 
-/* path of file name in $SHARED_DIR/data (default /work/shared/data), in buf. */
+/* path of file name in $MOUNTLAB_TESTDATA (scripts/runtests.sh sets it to the
+ * repository's tests/data; default tests/data, relative to the top), in buf. */
 const char *phasor_testcsv_data_path(const char *name, char *buf, size_t len);
 
 #endif
