@@ -7,26 +7,32 @@
 #   make fuzz     libFuzzer targets for every parser, bounded time
 #   make bench    benchmarks beside the scipy peer
 #   make layers   check the layering walls (also part of make test)
+#   make install  install the binary and mountlab(1) (PREFIX=/usr/local, DESTDIR)
+#   make uninstall
 #
+# Each target installs only the Debian packages it needs (scripts/deps.sh):
+# building needs the build set, `test` the test set, `clean`, `layers` and
+# `uninstall` none.
 # Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
 # into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
 # programs, one per module; tests/e2e_*.sh are end-to-end scripts.
 
 CC      ?= cc
 BUILD   ?= build
+PREFIX  ?= /usr/local
+DESTDIR ?=
+VERSION := $(shell cat VERSION)
 OPT     ?= -O2
 SAN     ?=
 PKGS    := gsl libserialport sqlite3 ncursesw
 CFLAGS  := -std=c11 -Wall -Wextra -Werror -Wshadow -Wno-missing-field-initializers -Wno-format-truncation \
-           $(OPT) -g -D_GNU_SOURCE -I. $(SAN)
+           $(OPT) -g -D_GNU_SOURCE -I. -I$(BUILD) $(SAN)
 LDLIBS  := -lm -lpthread
 
-DEPS_OK := $(shell scripts/deps.sh build >&2 && echo ok)
-ifneq ($(DEPS_OK),ok)
-$(error could not install the build dependencies; see the message above)
-endif
-PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS))
-PKG_LIBS   := $(shell pkg-config --libs $(PKGS))
+# Asked of pkg-config the first time a recipe needs them (after deps-build
+# has installed pkg-config and the libraries), then remembered.
+PKG_CFLAGS = $(eval PKG_CFLAGS := $$(shell pkg-config --cflags $(PKGS)))$(PKG_CFLAGS)
+PKG_LIBS   = $(eval PKG_LIBS := $$(shell pkg-config --libs $(PKGS)))$(PKG_LIBS)
 
 LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c ui/*.c)
 LIB_OBJ := $(LIB_SRC:%.c=$(BUILD)/%.o)
@@ -36,8 +42,22 @@ HELPER_SRC := $(wildcard tests/helpers/*.c)
 HELPER_OBJ := $(HELPER_SRC:%.c=$(BUILD)/%.o)
 
 .SECONDARY: $(HELPER_OBJ)
-.PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-test
+.PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-build deps-test install uninstall FORCE
 all: mountlab
+
+deps-build:
+	@scripts/deps.sh build
+
+# The version: VERSION, plus the commit when built from a git checkout.
+# Rewritten only when it changes, so a new commit relinks but rebuilds little.
+$(BUILD)/build_version.h: FORCE | deps-build
+	@mkdir -p $(BUILD)
+	@c=$$(git rev-parse --short=12 HEAD 2>/dev/null); \
+	 d=$$(git status --porcelain --untracked-files=no 2>/dev/null | head -c1); \
+	 v="$(VERSION)$${c:+ (git $$c$${d:+, modified})}"; \
+	 printf '#define ML_VERSION_STRING "%s"\n' "$$v" > $@.tmp; \
+	 cmp -s $@.tmp $@ && rm -f $@.tmp || mv $@.tmp $@
+$(BUILD)/ui/cli_help.o: $(BUILD)/build_version.h
 
 mountlab: $(BUILD)/mountlab
 	@cp $< $@
@@ -49,7 +69,7 @@ $(BUILD)/libmountlab.a: $(LIB_OBJ)
 	@rm -f $@
 	ar rcs $@ $^
 
-$(BUILD)/%.o: %.c
+$(BUILD)/%.o: %.c | deps-build
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS) $(PKG_CFLAGS) -MMD -MP -c -o $@ $<
 
@@ -67,6 +87,14 @@ $(filter $(BUILD)/core/%,$(LIB_OBJ)): CFLAGS += $(CORE_OPT)
 
 run: mountlab
 	./mountlab
+
+install: mountlab
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/share/man/man1
+	install -m 755 mountlab $(DESTDIR)$(PREFIX)/bin/mountlab
+	install -m 644 man/mountlab.1 $(DESTDIR)$(PREFIX)/share/man/man1/mountlab.1
+
+uninstall:
+	rm -f $(DESTDIR)$(PREFIX)/bin/mountlab $(DESTDIR)$(PREFIX)/share/man/man1/mountlab.1
 
 deps-test:
 	@scripts/deps.sh test

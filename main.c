@@ -3,8 +3,9 @@
  *
  *     mountlab [--db PATH] [--port PORT] [COMMAND ARGS...]
  *
- * With no command the console opens.  The commands and their contracts are
- * ../shared/spec/cli.md; each lives in ui/cli_<name>.c.
+ * With no command the console opens.  The commands live in one table
+ * (ui/cli_help.c) and each in its own ui/cli_<name>.c; docs/cli.md and
+ * mountlab(1) are their contract.
  */
 #include <stdio.h>
 #include <string.h>
@@ -13,39 +14,14 @@
 
 #include "ui/cli.h"
 
-typedef struct command {
-    const char *name;
-    int (*fn)(cli_ctx *, int, char **);
-    const char *summary;
-} command;
-
-static const command commands[] = {
-    {"run", cli_run, "run SCRIPT: execute a console script headless (- = stdin)"},
-    {"probe", cli_probe, "probe [--seconds N] [--json]: check the rig's protocol and stream"},
-    {"import", cli_import, "import FILE [--json]: import a raw CSV as a new session"},
-    {"export", cli_export, "export SESSION --csv FILE: write a session as raw CSV"},
-    {"sessions", cli_sessions, "sessions [--json]: list stored sessions"},
-    {"diagnose", cli_diagnose, "diagnose SESSION [--json] [--adopt]: find and name what the model misses"},
-    {"identify", cli_identify, "identify SESSION [--what passive|solenoid] [--json]: fit parameters"},
-    {"model", cli_model, "model TEST --freq F1,F2,... [options]: model prediction"},
-    {"rig", cli_rig, "rig [--effect NAME:P=V] [--seed N]: serve the virtual rig on a pty"},
-    {"ports", cli_ports, "ports: list serial ports with USB descriptions"},
-    {"simulate", cli_simulate, "simulate --csv FILE [--effect ...] [--seed N] [--plan SPEC]: synthetic sweeps as raw CSV"},
-    {"bench", cli_bench, "bench [--json] [--quick]: performance benchmarks"},
-};
-#define NCOMMANDS (sizeof commands / sizeof commands[0])
-
-static void usage(FILE *f)
+/* "COMMAND ... --help": any --help or -h after the command asks for usage
+ * (no command takes them as a value). */
+static int wants_help(int argc, char **argv)
 {
-    fprintf(f, "usage: mountlab [--db PATH] [--port PORT] [COMMAND ARGS...]\n"
-               "With no command, opens the console: --ascii (plain ASCII plots), --mono (no colour),\n"
-               "--exec \"LINE; LINE\" (script lines to run at start), --bench-seconds N (run N s, report CPU).\n"
-               "\ncommands:\n");
-    for (size_t i = 0; i < NCOMMANDS; i++)
-        fprintf(f, "  %s\n", commands[i].summary);
-    fprintf(f, "\n--port: a serial device, a pseudo-terminal path, or 'sim' (default).\n"
-               "--db: the session store (default $XDG_DATA_HOME/mountlab/sessions.db).\n"
-               "Exit status: 0 done, 1 failed at run time, 2 refused.\n");
+    for (int i = 1; i < argc; i++)
+        if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0)
+            return 1;
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -69,7 +45,10 @@ int main(int argc, char **argv)
                 ctx.port = argv[i + 1];
             i++;
         } else if (strcmp(argv[i], "--help") == 0 || strcmp(argv[i], "-h") == 0) {
-            usage(stdout);
+            cli_help_all(stdout);
+            return 0;
+        } else if (strcmp(argv[i], "--version") == 0 || strcmp(argv[i], "-V") == 0) {
+            printf("mountlab %s\n", cli_version());
             return 0;
         } else {
             break;
@@ -77,10 +56,15 @@ int main(int argc, char **argv)
     }
     if (i >= argc || argv[i][0] == '-')
         return console_main(&ctx, argc - i, argv + i);
-    for (size_t k = 0; k < NCOMMANDS; k++)
-        if (strcmp(argv[i], commands[k].name) == 0)
-            return commands[k].fn(&ctx, argc - i, argv + i);
-    fprintf(stderr, "mountlab: unknown command '%s'\n", argv[i]);
-    usage(stderr);
-    return 2;
+    const cli_command *c = cli_command_find(argv[i]);
+    if (!c) {
+        fprintf(stderr, "mountlab: unknown command '%s'\n", argv[i]);
+        cli_help_all(stderr);
+        return 2;
+    }
+    if (wants_help(argc - i, argv + i)) {
+        cli_help_command(stdout, c);
+        return 0;
+    }
+    return c->fn(&ctx, argc - i, argv + i);
 }

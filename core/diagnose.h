@@ -2,7 +2,7 @@
  * diagnose.h - the discrepancy workflow: where model and data disagree, and why.
  *
  * Given a recorded session and the model in force (mount_params +
- * effect_set), the workflow of ../shared/spec/effects.md and docs/diagnose.md:
+ * effect_set), the workflow of docs/effects.md and docs/diagnose.md:
  *
  *  1. gap and where: every step's measured phasors (core/phasor) against the
  *     model's (core/predict), noise-normalised; the gap is their RMS (about 1

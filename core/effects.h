@@ -1,5 +1,5 @@
 /*
- * effects.h - the catalogue of physical effects (../shared/spec/effects.md).
+ * effects.h - the catalogue of physical effects (docs/effects.md).
  *
  * One table, effects_table[], names every effect the nominal model leaves
  * out, with its parameters (names and units exactly as effects.md spells

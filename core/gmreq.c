@@ -2,7 +2,7 @@
  * gmreq.c - Figure 2-15's requirements, read and checked (see gmreq.h).
  *
  * The table, transcribed from the thesis (around line 529 of
- * shared/reference/thesis.md), is the one source of the bands, classes and
+ * the thesis), is the one source of the bands, classes and
  * readings; the console, the CLI and docs/analysis.md print from it.
  */
 #include "core/gmreq.h"

@@ -1,7 +1,7 @@
 /*
  * params.h - the mount's physical parameters: one table, one source of truth.
  *
- * Every symbol of ../shared/spec/physics.md lives in struct mount_params, in
+ * Every symbol of docs/physics.md lives in struct mount_params, in
  * the project's units (N, mm, s, A; mass in N*s^2/mm, so 1 kg = 1e-3;
  * pressure N/mm^2; flow mm^3/s; compliance mm^5/N).  The descriptor table
  * params_table[] gives each field its name (exactly as physics.md spells it),

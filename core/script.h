@@ -2,7 +2,7 @@
  * script.h - the console's script language: parse and check a whole script
  * into a sweep program before anything moves.
  *
- * The grammar is ../shared/spec/cli.md's, extended (docs/script.md is the
+ * The grammar is docs/cli.md's, extended (docs/script.md is the
  * user's reference).  One command per line, `#` starts a comment (outside
  * double quotes), blank lines are fine, words are separated by blanks:
  *

@@ -83,7 +83,7 @@ typedef struct sweep_interlock {
 
 /* The table: coil 2.6 A, gap 2.0 A, shaker 2 mm, 0.1..250 Hz.  physics.md
  * names no gap-closing current; 2.0 A sits above the largest the thesis and
- * the shared data drive (1.5 A bias + 0.4 A = 1.9 A) and below the rating. */
+ * the example data drive (1.5 A bias + 0.4 A = 1.9 A) and below the rating. */
 sweep_interlock sweep_interlock_default(void);
 
 /* Check one drive state before it is applied.  dyn_a is the amplitude of the

@@ -7,8 +7,8 @@
  * at the linearised steady state, then settled past the nonlinear
  * transient) sampled at 1 kHz over a steady-state window of max(0.4 s, 6
  * cycles), with independent Gaussian noise on each channel (rng.h).  The
- * defaults are exactly those of the shared example data
- * (../shared/data/README.md): noise 0.05 N, 2e-4 mm, 1e-3 A; the plan is 9
+ * defaults are exactly those of the example data of tests/data
+ * (tests/data/README.md): noise 0.05 N, 2e-4 mm, 1e-3 A; the plan is 9
  * runs of 16 log-spaced frequencies from 5 to 80 Hz, stiffness at 0.05, 0.25
  * and 0.5 mm with 1 A bias, actuator at biases 0.5, 1.0 and 1.5 A times
  * oscillation amplitudes 0.2 and 0.4 A.
@@ -62,14 +62,14 @@ typedef struct synth_noise {
     double force_n, disp_mm, current_a; /* Gaussian standard deviations */
 } synth_noise;
 
-/* The shared data's plan ("full"). */
+/* The example data's plan ("full"). */
 synth_plan synth_plan_default(void);
 
 /* "full", "stiffness" (its 3 stiffness runs) or "actuator" (its 6 actuator
  * runs); ML_EINVAL naming the choices otherwise. */
 ml_status synth_plan_named(const char *name, synth_plan *out, ml_err *e);
 
-/* The shared data's noise. */
+/* The example data's noise. */
 synth_noise synth_noise_default(void);
 
 /* Simulate plan on model (p, eff) with noise (NULL: synth_noise_default)

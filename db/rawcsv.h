@@ -1,5 +1,5 @@
 /*
- * rawcsv.h - the raw sweep CSV of ../shared/spec/raw-csv.md, read and written.
+ * rawcsv.h - the raw sweep CSV of docs/raw-csv.md, read and written.
  *
  * The reader is strict: the first line must be "# mountlab-raw v1"; other
  * "# key=value" comments are metadata (sample_rate_hz goes to the dataset's

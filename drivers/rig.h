@@ -5,7 +5,7 @@
  * It runs core/sim.h's nonlinear simulation in real time at its advertised
  * sample rate (default 10 kHz), adds Gaussian sensor noise (0.05 N force,
  * 2e-4 mm displacement, 1e-3 A current, 0.05 m/s^2 acceleration; the noise
- * of ../shared/data/README.md) from a seeded core/rng.h stream, quantises
+ * of tests/data/README.md) from a seeded core/rng.h stream, quantises
  * every channel to a 16-bit ADC over the ranges its descriptor advertises,
  * and streams the counts in SAMPLES frames of 25.  Effects of effects.md
  * can be hidden in it (rig_opts.effects, `mountlab rig --effect`).

@@ -1,5 +1,5 @@
 #!/bin/sh
-# layers.sh - the layering walls of ../shared/STYLE.md, checked mechanically.
+# layers.sh - the layering walls (README.md, Layout), checked mechanically.
 # core/ is pure computation; only db/ speaks SQL; only drivers/ touches ports;
 # only ui/ draws.  Prints each breach with its file and fails.
 bad=0

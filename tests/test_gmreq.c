@@ -5,7 +5,7 @@
  * and bands reported, the margin in standard errors), the displacement
  * classes (not applicable), missing bands (no data, or a reference from
  * elsewhere), the qualitative requirements reported as figures only, the
- * refusals, and the nominal data's small-amplitude sweep (shared/data)
+ * refusals, and the nominal data's small-amplitude sweep (tests/data)
  * against the ratio the closed form predicts on the same frequencies.
  */
 #include <complex.h>

@@ -348,7 +348,7 @@ static void test_sim_chain(void **st)
     ds_free(d);
 }
 
-/* The independent simulator's nominal data (shared/data): identification
+/* The independent simulator's nominal data (tests/data): identification
  * gets physics.md's values back from the stiffness runs (passive) and the
  * actuator runs (solenoid), each within 3.3 of its standard errors (one
  * draw of ten parameters: a 99.9% band each; the 95% coverage itself is

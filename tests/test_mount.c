@@ -363,7 +363,7 @@ static void test_effect_core_saturation(void **st)
 
 /* --- an independent reading of the same contracts ---------------------- */
 
-/* One recorded step of shared/data/ (raw-csv.md), reduced to the measured
+/* One recorded step of tests/data/ (raw-csv.md), reduced to the measured
  * fundamental of the force over that of its input by a least-squares fit of
  * sin, cos and an offset at the step's frequency. */
 typedef struct data_step {
@@ -482,7 +482,7 @@ static double data_gap(const data_step *st, int n, const effect_set *eff)
     return sqrt(sum / n);
 }
 
-/* shared/data/ holds sweeps from a simulator written apart from the project
+/* tests/data/ holds sweeps from a simulator written apart from the project
  * from the same contracts.  The nominal model explains the nominal file to
  * its noise (the README's gap 1.09), misses the eddy_lag file badly (234),
  * and explains that one too once eddy_lag with its hidden tau_e = 1.5 ms is

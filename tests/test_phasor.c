@@ -5,7 +5,7 @@
  * factor and damping on noiseless steps; the propagated standard errors
  * against Monte Carlo scatter with noise on both channels; the normalised
  * residual scoring 1 on pure noise; and, on the independent simulator's
- * data (shared/data), the nominal model's gap over fundamentals of about
+ * data (tests/data), the nominal model's gap over fundamentals of about
  * 1.09 and the two hidden effects' gaps of about 234 and 235 (data README).
  */
 #include <complex.h>

@@ -1,6 +1,6 @@
 /*
  * test_rawcsv.c - the raw CSV reader and writer (db/rawcsv.c) against
- * ../shared/spec/raw-csv.md.
+ * docs/raw-csv.md.
  *
  * Guards: a valid file with metadata, an extra column and CRLF ends is read
  * whole; each kind of malformed file is refused with ML_EPARSE, "NAME:LINE:"

@@ -63,6 +63,9 @@ int cli_usage(const char *cmd, const char *fmt, ...)
     vfprintf(stderr, fmt, ap);
     va_end(ap);
     fputc('\n', stderr);
+    const cli_command *c = cli_command_find(cmd);
+    if (c)
+        fprintf(stderr, "usage: mountlab %s\n", c->synopsis);
     return 2;
 }
 

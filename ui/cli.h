@@ -1,5 +1,5 @@
 /*
- * cli.h - the headless commands of ../shared/spec/cli.md.
+ * cli.h - the headless commands (docs/cli.md is their contract).
  *
  * main.c parses the global options (--db PATH, --port PORT) and dispatches to
  * one cli_* function per command; each lives in its own ui/cli_<name>.c,
@@ -37,6 +37,31 @@ int cli_simulate(cli_ctx *c, int argc, char **argv);
 /* The ncurses console (no command); argv holds console options (--ascii). */
 int console_main(cli_ctx *c, int argc, char **argv);
 
+/* One row of the command table (ui/cli_help.c): main.c dispatches through
+ * it; usage, `help`, the manual page and docs/cli.md come from or are
+ * checked against it.  options: "NAME\tHELP\n" lines. */
+typedef struct cli_command {
+    const char *name;
+    int (*fn)(cli_ctx *, int, char **);
+    const char *synopsis; /* without the leading "mountlab" */
+    const char *summary;  /* one line, no final full stop */
+    const char *options;
+} cli_command;
+
+/* The row for name, or NULL; the i-th row, or NULL past the end. */
+const cli_command *cli_command_find(const char *name);
+const cli_command *cli_command_at(size_t i);
+
+/* "mountlab help [COMMAND|--list|--roff]". */
+int cli_help(cli_ctx *c, int argc, char **argv);
+/* Usage of one command / of all, to f. */
+void cli_help_command(FILE *f, const cli_command *c);
+void cli_help_all(FILE *f);
+/* The manual's COMMANDS section, in roff. */
+void cli_help_roff(FILE *f);
+/* "VERSION (git COMMIT)" or "VERSION" outside a checkout. */
+const char *cli_version(void);
+
 /* The store's path: --db, else $XDG_DATA_HOME/mountlab/sessions.db, else
  * ~/.local/share/mountlab/sessions.db; creates the folder.  NULL + *e on
  * failure. */
@@ -45,7 +70,8 @@ const char *cli_db_path(cli_ctx *c, ml_err *e);
 /* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
 int cli_fail(const ml_err *e);
 
-/* Print "mountlab CMD: <msg>" for a usage error and return 2. */
+/* Print "mountlab CMD: <msg>" for a usage error, then the command's synopsis
+ * from the table (when CMD is a command), and return 2. */
 int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
 /* Write s to f as a JSON string literal, quotes included (", \ and control

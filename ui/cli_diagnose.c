@@ -100,7 +100,7 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage(CMD, "unexpected argument '%s' (usage: diagnose SESSION [--json] [--adopt])", argv[i]);
+            return cli_usage(CMD, "unexpected argument '%s'", argv[i]);
     }
     char *end = NULL;
     long long sid = sess ? strtoll(sess, &end, 10) : 0;

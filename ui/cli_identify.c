@@ -32,8 +32,6 @@
 #include "ui/cli.h"
 
 #define CMD "identify"
-#define USAGE \
-    "usage: identify SESSION [--what passive|solenoid|all] [--params FILE] [--no-store] [--json]"
 
 typedef struct id_opts {
     long long session;
@@ -67,13 +65,12 @@ static int parse_opts(int argc, char **argv, id_opts *o)
         else if (a[0] != '-' && !sess)
             sess = a;
         else
-            return cli_usage(CMD, "unexpected argument '%s' (%s)", a, USAGE);
+            return cli_usage(CMD, "unexpected argument '%s'", a);
     }
     char *end = NULL;
     o->session = sess ? strtoll(sess, &end, 10) : 0;
     if (!sess || !*sess || *end || o->session < 1)
-        return cli_usage(CMD, "SESSION must be a session number (see `mountlab sessions`; %s)",
-                         USAGE);
+        return cli_usage(CMD, "SESSION must be a session number (see `mountlab sessions`)");
     return 0;
 }
 

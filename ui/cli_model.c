@@ -197,15 +197,6 @@ static int is_opt(const char *arg, const char *name)
     return strncmp(arg, name, n) == 0 && (arg[n] == 0 || arg[n] == '=');
 }
 
-static void usage_line(void)
-{
-    fprintf(stderr, "usage: mountlab model TEST (--freq F1,F2,... | --freq-range F1:F2:N[:log|lin])\n"
-                    "         [--bias A] [--amp X] [--controller \"H(s)\" | --design ZETA:F1:F2[:ORDER]]\n"
-                    "         [--fs HZ[:WARP]]\n"
-                    "         [--effect NAME[:PARAM=VALUE,...]]... [--params FILE] [--json | --csv]\n"
-                    "TEST: stiffness, actuator, tuning, plunger, passive, transmissibility\n");
-}
-
 static int parse_args(model_opts *o, int argc, char **argv)
 {
     const char *test = NULL;
@@ -259,9 +250,6 @@ static int parse_args(model_opts *o, int argc, char **argv)
             json = 1;
         } else if (strcmp(a, "--csv") == 0) {
             csv = 1;
-        } else if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
-            usage_line();
-            return 1;
         } else if (a[0] == '-' && a[1] != 0 && !(a[1] >= '0' && a[1] <= '9')) {
             return cli_usage(CMD, "unknown option '%s'", a), -1;
         } else if (!test) {
@@ -270,10 +258,8 @@ static int parse_args(model_opts *o, int argc, char **argv)
             return cli_usage(CMD, "unexpected argument '%s' (the test is already '%s')", a, test), -1;
         }
     }
-    if (!test) {
-        usage_line();
-        return cli_usage(CMD, "no TEST given"), -1;
-    }
+    if (!test)
+        return cli_usage(CMD, "no TEST given (stiffness, actuator, tuning, plunger, passive, transmissibility)"), -1;
     int t = mount_test_parse(test, 0);
     if (t < 0)
         return cli_usage(CMD, "unknown test '%s' (known: stiffness, actuator, tuning, plunger, passive, "

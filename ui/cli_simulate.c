@@ -74,13 +74,12 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
         } else if (!strcmp(a, "--plan")) {
             plan_name = argv[++i];
         } else {
-            return cli_usage(CMD, "unexpected argument '%s' (usage: simulate --csv FILE [--effect NAME:P=V]... "
-                                  "[--seed N] [--params FILE] [--plan stiffness|actuator|full])",
+            return cli_usage(CMD, "unexpected argument '%s'",
                              a);
         }
     }
     if (!file)
-        return cli_usage(CMD, "where to? (usage: simulate --csv FILE ...)");
+        return cli_usage(CMD, "where to? (--csv FILE)");
     synth_plan plan;
     if (synth_plan_named(plan_name, &plan, &e) != ML_OK)
         return cli_usage(CMD, "--plan: %s", e.msg);

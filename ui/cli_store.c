@@ -1,6 +1,6 @@
 /*
  * cli_store.c - `import`, `export` and `sessions`: raw CSV in and out of the
- * session store (../shared/spec/cli.md, ../shared/spec/raw-csv.md).
+ * session store (docs/cli.md, docs/raw-csv.md).
  *
  *     mountlab import FILE [--json] [--operator NAME] [--note TEXT]
  *     mountlab export SESSION --csv FILE
@@ -129,11 +129,10 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         else if ((argv[i][0] != '-' || strcmp(argv[i], "-") == 0) && !file)
             file = argv[i];
         else
-            return cli_usage("import", "unexpected argument '%s' (usage: import FILE [--json] "
-                                       "[--operator NAME] [--note TEXT])", argv[i]);
+            return cli_usage("import", "unexpected argument '%s'", argv[i]);
     }
     if (!file)
-        return cli_usage("import", "which file? (usage: import FILE [--json])");
+        return cli_usage("import", "which file?");
     ml_err e = {0};
     dataset *d = NULL;
     if (read_csv(file, &d, &e) != ML_OK)
@@ -205,7 +204,7 @@ int cli_export(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage("export", "unexpected argument '%s' (usage: export SESSION --csv FILE)",
+            return cli_usage("export", "unexpected argument '%s'",
                              argv[i]);
     }
     char *end = NULL;
@@ -213,7 +212,7 @@ int cli_export(cli_ctx *c, int argc, char **argv)
     if (!sess || !*sess || *end || sid < 1)
         return cli_usage("export", "SESSION must be a session number (see `mountlab sessions`)");
     if (!file)
-        return cli_usage("export", "where to? (usage: export SESSION --csv FILE)");
+        return cli_usage("export", "where to? (--csv FILE)");
     ml_err e = {0};
     store *st;
     if (open_store(c, &st, &e) != 0)
@@ -268,9 +267,7 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         }
         if (!v || (strcmp(a, "--operator") && strcmp(a, "--test") && strcmp(a, "--search") &&
                    strcmp(a, "--since") && strcmp(a, "--until")))
-            return cli_usage("sessions", "unexpected argument '%s' (usage: sessions [--json] "
-                                         "[--operator NAME] [--test TEST] [--search TEXT] "
-                                         "[--since DATE] [--until DATE])", a);
+            return cli_usage("sessions", "unexpected argument '%s'", a);
         i++;
         if (strcmp(a, "--operator") == 0)
             f.operator_ = v;
