@@ -8,7 +8,7 @@
 #   make bench    benchmarks beside the scipy peer
 #   make layers   check the layering walls (also part of make test)
 #
-# Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
+# Sources are found by folder: every core/*.c drivers/*.c db/*.c app/*.c ui/*.c goes
 # into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
 # programs, one per module; tests/e2e_*.sh are end-to-end scripts.
 
@@ -28,7 +28,7 @@ endif
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS))
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS))
 
-LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c ui/*.c)
+LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c app/*.c ui/*.c)
 LIB_OBJ := $(LIB_SRC:%.c=$(BUILD)/%.o)
 TEST_SRC := $(wildcard tests/test_*.c)
 TEST_BIN := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)

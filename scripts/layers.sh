@@ -1,5 +1,5 @@
 #!/bin/sh
-# layers.sh - the layering walls of ../shared/STYLE.md, checked mechanically.
+# layers.sh - the layering walls of the house style, checked mechanically.
 # core/ is pure computation; only db/ speaks SQL; only drivers/ touches ports;
 # only ui/ draws.  Prints each breach with its file and fails.
 bad=0
@@ -14,6 +14,7 @@ breach core '#include *[<"](n?curses|ncursesw/|sqlite3|libserialport|termios|uni
 breach core '\b(printf|fprintf|puts|fopen|exit|abort|malloc_stats) *\(' 'prints, opens files or exits'
 breach db '#include *[<"](n?curses|ncursesw/|libserialport|termios)' 'includes curses or serial headers'
 breach drivers '#include *[<"](n?curses|ncursesw/|sqlite3)' 'includes curses or SQLite headers'
+breach app '#include *[<"](n?curses|ncursesw/|sqlite3|libserialport|termios)' 'includes curses, SQLite or serial headers'
 breach ui '#include *[<"](sqlite3|libserialport|termios)' 'speaks SQL or serial directly'
 breach drivers '\b(printf|fprintf|puts|exit) *\(' 'prints or exits (only main and ui/ talk to the user)'
 breach db '\b(printf|fprintf|puts|exit) *\(' 'prints or exits (only main and ui/ talk to the user)'

@@ -24,7 +24,7 @@
 #include <sqlite3.h>
 
 #include "db/store.h"
-#include "ui/shell.h"
+#include "app/shell.h"
 
 static char dbpath[256];
 

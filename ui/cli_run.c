@@ -8,7 +8,7 @@
  * The whole script is parsed and checked first (core/script): a bad line or
  * an interlock refuses it with exit status 2, every bad line named
  * ("sweep.txt:7: ..."), before the rig is opened or the store touched.
- * Otherwise one run is one session: the shell (ui/shell) opens the rig and
+ * Otherwise one run is one session: the shell (app/shell) opens the rig and
  * the store, runs the program, records every step, and returns the rig to
  * rest.  Progress goes to stderr, one line per step; the results to stdout,
  * a table per run (frequency, measured transfer function with standard
@@ -27,7 +27,7 @@
 #include "core/phasor.h"
 #include "core/script.h"
 #include "ui/cli.h"
-#include "ui/shell.h"
+#include "app/shell.h"
 
 #define SCRIPT_MAX (1u << 20)
 

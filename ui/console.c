@@ -54,7 +54,7 @@
 #include "core/script.h"
 #include "db/store.h"
 #include "ui/cli.h"
-#include "ui/shell.h"
+#include "app/shell.h"
 #include "ui/tui.h"
 #include "ui/views.h"
 #include "ui/console.h"

@@ -18,7 +18,7 @@
 #include "core/mount.h"
 #include "core/params.h"
 #include "db/store.h"
-#include "ui/shell.h"
+#include "app/shell.h"
 #include "ui/tui.h"
 #include "ui/views.h"
 

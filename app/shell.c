@@ -32,7 +32,7 @@
  * read-mostly connection (db/store) reads the adopted model, records the
  * rig's descriptor and appends notes.
  */
-#include "ui/shell.h"
+#include "app/shell.h"
 
 #include <errno.h>
 #include <math.h>
