@@ -13,7 +13,7 @@
 # Each target installs only the Debian packages it needs (scripts/deps.sh):
 # building needs the build set, `test` the test set, `clean`, `layers` and
 # `uninstall` none.
-# Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
+# Sources are found by folder: every core/*.c drivers/*.c db/*.c app/*.c ui/*.c goes
 # into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
 # programs, one per module; tests/e2e_*.sh are end-to-end scripts.
 
@@ -34,7 +34,7 @@ LDLIBS  := -lm -lpthread
 PKG_CFLAGS = $(eval PKG_CFLAGS := $$(shell pkg-config --cflags $(PKGS)))$(PKG_CFLAGS)
 PKG_LIBS   = $(eval PKG_LIBS := $$(shell pkg-config --libs $(PKGS)))$(PKG_LIBS)
 
-LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c ui/*.c)
+LIB_SRC := $(wildcard core/*.c drivers/*.c db/*.c app/*.c ui/*.c)
 LIB_OBJ := $(LIB_SRC:%.c=$(BUILD)/%.o)
 TEST_SRC := $(wildcard tests/test_*.c)
 TEST_BIN := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
