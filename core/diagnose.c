@@ -18,7 +18,6 @@
 #include "core/diagnose.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -855,90 +854,84 @@ void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *
 
 /* ---- JSON (cli.md) ----------------------------------------------------- */
 
-typedef struct jbuf {
-    char *b;
-    size_t len, n;
-} jbuf;
+/* Numbers at 6 significant digits: the form cli.md's object has always had
+ * (the report is for people and for comparing verdicts, not for re-fitting). */
+#define DIAG_NUM "%.6g"
 
-static void jput(jbuf *j, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-
-static void jput(jbuf *j, const char *fmt, ...)
+static void json_pair(json_w *w, const char *key, double lo, double hi)
 {
-    va_list ap;
-    va_start(ap, fmt);
-    size_t room = j->n < j->len ? j->len - j->n : 0;
-    int w = vsnprintf(room ? j->b + j->n : NULL, room, fmt, ap);
-    va_end(ap);
-    if (w > 0)
-        j->n += (size_t)w;
+    json_write_key(w, key);
+    json_open_array(w);
+    json_write_numf(w, DIAG_NUM, lo);
+    json_write_numf(w, DIAG_NUM, hi);
+    json_close_array(w);
 }
 
-/* A JSON number (non-finite values as null). */
-static void jnum(jbuf *j, double v)
+void diagnose_json_write(const diag_report *r, json_w *w)
 {
-    if (isfinite(v))
-        jput(j, "%.6g", v);
-    else
-        jput(j, "null");
+    json_open_object(w);
+    json_member_str(w, "verdict", diagnose_verdict_name(r->verdict));
+    json_write_key(w, "effects");
+    json_open_array(w);
+    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
+        const diag_effect *de = &r->effects[i];
+        const effect_desc *d = &effects_table[de->id];
+        json_open_object(w);
+        json_member_str(w, "name", d->name);
+        json_write_key(w, "params");
+        json_open_object(w);
+        for (int k = 0; k < d->nparams; k++)
+            json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
+        json_close_object(w);
+        json_write_key(w, "ci95");
+        json_open_object(w);
+        for (int k = 0; k < d->nparams; k++)
+            json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
+        json_close_object(w);
+        json_close_object(w);
+    }
+    json_close_array(w);
+    json_write_key(w, "refit");
+    json_open_object(w);
+    for (int i = 0; i < r->nrefit; i++)
+        json_member_numf(w, params_table[r->refit_idx[i]].name, DIAG_NUM, r->refit_val[i]);
+    json_close_object(w);
+    json_member_numf(w, "gap_before", DIAG_NUM, r->gap_before);
+    json_member_numf(w, "gap_after", DIAG_NUM, r->gap_after);
+    json_write_key(w, "where");
+    json_open_array(w);
+    for (int i = 0; i < r->nwhere; i++) {
+        const diag_where *wh = &r->where[i];
+        json_open_object(w);
+        json_member_str(w, "test", mount_test_name(wh->test));
+        json_pair(w, "freq_hz", wh->f_lo, wh->f_hi);
+        json_pair(w, "bias_a", wh->b_lo, wh->b_hi);
+        json_member_str(w, "what", wh->what);
+        json_close_object(w);
+    }
+    json_close_array(w);
+    json_write_key(w, "candidates");
+    json_open_array(w);
+    for (int i = 0; i < r->ncand; i++) {
+        json_open_object(w);
+        json_member_str(w, "name", effects_table[r->cand[i].id].name);
+        json_member_numf(w, "gap", DIAG_NUM, r->cand[i].gap);
+        json_member_numf(w, "bic", DIAG_NUM, r->cand[i].bic);
+        json_close_object(w);
+    }
+    json_close_array(w);
+    json_close_object(w);
 }
 
 int diagnose_json(const diag_report *r, char *buf, size_t len)
 {
-    jbuf j = {buf, len, 0};
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    diagnose_json_write(r, &w);
+    const char *text = json_finish(&w, NULL);
+    int n = text ? (int)w.len : -1;
     if (len)
-        buf[0] = 0;
-    jput(&j, "{\"verdict\": \"%s\", \"effects\": [", diagnose_verdict_name(r->verdict));
-    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
-        const diag_effect *de = &r->effects[i];
-        const effect_desc *d = &effects_table[de->id];
-        jput(&j, "%s{\"name\": \"%s\", \"params\": {", i ? ", " : "", d->name);
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": ", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->v[k]);
-        }
-        jput(&j, "}, \"ci95\": {");
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": [", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->ci_lo[k]);
-            jput(&j, ", ");
-            jnum(&j, de->ci_hi[k]);
-            jput(&j, "]");
-        }
-        jput(&j, "}}");
-    }
-    jput(&j, "], \"refit\": {");
-    for (int i = 0; i < r->nrefit; i++) {
-        jput(&j, "%s\"%s\": ", i ? ", " : "", params_table[r->refit_idx[i]].name);
-        jnum(&j, r->refit_val[i]);
-    }
-    jput(&j, "}, \"gap_before\": ");
-    jnum(&j, r->gap_before);
-    jput(&j, ", \"gap_after\": ");
-    jnum(&j, r->gap_after);
-    jput(&j, ", \"where\": [");
-    for (int i = 0; i < r->nwhere; i++) {
-        const diag_where *w = &r->where[i];
-        jput(&j, "%s{\"test\": \"%s\", \"freq_hz\": [", i ? ", " : "", mount_test_name(w->test));
-        jnum(&j, w->f_lo);
-        jput(&j, ", ");
-        jnum(&j, w->f_hi);
-        jput(&j, "], \"bias_a\": [");
-        jnum(&j, w->b_lo);
-        jput(&j, ", ");
-        jnum(&j, w->b_hi);
-        jput(&j, "], \"what\": \"");
-        for (const char *c = w->what; *c; c++) /* the texts are ours: only quotes and backslashes to escape */
-            jput(&j, (*c == '"' || *c == '\\') ? "\\%c" : "%c", *c);
-        jput(&j, "\"}");
-    }
-    jput(&j, "], \"candidates\": [");
-    for (int i = 0; i < r->ncand; i++) {
-        jput(&j, "%s{\"name\": \"%s\", \"gap\": ", i ? ", " : "", effects_table[r->cand[i].id].name);
-        jnum(&j, r->cand[i].gap);
-        jput(&j, ", \"bic\": ");
-        jnum(&j, r->cand[i].bic);
-        jput(&j, "}");
-    }
-    jput(&j, "]}");
-    return (int)j.n;
+        snprintf(buf, len, "%s", text ? text : "");
+    json_free(&w);
+    return n;
 }

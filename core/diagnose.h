@@ -44,6 +44,7 @@
 #include "core/dataset.h"
 #include "core/effects.h"
 #include "core/fit.h"
+#include "core/json.h"
 #include "core/ml_err.h"
 #include "core/params.h"
 
@@ -146,8 +147,13 @@ void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *
 /* "effect", "none", "refit". */
 const char *diagnose_verdict_name(diag_verdict v);
 
-/* The cli.md object, one line.  Returns the length it needed (snprintf
- * semantics): retry with a larger buffer if >= len. */
+/* The cli.md object, one line, written into w (core/json.h: strings escaped,
+ * numbers at 6 significant digits, non-finite ones as null). */
+void diagnose_json_write(const diag_report *r, json_w *w);
+
+/* The same object into buf[len] (len 0: buf may be NULL).  Returns the
+ * length it needed (snprintf semantics: retry with a larger buffer if
+ * >= len), or -1 if out of memory (buf then holds ""). */
 int diagnose_json(const diag_report *r, char *buf, size_t len);
 
 #endif

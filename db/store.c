@@ -17,6 +17,7 @@
 #include <string.h>
 #include <sys/time.h>
 
+#include "core/json.h"
 #include "db/schema.h"
 #include "db/store_impl.h"
 
@@ -79,12 +80,27 @@ ml_status store_done(store *st, sqlite3_stmt *q, const char *what, ml_err *e)
     return ML_OK;
 }
 
+/* Text from outside (a rig's firmware name, an operator typed on a terminal
+ * in another encoding, a CSV's metadata) is stored as valid UTF-8: SQLite's
+ * json functions and every reader expect it (issue 14: invalid bytes in
+ * rigs.name were stored as they came). */
 void store_bind_text(sqlite3_stmt *q, int i, const char *s)
 {
-    if (s)
-        sqlite3_bind_text(q, i, s, -1, SQLITE_TRANSIENT);
-    else
+    size_t n = s ? strlen(s) : 0;
+    if (!s) {
         sqlite3_bind_null(q, i);
+    } else if (json_utf8_valid(s, n)) {
+        sqlite3_bind_text(q, i, s, (int)n, SQLITE_TRANSIENT);
+    } else {
+        size_t need = json_utf8_clean(NULL, 0, s, n);
+        char *c = malloc(need + 1);
+        if (c) {
+            json_utf8_clean(c, need + 1, s, n);
+            sqlite3_bind_text(q, i, c, (int)need, free);
+        } else {
+            sqlite3_bind_null(q, i); /* out of memory: NOT NULL columns refuse the row */
+        }
+    }
 }
 
 void store_copy_col(char *dst, size_t cap, sqlite3_stmt *q, int col)
@@ -117,16 +133,6 @@ ml_status store_end_auto(store *st, int began, ml_status s, ml_err *e)
         return ML_OK;
     sqlite3_exec(st->db, "ROLLBACK", NULL, NULL, NULL);
     return s == ML_OK ? ML_EDB : s;
-}
-
-/* Shortest %.Ng (15..17) that parses back to exactly v. */
-void store_fmt_double(char *buf, size_t cap, double v)
-{
-    for (int prec = 15; prec <= 17; prec++) {
-        snprintf(buf, cap, "%.*g", prec, v);
-        if (strtod(buf, NULL) == v)
-            return;
-    }
 }
 
 /* ---- open / close / transactions ----------------------------------------- */
@@ -395,15 +401,12 @@ static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double
 
 void store_params_json(const mount_params *p, char *buf, size_t cap)
 {
-    size_t off = 0;
-    off += snprintf(buf, cap, "{");
-    for (int i = 0; i < PARAM_COUNT && off < cap; i++) {
-        char num[32];
-        store_fmt_double(num, sizeof num, params_get(p, i));
-        off += snprintf(buf + off, cap - off, "%s\"%s\":%s", i ? "," : "", params_table[i].name, num);
-    }
-    if (off < cap)
-        snprintf(buf + off, cap - off, "}");
+    json_w w;
+    json_init_buf(&w, JSON_COMPACT, buf, cap);
+    json_open_object(&w);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        json_member_num(&w, params_table[i].name, params_get(p, i));
+    json_close_object(&w);
 }
 
 /* {"K_r":180,...} as written by insert_session / store_add_model. */

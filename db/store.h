@@ -28,6 +28,9 @@
  *     store_import_dataset(st, ds, "ada", "first try", &sid, &e);
  *     store_close(st);
  *
+ * Text is stored as valid UTF-8: an ill-formed sequence in a name, note or
+ * metadata value is stored as U+FFFD (core/json.h's json_utf8_clean).
+ *
  * Units: s, A, mm, N, Hz as in dataset.h; wall-clock times are Unix seconds
  * (UTC).
  */

@@ -31,19 +31,20 @@ ml_status store_prep(store *st, const char *sql, sqlite3_stmt **q, ml_err *e);
 sqlite3_stmt *store_cached(store *st, int which, const char *sql, ml_err *e);
 /* Step an INSERT/UPDATE to completion and reset it. */
 ml_status store_done(store *st, sqlite3_stmt *q, const char *what, ml_err *e);
-void store_bind_text(sqlite3_stmt *q, int i, const char *s); /* NULL binds NULL */
+/* NULL binds NULL; invalid UTF-8 is bound with U+FFFD in its place. */
+void store_bind_text(sqlite3_stmt *q, int i, const char *s);
 void store_copy_col(char *dst, size_t cap, sqlite3_stmt *q, int col);
 /* A write outside store_tx_begin is its own transaction: begin one if none
  * is open (*began says so), and end it with the write's status. */
 ml_status store_begin_auto(store *st, int *began, ml_err *e);
 ml_status store_end_auto(store *st, int began, ml_status s, ml_err *e);
-/* Shortest %.Ng (15..17) that reads back to exactly v. */
-void store_fmt_double(char *buf, size_t cap, double v);
 /* Little-endian integers of 4 or 8 bytes. */
 void store_put_le(unsigned char *p, uint64_t u, int bytes);
 uint64_t store_get_le(const unsigned char *p, int bytes);
-/* mount_params as {"K_r":180,...} (names from params_table, exact numbers)
- * and back (fields not named keep their nominal value; -1 if malformed). */
+/* mount_params as {"K_r":180,...} (core/json's compact form: names from
+ * params_table, numbers that read back exactly, a non-finite one as null;
+ * cap PARAM_COUNT * 48 always fits) and back (fields not named, or null,
+ * keep their nominal value; -1 if malformed). */
 void store_params_json(const mount_params *p, char *buf, size_t cap);
 int store_params_from_json(const char *js, mount_params *p);
 
