@@ -79,16 +79,12 @@ int cli_number(const char *cmd, const char *opt, const char *s, double *out)
     return 0;
 }
 
-void cli_json_str(FILE *f, const char *s)
+int cli_print_json(json_w *w)
 {
-    fputc('"', f);
-    for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
-        if (*c == '"' || *c == '\\')
-            fprintf(f, "\\%c", *c);
-        else if (*c < 0x20)
-            fprintf(f, "\\u%04x", *c);
-        else
-            fputc(*c, f);
-    }
-    fputc('"', f);
+    ml_err e = {0};
+    const char *text = json_finish(w, &e);
+    if (text)
+        printf("%s\n", text);
+    json_free(w);
+    return text ? 0 : cli_fail(&e);
 }

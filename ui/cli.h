@@ -12,6 +12,7 @@
 
 #include <stdio.h>
 
+#include "core/json.h"
 #include "core/ml_err.h"
 
 typedef struct cli_ctx {
@@ -48,9 +49,10 @@ int cli_fail(const ml_err *e);
 /* Print "mountlab CMD: <msg>" for a usage error and return 2. */
 int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 
-/* Write s to f as a JSON string literal, quotes included (", \ and control
- * characters escaped). */
-void cli_json_str(FILE *f, const char *s);
+/* Finish w (core/json.h), print its text and a newline on stdout and free
+ * it.  Returns 0, or prints the writer's error ("mountlab: JSON: ...") and
+ * returns 1: a command never prints half a JSON text. */
+int cli_print_json(json_w *w);
 
 /* Parse a finite number argument for option opt; on failure prints a message
  * naming opt and returns -1. */

@@ -116,7 +116,9 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     dataset *d = NULL;
     diag_data *dd = NULL;
     diag_report *r = calloc(1, sizeof *r);
-    char *js = NULL;
+    json_w jw;
+    json_init(&jw, JSON_SPACED);
+    const char *js = NULL;
     int rc = 0;
     mount_params p;
     effect_set eff;
@@ -128,14 +130,8 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK ||
         diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
         goto fail;
-    int n = diagnose_json(r, NULL, 0);
-    js = malloc((size_t)n + 1);
-    if (!js) {
-        ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
-        goto fail;
-    }
-    diagnose_json(r, js, (size_t)n + 1);
-    if (store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
+    diagnose_json_write(r, &jw);
+    if (!(js = json_finish(&jw, &e)) || store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
         goto fail;
     int64_t new_id = 0;
     if (adopt && r->verdict != DIAG_NONE) {
@@ -161,7 +157,7 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
 fail:
     rc = cli_fail(&e);
 done:
-    free(js);
+    json_free(&jw);
     free(r);
     diagnose_free(dd);
     ds_free(d);

@@ -120,58 +120,60 @@ static phasor_step *analyse(const dataset *d, identify_what what, size_t *n, ml_
     return ps;
 }
 
-/* The report as JSON into a malloc'ed string (stored and printed). */
-static char *report_json(const identify_result *r, size_t nsteps, long long model)
+/* The report as JSON into a malloc'ed string (stored and printed); NULL and
+ * *e on failure.  A non-finite interval or gap is null. */
+static char *report_json(const identify_result *r, size_t nsteps, long long model, ml_err *e)
 {
-    char *buf = NULL;
-    size_t len = 0;
-    FILE *f = open_memstream(&buf, &len);
-    if (!f)
-        return NULL;
-    const char *sep = "";
-    fputs("{\"params\": {", f);
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    json_open_object(&w);
+    json_write_key(&w, "params");
+    json_open_object(&w);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (r->role[i] == IDENTIFY_FITTED)
+            json_member_numf(&w, params_table[i].name, "%.10g", params_get(&r->p, i));
+    json_close_object(&w);
+    json_write_key(&w, "ci95");
+    json_open_object(&w);
     for (int i = 0; i < PARAM_COUNT; i++)
         if (r->role[i] == IDENTIFY_FITTED) {
-            fprintf(f, "%s\"%s\": %.10g", sep, params_table[i].name, params_get(&r->p, i));
-            sep = ", ";
+            json_write_key(&w, params_table[i].name);
+            json_open_array(&w);
+            json_write_numf(&w, "%.10g", r->ci_lo[i]);
+            json_write_numf(&w, "%.10g", r->ci_hi[i]);
+            json_close_array(&w);
         }
-    fputs("}, \"ci95\": {", f);
-    sep = "";
+    json_close_object(&w);
+    json_write_key(&w, "fixed");
+    json_open_array(&w);
     for (int i = 0; i < PARAM_COUNT; i++)
-        if (r->role[i] == IDENTIFY_FITTED) {
-            fprintf(f, "%s\"%s\": [%.10g, %.10g]", sep, params_table[i].name, r->ci_lo[i],
-                    r->ci_hi[i]);
-            sep = ", ";
-        }
-    fputs("}, \"fixed\": [", f);
-    sep = "";
+        if (r->role[i] == IDENTIFY_FIXED)
+            json_write_str(&w, params_table[i].name);
+    json_close_array(&w);
+    json_write_key(&w, "held");
+    json_open_object(&w);
     for (int i = 0; i < PARAM_COUNT; i++)
-        if (r->role[i] == IDENTIFY_FIXED) {
-            fprintf(f, "%s\"%s\"", sep, params_table[i].name);
-            sep = ", ";
-        }
-    fputs("], \"held\": {", f);
-    sep = "";
+        if (r->role[i] == IDENTIFY_FIXED)
+            json_member_numf(&w, params_table[i].name, "%.10g", params_get(&r->p, i));
+    json_close_object(&w);
+    json_write_key(&w, "why");
+    json_open_object(&w);
     for (int i = 0; i < PARAM_COUNT; i++)
-        if (r->role[i] == IDENTIFY_FIXED) {
-            fprintf(f, "%s\"%s\": %.10g", sep, params_table[i].name, params_get(&r->p, i));
-            sep = ", ";
-        }
-    fputs("}, \"why\": {", f);
-    sep = "";
-    for (int i = 0; i < PARAM_COUNT; i++)
-        if (r->role[i] == IDENTIFY_FIXED) {
-            fprintf(f, "%s\"%s\": ", sep, params_table[i].name);
-            cli_json_str(f, r->why[i]);
-            sep = ", ";
-        }
-    fprintf(f, "}, \"gap\": %.6g, \"gap_before\": %.6g, \"steps\": %zu, \"model\": %lld}",
-            r->gap, r->gap_before, nsteps, model);
-    if (fclose(f) != 0) {
-        free(buf);
-        return NULL;
-    }
-    return buf;
+        if (r->role[i] == IDENTIFY_FIXED)
+            json_member_str(&w, params_table[i].name, r->why[i]);
+    json_close_object(&w);
+    json_member_numf(&w, "gap", "%.6g", r->gap);
+    json_member_numf(&w, "gap_before", "%.6g", r->gap_before);
+    json_write_key(&w, "steps");
+    json_write_uint(&w, nsteps);
+    json_member_int(&w, "model", model);
+    json_close_object(&w);
+    const char *text = json_finish(&w, e);
+    char *out = text ? strdup(text) : NULL;
+    if (text && !out)
+        ml_err_set(e, ML_ENOMEM, "identify: out of memory");
+    json_free(&w);
+    return out;
 }
 
 static void print_human(const identify_result *r, identify_what what, size_t nsteps,
@@ -236,10 +238,8 @@ int cli_identify(cli_ctx *c, int argc, char **argv)
             goto fail;
         model = (long long)id;
     }
-    if (!(json = report_json(&res, n, model))) {
-        ml_err_set(&e, ML_ENOMEM, "identify: cannot format the report");
+    if (!(json = report_json(&res, n, model, &e)))
         goto fail;
-    }
     if (o.store) {
         if (store_add_report(st, o.session, "identify", json, &e) != ML_OK ||
             store_tx_commit(st, &e) != ML_OK)

@@ -389,14 +389,25 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
     return 0;
 }
 
-static void print_results(const model_opts *o, const double complex *r)
+/* Returns the exit status (1 only if the JSON cannot be made). */
+static int print_results(const model_opts *o, const double complex *r)
 {
     if (o->fmt == OUT_JSON) {
-        printf("[");
-        for (size_t k = 0; k < o->nfreq; k++)
-            printf("%s{\"freq_hz\": %.15g, \"re\": %.15g, \"im\": %.15g, \"mag\": %.15g, \"phase_deg\": %.15g}",
-                   k ? ",\n " : "", o->freq[k], creal(r[k]), cimag(r[k]), cabs(r[k]), carg(r[k]) * 180 / M_PI);
-        printf("]\n");
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        json_open_array(&w);
+        json_set_separator(&w, ",\n "); /* one point a line */
+        for (size_t k = 0; k < o->nfreq; k++) {
+            json_open_object(&w);
+            json_member_numf(&w, "freq_hz", "%.15g", o->freq[k]);
+            json_member_numf(&w, "re", "%.15g", creal(r[k]));
+            json_member_numf(&w, "im", "%.15g", cimag(r[k]));
+            json_member_numf(&w, "mag", "%.15g", cabs(r[k]));
+            json_member_numf(&w, "phase_deg", "%.15g", carg(r[k]) * 180 / M_PI);
+            json_close_object(&w);
+        }
+        json_close_array(&w);
+        return cli_print_json(&w);
     } else if (o->fmt == OUT_CSV) {
         printf("freq_hz,re,im,mag,phase_deg\n");
         for (size_t k = 0; k < o->nfreq; k++)
@@ -410,6 +421,7 @@ static void print_results(const model_opts *o, const double complex *r)
             printf("%12.6g %14.6g %14.6g %14.6g %10.3f\n", o->freq[k], creal(r[k]), cimag(r[k]), cabs(r[k]),
                    carg(r[k]) * 180 / M_PI);
     }
+    return 0;
 }
 
 /* With --fs the force is sampled at the controller's ticks: the coil's direct
@@ -483,8 +495,8 @@ int cli_model(cli_ctx *c, int argc, char **argv)
             return 2;
         }
     }
-    print_results(&o, r);
+    int status = print_results(&o, r);
     free(r);
     free(o.freq);
-    return 0;
+    return status;
 }

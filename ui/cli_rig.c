@@ -127,6 +127,62 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
     return 0;
 }
 
+/* The --json object: the descriptor as the rig declared it, then what was
+ * measured.  A non-finite scale or limit (a broken rig) is null, not nan. */
+static int probe_json(const proto_desc *d, uint64_t n, double rate, const link_stats *st)
+{
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    json_open_object(&w);
+    json_write_key(&w, "rig");
+    json_open_object(&w);
+    json_write_key(&w, "firmware"); /* NUL-padded, not terminated at 16 characters */
+    json_write_strn(&w, d->fw, strnlen(d->fw, PROTO_FW_LEN));
+    json_write_key(&w, "rate_hz");
+    json_write_uint(&w, d->rate_hz);
+    json_write_key(&w, "channels");
+    json_write_uint(&w, d->nchannels);
+    json_member_bool(&w, "accel", (d->caps & PROTO_CAP_ACCEL) != 0);
+    json_write_key(&w, "controller_sections");
+    json_write_uint(&w, d->sos_max);
+    json_write_key(&w, "max_batch");
+    json_write_uint(&w, d->max_batch);
+    json_write_key(&w, "tests");
+    json_open_array(&w);
+    for (int t = 0; t < TEST_RIG_COUNT; t++)
+        if (d->tests & (1u << t))
+            json_write_str(&w, mount_test_name((mount_test)t));
+    json_close_array(&w);
+    json_write_key(&w, "scales");
+    json_open_object(&w);
+    static const char *const scale_key[4] = {"current_a", "disp_mm", "force_n", "accel_ms2"};
+    for (int k = 0; k < 4; k++)
+        json_member_numf(&w, scale_key[k], "%.9g", d->scale[k]);
+    json_close_object(&w);
+    json_member_numf(&w, "coil_limit_a", "%g", d->coil_limit_a);
+    json_member_numf(&w, "gap_current_a", "%g", d->gap_current_a);
+    json_member_numf(&w, "travel_mm", "%g", d->travel_mm);
+    json_member_numf(&w, "plunger_travel_mm", "%g", d->plunger_travel_mm);
+    json_member_numf(&w, "freq_max_hz", "%g", d->freq_max_hz);
+    json_close_object(&w);
+    /* dropped: frames lost (sequence gaps); samples_lost also counts a rig's overruns */
+    json_write_key(&w, "protocol");
+    json_write_uint(&w, d->version);
+    json_write_key(&w, "samples");
+    json_write_uint(&w, n);
+    json_member_numf(&w, "rate_hz", "%.1f", rate);
+    json_write_key(&w, "crc_errors");
+    json_write_uint(&w, st->crc_errors);
+    json_write_key(&w, "dropped");
+    json_write_uint(&w, st->dropped);
+    json_write_key(&w, "samples_lost");
+    json_write_uint(&w, st->samples_lost);
+    json_write_key(&w, "retries");
+    json_write_uint(&w, st->retries);
+    json_close_object(&w);
+    return cli_print_json(&w);
+}
+
 int cli_probe(cli_ctx *c, int argc, char **argv)
 {
     double seconds = 3;
@@ -180,28 +236,9 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
     link_get_stats(l, &st);
     const proto_desc *d = link_desc(l);
     double rate = n > 1 && t_last > t_first ? (double)(n - 1) / (t_last - t_first) : 0;
+    int status = 0;
     if (json) {
-        printf("{\"rig\": {\"firmware\": ");
-        cli_json_str(stdout, d->fw);
-        printf(", \"rate_hz\": %u, \"channels\": %u, \"accel\": %s, \"controller_sections\": %u, "
-               "\"max_batch\": %u, \"tests\": [",
-               d->rate_hz, d->nchannels, d->caps & PROTO_CAP_ACCEL ? "true" : "false", d->sos_max, d->max_batch);
-        int first = 1;
-        for (int t = 0; t < TEST_RIG_COUNT; t++)
-            if (d->tests & (1u << t)) {
-                printf("%s\"%s\"", first ? "" : ", ", mount_test_name((mount_test)t));
-                first = 0;
-            }
-        printf("], \"scales\": {\"current_a\": %.9g, \"disp_mm\": %.9g, \"force_n\": %.9g, \"accel_ms2\": %.9g}, "
-               "\"coil_limit_a\": %g, \"gap_current_a\": %g, \"travel_mm\": %g, \"plunger_travel_mm\": %g, "
-               "\"freq_max_hz\": %g}, ",
-               d->scale[0], d->scale[1], d->scale[2], d->scale[3], d->coil_limit_a, d->gap_current_a, d->travel_mm,
-               d->plunger_travel_mm, d->freq_max_hz);
-        /* dropped: frames lost (sequence gaps); samples_lost also counts a rig's overruns */
-        printf("\"protocol\": %u, \"samples\": %llu, \"rate_hz\": %.1f, \"crc_errors\": %llu, \"dropped\": %llu, "
-               "\"samples_lost\": %llu, \"retries\": %llu}\n",
-               d->version, (unsigned long long)n, rate, (unsigned long long)st.crc_errors,
-               (unsigned long long)st.dropped, (unsigned long long)st.samples_lost, (unsigned long long)st.retries);
+        status = probe_json(d, n, rate, &st);
     } else {
         printf("rig %s on %s: protocol %u, %u channels at %u Hz\n", d->fw, port, d->version, d->nchannels,
                d->rate_hz);
@@ -213,5 +250,5 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
                (unsigned long long)st.dropped, (unsigned long long)st.samples_lost, (unsigned long long)st.retries);
     }
     link_close(l);
-    return 0;
+    return status;
 }

@@ -146,68 +146,87 @@ static void print_tables(const shell *sh)
         print_requirements(sh, run);
 }
 
-static void print_num(const char *key, double v, int comma)
-{
-    if (isfinite(v))
-        printf("\"%s\": %.10g%s", key, v, comma ? ", " : "");
-    else
-        printf("\"%s\": null%s", key, comma ? ", " : "");
-}
-
-static void print_json(const shell *sh, int code, const ml_err *e)
+/* The --json object (cli.md); measured numbers at 10 significant digits,
+ * undefined ones (no fit, a dead step) as null. */
+static int print_json(const shell *sh, int code, const ml_err *e)
 {
     shell_status ss;
     shell_get_status(sh, &ss);
-    printf("{\"session\": %lld, \"exit\": %d, \"error\": ", (long long)ss.session_id, code);
-    if (code)
-        cli_json_str(stdout, e->msg);
-    else
-        printf("null");
-    printf(", \"runs\": [");
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    json_open_object(&w);
+    json_member_int(&w, "session", ss.session_id);
+    json_member_int(&w, "exit", code);
+    json_member_str(&w, "error", code ? e->msg : NULL);
+    json_write_key(&w, "runs");
+    json_open_array(&w);
     int run = -1;
     for (size_t i = 0; i < shell_result_count(sh); i++) {
         const shell_result *r = shell_result_at(sh, i);
         if (r->run_no != run) {
-            printf("%s{\"run\": %d, \"test\": \"%s\", \"unit\": \"%s\", ", run >= 0 ? "]}, " : "", r->run_no,
-                   mount_test_name(r->test), mount_test_unit(r->test));
-            print_num("bias_a", r->sp.bias_a, 1);
-            print_num("osc_a", r->sp.osc_a, 1);
-            print_num("amp_mm", r->sp.amp_mm, 1);
-            printf("\"steps\": [");
+            if (run >= 0) {
+                json_close_array(&w);
+                json_close_object(&w);
+            }
+            json_open_object(&w);
+            json_member_int(&w, "run", r->run_no);
+            json_member_str(&w, "test", mount_test_name(r->test));
+            json_member_str(&w, "unit", mount_test_unit(r->test));
+            json_member_numf(&w, "bias_a", "%.10g", r->sp.bias_a);
+            json_member_numf(&w, "osc_a", "%.10g", r->sp.osc_a);
+            json_member_numf(&w, "amp_mm", "%.10g", r->sp.amp_mm);
+            json_write_key(&w, "steps");
+            json_open_array(&w);
             run = r->run_no;
-        } else {
-            printf(", ");
         }
         double mag = cabs(r->meas);
-        printf("{\"step\": %d, \"n\": %zu, \"ok\": %s, ", r->step_no, r->nsamples, r->ok ? "true" : "false");
-        print_num("freq_hz", r->sp.freq_hz, 1);
-        print_num("re", creal(r->meas), 1);
-        print_num("im", cimag(r->meas), 1);
-        print_num("se", r->se, 1);
-        print_num("mag", mag, 1);
-        print_num("phase_deg", deg(r->meas), 1);
-        print_num("phase_se_deg", mag > 0 ? r->se / mag * 180 / M_PI : NAN, 1);
-        print_num("model_re", creal(r->model), 1);
-        print_num("model_im", cimag(r->model), 1);
-        print_num("model_mag", cabs(r->model), 1);
-        print_num("model_phase_deg", deg(r->model), 1);
-        print_num("resid", r->ok ? r->resid : NAN, 1);
-        print_num("thd", r->thd, 0);
-        printf("}");
+        json_open_object(&w);
+        json_member_int(&w, "step", r->step_no);
+        json_write_key(&w, "n");
+        json_write_uint(&w, r->nsamples);
+        json_member_bool(&w, "ok", r->ok);
+        const struct {
+            const char *key;
+            double v;
+        } num[] = {
+            {"freq_hz", r->sp.freq_hz},
+            {"re", creal(r->meas)},
+            {"im", cimag(r->meas)},
+            {"se", r->se},
+            {"mag", mag},
+            {"phase_deg", deg(r->meas)},
+            {"phase_se_deg", mag > 0 ? r->se / mag * 180 / M_PI : NAN},
+            {"model_re", creal(r->model)},
+            {"model_im", cimag(r->model)},
+            {"model_mag", cabs(r->model)},
+            {"model_phase_deg", deg(r->model)},
+            {"resid", r->ok ? r->resid : NAN},
+            {"thd", r->thd},
+        };
+        for (size_t k = 0; k < sizeof num / sizeof *num; k++)
+            json_member_numf(&w, num[k].key, "%.10g", num[k].v);
+        json_close_object(&w);
     }
-    printf("%s], \"events\": [", run >= 0 ? "]}" : "");
-    int first = 1;
+    if (run >= 0) {
+        json_close_array(&w);
+        json_close_object(&w);
+    }
+    json_close_array(&w);
+    json_write_key(&w, "events");
+    json_open_array(&w);
     for (size_t i = 0; i < shell_event_count(sh); i++) {
         const shell_event *ev = shell_event_at(sh, i);
         if (!ev)
             continue;
-        printf("%s{\"level\": \"%s\", \"line\": %d, \"text\": ", first ? "" : ", ", sweep_level_name(ev->level),
-               ev->line);
-        cli_json_str(stdout, ev->text);
-        printf("}");
-        first = 0;
+        json_open_object(&w);
+        json_member_str(&w, "level", sweep_level_name(ev->level));
+        json_member_int(&w, "line", ev->line);
+        json_member_str(&w, "text", ev->text);
+        json_close_object(&w);
     }
-    printf("]}\n");
+    json_close_array(&w);
+    json_close_object(&w);
+    return cli_print_json(&w);
 }
 
 /* --check: what the script will do, without opening anything. */
@@ -369,10 +388,10 @@ int cli_run(cli_ctx *c, int argc, char **argv)
     int code = ml_status_exit(st);
     if (st != ML_OK && code == 2)
         code = 1; /* a refusal by the rig at run time is a run-time failure */
-    if (json)
-        print_json(sh, code, &e);
-    else
+    if (!json)
         print_tables(sh);
+    else if (print_json(sh, code, &e) != 0 && code == 0)
+        code = 1;
     fflush(stdout);
     shell_status ss;
     shell_get_status(sh, &ss);

@@ -157,14 +157,26 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         return cli_fail(&e);
     }
     size_t steps = ds_count_steps(d), samples = ds_count_samples(d);
-    if (json)
-        printf("{\"session\": %lld, \"runs\": %zu, \"steps\": %zu, \"samples\": %zu}\n",
-               (long long)sid, d->nruns, steps, samples);
-    else
+    int status = 0;
+    if (json) {
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        json_open_object(&w);
+        json_member_int(&w, "session", sid);
+        json_write_key(&w, "runs");
+        json_write_uint(&w, d->nruns);
+        json_write_key(&w, "steps");
+        json_write_uint(&w, steps);
+        json_write_key(&w, "samples");
+        json_write_uint(&w, samples);
+        json_close_object(&w);
+        status = cli_print_json(&w);
+    } else {
         printf("imported %s as session %lld: %zu runs, %zu steps, %zu samples\n", file,
                (long long)sid, d->nruns, steps, samples);
+    }
     ds_free(d);
-    return 0;
+    return status;
 }
 
 /* Write d to path through a temporary file renamed into place. */
@@ -301,18 +313,23 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
     store_close(st);
     if (s != ML_OK)
         return cli_fail(&e);
+    int status = 0;
     if (json) {
-        printf("[");
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        json_open_array(&w);
+        json_set_separator(&w, ",\n "); /* one session a line */
         for (size_t i = 0; i < n; i++) {
-            printf("%s{\"session\": %lld, \"started\": ", i ? ",\n " : "", (long long)ls[i].id);
-            cli_json_str(stdout, ls[i].started_iso);
-            printf(", \"operator\": ");
-            cli_json_str(stdout, ls[i].operator_);
-            printf(", \"runs\": %d, \"note\": ", ls[i].nruns);
-            cli_json_str(stdout, ls[i].note);
-            printf("}");
+            json_open_object(&w);
+            json_member_int(&w, "session", ls[i].id);
+            json_member_str(&w, "started", ls[i].started_iso);
+            json_member_str(&w, "operator", ls[i].operator_);
+            json_member_int(&w, "runs", ls[i].nruns);
+            json_member_str(&w, "note", ls[i].note);
+            json_close_object(&w);
         }
-        printf("]\n");
+        json_close_array(&w);
+        status = cli_print_json(&w);
     } else {
         printf("%7s  %-20s  %-12s %4s %5s %9s  %-20s %s\n", "session", "started (UTC)", "operator",
                "runs", "steps", "samples", "tests", "note");
@@ -328,5 +345,5 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         }
     }
     free(ls);
-    return 0;
+    return status;
 }
