@@ -17,6 +17,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/json.h"
+
 static const char *const required[] = {"run",     "test",  "step", "freq_hz",
                                        "bias_a",  "osc_a", "disp_amp_mm", "t_s",
                                        "current_a", "displacement_mm", "force_n"};
@@ -333,17 +335,6 @@ ml_status rawcsv_read(FILE *f, const char *name, dataset **out, ml_err *e)
 
 /* ---- writer -------------------------------------------------------------- */
 
-int rawcsv_format_double(char *buf, double v)
-{
-    int n = 0;
-    for (int prec = 15; prec <= 17; prec++) {
-        n = snprintf(buf, 32, "%.*g", prec, v);
-        if (strtod(buf, NULL) == v)
-            break;
-    }
-    return n;
-}
-
 typedef struct writer {
     FILE *f;
     char buf[1 << 16];
@@ -378,8 +369,8 @@ static void w_str(writer *w, const char *s)
 
 static void w_num(writer *w, double v)
 {
-    char b[32];
-    w_put(w, b, (size_t)rawcsv_format_double(b, v));
+    char b[JSON_NUM_MAX];
+    w_put(w, b, (size_t)json_fmt_double(b, v));
 }
 
 ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
@@ -433,7 +424,7 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
                               s->step_no);
             const double sp[4] = {s->freq_hz, s->bias_a, s->osc_a, s->disp_amp_mm};
             for (int k = 0; k < 4; k++) {
-                np += rawcsv_format_double(pre + np, sp[k]);
+                np += json_fmt_double(pre + np, sp[k]); /* pre has room: 4 numbers of < JSON_NUM_MAX */
                 pre[np++] = ',';
             }
             for (size_t m = 0; m < s->n; m++) {

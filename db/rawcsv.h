@@ -16,8 +16,9 @@
  * ML_EPARSE with "NAME:LINE: what" and nothing is returned.
  *
  * The writer writes every number in the shortest of %.15g/%.16g/%.17g that
- * reads back to the same double, so export -> import reproduces the numbers
- * exactly.
+ * reads back to the same double (core/json.h's json_fmt_double, the
+ * project's one round-trip format), so export -> import reproduces the
+ * numbers exactly.
  *
  * Both work on memory (the reader on a buffer, which the fuzzer also drives;
  * the writer to a FILE*); the caller opens files, decompresses .gz, etc.
@@ -47,9 +48,5 @@ ml_status rawcsv_read(FILE *f, const char *name, dataset **out, ml_err *e);
  * written as valid raw CSV (a metadata value with a newline, a test that is
  * not a rig test). */
 ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e);
-
-/* Shortest %.Ng (N = 15..17) of v that strtod reads back to v; returns the
- * length.  buf must hold 32 bytes. */
-int rawcsv_format_double(char *buf, double v);
 
 #endif

@@ -240,22 +240,6 @@ static void test_write_read_exact(void **state)
     ds_free(d);
 }
 
-/* Scenario: the formatter picks 15 digits when they suffice, 17 when not. */
-static void test_format_double(void **state)
-{
-    (void)state;
-    char b[32];
-    rawcsv_format_double(b, 0.1);
-    assert_string_equal(b, "0.1");
-    rawcsv_format_double(b, 0.1 + 0.2);
-    assert_string_equal(b, "0.30000000000000004");
-    rawcsv_format_double(b, 1000);
-    assert_string_equal(b, "1000");
-    double v = 1.0 / 3.0;
-    rawcsv_format_double(b, v);
-    assert_true(strtod(b, NULL) == v);
-}
-
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -263,7 +247,6 @@ int main(void)
         cmocka_unit_test(test_bad_files),
         cmocka_unit_test(test_nul_byte),
         cmocka_unit_test(test_write_read_exact),
-        cmocka_unit_test(test_format_double),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
