@@ -383,9 +383,9 @@ ml_status design_check_current(const tf *h, double f1, double f2, double bias_a,
     if (!(peak < bias_a))
         return ml_err_set(e, ML_EINTERLOCK, "the current law needs %.3g A of oscillation at %.4g Hz, not below the "
                                             "%.3g A bias", peak, fpk, bias_a);
-    if (bias_a + peak > DESIGN_COIL_RATING_A)
+    if (bias_a + peak > MOUNT_COIL_RATING_A)
         return ml_err_set(e, ML_EINTERLOCK, "bias %.3g A + oscillation %.3g A at %.4g Hz exceeds the coil's %.3g A "
-                                            "continuous rating", bias_a, peak, fpk, DESIGN_COIL_RATING_A);
+                                            "continuous rating", bias_a, peak, fpk, MOUNT_COIL_RATING_A);
     return ML_OK;
 }
 

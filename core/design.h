@@ -34,7 +34,7 @@
  * mount_transmissibility), whether its poles are stable, and the current it
  * needs at the given drive amplitude against physics.md's interlocks: the
  * oscillation amplitude |H|*X must stay below the bias, and bias + amplitude
- * within the coil's continuous rating DESIGN_COIL_RATING_A.
+ * within the coil's continuous rating MOUNT_COIL_RATING_A (core/mount.h).
  *
  * A fit is only as good as the band allows: a wide band with a requirement
  * that turns through a resonance needs higher orders (nn, nd up to
@@ -51,10 +51,10 @@
 #include <stddef.h>
 
 #include "core/ml_err.h"
+#include "core/mount.h"
 #include "core/params.h"
 #include "core/tf.h"
 
-#define DESIGN_COIL_RATING_A 2.6 /* AWG 21, 3.0 ohm, 20 W continuous (physics.md) */
 #define DESIGN_NPTS 64           /* frequencies the requirement is sampled at */
 #define DESIGN_AUTO_TOL 0.02     /* auto order: achieved factor within 2% */
 
@@ -73,7 +73,7 @@ typedef struct design_result {
     double peak_osc_a;   /* max over the band of |H(j w)| * amp: the oscillation amplitude, A */
     double peak_freq_hz; /* where that maximum is */
     int stable;          /* 1: every pole of H in the open left half-plane */
-    int current_ok;      /* 1: peak_osc_a < bias_a and bias_a + peak_osc_a <= DESIGN_COIL_RATING_A */
+    int current_ok;      /* 1: peak_osc_a < bias_a and bias_a + peak_osc_a <= MOUNT_COIL_RATING_A */
     char why[160];       /* when current_ok == 0 or stable == 0: which limit, where */
 } design_result;
 

@@ -28,7 +28,6 @@
 #include "core/predict.h"
 
 #define NH PREDICT_NHARM
-#define RESOLVED 4.0 /* a harmonic counts when measured at >= 4 se (P ~ 3e-4 on noise) */
 
 typedef struct dstep {
     mount_test test;
@@ -128,7 +127,7 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             for (int k = 0; k < NH; k++) {
                 s->meas[k] = ps.h[k].v * cpow(conj(u), k);
                 s->se[k] = ps.h[k].se;
-                s->use[k] = k == 0 || cabs(s->meas[k]) >= RESOLVED * s->se[k];
+                s->use[k] = k == 0 || cabs(s->meas[k]) >= PHASOR_RESOLVED * s->se[k];
                 dd->nterms += (size_t)s->use[k];
             }
             s->se_out0 = ps.h[0].se_out;
@@ -549,7 +548,7 @@ static void where_test(const diag_data *dd, mount_test t, diag_report *r)
             if (s->test != t || !s->use[k])
                 continue;
             double d = cabs(s->meas[k] - s->pred[k]);
-            if (d < RESOLVED * s->se[k] || cabs(s->pred[k]) > 0.5 * cabs(s->meas[k]))
+            if (d < PHASOR_RESOLVED * s->se[k] || cabs(s->pred[k]) > 0.5 * cabs(s->meas[k]))
                 continue;
             n++;
             best = fmax(best, cabs(s->meas[k]) / cabs(s->meas[0]));

@@ -43,6 +43,12 @@ typedef enum mount_test {
 
 #define TEST_RIG_COUNT 4 /* the first four are the rig's tests (physics.md) */
 
+/* The coil's continuous rating: |bias| + oscillation never above it (AWG 21,
+ * 3.0 ohm, 20 W continuous: physics.md), A.  The one definition: the sweep's
+ * interlock table, the virtual rig's firmware limit and the controller
+ * design's current check all read it. */
+#define MOUNT_COIL_RATING_A 2.6
+
 /* "stiffness", "actuator", ... */
 const char *mount_test_name(mount_test t);
 /* Index of the test named name, or -1.  rig_only: accept only rig tests. */

@@ -126,7 +126,9 @@ double phasor_nresid(const phasor_step *ps, int k);
 
 /* Whether harmonic k (0-based, k >= 1) is resolved by the data: the measured
  * or the predicted harmonic stands at least PHASOR_RESOLVED standard errors
- * above zero.  The fundamental always counts. */
+ * above zero (pure noise gets there with P ~ 3e-4).  The fundamental always
+ * counts.  core/diagnose uses the same threshold for the harmonics it
+ * compares. */
 #define PHASOR_RESOLVED 4.0
 int phasor_resolved(const phasor_step *ps, int k);
 

@@ -21,7 +21,7 @@
 sweep_interlock sweep_interlock_default(void)
 {
     sweep_interlock il = {
-        .coil_rating_a = SWEEP_IL_COIL_A,
+        .coil_rating_a = MOUNT_COIL_RATING_A,
         .gap_close_a = SWEEP_IL_GAP_A,
         .shaker_max_mm = SWEEP_IL_SHAKER_MM,
         .freq_min_hz = SWEEP_IL_FREQ_MIN_HZ,

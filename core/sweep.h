@@ -74,8 +74,8 @@ typedef struct sweep_interlock {
 } sweep_interlock;
 
 /* The table's values, as constants for code that needs them at compile
- * time (the virtual rig's firmware tables). */
-#define SWEEP_IL_COIL_A 2.6
+ * time (the virtual rig's firmware tables); the coil's rating is
+ * MOUNT_COIL_RATING_A (core/mount.h), a property of the mount. */
 #define SWEEP_IL_GAP_A 2.0
 #define SWEEP_IL_SHAKER_MM 2.0
 #define SWEEP_IL_FREQ_MIN_HZ 0.1

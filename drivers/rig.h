@@ -49,7 +49,7 @@
 #define RIG_BATCH 25             /* samples per SAMPLES frame */
 /* The hard limits are the project's one interlock table (core/sweep.h), so
  * the firmware refuses exactly what the script checker and the console do. */
-#define RIG_COIL_A SWEEP_IL_COIL_A         /* coil continuous rating, A */
+#define RIG_COIL_A MOUNT_COIL_RATING_A     /* coil continuous rating, A */
 #define RIG_GAP_A SWEEP_IL_GAP_A           /* bias + oscillation that closes the air gap, A */
 #define RIG_TRAVEL_MM SWEEP_IL_SHAKER_MM   /* shaker amplitude limit, mm */
 #define RIG_FREQ_MAX_HZ SWEEP_IL_FREQ_MAX_HZ /* highest excitation frequency, Hz */
