@@ -9,8 +9,11 @@
 #   make layers   check the layering walls (also part of make test)
 #
 # Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
-# into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
-# programs, one per module; tests/e2e_*.sh are end-to-end scripts.
+# into build/libmountlab.a; main.c is the dispatcher; bench/*.c is the
+# benchmark program build/mountlab-bench (`mountlab bench` runs it; the
+# library holds no benchmark code); tests/test_*.c are cmocka programs, one
+# per module (linked with bench/hooks.o, the benchmarks' internal hooks, which
+# some of them check); tests/e2e_*.sh are end-to-end scripts.
 
 CC      ?= cc
 BUILD   ?= build
@@ -33,16 +36,22 @@ LIB_OBJ := $(LIB_SRC:%.c=$(BUILD)/%.o)
 TEST_SRC := $(wildcard tests/test_*.c)
 TEST_BIN := $(TEST_SRC:tests/%.c=$(BUILD)/tests/%)
 HELPER_SRC := $(wildcard tests/helpers/*.c)
-HELPER_OBJ := $(HELPER_SRC:%.c=$(BUILD)/%.o)
+HELPER_OBJ := $(HELPER_SRC:%.c=$(BUILD)/%.o) $(BUILD)/bench/hooks.o
+BENCH_SRC := $(wildcard bench/*.c)
+BENCH_OBJ := $(BENCH_SRC:%.c=$(BUILD)/%.o)
+BENCH_BIN := $(BUILD)/mountlab-bench
 
-.SECONDARY: $(HELPER_OBJ)
+.SECONDARY: $(HELPER_OBJ) $(BENCH_OBJ)
 .PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-test
-all: mountlab
+all: mountlab $(BENCH_BIN)
 
 mountlab: $(BUILD)/mountlab
 	@cp $< $@
 
 $(BUILD)/mountlab: $(BUILD)/main.o $(BUILD)/libmountlab.a
+	$(CC) $(CFLAGS) -o $@ $^ $(PKG_LIBS) $(LDLIBS)
+
+$(BENCH_BIN): $(BENCH_OBJ) $(BUILD)/libmountlab.a
 	$(CC) $(CFLAGS) -o $@ $^ $(PKG_LIBS) $(LDLIBS)
 
 $(BUILD)/libmountlab.a: $(LIB_OBJ)
@@ -63,7 +72,7 @@ $(BUILD)/tests/%: tests/%.c $(HELPER_OBJ) $(BUILD)/libmountlab.a
 CORE_OPT ?= -O3
 $(filter $(BUILD)/core/%,$(LIB_OBJ)): CFLAGS += $(CORE_OPT)
 
--include $(LIB_OBJ:.o=.d) $(BUILD)/main.d
+-include $(LIB_OBJ:.o=.d) $(BENCH_OBJ:.o=.d) $(BUILD)/main.d
 
 run: mountlab
 	./mountlab
@@ -73,7 +82,7 @@ deps-test:
 
 # ./mountlab is the default build's; other builds (asan) test their own binary.
 test: deps-test layers
-	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(TEST_BIN)
+	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(BENCH_BIN) $(TEST_BIN)
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 
 # -Wno-restrict: at -O1 with the sanitizers, gcc 12 inlines snprintf into
@@ -88,7 +97,7 @@ fuzz:
 	@scripts/deps.sh fuzz
 	@scripts/fuzz.sh $(or $(FUZZ_SECONDS),20)
 
-bench: mountlab
+bench: mountlab $(BENCH_BIN)
 	@scripts/deps.sh bench
 	@scripts/bench.sh
 

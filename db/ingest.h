@@ -102,12 +102,4 @@ ml_status ingest_flush(ingest *g, ml_err *e);
 
 void ingest_get_stats(ingest *g, ingest_stats *out);
 
-/* For `mountlab bench`: record nsamples synthetic samples (steps of 100k,
- * values that need float64) into a new session of the store at path, as
- * fast as the writer takes them.  *rate = samples per second from the first
- * hand-in to the last commit; *max_latency_s = the worst arrival-to-durable
- * delay of any commit. */
-ml_status ingest_bench(const char *path, size_t nsamples, double *rate, double *max_latency_s,
-                       ml_err *e);
-
 #endif

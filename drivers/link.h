@@ -210,18 +210,4 @@ proto_cmd link_cmd_plain(proto_msg id);           /* ZERO, SAFE */
 /* A one-line description of a command for messages ("SET_BIAS 1.5 A"). */
 void link_cmd_describe(const proto_cmd *c, char *buf, size_t len);
 
-/* --- benchmark hook ------------------------------------------------------ */
-
-typedef struct link_bench {
-    double seconds;          /* wall time streamed, s */
-    double rate_hz;          /* samples received per wall second */
-    uint64_t samples, samples_lost, dropped, crc_errors, bad_frames, ring_overflow;
-} link_bench;
-
-/* Sustained-rate measurement: open port (e.g. "sim" with opts->rate_hz set
- * to 10 or 50 kHz), stream for `seconds`, draining the ring as a console
- * would, and report the achieved rate and every loss counter (zero losses
- * is the pass mark).  The benchmark command reports these figures. */
-ml_status link_bench_stream(const char *port, const link_opts *opts, double seconds, link_bench *out, ml_err *e);
-
 #endif

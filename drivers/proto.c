@@ -502,14 +502,3 @@ int proto_seq_check(proto_seq *s, uint16_t seq, uint32_t *gap)
     s->next = (uint16_t)(seq + 1);
     return 1;
 }
-
-size_t proto_decode_buffer(const uint8_t *buf, size_t n, proto_decoder *d)
-{
-    proto_frame f;
-    size_t good = 0;
-    proto_decoder_init(d);
-    for (size_t i = 0; i < n; i++)
-        if (proto_decoder_push(d, buf[i], &f) == PROTO_OK)
-            good++;
-    return good;
-}

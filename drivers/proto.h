@@ -300,11 +300,4 @@ typedef struct proto_seq {
 } proto_seq;
 int proto_seq_check(proto_seq *s, uint16_t seq, uint32_t *gap);
 
-/* --- benchmark hook ---------------------------------------------------- */
-
-/* Decode n wire bytes with a fresh decoder and return the good frames (the
- * decoder-throughput benchmark times this over a buffer of encoded SAMPLES
- * frames: bytes/s and samples/s). */
-size_t proto_decode_buffer(const uint8_t *buf, size_t n, proto_decoder *d);
-
 #endif

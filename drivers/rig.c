@@ -8,6 +8,7 @@
  * to the pty.  The benchmark drives the same deciding part with no pty.
  */
 #include "drivers/rig.h"
+#include "drivers/rig_internal.h"
 
 #include <errno.h>
 #include <math.h>
@@ -557,37 +558,36 @@ void rig_get_stats(rig *r, rig_stats *out)
     pthread_mutex_unlock(&r->mu);
 }
 
-double rig_bench_headroom(const rig_opts *o, double sim_s, ml_err *e)
+/* --- without a port (drivers/rig_internal.h) ------------------------------------ */
+
+ml_status rig_new_offline(rig **out, const rig_opts *o, ml_err *e)
 {
+    *out = NULL;
     rig *r = malloc(sizeof *r);
-    if (!r) {
-        ml_err_set(e, ML_ENOMEM, "rig benchmark: out of memory");
-        return -1;
-    }
-    if (rig_init(r, o, e) != ML_OK) {
+    if (!r)
+        return ml_err_set(e, ML_ENOMEM, "virtual rig: out of memory");
+    ml_status st = rig_init(r, o, e);
+    if (st != ML_OK) {
+        sim_free(r->s);
         free(r);
-        return -1;
+        return st;
     }
+    *out = r;
+    return ML_OK;
+}
+
+proto_status rig_offline_apply(rig *r, const proto_cmd *c)
+{
     double detail;
-    proto_cmd c = {.id = PROTO_SET_TEST, .u.test = TEST_ACTUATOR};
-    apply(r, &c, &detail);
-    c = (proto_cmd){.id = PROTO_SET_BIAS, .u.value = 1.0};
-    apply(r, &c, &detail);
-    c = (proto_cmd){.id = PROTO_SET_OSC, .u.value = 0.4};
-    apply(r, &c, &detail);
-    c = (proto_cmd){.id = PROTO_SET_FREQ, .u.value = 40};
-    apply(r, &c, &detail);
+    return apply(r, c, &detail);
+}
+
+void rig_offline_run(rig *r, uint64_t nsamples)
+{
     r->streaming = 1;
-    uint64_t n = (uint64_t)(sim_s * r->o.rate_hz);
-    double t0 = mono_s();
-    for (uint64_t k = 0; k < n; k++) {
+    for (uint64_t k = 0; k < nsamples; k++) {
         one_sample(r);
         if (r->txn > TXQ_CAP / 2)
             r->txn = 0; /* no port: the bytes are made, then discarded */
     }
-    double wall = mono_s() - t0;
-    sim_free(r->s);
-    pthread_mutex_destroy(&r->mu);
-    free(r);
-    return wall > 0 ? sim_s / wall : 1e9;
 }

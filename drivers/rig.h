@@ -102,11 +102,4 @@ void rig_free(rig *r);
 /* Counters (thread-safe snapshot). */
 void rig_get_stats(rig *r, rig_stats *out);
 
-/* Benchmark hook: the rig's real-time headroom.  Runs the rig's whole
- * per-sample work (simulation, noise, quantisation, frame encoding) for
- * sim_s simulated seconds of a 1 A / 0.4 A / 40 Hz actuator test as fast as
- * it can and returns simulated seconds per wall second (> 1: keeps up).
- * Returns a negative value with *e set on failure. */
-double rig_bench_headroom(const rig_opts *o, double sim_s, ml_err *e);
-
 #endif

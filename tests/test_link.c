@@ -25,6 +25,7 @@
 
 #include <cmocka.h>
 
+#include "bench/hooks.h"
 #include "core/mount.h"
 #include "core/rng.h"
 #include "core/sine.h"
@@ -683,16 +684,16 @@ static void test_stream_stop_start_delivers_all_counts_no_loss(void **st)
     rig_free(r);
 }
 
-/* The sustained-rate benchmark hook at 50 kHz over the built-in rig's pty:
- * it measures, and what it measures here is lossless. */
+/* The sustained-rate hook (bench/hooks.h) at 50 kHz over the built-in rig's
+ * pty: it measures, and what it measures here is lossless. */
 static void test_bench_stream_hook(void **st)
 {
     (void)st;
     link_opts o = link_opts_default();
     o.rate_hz = 50000;
-    link_bench b;
+    bench_stream b;
     ml_err e = {0};
-    assert_int_equal(link_bench_stream("sim", &o, 1.0, &b, &e), ML_OK);
+    assert_int_equal(bench_link_stream("sim", &o, 1.0, &b, &e), ML_OK);
     fprintf(stderr, "# 50 kHz for %.2f s: %.0f samples/s, lost %llu, crc %llu\n", b.seconds, b.rate_hz,
             (unsigned long long)b.samples_lost, (unsigned long long)b.crc_errors);
     assert_true(b.samples > 10000);

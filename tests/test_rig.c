@@ -16,12 +16,14 @@
 
 #include <cmocka.h>
 
+#include "bench/hooks.h"
 #include "core/mount.h"
 #include "core/sine.h"
 #include "drivers/link.h"
 #include "drivers/proto.h"
 #include "drivers/pty.h"
 #include "drivers/rig.h"
+#include "drivers/rig_internal.h"
 
 typedef struct client {
     int fd;
@@ -445,19 +447,40 @@ static void test_current_clamp_fault(void **st)
     link_close(l);
 }
 
-/* The benchmark hook runs the rig's whole per-sample work and reports a
- * positive headroom (simulated seconds per wall second). */
+/* The headroom hook (bench/hooks.h) runs the rig's whole per-sample work
+ * without a port and reports a positive headroom (simulated seconds per wall
+ * second); a rate the rig refuses is refused there too. */
 static void test_headroom_hook(void **st)
 {
     (void)st;
     ml_err e = {0};
     rig_opts o = rig_opts_default();
-    double h = rig_bench_headroom(&o, 0.2, &e);
+    double h = -1;
+    assert_int_equal(bench_rig_headroom(&o, 0.2, &h, &e), ML_OK);
     fprintf(stderr, "# rig headroom: %.1f x real time\n", h);
     assert_true(h > 0);
     o.rate_hz = 10;
-    assert_true(rig_bench_headroom(&o, 0.2, &e) < 0);
+    assert_int_equal(bench_rig_headroom(&o, 0.2, &h, &e), ML_EINVAL);
     assert_int_equal(e.code, ML_EINVAL);
+}
+
+/* The port-less rig (drivers/rig_internal.h) executes what it is told and
+ * refuses what its interlocks refuse, as over the wire. */
+static void test_offline_rig(void **st)
+{
+    (void)st;
+    ml_err e = {0};
+    rig *r;
+    assert_int_equal(rig_new_offline(&r, NULL, &e), ML_OK);
+    proto_cmd bias = {.id = PROTO_SET_BIAS, .u.value = 1.0};
+    assert_int_equal(rig_offline_apply(r, &bias), PROTO_ST_OK);
+    proto_cmd over = {.id = PROTO_SET_BIAS, .u.value = RIG_COIL_A + 1};
+    assert_true(rig_offline_apply(r, &over) != PROTO_ST_OK);
+    rig_offline_run(r, 1000);
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.samples, 1000);
+    rig_free(r);
 }
 
 int main(void)
@@ -472,6 +495,7 @@ int main(void)
         cmocka_unit_test(test_hidden_effect_shows),
         cmocka_unit_test(test_current_clamp_fault),
         cmocka_unit_test(test_headroom_hook),
+        cmocka_unit_test(test_offline_rig),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

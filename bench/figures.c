@@ -1,5 +1,6 @@
 /*
- * bench.c - the figures of `mountlab bench`, one function each.
+ * figures.c - the measurements of `mountlab bench` (bench.h), one function
+ * each, each filling its own figures and nothing else.
  *
  * Every figure times real work on inputs the peer (bench/peer.py) sees too:
  * the frequency grid and signals are written by bench_write_inputs, or are
@@ -7,7 +8,7 @@
  * (CLOCK_MONOTONIC) around the work only; a volatile sink keeps the compiler
  * from deleting it.
  */
-#include "ui/bench.h"
+#include "bench/bench.h"
 
 #include <complex.h>
 #include <errno.h>
@@ -26,7 +27,7 @@
 #include "core/synth.h"
 #include "core/mount.h"
 #include "core/ss.h"
-#include "db/ingest.h"
+#include "bench/hooks.h"
 #include "drivers/link.h"
 #include "drivers/proto.h"
 #include "drivers/rig.h"
@@ -35,6 +36,12 @@
 #include "core/sine.h"
 
 static volatile double sink;
+
+/* The status of a measurement that could not run (e says why). */
+static ml_status failed(const ml_err *e)
+{
+    return e && e->code != ML_OK ? e->code : ML_EIO;
+}
 
 static double now_s(void)
 {
@@ -49,7 +56,7 @@ static double now_s(void)
  * (numpy.logspace(-1, 3, N)). */
 static int frf_points(const bench_ctx *c) { return c->quick ? 2000 : 10000; }
 
-static double bench_frf(bench_ctx *c, ml_err *e)
+static ml_status bench_frf(bench_ctx *c, double *out, ml_err *e)
 {
     mount_params p = params_nominal();
     int n = frf_points(c), reps = c->quick ? 50 : 200;
@@ -59,7 +66,7 @@ static double bench_frf(bench_ctx *c, ml_err *e)
         free(f);
         free(k);
         ml_err_set(e, ML_ENOMEM, "out of memory");
-        return NAN;
+        return failed(e);
     }
     for (int j = 0; j < n; j++)
         f[j] = pow(10.0, -1.0 + 4.0 * j / (n - 1));
@@ -74,7 +81,8 @@ static double bench_frf(bench_ctx *c, ml_err *e)
     c->check[0] = acc; /* sum of Re K over the grid */
     free(f);
     free(k);
-    return dt / ((double)reps * n) * 1e9;
+    out[0] = out[1] = dt / ((double)reps * n) * 1e9; /* the same figure for both peers */
+    return ML_OK;
 }
 
 /* --- nonlinear simulation ------------------------------------------------- */
@@ -82,7 +90,7 @@ static double bench_frf(bench_ctx *c, ml_err *e)
 /* Actuator test at 40 Hz, 0.4 A on 1 A bias, 10 kHz output, with eddy_lag,
  * turbulent_track, square_law and sensor_delay switched on: what the
  * virtual rig runs.  Real-time factor = simulated s per wall s. */
-static double bench_sim_nonlinear(bench_ctx *c, ml_err *e)
+static ml_status bench_sim_nonlinear(bench_ctx *c, double *out, ml_err *e)
 {
     sim_config cfg = sim_config_default();
     cfg.drive.test = TEST_ACTUATOR;
@@ -92,14 +100,14 @@ static double bench_sim_nonlinear(bench_ctx *c, ml_err *e)
                         "sensor_delay:tau_d=0.0005"};
     for (size_t k = 0; k < sizeof fx / sizeof fx[0]; k++)
         if (effects_parse(&cfg.eff, fx[k], e) != ML_OK)
-            return NAN;
+            return failed(e);
     /* equal-work check: from rest, without the delay (a post-process), F_T at
      * t = 0.05 s, which the peer's solve_ivp computes too */
     sim_config chk = cfg;
     chk.eff.on &= ~(1u << EFF_SENSOR_DELAY);
     sim *s = sim_new(&chk, 1e-4, e);
     if (!s)
-        return NAN;
+        return failed(e);
     sim_sample o;
     for (int k = 0; k < 500; k++)
         sim_step(s, &o);
@@ -107,7 +115,7 @@ static double bench_sim_nonlinear(bench_ctx *c, ml_err *e)
     sim_free(s);
     s = sim_new(&cfg, 1e-4, e);
     if (!s)
-        return NAN;
+        return failed(e);
     sim_warm_start(s);
     double secs = c->quick ? 2.0 : 10.0, acc = 0;
     long n = lround(secs * 1e4);
@@ -119,7 +127,8 @@ static double bench_sim_nonlinear(bench_ctx *c, ml_err *e)
     double dt = now_s() - t0;
     sink = acc;
     sim_free(s);
-    return secs / dt;
+    out[0] = secs / dt;
+    return ML_OK;
 }
 
 /* --- sine fit ------------------------------------------------------------- */
@@ -142,20 +151,21 @@ static void sine_signal(void)
     }
 }
 
-static double bench_sine(bench_ctx *c, ml_err *e)
+static ml_status bench_sine(bench_ctx *c, double *out, ml_err *e)
 {
     int reps = c->quick ? 2000 : 20000;
     sine_fit f;
     double t0 = now_s(), acc = 0;
     for (int r = 0; r < reps; r++) {
         if (sine_fit_channel(sine_t, sine_y, SINE_N, 23.7, 5, &f, e) != ML_OK)
-            return NAN;
+            return failed(e);
         acc += creal(f.ph[0]);
     }
     double dt = now_s() - t0;
     sink = acc;
     c->check[1] = cabs(f.ph[0]);
-    return dt / reps * 1e6;
+    out[0] = dt / reps * 1e6;
+    return ML_OK;
 }
 
 /* --- linear simulation ------------------------------------------------------ */
@@ -167,21 +177,21 @@ static double bench_sine(bench_ctx *c, ml_err *e)
  * last step. */
 static double lin_secs(const bench_ctx *c) { return c->quick ? 0.5 : 2.0; }
 
-static double bench_sim_linear(bench_ctx *c, ml_err *e)
+static ml_status bench_sim_linear(bench_ctx *c, double *out, ml_err *e)
 {
     mount_params p = params_nominal();
     ss_model m;
     ss_disc d;
     ss_mount_engine(&p, &m);
     if (ss_c2d_zoh(&m, 1e-4, &d, e) != ML_OK)
-        return NAN;
+        return failed(e);
     size_t n = (size_t)lround(lin_secs(c) * 1e4);
     double *u = malloc(sizeof *u * 2 * n), *y = malloc(sizeof *y * n);
     if (!u || !y) {
         free(u);
         free(y);
         ml_err_set(e, ML_ENOMEM, "out of memory");
-        return NAN;
+        return failed(e);
     }
     for (size_t k = 0; k < n; k++) {
         double t = k * 1e-4;
@@ -195,7 +205,8 @@ static double bench_sim_linear(bench_ctx *c, ml_err *e)
     c->check[3] = y[n - 1];
     free(u);
     free(y);
-    return lin_secs(c) / dt;
+    out[0] = lin_secs(c) / dt;
+    return ML_OK;
 }
 
 /* --- identification ---------------------------------------------------------- */
@@ -227,30 +238,31 @@ static void identify_problem(void)
     id_start.R_i *= 1.25;
 }
 
-static double bench_identify(bench_ctx *c, ml_err *e)
+static ml_status bench_identify(bench_ctx *c, double *out, ml_err *e)
 {
     int reps = c->quick ? 5 : 20;
     identify_result res;
     double t0 = now_s();
     for (int k = 0; k < reps; k++)
         if (identify_fit(id_pts, ID_N, IDENTIFY_PASSIVE, &id_start, &res, e) != ML_OK)
-            return NAN;
+            return failed(e);
     double dt = now_s() - t0;
     c->check[4] = res.p.K_r;
-    return dt / reps * 1e3;
+    out[0] = dt / reps * 1e3;
+    return ML_OK;
 }
 
 /* --- the link ---------------------------------------------------------------- */
 
 /* Decoder throughput: a 4 MB buffer of SAMPLES frames (32 samples of 4
- * channels each), decoded byte by byte by proto_decode_buffer. */
-static double bench_decoder(bench_ctx *c, ml_err *e)
+ * channels each), decoded byte by byte by bench_decode_buffer. */
+static ml_status bench_decoder(bench_ctx *c, double *out, ml_err *e)
 {
     size_t cap = c->quick ? (1u << 20) : (4u << 20), len = 0;
     uint8_t *buf = malloc(cap);
     if (!buf) {
         ml_err_set(e, ML_ENOMEM, "out of memory");
-        return NAN;
+        return failed(e);
     }
     proto_frame f;
     memset(&f, 0, sizeof f);
@@ -272,62 +284,41 @@ static double bench_decoder(bench_ctx *c, ml_err *e)
     }
     proto_decoder d;
     double t0 = now_s();
-    size_t good = proto_decode_buffer(buf, len, &d);
+    size_t good = bench_decode_buffer(buf, len, &d);
     double dt = now_s() - t0;
     free(buf);
     if (good != frames) {
         ml_err_set(e, ML_EPROTO, "decoder accepted %zu of %zu frames", good, frames);
-        return NAN;
+        return failed(e);
     }
-    return len / dt / 1e6;
+    out[0] = len / dt / 1e6;
+    return ML_OK;
 }
 
 /* Sustained samples per second from the built-in virtual rig over its
  * pseudo-terminal at its fastest advertised rate, with zero loss (any
  * drop, CRC error or gap fails the figure). */
-static double bench_link(bench_ctx *c, ml_err *e)
+static ml_status bench_link(bench_ctx *c, double *out, ml_err *e)
 {
-    ml_link *l;
     link_opts o = link_opts_default();
     o.rate_hz = 50000;
-    if (link_open(&l, "sim", &o, e) != ML_OK)
-        return NAN;
-    proto_cmd on = link_cmd_stream(1);
-    if (link_command(l, &on, 2.0, NULL, e) != ML_OK) {
-        link_close(l);
-        return NAN;
-    }
-    static link_sample buf[8192];
-    double secs = c->quick ? 0.5 : 3.0, t0 = link_now();
-    uint64_t got = 0;
-    while (link_now() - t0 < secs) {
-        struct pollfd pf = {link_fd(l), POLLIN, 0};
-        poll(&pf, 1, 20);
-        link_poll(l, link_now(), e);
-        size_t k;
-        while ((k = link_read_samples(l, buf, 8192)) > 0)
-            got += k;
-    }
-    double dt = link_now() - t0;
-    link_stats st;
-    link_get_stats(l, &st);
-    link_close(l);
-    if (st.crc_errors || st.dropped || st.samples_lost || st.ring_overflow) {
-        ml_err_set(e, ML_EPROTO, "loss at 50 kHz: %llu CRC errors, %llu dropped, %llu samples lost",
-                   (unsigned long long)st.crc_errors, (unsigned long long)st.dropped,
-                   (unsigned long long)st.samples_lost);
-        return NAN;
-    }
-    return got / dt;
+    bench_stream st;
+    if (bench_link_stream("sim", &o, c->quick ? 0.5 : 3.0, &st, e) != ML_OK)
+        return failed(e);
+    if (st.crc_errors || st.dropped || st.samples_lost || st.ring_overflow)
+        return ml_err_set(e, ML_EPROTO, "loss at 50 kHz: %llu CRC errors, %llu dropped, %llu samples lost",
+                          (unsigned long long)st.crc_errors, (unsigned long long)st.dropped,
+                          (unsigned long long)st.samples_lost);
+    out[0] = st.rate_hz;
+    return ML_OK;
 }
 
 /* The rig's real-time headroom: simulated seconds per wall second of its
  * whole per-sample work (simulation, noise, ADC, framing) at 10 kHz. */
-static double bench_rig(bench_ctx *c, ml_err *e)
+static ml_status bench_rig(bench_ctx *c, double *out, ml_err *e)
 {
     rig_opts o = rig_opts_default();
-    double r = rig_bench_headroom(&o, c->quick ? 1.0 : 5.0, e);
-    return r > 0 ? r : NAN;
+    return bench_rig_headroom(&o, c->quick ? 1.0 : 5.0, &out[0], e);
 }
 
 /* --- diagnosis ------------------------------------------------------------------ */
@@ -339,59 +330,51 @@ static double bench_rig(bench_ctx *c, ml_err *e)
  * prepare + run.  The verdict goes to check 6 (1 when it names eddy_lag). */
 static dataset *diag_ds;
 
-static double bench_diagnose(bench_ctx *c, ml_err *e)
+static ml_status bench_diagnose(bench_ctx *c, double *out, ml_err *e)
 {
     mount_params p = params_nominal();
     effect_set none = effects_none();
     if (!diag_ds) {
         effect_set hidden = effects_none();
         if (effects_parse(&hidden, "eddy_lag:tau_e=0.0015", e) != ML_OK)
-            return NAN;
+            return failed(e);
         synth_plan plan = synth_plan_default();
         if (synth_session(&p, &hidden, &plan, NULL, 11, &diag_ds, e) != ML_OK)
-            return NAN;
+            return failed(e);
     }
-    (void)c;
     static diag_report rep;
     double t0 = now_s();
     if (diagnose_session(diag_ds, &p, &none, &rep, e) != ML_OK)
-        return NAN;
+        return failed(e);
     double dt = now_s() - t0;
     c->check[6] = rep.verdict == DIAG_EFFECT && rep.neffects >= 1 && rep.effects[0].id == EFF_EDDY_LAG;
-    return dt;
+    out[0] = dt;
+    return ML_OK;
 }
 
 /* --- the store ---------------------------------------------------------------- */
 
 /* Samples per second recorded durably through the live writer (db/ingest:
  * its own thread, BLOB chunks, a commit at least every 250 ms) into a new
- * real SQLite file; the worst arrival-to-durable latency goes to check 5
- * (reported, not compared). */
-static double bench_store(bench_ctx *c, ml_err *e)
+ * real SQLite file, and the worst arrival-to-durable latency of the same
+ * recording, ms. */
+static ml_status bench_store(bench_ctx *c, double *out, ml_err *e)
 {
-    char path[4200];
+    char path[4200], side[4300];
     snprintf(path, sizeof path, "%s/store-bench.db", c->dir);
     remove(path);
     double rate = NAN, lat = NAN;
-    if (ingest_bench(path, c->quick ? 1000000 : 10000000, &rate, &lat, e) != ML_OK)
-        return NAN;
-    c->latency_ms[0] = lat * 1e3;
-    char wal[4300];
+    ml_status s = bench_ingest(path, c->quick ? 1000000 : 10000000, &rate, &lat, e);
     remove(path);
-    snprintf(wal, sizeof wal, "%s-wal", path);
-    remove(wal);
-    snprintf(wal, sizeof wal, "%s-shm", path);
-    remove(wal);
-    return rate;
-}
-
-static double bench_store_latency(bench_ctx *c, ml_err *e)
-{
-    if (!isfinite(c->latency_ms[0]) && !isfinite(bench_store(c, e)))
-        return NAN;
-    double v = c->latency_ms[0];
-    c->latency_ms[0] = NAN;
-    return v;
+    snprintf(side, sizeof side, "%s-wal", path);
+    remove(side);
+    snprintf(side, sizeof side, "%s-shm", path);
+    remove(side);
+    if (s != ML_OK)
+        return s;
+    out[0] = rate;
+    out[1] = lat * 1e3;
+    return ML_OK;
 }
 
 /* --- the console ---------------------------------------------------------------- */
@@ -399,47 +382,46 @@ static double bench_store_latency(bench_ctx *c, ml_err *e)
 /* CPU used by the real console, in a real terminal (tmux), streaming from
  * the virtual rig at 10 kS/s with the scope and Bode views live during a
  * sweep, over a few seconds: CPU seconds / wall seconds, in percent of one
- * core (the console's own `--bench-seconds` report). */
-static double bench_console(bench_ctx *c, ml_err *e)
+ * core; and the worst sample-to-screen delay of the same run, ms (the
+ * console measures it: from the turn that read samples off the link to the
+ * end of the redraw that shows them).  Both from the console's own
+ * `--bench-seconds` report. */
+static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
 {
     if (system("command -v tmux >/dev/null 2>&1") != 0) {
         ml_err_set(e, ML_ENOTFOUND, "tmux is not installed (make bench installs it)");
-        return NAN;
+        return failed(e);
     }
-    if (!c->exe) {
-        ml_err_set(e, ML_ENOTFOUND, "cannot find this program's path");
-        return NAN;
-    }
+    if (!c->mountlab)
+        return ml_err_set(e, ML_ENOTFOUND, "cannot find the mountlab program (set MOUNTLAB_BIN)");
     double secs = c->quick ? 1.0 : 8;
-    char out[4200], cmd[13000];
-    snprintf(out, sizeof out, "%s/console-bench.txt", c->dir);
-    remove(out);
+    char rep[4200], cmd[13000];
+    snprintf(rep, sizeof rep, "%s/console-bench.txt", c->dir);
+    remove(rep);
     snprintf(cmd, sizeof cmd,
              "tmux -L mountlab-bench-%d new-session -d -x 120 -y 40 "
              "\"'%s' --db '%s/console.db' --exec 'sweep stiffness 5 80 40 log' --bench-seconds %g 2>'%s'\"",
-             (int)getpid(), c->exe, c->dir, secs, out);
+             (int)getpid(), c->mountlab, c->dir, secs, rep);
     if (system(cmd) != 0) {
         ml_err_set(e, ML_EIO, "could not start the console under tmux");
-        return NAN;
+        return failed(e);
     }
-    double t0 = now_s(), cpu = NAN, wall = NAN;
+    double t0 = now_s(), cpu = NAN, wall = NAN, lmax = NAN;
     while (now_s() - t0 < secs + 20) {
         struct timespec ts = {0, 200000000};
         nanosleep(&ts, NULL);
-        FILE *f = fopen(out, "r");
+        FILE *f = fopen(rep, "r");
         if (!f)
             continue;
         char line[512];
         unsigned long frames;
         size_t samples;
-        double lmean = NAN, lmax = NAN;
+        double lmean = NAN;
         while (fgets(line, sizeof line, f))
             if (sscanf(line, "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf latency_ms_mean %lf "
                              "latency_ms_max %lf",
-                       &wall, &frames, &samples, &cpu, &lmean, &lmax) >= 4) {
-                c->latency_ms[1] = lmax;
+                       &wall, &frames, &samples, &cpu, &lmean, &lmax) >= 4)
                 break;
-            }
         fclose(f);
         if (isfinite(cpu))
             break;
@@ -448,25 +430,14 @@ static double bench_console(bench_ctx *c, ml_err *e)
     if (system(cmd) != 0) { /* already gone: the console quit by itself */
     }
     if (!isfinite(cpu) || !(wall > 0)) {
-        ml_err_set(e, ML_ETIMEOUT, "the console did not report (see %s)", out);
-        return NAN;
+        ml_err_set(e, ML_ETIMEOUT, "the console did not report (see %s)", rep);
+        return failed(e);
     }
-    return 100.0 * cpu / wall;
+    out[0] = 100.0 * cpu / wall;
+    out[1] = lmax; /* NAN if the console reported none: that figure fails alone */
+    return ML_OK;
 }
 
-/* The worst sample-to-screen delay of the same run (the console measures it:
- * from the turn that read samples off the link to the end of the redraw
- * that shows them). */
-static double bench_console_latency(bench_ctx *c, ml_err *e)
-{
-    if (!isfinite(c->latency_ms[1]) && !isfinite(bench_console(c, e)))
-        return NAN;
-    double v = c->latency_ms[1];
-    c->latency_ms[1] = NAN;
-    if (!isfinite(v))
-        ml_err_set(e, ML_EPROTO, "the console reported no latency");
-    return v;
-}
 
 /* --- inputs ----------------------------------------------------------------- */
 
@@ -508,7 +479,7 @@ ml_status bench_write_inputs(bench_ctx *c, ml_err *e)
     return ML_OK;
 }
 
-const double bench_check_tol[16] = {
+const double bench_check_tol[BENCH_NCHECK] = {
     1e-9, /* 0: sum of Re K(eq. 2.13) over the grid */
     1e-6, /* 1: fitted fundamental amplitude */
     1e-4, /* 2: nonlinear F_T at 0.05 s from rest (RK4 at 1e-4 s vs RK45 rtol 1e-8) */
@@ -517,22 +488,24 @@ const double bench_check_tol[16] = {
 };
 
 const bench_desc bench_table[] = {
-    {"frf_ns_per_point", "ns/point", 0, "dynamic stiffness eq. 2.13 per point (peer: numpy vectorised)",
-     bench_frf},
-    {"frf_freqresp_ns_per_point", "ns/point", 0, "the same (peer: scipy.signal.freqresp)", bench_frf},
-    {"sim_nonlinear_rtf", "x real time", 1, "nonlinear simulation, 4 effects on, 10 kHz output",
-     bench_sim_nonlinear},
-    {"sim_linear_rtf", "x real time", 1, "linear 7-state simulation, exact ZOH, 10 kHz output",
-     bench_sim_linear},
-    {"sine_fit_us", "us", 0, "5-harmonic sine fit of a 1000-sample step", bench_sine},
-    {"identify_ms", "ms", 0, "passive identification, 60-step stiffness sweep", bench_identify},
-    {"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte", bench_decoder},
-    {"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss", bench_link},
-    {"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz", bench_rig},
-    {"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue", bench_diagnose},
-    {"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread", bench_store},
-    {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording", bench_store_latency},
-    {"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live", bench_console},
-    {"console_latency_ms", "ms", 0, "worst sample-to-screen delay in that run", bench_console_latency},
+    {{{"frf_ns_per_point", "ns/point", 0, "dynamic stiffness eq. 2.13 per point (peer: numpy vectorised)"},
+      {"frf_freqresp_ns_per_point", "ns/point", 0, "the same (peer: scipy.signal.freqresp)"}},
+     2, bench_frf},
+    {{{"sim_nonlinear_rtf", "x real time", 1, "nonlinear simulation, 4 effects on, 10 kHz output"}},
+     1, bench_sim_nonlinear},
+    {{{"sim_linear_rtf", "x real time", 1, "linear 7-state simulation, exact ZOH, 10 kHz output"}},
+     1, bench_sim_linear},
+    {{{"sine_fit_us", "us", 0, "5-harmonic sine fit of a 1000-sample step"}}, 1, bench_sine},
+    {{{"identify_ms", "ms", 0, "passive identification, 60-step stiffness sweep"}}, 1, bench_identify},
+    {{{"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte"}}, 1, bench_decoder},
+    {{{"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss"}}, 1, bench_link},
+    {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
+    {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
+    {{{"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread"},
+      {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording"}},
+     2, bench_store},
+    {{{"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live"},
+      {"console_latency_ms", "ms", 0, "worst sample-to-screen delay in that run"}},
+     2, bench_console},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];
