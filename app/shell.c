@@ -9,30 +9,25 @@
  * finished steps, record events.  Nothing here decides what the rig does;
  * core/sweep does.
  *
- * Recording goes to the live recorder (db/ingest: a writer thread with its
- * own connection, committing at least every 100 ms), so the loop never
- * waits on SQLite.  A step is streamed: its first in-window sample
- * (SWEEP_IN_FIRST) begins it in the recorder, each turn's in-window samples
- * are handed over as they arrive, and when the window closes its result
- * ends it.  What is guaranteed:
+ * Recording goes through the recorder (app/recorder: the window protocol)
+ * to the store's writer thread (db/ingest: its own connection, committing
+ * at least every 100 ms), so the loop never waits on SQLite.  What is
+ * guaranteed:
  *   - a crash or SIGKILL loses at most the samples of the last commit
  *     interval (<= 250 ms; the link's and the queue's backlog aside); a
  *     step it interrupts is kept as far as it was committed, as a step
  *     never ended (no window times, no result);
- *   - a window that restarts (a retake after lost or skipped samples, a
- *     resume after hold) first drops what was recorded of it, committed or
- *     not (ingest_abort_step), so the store keeps exactly one copy: the
- *     window that was analysed;
- *   - a program that ends inside a window (stop, a limit, the link lost)
- *     drops that window too: only complete windows remain after an orderly
- *     end, as in the analysis;
+ *   - the store keeps exactly the windows that were analysed (a retaken
+ *     window is dropped before it is recorded again; a program that ends
+ *     inside a window drops it);
  *   - the rig's acceleration is stored as the extra channel accel_ms2
  *     whenever its descriptor has PROTO_CAP_ACCEL.
- * The window is also kept in memory for the step's analysis.  A second,
- * read-mostly connection (db/store) reads the adopted model, records the
- * rig's descriptor and appends notes.
+ * A second, read-mostly connection (db/store) reads the adopted model,
+ * records the rig's descriptor and appends notes.
  */
 #include "app/shell.h"
+
+#include "app/recorder.h"
 
 #include <errno.h>
 #include <math.h>
@@ -67,7 +62,6 @@ struct shell {
     store *st;                 /* reads, the rig row, notes */
     ingest *g;                 /* every other write, off the loop */
     int64_t session, model_id;
-    int run_open;
     size_t first_unsynced;     /* results whose step ids are not looked up yet */
     mount_params params;
     effect_set eff;
@@ -82,14 +76,7 @@ struct shell {
     sweep_sample *ring;
     size_t rcap, rhead, rn;
 
-    double *bt, *bi, *bx, *bf, *ba;  /* the step being recorded */
-    size_t bn, bcap;
-    size_t bsent;              /* ... of which handed to the recorder */
-    int accel;                 /* the session records accel_ms2 (the rig has it) */
-    sweep_setpoints run_sp;    /* the open run's set-points (its steps vary freq_hz) */
-    int step_open;             /* a step is begun in the recorder, not ended: */
-    int win_run, win_step;     /*  its numbers and set-points */
-    sweep_setpoints win_sp;
+    recorder *rec;             /* the window protocol and the window in memory */
 
     pend pend[MAX_PEND];
     int npend;
@@ -145,20 +132,6 @@ static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int l
     }
 }
 
-static ml_status grow_buffer(shell *sh)
-{
-    size_t cap = sh->bcap ? 2 * sh->bcap : 16384;
-    double **arrs[5] = {&sh->bt, &sh->bi, &sh->bx, &sh->bf, &sh->ba};
-    for (int k = 0; k < 5; k++) {
-        double *p = realloc(*arrs[k], cap * sizeof **arrs[k]);
-        if (!p)
-            return ML_ENOMEM;
-        *arrs[k] = p;
-    }
-    sh->bcap = cap;
-    return ML_OK;
-}
-
 /* ---- the session ----------------------------------------------------- */
 
 static ml_status ensure_session(shell *sh, ml_err *e)
@@ -195,7 +168,7 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         spec.nextra = 1;
         spec.extra_name[0] = "accel_ms2";
     }
-    sh->accel = spec.nextra == 1;
+    recorder_set_accel(sh->rec, spec.nextra == 1);
     return ingest_begin_session(sh->g, &spec, &sh->session, e);
 }
 
@@ -270,55 +243,12 @@ static void send_cmd(shell *sh, const sweep_action *a)
 /* ---- steps ------------------------------------------------------------ */
 
 /* The recorder failed: the program cannot go on (what is committed stays). */
-static ml_status abort_window(shell *sh, ml_err *e);
-
 static void record_failed(shell *sh, const ml_err *e)
 {
     ml_err ae = {0};
     remember_error(sh, e);
-    abort_window(sh, &ae); /* when the writer is only behind, not stopped */
+    recorder_abort(sh->rec, &ae); /* when the writer is only behind, not stopped */
     sweep_fail(sh->sw, ML_EDB, e->msg, host_s(sh));
-}
-
-/* Hand the window's samples not handed yet to the recorder. */
-static ml_status stream_window(shell *sh, ml_err *e)
-{
-    if (!sh->step_open || sh->bsent >= sh->bn)
-        return ML_OK;
-    size_t k = sh->bsent, n = sh->bn - k;
-    const double *extra[1] = {sh->ba + k};
-    ml_status st = ingest_samples(sh->g, sh->bt + k, sh->bi + k, sh->bx + k, sh->bf + k,
-                                  sh->accel ? extra : NULL, n, e);
-    if (st == ML_OK)
-        sh->bsent = sh->bn;
-    return st;
-}
-
-/* Drop the step open in the recorder, committed samples and all: its window
- * restarts (a retake, a resume after hold) or never completes (the program
- * stopped or failed first). */
-static ml_status abort_window(shell *sh, ml_err *e)
-{
-    if (!sh->step_open)
-        return ML_OK;
-    sh->step_open = 0;
-    return ingest_abort_step(sh->g, e);
-}
-
-/* Begin the recorder's step with these numbers and set-points. */
-static ml_status open_window(shell *sh, int run_no, int step_no, const sweep_setpoints *sp, ml_err *e)
-{
-    ml_status st = abort_window(sh, e);
-    if (st == ML_OK)
-        st = ingest_begin_step(sh->g, step_no, sp->freq_hz, sp->bias_a, sp->osc_a, sp->amp_mm, e);
-    if (st != ML_OK)
-        return st;
-    sh->step_open = 1;
-    sh->win_run = run_no;
-    sh->win_step = step_no;
-    sh->win_sp = *sp;
-    sh->bsent = 0;
-    return ML_OK;
 }
 
 /* The first sample of a window (SWEEP_IN_FIRST): a fresh step, or the same
@@ -327,44 +257,10 @@ static ml_status open_window(shell *sh, int run_no, int step_no, const sweep_set
  * open run, at the run's set-points and the step's frequency. */
 static void begin_window(shell *sh)
 {
-    sh->bn = 0;
-    sh->bsent = 0;
-    if (!sh->g || !sh->run_open)
-        return;
     sweep_progress pr;
     sweep_get_progress(sh->sw, &pr);
-    sweep_setpoints sp = sh->run_sp;
-    sp.freq_hz = pr.step_freq_hz;
     ml_err e = {0};
-    if (open_window(sh, pr.run_no, pr.step_no + 1, &sp, &e) != ML_OK)
-        record_failed(sh, &e);
-}
-
-static int same_setpoints(const sweep_setpoints *a, const sweep_setpoints *b)
-{
-    return a->freq_hz == b->freq_hz && a->bias_a == b->bias_a && a->osc_a == b->osc_a && a->amp_mm == b->amp_mm;
-}
-
-/* The window is complete: the rest of its samples and its result to the
- * recorder.  Should the streamed step not be this one (never so far: a
- * guard against the engine's numbering changing), it is recorded afresh
- * from the in-memory copy, whole. */
-static void record_step(shell *sh, const sweep_action *a, const store_result *r)
-{
-    if (!sh->g || !sh->run_open)
-        return;
-    ml_err e = {0};
-    ml_status st = ML_OK;
-    if (!sh->step_open || sh->win_run != a->run_no || sh->win_step != a->step_no ||
-        !same_setpoints(&sh->win_sp, &a->sp))
-        st = open_window(sh, a->run_no, a->step_no, &a->sp, &e);
-    if (st == ML_OK)
-        st = stream_window(sh, &e);
-    if (st == ML_OK) {
-        sh->step_open = 0;
-        st = ingest_end_step(sh->g, r, &e);
-    }
-    if (st != ML_OK)
+    if (recorder_first_sample(sh->rec, pr.run_no, pr.step_no + 1, pr.step_freq_hz, &e) != ML_OK)
         record_failed(sh, &e);
 }
 
@@ -376,17 +272,18 @@ static void analyse_step(shell *sh, const sweep_action *a)
     r.step_no = a->step_no;
     r.test = a->sp.test;
     r.sp = a->sp;
-    r.nsamples = sh->bn;
+    recorder_window w = recorder_get_window(sh->rec);
+    r.nsamples = w.n;
     ml_err e = {0};
     store_result sr;
     memset(&sr, 0, sizeof sr);
     int have_fit = 0;
-    if (a->sp.freq_hz > 0 && sh->bn > 4 * NHARM + 4) {
-        const double *in = (r.test == TEST_STIFFNESS || r.test == TEST_TUNING) ? sh->bx : sh->bi;
-        const double *out = r.test == TEST_PLUNGER ? sh->ba : sh->bf;
+    if (a->sp.freq_hz > 0 && w.n > 4 * NHARM + 4) {
+        const double *in = (r.test == TEST_STIFFNESS || r.test == TEST_TUNING) ? w.disp_mm : w.current_a;
+        const double *out = r.test == TEST_PLUNGER ? w.accel_ms2 : w.force_n;
         phasor_step ps;
-        if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, sh->bt, in, out,
-                                  r.test == TEST_TUNING ? sh->bi : NULL, sh->bn, NHARM, &ps, &e) == ML_OK) {
+        if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, w.t, in, out,
+                                  r.test == TEST_TUNING ? w.current_a : NULL, w.n, NHARM, &ps, &e) == ML_OK) {
             phasor_predict(&ps, &sh->params, &sh->eff);
             r.meas = ps.h[0].v;
             r.se = ps.h[0].se;
@@ -394,9 +291,9 @@ static void analyse_step(shell *sh, const sweep_action *a)
             r.resid = phasor_nresid(&ps, 0);
             r.thd = ps.thd;
             r.ok = 1;
-            have_fit = sine_fit_channel(sh->bt, sh->bi, sh->bn, a->sp.freq_hz, NHARM, &sr.current, NULL) == ML_OK &&
-                       sine_fit_channel(sh->bt, sh->bx, sh->bn, a->sp.freq_hz, NHARM, &sr.disp, NULL) == ML_OK &&
-                       sine_fit_channel(sh->bt, sh->bf, sh->bn, a->sp.freq_hz, NHARM, &sr.force, NULL) == ML_OK;
+            have_fit = sine_fit_channel(w.t, w.current_a, w.n, a->sp.freq_hz, NHARM, &sr.current, NULL) == ML_OK &&
+                       sine_fit_channel(w.t, w.disp_mm, w.n, a->sp.freq_hz, NHARM, &sr.disp, NULL) == ML_OK &&
+                       sine_fit_channel(w.t, w.force_n, w.n, a->sp.freq_hz, NHARM, &sr.force, NULL) == ML_OK;
             sr.tf = r.meas;
             sr.tf_se = r.se;
             sr.derived = cabs(r.meas);
@@ -407,7 +304,8 @@ static void analyse_step(shell *sh, const sweep_action *a)
             record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
         }
     }
-    record_step(sh, a, have_fit ? &sr : NULL);
+    if (recorder_step_done(sh->rec, a->run_no, a->step_no, &a->sp, have_fit ? &sr : NULL, &e) != ML_OK)
+        record_failed(sh, &e);
     if (sh->nres == sh->rescap) {
         size_t cap = sh->rescap ? 2 * sh->rescap : 64;
         shell_result *p = realloc(sh->res, cap * sizeof *p);
@@ -425,24 +323,16 @@ static void analyse_step(shell *sh, const sweep_action *a)
 static void begin_run(shell *sh, const sweep_action *a)
 {
     sh->run_test = a->sp.test;
-    sh->run_sp = a->sp;
-    sh->run_open = 0;
-    if (!sh->g)
-        return;
     ml_err e = {0};
-    if (abort_window(sh, &e) != ML_OK) { /* none is open between runs; a guard */
-        record_failed(sh, &e);
-        return;
-    }
     char plan[160];
     snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)", mount_test_name(a->sp.test),
              a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
-    if (ensure_session(sh, &e) != ML_OK || ingest_begin_run(sh->g, a->run_no, a->sp.test, plan, &e) != ML_OK) {
+    if ((sh->g && ensure_session(sh, &e) != ML_OK) ||
+        recorder_begin_run(sh->rec, a->run_no, &a->sp, plan, &e) != ML_OK) {
         remember_error(sh, &e);
+        recorder_abort(sh->rec, &e);
         sweep_fail(sh->sw, ML_EDB, e.msg, host_s(sh));
-        return;
     }
-    sh->run_open = 1;
 }
 
 /* The writer assigns step ids: once a program's steps are committed, look
@@ -467,7 +357,7 @@ static void sync_step_ids(shell *sh)
 static void finished(shell *sh)
 {
     ml_err e = {0};
-    if (abort_window(sh, &e) != ML_OK) /* the program ended inside a window */
+    if (recorder_abort(sh->rec, &e) != ML_OK) /* the program ended inside a window */
         remember_error(sh, &e);
     sync_step_ids(sh);
     sh->prog_status = sweep_status(sh->sw, &e);
@@ -490,7 +380,6 @@ static void handle(shell *sh, const sweep_action *a)
         break;
     case SWEEP_ACT_STEP:
         analyse_step(sh, a);
-        sh->bn = sh->bsent = 0;
         sh->flags |= SHELL_STATE;
         break;
     case SWEEP_ACT_RUN_END:
@@ -555,7 +444,7 @@ shell *shell_new(const shell_opts *o, ml_err *e)
     sh->ring = calloc(sh->rcap, sizeof *sh->ring);
     sh->params = params_nominal();
     sh->eff = effects_none();
-    if (!sh->ring || grow_buffer(sh) != ML_OK) {
+    if (!sh->ring) {
         ml_err_set(e, ML_ENOMEM, "out of memory for the sample buffers");
         goto fail;
     }
@@ -567,6 +456,8 @@ shell *shell_new(const shell_opts *o, ml_err *e)
         if (ingest_start(&sh->g, o->db_path, NULL, e) != ML_OK)
             goto fail;
     }
+    if (!(sh->rec = recorder_new(sh->g, e)))
+        goto fail;
     link_opts lo = link_opts_default();
     if (link_open(&sh->ln, sh->port, &lo, e) != ML_OK) {
         ml_err_prefix(e, "rig %s: ", sh->port);
@@ -604,7 +495,7 @@ void shell_free(shell *sh)
     link_close(sh->ln);
     if (sh->g) {
         ml_err e = {0};
-        abort_window(sh, &e); /* the rig would not go to rest in time */
+        recorder_abort(sh->rec, &e); /* the rig would not go to rest in time */
         if (sh->session)
             ingest_end_session(sh->g, &e);
         ingest_stop(sh->g, &e);
@@ -612,7 +503,7 @@ void shell_free(shell *sh)
     store_close(sh->st);
     sweep_free(sh->sw);
     free(sh->ring);
-    free(sh->bt), free(sh->bi), free(sh->bx), free(sh->bf), free(sh->ba);
+    recorder_free(sh->rec);
     free(sh->res);
     free(sh);
 }
@@ -633,24 +524,15 @@ static void take_samples(shell *sh)
             int in = sweep_on_sample(sh->sw, &s);
             if (in == SWEEP_IN_FIRST)
                 begin_window(sh);
-            if (in) {
-                if (sh->bn == sh->bcap && grow_buffer(sh) != ML_OK) {
-                    sweep_fail(sh->sw, ML_ENOMEM, "out of memory for a step's samples", host_s(sh));
-                } else {
-                    sh->bt[sh->bn] = s.t;
-                    sh->bi[sh->bn] = s.current_a;
-                    sh->bx[sh->bn] = s.disp_mm;
-                    sh->bf[sh->bn] = s.force_n;
-                    sh->ba[sh->bn] = buf[k].accel_ms2;
-                    sh->bn++;
-                }
-            }
+            ml_err me = {0};
+            if (in && recorder_add_sample(sh->rec, &s, buf[k].accel_ms2, &me) != ML_OK)
+                sweep_fail(sh->sw, ML_ENOMEM, me.msg, host_s(sh));
             drain(sh);
         }
         /* this batch's part of the window to the recorder, now: a kill loses
            at most what its writer has not committed yet */
         ml_err e = {0};
-        if (stream_window(sh, &e) != ML_OK)
+        if (recorder_flush(sh->rec, &e) != ML_OK)
             record_failed(sh, &e);
         sh->flags |= SHELL_SAMPLES;
     }
