@@ -22,8 +22,12 @@
  *     inside a window drops it);
  *   - the rig's acceleration is stored as the extra channel accel_ms2
  *     whenever its descriptor has PROTO_CAP_ACCEL.
- * A second, read-mostly connection (db/store) reads the adopted model,
- * records the rig's descriptor and appends notes.
+ * Every other write the application makes - the rig's descriptor, notes,
+ * reports, adopted models - is a request to the same writer
+ * (shell_add_note, shell_add_report, shell_adopt_diagnosis), answered by a
+ * reply that the next turn takes (so are the step ids the store assigns).
+ * The shell's own connection is read-only: it reads the adopted model at
+ * start, and can write nothing.
  */
 #include "app/shell.h"
 
@@ -35,6 +39,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/diagnose.h"
 #include "core/phasor.h"
 #include "core/script.h"
 #include "core/sine.h"
@@ -46,6 +51,7 @@
 #define READ_BATCH 512
 #define MAX_PEND 64
 #define NHARM 3
+#define MAX_ASKED 32
 
 typedef struct pend {
     uint16_t tag;
@@ -59,10 +65,16 @@ struct shell {
     int link_down;
     double rate_hz;
 
-    store *st;                 /* reads, the rig row, notes */
-    ingest *g;                 /* every other write, off the loop */
+    store *st;                 /* read-only: the adopted model at start */
+    ingest *g;                 /* every write, off the loop */
     int64_t session, model_id;
-    size_t first_unsynced;     /* results whose step ids are not looked up yet */
+    size_t first_unsynced;     /* results before it all have their step ids */
+    uint64_t adopt_token;      /* the adoption asked for, 0 = none: */
+    mount_params adopt_p;      /*  the model it will put in force */
+    effect_set adopt_eff;
+    shell_write write;         /* the last view's request answered */
+    uint64_t asked[MAX_ASKED]; /* tokens of the views' requests not answered yet */
+    int nasked;
     mount_params params;
     effect_set eff;
 
@@ -136,11 +148,10 @@ static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int l
 
 static ml_status ensure_session(shell *sh, ml_err *e)
 {
-    if (!sh->st || sh->session)
+    if (!sh->g || sh->session)
         return ML_OK;
     const proto_desc *d = link_desc(sh->ln);
     char json[512];
-    int64_t rig_id = 0;
     if (d) {
         char fw[PROTO_FW_LEN + 1];
         memcpy(fw, d->fw, PROTO_FW_LEN);
@@ -150,14 +161,14 @@ static ml_status ensure_session(shell *sh, ml_err *e)
                  "\"coil_limit_a\": %.17g, \"gap_current_a\": %.17g, \"travel_mm\": %.17g, \"freq_max_hz\": %.17g}",
                  fw, (unsigned)d->version, (unsigned)d->rate_hz, (unsigned)d->tests, (unsigned)d->caps,
                  d->coil_limit_a, d->gap_current_a, d->travel_mm, d->freq_max_hz);
-        if (store_add_rig(sh->st, fw, json, &rig_id, e) != ML_OK)
+        if (ingest_set_rig(sh->g, fw, json, e) != ML_OK)
             return e->code;
     }
     const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
     store_session_spec spec = {
         .operator_ = op,
         .note = sh->o.session_note,
-        .rig_id = rig_id,
+        .rig_id = 0, /* the writer's, from ingest_set_rig */
         .sample_rate_hz = sh->rate_hz,
         .params = &sh->params,
         .effects = &sh->eff,
@@ -335,37 +346,26 @@ static void begin_run(shell *sh, const sweep_action *a)
     }
 }
 
-/* The writer assigns step ids: once a program's steps are committed, look
- * them up for the results view. */
-static void sync_step_ids(shell *sh)
-{
-    ml_err e = {0};
-    if (!sh->g || !sh->session || sh->first_unsynced >= sh->nres)
-        return;
-    if (ingest_flush(sh->g, &e) != ML_OK) {
-        remember_error(sh, &e);
-        return;
-    }
-    for (size_t i = sh->first_unsynced; i < sh->nres; i++) {
-        int64_t id = 0;
-        if (store_find_step(sh->st, sh->session, sh->res[i].run_no, sh->res[i].step_no, &id, &e) == ML_OK)
-            sh->res[i].step_id = id;
-    }
-    sh->first_unsynced = sh->nres;
-}
-
 static void finished(shell *sh)
 {
     ml_err e = {0};
     if (recorder_abort(sh->rec, &e) != ML_OK) /* the program ended inside a window */
         remember_error(sh, &e);
-    sync_step_ids(sh);
     sh->prog_status = sweep_status(sh->sw, &e);
     snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
     sh->busy = 0;
     sh->flags |= SHELL_FINISHED | SHELL_STATE;
     if (sh->prog_status != ML_OK)
         sh->flags |= SHELL_ABORTED;
+}
+
+/* A note on the live session: in the event list at once, to the writer. */
+static void live_note(shell *sh, int line, const char *text)
+{
+    log_event(sh, SWEEP_INFO, line, text);
+    ml_err e = {0};
+    if (sh->g && sh->session && ingest_add_note(sh->g, sh->session, text, NULL, &e) != ML_OK)
+        remember_error(sh, &e);
 }
 
 static void handle(shell *sh, const sweep_action *a)
@@ -389,12 +389,7 @@ static void handle(shell *sh, const sweep_action *a)
                      NAN, a->text);
         break;
     case SWEEP_ACT_NOTE:
-        log_event(sh, SWEEP_INFO, a->line, a->text);
-        if (sh->st && sh->session) {
-            ml_err e = {0};
-            if (store_add_note(sh->st, sh->session, a->text, &e) != ML_OK)
-                remember_error(sh, &e);
-        }
+        live_note(sh, a->line, a->text);
         break;
     case SWEEP_ACT_FINISHED:
         finished(sh);
@@ -449,11 +444,12 @@ shell *shell_new(const shell_opts *o, ml_err *e)
         goto fail;
     }
     if (o->db_path) {
-        if (store_open(&sh->st, o->db_path, 0, e) != ML_OK)
+        /* the writer first: it creates or upgrades the file */
+        if (ingest_start(&sh->g, o->db_path, NULL, e) != ML_OK)
+            goto fail;
+        if (store_open(&sh->st, o->db_path, STORE_READONLY, e) != ML_OK)
             goto fail;
         if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, e) != ML_OK)
-            goto fail;
-        if (ingest_start(&sh->g, o->db_path, NULL, e) != ML_OK)
             goto fail;
     }
     if (!(sh->rec = recorder_new(sh->g, e)))
@@ -582,6 +578,55 @@ static void take_faults(shell *sh)
     }
 }
 
+/* The writer's answers: step ids for the results, the fate of requests. */
+static void take_replies(shell *sh)
+{
+    ingest_reply r;
+    while (sh->g && ingest_next_reply(sh->g, &r)) {
+        if (r.kind == INGEST_REPLY_STEP) {
+            for (size_t i = sh->first_unsynced; i < sh->nres; i++)
+                if (sh->res[i].run_no == r.run_no && sh->res[i].step_no == r.step_no && r.session == sh->session)
+                    sh->res[i].step_id = r.id;
+            while (sh->first_unsynced < sh->nres && sh->res[sh->first_unsynced].step_id)
+                sh->first_unsynced++;
+            sh->flags |= SHELL_STEP;
+            continue;
+        }
+        int asked = 0;
+        for (int k = 0; k < sh->nasked && !asked; k++)
+            if (sh->asked[k] == r.token) {
+                sh->asked[k] = sh->asked[--sh->nasked];
+                asked = 1;
+            }
+        if (!asked) { /* a note of the program or the command line: only its failure matters */
+            if (r.status != ML_OK) {
+                ml_err fe = {.code = r.status};
+                snprintf(fe.msg, sizeof fe.msg, "note not stored: %s", r.msg);
+                remember_error(sh, &fe);
+            }
+            continue;
+        }
+        shell_write *w = &sh->write;
+        w->kind = r.kind == INGEST_REPLY_NOTE     ? SHELL_WRITE_NOTE
+                  : r.kind == INGEST_REPLY_REPORT ? SHELL_WRITE_REPORT
+                                                  : SHELL_WRITE_MODEL;
+        w->status = r.status;
+        w->session = r.session;
+        w->id = r.id;
+        snprintf(w->error, sizeof w->error, "%s", r.msg);
+        if (r.status == ML_OK)
+            w->done++;
+        else
+            w->failed++;
+        if (r.kind == INGEST_REPLY_MODEL && r.token == sh->adopt_token) {
+            sh->adopt_token = 0;
+            if (r.status == ML_OK)
+                shell_set_model(sh, &sh->adopt_p, &sh->adopt_eff, r.id);
+        }
+        sh->flags |= SHELL_STORED;
+    }
+}
+
 unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra, ml_err *e)
 {
     struct pollfd fds[17];
@@ -639,6 +684,7 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
     }
     take_acks(sh);
     take_faults(sh);
+    take_replies(sh);
     sweep_on_tick(sh->sw, host_s(sh));
     drain(sh);
     if (sh->link_down)
@@ -708,12 +754,7 @@ ml_status shell_command(shell *sh, const char *line, ml_err *e)
     ml_status st = ML_OK;
     if (sh->busy) {
         if (p.nops == 1 && p.ops[0].kind == SWEEP_OP_NOTE) {
-            log_event(sh, SWEEP_INFO, 0, p.ops[0].text); /* store_add_note logs the event */
-            if (sh->st && sh->session) {
-                ml_err ne = {0};
-                if (store_add_note(sh->st, sh->session, p.ops[0].text, &ne) != ML_OK)
-                    remember_error(sh, &ne);
-            }
+            live_note(sh, 0, p.ops[0].text);
         } else {
             st = ml_err_set(e, ML_EINVAL, "a program is running: only note, stop, hold and resume now");
         }
@@ -799,3 +840,81 @@ void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, lo
     sh->eff = *eff;
     sh->model_id = model_id;
 }
+
+void shell_get_model(const shell *sh, mount_params *p, effect_set *eff, long long *model_id)
+{
+    if (p)
+        *p = sh->params;
+    if (eff)
+        *eff = sh->eff;
+    if (model_id)
+        *model_id = sh->model_id;
+}
+
+/* ---- the views' writes: requests to the writer ------------------------ */
+
+static ml_status need_writer(const shell *sh, const char *what, ml_err *e)
+{
+    if (!sh->g)
+        return ml_err_set(e, ML_EINVAL, "%s: no store is open", what);
+    if (sh->nasked == MAX_ASKED)
+        return ml_err_set(e, ML_EINVAL, "%s: %d requests are waiting for the store already", what, MAX_ASKED);
+    return ML_OK;
+}
+
+/* A view's request was queued: its answer is the view's to hear. */
+static ml_status asked(shell *sh, ml_status st, uint64_t token)
+{
+    if (st == ML_OK)
+        sh->asked[sh->nasked++] = token;
+    return st;
+}
+
+ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err *e)
+{
+    if (need_writer(sh, "note", e) != ML_OK)
+        return e ? e->code : ML_EINVAL;
+    if (!text || !*text)
+        return ml_err_set(e, ML_EINVAL, "note: the text is empty");
+    if (session <= 0 || session == sh->session) {
+        if (!sh->session)
+            return ml_err_set(e, ML_EINVAL, "note: no session is being recorded");
+        log_event(sh, SWEEP_INFO, 0, text); /* the live session's notes are events too */
+        session = sh->session;
+    }
+    uint64_t token = 0;
+    ml_status st = ingest_add_note(sh->g, session, text, &token, e);
+    return asked(sh, st, token);
+}
+
+ml_status shell_add_report(shell *sh, long long session, const char *kind, const char *json, ml_err *e)
+{
+    if (need_writer(sh, "report", e) != ML_OK)
+        return e ? e->code : ML_EINVAL;
+    uint64_t token = 0;
+    ml_status st = ingest_add_report(sh->g, session, kind, json, &token, e);
+    return asked(sh, st, token);
+}
+
+ml_status shell_adopt_diagnosis(shell *sh, const diag_report *r, long long session, ml_err *e)
+{
+    if (need_writer(sh, "adopt", e) != ML_OK)
+        return e ? e->code : ML_EINVAL;
+    if (r->verdict == DIAG_NONE)
+        return ml_err_set(e, ML_EINVAL, "nothing to adopt: the model in force explains the data");
+    if (sh->adopt_token)
+        return ml_err_set(e, ML_EINVAL, "an adoption is being stored already");
+    mount_params p;
+    effect_set eff;
+    diagnose_extended_model(r, &p, &eff);
+    uint64_t token = 0;
+    ml_status st = ingest_adopt_model(sh->g, sh->model_id, &p, &eff, "diagnose", session, &token, e);
+    if (asked(sh, st, token) == ML_OK) {
+        sh->adopt_token = token;
+        sh->adopt_p = p;
+        sh->adopt_eff = eff;
+    }
+    return st;
+}
+
+void shell_get_write(const shell *sh, shell_write *out) { *out = sh->write; }

@@ -43,6 +43,8 @@
 #include "core/mount.h"
 #include "core/sweep.h"
 
+struct diag_report;
+
 typedef struct shell_opts {
     const char *port;        /* "sim" (the built-in virtual rig) or a device/pty path */
     const char *db_path;     /* the session store; NULL: record nothing (tests, dry runs) */
@@ -74,6 +76,7 @@ void shell_free(shell *sh);
 #define SHELL_ABORTED   0x20u  /* ... and it did not end well: shell_program_status */
 #define SHELL_EXTRA     0x40u  /* one of the caller's extra descriptors has revents */
 #define SHELL_LINK_DOWN 0x80u  /* the link is down (set every turn until it is back UP) */
+#define SHELL_STORED    0x100u /* the writer answered a request (shell_get_write) */
 
 /* Wait up to timeout_ms (the shell shortens it to its own timers) on the
  * link, the timer and extra[0..nextra) (their revents are filled in), then
@@ -102,9 +105,11 @@ ml_status shell_command(shell *sh, const char *line, ml_err *e);
 void shell_stop(shell *sh);
 
 /* Use this model (an adopted version, id as in the store) for every
- * prediction from now on: the console calls it when the operator adopts
- * what a diagnosis found, so the next step's residual is against it. */
+ * prediction from now on (the shell does so itself when an adoption it
+ * asked for is stored), so the next step's residual is against it. */
 void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, long long model_id);
+/* The model in force (any pointer may be NULL). */
+void shell_get_model(const shell *sh, mount_params *p, effect_set *eff, long long *model_id);
 void shell_hold(shell *sh);
 void shell_resume(shell *sh);
 
@@ -112,6 +117,38 @@ void shell_resume(shell *sh);
 ml_status shell_program_status(const shell *sh, ml_err *e);
 /* 1 while a program runs. */
 int shell_busy(const shell *sh);
+
+/* ---- the views' writes -------------------------------------------------
+ * A view never writes to the store: it asks the shell, which queues the
+ * write for the store's writer thread (db/ingest) and returns at once; the
+ * loop never waits on the commit.  The outcome comes back at a later turn
+ * as SHELL_STORED, and shell_get_write says which and how.  ML_EINVAL when
+ * there is no store (db_path NULL) or the request makes no sense. */
+
+/* A note on session (<= 0: the one being recorded, whose notes are also
+ * events of shell_event_at at once). */
+ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err *e);
+/* A report (kind "diagnose", json as diagnose_json writes it) on session. */
+ml_status shell_add_report(shell *sh, long long session, const char *kind, const char *json, ml_err *e);
+/* Adopt what the diagnosis r of session found: the shell asks core/diagnose
+ * for the extended model, and queues it as a new model version (parent:
+ * the one in force) adopted in the same transaction; once stored, the
+ * shell predicts with it (shell_get_model).  ML_EINVAL when r's verdict is
+ * DIAG_NONE (nothing to adopt) or an adoption is still being stored. */
+ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
+
+typedef enum shell_write_kind { SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL } shell_write_kind;
+
+/* The last request the writer answered, and how many so far. */
+typedef struct shell_write {
+    shell_write_kind kind;
+    ml_status status;          /* ML_OK: stored */
+    long long session;         /* the session it was for */
+    long long id;              /* SHELL_WRITE_MODEL: the version adopted */
+    char error[ML_ERR_MSG];    /* why not, when status is not ML_OK */
+    unsigned long long done, failed;
+} shell_write;
+void shell_get_write(const shell *sh, shell_write *out);
 
 /* ---- read-only views for the screen -------------------------------- */
 
@@ -137,8 +174,9 @@ size_t shell_scope(const shell *sh, sweep_sample *out, size_t max);
 /* A step's result: the measured transfer function with its standard error,
  * the model's prediction and their normalised distance. */
 typedef struct shell_result {
-    long long step_id;         /* store id once the program has ended (the writer assigns
-                                  it), 0 before or if not recorded */
+    long long step_id;         /* store id, once the writer has committed the step and
+                                  said so (a later turn than SHELL_STEP's first); 0
+                                  before, or if not recorded */
     int run_no, step_no;
     mount_test test;
     sweep_setpoints sp;        /* freq_hz is the step's frequency */

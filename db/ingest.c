@@ -25,7 +25,10 @@
 #include <time.h>
 
 enum msg_kind {
-    M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_ABORT_STEP, M_EVENT, M_END_SESSION, M_FLUSH
+    M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_ABORT_STEP, M_EVENT, M_END_SESSION, M_FLUSH,
+    M_RIG,
+    /* the requests: each in a transaction of its own, answered by a reply */
+    M_NOTE, M_REPORT, M_MODEL
 };
 
 typedef struct msg {
@@ -38,8 +41,20 @@ typedef struct msg {
         size_t n;                   /* M_SAMPLES: values waiting in the sample ring */
         struct { int has; store_result r; } end;
         struct { store_event_kind kind; double t_s; char text[STORE_TEXT]; } ev;
+        struct { char *name, *json; } rig;           /* malloc'd, the writer frees */
+        struct {                                     /* M_NOTE, M_REPORT, M_MODEL */
+            uint64_t token;
+            int64_t session, parent;
+            char kind[32];                           /* report kind, model source */
+            char *text;                              /* note, report JSON: malloc'd */
+            mount_params p;
+            effect_set eff;
+        } req;
     } u;
 } msg;
+
+#define REPLY_KEEP 1024      /* replies not taken yet; the oldest go first */
+#define PENDING_STEPS 256    /* step ids reported at the next commit, at most */
 
 enum { NCH_MAX = 4 + DS_MAX_EXTRA };
 
@@ -69,6 +84,10 @@ struct ingest {
     ml_err fail;                    /* the writer's failure (st.last_code) */
     /* producer-side state, for refusing calls out of order */
     int p_session, p_run, p_step;
+    uint64_t next_token;
+    /* replies to the producer, under mu */
+    ingest_reply reply[REPLY_KEEP];
+    size_t rp_head, rp_n;
 };
 
 /* ---- time -------------------------------------------------------------- */
@@ -99,7 +118,11 @@ typedef struct writer {
     double tx_start, tx_oldest;
     uint64_t tx_samples;
     int64_t session, run, step;
+    int run_no, step_no;            /* of the open run and step */
+    int64_t rig_id;                 /* the rig row for the next session (M_RIG) */
     int step_open;
+    ingest_reply pending[PENDING_STEPS]; /* steps ended in the open transaction */
+    size_t npending;
     uint64_t step_samples;          /* handed in for the open step */
     double acc[NCH_MAX][STORE_CHUNK]; /* the step's growing chunk */
     size_t acc_n;
@@ -124,6 +147,19 @@ static ml_status write_acc(writer *w)
     return s;
 }
 
+/* Under mu: queue a reply for the producer (the oldest is dropped when
+ * REPLY_KEEP are waiting). */
+static void reply_locked(ingest *g, const ingest_reply *r)
+{
+    if (g->rp_n == REPLY_KEEP) {
+        g->rp_head = (g->rp_head + 1) % REPLY_KEEP;
+        g->rp_n--;
+        g->st.replies_dropped++;
+    }
+    g->reply[(g->rp_head + g->rp_n) % REPLY_KEEP] = *r;
+    g->rp_n++;
+}
+
 static ml_status commit(writer *w)
 {
     if (!w->in_tx)
@@ -136,6 +172,9 @@ static ml_status commit(writer *w)
         return s;
     double lat = mono() - w->tx_oldest;
     pthread_mutex_lock(&w->g->mu);
+    for (size_t k = 0; k < w->npending; k++) /* the steps are durable now */
+        reply_locked(w->g, &w->pending[k]);
+    w->npending = 0;
     w->g->st.committed += w->tx_samples;
     w->g->st.commits++;
     w->g->st.last_latency_s = lat;
@@ -155,7 +194,69 @@ static ml_status close_step(writer *w, const store_result *r)
         s = store_end_step(w->st, w->step, r, &w->e);
     w->step_open = 0;
     w->acc_n = 0;
+    if (s == ML_OK) {
+        if (w->npending == PENDING_STEPS) { /* commit() publishes them: make room */
+            s = commit(w);
+            if (s == ML_OK)
+                s = store_tx_begin(w->st, &w->e);
+            w->in_tx = s == ML_OK;
+            w->tx_start = w->tx_oldest = mono();
+        }
+        if (s == ML_OK)
+            w->pending[w->npending++] = (ingest_reply){.kind = INGEST_REPLY_STEP, .status = ML_OK,
+                                                       .session = w->session, .run_no = w->run_no,
+                                                       .step_no = w->step_no, .id = w->step};
+    }
     return s;
+}
+
+/* A request (note, report, model) in a transaction of its own, after what
+ * came before it is committed: its failure (a session that does not exist,
+ * say) is answered to the producer and does not stop the recording. */
+static ml_status handle_request(writer *w, msg *m)
+{
+    ml_status s = commit(w);
+    if (s != ML_OK) {
+        free(m->u.req.text); /* writer_failed follows; the producer hears of it at its next call */
+        m->u.req.text = NULL;
+        return s;
+    }
+    ml_err e = {0};
+    ingest_reply r = {.token = m->u.req.token, .session = m->u.req.session};
+    switch (m->kind) {
+    case M_NOTE:
+        r.kind = INGEST_REPLY_NOTE;
+        r.status = store_add_note(w->st, m->u.req.session, m->u.req.text, &e);
+        break;
+    case M_REPORT:
+        r.kind = INGEST_REPLY_REPORT;
+        r.status = store_add_report(w->st, m->u.req.session, m->u.req.kind, m->u.req.text, &e);
+        break;
+    default:
+        r.kind = INGEST_REPLY_MODEL;
+        r.status = store_tx_begin(w->st, &e);
+        if (r.status == ML_OK) {
+            r.status = store_add_model(w->st, m->u.req.parent, &m->u.req.p, &m->u.req.eff, m->u.req.kind,
+                                       m->u.req.session, &r.id, &e);
+            if (r.status == ML_OK)
+                r.status = store_adopt_model(w->st, r.id, &e);
+            if (r.status == ML_OK)
+                r.status = store_tx_commit(w->st, &e);
+            else
+                store_tx_rollback(w->st);
+        }
+        if (r.status != ML_OK)
+            r.id = 0;
+        break;
+    }
+    free(m->u.req.text);
+    m->u.req.text = NULL;
+    if (r.status != ML_OK)
+        snprintf(r.msg, sizeof r.msg, "%s", e.msg[0] ? e.msg : ml_status_str(r.status));
+    pthread_mutex_lock(&w->g->mu);
+    reply_locked(w->g, &r);
+    pthread_mutex_unlock(&w->g->mu);
+    return ML_OK;
 }
 
 /* Move n samples from the ring into the step's chunks, then free them. */
@@ -198,6 +299,8 @@ static ml_status handle(writer *w, msg *m)
     switch (m->kind) {
     case M_SESSION:
         s = close_step(w, NULL);
+        if (s == ML_OK && g->spec.rig_id == 0)
+            g->spec.rig_id = w->rig_id;
         if (s == ML_OK)
             s = store_begin_session(w->st, &g->spec, &w->session, &w->e);
         if (s == ML_OK)
@@ -208,6 +311,7 @@ static ml_status handle(writer *w, msg *m)
         if (s == ML_OK)
             s = store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan,
                                 &w->run, &w->e);
+        w->run_no = m->u.run.run_no;
         break;
     case M_STEP:
         s = close_step(w, NULL);
@@ -216,6 +320,7 @@ static ml_status handle(writer *w, msg *m)
                                  m->u.step.bias_a, m->u.step.osc_a, m->u.step.disp_amp_mm,
                                  &w->step, &w->e);
         w->step_open = s == ML_OK;
+        w->step_no = m->u.step.step_no;
         w->step_samples = 0;
         w->seq = 0;
         w->acc_n = 0;
@@ -256,6 +361,16 @@ static ml_status handle(writer *w, msg *m)
     case M_FLUSH:
         s = commit(w);
         break;
+    case M_RIG:
+        s = store_add_rig(w->st, m->u.rig.name, m->u.rig.json, &w->rig_id, &w->e);
+        free(m->u.rig.name);
+        free(m->u.rig.json);
+        break;
+    case M_NOTE:
+    case M_REPORT:
+    case M_MODEL:
+        s = handle_request(w, m);
+        break;
     }
     return s;
 }
@@ -276,6 +391,27 @@ static void writer_failed(writer *w, ml_status s)
     pthread_cond_broadcast(&g->acked);
     pthread_cond_broadcast(&g->space);
     pthread_mutex_unlock(&g->mu);
+}
+
+/* A message the stopped writer will not handle: free its payload, answer
+ * a request with the writer's failure. */
+static void refuse(ingest *g, msg *m)
+{
+    if (m->kind == M_RIG) {
+        free(m->u.rig.name);
+        free(m->u.rig.json);
+    } else if (m->kind == M_NOTE || m->kind == M_REPORT || m->kind == M_MODEL) {
+        free(m->u.req.text);
+        ingest_reply r = {.kind = m->kind == M_NOTE     ? INGEST_REPLY_NOTE
+                                  : m->kind == M_REPORT ? INGEST_REPLY_REPORT
+                                                        : INGEST_REPLY_MODEL,
+                          .token = m->u.req.token, .session = m->u.req.session};
+        pthread_mutex_lock(&g->mu);
+        r.status = g->st.last_code != ML_OK ? g->st.last_code : ML_EDB;
+        snprintf(r.msg, sizeof r.msg, "not stored: %s", g->st.last_error);
+        reply_locked(g, &r);
+        pthread_mutex_unlock(&g->mu);
+    }
 }
 
 static void *writer_main(void *arg)
@@ -335,6 +471,8 @@ static void *writer_main(void *arg)
         if (failed) {
             if (m.kind == M_SAMPLES)
                 take_samples(w, m.u.n, 1);
+            else
+                refuse(g, &m);
         } else {
             s = ML_OK;
             int handled = 0;
@@ -402,6 +540,8 @@ static void *ckpt_main(void *arg)
 
 static void ingest_free(ingest *g)
 {
+    for (size_t k = 0; k < g->qn; k++) /* left by a writer that never started */
+        refuse(g, &g->q[(g->qhead + k) % g->qcap]);
     for (int c = 0; c < NCH_MAX; c++)
         free(g->ring[c]);
     free(g->q);
@@ -699,6 +839,89 @@ ml_status ingest_event(ingest *g, store_event_kind kind, double t_s, const char 
     m.u.ev.t_s = t_s;
     snprintf(m.u.ev.text, sizeof m.u.ev.text, "%s", text ? text : "");
     return post(g, &m, 0, e);
+}
+
+ml_status ingest_set_rig(ingest *g, const char *name, const char *descriptor_json, ml_err *e)
+{
+    msg m = {.kind = M_RIG};
+    m.u.rig.name = strdup(name ? name : "");
+    m.u.rig.json = strdup(descriptor_json ? descriptor_json : "");
+    if (!m.u.rig.name || !m.u.rig.json) {
+        free(m.u.rig.name);
+        free(m.u.rig.json);
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for the rig's descriptor");
+    }
+    ml_status s = post(g, &m, 0, e);
+    if (s != ML_OK) {
+        free(m.u.rig.name);
+        free(m.u.rig.json);
+    }
+    return s;
+}
+
+/* Queue a request; its payload is freed here when it cannot be queued. */
+static ml_status post_request(ingest *g, msg *m, uint64_t *token, ml_err *e)
+{
+    m->u.req.token = ++g->next_token;
+    ml_status s = post(g, m, 0, e);
+    if (s != ML_OK) {
+        free(m->u.req.text);
+        return s;
+    }
+    if (token)
+        *token = m->u.req.token;
+    return ML_OK;
+}
+
+ml_status ingest_add_note(ingest *g, int64_t session, const char *text, uint64_t *token, ml_err *e)
+{
+    if (session <= 0 || !text || !*text)
+        return ml_err_set(e, ML_EINVAL, "ingest: a note needs a session and a text");
+    msg m = {.kind = M_NOTE};
+    m.u.req.session = session;
+    if (!(m.u.req.text = strdup(text)))
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for a note");
+    return post_request(g, &m, token, e);
+}
+
+ml_status ingest_add_report(ingest *g, int64_t session, const char *kind, const char *json, uint64_t *token,
+                            ml_err *e)
+{
+    if (session <= 0 || !kind || !json)
+        return ml_err_set(e, ML_EINVAL, "ingest: a report needs a session, a kind and its JSON");
+    msg m = {.kind = M_REPORT};
+    m.u.req.session = session;
+    snprintf(m.u.req.kind, sizeof m.u.req.kind, "%s", kind);
+    if (!(m.u.req.text = strdup(json)))
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for a report");
+    return post_request(g, &m, token, e);
+}
+
+ml_status ingest_adopt_model(ingest *g, int64_t parent, const mount_params *p, const effect_set *eff,
+                             const char *source, int64_t session, uint64_t *token, ml_err *e)
+{
+    if (!p || !eff)
+        return ml_err_set(e, ML_EINVAL, "ingest: a model needs its parameters and effects");
+    msg m = {.kind = M_MODEL};
+    m.u.req.parent = parent;
+    m.u.req.session = session;
+    m.u.req.p = *p;
+    m.u.req.eff = *eff;
+    snprintf(m.u.req.kind, sizeof m.u.req.kind, "%s", source ? source : "");
+    return post_request(g, &m, token, e);
+}
+
+int ingest_next_reply(ingest *g, ingest_reply *out)
+{
+    pthread_mutex_lock(&g->mu);
+    int have = g->rp_n > 0;
+    if (have) {
+        *out = g->reply[g->rp_head];
+        g->rp_head = (g->rp_head + 1) % REPLY_KEEP;
+        g->rp_n--;
+    }
+    pthread_mutex_unlock(&g->mu);
+    return have;
 }
 
 ml_status ingest_end_session(ingest *g, ml_err *e)

@@ -22,6 +22,16 @@
  * and every later call returns that failure (ingest_stats says why), so the
  * loop learns of it at the next call; what was committed before stays.
  *
+ * The writer is also the one place where the application's other writes
+ * happen while it records: the rig's descriptor row (ingest_set_rig),
+ * notes, reports and adopted models (the requests).  A request is queued
+ * like everything else, so the producer never waits on its commit; the
+ * writer commits what came before it, then runs it in a transaction of its
+ * own, so a request that fails (a session that does not exist) is only
+ * answered with its failure and does not stop the recording.  Answers come
+ * back as replies (ingest_next_reply): one per request, and one per
+ * recorded step with the id the store gave it, once that step is committed.
+ *
  * One producer thread (the loop) calls everything below; ingest_stats may be
  * called from any thread.
  *
@@ -65,6 +75,7 @@ typedef struct ingest_stats {
     uint64_t commits;
     double last_latency_s;      /* oldest arrival to durable, last commit */
     double max_latency_s;       /* the worst so far */
+    uint64_t replies_dropped;   /* replies not taken before REPLY_KEEP more came */
     ml_status last_code;        /* ML_OK, or the failure that stopped the writer */
     char last_error[ML_ERR_MSG];
 } ingest_stats;
@@ -101,6 +112,46 @@ ml_status ingest_end_session(ingest *g, ml_err *e);
 ml_status ingest_flush(ingest *g, ml_err *e);
 
 void ingest_get_stats(ingest *g, ingest_stats *out);
+
+/* The rig's descriptor row (store_add_rig), written before the next
+ * session begins, which then refers to it. */
+ml_status ingest_set_rig(ingest *g, const char *name, const char *descriptor_json, ml_err *e);
+
+/* ---- requests: queued, committed by the writer, answered by a reply ---- */
+
+/* Each returns once the request is queued (ML_EINVAL on bad arguments,
+ * the writer's failure, ML_ETIMEOUT when the queue stays full) and sets
+ * *token (may be NULL), which its reply carries.  session is any stored
+ * session (not only the one being recorded). */
+ml_status ingest_add_note(ingest *g, int64_t session, const char *text, uint64_t *token, ml_err *e);
+ml_status ingest_add_report(ingest *g, int64_t session, const char *kind, const char *json,
+                            uint64_t *token, ml_err *e);
+/* Store the model as a new version (parent: the version it extends, 0 =
+ * none; source "diagnose", ...) and adopt it, in one transaction; the
+ * reply's id is the new version. */
+ml_status ingest_adopt_model(ingest *g, int64_t parent, const mount_params *p, const effect_set *eff,
+                             const char *source, int64_t session, uint64_t *token, ml_err *e);
+
+typedef enum ingest_reply_kind {
+    INGEST_REPLY_STEP,     /* a recorded step is committed: run_no, step_no, id */
+    INGEST_REPLY_NOTE,     /* the answers to the requests, by token */
+    INGEST_REPLY_REPORT,
+    INGEST_REPLY_MODEL     /* id: the model version adopted */
+} ingest_reply_kind;
+
+typedef struct ingest_reply {
+    ingest_reply_kind kind;
+    ml_status status;           /* ML_OK, or why the request was not stored */
+    uint64_t token;             /* the request's; 0 for INGEST_REPLY_STEP */
+    int64_t session;
+    int run_no, step_no;        /* INGEST_REPLY_STEP */
+    int64_t id;                 /* the step's or the model version's id */
+    char msg[ML_ERR_MSG];       /* the failure, "" when status is ML_OK */
+} ingest_reply;
+
+/* Take the oldest reply not taken yet: 1 and *out filled, or 0 if none.
+ * Never waits. */
+int ingest_next_reply(ingest *g, ingest_reply *out);
 
 /* For `mountlab bench`: record nsamples synthetic samples (steps of 100k,
  * values that need float64) into a new session of the store at path, as

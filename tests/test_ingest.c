@@ -476,6 +476,79 @@ static void test_reader_during_recording(void **state)
     assert_int_equal(ingest_stop(g, &e), ML_OK);
 }
 
+/* Scenario: the application's other writes go through the writer as
+ * requests: notes (on the live session and on another), a report, an
+ * adopted model and the rig's row; each is answered by a reply, a request
+ * that fails (no such session) is answered with its failure and does not
+ * stop the recording, and every recorded step is answered with its id
+ * once committed. */
+static void test_requests_answered(void **state)
+{
+    (void)state;
+    const char *path = tmp_path("req.db");
+    ingest *g;
+    ml_err e = {0};
+    assert_int_equal(ingest_start(&g, path, NULL, &e), ML_OK);
+    assert_int_equal(ingest_set_rig(g, "vrig", "{\"fw\": \"vrig\"}", &e), ML_OK);
+    store_session_spec sp = {.operator_ = "ada", .sample_rate_hz = 1000};
+    int64_t sid = 0, other = 0;
+    assert_int_equal(ingest_begin_session(g, &sp, &other, &e), ML_OK);
+    assert_int_equal(ingest_end_session(g, &e), ML_OK);
+    assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
+    assert_int_equal(ingest_begin_run(g, 1, TEST_STIFFNESS, "plan", &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_OK);
+    assert_int_equal(feed(g, 0, 1500, 0, &e), ML_OK);
+    uint64_t t_note = 0, t_other = 0, t_bad = 0, t_rep = 0, t_model = 0;
+    assert_int_equal(ingest_add_note(g, sid, "live note", &t_note, &e), ML_OK);
+    assert_int_equal(ingest_add_note(g, 999, "lost", &t_bad, &e), ML_OK); /* refused by the store */
+    assert_int_equal(feed(g, 1500, 3000, 0, &e), ML_OK); /* the step goes on across the requests */
+    assert_int_equal(ingest_end_step(g, NULL, &e), ML_OK);
+    assert_int_equal(ingest_add_note(g, other, "review note", &t_other, &e), ML_OK);
+    assert_int_equal(ingest_add_report(g, sid, "diagnose", "{\"verdict\": \"none\"}", &t_rep, &e), ML_OK);
+    mount_params p = params_nominal();
+    effect_set eff = effects_none();
+    assert_int_equal(ingest_adopt_model(g, 0, &p, &eff, "diagnose", sid, &t_model, &e), ML_OK);
+    assert_int_equal(ingest_add_note(g, sid, "", NULL, &e), ML_EINVAL);
+    assert_true(t_note && t_bad && t_other && t_rep && t_model);
+    assert_int_equal(ingest_flush(g, &e), ML_OK); /* everything before it is handled and committed */
+    int seen = 0;
+    int64_t step_id = 0, model_id = 0;
+    ingest_reply r;
+    while (ingest_next_reply(g, &r)) {
+        if (r.kind == INGEST_REPLY_STEP) {
+            assert_true(r.session == sid && r.run_no == 1 && r.step_no == 1 && r.id > 0);
+            step_id = r.id;
+            seen |= 1;
+        } else if (r.token == t_bad) {
+            assert_int_equal(r.status, ML_ENOTFOUND);
+            assert_non_null(strstr(r.msg, "999"));
+            seen |= 2;
+        } else {
+            assert_int_equal(r.status, ML_OK);
+            if (r.kind == INGEST_REPLY_MODEL) {
+                assert_int_equal(r.token, t_model);
+                model_id = r.id;
+            }
+            seen |= r.token == t_note ? 4 : r.token == t_other ? 8 : r.token == t_rep ? 16 : 32;
+        }
+    }
+    assert_int_equal(seen, 63);
+    assert_int_equal(ingest_end_session(g, &e), ML_OK);
+    assert_int_equal(ingest_stop(g, &e), ML_OK);
+    assert_int_equal(count(path, "SELECT count(*) FROM events WHERE kind = 'note'"), 2);
+    assert_int_equal(count(path, "SELECT count(*) FROM reports"), 1);
+    assert_int_equal(count(path, "SELECT count(*) FROM sessions WHERE rig_id IS NOT NULL"), 2);
+    char sql[128];
+    snprintf(sql, sizeof sql, "SELECT sum(n) FROM samples WHERE step_id = %lld", (long long)step_id);
+    assert_int_equal(count(path, sql), 3000);
+    store *st;
+    assert_int_equal(store_open(&st, path, STORE_READONLY, &e), ML_OK);
+    int64_t adopted = 0;
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &adopted, &e), ML_OK);
+    assert_int_equal(adopted, model_id);
+    store_close(st);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -486,6 +559,7 @@ int main(void)
         cmocka_unit_test(test_sigkill_recorder),
         cmocka_unit_test(test_abort_step),
         cmocka_unit_test(test_reader_during_recording),
+        cmocka_unit_test(test_requests_answered),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

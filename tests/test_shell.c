@@ -37,6 +37,20 @@ static unsigned run_until_idle(shell *sh, int max_turns)
     return all;
 }
 
+/* Poll until every result has the step id the writer reports once it has
+ * committed the step (a bounded number of turns, not a time limit). */
+static void wait_step_ids(shell *sh, int max_turns)
+{
+    for (int i = 0; i < max_turns; i++) {
+        size_t k = 0;
+        while (k < shell_result_count(sh) && shell_result_at(sh, k)->step_id > 0)
+            k++;
+        if (k == shell_result_count(sh))
+            return;
+        shell_poll(sh, 50, NULL, 0, NULL);
+    }
+}
+
 static shell *open_shell(void)
 {
     shell_opts o = shell_opts_default();
@@ -164,6 +178,7 @@ static void test_console_lines(void **st)
     assert_false(f & SHELL_ABORTED);
     assert_true(f & SHELL_SAMPLES);
     assert_int_equal(shell_result_count(sh), 2);
+    wait_step_ids(sh, 200);
     for (size_t i = 0; i < 2; i++) {
         const shell_result *r = shell_result_at(sh, i);
         assert_true(r->ok && r->step_id > 0 && r->nsamples > 1000);
@@ -383,6 +398,7 @@ static void test_retake_one_copy(void **st)
     assert_true(f & SHELL_FINISHED);
     assert_int_equal(shell_program_status(sh, NULL), ML_OK);
     assert_int_equal(shell_result_count(sh), 1);
+    wait_step_ids(sh, 200);
     const shell_result *r = shell_result_at(sh, 0);
     assert_true(r->ok && r->step_id > 0);
     size_t nsamples = r->nsamples;

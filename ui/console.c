@@ -207,18 +207,17 @@ static void refresh_scope(console *c)
     }
 }
 
-/* The model's curve for test t over [lo, hi] Hz at the present drive. */
-static void model_curve(console *c, mount_test t, double lo, double hi)
+void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
+                         double lo, double hi, double *f, double complex *h)
 {
     if (!(lo > 0) || !(hi > lo)) {
         lo = 1;
         hi = 100;
     }
-    mount_drive d = {.bias_a = c->ctl.bias_a > 0 ? c->ctl.bias_a : 1, .amp = 0, .h = 0};
+    mount_drive d = {.bias_a = bias_a, .amp = 0, .h = 0};
     for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-        double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-        c->model_f[i] = f;
-        c->model_h[i] = mount_response(&c->params, &c->effects, t, I * 2 * M_PI * f, &d);
+        f[i] = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
+        h[i] = mount_response(p, eff, t, I * 2 * M_PI * f[i], &d);
     }
 }
 
@@ -248,7 +247,9 @@ static void refresh_bode(console *c)
     }
     c->bode_run = run;
     c->bode_test = t;
-    model_curve(c, t, lo, hi);
+    shell_get_model(c->sh, &c->params, &c->effects, NULL); /* the model in force, as the shell predicts */
+    console_model_curve(&c->params, &c->effects, t, c->ctl.bias_a > 0 ? c->ctl.bias_a : 1, lo, hi, c->model_f,
+                        c->model_h);
 }
 
 /* ---- drawing ---------------------------------------------------------- */
@@ -805,7 +806,28 @@ static void console_init(console *c)
     c->rv_stale = 1;
     c->dg.status = "no diagnosis yet: Enter diagnoses the opened (review) or the live session";
     c->job.pipe[0] = c->job.pipe[1] = -1;
+    c->rjob.pipe[0] = c->rjob.pipe[1] = -1;
     c->dirty = 1;
+}
+
+/* The shell's writer answered one of the console's requests. */
+static void on_stored(console *c)
+{
+    shell_write w;
+    shell_get_write(c->sh, &w);
+    c->dirty = 1;
+    if (w.kind != SHELL_WRITE_NOTE) {
+        console_diag_stored(c, &w);
+        return;
+    }
+    if (w.status != ML_OK) {
+        console_say(c, TUI_ERR, "note: %s", w.error);
+        return;
+    }
+    console_say(c, TUI_OK, "note added to session %lld", w.session);
+    c->rv_stale = 1;
+    if (c->rv.open_id == w.session)
+        console_review_open(c);
 }
 
 static int loop(console *c, double t_end)
@@ -825,13 +847,17 @@ static int loop(console *c, double t_end)
             timeout = next_frame > now ? (int)((next_frame - now) * 1e3) + 1 : 0;
         if (t_end > 0 && (t_end - now) * 1e3 < timeout)
             timeout = t_end > now ? (int)((t_end - now) * 1e3) + 1 : 0;
-        struct pollfd extra[3] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0},
-                                  {c->job.pipe[0], POLLIN, 0}};
-        unsigned fl = shell_poll(c->sh, timeout, extra, 3, &e);
+        struct pollfd extra[4] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0},
+                                  {c->job.pipe[0], POLLIN, 0}, {c->rjob.pipe[0], POLLIN, 0}};
+        unsigned fl = shell_poll(c->sh, timeout, extra, 4, &e);
         if (extra[2].revents & POLLIN) {
             console_diag_finish(c);
             c->dirty = 1;
         }
+        if (extra[3].revents & POLLIN)
+            console_review_finish(c);
+        if (fl & SHELL_STORED)
+            on_stored(c);
         unsigned sig = tui_signals();
         if (sig & TUI_SIG_QUIT) {
             shell_stop(c->sh);
@@ -917,7 +943,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
         ml_err_set(&e, ML_ENOMEM, "console: out of memory for the scope buffer");
         return cli_fail(&e);
     }
-    if (pipe(c->job.pipe) != 0) {
+    if (pipe(c->job.pipe) != 0 || pipe(c->rjob.pipe) != 0) {
         shell_free(c->sh);
         ml_err_set(&e, ML_EIO, "console: cannot create the worker pipe");
         return cli_fail(&e);
@@ -937,21 +963,24 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     c->msg[0] = 0;
     c->exec = exec;
     /* The live curves use the adopted model, as the shell's predictions do. */
-    if (console_review_store(c) == 0) {
-        ml_err me = {0};
-        if (store_get_adopted_model(c->st, &c->params, &c->effects, NULL, &me) != ML_OK) {
-            c->params = params_nominal();
-            c->effects = effects_none();
-        }
-    }
+    shell_get_model(c->sh, &c->params, &c->effects, NULL);
     double bench = c->bench_s;
     clock_t cpu0 = clock();
     loop(c, bench > 0 ? now_s() + bench : 0);
     tui_close();
     if (c->job.running) /* a diagnosis still fitting: let it finish, it holds no rig */
         pthread_join(c->job.th, NULL);
+    if (c->rjob.running) {
+        pthread_join(c->rjob.th, NULL);
+        free(c->rjob.pts[0]);
+        free(c->rjob.pts[1]);
+        free(c->rjob.notes);
+    }
+    free(c->job.pts);
     close(c->job.pipe[0]);
     close(c->job.pipe[1]);
+    close(c->rjob.pipe[0]);
+    close(c->rjob.pipe[1]);
     shell_free(c->sh);
     store_close(c->st);
     free(c->dg_pts);

@@ -2,11 +2,17 @@
  * console.h - what the console's files share (private to ui/console*.c).
  *
  * The console is one family of files over one state: console.c (the loop,
- * the live page, drawing and keys), console_review.c (session review on a
- * second, reading connection to the store) and console_diag.c (the
- * diagnosis on a worker thread).  The struct below is that state; nothing
- * outside the family sees it (the rest of the program knows console_main()
- * from ui/cli.h only).
+ * the live page, drawing and keys), console_review.c (session review: a
+ * read-only connection to the store, opened sessions analysed on a worker
+ * thread) and console_diag.c (the diagnosis on a worker thread).  The
+ * struct below is that state; nothing outside the family sees it (the rest
+ * of the program knows console_main() from ui/cli.h only).
+ *
+ * The console writes nothing: a note, a report or an adopted model is a
+ * request to the shell (app/shell.h), whose writer thread stores it; the
+ * console learns the outcome from the shell (SHELL_STORED, shell_get_write)
+ * at a later turn.  Anything slow (a diagnosis, re-analysing a stored
+ * session's samples) runs on a worker that wakes the loop through a pipe.
  */
 #ifndef ML_CONSOLE_H
 #define ML_CONSOLE_H
@@ -66,7 +72,7 @@ typedef struct console {
     int nhist, hist_pos;
     char msg[ML_ERR_MSG];
     int msg_role;
-    /* review: a second, reading connection to the store the shell records in */
+    /* review: a read-only connection to the store the shell records in */
     const char *db_path;
     store *st;
     view_review rv;
@@ -79,6 +85,22 @@ typedef struct console {
     double rv_model_f[CONSOLE_MODEL_N];
     double complex rv_model_h[CONSOLE_MODEL_N];
     int rv_stale;           /* reload the list before the next draw */
+    int rv_reopen;          /* open again once the worker is done */
+    struct {                /* the opened sessions' points, on a worker */
+        pthread_t th;
+        int running, pipe[2];
+        char db_path[4096];
+        long long ids[2];
+        ml_status st;
+        ml_err e;
+        view_point *pts[2];
+        size_t npts[2];
+        mount_test test;
+        char *notes;
+        mount_params p;     /* the model in force when it was recorded */
+        effect_set eff;
+        double bias_a, lo, hi;
+    } rjob;
     int note_on;            /* the bottom line takes a note for the selected session */
     /* diagnosis: a worker thread (seconds of fitting must not stop the loop) */
     view_diag dg;
@@ -93,6 +115,10 @@ typedef struct console {
         diag_report rep;
         ml_status st;
         ml_err e;
+        view_point *pts;    /* the session's points where the report looks */
+        size_t npts;
+        mount_test test;
+        double bias_a, lo, hi;
     } job;
     int have_rep, confirm_adopt;
     diag_report rep;
@@ -107,23 +133,34 @@ typedef struct console {
 /* Show a message on the bottom line (role: TUI_OK, TUI_ERR, ...). */
 void console_say(console *c, int role, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
+/* The model's curve for test t at bias_a over [lo, hi] Hz (1..100 Hz when
+ * that is no range): CONSOLE_MODEL_N log-spaced f[] and h[] = H(j 2 pi f). */
+void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
+                         double lo, double hi, double *f, double complex *h);
+
 /* console_review.c: open the reading connection (0 ok, -1 shown), (re)load
- * the session list, open the selected session (or two, to compare), add a
- * note to the selected session. */
+ * the session list, open the selected session (or two, to compare) on the
+ * worker, take the worker's result when it signals, ask the shell to add
+ * a note to the selected session. */
 int console_review_store(console *c);
 void console_review_load(console *c);
 void console_review_open(console *c);
+void console_review_finish(console *c);
 void console_review_note(console *c, const char *text);
 /* The Bode points of a stored session for the views: the runs of one test
  * at one bias, from stored results or analysed from the samples (the
- * definition, with `want`, is in console_review.c); *out is malloc'd. */
+ * definition, with `want`, is in console_review.c); *out is malloc'd; the
+ * frequency range of the points in *lo, *hi and their bias in *bias_a.
+ * Slow for an import (its samples are analysed): workers call it. */
 size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                             view_point **out);
+                             view_point **out, double *bias_a, double *lo, double *hi);
 
 /* console_diag.c: diagnose a stored session on the worker thread, take its
- * report when the worker signals, adopt the extended model it found. */
+ * report when the worker signals (and ask the shell to store it), ask the
+ * shell to adopt the extended model it found; the shell's answer. */
 void console_diag_start(console *c, long long session);
 void console_diag_finish(console *c);
 void console_diag_adopt(console *c);
+void console_diag_stored(console *c, const shell_write *w);
 
 #endif

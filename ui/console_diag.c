@@ -1,7 +1,9 @@
 /*
  * console_diag.c - the diagnosis view's work: core/diagnose on a worker
- * thread with its own store connection (seconds of fitting must not stop the
- * loop), the report into the view, and adopting the model it found.
+ * thread with its own read-only store connection (seconds of fitting must
+ * not stop the loop), the report into the view, and asking the shell to
+ * store the report and to adopt the model it found (the shell's writer
+ * stores both; the view learns the outcome from the shell's answer).
  */
 #include <math.h>
 #include <stdio.h>
@@ -33,6 +35,26 @@ static void *diag_worker(void *arg)
         c->job.st = diagnose_prepare(ds, &dd, e);
     if (c->job.st == ML_OK)
         c->job.st = diagnose_run(dd, &c->job.p, &c->job.eff, NULL, &c->job.rep, e);
+    /* The session's points, where model and data disagree most visibly. */
+    store_detail *det = NULL;
+    ml_err de = {0};
+    c->job.pts = NULL;
+    c->job.npts = 0;
+    c->job.bias_a = 1;
+    c->job.lo = c->job.hi = 0; /* no range: the curves span 1..100 Hz */
+    if (c->job.st == ML_OK && store_get_detail(st, c->job.session, &det, &de) == ML_OK) {
+        const diag_report *r = &c->job.rep;
+        c->job.test = TEST_STIFFNESS;
+        c->job.npts = console_detail_points(st, det, r->nwhere > 0 ? (int)r->where[0].test : -1, &c->job.test,
+                                            &c->job.pts, &c->job.bias_a, &c->job.lo, &c->job.hi);
+        c->job.bias_a = 1;
+        for (size_t i = 0; i < det->nruns; i++)
+            if (det->runs[i].test == c->job.test && det->runs[i].nsteps) {
+                c->job.bias_a = det->runs[i].steps[0].bias_a;
+                break;
+            }
+        store_detail_free(det);
+    }
     diagnose_free(dd);
     ds_free(ds);
     store_close(st);
@@ -58,13 +80,7 @@ void console_diag_start(console *c, long long session)
         console_say(c, TUI_ERR, "diagnose: no session to diagnose (open one in review, or record one)");
         return;
     }
-    ml_err e = {0};
-    int64_t mid = 0;
-    if (store_get_adopted_model(c->st, &c->job.p, &c->job.eff, &mid, &e) != ML_OK) {
-        console_say(c, TUI_ERR, "diagnose: %s", e.msg);
-        return;
-    }
-    c->job.model_id = mid;
+    shell_get_model(c->sh, &c->job.p, &c->job.eff, &c->job.model_id); /* the model in force */
     c->job.session = session;
     snprintf(c->job.db_path, sizeof c->job.db_path, "%s", c->db_path);
     memset(&c->job.e, 0, sizeof c->job.e);
@@ -162,69 +178,53 @@ void console_diag_finish(console *c)
     }
     /* The report goes on the session, as `mountlab diagnose` stores it. */
     char json[16384];
-    if (console_review_store(c) == 0 && diagnose_json(r, json, sizeof json) < (int)sizeof json) {
+    if (diagnose_json(r, json, sizeof json) < (int)sizeof json) {
         ml_err e = {0};
-        if (store_add_report(c->st, sid, "diagnose", json, &e) != ML_OK)
+        if (shell_add_report(c->sh, sid, "diagnose", json, &e) != ML_OK)
             console_say(c, TUI_WARN, "diagnosis not stored: %s", e.msg);
     }
     /* Curves: the session's points, the model before and the proposed one. */
-    store_detail *det = NULL;
-    ml_err e = {0};
     free(c->dg_pts);
-    c->dg_pts = NULL;
-    c->dg_npts = 0;
-    if (c->st && store_get_detail(c->st, sid, &det, &e) == ML_OK) {
-        c->dg_test = TEST_STIFFNESS;
-        /* Show the test where model and data disagree most visibly. */
-        int want = r->nwhere > 0 ? (int)r->where[0].test : -1;
-        c->dg_npts = console_detail_points(c->st, det, want, &c->dg_test, &c->dg_pts);
-        double lo = INFINITY, hi = -INFINITY, bias = 1;
-        for (size_t i = 0; i < c->dg_npts; i++) {
-            lo = fmin(lo, c->dg_pts[i].freq_hz);
-            hi = fmax(hi, c->dg_pts[i].freq_hz);
-        }
-        for (size_t i = 0; i < det->nruns; i++)
-            if (det->runs[i].test == c->dg_test && det->runs[i].nsteps) {
-                bias = det->runs[i].steps[0].bias_a;
-                break;
-            }
-        if (!(hi > lo))
-            lo = 1, hi = 100;
-        mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
-        for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-            double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-            c->dg_f[i] = f;
-            c->dg_h[0][i] = mount_response(&r->p_before, &r->eff_before, c->dg_test, I * 2 * M_PI * f, &dr);
-            c->dg_h[1][i] = mount_response(&r->p_after, &r->eff_after, c->dg_test, I * 2 * M_PI * f, &dr);
-        }
-        store_detail_free(det);
-    }
+    c->dg_pts = c->job.pts;
+    c->dg_npts = c->job.npts;
+    c->job.pts = NULL;
+    c->dg_test = c->job.test;
+    console_model_curve(&r->p_before, &r->eff_before, c->dg_test, c->job.bias_a, c->job.lo, c->job.hi, c->dg_f,
+                        c->dg_h[0]);
+    console_model_curve(&r->p_after, &r->eff_after, c->dg_test, c->job.bias_a, c->job.lo, c->job.hi, c->dg_f,
+                        c->dg_h[1]);
     console_say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
 }
 
-/* Store the proposed model as a new version (parent: the one in force) and
- * adopt it; the console's curves use it from now on. */
+/* Ask the shell to adopt the proposed model (a new version, parent: the
+ * one in force); its answer comes back through console_diag_stored. */
 void console_diag_adopt(console *c)
 {
-    if (!c->have_rep || console_review_store(c) != 0)
+    if (!c->have_rep)
         return;
     if (c->rep.verdict == DIAG_NONE) {
         console_say(c, TUI_WARN, "nothing to adopt: the model in force explains the data");
         return;
     }
-    mount_params p;
-    effect_set ef;
-    diagnose_extended_model(&c->rep, &p, &ef);
     ml_err e = {0};
-    int64_t id = 0;
-    if (store_add_model(c->st, c->job.model_id, &p, &ef, "diagnose", c->job.session, &id, &e) != ML_OK ||
-        store_adopt_model(c->st, id, &e) != ML_OK) {
+    if (shell_adopt_diagnosis(c->sh, &c->rep, c->job.session, &e) != ML_OK)
         console_say(c, TUI_ERR, "adopt: %s", e.msg);
-        return;
+    else
+        console_say(c, TUI_OK, "adopting the diagnosed model ...");
+}
+
+/* The shell's writer answered a report or an adoption. */
+void console_diag_stored(console *c, const shell_write *w)
+{
+    if (w->kind == SHELL_WRITE_REPORT && w->status != ML_OK) {
+        console_say(c, TUI_WARN, "diagnosis not stored: %s", w->error);
+    } else if (w->kind == SHELL_WRITE_MODEL) {
+        if (w->status != ML_OK) {
+            console_say(c, TUI_ERR, "adopt: %s", w->error);
+            return;
+        }
+        shell_get_model(c->sh, &c->params, &c->effects, NULL);
+        c->dg.adopted = 1;
+        console_say(c, TUI_OK, "model version %lld adopted: predictions use it from now on", w->id);
     }
-    c->params = p;
-    c->effects = ef;
-    c->dg.adopted = 1;
-    shell_set_model(c->sh, &p, &ef, id);
-    console_say(c, TUI_OK, "model version %lld adopted: predictions use it from now on", (long long)id);
 }

@@ -1,11 +1,13 @@
 /*
  * console_review.c - session review: list, search, open, compare, notes.
  *
- * A second connection to the store the shell records in, opened read-write
- * but used for reading and for notes, so review works while a session is
- * being recorded (WAL).
+ * A read-only connection to the store the shell records in (WAL: review
+ * works while a session is being recorded) lists the sessions; opening one
+ * reads and, for an import, analyses it on a worker thread with a
+ * read-only connection of its own; a note is a request to the shell.
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -23,7 +25,7 @@ int console_review_store(console *c)
     if (c->st)
         return 0;
     ml_err e = {0};
-    if (store_open(&c->st, c->db_path, 0, &e) != ML_OK) {
+    if (store_open(&c->st, c->db_path, STORE_READONLY, &e) != ML_OK) {
         snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
         c->rv.error = c->rv_error;
         c->st = NULL;
@@ -70,8 +72,8 @@ void console_review_load(console *c)
  * run's bias (one curve against one model), from the stored results, or,
  * for a session stored without them (an import), analysed from its samples
  * here (core/phasor, as the live shell does). */
-size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                            view_point **out)
+static size_t detail_points(store *st, const store_detail *d, int want, mount_test *test, view_point **out,
+                            double *bias_a)
 {
     size_t n = 0, k = 0, first = 0;
     *out = NULL;
@@ -83,7 +85,7 @@ size_t console_detail_points(store *st, const store_detail *d, int want, mount_t
     if (d->nruns == 0 || d->runs[first].nsteps == 0)
         return 0;
     *test = d->runs[first].test;
-    double bias = d->runs[first].steps[0].bias_a;
+    double bias = *bias_a = d->runs[first].steps[0].bias_a;
     for (size_t r = 0; r < d->nruns; r++)
         n += d->runs[r].nsteps;
     if (!(*out = calloc(n, sizeof **out)))
@@ -114,77 +116,132 @@ size_t console_detail_points(store *st, const store_detail *d, int want, mount_t
     return k;
 }
 
-/* Open session id (slot 0) and, if another is marked, overlay it (slot 1). */
+size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
+                             view_point **out, double *bias_a, double *lo, double *hi)
+{
+    *bias_a = 1;
+    size_t n = detail_points(st, d, want, test, out, bias_a);
+    *lo = INFINITY, *hi = -INFINITY;
+    for (size_t i = 0; i < n; i++) {
+        *lo = fmin(*lo, (*out)[i].freq_hz);
+        *hi = fmax(*hi, (*out)[i].freq_hz);
+    }
+    return n;
+}
+
+/* The worker: its own read-only connection, the session (or the pair) and
+ * its points; one byte on the pipe wakes the loop.  It touches nothing but
+ * c->rjob. */
+static void *review_worker(void *arg)
+{
+    console *c = arg;
+    store *st = NULL;
+    store_detail *d[2] = {NULL, NULL};
+    ml_err *e = &c->rjob.e;
+    long long *ids = c->rjob.ids;
+    c->rjob.st = store_open(&st, c->rjob.db_path, STORE_READONLY, e);
+    if (c->rjob.st == ML_OK)
+        c->rjob.st = ids[1] > 0 ? store_get_pair(st, ids[0], ids[1], &d[0], &d[1], e)
+                                : store_get_detail(st, ids[0], &d[0], e);
+    if (c->rjob.st == ML_OK) {
+        c->rjob.test = TEST_STIFFNESS;
+        double bias2, lo2, hi2;
+        for (int k = 0; k < 2; k++)
+            if (d[k]) {
+                mount_test t = c->rjob.test;
+                c->rjob.npts[k] = console_detail_points(st, d[k], k == 0 ? -1 : (int)c->rjob.test,
+                                                        k == 0 ? &c->rjob.test : &t, &c->rjob.pts[k],
+                                                        k == 0 ? &c->rjob.bias_a : &bias2,
+                                                        k == 0 ? &c->rjob.lo : &lo2, k == 0 ? &c->rjob.hi : &hi2);
+            }
+        c->rjob.notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
+        c->rjob.p = d[0]->has_params ? d[0]->params : params_nominal();
+        c->rjob.eff = d[0]->has_params ? d[0]->effects : effects_none();
+        /* the curve is at the bias of the session's first step */
+        c->rjob.bias_a = d[0]->nruns && d[0]->runs[0].nsteps ? d[0]->runs[0].steps[0].bias_a : 1;
+    }
+    store_detail_free(d[0]);
+    store_detail_free(d[1]);
+    store_close(st);
+    char b = 'r';
+    if (write(c->rjob.pipe[1], &b, 1) < 0) {
+        /* the loop also polls rjob.running; nothing else to do */
+    }
+    return NULL;
+}
+
+/* Open session open_id (slot 0) and, if another is marked, overlay it
+ * (slot 1): on the worker; console_review_finish shows it. */
 void console_review_open(console *c)
 {
     if (console_review_store(c) != 0 || c->rv.open_id <= 0)
         return;
-    ml_err e = {0};
-    store_detail *d[2] = {NULL, NULL};
-    long long ids[2] = {c->rv.open_id, c->rv.mark_id != c->rv.open_id ? c->rv.mark_id : 0};
-    ml_status st = ids[1] > 0 ? store_get_pair(c->st, ids[0], ids[1], &d[0], &d[1], &e)
-                              : store_get_detail(c->st, ids[0], &d[0], &e);
-    for (int k = 0; k < 2; k++) {
-        free(c->rv_pts[k]);
-        c->rv_pts[k] = NULL;
-        c->rv_npts[k] = 0;
-    }
-    free(c->rv_notes);
-    c->rv_notes = NULL;
-    c->rv.notes = NULL;
-    if (st != ML_OK) {
-        console_say(c, TUI_ERR, "open session %lld: %s", ids[0], e.msg);
+    if (c->rjob.running) { /* the newest request wins, once this one is done */
+        c->rv_reopen = 1;
         return;
     }
-    c->rv_test = TEST_STIFFNESS;
-    for (int k = 0; k < 2; k++)
-        if (d[k]) {
-            mount_test t = c->rv_test;
-            c->rv_npts[k] = console_detail_points(c->st, d[k], k == 0 ? -1 : (int)c->rv_test,
-                                          k == 0 ? &c->rv_test : &t, &c->rv_pts[k]);
-            snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
-        }
-    if (d[0]->notes) {
-        c->rv_notes = strdup(d[0]->notes);
-        c->rv.notes = c->rv_notes;
+    c->rv_reopen = 0;
+    long long ids[2] = {c->rv.open_id, c->rv.mark_id != c->rv.open_id ? c->rv.mark_id : 0};
+    memset(&c->rjob.e, 0, sizeof c->rjob.e);
+    c->rjob.ids[0] = ids[0];
+    c->rjob.ids[1] = ids[1];
+    c->rjob.pts[0] = c->rjob.pts[1] = NULL;
+    c->rjob.npts[0] = c->rjob.npts[1] = 0;
+    c->rjob.notes = NULL;
+    snprintf(c->rjob.db_path, sizeof c->rjob.db_path, "%s", c->db_path);
+    if (pthread_create(&c->rjob.th, NULL, review_worker, c) != 0) {
+        console_say(c, TUI_ERR, "open session %lld: cannot start a worker thread", ids[0]);
+        return;
     }
-    /* The model in force when it was recorded, over the measured range. */
-    mount_params p = d[0]->has_params ? d[0]->params : params_nominal();
-    effect_set ef = d[0]->has_params ? d[0]->effects : effects_none();
-    double lo = INFINITY, hi = -INFINITY, bias = 1;
-    for (size_t i = 0; i < c->rv_npts[0]; i++) {
-        lo = fmin(lo, c->rv_pts[0][i].freq_hz);
-        hi = fmax(hi, c->rv_pts[0][i].freq_hz);
-    }
-    if (d[0]->nruns && d[0]->runs[0].nsteps)
-        bias = d[0]->runs[0].steps[0].bias_a;
-    if (!(hi > lo))
-        lo = 1, hi = 100;
-    mount_drive dr = {.bias_a = bias, .amp = 0, .h = 0};
-    for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-        double f = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-        c->rv_model_f[i] = f;
-        c->rv_model_h[i] = mount_response(&p, &ef, c->rv_test, I * 2 * M_PI * f, &dr);
-    }
-    if (ids[1] > 0)
-        snprintf(c->rv_title, sizeof c->rv_title, "session %lld vs %lld", ids[0], ids[1]);
-    else
-        snprintf(c->rv_title, sizeof c->rv_title, "session %lld", ids[0]);
-    store_detail_free(d[0]);
-    store_detail_free(d[1]);
+    c->rjob.running = 1;
 }
 
+void console_review_finish(console *c)
+{
+    char b[8];
+    if (read(c->rjob.pipe[0], b, sizeof b) <= 0 || !c->rjob.running)
+        return;
+    pthread_join(c->rjob.th, NULL);
+    c->rjob.running = 0;
+    c->dirty = 1;
+    for (int k = 0; k < 2; k++) {
+        free(c->rv_pts[k]);
+        c->rv_pts[k] = c->rjob.pts[k];
+        c->rv_npts[k] = c->rjob.npts[k];
+        c->rjob.pts[k] = NULL;
+    }
+    free(c->rv_notes);
+    c->rv_notes = c->rjob.notes;
+    c->rjob.notes = NULL;
+    c->rv.notes = c->rv_notes;
+    long long *ids = c->rjob.ids;
+    if (c->rjob.st != ML_OK) {
+        console_say(c, TUI_ERR, "open session %lld: %s", ids[0], c->rjob.e.msg);
+    } else {
+        c->rv_test = c->rjob.test;
+        for (int k = 0; k < 2; k++)
+            if (ids[k] > 0)
+                snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
+        /* The model in force when it was recorded, over the measured range. */
+        console_model_curve(&c->rjob.p, &c->rjob.eff, c->rv_test, c->rjob.bias_a, c->rjob.lo, c->rjob.hi,
+                            c->rv_model_f, c->rv_model_h);
+        if (ids[1] > 0)
+            snprintf(c->rv_title, sizeof c->rv_title, "session %lld vs %lld", ids[0], ids[1]);
+        else
+            snprintf(c->rv_title, sizeof c->rv_title, "session %lld", ids[0]);
+    }
+    if (c->rv_reopen)
+        console_review_open(c);
+}
+
+/* A note on the selected session: a request to the shell, whose writer
+ * stores it; console_diag_stored hears the answer. */
 void console_review_note(console *c, const char *text)
 {
-    if (!c->rv.n || console_review_store(c) != 0 || !*text)
+    if (!c->rv.n || !*text)
         return;
     ml_err e = {0};
     long long id = c->rv.s[c->rv.sel].id;
-    if (store_add_note(c->st, id, text, &e) != ML_OK)
+    if (shell_add_note(c->sh, id, text, &e) != ML_OK)
         console_say(c, TUI_ERR, "note: %s", e.msg);
-    else
-        console_say(c, TUI_OK, "note added to session %lld", id);
-    c->rv_stale = 1;
-    if (c->rv.open_id == id)
-        console_review_open(c);
 }
