@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "core/diagnose.h"
+#include "app/records.h"
 #include "db/store.h"
 #include "ui/cli.h"
 
@@ -135,17 +136,9 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         goto fail;
     }
     diagnose_json(r, js, (size_t)n + 1);
-    if (store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
-        goto fail;
     int64_t new_id = 0;
-    if (adopt && r->verdict != DIAG_NONE) {
-        mount_params pa;
-        effect_set ea;
-        diagnose_extended_model(r, &pa, &ea);
-        if (store_add_model(st, model_id, &pa, &ea, "diagnose", sid, &new_id, &e) != ML_OK ||
-            store_adopt_model(st, new_id, &e) != ML_OK)
-            goto fail;
-    }
+    if (records_store_diagnosis(st, sid, r, js, adopt, model_id, &new_id, &e) != ML_OK)
+        goto fail;
     if (json) {
         printf("%s\n", js);
     } else {

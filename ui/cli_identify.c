@@ -28,6 +28,7 @@
 
 #include "core/identify.h"
 #include "core/phasor.h"
+#include "app/records.h"
 #include "db/store.h"
 #include "ui/cli.h"
 
@@ -194,6 +195,18 @@ static void print_human(const identify_result *r, identify_what what, size_t nst
         printf("  stored as model version %lld (not adopted)\n", model);
 }
 
+/* report_json for records_store_identification, once the model has its id. */
+typedef struct report_arg {
+    const identify_result *res;
+    size_t nsteps;
+} report_arg;
+
+static char *report_for(long long model, void *arg)
+{
+    const report_arg *a = arg;
+    return report_json(a->res, a->nsteps, model);
+}
+
 int cli_identify(cli_ctx *c, int argc, char **argv)
 {
     id_opts o;
@@ -214,7 +227,6 @@ int cli_identify(cli_ctx *c, int argc, char **argv)
     size_t n = 0;
     identify_result res;
     long long model = 0;
-    int in_tx = 0;
     if (store_get_adopted_model(st, &start, NULL, &parent, &e) != ML_OK ||
         (o.params_file && read_params(o.params_file, &start, &e) != ML_OK) ||
         store_load_session(st, o.session, &d, &e) != ML_OK)
@@ -227,24 +239,14 @@ int cli_identify(cli_ctx *c, int argc, char **argv)
     }
     /* The model version and the report go in together or not at all. */
     if (o.store) {
-        effect_set none = effects_none();
         int64_t id = 0;
-        if (store_tx_begin(st, &e) != ML_OK)
-            goto fail;
-        in_tx = 1;
-        if (store_add_model(st, parent, &res.p, &none, "identify", o.session, &id, &e) != ML_OK)
+        report_arg ra = {&res, n};
+        if (records_store_identification(st, o.session, parent, &res.p, report_for, &ra, &id, &json, &e) != ML_OK)
             goto fail;
         model = (long long)id;
-    }
-    if (!(json = report_json(&res, n, model))) {
+    } else if (!(json = report_json(&res, n, model))) {
         ml_err_set(&e, ML_ENOMEM, "identify: cannot format the report");
         goto fail;
-    }
-    if (o.store) {
-        if (store_add_report(st, o.session, "identify", json, &e) != ML_OK ||
-            store_tx_commit(st, &e) != ML_OK)
-            goto fail;
-        in_tx = 0;
     }
     if (o.json)
         printf("%s\n", json);
@@ -252,8 +254,6 @@ int cli_identify(cli_ctx *c, int argc, char **argv)
         print_human(&res, o.what, n, o.session, model);
     goto done;
 fail:
-    if (in_tx)
-        store_tx_rollback(st);
     rc = cli_fail(&e);
 done:
     free(json);

@@ -25,6 +25,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "app/records.h"
 #include "db/rawcsv.h"
 #include "db/store.h"
 #include "ui/cli.h"
@@ -150,7 +151,7 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         ds_free(d);
         return cli_fail(&e);
     }
-    ml_status s = store_import_dataset(st, d, op, note, &sid, &e);
+    ml_status s = records_import(st, d, op, note, &sid, &e);
     store_close(st);
     if (s != ML_OK) {
         ds_free(d);
