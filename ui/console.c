@@ -149,11 +149,11 @@ static int shell_line(console *c, const char *line)
 {
     ml_err e = {0};
     if (shell_command(c->sh, line, &e) != ML_OK) {
-        snprintf(c->refusal, sizeof c->refusal, "%s", e.msg[0] ? e.msg : ml_status_str(e.code));
-        console_say(c, TUI_ERR, "refused: %s", c->refusal);
+        snprintf(c->live.refusal, sizeof c->live.refusal, "%s", e.msg[0] ? e.msg : ml_status_str(e.code));
+        console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
         return -1;
     }
-    c->refusal[0] = 0;
+    c->live.refusal[0] = 0;
     console_say(c, TUI_OK, "%s", line);
     return 0;
 }
@@ -171,39 +171,39 @@ static void refresh_controls(console *c)
 {
     sweep_progress pg;
     shell_get_progress(c->sh, &pg);
-    c->ctl.test = pg.now.sp.test;
-    c->ctl.bias_a = pg.now.sp.bias_a;
-    c->ctl.osc_a = pg.now.sp.osc_a;
-    c->ctl.amp_mm = pg.now.sp.amp_mm;
-    c->ctl.freq_hz = pg.now.sp.freq_hz;
-    c->ctl.busy = shell_busy(c->sh);
-    c->ctl.state = sweep_state_name(pg.state);
-    c->ctl.steps_done = pg.steps_done;
-    c->ctl.steps_total = pg.steps_total;
-    c->ctl.step_freq_hz = pg.step_freq_hz;
-    c->ctl.remaining_s = pg.remaining_s;
-    c->ctl.refusal = c->refusal[0] ? c->refusal : NULL;
+    c->live.ctl.test = pg.now.sp.test;
+    c->live.ctl.bias_a = pg.now.sp.bias_a;
+    c->live.ctl.osc_a = pg.now.sp.osc_a;
+    c->live.ctl.amp_mm = pg.now.sp.amp_mm;
+    c->live.ctl.freq_hz = pg.now.sp.freq_hz;
+    c->live.ctl.busy = shell_busy(c->sh);
+    c->live.ctl.state = sweep_state_name(pg.state);
+    c->live.ctl.steps_done = pg.steps_done;
+    c->live.ctl.steps_total = pg.steps_total;
+    c->live.ctl.step_freq_hz = pg.step_freq_hz;
+    c->live.ctl.remaining_s = pg.remaining_s;
+    c->live.ctl.refusal = c->live.refusal[0] ? c->live.refusal : NULL;
 }
 
 /* Copy the newest samples the scope window needs (plus trigger slack). */
 static void refresh_scope(console *c)
 {
-    if (c->scope.paused)
+    if (c->live.scope.paused)
         return;
     shell_status st;
     shell_get_status(c->sh, &st);
-    double f = c->ctl.freq_hz, win = view_scope_window(&c->scope, f);
+    double f = c->live.ctl.freq_hz, win = view_scope_window(&c->live.scope, f);
     double need_s = win + (f > 0 ? 4.0 / f : 0) + 0.05;
     double rate = st.rate_hz > 0 ? st.rate_hz : 10000;
     size_t want = (size_t)(need_s * rate) + 16;
     if (want > CONSOLE_SCOPE_MAX)
         want = CONSOLE_SCOPE_MAX;
-    c->nscope = shell_scope(c->sh, c->ring, want);
-    for (size_t i = 0; i < c->nscope; i++) {
-        c->col[0][i] = c->ring[i].t;
-        c->col[1][i] = c->ring[i].force_n;
-        c->col[2][i] = c->ring[i].disp_mm;
-        c->col[3][i] = c->ring[i].current_a;
+    c->live.nscope = shell_scope(c->sh, c->live.ring, want);
+    for (size_t i = 0; i < c->live.nscope; i++) {
+        c->live.col[0][i] = c->live.ring[i].t;
+        c->live.col[1][i] = c->live.ring[i].force_n;
+        c->live.col[2][i] = c->live.ring[i].disp_mm;
+        c->live.col[3][i] = c->live.ring[i].current_a;
     }
 }
 
@@ -235,21 +235,22 @@ static void refresh_bode(console *c)
             break;
         }
     }
-    c->npts = 0;
-    double lo = c->ctl.from_hz, hi = c->ctl.to_hz;
-    for (size_t i = 0; i < n && c->npts < CONSOLE_MAX_PTS; i++) {
+    c->live.npts = 0;
+    double lo = c->live.ctl.from_hz, hi = c->live.ctl.to_hz;
+    for (size_t i = 0; i < n && c->live.npts < CONSOLE_MAX_PTS; i++) {
         const shell_result *r = shell_result_at(c->sh, i);
         if (!r || !r->ok || r->run_no != run)
             continue;
-        c->pts[c->npts++] = (view_point){r->sp.freq_hz, r->meas, r->se};
+        c->live.pts[c->live.npts++] = (view_point){r->sp.freq_hz, r->meas, r->se};
         lo = fmin(lo, r->sp.freq_hz);
         hi = fmax(hi, r->sp.freq_hz);
     }
-    c->bode_run = run;
-    c->bode_test = t;
-    shell_get_model(c->sh, &c->params, &c->effects, NULL); /* the model in force, as the shell predicts */
-    console_model_curve(&c->params, &c->effects, t, c->ctl.bias_a > 0 ? c->ctl.bias_a : 1, lo, hi, c->model_f,
-                        c->model_h);
+    c->live.bode_run = run;
+    c->live.bode_test = t;
+    shell_get_model(c->sh, &c->live.params, &c->live.effects, NULL); /* the model in force, as the shell predicts */
+    const console_live *l = &c->live;
+    console_model_curve(&l->params, &l->effects, t, l->ctl.bias_a > 0 ? l->ctl.bias_a : 1, lo, hi, c->live.model_f,
+                        c->live.model_h);
 }
 
 /* ---- drawing ---------------------------------------------------------- */
@@ -260,7 +261,7 @@ static void draw_title(console *c, int w)
     int col = tui_put(0, 0, TUI_SEL, w, " mountlab ");
     static const char *names[] = {" 1 Live ", " 2 Review ", " 3 Diagnosis "};
     for (int p = 0; p < 3; p++)
-        col += tui_put(0, col, p == c->page && !c->help ? TUI_TITLE : TUI_SEL, w - col, names[p]);
+        col += tui_put(0, col, p == c->page && !c->help.on ? TUI_TITLE : TUI_SEL, w - col, names[p]);
     const char *hint = " ?:help  ::command  q:quit ";
     int hl = (int)strlen(hint);
     if (w - col > hl)
@@ -274,22 +275,22 @@ static void draw_bottom(console *c, int w, int h)
     view_status vs = {.port = st.port, .link_up = st.link_up, .rate_hz = st.rate_hz,
                       .samples = st.samples, .crc_errors = st.crc_errors, .dropped = st.dropped,
                       .store_open = st.store_open, .session_id = st.session_id,
-                      .paused = c->scope.paused};
+                      .paused = c->live.scope.paused};
     view_status_draw((view_rect){h - 2, 0, w, 1}, &vs);
-    if (c->cmd_on) {
-        const char *prompt = c->note_on ? "note: " : ":";
+    if (c->cl.on) {
+        const char *prompt = c->cl.note ? "note: " : ":";
         int pl = (int)strlen(prompt);
         tui_put(h - 1, 0, TUI_KEY, pl, prompt);
         /* Show the tail when the line is longer than the screen. */
-        size_t skip = c->cmd_len + pl + 2 > (size_t)w ? c->cmd_len + pl + 2 - (size_t)w : 0;
-        tui_put(h - 1, pl, TUI_NORMAL, w - pl, c->cmd + skip);
-        tui_cursor(h - 1, pl + (int)(c->cmd_len - skip));
+        size_t skip = c->cl.len + pl + 2 > (size_t)w ? c->cl.len + pl + 2 - (size_t)w : 0;
+        tui_put(h - 1, pl, TUI_NORMAL, w - pl, c->cl.text + skip);
+        tui_cursor(h - 1, pl + (int)(c->cl.len - skip));
         return;
     }
     tui_cursor(-1, 0);
     if (c->confirm_quit)
         tui_put(h - 1, 0, TUI_WARN, w, "A sweep is running: stop it and quit? (y/n)");
-    else if (c->confirm_adopt)
+    else if (c->diag.confirm_adopt)
         tui_put(h - 1, 0, TUI_WARN, w, "Adopt the diagnosed model as the model in force? (y/n)");
     else if (c->msg[0])
         tui_put(h - 1, 0, c->msg_role, w, c->msg);
@@ -300,67 +301,68 @@ static void draw_bottom(console *c, int w, int h)
 static void draw_live(console *c, int w, int bh)
 {
     int cw = w >= 100 ? 28 : 24;
-    view_controls_draw((view_rect){1, 0, cw - 1, bh}, &c->ctl);
+    view_controls_draw((view_rect){1, 0, cw - 1, bh}, &c->live.ctl);
     int rx = cw, rw = w - cw;
     mount_test t = live_test(c);
     int coil = t == TEST_ACTUATOR || t == TEST_PLUNGER;
     double fa = 0;
-    if (c->ctl.freq_hz > 0) {
-        mount_drive d = {.bias_a = c->ctl.bias_a, .amp = 0, .h = 0};
-        double complex hh = mount_response(&c->params, &c->effects, t, I * 2 * M_PI * c->ctl.freq_hz, &d);
-        fa = cabs(hh) * (coil ? c->ctl.osc_a : c->ctl.amp_mm);
+    if (c->live.ctl.freq_hz > 0) {
+        mount_drive d = {.bias_a = c->live.ctl.bias_a, .amp = 0, .h = 0};
+        double complex hh =
+            mount_response(&c->live.params, &c->live.effects, t, I * 2 * M_PI * c->live.ctl.freq_hz, &d);
+        fa = cabs(hh) * (coil ? c->live.ctl.osc_a : c->live.ctl.amp_mm);
     }
-    view_scope_data sd = {.n = c->nscope, .t = c->col[0],
-                          .ch = {c->col[1], c->col[2], c->col[3]},
-                          .freq_hz = c->ctl.freq_hz, .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
+    view_scope_data sd = {.n = c->live.nscope, .t = c->live.col[0],
+                          .ch = {c->live.col[1], c->live.col[2], c->live.col[3]},
+                          .freq_hz = c->live.ctl.freq_hz, .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
                           .model_force_amp = t == TEST_PLUNGER ? 0 : fa};
     char title[64];
-    snprintf(title, sizeof title, c->bode_run ? "run %d" : "model only", c->bode_run);
-    view_bode_data bd = {.test = c->bode_test, .pts = c->pts, .npts = c->npts,
-                         .model_f = c->model_f, .model_h = c->model_h, .nmodel = CONSOLE_MODEL_N,
+    snprintf(title, sizeof title, c->live.bode_run ? "run %d" : "model only", c->live.bode_run);
+    view_bode_data bd = {.test = c->live.bode_test, .pts = c->live.pts, .npts = c->live.npts,
+                         .model_f = c->live.model_f, .model_h = c->live.model_h, .nmodel = CONSOLE_MODEL_N,
                          .title = title};
     if (w >= 160) {
         int sw = rw / 2;
-        view_scope_draw((view_rect){1, rx, sw - 1, bh}, &c->scope, &sd);
+        view_scope_draw((view_rect){1, rx, sw - 1, bh}, &c->live.scope, &sd);
         view_bode_draw((view_rect){1, rx + sw, rw - sw, bh}, c->bode_mode, &bd);
     } else {
         int sh = bh * 2 / 5;
         if (sh < 7)
             sh = 7;
-        view_scope_draw((view_rect){1, rx, rw, sh}, &c->scope, &sd);
+        view_scope_draw((view_rect){1, rx, rw, sh}, &c->live.scope, &sd);
         view_bode_draw((view_rect){1 + sh, rx, rw, bh - sh}, c->bode_mode, &bd);
     }
 }
 
 static void draw_review(console *c, int w, int bh)
 {
-    if (c->rv_stale)
+    if (c->review.stale)
         console_review_load(c);
-    c->rv.search = c->rv_search;
-    int list_h = c->rv.open_id > 0 && bh > 14 ? bh * 2 / 5 : bh;
-    int used = view_review_draw((view_rect){1, 0, w, list_h}, &c->rv);
-    if (c->rv.open_id <= 0 || bh - used < 8)
+    c->review.view.search = c->review.search;
+    int list_h = c->review.view.open_id > 0 && bh > 14 ? bh * 2 / 5 : bh;
+    int used = view_review_draw((view_rect){1, 0, w, list_h}, &c->review.view);
+    if (c->review.view.open_id <= 0 || bh - used < 8)
         return;
-    view_bode_data bd = {.test = c->rv_test, .pts = c->rv_pts[0], .npts = c->rv_npts[0],
-                         .pts2 = c->rv_pts[1], .npts2 = c->rv_npts[1],
-                         .model_f = c->rv_model_f, .model_h = c->rv_model_h,
-                         .nmodel = CONSOLE_MODEL_N, .title = c->rv_title,
-                         .label1 = c->rv_label[0], .label2 = c->rv_label[1]};
-    if (!c->rv_pts[1])
+    view_bode_data bd = {.test = c->review.test, .pts = c->review.pts[0], .npts = c->review.npts[0],
+                         .pts2 = c->review.pts[1], .npts2 = c->review.npts[1],
+                         .model_f = c->review.model_f, .model_h = c->review.model_h,
+                         .nmodel = CONSOLE_MODEL_N, .title = c->review.title,
+                         .label1 = c->review.label[0], .label2 = c->review.label[1]};
+    if (!c->review.pts[1])
         bd.pts2 = NULL;
     view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
 }
 
 static void draw_diag(console *c, int w, int bh)
 {
-    int used = view_diag_draw((view_rect){1, 0, w, bh}, &c->dg);
-    if (!c->dg.have || bh - used < 8)
+    int used = view_diag_draw((view_rect){1, 0, w, bh}, &c->diag.view);
+    if (!c->diag.view.have || bh - used < 8)
         return;
     char title[64];
-    snprintf(title, sizeof title, "session %lld: model before and after", c->dg.session_id);
-    view_bode_data bd = {.test = c->dg_test, .pts = c->dg_pts, .npts = c->dg_npts,
-                         .model_f = c->dg_f, .model_h = c->dg_h[0], .nmodel = CONSOLE_MODEL_N,
-                         .model2_h = c->dg_h[1], .title = title};
+    snprintf(title, sizeof title, "session %lld: model before and after", c->diag.view.session_id);
+    view_bode_data bd = {.test = c->diag.test, .pts = c->diag.pts, .npts = c->diag.npts,
+                         .model_f = c->diag.f, .model_h = c->diag.h[0], .nmodel = CONSOLE_MODEL_N,
+                         .model2_h = c->diag.h[1], .title = title};
     view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
 }
 
@@ -375,8 +377,8 @@ static void draw(console *c)
     }
     int bh = h - 3;
     draw_title(c, w);
-    if (c->help)
-        view_help_draw((view_rect){1, 0, w, bh}, keys, NKEYS, cmd_words, ncmds, c->help_scroll);
+    if (c->help.on)
+        view_help_draw((view_rect){1, 0, w, bh}, keys, NKEYS, cmd_words, ncmds, c->help.scroll);
     else if (c->page == PAGE_LIVE)
         draw_live(c, w, bh);
     else if (c->page == PAGE_REVIEW)
@@ -411,13 +413,13 @@ static int console_word(console *c, const char *line)
     else if (!strcmp(w, "live"))
         c->page = PAGE_LIVE;
     else if (!strcmp(w, "review"))
-        c->page = PAGE_REVIEW, c->rv_stale = 1;
+        c->page = PAGE_REVIEW, c->review.stale = 1;
     else if (!strcmp(w, "diag"))
         c->page = PAGE_DIAG;
     else if (!strcmp(w, "diagnose"))
         console_diag_start(c, atoll(arg));
     else if (!strcmp(w, "help"))
-        c->help = 1;
+        c->help.on = 1;
     else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
         long long a = 0, b = 0;
         int n = sscanf(arg, "%lld %lld", &a, &b);
@@ -426,15 +428,15 @@ static int console_word(console *c, const char *line)
             return 1;
         }
         c->page = PAGE_REVIEW;
-        c->rv_stale = 1;
-        c->rv.open_id = a;
-        c->rv.mark_id = !strcmp(w, "compare") ? b : 0;
+        c->review.stale = 1;
+        c->review.view.open_id = a;
+        c->review.view.mark_id = !strcmp(w, "compare") ? b : 0;
         console_review_open(c);
     }
     else if (!strcmp(w, "search")) {
-        snprintf(c->rv_search, sizeof c->rv_search, "%s", arg);
+        snprintf(c->review.search, sizeof c->review.search, "%s", arg);
         c->page = PAGE_REVIEW;
-        c->rv_stale = 1;
+        c->review.stale = 1;
     } else
         return 0;
     c->dirty = 1;
@@ -443,9 +445,9 @@ static int console_word(console *c, const char *line)
 
 static void run_cmdline(console *c, const char *line)
 {
-    if (c->nhist == 0 || strcmp(c->hist[(c->nhist - 1) % CONSOLE_HIST], line) != 0) {
-        snprintf(c->hist[c->nhist % CONSOLE_HIST], sizeof c->hist[0], "%s", line);
-        c->nhist++;
+    if (c->cl.n == 0 || strcmp(c->cl.hist[(c->cl.n - 1) % CONSOLE_HIST], line) != 0) {
+        snprintf(c->cl.hist[c->cl.n % CONSOLE_HIST], sizeof c->cl.hist[0], "%s", line);
+        c->cl.n++;
     }
     if (!console_word(c, line))
         shell_line(c, line);
@@ -454,48 +456,48 @@ static void run_cmdline(console *c, const char *line)
 static void key_cmdline(console *c, int k)
 {
     if (k == TUI_KEY_ESC) {
-        c->cmd_on = 0;
-        c->note_on = 0;
+        c->cl.on = 0;
+        c->cl.note = 0;
     } else if (k == TUI_KEY_ENTER) {
-        c->cmd_on = 0;
-        c->cmd[c->cmd_len] = 0;
-        if (c->note_on)
-            console_review_note(c, c->cmd);
+        c->cl.on = 0;
+        c->cl.text[c->cl.len] = 0;
+        if (c->cl.note)
+            console_review_note(c, c->cl.text);
         else
-            run_cmdline(c, c->cmd);
-        c->note_on = 0;
+            run_cmdline(c, c->cl.text);
+        c->cl.note = 0;
     } else if (k == TUI_KEY_BACKSPACE) {
-        if (c->cmd_len)
-            c->cmd[--c->cmd_len] = 0;
+        if (c->cl.len)
+            c->cl.text[--c->cl.len] = 0;
         else
-            c->cmd_on = 0;
+            c->cl.on = 0;
     } else if (k == TUI_KEY_UP || k == TUI_KEY_DOWN) {
-        int first = c->nhist > CONSOLE_HIST ? c->nhist - CONSOLE_HIST : 0;
-        c->hist_pos += k == TUI_KEY_UP ? -1 : 1;
-        if (c->hist_pos < first)
-            c->hist_pos = first;
-        if (c->hist_pos >= c->nhist) {
-            c->hist_pos = c->nhist;
-            c->cmd[0] = 0;
+        int first = c->cl.n > CONSOLE_HIST ? c->cl.n - CONSOLE_HIST : 0;
+        c->cl.pos += k == TUI_KEY_UP ? -1 : 1;
+        if (c->cl.pos < first)
+            c->cl.pos = first;
+        if (c->cl.pos >= c->cl.n) {
+            c->cl.pos = c->cl.n;
+            c->cl.text[0] = 0;
         } else {
-            snprintf(c->cmd, sizeof c->cmd, "%s", c->hist[c->hist_pos % CONSOLE_HIST]);
+            snprintf(c->cl.text, sizeof c->cl.text, "%s", c->cl.hist[c->cl.pos % CONSOLE_HIST]);
         }
-        c->cmd_len = strlen(c->cmd);
-    } else if (k >= 0x20 && k < 0x7f && c->cmd_len + 1 < sizeof c->cmd) {
-        c->cmd[c->cmd_len++] = (char)k;
-        c->cmd[c->cmd_len] = 0;
+        c->cl.len = strlen(c->cl.text);
+    } else if (k >= 0x20 && k < 0x7f && c->cl.len + 1 < sizeof c->cl.text) {
+        c->cl.text[c->cl.len++] = (char)k;
+        c->cl.text[c->cl.len] = 0;
     }
 }
 
 /* Apply the typed value of the selected control. */
 static void commit_field(console *c)
 {
-    view_controls *v = &c->ctl;
+    view_controls *v = &c->live.ctl;
     v->editing = 0;
     double x;
     if (params_parse_double(v->edit, &x) != 0) {
-        snprintf(c->refusal, sizeof c->refusal, "'%s' is not a number", v->edit);
-        console_say(c, TUI_ERR, "refused: %s", c->refusal);
+        snprintf(c->live.refusal, sizeof c->live.refusal, "'%s' is not a number", v->edit);
+        console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
         return;
     }
     char line[128];
@@ -507,22 +509,22 @@ static void commit_field(console *c)
     case VIEW_F_FROM:
     case VIEW_F_TO:
         if (!(x > 0)) {
-            snprintf(c->refusal, sizeof c->refusal, "a sweep frequency must be positive");
-            console_say(c, TUI_ERR, "refused: %s", c->refusal);
+            snprintf(c->live.refusal, sizeof c->live.refusal, "a sweep frequency must be positive");
+            console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
             return;
         }
         *(v->sel == VIEW_F_FROM ? &v->from_hz : &v->to_hz) = x;
-        c->refusal[0] = 0;
+        c->live.refusal[0] = 0;
         return;
     case VIEW_F_POINTS:
         if (x < 1 || x > SWEEP_MAX_FREQ || x != floor(x)) {
-            snprintf(c->refusal, sizeof c->refusal, "points must be a whole number in 1..%d",
+            snprintf(c->live.refusal, sizeof c->live.refusal, "points must be a whole number in 1..%d",
                      SWEEP_MAX_FREQ);
-            console_say(c, TUI_ERR, "refused: %s", c->refusal);
+            console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
             return;
         }
         v->points = (int)x;
-        c->refusal[0] = 0;
+        c->live.refusal[0] = 0;
         return;
     default: return;
     }
@@ -532,14 +534,14 @@ static void commit_field(console *c)
 static void start_sweep(console *c)
 {
     char line[160];
-    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->ctl.test), c->ctl.from_hz,
-             c->ctl.to_hz, c->ctl.points, c->ctl.log_spacing ? "log" : "lin");
+    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->live.ctl.test), c->live.ctl.from_hz,
+             c->live.ctl.to_hz, c->live.ctl.points, c->live.ctl.log_spacing ? "log" : "lin");
     shell_line(c, line);
 }
 
 static void key_scope(console *c, int k)
 {
-    view_scope_state *s = &c->scope;
+    view_scope_state *s = &c->live.scope;
     switch (k) {
     case ' ': s->paused = !s->paused; break;
     case 'c': s->sel = (s->sel + 1) % VIEW_NCH; break;
@@ -547,10 +549,10 @@ static void key_scope(console *c, int k)
     case '=':
     case '-': {
         /* Leave autoscale at the span it showed, then zoom by 2. */
-        if (s->autoscale[s->sel] && c->nscope > 1) {
-            const double *v = c->col[1 + s->sel];
+        if (s->autoscale[s->sel] && c->live.nscope > 1) {
+            const double *v = c->live.col[1 + s->sel];
             double lo = INFINITY, hi = -INFINITY;
-            for (size_t i = 0; i < c->nscope; i++) {
+            for (size_t i = 0; i < c->live.nscope; i++) {
                 lo = fmin(lo, v[i]);
                 hi = fmax(hi, v[i]);
             }
@@ -579,7 +581,7 @@ static void key_scope(console *c, int k)
 
 static void key_live(console *c, int k)
 {
-    view_controls *v = &c->ctl;
+    view_controls *v = &c->live.ctl;
     if (v->editing) {
         size_t n = strlen(v->edit);
         if (k == TUI_KEY_ENTER)
@@ -644,18 +646,18 @@ static void key_live(console *c, int k)
 
 static void key_review(console *c, int k)
 {
-    view_review *v = &c->rv;
+    view_review *v = &c->review.view;
     if (v->searching) {
-        size_t n = strlen(c->rv_search);
-        c->rv_stale = 1;
+        size_t n = strlen(c->review.search);
+        c->review.stale = 1;
         if (k == TUI_KEY_ENTER)
             v->searching = 0;
         else if (k == TUI_KEY_ESC)
-            v->searching = 0, c->rv_search[0] = 0;
+            v->searching = 0, c->review.search[0] = 0;
         else if (k == TUI_KEY_BACKSPACE && n)
-            c->rv_search[n - 1] = 0;
-        else if (k >= 0x20 && k < 0x7f && n + 1 < sizeof c->rv_search)
-            c->rv_search[n] = (char)k, c->rv_search[n + 1] = 0;
+            c->review.search[n - 1] = 0;
+        else if (k >= 0x20 && k < 0x7f && n + 1 < sizeof c->review.search)
+            c->review.search[n] = (char)k, c->review.search[n + 1] = 0;
         c->dirty = 1;
         return;
     }
@@ -670,8 +672,8 @@ static void key_review(console *c, int k)
             console_review_open(c);
         }
         break;
-    case 'n': if (v->n) { c->note_on = 1; c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; } break;
-    case 'r': c->rv_stale = 1; break;
+    case 'n': if (v->n) { c->cl.note = 1; c->cl.on = 1; c->cl.len = 0; c->cl.text[0] = 0; } break;
+    case 'r': c->review.stale = 1; break;
     case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
     case 'd': if (v->n) console_diag_start(c, v->s[v->sel].id); break;
     default: return;
@@ -681,15 +683,15 @@ static void key_review(console *c, int k)
 
 static void key_diag(console *c, int k)
 {
-    view_diag *d = &c->dg;
+    view_diag *d = &c->diag.view;
     switch (k) {
     case TUI_KEY_UP: if (d->sel > 0) d->sel--; break;
     case TUI_KEY_DOWN: if (d->sel + 1 < d->ncand) d->sel++; break;
     case TUI_KEY_ENTER:
     case 'd': console_diag_start(c, d->session_id); break;
     case 'a':
-        if (c->have_rep && !d->adopted)
-            c->confirm_adopt = 1;
+        if (c->diag.have_rep && !d->adopted)
+            c->diag.confirm_adopt = 1;
         break;
     case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
     default: return;
@@ -708,33 +710,33 @@ static void on_key(console *c, int k)
         c->confirm_quit = 0;
         return;
     }
-    if (c->confirm_adopt) {
+    if (c->diag.confirm_adopt) {
         if (k == 'y' || k == 'Y')
             console_diag_adopt(c);
-        c->confirm_adopt = 0;
+        c->diag.confirm_adopt = 0;
         return;
     }
-    if (c->cmd_on) {
+    if (c->cl.on) {
         key_cmdline(c, k);
         return;
     }
-    if (c->help) {
-        if (k == TUI_KEY_UP && c->help_scroll > 0)
-            c->help_scroll--;
+    if (c->help.on) {
+        if (k == TUI_KEY_UP && c->help.scroll > 0)
+            c->help.scroll--;
         else if (k == TUI_KEY_DOWN)
-            c->help_scroll++;
+            c->help.scroll++;
         else if (k == '?' || k == TUI_KEY_ESC || k == TUI_KEY_F1 || k == 'q')
-            c->help = 0;
+            c->help.on = 0;
         return;
     }
-    int editing = c->ctl.editing || c->rv.searching;
+    int editing = c->live.ctl.editing || c->review.view.searching;
     if (!editing) {
         switch (k) {
-        case '?': case TUI_KEY_F1: c->help = 1; c->help_scroll = 0; return;
+        case '?': case TUI_KEY_F1: c->help.on = 1; c->help.scroll = 0; return;
         case 'q': request_quit(c); return;
-        case ':': c->cmd_on = 1; c->cmd_len = 0; c->cmd[0] = 0; c->hist_pos = c->nhist; return;
+        case ':': c->cl.on = 1; c->cl.len = 0; c->cl.text[0] = 0; c->cl.pos = c->cl.n; return;
         case '1': c->page = PAGE_LIVE; return;
-        case '2': c->page = PAGE_REVIEW; c->rv_stale = 1; return;
+        case '2': c->page = PAGE_REVIEW; c->review.stale = 1; return;
         case '3': c->page = PAGE_DIAG; return;
         case 12: tui_repaint(); return; /* Ctrl-L */
         case TUI_KEY_RESIZE: return; /* already applied; c->dirty is set */
@@ -793,20 +795,20 @@ static void run_exec(console *c)
 static void console_init(console *c)
 {
     memset(c, 0, sizeof *c);
-    view_scope_state_init(&c->scope);
-    c->ctl.test = TEST_STIFFNESS;
-    c->ctl.from_hz = 5;
-    c->ctl.to_hz = 50;
-    c->ctl.points = 8;
-    c->ctl.log_spacing = 1;
-    c->ctl.sel = VIEW_F_BIAS;
-    c->params = params_nominal();
-    c->effects = effects_none();
-    c->bode_test = TEST_STIFFNESS;
-    c->rv_stale = 1;
-    c->dg.status = "no diagnosis yet: Enter diagnoses the opened (review) or the live session";
-    c->job.pipe[0] = c->job.pipe[1] = -1;
-    c->rjob.pipe[0] = c->rjob.pipe[1] = -1;
+    view_scope_state_init(&c->live.scope);
+    c->live.ctl.test = TEST_STIFFNESS;
+    c->live.ctl.from_hz = 5;
+    c->live.ctl.to_hz = 50;
+    c->live.ctl.points = 8;
+    c->live.ctl.log_spacing = 1;
+    c->live.ctl.sel = VIEW_F_BIAS;
+    c->live.params = params_nominal();
+    c->live.effects = effects_none();
+    c->live.bode_test = TEST_STIFFNESS;
+    c->review.stale = 1;
+    c->diag.view.status = "no diagnosis yet: Enter diagnoses the opened (review) or the live session";
+    c->diag.job.pipe[0] = c->diag.job.pipe[1] = -1;
+    c->review.job.pipe[0] = c->review.job.pipe[1] = -1;
     c->dirty = 1;
 }
 
@@ -825,8 +827,8 @@ static void on_stored(console *c)
         return;
     }
     console_say(c, TUI_OK, "note added to session %lld", w.session);
-    c->rv_stale = 1;
-    if (c->rv.open_id == w.session)
+    c->review.stale = 1;
+    if (c->review.view.open_id == w.session)
         console_review_open(c);
 }
 
@@ -848,7 +850,7 @@ static int loop(console *c, double t_end)
         if (t_end > 0 && (t_end - now) * 1e3 < timeout)
             timeout = t_end > now ? (int)((t_end - now) * 1e3) + 1 : 0;
         struct pollfd extra[4] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0},
-                                  {c->job.pipe[0], POLLIN, 0}, {c->rjob.pipe[0], POLLIN, 0}};
+                                  {c->diag.job.pipe[0], POLLIN, 0}, {c->review.job.pipe[0], POLLIN, 0}};
         unsigned fl = shell_poll(c->sh, timeout, extra, 4, &e);
         if (extra[2].revents & POLLIN) {
             console_diag_finish(c);
@@ -909,7 +911,7 @@ static int loop(console *c, double t_end)
     shell_get_status(c->sh, &st);
     if (t_end > 0) {
         c->bench_s = now_s() - t0;
-        c->nscope = (size_t)(st.samples - samples0); /* reported after the terminal is back */
+        c->live.nscope = (size_t)(st.samples - samples0); /* reported after the terminal is back */
     }
     return 0;
 }
@@ -935,15 +937,15 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     c->sh = shell_new(&o, &e);
     if (!c->sh)
         return cli_fail(&e);
-    c->ring = malloc(sizeof *c->ring * CONSOLE_SCOPE_MAX);
+    c->live.ring = malloc(sizeof *c->live.ring * CONSOLE_SCOPE_MAX);
     for (int k = 0; k < 4; k++)
-        c->col[k] = malloc(sizeof(double) * CONSOLE_SCOPE_MAX);
-    if (!c->ring || !c->col[0] || !c->col[1] || !c->col[2] || !c->col[3]) {
+        c->live.col[k] = malloc(sizeof(double) * CONSOLE_SCOPE_MAX);
+    if (!c->live.ring || !c->live.col[0] || !c->live.col[1] || !c->live.col[2] || !c->live.col[3]) {
         shell_free(c->sh);
         ml_err_set(&e, ML_ENOMEM, "console: out of memory for the scope buffer");
         return cli_fail(&e);
     }
-    if (pipe(c->job.pipe) != 0 || pipe(c->rjob.pipe) != 0) {
+    if (pipe(c->diag.job.pipe) != 0 || pipe(c->review.job.pipe) != 0) {
         shell_free(c->sh);
         ml_err_set(&e, ML_EIO, "console: cannot create the worker pipe");
         return cli_fail(&e);
@@ -963,39 +965,39 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     c->msg[0] = 0;
     c->exec = exec;
     /* The live curves use the adopted model, as the shell's predictions do. */
-    shell_get_model(c->sh, &c->params, &c->effects, NULL);
+    shell_get_model(c->sh, &c->live.params, &c->live.effects, NULL);
     double bench = c->bench_s;
     clock_t cpu0 = clock();
     loop(c, bench > 0 ? now_s() + bench : 0);
     tui_close();
-    if (c->job.running) /* a diagnosis still fitting: let it finish, it holds no rig */
-        pthread_join(c->job.th, NULL);
-    if (c->rjob.running) {
-        pthread_join(c->rjob.th, NULL);
-        free(c->rjob.pts[0]);
-        free(c->rjob.pts[1]);
-        free(c->rjob.notes);
+    if (c->diag.job.running) /* a diagnosis still fitting: let it finish, it holds no rig */
+        pthread_join(c->diag.job.th, NULL);
+    if (c->review.job.running) {
+        pthread_join(c->review.job.th, NULL);
+        free(c->review.job.pts[0]);
+        free(c->review.job.pts[1]);
+        free(c->review.job.notes);
     }
-    free(c->job.pts);
-    close(c->job.pipe[0]);
-    close(c->job.pipe[1]);
-    close(c->rjob.pipe[0]);
-    close(c->rjob.pipe[1]);
+    free(c->diag.job.pts);
+    close(c->diag.job.pipe[0]);
+    close(c->diag.job.pipe[1]);
+    close(c->review.job.pipe[0]);
+    close(c->review.job.pipe[1]);
     shell_free(c->sh);
-    store_close(c->st);
-    free(c->dg_pts);
-    free(c->sessions);
-    free(c->rv_notes);
-    free(c->rv_pts[0]);
-    free(c->rv_pts[1]);
+    store_close(c->review.st);
+    free(c->diag.pts);
+    free(c->review.sessions);
+    free(c->review.notes);
+    free(c->review.pts[0]);
+    free(c->review.pts[1]);
     if (bench > 0)
         fprintf(stderr,
                 "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f latency_ms_mean %.2f "
                 "latency_ms_max %.2f\n",
-                c->bench_s, c->frames, c->nscope, (double)(clock() - cpu0) / CLOCKS_PER_SEC,
+                c->bench_s, c->frames, c->live.nscope, (double)(clock() - cpu0) / CLOCKS_PER_SEC,
                 c->lat_n ? 1e3 * c->lat_sum / c->lat_n : NAN, 1e3 * c->lat_max);
-    free(c->ring);
+    free(c->live.ring);
     for (int k = 0; k < 4; k++)
-        free(c->col[k]);
+        free(c->live.col[k]);
     return 0;
 }

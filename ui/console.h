@@ -37,56 +37,42 @@
 
 enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
 
-/* ---- state ----------------------------------------------------------- */
+/* ---- state: one struct per page, and what they share ---------------- */
 
-typedef struct console {
-    shell *sh;
-    int quit, confirm_quit, page, help, help_scroll, dirty;
-    const char *exec;        /* --exec lines not yet run */
-    int ascii, mono;
-    double bench_s;
-    unsigned long frames;
-    double lat_sum, lat_max; /* sample-to-screen delays, s (--bench-seconds) */
-    unsigned long lat_n;
-    /* live */
+/* The live page: controls, scope and the latest run's Bode view. */
+typedef struct console_live {
     view_controls ctl;
     char refusal[ML_ERR_MSG];
     view_scope_state scope;
     sweep_sample *ring;
-    double *col[4]; /* t, F, x, i */
+    double *col[4];          /* t, F, x, i */
     size_t nscope;
-    view_bode_mode bode_mode;
     view_point pts[CONSOLE_MAX_PTS];
     size_t npts;
-    int bode_run;   /* run_no shown */
+    int bode_run;            /* run_no shown */
     mount_test bode_test;
     double model_f[CONSOLE_MODEL_N];
     double complex model_h[CONSOLE_MODEL_N];
-    mount_params params;
+    mount_params params;     /* the model in force (the shell's) */
     effect_set effects;
-    /* command line and messages */
-    int cmd_on;
-    char cmd[256];
-    size_t cmd_len;
-    char hist[CONSOLE_HIST][256];
-    int nhist, hist_pos;
-    char msg[ML_ERR_MSG];
-    int msg_role;
-    /* review: a read-only connection to the store the shell records in */
-    const char *db_path;
+} console_live;
+
+/* Session review: a read-only connection to the store the shell records
+ * in; the opened sessions are read and analysed on a worker. */
+typedef struct console_review {
     store *st;
-    view_review rv;
+    view_review view;
     view_session *sessions;
-    char rv_search[128], rv_error[ML_ERR_MSG], rv_title[128], rv_label[2][32];
-    char *rv_notes;
-    view_point *rv_pts[2];
-    size_t rv_npts[2];
-    mount_test rv_test;
-    double rv_model_f[CONSOLE_MODEL_N];
-    double complex rv_model_h[CONSOLE_MODEL_N];
-    int rv_stale;           /* reload the list before the next draw */
-    int rv_reopen;          /* open again once the worker is done */
-    struct {                /* the opened sessions' points, on a worker */
+    char search[128], error[ML_ERR_MSG], title[128], label[2][32];
+    char *notes;
+    view_point *pts[2];
+    size_t npts[2];
+    mount_test test;
+    double model_f[CONSOLE_MODEL_N];
+    double complex model_h[CONSOLE_MODEL_N];
+    int stale;               /* reload the list before the next draw */
+    int reopen;              /* open again once the worker is done */
+    struct console_review_job { /* the opened sessions' points, on a worker */
         pthread_t th;
         int running, pipe[2];
         char db_path[4096];
@@ -97,14 +83,16 @@ typedef struct console {
         size_t npts[2];
         mount_test test;
         char *notes;
-        mount_params p;     /* the model in force when it was recorded */
+        mount_params p;      /* the model in force when it was recorded */
         effect_set eff;
         double bias_a, lo, hi;
-    } rjob;
-    int note_on;            /* the bottom line takes a note for the selected session */
-    /* diagnosis: a worker thread (seconds of fitting must not stop the loop) */
-    view_diag dg;
-    struct {
+    } job;
+} console_review;
+
+/* The diagnosis: a worker thread (seconds of fitting must not stop the loop). */
+typedef struct console_diag {
+    view_diag view;
+    struct console_diag_job {
         pthread_t th;
         int running, pipe[2];
         char db_path[4096];
@@ -115,19 +103,54 @@ typedef struct console {
         diag_report rep;
         ml_status st;
         ml_err e;
-        view_point *pts;    /* the session's points where the report looks */
+        view_point *pts;     /* the session's points where the report looks */
         size_t npts;
         mount_test test;
         double bias_a, lo, hi;
     } job;
     int have_rep, confirm_adopt;
     diag_report rep;
-    char dg_status[ML_ERR_MSG];
-    view_point *dg_pts;
-    size_t dg_npts;
-    mount_test dg_test;
-    double dg_f[CONSOLE_MODEL_N];
-    double complex dg_h[2][CONSOLE_MODEL_N];
+    char status[ML_ERR_MSG];
+    view_point *pts;
+    size_t npts;
+    mount_test test;
+    double f[CONSOLE_MODEL_N];
+    double complex h[2][CONSOLE_MODEL_N];   /* the model before, and the proposed one */
+} console_diag;
+
+/* The help page over any page. */
+typedef struct console_help {
+    int on, scroll;
+} console_help;
+
+/* The command line (`:`) and its history; also the note prompt (`n`). */
+typedef struct console_cmdline {
+    int on;
+    int note;                /* the line takes a note for the selected session */
+    char text[256];
+    size_t len;
+    char hist[CONSOLE_HIST][256];
+    int n, pos;
+} console_cmdline;
+
+typedef struct console {
+    shell *sh;
+    const char *db_path;
+    int quit, confirm_quit, page, dirty;
+    const char *exec;        /* --exec lines not yet run */
+    int ascii, mono;
+    double bench_s;
+    unsigned long frames;
+    double lat_sum, lat_max; /* sample-to-screen delays, s (--bench-seconds) */
+    unsigned long lat_n;
+    view_bode_mode bode_mode; /* every page's Bode view */
+    char msg[ML_ERR_MSG];    /* the bottom line */
+    int msg_role;
+    console_live live;
+    console_review review;
+    console_diag diag;
+    console_help help;
+    console_cmdline cl;
 } console;
 
 /* Show a message on the bottom line (role: TUI_OK, TUI_ERR, ...). */

@@ -20,37 +20,38 @@
 
 /* The worker: its own store connection (SQLite connections are not shared
  * across threads), the session's samples, the workflow; then one byte on
- * the pipe wakes the loop.  It touches nothing but c->job. */
+ * the pipe wakes the loop.  It touches nothing but c->diag.job. */
 static void *diag_worker(void *arg)
 {
     console *c = arg;
     store *st = NULL;
     dataset *ds = NULL;
     diag_data *dd = NULL;
-    ml_err *e = &c->job.e;
-    c->job.st = store_open(&st, c->job.db_path, STORE_READONLY, e);
-    if (c->job.st == ML_OK)
-        c->job.st = store_load_session(st, c->job.session, &ds, e);
-    if (c->job.st == ML_OK)
-        c->job.st = diagnose_prepare(ds, &dd, e);
-    if (c->job.st == ML_OK)
-        c->job.st = diagnose_run(dd, &c->job.p, &c->job.eff, NULL, &c->job.rep, e);
+    ml_err *e = &c->diag.job.e;
+    c->diag.job.st = store_open(&st, c->diag.job.db_path, STORE_READONLY, e);
+    if (c->diag.job.st == ML_OK)
+        c->diag.job.st = store_load_session(st, c->diag.job.session, &ds, e);
+    if (c->diag.job.st == ML_OK)
+        c->diag.job.st = diagnose_prepare(ds, &dd, e);
+    if (c->diag.job.st == ML_OK)
+        c->diag.job.st = diagnose_run(dd, &c->diag.job.p, &c->diag.job.eff, NULL, &c->diag.job.rep, e);
     /* The session's points, where model and data disagree most visibly. */
     store_detail *det = NULL;
     ml_err de = {0};
-    c->job.pts = NULL;
-    c->job.npts = 0;
-    c->job.bias_a = 1;
-    c->job.lo = c->job.hi = 0; /* no range: the curves span 1..100 Hz */
-    if (c->job.st == ML_OK && store_get_detail(st, c->job.session, &det, &de) == ML_OK) {
-        const diag_report *r = &c->job.rep;
-        c->job.test = TEST_STIFFNESS;
-        c->job.npts = console_detail_points(st, det, r->nwhere > 0 ? (int)r->where[0].test : -1, &c->job.test,
-                                            &c->job.pts, &c->job.bias_a, &c->job.lo, &c->job.hi);
-        c->job.bias_a = 1;
+    c->diag.job.pts = NULL;
+    c->diag.job.npts = 0;
+    c->diag.job.bias_a = 1;
+    c->diag.job.lo = c->diag.job.hi = 0; /* no range: the curves span 1..100 Hz */
+    if (c->diag.job.st == ML_OK && store_get_detail(st, c->diag.job.session, &det, &de) == ML_OK) {
+        const diag_report *r = &c->diag.job.rep;
+        c->diag.job.test = TEST_STIFFNESS;
+        int want = r->nwhere > 0 ? (int)r->where[0].test : -1;
+        c->diag.job.npts = console_detail_points(st, det, want, &c->diag.job.test,
+                                            &c->diag.job.pts, &c->diag.job.bias_a, &c->diag.job.lo, &c->diag.job.hi);
+        c->diag.job.bias_a = 1;
         for (size_t i = 0; i < det->nruns; i++)
-            if (det->runs[i].test == c->job.test && det->runs[i].nsteps) {
-                c->job.bias_a = det->runs[i].steps[0].bias_a;
+            if (det->runs[i].test == c->diag.job.test && det->runs[i].nsteps) {
+                c->diag.job.bias_a = det->runs[i].steps[0].bias_a;
                 break;
             }
         store_detail_free(det);
@@ -59,7 +60,7 @@ static void *diag_worker(void *arg)
     ds_free(ds);
     store_close(st);
     char b = 'd';
-    if (write(c->job.pipe[1], &b, 1) < 0) {
+    if (write(c->diag.job.pipe[1], &b, 1) < 0) {
         /* the loop also polls job.running; nothing else to do */
     }
     return NULL;
@@ -67,35 +68,35 @@ static void *diag_worker(void *arg)
 
 void console_diag_start(console *c, long long session)
 {
-    if (c->job.running) {
+    if (c->diag.job.running) {
         console_say(c, TUI_WARN, "a diagnosis is already running");
         return;
     }
     if (session <= 0) {
         shell_status ss;
         shell_get_status(c->sh, &ss);
-        session = c->rv.open_id > 0 ? c->rv.open_id : ss.session_id;
+        session = c->review.view.open_id > 0 ? c->review.view.open_id : ss.session_id;
     }
     if (session <= 0 || console_review_store(c) != 0) {
         console_say(c, TUI_ERR, "diagnose: no session to diagnose (open one in review, or record one)");
         return;
     }
-    shell_get_model(c->sh, &c->job.p, &c->job.eff, &c->job.model_id); /* the model in force */
-    c->job.session = session;
-    snprintf(c->job.db_path, sizeof c->job.db_path, "%s", c->db_path);
-    memset(&c->job.e, 0, sizeof c->job.e);
-    if (pthread_create(&c->job.th, NULL, diag_worker, c) != 0) {
+    shell_get_model(c->sh, &c->diag.job.p, &c->diag.job.eff, &c->diag.job.model_id); /* the model in force */
+    c->diag.job.session = session;
+    snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path);
+    memset(&c->diag.job.e, 0, sizeof c->diag.job.e);
+    if (pthread_create(&c->diag.job.th, NULL, diag_worker, c) != 0) {
         console_say(c, TUI_ERR, "diagnose: cannot start a worker thread");
         return;
     }
-    c->job.running = 1;
+    c->diag.job.running = 1;
     c->page = PAGE_DIAG;
-    c->dg.session_id = session;
-    c->dg.have = 0;
-    snprintf(c->dg_status, sizeof c->dg_status,
+    c->diag.view.session_id = session;
+    c->diag.view.have = 0;
+    snprintf(c->diag.status, sizeof c->diag.status,
              "diagnosing session %lld: fitting every effect of the catalogue (the console stays live) ...",
              session);
-    c->dg.status = c->dg_status;
+    c->diag.view.status = c->diag.status;
     c->dirty = 1;
 }
 
@@ -124,25 +125,25 @@ static void copy_str(char *dst, size_t cap, const char *src)
 void console_diag_finish(console *c)
 {
     char b[8];
-    if (read(c->job.pipe[0], b, sizeof b) <= 0 || !c->job.running)
+    if (read(c->diag.job.pipe[0], b, sizeof b) <= 0 || !c->diag.job.running)
         return;
-    pthread_join(c->job.th, NULL);
-    c->job.running = 0;
-    view_diag *d = &c->dg;
-    long long sid = c->job.session;
+    pthread_join(c->diag.job.th, NULL);
+    c->diag.job.running = 0;
+    view_diag *d = &c->diag.view;
+    long long sid = c->diag.job.session;
     memset(d, 0, sizeof *d);
     d->session_id = sid;
-    if (c->job.st != ML_OK) {
-        snprintf(c->dg_status, sizeof c->dg_status, "diagnosis failed: %s", c->job.e.msg);
-        d->status = c->dg_status;
+    if (c->diag.job.st != ML_OK) {
+        snprintf(c->diag.status, sizeof c->diag.status, "diagnosis failed: %s", c->diag.job.e.msg);
+        d->status = c->diag.status;
         return;
     }
-    c->rep = c->job.rep;
-    c->have_rep = 1;
-    const diag_report *r = &c->rep;
+    c->diag.rep = c->diag.job.rep;
+    c->diag.have_rep = 1;
+    const diag_report *r = &c->diag.rep;
     d->have = 1;
-    copy_str(c->dg_status, sizeof c->dg_status, r->summary);
-    d->status = c->dg_status;
+    copy_str(c->diag.status, sizeof c->diag.status, r->summary);
+    d->status = c->diag.status;
     snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
     if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
         size_t n = 0;
@@ -184,15 +185,14 @@ void console_diag_finish(console *c)
             console_say(c, TUI_WARN, "diagnosis not stored: %s", e.msg);
     }
     /* Curves: the session's points, the model before and the proposed one. */
-    free(c->dg_pts);
-    c->dg_pts = c->job.pts;
-    c->dg_npts = c->job.npts;
-    c->job.pts = NULL;
-    c->dg_test = c->job.test;
-    console_model_curve(&r->p_before, &r->eff_before, c->dg_test, c->job.bias_a, c->job.lo, c->job.hi, c->dg_f,
-                        c->dg_h[0]);
-    console_model_curve(&r->p_after, &r->eff_after, c->dg_test, c->job.bias_a, c->job.lo, c->job.hi, c->dg_f,
-                        c->dg_h[1]);
+    free(c->diag.pts);
+    c->diag.pts = c->diag.job.pts;
+    c->diag.npts = c->diag.job.npts;
+    c->diag.job.pts = NULL;
+    c->diag.test = c->diag.job.test;
+    const double bias = c->diag.job.bias_a, lo = c->diag.job.lo, hi = c->diag.job.hi;
+    console_model_curve(&r->p_before, &r->eff_before, c->diag.test, bias, lo, hi, c->diag.f, c->diag.h[0]);
+    console_model_curve(&r->p_after, &r->eff_after, c->diag.test, bias, lo, hi, c->diag.f, c->diag.h[1]);
     console_say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
 }
 
@@ -200,14 +200,14 @@ void console_diag_finish(console *c)
  * one in force); its answer comes back through console_diag_stored. */
 void console_diag_adopt(console *c)
 {
-    if (!c->have_rep)
+    if (!c->diag.have_rep)
         return;
-    if (c->rep.verdict == DIAG_NONE) {
+    if (c->diag.rep.verdict == DIAG_NONE) {
         console_say(c, TUI_WARN, "nothing to adopt: the model in force explains the data");
         return;
     }
     ml_err e = {0};
-    if (shell_adopt_diagnosis(c->sh, &c->rep, c->job.session, &e) != ML_OK)
+    if (shell_adopt_diagnosis(c->sh, &c->diag.rep, c->diag.job.session, &e) != ML_OK)
         console_say(c, TUI_ERR, "adopt: %s", e.msg);
     else
         console_say(c, TUI_OK, "adopting the diagnosed model ...");
@@ -223,8 +223,8 @@ void console_diag_stored(console *c, const shell_write *w)
             console_say(c, TUI_ERR, "adopt: %s", w->error);
             return;
         }
-        shell_get_model(c->sh, &c->params, &c->effects, NULL);
-        c->dg.adopted = 1;
+        shell_get_model(c->sh, &c->live.params, &c->live.effects, NULL);
+        c->diag.view.adopted = 1;
         console_say(c, TUI_OK, "model version %lld adopted: predictions use it from now on", w->id);
     }
 }

@@ -22,13 +22,13 @@
 
 int console_review_store(console *c)
 {
-    if (c->st)
+    if (c->review.st)
         return 0;
     ml_err e = {0};
-    if (store_open(&c->st, c->db_path, STORE_READONLY, &e) != ML_OK) {
-        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
-        c->rv.error = c->rv_error;
-        c->st = NULL;
+    if (store_open(&c->review.st, c->db_path, STORE_READONLY, &e) != ML_OK) {
+        snprintf(c->review.error, sizeof c->review.error, "store: %s", e.msg);
+        c->review.view.error = c->review.error;
+        c->review.st = NULL;
         return -1;
     }
     return 0;
@@ -36,16 +36,16 @@ int console_review_store(console *c)
 
 void console_review_load(console *c)
 {
-    c->rv_stale = 0;
+    c->review.stale = 0;
     if (console_review_store(c) != 0)
         return;
-    store_filter f = {.search = c->rv_search[0] ? c->rv_search : NULL};
+    store_filter f = {.search = c->review.search[0] ? c->review.search : NULL};
     store_session *ss = NULL;
     size_t n = 0;
     ml_err e = {0};
-    if (store_list_sessions(c->st, &f, &ss, &n, &e) != ML_OK) {
-        snprintf(c->rv_error, sizeof c->rv_error, "store: %s", e.msg);
-        c->rv.error = c->rv_error;
+    if (store_list_sessions(c->review.st, &f, &ss, &n, &e) != ML_OK) {
+        snprintf(c->review.error, sizeof c->review.error, "store: %s", e.msg);
+        c->review.view.error = c->review.error;
         return;
     }
     view_session *v = n ? calloc(n, sizeof *v) : NULL;
@@ -61,11 +61,11 @@ void console_review_load(console *c)
         snprintf(v[i].note, sizeof v[i].note, "%s", ss[i].note);
     }
     free(ss);
-    free(c->sessions);
-    c->sessions = v;
-    c->rv.s = v;
-    c->rv.n = n;
-    c->rv.error = NULL;
+    free(c->review.sessions);
+    c->review.sessions = v;
+    c->review.view.s = v;
+    c->review.view.n = n;
+    c->review.view.error = NULL;
 }
 
 /* The points of a session: the runs of its first run's test at its first
@@ -131,41 +131,37 @@ size_t console_detail_points(store *st, const store_detail *d, int want, mount_t
 
 /* The worker: its own read-only connection, the session (or the pair) and
  * its points; one byte on the pipe wakes the loop.  It touches nothing but
- * c->rjob. */
+ * c->review.job. */
 static void *review_worker(void *arg)
 {
-    console *c = arg;
+    struct console_review_job *j = &((console *)arg)->review.job;
     store *st = NULL;
     store_detail *d[2] = {NULL, NULL};
-    ml_err *e = &c->rjob.e;
-    long long *ids = c->rjob.ids;
-    c->rjob.st = store_open(&st, c->rjob.db_path, STORE_READONLY, e);
-    if (c->rjob.st == ML_OK)
-        c->rjob.st = ids[1] > 0 ? store_get_pair(st, ids[0], ids[1], &d[0], &d[1], e)
-                                : store_get_detail(st, ids[0], &d[0], e);
-    if (c->rjob.st == ML_OK) {
-        c->rjob.test = TEST_STIFFNESS;
-        double bias2, lo2, hi2;
-        for (int k = 0; k < 2; k++)
-            if (d[k]) {
-                mount_test t = c->rjob.test;
-                c->rjob.npts[k] = console_detail_points(st, d[k], k == 0 ? -1 : (int)c->rjob.test,
-                                                        k == 0 ? &c->rjob.test : &t, &c->rjob.pts[k],
-                                                        k == 0 ? &c->rjob.bias_a : &bias2,
-                                                        k == 0 ? &c->rjob.lo : &lo2, k == 0 ? &c->rjob.hi : &hi2);
-            }
-        c->rjob.notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
-        c->rjob.p = d[0]->has_params ? d[0]->params : params_nominal();
-        c->rjob.eff = d[0]->has_params ? d[0]->effects : effects_none();
+    long long *ids = j->ids;
+    j->st = store_open(&st, j->db_path, STORE_READONLY, &j->e);
+    if (j->st == ML_OK)
+        j->st = ids[1] > 0 ? store_get_pair(st, ids[0], ids[1], &d[0], &d[1], &j->e)
+                           : store_get_detail(st, ids[0], &d[0], &j->e);
+    if (j->st == ML_OK) {
+        double bias, lo, hi;
+        j->test = TEST_STIFFNESS;
+        j->npts[0] = console_detail_points(st, d[0], -1, &j->test, &j->pts[0], &bias, &j->lo, &j->hi);
+        if (d[1]) { /* the other session's runs of the same test */
+            mount_test t = j->test;
+            j->npts[1] = console_detail_points(st, d[1], (int)j->test, &t, &j->pts[1], &bias, &lo, &hi);
+        }
+        j->notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
+        j->p = d[0]->has_params ? d[0]->params : params_nominal();
+        j->eff = d[0]->has_params ? d[0]->effects : effects_none();
         /* the curve is at the bias of the session's first step */
-        c->rjob.bias_a = d[0]->nruns && d[0]->runs[0].nsteps ? d[0]->runs[0].steps[0].bias_a : 1;
+        j->bias_a = d[0]->nruns && d[0]->runs[0].nsteps ? d[0]->runs[0].steps[0].bias_a : 1;
     }
     store_detail_free(d[0]);
     store_detail_free(d[1]);
     store_close(st);
     char b = 'r';
-    if (write(c->rjob.pipe[1], &b, 1) < 0) {
-        /* the loop also polls rjob.running; nothing else to do */
+    if (write(j->pipe[1], &b, 1) < 0) {
+        /* the loop also polls job.running; nothing else to do */
     }
     return NULL;
 }
@@ -174,63 +170,65 @@ static void *review_worker(void *arg)
  * (slot 1): on the worker; console_review_finish shows it. */
 void console_review_open(console *c)
 {
-    if (console_review_store(c) != 0 || c->rv.open_id <= 0)
+    if (console_review_store(c) != 0 || c->review.view.open_id <= 0)
         return;
-    if (c->rjob.running) { /* the newest request wins, once this one is done */
-        c->rv_reopen = 1;
+    if (c->review.job.running) { /* the newest request wins, once this one is done */
+        c->review.reopen = 1;
         return;
     }
-    c->rv_reopen = 0;
-    long long ids[2] = {c->rv.open_id, c->rv.mark_id != c->rv.open_id ? c->rv.mark_id : 0};
-    memset(&c->rjob.e, 0, sizeof c->rjob.e);
-    c->rjob.ids[0] = ids[0];
-    c->rjob.ids[1] = ids[1];
-    c->rjob.pts[0] = c->rjob.pts[1] = NULL;
-    c->rjob.npts[0] = c->rjob.npts[1] = 0;
-    c->rjob.notes = NULL;
-    snprintf(c->rjob.db_path, sizeof c->rjob.db_path, "%s", c->db_path);
-    if (pthread_create(&c->rjob.th, NULL, review_worker, c) != 0) {
+    c->review.reopen = 0;
+    const view_review *v = &c->review.view;
+    long long ids[2] = {v->open_id, v->mark_id != v->open_id ? v->mark_id : 0};
+    memset(&c->review.job.e, 0, sizeof c->review.job.e);
+    c->review.job.ids[0] = ids[0];
+    c->review.job.ids[1] = ids[1];
+    c->review.job.pts[0] = c->review.job.pts[1] = NULL;
+    c->review.job.npts[0] = c->review.job.npts[1] = 0;
+    c->review.job.notes = NULL;
+    snprintf(c->review.job.db_path, sizeof c->review.job.db_path, "%s", c->db_path);
+    if (pthread_create(&c->review.job.th, NULL, review_worker, c) != 0) {
         console_say(c, TUI_ERR, "open session %lld: cannot start a worker thread", ids[0]);
         return;
     }
-    c->rjob.running = 1;
+    c->review.job.running = 1;
 }
 
 void console_review_finish(console *c)
 {
     char b[8];
-    if (read(c->rjob.pipe[0], b, sizeof b) <= 0 || !c->rjob.running)
+    if (read(c->review.job.pipe[0], b, sizeof b) <= 0 || !c->review.job.running)
         return;
-    pthread_join(c->rjob.th, NULL);
-    c->rjob.running = 0;
+    pthread_join(c->review.job.th, NULL);
+    c->review.job.running = 0;
     c->dirty = 1;
     for (int k = 0; k < 2; k++) {
-        free(c->rv_pts[k]);
-        c->rv_pts[k] = c->rjob.pts[k];
-        c->rv_npts[k] = c->rjob.npts[k];
-        c->rjob.pts[k] = NULL;
+        free(c->review.pts[k]);
+        c->review.pts[k] = c->review.job.pts[k];
+        c->review.npts[k] = c->review.job.npts[k];
+        c->review.job.pts[k] = NULL;
     }
-    free(c->rv_notes);
-    c->rv_notes = c->rjob.notes;
-    c->rjob.notes = NULL;
-    c->rv.notes = c->rv_notes;
-    long long *ids = c->rjob.ids;
-    if (c->rjob.st != ML_OK) {
-        console_say(c, TUI_ERR, "open session %lld: %s", ids[0], c->rjob.e.msg);
+    free(c->review.notes);
+    c->review.notes = c->review.job.notes;
+    c->review.job.notes = NULL;
+    c->review.view.notes = c->review.notes;
+    long long *ids = c->review.job.ids;
+    if (c->review.job.st != ML_OK) {
+        console_say(c, TUI_ERR, "open session %lld: %s", ids[0], c->review.job.e.msg);
     } else {
-        c->rv_test = c->rjob.test;
+        c->review.test = c->review.job.test;
         for (int k = 0; k < 2; k++)
             if (ids[k] > 0)
-                snprintf(c->rv_label[k], sizeof c->rv_label[k], "session %lld", ids[k]);
+                snprintf(c->review.label[k], sizeof c->review.label[k], "session %lld", ids[k]);
         /* The model in force when it was recorded, over the measured range. */
-        console_model_curve(&c->rjob.p, &c->rjob.eff, c->rv_test, c->rjob.bias_a, c->rjob.lo, c->rjob.hi,
-                            c->rv_model_f, c->rv_model_h);
+        const struct console_review_job *j = &c->review.job;
+        console_model_curve(&j->p, &j->eff, c->review.test, j->bias_a, j->lo, j->hi,
+                            c->review.model_f, c->review.model_h);
         if (ids[1] > 0)
-            snprintf(c->rv_title, sizeof c->rv_title, "session %lld vs %lld", ids[0], ids[1]);
+            snprintf(c->review.title, sizeof c->review.title, "session %lld vs %lld", ids[0], ids[1]);
         else
-            snprintf(c->rv_title, sizeof c->rv_title, "session %lld", ids[0]);
+            snprintf(c->review.title, sizeof c->review.title, "session %lld", ids[0]);
     }
-    if (c->rv_reopen)
+    if (c->review.reopen)
         console_review_open(c);
 }
 
@@ -238,10 +236,10 @@ void console_review_finish(console *c)
  * stores it; console_diag_stored hears the answer. */
 void console_review_note(console *c, const char *text)
 {
-    if (!c->rv.n || !*text)
+    if (!c->review.view.n || !*text)
         return;
     ml_err e = {0};
-    long long id = c->rv.s[c->rv.sel].id;
+    long long id = c->review.view.s[c->review.view.sel].id;
     if (shell_add_note(c->sh, id, text, &e) != ML_OK)
         console_say(c, TUI_ERR, "note: %s", e.msg);
 }
