@@ -385,8 +385,8 @@ static void handle(shell *sh, const sweep_action *a)
     case SWEEP_ACT_RUN_END:
         break;
     case SWEEP_ACT_EVENT:
-        record_event(sh, strncmp(a->text, "limit", 5) == 0 ? STORE_EV_LIMIT : STORE_EV_INFO, a->level, a->line,
-                     NAN, a->text);
+        record_event(sh, a->event == SWEEP_EV_LIMIT ? STORE_EV_LIMIT : STORE_EV_INFO, a->level, a->line, NAN,
+                     a->text);
         break;
     case SWEEP_ACT_NOTE:
         live_note(sh, a->line, a->text);
@@ -563,10 +563,9 @@ static void take_faults(shell *sh)
 {
     proto_fault f;
     while (link_next_fault(sh->ln, &f)) {
-        static const char *const names[] = {"none", "watchdog", "clamp", "interlock", "travel", "overrun"};
         char msg[SWEEP_TEXT_LEN];
-        snprintf(msg, sizeof msg, "rig fault %s %s: value %g, limit %g", f.code < 6 ? names[f.code] : "?",
-                 f.active ? "raised" : "cleared", f.value, f.limit);
+        snprintf(msg, sizeof msg, "rig fault %s: %s (value %g, limit %g)", f.active ? "raised" : "cleared",
+                 proto_fault_str(f.code), f.value, f.limit);
         record_event(sh, STORE_EV_FAULT, f.active ? SWEEP_ALARM : SWEEP_INFO, 0,
                      sh->rate_hz > 0 ? f.sample_index / sh->rate_hz : NAN, msg);
         /* the rig has turned its drive off (watchdog, travel): the program cannot go on */

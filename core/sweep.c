@@ -258,6 +258,7 @@ struct sweep {
 
     ml_status status;
     char msg[ML_ERR_MSG];
+    int limit_tripped;         /* the program ends because an abort limit tripped */
     int zero_on_finish;
 
     int steps_done, steps_total;
@@ -315,12 +316,14 @@ static sweep_action *push(sweep *sw, sweep_action_kind kind)
     return a;
 }
 
-static void event(sweep *sw, sweep_level lv, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void event(sweep *sw, sweep_level lv, const char *fmt, ...)
+static void event(sweep *sw, sweep_event_kind k, sweep_level lv, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void event(sweep *sw, sweep_event_kind k, sweep_level lv, const char *fmt, ...)
 {
     sweep_action *a = push(sw, SWEEP_ACT_EVENT);
     if (!a)
         return;
+    a->event = k;
     a->level = lv;
     va_list ap;
     va_start(ap, fmt);
@@ -405,7 +408,7 @@ static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
         va_end(ap);
     }
     if (st != ML_OK)
-        event(sw, SWEEP_ALARM, "%s", sw->msg);
+        event(sw, sw->limit_tripped ? SWEEP_EV_LIMIT : SWEEP_EV_INFO, SWEEP_ALARM, "%s", sw->msg);
     sw->nout = 0; /* what is outstanding no longer matters; the rest commands do */
     if (sw->rest_at_end || zero_coil) {
         excitation_off(sw);
@@ -413,7 +416,7 @@ static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
         sw->rig.osc_a = sw->rig.amp_mm = sw->rig.bias_a = 0;
         sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
         if (zero_coil && st != ML_OK)
-            event(sw, SWEEP_ALARM, "coil zeroed");
+            event(sw, SWEEP_EV_INFO, SWEEP_ALARM, "coil zeroed");
     } else if (st != ML_OK) {
         excitation_off(sw);
         sw->now.sp.freq_hz = 0;
@@ -603,6 +606,7 @@ ml_status sweep_start(sweep *sw, const sweep_program *prog, double now_s, ml_err
     sw->nout = 0;
     sw->status = ML_OK;
     sw->msg[0] = 0;
+    sw->limit_tripped = 0;
     sw->steps_done = 0;
     sw->steps_total = sweep_program_steps(prog);
     sw->dur_total = sweep_program_duration(prog, &sw->now);
@@ -640,18 +644,20 @@ static int check_limits(sweep *sw, const sweep_sample *s)
         switch (l->action) {
         case SWEEP_LIM_WARN:
             if (!sw->warned[i])
-                event(sw, SWEEP_WARN, "limit: %s %g %s beyond %g %s at t=%.4f s (warn)", ch, v, u, l->max_abs, u,
-                      s->t);
+                event(sw, SWEEP_EV_LIMIT, SWEEP_WARN, "limit: %s %g %s beyond %g %s at t=%.4f s (warn)", ch, v, u,
+                      l->max_abs, u, s->t);
             sw->warned[i] = 1;
             break;
         case SWEEP_LIM_HOLD:
             if (sw->state == SWEEP_HELD)
                 break;
-            event(sw, SWEEP_ALARM, "limit: %s %g %s beyond %g %s at t=%.4f s: held", ch, v, u, l->max_abs, u, s->t);
+            event(sw, SWEEP_EV_LIMIT, SWEEP_ALARM, "limit: %s %g %s beyond %g %s at t=%.4f s: held", ch, v, u,
+                  l->max_abs, u, s->t);
             sweep_hold(sw, sw->host_now);
             return 1;
         case SWEEP_LIM_STOP:
         case SWEEP_LIM_ZERO:
+            sw->limit_tripped = 1;
             finish(sw, ML_ELIMIT, l->action == SWEEP_LIM_ZERO,
                    "limit: %s %g %s beyond %g %s at t=%.4f s: sweep stopped", ch, v, u, l->max_abs, u, s->t);
             return 1;
@@ -799,7 +805,7 @@ void sweep_hold(sweep *sw, double now_s)
         sw->wait_left = sw->wait_end - now_s;
     excitation_off(sw);
     sw->state = SWEEP_HELD;
-    event(sw, SWEEP_WARN, "held: excitation off");
+    event(sw, SWEEP_EV_INFO, SWEEP_WARN, "held: excitation off");
 }
 
 void sweep_resume(sweep *sw, double now_s)
@@ -807,7 +813,7 @@ void sweep_resume(sweep *sw, double now_s)
     sw->host_now = now_s;
     if (sw->state != SWEEP_HELD)
         return;
-    event(sw, SWEEP_INFO, "resumed");
+    event(sw, SWEEP_EV_INFO, SWEEP_INFO, "resumed");
     const sweep_op *op = sw->op < sw->prog.nops ? &sw->prog.ops[sw->op] : NULL;
     switch (sw->held_from) {
     case SWEEP_SETTLE:
@@ -844,12 +850,12 @@ void sweep_retake_step(sweep *sw, const char *why, double now_s)
         return;
     if (sw->retakes >= SWEEP_MAX_RETAKES) {
         if (sw->retakes++ == SWEEP_MAX_RETAKES)
-            event(sw, SWEEP_WARN, "step %d at %g Hz kept despite %s (retaken %d times already)", sw->step_no + 1,
-                  sw->step_sp.freq_hz, why, SWEEP_MAX_RETAKES);
+            event(sw, SWEEP_EV_INFO, SWEEP_WARN, "step %d at %g Hz kept despite %s (retaken %d times already)",
+                  sw->step_no + 1, sw->step_sp.freq_hz, why, SWEEP_MAX_RETAKES);
         return;
     }
     sw->retakes++;
-    event(sw, SWEEP_WARN, "step %d at %g Hz retaken: %s", sw->step_no + 1, sw->step_sp.freq_hz, why);
+    event(sw, SWEEP_EV_INFO, SWEEP_WARN, "step %d at %g Hz retaken: %s", sw->step_no + 1, sw->step_sp.freq_hz, why);
     sw->state = SWEEP_SETTLE;
     sw->have_ref = 0;
     sw->last_progress = now_s;

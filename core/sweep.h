@@ -255,6 +255,12 @@ typedef enum sweep_action_kind {
 typedef enum sweep_level { SWEEP_INFO, SWEEP_WARN, SWEEP_ALARM } sweep_level;
 const char *sweep_level_name(sweep_level l);
 
+/* What an EVENT is about, for the record (the text is for people). */
+typedef enum sweep_event_kind {
+    SWEEP_EV_INFO,         /* holds, resumes, retakes, a program that failed */
+    SWEEP_EV_LIMIT         /* an abort limit of the program tripped (warn, hold or stop) */
+} sweep_event_kind;
+
 typedef struct sweep_cmd {
     sweep_cmd_kind kind;
     double value;
@@ -270,6 +276,7 @@ typedef struct sweep_action {
     sweep_setpoints sp;        /* RUN_BEGIN, STEP */
     double t0, t1;             /* STEP: window, rig time, s (t1 exclusive) */
     sweep_level level;         /* EVENT */
+    sweep_event_kind event;    /* EVENT */
     char text[SWEEP_TEXT_LEN]; /* EVENT, NOTE */
 } sweep_action;
 

@@ -30,6 +30,7 @@ typedef struct fake {
     double step_freq[64];
     sweep_setpoints run_sp[16];
     char event[8][SWEEP_TEXT_LEN];
+    sweep_event_kind event_kind[8];
     double force_amp;         /* force = force_amp * sin(...) */
     int ack_ok;               /* 0: NAK everything */
     int no_acks;              /* 1: acks never come */
@@ -68,8 +69,10 @@ static void drain(fake *f)
             f->in_window = 0;
             break;
         case SWEEP_ACT_EVENT:
-            if (f->nevents < 8)
+            if (f->nevents < 8) {
                 snprintf(f->event[f->nevents], SWEEP_TEXT_LEN, "%s", a.text);
+                f->event_kind[f->nevents] = a.event;
+            }
             f->nevents++;
             break;
         case SWEEP_ACT_NOTE:
@@ -298,8 +301,11 @@ static void test_limit_trip_zero(void **st)
     assert_true(f.nsend[SWEEP_CMD_SAFE] == safe_before + 1);
     assert_true(f.nsteps < 4);
     int saw = 0;
-    for (int i = 0; i < f.nevents && i < 8; i++)
+    for (int i = 0; i < f.nevents && i < 8; i++) {
         saw |= strstr(f.event[i], "limit: force") != NULL;
+        /* the kind is the record's, not read from the words ("coil zeroed" is no limit) */
+        assert_int_equal(f.event_kind[i] == SWEEP_EV_LIMIT, strncmp(f.event[i], "limit:", 6) == 0);
+    }
     assert_true(saw);
     sweep_free(f.sw);
     sweep_program_free(&p);
@@ -318,6 +324,8 @@ static void test_limit_warn_and_hold(void **st)
     assert_int_equal(sweep_status(f.sw, NULL), ML_OK);
     assert_int_equal(f.nsteps, 4);
     assert_true(f.nevents >= 4 && f.nevents <= 6);
+    for (int i = 0; i < f.nevents && i < 8; i++)
+        assert_int_equal(f.event_kind[i], SWEEP_EV_LIMIT); /* every warning is a limit's */
     sweep_free(f.sw);
 
     fake g = {.ack_ok = 1, .force_amp = 80};

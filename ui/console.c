@@ -178,6 +178,7 @@ static void refresh_controls(console *c)
     c->live.ctl.freq_hz = pg.now.sp.freq_hz;
     c->live.ctl.busy = shell_busy(c->sh);
     c->live.ctl.state = sweep_state_name(pg.state);
+    c->live.ctl.held = pg.state == SWEEP_HELD;
     c->live.ctl.steps_done = pg.steps_done;
     c->live.ctl.steps_total = pg.steps_total;
     c->live.ctl.step_freq_hz = pg.step_freq_hz;
@@ -623,7 +624,7 @@ static void key_live(console *c, int k)
         }
         break;
     case 'h':
-        if (v->busy && strcmp(v->state ? v->state : "", "held") == 0) {
+        if (v->busy && v->held) {
             shell_resume(c->sh);
             console_say(c, TUI_OK, "resumed");
         } else {

@@ -130,7 +130,8 @@ typedef struct view_controls {
     int editing;                             /* 1: edit[] is being typed into sel */
     char edit[64];
     int busy;                                /* a program runs */
-    const char *state;                       /* "idle", "recording" ... */
+    const char *state;                       /* "idle", "record" ... (sweep_state_name) */
+    int held;                                /* the program is held (h resumes it) */
     int steps_done, steps_total;
     double step_freq_hz, remaining_s;
     const char *refusal;                     /* last interlock refusal, or NULL */
