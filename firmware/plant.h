@@ -1,0 +1,81 @@
+/*
+ * plant.h - the mount on its rig, for the emulated board's analog front end.
+ *
+ * The same equations as core/sim.c (physics.md with every effect of
+ * effects.md), integrated the same way (classic RK4 on the sample grid, the
+ * same substep rule, the excitation's sine advanced by rotation within a
+ * step), in single precision so that it runs on a Cortex-M4F's FPU inside
+ * the sampling interrupt.  core/sim.c itself cannot run there: it allocates,
+ * runs in double (software on this FPU) and warm-starts through GSL's
+ * complex LU, which has no target build.  What differs, and only that:
+ *   - float instead of double (tests/test_plant.c runs this code and
+ *     core/sim.c side by side and bounds the difference);
+ *   - no warm start: a new test starts from rest, like the real mount; the
+ *     console's settling time absorbs the transient (as on the real rig);
+ *   - no continuous-time controller (the firmware runs the uploaded
+ *     second-order sections and hands the plant their held output, which is
+ *     what core/sim.c does with a discrete controller);
+ *   - the sensor_delay history is a fixed ring (PLANT_DELAY_MAX samples).
+ * The drive is what the firmware commands: bias, the controller's held
+ * output, and an excitation of given amplitude whose phase advances by a
+ * fixed increment per sample (an ideal reconstruction of the DAC's sine,
+ * which core/sim.c assumes too).
+ *
+ * Units: N, mm, s, A; acceleration out in m/s^2.  No allocation, no I/O.
+ */
+#ifndef ML_PLANT_H
+#define ML_PLANT_H
+
+#include "core/effects.h"
+#include "core/params.h"
+
+#define PLANT_DELAY_MAX 256 /* sensor_delay ring, samples (tau_d <= 1e-2 s at 24 kHz) */
+
+enum { PLANT_NZ = 9 };      /* p1, p2, q, x_s, v_s, F_eddy, f_maxwell, x_e, v_e */
+
+typedef struct plant_drive {
+    int test;          /* mount_test: TEST_STIFFNESS .. TEST_PLUNGER */
+    float bias_a;      /* coil bias, A */
+    float ctrl_a;      /* controller output held over the step, A */
+    float osc_a;       /* coil oscillation amplitude, A (actuator, plunger) */
+    float amp_mm;      /* shaker amplitude, mm (stiffness, tuning) */
+    float phase;       /* excitation phase at the start of the step, rad in [0, 2*pi) */
+    float dphase;      /* its advance over the step, rad */
+} plant_drive;
+
+typedef struct plant_sample {
+    float current_a, disp_mm, force_n, accel_ms2; /* the four channels */
+    float x_s;                                    /* plunger travel, mm */
+} plant_sample;
+
+typedef struct plant {
+    mount_params p;      /* float copies are taken at plant_reset */
+    effect_set eff;
+    float dt;
+    float current_limit_a;
+    int test, bare, fixture, eddy, maxwell;
+    float m;
+    int nsub;
+    float z[PLANT_NZ];
+    float fbuf[PLANT_DELAY_MAX];
+    int fcap, fhead, fcount;
+    /* float parameters */
+    float K_r, B_r, A_r, C1, C2, I_i, R_i, A_s, k_s, b_s, G_s;
+    float e_kappa, e_isat, e_kmag, e_tau_e, e_xgap, e_rq, e_km, e_taum, e_kf, e_taud;
+} plant;
+
+/* Set up for parameters p, effects eff, step dt (s) and the coil clamp
+ * current_limit_a (A, 0: none), at rest in the stiffness test. */
+void plant_init(plant *s, const mount_params *p, const effect_set *eff, float dt, float current_limit_a);
+
+/* Rest (zero state) in test t: which states move depends on the fixture. */
+void plant_reset(plant *s, int test);
+
+/* Integrate one sample step under drive d (a change of d->test resets
+ * first) and return what the sensors read at the step's end. */
+void plant_step(plant *s, const plant_drive *d, plant_sample *out);
+
+/* Substeps per sample in use. */
+int plant_substeps(const plant *s);
+
+#endif
