@@ -7,6 +7,7 @@
 #   make fuzz     libFuzzer targets for every parser, bounded time
 #   make bench    benchmarks beside the scipy peer
 #   make layers   check the layering walls (also part of make test)
+#   make firmware the STM32F405 firmware, real and emulated boards (firmware/firmware.mk)
 #
 # Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
 # into build/libmountlab.a; main.c is the dispatcher; tests/test_*.c are cmocka
@@ -73,7 +74,7 @@ deps-test:
 
 # ./mountlab is the default build's; other builds (asan) test their own binary.
 test: deps-test layers
-	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(TEST_BIN)
+	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(TEST_BIN) firmware
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 
 # -Wno-restrict: at -O1 with the sanitizers, gcc 12 inlines snprintf into
@@ -97,3 +98,10 @@ layers:
 
 clean:
 	rm -rf build build-asan build-fuzz mountlab
+
+# --- firmware (issue 18) -------------------------------------------------------
+include firmware/firmware.mk
+# the firmware's host-side unit tests build its pure parts with the host compiler
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: FW_HOST_SRC = firmware/fw.c firmware/plant.c
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: firmware/fw.c firmware/plant.c firmware/fw.h firmware/plant.h
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: HELPER_OBJ += $(FW_HOST_SRC)

@@ -140,7 +140,7 @@ static void drive_off(fw *f) { f->bias = f->osc = f->amp = 0; }
 
 static void controller_reset(fw *f)
 {
-    memset(f->st, 0, sizeof f->st);
+    memset(f->sos_st, 0, sizeof f->sos_st);
     f->u_hold = 0;
 }
 
@@ -399,7 +399,7 @@ static float sos_run(fw *f, float x)
 {
     float y = x * f->gain;
     for (int k = 0; k < f->nsec; k++) {
-        float *s = f->st[k], in = y;
+        float *s = f->sos_st[k], in = y;
         y = f->b[k][0] * in + s[0];
         s[0] = f->b[k][1] * in - f->a[k][1] * y + s[1];
         s[1] = f->b[k][2] * in - f->a[k][2] * y;

@@ -118,7 +118,7 @@ typedef struct fw {
     int streaming;
     /* controller, DF2T in float */
     uint8_t nsec;
-    float gain, b[PROTO_SOS_MAX][3], a[PROTO_SOS_MAX][3], st[PROTO_SOS_MAX][2];
+    float gain, b[PROTO_SOS_MAX][3], a[PROTO_SOS_MAX][3], sos_st[PROTO_SOS_MAX][2];
     float u_hold;
     /* tare: running means of displacement and force counts (Q8), offsets */
     int32_t avg_q8[2];

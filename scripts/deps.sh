@@ -1,7 +1,7 @@
 #!/bin/sh
 # deps.sh - make sure the Debian packages a make target needs are installed.
 #
-#   scripts/deps.sh build|test|bench|fuzz
+#   scripts/deps.sh build|test|bench|fuzz|firmware
 #
 # Checks each package with dpkg-query and installs only what is missing, with
 # apt-get (through sudo when not root).  Says what it is doing and why, and
@@ -10,7 +10,9 @@
 set -eu
 
 build="gcc make pkg-config libc6-dev libgsl-dev libserialport-dev libsqlite3-dev libncurses-dev"
-test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev"
+# firmware/: the ARM toolchain, its C library and the emulator (issue 18)
+firmware="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
+test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev $firmware"
 bench="$build python3 python3-numpy python3-scipy tmux"
 fuzz="$build clang libclang-rt-14-dev"
 
@@ -19,7 +21,8 @@ build) want=$build ;;
 test) want=$test ;;
 bench) want=$bench ;;
 fuzz) want=$fuzz ;;
-*) echo "deps.sh: unknown set '$1' (build, test, bench, fuzz)" >&2; exit 2 ;;
+firmware) want=$firmware ;;
+*) echo "deps.sh: unknown set '$1' (build, test, bench, fuzz, firmware)" >&2; exit 2 ;;
 esac
 
 missing=""

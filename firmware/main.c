@@ -1,0 +1,156 @@
+/*
+ * main.c - the firmware: power-on, the sampling interrupt, the main loop.
+ *
+ * The main loop only moves bytes: received ones into fw's decoder, the TX
+ * ring into the UART; it also refreshes the independent watchdog and shows
+ * the state on the LED.  Everything that decides runs in fw_sample(), in
+ * the sampling interrupt (firmware/fw.h).
+ *
+ * LED (docs/firmware.md): 1 Hz blink waiting for a console; on with short
+ * gaps while a console is connected; fast 5 Hz while streaming; two short
+ * flashes a second after the watchdog tripped; 10 Hz flicker when the
+ * crystal or the PLL failed at power-on.
+ */
+#include <string.h>
+
+#include "firmware/board.h"
+#include "firmware/fw.h"
+
+#ifdef BOARD_EMULATED
+#include <stdio.h>
+
+#include "firmware/analog_plant.h"
+#endif
+
+static fw the_fw;
+static uint32_t millis0;
+static int clock_failed;
+
+uint32_t board_on_sample(void)
+{
+    fw_in in;
+    fw_out out;
+    board_analog_read(&in);
+    uint64_t due = (uint64_t)(board_millis() - millis0) * the_fw.cfg.rate_hz / 1000u;
+    uint32_t behind = due > (uint64_t)the_fw.index + 1 ? (uint32_t)(due - the_fw.index - 1) : 0;
+    fw_sample(&the_fw, &in, &out, behind);
+    board_analog_write(&out);
+    return due > the_fw.index ? (uint32_t)(due - the_fw.index) : 0;
+}
+
+static void led_update(uint32_t ms)
+{
+    const fw *f = &the_fw;
+    int on;
+    if (clock_failed)
+        on = (ms / 50) & 1;
+    else if (f->tripped)
+        on = (ms % 1000) < 80 || ((ms % 1000) >= 200 && (ms % 1000) < 280);
+    else if (f->streaming)
+        on = (ms / 100) & 1;
+    else if (f->hello)
+        on = (ms % 1000) < 900;
+    else
+        on = (ms % 1000) < 500;
+    board_led(on);
+}
+
+#ifdef BOARD_EMULATED
+/* Virtual nanoseconds since board_init: with QEMU's -icount shift=0, one
+ * per instruction executed (firmware/bench.sh). */
+static uint64_t virtual_ns(void)
+{
+    for (;;) {
+        uint32_t m = board_millis();
+        uint32_t cvr = *(volatile uint32_t *)0xE000E018u, rvr = *(volatile uint32_t *)0xE000E014u;
+        if (board_millis() == m)
+            return (uint64_t)m * 1000000u + (uint64_t)(rvr - cvr) * 1000u / 168u;
+    }
+}
+
+static void feed(const proto_frame *fr)
+{
+    uint8_t w[PROTO_MAX_WIRE];
+    size_t n;
+    if (proto_encode(fr, w, sizeof w, &n) == PROTO_OK)
+        for (size_t i = 0; i < n; i++)
+            fw_rx_byte(&the_fw, w[i]);
+}
+
+/* The sampling work without the plant: a tuning test with a three-section
+ * controller, the shaker at 40 Hz, streaming, inputs from a fixed pattern. */
+static void bench(unsigned long n)
+{
+    uint16_t seq = 0;
+    proto_frame fr = {.id = PROTO_HELLO, .seq = seq++, .u.hello_version = PROTO_VERSION};
+    feed(&fr);
+    proto_cmd cmds[5] = {
+        {.id = PROTO_SET_TEST, .tag = 1, .u.test = 2},
+        {.id = PROTO_SET_SOS, .tag = 2},
+        {.id = PROTO_SET_SHAKER, .tag = 3, .u.value = 0.5},
+        {.id = PROTO_SET_FREQ, .tag = 4, .u.value = 40},
+        {.id = PROTO_STREAM, .tag = 5, .u.on = 1},
+    };
+    proto_sos *q = &cmds[1].u.sos;
+    q->nsec = 3;
+    q->gain = 0.01;
+    for (int k = 0; k < 3; k++) {
+        double b[3] = {0.2, 0.1, -0.05}, a[3] = {1, -1.6, 0.64};
+        memcpy(q->b[k], b, sizeof b);
+        memcpy(q->a[k], a, sizeof a);
+    }
+    fw_in in = {{0}, 0};
+    fw_out out;
+    for (int c = 0; c < 5; c++) {
+        fr = (proto_frame){.id = cmds[c].id, .seq = seq++};
+        fr.u.cmd = cmds[c];
+        feed(&fr);
+        fw_sample(&the_fw, &in, &out, 0);
+    }
+    uint32_t ndrain = 0;
+    uint64_t t0 = virtual_ns();
+    for (unsigned long k = 0; k < n; k++) {
+        in.ch[0] = (int16_t)(8192 + (k & 255));
+        in.ch[1] = (int16_t)((k * 37) & 4095);
+        in.ch[2] = (int16_t)(-(int)(k & 1023));
+        in.ch[3] = (int16_t)(k & 511);
+        fw_sample(&the_fw, &in, &out, 0);
+        uint32_t m;
+        fw_tx_peek(&the_fw, &m);
+        fw_tx_take(&the_fw, m); /* no UART: the bytes are made, then discarded */
+        ndrain += m;
+    }
+    uint64_t t1 = virtual_ns();
+    char line[160];
+    snprintf(line, sizeof line, "fw_bench samples %lu ns %lu bytes %lu frames %lu\n", n,
+             (unsigned long)(t1 - t0), (unsigned long)ndrain, (unsigned long)the_fw.st.frames_tx);
+    analog_plant_say(line);
+    analog_plant_exit(0);
+}
+#endif
+
+int main(void)
+{
+    clock_failed = board_init() != 0;
+    fw_config cfg;
+    memset(&cfg, 0, sizeof cfg);
+    cfg.rate_hz = board_rate_hz();
+    board_scale(cfg.scale);
+    strncpy(cfg.fw_name, board_name(), PROTO_FW_LEN - 1);
+    fw_init(&the_fw, &cfg);
+#ifdef BOARD_EMULATED
+    if (analog_plant_bench())
+        bench(analog_plant_bench());
+#endif
+    millis0 = board_millis();
+    board_sampling_start(cfg.rate_hz);
+    for (;;) {
+        int c;
+        while ((c = board_uart_getc()) >= 0)
+            fw_rx_byte(&the_fw, (uint8_t)c);
+        board_uart_kick(&the_fw);
+        board_kick_watchdog();
+        led_update(board_millis());
+        board_idle();
+    }
+}
