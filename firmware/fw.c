@@ -189,7 +189,11 @@ static verdict apply_sos(fw *f, const proto_sos *q)
 /* Check and apply one command (double: the console's value, bit-exact). */
 static verdict apply(fw *f, const proto_cmd *c)
 {
-    const double v = c->u.value, bias = f->bias, osc = f->osc;
+    /* the interlocks judge the value the firmware will run: rounded to float */
+    double v = c->u.value;
+    if (isfinite(v) && fabs(v) < 1e30)
+        v = (double)(float)v;
+    const double bias = f->bias, osc = f->osc;
     const double coil = f->desc.coil_limit_a, gap = f->desc.gap_current_a;
     switch (c->id) {
     case PROTO_SET_TEST:
