@@ -160,20 +160,26 @@ static void clock_advance(void)
     ns_last = c;
 }
 
+/* One tick a millisecond makes the samples due by then (rate/1000 of
+ * them): the same record as one interrupt per sample, at a fifth of the
+ * host's timer wake-ups, which is what decides whether a loaded host keeps
+ * QEMU in real time. */
 void board_sampling_start(uint32_t rate_hz)
 {
+    (void)rate_hz;
     SHPR3 = (SHPR3 & 0x00FFFFFFu) | (0x80u << 24); /* sampling: TIM2's priority */
-    SYST_RVR = (CORE_HZ + rate_hz / 2) / rate_hz - 1u;
+    SYST_RVR = CORE_HZ / 1000u - 1u;
     SYST_CVR = 0;
     SYST_CSR = 7u;
 }
 
-/* A tick the host delivered late is made up at once, up to 40 samples a
- * tick; beyond that the firmware's OVERRUN rule skips ahead. */
+/* Every sample due is made at once, up to 400 a tick (a tick the host
+ * delivered late is made up); beyond that the firmware's OVERRUN rule
+ * skips ahead. */
 void SysTick_Handler(void)
 {
     clock_advance();
-    for (int k = 0; k < 40 && board_on_sample() > 0; k++)
+    for (int k = 0; k < 400 && board_on_sample() > 0; k++)
         ;
     /* QEMU's transmitter is synchronous: drain here too, so a burst of
      * made-up samples cannot starve the main loop's draining into a full ring */
@@ -183,10 +189,11 @@ void SysTick_Handler(void)
 
 void TIM2_IRQHandler(void) {}
 
+/* As of the last tick: every register access costs the emulator a lock
+ * handover, so the clock is read once a tick, not once a sample. */
 uint32_t board_millis(void)
 {
     __asm__ volatile("cpsid i" ::: "memory");
-    clock_advance();
     uint32_t ms = (uint32_t)(ns_total / 1000000u);
     __asm__ volatile("cpsie i" ::: "memory");
     return ms;
@@ -234,9 +241,10 @@ void board_uart_kick(fw *f)
     const uint8_t *p = fw_tx_peek(f, &n);
 #ifdef BOARD_EMULATED
     /* QEMU 7.2's stm32f2xx_usart raises no TXE interrupt (only RXNE), but
-     * its transmitter is synchronous and TXE reads as set: drain by polling
-     * until TXE drops or the ring is empty. */
-    while (n && (USART2->SR & USART_SR_TXE)) {
+     * its transmitter is synchronous: DR is free again the moment it is
+     * written (TXE always reads 1, so SR is not polled: each register access
+     * costs the emulator a lock handover) */
+    while (n) {
         USART2->DR = *p;
         fw_tx_take(f, 1);
         p = fw_tx_peek(f, &n);

@@ -446,6 +446,10 @@ static void clamp_check(fw *f, float want, float *i)
 void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind)
 {
     overrun(f, behind);
+    /* a sample made up after a stall of our own (more than 10 ms behind) is
+     * no time in which the console could have been heard */
+    if (behind > f->cfg.rate_hz / 100u)
+        f->last_heard++;
     for (int k = 0; k < FW_MAILBOX; k++) {
         uint32_t r = f->mail_r;
         if (r == LOAD(&f->mail_w))

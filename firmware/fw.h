@@ -152,7 +152,8 @@ void fw_rx_byte(fw *f, uint8_t byte);
 /* Sampling interrupt: one sample.  in is what the ADC read for this sample
  * period; *out gets the drive to hold until the next.  behind: samples the
  * caller's real-time clock says are already due beyond this one (0 when on
- * time); beyond FW_LAG_MAX_S the index skips ahead and OVERRUN is raised. */
+ * time); beyond FW_LAG_MAX_S the index skips ahead and OVERRUN is raised.
+ * Samples made up more than 10 ms late do not count as console silence. */
 void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind);
 
 /* Transmitter: the bytes waiting, contiguous, (*n of them, 0 when empty). */
