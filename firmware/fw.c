@@ -287,7 +287,9 @@ static void handle_command(fw *f, const proto_cmd *c)
     }
     int was_osc = c->id == PROTO_SET_FREQ && c->u.value == 0 && f->freq != 0;
     verdict r = apply(f, c);
-    proto_ack a = {c->tag, c->id, (uint8_t)r.st, f->index, r.limit};
+    /* the drive made at this sample is held until the next, whose readings
+     * are the first to show it (the converters read what the last period did) */
+    proto_ack a = {c->tag, c->id, (uint8_t)r.st, f->index + 1, r.limit};
     if (r.st == PROTO_ST_OK)
         a.detail = was_osc ? suspended(f) : 0;
     f->have_last = 1;

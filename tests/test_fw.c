@@ -384,7 +384,8 @@ static void test_stream_tare_and_ack_index(void **st)
     send_cmd(b, PROTO_STREAM, 2, 1);
     uint32_t want = b->f.index;
     run(b, 1);
-    assert_int_equal(ack_for(b, 2)->sample_index, want);
+    /* the first sample whose readings follow the command: the next one */
+    assert_int_equal(ack_for(b, 2)->sample_index, want + 1);
     /* read the samples directly off the ring */
     proto_decoder d;
     proto_decoder_init(&d);
