@@ -133,6 +133,7 @@ void board_analog_init(uint32_t rate_hz)
     rng_seed(&noise, 1); /* the virtual rig's default seed */
     parse_options(&eff);
     plant_init(&pl, &p, &eff, 1.0f / (float)rate_hz, (float)SWEEP_IL_COIL_A);
+    analog_plant_say("mountlab-qemu: options accepted\n"); /* qemu.sh waits for this line */
     memset(&held, 0, sizeof held);
 }
 

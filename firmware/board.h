@@ -52,6 +52,12 @@ void board_sampling_start(uint32_t rate_hz);
  * until none is due. */
 uint32_t board_on_sample(void);
 
+/* Called by a board that serves the link from its sampling tick (the
+ * emulated one, whose main loop a late host can starve) before the samples
+ * of each tick; defined by main.c.  The real board serves it from the main
+ * loop instead. */
+void board_on_tick(void);
+
 /* Milliseconds since board_init (SysTick). */
 uint32_t board_millis(void);
 

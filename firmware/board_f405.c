@@ -179,12 +179,10 @@ void board_sampling_start(uint32_t rate_hz)
 void SysTick_Handler(void)
 {
     clock_advance();
+    board_on_tick(); /* received bytes first: commands take effect this tick */
     for (int k = 0; k < 400 && board_on_sample() > 0; k++)
         ;
-    /* QEMU's transmitter is synchronous: drain here too, so a burst of
-     * made-up samples cannot starve the main loop's draining into a full ring */
-    if (tx_fw)
-        board_uart_kick(tx_fw);
+    board_on_tick(); /* and what the samples made goes out */
 }
 
 void TIM2_IRQHandler(void) {}

@@ -38,6 +38,24 @@ uint32_t board_on_sample(void)
     return due > the_fw.index ? (uint32_t)(due - the_fw.index) : 0;
 }
 
+/* Move the link's bytes: received ones into fw's decoder, the TX ring out. */
+static void serve_link(void)
+{
+    int c;
+    while ((c = board_uart_getc()) >= 0)
+        fw_rx_byte(&the_fw, (uint8_t)c);
+    board_uart_kick(&the_fw);
+}
+
+#ifdef BOARD_EMULATED
+/* The emulated board serves the link from its sampling tick: a host that
+ * descheduled QEMU makes the tick catch up in one long interrupt, which
+ * would starve a main loop of the commands that should stop it. */
+void board_on_tick(void) { serve_link(); }
+#else
+void board_on_tick(void) {}
+#endif
+
 static void led_update(uint32_t ms)
 {
     const fw *f = &the_fw;
@@ -145,10 +163,9 @@ int main(void)
     millis0 = board_millis();
     board_sampling_start(cfg.rate_hz);
     for (;;) {
-        int c;
-        while ((c = board_uart_getc()) >= 0)
-            fw_rx_byte(&the_fw, (uint8_t)c);
-        board_uart_kick(&the_fw);
+#ifndef BOARD_EMULATED
+        serve_link();
+#endif
         board_kick_watchdog();
         led_update(board_millis());
         board_idle();

@@ -33,10 +33,13 @@ trap 'finish 0' TERM INT HUP
 qemu-system-arm -M netduinoplus2 -display none -monitor none -serial null -serial pty \
     -semihosting-config enable=on,target=native,$semi $MOUNTLAB_QEMU_ARGS -kernel "$elf" >"$err" 2>&1 &
 pid=$!
+# the port once the firmware has accepted its options (it says so on the
+# semihosting console), so a refused option never shows a port
 port=""
 i=0
-while [ $i -lt 100 ] && [ -z "$port" ]; do
-    port=$(sed -n 's/.*char device redirected to \(\/dev\/pts\/[0-9]*\) (label serial1).*/\1/p' "$err")
+while [ $i -lt 200 ] && [ -z "$port" ]; do
+    grep -q 'mountlab-qemu: options accepted' "$err" &&
+        port=$(sed -n 's/.*char device redirected to \(\/dev\/pts\/[0-9]*\) (label serial1).*/\1/p' "$err")
     if [ -z "$port" ]; then
         kill -0 "$pid" 2>/dev/null || break
         sleep 0.05
@@ -46,14 +49,14 @@ done
 if [ -z "$port" ]; then
     wait "$pid" 2>/dev/null; rc=$?
     pid=""
-    grep -v 'char device redirected' "$err" >&2
+    grep -v -e 'char device redirected' "$err" >&2
     [ $rc -eq 0 ] && rc=1
     grep -q 'mountlab-qemu:' "$err" && rc=2
     finish $rc
 fi
 echo "port $port"
 # from here on, QEMU's own messages go to our stderr as they come
-tail -n +1 -f "$err" 2>/dev/null | grep --line-buffered -v 'char device redirected' >&2 &
+tail -n +1 -f "$err" 2>/dev/null | grep --line-buffered -v -e 'char device redirected' -e 'options accepted' >&2 &
 tailpid=$!
 wait "$pid"; rc=$?
 pid=""

@@ -1,0 +1,147 @@
+#!/bin/sh
+# e2e_firmware.sh - the STM32F405 firmware (issue 18) end to end: `make
+# firmware` builds both boards warning-free within flash and RAM; the
+# emulated board boots in qemu-system-arm (firmware/qemu.sh) and the
+# console, probe, run and diagnose work against it as against the virtual
+# rig; tests/fw_console.py checks the rig-side rules (power-on, watchdog,
+# interlocks, SET_FREQ 0, a hostile console).  Prints TAP-like lines.
+#
+# The emulated board runs in real time on a shared host: a sweep that the
+# host starved of CPU (the firmware reports OVERRUN, a command times out) is
+# run once more and the test says so; nothing here asserts a duration.
+M=${MOUNTLAB_BIN:-./mountlab}
+tmp=$(mktemp -d)
+qpid=""
+cleanup() { [ -n "$qpid" ] && kill "$qpid" 2>/dev/null && wait "$qpid" 2>/dev/null; rm -rf "$tmp"; }
+trap cleanup EXIT INT TERM
+n=0; fail=0
+ok() { n=$((n + 1)); echo "ok $n - $1"; }
+nok() { n=$((n + 1)); fail=1; echo "not ok $n - $1"; [ -n "$2" ] && printf '%s\n' "$2" | sed 's/^/#   /'; }
+check() { if eval "$2"; then ok "$1"; else nok "$1" "$3"; fi; }
+
+# 1. both boards build, warning-free (-Werror), within the budget
+out=$(make --no-print-directory firmware 2>&1); rc=$?
+sizes=$(echo "$out" | grep '^firmware: ')
+echo "$sizes" | sed 's/^/# /'
+check "make firmware builds both boards (-Wall -Wextra -Werror)" '[ $rc -eq 0 ] && [ "$(echo "$sizes" | grep -c " ok$")" -eq 2 ]' "$out"
+check "and drivers/proto.c compiled freestanding for the target" '[ -f build/firmware/qemu/proto.o ] && [ -f build/firmware/f405/proto.o ]'
+
+# start firmware/qemu.sh [ARGS]; sets $port and $qpid
+boot() {
+    stop
+    : >"$tmp/q.out"
+    firmware/qemu.sh "$@" >"$tmp/q.out" 2>"$tmp/q.err" &
+    qpid=$!
+    port=""; i=0
+    while [ $i -lt 100 ] && [ -z "$port" ]; do
+        [ "$(head -n 1 "$tmp/q.out" | wc -l)" -eq 1 ] && port=$(sed -n '1s/^port //p' "$tmp/q.out")
+        [ -z "$port" ] && sleep 0.1
+        i=$((i + 1))
+    done
+}
+stop() { [ -n "$qpid" ] && kill "$qpid" 2>/dev/null && wait "$qpid" 2>/dev/null; qpid=""; }
+console() { # SCENARIO: tests/fw_console.py's lines become ours
+    python3 tests/fw_console.py "$port" "$@" >"$tmp/c.out" 2>&1; crc=$?
+    while IFS= read -r line; do
+        case $line in
+        "ok "*) ok "$1: ${line#ok * - }" ;;
+        "not ok "*) nok "$1: ${line#not ok * - }" ;;
+        *) echo "# $line" ;;
+        esac
+    done <"$tmp/c.out"
+    [ $crc -eq 0 ] || [ -s "$tmp/c.out" ] || nok "$1: fw_console.py failed to run (exit $crc)"
+}
+rows() { awk '$1 ~ /^[0-9.]+$/ && NF == 8' "$1"; }
+resid_stats() { rows "$1" | awk '{ r = $8 < 0 ? -$8 : $8; if (r > m) m = r; if (r < 3) k++; n++ }
+                              END { printf "%d %d %g\n", n, k, m }'; }
+# run SCRIPT DB: mountlab run against the firmware, once more if the host starved QEMU
+run() {
+    "$M" --db "$2" --port "$port" run "$1" >"$tmp/out" 2>"$tmp/err"; rrc=$?
+    if [ $rrc -ne 0 ] && grep -q -e 'timed out' -e 'overrun' "$tmp/err"; then
+        echo "# the host starved QEMU (overrun or timeout): running $(basename "$1") once more"
+        grep -e 'overrun' -e 'timed out' "$tmp/err" | head -3 | sed 's/^/#   /'
+        "$M" --db "$2" --port "$port" run "$1" >"$tmp/out" 2>"$tmp/err"; rrc=$?
+    fi
+}
+
+# 2. boot: `port PATH` first, a tty; power-on safety on the fresh boot
+boot --seed 5
+check "qemu.sh prints 'port PATH' first, and PATH is a tty" '[ -n "$port" ] && [ -c "$port" ]' "$(cat "$tmp/q.out" "$tmp/q.err")"
+[ -n "$port" ] || { echo "# no emulator: the rest cannot run"; exit 1; }
+console poweron
+
+# 3. probe: zero loss at the advertised rate, measured on the host's clock too
+"$M" --port "$port" probe --seconds 2 --json >"$tmp/probe.json" 2>"$tmp/probe.err"; rc=$?
+echo "# $(cat "$tmp/probe.json")"
+adv=$(sed -n 's/.*"rig": {.*"rate_hz": \([0-9.]*\), "channels".*/\1/p' "$tmp/probe.json")
+check "probe exits 0 against the firmware" '[ $rc -eq 0 ]' "$(cat "$tmp/probe.err")"
+check "probe: the firmware names itself and advertises ${adv:-?} Hz (at least 5000)" \
+    'grep -q "\"firmware\": \"mountlab-qemu 1\"" "$tmp/probe.json" && [ "${adv%.*}" -ge 5000 ]'
+check "probe: no CRC errors, nothing dropped, no sample lost" \
+    'grep -q "\"crc_errors\": 0," "$tmp/probe.json" && grep -q "\"dropped\": 0," "$tmp/probe.json" && grep -q "\"samples_lost\": 0," "$tmp/probe.json"'
+
+# 4. a scripted stiffness and actuator sweep agrees with the model within its standard errors
+cat >"$tmp/nominal.txt" <<'EOF'
+set settle 0.2
+set dwell 0.2 4cycles
+set bias 1
+set amp 0.25
+sweep stiffness 8 80 4 log
+set osc 0.2
+sweep actuator 8 80 3
+EOF
+run "$tmp/nominal.txt" "$tmp/a.db"
+set -- $(resid_stats "$tmp/out")
+check "stiffness + actuator sweep: 7 steps, $2 within 3 standard errors of eqs. 4.23/4.24 (max $3)" \
+    '[ $rrc -eq 0 ] && [ "$1" -eq 7 ] && [ "$2" -ge 6 ] && awk -v m="$3" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
+
+# 5. a tuning sweep with an uploaded controller (second-order sections) matches eq. 4.18
+cat >"$tmp/tuning.txt" <<'EOF'
+set settle 0.2
+set dwell 0.2 4cycles
+set bias 1
+set amp 0.1
+set controller "0.002*(s+90)^2/(s*(s+240))"
+sweep tuning 5 60 4
+EOF
+run "$tmp/tuning.txt" "$tmp/a.db"
+set -- $(resid_stats "$tmp/out")
+check "tuning sweep with the controller uploaded: $1 steps, $2 within 3 standard errors of eq. 4.18 (max $3)" \
+    '[ $rrc -eq 0 ] && [ "$1" -eq 4 ] && [ "$2" -ge 3 ] && awk -v m="$3" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
+
+# 6. the rig-side rules through a console written from the protocol document
+console watchdog
+console interlocks
+console hostile 18
+"$M" --port "$port" probe --seconds 0.5 --json >"$tmp/p2.json" 2>&1; rc=$?
+check "after the hostile console, probe still passes" '[ $rc -eq 0 ]' "$(cat "$tmp/p2.json")"
+
+# 7. a hidden effect in the emulated plant is named by diagnose
+boot --seed 7 --effect eddy_lag:tau_e=0.002
+cat >"$tmp/diag.txt" <<'EOF'
+set settle 0.2
+set dwell 0.2 4cycles
+set bias 1
+set amp 0.25
+sweep stiffness 8 80 4 log
+set osc 0.2
+sweep actuator 8 60 5 log
+EOF
+run "$tmp/diag.txt" "$tmp/d.db"
+sid=$(sqlite3 "$tmp/d.db" 'SELECT max(id) FROM sessions' 2>/dev/null)
+j=$("$M" --db "$tmp/d.db" diagnose "${sid:-1}" --json 2>&1)
+echo "# $(echo "$j" | head -c 300)"
+named=$(echo "$j" | grep -o '"effects": \[[^]]*\]' | grep -o '"name": "[a-z_]*"' | sed 's/"name": "\(.*\)"/\1/' | tr '\n' ' ')
+check "hidden eddy_lag (tau_e 2 ms): the sweep runs ($rrc) and diagnose names it, alone ('$named')" \
+    '[ $rrc -eq 0 ] && [ "$named" = "eddy_lag " ]' "$(cat "$tmp/err")"
+lo=$(echo "$j" | sed -n 's/.*"ci95": {"tau_e": \[\([0-9.e-]*\), \([0-9.e-]*\)\]}.*/\1/p')
+hi=$(echo "$j" | sed -n 's/.*"ci95": {"tau_e": \[\([0-9.e-]*\), \([0-9.e-]*\)\]}.*/\2/p')
+check "and its 95% interval holds the true tau_e ($lo .. $hi)" \
+    'awk -v a="$lo" -v b="$hi" "BEGIN { exit !(a != \"\" && a <= 0.002 && b >= 0.002) }"'
+stop
+
+# 8. a bad option is refused by the firmware itself (exit 2, named)
+firmware/qemu.sh --effect no_such_effect >"$tmp/o" 2>"$tmp/e"; rc=$?
+check "qemu.sh refuses an unknown effect with exit 2, naming it" '[ $rc -eq 2 ] && grep -q no_such_effect "$tmp/e"' "$(cat "$tmp/o" "$tmp/e")"
+
+exit $fail
