@@ -72,7 +72,8 @@ void board_uart_kick(fw *f);
 /* Status LED on (1) or off (0). */
 void board_led(int on);
 
-/* Core cycle counter (DWT->CYCCNT; 0 where it is not implemented). */
+/* Core cycle counter: DWT->CYCCNT on the real board; under QEMU (no DWT)
+ * virtual nanoseconds, one per instruction with -icount shift=0. */
 uint32_t board_cycles(void);
 
 /* Refresh the independent watchdog (main loop). */

@@ -259,7 +259,9 @@ void board_led(int on) { GPIOC->BSRR = on ? 1u << 12 : 1u << (12 + 16); }
 uint32_t board_cycles(void)
 {
 #ifdef BOARD_EMULATED
-    return 0;
+    /* QEMU has no DWT; TIM2 counts virtual nanoseconds, which under
+     * `-icount shift=0` are instructions executed (firmware/bench.sh) */
+    return TIM2->CNT;
 #else
     return DWT_CYCCNT;
 #endif

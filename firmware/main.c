@@ -74,18 +74,6 @@ static void led_update(uint32_t ms)
 }
 
 #ifdef BOARD_EMULATED
-/* Virtual nanoseconds since board_init: with QEMU's -icount shift=0, one
- * per instruction executed (firmware/bench.sh). */
-static uint64_t virtual_ns(void)
-{
-    for (;;) {
-        uint32_t m = board_millis();
-        uint32_t cvr = *(volatile uint32_t *)0xE000E018u, rvr = *(volatile uint32_t *)0xE000E014u;
-        if (board_millis() == m)
-            return (uint64_t)m * 1000000u + (uint64_t)(rvr - cvr) * 1000u / 168u;
-    }
-}
-
 static void feed(const proto_frame *fr)
 {
     uint8_t w[PROTO_MAX_WIRE];
@@ -96,7 +84,9 @@ static void feed(const proto_frame *fr)
 }
 
 /* The sampling work without the plant: a tuning test with a three-section
- * controller, the shaker at 40 Hz, streaming, inputs from a fixed pattern. */
+ * controller, the shaker at 40 Hz, streaming (SAMPLES encoded into the TX
+ * ring), inputs from a fixed pattern.  Counts board_cycles() over n samples:
+ * with QEMU's -icount shift=0, instructions (firmware/bench.sh). */
 static void bench(unsigned long n)
 {
     uint16_t seq = 0;
@@ -126,7 +116,7 @@ static void bench(unsigned long n)
         fw_sample(&the_fw, &in, &out, 0);
     }
     uint32_t ndrain = 0;
-    uint64_t t0 = virtual_ns();
+    uint32_t t0 = board_cycles();
     for (unsigned long k = 0; k < n; k++) {
         in.ch[0] = (int16_t)(8192 + (k & 255));
         in.ch[1] = (int16_t)((k * 37) & 4095);
@@ -138,10 +128,10 @@ static void bench(unsigned long n)
         fw_tx_take(&the_fw, m); /* no UART: the bytes are made, then discarded */
         ndrain += m;
     }
-    uint64_t t1 = virtual_ns();
+    uint32_t t1 = board_cycles();
     char line[160];
-    snprintf(line, sizeof line, "fw_bench samples %lu ns %lu bytes %lu frames %lu\n", n,
-             (unsigned long)(t1 - t0), (unsigned long)ndrain, (unsigned long)the_fw.st.frames_tx);
+    snprintf(line, sizeof line, "fw_bench samples %lu counts %lu bytes %lu frames %lu\n", n,
+             (unsigned long)(uint32_t)(t1 - t0), (unsigned long)ndrain, (unsigned long)the_fw.st.frames_tx);
     analog_plant_say(line);
     analog_plant_exit(0);
 }
