@@ -12,7 +12,8 @@ set -eu
 build="gcc make pkg-config libc6-dev libgsl-dev libserialport-dev libsqlite3-dev libncurses-dev"
 # firmware/: the ARM toolchain, its C library and the emulator (issue 18)
 firmware="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
-test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev $firmware"
+# python3: tests/fw_console.py, the protocol-document console of e2e_firmware.sh
+test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev $firmware python3"
 bench="$build python3 python3-numpy python3-scipy tmux"
 fuzz="$build clang libclang-rt-14-dev"
 
