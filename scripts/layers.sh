@@ -17,5 +17,7 @@ breach drivers '#include *[<"](n?curses|ncursesw/|sqlite3)' 'includes curses or 
 breach ui '#include *[<"](sqlite3|libserialport|termios)' 'speaks SQL or serial directly'
 breach drivers '\b(printf|fprintf|puts|exit) *\(' 'prints or exits (only main and ui/ talk to the user)'
 breach db '\b(printf|fprintf|puts|exit) *\(' 'prints or exits (only main and ui/ talk to the user)'
+# firmware/ runs on a bare microcontroller: no OS, no host libraries
+breach firmware '#include *[<"](n?curses|ncursesw/|sqlite3|libserialport|termios|unistd|fcntl|pthread|poll|gsl/)' 'includes a host-only header'
 [ $bad -eq 0 ] && echo "layering: walls intact"
 exit $bad

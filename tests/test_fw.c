@@ -17,6 +17,7 @@
 
 #include "core/rng.h"
 #include "core/sweep.h"
+#include "drivers/rig.h"
 #include "firmware/fw.h"
 
 #define RATE 5000
@@ -117,6 +118,23 @@ static const proto_fault *last_fault(const bench *b, uint8_t code)
         if (b->got[i].id == PROTO_FAULT && b->got[i].u.fault.code == code)
             return &b->got[i].u.fault;
     return NULL;
+}
+
+/* One source of truth: the firmware's descriptor carries the virtual rig's
+ * limits (core/sweep.h's interlock table and the rig's plunger trip), so the
+ * console refuses exactly what both rigs refuse. */
+static void test_descriptor_limits_are_the_rigs(void **st)
+{
+    (void)st;
+    bench *b = bench_new();
+    const proto_desc *d = fw_desc(&b->f);
+    assert_true(d->coil_limit_a == RIG_COIL_A && d->gap_current_a == RIG_GAP_A);
+    assert_true(d->travel_mm == RIG_TRAVEL_MM && d->freq_max_hz == RIG_FREQ_MAX_HZ);
+    assert_true(d->plunger_travel_mm == RIG_PLUNGER_MM && FW_PLUNGER_MM == RIG_PLUNGER_MM);
+    assert_int_equal(d->version, PROTO_VERSION);
+    assert_int_equal(d->nchannels, 4);
+    assert_int_equal(d->max_batch, RIG_BATCH);
+    free(b);
 }
 
 /* Issue 14: before the first HELLO nothing moves and nothing streams:
@@ -454,6 +472,7 @@ static void test_hostile_console_never_drives_outside_limits(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_descriptor_limits_are_the_rigs),
         cmocka_unit_test(test_power_on_is_safe),
         cmocka_unit_test(test_watchdog_armed_from_boot),
         cmocka_unit_test(test_watchdog_zeroes_coil),
