@@ -91,9 +91,11 @@ set osc 0.2
 sweep actuator 8 80 3
 EOF
 run "$tmp/nominal.txt" "$tmp/a.db"
-set -- $(resid_stats "$tmp/out")
-check "stiffness + actuator sweep: 7 steps, $2 within 3 standard errors of eqs. 4.23/4.24 (max $3)" \
-    '[ $rrc -eq 0 ] && [ "$1" -eq 7 ] && [ "$2" -ge 6 ] && awk -v m="$3" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
+read -r steps within maxr <<EOF2
+$(resid_stats "$tmp/out")
+EOF2
+check "stiffness + actuator sweep: $steps steps, $within within 3 standard errors of eqs. 4.23/4.24 (max $maxr)" \
+    '[ $rrc -eq 0 ] && [ "$steps" -eq 7 ] && [ "$within" -ge 6 ] && awk -v m="$maxr" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
 
 # 5. a tuning sweep with an uploaded controller (second-order sections) matches eq. 4.18
 cat >"$tmp/tuning.txt" <<'EOF'
@@ -105,9 +107,11 @@ set controller "0.002*(s+90)^2/(s*(s+240))"
 sweep tuning 5 60 4
 EOF
 run "$tmp/tuning.txt" "$tmp/a.db"
-set -- $(resid_stats "$tmp/out")
-check "tuning sweep with the controller uploaded: $1 steps, $2 within 3 standard errors of eq. 4.18 (max $3)" \
-    '[ $rrc -eq 0 ] && [ "$1" -eq 4 ] && [ "$2" -ge 3 ] && awk -v m="$3" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
+read -r steps within maxr <<EOF2
+$(resid_stats "$tmp/out")
+EOF2
+check "tuning sweep with the controller uploaded: $steps steps, $within within 3 standard errors of eq. 4.18 (max $maxr)" \
+    '[ $rrc -eq 0 ] && [ "$steps" -eq 4 ] && [ "$within" -ge 3 ] && awk -v m="$maxr" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
 
 # 6. the rig-side rules through a console written from the protocol document
 console watchdog
