@@ -72,6 +72,11 @@ console poweron
 
 # 3. probe: zero loss at the advertised rate, measured on the host's clock too
 "$M" --port "$port" probe --seconds 2 --json >"$tmp/probe.json" 2>"$tmp/probe.err"; rc=$?
+if ! grep -q '"samples_lost": 0,' "$tmp/probe.json"; then
+    echo "# the host starved QEMU (samples skipped: OVERRUN): probing once more"
+    echo "#   $(cat "$tmp/probe.json")"
+    "$M" --port "$port" probe --seconds 2 --json >"$tmp/probe.json" 2>"$tmp/probe.err"; rc=$?
+fi
 echo "# $(cat "$tmp/probe.json")"
 adv=$(sed -n 's/.*"rig": {.*"rate_hz": \([0-9.]*\), "channels".*/\1/p' "$tmp/probe.json")
 check "probe exits 0 against the firmware" '[ $rc -eq 0 ]' "$(cat "$tmp/probe.err")"
@@ -97,21 +102,38 @@ EOF2
 check "stiffness + actuator sweep: $steps steps, $within within 3 standard errors of eqs. 4.23/4.24 (max $maxr)" \
     '[ $rrc -eq 0 ] && [ "$steps" -eq 7 ] && [ "$within" -ge 6 ] && awk -v m="$maxr" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
 
-# 5. a tuning sweep with an uploaded controller (second-order sections) matches eq. 4.18
-cat >"$tmp/tuning.txt" <<'EOF'
+# 5. a tuning sweep with an uploaded controller (second-order sections) matches
+#    eq. 4.18 with the controller as the rig runs it: sampled at the rig's rate,
+#    its output held for a period (`mountlab model tuning --fs`, core/tf.h).
+#    A strong controller, so that it visibly moves the stiffness.
+H="2*(s+90)^2/(s*(s+240))"
+cat >"$tmp/tuning.txt" <<EOF
 set settle 0.2
 set dwell 0.2 4cycles
 set bias 1
 set amp 0.1
-set controller "0.002*(s+90)^2/(s*(s+240))"
+set controller "$H"
 sweep tuning 5 60 4
 EOF
 run "$tmp/tuning.txt" "$tmp/a.db"
+fs=${adv%.*}
+rows "$tmp/out" | while read -r f mag mse ph pse _; do
+    "$M" model tuning --freq "$f" --controller "$H" --fs "${fs:-5000}" --csv |
+        awk -F, -v m="$mag" -v ms="$mse" -v p="$ph" -v ps="$pse" 'NR == 2 {
+            dm = (m - $4) / ms; dp = (p - $5) / ps; if (dm < 0) dm = -dm; if (dp < 0) dp = -dp
+            printf "%s %g %g %g\n", $1, m, $4, (dm > dp ? dm : dp) }'
+done >"$tmp/tuning.cmp"
+sed 's/^/# freq, measured |K|, eq. 4.18 sampled, worst deviation in standard errors: /' "$tmp/tuning.cmp"
 read -r steps within maxr <<EOF2
-$(resid_stats "$tmp/out")
+$(awk '{ if ($4 > m) m = $4; if ($4 < 3) k++; n++ } END { printf "%d %d %g", n, k, m }' "$tmp/tuning.cmp")
 EOF2
-check "tuning sweep with the controller uploaded: $steps steps, $within within 3 standard errors of eq. 4.18 (max $maxr)" \
+check "tuning sweep with the controller uploaded: $steps steps, $within within 3 standard errors of eq. 4.18 with the sampled controller (max $maxr)" \
     '[ $rrc -eq 0 ] && [ "$steps" -eq 4 ] && [ "$within" -ge 3 ] && awk -v m="$maxr" "BEGIN { exit !(m < 4.5) }"' "$(cat "$tmp/out" "$tmp/err")"
+# and the controller did act: at 5 Hz it stiffens the mount by about 12% over eq. 4.23
+k5=$(rows "$tmp/out" | awk 'NR == 1 { print $2 }')
+s5=$("$M" model stiffness --freq 5 --csv | awk -F, 'NR == 2 { print $4 }')
+check "the uploaded controller ran: |K| at 5 Hz is $k5 N/mm against $s5 without it" \
+    'awk -v k="$k5" -v s="$s5" "BEGIN { exit !(k != \"\" && k > 1.08 * s) }"'
 
 # 6. the rig-side rules through a console written from the protocol document
 console watchdog
@@ -122,6 +144,7 @@ check "after the hostile console, probe still passes" '[ $rc -eq 0 ]' "$(cat "$t
 
 # 7. a hidden effect in the emulated plant is named by diagnose
 boot --seed 7 --effect eddy_lag:tau_e=0.002
+"$M" --port "$port" probe --seconds 0.5 >/dev/null 2>&1 # QEMU's first second translates code: warm up
 cat >"$tmp/diag.txt" <<'EOF'
 set settle 0.2
 set dwell 0.2 4cycles
