@@ -14,9 +14,10 @@ tmp=$(mktemp -d)
 qpid=""
 cleanup() { [ -n "$qpid" ] && kill "$qpid" 2>/dev/null && wait "$qpid" 2>/dev/null; rm -rf "$tmp"; }
 trap cleanup EXIT INT TERM
-n=0; fail=0
+n=0; fail=0; failed=""
 ok() { n=$((n + 1)); echo "ok $n - $1"; }
-nok() { n=$((n + 1)); fail=1; echo "not ok $n - $1"; [ -n "$2" ] && printf '%s\n' "$2" | sed 's/^/#   /'; }
+nok() { n=$((n + 1)); fail=1; failed="$failed
+not ok $n - $1"; echo "not ok $n - $1"; [ -n "$2" ] && printf '%s\n' "$2" | sed 's/^/#   /'; }
 check() { if eval "$2"; then ok "$1"; else nok "$1" "$3"; fi; }
 
 # 1. both boards build, warning-free (-Werror), within the budget
@@ -54,14 +55,17 @@ console() { # SCENARIO: tests/fw_console.py's lines become ours
 rows() { awk '$1 ~ /^[0-9.]+$/ && NF == 8' "$1"; }
 resid_stats() { rows "$1" | awk '{ r = $8 < 0 ? -$8 : $8; if (r > m) m = r; if (r < 3) k++; n++ }
                               END { printf "%d %d %g\n", n, k, m }'; }
-# run SCRIPT DB: mountlab run against the firmware, once more if the host starved QEMU
+# run SCRIPT DB: mountlab run against the firmware; up to twice more if the
+# host starved QEMU (the firmware said OVERRUN, or a command timed out)
 run() {
-    "$M" --db "$2" --port "$port" run "$1" >"$tmp/out" 2>"$tmp/err"; rrc=$?
-    if [ $rrc -ne 0 ] && grep -q -e 'timed out' -e 'overrun' "$tmp/err"; then
+    tries=0
+    while :; do
+        "$M" --db "$2" --port "$port" run "$1" >"$tmp/out" 2>"$tmp/err"; rrc=$?
+        [ $rrc -ne 0 ] && [ $tries -lt 2 ] && grep -q -e 'timed out' -e 'overrun' "$tmp/err" || break
+        tries=$((tries + 1))
         echo "# the host starved QEMU (overrun or timeout): running $(basename "$1") once more"
         grep -e 'overrun' -e 'timed out' "$tmp/err" | head -3 | sed 's/^/#   /'
-        "$M" --db "$2" --port "$port" run "$1" >"$tmp/out" 2>"$tmp/err"; rrc=$?
-    fi
+    done
 }
 
 # 2. boot: `port PATH` first, a tty; power-on safety on the fresh boot
@@ -72,11 +76,12 @@ console poweron
 
 # 3. probe: zero loss at the advertised rate, measured on the host's clock too
 "$M" --port "$port" probe --seconds 2 --json >"$tmp/probe.json" 2>"$tmp/probe.err"; rc=$?
-if ! grep -q '"samples_lost": 0,' "$tmp/probe.json"; then
+for _ in 1 2; do
+    grep -q '"samples_lost": 0,' "$tmp/probe.json" && break
     echo "# the host starved QEMU (samples skipped: OVERRUN): probing once more"
     echo "#   $(cat "$tmp/probe.json")"
     "$M" --port "$port" probe --seconds 2 --json >"$tmp/probe.json" 2>"$tmp/probe.err"; rc=$?
-fi
+done
 echo "# $(cat "$tmp/probe.json")"
 adv=$(sed -n 's/.*"rig": {.*"rate_hz": \([0-9.]*\), "channels".*/\1/p' "$tmp/probe.json")
 check "probe exits 0 against the firmware" '[ $rc -eq 0 ]' "$(cat "$tmp/probe.err")"
@@ -171,4 +176,6 @@ stop
 firmware/qemu.sh --effect no_such_effect >"$tmp/o" 2>"$tmp/e"; rc=$?
 check "qemu.sh refuses an unknown effect with exit 2, naming it" '[ $rc -eq 2 ] && grep -q no_such_effect "$tmp/e"' "$(cat "$tmp/o" "$tmp/e")"
 
+# the failures again, last, where a runner that shows only the tail sees them
+[ -n "$failed" ] && printf '# failed:%s\n' "$failed"
 exit $fail
