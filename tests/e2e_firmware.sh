@@ -8,7 +8,7 @@
 #
 # The emulated board runs in real time on a shared host: a sweep that the
 # host starved of CPU (the firmware reports OVERRUN, a command times out) is
-# run once more and the test says so; nothing here asserts a duration.
+# run again, at most twice, and the test says so; nothing here asserts a duration.
 M=${MOUNTLAB_BIN:-./mountlab}
 tmp=$(mktemp -d)
 qpid=""
