@@ -44,7 +44,7 @@ ml_status records_store_diagnosis(store *st, int64_t session, const diag_report 
 }
 
 ml_status records_store_identification(store *st, int64_t session, int64_t parent, const mount_params *p,
-                                       char *(*report)(long long model_id, void *arg), void *arg,
+                                       char *(*report)(long long model_id, void *arg, ml_err *e), void *arg,
                                        int64_t *model_id, char **json, ml_err *e)
 {
     *model_id = 0;
@@ -54,8 +54,8 @@ ml_status records_store_identification(store *st, int64_t session, int64_t paren
     if (s != ML_OK)
         return s;
     s = store_add_model(st, parent, p, &none, "identify", session, model_id, e);
-    if (s == ML_OK && !(*json = report((long long)*model_id, arg)))
-        s = ml_err_set(e, ML_ENOMEM, "identify: cannot format the report");
+    if (s == ML_OK && !(*json = report((long long)*model_id, arg, e)))
+        s = e && e->code != ML_OK ? e->code : ML_ENOMEM;
     if (s == ML_OK)
         s = store_add_report(st, session, "identify", *json, e);
     s = finish(st, s, e);

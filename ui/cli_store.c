@@ -1,6 +1,6 @@
 /*
  * cli_store.c - `import`, `export` and `sessions`: raw CSV in and out of the
- * session store (../shared/spec/cli.md, ../shared/spec/raw-csv.md).
+ * session store (docs/cli.md, docs/raw-csv.md).
  *
  *     mountlab import FILE [--json] [--operator NAME] [--note TEXT]
  *     mountlab export SESSION --csv FILE
@@ -130,11 +130,10 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         else if ((argv[i][0] != '-' || strcmp(argv[i], "-") == 0) && !file)
             file = argv[i];
         else
-            return cli_usage("import", "unexpected argument '%s' (usage: import FILE [--json] "
-                                       "[--operator NAME] [--note TEXT])", argv[i]);
+            return cli_usage("import", "unexpected argument '%s'", argv[i]);
     }
     if (!file)
-        return cli_usage("import", "which file? (usage: import FILE [--json])");
+        return cli_usage("import", "which file?");
     ml_err e = {0};
     dataset *d = NULL;
     if (read_csv(file, &d, &e) != ML_OK)
@@ -158,14 +157,26 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         return cli_fail(&e);
     }
     size_t steps = ds_count_steps(d), samples = ds_count_samples(d);
-    if (json)
-        printf("{\"session\": %lld, \"runs\": %zu, \"steps\": %zu, \"samples\": %zu}\n",
-               (long long)sid, d->nruns, steps, samples);
-    else
+    int status = 0;
+    if (json) {
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        json_open_object(&w);
+        json_member_int(&w, "session", sid);
+        json_write_key(&w, "runs");
+        json_write_uint(&w, d->nruns);
+        json_write_key(&w, "steps");
+        json_write_uint(&w, steps);
+        json_write_key(&w, "samples");
+        json_write_uint(&w, samples);
+        json_close_object(&w);
+        status = cli_print_json(&w);
+    } else {
         printf("imported %s as session %lld: %zu runs, %zu steps, %zu samples\n", file,
                (long long)sid, d->nruns, steps, samples);
+    }
     ds_free(d);
-    return 0;
+    return status;
 }
 
 /* Write d to path through a temporary file renamed into place. */
@@ -206,7 +217,7 @@ int cli_export(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage("export", "unexpected argument '%s' (usage: export SESSION --csv FILE)",
+            return cli_usage("export", "unexpected argument '%s'",
                              argv[i]);
     }
     char *end = NULL;
@@ -214,7 +225,7 @@ int cli_export(cli_ctx *c, int argc, char **argv)
     if (!sess || !*sess || *end || sid < 1)
         return cli_usage("export", "SESSION must be a session number (see `mountlab sessions`)");
     if (!file)
-        return cli_usage("export", "where to? (usage: export SESSION --csv FILE)");
+        return cli_usage("export", "where to? (--csv FILE)");
     ml_err e = {0};
     store *st;
     if (open_store(c, &st, &e) != 0)
@@ -269,9 +280,7 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         }
         if (!v || (strcmp(a, "--operator") && strcmp(a, "--test") && strcmp(a, "--search") &&
                    strcmp(a, "--since") && strcmp(a, "--until")))
-            return cli_usage("sessions", "unexpected argument '%s' (usage: sessions [--json] "
-                                         "[--operator NAME] [--test TEST] [--search TEXT] "
-                                         "[--since DATE] [--until DATE])", a);
+            return cli_usage("sessions", "unexpected argument '%s'", a);
         i++;
         if (strcmp(a, "--operator") == 0)
             f.operator_ = v;
@@ -302,18 +311,23 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
     store_close(st);
     if (s != ML_OK)
         return cli_fail(&e);
+    int status = 0;
     if (json) {
-        printf("[");
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        json_open_array(&w);
+        json_set_separator(&w, ",\n "); /* one session a line */
         for (size_t i = 0; i < n; i++) {
-            printf("%s{\"session\": %lld, \"started\": ", i ? ",\n " : "", (long long)ls[i].id);
-            cli_json_str(stdout, ls[i].started_iso);
-            printf(", \"operator\": ");
-            cli_json_str(stdout, ls[i].operator_);
-            printf(", \"runs\": %d, \"note\": ", ls[i].nruns);
-            cli_json_str(stdout, ls[i].note);
-            printf("}");
+            json_open_object(&w);
+            json_member_int(&w, "session", ls[i].id);
+            json_member_str(&w, "started", ls[i].started_iso);
+            json_member_str(&w, "operator", ls[i].operator_);
+            json_member_int(&w, "runs", ls[i].nruns);
+            json_member_str(&w, "note", ls[i].note);
+            json_close_object(&w);
         }
-        printf("]\n");
+        json_close_array(&w);
+        status = cli_print_json(&w);
     } else {
         printf("%7s  %-20s  %-12s %4s %5s %9s  %-20s %s\n", "session", "started (UTC)", "operator",
                "runs", "steps", "samples", "tests", "note");
@@ -329,5 +343,5 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         }
     }
     free(ls);
-    return 0;
+    return status;
 }
