@@ -21,6 +21,7 @@
 
 #include <poll.h>
 
+#include "app/shell.h"
 #include "core/dataset.h"
 #include "core/diagnose.h"
 #include "core/identify.h"
@@ -439,6 +440,59 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
 }
 
 
+/* --- the loop ------------------------------------------------------------------ */
+
+/* The shell's longest loop iteration, ms, while a stiffness sweep records
+ * from the virtual rig at 10 kS/s into a real store and a note is added
+ * every 20th turn (the console's `n`, through shell_add_note): each turn
+ * is the console's, one shell_poll with a 1 ms wait plus the note, so a
+ * turn that waited on a commit would show here.  The target is < 20 ms
+ * (issue 13). */
+static ml_status bench_loop(bench_ctx *c, double *out, ml_err *e)
+{
+    char path[4200], side[4300];
+    snprintf(path, sizeof path, "%s/loop-bench.db", c->dir);
+    remove(path);
+    shell_opts o = shell_opts_default();
+    o.port = "sim";
+    o.db_path = path;
+    o.operator_name = "bench";
+    shell *sh = shell_new(&o, e);
+    if (!sh)
+        return failed(e);
+    ml_status s = shell_command(sh, "set amp 0.5", e);
+    for (int i = 0; s == ML_OK && i < 200 && shell_busy(sh); i++)
+        shell_poll(sh, 20, NULL, 0, NULL);
+    if (s == ML_OK)
+        s = shell_command(sh, c->quick ? "sweep stiffness 20 40 2 log" : "sweep stiffness 10 80 8 log", e);
+    double worst = 0;
+    long turns = 0;
+    while (s == ML_OK && shell_busy(sh)) {
+        double t0 = now_s();
+        shell_poll(sh, 1, NULL, 0, NULL);
+        if (++turns % 20 == 0) {
+            char note[64];
+            snprintf(note, sizeof note, "bench note %ld", turns / 20);
+            s = shell_add_note(sh, 0, note, e);
+        }
+        double dt = now_s() - t0;
+        if (dt > worst)
+            worst = dt;
+    }
+    if (s == ML_OK)
+        s = shell_program_status(sh, e);
+    shell_free(sh);
+    remove(path);
+    snprintf(side, sizeof side, "%s-wal", path);
+    remove(side);
+    snprintf(side, sizeof side, "%s-shm", path);
+    remove(side);
+    if (s != ML_OK)
+        return failed(e);
+    out[0] = worst * 1e3;
+    return ML_OK;
+}
+
 /* --- inputs ----------------------------------------------------------------- */
 
 ml_status bench_write_inputs(bench_ctx *c, ml_err *e)
@@ -507,5 +561,6 @@ const bench_desc bench_table[] = {
     {{{"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live"},
       {"console_latency_ms", "ms", 0, "worst sample-to-screen delay in that run"}},
      2, bench_console},
+    {{{"loop_max_ms", "ms", 0, "the shell's longest loop turn, 10 kS/s recording, notes added"}}, 1, bench_loop},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];

@@ -23,8 +23,9 @@
 #include <cmocka.h>
 #include <sqlite3.h>
 
-#include "db/store.h"
 #include "app/shell.h"
+#include "core/diagnose.h"
+#include "db/store.h"
 
 static char dbpath[256];
 
@@ -467,6 +468,131 @@ static void test_refused_script(void **st)
     shell_free(sh);
 }
 
+/* Poll until the writer has answered `want` of the views' requests in all
+ * (a bounded number of turns); returns the answer record. */
+static shell_write wait_writes(shell *sh, unsigned long long want, int max_turns)
+{
+    shell_write w;
+    shell_get_write(sh, &w);
+    for (int i = 0; i < max_turns && w.done + w.failed < want; i++) {
+        shell_poll(sh, 20, NULL, 0, NULL);
+        shell_get_write(sh, &w);
+    }
+    return w;
+}
+
+static double mono_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* Scenario (issue 13): a note typed in the console is committed by the
+ * writer thread, not by the loop.  Structurally: while another connection
+ * holds the store's write lock, the loop keeps turning and every note is
+ * queued at once (a note written on the loop would wait on that lock for
+ * the store's busy timeout and fail); the writer commits them once the lock
+ * is gone, and answers each.  Then notes are added every 20th turn while a
+ * stiffness sweep records from the rig at 10 kS/s: all are stored, none
+ * disturbs the recording; the loop's longest turn is reported (the figure
+ * with a bound is `mountlab bench`'s loop_max_ms; nothing is timed here). */
+static void test_notes_off_the_loop(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    ml_err e = {0};
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    assert_true(ss.rate_hz == 10000);
+    sqlite3 *lock;
+    assert_int_equal(sqlite3_open(dbpath, &lock), SQLITE_OK);
+    sqlite3_busy_timeout(lock, 10000);
+    assert_int_equal(sqlite3_exec(lock, "BEGIN IMMEDIATE", NULL, NULL, NULL), SQLITE_OK);
+    for (int i = 0; i < 5; i++) {
+        char note[32];
+        snprintf(note, sizeof note, "locked note %d", i);
+        assert_int_equal(shell_add_note(sh, 0, note, &e), ML_OK);
+        shell_poll(sh, 10, NULL, 0, NULL);
+    }
+    shell_write w;
+    shell_get_write(sh, &w);
+    assert_int_equal(w.done, 0); /* nothing can be committed yet */
+    assert_int_equal(sqlite3_exec(lock, "COMMIT", NULL, NULL, NULL), SQLITE_OK);
+    sqlite3_close(lock);
+    w = wait_writes(sh, 5, 500);
+    assert_int_equal(w.done, 5);
+    assert_int_equal(w.kind, SHELL_WRITE_NOTE);
+    assert_int_equal(w.session, ss.session_id);
+
+    assert_int_equal(shell_command(sh, "set amp 0.5", &e), ML_OK);
+    run_until_idle(sh, 100);
+    assert_int_equal(shell_command(sh, "sweep stiffness 10 40 3 log", &e), ML_OK);
+    double worst = 0;
+    unsigned long long notes = 0;
+    for (long turn = 1; shell_busy(sh) && turn < 200000; turn++) {
+        double t0 = mono_s();
+        shell_poll(sh, 1, NULL, 0, NULL);
+        if (turn % 20 == 0) {
+            char note[32];
+            snprintf(note, sizeof note, "sweep note %ld", turn / 20);
+            assert_int_equal(shell_add_note(sh, 0, note, &e), ML_OK);
+            notes++;
+        }
+        worst = fmax(worst, mono_s() - t0);
+    }
+    assert_int_equal(shell_program_status(sh, NULL), ML_OK);
+    assert_int_equal(shell_result_count(sh), 3);
+    assert_true(notes > 10);
+    w = wait_writes(sh, 5 + notes, 500);
+    assert_int_equal(w.done, 5 + notes);
+    assert_int_equal(w.failed, 0);
+    print_message("loop_max_ms %.2f over a 10 kS/s sweep with %llu notes (not asserted)\n", worst * 1e3, notes);
+    long long sid = ss.session_id;
+    shell_free(sh);
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM events WHERE kind = 'note' AND session_id = ?1", sid),
+                     (int64_t)(5 + notes));
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                                    " WHERE runs.session_id = ?1 AND steps.t0 IS NOT NULL", sid), 3);
+}
+
+/* Scenario: adopting a diagnosis goes ui -> app -> db: the shell makes the
+ * extended model (core/diagnose), queues it, and once the writer has stored
+ * and adopted it predicts with it; the store's adopted model is it, with
+ * the model in force as parent.  Nothing to adopt is refused. */
+static void test_adopt_through_the_writer(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    ml_err e = {0};
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    long long before = -1;
+    shell_get_model(sh, NULL, NULL, &before);
+    diag_report r;
+    memset(&r, 0, sizeof r);
+    r.verdict = DIAG_NONE;
+    assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_EINVAL);
+    r.verdict = DIAG_REFIT;
+    r.p_before = r.p_after = params_nominal();
+    r.p_after.G_s *= 1.2;
+    r.eff_before = r.eff_after = effects_none();
+    assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_OK);
+    assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_EINVAL); /* one at a time */
+    shell_write w = wait_writes(sh, 1, 500);
+    assert_int_equal(w.kind, SHELL_WRITE_MODEL);
+    assert_int_equal(w.status, ML_OK);
+    assert_true(w.id > 0);
+    mount_params p;
+    long long id = 0;
+    shell_get_model(sh, &p, NULL, &id);
+    assert_int_equal(id, w.id);
+    assert_true(p.G_s == r.p_after.G_s);
+    shell_free(sh);
+    assert_int_equal(query1(dbpath, "SELECT id FROM models WHERE adopted = 1", 0), w.id);
+    assert_int_equal(query1(dbpath, "SELECT coalesce(parent_id, 0) FROM models WHERE id = ?1", w.id), before);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -477,6 +603,8 @@ int main(void)
         cmocka_unit_test(test_sigkill_mid_step),
         cmocka_unit_test(test_retake_one_copy),
         cmocka_unit_test(test_stop_mid_window),
+        cmocka_unit_test(test_notes_off_the_loop),
+        cmocka_unit_test(test_adopt_through_the_writer),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
