@@ -45,7 +45,7 @@ plant drivers/link.c '#include "app/recorder.h"' 'drivers/ includes something ot
 plant db/store.c '#include "drivers/proto.h"' 'db/ includes something other than core/' \
     "db/ including drivers/ fails"
 plant db/ingest.c '#include "ui/tui.h"' 'db/ includes something other than core/' "db/ including ui/ fails"
-plant app/shell.c '#include "ui/console.h"' 'app/ includes the ui' "app/ including ui/ fails"
+plant app/shell.c '#include "ui/console_state.h"' 'app/ includes the ui' "app/ including ui/ fails"
 plant ui/console_review.c 'static void f(store *st) { store_add_note(st, 1, "x", NULL); }' \
     'ui/ calls a store writer' "ui/ calling store_add_note fails"
 plant ui/cli_model.c 'static void g(store *st) { store_adopt_model(st, 1, NULL); }' \

@@ -57,7 +57,7 @@
 #include "app/shell.h"
 #include "ui/tui.h"
 #include "ui/views.h"
-#include "ui/console.h"
+#include "ui/console_state.h"
 
 /* ---- the key table: dispatch and help from one source ----------------- */
 
@@ -134,16 +134,6 @@ static double now_s(void)
     return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
 }
 
-void console_say(console *c, int role, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(c->msg, sizeof c->msg, fmt, ap);
-    va_end(ap);
-    c->msg_role = role;
-    c->dirty = 1;
-}
-
 /* Run one command line through the shell; a refusal is shown, not sent. */
 static int shell_line(console *c, const char *line)
 {
@@ -205,20 +195,6 @@ static void refresh_scope(console *c)
         c->live.col[1][i] = c->live.ring[i].force_n;
         c->live.col[2][i] = c->live.ring[i].disp_mm;
         c->live.col[3][i] = c->live.ring[i].current_a;
-    }
-}
-
-void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
-                         double lo, double hi, double *f, double complex *h)
-{
-    if (!(lo > 0) || !(hi > lo)) {
-        lo = 1;
-        hi = 100;
-    }
-    mount_drive d = {.bias_a = bias_a, .amp = 0, .h = 0};
-    for (int i = 0; i < CONSOLE_MODEL_N; i++) {
-        f[i] = lo * pow(hi / lo, i / (double)(CONSOLE_MODEL_N - 1));
-        h[i] = mount_response(p, eff, t, I * 2 * M_PI * f[i], &d);
     }
 }
 

@@ -14,7 +14,7 @@
 #include "core/diagnose.h"
 #include "core/phasor.h"
 #include "db/store.h"
-#include "ui/console.h"
+#include "ui/console_state.h"
 
 /* ---- diagnosis: core/diagnose on a worker thread ---------------------- */
 
@@ -77,7 +77,7 @@ void console_diag_start(console *c, long long session)
         shell_get_status(c->sh, &ss);
         session = c->review.view.open_id > 0 ? c->review.view.open_id : ss.session_id;
     }
-    if (session <= 0 || console_review_store(c) != 0) {
+    if (session <= 0) {
         console_say(c, TUI_ERR, "diagnose: no session to diagnose (open one in review, or record one)");
         return;
     }

@@ -1,12 +1,15 @@
 /*
- * console.h - what the console's files share (private to ui/console*.c).
+ * console_state.h - what the console's files share (private to ui/console*.c).
  *
  * The console is one family of files over one state: console.c (the loop,
  * the live page, drawing and keys), console_review.c (session review: a
  * read-only connection to the store, opened sessions analysed on a worker
- * thread) and console_diag.c (the diagnosis on a worker thread).  The
- * struct below is that state; nothing outside the family sees it (the rest
- * of the program knows console_main() from ui/cli.h only).
+ * thread), console_diag.c (the diagnosis on a worker thread) and, below
+ * them, console_state.c (what they share: the message line, the model's
+ * curve, a stored session's points).  Calls go one way: console.c calls the
+ * pages, the pages call console_state.c.  The struct below is that state;
+ * nothing outside the family sees it (the rest of the program knows
+ * console_main() from ui/cli.h only).
  *
  * The console writes nothing: a note, a report or an adopted model is a
  * request to the shell (app/shell.h), whose writer thread stores it; the
@@ -14,8 +17,8 @@
  * at a later turn.  Anything slow (a diagnosis, re-analysing a stored
  * session's samples) runs on a worker that wakes the loop through a pipe.
  */
-#ifndef ML_CONSOLE_H
-#define ML_CONSOLE_H
+#ifndef ML_CONSOLE_STATE_H
+#define ML_CONSOLE_STATE_H
 
 #include <complex.h>
 #include <pthread.h>
@@ -153,6 +156,8 @@ typedef struct console {
     console_cmdline cl;
 } console;
 
+/* ---- console_state.c ---------------------------------------------------- */
+
 /* Show a message on the bottom line (role: TUI_OK, TUI_ERR, ...). */
 void console_say(console *c, int role, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
@@ -160,6 +165,14 @@ void console_say(console *c, int role, const char *fmt, ...) __attribute__((form
  * that is no range): CONSOLE_MODEL_N log-spaced f[] and h[] = H(j 2 pi f). */
 void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
                          double lo, double hi, double *f, double complex *h);
+
+/* The Bode points of a stored session for the views: the runs of one test
+ * at one bias, from stored results or analysed from the samples (the
+ * definition, with `want`, is in console_state.c); *out is malloc'd; the
+ * frequency range of the points in *lo, *hi and their bias in *bias_a.
+ * Slow for an import (its samples are analysed): workers call it. */
+size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
+                             view_point **out, double *bias_a, double *lo, double *hi);
 
 /* console_review.c: open the reading connection (0 ok, -1 shown), (re)load
  * the session list, open the selected session (or two, to compare) on the
@@ -170,14 +183,6 @@ void console_review_load(console *c);
 void console_review_open(console *c);
 void console_review_finish(console *c);
 void console_review_note(console *c, const char *text);
-/* The Bode points of a stored session for the views: the runs of one test
- * at one bias, from stored results or analysed from the samples (the
- * definition, with `want`, is in console_review.c); *out is malloc'd; the
- * frequency range of the points in *lo, *hi and their bias in *bias_a.
- * Slow for an import (its samples are analysed): workers call it. */
-size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                             view_point **out, double *bias_a, double *lo, double *hi);
-
 /* console_diag.c: diagnose a stored session on the worker thread, take its
  * report when the worker signals (and ask the shell to store it), ask the
  * shell to adopt the extended model it found; the shell's answer. */
