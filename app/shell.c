@@ -47,6 +47,7 @@
 #include "db/ingest.h"
 #include "db/store.h"
 #include "drivers/link.h"
+#include "drivers/proto_json.h"
 
 #define READ_BATCH 512
 #define MAX_PEND 64
@@ -151,18 +152,17 @@ static ml_status ensure_session(shell *sh, ml_err *e)
     if (!sh->g || sh->session)
         return ML_OK;
     const proto_desc *d = link_desc(sh->ln);
-    char json[512];
-    if (d) {
-        char fw[PROTO_FW_LEN + 1];
-        memcpy(fw, d->fw, PROTO_FW_LEN);
-        fw[PROTO_FW_LEN] = 0;
-        snprintf(json, sizeof json,
-                 "{\"fw\": \"%s\", \"version\": %u, \"rate_hz\": %u, \"tests\": %u, \"caps\": %u, "
-                 "\"coil_limit_a\": %.17g, \"gap_current_a\": %.17g, \"travel_mm\": %.17g, \"freq_max_hz\": %.17g}",
-                 fw, (unsigned)d->version, (unsigned)d->rate_hz, (unsigned)d->tests, (unsigned)d->caps,
-                 d->coil_limit_a, d->gap_current_a, d->travel_mm, d->freq_max_hz);
-        if (ingest_set_rig(sh->g, fw, json, e) != ML_OK)
-            return e->code;
+    if (d) { /* the rig's row: its descriptor through the one JSON writer (the id is the rig's text) */
+        char fw[PROTO_FW_LEN * 3 + 1];
+        proto_json_fw_name(d, fw, sizeof fw);
+        json_w w;
+        json_init(&w, JSON_SPACED);
+        proto_json_desc(d, &w);
+        const char *desc = json_finish(&w, e);
+        ml_status st = desc ? ingest_set_rig(sh->g, fw, desc, e) : e->code;
+        json_free(&w);
+        if (st != ML_OK)
+            return st;
     }
     const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
     store_session_spec spec = {

@@ -200,11 +200,10 @@ typedef struct report_arg {
     size_t nsteps;
 } report_arg;
 
-static char *report_for(long long model, void *arg)
+static char *report_for(long long model, void *arg, ml_err *e)
 {
     const report_arg *a = arg;
-    ml_err e = {0};
-    return report_json(a->res, a->nsteps, model, &e);
+    return report_json(a->res, a->nsteps, model, e);
 }
 
 int cli_identify(cli_ctx *c, int argc, char **argv)
