@@ -286,7 +286,7 @@ static void test_interlocks_report_what_they_compared(void **st)
         {PROTO_SET_OSC, 1.3, PROTO_ST_INTERLOCK, 1.3, 1.2},             /* osc vs the bias */
         {PROTO_SET_BIAS, 0.4, PROTO_ST_INTERLOCK, 0.4, 0.5},            /* bias vs osc 0.5 */
         {PROTO_SET_BIAS, 1.6, PROTO_ST_INTERLOCK, 2.1, SWEEP_IL_GAP_A}, /* bias + osc vs the gap */
-        {PROTO_SET_BIAS, 2.5, PROTO_ST_RANGE, 3.0, SWEEP_IL_COIL_A},    /* bias + osc vs the rating */
+        {PROTO_SET_BIAS, 2.5, PROTO_ST_RANGE, 3.0, MOUNT_COIL_RATING_A},    /* bias + osc vs the rating */
         {PROTO_SET_FREQ, 300, PROTO_ST_RANGE, 300, SWEEP_IL_FREQ_MAX_HZ},
         {PROTO_SET_SHAKER, 2.5, PROTO_ST_RANGE, 2.5, SWEEP_IL_SHAKER_MM},
     };
@@ -363,11 +363,11 @@ static void test_controller_is_clamped(void **st)
         b->in.ch[1] = (int16_t)(k % 2 ? 20000 : -20000); /* +-1.5 mm */
         run(b, 1);
     }
-    assert_true(b->max_coil == (float)SWEEP_IL_COIL_A);
+    assert_true(b->max_coil == (float)MOUNT_COIL_RATING_A);
     assert_true(b->min_coil == 0.0f);
     const proto_fault *c = last_fault(b, PROTO_FAULT_CLAMP);
     assert_non_null(c);
-    assert_true(c->value > SWEEP_IL_COIL_A || c->value < 0);
+    assert_true(c->value > MOUNT_COIL_RATING_A || c->value < 0);
     free(b);
 }
 
@@ -460,7 +460,7 @@ static void test_hostile_console_never_drives_outside_limits(void **st)
         }
         b->in.ch[1] = (int16_t)(rng_u64(&r) % 65535 - 32767);
         run(b, 1 + (int)(rng_u64(&r) % 8));
-        assert_true(b->out.coil_a >= 0.0f && b->out.coil_a <= (float)SWEEP_IL_COIL_A);
+        assert_true(b->out.coil_a >= 0.0f && b->out.coil_a <= (float)MOUNT_COIL_RATING_A);
         assert_true(b->f.bias + b->f.osc < (float)SWEEP_IL_GAP_A);
         assert_true(b->f.osc == 0 || b->f.osc < b->f.bias);
         assert_true(fabsf(b->out.shaker_mm) <= (float)SWEEP_IL_SHAKER_MM);
