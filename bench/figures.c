@@ -105,16 +105,15 @@ static ml_status bench_sim_nonlinear(bench_ctx *c, double *out, ml_err *e)
      * t = 0.05 s, which the peer's solve_ivp computes too */
     sim_config chk = cfg;
     chk.eff.on &= ~(1u << EFF_SENSOR_DELAY);
-    sim *s = sim_new(&chk, 1e-4, e);
-    if (!s)
+    sim *s;
+    if (sim_new(&s, &chk, 1e-4, e) != ML_OK)
         return failed(e);
     sim_sample o;
     for (int k = 0; k < 500; k++)
         sim_step(s, &o);
     c->check[2] = o.force_n;
     sim_free(s);
-    s = sim_new(&cfg, 1e-4, e);
-    if (!s)
+    if (sim_new(&s, &cfg, 1e-4, e) != ML_OK)
         return failed(e);
     sim_warm_start(s);
     double secs = c->quick ? 2.0 : 10.0, acc = 0;

@@ -11,9 +11,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-dataset *ds_new(void)
+ml_status ds_new(dataset **out, ml_err *e)
 {
-    return calloc(1, sizeof(dataset));
+    *out = calloc(1, sizeof(dataset));
+    return *out ? ML_OK : ml_err_set(e, ML_ENOMEM, "out of memory for a dataset");
 }
 
 static void step_free(ds_step *s)

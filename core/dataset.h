@@ -52,8 +52,9 @@ typedef struct dataset {
     ds_run *runs;
 } dataset;
 
-/* A new empty dataset (zeroed, owned by the caller; ds_free it). */
-dataset *ds_new(void);
+/* A new empty dataset *out (zeroed, owned by the caller; ds_free it, NULL is
+ * fine).  ML_ENOMEM, and *out NULL, if memory is short. */
+ml_status ds_new(dataset **out, ml_err *e);
 void ds_free(dataset *d);
 
 /* Append a run / a step / a sample; return NULL / ML_ENOMEM on failure.

@@ -254,39 +254,30 @@ static void plan_substeps(sim *s)
         s->nsub = 1;
 }
 
-sim *sim_new(const sim_config *c, double dt, ml_err *e)
+ml_status sim_new(sim **out, const sim_config *c, double dt, ml_err *e)
 {
-    if (!(dt > 0) || !isfinite(dt)) {
-        ml_err_set(e, ML_EINVAL, "simulation step %g s must be positive", dt);
-        return NULL;
-    }
+    *out = NULL;
+    if (!(dt > 0) || !isfinite(dt))
+        return ml_err_set(e, ML_EINVAL, "simulation step %g s must be positive", dt);
     mount_test t = c->drive.test;
     if (t != TEST_STIFFNESS && t != TEST_ACTUATOR && t != TEST_TUNING && t != TEST_PLUNGER &&
-        t != TEST_TRANSMISSIBILITY) {
-        ml_err_set(e, ML_EINVAL, "the time simulation cannot run test '%s'", mount_test_name(t));
-        return NULL;
-    }
-    if (c->ctrl.n < 0 || c->ctrl.n > SIM_CTRL_MAX || c->sos.nsec < 0 || c->sos.nsec > SIM_SOS_MAX) {
-        ml_err_set(e, ML_EINVAL, "controller too large (at most %d states or %d sections)", SIM_CTRL_MAX,
-                   SIM_SOS_MAX);
-        return NULL;
-    }
+        t != TEST_TRANSMISSIBILITY)
+        return ml_err_set(e, ML_EINVAL, "the time simulation cannot run test '%s'", mount_test_name(t));
+    if (c->ctrl.n < 0 || c->ctrl.n > SIM_CTRL_MAX || c->sos.nsec < 0 || c->sos.nsec > SIM_SOS_MAX)
+        return ml_err_set(e, ML_EINVAL, "controller too large (at most %d states or %d sections)", SIM_CTRL_MAX,
+                          SIM_SOS_MAX);
     if (effects_is_on(&c->eff, EFF_MAGNETIC_STIFFNESS)) {
         double b = c->drive.bias_a, km = c->eff.v[EFF_MAGNETIC_STIFFNESS][0];
         double margin = c->p.k_s - km * b * b + c->p.A_s * c->p.A_s / (c->p.C1 + c->p.C2);
-        if (margin <= 0) {
-            ml_err_set(e, ML_ERANGE,
-                       "magnetic_stiffness k_mag=%g at %g A bias leaves the plunger unstable "
-                       "(k_s - k_mag*i_bias^2 + A_s^2/(C1+C2) = %g N/mm <= 0)",
-                       km, b, margin);
-            return NULL;
-        }
+        if (margin <= 0)
+            return ml_err_set(e, ML_ERANGE,
+                              "magnetic_stiffness k_mag=%g at %g A bias leaves the plunger unstable "
+                              "(k_s - k_mag*i_bias^2 + A_s^2/(C1+C2) = %g N/mm <= 0)",
+                              km, b, margin);
     }
     sim *s = calloc(1, sizeof *s);
-    if (!s) {
-        ml_err_set(e, ML_ENOMEM, "out of memory for the simulation");
-        return NULL;
-    }
+    if (!s)
+        return ml_err_set(e, ML_ENOMEM, "out of memory for the simulation");
     s->c = *c;
     s->dt = dt;
     s->bare = t == TEST_PLUNGER;
@@ -302,13 +293,13 @@ sim *sim_new(const sim_config *c, double dt, ml_err *e)
         s->fbuf = calloc((size_t)s->fcap, sizeof *s->fbuf);
         if (!s->fbuf) {
             free(s);
-            ml_err_set(e, ML_ENOMEM, "out of memory for the sensor-delay buffer");
-            return NULL;
+            return ml_err_set(e, ML_ENOMEM, "out of memory for the sensor-delay buffer");
         }
     }
     s->nz = Z_C0 + (s->ctrl_ct ? c->ctrl.n : 0);
     plan_substeps(s);
-    return s;
+    *out = s;
+    return ML_OK;
 }
 
 void sim_free(sim *s)

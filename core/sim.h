@@ -16,7 +16,8 @@
  * Usage:
  *     sim_config c = sim_config_default();      // nominal mount, no effects
  *     c.drive.test = TEST_ACTUATOR; c.drive.osc_a = 0.4; c.drive.freq_hz = 40;
- *     sim *s = sim_new(&c, 1e-4, &err);
+ *     sim *s;
+ *     if (sim_new(&s, &c, 1e-4, &err) != ML_OK) return err.code;
  *     sim_warm_start(s);                       // begin at the linear steady state
  *     sim_sample out;
  *     for (int k = 0; k < n; k++) sim_step(s, &out);
@@ -85,10 +86,12 @@ typedef struct sim sim;
 /* Nominal mount, no effects, stiffness test at 1 A bias, nothing moving. */
 sim_config sim_config_default(void);
 
-/* A new simulation with output step dt (s) from a zero state at t = 0.
- * Refuses a non-positive dt, an unknown test, a controller larger than the
- * limits or a magnetic_stiffness that leaves the plunger unstable. */
-sim *sim_new(const sim_config *c, double dt, ml_err *e);
+/* A new simulation *out with output step dt (s) from a zero state at t = 0
+ * (c is copied).  Refuses a non-positive dt or an unknown test (ML_EINVAL), a
+ * controller larger than the limits (ML_EINVAL) or a magnetic_stiffness that
+ * leaves the plunger unstable (ML_ERANGE); *out is then NULL.  sim_free
+ * releases it (NULL is fine). */
+ml_status sim_new(sim **out, const sim_config *c, double dt, ml_err *e);
 void sim_free(sim *s);
 
 /* Set the state to the periodic steady state of the model linearised at the

@@ -82,8 +82,8 @@ static ml_status synth_step(const sim_config *base, const synth_plan *plan, cons
     c.drive.osc_a = run->test == TEST_ACTUATOR ? run->osc_a : 0;
     c.drive.disp_mm = run->test == TEST_STIFFNESS ? run->disp_mm : 0;
     c.drive.freq_hz = f;
-    sim *s = sim_new(&c, 1.0 / SIM_RATE, e);
-    if (!s)
+    sim *s;
+    if (sim_new(&s, &c, 1.0 / SIM_RATE, e) != ML_OK)
         return ml_err_prefix(e, "simulate %s at %g Hz: ", mount_test_name(run->test), f);
     sim_warm_start(s);
     int decim = (int)lround(SIM_RATE / plan->sample_rate_hz);
@@ -118,9 +118,9 @@ ml_status synth_session(const mount_params *p, const effect_set *eff, const synt
     sim_config c = sim_config_default();
     c.p = *p;
     c.eff = *eff;
-    dataset *d = ds_new();
-    if (!d)
-        return ml_err_set(e, ML_ENOMEM, "simulate: out of memory");
+    dataset *d;
+    if (ds_new(&d, e) != ML_OK)
+        return ml_err_prefix(e, "simulate: ");
     d->sample_rate_hz = plan->sample_rate_hz;
     char buf[1024];
     ds_set_meta(d, "source", "mountlab simulate");

@@ -264,9 +264,8 @@ ml_status rawcsv_parse(const char *text, size_t len, const char *name, dataset *
 {
     *out = NULL;
     parser p = {.name = name ? name : "raw CSV", .e = e};
-    p.d = ds_new();
-    if (!p.d)
-        return ml_err_set(e, ML_ENOMEM, "%s: out of memory", p.name);
+    if (ds_new(&p.d, e) != ML_OK)
+        return ml_err_prefix(e, "%s: ", p.name);
     ml_status s = ML_OK;
     size_t off = 0;
     while (s == ML_OK && (off < len || p.line == 0)) {

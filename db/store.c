@@ -873,9 +873,9 @@ static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
 ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *e)
 {
     *out = NULL;
-    dataset *d = ds_new();
-    if (!d)
-        return ml_err_set(e, ML_ENOMEM, "load session: out of memory");
+    dataset *d;
+    if (ds_new(&d, e) != ML_OK)
+        return ml_err_prefix(e, "load session: ");
     int snap = !st->in_tx; /* read in one snapshot */
     ml_status s = snap ? store_exec(st, "BEGIN", e) : ML_OK;
     if (s == ML_OK)

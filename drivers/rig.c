@@ -175,8 +175,8 @@ static int rebuild_sim(rig *r, mount_test t)
 {
     sim_config c = r->cfg;
     c.drive.test = t;
-    sim *s = sim_new(&c, r->dt, NULL);
-    if (!s)
+    sim *s;
+    if (sim_new(&s, &c, r->dt, NULL) != ML_OK)
         return -1;
     sim_warm_start(s);
     sim_free(r->s);
@@ -417,8 +417,7 @@ static ml_status rig_init(rig *r, const rig_opts *o, ml_err *e)
     r->cfg.drive.test = TEST_STIFFNESS;
     r->cfg.drive.bias_a = 0;
     r->cfg.current_limit_a = RIG_COIL_A;
-    r->s = sim_new(&r->cfg, r->dt, e);
-    if (!r->s)
+    if (sim_new(&r->s, &r->cfg, r->dt, e) != ML_OK)
         return ml_err_prefix(e, "virtual rig: ");
     sim_warm_start(r->s);
     rng_seed(&r->noise, r->o.seed);

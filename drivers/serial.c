@@ -88,17 +88,24 @@ static void copy(char *dst, size_t len, const char *src)
     snprintf(dst, len, "%s", src ? src : "");
 }
 
-ml_status serial_list(serial_info *out, size_t max, size_t *n, ml_err *e)
+ml_status serial_list(serial_info **out, size_t *n, ml_err *e)
 {
     struct sp_port **ports = NULL;
+    *out = NULL;
     *n = 0;
     if (sp_list_ports(&ports) != SP_OK)
         return sp_fail(e, ML_EIO, "list", "ports");
+    size_t count = 0;
+    while (ports[count])
+        count++;
+    serial_info *list = count ? calloc(count, sizeof *list) : NULL;
+    if (count && !list) {
+        sp_free_port_list(ports);
+        return ml_err_set(e, ML_ENOMEM, "list ports: out of memory");
+    }
     size_t k = 0;
     for (; ports[k]; k++) {
-        if (k >= max)
-            continue;
-        serial_info *i = &out[k];
+        serial_info *i = &list[k];
         memset(i, 0, sizeof *i);
         copy(i->name, sizeof i->name, sp_get_port_name(ports[k]));
         copy(i->description, sizeof i->description, sp_get_port_description(ports[k]));
@@ -110,6 +117,7 @@ ml_status serial_list(serial_info *out, size_t max, size_t *n, ml_err *e)
             copy(i->serial_no, sizeof i->serial_no, sp_get_port_usb_serial(ports[k]));
         }
     }
+    *out = list;
     *n = k;
     sp_free_port_list(ports);
     return ML_OK;

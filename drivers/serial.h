@@ -39,8 +39,9 @@ typedef struct serial_info {
     char manufacturer[64], product[64], serial_no[64];
 } serial_info;
 
-/* List up to max ports into out; *n gets how many were found (may exceed
- * max: only max are filled). */
-ml_status serial_list(serial_info *out, size_t max, size_t *n, ml_err *e);
+/* Every serial port the system has, as one array *out of *n entries
+ * (malloc'ed: free() it; NULL when there are none).  On failure *out is NULL
+ * and *n 0. */
+ml_status serial_list(serial_info **out, size_t *n, ml_err *e);
 
 #endif

@@ -20,8 +20,8 @@
 static void test_append_and_read_back(void **state)
 {
     (void)state;
-    dataset *d = ds_new();
-    assert_non_null(d);
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     d->nextra = 1;
     strcpy(d->extra_name[0], "accel_ms2");
     ds_run *r = ds_add_run(d, 1, TEST_STIFFNESS);
@@ -63,7 +63,8 @@ static void test_append_and_read_back(void **state)
 static void test_extra_required(void **state)
 {
     (void)state;
-    dataset *d = ds_new();
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     d->nextra = 1;
     ds_step *s = ds_add_step(ds_add_run(d, 1, TEST_STIFFNESS), 1, 5, 1, 0, 0.05);
     assert_int_equal(ds_add_sample(d, s, 0, 1, 2, 3, NULL), ML_EINVAL);
@@ -76,7 +77,8 @@ static void test_extra_required(void **state)
 static void test_meta(void **state)
 {
     (void)state;
-    dataset *d = ds_new();
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     assert_int_equal(ds_set_meta(d, "sample_rate_hz", "1000"), ML_OK);
     assert_int_equal(ds_set_meta(d, "sample_rate_hz", "2000"), ML_OK);
     assert_int_equal(d->nmeta, 1);

@@ -304,7 +304,8 @@ static void test_sim_chain(void **st)
     c.drive.test = TEST_STIFFNESS;
     c.drive.bias_a = 1.0;
     c.drive.disp_mm = 0.25;
-    dataset *d = ds_new();
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     ds_run *run = ds_add_run(d, 1, TEST_STIFFNESS);
     rng r;
     rng_seed(&r, 77);
@@ -313,8 +314,8 @@ static void test_sim_chain(void **st)
     for (int k = 0; k < nsteps; k++) {
         double f = 5.0 * pow(16.0, k / (double)(nsteps - 1));
         c.drive.freq_hz = f;
-        sim *s = sim_new(&c, 1e-3, &e);
-        assert_non_null(s);
+        sim *s;
+        assert_int_equal(sim_new(&s, &c, 1e-3, &e), ML_OK);
         sim_warm_start(s);
         ds_step *stp = ds_add_step(run, k + 1, f, 1.0, 0.0, 0.25);
         int n = (int)fmax(400, 6000.0 / f);

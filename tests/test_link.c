@@ -716,10 +716,14 @@ static void test_pty_goes_through_termios_not_libserialport(void **st)
     ml_link *l = open_link(rig_port(r), 0);
     assert_int_equal(link_state_of(l), LINK_UP);
     link_close(l);
-    serial_info ports[16];
+    serial_info *ports = NULL;
     size_t n = 99;
-    assert_int_equal(serial_list(ports, 16, &n, &e), ML_OK); /* whatever is fitted, listing works */
+    assert_int_equal(serial_list(&ports, &n, &e), ML_OK); /* whatever is fitted, listing works */
     assert_true(n < 99);
+    assert_true((n == 0) == (ports == NULL));
+    for (size_t k = 0; k < n; k++)
+        assert_true(ports[k].name[0] != 0);
+    free(ports);
     assert_false(pty_is_pty("/dev/null"));
     rig_free(r);
 }

@@ -157,8 +157,8 @@ static void test_gap_pure_noise(void **st)
 static void test_dataset_channels(void **st)
 {
     (void)st;
-    dataset *d = ds_new();
-    assert_non_null(d);
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     d->nextra = 1;
     strcpy(d->extra_name[0], "accel_ms2");
     ds_run *ra = ds_add_run(d, 1, TEST_ACTUATOR);
@@ -234,8 +234,8 @@ static void test_square_law_second_harmonic(void **st)
     c.drive.test = TEST_ACTUATOR;
     c.drive.bias_a = ib, c.drive.osc_a = amp, c.drive.freq_hz = f;
     ml_err e = {0};
-    sim *s = sim_new(&c, 1e-4, &e);
-    assert_non_null(s);
+    sim *s;
+    assert_int_equal(sim_new(&s, &c, 1e-4, &e), ML_OK);
     sim_warm_start(s);
     enum { SKIP = 3000, M = 5000 };
     static double t[M], i_a[M], fo[M];

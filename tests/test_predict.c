@@ -155,8 +155,8 @@ static void sim_harmonics(const effect_set *eff, mount_test t, double f, double 
         c.drive.osc_a = amp;
     int per = 1000; /* samples per cycle */
     ml_err e = {0};
-    sim *s = sim_new(&c, 1.0 / (f * per), &e);
-    if (!s)
+    sim *s;
+    if (sim_new(&s, &c, 1.0 / (f * per), &e) != ML_OK)
         fail_msg("sim_new: %s", e.msg);
     sim_warm_start(s);
     sim_sample o;

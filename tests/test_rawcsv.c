@@ -173,7 +173,8 @@ static double rnd(unsigned *s)
 static void test_write_read_exact(void **state)
 {
     (void)state;
-    dataset *d = ds_new();
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     d->sample_rate_hz = 1000.0 / 3.0;
     d->nextra = 1;
     strcpy(d->extra_name[0], "accel_ms2");

@@ -35,8 +35,8 @@ enum { OUT_FORCE, OUT_ACCEL };
 static fitres run_fit(const sim_config *c, int warm, double settle_s, int cycles, int chan_in, int chan_out)
 {
     ml_err e = {0};
-    sim *s = sim_new(c, 1 / FS, &e);
-    if (!s)
+    sim *s;
+    if (sim_new(&s, c, 1 / FS, &e) != ML_OK)
         fail_msg("sim_new: %s", e.msg);
     if (warm)
         sim_warm_start(s);
@@ -308,13 +308,17 @@ static void test_refuses_bad_config(void **st)
     (void)st;
     ml_err e = {0};
     sim_config c = sim_config_default();
-    assert_null(sim_new(&c, 0, &e));
+    sim *s = (sim *)&c; /* not NULL: a refusal must clear it (docs/conventions.md) */
+    assert_int_equal(sim_new(&s, &c, 0, &e), ML_EINVAL);
+    assert_null(s);
     assert_int_equal(e.code, ML_EINVAL);
     c.drive.test = TEST_PASSIVE;
-    assert_null(sim_new(&c, 1e-4, &e));
+    assert_int_equal(sim_new(&s, &c, 1e-4, &e), ML_EINVAL);
+    assert_null(s);
     c = sim_config_default();
     assert_int_equal(effects_parse(&c.eff, "magnetic_stiffness:k_mag=10", &e), ML_OK);
-    assert_null(sim_new(&c, 1e-4, &e));
+    assert_int_equal(sim_new(&s, &c, 1e-4, &e), ML_ERANGE);
+    assert_null(s);
     assert_int_equal(e.code, ML_ERANGE);
 }
 

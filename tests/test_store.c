@@ -46,7 +46,8 @@ static int teardown(void **state)
  * some channels fit float32 exactly (current) and others do not (force). */
 static dataset *make_dataset(int nruns, int nsteps, size_t n, int nextra)
 {
-    dataset *d = ds_new();
+    dataset *d;
+    assert_int_equal(ds_new(&d, NULL), ML_OK);
     d->sample_rate_hz = 1000;
     d->nextra = nextra;
     if (nextra)

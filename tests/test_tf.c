@@ -317,8 +317,8 @@ static void test_discrete_controller_in_sim(void **st)
     c.drive.disp_mm = 0.05;
     c.drive.freq_hz = f;
     assert_int_equal(tf_tustin(&h, 1 / dt, f, &c.sos, &e), ML_OK);
-    sim *sm = sim_new(&c, dt, &e);
-    assert_non_null(sm);
+    sim *sm;
+    assert_int_equal(sim_new(&sm, &c, dt, &e), ML_OK);
     sim_warm_start(sm);
     sim_sample o;
     int per = 50, n = per * 40; /* 40 periods of 50 samples */
@@ -360,8 +360,8 @@ static void test_continuous_controller_in_sim(void **st)
     c.drive.disp_mm = 0.05;
     c.drive.freq_hz = f;
     assert_int_equal(tf_to_ss(&h, &c.ctrl, &e), ML_OK);
-    sim *sm = sim_new(&c, dt, &e);
-    assert_non_null(sm);
+    sim *sm;
+    assert_int_equal(sim_new(&sm, &c, dt, &e), ML_OK);
     sim_warm_start(sm);
     sim_sample o;
     int n = 5000; /* 1 s = 47 periods */

@@ -108,14 +108,14 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
     (void)argv;
     if (argc > 1)
         return cli_usage("ports", "takes no arguments");
-    serial_info ports[64];
+    serial_info *ports;
     size_t n;
     ml_err e = {0};
-    if (serial_list(ports, 64, &n, &e) != ML_OK)
+    if (serial_list(&ports, &n, &e) != ML_OK)
         return cli_fail(&e);
     if (n == 0)
         printf("no serial ports found (the virtual rig: --port sim, or `mountlab rig`)\n");
-    for (size_t i = 0; i < n && i < 64; i++) {
+    for (size_t i = 0; i < n; i++) {
         serial_info *p = &ports[i];
         if (p->usb)
             printf("%-20s %04x:%04x  %s%s%s  serial %s\n", p->name, p->vid, p->pid, p->manufacturer,
@@ -124,6 +124,7 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
         else
             printf("%-20s %s\n", p->name, p->description);
     }
+    free(ports);
     return 0;
 }
 
