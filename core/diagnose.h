@@ -24,8 +24,8 @@
  *     version (the caller stores it: core/ does no I/O).
  *
  * Everything is pure computation on caller memory; a diagnosis of a
- * 144-step session over the whole catalogue takes a few seconds on one core
- * (the bench times diagnose_run).
+ * 144-step session over the whole catalogue takes about a second on one core
+ * (`mountlab bench`'s diagnose_s times diagnose_session; docs/performance.md).
  *
  * Usage:
  *     diag_data *dd;  diag_report rep;

@@ -8,7 +8,9 @@
  * project: a signal Y*sin(w t + phi) has phasor Y*e^{j*phi} (peak amplitude,
  * phase relative to sin), so a transfer function is the ratio of phasors.
  *
- * Pure and allocation-free: the caller passes a workspace.
+ * Pure and allocation-free: one pass over the samples building the normal
+ * equations (at most 11 unknowns), solved on the stack; the caller provides
+ * only the samples and the result struct.
  */
 #ifndef ML_SINE_H
 #define ML_SINE_H

@@ -36,10 +36,11 @@
  * responses solve (sI - A) x = B u at s != 0, the discretisation
  * exponentiates.
  *
- * For benchmarks (the bench engineer times these against numpy/scipy):
- *   - the dynamic stiffness over N points: ss_mount_sweep(p, TEST_STIFFNESS,
- *     freqs, N, NULL, out, &e) (state space, one complex 5x5 solve per point);
- *     the closed form is a loop over mount_c_ftxe() (mount.h);
+ * What the benchmarks time (bench/figures.c, against numpy/scipy):
+ *   - the dynamic stiffness over N points: `frf_ns_per_point` times the
+ *     closed form, mount_passive_curve() (mount.h); ss_mount_sweep(p,
+ *     TEST_STIFFNESS, freqs, N, NULL, out, &e) is the state-space route (one
+ *     complex 5x5 solve per point);
  *   - the linear simulation over N steps: ss_c2d_zoh() once, then
  *     ss_sim_run(&d, x, u, y, 1, N) with u holding N*nin inputs (target
  *     ~25 ns per step for the 7-state model on one core; measured ~13 ns on

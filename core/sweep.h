@@ -3,7 +3,7 @@
  * on the rig, and the interlocks every set-point must pass.
  *
  * The engine decides; it does no I/O and has no clock of its own.  The shell
- * (ui/shell) feeds it events - samples with their rig time, command acks and
+ * (the application loop) feeds it events - samples with their rig time, command acks and
  * NAKs, ticks with the host's monotonic time, operator commands - and after
  * every call drains the actions it queued: rig commands to send (each with a
  * sequence number the shell acks back), "run begins", "step recorded" with

@@ -2,8 +2,9 @@
  * link.h - the console's one connection to a rig: transport, protocol,
  * handshake, heartbeats, commands with acknowledgement, and a sample ring.
  *
- * The console (ui/app) and the headless mode (`mountlab run`, `probe`) talk to
- * every rig through this interface and nothing else.  It picks the transport
+ * The application loop (the shell, which drives the console and `mountlab
+ * run`) and `mountlab probe` talk to every rig through this interface and
+ * nothing else.  It picks the transport
  * from the port name:
  *   "sim"                      the built-in virtual rig (drivers/rig.c) on a
  *                              thread behind a new pty pair: the console

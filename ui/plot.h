@@ -38,10 +38,10 @@
  *     plot_init(&p, cells, 80, 20, ascii);
  *     p.x = (plot_axis){1, 100, 1};             // log frequency, Hz
  *     plot_autoscale(&p.y, mag, n, 0);
- *     plot_frame(&p, "Hz", "N/mm", ROLE_AXIS);   // ticks, labels, data area
- *     plot_series(&p, f, mag, n, ROLE_MODEL);
- *     plot_errbar(&p, f0, m0 - s0, m0 + s0, ROLE_DATA);
- *     plot_marker(&p, f0, m0, 'o', ROLE_DATA);
+ *     plot_frame(&p, "Hz", "N/mm", TUI_DIM);     // ticks, labels, data area
+ *     plot_series(&p, f, mag, n, TUI_MODEL);     // roles: the console's (ui/tui.h)
+ *     plot_errbar(&p, f0, m0 - s0, m0 + s0, TUI_DATA);
+ *     plot_marker(&p, f0, m0, 'o', TUI_DATA);
  *     for each row: plot_row_utf8(&p, row, buf, sizeof buf);
  *
  * Pure and allocation-free; not thread-safe per plot.
