@@ -7,6 +7,7 @@
 #   make fuzz     libFuzzer targets for every parser, bounded time
 #   make bench    benchmarks beside the scipy peer
 #   make layers   check the layering walls (also part of make test)
+#   make format   lay out every C file as .clang-format says (format-check: only list them)
 #
 # Sources are found by folder: every core/*.c drivers/*.c db/*.c ui/*.c goes
 # into build/libmountlab.a; main.c is the dispatcher; bench/*.c is the
@@ -42,7 +43,7 @@ BENCH_OBJ := $(BENCH_SRC:%.c=$(BUILD)/%.o)
 BENCH_BIN := $(BUILD)/mountlab-bench
 
 .SECONDARY: $(HELPER_OBJ) $(BENCH_OBJ)
-.PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-test
+.PHONY: all run test asan fuzz bench layers format format-check clean test-unit test-e2e deps-test
 all: mountlab $(BENCH_BIN)
 
 mountlab: $(BUILD)/mountlab
@@ -103,6 +104,12 @@ bench: mountlab $(BENCH_BIN)
 
 layers:
 	@scripts/layers.sh
+
+format:
+	@scripts/format.sh
+
+format-check:
+	@scripts/format.sh --check
 
 clean:
 	rm -rf build build-asan build-fuzz mountlab

@@ -34,8 +34,7 @@ size_t bench_decode_buffer(const uint8_t *buf, size_t n, proto_decoder *d)
     return good;
 }
 
-ml_status bench_link_stream(const char *port, const link_opts *opts, double seconds, bench_stream *out,
-                            ml_err *e)
+ml_status bench_link_stream(const char *port, const link_opts *opts, double seconds, bench_stream *out, ml_err *e)
 {
     ml_link *l;
     ml_status st = link_open(&l, port, opts, e);

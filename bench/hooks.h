@@ -25,8 +25,8 @@
 size_t bench_decode_buffer(const uint8_t *buf, size_t n, proto_decoder *d);
 
 typedef struct bench_stream {
-    double seconds;          /* wall time streamed, s */
-    double rate_hz;          /* samples received per wall second */
+    double seconds; /* wall time streamed, s */
+    double rate_hz; /* samples received per wall second */
     uint64_t samples, samples_lost, dropped, crc_errors, bad_frames, ring_overflow;
 } bench_stream;
 
@@ -34,8 +34,7 @@ typedef struct bench_stream {
  * to 10 or 50 kHz), stream for `seconds`, draining the ring as a console
  * would, and report the achieved rate and every loss counter (zero losses
  * is the pass mark). */
-ml_status bench_link_stream(const char *port, const link_opts *opts, double seconds, bench_stream *out,
-                            ml_err *e);
+ml_status bench_link_stream(const char *port, const link_opts *opts, double seconds, bench_stream *out, ml_err *e);
 
 /* The rig's real-time headroom: its whole per-sample work (simulation,
  * noise, quantisation, frame encoding) for sim_s simulated seconds of a

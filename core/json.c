@@ -171,10 +171,7 @@ static void put(json_w *w, const char *b, size_t n)
     w->buf[w->len] = 0;
 }
 
-static void puts_(json_w *w, const char *s)
-{
-    put(w, s, strlen(s));
-}
+static void puts_(json_w *w, const char *s) { put(w, s, strlen(s)); }
 
 /* Before a value (or a key): the separator, and the grammar's checks. */
 static void begin_item(json_w *w, int is_key)
@@ -388,8 +385,10 @@ const char *json_finish(json_w *w, ml_err *e)
         ml_err_set(e, ML_ERANGE, "JSON: the text does not fit in its %zu-byte buffer", w->cap);
         return NULL;
     default:
-        ml_err_set(e, w->err, "JSON: the writer was called out of order (a value where a key is due, "
-                              "a close that does not match, or deeper than %d)", JSON_MAX_DEPTH);
+        ml_err_set(e, w->err,
+                   "JSON: the writer was called out of order (a value where a key is due, "
+                   "a close that does not match, or deeper than %d)",
+                   JSON_MAX_DEPTH);
         return NULL;
     }
     if (w->depth || w->want_value || !w->len) {

@@ -61,20 +61,20 @@ typedef enum json_style { JSON_COMPACT, JSON_SPACED } json_style;
 
 /* One open container (internal to the writer). */
 typedef struct json_frame {
-    char object;      /* 1 object, 0 array */
-    char nonempty;    /* a member or element has been written */
-    const char *sep;  /* between members/elements (json_set_separator), NULL: the style's */
+    char object;     /* 1 object, 0 array */
+    char nonempty;   /* a member or element has been written */
+    const char *sep; /* between members/elements (json_set_separator), NULL: the style's */
 } json_frame;
 
 typedef struct json_w {
-    char *buf;         /* the text so far, NUL-terminated (NULL before the first byte of a growable writer) */
-    size_t len;        /* bytes written, NUL excluded */
-    size_t cap;        /* bytes of buf */
-    int owned;         /* 1: buf is the writer's (json_init), 0: the caller's */
-    ml_status err;     /* the first error, ML_OK while none */
+    char *buf;     /* the text so far, NUL-terminated (NULL before the first byte of a growable writer) */
+    size_t len;    /* bytes written, NUL excluded */
+    size_t cap;    /* bytes of buf */
+    int owned;     /* 1: buf is the writer's (json_init), 0: the caller's */
+    ml_status err; /* the first error, ML_OK while none */
     json_style style;
-    int depth;         /* open containers */
-    int want_value;    /* 1 after a key: the next call must write its value */
+    int depth;      /* open containers */
+    int want_value; /* 1 after a key: the next call must write its value */
     json_frame stack[JSON_MAX_DEPTH];
 } json_w;
 
@@ -104,9 +104,9 @@ void json_set_separator(json_w *w, const char *sep);
 void json_write_key(json_w *w, const char *key);
 
 /* Values: in an array, after a key, or as the whole text. */
-void json_write_str(json_w *w, const char *s);              /* s NULL: null */
-void json_write_strn(json_w *w, const char *s, size_t n);   /* n bytes, NULs included (as \u0000) */
-void json_write_num(json_w *w, double v);                   /* shortest round trip; non-finite: null */
+void json_write_str(json_w *w, const char *s);            /* s NULL: null */
+void json_write_strn(json_w *w, const char *s, size_t n); /* n bytes, NULs included (as \u0000) */
+void json_write_num(json_w *w, double v);                 /* shortest round trip; non-finite: null */
 /* v with a printf conversion for one double (fmt such as "%.6g", "%.10g",
  * "%.1f"); non-finite: null.  For outputs whose precision is part of their
  * documented form. */

@@ -68,8 +68,10 @@ static int hex4(const char *s, unsigned *v)
     *v = 0;
     for (int i = 0; i < 4; i++) {
         char c = s[i];
-        int d = c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10
-              : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+        int d = c >= '0' && c <= '9'   ? c - '0'
+                : c >= 'a' && c <= 'f' ? c - 'a' + 10
+                : c >= 'A' && c <= 'F' ? c - 'A' + 10
+                                       : -1;
         if (d < 0)
             return -1;
         *v = *v * 16 + (unsigned)d;
@@ -290,30 +292,36 @@ static void test_string_valid_utf8_kept(void **state)
 static void test_string_invalid_utf8_replaced(void **state)
 {
     (void)state;
-    CHECK("\x80", FFFD);                                  /* a stray continuation byte */
-    CHECK("a\xBF\xBF" "b", "a" FFFD FFFD "b");
-    CHECK("\xFF\xFE", FFFD FFFD);                         /* never in UTF-8 */
-    CHECK("\xF5\x80\x80\x80", FFFD FFFD FFFD FFFD);       /* lead past U+10FFFF */
-    CHECK("\xE2\x82", FFFD);                              /* truncated at the end: one subpart */
-    CHECK("\xE2\x82" "A", FFFD "A");                      /* truncated before ASCII */
-    CHECK("\xF0\x9D\x84" "\"", FFFD "\"");                /* truncated before a quote that is escaped */
+    CHECK("\x80", FFFD); /* a stray continuation byte */
+    CHECK("a\xBF\xBF"
+          "b",
+          "a" FFFD FFFD "b");
+    CHECK("\xFF\xFE", FFFD FFFD);                   /* never in UTF-8 */
+    CHECK("\xF5\x80\x80\x80", FFFD FFFD FFFD FFFD); /* lead past U+10FFFF */
+    CHECK("\xE2\x82", FFFD);                        /* truncated at the end: one subpart */
+    CHECK("\xE2\x82"
+          "A",
+          FFFD "A"); /* truncated before ASCII */
+    CHECK("\xF0\x9D\x84"
+          "\"",
+          FFFD "\""); /* truncated before a quote that is escaped */
     CHECK("\xC3", FFFD);
 }
 
 static void test_string_overlong_and_surrogates(void **state)
 {
     (void)state;
-    CHECK("\xC0\x80", FFFD FFFD);                         /* overlong NUL */
-    CHECK("\xC1\xBF", FFFD FFFD);                         /* overlong U+007F */
-    CHECK("\xC0\xA2", FFFD FFFD);                         /* overlong '"': must not become a quote */
-    CHECK("\xE0\x80\xAF", FFFD FFFD FFFD);                /* overlong '/' */
-    CHECK("\xE0\x9F\xBF", FFFD FFFD FFFD);                /* overlong U+07FF */
-    CHECK("\xF0\x80\x80\xAF", FFFD FFFD FFFD FFFD);       /* overlong, four bytes */
-    CHECK("\xF0\x8F\xBF\xBF", FFFD FFFD FFFD FFFD);       /* overlong U+FFFF */
-    CHECK("\xED\xA0\x80", FFFD FFFD FFFD);                /* U+D800, a lone high surrogate */
-    CHECK("\xED\xBF\xBF", FFFD FFFD FFFD);                /* U+DFFF */
+    CHECK("\xC0\x80", FFFD FFFD);                                     /* overlong NUL */
+    CHECK("\xC1\xBF", FFFD FFFD);                                     /* overlong U+007F */
+    CHECK("\xC0\xA2", FFFD FFFD);                                     /* overlong '"': must not become a quote */
+    CHECK("\xE0\x80\xAF", FFFD FFFD FFFD);                            /* overlong '/' */
+    CHECK("\xE0\x9F\xBF", FFFD FFFD FFFD);                            /* overlong U+07FF */
+    CHECK("\xF0\x80\x80\xAF", FFFD FFFD FFFD FFFD);                   /* overlong, four bytes */
+    CHECK("\xF0\x8F\xBF\xBF", FFFD FFFD FFFD FFFD);                   /* overlong U+FFFF */
+    CHECK("\xED\xA0\x80", FFFD FFFD FFFD);                            /* U+D800, a lone high surrogate */
+    CHECK("\xED\xBF\xBF", FFFD FFFD FFFD);                            /* U+DFFF */
     CHECK("\xED\xA0\xBD\xED\xB2\xA9", FFFD FFFD FFFD FFFD FFFD FFFD); /* CESU-8 pair */
-    CHECK("\xF4\x90\x80\x80", FFFD FFFD FFFD FFFD);       /* U+110000 */
+    CHECK("\xF4\x90\x80\x80", FFFD FFFD FFFD FFFD);                   /* U+110000 */
 }
 
 /* Random bytes, biased to the interesting ones: the output is always strict
@@ -321,8 +329,9 @@ static void test_string_overlong_and_surrogates(void **state)
 static void test_string_random_bytes(void **state)
 {
     (void)state;
-    static const unsigned char pick[] = {0x00, 0x01, 0x1F, 0x20, '"', '\\', '/', 'a', 0x7F, 0x80, 0xBF, 0xC0, 0xC1,
-                                         0xC2, 0xDF, 0xE0, 0xED, 0xEF, 0xF0, 0xF4, 0xF5, 0xFF, 0xA0, 0x9F, 0x8F};
+    static const unsigned char pick[] = {0x00, 0x01, 0x1F, 0x20, '"',  '\\', '/',  'a',  0x7F,
+                                         0x80, 0xBF, 0xC0, 0xC1, 0xC2, 0xDF, 0xE0, 0xED, 0xEF,
+                                         0xF0, 0xF4, 0xF5, 0xFF, 0xA0, 0x9F, 0x8F};
     uint64_t x = 0x9E3779B97F4A7C15u;
     for (int it = 0; it < 20000; it++) {
         char in[24], out[4096];
@@ -357,7 +366,11 @@ static void test_utf8_clean(void **state)
     char b[16];
     assert_int_equal(json_utf8_clean(b, sizeof b, "ok\xC3\xA9", 4), 4);
     assert_string_equal(b, "ok\xC3\xA9");
-    assert_int_equal(json_utf8_clean(b, sizeof b, "a\xFF" "b", 3), 5);
+    assert_int_equal(json_utf8_clean(b, sizeof b,
+                                     "a\xFF"
+                                     "b",
+                                     3),
+                     5);
     assert_string_equal(b, "a" FFFD "b");
     assert_int_equal(json_utf8_clean(b, sizeof b, "a\0b", 3), 2); /* a NUL cannot be stored in a C string */
     assert_string_equal(b, "ab");
@@ -378,8 +391,17 @@ static void test_utf8_clean(void **state)
 static void test_numbers(void **state)
 {
     (void)state;
-    static const double v[] = {0, -0.0, 0.1, 0.1 + 0.2, 1000, 1e300, -1e-300, 4.9406564584124654e-324,
-                               1.7976931348623157e308, 2.0 / 3, 123456789012345678.0};
+    static const double v[] = {0,
+                               -0.0,
+                               0.1,
+                               0.1 + 0.2,
+                               1000,
+                               1e300,
+                               -1e-300,
+                               4.9406564584124654e-324,
+                               1.7976931348623157e308,
+                               2.0 / 3,
+                               123456789012345678.0};
     for (size_t i = 0; i < sizeof v / sizeof *v; i++) {
         json_w w;
         json_init(&w, JSON_COMPACT);

@@ -21,9 +21,19 @@
 
 static proto_desc sane(void)
 {
-    proto_desc d = {.version = 1, .nchannels = 4, .max_batch = 25, .tests = 15, .caps = 1, .sos_max = 3,
-                    .rate_hz = 10000, .fw = "mountlab-vrig 1", .coil_limit_a = 2.6, .gap_current_a = 2,
-                    .travel_mm = 2, .plunger_travel_mm = 3, .freq_max_hz = 250};
+    proto_desc d = {.version = 1,
+                    .nchannels = 4,
+                    .max_batch = 25,
+                    .tests = 15,
+                    .caps = 1,
+                    .sos_max = 3,
+                    .rate_hz = 10000,
+                    .fw = "mountlab-vrig 1",
+                    .coil_limit_a = 2.6,
+                    .gap_current_a = 2,
+                    .travel_mm = 2,
+                    .plunger_travel_mm = 3,
+                    .freq_max_hz = 250};
     return d;
 }
 
