@@ -201,11 +201,11 @@ set bias 1
 set amp 0.05
 sweep stiffness 2 60 5 log
 GM
-out=$("$M" --db "$tmp/gm.db" --port sim run "$tmp/gm.txt" 2>/dev/null); rc=$?
+out=$("$M" --db "$tmp/gm.db" --port sim run "$tmp/gm.txt" 2>"$tmp/gm.err"); rc=$?
 if [ $rc -eq 0 ] && printf '%s' "$out" | grep -q "^# GM requirement 3 .*: pass: |K| .* limit 3" &&
     printf '%s' "$out" | grep -q "^# GM requirement 4 .*: pass"; then
     ok "stiffness run reports GM requirements 3 and 4 (high/low |K| ratio under 3): pass"
-else nok "GM requirement check (rc $rc)" "$out"; fi
+else nok "GM requirement check (rc $rc)" "$out$(echo; tail -5 "$tmp/gm.err")"; fi
 
 # usage
 "$M" run 2>/dev/null; [ $? -eq 2 ] && ok "run without a script: exit 2" || nok "run without a script"
