@@ -10,6 +10,7 @@
 #   make install  install the binary and mountlab(1) (PREFIX=/usr/local, DESTDIR)
 #   make uninstall
 #   make firmware the STM32F405 firmware, real and emulated boards (firmware/firmware.mk)
+#   make format   lay out every C file as .clang-format says (format-check: only list them)
 #
 # Each target installs only the Debian packages it needs (scripts/deps.sh):
 # building needs the build set, `test` the test set, `clean`, `layers` and
@@ -50,6 +51,7 @@ BENCH_BIN := $(BUILD)/mountlab-bench
 
 .SECONDARY: $(HELPER_OBJ) $(BENCH_OBJ)
 .PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-build deps-test install uninstall FORCE
+.PHONY: all run test asan fuzz bench layers format format-check clean test-unit test-e2e deps-test
 all: mountlab $(BENCH_BIN)
 
 deps-build:
@@ -138,6 +140,12 @@ bench: mountlab $(BENCH_BIN)
 
 layers:
 	@scripts/layers.sh
+
+format:
+	@scripts/format.sh
+
+format-check:
+	@scripts/format.sh --check
 
 clean:
 	rm -rf build build-asan build-fuzz mountlab
