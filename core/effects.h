@@ -10,6 +10,12 @@
  * the diagnosis and docs/model.md all read this table; adding an effect is
  * one row here plus its terms in mount.c (if linear) and sim.c.
  *
+ * Two effects are not a response to the drive at all: stiffness_drift
+ * changes K_r with the session clock, interference adds a fixed-frequency
+ * line to the force channel.  Both are `clocked`; interference lives in the
+ * samples (the diagnosis finds it in the sine fits' residuals), never in a
+ * transfer function.
+ *
  * An effect_set says which effects are switched on and with what values; it
  * is a plain value type (copy it freely).
  */
@@ -28,10 +34,13 @@ typedef enum effect_id {
     EFF_RUBBER_VISCOELASTIC,
     EFF_FIXTURE_COMPLIANCE,
     EFF_SENSOR_DELAY,
+    EFF_COULOMB_FRICTION,
+    EFF_STIFFNESS_DRIFT,
+    EFF_INTERFERENCE,
     EFF_COUNT
 } effect_id;
 
-#define EFFECT_MAX_PARAMS 2
+#define EFFECT_MAX_PARAMS 3
 
 /* Which tests an effect can show in (bit per test), see mount_test. */
 #define EFF_SHOWS_STIFFNESS (1u << 0)
@@ -56,6 +65,8 @@ typedef struct effect_desc {
                               drive amplitude); 0: it needs the time simulation */
     int amp_dependent;     /* 1: the fundamental changes with drive amplitude */
     int harmonics;         /* 1: it makes harmonics (only the time simulation shows them) */
+    int clocked;           /* 1: it depends on the session clock (raw CSV t_s), not only on
+                              the set-point: stiffness_drift (per step), interference (per sample) */
     unsigned shows;        /* EFF_SHOWS_* bits */
     const char *changes;   /* what it changes, one line */
     const char *signature; /* where it shows, one line */

@@ -237,6 +237,12 @@ static lin lin_effects(const mount_params *p, const effect_set *eff, mount_test 
 double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t,
                               double complex s, const mount_drive *d)
 {
+    mount_params pd;
+    if (effects_is_on(eff, EFF_STIFFNESS_DRIFT)) {
+        pd = *p;
+        pd.K_r *= 1 + eff->v[EFF_STIFFNESS_DRIFT][0] * d->t_s;
+        p = &pd;
+    }
     lin l = lin_effects(p, eff, t, s, d);
     double complex r, cx = 0;
     switch (t) {

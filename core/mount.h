@@ -99,11 +99,14 @@ typedef struct mount_drive {
                             transmissibility; 0 = small-signal limit */
     double complex h;    /* controller value at s: I_s/X_e (A/mm) for tuning,
                             I_s/F_e (A/N) for transmissibility; else ignored */
+    double t_s;          /* the session clock (raw CSV t_s) for stiffness_drift, s; 0 = its start */
 } mount_drive;
 
 /* The fundamental's transfer function that test t measures at s = j*omega,
  * with every closed-form effect of eff switched on (effects without a closed
  * form, closed_form == 0 in effects_table, are ignored here: use sim.h).
+ * stiffness_drift makes K_r*(1 + rate*d->t_s); interference is a line on the
+ * force channel, not a response to the drive, and changes nothing here.
  * Unit: mount_test_unit(t). */
 double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t,
                               double complex s, const mount_drive *d);

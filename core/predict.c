@@ -176,6 +176,58 @@ static double mag_force(const mount_params *p, const effect_set *eff, double bia
     return -p->G_s * d;
 }
 
+/* ---- coulomb_friction: the square wave of the plunger's dry friction ---- */
+
+/* The friction force -F_c*sign(v) on the plunger, harmonics 1..K (phasors,
+ * N), for the velocity whose harmonics are v[1..K] (phasors, mm/s): from v's
+ * zero crossings, each segment's integral in closed form. Returns 0, or -1
+ * when v never crosses zero (the plunger stuck or creeping). */
+static int friction_from_v(double fc, const double complex *v, int K, double complex *ff)
+{
+    enum { NS = 96 };
+    double th[NS + 1], y[NS + 1];
+    for (int m = 0; m <= NS; m++) {
+        th[m] = 2 * M_PI * m / NS;
+        double a = 0;
+        for (int k = 1; k <= K; k++)
+            a += cimag(v[k] * cexp(I * k * th[m]));
+        y[m] = a;
+    }
+    double cross[NS];
+    int nc = 0;
+    for (int m = 0; m < NS; m++) {
+        if ((y[m] > 0) == (y[m + 1] > 0))
+            continue;
+        double a = th[m], b = th[m + 1], ya = y[m];
+        for (int it = 0; it < 50; it++) { /* bisection to rounding: smooth in the parameters */
+            double c = 0.5 * (a + b), yc = 0;
+            for (int k = 1; k <= K; k++)
+                yc += cimag(v[k] * cexp(I * k * c));
+            if ((yc > 0) == (ya > 0))
+                a = c, ya = yc;
+            else
+                b = c;
+        }
+        cross[nc++] = 0.5 * (a + b);
+    }
+    if (nc < 2)
+        return -1;
+    for (int k = 1; k <= K; k++)
+        ff[k] = 0;
+    /* segments between crossings, sign of v on each; phasor of harmonic k of
+     * sign(v) is (1/(pi k)) sum g (e^{-jk a} - e^{-jk b}) (sin reference) */
+    for (int j = 0; j < nc; j++) {
+        double a = cross[j], b = j + 1 < nc ? cross[j + 1] : cross[0] + 2 * M_PI;
+        double mid = 0.5 * (a + b), ym = 0;
+        for (int k = 1; k <= K; k++)
+            ym += cimag(v[k] * cexp(I * k * mid));
+        double g = ym > 0 ? 1.0 : -1.0;
+        for (int k = 1; k <= K; k++)
+            ff[k] += -fc * g * (cexp(-I * k * a) - cexp(-I * k * b)) / (M_PI * k);
+    }
+    return 0;
+}
+
 /* ---- the balance ------------------------------------------------------- */
 
 typedef struct hb {
@@ -543,6 +595,49 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
     return ML_OK;
 }
 
+/* Fold the plunger's friction into h->base: the describing function's
+ * closed form first (the velocity's fundamental V = V0 + Y*Ff1 with
+ * Ff1 = -(4 F_c/pi) V/|V|: a quadratic in |V|; stuck, Ff1 = -V0/Y, when
+ * |V0/Y| <= 4 F_c/pi), then the exact square wave of the velocity's zero
+ * crossings, iterated with the velocity it drives. */
+static void add_friction(hb *h, double fc, double w)
+{
+    int K = h->g.K;
+    double complex v0[HB_KMAX + 1], y[HB_KMAX + 1], ff[HB_KMAX + 1] = {0}, v[HB_KMAX + 1];
+    for (int k = 1; k <= K; k++) {
+        v0[k] = I * k * w * h->base[k][OUT_XS];
+        y[k] = I * k * w * h->map[k].c[OUT_XS][SRC_FB];
+    }
+    double c = 4 * fc / M_PI;
+    int stuck = cabs(v0[1]) <= c * cabs(y[1]);
+    if (stuck) {
+        ff[1] = -v0[1] / y[1];
+    } else {
+        double r = -c * creal(y[1]) + sqrt(fmax(cabs(v0[1]) * cabs(v0[1]) - c * c * cimag(y[1]) * cimag(y[1]), 0));
+        double complex u = v0[1] / (r + y[1] * c);
+        u /= cabs(u);
+        for (int k = 1; k <= K; k += 2)
+            ff[k] = -fc * 4 / (M_PI * k) * cpow(u, k);
+        for (int it = 0; it < 60; it++) {
+            for (int k = 1; k <= K; k++)
+                v[k] = v0[k] + y[k] * ff[k];
+            double complex fn[HB_KMAX + 1];
+            if (friction_from_v(fc, v, K, fn) != 0)
+                break;
+            double d = 0;
+            for (int k = 1; k <= K; k++) {
+                d = fmax(d, cabs(fn[k] - ff[k]));
+                ff[k] = fn[k];
+            }
+            if (d < 1e-12 * fc)
+                break;
+        }
+    }
+    for (int k = 1; k <= K; k++)
+        for (int o = 0; o < NOUT; o++)
+            h->base[k][o] += h->map[k].c[o][SRC_FB] * ff[k];
+}
+
 static ml_status balance(const mount_params *p, const effect_set *eff, const predict_point *pt, predict_warm *warm,
                          double complex F[PREDICT_NHARM + 1], ml_err *e)
 {
@@ -586,6 +681,13 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
         double complex srcx = k == 1 ? xt : 0, srcf = coef_phasor(fmz, k);
         for (int o = 0; o < NOUT; o++)
             h->base[k][o] = h->map[k].c[o][SRC_XT] * srcx + h->map[k].c[o][SRC_FM] * srcf;
+    }
+    if (effects_is_on(eff, EFF_COULOMB_FRICTION)) {
+        if (effects_is_on(eff, EFF_BOTTOM_OUT)) {
+            st = ml_err_set(e, ML_EINVAL, "predict: bottom_out together with coulomb_friction is not modelled");
+            goto done;
+        }
+        add_friction(h, eff->v[EFF_COULOMB_FRICTION][0], w);
     }
     if (effects_is_on(eff, EFF_TURBULENT_TRACK)) {
         h->var_src[h->nv] = SRC_U;
@@ -658,6 +760,18 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
 {
     if (!(pt->freq_hz > 0) || !isfinite(pt->freq_hz))
         return ml_err_set(e, ML_EINVAL, "predict: frequency %g Hz is not positive", pt->freq_hz);
+    mount_params pd;
+    effect_set ed;
+    const unsigned clocked = (1u << EFF_STIFFNESS_DRIFT) | (1u << EFF_INTERFERENCE);
+    if (eff->on & clocked) { /* the step's K_r; the line is not a response */
+        pd = *p;
+        ed = *eff;
+        if (effects_is_on(eff, EFF_STIFFNESS_DRIFT))
+            pd.K_r *= 1 + eff->v[EFF_STIFFNESS_DRIFT][0] * pt->t_s;
+        ed.on &= ~clocked;
+        p = &pd;
+        eff = &ed;
+    }
     if (!predict_needs_balance(eff)) {
         mount_drive d = {pt->bias_a, pt->amp, pt->h};
         h[0] = mount_response(p, eff, pt->test, I * 2 * M_PI * pt->freq_hz, &d);
@@ -690,7 +804,7 @@ ml_status predict_response(const mount_params *p, const effect_set *eff, mount_t
         *out = mount_response(p, eff, t, I * 2 * M_PI * freq_hz, d);
         return ML_OK;
     }
-    predict_point pt = {t, freq_hz, d->bias_a, d->amp, d->h};
+    predict_point pt = {t, freq_hz, d->bias_a, d->amp, d->h, d->t_s};
     double complex h[PREDICT_NHARM];
     ml_status st = predict_point_response(p, eff, &pt, NULL, h, e);
     if (st == ML_OK)

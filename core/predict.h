@@ -29,7 +29,20 @@
  *    linear steady state past the transient and its last cycle analysed;
  *    only when the linear plunger travel comes near the stop (otherwise the
  *    stop never touches and the balance or closed form is exact).
- *    bottom_out with fixture_compliance is not modelled (ML_EINVAL).
+ *    bottom_out with fixture_compliance or coulomb_friction is not
+ *    modelled (ML_EINVAL).
+ *  - coulomb_friction (-F_c*sign(v_s) on the plunger, the tanh's 0.01 mm/s
+ *    width being far below any travel's velocity): the friction force is a
+ *    square wave switching where the plunger's velocity crosses zero; its
+ *    Fourier series follows in closed form from the crossing instants, and
+ *    the velocity from the linear mount driven by it and the drive, so the
+ *    two are iterated to a fixed point (started from the describing
+ *    function's closed-form solution, which also gives the stuck plunger
+ *    when the drive cannot overcome F_c).  With turbulent_track the
+ *    friction is found first, from the mount without the track's loss.
+ *  - stiffness_drift: K_r*(1 + rate*pt->t_s) (the step's window middle);
+ *    interference is a line on the force channel, not a response, and is
+ *    ignored here (core/diagnose takes it out of the samples).
 
  * Phasor convention (sine.h): a signal Y*sin(w t + phi) has phasor Y*e^{j phi}.
  * The outputs are h[k] = F_{k+1} / X_1 with the time origin where the input's
@@ -62,6 +75,8 @@ typedef struct predict_point {
     double bias_a;       /* coil bias current, A */
     double amp;          /* input amplitude: shaker mm (stiffness, tuning), coil A (actuator) */
     double complex h;    /* tuning only: controller I_s/X_e at the fundamental, A/mm */
+    double t_s;          /* the middle of the step's window on the session clock, s
+                            (stiffness_drift) */
 } predict_point;
 
 /* Warm start for the harmonic balance: the last solution found for a step.

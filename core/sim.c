@@ -24,6 +24,7 @@ enum { Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE, Z_C0, NZ = Z_C0 + SIM
 enum { W_XT, W_VT, W_I, W_FE, NW }; /* inputs: table displacement/velocity, drive current, engine force */
 
 #define STOP_K 1000.0 /* bottom_out end-stop stiffness, N/mm (effects.md) */
+#define FRICTION_V 0.01 /* coulomb_friction's tanh width, mm/s (effects.md) */
 
 struct sim {
     sim_config c;
@@ -49,6 +50,7 @@ struct sim {
     double k1[NZ];
     int k1_valid;
     int nz; /* states that can move: the integrator skips the rest */
+    double kr; /* K_r in force (stiffness_drift moves it with the clock), N/mm */
 };
 
 typedef struct sim_out {
@@ -165,14 +167,16 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
         double pen = -e->v[EFF_BOTTOM_OUT][0] - xs;
         stop = pen > 0 ? STOP_K * pen : 0;
     }
+    /* the guide's dry friction: -fric on the plunger, +fric in F_T */
+    double fric = effects_is_on(e, EFF_COULOMB_FRICTION) ? e->v[EFF_COULOMB_FRICTION][0] * tanh(vs / FRICTION_V) : 0;
     double fmx = s->maxwell ? z[Z_FM] : 0;
-    double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fmx;
+    double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fric + fmx;
     if (s->fixture)
-        ve = (e->v[EFF_FIXTURE_COMPLIANCE][0] * (w[W_XT] - xe) - p->K_r * xe - rest) / p->B_r;
+        ve = (e->v[EFF_FIXTURE_COMPLIANCE][0] * (w[W_XT] - xe) - s->kr * xe - rest) / p->B_r;
     if (s->bare)
-        rest = p->k_s * xs + p->b_s * vs - fmag - stop;
+        rest = p->k_s * xs + p->b_s * vs - fmag - stop + fric;
 
-    double acc = (fmag + stop - p->A_s * p1 - p->k_s * xs - p->b_s * vs) / s->m;
+    double acc = (fmag + stop - fric - p->A_s * p1 - p->k_s * xs - p->b_s * vs) / s->m;
     dz[Z_XS] = vs;
     dz[Z_VS] = acc;
     if (!s->bare) {
@@ -187,7 +191,7 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
     dz[Z_FM] = s->maxwell ? e->v[EFF_RUBBER_VISCOELASTIC][0] * ve - z[Z_FM] / e->v[EFF_RUBBER_VISCOELASTIC][1] : 0;
     if (s->engine) {
         dz[Z_XE] = ve;
-        dz[Z_VE] = (w[W_FE] - p->K_r * xe - p->B_r * ve + p->A_r * p1 - fmx) / p->M_e;
+        dz[Z_VE] = (w[W_FE] - s->kr * xe - p->B_r * ve + p->A_r * p1 - fmx) / p->M_e;
     } else if (s->fixture) {
         dz[Z_XE] = ve;
         dz[Z_VE] = 0;
@@ -198,7 +202,7 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
         for (int j = 0; j < SIM_CTRL_MAX; j++)
             dz[Z_C0 + j] = 0;
     if (o) {
-        o->ft = s->bare ? rest : p->K_r * xe + p->B_r * ve + rest;
+        o->ft = s->bare ? rest : s->kr * xe + p->B_r * ve + rest;
         o->i = i;
         o->xmeas = s->engine ? xe : w[W_XT];
         o->acc = acc;
@@ -242,6 +246,8 @@ static void plan_substeps(sim *s)
         lr = fmax(lr, 1 / e->v[EFF_EDDY_LAG][0]);
     if (s->maxwell)
         lr = fmax(lr, 1 / e->v[EFF_RUBBER_VISCOELASTIC][1]);
+    if (effects_is_on(e, EFF_COULOMB_FRICTION)) /* the tanh's slope is a stiff damper */
+        lr = fmax(lr, e->v[EFF_COULOMB_FRICTION][0] / FRICTION_V / s->m);
     if (s->ctrl_ct)
         lr = fmax(lr, ctrl_norm(&s->c.ctrl));
     s->lam_osc = lo;
@@ -307,6 +313,9 @@ sim *sim_new(const sim_config *c, double dt, ml_err *e)
         }
     }
     s->nz = Z_C0 + (s->ctrl_ct ? c->ctrl.n : 0);
+    s->kr = c->p.K_r;
+    if (effects_is_on(&c->eff, EFF_STIFFNESS_DRIFT))
+        s->kr = c->p.K_r * (1 + c->eff.v[EFF_STIFFNESS_DRIFT][0] * c->clock0_s);
     plan_substeps(s);
     return s;
 }
@@ -528,9 +537,18 @@ static double delayed_force(const sim *s, double ft_now)
     return l0 * y[0] + l1 * y[1] + l2 * y[2] + l3 * y[3];
 }
 
+/* The session clock at output step k. */
+static double sim_clock(const sim *s, long long k) { return s->c.clock0_s + (double)k * s->dt; }
+
 void sim_step(sim *s, sim_sample *out)
 {
     double om = 2 * M_PI * s->c.drive.freq_hz;
+    if (effects_is_on(&s->c.eff, EFF_STIFFNESS_DRIFT)) {
+        double kr = s->c.p.K_r * (1 + s->c.eff.v[EFF_STIFFNESS_DRIFT][0] * sim_clock(s, s->k));
+        if (kr != s->kr)
+            s->k1_valid = 0;
+        s->kr = kr;
+    }
     if (s->ctrl_dt) {
         double w[NW];
         inputs_at(s, s->phase, w);
@@ -592,6 +610,10 @@ void sim_step(sim *s, sim_sample *out)
         s->fbuf[s->fhead] = o.ft;
         s->fcount++;
         fmeas = delayed_force(s, o.ft);
+    }
+    if (effects_is_on(&s->c.eff, EFF_INTERFERENCE)) {
+        const double *v = s->c.eff.v[EFF_INTERFERENCE];
+        fmeas += v[0] * sin(2 * M_PI * v[1] * sim_clock(s, s->k) + v[2]);
     }
     out->t = (double)s->k * s->dt;
     out->current_a = o.i;

@@ -22,6 +22,11 @@
  *     for (int k = 0; k < n; k++) sim_step(s, &out);
  *     sim_free(s);
  *
+ * The clocked effects (effects.h) read the session clock, clock0_s + the
+ * simulated time: stiffness_drift sets K_r*(1 + rate*t) once per output
+ * step (it moves by parts per million in one), interference adds its line to
+ * the force channel at each output instant.
+ *
  * Units: N, mm, s, A; acceleration in m/s^2 (as the rig's channel).
  */
 #ifndef ML_SIM_H
@@ -67,6 +72,8 @@ typedef struct sim_config {
     sim_ctrl_ss ctrl;     /* used when drive.test == TEST_TUNING and sos.nsec == 0 */
     sim_ctrl_sos sos;     /* used when drive.test == TEST_TUNING and nsec > 0 */
     double current_limit_a; /* clamp on the coil current, A (0: none) */
+    double clock0_s;      /* the session clock (raw CSV t_s, the rig's sample index / rate) at
+                             sim time 0, s: what stiffness_drift and interference read */
 } sim_config;
 
 /* What the sensors read at one instant. */

@@ -82,14 +82,17 @@ static ml_status synth_step(const sim_config *base, const synth_plan *plan, cons
     c.drive.osc_a = run->test == TEST_ACTUATOR ? run->osc_a : 0;
     c.drive.disp_mm = run->test == TEST_STIFFNESS ? run->disp_mm : 0;
     c.drive.freq_hz = f;
-    sim *s = sim_new(&c, 1.0 / SIM_RATE, e);
-    if (!s)
-        return ml_err_prefix(e, "simulate %s at %g Hz: ", mount_test_name(run->test), f);
-    sim_warm_start(s);
     int decim = (int)lround(SIM_RATE / plan->sample_rate_hz);
     double win = fmax(plan->window_s, plan->window_cycles / f);
     long nwin = (long)ceil(win * plan->sample_rate_hz);
     long nsettle = any_nonlinear(&c.eff) ? (long)ceil(SETTLE_S * SIM_RATE) : 0;
+    /* the file's clock: sample n of the window is at *t0 + n/rate (the
+     * settling time is not written, raw-csv.md, so it precedes *t0) */
+    c.clock0_s = *t0 - (double)(nsettle + decim) / SIM_RATE;
+    sim *s = sim_new(&c, 1.0 / SIM_RATE, e);
+    if (!s)
+        return ml_err_prefix(e, "simulate %s at %g Hz: ", mount_test_name(run->test), f);
+    sim_warm_start(s);
     sim_sample o;
     for (long k = 0; k < nsettle; k++)
         sim_step(s, &o);

@@ -174,6 +174,8 @@ static int rebuild_sim(rig *r, mount_test t)
 {
     sim_config c = r->cfg;
     c.drive.test = t;
+    /* the clocked effects keep the rig's clock: the next sample is index r->index */
+    c.clock0_s = ((double)r->index - 1) * r->dt;
     sim *s = sim_new(&c, r->dt, NULL);
     if (!s)
         return -1;
@@ -416,6 +418,7 @@ static ml_status rig_init(rig *r, const rig_opts *o, ml_err *e)
     r->cfg.drive.test = TEST_STIFFNESS;
     r->cfg.drive.bias_a = 0;
     r->cfg.current_limit_a = RIG_COIL_A;
+    r->cfg.clock0_s = -r->dt; /* sample index i is at i/rate, as the link stamps it */
     r->s = sim_new(&r->cfg, r->dt, e);
     if (!r->s)
         return ml_err_prefix(e, "virtual rig: ");

@@ -224,6 +224,61 @@ static void test_bottom_out_vs_sim(void **state)
     assert_true(cabs(hf[0] - hn[0]) <= 1e-12 * cabs(hn[0]));
 }
 
+/* coulomb_friction: the square wave from the velocity's crossings against
+ * sim.c's integration of the tanh; both rig tests, friction a few per cent
+ * of the drive (the 3rd harmonic resolved), to 1e-3 of the fundamental.
+ * Heavier friction makes the plunger dwell at its turnarounds (stick-slip),
+ * which a sign of the velocity cannot describe: docs/diagnose.md. */
+static void test_coulomb_vs_sim(void **state)
+{
+    (void)state;
+    const struct {
+        const char *spec;
+        mount_test t;
+        double f, amp;
+    } pts[] = {{"coulomb_friction:F_c=0.02", TEST_ACTUATOR, 10, 0.2},
+               {"coulomb_friction:F_c=0.04", TEST_ACTUATOR, 40, 0.4},
+               {"coulomb_friction:F_c=0.03", TEST_STIFFNESS, 15, 0.05},
+               {"coulomb_friction:F_c=0.04", TEST_STIFFNESS, 60, 0.25}};
+    for (size_t i = 0; i < sizeof pts / sizeof pts[0]; i++) {
+        effect_set eff = eff_of(pts[i].spec);
+        double complex hp[5], hs[5], hn[5];
+        effect_set none = effects_none();
+        predict(&eff, pts[i].t, pts[i].f, 1.0, pts[i].amp, hp);
+        predict(&none, pts[i].t, pts[i].f, 1.0, pts[i].amp, hn);
+        sim_harmonics(&eff, pts[i].t, pts[i].f, pts[i].amp, hs);
+        double scale = cabs(hs[0]);
+        print_message("%s %s %g Hz: effect %.2e, |h1 diff| %.2e |h3 diff| %.2e of |h1| (h3 = %.2e)\n", pts[i].spec,
+                      mount_test_name(pts[i].t), pts[i].f, cabs(hs[0] - hn[0]) / scale, cabs(hp[0] - hs[0]) / scale,
+                      cabs(hp[2] - hs[2]) / scale, cabs(hs[2]) / scale);
+        assert_true(cabs(hs[0] - hn[0]) > 2e-3 * scale); /* friction matters here */
+        assert_true(cabs(hs[2]) > 1e-4 * scale);
+        for (int k = 0; k < 5; k++)
+            assert_true(cabs(hp[k] - hs[k]) <= 1e-3 * scale);
+    }
+}
+
+/* stiffness_drift: the step's K_r is K_r*(1 + rate*t_s); interference is no
+ * response at all. */
+static void test_clocked_effects(void **state)
+{
+    (void)state;
+    mount_params p = params_nominal(), pk = p;
+    effect_set eff = eff_of("stiffness_drift:rate=0.002");
+    effects_parse(&eff, "interference:amp=0.5,f_i=50,phase=1", NULL);
+    pk.K_r *= 1 + 0.002 * 30;
+    predict_point pt = {TEST_STIFFNESS, 12, 1, 0.25, 0, 30};
+    double complex h[5];
+    ml_err e = {0};
+    assert_int_equal(predict_point_response(&p, &eff, &pt, NULL, h, &e), ML_OK);
+    effect_set none = effects_none();
+    mount_drive d = {1, 0.25, 0, 0};
+    double complex r = mount_response(&pk, &none, TEST_STIFFNESS, I * 2 * M_PI * 12, &d);
+    assert_true(cabs(h[0] - r) <= 1e-12 * cabs(r));
+    d.t_s = 30;
+    assert_true(cabs(mount_response(&p, &eff, TEST_STIFFNESS, I * 2 * M_PI * 12, &d) - r) <= 1e-12 * cabs(r));
+}
+
 static void test_refusals(void **state)
 {
     (void)state;
@@ -255,6 +310,8 @@ int main(void)
         cmocka_unit_test(test_saturation_fundamental),
         cmocka_unit_test(test_turbulent_balance_vs_sim),
         cmocka_unit_test(test_bottom_out_vs_sim),
+        cmocka_unit_test(test_coulomb_vs_sim),
+        cmocka_unit_test(test_clocked_effects),
         cmocka_unit_test(test_refusals),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
