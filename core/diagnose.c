@@ -1,58 +1,44 @@
 /*
- * diagnose.c - gap, where, refit, candidates, verdict (effects.md; docs/diagnose.md).
+ * diagnose.c - gap, refit, the search over the catalogue, verdict
+ * (effects.md; docs/diagnose.md).  The words (where, residual descriptions,
+ * summaries, JSON) are in diagnose_text.c.
  *
  * The data are analysed once (diagnose_prepare: a phasor_step per step, its
- * harmonics rotated to the input's phase so they compare with predict.h's);
- * everything after is model evaluation on those numbers.  A model is
- * evaluated only on the steps of the tests it can change (effects_table's
- * `shows`), and with a per-step warm start for the harmonic balance; the
- * closed forms cost a microsecond a step, the balance tens, the end stop's
- * time integration about a millisecond, so the catalogue costs seconds.
+ * harmonics rotated to the input's phase so they compare with predict.h's;
+ * the samples searched for a fixed-frequency line first, core/interfere);
+ * everything after is model evaluation on those numbers.  The closed forms
+ * cost a microsecond a step, the balance tens, the end stop's time
+ * integration about a millisecond.
  *
  * Residual components: Re and Im of (measured - predicted)/se for the
  * fundamental and harmonics 2..5 of every step; their sum of squares is a
  * chi-square (BIC, fits).  The reported gap is sqrt(sum |d|^2/(2 se^2) / m)
  * over the fundamentals and the harmonics the data resolve (a fixed set per
  * session, so gaps of different models compare).
+ *
+ * Why every candidate frees the same gains (G_s with actuator runs, K_r and
+ * B_r with stiffness runs) and is compared with the model that frees those
+ * gains and nothing else: a candidate that were compared with the full refit
+ * could win by carrying a refit of its gains with fewer parameters (issue
+ * 17: bottom_out at a gap it never touches, named for a 20% K_r).
  */
 #include "core/diagnose.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/diagnose_priv.h"
 #include "core/fit.h"
 #include "core/mount.h"
 #include "core/phasor.h"
 #include "core/predict.h"
 
-#define NH PREDICT_NHARM
-#define RESOLVED 4.0 /* a harmonic counts when measured at >= 4 se (P ~ 3e-4 on noise) */
+#define MAX_COMBOS 128
+#define LINE_BIT (1u << EFF_INTERFERENCE)
 
-typedef struct dstep {
-    mount_test test;
-    int run_no, step_no, held;   /* held: odd step numbers, kept out of the fits */
-    double freq_hz, bias_a, osc_a, disp_mm;
-    predict_point pt;
-    double complex meas[NH];     /* harmonic k+1 per input amplitude, input phase 0 */
-    double se[NH], se_out0;      /* per component; se_out0: output-only, fundamental */
-    int use[NH];                 /* in the reported gap */
-    double complex pred[NH];     /* scratch: the model under evaluation */
-    predict_warm warm;
-} dstep;
-
-struct diag_data {
-    size_t n;
-    dstep *s;
-    unsigned tests;              /* EFF_SHOWS_* bits present */
-    size_t nterms;               /* reported-gap terms */
-    size_t nskipped;             /* steps the analysis refused */
-    char skip_msg[200];          /* why, for the last of them */
-};
-
-static unsigned test_bit(mount_test t)
+unsigned diag_test_bit(mount_test t)
 {
     switch (t) {
     case TEST_STIFFNESS:
@@ -70,7 +56,28 @@ static unsigned test_bit(mount_test t)
 
 const char *diagnose_verdict_name(diag_verdict v)
 {
-    return v == DIAG_EFFECT ? "effect" : v == DIAG_REFIT ? "refit" : "none";
+    switch (v) {
+    case DIAG_EFFECT:
+        return "effect";
+    case DIAG_REFIT:
+        return "refit";
+    case DIAG_UNEXPLAINED:
+        return "unexplained";
+    default:
+        return "none";
+    }
+}
+
+ml_status diagnose_adoptable(const diag_report *r, ml_err *e)
+{
+    if (r->verdict == DIAG_NONE)
+        return ml_err_set(e, ML_EINVAL, "nothing to adopt: the model in force explains the data");
+    if (r->verdict == DIAG_UNEXPLAINED)
+        return ml_err_set(e, ML_EINVAL,
+                          "not adopted: the verdict is unexplained (no refit and no combination of catalogue "
+                          "effects brings the gap to the noise: best %.3g), so no model here explains the data",
+                          r->gap_best);
+    return ML_OK;
 }
 
 size_t diagnose_nsteps(const diag_data *dd) { return dd->n; }
@@ -84,22 +91,61 @@ void diagnose_free(diag_data *dd)
     free(dd);
 }
 
+/* ---- preparation ------------------------------------------------------- */
+
+/* The share of a unit line basis (sin or cos of 2 pi f t) in a step's
+ * output phasors, referred as the measured phasors are. */
+static ml_status line_share(const ds_step *st, double f, int use_cos, const phasor_step *ps, double *buf,
+                            double complex out[NH])
+{
+    for (size_t m = 0; m < st->n; m++) {
+        double x = 2 * M_PI * f * st->t[m];
+        buf[m] = use_cos ? cos(x) : sin(x);
+    }
+    sine_fit sf;
+    ml_err e = {0};
+    ml_status rc = sine_fit_channel(st->t, buf, st->n, st->freq_hz, NH, &sf, &e);
+    if (rc != ML_OK)
+        return rc;
+    double complex d = ps->in.ph[0], u = d / cabs(d);
+    for (int k = 0; k < NH; k++)
+        out[k] = sf.ph[k] / d * cpow(conj(u), k);
+    return ML_OK;
+}
+
 ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
 {
     *out = NULL;
-    size_t cap = ds_count_steps(d);
+    size_t cap = ds_count_steps(d), nmax = 1;
+    for (size_t r = 0; r < d->nruns; r++)
+        for (size_t i = 0; i < d->runs[r].nsteps; i++)
+            nmax = d->runs[r].steps[i].n > nmax ? d->runs[r].steps[i].n : nmax;
     diag_data *dd = calloc(1, sizeof *dd);
-    if (!dd || !(dd->s = calloc(cap ? cap : 1, sizeof *dd->s))) {
+    double *clean = malloc(sizeof(double) * nmax), *buf = malloc(sizeof(double) * nmax);
+    if (!dd || !clean || !buf || !(dd->s = calloc(cap ? cap : 1, sizeof *dd->s))) {
         free(dd);
+        free(clean);
+        free(buf);
         return ml_err_set(e, ML_ENOMEM, "diagnose: out of memory for %zu steps", cap);
     }
+    ml_err ie = {0};
+    if (interfere_find(d, NH, &dd->line, &ie) == ML_ENOMEM) {
+        free(clean);
+        free(buf);
+        diagnose_free(dd);
+        return ml_err_set(e, ML_ENOMEM, "diagnose: %s", ie.msg);
+    }
+    const interfere_line *ln = &dd->line;
+    double la = ln->amp * cos(ln->phase), lb = ln->amp * sin(ln->phase); /* a sin + b cos */
+    dd->t_first = INFINITY;
+    dd->t_last = -INFINITY;
     for (size_t r = 0; r < d->nruns; r++) {
         const ds_run *run = &d->runs[r];
         if (run->test != TEST_STIFFNESS && run->test != TEST_ACTUATOR)
             continue;
         for (size_t i = 0; i < run->nsteps; i++) {
             const ds_step *st = &run->steps[i];
-            phasor_step ps;
+            phasor_step ps, pc;
             ml_err pe = {0};
             ml_status as = phasor_analyse(d, run, st, NH, &ps, &pe);
             if (as == ML_EINVAL) { /* a step with no usable input (a dropped window): leave it out */
@@ -108,11 +154,24 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
                 continue;
             }
             if (as != ML_OK) {
+                free(clean);
+                free(buf);
                 diagnose_free(dd);
                 return ml_err_set(e, pe.code, "diagnose: %s", pe.msg);
             }
             dstep *s = &dd->s[dd->n++];
             memset(s, 0, sizeof *s);
+            pc = ps;
+            if (ln->found) { /* the same analysis with the line taken out of the force */
+                ds_step cs = *st;
+                for (size_t m = 0; m < st->n; m++)
+                    clean[m] = st->force_n[m] - interfere_value(ln->amp, ln->f_hz, ln->phase, st->t[m]);
+                cs.force_n = clean;
+                if (phasor_analyse(d, run, &cs, NH, &pc, &pe) != ML_OK ||
+                    line_share(st, ln->f_hz, 0, &ps, buf, s->ls) != ML_OK ||
+                    line_share(st, ln->f_hz, 1, &ps, buf, s->lc) != ML_OK)
+                    pc = ps;
+            }
             s->test = run->test;
             s->run_no = run->run_no;
             s->step_no = st->step_no;
@@ -121,21 +180,28 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             s->bias_a = st->bias_a;
             s->osc_a = st->osc_a;
             s->disp_mm = st->disp_amp_mm;
-            s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp, 0};
+            s->t_mid = st->n ? 0.5 * (st->t[0] + st->t[st->n - 1]) : 0;
+            dd->t_first = fmin(dd->t_first, s->t_mid);
+            dd->t_last = fmax(dd->t_last, s->t_mid);
+            s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp, 0, s->t_mid};
             /* phasor.h divides harmonic k by the input's fundamental; predict.h
              * puts the input's phase at 0: rotate harmonic k+1 by k times the
              * input's phase as well (se is invariant under rotation). */
             double complex u = ps.in.ph[0] / cabs(ps.in.ph[0]);
             for (int k = 0; k < NH; k++) {
-                s->meas[k] = ps.h[k].v * cpow(conj(u), k);
-                s->se[k] = ps.h[k].se;
-                s->use[k] = k == 0 || cabs(s->meas[k]) >= RESOLVED * s->se[k];
+                s->raw[k] = ps.h[k].v * cpow(conj(u), k);
+                double complex cl = s->raw[k] - la * s->ls[k] - lb * s->lc[k];
+                s->meas[k] = s->raw[k];
+                s->se[k] = pc.h[k].se;
+                s->use[k] = k == 0 || cabs(s->raw[k]) >= RESOLVED * s->se[k] || cabs(cl) >= RESOLVED * s->se[k];
                 dd->nterms += (size_t)s->use[k];
             }
-            s->se_out0 = ps.h[0].se_out;
-            dd->tests |= test_bit(run->test);
+            s->se_out0 = pc.h[0].se_out;
+            dd->tests |= diag_test_bit(run->test);
         }
     }
+    free(clean);
+    free(buf);
     if (dd->n == 0) {
         ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness or actuator step to compare%s%s",
                    dd->nskipped ? ": " : "", dd->nskipped ? dd->skip_msg : "");
@@ -146,24 +212,29 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
     return ML_OK;
 }
 
+/* The measured phasors with the line (amp, f, phase) taken out: the
+ * detected line's shares scaled to it (a line at another frequency than the
+ * one found has no share here: docs/diagnose.md). */
+static void set_line(diag_data *dd, int on, double amp, double phase)
+{
+    double a = on ? amp * cos(phase) : 0, b = on ? amp * sin(phase) : 0;
+    for (size_t i = 0; i < dd->n; i++)
+        for (int k = 0; k < NH; k++)
+            dd->s[i].meas[k] = dd->s[i].raw[k] - a * dd->s[i].ls[k] - b * dd->s[i].lc[k];
+}
+
 /* ---- model evaluation -------------------------------------------------- */
 
-enum { SUB_ALL, SUB_TRAIN, SUB_HELD };
-
-static int in_subset(const dstep *s, unsigned mask, int sub)
+static int in_subset(const dstep *s, int sub)
 {
-    if (!(test_bit(s->test) & mask))
-        return 0;
     return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held);
 }
 
-/* Predictions into s->pred for the steps in (mask, sub). */
-static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, unsigned mask,
-                               int sub, ml_err *e)
+static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, int sub, ml_err *e)
 {
     for (size_t i = 0; i < dd->n; i++) {
         dstep *s = &dd->s[i];
-        if (!in_subset(s, mask, sub))
+        if (!in_subset(s, sub))
             continue;
         ml_status st = predict_point_response(p, eff, &s->pt, &s->warm, s->pred, e);
         if (st != ML_OK)
@@ -172,7 +243,11 @@ static ml_status predict_steps(diag_data *dd, const mount_params *p, const effec
     return ML_OK;
 }
 
-/* Sums over the steps in (mask, sub) of the current s->pred. */
+ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_set *eff, ml_err *e)
+{
+    return predict_steps(dd, p, eff, SUB_ALL, e);
+}
+
 typedef struct sums {
     double chi2;     /* every component, (d/se)^2 */
     size_t ncomp;
@@ -180,12 +255,12 @@ typedef struct sums {
     size_t nterm;
 } sums;
 
-static sums sum_steps(const diag_data *dd, unsigned mask, int sub)
+static sums sum_steps(const diag_data *dd, int sub)
 {
     sums z = {0, 0, 0, 0};
     for (size_t i = 0; i < dd->n; i++) {
         const dstep *s = &dd->s[i];
-        if (!in_subset(s, mask, sub))
+        if (!in_subset(s, sub))
             continue;
         for (int k = 0; k < NH; k++) {
             double complex d = s->meas[k] - s->pred[k];
@@ -206,11 +281,11 @@ static double sums_gap(sums z) { return z.nterm ? sqrt(z.g2 / (double)z.nterm) :
 ml_status diagnose_gap(diag_data *dd, const mount_params *p, const effect_set *eff, int fund_only, double *gap,
                        ml_err *e)
 {
-    ml_status st = predict_steps(dd, p, eff, EFF_SHOWS_ALL, SUB_ALL, e);
+    ml_status st = predict_steps(dd, p, eff, SUB_ALL, e);
     if (st != ML_OK)
         return st;
     if (!fund_only) {
-        *gap = sums_gap(sum_steps(dd, EFF_SHOWS_ALL, SUB_ALL));
+        *gap = sums_gap(sum_steps(dd, SUB_ALL));
         return ML_OK;
     }
     double s2 = 0;
@@ -235,7 +310,6 @@ typedef struct fctx {
     effect_set eff;
     int np;
     fslot slot[FIT_MAX_P];
-    unsigned mask;
     int sub;
 } fctx;
 
@@ -257,13 +331,13 @@ static ml_status fctx_resid(const double *x, double *r, void *ctx, ml_err *e)
     mount_params p;
     effect_set eff;
     fctx_apply(c, x, &p, &eff);
-    ml_status st = predict_steps(c->dd, &p, &eff, c->mask, c->sub, e);
+    ml_status st = predict_steps(c->dd, &p, &eff, c->sub, e);
     if (st != ML_OK)
         return st;
     size_t j = 0;
     for (size_t i = 0; i < c->dd->n; i++) {
         const dstep *s = &c->dd->s[i];
-        if (!in_subset(s, c->mask, c->sub))
+        if (!in_subset(s, c->sub))
             continue;
         for (int k = 0; k < NH; k++) {
             double complex d = (s->meas[k] - s->pred[k]) / s->se[k];
@@ -278,7 +352,7 @@ static size_t fctx_nresid(const fctx *c)
 {
     size_t n = 0;
     for (size_t i = 0; i < c->dd->n; i++)
-        n += (size_t)in_subset(&c->dd->s[i], c->mask, c->sub) * 2 * NH;
+        n += (size_t)in_subset(&c->dd->s[i], c->sub) * 2 * NH;
     return n;
 }
 
@@ -330,10 +404,10 @@ typedef struct score {
 static ml_status score_model(diag_data *dd, const mount_params *p, const effect_set *eff, int k, score *sc,
                              ml_err *e)
 {
-    ml_status st = predict_steps(dd, p, eff, EFF_SHOWS_ALL, SUB_ALL, e);
+    ml_status st = predict_steps(dd, p, eff, SUB_ALL, e);
     if (st != ML_OK)
         return st;
-    sums all = sum_steps(dd, EFF_SHOWS_ALL, SUB_ALL), held = sum_steps(dd, EFF_SHOWS_ALL, SUB_HELD);
+    sums all = sum_steps(dd, SUB_ALL), held = sum_steps(dd, SUB_HELD);
     sc->gap = sums_gap(all);
     sc->gap_held = sums_gap(held);
     sc->chi2 = all.chi2;
@@ -341,7 +415,7 @@ static ml_status score_model(diag_data *dd, const mount_params *p, const effect_
     return ML_OK;
 }
 
-/* ---- refit ------------------------------------------------------------- */
+/* ---- the nominal parameters freed ---------------------------------------- */
 
 /* Nominal parameters a rig test identifies: A_r never (physics.md), the
  * engine mass and the bare plunger not in these tests, G_s only with the
@@ -356,280 +430,47 @@ static int refit_param(int i, unsigned tests)
     return 1;
 }
 
-static ml_status do_refit(diag_data *dd, const mount_params *p0, const effect_set *e0, int sub, fctx *c,
-                          fit_result *fr, ml_err *e)
+/* The gains every candidate and its baseline free: the scale of each test
+ * in the session (G_s for the actuator, K_r and B_r for stiffness); not G_s
+ * when square_law, which replaces it, is on. */
+static void add_gains(fctx *c, unsigned tests)
 {
-    memset(c, 0, sizeof *c);
-    c->dd = dd;
-    c->p = *p0;
-    c->eff = *e0;
-    c->mask = EFF_SHOWS_ALL;
-    c->sub = sub;
-    for (int i = 0; i < PARAM_COUNT; i++)
-        if (refit_param(i, dd->tests))
-            add_slot(c, -1, i);
-    return fctx_fit(c, fr, e);
-}
-
-/* ---- candidates -------------------------------------------------------- */
-
-/* The nominal parameters an effect's fit frees with it: the gain of the
- * tests it shows in (G_s for the actuator, K_r and B_r for stiffness), so
- * that an effect is not penalised for a scale error it would otherwise have
- * to fake.  square_law replaces G_s, so G_s stays out there. */
-static void add_interacting(fctx *c, effect_id id, unsigned tests)
-{
-    unsigned sh = effects_table[id].shows & tests;
-    if ((sh & EFF_SHOWS_ACTUATOR) && id != EFF_SQUARE_LAW && !effects_is_on(&c->eff, EFF_SQUARE_LAW))
+    if ((tests & EFF_SHOWS_ACTUATOR) && !effects_is_on(&c->eff, EFF_SQUARE_LAW))
         add_slot(c, -1, params_find("G_s"));
-    if (sh & EFF_SHOWS_STIFFNESS) {
+    if (tests & EFF_SHOWS_STIFFNESS) {
         add_slot(c, -1, params_find("K_r"));
         add_slot(c, -1, params_find("B_r"));
     }
 }
 
-/* Coarse scan of effect id's parameters (others as in c) on c's subset;
- * leaves the best point in c->eff. */
-static void scan_effect(fctx *c, effect_id id)
+static void add_refit(fctx *c, unsigned tests)
 {
-    const effect_desc *d = &effects_table[id];
-    int ng = d->nparams == 1 ? 9 : 6;
-    double best = INFINITY, bv[EFFECT_MAX_PARAMS];
-    memcpy(bv, c->eff.v[id], sizeof bv);
-    int total = d->nparams == 1 ? ng : ng * ng;
-    for (int g = 0; g < total; g++) {
-        effect_set eff = c->eff;
-        for (int k = 0; k < d->nparams; k++) {
-            int gi = k == 0 ? g % ng : g / ng;
-            double f = (gi + 0.5) / ng;
-            const effect_param_desc *pd = &d->p[k];
-            eff.v[id][k] = pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo)))
-                                         : pd->lo + f * (pd->hi - pd->lo);
-        }
-        ml_err e = {0};
-        if (predict_steps(c->dd, &c->p, &eff, c->mask, c->sub, &e) != ML_OK)
-            continue;
-        double chi2 = sum_steps(c->dd, c->mask, c->sub).chi2;
-        if (chi2 < best) {
-            best = chi2;
-            memcpy(bv, eff.v[id], sizeof bv);
-        }
-    }
-    memcpy(c->eff.v[id], bv, sizeof bv);
+    for (int i = 0; i < PARAM_COUNT; i++)
+        if (refit_param(i, tests) && !(i == params_find("G_s") && effects_is_on(&c->eff, EFF_SQUARE_LAW)))
+            add_slot(c, -1, i);
 }
 
-/* Fit effect id on top of (p, eff) (whose switched-on effects are refitted
- * too) on the training steps and score it. */
-static void try_candidate(diag_data *dd, const mount_params *p, const effect_set *eff, effect_id id,
-                          diag_candidate *cd, fctx *out)
+/* ---- pinned parameters --------------------------------------------------- */
+
+/* An interval that says the data pin a parameter down: off its bounds,
+ * narrower than half its range in the fitted scale, and excluding zero for
+ * a parameter whose range holds it (zero: the effect does nothing). */
+static int pinned(const fit_param *fp, double x, double lo, double hi, int at_bound)
 {
-    memset(cd, 0, sizeof *cd);
-    cd->id = id;
-    cd->gap = cd->gap_held = cd->bic = INFINITY;
-    fctx c;
-    memset(&c, 0, sizeof c);
-    c.dd = dd;
-    c.p = *p;
-    c.eff = *eff;
-    effects_enable(&c.eff, id);
-    c.sub = SUB_TRAIN;
-    /* every step, not only those of the tests effects_table says the effect
-     * shows in: that column says where it is visible, not where the
-     * equations act (bottom_out's plunger also travels, about 1.1 mm per mm
-     * of shaker, in a stiffness test), and a model scored on steps it was
-     * not fitted on would be judged unfairly.  The closed forms make the
-     * extra steps nearly free. */
-    c.mask = EFF_SHOWS_ALL;
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(&c.eff, (effect_id)i)) {
-            for (int k = 0; k < effects_table[i].nparams; k++)
-                add_slot(&c, i, k);
-            add_interacting(&c, (effect_id)i, dd->tests);
-        }
-    scan_effect(&c, id);
-    fit_result fr;
-    ml_err e = {0};
-    if (fctx_fit(&c, &fr, &e) != ML_OK)
-        return;
-    score sc;
-    if (score_model(dd, &c.p, &c.eff, c.np, &sc, &e) != ML_OK)
-        return;
-    cd->ok = 1;
-    cd->gap = sc.gap;
-    cd->gap_held = sc.gap_held;
-    cd->bic = sc.bic;
-    memcpy(cd->v, c.eff.v[id], sizeof cd->v);
-    if (out)
-        *out = c;
+    if (at_bound || !isfinite(lo) || !isfinite(hi))
+        return 0;
+    double w = fp->log_scale ? log10(hi / lo) : hi - lo;
+    double range = fp->log_scale ? log10(fp->hi / fp->lo) : fp->hi - fp->lo;
+    if (!(w < 0.5 * range))
+        return 0;
+    if (!fp->log_scale && fp->lo < 0 && fp->hi > 0 && lo <= 0 && hi >= 0)
+        return 0;
+    (void)x;
+    return 1;
 }
 
-static int cand_cmp(const void *a, const void *b)
-{
-    const diag_candidate *x = a, *y = b;
-    return (x->bic > y->bic) - (x->bic < y->bic);
-}
-
-/* ---- where ------------------------------------------------------------- */
-
-static const char *ordinal(int k) { return k == 1 ? "2nd" : k == 2 ? "3rd" : k == 3 ? "4th" : "5th"; }
-
-static void where_add(diag_report *r, mount_test t, double f0, double f1, double b0, double b1, const char *what)
-{
-    if (r->nwhere >= DIAG_MAX_WHERE)
-        return;
-    diag_where *w = &r->where[r->nwhere++];
-    w->test = t;
-    w->f_lo = f0;
-    w->f_hi = f1;
-    w->b_lo = b0;
-    w->b_hi = b1;
-    snprintf(w->what, sizeof w->what, "%s", what);
-}
-
-/* Describe the fundamental's significant residuals of one test, and the
- * harmonics the model misses, from s->pred of the model in force. */
-static void where_test(const diag_data *dd, mount_test t, diag_report *r)
-{
-    const char *tn = mount_test_name(t);
-    const char *qty = t == TEST_STIFFNESS ? "stiffness" : "force per ampere";
-    double f0 = INFINITY, f1 = 0, b0 = INFINITY, b1 = 0;
-    int nsig = 0, nlag = 0, nlead = 0, nlow = 0, nhigh = 0, nall = 0;
-    double sx = 0, sy = 0, sxx = 0, sxy = 0; /* phase error vs log f */
-    int runs_sig[64] = {0}, runs_all[64] = {0};
-    for (size_t i = 0; i < dd->n; i++) {
-        const dstep *s = &dd->s[i];
-        if (s->test != t)
-            continue;
-        nall++;
-        int rn = s->run_no & 63;
-        runs_all[rn] = 1;
-        double nr = sqrt(phasor_nres2(s->meas[0], s->se[0], s->pred[0]));
-        if (!(nr > 3.0))
-            continue;
-        nsig++;
-        runs_sig[rn] = 1;
-        f0 = fmin(f0, s->freq_hz);
-        f1 = fmax(f1, s->freq_hz);
-        b0 = fmin(b0, s->bias_a);
-        b1 = fmax(b1, s->bias_a);
-        double complex rel = s->meas[0] / s->pred[0];
-        double dph = carg(rel), dmag = cabs(rel) - 1;
-        /* which part of the residual dominates, in standard errors */
-        double se_ph = s->se[0] / cabs(s->pred[0]), se_mag = se_ph;
-        if (fabs(dph) / se_ph > 3)
-            dph < 0 ? nlag++ : nlead++;
-        if (fabs(dmag) / se_mag > 3)
-            dmag < 0 ? nlow++ : nhigh++;
-        double x = log(s->freq_hz), y = fabs(dph);
-        sx += x, sy += y, sxx += x * x, sxy += x * y;
-    }
-    if (nsig >= 2 && nsig * 5 >= nall) {
-        int every = 1, nr_all = 0;
-        for (int k = 0; k < 64; k++) {
-            nr_all += runs_all[k];
-            if (runs_all[k] && !runs_sig[k])
-                every = 0;
-        }
-        double slope = (nsig * sxy - sx * sy) / fmax(nsig * sxx - sx * sx, 1e-30);
-        char what[DIAG_TEXT], part[96] = "";
-        if (nlag + nlead >= nlow + nhigh)
-            snprintf(part, sizeof part, "force %s more than predicted", nlag >= nlead ? "lags" : "leads");
-        else
-            snprintf(part, sizeof part, "%s %s than predicted", qty, nlow >= nhigh ? "lower" : "higher");
-        snprintf(what, sizeof what, "%s%s%s", part, slope > 0 && nsig >= 3 ? ", growing with frequency" : "",
-                 every && nr_all > 1 ? (t == TEST_STIFFNESS ? ", in every stiffness run" : ", in every actuator run")
-                                     : "");
-        where_add(r, t, f0, f1, b0, b1, what);
-    }
-    /* harmonics the data resolve and the model does not predict */
-    for (int k = 1; k < NH; k++) {
-        double best = 0, hf0 = INFINITY, hf1 = 0, hb0 = INFINITY, hb1 = 0;
-        int n = 0;
-        for (size_t i = 0; i < dd->n; i++) {
-            const dstep *s = &dd->s[i];
-            if (s->test != t || !s->use[k])
-                continue;
-            double d = cabs(s->meas[k] - s->pred[k]);
-            if (d < RESOLVED * s->se[k] || cabs(s->pred[k]) > 0.5 * cabs(s->meas[k]))
-                continue;
-            n++;
-            best = fmax(best, cabs(s->meas[k]) / cabs(s->meas[0]));
-            hf0 = fmin(hf0, s->freq_hz);
-            hf1 = fmax(hf1, s->freq_hz);
-            hb0 = fmin(hb0, s->bias_a);
-            hb1 = fmax(hb1, s->bias_a);
-        }
-        if (n >= 2) {
-            char what[DIAG_TEXT];
-            snprintf(what, sizeof what, "%s harmonic up to %.2g%% of the fundamental where the model predicts %s",
-                     ordinal(k), 100 * best, "none");
-            where_add(r, t, hf0, hf1, hb0, hb1, what);
-        }
-    }
-    (void)tn;
-}
-
-/* Stiffness peak against amplitude: measured and predicted peaks per run. */
-static void where_peaks(const diag_data *dd, diag_report *r)
-{
-    double amp[16], pk_m[16], pk_p[16], se[16], f0 = INFINITY, f1 = 0;
-    int nr = 0, last = -1;
-    for (size_t i = 0; i < dd->n && nr <= 16; i++) {
-        const dstep *s = &dd->s[i];
-        if (s->test != TEST_STIFFNESS)
-            continue;
-        if (s->run_no != last) {
-            if (nr == 16)
-                break;
-            last = s->run_no;
-            amp[nr] = s->disp_mm;
-            pk_m[nr] = pk_p[nr] = se[nr] = 0;
-            nr++;
-        }
-        int j = nr - 1;
-        if (cabs(s->meas[0]) > pk_m[j]) {
-            pk_m[j] = cabs(s->meas[0]);
-            se[j] = s->se[0];
-        }
-        pk_p[j] = fmax(pk_p[j], cabs(s->pred[0]));
-        f0 = fmin(f0, s->freq_hz);
-        f1 = fmax(f1, s->freq_hz);
-    }
-    if (nr < 2)
-        return;
-    int lo = 0, hi = 0;
-    for (int j = 1; j < nr; j++) {
-        if (amp[j] < amp[lo])
-            lo = j;
-        if (amp[j] > amp[hi])
-            hi = j;
-    }
-    if (amp[hi] <= amp[lo])
-        return;
-    double dm = pk_m[hi] - pk_m[lo], dp = pk_p[hi] - pk_p[lo];
-    double sig = hypot(se[hi], se[lo]) * 2;
-    if (fabs(dm - dp) > 5 * sig && fabs(dm - dp) > 0.005 * pk_m[lo]) {
-        char what[DIAG_TEXT];
-        snprintf(what, sizeof what, "stiffness peak %s at %g mm than at %g mm (%.1f vs %.1f N/mm)%s",
-                 dm < 0 ? "lower" : "higher", amp[hi], amp[lo], pk_m[hi], pk_m[lo],
-                 fabs(dp) < 0.5 * fabs(dm) ? "; the model predicts no change" : "");
-        where_add(r, TEST_STIFFNESS, f0, f1, 1, 1, what);
-    }
-}
-
-static void find_where(diag_data *dd, diag_report *r)
-{
-    ml_err e = {0};
-    if (predict_steps(dd, &r->p_before, &r->eff_before, EFF_SHOWS_ALL, SUB_ALL, &e) != ML_OK)
-        return;
-    where_test(dd, TEST_STIFFNESS, r);
-    where_test(dd, TEST_ACTUATOR, r);
-    where_peaks(dd, r);
-}
-
-/* ---- the workflow ------------------------------------------------------ */
-
-/* Nominal parameters of the fit that moved significantly from p0. */
+/* Nominal parameters of the fit that moved significantly from p0, pinned
+ * down and off their bounds. */
 static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, const mount_params *p0)
 {
     r->nrefit = 0;
@@ -639,7 +480,10 @@ static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, cons
         int i = c->slot[k].idx;
         double x0 = params_get(p0, i), x = fr->x[k];
         double dl = fabs(log10(x / x0));
-        if (dl > 3 * fr->se[k] && dl > log10(1.02)) {
+        fit_param fp;
+        slot_param(c, k, &fp);
+        fp.x0 = x;
+        if (dl > 3 * fr->se[k] && dl > log10(1.02) && pinned(&fp, x, fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k])) {
             int j = r->nrefit++;
             r->refit_idx[j] = i;
             r->refit_val[j] = x;
@@ -649,75 +493,458 @@ static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, cons
     }
 }
 
-/* Final fit of the accepted model on every step, for the report's values
- * and intervals. */
-static ml_status final_fit(diag_data *dd, const mount_params *p0, const mount_params *p, const effect_set *eff,
-                           diag_report *r, ml_err *e)
-{
-    fctx c;
-    memset(&c, 0, sizeof c);
-    c.dd = dd;
-    c.p = *p;
-    c.eff = *eff;
-    c.sub = SUB_ALL;
-    c.mask = EFF_SHOWS_ALL;
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(eff, (effect_id)i) && !effects_is_on(&r->eff_before, (effect_id)i)) {
-            for (int k = 0; k < effects_table[i].nparams; k++)
-                add_slot(&c, i, k);
-            add_interacting(&c, (effect_id)i, dd->tests);
-        }
-    fit_result fr;
-    ml_status st = fctx_fit(&c, &fr, e);
-    if (st != ML_OK)
-        return st;
-    r->p_after = c.p;
-    r->eff_after = c.eff;
-    r->neffects = 0;
-    for (int i = 0; i < EFF_COUNT && r->neffects < DIAG_MAX_EFFECTS; i++) {
-        if (!effects_is_on(eff, (effect_id)i) || effects_is_on(&r->eff_before, (effect_id)i))
-            continue;
-        diag_effect *de = &r->effects[r->neffects++];
-        de->id = (effect_id)i;
-        for (int k = 0; k < c.np; k++)
-            if (c.slot[k].effect == i) {
-                int j = c.slot[k].idx;
-                de->v[j] = fr.x[k];
-                de->ci_lo[j] = fr.ci_lo[k];
-                de->ci_hi[j] = fr.ci_hi[k];
-            }
-    }
-    note_moved(r, &c, &fr, p0);
+/* ---- combinations -------------------------------------------------------- */
+
+/* One model of the search: the effects of `mask` added to the model in
+ * force, their parameters and the gains fitted on the training steps, scored
+ * on all. */
+typedef struct combo {
+    unsigned mask;
+    int ok, np;
+    int pinned;              /* every added effect's parameters pinned down */
     score sc;
-    st = score_model(dd, &c.p, &c.eff, c.np, &sc, e);
+    mount_params p;
+    effect_set eff;
+} combo;
+
+typedef struct search {
+    diag_data *dd;
+    const mount_params *p0;
+    const effect_set *e0;
+    int n;
+    combo c[MAX_COMBOS];
+    int fits;
+} search;
+
+static combo *find_combo(search *S, unsigned mask)
+{
+    for (int i = 0; i < S->n; i++)
+        if (S->c[i].mask == mask)
+            return &S->c[i];
+    return NULL;
+}
+
+/* Coarse scan of effect id's parameters (others as in c) on c's subset;
+ * leaves the best point in c->eff. */
+static void scan_effect(fctx *c, effect_id id)
+{
+    const effect_desc *d = &effects_table[id];
+    int np = d->nparams > 2 ? 2 : d->nparams;
+    int ng = np == 1 ? 9 : 6;
+    double best = INFINITY, bv[EFFECT_MAX_PARAMS];
+    memcpy(bv, c->eff.v[id], sizeof bv);
+    int total = np == 1 ? ng : ng * ng;
+    for (int g = 0; g < total; g++) {
+        effect_set eff = c->eff;
+        for (int k = 0; k < np; k++) {
+            int gi = k == 0 ? g % ng : g / ng;
+            double f = (gi + 0.5) / ng;
+            const effect_param_desc *pd = &d->p[k];
+            eff.v[id][k] = pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo)))
+                                         : pd->lo + f * (pd->hi - pd->lo);
+        }
+        ml_err e = {0};
+        if (predict_steps(c->dd, &c->p, &eff, c->sub, &e) != ML_OK)
+            continue;
+        double chi2 = sum_steps(c->dd, c->sub).chi2;
+        if (chi2 < best) {
+            best = chi2;
+            memcpy(bv, eff.v[id], sizeof bv);
+        }
+    }
+    memcpy(c->eff.v[id], bv, sizeof bv);
+}
+
+static void fctx_init(fctx *c, diag_data *dd, const mount_params *p, const effect_set *eff, int sub)
+{
+    memset(c, 0, sizeof *c);
+    c->dd = dd;
+    c->p = *p;
+    c->eff = *eff;
+    c->sub = sub;
+}
+
+/* Add the effects of mask (their parameters, as slots) to c. */
+static void add_effects(fctx *c, unsigned mask)
+{
+    for (int i = 0; i < EFF_COUNT; i++)
+        if (mask >> i & 1u) {
+            effects_enable(&c->eff, (effect_id)i);
+            for (int k = 0; k < effects_table[i].nparams; k++)
+                add_slot(c, i, k);
+        }
+}
+
+/* Whether every effect parameter slot of the fit is pinned down. */
+static int fit_pinned(const fctx *c, const fit_result *fr)
+{
+    for (int k = 0; k < c->np; k++) {
+        if (c->slot[k].effect < 0)
+            continue;
+        fit_param fp;
+        slot_param(c, k, &fp);
+        if (!pinned(&fp, fr->x[k], fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k]))
+            return 0;
+    }
+    return 1;
+}
+
+/* The combination mask, fitted from the combination `from` (a subset of it
+ * already fitted; NULL: the model in force), the newcomers scanned first. */
+static combo *fit_combo(search *S, unsigned mask, const combo *from)
+{
+    combo *have = find_combo(S, mask);
+    if (have)
+        return have;
+    if (S->n >= MAX_COMBOS)
+        return NULL;
+    combo *cb = &S->c[S->n++];
+    memset(cb, 0, sizeof *cb);
+    cb->mask = mask;
+    fctx c;
+    fctx_init(&c, S->dd, from ? &from->p : S->p0, from ? &from->eff : S->e0, SUB_TRAIN);
+    unsigned fresh = mask & ~(from ? from->mask : 0u);
+    add_effects(&c, mask);
+    add_gains(&c, S->dd->tests);
+    for (int i = 0; i < EFF_COUNT; i++)
+        if (fresh >> i & 1u)
+            scan_effect(&c, (effect_id)i);
+    fit_result fr;
+    ml_err e = {0};
+    S->fits++;
+    if (fctx_fit(&c, &fr, &e) != ML_OK || score_model(S->dd, &c.p, &c.eff, c.np, &cb->sc, &e) != ML_OK)
+        return cb;
+    cb->ok = 1;
+    cb->np = c.np;
+    cb->p = c.p;
+    cb->eff = c.eff;
+    cb->pinned = fit_pinned(&c, &fr);
+    return cb;
+}
+
+static int nbits(unsigned m)
+{
+    int n = 0;
+    for (; m; m &= m - 1)
+        n++;
+    return n;
+}
+
+/* mask earns its place over every combination one effect smaller (each
+ * effect against the same model with it off and the same gains freed). */
+static int earns(search *S, const combo *cb)
+{
+    if (!cb->ok || !cb->pinned)
+        return 0;
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (!(cb->mask >> i & 1u))
+            continue;
+        unsigned sub = cb->mask & ~(1u << i);
+        const combo *lo = find_combo(S, sub);
+        if (!lo) { /* start from the largest fitted subset of it */
+            const combo *from = NULL;
+            for (int j = 0; j < S->n; j++)
+                if (S->c[j].ok && (S->c[j].mask & ~sub) == 0 && (!from || nbits(S->c[j].mask) > nbits(from->mask)))
+                    from = &S->c[j];
+            lo = fit_combo(S, sub, from);
+        }
+        if (!lo || !lo->ok)
+            return 0;
+        if (!(cb->sc.bic + DIAG_DBIC < lo->sc.bic))
+            return 0;
+    }
+    return 1;
+}
+
+static int cand_cmp(const void *a, const void *b)
+{
+    const diag_candidate *x = a, *y = b;
+    return (x->bic > y->bic) - (x->bic < y->bic);
+}
+
+static void path_add(diag_report *r, unsigned mask, int refit, double gap, double bic, double dbic)
+{
+    if (r->npath >= DIAG_MAX_PATH)
+        return;
+    r->path[r->npath++] = (diag_path){mask, refit, gap, bic, dbic};
+}
+
+/* The beam search: single effects against the gains-only model, then
+ * combinations grown from the best few, each newcomer earning its place.
+ * Returns the best combination that earned (lowest BIC), or NULL. */
+static const combo *run_search(search *S, const combo *g0, int maxe, double gap_go_on, diag_report *r)
+{
+    diag_data *dd = S->dd;
+    unsigned promising = 0;
+    const combo *beam[DIAG_BEAM];
+    int nb = 0;
+    const combo *best = NULL;
+    r->ncand = 0;
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (i == EFF_INTERFERENCE || effects_is_on(S->e0, (effect_id)i) || !(effects_table[i].shows & dd->tests))
+            continue;
+        const combo *cb = fit_combo(S, 1u << i, g0);
+        if (!cb)
+            continue;
+        diag_candidate *cd = &r->cand[r->ncand++];
+        memset(cd, 0, sizeof *cd);
+        cd->id = (effect_id)i;
+        cd->ok = cb->ok;
+        cd->gap = cb->ok ? cb->sc.gap : INFINITY;
+        cd->gap_held = cb->ok ? cb->sc.gap_held : INFINITY;
+        cd->bic = cb->ok ? cb->sc.bic : INFINITY;
+        cd->dbic = cb->ok ? cb->sc.bic - g0->sc.bic : INFINITY;
+        cd->pinned = cb->pinned;
+        memcpy(cd->v, cb->eff.v[i], sizeof cd->v);
+        if (cb->ok && cd->dbic < -DIAG_DBIC)
+            promising |= 1u << i;
+    }
+    qsort(r->cand, (size_t)r->ncand, sizeof r->cand[0], cand_cmp);
+    for (int j = 0; j < r->ncand && nb < DIAG_BEAM; j++) {
+        const combo *cb = find_combo(S, 1u << r->cand[j].id);
+        if (cb && earns(S, cb) && cb->sc.gap_held < g0->sc.gap_held)
+            beam[nb++] = cb;
+    }
+    if (nb)
+        best = beam[0];
+    if (best)
+        path_add(r, best->mask, 0, best->sc.gap, best->sc.bic, best->sc.bic - g0->sc.bic);
+    for (int round = 1; round < maxe && nb > 0 && best && best->sc.gap > gap_go_on; round++) {
+        const combo *next[DIAG_BEAM * EFF_COUNT];
+        int nn = 0;
+        for (int b = 0; b < nb; b++)
+            for (int i = 0; i < EFF_COUNT; i++) {
+                if (!(promising >> i & 1u) || (beam[b]->mask >> i & 1u))
+                    continue;
+                unsigned m = beam[b]->mask | 1u << i;
+                int seen = 0;
+                for (int q = 0; q < nn; q++)
+                    seen |= next[q]->mask == m;
+                if (seen)
+                    continue;
+                const combo *cb = fit_combo(S, m, beam[b]);
+                if (cb && earns(S, cb))
+                    next[nn++] = cb;
+            }
+        if (nn == 0)
+            break;
+        for (int a = 0; a < nn; a++) /* best first */
+            for (int b = a + 1; b < nn; b++)
+                if (next[b]->sc.bic < next[a]->sc.bic) {
+                    const combo *t = next[a];
+                    next[a] = next[b];
+                    next[b] = t;
+                }
+        const combo *prev = best;
+        nb = nn < DIAG_BEAM ? nn : DIAG_BEAM;
+        for (int b = 0; b < nb; b++)
+            beam[b] = next[b];
+        if (beam[0]->sc.bic < best->sc.bic)
+            best = beam[0];
+        if (best != prev)
+            path_add(r, best->mask, 0, best->sc.gap, best->sc.bic, best->sc.bic - prev->sc.bic);
+        else
+            break;
+    }
+    return best;
+}
+
+/* The model (p0, e0) + effects of mask, fitted on every step with the gains
+ * (or, with refit, every nominal parameter a rig test identifies): for the
+ * report's values and intervals. */
+static ml_status final_fit(diag_data *dd, const mount_params *p0, const effect_set *e0, const combo *from,
+                           unsigned mask, int refit, fctx *c, fit_result *fr, score *sc, ml_err *e)
+{
+    fctx_init(c, dd, from ? &from->p : p0, from ? &from->eff : e0, SUB_ALL);
+    add_effects(c, mask);
+    add_gains(c, dd->tests);
+    if (refit)
+        add_refit(c, dd->tests);
+    ml_status st = fctx_fit(c, fr, e);
     if (st == ML_OK)
-        r->gap_after = sc.gap;
+        st = score_model(dd, &c->p, &c->eff, c->np, sc, e);
     return st;
 }
 
-static void summarise(diag_report *r)
+static void report_effects(diag_report *r, const fctx *c, const fit_result *fr, unsigned mask)
 {
-    char *b = r->summary;
-    size_t n = sizeof r->summary;
-    if (r->verdict == DIAG_NONE) {
-        snprintf(b, n, "the model explains the data to the noise (gap %.3g)", r->gap_before);
-    } else if (r->verdict == DIAG_REFIT) {
-        int w = snprintf(b, n, "refitting the nominal parameters brings the gap from %.3g to %.3g:", r->gap_before,
-                         r->gap_after);
-        for (int j = 0; j < r->nrefit && w < (int)n; j++) {
-            int i = r->refit_idx[j];
-            w += snprintf(b + w, n - (size_t)w, " %s %.4g -> %.4g", params_table[i].name,
-                          params_get(&r->p_before, i), r->refit_val[j]);
-        }
-    } else {
-        int w = snprintf(b, n, "gap %.3g -> %.3g with", r->gap_before, r->gap_after);
-        for (int j = 0; j < r->neffects && w < (int)n; j++) {
-            const effect_desc *d = &effects_table[r->effects[j].id];
-            w += snprintf(b + w, n - (size_t)w, "%s %s", j ? " and" : "", d->name);
-            for (int k = 0; k < d->nparams && w < (int)n; k++)
-                w += snprintf(b + w, n - (size_t)w, " %s=%.3g %s", d->p[k].name, r->effects[j].v[k], d->p[k].unit);
-        }
+    for (int i = 0; i < EFF_COUNT && r->neffects < DIAG_MAX_EFFECTS + 1; i++) {
+        if (!(mask >> i & 1u))
+            continue;
+        diag_effect *de = &r->effects[r->neffects++];
+        memset(de, 0, sizeof *de);
+        de->id = (effect_id)i;
+        for (int k = 0; k < c->np; k++)
+            if (c->slot[k].effect == i) {
+                int j = c->slot[k].idx;
+                de->v[j] = fr->x[k];
+                de->ci_lo[j] = fr->ci_lo[k];
+                de->ci_hi[j] = fr->ci_hi[k];
+            }
     }
+}
+
+/* ---- detection limits (none) ----------------------------------------------- */
+
+/* Chi-square of the difference between the model with effect id at value v
+ * and the model in force, after the gains' directions (columns gj) are
+ * projected out: what the search would gain, to first order in the gains. */
+static double limit_dchi2(diag_data *dd, const mount_params *p0, const effect_set *e0, effect_id id, double v,
+                          const double *base, double **gj, int ng, double *d)
+{
+    effect_set eff = *e0;
+    effects_enable(&eff, id);
+    eff.v[id][0] = v;
+    ml_err e = {0};
+    for (size_t i = 0; i < dd->n; i++)
+        dd->s[i].warm.valid = 0;
+    if (predict_steps(dd, p0, &eff, SUB_ALL, &e) != ML_OK)
+        return NAN;
+    size_t m = 0;
+    for (size_t i = 0; i < dd->n; i++)
+        for (int k = 0; k < NH; k++) {
+            double complex q = dd->s[i].pred[k] / dd->s[i].se[k];
+            d[m] = creal(q) - base[m];
+            m++;
+            d[m] = cimag(q) - base[m];
+            m++;
+        }
+    /* Gram-Schmidt'd gain columns: subtract projections */
+    for (int g = 0; g < ng; g++) {
+        double dot = 0;
+        for (size_t j = 0; j < m; j++)
+            dot += d[j] * gj[g][j];
+        for (size_t j = 0; j < m; j++)
+            d[j] -= dot * gj[g][j];
+    }
+    double s = 0;
+    for (size_t j = 0; j < m; j++)
+        s += d[j] * d[j];
+    return s;
+}
+
+static void detection_limits(diag_data *dd, const mount_params *p0, const effect_set *e0, diag_report *r)
+{
+    size_t m = dd->n * 2 * NH;
+    double *base = malloc(sizeof(double) * m), *d = malloc(sizeof(double) * m), *gj[3] = {NULL, NULL, NULL};
+    int ng = 0;
+    ml_err e = {0};
+    if (!base || !d || predict_steps(dd, p0, e0, SUB_ALL, &e) != ML_OK)
+        goto done;
+    for (size_t i = 0, j = 0; i < dd->n; i++)
+        for (int k = 0; k < NH; k++) {
+            double complex q = dd->s[i].pred[k] / dd->s[i].se[k];
+            base[j++] = creal(q);
+            base[j++] = cimag(q);
+        }
+    fctx c;
+    fctx_init(&c, dd, p0, e0, SUB_ALL);
+    add_gains(&c, dd->tests);
+    for (int g = 0; g < c.np && ng < 3; g++) { /* gain columns by finite differences, orthonormalised */
+        mount_params pp = *p0;
+        int idx = c.slot[g].idx;
+        double x = params_get(p0, idx);
+        params_set(&pp, idx, x * 1.001);
+        if (predict_steps(dd, &pp, e0, SUB_ALL, &e) != ML_OK)
+            continue;
+        double *col = malloc(sizeof(double) * m);
+        if (!col)
+            break;
+        for (size_t i = 0, j = 0; i < dd->n; i++)
+            for (int k = 0; k < NH; k++) {
+                double complex q = dd->s[i].pred[k] / dd->s[i].se[k];
+                col[j] = creal(q) - base[j];
+                j++;
+                col[j] = cimag(q) - base[j];
+                j++;
+            }
+        for (int h = 0; h < ng; h++) {
+            double dot = 0;
+            for (size_t j = 0; j < m; j++)
+                dot += col[j] * gj[h][j];
+            for (size_t j = 0; j < m; j++)
+                col[j] -= dot * gj[h][j];
+        }
+        double nn = 0;
+        for (size_t j = 0; j < m; j++)
+            nn += col[j] * col[j];
+        if (!(nn > 0)) {
+            free(col);
+            continue;
+        }
+        for (size_t j = 0; j < m; j++)
+            col[j] /= sqrt(nn);
+        gj[ng++] = col;
+    }
+    double lnn = log((double)m);
+    for (int i = 0; i < EFF_COUNT; i++) {
+        if (effects_is_on(e0, (effect_id)i) || !(effects_table[i].shows & dd->tests))
+            continue;
+        const effect_param_desc *pd = &effects_table[i].p[0];
+        diag_limit *L = &r->limits[r->nlimits++];
+        L->id = (effect_id)i;
+        if (i == EFF_INTERFERENCE) { /* in the samples: the line search's own limit */
+            L->shown = 1;
+            L->v = dd->line.amp_limit;
+            continue;
+        }
+        double thr = DIAG_DBIC + effects_table[i].nparams * lnn;
+        double lo = pd->lo, hi = pd->hi;
+        if (!pd->log_scale && lo < 0) /* signed (stiffness_drift): off at zero, quadratic in the value */
+            lo = 0;
+        double flo = limit_dchi2(dd, p0, e0, (effect_id)i, lo, base, gj, ng, d);
+        double fhi = limit_dchi2(dd, p0, e0, (effect_id)i, hi, base, gj, ng, d);
+        double off = flo <= fhi ? lo : hi, on = flo <= fhi ? hi : lo, fon = fmax(flo, fhi);
+        if (!(fon > thr) || !(fmin(flo, fhi) < thr)) {
+            L->shown = fmin(flo, fhi) >= thr; /* shown everywhere: the limit is the range's end */
+            L->v = L->shown ? off : NAN;
+            continue;
+        }
+        L->shown = 1;
+        /* bisection in the fitted scale between off (below thr) and on (above) */
+        double a = pd->log_scale ? log10(off) : off, b = pd->log_scale ? log10(on) : on;
+        for (int it = 0; it < 30; it++) {
+            double mid = 0.5 * (a + b), v = pd->log_scale ? pow(10, mid) : mid;
+            double f = limit_dchi2(dd, p0, e0, (effect_id)i, v, base, gj, ng, d);
+            if (f > thr)
+                b = mid;
+            else
+                a = mid;
+            if (fabs(b - a) < (pd->log_scale ? 0.005 : 1e-3 * fabs(on - off)))
+                break;
+        }
+        L->v = pd->log_scale ? pow(10, 0.5 * (a + b)) : 0.5 * (a + b);
+    }
+done:
+    for (int g = 0; g < 3; g++)
+        free(gj[g]);
+    free(base);
+    free(d);
+    for (size_t i = 0; i < dd->n; i++)
+        dd->s[i].warm.valid = 0;
+}
+
+/* ---- the workflow ------------------------------------------------------ */
+
+static void line_report(diag_data *dd, diag_report *r, int named)
+{
+    const interfere_line *l = &dd->line;
+    diag_line *o = &r->line;
+    o->found = l->found;
+    o->named = named;
+    o->amp = l->amp;
+    o->f_hz = l->f_hz;
+    o->phase = l->phase;
+    double se[3] = {l->se_amp, l->se_f, l->se_phase}, v[3] = {l->amp, l->f_hz, l->phase};
+    for (int k = 0; k < 3; k++) {
+        o->ci_lo[k] = v[k] - 1.96 * se[k];
+        o->ci_hi[k] = v[k] + 1.96 * se[k];
+    }
+    o->dchi2 = l->dchi2;
+    o->threshold = l->threshold;
+    o->amp_limit = l->amp_limit;
+    o->sigma_raw = l->sigma_raw;
+    o->sigma_clean = l->sigma_clean;
 }
 
 ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *e0, const diag_opts *opts,
@@ -730,109 +957,197 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     r->nterms = dd->nterms;
     r->nskipped = dd->nskipped;
     r->tests_seen = (int)dd->tests;
+    r->gap_sd = 1 / (2 * sqrt((double)dd->nterms));
     for (size_t i = 0; i < dd->n; i++)
         dd->s[i].warm.valid = 0;
+    /* the line the model in force has, if it is the one in the data */
+    const interfere_line *ln = &dd->line;
+    int model_line = effects_is_on(e0, EFF_INTERFERENCE);
+    const double *mv = e0->v[EFF_INTERFERENCE];
+    int line_match = model_line && ln->found && fabs(mv[1] - ln->f_hz) <= fmax(5 * ln->se_f, 1e-3);
+    set_line(dd, line_match, mv[0], mv[2]);
     score s0;
     ml_status st = score_model(dd, p0, e0, 0, &s0, e);
     if (st != ML_OK)
         return ml_err_prefix(e, "diagnose: the model in force: ");
-    r->gap_before = r->gap_after = s0.gap;
+    r->gap_before = r->gap_after = r->gap_best = s0.gap;
     r->bic_before = s0.bic;
     diagnose_gap(dd, p0, e0, 1, &r->gap_fund_before, e);
-    find_where(dd, r);
+    diag_describe(dd, p0, e0, r);
+    /* interference: found in the samples, taken out of everything that follows */
+    int line_named = ln->found && !line_match;
+    line_report(dd, r, line_named);
+    effect_set e1 = *e0;
+    if (line_named) {
+        r->line.gap_raw = s0.gap;
+        set_line(dd, 1, ln->amp, ln->phase);
+        effects_enable(&e1, EFF_INTERFERENCE);
+        e1.v[EFF_INTERFERENCE][0] = fmin(fmax(ln->amp, effects_table[EFF_INTERFERENCE].p[0].lo),
+                                         effects_table[EFF_INTERFERENCE].p[0].hi);
+        e1.v[EFF_INTERFERENCE][1] = ln->f_hz;
+        e1.v[EFF_INTERFERENCE][2] = ln->phase;
+        if (score_model(dd, p0, &e1, 0, &s0, e) != ML_OK)
+            return ml_err_prefix(e, "diagnose: the model in force: ");
+        path_add(r, LINE_BIT, 0, s0.gap, NAN, -(ln->dchi2 - 3 * log((double)ln->nsteps)));
+    }
     r->gap_refit = s0.gap;
     r->bic_refit = s0.bic;
-    if (s0.gap <= DIAG_GAP_NOISE) {
-        r->verdict = DIAG_NONE;
-        summarise(r);
+    double gap_quiet = 1 + 3 * r->gap_sd; /* nothing left to explain beyond the noise's own scatter */
+    if (s0.gap <= gap_quiet || (opts && opts->no_candidates && s0.gap <= DIAG_GAP_NOISE)) {
+        if (line_named) {
+            r->verdict = DIAG_EFFECT;
+            r->eff_after = e1;
+            r->gap_after = s0.gap;
+            r->neffects = 1;
+            r->effects[0] = (diag_effect){EFF_INTERFERENCE, {ln->amp, ln->f_hz, ln->phase},
+                                          {r->line.ci_lo[0], r->line.ci_lo[1], r->line.ci_lo[2]},
+                                          {r->line.ci_hi[0], r->line.ci_hi[1], r->line.ci_hi[2]}};
+        } else {
+            r->verdict = DIAG_NONE;
+            detection_limits(dd, p0, e0, r);
+        }
+        diag_summarise(r);
         return ML_OK;
     }
-    /* 2. refit: on the training steps (for the held-out check), then on all */
-    fctx rc;
-    fit_result rfr;
+    search *S = calloc(1, sizeof *S);
+    if (!S)
+        return ml_err_set(e, ML_ENOMEM, "diagnose: out of memory");
+    S->dd = dd;
+    S->p0 = p0;
+    S->e0 = &e1;
+    /* the refit: every nominal parameter, on the training steps (for the
+     * held-out score), then on all */
+    fctx rc, rca;
+    fit_result rfr, rfra;
     score sref = {INFINITY, INFINITY, INFINITY, INFINITY}, sref_all = sref;
     ml_err fe = {0};
-    if (do_refit(dd, p0, e0, SUB_TRAIN, &rc, &rfr, &fe) == ML_OK)
+    fctx_init(&rc, dd, p0, &e1, SUB_TRAIN);
+    add_refit(&rc, dd->tests);
+    if (fctx_fit(&rc, &rfr, &fe) == ML_OK)
         score_model(dd, &rc.p, &rc.eff, rc.np, &sref, &fe);
-    fctx rca;
-    fit_result rfra;
-    int refit_ok = do_refit(dd, &rc.p, e0, SUB_ALL, &rca, &rfra, &fe) == ML_OK &&
-                   score_model(dd, &rca.p, &rca.eff, rca.np, &sref_all, &fe) == ML_OK;
+    fctx_init(&rca, dd, &rc.p, &e1, SUB_ALL);
+    add_refit(&rca, dd->tests);
+    int refit_ok = fctx_fit(&rca, &rfra, &fe) == ML_OK && score_model(dd, &rca.p, &rca.eff, rca.np, &sref_all, &fe) == ML_OK;
     if (refit_ok) {
         r->gap_refit = sref_all.gap;
         r->bic_refit = sref_all.bic;
     }
-    /* 3-4. candidates, round after round on top of what was accepted */
+    /* the gains alone: every candidate's baseline */
+    const combo *g0 = fit_combo(S, 0, NULL);
+    const combo *best = NULL;
     int maxe = opts && opts->max_effects > 0 ? opts->max_effects : DIAG_MAX_EFFECTS;
-    mount_params pm = *p0;
-    effect_set em = *e0;
-    score ref = sref; /* what a candidate must beat: the refit, then the model so far */
-    if (sref_all.bic < sref.bic)
-        ref.bic = sref_all.bic;
-    int accepted = 0;
-    double gap_now = s0.gap;
-    /* a further round only while the gap is still far from the noise: each
-     * costs a full catalogue, and a gap already near the noise leaves no room
-     * for a second effect to be told from the model's own approximations */
-    for (int round = 0; !(opts && opts->no_candidates) && round < maxe &&
-                        gap_now > (round == 0 ? DIAG_GAP_NOISE : DIAG_GAP_CLOSE);
-         round++) {
-        diag_candidate cand[EFF_COUNT];
-        fctx cf[EFF_COUNT];
-        int nc = 0;
-        for (int i = 0; i < EFF_COUNT; i++) {
-            if (effects_is_on(&em, (effect_id)i) || !(effects_table[i].shows & dd->tests))
-                continue;
-            try_candidate(dd, &pm, &em, (effect_id)i, &cand[nc], &cf[nc]);
-            nc++;
-        }
-        if (nc == 0)
-            break;
-        if (round == 0) {
-            memcpy(r->cand, cand, sizeof(diag_candidate) * (size_t)nc);
-            r->ncand = nc;
-            qsort(r->cand, (size_t)nc, sizeof r->cand[0], cand_cmp);
-        }
-        int best = -1;
-        for (int j = 0; j < nc; j++)
-            if (cand[j].ok && (best < 0 || cand[j].bic < cand[best].bic))
-                best = j;
-        if (best < 0)
-            break;
-        int clear = cand[best].bic + DIAG_DBIC < ref.bic && cand[best].gap_held < ref.gap_held;
-        for (int j = 0; j < nc && clear; j++)
-            if (j != best && cand[j].ok && !(cand[best].bic + DIAG_DBIC < cand[j].bic))
-                clear = 0;
-        if (!clear)
-            break;
-        pm = cf[best].p;
-        em = cf[best].eff;
-        accepted++;
-        ref.bic = cand[best].bic;
-        ref.gap_held = cand[best].gap_held;
-        gap_now = cand[best].gap;
-    }
-    if (accepted) {
-        diag_report tmp = *r;
+    if (g0 && g0->ok && !(opts && opts->no_candidates) && g0->sc.gap > gap_quiet)
+        best = run_search(S, g0, maxe, fmax(1.3, 1 + 8 * r->gap_sd), r);
+    /* the verdict */
+    fctx cf;
+    fit_result ffr;
+    score sfin;
+    int have_c = 0, closes_c = 0, closes_r = refit_ok && sref_all.gap <= DIAG_GAP_CLOSE;
+    if (best) {
         ml_err ee = {0};
-        if (final_fit(dd, p0, &pm, &em, &tmp, &ee) == ML_OK && tmp.gap_after <= DIAG_GAP_CLOSE) {
-            *r = tmp;
-            r->verdict = DIAG_EFFECT;
-            summarise(r);
-            return ML_OK;
+        have_c = final_fit(dd, p0, &e1, best, best->mask, 0, &cf, &ffr, &sfin, &ee) == ML_OK && fit_pinned(&cf, &ffr);
+        closes_c = have_c && sfin.gap <= DIAG_GAP_CLOSE;
+    }
+    r->gap_best = fmin(s0.gap, refit_ok ? sref_all.gap : INFINITY);
+    r->best_refit = refit_ok && sref_all.gap < s0.gap;
+    if (have_c && sfin.gap < r->gap_best) {
+        r->gap_best = sfin.gap;
+        r->best_mask = best->mask;
+        r->best_refit = 0;
+    }
+    int beats_r = 1;
+    if (closes_c && closes_r) { /* both close: the effects must beat the refit, and hold on top of it */
+        fctx cr;
+        fit_result crr;
+        score scr;
+        ml_err ee = {0};
+        beats_r = best->sc.bic + DIAG_DBIC < sref.bic && best->sc.gap_held < sref.gap_held &&
+                  final_fit(dd, p0, &e1, best, best->mask, 1, &cr, &crr, &scr, &ee) == ML_OK &&
+                  scr.bic + DIAG_DBIC < sref_all.bic;
+    }
+    S->fits += 2;
+    if (closes_c && beats_r) {
+        r->verdict = DIAG_EFFECT;
+        r->p_after = cf.p;
+        r->eff_after = cf.eff;
+        r->gap_after = sfin.gap;
+        report_effects(r, &cf, &ffr, best->mask);
+        note_moved(r, &cf, &ffr, p0);
+    } else {
+        /* the effects with the refit together, when neither alone closes */
+        int done = 0;
+        if (have_c && !closes_c && !closes_r) {
+            fctx cr;
+            fit_result crr;
+            score scr;
+            ml_err ee = {0};
+            if (final_fit(dd, p0, &e1, best, best->mask, 1, &cr, &crr, &scr, &ee) == ML_OK) {
+                S->fits++;
+                if (scr.gap < r->gap_best) {
+                    r->gap_best = scr.gap;
+                    r->best_mask = best->mask;
+                    r->best_refit = 1;
+                }
+                if (scr.gap <= DIAG_GAP_CLOSE && scr.bic + DIAG_DBIC < sref_all.bic && fit_pinned(&cr, &crr)) {
+                    r->verdict = DIAG_EFFECT;
+                    r->p_after = cr.p;
+                    r->eff_after = cr.eff;
+                    r->gap_after = scr.gap;
+                    report_effects(r, &cr, &crr, best->mask);
+                    note_moved(r, &cr, &crr, p0);
+                    path_add(r, best->mask, 1, scr.gap, scr.bic, scr.bic - sref_all.bic);
+                    done = 1;
+                }
+            }
+        }
+        if (!done && closes_r && sref_all.bic + DIAG_DBIC < s0.bic) {
+            note_moved(r, &rca, &rfra, p0);
+            if (r->nrefit > 0) {
+                r->verdict = DIAG_REFIT;
+                r->p_after = rca.p;
+                r->eff_after = e1;
+                r->gap_after = sref_all.gap;
+                done = 1;
+            }
+        }
+        if (!done) {
+            r->nrefit = 0;
+            r->verdict = s0.gap <= DIAG_GAP_NOISE ? DIAG_NONE : DIAG_UNEXPLAINED;
+            r->p_after = *p0;
+            r->eff_after = e1;
+            r->gap_after = s0.gap;
         }
     }
-    if (refit_ok) {
-        r->verdict = DIAG_REFIT;
-        r->p_after = rca.p;
-        r->eff_after = *e0;
-        r->gap_after = sref_all.gap;
-        note_moved(r, &rca, &rfra, p0);
-    } else {
-        r->verdict = DIAG_REFIT;
-        r->nrefit = 0;
+    if (line_named) { /* the line is an effect named whatever else the verdict says */
+        if (r->verdict == DIAG_NONE || r->verdict == DIAG_REFIT)
+            r->verdict = DIAG_EFFECT;
+        if (r->verdict == DIAG_EFFECT && r->neffects < DIAG_MAX_EFFECTS + 1) {
+            memmove(&r->effects[1], &r->effects[0], sizeof r->effects[0] * (size_t)r->neffects);
+            r->effects[0] = (diag_effect){EFF_INTERFERENCE, {ln->amp, ln->f_hz, ln->phase},
+                                          {r->line.ci_lo[0], r->line.ci_lo[1], r->line.ci_lo[2]},
+                                          {r->line.ci_hi[0], r->line.ci_hi[1], r->line.ci_hi[2]}};
+            r->neffects++;
+            effects_enable(&r->eff_after, EFF_INTERFERENCE);
+            memcpy(r->eff_after.v[EFF_INTERFERENCE], e1.v[EFF_INTERFERENCE], sizeof e1.v[0]);
+        }
     }
-    summarise(r);
+    if (r->verdict == DIAG_NONE)
+        detection_limits(dd, p0, e0, r);
+    if (r->verdict == DIAG_UNEXPLAINED) { /* what the best model still misses */
+        mount_params pb = *p0;
+        effect_set eb = e1;
+        if (r->best_mask && have_c) {
+            pb = cf.p;
+            eb = cf.eff;
+        } else if (r->best_refit) {
+            pb = rca.p;
+        }
+        r->nwhere = 0;
+        diag_describe(dd, &pb, &eb, r);
+    }
+    r->fits = S->fits + 2;
+    free(S);
+    diag_summarise(r);
     return ML_OK;
 }
 
@@ -851,94 +1166,4 @@ void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *
 {
     *p = r->p_after;
     *eff = r->eff_after;
-}
-
-/* ---- JSON (cli.md) ----------------------------------------------------- */
-
-typedef struct jbuf {
-    char *b;
-    size_t len, n;
-} jbuf;
-
-static void jput(jbuf *j, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-
-static void jput(jbuf *j, const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    size_t room = j->n < j->len ? j->len - j->n : 0;
-    int w = vsnprintf(room ? j->b + j->n : NULL, room, fmt, ap);
-    va_end(ap);
-    if (w > 0)
-        j->n += (size_t)w;
-}
-
-/* A JSON number (non-finite values as null). */
-static void jnum(jbuf *j, double v)
-{
-    if (isfinite(v))
-        jput(j, "%.6g", v);
-    else
-        jput(j, "null");
-}
-
-int diagnose_json(const diag_report *r, char *buf, size_t len)
-{
-    jbuf j = {buf, len, 0};
-    if (len)
-        buf[0] = 0;
-    jput(&j, "{\"verdict\": \"%s\", \"effects\": [", diagnose_verdict_name(r->verdict));
-    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
-        const diag_effect *de = &r->effects[i];
-        const effect_desc *d = &effects_table[de->id];
-        jput(&j, "%s{\"name\": \"%s\", \"params\": {", i ? ", " : "", d->name);
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": ", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->v[k]);
-        }
-        jput(&j, "}, \"ci95\": {");
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": [", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->ci_lo[k]);
-            jput(&j, ", ");
-            jnum(&j, de->ci_hi[k]);
-            jput(&j, "]");
-        }
-        jput(&j, "}}");
-    }
-    jput(&j, "], \"refit\": {");
-    for (int i = 0; i < r->nrefit; i++) {
-        jput(&j, "%s\"%s\": ", i ? ", " : "", params_table[r->refit_idx[i]].name);
-        jnum(&j, r->refit_val[i]);
-    }
-    jput(&j, "}, \"gap_before\": ");
-    jnum(&j, r->gap_before);
-    jput(&j, ", \"gap_after\": ");
-    jnum(&j, r->gap_after);
-    jput(&j, ", \"where\": [");
-    for (int i = 0; i < r->nwhere; i++) {
-        const diag_where *w = &r->where[i];
-        jput(&j, "%s{\"test\": \"%s\", \"freq_hz\": [", i ? ", " : "", mount_test_name(w->test));
-        jnum(&j, w->f_lo);
-        jput(&j, ", ");
-        jnum(&j, w->f_hi);
-        jput(&j, "], \"bias_a\": [");
-        jnum(&j, w->b_lo);
-        jput(&j, ", ");
-        jnum(&j, w->b_hi);
-        jput(&j, "], \"what\": \"");
-        for (const char *c = w->what; *c; c++) /* the texts are ours: only quotes and backslashes to escape */
-            jput(&j, (*c == '"' || *c == '\\') ? "\\%c" : "%c", *c);
-        jput(&j, "\"}");
-    }
-    jput(&j, "], \"candidates\": [");
-    for (int i = 0; i < r->ncand; i++) {
-        jput(&j, "%s{\"name\": \"%s\", \"gap\": ", i ? ", " : "", effects_table[r->cand[i].id].name);
-        jnum(&j, r->cand[i].gap);
-        jput(&j, ", \"bic\": ");
-        jnum(&j, r->cand[i].bic);
-        jput(&j, "}");
-    }
-    jput(&j, "]}");
-    return (int)j.n;
 }

@@ -15,11 +15,15 @@
  *     parameters fitted with the nominal ones it interacts with, on
  *     alternate frequency steps, and scored on all steps (gap, BIC) and on
  *     the steps held out of the fit;
- *  4. name: the verdict is `effect` when the best candidate beats the refit
- *     and every other candidate clearly (BIC, and held-out gap) and brings the
- *     gap near the noise; the search then repeats on top of it, so that two
- *     effects present together are both found; `none` when the model in
- *     force already explains the data;
+ *  4. name: an effect earns its place only against the same model with the
+ *     effect off and the same gains freed, with its parameters pinned down
+ *     by the data; a beam search over the catalogue finds combinations
+ *     (report.path); the verdict is `effect` when the combination closes
+ *     the gap and beats the refit, `refit` when the refit does and a pinned
+ *     parameter moved, `none` when nothing earns its place and the gap is
+ *     near the noise (with detection limits), `unexplained` otherwise (with
+ *     the residual described);  interference is found in the samples
+ *     (core/interfere.h) and taken out before anything else;
  *  5. adopt: diagnose_extended_model() gives the model to store as the new
  *     version (the caller stores it: core/ does no I/O).
  *
@@ -48,14 +52,16 @@
 #include "core/params.h"
 
 /* Thresholds (docs/diagnose.md says why). */
-#define DIAG_GAP_NOISE 1.25   /* at or below: the model explains the data to its noise */
+#define DIAG_GAP_NOISE 1.25   /* ceiling of `none`: at or below, and nothing earns its place */
 #define DIAG_GAP_CLOSE 1.6    /* a fix must bring the gap at or below this */
 #define DIAG_DBIC 10.0        /* "clearly better": BIC lower by at least this */
-#define DIAG_MAX_EFFECTS 3    /* effects named together at most */
+#define DIAG_MAX_EFFECTS 3    /* effects named together at most (interference apart) */
+#define DIAG_BEAM 3           /* combinations carried from one round of the search to the next */
 #define DIAG_MAX_WHERE 12
-#define DIAG_TEXT 160
+#define DIAG_MAX_PATH 8
+#define DIAG_TEXT 200
 
-typedef enum diag_verdict { DIAG_NONE, DIAG_REFIT, DIAG_EFFECT } diag_verdict;
+typedef enum diag_verdict { DIAG_NONE, DIAG_REFIT, DIAG_EFFECT, DIAG_UNEXPLAINED } diag_verdict;
 
 /* The session analysed once: per-step phasors and what the model needs. */
 typedef struct diag_data diag_data;
@@ -65,7 +71,7 @@ typedef struct diag_where {
     mount_test test;
     double f_lo, f_hi;        /* Hz */
     double b_lo, b_hi;        /* bias, A */
-    char what[DIAG_TEXT];     /* "force lags more than predicted, growing with frequency" */
+    char what[DIAG_TEXT];     /* "stiffness higher than predicted at every step" */
 } diag_where;
 
 /* One scored candidate (an effect added to the model under test). */
@@ -76,6 +82,10 @@ typedef struct diag_candidate {
     double gap_held;          /* over the steps held out of its fit */
     double bic;               /* over all steps, every term */
     double v[EFFECT_MAX_PARAMS]; /* fitted effect parameters (table units) */
+    double dbic;              /* bic minus that of the same model with the effect off and the
+                                 same gains freed: it earns its place at <= -DIAG_DBIC */
+    int pinned;               /* its parameters pinned down by the data (95% interval within
+                                 half the physical range, off every bound, excluding zero) */
 } diag_candidate;
 
 /* A named effect with its fitted parameters. */
@@ -85,26 +95,63 @@ typedef struct diag_effect {
     double ci_lo[EFFECT_MAX_PARAMS], ci_hi[EFFECT_MAX_PARAMS]; /* 95% */
 } diag_effect;
 
+/* One step of the search's path: the combination it went to. */
+typedef struct diag_path {
+    unsigned mask;            /* effects (bit per effect_id) */
+    int refit;                /* 1: with the nominal parameters refitted too */
+    double gap, bic, dbic;    /* dbic against the step before */
+} diag_path;
+
+/* The smallest value of an effect's first parameter this session could
+ * have told from the effect switched off (BIC lower by DIAG_DBIC with the
+ * gains refitted): for `none`. */
+typedef struct diag_limit {
+    effect_id id;
+    int shown;                /* 0: this session cannot show the effect at any value */
+    double v;                 /* table units */
+} diag_limit;
+
+/* interference found in the samples (core/interfere.h), in the report. */
+typedef struct diag_line {
+    int found, named;         /* named: not in the model in force, so the verdict's */
+    double amp, f_hz, phase;  /* N, Hz, rad */
+    double ci_lo[3], ci_hi[3];
+    double dchi2, threshold, amp_limit;
+    double sigma_raw, sigma_clean; /* median force residual RMS before/after its removal, N */
+    double gap_raw;           /* the model in force's gap with the line left in */
+} diag_line;
+
 typedef struct diag_report {
     diag_verdict verdict;
     double gap_before, gap_after;    /* effects.md's gap: fundamentals + resolved harmonics */
+    double gap_sd;                   /* the gap's expected scatter about 1 for a true model here */
     double gap_fund_before;          /* fundamentals only, output-channel errors (the data README's figure) */
     double gap_refit, bic_before, bic_refit;
+    double gap_best;                 /* unexplained: the best gap any model reached */
+    unsigned best_mask;              /* ... with these effects */
+    int best_refit;                  /* ... and the nominal parameters refitted */
     mount_params p_before, p_after;  /* the model in force, and the model the verdict proposes */
     effect_set eff_before, eff_after;
     int neffects;                    /* verdict effect: the effects named */
-    diag_effect effects[DIAG_MAX_EFFECTS];
+    diag_effect effects[DIAG_MAX_EFFECTS + 1];
     int nrefit;                      /* nominal parameters that moved (index into params_table) */
     int refit_idx[PARAM_COUNT];
     double refit_val[PARAM_COUNT], refit_lo[PARAM_COUNT], refit_hi[PARAM_COUNT];
-    int nwhere;
+    int nwhere;                      /* where the model in force misses (unexplained: where the
+                                        best model still does) */
     diag_where where[DIAG_MAX_WHERE];
     int ncand;                       /* the first round's candidates, best (lowest BIC) first */
     diag_candidate cand[EFF_COUNT];
+    int npath;                       /* the search's path, first step first */
+    diag_path path[DIAG_MAX_PATH];
+    int nlimits;                     /* none: per-effect detection limits */
+    diag_limit limits[EFF_COUNT];
+    diag_line line;
     size_t nsteps, nterms;           /* steps used, terms of the reported gap */
     size_t nskipped;                 /* steps left out (input within the noise) */
     int tests_seen;                  /* EFF_SHOWS_* bits of the tests in the data */
-    char summary[DIAG_TEXT * 2];     /* one line for a human */
+    int fits;                        /* model fits the search made */
+    char summary[DIAG_TEXT * 4];     /* for a human */
 } diag_report;
 
 typedef struct diag_opts {
@@ -143,8 +190,13 @@ ml_status diagnose_session(const dataset *d, const mount_params *p, const effect
  * it as a new version whose parent is the model in force). */
 void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *eff);
 
-/* "effect", "none", "refit". */
+/* "effect", "none", "refit", "unexplained". */
 const char *diagnose_verdict_name(diag_verdict v);
+
+/* Whether the verdict's model may be adopted: ML_OK for effect and refit;
+ * ML_EINVAL with the reason for none (nothing to adopt) and unexplained
+ * (no model explains the data: effects.md says --adopt refuses it). */
+ml_status diagnose_adoptable(const diag_report *r, ml_err *e);
 
 /* The cli.md object, one line.  Returns the length it needed (snprintf
  * semantics): retry with a larger buffer if >= len. */

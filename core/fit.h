@@ -34,7 +34,7 @@
 
 #include "core/ml_err.h"
 
-#define FIT_MAX_P 12
+#define FIT_MAX_P 16
 
 /* Weighted residuals r[0..n) at parameters x[0..np) (physical units).
  * Return ML_OK, or an error: the fit then treats the point as very bad

@@ -184,13 +184,16 @@ static double mag_force(const mount_params *p, const effect_set *eff, double bia
  * when v never crosses zero (the plunger stuck or creeping). */
 static int friction_from_v(double fc, const double complex *v, int K, double complex *ff)
 {
-    enum { NS = 96 };
-    double th[NS + 1], y[NS + 1];
-    for (int m = 0; m <= NS; m++) {
-        th[m] = 2 * M_PI * m / NS;
+    enum { NS = 64 };
+    double y[NS + 1];
+    double complex u1 = cexp(I * 2 * M_PI / NS), u = 1;
+    for (int m = 0; m <= NS; m++, u *= u1) {
+        if ((m & 15) == 0)
+            u = cexp(I * 2 * M_PI * m / NS);
+        double complex z = u;
         double a = 0;
-        for (int k = 1; k <= K; k++)
-            a += cimag(v[k] * cexp(I * k * th[m]));
+        for (int k = 1; k <= K; k++, z *= u)
+            a += cimag(v[k] * z);
         y[m] = a;
     }
     double cross[NS];
@@ -198,32 +201,43 @@ static int friction_from_v(double fc, const double complex *v, int K, double com
     for (int m = 0; m < NS; m++) {
         if ((y[m] > 0) == (y[m + 1] > 0))
             continue;
-        double a = th[m], b = th[m + 1], ya = y[m];
-        for (int it = 0; it < 50; it++) { /* bisection to rounding: smooth in the parameters */
-            double c = 0.5 * (a + b), yc = 0;
-            for (int k = 1; k <= K; k++)
-                yc += cimag(v[k] * cexp(I * k * c));
-            if ((yc > 0) == (ya > 0))
-                a = c, ya = yc;
+        double lo = 2 * M_PI * m / NS, hi = 2 * M_PI * (m + 1) / NS;
+        double th = lo + (hi - lo) * y[m] / (y[m] - y[m + 1]);
+        /* Newton on the crossing (to rounding: smooth in the parameters), kept in its bracket */
+        for (int it = 0; it < 8; it++) {
+            double complex e1 = cexp(I * th), z = e1;
+            double g = 0, dg = 0;
+            for (int k = 1; k <= K; k++, z *= e1) {
+                double complex q = v[k] * z;
+                g += cimag(q);
+                dg += k * creal(q);
+            }
+            double nt = dg != 0 ? th - g / dg : NAN;
+            if (!(nt > lo && nt < hi))
+                nt = 0.5 * (lo + hi);
+            if ((g > 0) == (y[m] > 0))
+                lo = th;
             else
-                b = c;
+                hi = th;
+            if (fabs(nt - th) < 1e-13)
+                break;
+            th = nt;
         }
-        cross[nc++] = 0.5 * (a + b);
+        cross[nc++] = th;
     }
-    if (nc < 2)
+    if (nc != 2) /* extra crossings: the plunger rings or dwells at its turnarounds (stick-slip) */
         return -1;
     for (int k = 1; k <= K; k++)
         ff[k] = 0;
-    /* segments between crossings, sign of v on each; phasor of harmonic k of
-     * sign(v) is (1/(pi k)) sum g (e^{-jk a} - e^{-jk b}) (sin reference) */
+    /* segments between crossings, sign of v on each: the sign alternates
+     * from one crossing to the next; harmonic k of sign(v) has the phasor
+     * (1/(pi k)) sum g (e^{-jk a} - e^{-jk b}) (sin reference) */
+    double g = y[0] > 0 ? 1.0 : -1.0; /* sign before the first crossing */
     for (int j = 0; j < nc; j++) {
-        double a = cross[j], b = j + 1 < nc ? cross[j + 1] : cross[0] + 2 * M_PI;
-        double mid = 0.5 * (a + b), ym = 0;
-        for (int k = 1; k <= K; k++)
-            ym += cimag(v[k] * cexp(I * k * mid));
-        double g = ym > 0 ? 1.0 : -1.0;
-        for (int k = 1; k <= K; k++)
-            ff[k] += -fc * g * (cexp(-I * k * a) - cexp(-I * k * b)) / (M_PI * k);
+        double sg = -g * (j % 2 ? -1.0 : 1.0); /* after crossing j */
+        double complex ea = cexp(-I * cross[j]), za = ea;
+        for (int k = 1; k <= K; k++, za *= ea)
+            ff[k] += -fc * 2 * sg * za / (M_PI * k);
     }
     return 0;
 }
@@ -618,20 +632,27 @@ static void add_friction(hb *h, double fc, double w)
         u /= cabs(u);
         for (int k = 1; k <= K; k += 2)
             ff[k] = -fc * 4 / (M_PI * k) * cpow(u, k);
-        for (int it = 0; it < 60; it++) {
+        double complex df[HB_KMAX + 1];
+        memcpy(df, ff, sizeof df);
+        int conv = 0;
+        for (int it = 0; it < 20; it++) {
             for (int k = 1; k <= K; k++)
                 v[k] = v0[k] + y[k] * ff[k];
             double complex fn[HB_KMAX + 1];
             if (friction_from_v(fc, v, K, fn) != 0)
                 break;
             double d = 0;
-            for (int k = 1; k <= K; k++) {
+            for (int k = 1; k <= K; k++) { /* relaxed: the crossings feed back on themselves */
                 d = fmax(d, cabs(fn[k] - ff[k]));
-                ff[k] = fn[k];
+                ff[k] = 0.6 * fn[k] + 0.4 * ff[k];
             }
-            if (d < 1e-12 * fc)
+            if (d < 1e-9 * fc) {
+                conv = 1;
                 break;
+            }
         }
+        if (!conv) /* no steady two-crossing solution: the describing function's square wave */
+            memcpy(ff, df, sizeof df);
     }
     for (int k = 1; k <= K; k++)
         for (int o = 0; o < NOUT; o++)

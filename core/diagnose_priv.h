@@ -1,0 +1,61 @@
+/*
+ * diagnose_priv.h - what core/diagnose.c (the workflow) and
+ * core/diagnose_text.c (where, residual descriptions, summaries, JSON)
+ * share.  Not a public interface: nothing outside those two includes it.
+ */
+#ifndef ML_DIAGNOSE_PRIV_H
+#define ML_DIAGNOSE_PRIV_H
+
+#include <complex.h>
+
+#include "core/diagnose.h"
+#include "core/interfere.h"
+#include "core/predict.h"
+
+#define NH PREDICT_NHARM
+#define RESOLVED 4.0 /* a harmonic counts when measured at >= 4 se (P ~ 3e-4 on noise) */
+
+typedef struct dstep {
+    mount_test test;
+    int run_no, step_no, held;   /* held: odd step numbers, kept out of the fits */
+    double freq_hz, bias_a, osc_a, disp_mm;
+    double t_mid;                /* the middle of the window on the session clock, s */
+    predict_point pt;
+    double complex raw[NH];      /* harmonic k+1 per input amplitude, input phase 0, as recorded */
+    double complex ls[NH], lc[NH]; /* the detected line's share of raw per unit amplitude of
+                                      sin(2 pi f t), cos(2 pi f t) (zero without a line) */
+    double complex meas[NH];     /* raw minus the line in use: what models are compared with */
+    double se[NH], se_out0;      /* per component (the line taken out); se_out0: output-only */
+    int use[NH];                 /* in the reported gap */
+    double complex pred[NH];     /* scratch: the model under evaluation */
+    predict_warm warm;
+} dstep;
+
+struct diag_data {
+    size_t n;
+    dstep *s;
+    unsigned tests;              /* EFF_SHOWS_* bits present */
+    size_t nterms;               /* reported-gap terms */
+    size_t nskipped;             /* steps the analysis refused */
+    char skip_msg[200];          /* why, for the last of them */
+    interfere_line line;         /* the samples' line search */
+    double t_first, t_last;      /* session clock span of the steps, s */
+};
+
+enum { SUB_ALL, SUB_TRAIN, SUB_HELD };
+
+unsigned diag_test_bit(mount_test t);
+
+/* Predictions into s->pred for every step (all tests). */
+ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_set *eff, ml_err *e);
+
+/* Where the model (p, eff) misses, into r->where (appended). */
+void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, diag_report *r);
+
+/* r->summary from the rest of the report. */
+void diag_summarise(diag_report *r);
+
+/* "eddy_lag + sensor_delay" for a mask, into buf. */
+const char *diag_mask_names(unsigned mask, char *buf, size_t len);
+
+#endif

@@ -1,0 +1,519 @@
+/*
+ * diagnose_text.c - the diagnosis in words: where a model misses, what the
+ * residual that remains looks like, the summary, and cli.md's JSON.
+ *
+ * The words are chosen from the residual's numbers, never the other way
+ * round: which component dominates (the magnitude's or the phase's sum of
+ * squared normalised errors), how it trends (a regression on log frequency
+ * and on the session clock together, so that a drift with recording order is
+ * not read as a frequency dependence), which drive amplitude it grows with,
+ * which harmonics the data resolve where the model predicts none, and a line
+ * at a fixed absolute frequency (core/interfere).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "core/diagnose_priv.h"
+#include "core/phasor.h"
+
+static const char *ordinal(int k) { return k == 1 ? "2nd" : k == 2 ? "3rd" : k == 3 ? "4th" : "5th"; }
+
+static void where_add(diag_report *r, mount_test t, double f0, double f1, double b0, double b1, const char *what)
+{
+    if (r->nwhere >= DIAG_MAX_WHERE)
+        return;
+    diag_where *w = &r->where[r->nwhere++];
+    w->test = t;
+    w->f_lo = f0;
+    w->f_hi = f1;
+    w->b_lo = b0;
+    w->b_hi = b1;
+    snprintf(w->what, sizeof w->what, "%s", what);
+}
+
+/* Least squares z = a + b*x + c*y; the t statistics of b and c (0 when
+ * degenerate). */
+static void regress2(const double *z, const double *x, const double *y, int n, double *tb, double *tc)
+{
+    *tb = *tc = 0;
+    if (n < 5)
+        return;
+    double mx = 0, my = 0, mz = 0;
+    for (int i = 0; i < n; i++)
+        mx += x[i], my += y[i], mz += z[i];
+    mx /= n, my /= n, mz /= n;
+    double sxx = 0, syy = 0, sxy = 0, sxz = 0, syz = 0, szz = 0;
+    for (int i = 0; i < n; i++) {
+        double a = x[i] - mx, b = y[i] - my, c = z[i] - mz;
+        sxx += a * a, syy += b * b, sxy += a * b, sxz += a * c, syz += b * c, szz += c * c;
+    }
+    double det = sxx * syy - sxy * sxy;
+    if (!(det > 1e-12 * sxx * syy))
+        return;
+    double b = (syy * sxz - sxy * syz) / det, c = (sxx * syz - sxy * sxz) / det;
+    double rss = szz - b * sxz - c * syz;
+    double s2 = fmax(rss, 0) / (n - 3);
+    double vb = s2 * syy / det, vc = s2 * sxx / det;
+    *tb = vb > 0 ? b / sqrt(vb) : 0;
+    *tc = vc > 0 ? c / sqrt(vc) : 0;
+}
+
+/* The fundamental's misfit of one test, from s->pred of the model. */
+static void where_fundamental(const diag_data *dd, mount_test t, diag_report *r)
+{
+    const char *qty = t == TEST_STIFFNESS ? "stiffness" : "force per ampere";
+    double f0 = INFINITY, f1 = 0, b0 = INFINITY, b1 = 0, sm = 0, sp = 0, zsm = 0, zsp = 0;
+    int nsig = 0, nall = 0;
+    int runs_sig[64] = {0}, runs_all[64] = {0};
+    enum { MAXS = 512 };
+    double zm[MAXS], zp[MAXS], lf[MAXS], tt[MAXS], d0[MAXS], amp[MAXS];
+    for (size_t i = 0; i < dd->n; i++) {
+        const dstep *s = &dd->s[i];
+        if (s->test != t || nall >= MAXS)
+            continue;
+        double complex rel = s->meas[0] / s->pred[0];
+        double m = (cabs(s->meas[0]) - cabs(s->pred[0])) / s->se[0];
+        double ph = cabs(s->pred[0]) * carg(rel) / s->se[0];
+        double nr = sqrt(phasor_nres2(s->meas[0], s->se[0], s->pred[0]));
+        zm[nall] = m;
+        zp[nall] = ph;
+        lf[nall] = log(s->freq_hz);
+        tt[nall] = s->t_mid;
+        d0[nall] = nr;
+        amp[nall] = t == TEST_STIFFNESS ? s->disp_mm : s->osc_a;
+        nall++;
+        runs_all[s->run_no & 63] = 1;
+        if (!(nr > 3.0))
+            continue;
+        nsig++;
+        runs_sig[s->run_no & 63] = 1;
+        f0 = fmin(f0, s->freq_hz);
+        f1 = fmax(f1, s->freq_hz);
+        b0 = fmin(b0, s->bias_a);
+        b1 = fmax(b1, s->bias_a);
+        sm += m * m, sp += ph * ph, zsm += m, zsp += ph;
+    }
+    if (nsig < 2 || nsig * 5 < nall)
+        return;
+    char part[96];
+    const char *hl = zsm > 0 ? "higher" : "lower", *ll = zsp < 0 ? "lags" : "leads";
+    int mag = sm >= 2 * sp, phs = sp >= 2 * sm;
+    if (mag)
+        snprintf(part, sizeof part, "%s %s than predicted", qty, hl);
+    else if (phs)
+        snprintf(part, sizeof part, "force %s more than predicted", ll);
+    else
+        snprintf(part, sizeof part, "%s %s than predicted and force %s", qty, hl, ll);
+    /* trend of the dominant component: frequency or recording order */
+    double *z = mag ? zm : phs ? zp : zm;
+    double tf, tc;
+    regress2(z, lf, tt, nall, &tf, &tc);
+    double sgn = (mag || !phs ? zsm : zsp) >= 0 ? 1 : -1; /* "grows": the misfit's size */
+    char trend[80] = "";
+    if (fabs(tc) > 3 && fabs(tc) > fabs(tf))
+        snprintf(trend, sizeof trend, ", %s with recording order, not with frequency",
+                 sgn * tc > 0 ? "growing" : "shrinking");
+    else if (fabs(tf) > 3)
+        snprintf(trend, sizeof trend, ", %s with frequency", sgn * tf > 0 ? "growing" : "falling");
+    /* drive amplitude */
+    char ampt[64] = "";
+    double alo = INFINITY, ahi = 0, rlo = 0, rhi = 0;
+    int nlo = 0, nhi = 0;
+    for (int i = 0; i < nall; i++)
+        alo = fmin(alo, amp[i]), ahi = fmax(ahi, amp[i]);
+    for (int i = 0; i < nall && ahi > alo; i++) {
+        if (amp[i] == alo)
+            rlo += d0[i] * d0[i], nlo++;
+        if (amp[i] == ahi)
+            rhi += d0[i] * d0[i], nhi++;
+    }
+    if (nlo && nhi) {
+        rlo = sqrt(rlo / nlo), rhi = sqrt(rhi / nhi);
+        const char *u = t == TEST_STIFFNESS ? "mm" : "A";
+        if (rhi > 2 * rlo)
+            snprintf(ampt, sizeof ampt, ", mostly at the largest amplitude (%g %s)", ahi, u);
+        else if (rlo > 2 * rhi)
+            snprintf(ampt, sizeof ampt, ", mostly at the smallest amplitude (%g %s)", alo, u);
+    }
+    int every = 1, nr_all = 0;
+    for (int k = 0; k < 64; k++) {
+        nr_all += runs_all[k];
+        if (runs_all[k] && !runs_sig[k])
+            every = 0;
+    }
+    const char *ext = nsig * 10 >= nall * 9 ? " at every step"
+                      : every && nr_all > 1 ? (t == TEST_STIFFNESS ? " in every stiffness run" : " in every actuator run")
+                                            : "";
+    char what[DIAG_TEXT];
+    snprintf(what, sizeof what, "%s%s%s%s", part, ext, trend, ampt);
+    where_add(r, t, f0, f1, b0, b1, what);
+}
+
+/* Harmonics the data resolve and the model does not account for. */
+static void where_harmonics(const diag_data *dd, mount_test t, diag_report *r)
+{
+    for (int k = 1; k < NH; k++) {
+        double best = 0, pbest = 0, hf0 = INFINITY, hf1 = 0, hb0 = INFINITY, hb1 = 0;
+        int n = 0;
+        for (size_t i = 0; i < dd->n; i++) {
+            const dstep *s = &dd->s[i];
+            if (s->test != t || !s->use[k])
+                continue;
+            double d = cabs(s->meas[k] - s->pred[k]);
+            if (d < RESOLVED * s->se[k])
+                continue;
+            n++;
+            if (cabs(s->meas[k]) / cabs(s->meas[0]) > best) {
+                best = cabs(s->meas[k]) / cabs(s->meas[0]);
+                pbest = cabs(s->pred[k]) / cabs(s->meas[0]);
+            }
+            hf0 = fmin(hf0, s->freq_hz);
+            hf1 = fmax(hf1, s->freq_hz);
+            hb0 = fmin(hb0, s->bias_a);
+            hb1 = fmax(hb1, s->bias_a);
+        }
+        if (n >= 2) {
+            char what[DIAG_TEXT], pred[48];
+            if (pbest < 0.05 * best)
+                snprintf(pred, sizeof pred, "none");
+            else
+                snprintf(pred, sizeof pred, "%.2g%%", 100 * pbest);
+            snprintf(what, sizeof what, "%s harmonic up to %.2g%% of the fundamental (%d steps) where the model predicts %s",
+                     ordinal(k), 100 * best, n, pred);
+            where_add(r, t, hf0, hf1, hb0, hb1, what);
+        }
+    }
+}
+
+/* Stiffness peak against amplitude: measured and predicted peaks per run. */
+static void where_peaks(const diag_data *dd, diag_report *r)
+{
+    double amp[16], pk_m[16], pk_p[16], se[16], f0 = INFINITY, f1 = 0;
+    int nr = 0, last = -1;
+    for (size_t i = 0; i < dd->n && nr <= 16; i++) {
+        const dstep *s = &dd->s[i];
+        if (s->test != TEST_STIFFNESS)
+            continue;
+        if (s->run_no != last) {
+            if (nr == 16)
+                break;
+            last = s->run_no;
+            amp[nr] = s->disp_mm;
+            pk_m[nr] = pk_p[nr] = se[nr] = 0;
+            nr++;
+        }
+        int j = nr - 1;
+        if (cabs(s->meas[0]) > pk_m[j]) {
+            pk_m[j] = cabs(s->meas[0]);
+            se[j] = s->se[0];
+        }
+        pk_p[j] = fmax(pk_p[j], cabs(s->pred[0]));
+        f0 = fmin(f0, s->freq_hz);
+        f1 = fmax(f1, s->freq_hz);
+    }
+    if (nr < 2)
+        return;
+    int lo = 0, hi = 0;
+    for (int j = 1; j < nr; j++) {
+        if (amp[j] < amp[lo])
+            lo = j;
+        if (amp[j] > amp[hi])
+            hi = j;
+    }
+    if (amp[hi] <= amp[lo])
+        return;
+    double dm = pk_m[hi] - pk_m[lo], dp = pk_p[hi] - pk_p[lo];
+    double sig = hypot(se[hi], se[lo]) * 2;
+    if (fabs(dm - dp) > 5 * sig && fabs(dm - dp) > 0.005 * pk_m[lo]) {
+        char what[DIAG_TEXT];
+        snprintf(what, sizeof what, "stiffness peak %s at %g mm than at %g mm (%.1f vs %.1f N/mm)%s",
+                 dm < 0 ? "lower" : "higher", amp[hi], amp[lo], pk_m[hi], pk_m[lo],
+                 fabs(dp) < 0.5 * fabs(dm) ? "; the model predicts no change" : "");
+        where_add(r, TEST_STIFFNESS, f0, f1, 1, 1, what);
+    }
+}
+
+void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, diag_report *r)
+{
+    ml_err e = {0};
+    if (diag_predict_all(dd, p, eff, &e) != ML_OK)
+        return;
+    for (int t = TEST_STIFFNESS; t <= TEST_ACTUATOR; t++) {
+        if (!(dd->tests & diag_test_bit((mount_test)t)))
+            continue;
+        where_fundamental(dd, (mount_test)t, r);
+        where_harmonics(dd, (mount_test)t, r);
+    }
+    where_peaks(dd, r);
+    const interfere_line *l = &dd->line;
+    int in_model = effects_is_on(eff, EFF_INTERFERENCE);
+    if (l->found && !in_model) {
+        char what[DIAG_TEXT];
+        snprintf(what, sizeof what,
+                 "a line at %.4g Hz (%.2g N) in every step's force residual, at the same absolute frequency "
+                 "whatever the drive's: force noise %.3g N, %.3g N without it",
+                 l->f_hz, l->amp, l->sigma_raw, l->sigma_clean);
+        mount_test t = dd->tests & EFF_SHOWS_STIFFNESS ? TEST_STIFFNESS : TEST_ACTUATOR;
+        where_add(r, t, l->f_hz, l->f_hz, 0, 0, what);
+    } else if (!l->found && l->candidate) {
+        char what[DIAG_TEXT];
+        snprintf(what, sizeof what,
+                 "force residuals hold power near %.4g Hz (%.0f sigma over the steps) that is not one steady line "
+                 "(its phase or amplitude differs from step to step)",
+                 l->f_hz, l->zscore);
+        mount_test t = dd->tests & EFF_SHOWS_STIFFNESS ? TEST_STIFFNESS : TEST_ACTUATOR;
+        where_add(r, t, l->f_hz, l->f_hz, 0, 0, what);
+    }
+}
+
+const char *diag_mask_names(unsigned mask, char *buf, size_t len)
+{
+    size_t w = 0;
+    buf[0] = 0;
+    for (int i = 0; i < EFF_COUNT && w < len; i++)
+        if (mask >> i & 1u)
+            w += (size_t)snprintf(buf + w, len - w, "%s%s", w ? " + " : "", effects_table[i].name);
+    return buf;
+}
+
+/* Append to the summary (snprintf semantics, never past its end). */
+static void sput(diag_report *r, size_t *w, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+
+static void sput(diag_report *r, size_t *w, const char *fmt, ...)
+{
+    if (*w >= sizeof r->summary)
+        return;
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(r->summary + *w, sizeof r->summary - *w, fmt, ap);
+    va_end(ap);
+    if (n > 0)
+        *w += (size_t)n;
+}
+
+void diag_summarise(diag_report *r)
+{
+    size_t w = 0;
+    char names[160];
+    r->summary[0] = 0;
+    switch (r->verdict) {
+    case DIAG_NONE:
+        if (r->gap_before <= 1 + 3 * r->gap_sd)
+            sput(r, &w, "the model explains the data to the noise: gap %.3g (a true model scores 1 +- %.2g here)",
+                 r->gap_before, r->gap_sd);
+        else
+            sput(r, &w,
+                 "gap %.3g, above the 1 +- %.2g a true model scores here, but no refit and no effect of the "
+                 "catalogue earns its place: a disagreement smaller than any catalogue effect explains",
+                 r->gap_before, r->gap_sd);
+        for (int i = 0, n = 0; i < r->nlimits; i++) {
+            const diag_limit *L = &r->limits[i];
+            if (!L->shown || !isfinite(L->v))
+                continue;
+            const effect_param_desc *pd = &effects_table[L->id].p[0];
+            sput(r, &w, "%s %s=%.2g %s", n++ ? ", " : "; it would have seen ", pd->name, L->v, pd->unit);
+        }
+        break;
+    case DIAG_REFIT:
+        sput(r, &w, "refitting the nominal parameters brings the gap from %.3g to %.3g:", r->gap_before, r->gap_after);
+        for (int j = 0; j < r->nrefit; j++) {
+            int i = r->refit_idx[j];
+            sput(r, &w, " %s %.4g -> %.4g", params_table[i].name, params_get(&r->p_before, i), r->refit_val[j]);
+        }
+        break;
+    case DIAG_EFFECT:
+        sput(r, &w, "gap %.3g -> %.3g with", r->gap_before, r->gap_after);
+        for (int j = 0; j < r->neffects; j++) {
+            const effect_desc *d = &effects_table[r->effects[j].id];
+            sput(r, &w, "%s %s", j ? " and" : "", d->name);
+            for (int k = 0; k < d->nparams; k++)
+                sput(r, &w, " %s=%.3g %s", d->p[k].name, r->effects[j].v[k], d->p[k].unit);
+        }
+        for (int j = 0; j < r->nrefit; j++)
+            sput(r, &w, "%s %s -> %.4g", j ? "," : "; with", params_table[r->refit_idx[j]].name, r->refit_val[j]);
+        break;
+    case DIAG_UNEXPLAINED:
+        sput(r, &w, "no refit and no combination of catalogue effects brings the gap to the noise: best %.3g (from %.3g)",
+             r->gap_best, r->gap_before);
+        if (r->best_mask)
+            sput(r, &w, " with %s%s", diag_mask_names(r->best_mask, names, sizeof names),
+                 r->best_refit ? " and the nominal parameters refitted" : "");
+        else if (r->best_refit)
+            sput(r, &w, " with the nominal parameters refitted");
+        if (r->line.found)
+            sput(r, &w, " (a %.4g Hz line taken out of the force)", r->line.f_hz);
+        sput(r, &w, ". What remains:");
+        for (int i = 0; i < r->nwhere && i < 3; i++)
+            sput(r, &w, "%s %s %s %.3g-%.3g Hz: %s", i ? ";" : "", mount_test_name(r->where[i].test), "force",
+                 r->where[i].f_lo, r->where[i].f_hi, r->where[i].what);
+        if (r->nwhere == 0)
+            sput(r, &w, " residuals spread thinly over every step, no pattern above 3 sigma");
+        break;
+    }
+}
+
+/* ---- JSON (cli.md) ----------------------------------------------------- */
+
+typedef struct jbuf {
+    char *b;
+    size_t len, n;
+} jbuf;
+
+static void jput(jbuf *j, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+static void jput(jbuf *j, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    size_t room = j->n < j->len ? j->len - j->n : 0;
+    int w = vsnprintf(room ? j->b + j->n : NULL, room, fmt, ap);
+    va_end(ap);
+    if (w > 0)
+        j->n += (size_t)w;
+}
+
+/* A JSON number (non-finite values as null). */
+static void jnum(jbuf *j, double v)
+{
+    if (isfinite(v))
+        jput(j, "%.6g", v);
+    else
+        jput(j, "null");
+}
+
+/* A string of ours: only quotes and backslashes to escape. */
+static void jstr(jbuf *j, const char *s)
+{
+    jput(j, "\"");
+    for (const char *c = s; *c; c++)
+        jput(j, (*c == '"' || *c == '\\') ? "\\%c" : "%c", *c);
+    jput(j, "\"");
+}
+
+static void jmask(jbuf *j, unsigned mask)
+{
+    jput(j, "[");
+    for (int i = 0, n = 0; i < EFF_COUNT; i++)
+        if (mask >> i & 1u)
+            jput(j, "%s\"%s\"", n++ ? ", " : "", effects_table[i].name);
+    jput(j, "]");
+}
+
+int diagnose_json(const diag_report *r, char *buf, size_t len)
+{
+    jbuf j = {buf, len, 0};
+    if (len)
+        buf[0] = 0;
+    jput(&j, "{\"verdict\": \"%s\", \"effects\": [", diagnose_verdict_name(r->verdict));
+    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
+        const diag_effect *de = &r->effects[i];
+        const effect_desc *d = &effects_table[de->id];
+        jput(&j, "%s{\"name\": \"%s\", \"params\": {", i ? ", " : "", d->name);
+        for (int k = 0; k < d->nparams; k++) {
+            jput(&j, "%s\"%s\": ", k ? ", " : "", d->p[k].name);
+            jnum(&j, de->v[k]);
+        }
+        jput(&j, "}, \"ci95\": {");
+        for (int k = 0; k < d->nparams; k++) {
+            jput(&j, "%s\"%s\": [", k ? ", " : "", d->p[k].name);
+            jnum(&j, de->ci_lo[k]);
+            jput(&j, ", ");
+            jnum(&j, de->ci_hi[k]);
+            jput(&j, "]");
+        }
+        jput(&j, "}}");
+    }
+    jput(&j, "], \"refit\": {");
+    for (int i = 0; r->verdict != DIAG_UNEXPLAINED && i < r->nrefit; i++) {
+        jput(&j, "%s\"%s\": ", i ? ", " : "", params_table[r->refit_idx[i]].name);
+        jnum(&j, r->refit_val[i]);
+    }
+    jput(&j, "}, \"gap_before\": ");
+    jnum(&j, r->gap_before);
+    jput(&j, ", \"gap_after\": ");
+    jnum(&j, r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after);
+    jput(&j, ", \"where\": [");
+    for (int i = 0; i < r->nwhere; i++) {
+        const diag_where *w = &r->where[i];
+        jput(&j, "%s{\"test\": \"%s\", \"freq_hz\": [", i ? ", " : "", mount_test_name(w->test));
+        jnum(&j, w->f_lo);
+        jput(&j, ", ");
+        jnum(&j, w->f_hi);
+        jput(&j, "], \"bias_a\": [");
+        jnum(&j, w->b_lo);
+        jput(&j, ", ");
+        jnum(&j, w->b_hi);
+        jput(&j, "], \"what\": ");
+        jstr(&j, w->what);
+        jput(&j, "}");
+    }
+    jput(&j, "], \"candidates\": [");
+    for (int i = 0; i < r->ncand; i++) {
+        jput(&j, "%s{\"name\": \"%s\", \"gap\": ", i ? ", " : "", effects_table[r->cand[i].id].name);
+        jnum(&j, r->cand[i].gap);
+        jput(&j, ", \"bic\": ");
+        jnum(&j, r->cand[i].bic);
+        if (r->cand[i].ok || r->cand[i].dbic != 0) {
+            jput(&j, ", \"dbic\": ");
+            jnum(&j, r->cand[i].dbic);
+            jput(&j, ", \"pinned\": %s", r->cand[i].pinned ? "true" : "false");
+        }
+        jput(&j, "}");
+    }
+    jput(&j, "]");
+    /* the project's additions (cli.md: fields may be added) */
+    if (r->nterms) {
+        jput(&j, ", \"gap_expected\": {\"mean\": 1, \"sd\": ");
+        jnum(&j, r->gap_sd);
+        jput(&j, ", \"terms\": %zu}", r->nterms);
+    }
+    if (r->npath) {
+        jput(&j, ", \"path\": [");
+        for (int i = 0; i < r->npath; i++) {
+            jput(&j, "%s{\"effects\": ", i ? ", " : "");
+            jmask(&j, r->path[i].mask);
+            jput(&j, ", \"refit\": %s, \"gap\": ", r->path[i].refit ? "true" : "false");
+            jnum(&j, r->path[i].gap);
+            jput(&j, ", \"dbic\": ");
+            jnum(&j, r->path[i].dbic);
+            jput(&j, "}");
+        }
+        jput(&j, "]");
+    }
+    if (r->nlimits) {
+        jput(&j, ", \"detection_limits\": {");
+        for (int i = 0; i < r->nlimits; i++) {
+            const diag_limit *L = &r->limits[i];
+            jput(&j, "%s\"%s\": {\"%s\": ", i ? ", " : "", effects_table[L->id].name, effects_table[L->id].p[0].name);
+            jnum(&j, L->shown ? L->v : NAN);
+            jput(&j, "}");
+        }
+        jput(&j, "}");
+    }
+    if (r->line.found) {
+        jput(&j, ", \"interference\": {\"amp\": ");
+        jnum(&j, r->line.amp);
+        jput(&j, ", \"f_i\": ");
+        jnum(&j, r->line.f_hz);
+        jput(&j, ", \"phase\": ");
+        jnum(&j, r->line.phase);
+        jput(&j, ", \"dchi2\": ");
+        jnum(&j, r->line.dchi2);
+        jput(&j, ", \"gap_with_line\": ");
+        jnum(&j, r->line.gap_raw);
+        jput(&j, ", \"named\": %s}", r->line.named ? "true" : "false");
+    }
+    if (r->verdict == DIAG_UNEXPLAINED) {
+        jput(&j, ", \"best\": {\"effects\": ");
+        jmask(&j, r->best_mask);
+        jput(&j, ", \"refit\": %s, \"gap\": ", r->best_refit ? "true" : "false");
+        jnum(&j, r->gap_best);
+        jput(&j, "}");
+    }
+    jput(&j, ", \"summary\": ");
+    jstr(&j, r->summary);
+    jput(&j, "}");
+    return (int)j.n;
+}
