@@ -36,6 +36,11 @@
 #include "core/predict.h"
 
 #define MAX_COMBOS 128
+/* coulomb_friction's prediction (a sign of the velocity for the tanh, no
+ * dwell at the turnarounds) errs by up to ~4e-4 of the fundamental where the
+ * friction is a few per cent of the drive (tests/test_predict.c): about 2%
+ * of F_c, which the statistical interval alone would not hold. */
+#define COULOMB_MODEL_ERR 0.03
 #define LINE_BIT (1u << EFF_INTERFERENCE)
 
 unsigned diag_test_bit(mount_test t)
@@ -672,7 +677,7 @@ static void path_add(diag_report *r, unsigned mask, int refit, double gap, doubl
 /* The beam search: single effects against the gains-only model, then
  * combinations grown from the best few, each newcomer earning its place.
  * Returns the best combination that earned (lowest BIC), or NULL. */
-static const combo *run_search(search *S, const combo *g0, int maxe, double gap_go_on, diag_report *r)
+static const combo *run_search(search *S, const combo *g0, int maxe, double gap_go_on, double gap_stop, diag_report *r)
 {
     diag_data *dd = S->dd;
     unsigned promising = 0;
@@ -709,7 +714,11 @@ static const combo *run_search(search *S, const combo *g0, int maxe, double gap_
         best = beam[0];
     if (best)
         path_add(r, best->mask, 0, best->sc.gap, best->sc.bic, best->sc.bic - g0->sc.bic);
-    for (int round = 1; round < maxe && nb > 0 && best && best->sc.gap > gap_go_on; round++) {
+    /* further rounds while the best combination is still far from the noise,
+     * but within reach of the gap_stop (beyond it a refit that closes the
+     * gap wins anyway: no combination that far off can beat it) */
+    for (int round = 1; round < maxe && nb > 0 && best && best->sc.gap > gap_go_on && best->sc.gap < gap_stop;
+         round++) {
         const combo *next[DIAG_BEAM * EFF_COUNT];
         int nn = 0;
         for (int b = 0; b < nb; b++)
@@ -780,6 +789,10 @@ static void report_effects(diag_report *r, const fctx *c, const fit_result *fr, 
                 de->v[j] = fr->x[k];
                 de->ci_lo[j] = fr->ci_lo[k];
                 de->ci_hi[j] = fr->ci_hi[k];
+                if (i == EFF_COULOMB_FRICTION) { /* the square wave's own approximation (docs/diagnose.md) */
+                    de->ci_lo[j] /= 1 + COULOMB_MODEL_ERR;
+                    de->ci_hi[j] *= 1 + COULOMB_MODEL_ERR;
+                }
             }
     }
 }
@@ -895,8 +908,10 @@ static void detection_limits(diag_data *dd, const mount_params *p0, const effect
         double flo = limit_dchi2(dd, p0, e0, (effect_id)i, lo, base, gj, ng, d);
         double fhi = limit_dchi2(dd, p0, e0, (effect_id)i, hi, base, gj, ng, d);
         double off = flo <= fhi ? lo : hi, on = flo <= fhi ? hi : lo, fon = fmax(flo, fhi);
+        L->below = off == hi;
         if (!(fon > thr) || !(fmin(flo, fhi) < thr)) {
             L->shown = fmin(flo, fhi) >= thr; /* shown everywhere: the limit is the range's end */
+            L->whole_range = L->shown;
             L->v = L->shown ? off : NAN;
             continue;
         }
@@ -992,8 +1007,10 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     }
     r->gap_refit = s0.gap;
     r->bic_refit = s0.bic;
-    double gap_quiet = 1 + 3 * r->gap_sd; /* nothing left to explain beyond the noise's own scatter */
-    if (s0.gap <= gap_quiet || (opts && opts->no_candidates && s0.gap <= DIAG_GAP_NOISE)) {
+    /* no search at all only when asked (opts->no_candidates): an effect can
+     * earn its place (BIC) while the gap, an average over every term, still
+     * sits within its own scatter */
+    if (opts && opts->no_candidates && s0.gap <= DIAG_GAP_NOISE) {
         if (line_named) {
             r->verdict = DIAG_EFFECT;
             r->eff_after = e1;
@@ -1004,7 +1021,6 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
                                           {r->line.ci_hi[0], r->line.ci_hi[1], r->line.ci_hi[2]}};
         } else {
             r->verdict = DIAG_NONE;
-            detection_limits(dd, p0, e0, r);
         }
         diag_summarise(r);
         return ML_OK;
@@ -1036,8 +1052,9 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     const combo *g0 = fit_combo(S, 0, NULL);
     const combo *best = NULL;
     int maxe = opts && opts->max_effects > 0 ? opts->max_effects : DIAG_MAX_EFFECTS;
-    if (g0 && g0->ok && !(opts && opts->no_candidates) && g0->sc.gap > gap_quiet)
-        best = run_search(S, g0, maxe, fmax(1.3, 1 + 8 * r->gap_sd), r);
+    if (g0 && g0->ok && !(opts && opts->no_candidates))
+        best = run_search(S, g0, maxe, fmax(1.3, 1 + 8 * r->gap_sd),
+                          refit_ok && sref_all.gap <= DIAG_GAP_CLOSE ? 3.0 : INFINITY, r);
     /* the verdict */
     fctx cf;
     fit_result ffr;

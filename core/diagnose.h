@@ -108,6 +108,9 @@ typedef struct diag_path {
 typedef struct diag_limit {
     effect_id id;
     int shown;                /* 0: this session cannot show the effect at any value */
+    int whole_range;          /* 1: it would show at every value of its range (v is the range's end) */
+    int below;                /* 1: values at or below v show (the effect fades as the value grows:
+                                 bottom_out's gap, fixture_compliance's k_f); else at or above */
     double v;                 /* table units */
 } diag_limit;
 

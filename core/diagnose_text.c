@@ -33,34 +33,39 @@ static void where_add(diag_report *r, mount_test t, double f0, double f1, double
     snprintf(w->what, sizeof w->what, "%s", what);
 }
 
-/* Least squares z = a + b*x + c*y; the t statistics of b and c (0 when
- * degenerate). */
-static void regress2(const double *z, const double *x, const double *y, int n, double *tb, double *tc)
+/* Weighted least squares z = a + b*x + c*y (weights w); the t statistics
+ * of b and c (0 when degenerate), from the scatter about the fit. */
+static void regress2(const double *z, const double *x, const double *y, const double *w, int n, double *tb,
+                     double *tc)
 {
     *tb = *tc = 0;
     if (n < 5)
         return;
-    double mx = 0, my = 0, mz = 0;
+    double sw = 0, mx = 0, my = 0, mz = 0;
     for (int i = 0; i < n; i++)
-        mx += x[i], my += y[i], mz += z[i];
-    mx /= n, my /= n, mz /= n;
+        sw += w[i], mx += w[i] * x[i], my += w[i] * y[i], mz += w[i] * z[i];
+    mx /= sw, my /= sw, mz /= sw;
     double sxx = 0, syy = 0, sxy = 0, sxz = 0, syz = 0, szz = 0;
     for (int i = 0; i < n; i++) {
         double a = x[i] - mx, b = y[i] - my, c = z[i] - mz;
-        sxx += a * a, syy += b * b, sxy += a * b, sxz += a * c, syz += b * c, szz += c * c;
+        sxx += w[i] * a * a, syy += w[i] * b * b, sxy += w[i] * a * b;
+        sxz += w[i] * a * c, syz += w[i] * b * c, szz += w[i] * c * c;
     }
     double det = sxx * syy - sxy * sxy;
-    if (!(det > 1e-12 * sxx * syy))
+    if (!(det > 1e-9 * sxx * syy))
         return;
     double b = (syy * sxz - sxy * syz) / det, c = (sxx * syz - sxy * sxz) / det;
     double rss = szz - b * sxz - c * syz;
-    double s2 = fmax(rss, 0) / (n - 3);
+    double s2 = fmax(rss, 0) / (n - 3); /* scatter about the fit, in weighted units */
     double vb = s2 * syy / det, vc = s2 * sxx / det;
     *tb = vb > 0 ? b / sqrt(vb) : 0;
     *tc = vc > 0 ? c / sqrt(vc) : 0;
 }
 
-/* The fundamental's misfit of one test, from s->pred of the model. */
+/* The fundamental's misfit of one test, from s->pred of the model.  Words
+ * from relative misfits (|meas|/|pred| - 1 and the phase difference), so
+ * that the runs' different signal-to-noise (larger amplitudes measure more
+ * precisely) do not read as a trend. */
 static void where_fundamental(const diag_data *dd, mount_test t, diag_report *r)
 {
     const char *qty = t == TEST_STIFFNESS ? "stiffness" : "force per ampere";
@@ -68,20 +73,21 @@ static void where_fundamental(const diag_data *dd, mount_test t, diag_report *r)
     int nsig = 0, nall = 0;
     int runs_sig[64] = {0}, runs_all[64] = {0};
     enum { MAXS = 512 };
-    double zm[MAXS], zp[MAXS], lf[MAXS], tt[MAXS], d0[MAXS], amp[MAXS];
+    double rm[MAXS], rp[MAXS], wt[MAXS], lf[MAXS], tt[MAXS], amp[MAXS];
     for (size_t i = 0; i < dd->n; i++) {
         const dstep *s = &dd->s[i];
         if (s->test != t || nall >= MAXS)
             continue;
         double complex rel = s->meas[0] / s->pred[0];
+        double ser = s->se[0] / cabs(s->pred[0]);
         double m = (cabs(s->meas[0]) - cabs(s->pred[0])) / s->se[0];
-        double ph = cabs(s->pred[0]) * carg(rel) / s->se[0];
+        double ph = carg(rel) / ser;
         double nr = sqrt(phasor_nres2(s->meas[0], s->se[0], s->pred[0]));
-        zm[nall] = m;
-        zp[nall] = ph;
+        rm[nall] = cabs(rel) - 1;
+        rp[nall] = carg(rel);
+        wt[nall] = 1 / (ser * ser);
         lf[nall] = log(s->freq_hz);
         tt[nall] = s->t_mid;
-        d0[nall] = nr;
         amp[nall] = t == TEST_STIFFNESS ? s->disp_mm : s->osc_a;
         nall++;
         runs_all[s->run_no & 63] = 1;
@@ -106,35 +112,35 @@ static void where_fundamental(const diag_data *dd, mount_test t, diag_report *r)
         snprintf(part, sizeof part, "force %s more than predicted", ll);
     else
         snprintf(part, sizeof part, "%s %s than predicted and force %s", qty, hl, ll);
-    /* trend of the dominant component: frequency or recording order */
-    double *z = mag ? zm : phs ? zp : zm;
+    /* trend of the dominant relative misfit: frequency or recording order */
+    double *z = phs ? rp : rm;
+    double sgn = (phs ? zsp : zsm) >= 0 ? 1 : -1; /* "grows": the misfit's size */
     double tf, tc;
-    regress2(z, lf, tt, nall, &tf, &tc);
-    double sgn = (mag || !phs ? zsm : zsp) >= 0 ? 1 : -1; /* "grows": the misfit's size */
+    regress2(z, lf, tt, wt, nall, &tf, &tc);
     char trend[80] = "";
-    if (fabs(tc) > 3 && fabs(tc) > fabs(tf))
+    if (fabs(tc) > 5 && fabs(tc) > 2 * fabs(tf))
         snprintf(trend, sizeof trend, ", %s with recording order, not with frequency",
                  sgn * tc > 0 ? "growing" : "shrinking");
-    else if (fabs(tf) > 3)
+    else if (fabs(tf) > 5)
         snprintf(trend, sizeof trend, ", %s with frequency", sgn * tf > 0 ? "growing" : "falling");
-    /* drive amplitude */
+    /* drive amplitude: the weighted mean relative misfit at the smallest and the largest */
     char ampt[64] = "";
-    double alo = INFINITY, ahi = 0, rlo = 0, rhi = 0;
-    int nlo = 0, nhi = 0;
+    double alo = INFINITY, ahi = 0, mlo = 0, mhi = 0, wlo = 0, whi = 0;
     for (int i = 0; i < nall; i++)
         alo = fmin(alo, amp[i]), ahi = fmax(ahi, amp[i]);
     for (int i = 0; i < nall && ahi > alo; i++) {
         if (amp[i] == alo)
-            rlo += d0[i] * d0[i], nlo++;
+            mlo += wt[i] * z[i] * sgn, wlo += wt[i];
         if (amp[i] == ahi)
-            rhi += d0[i] * d0[i], nhi++;
+            mhi += wt[i] * z[i] * sgn, whi += wt[i];
     }
-    if (nlo && nhi) {
-        rlo = sqrt(rlo / nlo), rhi = sqrt(rhi / nhi);
+    if (wlo > 0 && whi > 0) {
+        mlo /= wlo, mhi /= whi;
+        double se = sqrt(1 / wlo + 1 / whi);
         const char *u = t == TEST_STIFFNESS ? "mm" : "A";
-        if (rhi > 2 * rlo)
+        if (fabs(mhi - mlo) > 5 * se && fabs(mhi) > 2 * fabs(mlo))
             snprintf(ampt, sizeof ampt, ", mostly at the largest amplitude (%g %s)", ahi, u);
-        else if (rlo > 2 * rhi)
+        else if (fabs(mhi - mlo) > 5 * se && fabs(mlo) > 2 * fabs(mhi))
             snprintf(ampt, sizeof ampt, ", mostly at the smallest amplitude (%g %s)", alo, u);
     }
     int every = 1, nr_all = 0;
@@ -257,7 +263,7 @@ void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, 
                  l->f_hz, l->amp, l->sigma_raw, l->sigma_clean);
         mount_test t = dd->tests & EFF_SHOWS_STIFFNESS ? TEST_STIFFNESS : TEST_ACTUATOR;
         where_add(r, t, l->f_hz, l->f_hz, 0, 0, what);
-    } else if (!l->found && l->candidate) {
+    } else if (!l->found && l->candidate && l->zscore >= 12) {
         char what[DIAG_TEXT];
         snprintf(what, sizeof what,
                  "force residuals hold power near %.4g Hz (%.0f sigma over the steps) that is not one steady line "
@@ -308,12 +314,18 @@ void diag_summarise(diag_report *r)
                  "gap %.3g, above the 1 +- %.2g a true model scores here, but no refit and no effect of the "
                  "catalogue earns its place: a disagreement smaller than any catalogue effect explains",
                  r->gap_before, r->gap_sd);
-        for (int i = 0, n = 0; i < r->nlimits; i++) {
+        for (int i = 0, n = 0; i < r->nlimits; i++) { /* the limits inside the ranges */
             const diag_limit *L = &r->limits[i];
-            if (!L->shown || !isfinite(L->v))
+            if (!L->shown || L->whole_range || !isfinite(L->v))
                 continue;
             const effect_param_desc *pd = &effects_table[L->id].p[0];
-            sput(r, &w, "%s %s=%.2g %s", n++ ? ", " : "; it would have seen ", pd->name, L->v, pd->unit);
+            sput(r, &w, "%s%s %s%s%s %s %.2g %s", n++ ? ", " : "; it would have seen ", effects_table[L->id].name,
+                 pd->lo < 0 ? "|" : "", pd->name, pd->lo < 0 ? "|" : "", L->below ? "<=" : ">=", L->v, pd->unit);
+        }
+        for (int i = 0, n = 0; i < r->nlimits; i++) { /* visible at any value of their ranges */
+            const diag_limit *L = &r->limits[i];
+            if (L->shown && L->whole_range)
+                sput(r, &w, "%s%s", n++ ? ", " : "; and any value in the range of ", effects_table[L->id].name);
         }
         break;
     case DIAG_REFIT:
@@ -488,6 +500,10 @@ int diagnose_json(const diag_report *r, char *buf, size_t len)
             const diag_limit *L = &r->limits[i];
             jput(&j, "%s\"%s\": {\"%s\": ", i ? ", " : "", effects_table[L->id].name, effects_table[L->id].p[0].name);
             jnum(&j, L->shown ? L->v : NAN);
+            if (L->whole_range)
+                jput(&j, ", \"whole_range\": true");
+            else if (L->shown && L->below)
+                jput(&j, ", \"below\": true");
             jput(&j, "}");
         }
         jput(&j, "}");

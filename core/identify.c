@@ -225,23 +225,6 @@ static int fit_f(const gsl_vector *xv, void *data, gsl_vector *f)
     return finite ? GSL_SUCCESS : GSL_EDOM;
 }
 
-static int fit_df(const gsl_vector *xv, void *data, gsl_matrix *J)
-{
-    fitctx *c = data;
-    int same = c->have_j;
-    for (int k = 0; same && k < c->nfree; k++)
-        same = c->xc[k] == gsl_vector_get(xv, (size_t)k);
-    if (!same) {
-        gsl_vector *tmp = gsl_vector_alloc(2 * c->n);
-        if (!tmp)
-            return GSL_ENOMEM;
-        fit_f(xv, data, tmp);
-        gsl_vector_free(tmp);
-    }
-    gsl_matrix_memcpy(J, c->jc);
-    return GSL_SUCCESS;
-}
-
 /* Preference for fixing, first = fixed first: the parameters best known
  * a priori or least visible in the test go first. */
 static int fix_rank(const pix *x, identify_what what, int i)
@@ -312,43 +295,167 @@ static int in_bounds(const fitctx *c)
     return 1;
 }
 
-/* One LM fit of the current free set from the current parameters. */
+/* One LM fit of the current free set from the current parameters.
+ *
+ * Levenberg-Marquardt on the normal equations (at most PARAM_COUNT
+ * unknowns: JᵀJ is tiny, Cholesky is exact enough for these well-scaled
+ * log parameters), Marquardt's diagonal scaling, the damping adapted by the
+ * gain ratio (Nielsen's rule).  The residuals and the analytic Jacobian come
+ * from one model evaluation per trial (fit_f); a rejected trial restores
+ * the Jacobian of the accepted point from a copy.  One allocation per call.
+ * Converged when the step is below 1e-10 of the parameters, or the gradient
+ * or the chi-square change vanishes to rounding.  Replaces GSL's trust-region
+ * driver, whose QR per iteration and workspace cost more than the model
+ * (bench: identify_ms). */
+#define LM_MAX_STEP 2.0 /* log units: no parameter moves by more than e^2 in one step */
+
 static ml_status run_lm(fitctx *c, size_t maxiter, int *iters, double *chi2, ml_err *e)
 {
     const size_t nr = 2 * c->n, np = (size_t)c->nfree;
-    gsl_multifit_nlinear_parameters prm = gsl_multifit_nlinear_default_parameters();
-    prm.trs = gsl_multifit_nlinear_trs_lm;
-    gsl_multifit_nlinear_workspace *w =
-        gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &prm, nr, np);
-    gsl_vector *x0 = gsl_vector_alloc(np);
-    if (!w || !x0) {
-        gsl_multifit_nlinear_free(w);
-        gsl_vector_free(x0);
+    const size_t tda = c->jc->tda;
+    double *buf = malloc(sizeof(double) * (2 * nr + nr * np));
+    if (!buf)
         return ml_err_set(e, ML_ENOMEM, "identify: out of memory for the fit");
-    }
-    for (int k = 0; k < c->nfree; k++)
-        gsl_vector_set(x0, (size_t)k, log(params_get(&c->p, c->fidx[k])));
-    gsl_multifit_nlinear_fdf fdf = {.f = fit_f, .df = fit_df, .fvv = NULL, .n = nr, .p = np,
-                                    .params = c};
-    c->have_j = 0;
-    int info = 0;
-    int st = gsl_multifit_nlinear_init(x0, &fdf, w);
-    if (st == GSL_SUCCESS)
-        st = gsl_multifit_nlinear_driver(maxiter, 1e-10, 1e-10, 0.0, NULL, NULL, &info, w);
+    double *f = buf, *ft = buf + nr, *jsave = buf + 2 * nr;
+    double x[PARAM_COUNT], xt[PARAM_COUNT], a[PARAM_COUNT][PARAM_COUNT], g[PARAM_COUNT], l[PARAM_COUNT][PARAM_COUNT],
+        dx[PARAM_COUNT];
+    for (size_t k = 0; k < np; k++)
+        x[k] = log(params_get(&c->p, c->fidx[k]));
+    gsl_vector_view fv = gsl_vector_view_array(f, nr), ftv = gsl_vector_view_array(ft, nr);
+    gsl_vector_view xv = gsl_vector_view_array(x, np), xtv = gsl_vector_view_array(xt, np);
     ml_status rc = ML_OK;
-    if (st != GSL_SUCCESS && st != GSL_EMAXITER)
-        rc = ml_err_set(e, ML_ENUMERIC, "identify: the fit failed (%s)", gsl_strerror(st));
-    else {
-        /* Leave the context at the solution, with its Jacobian cached. */
-        gsl_vector *f = gsl_vector_alloc(nr);
-        *chi2 = f ? chi2_at(c, gsl_multifit_nlinear_position(w), f) : INFINITY;
-        gsl_vector_free(f);
-        *iters += (int)gsl_multifit_nlinear_niter(w);
-        if (!isfinite(*chi2))
-            rc = ml_err_set(e, ML_ENUMERIC, "identify: the fit left the model's domain");
+    double s2 = INFINITY;
+    if (fit_f(&xv.vector, c, &fv.vector) == GSL_SUCCESS) {
+        s2 = 0;
+        for (size_t i = 0; i < nr; i++)
+            s2 += f[i] * f[i];
     }
-    gsl_multifit_nlinear_free(w);
-    gsl_vector_free(x0);
+    if (!isfinite(s2)) {
+        free(buf);
+        return ml_err_set(e, ML_ENUMERIC, "identify: the fit left the model's domain");
+    }
+    double lambda = -1, nu = 2;
+    size_t it = 0;
+    int done = 0;
+    for (; it < maxiter && !done; it++) {
+        /* normal equations at x (c->jc holds J there) */
+        const double *jm = c->jc->data;
+        for (size_t p1 = 0; p1 < np; p1++) {
+            g[p1] = 0;
+            for (size_t p2 = 0; p2 <= p1; p2++)
+                a[p1][p2] = 0;
+        }
+        for (size_t i = 0; i < nr; i++) {
+            const double *ji = jm + i * tda;
+            for (size_t p1 = 0; p1 < np; p1++) {
+                g[p1] += ji[p1] * f[i];
+                for (size_t p2 = 0; p2 <= p1; p2++)
+                    a[p1][p2] += ji[p1] * ji[p2];
+            }
+        }
+        double gmax = 0, dmax = 0;
+        for (size_t p1 = 0; p1 < np; p1++) {
+            gmax = fmax(gmax, fabs(g[p1]));
+            dmax = fmax(dmax, a[p1][p1]);
+        }
+        if (gmax <= 1e-10 * fmax(s2, 1e-300))
+            break;
+        if (lambda < 0)
+            lambda = 1e-3;
+        for (size_t i = 0; i < nr; i++) /* the accepted point's Jacobian, in case the trial fails */
+            memcpy(jsave + i * np, jm + i * tda, sizeof(double) * np);
+        int accepted = 0;
+        for (int tries = 0; tries < 40 && !accepted; tries++) {
+            /* (A + lambda diag A) dx = -g by Cholesky */
+            int ok = 1;
+            for (size_t p1 = 0; p1 < np && ok; p1++)
+                for (size_t p2 = 0; p2 <= p1; p2++) {
+                    double v = a[p1][p2] + (p1 == p2 ? lambda * fmax(a[p1][p1], 1e-12 * dmax) : 0);
+                    for (size_t q = 0; q < p2; q++)
+                        v -= l[p1][q] * l[p2][q];
+                    if (p1 == p2) {
+                        if (!(v > 0)) {
+                            ok = 0;
+                            break;
+                        }
+                        l[p1][p1] = sqrt(v);
+                    } else {
+                        l[p1][p2] = v / l[p2][p2];
+                    }
+                }
+            if (!ok) {
+                lambda *= nu;
+                nu *= 2;
+                continue;
+            }
+            for (size_t p1 = 0; p1 < np; p1++) {
+                double v = -g[p1];
+                for (size_t q = 0; q < p1; q++)
+                    v -= l[p1][q] * dx[q];
+                dx[p1] = v / l[p1][p1];
+            }
+            for (size_t p1 = np; p1-- > 0;) {
+                double v = dx[p1];
+                for (size_t q = p1 + 1; q < np; q++)
+                    v -= l[q][p1] * dx[q];
+                dx[p1] = v / l[p1][p1];
+            }
+            double step = 0, xn = 0, pred = 0;
+            for (size_t p1 = 0; p1 < np; p1++) {
+                xt[p1] = x[p1] + dx[p1];
+                step = fmax(step, fabs(dx[p1]));
+                xn = fmax(xn, fabs(x[p1]));
+                /* predicted reduction: -2 g.dx - dx.A.dx = dx.(lambda D dx - g) */
+                pred += dx[p1] * (lambda * fmax(a[p1][p1], 1e-12 * dmax) * dx[p1] - g[p1]);
+            }
+            if (step <= 1e-10 * (xn + 1e-10)) { /* converged: nothing left to move */
+                done = accepted = 1;
+                break;
+            }
+            if (step > LM_MAX_STEP) { /* a trust region of e^2 in every parameter: more damping */
+                lambda *= nu;
+                nu *= 2;
+                continue;
+            }
+            double st2 = INFINITY;
+            if (fit_f(&xtv.vector, c, &ftv.vector) == GSL_SUCCESS) {
+                st2 = 0;
+                for (size_t i = 0; i < nr; i++)
+                    st2 += ft[i] * ft[i];
+            }
+            double rho = isfinite(st2) && pred > 0 ? (s2 - st2) / pred : -1;
+
+            if (rho > 0) {
+                accepted = 1;
+                int tiny = s2 - st2 <= 1e-14 * s2;
+                memcpy(x, xt, sizeof(double) * np);
+                memcpy(f, ft, sizeof(double) * nr);
+                s2 = st2;
+                double t = 2 * rho - 1;
+                lambda *= fmax(1.0 / 3.0, 1 - t * t * t);
+                nu = 2;
+                if (tiny)
+                    done = 1;
+            } else {
+                for (size_t i = 0; i < nr; i++)
+                    memcpy(c->jc->data + i * tda, jsave + i * np, sizeof(double) * np);
+                lambda *= nu;
+                nu *= 2;
+            }
+        }
+        if (!accepted)
+            break;
+    }
+    /* leave the context at the solution, its Jacobian cached */
+    ctx_set(c, &xv.vector);
+    for (size_t k = 0; k < np; k++)
+        c->xc[k] = x[k];
+    c->have_j = 1;
+    *chi2 = s2;
+    *iters += (int)it;
+    if (!isfinite(*chi2))
+        rc = ml_err_set(e, ML_ENUMERIC, "identify: the fit left the model's domain");
+    free(buf);
     return rc;
 }
 

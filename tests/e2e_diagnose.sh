@@ -8,7 +8,12 @@
 # naming C1; two effects together are both named; a sweep that cannot
 # reveal an effect does not name it; --adopt stores a model that then
 # explains the data; refusals exit 2.  The effect values here are a second
-# draw beside tests/test_diagnose.c's.
+# draw beside tests/test_diagnose.c's.  Issue 17: the three new effects
+# (simulate and the virtual rig: `rig --effect`, a script run over its pty),
+# plain misfits give `refit` naming the parameter, a mechanism outside the
+# catalogue (written by test_diagnose) gives `unexplained` and --adopt is
+# refused with exit 2, a too-noisy session gives `none` with its detection
+# limits.
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -62,7 +67,8 @@ check "nothing hidden (seed 32): verdict none, gap $(num "$j" gap_before)" '[ "$
 seed=40
 for spec in square_law:kappa=2.6 core_saturation:i_sat=0.45 magnetic_stiffness:k_mag=0.8 \
     eddy_lag:tau_e=0.0006 bottom_out:x_gap=0.22 turbulent_track:R_q=5e-13 \
-    rubber_viscoelastic:k_m=15,tau_m=0.004 fixture_compliance:k_f=4000 sensor_delay:tau_d=0.0007; do
+    rubber_viscoelastic:k_m=15,tau_m=0.004 fixture_compliance:k_f=4000 sensor_delay:tau_d=0.0007 \
+    coulomb_friction:F_c=0.025 stiffness_drift:rate=-0.0012 interference:amp=0.05,f_i=60.5,phase=2; do
     seed=$((seed + 1))
     name=${spec%%:*}
     "$M" simulate --csv "$T/$name.csv" --effect "$spec" --seed $seed
@@ -72,8 +78,27 @@ for spec in square_law:kappa=2.6 core_saturation:i_sat=0.45 magnetic_stiffness:k
         p=${pv%%=*}; v=${pv#*=}
         check "$spec hidden: $p = $v inside its 95% interval ($(ci "$j" "$p"))" 'inside "$j" "$p" "$v"'
     done
-    check "$spec hidden: gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
-        'lt 3 "$(num "$j" gap_before)" && lt "$(num "$j" gap_after)" 1.6'
+    if [ "$name" = interference ]; then # in the samples: the phasors see it only near a harmonic
+        check "$spec hidden: the line found in the residuals, gap from $(num "$j" gap_with_line) to $(num "$j" gap_after)" \
+            'echo "$j" | grep -q "\"named\": true" && lt "$(num "$j" gap_after)" 1.6'
+    else
+        check "$spec hidden: gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
+            'lt 3 "$(num "$j" gap_before)" && lt "$(num "$j" gap_after)" 1.6'
+    fi
+done
+
+# --- plain misfits: refit naming the parameter, never an effect --------------
+for pv in "K_r = 200" "G_s = 5.2" "k_s = 7.3"; do
+    p=${pv%% *}; v=${pv##* }
+    echo "$pv" > "$T/mis.txt"
+    seed=$((seed + 1))
+    "$M" simulate --csv "$T/mis_$p.csv" --params "$T/mis.txt" --seed $seed
+    j=$(diag "$T/mis_$p.csv"); echo "# $pv: $j"
+    refit=$(echo "$j" | sed -n 's/.*"refit": {\([^}]*\)}.*/\1/p')
+    got=$(num "$refit" "$p")
+    check "$pv (nothing else): verdict refit, no effect named" '[ "$(verdict "$j")" = refit ] && [ -z "$(named "$j")" ]'
+    check "$pv: the refit names $p = $got (within 3%)" \
+        'lt "$(awk -v v=$v "BEGIN{print v*0.97}")" "$got" && lt "$got" "$(awk -v v=$v "BEGIN{print v*1.03}")"'
 done
 
 echo "C1 = 2.9e5" > "$T/c1.txt"
@@ -94,6 +119,74 @@ check "both true values inside their intervals" 'inside "$j" tau_d 0.0003 && ins
 j=$(diag "$T/stiff.csv"); echo "# stiffness only: $j"
 check "square_law hidden but only stiffness runs: not named (verdict $(verdict "$j"))" \
     '[ "$(verdict "$j")" != effect ] && [ -z "$(named "$j")" ]'
+
+# --- outside the catalogue: unexplained, --adopt refused ----------------------
+TD="$(dirname "$M")/tests/test_diagnose"
+[ -x "$TD" ] || TD="$(dirname "$M")/build/tests/test_diagnose"
+if "$TD" --write-outside "$T/outside.csv" 5; then
+    sid=$(import "$T/outside.csv")
+    j=$("$M" --db "$DB" diagnose "$sid" --json); echo "# outside the catalogue: $j"
+    check "quadratic plunger damping (not in the catalogue): verdict unexplained, nothing named" \
+        '[ "$(verdict "$j")" = unexplained ] && [ -z "$(named "$j")" ] && echo "$j" | grep -q "\"refit\": {}"'
+    check "unexplained: the best gap reached and by what, the residual described" \
+        'echo "$j" | grep -q "\"best\": {\"effects\"" && echo "$j" | grep -q "harmonic" && echo "$j" | grep -q "What remains"'
+    out=$("$M" --db "$DB" diagnose "$sid" --adopt 2>"$T/adopt.err"); rc=$?
+    check "diagnose --adopt of an unexplained verdict exits 2 and says why" \
+        '[ $rc -eq 2 ] && grep -q "unexplained" "$T/adopt.err" && echo "$out" | grep -q "verdict: unexplained"'
+    j=$("$M" --db "$DB" diagnose "$sid" --json)
+    check "nothing was adopted: the same session is still unexplained" '[ "$(verdict "$j")" = unexplained ]'
+else
+    nok "test_diagnose --write-outside wrote the out-of-catalogue session"
+fi
+
+# --- too noisy to show a small effect: none, with the detection limits --------
+"$M" simulate --csv "$T/noisy.csv" --noise 10 --effect eddy_lag:tau_e=0.000005 --seed 70
+j=$(diag "$T/noisy.csv"); echo "# noisy: $j"
+lim=$(echo "$j" | sed -n 's/.*"eddy_lag": {"tau_e": \([-0-9.e+]*\)}.*/\1/p')
+check "ten times the noise, eddy_lag 5e-6 s hidden: verdict none" '[ "$(verdict "$j")" = none ]'
+check "none says the smallest eddy_lag this session could show ($lim s, above the hidden 5e-6)" 'lt 0.000005 "$lim"'
+check "none gives the gap's expected scatter" 'echo "$j" | grep -q "\"gap_expected\": {\"mean\": 1, \"sd\": "'
+
+# --- the virtual rig: effects hidden in `rig --effect`, a script over its pty ----
+cat > "$T/rig.txt" <<'SCRIPT'
+set bias 1
+set settle 0.2
+set dwell 0.4 6 cycles
+sweep stiffness 5 80 8 amps 0.05,0.5
+sweep actuator 5 80 8 biases 0.5,1.5 oscs 0.2,0.4
+SCRIPT
+rigrun() { # NAME SEED EFFECT... : record the script on a rig with the effects hidden, into $T/NAME.db
+    name=$1 rs=$2; shift 2
+    args=""
+    for x in "$@"; do args="$args --effect $x"; done
+    "$M" rig --seed "$rs" $args >"$T/$name.rig" 2>&1 &
+    rp=$!
+    port=""
+    for _ in $(seq 1 50); do
+        [ "$(head -n 1 "$T/$name.rig" | wc -l)" -eq 1 ] && port=$(sed -n '1s/^port //p' "$T/$name.rig")
+        [ -n "$port" ] && break
+        sleep 0.1
+    done
+    "$M" --db "$T/$name.db" --port "$port" run "$T/rig.txt" >/dev/null 2>"$T/$name.err"
+    echo $? >"$T/$name.rc"
+    kill "$rp" 2>/dev/null; wait "$rp" 2>/dev/null
+}
+rigrun rigA 3 coulomb_friction:F_c=0.03 &
+ra=$!
+rigrun rigB 4 stiffness_drift:rate=0.002 interference:amp=0.05,f_i=55,phase=0.7 &
+rb=$!
+wait $ra $rb
+check "rig session with coulomb_friction recorded (exit $(cat "$T/rigA.rc"))" '[ "$(cat "$T/rigA.rc")" = 0 ]'
+j=$("$M" --db "$T/rigA.db" diagnose 1 --json); echo "# rig coulomb_friction: $j"
+check "virtual rig, coulomb_friction hidden: named alone ('$(named "$j")')" '[ "$(named "$j")" = coulomb_friction ]'
+check "virtual rig: F_c = 0.03 inside its interval ($(ci "$j" F_c))" 'inside "$j" F_c 0.03'
+check "rig session with stiffness_drift and interference recorded" '[ "$(cat "$T/rigB.rc")" = 0 ]'
+j=$("$M" --db "$T/rigB.db" diagnose 1 --json); echo "# rig drift + interference: $j"
+check "virtual rig, stiffness_drift and interference hidden: both named ('$(named "$j")')" \
+    '[ "$(named "$j")" = "interference stiffness_drift" ]'
+check "virtual rig: rate 0.002 and f_i 55 inside their intervals" 'inside "$j" rate 0.002 && inside "$j" f_i 55'
+check "virtual rig: the line's gap shrinks once it is taken out" \
+    'lt "$(num "$j" gap_after)" "$(num "$j" gap_with_line)"'
 
 # --- adopt, then the adopted model explains the data -------------------------
 sid=$(import "$T/eddy_lag.csv")

@@ -9,11 +9,13 @@
  * object (--json, cli.md's contract) or a readable report with the model
  * before and after side by side.  --adopt stores the verdict's model as a
  * new model version whose parent is the one diagnosed against, and adopts
- * it (nothing is stored as a model when the verdict is `none`).
+ * it (nothing is stored as a model when the verdict is `none`).  An
+ * `unexplained` verdict is never adopted (effects.md): the report is still
+ * stored and printed, then --adopt is refused with exit 2, saying why.
  *
  * Exit status: 0 done (whatever the verdict); 2 refused (bad arguments, no
- * such session, a session with nothing to compare); 1 a store or numerical
- * failure.
+ * such session, a session with nothing to compare, --adopt of an
+ * unexplained verdict); 1 a store or numerical failure.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -67,7 +69,30 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
         for (int i = 0; i < r->ncand; i++)
             printf("  %-20s %10.4g %14.6g\n", effects_table[r->cand[i].id].name, r->cand[i].gap, r->cand[i].bic);
     }
+    if (r->npath) {
+        printf("\nsearch path:");
+        for (int i = 0; i < r->npath; i++) {
+            char nb[160] = "";
+            size_t w = 0;
+            for (int k = 0; k < EFF_COUNT; k++)
+                if (r->path[i].mask >> k & 1u)
+                    w += (size_t)snprintf(nb + w, sizeof nb - w, "%s%s", w ? "+" : "", effects_table[k].name);
+            printf("%s %s%s (gap %.3g, dBIC %.4g)", i ? " ->" : "", nb, r->path[i].refit ? "+refit" : "", r->path[i].gap,
+                   r->path[i].dbic);
+        }
+        printf("\n");
+    }
     printf("\nverdict: %s -- %s\n", diagnose_verdict_name(r->verdict), r->summary);
+    printf("(a model that is the truth scores 1 +- %.2g on these %zu terms)\n", r->gap_sd, r->nterms);
+    for (int i = 0; r->verdict == DIAG_NONE && i < r->nlimits; i++) {
+        const diag_limit *L = &r->limits[i];
+        const effect_param_desc *pd = &effects_table[L->id].p[0];
+        if (L->shown && L->v == L->v)
+            printf("  would have seen %-20s %s = %.3g %s\n", effects_table[L->id].name, pd->name, L->v, pd->unit);
+        else
+            printf("  cannot show     %-20s (no value in its range changes these tests enough)\n",
+                   effects_table[L->id].name);
+    }
     for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
         const effect_desc *d = &effects_table[r->effects[i].id];
         for (int k = 0; k < d->nparams; k++)
@@ -138,7 +163,9 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     if (store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
         goto fail;
     int64_t new_id = 0;
-    if (adopt && r->verdict != DIAG_NONE) {
+    ml_err ae = {0};
+    int refused = adopt && r->verdict == DIAG_UNEXPLAINED && diagnose_adoptable(r, &ae) != ML_OK;
+    if (adopt && !refused && r->verdict != DIAG_NONE) {
         mount_params pa;
         effect_set ea;
         diagnose_extended_model(r, &pa, &ea);
@@ -150,9 +177,14 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         printf("%s\n", js);
     } else {
         print_text(r, sid, model_id);
-        if (adopt)
+        if (adopt && !refused)
             new_id ? printf("\nadopted as model version %lld (parent %lld)\n", (long long)new_id, (long long)model_id)
                    : printf("\nnothing to adopt: the model in force stays\n");
+    }
+    if (refused) { /* the report is stored and shown; the model is not */
+        fflush(stdout);
+        rc = cli_usage(CMD, "--adopt refused: %s", ae.msg);
+        goto done;
     }
     if (json && adopt && new_id)
         fprintf(stderr, "mountlab diagnose: adopted as model version %lld (parent %lld)\n", (long long)new_id,

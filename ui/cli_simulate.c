@@ -2,13 +2,14 @@
  * cli_simulate.c - `simulate`: a synthetic session as raw CSV (docs/diagnose.md).
  *
  *     mountlab simulate --csv FILE [--effect NAME:P=V[,P=V]]... [--seed N]
- *                       [--params FILE] [--plan stiffness|actuator|full]
+ *                       [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]
  *
  * The sweeps of the shared example data (core/synth.h: 9 runs, 16 log-spaced
  * frequencies 5-80 Hz, 1 kHz, its noise), simulated from the nominal model
  * (or --params) with the effects given hidden in it, written in the raw CSV
  * of raw-csv.md, so that tests and people can take data in which they know
- * the answer through `import` and `diagnose`.  FILE "-" is stdout.
+ * the answer through `import` and `diagnose`.  FILE "-" is stdout.  --noise
+ * scales every channel's noise (10: a session too noisy to show small effects).
  *
  * Exit status: 0 done; 2 refused (bad arguments, an unknown effect or
  * parameter, a value out of range); 1 the file could not be written.
@@ -51,11 +52,12 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
     mount_params p = params_nominal();
     effect_set eff = effects_none();
     unsigned long long seed = 1;
+    double noise = 1;
     ml_err e = {0};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (i + 1 >= argc && (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--seed") ||
-                              !strcmp(a, "--params") || !strcmp(a, "--plan")))
+                              !strcmp(a, "--params") || !strcmp(a, "--plan") || !strcmp(a, "--noise")))
             return cli_usage(CMD, "%s needs a value", a);
         if (!strcmp(a, "--csv")) {
             file = argv[++i];
@@ -73,9 +75,12 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
                 return 2;
         } else if (!strcmp(a, "--plan")) {
             plan_name = argv[++i];
+        } else if (!strcmp(a, "--noise")) {
+            if (params_parse_double(argv[++i], &noise) != 0 || !(noise >= 0) || noise > 1000)
+                return cli_usage(CMD, "--noise: '%s' is not a factor in 0..1000", argv[i]);
         } else {
             return cli_usage(CMD, "unexpected argument '%s' (usage: simulate --csv FILE [--effect NAME:P=V]... "
-                                  "[--seed N] [--params FILE] [--plan stiffness|actuator|full])",
+                                  "[--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR])",
                              a);
         }
     }
@@ -84,8 +89,10 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
     synth_plan plan;
     if (synth_plan_named(plan_name, &plan, &e) != ML_OK)
         return cli_usage(CMD, "--plan: %s", e.msg);
+    synth_noise nz = synth_noise_default();
+    nz.force_n *= noise, nz.disp_mm *= noise, nz.current_a *= noise;
     dataset *d = NULL;
-    if (synth_session(&p, &eff, &plan, NULL, seed, &d, &e) != ML_OK)
+    if (synth_session(&p, &eff, &plan, &nz, seed, &d, &e) != ML_OK)
         return cli_fail(&e);
     FILE *f = strcmp(file, "-") == 0 ? stdout : fopen(file, "w");
     if (!f) {
