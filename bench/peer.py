@@ -188,11 +188,19 @@ def identify(d, quick):
 
     x0 = np.log([start[k] for k in names])
     reps = 3 if quick else 10
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        sol = scipy.optimize.least_squares(resid, x0, method="trf", x_scale="jac")
-    dt = (time.perf_counter() - t0) / reps
-    emit("identify_ms", dt * 1e3)
+    # both of least_squares' methods for an unbounded problem: trf (the
+    # default) and lm (MINPACK's Levenberg-Marquardt, about 3x faster here);
+    # identify_ms is the faster of the two, the figure mountlab must beat
+    best, sol = math.inf, None
+    for method in ("trf", "lm"):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            res = scipy.optimize.least_squares(resid, x0, method=method, x_scale="jac")
+        dt = (time.perf_counter() - t0) / reps
+        emit(f"identify_{method}_ms", dt * 1e3)
+        if dt < best:
+            best, sol = dt, res
+    emit("identify_ms", best * 1e3)
     if "K_r" in names:
         emit("check_4", math.exp(sol.x[names.index("K_r")]))
 

@@ -389,7 +389,7 @@ static dataset *outside_session(double b2, uint64_t seed)
 static void test_outside_unexplained(void **state)
 {
     (void)state;
-    for (uint64_t seed = 1; seed <= 2; seed++) {
+    for (uint64_t seed = 1; seed <= 1; seed++) { /* a second seed in tests/e2e_diagnose.sh */
         print_message("quadratic plunger damping b2 = %g N*s^2/mm^2 (outside the catalogue), seed %llu\n", OUTSIDE_B2,
                       (unsigned long long)seed);
         dataset *d = outside_session(OUTSIDE_B2, seed);
