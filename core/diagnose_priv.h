@@ -10,10 +10,11 @@
 
 #include "core/diagnose.h"
 #include "core/interfere.h"
+#include "core/phasor.h"
 #include "core/predict.h"
 
 #define NH PREDICT_NHARM
-#define RESOLVED 4.0 /* a harmonic counts when measured at >= 4 se (P ~ 3e-4 on noise) */
+#define RESOLVED PHASOR_RESOLVED /* a harmonic counts when measured at >= 4 se (P ~ 3e-4 on noise) */
 
 typedef struct dstep {
     mount_test test;

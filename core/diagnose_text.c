@@ -366,170 +366,161 @@ void diag_summarise(diag_report *r)
     }
 }
 
-/* ---- JSON (cli.md) ----------------------------------------------------- */
+/* ---- JSON (cli.md), through the one writer (core/json.h) ------------------ */
 
-typedef struct jbuf {
-    char *b;
-    size_t len, n;
-} jbuf;
+/* Numbers at 6 significant digits: the form cli.md's object has always had
+ * (the report is for people and for comparing verdicts, not for re-fitting). */
+#define DIAG_NUM "%.6g"
 
-static void jput(jbuf *j, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-
-static void jput(jbuf *j, const char *fmt, ...)
+static void json_pair(json_w *w, const char *key, double lo, double hi)
 {
-    va_list ap;
-    va_start(ap, fmt);
-    size_t room = j->n < j->len ? j->len - j->n : 0;
-    int w = vsnprintf(room ? j->b + j->n : NULL, room, fmt, ap);
-    va_end(ap);
-    if (w > 0)
-        j->n += (size_t)w;
+    json_write_key(w, key);
+    json_open_array(w);
+    json_write_numf(w, DIAG_NUM, lo);
+    json_write_numf(w, DIAG_NUM, hi);
+    json_close_array(w);
 }
 
-/* A JSON number (non-finite values as null). */
-static void jnum(jbuf *j, double v)
+static void json_mask(json_w *w, const char *key, unsigned mask)
 {
-    if (isfinite(v))
-        jput(j, "%.6g", v);
-    else
-        jput(j, "null");
-}
-
-/* A string of ours: only quotes and backslashes to escape. */
-static void jstr(jbuf *j, const char *s)
-{
-    jput(j, "\"");
-    for (const char *c = s; *c; c++)
-        jput(j, (*c == '"' || *c == '\\') ? "\\%c" : "%c", *c);
-    jput(j, "\"");
-}
-
-static void jmask(jbuf *j, unsigned mask)
-{
-    jput(j, "[");
-    for (int i = 0, n = 0; i < EFF_COUNT; i++)
+    json_write_key(w, key);
+    json_open_array(w);
+    for (int i = 0; i < EFF_COUNT; i++)
         if (mask >> i & 1u)
-            jput(j, "%s\"%s\"", n++ ? ", " : "", effects_table[i].name);
-    jput(j, "]");
+            json_write_str(w, effects_table[i].name);
+    json_close_array(w);
+}
+
+void diagnose_json_write(const diag_report *r, json_w *w)
+{
+    json_open_object(w);
+    json_member_str(w, "verdict", diagnose_verdict_name(r->verdict));
+    json_write_key(w, "effects");
+    json_open_array(w);
+    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
+        const diag_effect *de = &r->effects[i];
+        const effect_desc *d = &effects_table[de->id];
+        json_open_object(w);
+        json_member_str(w, "name", d->name);
+        json_write_key(w, "params");
+        json_open_object(w);
+        for (int k = 0; k < d->nparams; k++)
+            json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
+        json_close_object(w);
+        json_write_key(w, "ci95");
+        json_open_object(w);
+        for (int k = 0; k < d->nparams; k++)
+            json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
+        json_close_object(w);
+        json_close_object(w);
+    }
+    json_close_array(w);
+    json_write_key(w, "refit");
+    json_open_object(w);
+    for (int i = 0; r->verdict != DIAG_UNEXPLAINED && i < r->nrefit; i++)
+        json_member_numf(w, params_table[r->refit_idx[i]].name, DIAG_NUM, r->refit_val[i]);
+    json_close_object(w);
+    json_member_numf(w, "gap_before", DIAG_NUM, r->gap_before);
+    json_member_numf(w, "gap_after", DIAG_NUM, r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after);
+    json_write_key(w, "where");
+    json_open_array(w);
+    for (int i = 0; i < r->nwhere; i++) {
+        const diag_where *wh = &r->where[i];
+        json_open_object(w);
+        json_member_str(w, "test", mount_test_name(wh->test));
+        json_pair(w, "freq_hz", wh->f_lo, wh->f_hi);
+        json_pair(w, "bias_a", wh->b_lo, wh->b_hi);
+        json_member_str(w, "what", wh->what);
+        json_close_object(w);
+    }
+    json_close_array(w);
+    json_write_key(w, "candidates");
+    json_open_array(w);
+    for (int i = 0; i < r->ncand; i++) {
+        const diag_candidate *c = &r->cand[i];
+        json_open_object(w);
+        json_member_str(w, "name", effects_table[c->id].name);
+        json_member_numf(w, "gap", DIAG_NUM, c->gap);
+        json_member_numf(w, "bic", DIAG_NUM, c->bic);
+        if (c->ok || c->dbic != 0) {
+            json_member_numf(w, "dbic", DIAG_NUM, c->dbic);
+            json_member_bool(w, "pinned", c->pinned);
+        }
+        json_close_object(w);
+    }
+    json_close_array(w);
+    /* the project's additions (cli.md: fields may be added) */
+    if (r->nterms) {
+        json_write_key(w, "gap_expected");
+        json_open_object(w);
+        json_member_int(w, "mean", 1);
+        json_member_numf(w, "sd", DIAG_NUM, r->gap_sd);
+        json_member_int(w, "terms", (long long)r->nterms);
+        json_close_object(w);
+    }
+    if (r->npath) {
+        json_write_key(w, "path");
+        json_open_array(w);
+        for (int i = 0; i < r->npath; i++) {
+            json_open_object(w);
+            json_mask(w, "effects", r->path[i].mask);
+            json_member_bool(w, "refit", r->path[i].refit);
+            json_member_numf(w, "gap", DIAG_NUM, r->path[i].gap);
+            json_member_numf(w, "dbic", DIAG_NUM, r->path[i].dbic);
+            json_close_object(w);
+        }
+        json_close_array(w);
+    }
+    if (r->nlimits) {
+        json_write_key(w, "detection_limits");
+        json_open_object(w);
+        for (int i = 0; i < r->nlimits; i++) {
+            const diag_limit *L = &r->limits[i];
+            json_write_key(w, effects_table[L->id].name);
+            json_open_object(w);
+            json_member_numf(w, effects_table[L->id].p[0].name, DIAG_NUM, L->shown ? L->v : NAN);
+            if (L->whole_range)
+                json_member_bool(w, "whole_range", 1);
+            else if (L->shown && L->below)
+                json_member_bool(w, "below", 1);
+            json_close_object(w);
+        }
+        json_close_object(w);
+    }
+    if (r->line.found) {
+        json_write_key(w, "interference");
+        json_open_object(w);
+        json_member_numf(w, "amp", DIAG_NUM, r->line.amp);
+        json_member_numf(w, "f_i", DIAG_NUM, r->line.f_hz);
+        json_member_numf(w, "phase", DIAG_NUM, r->line.phase);
+        json_member_numf(w, "dchi2", DIAG_NUM, r->line.dchi2);
+        json_member_numf(w, "gap_with_line", DIAG_NUM, r->line.gap_raw);
+        json_member_numf(w, "sigma_raw", DIAG_NUM, r->line.sigma_raw);
+        json_member_numf(w, "sigma_clean", DIAG_NUM, r->line.sigma_clean);
+        json_member_bool(w, "named", r->line.named);
+        json_close_object(w);
+    }
+    if (r->verdict == DIAG_UNEXPLAINED) {
+        json_write_key(w, "best");
+        json_open_object(w);
+        json_mask(w, "effects", r->best_mask);
+        json_member_bool(w, "refit", r->best_refit);
+        json_member_numf(w, "gap", DIAG_NUM, r->gap_best);
+        json_close_object(w);
+    }
+    json_member_str(w, "summary", r->summary);
+    json_close_object(w);
 }
 
 int diagnose_json(const diag_report *r, char *buf, size_t len)
 {
-    jbuf j = {buf, len, 0};
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    diagnose_json_write(r, &w);
+    const char *text = json_finish(&w, NULL);
+    int n = text ? (int)w.len : -1;
     if (len)
-        buf[0] = 0;
-    jput(&j, "{\"verdict\": \"%s\", \"effects\": [", diagnose_verdict_name(r->verdict));
-    for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
-        const diag_effect *de = &r->effects[i];
-        const effect_desc *d = &effects_table[de->id];
-        jput(&j, "%s{\"name\": \"%s\", \"params\": {", i ? ", " : "", d->name);
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": ", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->v[k]);
-        }
-        jput(&j, "}, \"ci95\": {");
-        for (int k = 0; k < d->nparams; k++) {
-            jput(&j, "%s\"%s\": [", k ? ", " : "", d->p[k].name);
-            jnum(&j, de->ci_lo[k]);
-            jput(&j, ", ");
-            jnum(&j, de->ci_hi[k]);
-            jput(&j, "]");
-        }
-        jput(&j, "}}");
-    }
-    jput(&j, "], \"refit\": {");
-    for (int i = 0; r->verdict != DIAG_UNEXPLAINED && i < r->nrefit; i++) {
-        jput(&j, "%s\"%s\": ", i ? ", " : "", params_table[r->refit_idx[i]].name);
-        jnum(&j, r->refit_val[i]);
-    }
-    jput(&j, "}, \"gap_before\": ");
-    jnum(&j, r->gap_before);
-    jput(&j, ", \"gap_after\": ");
-    jnum(&j, r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after);
-    jput(&j, ", \"where\": [");
-    for (int i = 0; i < r->nwhere; i++) {
-        const diag_where *w = &r->where[i];
-        jput(&j, "%s{\"test\": \"%s\", \"freq_hz\": [", i ? ", " : "", mount_test_name(w->test));
-        jnum(&j, w->f_lo);
-        jput(&j, ", ");
-        jnum(&j, w->f_hi);
-        jput(&j, "], \"bias_a\": [");
-        jnum(&j, w->b_lo);
-        jput(&j, ", ");
-        jnum(&j, w->b_hi);
-        jput(&j, "], \"what\": ");
-        jstr(&j, w->what);
-        jput(&j, "}");
-    }
-    jput(&j, "], \"candidates\": [");
-    for (int i = 0; i < r->ncand; i++) {
-        jput(&j, "%s{\"name\": \"%s\", \"gap\": ", i ? ", " : "", effects_table[r->cand[i].id].name);
-        jnum(&j, r->cand[i].gap);
-        jput(&j, ", \"bic\": ");
-        jnum(&j, r->cand[i].bic);
-        if (r->cand[i].ok || r->cand[i].dbic != 0) {
-            jput(&j, ", \"dbic\": ");
-            jnum(&j, r->cand[i].dbic);
-            jput(&j, ", \"pinned\": %s", r->cand[i].pinned ? "true" : "false");
-        }
-        jput(&j, "}");
-    }
-    jput(&j, "]");
-    /* the project's additions (cli.md: fields may be added) */
-    if (r->nterms) {
-        jput(&j, ", \"gap_expected\": {\"mean\": 1, \"sd\": ");
-        jnum(&j, r->gap_sd);
-        jput(&j, ", \"terms\": %zu}", r->nterms);
-    }
-    if (r->npath) {
-        jput(&j, ", \"path\": [");
-        for (int i = 0; i < r->npath; i++) {
-            jput(&j, "%s{\"effects\": ", i ? ", " : "");
-            jmask(&j, r->path[i].mask);
-            jput(&j, ", \"refit\": %s, \"gap\": ", r->path[i].refit ? "true" : "false");
-            jnum(&j, r->path[i].gap);
-            jput(&j, ", \"dbic\": ");
-            jnum(&j, r->path[i].dbic);
-            jput(&j, "}");
-        }
-        jput(&j, "]");
-    }
-    if (r->nlimits) {
-        jput(&j, ", \"detection_limits\": {");
-        for (int i = 0; i < r->nlimits; i++) {
-            const diag_limit *L = &r->limits[i];
-            jput(&j, "%s\"%s\": {\"%s\": ", i ? ", " : "", effects_table[L->id].name, effects_table[L->id].p[0].name);
-            jnum(&j, L->shown ? L->v : NAN);
-            if (L->whole_range)
-                jput(&j, ", \"whole_range\": true");
-            else if (L->shown && L->below)
-                jput(&j, ", \"below\": true");
-            jput(&j, "}");
-        }
-        jput(&j, "}");
-    }
-    if (r->line.found) {
-        jput(&j, ", \"interference\": {\"amp\": ");
-        jnum(&j, r->line.amp);
-        jput(&j, ", \"f_i\": ");
-        jnum(&j, r->line.f_hz);
-        jput(&j, ", \"phase\": ");
-        jnum(&j, r->line.phase);
-        jput(&j, ", \"dchi2\": ");
-        jnum(&j, r->line.dchi2);
-        jput(&j, ", \"gap_with_line\": ");
-        jnum(&j, r->line.gap_raw);
-        jput(&j, ", \"named\": %s}", r->line.named ? "true" : "false");
-    }
-    if (r->verdict == DIAG_UNEXPLAINED) {
-        jput(&j, ", \"best\": {\"effects\": ");
-        jmask(&j, r->best_mask);
-        jput(&j, ", \"refit\": %s, \"gap\": ", r->best_refit ? "true" : "false");
-        jnum(&j, r->gap_best);
-        jput(&j, "}");
-    }
-    jput(&j, ", \"summary\": ");
-    jstr(&j, r->summary);
-    jput(&j, "}");
-    return (int)j.n;
+        snprintf(buf, len, "%s", text ? text : "");
+    json_free(&w);
+    return n;
 }

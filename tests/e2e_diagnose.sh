@@ -140,11 +140,11 @@ else
 fi
 
 # --- too noisy to show a small effect: none, with the detection limits --------
-"$M" simulate --csv "$T/noisy.csv" --noise 10 --effect eddy_lag:tau_e=0.000005 --seed 70
+"$M" simulate --csv "$T/noisy.csv" --noise 30 --effect eddy_lag:tau_e=0.00001 --seed 70
 j=$(diag "$T/noisy.csv"); echo "# noisy: $j"
 lim=$(echo "$j" | sed -n 's/.*"eddy_lag": {"tau_e": \([-0-9.e+]*\)}.*/\1/p')
-check "ten times the noise, eddy_lag 5e-6 s hidden: verdict none" '[ "$(verdict "$j")" = none ]'
-check "none says the smallest eddy_lag this session could show ($lim s, above the hidden 5e-6)" 'lt 0.000005 "$lim"'
+check "thirty times the noise, eddy_lag 1e-5 s hidden: verdict none" '[ "$(verdict "$j")" = none ]'
+check "none says the smallest eddy_lag this session could show ($lim s, above the hidden 1e-5)" 'lt 0.00001 "$lim"'
 check "none gives the gap's expected scatter" 'echo "$j" | grep -q "\"gap_expected\": {\"mean\": 1, \"sd\": "'
 
 # --- the virtual rig: effects hidden in `rig --effect`, a script over its pty ----

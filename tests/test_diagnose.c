@@ -21,8 +21,8 @@
  *  - a mechanism outside the catalogue, simulated here (quadratic plunger
  *    damping b2*v_s*|v_s|, its own RK4 integration of physics.md):
  *    `unexplained`, a residual description, adoption refused;
- *  - ten times the noise with a small eddy_lag: `none`, its detection limit
- *    above the hidden value;
+ *  - thirty times the noise with a small eddy_lag: `none`, its detection
+ *    limit above the hidden value;
  *  - a sweep that cannot reveal the effect (stiffness runs only, eddy_lag
  *    hidden): it is not named;
  *  - a step with no input left is left out, a session of such steps refused;
@@ -412,24 +412,25 @@ static void test_outside_unexplained(void **state)
     }
 }
 
-/* Ten times the noise, a small eddy_lag hidden: `none`, and the detection
- * limit says why (it is above the hidden value). */
+/* Thirty times the noise, a small eddy_lag hidden (the bottom of its
+ * range): `none`, and the detection limit says why (it is above the hidden
+ * value). */
 static void test_noisy_none_limit(void **state)
 {
     (void)state;
     mount_params p = params_nominal();
     effect_set hid = effects_none();
-    assert_int_equal(effects_parse(&hid, "eddy_lag:tau_e=0.000005", NULL), ML_OK);
-    print_message("eddy_lag:tau_e=5e-6 hidden under ten times the noise\n");
-    diag_report r = run_diag_noise(&p, &hid, "full", 23, 10.0);
+    assert_int_equal(effects_parse(&hid, "eddy_lag:tau_e=0.00001", NULL), ML_OK);
+    print_message("eddy_lag:tau_e=1e-5 hidden under thirty times the noise\n");
+    diag_report r = run_diag_noise(&p, &hid, "full", 23, 30.0);
     assert_int_equal(r.verdict, DIAG_NONE);
     assert_true(fabs(r.gap_before - 1) < 5 * r.gap_sd);
     int found = 0;
     for (int i = 0; i < r.nlimits; i++)
         if (r.limits[i].id == EFF_EDDY_LAG) {
             found = 1;
-            print_message("  eddy_lag detection limit %.3g s (hidden 5e-6)\n", r.limits[i].v);
-            assert_true(r.limits[i].shown && !r.limits[i].whole_range && r.limits[i].v > 5e-6 && r.limits[i].v < 2e-3);
+            print_message("  eddy_lag detection limit %.3g s (hidden 1e-5)\n", r.limits[i].v);
+            assert_true(r.limits[i].shown && !r.limits[i].whole_range && r.limits[i].v > 1e-5 && r.limits[i].v < 2e-3);
         }
     assert_true(found);
     char js[16384];

@@ -87,8 +87,11 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
     for (int i = 0; r->verdict == DIAG_NONE && i < r->nlimits; i++) {
         const diag_limit *L = &r->limits[i];
         const effect_param_desc *pd = &effects_table[L->id].p[0];
-        if (L->shown && L->v == L->v)
-            printf("  would have seen %-20s %s = %.3g %s\n", effects_table[L->id].name, pd->name, L->v, pd->unit);
+        if (L->shown && L->whole_range)
+            printf("  would have seen %-20s at any value of its range\n", effects_table[L->id].name);
+        else if (L->shown && L->v == L->v)
+            printf("  would have seen %-20s %s %s %.3g %s\n", effects_table[L->id].name, pd->name, L->below ? "<=" : ">=",
+                   L->v, pd->unit);
         else
             printf("  cannot show     %-20s (no value in its range changes these tests enough)\n",
                    effects_table[L->id].name);
@@ -125,7 +128,7 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage(CMD, "unexpected argument '%s' (usage: diagnose SESSION [--json] [--adopt])", argv[i]);
+            return cli_usage(CMD, "unexpected argument '%s'", argv[i]);
     }
     char *end = NULL;
     long long sid = sess ? strtoll(sess, &end, 10) : 0;
@@ -141,7 +144,9 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     dataset *d = NULL;
     diag_data *dd = NULL;
     diag_report *r = calloc(1, sizeof *r);
-    char *js = NULL;
+    json_w jw;
+    json_init(&jw, JSON_SPACED);
+    const char *js = NULL;
     int rc = 0;
     mount_params p;
     effect_set eff;
@@ -153,14 +158,8 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK ||
         diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
         goto fail;
-    int n = diagnose_json(r, NULL, 0);
-    js = malloc((size_t)n + 1);
-    if (!js) {
-        ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
-        goto fail;
-    }
-    diagnose_json(r, js, (size_t)n + 1);
-    if (store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
+    diagnose_json_write(r, &jw);
+    if (!(js = json_finish(&jw, &e)) || store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
         goto fail;
     int64_t new_id = 0;
     ml_err ae = {0};
@@ -193,7 +192,7 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
 fail:
     rc = cli_fail(&e);
 done:
-    free(js);
+    json_free(&jw);
     free(r);
     diagnose_free(dd);
     ds_free(d);

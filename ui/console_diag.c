@@ -128,6 +128,10 @@ void console_diag_finish(console *c)
     copy_str(c->dg_status, sizeof c->dg_status, r->summary);
     d->status = c->dg_status;
     snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
+    ml_err ae = {0};
+    d->adoptable = diagnose_adoptable(r, &ae) == ML_OK;
+    if (!d->adoptable && r->verdict == DIAG_UNEXPLAINED)
+        copy_str(d->not_adoptable, sizeof d->not_adoptable, ae.msg);
     if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
         size_t n = 0;
         for (int i = 0; i < r->neffects; i++)
@@ -208,8 +212,9 @@ void console_diag_adopt(console *c)
 {
     if (!c->have_rep || console_review_store(c) != 0)
         return;
-    if (c->rep.verdict == DIAG_NONE) {
-        console_say(c, TUI_WARN, "nothing to adopt: the model in force explains the data");
+    ml_err ae = {0};
+    if (diagnose_adoptable(&c->rep, &ae) != ML_OK) { /* none: nothing to adopt; unexplained: refused */
+        console_say(c, TUI_WARN, "%s", ae.msg);
         return;
     }
     mount_params p;

@@ -1,12 +1,14 @@
 /*
- * view_diag.c - the diagnosis: where model and data disagree, the candidate
- * effects ranked, the named effect with its parameters, the gap before and
- * after, and whether the new model has been adopted.
+ * view_diag.c - the diagnosis: its summary, where model and data disagree
+ * (for `unexplained`: what the best model still misses), the candidate
+ * effects ranked, the named effects with their parameters, the gap before
+ * and after, and whether the new model has been adopted (or may not be).
  *
  * The gap is the weighted misfit of core/diagnose (a chi-square per point:
  * about 1 when the model explains the data to within the noise).
  */
 #include <stdio.h>
+#include <string.h>
 
 #include "ui/tui.h"
 #include "ui/views.h"
@@ -20,12 +22,26 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_printf(row++, r.col, TUI_TITLE, r.w, "Diagnosis of session %lld", d->session_id);
     else
         tui_put(row++, r.col, TUI_TITLE, r.w, "Diagnosis");
-    if (d->status && row < end)
-        tui_put(row++, r.col, d->have ? TUI_DIM : TUI_WARN, r.w, d->status);
+    if (d->status && !d->have && row < end)
+        tui_put(row++, r.col, TUI_WARN, r.w, d->status);
     if (!d->have)
         return row - r.row;
+    /* the summary, word-wrapped on up to four rows: for `unexplained` it is
+     * the best gap reached and what the residual that remains looks like */
+    for (const char *p = d->status ? d->status : ""; *p && row < end && row < r.row + 5;) {
+        int n = (int)strlen(p);
+        if (n > r.w) {
+            n = r.w;
+            while (n > r.w / 2 && p[n] != ' ')
+                n--;
+        }
+        tui_printf(row++, r.col, TUI_DIM, r.w, "%.*s", n, p);
+        p += n;
+        while (*p == ' ')
+            p++;
+    }
     if (row < end) {
-        int role = d->verdict[0] == 'n' ? TUI_OK : TUI_WARN;
+        int role = d->verdict[0] == 'n' ? TUI_OK : d->verdict[0] == 'u' ? TUI_ERR : TUI_WARN;
         int col = r.col + tui_put(row, r.col, TUI_NORMAL, r.w, "verdict: ");
         col += tui_put(row, col, role, r.col + r.w - col, d->verdict);
         if (d->effect[0])
@@ -38,7 +54,9 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  after %.4g%s", d->gap_before,
                    d->gap_after,
                    d->adopted ? "   [adopted: the new model is in force]"
-                   : d->verdict[0] == 'n' ? "" : "   (a: adopt the new model)");
+                   : d->adoptable ? "   (a: adopt the new model)" : "");
+    if (d->not_adoptable[0] && row < end)
+        tui_printf(row++, r.col, TUI_WARN, r.w, "%s", d->not_adoptable);
     if (d->refit[0] && row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "refit: %s", d->refit);
     if (d->nwhere && row < end)

@@ -186,7 +186,7 @@ int view_review_draw(view_rect r, view_review *v);
 typedef struct view_diag_where {
     char test[16];
     double f_lo, f_hi, bias_lo, bias_hi;
-    char what[96];
+    char what[160];
 } view_diag_where;
 
 typedef struct view_diag_cand {
@@ -199,7 +199,9 @@ typedef struct view_diag {
     int have;                          /* 0: no diagnosis yet (text says how) */
     long long session_id;
     const char *status;                /* "running ...", an error, or NULL */
-    char verdict[16];                  /* "effect", "none", "refit" */
+    char verdict[16];                  /* "effect", "none", "refit", "unexplained" */
+    int adoptable;                     /* the verdict's model may be adopted (core/diagnose) */
+    char not_adoptable[200];           /* why not, when a model was proposed but may not be */
     char effect[32];                   /* the named effect ("" if none) */
     char effect_params[128];
     char refit[128];                   /* moved nominal parameters */
