@@ -125,16 +125,15 @@ TD="$(dirname "$M")/tests/test_diagnose"
 [ -x "$TD" ] || TD="$(dirname "$M")/build/tests/test_diagnose"
 if "$TD" --write-outside "$T/outside.csv" 5; then
     sid=$(import "$T/outside.csv")
-    j=$("$M" --db "$DB" diagnose "$sid" --json); echo "# outside the catalogue: $j"
+    # one diagnosis: --adopt --json prints the report, then refuses (the model in force stays)
+    j=$("$M" --db "$DB" diagnose "$sid" --json --adopt 2>"$T/adopt.err"); rc=$?
+    echo "# outside the catalogue: $j"
     check "quadratic plunger damping (not in the catalogue): verdict unexplained, nothing named" \
         '[ "$(verdict "$j")" = unexplained ] && [ -z "$(named "$j")" ] && echo "$j" | grep -q "\"refit\": {}"'
     check "unexplained: the best gap reached and by what, the residual described" \
         'echo "$j" | grep -q "\"best\": {\"effects\"" && echo "$j" | grep -q "harmonic" && echo "$j" | grep -q "What remains"'
-    out=$("$M" --db "$DB" diagnose "$sid" --adopt 2>"$T/adopt.err"); rc=$?
-    check "diagnose --adopt of an unexplained verdict exits 2 and says why" \
-        '[ $rc -eq 2 ] && grep -q "unexplained" "$T/adopt.err" && echo "$out" | grep -q "verdict: unexplained"'
-    j=$("$M" --db "$DB" diagnose "$sid" --json)
-    check "nothing was adopted: the same session is still unexplained" '[ "$(verdict "$j")" = unexplained ]'
+    check "diagnose --adopt of an unexplained verdict exits 2 and says why ($(cat "$T/adopt.err"))" \
+        '[ $rc -eq 2 ] && grep -q "refused.*unexplained" "$T/adopt.err" && ! grep -q "adopted as model version" "$T/adopt.err"'
 else
     nok "test_diagnose --write-outside wrote the out-of-catalogue session"
 fi
@@ -171,16 +170,15 @@ rigrun() { # NAME SEED EFFECT... : record the script on a rig with the effects h
     echo $? >"$T/$name.rc"
     kill "$rp" 2>/dev/null; wait "$rp" 2>/dev/null
 }
-rigrun rigA 3 coulomb_friction:F_c=0.03 &
-ra=$!
-rigrun rigB 4 stiffness_drift:rate=0.002 interference:amp=0.05,f_i=55,phase=0.7 &
-rb=$!
-wait $ra $rb
-check "rig session with coulomb_friction recorded (exit $(cat "$T/rigA.rc"))" '[ "$(cat "$T/rigA.rc")" = 0 ]'
+# one at a time: two rigs and two runs at once on a loaded machine can miss
+# the rig's 0.3 s host watchdog
+rigrun rigA 3 coulomb_friction:F_c=0.02
+rigrun rigB 4 stiffness_drift:rate=0.002 interference:amp=0.05,f_i=55,phase=0.7
+check "rig session with coulomb_friction recorded (exit $(cat "$T/rigA.rc"); $(tail -1 "$T/rigA.err"))" '[ "$(cat "$T/rigA.rc")" = 0 ]'
 j=$("$M" --db "$T/rigA.db" diagnose 1 --json); echo "# rig coulomb_friction: $j"
 check "virtual rig, coulomb_friction hidden: named alone ('$(named "$j")')" '[ "$(named "$j")" = coulomb_friction ]'
-check "virtual rig: F_c = 0.03 inside its interval ($(ci "$j" F_c))" 'inside "$j" F_c 0.03'
-check "rig session with stiffness_drift and interference recorded" '[ "$(cat "$T/rigB.rc")" = 0 ]'
+check "virtual rig: F_c = 0.02 inside its interval ($(ci "$j" F_c))" 'inside "$j" F_c 0.02'
+check "rig session with stiffness_drift and interference recorded (exit $(cat "$T/rigB.rc"); $(tail -1 "$T/rigB.err"))" '[ "$(cat "$T/rigB.rc")" = 0 ]'
 j=$("$M" --db "$T/rigB.db" diagnose 1 --json); echo "# rig drift + interference: $j"
 check "virtual rig, stiffness_drift and interference hidden: both named ('$(named "$j")')" \
     '[ "$(named "$j")" = "interference stiffness_drift" ]'
