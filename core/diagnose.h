@@ -11,8 +11,8 @@
  *  2. refit: the nominal parameters refitted within their physical bounds
  *     (A_r, which no rig test identifies, held); if that closes the gap the
  *     verdict is `refit`;
- *  3. candidates: every effect of the catalogue added in turn, its
- *     parameters fitted with the nominal ones it interacts with, on
+ *  3. candidates: every effect of the catalogue added in turn to the model
+ *     with the gains freed (G_s, K_r, B_r by the tests present), fitted on
  *     alternate frequency steps, and scored on all steps (gap, BIC) and on
  *     the steps held out of the fit;
  *  4. name: an effect earns its place only against the same model with the
@@ -28,14 +28,16 @@
  *     version (the caller stores it: core/ does no I/O).
  *
  * Everything is pure computation on caller memory; a diagnosis of a
- * 144-step session over the whole catalogue takes a few seconds on one core
- * (the bench times diagnose_run).
+ * 144-step session over the whole catalogue takes about a second of CPU
+ * with one effect hidden, 5-20 s with a pair or a triple (the bench times
+ * diagnose_session).  Code: diagnose.c (the workflow), diagnose_text.c
+ * (words, JSON), diagnose_limits.c (detection limits), core/interfere.c.
  *
  * Usage:
  *     diag_data *dd;  diag_report rep;
  *     if (diagnose_prepare(ds, &dd, &e) != ML_OK) ...
  *     if (diagnose_run(dd, &p, &eff, NULL, &rep, &e) != ML_OK) ...
- *     char json[8192];  diagnose_json(&rep, json, sizeof json);
+ *     char json[16384];  diagnose_json(&rep, json, sizeof json);
  *     diagnose_free(dd);
  *
  * Units: N, mm, s, A, Hz throughout; parameters in their table units.

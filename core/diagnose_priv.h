@@ -1,7 +1,7 @@
 /*
  * diagnose_priv.h - what core/diagnose.c (the workflow) and
- * core/diagnose_text.c (where, residual descriptions, summaries, JSON)
- * share.  Not a public interface: nothing outside those two includes it.
+ * core/diagnose_text.c (where, residual descriptions, summaries, JSON) and
+ * core/diagnose_limits.c (detection limits) share.  Not a public interface: nothing outside those two includes it.
  */
 #ifndef ML_DIAGNOSE_PRIV_H
 #define ML_DIAGNOSE_PRIV_H
@@ -49,6 +49,12 @@ unsigned diag_test_bit(mount_test t);
 
 /* Predictions into s->pred for every step (all tests). */
 ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_set *eff, ml_err *e);
+
+/* The gains every candidate frees (params_table indices, at most 3). */
+int diag_gain_params(unsigned tests, const effect_set *eff, int idx[3]);
+
+/* r->limits for the model in force (diagnose_limits.c). */
+void diag_detection_limits(diag_data *dd, const mount_params *p0, const effect_set *e0, diag_report *r);
 
 /* Where the model (p, eff) misses, into r->where (appended). */
 void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, diag_report *r);
