@@ -1,5 +1,5 @@
 #!/bin/sh
-# fdr.sh [N] - the diagnosis's false-discovery rate (issue 17), measured.
+# fdr.sh [N [FIRST]] - the diagnosis's false-discovery rate (issue 17), measured.
 #
 # N sessions (default 40) in which no effect is hidden: half nominal, half
 # with one nominal parameter of physics.md off by a random factor (0.75 to
@@ -12,6 +12,7 @@
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 N=${1:-40}
+FIRST=${2:-1} # the first session's number: seeds are 1000 + its number
 T=$(mktemp -d)
 trap 'rm -rf "$T"' EXIT
 DB="$T/s.db"
@@ -20,8 +21,8 @@ nominal() { # NAME -> physics.md's value
     case $1 in K_r) echo 180;; B_r) echo 0.19;; C1) echo 2.39e5;; C2) echo 2.03e7;; I_i) echo 3.2e-10;;
         R_i) echo 2.9e-8;; k_s) echo 5.9;; b_s) echo 0.03;; G_s) echo 6.4;; esac
 }
-fd=0; none=0; refit=0; unexpl=0; i=0
-while [ $i -lt "$N" ]; do
+fd=0; none=0; refit=0; unexpl=0; i=$((FIRST - 1))
+while [ $i -lt $((FIRST - 1 + N)) ]; do
     i=$((i + 1))
     seed=$((1000 + i))
     what="nominal"

@@ -22,6 +22,7 @@
 #include <string.h>
 
 #include "core/diagnose.h"
+#include "app/records.h"
 #include "db/store.h"
 #include "ui/cli.h"
 
@@ -159,19 +160,13 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
         goto fail;
     diagnose_json_write(r, &jw);
-    if (!(js = json_finish(&jw, &e)) || store_add_report(st, sid, "diagnose", js, &e) != ML_OK)
+    if (!(js = json_finish(&jw, &e)))
         goto fail;
     int64_t new_id = 0;
     ml_err ae = {0};
     int refused = adopt && r->verdict == DIAG_UNEXPLAINED && diagnose_adoptable(r, &ae) != ML_OK;
-    if (adopt && !refused && r->verdict != DIAG_NONE) {
-        mount_params pa;
-        effect_set ea;
-        diagnose_extended_model(r, &pa, &ea);
-        if (store_add_model(st, model_id, &pa, &ea, "diagnose", sid, &new_id, &e) != ML_OK ||
-            store_adopt_model(st, new_id, &e) != ML_OK)
-            goto fail;
-    }
+    if (records_store_diagnosis(st, sid, r, js, adopt && !refused, model_id, &new_id, &e) != ML_OK)
+        goto fail;
     if (json) {
         printf("%s\n", js);
     } else {
