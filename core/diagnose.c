@@ -499,7 +499,7 @@ static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, cons
         fit_param fp;
         slot_param(c, k, &fp);
         fp.x0 = x;
-        if (dl > 3 * fr->se[k] && dl > log10(1.02) && pinned(&fp, x, fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k])) {
+        if (dl > 3 * fr->se[k] && dl > log10(1 + DIAG_MOVED_MIN) && pinned(&fp, x, fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k])) {
             int j = r->nrefit++;
             r->refit_idx[j] = i;
             r->refit_val[j] = x;
