@@ -14,11 +14,13 @@
 
 #include <math.h>
 #include <poll.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
 
+#include "drivers/peer.h"
 #include "drivers/pty.h"
 #include "drivers/rig.h"
 #include "drivers/serial.h"
@@ -45,9 +47,29 @@ struct ml_link {
     uint8_t tx[TXBUF];
     size_t txn;
     double last_rx, last_hb, last_hello, last_reopen;
-    /* sample index, extended to 64 bits */
+    /* sample index, extended to 64 bits.  The stream: the next index
+     * expected, raw and extended, and when its last frame came (host s). */
     int have_index;
+    uint32_t next_raw;
     uint64_t next_index;
+    double index_t;
+    /* the rig's clock as last reported (a frame, an ACK, a heartbeat while
+     * not streaming): what an ACK's sample index is checked against */
+    int have_ref;
+    uint32_t ref_raw;
+    uint64_t ref_ext;
+    double ref_t;
+    /* resynchronisation: frames that agree with each other, not the stream */
+    int cand_n;
+    uint32_t cand_next;
+    uint64_t cand_lost;
+    /* a restarted rig: stale frames in sequence, its uptime going back */
+    int stale_run;
+    uint16_t stale_next;
+    int have_uptime;
+    uint32_t uptime_ms;
+    char fw_text[PEER_FW_TEXT];
+    char proto_msg[ML_ERR_MSG]; /* the latest protocol error, "" = none */
     /* ring */
     link_sample *ring;
     size_t cap, head, count;
@@ -243,6 +265,10 @@ static void begin_handshake(ml_link *l, double now)
 {
     l->state = LINK_CONNECTING;
     l->have_index = 0;
+    l->have_ref = 0;
+    l->cand_n = 0;
+    l->stale_run = 0;
+    l->have_uptime = 0;
     l->rxseq.started = 0;
     l->have_fc = 0;
     l->dec.n = 0;
@@ -264,22 +290,127 @@ static ml_status ack_status(proto_status s)
     }
 }
 
-static int on_samples(ml_link *l, const proto_samples *s)
+/* A frame that is well formed but contradicts the descriptor or the
+ * stream: counted, and the sentence kept (link_protocol_error). */
+static void proto_error(ml_link *l, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void proto_error(ml_link *l, const char *fmt, ...)
 {
-    uint64_t at;
-    if (!l->have_index) {
-        l->have_index = 1;
-        at = s->first_index;
-    } else {
-        int32_t delta = (int32_t)(s->first_index - (uint32_t)l->next_index);
-        if (delta < 0) {
-            l->st.stale++; /* samples we already have: never accept them twice */
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(l->proto_msg, sizeof l->proto_msg, fmt, ap);
+    va_end(ap);
+    l->st.proto_errors++;
+}
+
+/* A rig that contradicts its own descriptor cannot be believed about
+ * anything: the link is lost for good (ML_EPROTO), with the sentence. */
+static int proto_fatal(ml_link *l, double now, ml_err *e, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+static int proto_fatal(ml_link *l, double now, ml_err *e, const char *fmt, ...)
+{
+    char why[ML_ERR_MSG - 64];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, sizeof why, fmt, ap);
+    va_end(ap);
+    snprintf(l->proto_msg, sizeof l->proto_msg, "%s", why);
+    l->st.proto_errors++;
+    int ev = go_lost(l, now, ML_EPROTO, why);
+    l->fatal = ML_EPROTO;
+    if (e)
+        *e = l->loss;
+    return ev;
+}
+
+/* A restarted rig forgot the session (its HELLO state, its set-points): the
+ * link goes LOST and reconnects, so the caller sees a loss, not a rig that
+ * silently stopped obeying. */
+static int rig_restarted(ml_link *l, double now, ml_err *e, const char *why)
+{
+    int ev = go_lost(l, now, ML_ELINK, why);
+    l->st.rig_restarts++;
+    if (e)
+        *e = l->loss;
+    return ev;
+}
+
+/* Map a raw index the rig sent to the extended index, relative to a known
+ * point (raw, ext, host time t): plausible when at most `back` samples
+ * behind and no further ahead than the rig's clock can have run since t
+ * (its rate over the host's elapsed time plus the link timeout, plus two
+ * batches).  Returns 1 and *ext, or 0 with *delta. */
+static int index_map(const ml_link *l, uint32_t raw, uint32_t base_raw, uint64_t base_ext, double base_t, double now,
+                     double back, uint64_t *ext, int32_t *delta)
+{
+    *delta = (int32_t)(raw - base_raw);
+    double ahead = l->desc.rate_hz * (now - base_t + PROTO_LINK_TIMEOUT_S) + 2.0 * l->desc.max_batch;
+    if ((double)*delta < -back || (double)*delta > ahead || (int64_t)base_ext + *delta < 0)
+        return 0;
+    *ext = base_ext + (uint64_t)(int64_t)*delta;
+    return 1;
+}
+
+static void set_ref(ml_link *l, uint32_t raw, uint64_t ext, double now)
+{
+    l->have_ref = 1;
+    l->ref_raw = raw;
+    l->ref_ext = ext;
+    l->ref_t = now;
+}
+
+static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
+{
+    if (s->nchannels != l->desc.nchannels)
+        return proto_fatal(l, now, e, "protocol error: a SAMPLES frame has %u channels, the descriptor advertised %u",
+                           s->nchannels, l->desc.nchannels);
+    if (s->count > l->desc.max_batch)
+        return proto_fatal(l, now, e, "protocol error: a SAMPLES frame has %u samples, the descriptor's max_batch is %u",
+                           s->count, l->desc.max_batch);
+    uint64_t at = 0;
+    int32_t delta = 0;
+    double half = 0.5 * l->desc.rate_hz; /* half a second of samples */
+    int ok;
+    if (l->have_index)
+        ok = index_map(l, s->first_index, l->next_raw, l->next_index, l->index_t, now, half, &at, &delta);
+    else if (l->have_ref)
+        ok = index_map(l, s->first_index, l->ref_raw, l->ref_ext, l->ref_t, now, l->desc.max_batch, &at, &delta);
+    else
+        ok = 1, at = s->first_index;
+    if (ok && l->have_index && delta < 0) {
+        l->st.stale++; /* samples we already have: never accept them twice */
+        return 0;
+    }
+    if (!ok) {
+        /* Not where the stream is.  One such frame is dropped; frames that
+         * keep agreeing with each other are the rig's stream now (it
+         * restarted its index, or jumped): after LINK_RESYNC_FRAMES of them
+         * the link follows it, time continuing, and counts the samples of
+         * the frames it dropped meanwhile as lost. */
+        if (l->cand_n && s->first_index == l->cand_next)
+            l->cand_n++;
+        else
+            l->cand_n = 1, l->cand_lost = 0;
+        l->cand_next = s->first_index + s->count;
+        l->cand_lost += s->count;
+        if (l->cand_n < LINK_RESYNC_FRAMES) {
+            proto_error(l, "protocol error: SAMPLES first_index %u is %ld samples from the stream's %u", s->first_index,
+                        (long)delta, l->have_index ? l->next_raw : l->ref_raw);
             return 0;
         }
-        l->st.samples_lost += (uint64_t)delta;
-        at = l->next_index + (uint64_t)delta;
+        proto_error(l, "resynchronised: the rig's sample index moved from %u to %u (%d frames agreed)",
+                    l->have_index ? l->next_raw : l->ref_raw, s->first_index, LINK_RESYNC_FRAMES);
+        l->st.resyncs++;
+        l->st.samples_lost += l->cand_lost - s->count;
+        at = l->have_index ? l->next_index : l->have_ref ? l->ref_ext : s->first_index;
+        delta = 0;
     }
+    l->cand_n = 0;
+    if (l->have_index)
+        l->st.samples_lost += (uint64_t)delta;
+    l->have_index = 1;
+    l->next_raw = s->first_index + s->count;
     l->next_index = at + s->count;
+    l->index_t = now;
+    set_ref(l, l->next_raw, l->next_index, now);
     double rate = (double)l->desc.rate_hz;
     for (int k = 0; k < s->count; k++) {
         const int16_t *v = s->v[k];
@@ -291,20 +422,125 @@ static int on_samples(ml_link *l, const proto_samples *s)
     return LINK_EV_SAMPLES;
 }
 
-static int on_ack(ml_link *l, const proto_ack *a)
+static void finish_cmd(ml_link *l, const link_ack *r)
 {
-    if (!l->inflight || l->q[l->qh].tag != a->tag)
-        return 0; /* an answer to a resend we no longer wait for */
-    link_ack r = {a->tag, a->cmd, ack_status((proto_status)a->status), (proto_status)a->status,
-                  (double)a->sample_index / (double)l->desc.rate_hz, a->detail};
-    push_ack(l, &r);
-    const proto_cmd *c = &l->q[l->qh];
-    if (c->id == PROTO_STREAM && !c->u.on && a->status == PROTO_ST_OK)
-        l->have_index = 0; /* a stop is no loss: the next stream's first index starts afresh */
+    push_ack(l, r);
     l->qh = (l->qh + 1) % LINK_CMDQ;
     l->qn--;
     l->inflight = 0;
+}
+
+static int on_ack(ml_link *l, const proto_ack *a, double now, ml_err *e)
+{
+    if (!l->inflight || l->q[l->qh].tag != a->tag)
+        return 0; /* an answer to a resend we no longer wait for */
+    const proto_cmd *c = &l->q[l->qh];
+    const proto_msg_desc *md = proto_msg_find(c->id);
+    if (a->status == PROTO_ST_NO_HELLO) {
+        char why[160];
+        snprintf(why, sizeof why, "the rig restarted: it answered %s with \"%s\"", md ? md->name : "?",
+                 proto_status_str(PROTO_ST_NO_HELLO));
+        return rig_restarted(l, now, e, why);
+    }
+    double rtt = now - l->sent_at;
+    if (l->st.acks == 0 || rtt < l->st.ack_rtt_min_s)
+        l->st.ack_rtt_min_s = rtt;
+    if (rtt > l->st.ack_rtt_max_s)
+        l->st.ack_rtt_max_s = rtt;
+    l->st.ack_rtt_sum_s += rtt;
+    l->st.acks++;
+    link_ack r = {a->tag, a->cmd, ack_status((proto_status)a->status), (proto_status)a->status, NAN, a->detail};
+    if (a->cmd != c->id) {
+        proto_error(l, "protocol error: the ACK for tag %u names command 0x%02x, it was %s", a->tag, a->cmd,
+                    md ? md->name : "?");
+        r.status = ML_EPROTO;
+        finish_cmd(l, &r);
+        return LINK_EV_ACK;
+    }
+    if (a->status >= PROTO_ST_COUNT) {
+        proto_error(l, "protocol error: the ACK for %s has status %u, not one of 0..%d", md ? md->name : "?",
+                    a->status, PROTO_ST_COUNT - 1);
+        r.status = ML_EPROTO;
+        finish_cmd(l, &r);
+        return LINK_EV_ACK;
+    }
+    uint64_t ext = a->sample_index;
+    int32_t delta = 0;
+    if (l->have_ref &&
+        !index_map(l, a->sample_index, l->ref_raw, l->ref_ext, l->ref_t, now, l->desc.max_batch, &ext, &delta)) {
+        /* The raw index would become the step's t_effect: a settle time
+         * skipped (far behind) or a wait for ever (far ahead). */
+        proto_error(l,
+                    "protocol error: the ACK for %s says sample %u, %ld samples from the rig's last known %u "
+                    "(accepted -%u..+%.0f)",
+                    md ? md->name : "?", a->sample_index, (long)delta, l->ref_raw, l->desc.max_batch,
+                    l->desc.rate_hz * (now - l->ref_t + PROTO_LINK_TIMEOUT_S) + 2.0 * l->desc.max_batch);
+        r.status = ML_EPROTO;
+        finish_cmd(l, &r);
+        return LINK_EV_ACK;
+    }
+    set_ref(l, a->sample_index, ext, now);
+    r.t_effect = (double)ext / (double)l->desc.rate_hz;
+    if (c->id == PROTO_STREAM && !c->u.on && a->status == PROTO_ST_OK)
+        l->have_index = 0; /* a stop is no loss: the next stream's first index starts afresh */
+    finish_cmd(l, &r);
     return LINK_EV_ACK;
+}
+
+static int on_descriptor(ml_link *l, const proto_desc *d, double now, ml_err *e)
+{
+    char diff[160];
+    if (l->state == LINK_UP) {
+        /* the answer to a second HELLO of the handshake is the same; any
+         * other is a different rig under a running session */
+        if (!peer_desc_diff(&l->desc, d, diff, sizeof diff))
+            return 0;
+        return proto_fatal(l, now, e, "the rig's descriptor changed mid-session (%s): a rebooted or different rig",
+                           diff);
+    }
+    ml_err ve = {0};
+    if (peer_desc_check(d, &ve) != ML_OK)
+        return proto_fatal(l, now, e, "%s", ve.msg);
+    if (l->was_up && peer_desc_diff(&l->desc, d, diff, sizeof diff))
+        return proto_fatal(l, now, e, "the rig's descriptor changed across a reconnect (%s): a rebooted or "
+                           "different rig, not the one this session recorded", diff);
+    l->desc = *d;
+    peer_text_sanitise(d->fw, PROTO_FW_LEN, l->fw_text, sizeof l->fw_text);
+    l->have_desc = 1;
+    l->state = LINK_UP;
+    l->last_rx = now;
+    if (l->was_up)
+        l->st.reconnects++;
+    l->was_up = 1;
+    return LINK_EV_STATE;
+}
+
+static int on_heartbeat(ml_link *l, const proto_heartbeat *hb, double now, ml_err *e)
+{
+    if (l->have_uptime && (int32_t)(hb->uptime_ms - l->uptime_ms) < 0) {
+        char why[128];
+        snprintf(why, sizeof why, "the rig restarted: its uptime went back from %.1f s to %.1f s",
+                 l->uptime_ms / 1000.0, hb->uptime_ms / 1000.0);
+        return rig_restarted(l, now, e, why);
+    }
+    l->have_uptime = 1;
+    l->uptime_ms = hb->uptime_ms;
+    if (!l->have_index) { /* not streaming: the heartbeat is the rig's clock */
+        int64_t ext = l->have_ref ? (int64_t)l->ref_ext + (int32_t)(hb->sample_index - l->ref_raw)
+                                  : (int64_t)hb->sample_index;
+        if (ext >= 0)
+            set_ref(l, hb->sample_index, (uint64_t)ext, now);
+    }
+    if (l->have_fc && hb->fault_count != l->rig_fc) {
+        /* a FAULT frame was lost: report what the heartbeat knows of it */
+        proto_fault x = {hb->last_fault, 1, hb->fault_count, hb->sample_index, NAN, NAN};
+        l->rig_fc = hb->fault_count;
+        push_fault(l, &x);
+        return LINK_EV_FAULT;
+    }
+    l->have_fc = 1;
+    l->rig_fc = hb->fault_count;
+    return 0;
 }
 
 static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
@@ -312,56 +548,59 @@ static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
     if (l->state == LINK_CONNECTING) {
         if (f->id != PROTO_DESCRIPTOR)
             return 0; /* leftovers of an earlier session */
-        if (f->u.desc.version != PROTO_VERSION) {
-            char why[128];
-            snprintf(why, sizeof why, "the rig speaks protocol version %u, this console %u", f->u.desc.version,
-                     PROTO_VERSION);
-            int ev = go_lost(l, now, ML_EPROTO, why);
-            l->fatal = ML_EPROTO;
-            if (e)
-                *e = l->loss;
-            return ev;
+        int ev = on_descriptor(l, &f->u.desc, now, e);
+        if (l->state == LINK_UP) {
+            uint32_t gap;
+            proto_seq_check(&l->rxseq, f->seq, &gap);
         }
-        l->desc = f->u.desc;
-        l->have_desc = 1;
-        uint32_t gap;
-        proto_seq_check(&l->rxseq, f->seq, &gap);
-        l->state = LINK_UP;
-        l->last_rx = now;
-        if (l->was_up)
-            l->st.reconnects++;
-        l->was_up = 1;
-        return LINK_EV_STATE;
+        return ev;
     }
     uint32_t gap;
     l->last_rx = now;
     if (!proto_seq_check(&l->rxseq, f->seq, &gap)) {
         l->st.stale++;
+        /* Stale frames that follow each other are a rig whose count started
+         * again: a reboot that did not drop the line. */
+        if (l->stale_run && f->seq == l->stale_next)
+            l->stale_run++;
+        else
+            l->stale_run = 1;
+        l->stale_next = (uint16_t)(f->seq + 1);
+        if (f->id == PROTO_HEARTBEAT && l->have_uptime &&
+            (int32_t)(f->u.hb.uptime_ms - l->uptime_ms) < -LINK_RESTART_UPTIME_MS) {
+            /* an old heartbeat replayed is a few ms old, never seconds */
+            char why[128];
+            snprintf(why, sizeof why, "the rig restarted: its sequence numbers and its uptime went back (%.1f s to %.1f s)",
+                     l->uptime_ms / 1000.0, f->u.hb.uptime_ms / 1000.0);
+            return rig_restarted(l, now, e, why);
+        }
+        if (l->stale_run >= LINK_RESTART_FRAMES) {
+            char why[128];
+            snprintf(why, sizeof why, "the rig restarted: its sequence numbers began again at %u",
+                     (unsigned)(uint16_t)(f->seq + 1 - LINK_RESTART_FRAMES));
+            return rig_restarted(l, now, e, why);
+        }
         return 0;
     }
+    l->stale_run = 0;
     l->st.dropped += gap;
     switch (f->id) {
     case PROTO_SAMPLES:
-        return on_samples(l, &f->u.samples);
+        return on_samples(l, &f->u.samples, now, e);
     case PROTO_ACK:
-        return on_ack(l, &f->u.ack);
+        return on_ack(l, &f->u.ack, now, e);
+    case PROTO_DESCRIPTOR:
+        return on_descriptor(l, &f->u.desc, now, e);
     case PROTO_FAULT:
+        if (f->u.fault.code >= PROTO_FAULT_COUNT || f->u.fault.code == PROTO_FAULT_NONE)
+            proto_error(l, "protocol error: FAULT code %u is not one of 1..%d", f->u.fault.code, PROTO_FAULT_COUNT - 1);
         l->st.faults++;
         l->have_fc = 1;
         l->rig_fc = f->u.fault.count;
         push_fault(l, &f->u.fault);
         return LINK_EV_FAULT;
     case PROTO_HEARTBEAT:
-        if (l->have_fc && f->u.hb.fault_count != l->rig_fc) {
-            /* a FAULT frame was lost: report what the heartbeat knows of it */
-            proto_fault x = {f->u.hb.last_fault, 1, f->u.hb.fault_count, f->u.hb.sample_index, NAN, NAN};
-            l->rig_fc = f->u.hb.fault_count;
-            push_fault(l, &x);
-            return LINK_EV_FAULT;
-        }
-        l->have_fc = 1;
-        l->rig_fc = f->u.hb.fault_count;
-        return 0;
+        return on_heartbeat(l, &f->u.hb, now, e);
     default:
         return 0;
     }
@@ -553,6 +792,8 @@ void link_close(ml_link *l)
 }
 
 link_state link_state_of(const ml_link *l) { return l->state; }
+const char *link_fw_text(const ml_link *l) { return l->have_desc ? l->fw_text : ""; }
+const char *link_protocol_error(const ml_link *l) { return l->proto_msg; }
 const proto_desc *link_desc(const ml_link *l) { return l->have_desc ? &l->desc : NULL; }
 
 void link_get_stats(const ml_link *l, link_stats *out)
@@ -695,6 +936,8 @@ ml_status link_command(ml_link *l, const proto_cmd *c, double timeout_s, link_ac
         return ml_err_set(e, ML_ETIMEOUT, "%s: no acknowledgement after %d resends", what, PROTO_RETRIES);
     if (a.status == ML_ELINK)
         return ml_err_set(e, ML_ELINK, "%s: the link was lost before the rig answered", what);
+    if (a.status == ML_EPROTO)
+        return ml_err_set(e, ML_EPROTO, "%s: %s", what, l->proto_msg);
     if (a.detail != 0)
         return ml_err_set(e, a.status, "the rig refused %s: %s (limit %g %s)", what,
                           proto_status_str(a.rig_status), a.detail, cmd_unit(c->id));

@@ -27,6 +27,21 @@
  * Not so a pseudo-terminal whose other end has closed: the kernel gives its
  * name to the next terminal anyone opens, which is not our rig, so that
  * loss is final (a new `mountlab rig` has a new path: link_open it).
+ * What the rig says is checked before it is believed (STYLE rule 12): the
+ * descriptor against drivers/peer's ranges (refused: ML_EPROTO naming the
+ * field, its value and the range); every SAMPLES frame against the
+ * descriptor (channels, batch size: a contradiction loses the link for
+ * good, ML_EPROTO) and its index against the stream (a duplicate is stale;
+ * a jump further than the rig's clock can have run since the last frame is
+ * a protocol error, dropped, unless LINK_RESYNC_FRAMES frames in a row agree
+ * with each other: then the link follows them, time continuing, and counts
+ * the dropped samples lost); every ACK's sample index against the rig's
+ * last known index and the host's elapsed time (outside: the command
+ * fails with ML_EPROTO).  A rig that restarted (its sequence numbers begin
+ * again, its uptime goes back, it answers PROTO_ST_NO_HELLO) makes the link
+ * LOST and reconnect; a descriptor that differs from the first one, mid-
+ * session or after a reconnect, loses the link for good (ML_EPROTO): the
+ * session's record of the rig would be wrong.
  * A HELLO puts the rig in its safe state (no drive, not streaming), so after
  * a reconnect the caller re-sends its set-points and STREAM: a state change
  * to UP is the cue.
@@ -72,6 +87,10 @@
 #define LINK_ACKQ 16           /* acks kept until read */
 #define LINK_FAULTQ 16         /* faults kept until read */
 #define LINK_CMDQ 32           /* commands queued, one in flight */
+#define LINK_RESYNC_FRAMES 3   /* SAMPLES frames agreeing with each other, not the stream: follow them */
+#define LINK_RESTART_FRAMES 32 /* stale frames in sequence: the rig restarted its count (a
+                                  replayed chunk of a 4 KiB read is ~20 frames) */
+#define LINK_RESTART_UPTIME_MS 1000 /* a stale heartbeat this far behind: the rig restarted */
 
 typedef struct ml_link ml_link;
 
@@ -103,7 +122,9 @@ typedef struct link_ack {
     uint16_t tag;        /* as returned by link_send */
     uint8_t cmd;         /* proto_msg id */
     ml_status status;    /* ML_OK; ML_EINTERLOCK/ML_ERANGE/ML_EINVAL refused by the rig;
-                            ML_ETIMEOUT no ack after PROTO_RETRIES resends; ML_ELINK link lost */
+                            ML_ETIMEOUT no ack after PROTO_RETRIES resends; ML_ELINK link lost;
+                            ML_EPROTO the ACK contradicted the command or the stream
+                            (link_protocol_error says how) */
     proto_status rig_status; /* the rig's own code (PROTO_ST_OK when not refused) */
     double t_effect;     /* rig time (s) of the first sample with the command in effect;
                             NAN when the command failed (timeout, link lost) */
@@ -126,6 +147,14 @@ typedef struct link_stats {
     uint64_t cmd_failed;      /* commands never acknowledged */
     uint64_t faults;          /* FAULT frames received */
     uint64_t reconnects;      /* times the link came back UP after LOST */
+    uint64_t proto_errors;    /* good frames contradicting the descriptor or the stream: an
+                                 implausible sample index, an ACK outside the rig's clock, an
+                                 unknown fault code (link_protocol_error: the latest) */
+    uint64_t resyncs;         /* times the sample index was followed to a new place */
+    uint64_t rig_restarts;    /* losses because the rig restarted (seq, uptime, NO_HELLO) */
+    uint64_t acks;            /* commands acknowledged */
+    double ack_rtt_min_s, ack_rtt_max_s, ack_rtt_sum_s; /* host s from the last sending to
+                                 its ACK (mean = sum / acks) */
     int has_fault;
     proto_fault last_fault;   /* the latest fault frame */
     double last_rx_s;         /* link_now() of the last good frame */
@@ -150,7 +179,8 @@ link_opts link_opts_default(void);
  * version check) within opts->open_timeout_s, and return the link UP in *out.
  * opts may be NULL (defaults).  Errors: ML_ENOTFOUND no such port, ML_EIO
  * open/configure failed (OS text), ML_ETIMEOUT no DESCRIPTOR, ML_EPROTO a
- * different protocol version, ML_ENOMEM. */
+ * different protocol version or a descriptor outside drivers/peer's ranges
+ * (the message names the field, its value and the accepted range), ML_ENOMEM. */
 ml_status link_open(ml_link **out, const char *port, const link_opts *opts, ml_err *e);
 
 /* Close the port (sending SAFE first when UP), stop a built-in rig, free all.
@@ -171,6 +201,12 @@ double link_now(void);
 int link_poll(ml_link *l, double now_s, ml_err *e);
 
 link_state link_state_of(const ml_link *l);
+/* The firmware name made text (drivers/peer: valid UTF-8, no control
+ * characters, all 16 bytes kept), "" before UP.  Use it, not desc->fw, for
+ * anything shown or stored. */
+const char *link_fw_text(const ml_link *l);
+/* The latest protocol error as a sentence, "" when none. */
+const char *link_protocol_error(const ml_link *l);
 const proto_desc *link_desc(const ml_link *l);   /* valid once UP has been reached */
 void link_get_stats(const ml_link *l, link_stats *out);
 

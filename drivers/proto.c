@@ -65,7 +65,7 @@ const char *proto_rc_str(proto_rc rc)
 const char *proto_status_str(proto_status st)
 {
     static const char *const s[] = {"ok", "refused by an interlock", "out of range", "bad argument",
-                                    "not supported by this rig"};
+                                    "not supported by this rig", "no HELLO since the rig powered up"};
     return (unsigned)st < PROTO_ST_COUNT ? s[st] : "unknown status";
 }
 
@@ -213,9 +213,6 @@ static double get_f64(const uint8_t *p)
     memcpy(&d, &v, 8);
     return d;
 }
-/* Without libm: NaN is the only value unequal to itself, infinities the
- * only ones whose difference with themselves is not zero. */
-static int finite64(double d) { return d == d && d - d == 0.0; }
 
 /* Encode the payload of f into p; returns its length or -1 for a bad field. */
 static int payload_encode(const proto_frame *f, uint8_t *p)
@@ -350,19 +347,16 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
         d->nchannels = p[2]; d->max_batch = p[3]; d->tests = p[4]; d->caps = p[5]; d->sos_max = p[6];
         d->rate_hz = get_u32(p + 7);
         memcpy(d->fw, p + 11, PROTO_FW_LEN);
-        d->fw[PROTO_FW_LEN - 1] = 0;
+        d->fw[PROTO_FW_LEN] = 0;
         const uint8_t *q = p + 11 + PROTO_FW_LEN;
         for (int c = 0; c < PROTO_CHANNELS; c++, q += 8)
             d->scale[c] = get_f64(q);
         d->coil_limit_a = get_f64(q); d->gap_current_a = get_f64(q + 8);
         d->travel_mm = get_f64(q + 16); d->freq_max_hz = get_f64(q + 24);
         d->plunger_travel_mm = get_f64(q + 32);
-        if (d->max_batch == 0 || d->max_batch > PROTO_MAX_BATCH || d->nchannels < 3 ||
-            d->nchannels > PROTO_CHANNELS || d->sos_max > PROTO_SOS_MAX || d->rate_hz == 0)
-            return PROTO_E_VALUE;
-        for (int c = 0; c < PROTO_CHANNELS; c++)
-            if (!finite64(d->scale[c]) || !(d->scale[c] > 0))
-                return PROTO_E_VALUE;
+        /* No range checks here: nothing in the decoder is sized by these
+         * fields, and the console must see an absurd descriptor to say which
+         * field is wrong (drivers/peer.c validates every field). */
         return PROTO_OK;
     }
     case PROTO_HEARTBEAT:

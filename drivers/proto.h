@@ -46,12 +46,14 @@
 #define PROTO_CHANNELS 4      /* current, displacement, force, acceleration */
 #define PROTO_MAX_BATCH 32    /* samples per SAMPLES frame at most */
 #define PROTO_SOS_MAX 3       /* biquad sections of an uploaded controller */
-#define PROTO_FW_LEN 16       /* firmware id, NUL-padded */
+#define PROTO_FW_LEN 16       /* firmware id on the wire: 16 bytes, NUL-padded, all 16 may be used */
 #define PROTO_HDR 3           /* id + seq */
 #define PROTO_CRC 4
 #define PROTO_MAX_PAYLOAD (6 + PROTO_MAX_BATCH * PROTO_CHANNELS * 2)
 #define PROTO_MAX_RAW (PROTO_HDR + PROTO_MAX_PAYLOAD + PROTO_CRC)
-/* COBS adds one byte per 254 plus one; then the delimiter. */
+/* COBS adds one byte per 254 plus one; then the delimiter.  With a
+ * 262-byte payload: raw 269 bytes, wire 272 (docs/protocol.md, checked by
+ * tests/test_proto.c). */
 #define PROTO_MAX_WIRE (PROTO_MAX_RAW + PROTO_MAX_RAW / 254 + 2)
 
 /* Timing (docs/protocol.md, "timing"); both ends use these. */
@@ -123,6 +125,7 @@ typedef enum proto_status {
     PROTO_ST_RANGE = 2,       /* refused: beyond coil rating, travel, frequency range */
     PROTO_ST_BADARG = 3,      /* refused: malformed (non-finite, negative, bad nsec) */
     PROTO_ST_UNSUPPORTED = 4, /* refused: the rig lacks this test or capability */
+    PROTO_ST_NO_HELLO = 5,    /* refused: no HELLO since the rig powered up (it rebooted?) */
     PROTO_ST_COUNT
 } proto_status;
 
@@ -160,7 +163,10 @@ typedef struct proto_desc {
     uint8_t caps;               /* PROTO_CAP_* */
     uint8_t sos_max;            /* biquad sections the controller takes, 0..PROTO_SOS_MAX */
     uint32_t rate_hz;           /* sample rate, Hz */
-    char fw[PROTO_FW_LEN];      /* firmware id, NUL-padded ("mountlab-vrig 1") */
+    char fw[PROTO_FW_LEN + 1];  /* firmware id, NUL-padded ("mountlab-vrig 1"); the
+                                   decoder always NUL-terminates fw[PROTO_FW_LEN], so
+                                   a 16-byte name is kept whole.  Raw bytes from the
+                                   peer: not necessarily UTF-8 (drivers/peer sanitises) */
     double scale[PROTO_CHANNELS]; /* units per ADC count: A, mm, N, m/s^2 */
     double coil_limit_a;        /* coil continuous rating: |current| never above, A */
     double gap_current_a;       /* bias + osc must stay below this (air gap closes), A */

@@ -36,13 +36,14 @@ struct rig {
     char path[128];
     /* protocol */
     proto_decoder dec;
+    proto_seq rxseq;         /* the console's sequence numbers, from its HELLO */
     uint16_t tx_seq;
     uint8_t txq[TXQ_CAP];
     size_t txn;
     /* state */
     uint64_t index;          /* next sample index */
     int streaming;
-    int armed;               /* a console has said HELLO */
+    int hello;               /* a console has said HELLO since power-up: commands run */
     int tripped;             /* watchdog tripped and not yet cleared */
     uint64_t last_rx_index;  /* index when the console was last heard */
     int have_last;           /* last command's tag and answer, for resends */
@@ -164,10 +165,28 @@ static void send_heartbeat(rig *r)
 
 /* --- commands ------------------------------------------------------------------ */
 
+/* The drive the simulation runs: the set-points, except that frequency 0
+ * means no excitation at all.  The oscillation and shaker amplitudes are
+ * kept (a later SET_FREQ applies them) but not driven: a sine at 0 Hz is a
+ * frozen phase, a DC offset of up to the amplitude on the coil. */
+static void apply_drive(rig *r)
+{
+    sim_drive d = r->cfg.drive;
+    if (d.freq_hz == 0)
+        d.osc_a = d.disp_mm = 0;
+    sim_set_drive(r->s, &d);
+}
+
+static int drive_on(const rig *r)
+{
+    const sim_drive *d = &r->cfg.drive;
+    return d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0;
+}
+
 static void drive_off(rig *r)
 {
     r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = 0;
-    sim_set_drive(r->s, &r->cfg.drive);
+    apply_drive(r);
 }
 
 static int rebuild_sim(rig *r, mount_test t)
@@ -181,15 +200,18 @@ static int rebuild_sim(rig *r, mount_test t)
     sim_free(r->s);
     r->s = s;
     r->cfg = c;
+    apply_drive(r);
     return 0;
 }
 
-/* Check and apply one command; returns its status, *detail the limit. */
-static proto_status apply(rig *r, const proto_cmd *c, double *detail)
+/* Check and apply one command; returns its status, *detail the limit and
+ * *compared the quantity checked against it (refusals by a limit). */
+static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *compared)
 {
     sim_drive d = r->cfg.drive;
     double v = c->u.value;
     *detail = 0;
+    *compared = NAN;
     switch (c->id) {
     case PROTO_SET_TEST:
         if (c->u.test >= TEST_RIG_COUNT || !(r->desc.tests & (1u << c->u.test)))
@@ -197,40 +219,43 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
         if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
             return PROTO_ST_RANGE;
         return PROTO_ST_OK;
+    /* Each refusal by a limit sets *compared to the quantity the rule
+     * compared (bias + oscillation for the gap and the rating), which the
+     * FAULT frame reports beside the limit. */
     case PROTO_SET_BIAS:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_COIL_A)
-            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_COIL_A, PROTO_ST_RANGE;
         if (d.osc_a > 0 && d.osc_a >= v)
-            return *detail = d.osc_a, PROTO_ST_INTERLOCK;   /* bias must exceed osc */
+            return *compared = v, *detail = d.osc_a, PROTO_ST_INTERLOCK; /* bias must exceed osc */
         if (v + d.osc_a >= RIG_GAP_A)
-            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+            return *compared = v + d.osc_a, *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
         d.bias_a = v;
         break;
     case PROTO_SET_OSC:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (d.bias_a + v > RIG_COIL_A)
-            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+            return *compared = d.bias_a + v, *detail = RIG_COIL_A, PROTO_ST_RANGE;
         if (v > 0 && v >= d.bias_a)
-            return *detail = d.bias_a, PROTO_ST_INTERLOCK;
+            return *compared = v, *detail = d.bias_a, PROTO_ST_INTERLOCK;
         if (d.bias_a + v >= RIG_GAP_A)
-            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+            return *compared = d.bias_a + v, *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
         d.osc_a = v;
         break;
     case PROTO_SET_FREQ:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_FREQ_MAX_HZ)
-            return *detail = RIG_FREQ_MAX_HZ, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_FREQ_MAX_HZ, PROTO_ST_RANGE;
         d.freq_hz = v;
         break;
     case PROTO_SET_SHAKER:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_TRAVEL_MM)
-            return *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
         d.disp_mm = v;
         break;
     case PROTO_SET_SOS: {
@@ -275,11 +300,13 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
         return PROTO_ST_UNSUPPORTED;
     }
     r->cfg.drive = d;
-    sim_set_drive(r->s, &d);
+    apply_drive(r);
+    if (c->id == PROTO_SET_FREQ && v == 0)
+        *detail = d.osc_a; /* says so: this oscillation amplitude is held, not driven, A */
     return PROTO_ST_OK;
 }
 
-static void handle_command(rig *r, const proto_cmd *c)
+static void handle_command(rig *r, const proto_cmd *c, int stale)
 {
     proto_frame f = {.id = PROTO_ACK};
     if (r->have_last && c->tag == r->last_tag && c->id == r->last_cmd) {
@@ -287,9 +314,21 @@ static void handle_command(rig *r, const proto_cmd *c)
         send_frame(r, &f);
         return;
     }
-    double detail;
+    if (stale) {
+        r->st.stale++; /* an old frame again, not the last command: never executed twice */
+        return;
+    }
+    if (!r->hello) {
+        /* Power-up: nothing runs before a console's HELLO, and the refusal
+         * tells a console that thought it had a session that the rig reset. */
+        r->st.refused++;
+        f.u.ack = (proto_ack){c->tag, c->id, PROTO_ST_NO_HELLO, (uint32_t)r->index, 0};
+        send_frame(r, &f);
+        return;
+    }
+    double detail, compared;
     r->st.commands++;
-    proto_status st = apply(r, c, &detail);
+    proto_status st = apply(r, c, &detail, &compared);
     f.u.ack = (proto_ack){c->tag, c->id, (uint8_t)st, (uint32_t)r->index, detail};
     r->have_last = 1;
     r->last_tag = c->tag;
@@ -298,8 +337,8 @@ static void handle_command(rig *r, const proto_cmd *c)
     send_frame(r, &f);
     if (st != PROTO_ST_OK) {
         r->st.refused++;
-        if (st == PROTO_ST_INTERLOCK)
-            raise_fault(r, PROTO_FAULT_INTERLOCK, 1, c->u.value, detail);
+        if (st == PROTO_ST_INTERLOCK || (st == PROTO_ST_RANGE && isfinite(compared)))
+            raise_fault(r, PROTO_FAULT_INTERLOCK, 1, compared, detail);
     }
 }
 
@@ -313,19 +352,29 @@ static void handle_frame(rig *r, const proto_frame *f)
     }
     const proto_msg_desc *md = proto_msg_find(f->id);
     if (f->id == PROTO_HELLO) {
+        /* A HELLO starts a session whatever its seq (a restarted console
+         * counts from 0 again): the console's count starts here. */
+        uint32_t gap;
+        r->rxseq.started = 0;
+        proto_seq_check(&r->rxseq, f->seq, &gap);
         proto_frame d = {.id = PROTO_DESCRIPTOR};
         drive_off(r);
         r->streaming = 0;
         r->batch.count = 0; /* a new session: the old one's partial batch is nobody's */
-        r->armed = 1;
+        r->hello = 1;
         r->have_last = 0;
         if (r->cfg.drive.test != TEST_STIFFNESS)
             rebuild_sim(r, TEST_STIFFNESS);
         d.u.desc = r->desc;
         send_frame(r, &d);
-    } else if (md && md->is_command && (md->dir & PROTO_DIR_C2R)) {
-        handle_command(r, &f->u.cmd);
+        return;
     }
+    uint32_t gap;
+    int stale = !proto_seq_check(&r->rxseq, f->seq, &gap);
+    if (md && md->is_command && (md->dir & PROTO_DIR_C2R))
+        handle_command(r, &f->u.cmd, stale);
+    else if (stale)
+        r->st.stale++;
     /* HEARTBEAT: being heard is all it is for */
 }
 
@@ -341,9 +390,12 @@ static int16_t adc(double v, double scale)
     return (int16_t)c;
 }
 
+/* Armed from power-up, not from the first HELLO: whatever is driving or
+ * streaming stops when no console has been heard for PROTO_WATCHDOG_S.  With
+ * nothing to stop (the state at power-up) there is nothing to trip. */
 static void watchdog(rig *r)
 {
-    if (!r->armed || r->tripped)
+    if (r->tripped || !(drive_on(r) || r->streaming))
         return;
     double silent = (double)(r->index - r->last_rx_index) / r->o.rate_hz;
     if (silent > PROTO_WATCHDOG_S) {
@@ -372,7 +424,7 @@ static void one_sample(rig *r)
         r->clamp_active = 0;
         raise_fault(r, PROTO_FAULT_CLAMP, 0, o.current_a, RIG_COIL_A);
     }
-    if (fabs(o.x_s) > RIG_PLUNGER_MM && (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0)) {
+    if (fabs(o.x_s) > RIG_PLUNGER_MM && drive_on(r)) {
         drive_off(r);
         raise_fault(r, PROTO_FAULT_TRAVEL, 1, o.x_s, RIG_PLUNGER_MM);
     }
@@ -568,15 +620,15 @@ double rig_bench_headroom(const rig_opts *o, double sim_s, ml_err *e)
         free(r);
         return -1;
     }
-    double detail;
+    double detail, compared;
     proto_cmd c = {.id = PROTO_SET_TEST, .u.test = TEST_ACTUATOR};
-    apply(r, &c, &detail);
+    apply(r, &c, &detail, &compared);
     c = (proto_cmd){.id = PROTO_SET_BIAS, .u.value = 1.0};
-    apply(r, &c, &detail);
+    apply(r, &c, &detail, &compared);
     c = (proto_cmd){.id = PROTO_SET_OSC, .u.value = 0.4};
-    apply(r, &c, &detail);
+    apply(r, &c, &detail, &compared);
     c = (proto_cmd){.id = PROTO_SET_FREQ, .u.value = 40};
-    apply(r, &c, &detail);
+    apply(r, &c, &detail, &compared);
     r->streaming = 1;
     uint64_t n = (uint64_t)(sim_s * r->o.rate_hz);
     double t0 = mono_s();

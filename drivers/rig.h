@@ -19,12 +19,23 @@
  *     [0, RIG_COIL_A] (a controller asking for more: PROTO_FAULT_CLAMP);
  *   - shaker amplitude within RIG_TRAVEL_MM, frequency within RIG_FREQ_MAX_HZ;
  *   - plunger travel within RIG_PLUNGER_MM, else drive off (PROTO_FAULT_TRAVEL);
- *   - a watchdog: after a HELLO, PROTO_WATCHDOG_S (0.3 s) of console silence
- *     turns the drive off (current 0, shaker stopped) and raises
- *     PROTO_FAULT_WATCHDOG; the next frame from the console clears it (the
- *     drive stays off until commanded again).  Measured on the rig's sample
- *     clock, so "within 0.5 s" holds in the sample record itself.
- * HELLO resets it to safe: drive off, not streaming, test stiffness.
+ *   - every refusal by a limit (status 1 or 2) also raises
+ *     PROTO_FAULT_INTERLOCK whose value is the quantity the rule compared
+ *     (bias + oscillation for the gap) and whose limit is the limit;
+ *   - a watchdog, armed from power-up: PROTO_WATCHDOG_S (0.3 s) of console
+ *     silence while anything is driven or streamed turns the drive off
+ *     (current 0, shaker stopped) and raises PROTO_FAULT_WATCHDOG; the next
+ *     frame from the console clears it (the drive stays off until commanded
+ *     again).  Measured on the rig's sample clock, so "within 0.5 s" holds in
+ *     the sample record itself.
+ * Safe at power-up: no drive, no stream, and no command executed before a
+ * HELLO (each is answered PROTO_ST_NO_HELLO).  HELLO resets it to safe:
+ * drive off, not streaming, test stiffness; the console's sequence numbers
+ * count from the HELLO's, and a command whose seq is not newer than the
+ * last one seen is not executed (a resend of the last tag is re-ACKed).
+ * SET_FREQ 0 is "no excitation": the oscillation and shaker amplitudes are
+ * kept but not driven (never a frozen sine, a DC offset) and the ACK's
+ * detail says which oscillation amplitude is held, A.
  * STREAM is idempotent: a STREAM 1 while streaming changes nothing (no
  * sample is skipped), and a STREAM 0 first sends the short batch it holds,
  * so the last sample before the ACK's sample index arrives.
@@ -79,6 +90,7 @@ typedef struct rig_stats {
     uint64_t frames_rx;      /* good frames from the console */
     uint64_t crc_errors, bad_frames;
     uint64_t commands, refused;
+    uint64_t stale;          /* frames behind the console's sequence: not executed */
     uint64_t watchdog_trips;
     uint64_t overrun_samples; /* samples skipped to catch up with real time */
 } rig_stats;

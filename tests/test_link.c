@@ -141,11 +141,19 @@ static void test_commands_acked_and_refused(void **st)
     cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0.2));
     int ev = 0;
     run_for(l, 0.3, NULL, 0, &ev);
+    /* every refusal by a limit raises its FAULT, with the quantity the rule
+       compared: bias + oscillation (2.2 A) against the gap, not the bias */
     proto_fault f;
-    int interlocks = 0;
-    while (link_next_fault(l, &f))
+    int interlocks = 0, gap = 0;
+    while (link_next_fault(l, &f)) {
         interlocks += f.code == PROTO_FAULT_INTERLOCK && f.active;
-    assert_int_equal(interlocks, 2);
+        if (f.code == PROTO_FAULT_INTERLOCK && f.limit == RIG_GAP_A) {
+            assert_true(fabs(f.value - 2.2) < 1e-12);
+            gap++;
+        }
+    }
+    assert_int_equal(interlocks, 4);
+    assert_int_equal(gap, 1);
     link_close(l);
     rig_free(r);
 }
@@ -364,6 +372,11 @@ static void test_hostile_relay_no_bad_sample_every_loss_counted(void **st)
     assert_true(ls.crc_errors + ls.bad_frames > 0);
     assert_true(ls.dropped > 0 && ls.samples_lost > 0);
     assert_true(ls.stale > 0);
+    /* transport damage is caught by the CRC and the sequence numbers: it never
+       looks like a rig breaking the protocol or restarting */
+    assert_int_equal(ls.proto_errors, 0);
+    assert_int_equal(ls.resyncs, 0);
+    assert_int_equal(ls.rig_restarts, 0);
     /* commands were damaged and resent; the few that lost all five tries
      * were reported failed, none silently */
     assert_true(commands_ok >= 20);
@@ -765,7 +778,7 @@ static void *script_main(void *arg)
     }
     proto_frame f = {.id = PROTO_DESCRIPTOR, .seq = 100}; /* frames[] continue from 101 */
     f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, 0, 0, 1000, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
-                            2.6, 2.2, 2.0, 500, 3.0};
+                            2.6, 2.2, 2.0, 3.0, 250}; /* ..., plunger mm, freq_max Hz */
     script_send(sc, &f);
     for (int i = 0; i < sc->nframes; i++)
         script_send(sc, &sc->frames[i]);

@@ -15,7 +15,9 @@
 #include <cmocka.h>
 
 #include "core/rng.h"
+#include "drivers/link.h"
 #include "drivers/proto.h"
+#include "drivers/rig.h"
 
 /* The standard check value of CRC-32C ("123456789"), and incremental use. */
 static void test_crc32c_check_value(void **st)
@@ -412,6 +414,95 @@ static void test_docs_follow_the_table(void **st)
     }
 }
 
+static const char *read_doc(void)
+{
+    FILE *f = fopen("docs/protocol.md", "rb");
+    assert_non_null(f);
+    static char doc[64 * 1024];
+    size_t n = fread(doc, 1, sizeof doc - 1, f);
+    fclose(f);
+    doc[n] = 0;
+    return doc;
+}
+
+static void doc_has(const char *doc, const char *row)
+{
+    if (!strstr(doc, row))
+        fprintf(stderr, "docs/protocol.md lacks: %s\n", row);
+    assert_non_null(strstr(doc, row));
+}
+
+/* Every number docs/protocol.md states as a constant is the code's: the
+ * constants table, the sizes (PROTO_MAX_WIRE was documented as 280 while
+ * the code said 272), the status, fault, heartbeat-flag and capability
+ * codes, and the virtual rig's scales. */
+static void test_docs_numbers_are_the_codes(void **st)
+{
+    (void)st;
+    const char *doc = read_doc();
+    char row[200];
+    const struct { const char *name; double v; } k[] = {
+        {"PROTO_VERSION", PROTO_VERSION}, {"PROTO_CHANNELS", PROTO_CHANNELS},
+        {"PROTO_MAX_BATCH", PROTO_MAX_BATCH}, {"PROTO_SOS_MAX", PROTO_SOS_MAX},
+        {"PROTO_FW_LEN", PROTO_FW_LEN}, {"PROTO_MAX_PAYLOAD", PROTO_MAX_PAYLOAD},
+        {"PROTO_MAX_RAW", PROTO_MAX_RAW}, {"PROTO_MAX_WIRE", PROTO_MAX_WIRE},
+        {"PROTO_HEARTBEAT_S", PROTO_HEARTBEAT_S}, {"PROTO_LINK_TIMEOUT_S", PROTO_LINK_TIMEOUT_S},
+        {"PROTO_WATCHDOG_S", PROTO_WATCHDOG_S}, {"PROTO_ACK_TIMEOUT_S", PROTO_ACK_TIMEOUT_S},
+        {"PROTO_RETRIES", PROTO_RETRIES}, {"PROTO_HELLO_PERIOD_S", PROTO_HELLO_PERIOD_S},
+        {"LINK_RESYNC_FRAMES", LINK_RESYNC_FRAMES}, {"LINK_RESTART_FRAMES", LINK_RESTART_FRAMES},
+        {"LINK_RESTART_UPTIME_MS", LINK_RESTART_UPTIME_MS}, {"RIG_BATCH", RIG_BATCH},
+        {"RIG_MAX_LAG_S", RIG_MAX_LAG_S},
+    };
+    for (size_t i = 0; i < sizeof k / sizeof k[0]; i++) {
+        snprintf(row, sizeof row, "| `%s` | %g |", k[i].name, k[i].v);
+        doc_has(doc, row);
+    }
+    snprintf(row, sizeof row, "Protocol version: **%d** (`PROTO_VERSION`)", PROTO_VERSION);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "272 bytes (`PROTO_MAX_WIRE`)");
+    assert_int_equal(PROTO_MAX_WIRE, 272);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "%d + %d x %d x 2 = %d bytes", 6, PROTO_MAX_BATCH, PROTO_CHANNELS, PROTO_MAX_PAYLOAD);
+    doc_has(doc, row);
+    for (int s = 0; s < PROTO_ST_COUNT; s++) {
+        snprintf(row, sizeof row, "| %d | %s |", s, proto_status_str((proto_status)s));
+        doc_has(doc, row);
+    }
+    static const char *const fault_names[] = {"", "WATCHDOG", "CLAMP", "INTERLOCK", "TRAVEL", "OVERRUN"};
+    assert_int_equal(PROTO_FAULT_COUNT, 6);
+    for (int c = 1; c < PROTO_FAULT_COUNT; c++) {
+        snprintf(row, sizeof row, "| %d | %s |", c, fault_names[c]);
+        doc_has(doc, row);
+    }
+    assert_int_equal(PROTO_FAULT_WATCHDOG, 1);
+    assert_int_equal(PROTO_FAULT_OVERRUN, 5);
+    const struct { unsigned bit; const char *name; } flags[] = {
+        {PROTO_HB_STREAMING, "STREAMING"}, {PROTO_HB_DRIVE, "DRIVE"}, {PROTO_HB_TRIPPED, "TRIPPED"}};
+    for (size_t i = 0; i < 3; i++) {
+        snprintf(row, sizeof row, "| 0x%02X | %s |", flags[i].bit, flags[i].name);
+        doc_has(doc, row);
+    }
+    const struct { unsigned bit; const char *name; } caps[] = {
+        {PROTO_CAP_ACCEL, "ACCEL"}, {PROTO_CAP_SOS, "SOS"}, {PROTO_CAP_SHAKER, "SHAKER"}};
+    for (size_t i = 0; i < 3; i++) {
+        snprintf(row, sizeof row, "| 0x%02X | %s:", caps[i].bit, caps[i].name);
+        doc_has(doc, row);
+    }
+    /* the virtual rig's scales: full scale over 32767 counts, not "16 bits" */
+    snprintf(row, sizeof row, "%g/32767 A, %g/32767 mm, %g/32767 N and %g/32767 m/s^2", RIG_RANGE_A, RIG_RANGE_MM,
+             RIG_RANGE_N, RIG_RANGE_MS2);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "below the gap-closing current, %.1f A", RIG_GAP_A);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "within the coil rating, %.1f A", RIG_COIL_A);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "shaker amplitude within %.1f mm; frequency within 0..%g Hz", RIG_TRAVEL_MM,
+             RIG_FREQ_MAX_HZ);
+    doc_has(doc, row);
+    snprintf(row, sizeof row, "plunger travel beyond +-%.1f mm", RIG_PLUNGER_MM);
+    doc_has(doc, row);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -425,6 +516,7 @@ int main(void)
         cmocka_unit_test(test_sequence_gaps_duplicates_wrap),
         cmocka_unit_test(test_duplicates_and_reorder_rejected_by_seq),
         cmocka_unit_test(test_docs_follow_the_table),
+        cmocka_unit_test(test_docs_numbers_are_the_codes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

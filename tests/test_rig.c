@@ -445,6 +445,166 @@ static void test_current_clamp_fault(void **st)
     link_close(l);
 }
 
+/* Issue 14, power-up: before any HELLO the rig executes nothing (each
+ * command is answered PROTO_ST_NO_HELLO, not run) and streams nothing; its
+ * heartbeats say no drive, no stream.  After the HELLO the same command
+ * runs; and the watchdog, armed from power-up, turns a drive off after
+ * 0.3 s of console silence. */
+static void test_power_up_safe_watchdog_armed(void **st)
+{
+    (void)st;
+    rig *r = new_rig(0, NULL);
+    client c;
+    memset(&c, 0, sizeof c);
+    ml_err e = {0};
+    assert_int_equal(pty_open(rig_port(r), &c.fd, &e), ML_OK);
+    proto_decoder_init(&c.d);
+    proto_ack a = c_cmd(&c, PROTO_SET_BIAS, 1, 1.0);
+    assert_int_equal(a.status, PROTO_ST_NO_HELLO);
+    a = c_cmd(&c, PROTO_STREAM, 2, 1);
+    assert_int_equal(a.status, PROTO_ST_NO_HELLO);
+    proto_frame g;
+    int hb = 0, samples = 0;
+    for (int i = 0; i < 40 && hb < 3; i++) {
+        assert_true(c_next(&c, &g));
+        samples += g.id == PROTO_SAMPLES;
+        if (g.id == PROTO_HEARTBEAT) {
+            hb++;
+            assert_int_equal(g.u.hb.flags & (PROTO_HB_STREAMING | PROTO_HB_DRIVE), 0);
+        }
+    }
+    assert_int_equal(hb, 3);
+    assert_int_equal(samples, 0);
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.commands, 0);
+    /* now a session: the same command runs */
+    proto_frame h = {.id = PROTO_HELLO, .u.hello_version = PROTO_VERSION};
+    c_send(&c, &h);
+    assert_true(c_wait(&c, PROTO_DESCRIPTOR, &g, NULL, NULL));
+    a = c_cmd(&c, PROTO_SET_BIAS, 3, 1.0);
+    assert_int_equal(a.status, PROTO_ST_OK);
+    /* silence: the watchdog trips within 0.5 s of rig time and the drive is off */
+    int tripped = 0;
+    for (int i = 0; i < 200 && !tripped; i++) {
+        assert_true(c_next(&c, &g));
+        tripped = g.id == PROTO_FAULT && g.u.fault.code == PROTO_FAULT_WATCHDOG && g.u.fault.active;
+    }
+    assert_true(tripped);
+    assert_true(g.u.fault.value > PROTO_WATCHDOG_S && g.u.fault.value < 0.5);
+    assert_true(c_wait(&c, PROTO_HEARTBEAT, &g, NULL, NULL));
+    assert_int_equal(g.u.hb.flags & PROTO_HB_DRIVE, 0);
+    pty_close(c.fd);
+    rig_free(r);
+}
+
+/* Issue 14, sequence numbers: a command frame whose seq is not newer than
+ * the last one accepted is never executed; if it repeats the last command's
+ * tag it is answered again.  A HELLO restarts the count whatever its seq. */
+static void test_stale_seq_not_executed(void **st)
+{
+    (void)st;
+    rig *r = new_rig(0, NULL);
+    client c;
+    c_open(&c, r);
+    c.seq = 100;
+    proto_ack a = c_cmd(&c, PROTO_SET_BIAS, 10, 1.0); /* seq 100 */
+    assert_int_equal(a.status, PROTO_ST_OK);
+    c_cmd(&c, PROTO_SET_FREQ, 11, 10); /* seq 101 */
+    rig_stats rs;
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.commands, 2);
+    /* a new tag on a reused seq: not executed, not answered */
+    c.seq = 101;
+    proto_frame f = {.id = PROTO_SET_BIAS};
+    f.u.cmd = (proto_cmd){.id = PROTO_SET_BIAS, .tag = 12, .u.value = 1.5};
+    c_send(&c, &f);
+    /* the last command again on an old seq: re-ACKed, not executed */
+    c.seq = 50;
+    f = (proto_frame){.id = PROTO_SET_FREQ};
+    f.u.cmd = (proto_cmd){.id = PROTO_SET_FREQ, .tag = 11, .u.value = 10};
+    c_send(&c, &f);
+    proto_frame g;
+    int got12 = 0, got11 = 0;
+    for (int i = 0; i < 40 && !got11; i++) {
+        assert_true(c_next(&c, &g));
+        if (g.id == PROTO_ACK) {
+            got12 += g.u.ack.tag == 12;
+            got11 += g.u.ack.tag == 11;
+        }
+    }
+    assert_int_equal(got11, 1);
+    assert_int_equal(got12, 0);
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.commands, 2);
+    assert_int_equal(rs.stale, 1);
+    /* a console that restarted counts from 0 again: its HELLO is accepted */
+    c.seq = 0;
+    proto_frame h = {.id = PROTO_HELLO, .u.hello_version = PROTO_VERSION};
+    c_send(&c, &h);
+    assert_true(c_wait(&c, PROTO_DESCRIPTOR, &g, NULL, NULL));
+    a = c_cmd(&c, PROTO_SET_BIAS, 1, 0.5); /* seq 1 */
+    assert_int_equal(a.status, PROTO_ST_OK);
+    rig_get_stats(r, &rs);
+    assert_int_equal(rs.commands, 3);
+    pty_close(c.fd);
+    rig_free(r);
+}
+
+/* Issue 14, SET_FREQ 0 is no excitation: with 0.3 A of oscillation on a
+ * 1.0 A bias, the coil current afterwards is the bias and nothing else (it
+ * used to freeze the sine's phase: a DC offset of up to 0.3 A); the ACK
+ * says which amplitude is held, and a new frequency drives it again. */
+static void test_set_freq_zero_stops_oscillation(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
+    proto_cmd cmds[] = {link_cmd_test(TEST_ACTUATOR), link_cmd_value(PROTO_SET_BIAS, 1.0),
+                        link_cmd_value(PROTO_SET_OSC, 0.3), link_cmd_value(PROTO_SET_FREQ, 37),
+                        link_cmd_stream(1)};
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
+        assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
+    static link_sample s[20000];
+    for (int phase = 0; phase < 3; phase++) {
+        for (int stop_at = 0; stop_at < (phase == 1 ? 3 : 1); stop_at++) {
+            if (phase == 1) {
+                /* stop at a few phases of the sine: never an offset */
+                link_ack a;
+                proto_cmd z = link_cmd_value(PROTO_SET_FREQ, 0);
+                assert_int_equal(link_command(l, &z, 3, &a, &e), ML_OK);
+                assert_true(a.detail == 0.3);
+            } else if (phase == 2) {
+                proto_cmd f = link_cmd_value(PROTO_SET_FREQ, 37);
+                assert_int_equal(link_command(l, &f, 3, NULL, &e), ML_OK);
+            }
+            link_read_samples(l, s, 20000); /* discard the transient */
+            size_t n = 0;
+            double t0 = link_now();
+            while (n < 3000 + 2000 * (size_t)stop_at && link_now() - t0 < 10) {
+                struct pollfd p = {link_fd(l), POLLIN, 0};
+                poll(&p, 1, 10);
+                link_poll(l, link_now(), NULL);
+                n += link_read_samples(l, s + n, 20000 - n);
+            }
+            assert_true(n >= 3000);
+            double lo_i = 9, hi_i = -9;
+            for (size_t k = 1000; k < n; k++) { /* 0.1 s after the command */
+                lo_i = fmin(lo_i, s[k].current_a);
+                hi_i = fmax(hi_i, s[k].current_a);
+            }
+            fprintf(stderr, "# phase %d: current %.4f .. %.4f A\n", phase, lo_i, hi_i);
+            if (phase == 1) {
+                assert_true(lo_i > 1.0 - 0.01 && hi_i < 1.0 + 0.01);
+            } else {
+                assert_true(hi_i > 1.25 && lo_i < 0.75); /* the 0.3 A oscillation */
+            }
+        }
+    }
+    link_close(l);
+}
+
 /* The benchmark hook runs the rig's whole per-sample work and reports a
  * positive headroom (simulated seconds per wall second). */
 static void test_headroom_hook(void **st)
@@ -471,6 +631,9 @@ int main(void)
         cmocka_unit_test(test_stiffness_matches_closed_form),
         cmocka_unit_test(test_hidden_effect_shows),
         cmocka_unit_test(test_current_clamp_fault),
+        cmocka_unit_test(test_power_up_safe_watchdog_armed),
+        cmocka_unit_test(test_stale_seq_not_executed),
+        cmocka_unit_test(test_set_freq_zero_stops_oscillation),
         cmocka_unit_test(test_headroom_hook),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -1,0 +1,208 @@
+/*
+ * peer.c - the ranges a rig's descriptor must keep, the firmware name made
+ * text, and descriptor comparison (peer.h).
+ *
+ * The table is the code: peer_desc_check walks it, docs/protocol.md prints
+ * it and tests/test_proto.c compares the two.  Cross-field rules (a limit
+ * bounded by another field) follow the table in the check.
+ */
+#include "drivers/peer.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "core/sweep.h"
+
+#define FS_COUNTS 32767.0 /* an i16 channel's full scale in counts */
+
+const peer_rule peer_desc_rules[PEER_R_COUNT] = {
+    [PEER_R_NCHANNELS] = {"nchannels", "", 3, PROTO_CHANNELS, 0},
+    [PEER_R_MAX_BATCH] = {"max_batch", "", 1, PROTO_MAX_BATCH, 0},
+    [PEER_R_SOS_MAX] = {"sos_max", "", 0, PROTO_SOS_MAX, 0},
+    [PEER_R_RATE] = {"rate_hz", "Hz", 1000, 100000, 0},
+    [PEER_R_FS_CURRENT] = {"scale[0]", "A", 1, 100, 0},
+    [PEER_R_FS_DISP] = {"scale[1]", "mm", 0.1, 100, 0},
+    [PEER_R_FS_FORCE] = {"scale[2]", "N", 1, 100000, 0},
+    [PEER_R_FS_ACCEL] = {"scale[3]", "m/s^2", 1, 1000000, 0},
+    [PEER_R_COIL] = {"coil_limit_a", "A", 0, SWEEP_IL_COIL_A, 1},
+    [PEER_R_GAP] = {"gap_current_a", "A", 0, SWEEP_IL_COIL_A, 1},
+    [PEER_R_TRAVEL] = {"travel_mm", "mm", 0, 10, 1},
+    [PEER_R_PLUNGER] = {"plunger_travel_mm", "mm", 0, 10, 1},
+    [PEER_R_FREQ_MAX] = {"freq_max_hz", "Hz", 0, 25000, 1},
+};
+
+static double rule_value(const proto_desc *d, peer_rule_id id)
+{
+    switch (id) {
+    case PEER_R_NCHANNELS: return d->nchannels;
+    case PEER_R_MAX_BATCH: return d->max_batch;
+    case PEER_R_SOS_MAX: return d->sos_max;
+    case PEER_R_RATE: return d->rate_hz;
+    case PEER_R_FS_CURRENT: return d->scale[0] * FS_COUNTS;
+    case PEER_R_FS_DISP: return d->scale[1] * FS_COUNTS;
+    case PEER_R_FS_FORCE: return d->scale[2] * FS_COUNTS;
+    case PEER_R_FS_ACCEL: return d->scale[3] * FS_COUNTS;
+    case PEER_R_COIL: return d->coil_limit_a;
+    case PEER_R_GAP: return d->gap_current_a;
+    case PEER_R_TRAVEL: return d->travel_mm;
+    case PEER_R_PLUNGER: return d->plunger_travel_mm;
+    case PEER_R_FREQ_MAX: return d->freq_max_hz;
+    default: return NAN;
+    }
+}
+
+static int in_rule(const peer_rule *r, double v)
+{
+    if (!isfinite(v))
+        return 0;
+    return (r->lo_open ? v > r->lo : v >= r->lo) && v <= r->hi;
+}
+
+static ml_status refuse(ml_err *e, const peer_rule *r, peer_rule_id id, const proto_desc *d, double v)
+{
+    const char *sp = r->unit[0] ? " " : "";
+    char shown[64];
+    if (id >= PEER_R_FS_CURRENT && id <= PEER_R_FS_ACCEL)
+        snprintf(shown, sizeof shown, "%.6g (full scale %.6g%s%s)", d->scale[id - PEER_R_FS_CURRENT], v, sp,
+                 r->unit);
+    else
+        snprintf(shown, sizeof shown, "%.10g%s%s", v, sp, r->unit);
+    const char *what = id >= PEER_R_FS_CURRENT && id <= PEER_R_FS_ACCEL ? "full scale " : "";
+    return ml_err_set(e, ML_EPROTO, "the rig's descriptor is unusable: %s = %s; accepted %s%s%.6g..%.6g%s%s",
+                      r->field, shown, what, r->lo_open ? "> " : "", r->lo, r->hi, sp, r->unit);
+}
+
+ml_status peer_desc_check(const proto_desc *d, ml_err *e)
+{
+    if (d->version != PROTO_VERSION)
+        return ml_err_set(e, ML_EPROTO, "the rig speaks protocol version %u, this console %u", d->version,
+                          PROTO_VERSION);
+    for (int i = 0; i < PEER_R_COUNT; i++) {
+        if (i == PEER_R_FS_ACCEL && d->nchannels < 4)
+            continue; /* a 3-channel rig's fourth scale means nothing */
+        double v = rule_value(d, (peer_rule_id)i);
+        if (!in_rule(&peer_desc_rules[i], v))
+            return refuse(e, &peer_desc_rules[i], (peer_rule_id)i, d, v);
+    }
+    int accel = (d->caps & PROTO_CAP_ACCEL) != 0;
+    if (accel != (d->nchannels == 4))
+        return ml_err_set(e, ML_EPROTO,
+                          "the rig's descriptor is unusable: nchannels = %u but caps 0x%02x %s the acceleration "
+                          "bit 0x%02x; accepted 4 channels with it, 3 without",
+                          d->nchannels, d->caps, accel ? "has" : "lacks", PROTO_CAP_ACCEL);
+    if (d->scale[0] * FS_COUNTS < d->coil_limit_a)
+        return ml_err_set(e, ML_EPROTO,
+                          "the rig's descriptor is unusable: current full scale %.6g A is below coil_limit_a "
+                          "%.6g A; accepted full scale >= coil_limit_a (a clamp must be measurable)",
+                          d->scale[0] * FS_COUNTS, d->coil_limit_a);
+    if (d->gap_current_a > d->coil_limit_a)
+        return ml_err_set(e, ML_EPROTO,
+                          "the rig's descriptor is unusable: gap_current_a = %.6g A exceeds coil_limit_a %.6g A; "
+                          "accepted > 0..coil_limit_a",
+                          d->gap_current_a, d->coil_limit_a);
+    if (d->freq_max_hz > d->rate_hz / 4.0)
+        return ml_err_set(e, ML_EPROTO,
+                          "the rig's descriptor is unusable: freq_max_hz = %.6g Hz exceeds rate_hz / 4 = %.6g Hz; "
+                          "accepted > 0..rate_hz / 4 (four samples a cycle)",
+                          d->freq_max_hz, d->rate_hz / 4.0);
+    return ML_OK;
+}
+
+/* Length of the well-formed UTF-8 sequence at p (n bytes left), 0 if none. */
+static size_t utf8_seq(const unsigned char *p, size_t n)
+{
+    unsigned c = p[0];
+    size_t len;
+    unsigned cp, min;
+    if (c < 0x80)
+        return 1;
+    if (c >= 0xC2 && c <= 0xDF)
+        len = 2, cp = c & 0x1F, min = 0x80;
+    else if (c >= 0xE0 && c <= 0xEF)
+        len = 3, cp = c & 0x0F, min = 0x800;
+    else if (c >= 0xF0 && c <= 0xF4)
+        len = 4, cp = c & 0x07, min = 0x10000;
+    else
+        return 0;
+    if (len > n)
+        return 0;
+    for (size_t k = 1; k < len; k++) {
+        if ((p[k] & 0xC0) != 0x80)
+            return 0;
+        cp = cp << 6 | (p[k] & 0x3F);
+    }
+    if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
+        return 0;
+    if (cp >= 0x80 && cp <= 0x9F)
+        return 0; /* C1 controls */
+    return len;
+}
+
+size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap)
+{
+    static const char repl[] = "\xEF\xBF\xBD"; /* U+FFFD */
+    const unsigned char *p = (const unsigned char *)in;
+    size_t o = 0;
+    if (cap == 0)
+        return 0;
+    size_t end = 0;
+    while (end < n && p[end])
+        end++;
+    for (size_t i = 0; i < end;) {
+        size_t k = utf8_seq(p + i, end - i);
+        const char *src = (const char *)p + i;
+        size_t w = k;
+        if (k == 0 || (k == 1 && (p[i] < 0x20 || p[i] == 0x7F))) {
+            src = repl;
+            w = 3;
+            k = 1;
+        }
+        if (o + w + 1 > cap)
+            break;
+        memcpy(out + o, src, w);
+        o += w;
+        i += k;
+    }
+    out[o] = 0;
+    return o;
+}
+
+int peer_desc_diff(const proto_desc *a, const proto_desc *b, char *buf, size_t len)
+{
+    char tmp[8];
+    if (!buf)
+        buf = tmp, len = sizeof tmp;
+#define DIFF_U(f)                                                                                  \
+    if (a->f != b->f)                                                                              \
+        return snprintf(buf, len, #f " %lu -> %lu", (unsigned long)a->f, (unsigned long)b->f), 1
+#define DIFF_D(f, name)                                                                            \
+    if (memcmp(&a->f, &b->f, sizeof a->f) != 0)                                                    \
+        return snprintf(buf, len, name " %.9g -> %.9g", a->f, b->f), 1
+    DIFF_U(version);
+    DIFF_U(nchannels);
+    DIFF_U(max_batch);
+    DIFF_U(tests);
+    DIFF_U(caps);
+    DIFF_U(sos_max);
+    DIFF_U(rate_hz);
+    if (memcmp(a->fw, b->fw, PROTO_FW_LEN) != 0) {
+        char x[PEER_FW_TEXT], y[PEER_FW_TEXT];
+        peer_text_sanitise(a->fw, PROTO_FW_LEN, x, sizeof x);
+        peer_text_sanitise(b->fw, PROTO_FW_LEN, y, sizeof y);
+        snprintf(buf, len, "firmware \"%s\" -> \"%s\"", x, y);
+        return 1;
+    }
+    DIFF_D(scale[0], "scale[0]");
+    DIFF_D(scale[1], "scale[1]");
+    DIFF_D(scale[2], "scale[2]");
+    DIFF_D(scale[3], "scale[3]");
+    DIFF_D(coil_limit_a, "coil_limit_a");
+    DIFF_D(gap_current_a, "gap_current_a");
+    DIFF_D(travel_mm, "travel_mm");
+    DIFF_D(plunger_travel_mm, "plunger_travel_mm");
+    DIFF_D(freq_max_hz, "freq_max_hz");
+#undef DIFF_U
+#undef DIFF_D
+    return 0;
+}
