@@ -3,7 +3,7 @@
  * on the rig, and the interlocks every set-point must pass.
  *
  * The engine decides; it does no I/O and has no clock of its own.  The shell
- * (ui/shell) feeds it events - samples with their rig time, command acks and
+ * (app/shell) feeds it events - samples with their rig time, command acks and
  * NAKs, ticks with the host's monotonic time, operator commands - and after
  * every call drains the actions it queued: rig commands to send (each with a
  * sequence number the shell acks back), "run begins", "step recorded" with
@@ -83,7 +83,7 @@ typedef struct sweep_interlock {
 
 /* The table: coil 2.6 A, gap 2.0 A, shaker 2 mm, 0.1..250 Hz.  physics.md
  * names no gap-closing current; 2.0 A sits above the largest the thesis and
- * the shared data drive (1.5 A bias + 0.4 A = 1.9 A) and below the rating. */
+ * the example data drive (1.5 A bias + 0.4 A = 1.9 A) and below the rating. */
 sweep_interlock sweep_interlock_default(void);
 
 /* Check one drive state before it is applied.  dyn_a is the amplitude of the
