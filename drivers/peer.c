@@ -12,6 +12,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "core/json.h"
 #include "core/sweep.h"
 
 #define FS_COUNTS 32767.0 /* an i16 channel's full scale in counts */
@@ -109,60 +110,32 @@ ml_status peer_desc_check(const proto_desc *d, ml_err *e)
     return ML_OK;
 }
 
-/* Length of the well-formed UTF-8 sequence at p (n bytes left), 0 if none. */
-static size_t utf8_seq(const unsigned char *p, size_t n)
-{
-    unsigned c = p[0];
-    size_t len;
-    unsigned cp, min;
-    if (c < 0x80)
-        return 1;
-    if (c >= 0xC2 && c <= 0xDF)
-        len = 2, cp = c & 0x1F, min = 0x80;
-    else if (c >= 0xE0 && c <= 0xEF)
-        len = 3, cp = c & 0x0F, min = 0x800;
-    else if (c >= 0xF0 && c <= 0xF4)
-        len = 4, cp = c & 0x07, min = 0x10000;
-    else
-        return 0;
-    if (len > n)
-        return 0;
-    for (size_t k = 1; k < len; k++) {
-        if ((p[k] & 0xC0) != 0x80)
-            return 0;
-        cp = cp << 6 | (p[k] & 0x3F);
-    }
-    if (cp < min || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF))
-        return 0;
-    if (cp >= 0x80 && cp <= 0x9F)
-        return 0; /* C1 controls */
-    return len;
-}
-
 size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap)
 {
     static const char repl[] = "\xEF\xBF\xBD"; /* U+FFFD */
-    const unsigned char *p = (const unsigned char *)in;
-    size_t o = 0;
     if (cap == 0)
         return 0;
     size_t end = 0;
-    while (end < n && p[end])
+    while (end < n && in[end])
         end++;
-    for (size_t i = 0; i < end;) {
-        size_t k = utf8_seq(p + i, end - i);
-        const char *src = (const char *)p + i;
-        size_t w = k;
-        if (k == 0 || (k == 1 && (p[i] < 0x20 || p[i] == 0x7F))) {
-            src = repl;
-            w = 3;
-            k = 1;
-        }
+    /* core/json's cleaner is the project's one UTF-8 rule (each maximal
+     * ill-formed subpart becomes U+FFFD); controls are then replaced too, so
+     * a rig's name cannot move the cursor or clear the console's screen. */
+    char clean[3 * 64 + 1];
+    if (end > 64)
+        end = 64;
+    json_utf8_clean(clean, sizeof clean, in, end);
+    size_t o = 0;
+    for (const unsigned char *p = (const unsigned char *)clean; *p;) {
+        size_t len = *p < 0x80 ? 1 : *p < 0xE0 ? 2 : *p < 0xF0 ? 3 : 4;
+        int control = (len == 1 && (*p < 0x20 || *p == 0x7F)) || (len == 2 && p[0] == 0xC2 && p[1] <= 0x9F);
+        const char *src = control ? repl : (const char *)p;
+        size_t w = control ? 3 : len;
         if (o + w + 1 > cap)
-            break;
+            break; /* cut between characters, never inside one */
         memcpy(out + o, src, w);
         o += w;
-        i += k;
+        p += len;
     }
     out[o] = 0;
     return o;

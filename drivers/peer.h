@@ -76,11 +76,11 @@ ml_status peer_desc_check(const proto_desc *d, ml_err *e);
 #define PEER_FW_TEXT (PROTO_FW_LEN * 3 + 1)
 
 /* Copy the first n bytes of in (stopping at a NUL) into out (cap bytes,
- * always NUL-terminated) as valid UTF-8: each well-formed sequence is kept,
- * each byte of an ill-formed one (stray continuation, overlong form,
- * surrogate, beyond U+10FFFF, truncated) and each control character (C0,
- * DEL, C1) becomes U+FFFD.  Output is cut only between characters.  cap >=
- * 3 * n + 1 keeps everything.  Returns the bytes written (without the NUL). */
+ * always NUL-terminated) as valid UTF-8: core/json's json_utf8_clean (each
+ * maximal ill-formed subpart becomes U+FFFD), then each control character
+ * (C0, DEL, C1) becomes U+FFFD too.  Output is cut only between characters.
+ * n <= 64; cap >= 3 * n + 1 keeps everything.  Returns the bytes written
+ * (without the NUL). */
 size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap);
 
 /* 0 when a and b describe the same rig; else 1 and a sentence in buf naming

@@ -135,11 +135,12 @@ static void test_firmware_name_sanitised(void **st)
     /* invalid bytes and controls become U+FFFD, one per byte */
     peer_text_sanitise("a\xFF" "b\xC0\xAF" "c\x1B[2Jd\x7F", PROTO_FW_LEN, out, sizeof out);
     assert_string_equal(out, "a\xEF\xBF\xBD" "b\xEF\xBF\xBD\xEF\xBF\xBD" "c\xEF\xBF\xBD[2Jd\xEF\xBF\xBD");
-    /* a surrogate, beyond U+10FFFF, a truncated sequence at the end, a C1 control */
+    /* a surrogate (3 subparts), beyond U+10FFFF (4), a C1 control, a truncated
+       sequence at the end (one maximal subpart) */
     peer_text_sanitise("\xED\xA0\x80\xF4\x90\x80\x80\xC2\x85\xE2\x82", PROTO_FW_LEN, out, sizeof out);
     for (const char *p = out; *p; p += 3)
         assert_memory_equal(p, "\xEF\xBF\xBD", 3);
-    assert_int_equal(strlen(out), 3 * 11);
+    assert_int_equal(strlen(out), 3 * 9);
     /* sixteen bad bytes: 48 bytes of text, the worst case fits */
     char bad[16];
     memset(bad, 0xFE, sizeof bad);
