@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "core/json.h"
+#include "core/mount.h"
 #include "core/sweep.h"
 
 #define FS_COUNTS 32767.0 /* an i16 channel's full scale in counts */
@@ -139,6 +140,37 @@ size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap)
     }
     out[o] = 0;
     return o;
+}
+
+void peer_desc_json(json_w *w, const proto_desc *d, const char *fw_text)
+{
+    json_open_object(w);
+    json_member_str(w, "firmware", fw_text);
+    json_member_int(w, "version", d->version);
+    json_member_int(w, "rate_hz", d->rate_hz);
+    json_member_int(w, "channels", d->nchannels);
+    json_member_bool(w, "accel", (d->caps & PROTO_CAP_ACCEL) != 0);
+    json_member_int(w, "caps", d->caps);
+    json_member_int(w, "controller_sections", d->sos_max);
+    json_member_int(w, "max_batch", d->max_batch);
+    json_write_key(w, "tests");
+    json_open_array(w);
+    for (int t = 0; t < TEST_RIG_COUNT; t++)
+        if (d->tests & (1u << t))
+            json_write_str(w, mount_test_name((mount_test)t));
+    json_close_array(w);
+    json_write_key(w, "scales");
+    json_open_object(w);
+    static const char *const names[PROTO_CHANNELS] = {"current_a", "disp_mm", "force_n", "accel_ms2"};
+    for (int c = 0; c < PROTO_CHANNELS; c++)
+        json_member_numf(w, names[c], "%.9g", d->scale[c]);
+    json_close_object(w);
+    json_member_num(w, "coil_limit_a", d->coil_limit_a);
+    json_member_num(w, "gap_current_a", d->gap_current_a);
+    json_member_num(w, "travel_mm", d->travel_mm);
+    json_member_num(w, "plunger_travel_mm", d->plunger_travel_mm);
+    json_member_num(w, "freq_max_hz", d->freq_max_hz);
+    json_close_object(w);
 }
 
 int peer_desc_diff(const proto_desc *a, const proto_desc *b, char *buf, size_t len)

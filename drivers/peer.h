@@ -83,6 +83,16 @@ ml_status peer_desc_check(const proto_desc *d, ml_err *e);
  * (without the NUL). */
 size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap);
 
+/* Write d as one JSON object through the project's JSON writer (w is
+ * positioned for a value): firmware (fw_text, already sanitised), version,
+ * channels, max_batch, tests (names), caps, accel, controller_sections,
+ * rate_hz, scales {current_a, disp_mm, force_n, accel_ms2} (units per count),
+ * coil_limit_a, gap_current_a, travel_mm, plunger_travel_mm, freq_max_hz.
+ * A non-finite number is written as null.  Used for the store's
+ * rigs.descriptor and for `probe --json`'s "rig". */
+struct json_w;
+void peer_desc_json(struct json_w *w, const proto_desc *d, const char *fw_text);
+
 /* 0 when a and b describe the same rig; else 1 and a sentence in buf naming
  * the first field that differs, "rate_hz 10000 -> 20000" (buf may be NULL). */
 int peer_desc_diff(const proto_desc *a, const proto_desc *b, char *buf, size_t len);

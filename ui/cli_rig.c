@@ -11,8 +11,10 @@
 #include <string.h>
 
 #include "core/effects.h"
+#include "core/json.h"
 #include "core/params.h"
 #include "drivers/link.h"
+#include "drivers/peer.h"
 #include "drivers/rig.h"
 #include "drivers/serial.h"
 #include "ui/cli.h"
@@ -127,6 +129,198 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
     return 0;
 }
 
+/* What a probe saw, for the verdict and the report. */
+typedef struct probe_obs {
+    uint64_t n;                   /* samples read */
+    double t_first, t_last;       /* their rig times, s */
+    double h_first, h_last;       /* host times of the first and last read, s */
+    uint64_t n_first;             /* samples in the first read (before h_first) */
+    unsigned raised[PROTO_FAULT_COUNT + 1], cleared; /* faults by code (last slot: unknown codes) */
+    int have_fault;
+    proto_fault last;
+    int lost;                     /* the link was lost */
+    ml_err loss;
+    int stream_failed;
+    ml_err cmd;
+} probe_obs;
+
+#define PROBE_MAX_PROBLEMS 8
+#define PROBE_RATE_TOLERANCE 0.2  /* host-clock rate within 20% of the descriptor's */
+#define PROBE_RATE_MIN_SPAN_S 0.25 /* ... judged only over at least this much host time */
+
+static void probe_take_faults(ml_link *l, probe_obs *o)
+{
+    proto_fault f;
+    while (link_next_fault(l, &f)) {
+        if (f.active)
+            o->raised[f.code < PROTO_FAULT_COUNT ? f.code : PROTO_FAULT_COUNT]++;
+        else
+            o->cleared++;
+        o->last = f;
+        o->have_fault = 1;
+    }
+}
+
+static void probe_stream(ml_link *l, double seconds, probe_obs *o)
+{
+    static link_sample buf[4096];
+    double t0 = link_now();
+    while (link_now() - t0 < seconds) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, link_fd(l) >= 0, 20);
+        ml_err pe = {0};
+        int ev = link_poll(l, link_now(), &pe);
+        size_t k;
+        while ((k = link_read_samples(l, buf, 4096)) > 0) {
+            double h = link_now();
+            if (o->n == 0) {
+                o->t_first = buf[0].t;
+                o->h_first = h;
+                o->n_first = k;
+            }
+            o->t_last = buf[k - 1].t;
+            o->h_last = h;
+            o->n += k;
+        }
+        probe_take_faults(l, o);
+        if ((ev & LINK_EV_STATE) && link_state_of(l) == LINK_LOST) {
+            o->lost = 1;
+            o->loss = pe;
+            return;
+        }
+    }
+}
+
+/* The rig-clock rate (samples over their own time stamps: what the rig
+ * claims) and the host-clock rate (samples over the host time they took to
+ * arrive: what it delivers). */
+static double probe_rate_rig(const probe_obs *o)
+{
+    return o->n > 1 && o->t_last > o->t_first ? (double)(o->n - 1) / (o->t_last - o->t_first) : 0;
+}
+static double probe_rate_host(const probe_obs *o)
+{
+    double span = o->h_last - o->h_first;
+    return span >= PROBE_RATE_MIN_SPAN_S ? (double)(o->n - o->n_first) / span : NAN;
+}
+
+/* Every reason the link is not healthy, one sentence each; returns how many. */
+static int probe_problems(const ml_link *l, const probe_obs *o, char out[][ML_ERR_MSG])
+{
+    link_stats st;
+    link_get_stats(l, &st);
+    const proto_desc *d = link_desc(l);
+    int n = 0;
+    unsigned raised = 0;
+    for (int c = 0; c <= PROTO_FAULT_COUNT; c++)
+        raised += o->raised[c];
+    if (o->lost && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%s", o->loss.msg[0] ? o->loss.msg : "link lost");
+    if (o->stream_failed && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%s", o->cmd.msg);
+    if (o->n == 0 && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "no samples arrived");
+    if (st.samples_lost + st.ring_overflow > 0 && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%llu samples lost (%llu frames dropped, %llu CRC errors, %llu overwritten)",
+                 (unsigned long long)(st.samples_lost + st.ring_overflow), (unsigned long long)st.dropped,
+                 (unsigned long long)st.crc_errors, (unsigned long long)st.ring_overflow);
+    if (st.proto_errors > 0 && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%llu protocol errors (%llu resynchronisations); the latest: %s",
+                 (unsigned long long)st.proto_errors, (unsigned long long)st.resyncs, link_protocol_error(l));
+    if (raised > 0 && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%u faults raised; the latest: %s (value %g, limit %g)", raised,
+                 proto_fault_str((proto_fault_code)o->last.code), o->last.value, o->last.limit);
+    if (st.cmd_failed > 0 && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG, "%llu commands never acknowledged", (unsigned long long)st.cmd_failed);
+    double host = probe_rate_host(o);
+    if (d && isfinite(host) && fabs(host / d->rate_hz - 1) > PROBE_RATE_TOLERANCE && n < PROBE_MAX_PROBLEMS)
+        snprintf(out[n++], ML_ERR_MSG,
+                 "samples arrive at %.0f Hz on the host's clock, the descriptor says %u Hz (more than %.0f%% apart)",
+                 host, d->rate_hz, 100 * PROBE_RATE_TOLERANCE);
+    return n;
+}
+
+static void probe_json(const char *port, ml_link *l, const probe_obs *o, double seconds, char problems[][ML_ERR_MSG],
+                       int np)
+{
+    link_stats st;
+    link_get_stats(l, &st);
+    const proto_desc *d = link_desc(l);
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    json_open_object(&w);
+    json_member_str(&w, "port", port);
+    json_write_key(&w, "rig");
+    peer_desc_json(&w, d, link_fw_text(l));
+    json_member_int(&w, "protocol", d->version);
+    json_member_numf(&w, "seconds", "%.3f", seconds);
+    json_member_int(&w, "samples", (long long)o->n);
+    json_member_numf(&w, "rate_hz", "%.1f", probe_rate_rig(o));
+    json_member_numf(&w, "rate_hz_host", "%.1f", probe_rate_host(o));
+    json_member_int(&w, "crc_errors", (long long)st.crc_errors);
+    json_member_int(&w, "bad_frames", (long long)st.bad_frames);
+    json_member_int(&w, "dropped", (long long)st.dropped);
+    json_member_int(&w, "stale", (long long)st.stale);
+    json_member_int(&w, "samples_lost", (long long)st.samples_lost);
+    json_member_int(&w, "ring_overflow", (long long)st.ring_overflow);
+    json_member_int(&w, "proto_errors", (long long)st.proto_errors);
+    json_member_int(&w, "resyncs", (long long)st.resyncs);
+    json_member_int(&w, "retries", (long long)st.retries);
+    json_member_int(&w, "cmd_failed", (long long)st.cmd_failed);
+    json_write_key(&w, "faults");
+    json_open_object(&w);
+    static const char *const fnames[PROTO_FAULT_COUNT + 1] = {"none", "watchdog", "clamp", "interlock",
+                                                              "travel", "overrun", "unknown"};
+    for (int c = 1; c <= PROTO_FAULT_COUNT; c++)
+        json_member_int(&w, fnames[c], o->raised[c]);
+    json_member_int(&w, "cleared", o->cleared);
+    json_close_object(&w);
+    json_write_key(&w, "ack_rtt_ms");
+    json_open_object(&w);
+    json_member_int(&w, "n", (long long)st.acks);
+    json_member_numf(&w, "min", "%.3f", st.acks ? 1e3 * st.ack_rtt_min_s : NAN);
+    json_member_numf(&w, "mean", "%.3f", st.acks ? 1e3 * st.ack_rtt_sum_s / (double)st.acks : NAN);
+    json_member_numf(&w, "max", "%.3f", st.acks ? 1e3 * st.ack_rtt_max_s : NAN);
+    json_close_object(&w);
+    json_member_str(&w, "link", link_state_str(st.state));
+    json_write_key(&w, "problems");
+    json_open_array(&w);
+    for (int i = 0; i < np; i++)
+        json_write_str(&w, problems[i]);
+    json_close_array(&w);
+    json_member_int(&w, "exit", np ? 1 : 0);
+    json_close_object(&w);
+    ml_err e = {0};
+    const char *text = json_finish(&w, &e);
+    if (text)
+        printf("%s\n", text);
+    json_free(&w);
+}
+
+static void probe_text(const char *port, ml_link *l, const probe_obs *o, double seconds)
+{
+    link_stats st;
+    link_get_stats(l, &st);
+    const proto_desc *d = link_desc(l);
+    printf("rig %s on %s: protocol %u, %u channels at %u Hz\n", link_fw_text(l), port, d->version, d->nchannels,
+           d->rate_hz);
+    printf("limits: coil %g A, gap current %g A, shaker %g mm, plunger %g mm, up to %g Hz\n", d->coil_limit_a,
+           d->gap_current_a, d->travel_mm, d->plunger_travel_mm, d->freq_max_hz);
+    printf("streamed %llu samples in %.1f s (%.1f Hz on the rig's clock, %.1f Hz on the host's); %llu CRC errors, "
+           "%llu frames dropped, %llu samples lost, %llu protocol errors, %llu retries\n",
+           (unsigned long long)o->n, seconds, probe_rate_rig(o), probe_rate_host(o),
+           (unsigned long long)st.crc_errors, (unsigned long long)st.dropped, (unsigned long long)st.samples_lost,
+           (unsigned long long)st.proto_errors, (unsigned long long)st.retries);
+    if (st.acks)
+        printf("ACK round trip: %.2f / %.2f / %.2f ms (min / mean / max of %llu)\n", 1e3 * st.ack_rtt_min_s,
+               1e3 * st.ack_rtt_sum_s / (double)st.acks, 1e3 * st.ack_rtt_max_s, (unsigned long long)st.acks);
+}
+
+/* Exit status (docs/cli.md): 0 the link is healthy; 1 the rig is unusable
+ * (no answer, another protocol version, a descriptor outside its ranges) or
+ * the probe saw trouble: the link lost, no samples, samples lost, protocol
+ * errors, faults raised, a command unanswered, or samples arriving on the
+ * host's clock more than 20% off the descriptor's rate; 2 a usage error. */
 int cli_probe(cli_ctx *c, int argc, char **argv)
 {
     double seconds = 3;
@@ -149,69 +343,26 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
     link_opts o = link_opts_default();
     if (link_open(&l, port, &o, &e) != ML_OK)
         return cli_fail(&e);
+    static probe_obs ob;
+    memset(&ob, 0, sizeof ob);
     proto_cmd on = link_cmd_stream(1), off = link_cmd_stream(0);
-    if (link_command(l, &on, 2.0, NULL, &e) != ML_OK) {
-        link_close(l);
-        return cli_fail(&e);
+    if (link_command(l, &on, 2.0, NULL, &ob.cmd) != ML_OK)
+        ob.stream_failed = 1;
+    else
+        probe_stream(l, seconds, &ob);
+    if (!ob.lost && link_state_of(l) == LINK_UP) {
+        ml_err oe = {0};
+        link_command(l, &off, 2.0, NULL, &oe);
+        probe_take_faults(l, &ob);
     }
-    static link_sample buf[4096];
-    uint64_t n = 0;
-    double t_first = NAN, t_last = NAN;
-    double t0 = link_now();
-    while (link_now() - t0 < seconds) {
-        struct pollfd p = {link_fd(l), POLLIN, 0};
-        poll(&p, link_fd(l) >= 0, 20);
-        ml_err pe = {0};
-        int ev = link_poll(l, link_now(), &pe);
-        size_t k;
-        while ((k = link_read_samples(l, buf, 4096)) > 0) {
-            if (n == 0)
-                t_first = buf[0].t;
-            t_last = buf[k - 1].t;
-            n += k;
-        }
-        if ((ev & LINK_EV_STATE) && link_state_of(l) == LINK_LOST) {
-            link_close(l);
-            return cli_fail(&pe);
-        }
-    }
-    link_command(l, &off, 2.0, NULL, &e);
-    link_stats st;
-    link_get_stats(l, &st);
-    const proto_desc *d = link_desc(l);
-    double rate = n > 1 && t_last > t_first ? (double)(n - 1) / (t_last - t_first) : 0;
-    if (json) {
-        printf("{\"rig\": {\"firmware\": ");
-        cli_json_str(stdout, d->fw);
-        printf(", \"rate_hz\": %u, \"channels\": %u, \"accel\": %s, \"controller_sections\": %u, "
-               "\"max_batch\": %u, \"tests\": [",
-               d->rate_hz, d->nchannels, d->caps & PROTO_CAP_ACCEL ? "true" : "false", d->sos_max, d->max_batch);
-        int first = 1;
-        for (int t = 0; t < TEST_RIG_COUNT; t++)
-            if (d->tests & (1u << t)) {
-                printf("%s\"%s\"", first ? "" : ", ", mount_test_name((mount_test)t));
-                first = 0;
-            }
-        printf("], \"scales\": {\"current_a\": %.9g, \"disp_mm\": %.9g, \"force_n\": %.9g, \"accel_ms2\": %.9g}, "
-               "\"coil_limit_a\": %g, \"gap_current_a\": %g, \"travel_mm\": %g, \"plunger_travel_mm\": %g, "
-               "\"freq_max_hz\": %g}, ",
-               d->scale[0], d->scale[1], d->scale[2], d->scale[3], d->coil_limit_a, d->gap_current_a, d->travel_mm,
-               d->plunger_travel_mm, d->freq_max_hz);
-        /* dropped: frames lost (sequence gaps); samples_lost also counts a rig's overruns */
-        printf("\"protocol\": %u, \"samples\": %llu, \"rate_hz\": %.1f, \"crc_errors\": %llu, \"dropped\": %llu, "
-               "\"samples_lost\": %llu, \"retries\": %llu}\n",
-               d->version, (unsigned long long)n, rate, (unsigned long long)st.crc_errors,
-               (unsigned long long)st.dropped, (unsigned long long)st.samples_lost, (unsigned long long)st.retries);
-    } else {
-        printf("rig %s on %s: protocol %u, %u channels at %u Hz\n", d->fw, port, d->version, d->nchannels,
-               d->rate_hz);
-        printf("limits: coil %g A, gap current %g A, shaker %g mm, plunger %g mm, up to %g Hz\n", d->coil_limit_a,
-               d->gap_current_a, d->travel_mm, d->plunger_travel_mm, d->freq_max_hz);
-        printf("streamed %llu samples in %.1f s (%.1f Hz); %llu CRC errors, %llu frames dropped, %llu samples lost, "
-               "%llu retries\n",
-               (unsigned long long)n, seconds, rate, (unsigned long long)st.crc_errors,
-               (unsigned long long)st.dropped, (unsigned long long)st.samples_lost, (unsigned long long)st.retries);
-    }
+    static char problems[PROBE_MAX_PROBLEMS][ML_ERR_MSG];
+    int np = probe_problems(l, &ob, problems);
+    if (json)
+        probe_json(port, l, &ob, seconds, problems, np);
+    else
+        probe_text(port, l, &ob, seconds);
+    for (int i = 0; i < np; i++)
+        fprintf(stderr, "mountlab probe: %s\n", problems[i]);
     link_close(l);
-    return 0;
+    return np ? 1 : 0;
 }
