@@ -252,6 +252,7 @@ struct sweep {
     double wait_start, wait_end, wait_left;
     unsigned long long nsamples, nsamples_at_tick;
     double last_progress;
+    double step_started;      /* host s the step (or its retake) began settling */
 
     int warned[SWEEP_MAX_LIMITS];
     int retakes;              /* of the step in hand */
@@ -740,6 +741,7 @@ void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double t_effect, double now_s
         sw->have_ref = sw->have_effect;
         sw->t_ref = sw->t_effect;
         sw->last_progress = now_s;
+        sw->step_started = now_s;
         sw->nsamples_at_tick = sw->nsamples;
         break;
     case AFTER_FINISH:
@@ -774,6 +776,19 @@ void sweep_on_tick(sweep *sw, double now_s)
     if ((sw->state == SWEEP_SETTLE || sw->state == SWEEP_RECORD) && now_s - sw->last_progress > sw->cfg.stall_s) {
         finish(sw, ML_ELINK, 1, "no samples from the rig for %g s", sw->cfg.stall_s);
         return;
+    }
+    /* Samples arriving is not enough: their time stamps are the rig's, and a
+     * rig whose clock runs slow (or lies about its rate) would keep a window
+     * open for ever.  The host's clock bounds every step. */
+    if (sw->state == SWEEP_SETTLE || sw->state == SWEEP_RECORD) {
+        double bound = sweep_step_bound_s(sw->step_settle, sw->step_win, sw->cfg.stall_s);
+        if (now_s - sw->step_started > bound) {
+            finish(sw, ML_ETIMEOUT, 1,
+                   "step %d at %g Hz: %g s of settling and a %g s window not complete after %.1f s of host time "
+                   "(the rig's clock runs slow, or its sample times are wrong)",
+                   sw->step_no + 1, sw->step_sp.freq_hz, sw->step_settle, sw->step_win, now_s - sw->step_started);
+            return;
+        }
     }
     if (sw->state == SWEEP_WAITING && now_s >= sw->wait_end) {
         sw->dur_done += sw->prog.ops[sw->op].seconds;
@@ -853,9 +868,15 @@ void sweep_retake_step(sweep *sw, const char *why, double now_s)
     sw->state = SWEEP_SETTLE;
     sw->have_ref = 0;
     sw->last_progress = now_s;
+    sw->step_started = now_s;
 }
 
 void sweep_rig_reset(sweep *sw) { sw->rig_known = 0; }
+
+double sweep_step_bound_s(double settle_s, double window_s, double stall_s)
+{
+    return 2 * (settle_s + window_s) + stall_s;
+}
 
 int sweep_next_action(sweep *sw, sweep_action *out)
 {

@@ -347,8 +347,16 @@ void sweep_on_ack(sweep *sw, uint32_t seq, int ok, double t_effect, double now_s
 
 /* Time passes (host monotonic clock, s): waits end, ack timeouts
  * (ML_ETIMEOUT) and stalls (no sample for stall_s while stepping: ML_ELINK)
- * stop the program. */
+ * stop the program, and so does a step (settle and window, measured on the
+ * rig's sample times) not complete within sweep_step_bound_s of host time
+ * since it began settling (ML_ETIMEOUT): samples that keep coming with time
+ * stamps that hardly advance cannot hold a window open for ever. */
 void sweep_on_tick(sweep *sw, double now_s);
+
+/* The host seconds a step may take: 2 x (settle_s + window_s) + stall_s
+ * (twice the rig-time it needs, plus the stall allowance for a loaded
+ * machine).  A retake or a resume starts the bound afresh. */
+double sweep_step_bound_s(double settle_s, double window_s, double stall_s);
 
 /* Operator commands.  stop: the program ends (ML_ECANCEL), excitation off,
  * the coil kept at its bias; hold: excitation off, the step in progress

@@ -510,6 +510,39 @@ static void test_stall(void **st)
     sweep_program_free(&p);
 }
 
+/* Issue 14: a rig whose sample times hardly advance (it claims ten times
+ * the rate it delivers; or 4e9 Hz) kept a window open for ever while its
+ * samples kept the stall guard quiet.  The host's clock bounds each step:
+ * ML_ETIMEOUT at sweep_step_bound_s after the step began settling. */
+static void test_slow_rig_clock_bounded_by_host(void **st)
+{
+    (void)st;
+    fake f = {.ack_ok = 1};
+    sweep_program p = stiffness_program(0.1);
+    start(&f, &p);
+    double h0 = f.t, done_at = -1;
+    for (int i = 0; i < 20000 && done_at < 0; i++) {
+        double trig = h0 + (f.t - h0) / 10;
+        sweep_sample s = {trig, 1.0, 0.1 * sin(2 * M_PI * 10 * trig), 0};
+        sweep_on_sample(f.sw, &s);
+        drain(&f);
+        f.t += 0.001;
+        sweep_on_tick(f.sw, f.t);
+        drain(&f);
+        if (sweep_get_state(f.sw) == SWEEP_FINISHING || sweep_finished(f.sw))
+            done_at = f.t - h0;
+    }
+    ml_err e = {0};
+    assert_int_equal(sweep_status(f.sw, &e), ML_ETIMEOUT);
+    assert_non_null(strstr(e.msg, "host time"));
+    double bound = sweep_step_bound_s(0.1, 0.6, sweep_config_default().stall_s); /* 6 cycles at 10 Hz */
+    fprintf(stderr, "# %s (after %.3f s, bound %.3f s)\n", e.msg, done_at, bound);
+    assert_true(done_at > bound - 0.01 && done_at < bound + 0.01);
+    assert_int_equal(f.nsteps, 0);
+    sweep_free(f.sw);
+    sweep_program_free(&p);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -519,7 +552,7 @@ int main(void)
         cmocka_unit_test(test_limit_warn_and_hold), cmocka_unit_test(test_nak_and_timeout),
         cmocka_unit_test(test_progress),           cmocka_unit_test(test_stop_and_wait),
         cmocka_unit_test(test_stall),              cmocka_unit_test(test_settle_from_t_effect),
-        cmocka_unit_test(test_retake_step),
+        cmocka_unit_test(test_retake_step),        cmocka_unit_test(test_slow_rig_clock_bounded_by_host),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
