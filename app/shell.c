@@ -40,6 +40,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/json.h"
 #include "core/phasor.h"
 #include "core/script.h"
 #include "core/sine.h"
@@ -47,6 +48,7 @@
 #include "db/ingest.h"
 #include "db/store.h"
 #include "drivers/link.h"
+#include "drivers/peer.h"
 
 #define READ_BATCH 512
 #define MAX_PEND 64
@@ -166,19 +168,18 @@ static ml_status ensure_session(shell *sh, ml_err *e)
     if (!sh->st || sh->session)
         return ML_OK;
     const proto_desc *d = link_desc(sh->ln);
-    char json[512];
     int64_t rig_id = 0;
     if (d) {
-        char fw[PROTO_FW_LEN + 1];
-        memcpy(fw, d->fw, PROTO_FW_LEN);
-        fw[PROTO_FW_LEN] = 0;
-        snprintf(json, sizeof json,
-                 "{\"fw\": \"%s\", \"version\": %u, \"rate_hz\": %u, \"tests\": %u, \"caps\": %u, "
-                 "\"coil_limit_a\": %.17g, \"gap_current_a\": %.17g, \"travel_mm\": %.17g, \"freq_max_hz\": %.17g}",
-                 fw, (unsigned)d->version, (unsigned)d->rate_hz, (unsigned)d->tests, (unsigned)d->caps,
-                 d->coil_limit_a, d->gap_current_a, d->travel_mm, d->freq_max_hz);
-        if (store_add_rig(sh->st, fw, json, &rig_id, e) != ML_OK)
-            return e->code;
+        /* the firmware name is the rig's text: sanitised by the link, escaped
+           by the one JSON writer (a '"' in it used to make every run refuse) */
+        json_w w;
+        json_init(&w, JSON_COMPACT);
+        peer_desc_json(&w, d, link_fw_text(sh->ln));
+        const char *json = json_finish(&w, e);
+        ml_status st = json ? store_add_rig(sh->st, link_fw_text(sh->ln), json, &rig_id, e) : e->code;
+        json_free(&w);
+        if (st != ML_OK)
+            return st;
     }
     const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
     store_session_spec spec = {
@@ -400,6 +401,17 @@ static void analyse_step(shell *sh, const sweep_action *a)
             sr.tf = r.meas;
             sr.tf_se = r.se;
             sr.derived = cabs(r.meas);
+            if (have_fit && !(isfinite(creal(sr.tf)) && isfinite(cimag(sr.tf)) && isfinite(sr.tf_se) &&
+                              isfinite(sr.derived))) {
+                /* SQLite stores NaN as NULL: a NOT NULL failure would stop the
+                   writer and leave the session open; a non-finite fit is no
+                   result */
+                have_fit = 0;
+                char msg[SWEEP_TEXT_LEN];
+                snprintf(msg, sizeof msg, "step %d.%d at %g Hz: the fit is not finite, no result stored", a->run_no,
+                         a->step_no, a->sp.freq_hz);
+                record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
+            }
         } else {
             char msg[ML_ERR_MSG + 64];
             snprintf(msg, sizeof msg, "step %d.%d at %g Hz not analysed: %s", a->run_no, a->step_no, a->sp.freq_hz,
@@ -656,6 +668,42 @@ static void take_samples(shell *sh)
     }
 }
 
+/* A command that did not succeed, said as what happened: refused by the
+ * rig, never acknowledged, answered in breach of the protocol, or cut off by
+ * the link's loss (its own event says so: no second one).  The program
+ * stops with that sentence as its status. */
+static void command_failed(shell *sh, const link_ack *a)
+{
+    const proto_msg_desc *md = proto_msg_find(a->cmd);
+    const char *what = md ? md->name : "a command";
+    char msg[SWEEP_TEXT_LEN];
+    ml_status st = a->status;
+    store_event_kind kind = STORE_EV_LINK;
+    switch (a->status) {
+    case ML_ELINK:
+        snprintf(msg, sizeof msg, "link lost before the rig acknowledged %s", what);
+        sweep_fail(sh->sw, ML_ELINK, msg, host_s(sh));
+        return;
+    case ML_ETIMEOUT:
+        snprintf(msg, sizeof msg, "ACK timeout: the rig never acknowledged %s (%d sendings, %g s apart)", what,
+                 PROTO_RETRIES + 1, PROTO_ACK_TIMEOUT_S);
+        break;
+    case ML_EPROTO:
+        snprintf(msg, sizeof msg, "%s", link_protocol_error(sh->ln));
+        break;
+    default: /* refused: ML_EINTERLOCK, ML_ERANGE, ML_EINVAL */
+        kind = STORE_EV_FAULT;
+        st = ML_EPROTO; /* the script passed the console's interlocks: the rig disagrees */
+        if (a->detail != 0)
+            snprintf(msg, sizeof msg, "the rig refused %s: %s (limit %g)", what, proto_status_str(a->rig_status),
+                     a->detail);
+        else
+            snprintf(msg, sizeof msg, "the rig refused %s: %s", what, proto_status_str(a->rig_status));
+    }
+    record_event(sh, kind, SWEEP_ALARM, 0, NAN, msg);
+    sweep_fail(sh->sw, st, msg, host_s(sh));
+}
+
 static void take_acks(shell *sh)
 {
     link_ack a;
@@ -669,13 +717,8 @@ static void take_acks(shell *sh)
             }
         if (!seq)
             continue;
-        if (a.status != ML_OK) {
-            char what[64], msg[SWEEP_TEXT_LEN];
-            proto_cmd pc = {.id = a.cmd};
-            link_cmd_describe(&pc, what, sizeof what);
-            snprintf(msg, sizeof msg, "the rig refused %s (%s, limit %g)", what, ml_status_str(a.status), a.detail);
-            record_event(sh, STORE_EV_FAULT, SWEEP_ALARM, 0, NAN, msg);
-        }
+        if (a.status != ML_OK)
+            command_failed(sh, &a);
         sweep_on_ack(sh->sw, seq, a.status == ML_OK, a.t_effect, host_s(sh));
         drain(sh);
     }
@@ -732,11 +775,15 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
         sh->flags |= SHELL_STATE;
         if (now == LINK_LOST && before != LINK_LOST) {
             char msg[SWEEP_TEXT_LEN];
-            snprintf(msg, sizeof msg, "link lost: %s", le.msg[0] ? le.msg : "the rig went silent");
+            /* the link's sentence says why: silent, hung up, restarted, or a
+               protocol error (a descriptor that changed, a frame that
+               contradicts it) */
+            snprintf(msg, sizeof msg, "%s: %s", le.code == ML_EPROTO ? "protocol error" : "link lost",
+                     le.msg[0] ? le.msg : "the rig went silent");
             sh->link_down = 1;
             remember_error(sh, &le);
             record_event(sh, STORE_EV_LINK, SWEEP_ALARM, 0, NAN, msg);
-            sweep_fail(sh->sw, ML_ELINK, msg, host_s(sh));
+            sweep_fail(sh->sw, le.code == ML_EPROTO ? ML_EPROTO : ML_ELINK, msg, host_s(sh));
             drain(sh);
         } else if (now == LINK_UP) {
             sweep_rig_reset(sh->sw);
