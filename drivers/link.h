@@ -90,7 +90,8 @@
 #define LINK_RESYNC_FRAMES 3   /* SAMPLES frames agreeing with each other, not the stream: follow them */
 #define LINK_RESTART_FRAMES 32 /* stale frames in sequence: the rig restarted its count (a
                                   replayed chunk of a 4 KiB read is ~20 frames) */
-#define LINK_RESTART_UPTIME_MS 1000 /* a stale heartbeat this far behind: the rig restarted */
+#define LINK_RESTART_UPTIME_MS 300 /* a stale heartbeat this far behind: the rig restarted (a
+                                      replayed one is milliseconds old) */
 
 typedef struct ml_link ml_link;
 
