@@ -68,6 +68,8 @@ struct ml_link {
     uint16_t stale_next;
     int have_uptime;
     uint32_t uptime_ms;
+    int cmd_have_ref;      /* the rig's clock when the command in flight was first sent */
+    uint32_t cmd_ref_raw;
     char fw_text[PEER_FW_TEXT];
     char proto_msg[ML_ERR_MSG]; /* the latest protocol error, "" = none */
     /* ring */
@@ -466,20 +468,26 @@ static int on_ack(ml_link *l, const proto_ack *a, double now, ml_err *e)
     }
     uint64_t ext = a->sample_index;
     int32_t delta = 0;
-    if (l->have_ref &&
-        !index_map(l, a->sample_index, l->ref_raw, l->ref_ext, l->ref_t, now, l->desc.max_batch, &ext, &delta)) {
+    /* behind the rig's clock as last reported by no more than it has run
+       since the command was first sent (plus a batch); ahead by no more
+       than it can have run since that report */
+    double back = l->desc.max_batch;
+    if (l->cmd_have_ref)
+        back += (double)(uint32_t)(l->ref_raw - l->cmd_ref_raw);
+    if (l->have_ref && !index_map(l, a->sample_index, l->ref_raw, l->ref_ext, l->ref_t, now, back, &ext, &delta)) {
         /* The raw index would become the step's t_effect: a settle time
          * skipped (far behind) or a wait for ever (far ahead). */
         proto_error(l,
                     "protocol error: the ACK for %s says sample %u, %ld samples from the rig's last known %u "
-                    "(accepted -%u..+%.0f)",
-                    md ? md->name : "?", a->sample_index, (long)delta, l->ref_raw, l->desc.max_batch,
+                    "(accepted -%.0f..+%.0f)",
+                    md ? md->name : "?", a->sample_index, (long)delta, l->ref_raw, back,
                     l->desc.rate_hz * (now - l->ref_t + PROTO_LINK_TIMEOUT_S) + 2.0 * l->desc.max_batch);
         r.status = ML_EPROTO;
         finish_cmd(l, &r);
         return LINK_EV_ACK;
     }
-    set_ref(l, a->sample_index, ext, now);
+    if (delta >= 0 || !l->have_ref)
+        set_ref(l, a->sample_index, ext, now);
     r.t_effect = (double)ext / (double)l->desc.rate_hz;
     if (c->id == PROTO_STREAM && !c->u.on && a->status == PROTO_ST_OK)
         l->have_index = 0; /* a stop is no loss: the next stream's first index starts afresh */
@@ -650,6 +658,11 @@ static int pump_commands(ml_link *l, double now)
     if (!l->inflight) {
         l->inflight = 1;
         l->tries = 0;
+        /* the rig runs the command after this: its ACK's index cannot be
+           earlier than the rig's clock now (a resend's ACK repeats the first
+           one's index, so the bound is from the first sending) */
+        l->cmd_have_ref = l->have_ref;
+        l->cmd_ref_raw = l->ref_raw;
         send_cmd(l, &l->q[l->qh], now);
         return 0;
     }
@@ -751,11 +764,16 @@ ml_status link_open(ml_link **out, const char *port, const link_opts *opts, ml_e
     }
     double t0 = link_now();
     begin_handshake(l, t0);
-    while (l->state != LINK_UP) {
+    /* UP, and the rig's clock known (its first HEARTBEAT or SAMPLES): the
+       first command's ACK is checked against it like every other */
+    while (l->state != LINK_UP || !l->have_ref) {
         double now = link_now();
         if (l->state == LINK_LOST || now - t0 > l->o.open_timeout_s) {
             if (l->state == LINK_LOST)
                 *e = l->loss;
+            else if (l->state == LINK_UP)
+                ml_err_set(e, ML_ETIMEOUT, "open %s: the rig answered HELLO but sent no HEARTBEAT within %.1f s",
+                           port, l->o.open_timeout_s);
             else
                 ml_err_set(e, ML_ETIMEOUT, "open %s: no answer to HELLO within %.1f s (is a rig there?)", port,
                            l->o.open_timeout_s);

@@ -179,8 +179,9 @@ link_opts link_opts_default(void);
 /* Open port (see the top of this file), do the handshake (HELLO, DESCRIPTOR,
  * version check) within opts->open_timeout_s, and return the link UP in *out.
  * opts may be NULL (defaults).  Errors: ML_ENOTFOUND no such port, ML_EIO
- * open/configure failed (OS text), ML_ETIMEOUT no DESCRIPTOR, ML_EPROTO a
- * different protocol version or a descriptor outside drivers/peer's ranges
+ * open/configure failed (OS text), ML_ETIMEOUT no DESCRIPTOR (or no first
+ * HEARTBEAT after it: the rig's clock, which the first ACK is checked
+ * against), ML_EPROTO a different protocol version or a descriptor outside drivers/peer's ranges
  * (the message names the field, its value and the accepted range), ML_ENOMEM. */
 ml_status link_open(ml_link **out, const char *port, const link_opts *opts, ml_err *e);
 

@@ -531,6 +531,10 @@ def check_store(db, failing):
         events = b" | ".join(r[0] for r in con.execute("SELECT text FROM events WHERE kind IN ('link', 'fault', 'limit')"))
         if sessions and not events:
             probs.append("a failed run left no event saying why")
+    # no scenario here makes the rig refuse anything: an event saying it did
+    # is a false one (it used to say "rig refused SET_FREQ 0 (link lost)")
+    for (text,) in con.execute("SELECT text FROM events WHERE text LIKE '%refused%'"):
+        probs.append("a false event: %r" % text)
     con.close()
     return probs
 

@@ -743,6 +743,8 @@ typedef struct script {
     char path[128];
     uint16_t version;       /* what its DESCRIPTOR claims */
     uint8_t nch;
+    uint32_t rate_hz;       /* what its DESCRIPTOR claims (0: 1000) */
+    int bad_rate;           /* 1: claim rate_hz even when 0 */
     proto_frame frames[16]; /* sent after the DESCRIPTOR, in order (seq as given) */
     int nframes;
     atomic_int stop;
@@ -777,7 +779,9 @@ static void *script_main(void *arg)
         }
     }
     proto_frame f = {.id = PROTO_DESCRIPTOR, .seq = 100}; /* frames[] continue from 101 */
-    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, 0, 0, 1000, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
+    uint32_t rate = sc->rate_hz || sc->bad_rate ? sc->rate_hz : 1000;
+    uint8_t caps = sc->nch == 4 ? PROTO_CAP_ACCEL : 0;
+    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, caps, 0, rate, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
                             2.6, 2.2, 2.0, 3.0, 250}; /* ..., plunger mm, freq_max Hz */
     script_send(sc, &f);
     for (int i = 0; i < sc->nframes; i++)
@@ -878,6 +882,34 @@ static void test_scripted_rig_other_version_refused(void **st)
     script_stop(&sc);
 }
 
+/* Issue 14: an absurd descriptor is refused at the handshake naming the
+ * field, its value and the accepted range (it was "no answer to HELLO");
+ * a SAMPLES frame that contradicts the descriptor loses the link for good
+ * (ML_EPROTO), and nothing of it reaches the ring. */
+static void test_scripted_rig_contradictions_refused(void **st)
+{
+    (void)st;
+    script sc = {.version = PROTO_VERSION, .nch = 4, .rate_hz = 0, .bad_rate = 1};
+    script_start(&sc);
+    ml_link *l = NULL;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, sc.path, NULL, &e), ML_EPROTO);
+    assert_non_null(strstr(e.msg, "rate_hz = 0 Hz; accepted 1000..100000 Hz"));
+    script_stop(&sc);
+
+    script sc2 = {.version = PROTO_VERSION, .nch = 4};
+    sc2.frames[0] = samples_frame(101, 1000, 4, 4);
+    sc2.frames[1] = samples_frame(102, 1004, 4, 3); /* 3 channels from a 4-channel rig */
+    sc2.frames[2] = samples_frame(103, 1008, 4, 4);
+    sc2.nframes = 3;
+    script_start(&sc2);
+    /* the frames follow the DESCRIPTOR at once: the handshake itself ends
+       in the loss, for good (a reopen would meet the same rig) */
+    assert_int_equal(link_open(&l, sc2.path, NULL, &e), ML_EPROTO);
+    assert_non_null(strstr(e.msg, "a SAMPLES frame has 3 channels, the descriptor advertised 4"));
+    script_stop(&sc2);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -915,6 +947,7 @@ int main(void)
         cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
         cmocka_unit_test(test_scripted_rig_index_wrap_duplicates_lost_fault),
         cmocka_unit_test(test_scripted_rig_other_version_refused),
+        cmocka_unit_test(test_scripted_rig_contradictions_refused),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

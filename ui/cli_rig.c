@@ -211,9 +211,12 @@ static int probe_problems(const ml_link *l, const probe_obs *o, char out[][ML_ER
     link_get_stats(l, &st);
     const proto_desc *d = link_desc(l);
     int n = 0;
+    /* OVERRUN is reported but not judged on its own: what it costs is
+       samples, and a lost sample is a problem by itself (a virtual rig on a
+       loaded machine falls behind while idle, losing nothing) */
     unsigned raised = 0;
     for (int c = 0; c <= PROTO_FAULT_COUNT; c++)
-        raised += o->raised[c];
+        raised += c == PROTO_FAULT_OVERRUN ? 0 : o->raised[c];
     if (o->lost && n < PROBE_MAX_PROBLEMS)
         snprintf(out[n++], ML_ERR_MSG, "%s", o->loss.msg[0] ? o->loss.msg : "link lost");
     if (o->stream_failed && n < PROBE_MAX_PROBLEMS)
@@ -319,7 +322,8 @@ static void probe_text(const char *port, ml_link *l, const probe_obs *o, double 
 /* Exit status (docs/cli.md): 0 the link is healthy; 1 the rig is unusable
  * (no answer, another protocol version, a descriptor outside its ranges) or
  * the probe saw trouble: the link lost, no samples, samples lost, protocol
- * errors, faults raised, a command unanswered, or samples arriving on the
+ * errors, faults raised (OVERRUN only through the samples it loses), a
+ * command unanswered, or samples arriving on the
  * host's clock more than 20% off the descriptor's rate; 2 a usage error. */
 int cli_probe(cli_ctx *c, int argc, char **argv)
 {
