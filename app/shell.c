@@ -48,7 +48,7 @@
 #include "db/ingest.h"
 #include "db/store.h"
 #include "drivers/link.h"
-#include "drivers/peer.h"
+#include "drivers/proto_json.h"
 
 #define READ_BATCH 512
 #define MAX_PEND 64
@@ -173,8 +173,8 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         /* the firmware name is the rig's text: sanitised by the link, escaped
            by the one JSON writer (a '"' in it used to make every run refuse) */
         json_w w;
-        json_init(&w, JSON_COMPACT);
-        peer_desc_json(&w, d, link_fw_text(sh->ln));
+        json_init(&w, JSON_SPACED);
+        proto_json_desc(d, &w);
         const char *json = json_finish(&w, e);
         ml_status st = json ? store_add_rig(sh->st, link_fw_text(sh->ln), json, &rig_id, e) : e->code;
         json_free(&w);

@@ -14,7 +14,6 @@
 
 #include "core/json.h"
 #include "core/mount.h"
-#include "core/sweep.h"
 
 #define FS_COUNTS 32767.0 /* an i16 channel's full scale in counts */
 
@@ -27,8 +26,8 @@ const peer_rule peer_desc_rules[PEER_R_COUNT] = {
     [PEER_R_FS_DISP] = {"scale[1]", "mm", 0.1, 100, 0},
     [PEER_R_FS_FORCE] = {"scale[2]", "N", 1, 100000, 0},
     [PEER_R_FS_ACCEL] = {"scale[3]", "m/s^2", 1, 1000000, 0},
-    [PEER_R_COIL] = {"coil_limit_a", "A", 0, SWEEP_IL_COIL_A, 1},
-    [PEER_R_GAP] = {"gap_current_a", "A", 0, SWEEP_IL_COIL_A, 1},
+    [PEER_R_COIL] = {"coil_limit_a", "A", 0, MOUNT_COIL_RATING_A, 1},
+    [PEER_R_GAP] = {"gap_current_a", "A", 0, MOUNT_COIL_RATING_A, 1},
     [PEER_R_TRAVEL] = {"travel_mm", "mm", 0, 10, 1},
     [PEER_R_PLUNGER] = {"plunger_travel_mm", "mm", 0, 10, 1},
     [PEER_R_FREQ_MAX] = {"freq_max_hz", "Hz", 0, 25000, 1},

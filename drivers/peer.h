@@ -49,7 +49,7 @@ typedef enum peer_rule_id {
     PEER_R_FS_DISP,       /* scale[1] x 32767: 0.1..100 mm */
     PEER_R_FS_FORCE,      /* scale[2] x 32767: 1..100000 N */
     PEER_R_FS_ACCEL,      /* scale[3] x 32767: 1..1000000 m/s^2 (only with 4 channels) */
-    PEER_R_COIL,          /* coil_limit_a: > 0 .. 2.6 A, the coil's rating (core/sweep.h) */
+    PEER_R_COIL,          /* coil_limit_a: > 0 .. 2.6 A, the coil's rating (MOUNT_COIL_RATING_A) */
     PEER_R_GAP,           /* gap_current_a: > 0 .. 2.6 A (and <= coil_limit_a) */
     PEER_R_TRAVEL,        /* travel_mm: > 0 .. 10 mm */
     PEER_R_PLUNGER,       /* plunger_travel_mm: > 0 .. 10 mm */
@@ -88,8 +88,8 @@ size_t peer_text_sanitise(const char *in, size_t n, char *out, size_t cap);
  * channels, max_batch, tests (names), caps, accel, controller_sections,
  * rate_hz, scales {current_a, disp_mm, force_n, accel_ms2} (units per count),
  * coil_limit_a, gap_current_a, travel_mm, plunger_travel_mm, freq_max_hz.
- * A non-finite number is written as null.  Used for the store's
- * rigs.descriptor and for `probe --json`'s "rig". */
+ * A non-finite number is written as null.  `probe --json`'s "rig" (the
+ * store keeps its own, older shape: drivers/proto_json). */
 struct json_w;
 void peer_desc_json(struct json_w *w, const proto_desc *d, const char *fw_text);
 

@@ -75,9 +75,15 @@ if make -s -C "$top" install DESTDIR="$dest" PREFIX=/usr >"$tmp/inst" 2>&1; then
         ok "make install DESTDIR PREFIX=/usr: usr/bin/mountlab and usr/share/man/man1/mountlab.1" ||
         nok "make install left" "$(find "$dest")"
     "$dest/usr/bin/mountlab" --version >/dev/null && ok "the installed binary runs" || nok "installed binary"
+    [ -x "$dest/usr/libexec/mountlab/mountlab-bench" ] && [ -f "$dest/usr/libexec/mountlab/peer.py" ] &&
+        ok "the benchmark program and its peer in usr/libexec/mountlab" || nok "bench not installed" "$(find "$dest")"
+    "$dest/usr/bin/mountlab" bench --only frf_ns_per_point --quick --no-peer --json >"$tmp/bench.out" 2>&1 &&
+        grep -q frf_ns_per_point "$tmp/bench.out" && ok "the installed mountlab bench finds its program" ||
+        nok "installed bench" "$(cat "$tmp/bench.out")"
     make -s -C "$top" uninstall DESTDIR="$dest" PREFIX=/usr >/dev/null 2>&1
     left=$(find "$dest" -type f)
-    [ -z "$left" ] && ok "make uninstall removes both" || nok "make uninstall left" "$left"
+    [ -d "$dest/usr/libexec/mountlab" ] && left="$left libexec/mountlab"
+    [ -z "$left" ] && ok "make uninstall removes everything it installed" || nok "make uninstall left" "$left"
 else
     nok "make install" "$(cat "$tmp/inst")"
 fi
