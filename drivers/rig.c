@@ -54,6 +54,8 @@ struct rig {
     uint16_t fault_count;
     uint8_t last_fault;
     int clamp_active;
+    int stopping;            /* SET_FREQ 0 given: running on at stop_from_hz to a zero crossing */
+    double stop_from_hz, prev_phase;
     uint64_t clamp_quiet;    /* samples since the clamp last bit */
     double avg[2], offset[2]; /* displacement, force: running mean and tare */
     proto_samples batch;
@@ -169,13 +171,31 @@ static void send_heartbeat(rig *r)
 /* The drive the simulation runs: the set-points, except that frequency 0
  * means no excitation at all.  The oscillation and shaker amplitudes are
  * kept (a later SET_FREQ applies them) but not driven: a sine at 0 Hz is a
- * frozen phase, a DC offset of up to the amplitude on the coil. */
+ * frozen phase, a DC offset of up to the amplitude on the coil.  The stop
+ * itself waits for the sine's next zero crossing (r->stopping: within half a
+ * period), so neither stopping nor starting again is a step in current or
+ * displacement. */
 static void apply_drive(rig *r)
 {
     sim_drive d = r->cfg.drive;
-    if (d.freq_hz == 0)
+    if (r->stopping)
+        d.freq_hz = r->stop_from_hz;
+    else if (d.freq_hz == 0)
         d.osc_a = d.disp_mm = 0;
     sim_set_drive(r->s, &d);
+}
+
+/* Called after every sample while stopping: at a zero crossing of the
+ * excitation's sine (its phase passing 0 or pi) the stop takes effect. */
+static void stop_at_zero(rig *r)
+{
+    double ph = sim_phase(r->s);
+    int crossed = ph < r->prev_phase || (r->prev_phase < M_PI && ph >= M_PI);
+    r->prev_phase = ph;
+    if (crossed) {
+        r->stopping = 0;
+        apply_drive(r);
+    }
 }
 
 static int drive_on(const rig *r)
@@ -187,6 +207,7 @@ static int drive_on(const rig *r)
 static void drive_off(rig *r)
 {
     r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = 0;
+    r->stopping = 0; /* at once: nothing to be smooth about */
     apply_drive(r);
 }
 
@@ -201,6 +222,7 @@ static int rebuild_sim(rig *r, mount_test t)
     sim_free(r->s);
     r->s = s;
     r->cfg = c;
+    r->stopping = 0; /* a new simulation: its own phase */
     apply_drive(r);
     return 0;
 }
@@ -299,6 +321,12 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
         return PROTO_ST_OK;
     default:
         return PROTO_ST_UNSUPPORTED;
+    }
+    if (c->id == PROTO_SET_FREQ) {
+        double running = r->stopping ? r->stop_from_hz : r->cfg.drive.freq_hz;
+        r->stopping = v == 0 && running > 0 && (d.osc_a > 0 || d.disp_mm > 0);
+        r->stop_from_hz = running;
+        r->prev_phase = sim_phase(r->s);
     }
     r->cfg.drive = d;
     apply_drive(r);
@@ -412,6 +440,8 @@ static void one_sample(rig *r)
     watchdog(r);
     sim_sample o;
     sim_step(r->s, &o);
+    if (r->stopping)
+        stop_at_zero(r);
     r->st.samples++;
     const sim_drive *d = &r->cfg.drive;
     int clamped = o.current_a >= RIG_COIL_A * (1 - 1e-12) || (o.current_a <= 0 && d->bias_a > 0);

@@ -34,8 +34,10 @@
  * count from the HELLO's, and a command whose seq is not newer than the
  * last one seen is not executed (a resend of the last tag is re-ACKed).
  * SET_FREQ 0 is "no excitation": the oscillation and shaker amplitudes are
- * kept but not driven (never a frozen sine, a DC offset) and the ACK's
- * detail says which oscillation amplitude is held, A.
+ * kept but not driven (never a frozen sine, a DC offset), the stop taking
+ * effect at the sine's next zero crossing (no step in current or
+ * displacement), and the ACK's detail says which oscillation amplitude is
+ * held, A.
  * STREAM is idempotent: a STREAM 1 while streaming changes nothing (no
  * sample is skipped), and a STREAM 0 first sends the short batch it holds,
  * so the last sample before the ACK's sample index arrives.

@@ -555,8 +555,10 @@ static void test_stale_seq_not_executed(void **st)
 
 /* Issue 14, SET_FREQ 0 is no excitation: with 0.3 A of oscillation on a
  * 1.0 A bias, the coil current afterwards is the bias and nothing else (it
- * used to freeze the sine's phase: a DC offset of up to 0.3 A); the ACK
- * says which amplitude is held, and a new frequency drives it again. */
+ * used to freeze the sine's phase: a DC offset of up to 0.3 A); the stop
+ * waits for a zero crossing, so the current never steps (no sample-to-sample
+ * change beyond the sine's own slope and the noise); the ACK says which
+ * amplitude is held, and a new frequency drives it again. */
 static void test_set_freq_zero_stops_oscillation(void **st)
 {
     (void)st;
@@ -569,19 +571,21 @@ static void test_set_freq_zero_stops_oscillation(void **st)
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
     static link_sample s[20000];
+    double t_cmd = 0;
     for (int phase = 0; phase < 3; phase++) {
         for (int stop_at = 0; stop_at < (phase == 1 ? 3 : 1); stop_at++) {
+            link_read_samples(l, s, 20000); /* what came before */
             if (phase == 1) {
                 /* stop at a few phases of the sine: never an offset */
                 link_ack a;
                 proto_cmd z = link_cmd_value(PROTO_SET_FREQ, 0);
                 assert_int_equal(link_command(l, &z, 3, &a, &e), ML_OK);
                 assert_true(a.detail == 0.3);
+                t_cmd = a.t_effect;
             } else if (phase == 2) {
                 proto_cmd f = link_cmd_value(PROTO_SET_FREQ, 37);
                 assert_int_equal(link_command(l, &f, 3, NULL, &e), ML_OK);
             }
-            link_read_samples(l, s, 20000); /* discard the transient */
             size_t n = 0;
             double t0 = link_now();
             while (n < 3000 + 2000 * (size_t)stop_at && link_now() - t0 < 10) {
@@ -591,12 +595,18 @@ static void test_set_freq_zero_stops_oscillation(void **st)
                 n += link_read_samples(l, s + n, 20000 - n);
             }
             assert_true(n >= 3000);
-            double lo_i = 9, hi_i = -9;
-            for (size_t k = 1000; k < n; k++) { /* 0.1 s after the command */
+            double lo_i = 9, hi_i = -9, step = 0;
+            for (size_t k = 1; k < n; k++) {
+                step = fmax(step, fabs(s[k].current_a - s[k - 1].current_a));
+                if (phase == 1 ? s[k].t < t_cmd + 0.1 : k < 1000)
+                    continue; /* 0.1 s after the command */
                 lo_i = fmin(lo_i, s[k].current_a);
                 hi_i = fmax(hi_i, s[k].current_a);
             }
-            fprintf(stderr, "# phase %d: current %.4f .. %.4f A\n", phase, lo_i, hi_i);
+            fprintf(stderr, "# phase %d: current %.4f .. %.4f A, largest step %.4f A\n", phase, lo_i, hi_i, step);
+            /* the sine's slope per sample (0.3 A x 2 pi 37 Hz / 10 kHz = 0.007 A)
+               plus noise (1e-3 A rms each side) and an ADC count */
+            assert_true(step < 0.007 + 0.008 + 0.0002);
             if (phase == 1) {
                 assert_true(lo_i > 1.0 - 0.01 && hi_i < 1.0 + 0.01);
             } else {
