@@ -47,6 +47,7 @@ struct rig {
     int hello;               /* a console has said HELLO since power-up: commands run */
     int tripped;             /* watchdog tripped and not yet cleared */
     uint64_t last_rx_index;  /* index when the console was last heard */
+    uint64_t heard_index;    /* the index of "now" on the wall clock, for frames read this turn */
     int have_last;           /* last command's tag and answer, for resends */
     uint16_t last_tag;
     uint8_t last_cmd;
@@ -374,7 +375,10 @@ static void handle_command(rig *r, const proto_cmd *c, int stale)
 static void handle_frame(rig *r, const proto_frame *f)
 {
     r->st.frames_rx++;
-    r->last_rx_index = r->index;
+    /* heard now: at the index the wall clock is at, not the one the rig has
+       computed up to (after a stall of its own it catches up, and the
+       console's frames waiting meanwhile were sent during that time) */
+    r->last_rx_index = r->heard_index > r->index ? r->heard_index : r->index;
     if (r->tripped) {
         r->tripped = 0;
         raise_fault(r, PROTO_FAULT_WATCHDOG, 0, 0, PROTO_WATCHDOG_S);
@@ -425,6 +429,8 @@ static int16_t adc(double v, double scale)
 static void watchdog(rig *r)
 {
     if (r->tripped || !(drive_on(r) || r->streaming))
+        return;
+    if (r->index <= r->last_rx_index)
         return;
     double silent = (double)(r->index - r->last_rx_index) / r->o.rate_hz;
     if (silent > PROTO_WATCHDOG_S) {
@@ -559,16 +565,18 @@ static void flush_tx(rig *r)
 /* One turn: input, then the samples that are due, then output. */
 static void turn(rig *r)
 {
-    read_input(r);
     double now = mono_s();
     uint64_t due = r->index_start + (uint64_t)((now - r->t_start) * r->o.rate_hz);
+    r->heard_index = due;
+    read_input(r);
     uint64_t lag_max = (uint64_t)(RIG_MAX_LAG_S * r->o.rate_hz);
     if (due > r->index + lag_max) {
         /* the machine stalled us: skip ahead rather than fall ever further behind */
         uint64_t skip = due - r->index - RIG_BATCH;
         flush_batch(r); /* what was made is sent; only the skipped samples are lost */
         r->index += skip;
-        r->last_rx_index += skip; /* our stall is not the console's silence */
+        if (r->last_rx_index < r->index)
+            r->last_rx_index += skip; /* our stall is not the console's silence */
         r->st.overrun_samples += skip;
         raise_fault(r, PROTO_FAULT_OVERRUN, 1, (double)skip, (double)lag_max);
     }
