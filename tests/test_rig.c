@@ -604,9 +604,11 @@ static void test_set_freq_zero_stops_oscillation(void **st)
                 hi_i = fmax(hi_i, s[k].current_a);
             }
             fprintf(stderr, "# phase %d: current %.4f .. %.4f A, largest step %.4f A\n", phase, lo_i, hi_i, step);
-            /* the sine's slope per sample (0.3 A x 2 pi 37 Hz / 10 kHz = 0.007 A)
-               plus noise (1e-3 A rms each side) and an ADC count */
-            assert_true(step < 0.007 + 0.008 + 0.0002);
+            /* the sine's slope per sample (0.3 A x 2 pi 37 Hz / 10 kHz = 0.007 A),
+               once more for the stop and the restart (each within one sample of
+               a zero crossing), plus noise (1e-3 A rms each side) and an ADC
+               count; an abrupt stop steps by up to the 0.3 A amplitude */
+            assert_true(step < 2 * 0.007 + 0.008 + 0.0002);
             if (phase == 1) {
                 assert_true(lo_i > 1.0 - 0.01 && hi_i < 1.0 + 0.01);
             } else {
