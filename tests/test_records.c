@@ -41,7 +41,7 @@ static store *store_with_session(const char *name, int64_t *sid)
     store *st;
     assert_int_equal(store_open(&st, test_tmpdir_path(name), 0, &e), ML_OK);
     dataset *d = NULL;
-    assert_int_equal(ds_new(&d, NULL), ML_OK);
+    assert_int_equal(ds_new(&d, &e), ML_OK);
     ds_run *r = ds_add_run(d, 1, TEST_STIFFNESS);
     assert_non_null(r);
     for (int k = 0; k < 2; k++) {
