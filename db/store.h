@@ -296,4 +296,32 @@ ml_status store_add_report(store *st, int64_t session, const char *kind, const c
 /* The latest report of that kind (malloc'ed string; free()), ML_ENOTFOUND if none. */
 ml_status store_get_report(store *st, int64_t session, const char *kind, char **json, ml_err *e);
 
+/* ---- reading back for reports ------------------------------------------ */
+
+/* A rig's name and capability descriptor (JSON, malloc'ed; free()). */
+ml_status store_get_rig(store *st, int64_t rig_id, char name[STORE_TEXT], char **descriptor, ml_err *e);
+
+/* JSON text (a stored report, a rig descriptor) as a flat tree, parsed by
+ * SQLite's json_tree so that the project holds no second JSON parser: nodes
+ * in document order, each parent before its children, node 0 the root.
+ * Callers that render a report walk it generically, so a field added to a
+ * report shows without a change here. */
+typedef enum store_json_type {
+    STORE_JSON_NULL, STORE_JSON_TRUE, STORE_JSON_FALSE, STORE_JSON_NUMBER,
+    STORE_JSON_TEXT, STORE_JSON_ARRAY, STORE_JSON_OBJECT
+} store_json_type;
+
+typedef struct store_json_node {
+    int parent;              /* index of the parent node, -1 for the root */
+    int index;               /* position in the parent array, -1 in an object */
+    char key[64];            /* member name in the parent object ("" otherwise; truncated) */
+    store_json_type type;
+    double num;              /* STORE_JSON_NUMBER */
+    char *text;              /* TEXT: the decoded string; NUMBER: as written; else NULL */
+} store_json_node;
+
+/* Parse json into *out (store_json_free it); ML_EPARSE if it is not JSON. */
+ml_status store_json_tree(store *st, const char *json, store_json_node **out, size_t *n, ml_err *e);
+void store_json_free(store_json_node *nodes, size_t n);
+
 #endif

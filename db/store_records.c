@@ -688,3 +688,119 @@ ml_status store_get_report(store *st, int64_t session, const char *kind, char **
     sqlite3_finalize(q);
     return s;
 }
+
+/* ---- reading stored JSON back (report rendering) ------------------------ */
+
+ml_status store_get_rig(store *st, int64_t rig_id, char name[STORE_TEXT], char **descriptor, ml_err *e)
+{
+    *descriptor = NULL;
+    name[0] = 0;
+    sqlite3_stmt *q;
+    if (store_prep(st, "SELECT name, descriptor FROM rigs WHERE id = ?1", &q, e) != ML_OK)
+        return ML_EDB;
+    sqlite3_bind_int64(q, 1, rig_id);
+    int rc = sqlite3_step(q);
+    ml_status s = ML_OK;
+    if (rc == SQLITE_ROW) {
+        store_copy_col(name, STORE_TEXT, q, 0);
+        const unsigned char *d = sqlite3_column_text(q, 1);
+        *descriptor = strdup(d ? (const char *)d : "{}");
+        if (!*descriptor)
+            s = ml_err_set(e, ML_ENOMEM, "read rig: out of memory");
+    } else {
+        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "no rig %lld", (long long)rig_id)
+                              : store_fail_db(st, e, "read rig");
+    }
+    sqlite3_finalize(q);
+    return s;
+}
+
+void store_json_free(store_json_node *nodes, size_t n)
+{
+    for (size_t i = 0; nodes && i < n; i++)
+        free(nodes[i].text);
+    free(nodes);
+}
+
+static store_json_type json_type_of(const char *t)
+{
+    static const char *names[] = {"null", "true", "false", "integer", "real", "text", "array", "object"};
+    static const store_json_type types[] = {STORE_JSON_NULL, STORE_JSON_TRUE, STORE_JSON_FALSE,
+                                            STORE_JSON_NUMBER, STORE_JSON_NUMBER, STORE_JSON_TEXT,
+                                            STORE_JSON_ARRAY, STORE_JSON_OBJECT};
+    for (size_t i = 0; t && i < sizeof names / sizeof names[0]; i++)
+        if (strcmp(t, names[i]) == 0)
+            return types[i];
+    return STORE_JSON_NULL;
+}
+
+ml_status store_json_tree(store *st, const char *json, store_json_node **out, size_t *n, ml_err *e)
+{
+    *out = NULL;
+    *n = 0;
+    sqlite3_stmt *q;
+    /* json_tree walks depth first, parents before children, siblings in
+     * document order; ids are offsets into the text, so renumber them. */
+    if (store_prep(st, "SELECT id, parent, key, type, atom FROM json_tree(?1) ORDER BY id", &q, e) != ML_OK)
+        return ML_EDB;
+    store_bind_text(q, 1, json);
+    size_t cap = 0;
+    int rc;
+    ml_status s = ML_OK;
+    int64_t *ids = NULL;
+    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
+        if (*n == cap) {
+            cap = cap ? 2 * cap : 64;
+            store_json_node *p = realloc(*out, cap * sizeof *p);
+            int64_t *pi = realloc(ids, cap * sizeof *pi);
+            if (pi)
+                ids = pi;
+            if (p)
+                *out = p;
+            if (!p || !pi) {
+                s = ml_err_set(e, ML_ENOMEM, "read JSON: out of memory");
+                break;
+            }
+        }
+        store_json_node *nd = &(*out)[*n];
+        memset(nd, 0, sizeof *nd);
+        ids[*n] = sqlite3_column_int64(q, 0);
+        int64_t parent = sqlite3_column_type(q, 1) == SQLITE_NULL ? -1 : sqlite3_column_int64(q, 1);
+        nd->parent = -1;
+        for (size_t k = *n; k-- > 0;)
+            if (ids[k] == parent) {
+                nd->parent = (int)k;
+                break;
+            }
+        if (sqlite3_column_type(q, 2) == SQLITE_INTEGER) {
+            nd->index = sqlite3_column_int(q, 2);
+        } else {
+            nd->index = -1;
+            store_copy_col(nd->key, sizeof nd->key, q, 2);
+        }
+        nd->type = json_type_of((const char *)sqlite3_column_text(q, 3));
+        if (nd->type == STORE_JSON_NUMBER)
+            nd->num = sqlite3_column_double(q, 4);
+        if (nd->type == STORE_JSON_TEXT || nd->type == STORE_JSON_NUMBER) {
+            const unsigned char *t = sqlite3_column_text(q, 4);
+            nd->text = strdup(t ? (const char *)t : "");
+            if (!nd->text) {
+                s = ml_err_set(e, ML_ENOMEM, "read JSON: out of memory");
+                (*n)++;
+                break;
+            }
+        }
+        (*n)++;
+    }
+    if (s == ML_OK && rc != SQLITE_DONE)
+        s = rc == SQLITE_ERROR ? ml_err_set(e, ML_EPARSE, "not valid JSON: %s", sqlite3_errmsg(st->db))
+                               : store_fail_db(st, e, "read JSON");
+    sqlite3_finalize(q);
+    free(ids);
+    if (s != ML_OK) {
+        store_json_free(*out, *n);
+        *out = NULL;
+        *n = 0;
+    }
+    return s;
+}
