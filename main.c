@@ -23,7 +23,9 @@ static const command commands[] = {
     {"run", cli_run, "run SCRIPT: execute a console script headless (- = stdin)"},
     {"probe", cli_probe, "probe [--seconds N] [--json]: check the rig's protocol and stream"},
     {"import", cli_import, "import FILE [--json]: import a raw CSV as a new session"},
-    {"export", cli_export, "export SESSION --csv FILE: write a session as raw CSV"},
+    {"export", cli_export, "export SESSION --csv FILE | --results FILE [--json] | --uff FILE: raw CSV, per-step "
+                           "results (CSV/JSON), or UFF dataset 58"},
+    {"report", cli_report, "report SESSION [-o FILE]: the session's test report as one HTML file"},
     {"sessions", cli_sessions, "sessions [--json]: list stored sessions"},
     {"diagnose", cli_diagnose, "diagnose SESSION [--json] [--adopt]: find and name what the model misses"},
     {"identify", cli_identify, "identify SESSION [--what passive|solenoid] [--json]: fit parameters"},

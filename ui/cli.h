@@ -34,6 +34,12 @@ int cli_ports(cli_ctx *c, int argc, char **argv);
 int cli_bench(cli_ctx *c, int argc, char **argv);
 /* Extension: synthetic sweeps from the model with noise, written as raw CSV. */
 int cli_simulate(cli_ctx *c, int argc, char **argv);
+/* Extension (issue 16): the HTML test report of a stored session. */
+int cli_report(cli_ctx *c, int argc, char **argv);
+/* `export SESSION --results FILE [--json]` and `--uff FILE` (ui/cli_export.c),
+ * called by cli_export once the command line is parsed. */
+typedef enum cli_export_kind { CLI_EXPORT_RESULTS, CLI_EXPORT_JSON, CLI_EXPORT_UFF } cli_export_kind;
+int cli_export_results(cli_ctx *c, long long session, const char *file, cli_export_kind kind);
 /* The ncurses console (no command); argv holds console options (--ascii). */
 int console_main(cli_ctx *c, int argc, char **argv);
 

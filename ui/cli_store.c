@@ -4,6 +4,8 @@
  *
  *     mountlab import FILE [--json] [--operator NAME] [--note TEXT]
  *     mountlab export SESSION --csv FILE
+ *     mountlab export SESSION --results FILE [--json]    (ui/cli_export.c)
+ *     mountlab export SESSION --uff FILE                 (ui/cli_export.c)
  *     mountlab sessions [--json] [--operator NAME] [--test TEST]
  *                       [--search TEXT] [--since DATE] [--until DATE]
  *
@@ -196,24 +198,39 @@ static ml_status write_csv(const char *path, const dataset *d, ml_err *e)
     return s;
 }
 
+#define EXPORT_USAGE \
+    "usage: export SESSION --csv FILE | --results FILE [--json] | --uff FILE"
+
 int cli_export(cli_ctx *c, int argc, char **argv)
 {
-    const char *file = NULL, *sess = NULL;
+    const char *file = NULL, *sess = NULL, *opt = NULL;
+    int json = 0;
     for (int i = 1; i < argc; i++) {
-        if (strcmp(argv[i], "--csv") == 0 && i + 1 < argc)
+        if ((strcmp(argv[i], "--csv") == 0 || strcmp(argv[i], "--results") == 0 ||
+             strcmp(argv[i], "--uff") == 0) && i + 1 < argc) {
+            if (opt)
+                return cli_usage("export", "one of --csv, --results, --uff at a time (%s)", EXPORT_USAGE);
+            opt = argv[i];
             file = argv[++i];
+        } else if (strcmp(argv[i], "--json") == 0)
+            json = 1;
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage("export", "unexpected argument '%s' (usage: export SESSION --csv FILE)",
-                             argv[i]);
+            return cli_usage("export", "unexpected argument '%s' (%s)", argv[i], EXPORT_USAGE);
     }
     char *end = NULL;
     long long sid = sess ? strtoll(sess, &end, 10) : 0;
     if (!sess || !*sess || *end || sid < 1)
         return cli_usage("export", "SESSION must be a session number (see `mountlab sessions`)");
     if (!file)
-        return cli_usage("export", "where to? (usage: export SESSION --csv FILE)");
+        return cli_usage("export", "where to? (%s)", EXPORT_USAGE);
+    if (json && strcmp(opt, "--results") != 0)
+        return cli_usage("export", "--json goes with --results (%s)", EXPORT_USAGE);
+    if (strcmp(opt, "--results") == 0)
+        return cli_export_results(c, sid, file, json ? CLI_EXPORT_JSON : CLI_EXPORT_RESULTS);
+    if (strcmp(opt, "--uff") == 0)
+        return cli_export_results(c, sid, file, CLI_EXPORT_UFF);
     ml_err e = {0};
     store *st;
     if (open_store(c, &st, &e) != 0)
