@@ -10,7 +10,7 @@
 set -eu
 
 build="gcc make pkg-config libc6-dev libgsl-dev libserialport-dev libsqlite3-dev libncurses-dev"
-test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev"
+test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev chromium python3"
 bench="$build python3 python3-numpy python3-scipy tmux"
 fuzz="$build clang libclang-rt-14-dev"
 

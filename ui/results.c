@@ -136,7 +136,7 @@ ml_status results_load(store *st, int64_t session, results_table **out, ml_err *
         for (size_t i = 0; i < t->detail->nruns; i++)
             t->nrows += t->detail->runs[i].nsteps;
         if (t->nrows == 0)
-            s = ml_err_set(e, ML_EINVAL, "session %lld has no steps: nothing to report", (long long)session);
+            s = ml_err_set(e, ML_EINVAL, "session %lld has no steps: nothing to report or export", (long long)session);
     }
     if (s == ML_OK)
         s = store_load_session(st, session, &d, e);
