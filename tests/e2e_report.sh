@@ -197,7 +197,7 @@ for args in "report $empty -o $tmp/x.html" "export $empty --results $tmp/x.csv" 
     t $? "$(echo "$args" | cut -d' ' -f1-2): a session with no steps exits 2 with the reason, no file ($rc: $(cat "$tmp/err"))"
 done
 # leftovers: a temporary file sits beside its target, "<path>.tmp<pid>"
-left() { ls -a "$(dirname "$1")" | grep -F "$(basename "$1").tmp"; }
+left() { ls -a "$(dirname "$1")" 2>/dev/null | grep -F "$(basename "$1").tmp"; }
 for out in "$tmp/nodir/r.html" "$tmp/adir"; do
     mkdir -p "$tmp/adir"
     ml report 2 -o "$out" 2>"$tmp/err"; rc=$?
