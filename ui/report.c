@@ -187,10 +187,10 @@ static void events_section(store *st, int64_t sid, svg_out *o)
 static void header(store *st, const results_table *t, svg_out *o)
 {
     const store_session *s = &t->detail->s;
-    char buf[256], ended[40];
+    char buf[256], started[40], ended[40];
     svg_printf(o, "<header>\n<h1>Session %lld: test report</h1>\n<table class=\"kv\">\n", (long long)s->id);
-    snprintf(buf, sizeof buf, "%s", s->started_iso);
-    kv_row(o, "started", buf);
+    iso_time((double)s->started, started, sizeof started);
+    kv_row(o, "started", started);
     iso_time((double)s->ended, ended, sizeof ended);
     kv_row(o, "ended", s->ended ? ended : "open or interrupted");
     kv_row(o, "operator", s->operator_[0] ? s->operator_ : "-");
@@ -201,8 +201,10 @@ static void header(store *st, const results_table *t, svg_out *o)
         snprintf(buf, sizeof buf, "%g Hz", t->detail->sample_rate_hz);
         kv_row(o, "sample rate", buf);
     }
-    snprintf(buf, sizeof buf, "%s%s", t->model_source,
-             t->model_id ? "" : "");
+    if (t->model_id)
+        snprintf(buf, sizeof buf, "version %lld (%s)", (long long)t->model_id, t->model_source);
+    else
+        snprintf(buf, sizeof buf, "%s", t->model_source);
     kv_row(o, "model in force", buf);
     svg_printf(o, "</table>\n");
     rig_section(st, s->rig_id, o);
