@@ -1,6 +1,6 @@
 /*
  * cli_store.c - `import`, `export` and `sessions`: raw CSV in and out of the
- * session store (../shared/spec/cli.md, ../shared/spec/raw-csv.md).
+ * session store (docs/cli.md, docs/raw-csv.md).
  *
  *     mountlab import FILE [--json] [--operator NAME] [--note TEXT]
  *     mountlab export SESSION --csv FILE
@@ -131,11 +131,10 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         else if ((argv[i][0] != '-' || strcmp(argv[i], "-") == 0) && !file)
             file = argv[i];
         else
-            return cli_usage("import", "unexpected argument '%s' (usage: import FILE [--json] "
-                                       "[--operator NAME] [--note TEXT])", argv[i]);
+            return cli_usage("import", "unexpected argument '%s'", argv[i]);
     }
     if (!file)
-        return cli_usage("import", "which file? (usage: import FILE [--json])");
+        return cli_usage("import", "which file?");
     ml_err e = {0};
     dataset *d = NULL;
     if (read_csv(file, &d, &e) != ML_OK)
@@ -198,9 +197,6 @@ static ml_status write_csv(const char *path, const dataset *d, ml_err *e)
     return s;
 }
 
-#define EXPORT_USAGE \
-    "usage: export SESSION --csv FILE | --results FILE [--json] | --uff FILE"
-
 int cli_export(cli_ctx *c, int argc, char **argv)
 {
     const char *file = NULL, *sess = NULL, *opt = NULL;
@@ -209,7 +205,7 @@ int cli_export(cli_ctx *c, int argc, char **argv)
         if ((strcmp(argv[i], "--csv") == 0 || strcmp(argv[i], "--results") == 0 ||
              strcmp(argv[i], "--uff") == 0) && i + 1 < argc) {
             if (opt)
-                return cli_usage("export", "one of --csv, --results, --uff at a time (%s)", EXPORT_USAGE);
+                return cli_usage("export", "one of --csv, --results, --uff at a time");
             opt = argv[i];
             file = argv[++i];
         } else if (strcmp(argv[i], "--json") == 0)
@@ -217,16 +213,16 @@ int cli_export(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage("export", "unexpected argument '%s' (%s)", argv[i], EXPORT_USAGE);
+            return cli_usage("export", "unexpected argument '%s'", argv[i]);
     }
     char *end = NULL;
     long long sid = sess ? strtoll(sess, &end, 10) : 0;
     if (!sess || !*sess || *end || sid < 1)
         return cli_usage("export", "SESSION must be a session number (see `mountlab sessions`)");
     if (!file)
-        return cli_usage("export", "where to? (%s)", EXPORT_USAGE);
+        return cli_usage("export", "where to? (--csv FILE, --results FILE or --uff FILE)");
     if (json && strcmp(opt, "--results") != 0)
-        return cli_usage("export", "--json goes with --results (%s)", EXPORT_USAGE);
+        return cli_usage("export", "--json goes with --results");
     if (strcmp(opt, "--results") == 0)
         return cli_export_results(c, sid, file, json ? CLI_EXPORT_JSON : CLI_EXPORT_RESULTS);
     if (strcmp(opt, "--uff") == 0)
@@ -285,9 +281,7 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         }
         if (!v || (strcmp(a, "--operator") && strcmp(a, "--test") && strcmp(a, "--search") &&
                    strcmp(a, "--since") && strcmp(a, "--until")))
-            return cli_usage("sessions", "unexpected argument '%s' (usage: sessions [--json] "
-                                         "[--operator NAME] [--test TEST] [--search TEXT] "
-                                         "[--since DATE] [--until DATE])", a);
+            return cli_usage("sessions", "unexpected argument '%s'", a);
         i++;
         if (strcmp(a, "--operator") == 0)
             f.operator_ = v;
