@@ -11,8 +11,8 @@
  * and phase, K', K'' and the loss factor for stiffness and tuning, THD, the
  * model's prediction (what `mountlab model` prints at the same set-points)
  * and the normalised residual.  CSV unless FILE ends in ".json" or --json
- * is given.  Numbers are written with 17 significant digits (they read back
- * to the same doubles); a quantity that does not apply is empty in CSV and
+ * is given.  Numbers are written with the fewest of 15-17 significant digits
+ * that read back to the same doubles (core/json's one number form); a quantity that does not apply is empty in CSV and
  * null in JSON.
  *
  * --uff: one Universal File Format dataset 58 per run (ui/uff.h): the
@@ -27,6 +27,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/json.h"
 #include "db/store.h"
 #include "ui/cli.h"
 #include "ui/outfile.h"
@@ -89,6 +90,14 @@ static void row_cells(const results_table *t, const results_row *r, cell c[NCOLS
     c[26].v = r->resid;
 }
 
+/* The project's round-trip number form (core/json), for CSV too. */
+static void put_num(FILE *f, double v)
+{
+    char buf[JSON_NUM_MAX];
+    json_fmt_double(buf, v);
+    fputs(buf, f);
+}
+
 static void write_csv(FILE *f, const results_table *t)
 {
     for (size_t k = 0; k < NCOLS; k++)
@@ -105,39 +114,50 @@ static void write_csv(FILE *f, const results_table *t)
             else if (cols[k].kind == C_TEXT)
                 fputs(c[k].s, f); /* names from the project's tables: no commas or quotes */
             else if (isfinite(c[k].v))
-                fprintf(f, "%.17g", c[k].v);
+                put_num(f, c[k].v);
         }
         fputc('\n', f);
     }
 }
 
-static void write_json(FILE *f, const results_table *t)
+static ml_status write_json(FILE *f, const results_table *t, ml_err *e)
 {
     char eff[1024];
     effects_format(&t->eff, eff, sizeof eff);
-    fprintf(f, "{\"session\": %lld, \"model\": {\"source\": ", (long long)t->detail->s.id);
-    cli_json_str(f, t->model_source);
-    fprintf(f, ", \"version\": %lld, \"effects\": ", (long long)t->model_id);
-    cli_json_str(f, eff);
-    fprintf(f, "}, \"steps\": [");
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    json_open_object(&w);
+    json_member_int(&w, "session", (long long)t->detail->s.id);
+    json_write_key(&w, "model");
+    json_open_object(&w);
+    json_member_str(&w, "source", t->model_source);
+    json_member_int(&w, "version", (long long)t->model_id);
+    json_member_str(&w, "effects", eff);
+    json_close_object(&w);
+    json_write_key(&w, "steps");
+    json_open_array(&w);
+    json_set_separator(&w, ",\n ");
     for (size_t i = 0; i < t->nrows; i++) {
         cell c[NCOLS];
         row_cells(t, &t->rows[i], c);
-        fprintf(f, "%s{", i ? ",\n " : "\n ");
+        json_open_object(&w);
         for (size_t k = 0; k < NCOLS; k++) {
-            fprintf(f, "%s\"%s\": ", k ? ", " : "", cols[k].name);
             if (cols[k].kind == C_INT)
-                fprintf(f, "%lld", c[k].i);
+                json_member_int(&w, cols[k].name, c[k].i);
             else if (cols[k].kind == C_TEXT)
-                cli_json_str(f, c[k].s);
-            else if (isfinite(c[k].v))
-                fprintf(f, "%.17g", c[k].v);
+                json_member_str(&w, cols[k].name, c[k].s);
             else
-                fprintf(f, "null");
+                json_member_num(&w, cols[k].name, c[k].v); /* non-finite: null */
         }
-        fprintf(f, "}");
+        json_close_object(&w);
     }
-    fprintf(f, "]}\n");
+    json_close_array(&w);
+    json_close_object(&w);
+    const char *text = json_finish(&w, e);
+    if (text)
+        fprintf(f, "%s\n", text);
+    json_free(&w);
+    return text ? ML_OK : e->code;
 }
 
 /* ---- UFF 58 ------------------------------------------------------------ */
@@ -160,7 +180,7 @@ static void uff_axes(mount_test test, uff_frf *u)
     }
     u->resp_entity = "MOUNT";
     u->resp_node = 1;
-    u->resp_dir = test == TEST_PLUNGER ? 3 : -3; /* the force on the chassis, the plunger's travel */
+    u->resp_dir = 3; /* +Z: the mount's axis, the force measured at the chassis */
     u->ref_node = 2;
     u->ref_dir = test == TEST_STIFFNESS || test == TEST_TUNING ? 3 : 0;
 }
@@ -259,7 +279,7 @@ int cli_export_results(cli_ctx *c, long long sid, const char *file, cli_export_k
         if (kind == CLI_EXPORT_UFF)
             s = write_uff(of.f, t, &e);
         else if (kind == CLI_EXPORT_JSON)
-            write_json(of.f, t);
+            s = write_json(of.f, t, &e);
         else
             write_csv(of.f, t);
         if (s == ML_OK)
