@@ -1,7 +1,7 @@
 /*
  * test_svg.c - the markup writer: escaping in one place, numbers, growth.
  *
- * Guards: the five XML specials and control bytes in text and attributes
+ * Guards: the five XML specials, invalid UTF-8 and control bytes in text and attributes
  * (an operator name or a note must never open a tag), non-finite numbers
  * written as 0 rather than "nan" (which would break the SVG), ids unique per
  * buffer, and output larger than any internal chunk kept whole.
@@ -31,6 +31,10 @@ static void test_escaping(void **state)
     assert_non_null(strstr(o.buf, ">a&lt;b</text>"));
     assert_non_null(strstr(o.buf, "text-anchor=\"end\""));
     assert_false(svg_failed(&o));
+    svg_free(&o);
+    svg_init(&o);
+    svg_text_escaped(&o, "a\xff<\xc3\xa9");
+    assert_string_equal(o.buf, "a\xef\xbf\xbd&lt;\xc3\xa9"); /* bad byte -> U+FFFD; e-acute kept */
     svg_free(&o);
 }
 

@@ -9,6 +9,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/json.h"
+
 void svg_init(svg_out *o)
 {
     memset(o, 0, sizeof *o);
@@ -76,10 +78,8 @@ void svg_printf(svg_out *o, const char *fmt, ...)
     o->len += (size_t)n;
 }
 
-void svg_text_escaped(svg_out *o, const char *s)
+static void escaped(svg_out *o, const char *s)
 {
-    if (!s)
-        return;
     const char *run = s;
     for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
         const char *rep = NULL;
@@ -100,6 +100,27 @@ void svg_text_escaped(svg_out *o, const char *s)
         run = (const char *)c + 1;
     }
     put(o, run, strlen(run));
+}
+
+void svg_text_escaped(svg_out *o, const char *s)
+{
+    if (!s)
+        return;
+    size_t n = strlen(s);
+    if (json_utf8_valid(s, n)) {
+        escaped(o, s);
+        return;
+    }
+    /* text from outside that is not UTF-8: U+FFFD for each bad sequence */
+    size_t need = json_utf8_clean(NULL, 0, s, n) + 1;
+    char *clean = malloc(need);
+    if (!clean) {
+        o->failed = 1;
+        return;
+    }
+    json_utf8_clean(clean, need, s, n);
+    escaped(o, clean);
+    free(clean);
 }
 
 void svg_num(svg_out *o, double v)

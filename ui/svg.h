@@ -45,7 +45,9 @@ int svg_failed(const svg_out *o);
 /* Append formatted text verbatim (markup the caller wrote: no escaping). */
 void svg_printf(svg_out *o, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 /* Append s with & < > " ' escaped (for element text and attribute values);
- * bytes below 0x20 other than tab and newline become spaces. */
+ * bytes below 0x20 other than tab and newline become spaces, and invalid
+ * UTF-8 becomes U+FFFD (core/json's json_utf8_clean), so the page is valid
+ * whatever the store holds. */
 void svg_text_escaped(svg_out *o, const char *s);
 /* Append a number for a coordinate: %.2f, or 0 if it is not finite. */
 void svg_num(svg_out *o, double v);
