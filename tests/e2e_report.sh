@@ -14,6 +14,8 @@
 #   - the UFF file read back by a dataset 58 reader written from the format
 #     description (tests/helpers/uff58_read.py), values within the printed
 #     precision;
+#   - printing: the layout fits A4's printable width, and the page prints to
+#     PDF on Letter and on A4;
 #   - bad input (unknown session, a session with no steps, an unwritable
 #     path): exit 2 or 1 with the reason, and no file left behind.
 bin=${MOUNTLAB_BIN:-./mountlab}
@@ -93,6 +95,30 @@ out=$(python3 "$helpers/netlog_check.py" "$tmp/net.json"); rc=$?
 t $rc "the report asks the network for nothing while it loads" "$out"
 out=$(python3 "$helpers/png_check.py" "$tmp/shot.png" 1000 1400); rc=$?
 t $rc "--screenshot is a non-blank 1000x1400 PNG ($out)"
+
+# printing: the layout fits the printable width of A4, the narrower paper
+# (210 mm - 2 x 14 mm margins = 688 CSS px), measured by a script the test
+# adds to a copy (the report itself has none); and the page prints to PDF on
+# Letter (Chromium's default) and on A4
+sed 's|</body>|<script>document.body.setAttribute("data-width", document.documentElement.scrollWidth)</script></body>|' \
+    "$tmp/r2.html" >"$tmp/width.html"
+w=$(chrome --hide-scrollbars --window-size=688,1000 --dump-dom "file://$tmp/width.html" | sed -n 's/.*data-width="\([0-9]*\)".*/\1/p')
+[ -n "$w" ] && [ "$w" -le 688 ]; t $? "the report fits A4's printable width: $w <= 688 px"
+sed 's|</style>|@page{size:A4}</style>|' "$tmp/r2.html" >"$tmp/a4.html"
+chrome --no-pdf-header-footer --print-to-pdf="$tmp/letter.pdf" "file://$tmp/r2.html" >/dev/null
+chrome --no-pdf-header-footer --print-to-pdf="$tmp/a4.pdf" "file://$tmp/a4.html" >/dev/null
+python3 - "$tmp/letter.pdf" "$tmp/a4.pdf" >"$tmp/pdf.out" <<'EOF'
+import re, sys
+out = []
+for path, want in zip(sys.argv[1:], ((612, 792), (595, 842))):
+    d = open(path, "rb").read()
+    pages = len(re.findall(rb"/Type\s*/Page[^s]", d))
+    boxes = {tuple(round(float(v)) for v in b.split()[2:]) for b in re.findall(rb"/MediaBox\s*\[([^\]]*)\]", d)}
+    assert boxes == {want} and pages >= 5, (path, boxes, pages)
+    out.append(f"{pages} pages of {want[0]}x{want[1]} pt")
+print(", ".join(out))
+EOF
+t $? "prints to PDF on Letter and on A4 ($(cat "$tmp/pdf.out"))"
 
 # identification and diagnosis sections render what is stored
 grep -q '<section id="identification">' "$tmp/r1.html" && grep -q '<td>K_r</td>' "$tmp/r1.html"

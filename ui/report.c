@@ -34,7 +34,7 @@ static const char css[] =
     "body{font-family:sans-serif;font-size:10.5pt;color:#111;margin:1.5em auto;max-width:720px;padding:0 1em}"
     "h1{font-size:17pt;margin:0 0 .3em}h2{font-size:13pt;margin:1.4em 0 .4em;border-bottom:1px solid #999;"
     "break-after:avoid}h3{font-size:11pt;margin:1em 0 .3em;break-after:avoid}"
-    "table{border-collapse:collapse;margin:.3em 0;font-size:8.5pt}th,td{border:1px solid #ccc;padding:1px 4px;"
+    "table{border-collapse:collapse;margin:.3em 0;font-size:8.5pt}table.steps{font-size:8pt}th,td{border:1px solid #ccc;padding:1px 3px;"
     "text-align:right;vertical-align:top}th{background:#f0f0f0}table.kv th{text-align:left}"
     "table.kv td,table.tree td,table.text td{text-align:left}"
     ".figs{display:flex;flex-wrap:wrap;gap:6px}figure.panel{margin:0;break-inside:avoid}"

@@ -67,7 +67,9 @@ const char *report_tree_text(const report_tree *t, int at, const char *key)
 
 void report_tree_num_html(svg_out *o, double v)
 {
-    if (isfinite(v))
+    if (isfinite(v) && v == floor(v) && fabs(v) < 1e9)
+        svg_printf(o, "%.0f", v); /* counts, rates, ids: whole */
+    else if (isfinite(v))
         svg_printf(o, "%.4g", v);
     else
         svg_printf(o, "&ndash;");

@@ -6,8 +6,8 @@
  * expects it to contain: objects become two-column tables, arrays of
  * objects become one table with a column per member (the union over the
  * rows, in order of first appearance), arrays of scalars a list, numbers
- * four significant digits, a pair of numbers (the [lo, hi] of an interval)
- * as "lo ... hi".  So a field that `diagnose` or `identify` adds later
+ * four significant digits (whole ones in full), a pair of numbers (the
+ * [lo, hi] of an interval) as "lo ... hi".  So a field that `diagnose` or `identify` adds later
  * shows up without a change here.  All text is escaped by ui/svg.
  *
  * The tree comes from store_json_tree() (db/store.h): node 0 the root,
@@ -40,7 +40,8 @@ const char *report_tree_text(const report_tree *t, int at, const char *key);
 /* Append node `at` as HTML (a table, a list or a value). */
 void report_tree_html(const report_tree *t, int at, svg_out *o);
 
-/* Append a number the way the report prints numbers: %.4g, "-" if NAN. */
+/* Append a number the way the report prints numbers: whole numbers below
+ * 1e9 in full, others %.4g, a dash if not finite. */
 void report_tree_num_html(svg_out *o, double v);
 
 #endif
