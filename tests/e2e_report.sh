@@ -233,6 +233,9 @@ for out in "$tmp/nodir/r.html" "$tmp/adir"; do
     [ $rc -eq 1 ] && [ -z "$(left "$out")" ]
     t $? "export --uff to an unwritable path ($out) exits 1, no temporary file left ($(cat "$tmp/err"))"
 done
+"$bin" --db "$tmp/none.db" report 1 -o "$tmp/x.html" 2>"$tmp/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "no session 1" "$tmp/err" && [ ! -e "$tmp/none.db" ] && [ ! -e "$tmp/x.html" ]
+t $? "a store that does not exist: no session, exit 2, and no store created ($rc: $(cat "$tmp/err"))"
 ml export 2 --results "$tmp/y.csv" --uff "$tmp/y.uff" 2>/dev/null; rc=$?
 [ $rc -eq 2 ] && [ ! -e "$tmp/y.csv" ] && [ ! -e "$tmp/y.uff" ]
 t $? "export refuses two formats at once with exit 2"

@@ -11,6 +11,7 @@
 #include <sys/stat.h>
 
 #include "core/params.h"
+#include "db/store.h"
 
 static int mkdir_p(char *path)
 {
@@ -90,4 +91,16 @@ int cli_print_json(json_w *w)
         printf("%s\n", text);
     json_free(w);
     return text ? 0 : cli_fail(&e);
+}
+
+ml_status cli_open_session_store(cli_ctx *c, long long session, store **st, ml_err *e)
+{
+    *st = NULL;
+    const char *path = cli_db_path(c, e);
+    if (!path)
+        return e->code;
+    struct stat sb;
+    if (stat(path, &sb) != 0 && errno == ENOENT)
+        return ml_err_set(e, ML_ENOTFOUND, "no session %lld (the store %s does not exist yet)", session, path);
+    return store_open(st, path, STORE_READONLY, e);
 }

@@ -74,6 +74,13 @@ const char *cli_version(void);
  * failure. */
 const char *cli_db_path(cli_ctx *c, ml_err *e);
 
+/* Open the store read-only for a command that reads one session (report,
+ * export --results/--uff): a store that does not exist yet holds no session,
+ * so that is ML_ENOTFOUND ("no session N", exit 2), not an I/O failure.
+ * *st is a db/store.h store (declared opaque here). */
+struct store;
+ml_status cli_open_session_store(cli_ctx *c, long long session, struct store **st, ml_err *e);
+
 /* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
 int cli_fail(const ml_err *e);
 

@@ -262,9 +262,8 @@ static int ends_with(const char *s, const char *tail)
 int cli_export_results(cli_ctx *c, long long sid, const char *file, cli_export_kind kind)
 {
     ml_err e = {0};
-    const char *path = cli_db_path(c, &e);
     store *st = NULL;
-    if (!path || store_open(&st, path, STORE_READONLY, &e) != ML_OK)
+    if (cli_open_session_store(c, sid, &st, &e) != ML_OK)
         return cli_fail(&e);
     results_table *t = NULL;
     ml_status s = results_load(st, sid, &t, &e);

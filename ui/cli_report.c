@@ -43,9 +43,8 @@ int cli_report(cli_ctx *c, int argc, char **argv)
         out = deflt;
     }
     ml_err e = {0};
-    const char *path = cli_db_path(c, &e);
     store *st = NULL;
-    if (!path || store_open(&st, path, STORE_READONLY, &e) != ML_OK)
+    if (cli_open_session_store(c, sid, &st, &e) != ML_OK)
         return cli_fail(&e);
     ml_status s = report_write(st, sid, out, &e);
     store_close(st);
