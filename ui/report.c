@@ -17,10 +17,8 @@
 #include <string.h>
 #include <time.h>
 
-#include "core/diagnose.h"
 #include "core/gmreq.h"
 #include "core/predict.h"
-#include "core/synth.h"
 #include "ui/chart.h"
 #include "ui/outfile.h"
 #include "ui/report_tree.h"
@@ -723,69 +721,5 @@ ml_status report_write(store *st, int64_t session, const char *path, ml_err *e)
         s = outfile_commit(&of, e);
     }
     svg_free(&o);
-    return s;
-}
-
-/* ---- the bench figure --------------------------------------------------- */
-
-static double now_ms(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
-}
-
-ml_status report_bench(const char *dir, int repeat, double *ms, ml_err *e)
-{
-    char path[4096];
-    snprintf(path, sizeof path, "%s/report_bench.db", dir);
-    remove(path);
-    store *st = NULL;
-    dataset *d = NULL;
-    diag_report *r = calloc(1, sizeof *r);
-    char *js = NULL;
-    int64_t sid = 0;
-    mount_params p = params_nominal();
-    effect_set hidden = effects_none(), none = effects_none();
-    synth_plan plan = synth_plan_default();
-    ml_status s = r ? ML_OK : ml_err_set(e, ML_ENOMEM, "report bench: out of memory");
-    if (s == ML_OK)
-        s = effects_parse(&hidden, "eddy_lag:tau_e=0.0015", e);
-    if (s == ML_OK)
-        s = synth_session(&p, &hidden, &plan, NULL, 1, &d, e);
-    if (s == ML_OK)
-        s = store_open(&st, path, 0, e);
-    if (s == ML_OK)
-        s = store_import_dataset(st, d, "bench", "report_ms fixture", &sid, e);
-    if (s == ML_OK)
-        s = diagnose_session(d, &p, &none, r, e);
-    if (s == ML_OK) {
-        int n = diagnose_json(r, NULL, 0);
-        js = malloc((size_t)n + 1);
-        s = js ? ML_OK : ml_err_set(e, ML_ENOMEM, "report bench: out of memory");
-        if (js)
-            diagnose_json(r, js, (size_t)n + 1);
-    }
-    if (s == ML_OK)
-        s = store_add_report(st, sid, "diagnose", js, e);
-    double best = INFINITY;
-    for (int i = 0; s == ML_OK && i < (repeat < 1 ? 1 : repeat); i++) {
-        svg_out o;
-        svg_init(&o);
-        double t0 = now_ms();
-        s = report_render(st, sid, &o, e);
-        best = fmin(best, now_ms() - t0);
-        svg_free(&o);
-    }
-    *ms = best;
-    store_close(st);
-    remove(path);
-    snprintf(path, sizeof path, "%s/report_bench.db-wal", dir);
-    remove(path);
-    snprintf(path, sizeof path, "%s/report_bench.db-shm", dir);
-    remove(path);
-    ds_free(d);
-    free(r);
-    free(js);
     return s;
 }

@@ -41,11 +41,4 @@ ml_status report_render(store *st, int64_t session, svg_out *o, ml_err *e);
  * into place: on any refusal or failure no file appears at path. */
 ml_status report_write(store *st, int64_t session, const char *path, ml_err *e);
 
-/* The `report_ms` figure for `mountlab bench`: build, in the folder dir, a
- * store holding the 144-step synthetic session (synth_session, default plan,
- * eddy_lag hidden, seed 1) with its diagnosis stored (diagnose_session, not
- * timed), then time report_render of it into memory, best of `repeat`
- * (>= 1) runs.  *ms: wall-clock milliseconds.  Removes the store after. */
-ml_status report_bench(const char *dir, int repeat, double *ms, ml_err *e);
-
 #endif
