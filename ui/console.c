@@ -90,9 +90,11 @@ static const view_key keys[] = {
     {"r", "review", "reload the session list"},
     {"b", "review", "magnitude and phase / real and imaginary parts"},
     {"d", "review", "diagnose the selected session"},
+    {"p", "review", "write the opened (or selected) session's HTML report to session-N.html"},
     {"Enter d", "diagnosis", "run the diagnosis on the session shown"},
     {"Up Down", "diagnosis", "select a candidate effect (its curve is overlaid)"},
     {"a", "diagnosis", "adopt the new model (asks first)"},
+    {"p", "diagnosis", "write the diagnosed session's HTML report to session-N.html"},
 };
 #define NKEYS (sizeof keys / sizeof keys[0])
 
@@ -105,6 +107,7 @@ static const char *const console_words[] = {
     "open ID               open stored session ID's curves (review)",
     "diagnose [ID]         diagnose session ID (default: the opened or the live one)",
     "compare A B           overlay sessions A and B (review)",
+    "report [ID]           write session ID's HTML report (default: the one in view)",
     "help                  this page",
     "quit                  leave (asks first while a sweep runs)",
 };
@@ -419,6 +422,8 @@ static int console_word(console *c, const char *line)
         c->page = PAGE_DIAG;
     else if (!strcmp(w, "diagnose"))
         console_diag_start(c, atoll(arg));
+    else if (!strcmp(w, "report"))
+        console_report(c, atoll(arg));
     else if (!strcmp(w, "help"))
         c->help.on = 1;
     else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
@@ -677,6 +682,7 @@ static void key_review(console *c, int k)
     case 'r': c->review.stale = 1; break;
     case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
     case 'd': if (v->n) console_diag_start(c, v->s[v->sel].id); break;
+    case 'p': console_report(c, 0); break;
     default: return;
     }
     c->dirty = 1;
@@ -690,6 +696,7 @@ static void key_diag(console *c, int k)
     case TUI_KEY_DOWN: if (d->sel + 1 < d->ncand) d->sel++; break;
     case TUI_KEY_ENTER:
     case 'd': console_diag_start(c, d->session_id); break;
+    case 'p': console_report(c, d->session_id); break;
     case 'a':
         if (c->diag.have_rep && !d->adopted)
             c->diag.confirm_adopt = 1;

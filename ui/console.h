@@ -186,4 +186,8 @@ void console_diag_finish(console *c);
 void console_diag_adopt(console *c);
 void console_diag_stored(console *c, const shell_write *w);
 
+/* console_report.c: write the HTML report of session (0: the session in
+ * view) to session-N.html and say where (`:report`, the `p` key). */
+void console_report(console *c, long long session);
+
 #endif
