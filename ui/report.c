@@ -339,6 +339,29 @@ typedef struct curve {
     double complex h[NCURVE];
 } curve;
 
+/* Phase charts: the model curve unwrapped along frequency, each measured
+ * point (with its bar) moved by whole turns onto the curve's branch at the
+ * nearest curve frequency, so a phase through +-180 deg draws as one line.
+ * The tables keep the principal values. */
+static void unwrap_phase(double *cy, const double *cf, int nc, run_arrays *a)
+{
+    for (int k = 1; k < nc; k++)
+        if (isfinite(cy[k]) && isfinite(cy[k - 1]))
+            cy[k] -= 360 * round((cy[k] - cy[k - 1]) / 360);
+    for (size_t i = 0; i < a->n && nc > 0; i++) {
+        int best = 0;
+        for (int k = 1; k < nc; k++)
+            if (fabs(log(cf[k] / a->f[i])) < fabs(log(cf[best] / a->f[i])))
+                best = k;
+        if (!isfinite(cy[best]))
+            continue;
+        double turn = 360 * round((cy[best] - a->y[i]) / 360);
+        a->y[i] += turn;
+        a->lo[i] += turn;
+        a->hi[i] += turn;
+    }
+}
+
 static void run_panel(const results_table *t, const results_run *run, enum panel p, const curve *cv,
                       svg_out *o)
 {
@@ -347,6 +370,8 @@ static void run_panel(const results_table *t, const results_run *run, enum panel
     fill_points(t, run, p, &a);
     for (int k = 0; k < cv->n; k++)
         cy[k] = complex_panel(cv->h[k], p);
+    if (p == P_PHASE)
+        unwrap_phase(cy, cv->f, cv->n, &a);
     char title[96], ylab[96];
     panel_labels(run->test, p, title, ylab, sizeof title, run->run_no);
     chart c;
