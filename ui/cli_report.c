@@ -3,6 +3,9 @@
  *
  *     mountlab report SESSION [-o FILE]
  *
+ * (The synopsis and options shown to users are the command table's row,
+ * ui/cli_help.c.)
+ *
  * Writes ui/report's page (docs/report.md) to FILE (default
  * session-N.html in the current folder; "-" for stdout) through a
  * temporary file renamed into place, and says where on stderr.
@@ -20,7 +23,6 @@
 #include "ui/report.h"
 
 #define CMD "report"
-#define USAGE "usage: report SESSION [-o FILE]"
 
 int cli_report(cli_ctx *c, int argc, char **argv)
 {
@@ -31,12 +33,12 @@ int cli_report(cli_ctx *c, int argc, char **argv)
         else if (argv[i][0] != '-' && !sess)
             sess = argv[i];
         else
-            return cli_usage(CMD, "unexpected argument '%s' (" USAGE ")", argv[i]);
+            return cli_usage(CMD, "unexpected argument '%s'", argv[i]); /* the synopsis follows, from the table */
     }
     char *end = NULL;
     long long sid = sess ? strtoll(sess, &end, 10) : 0;
     if (!sess || !*sess || *end || sid < 1)
-        return cli_usage(CMD, "SESSION must be a session number (see `mountlab sessions`; " USAGE ")");
+        return cli_usage(CMD, "SESSION must be a session number (see `mountlab sessions`)");
     char deflt[64];
     if (!out) {
         snprintf(deflt, sizeof deflt, "session-%lld.html", sid);
