@@ -9,6 +9,7 @@
 #   make layers   check the layering walls (also part of make test)
 #   make install  install the binary and mountlab(1) (PREFIX=/usr/local, DESTDIR)
 #   make uninstall
+#   make firmware the STM32F405 firmware, real and emulated boards (firmware/firmware.mk)
 #
 # Each target installs only the Debian packages it needs (scripts/deps.sh):
 # building needs the build set, `test` the test set, `clean`, `layers` and
@@ -116,7 +117,7 @@ deps-test:
 
 # ./mountlab is the default build's; other builds (asan) test their own binary.
 test: deps-test layers
-	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(BENCH_BIN) $(TEST_BIN)
+	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(BENCH_BIN) $(TEST_BIN) firmware
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 
 # -Wno-restrict: at -O1 with the sanitizers, gcc 12 inlines snprintf into
@@ -140,3 +141,10 @@ layers:
 
 clean:
 	rm -rf build build-asan build-fuzz mountlab
+
+# --- firmware (issue 18) -------------------------------------------------------
+include firmware/firmware.mk
+# the firmware's host-side unit tests build its pure parts with the host compiler
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: FW_HOST_SRC = firmware/fw.c firmware/plant.c
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: firmware/fw.c firmware/plant.c firmware/fw.h firmware/plant.h
+$(BUILD)/tests/test_fw $(BUILD)/tests/test_plant: HELPER_OBJ += $(FW_HOST_SRC)

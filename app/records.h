@@ -35,12 +35,12 @@ ml_status records_store_diagnosis(store *st, int64_t session, const diag_report 
                                   int64_t parent, int64_t *new_id, ml_err *e);
 
 /* An identified model p of session as a new version (parent: the one in
- * force, no effects), and the report that names it: report(id, arg) makes
- * its JSON (malloc'd; NULL = out of memory), stored as the "identify"
+ * force, no effects), and the report that names it: report(id, arg, e)
+ * makes its JSON (malloc'd; NULL with e set on failure), stored as the "identify"
  * report and handed back in *json (the caller frees it).  *model_id = the
  * new version.  Not adopted: identify proposes, the operator adopts. */
 ml_status records_store_identification(store *st, int64_t session, int64_t parent, const mount_params *p,
-                                       char *(*report)(long long model_id, void *arg), void *arg,
+                                       char *(*report)(long long model_id, void *arg, ml_err *e), void *arg,
                                        int64_t *model_id, char **json, ml_err *e);
 
 #endif

@@ -110,10 +110,12 @@ static void test_diagnosis_adopted(void **state)
     store_close(st);
 }
 
-static char *make_report(long long model, void *arg)
+static char *make_report(long long model, void *arg, ml_err *e)
 {
-    if (arg)
-        return NULL; /* out of memory, as far as the caller knows */
+    if (arg) {
+        ml_err_set(e, ML_ENOMEM, "no memory for the report");
+        return NULL;
+    }
     char *s = malloc(64);
     if (s)
         snprintf(s, 64, "{\"model\": %lld}", model);
