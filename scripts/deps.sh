@@ -13,7 +13,7 @@ build="gcc make pkg-config libc6-dev libgsl-dev libserialport-dev libsqlite3-dev
 # firmware/: the ARM toolchain, its C library and the emulator (issue 18)
 firmware="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 # chromium: e2e_report opens the HTML report in a real browser (issue 16)
-test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev groff-base man-db python3 git procps $firmware chromium"
+test="$build libcmocka-dev tmux sqlite3 clang libclang-rt-14-dev clang-format groff-base man-db python3 git procps $firmware chromium"
 bench="$build python3 python3-numpy python3-scipy tmux"
 fuzz="$build clang libclang-rt-14-dev"
 
