@@ -40,7 +40,8 @@ static store *store_with_session(const char *name, int64_t *sid)
     ml_err e = {0};
     store *st;
     assert_int_equal(store_open(&st, test_tmpdir_path(name), 0, &e), ML_OK);
-    dataset *d = ds_new();
+    dataset *d = NULL;
+    assert_int_equal(ds_new(&d, &e), ML_OK); /* the constructor shape of docs/conventions.md */
     assert_non_null(d);
     ds_run *r = ds_add_run(d, 1, TEST_STIFFNESS);
     assert_non_null(r);
