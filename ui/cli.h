@@ -35,6 +35,12 @@ int cli_ports(cli_ctx *c, int argc, char **argv);
 int cli_bench(cli_ctx *c, int argc, char **argv);
 /* Extension: synthetic sweeps from the model with noise, written as raw CSV. */
 int cli_simulate(cli_ctx *c, int argc, char **argv);
+/* Extension (issue 16): the HTML test report of a stored session. */
+int cli_report(cli_ctx *c, int argc, char **argv);
+/* `export SESSION --results FILE [--json]` and `--uff FILE` (ui/cli_export.c),
+ * called by cli_export once the command line is parsed. */
+typedef enum cli_export_kind { CLI_EXPORT_RESULTS, CLI_EXPORT_JSON, CLI_EXPORT_UFF } cli_export_kind;
+int cli_export_results(cli_ctx *c, long long session, const char *file, cli_export_kind kind);
 /* The ncurses console (no command); argv holds console options (--ascii). */
 int console_main(cli_ctx *c, int argc, char **argv);
 
@@ -67,6 +73,13 @@ const char *cli_version(void);
  * ~/.local/share/mountlab/sessions.db; creates the folder.  NULL + *e on
  * failure. */
 const char *cli_db_path(cli_ctx *c, ml_err *e);
+
+/* Open the store read-only for a command that reads one session (report,
+ * export --results/--uff): a store that does not exist yet holds no session,
+ * so that is ML_ENOTFOUND ("no session N", exit 2), not an I/O failure.
+ * *st is a db/store.h store (declared opaque here). */
+struct store;
+ml_status cli_open_session_store(cli_ctx *c, long long session, struct store **st, ml_err *e);
 
 /* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
 int cli_fail(const ml_err *e);

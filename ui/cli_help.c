@@ -32,9 +32,15 @@ static const cli_command commands[] = {
      "--json\tprint {\"session\", \"runs\", \"steps\", \"samples\"}\n"
      "--operator NAME\tthe session's operator (default: the file's metadata, else $USER)\n"
      "--note TEXT\tthe session's note (default: the file's \"notes\" metadata)\n"},
-    {"export", cli_export, "export SESSION --csv FILE",
-     "write a stored session back as raw CSV (FILE - is stdout; .gz compresses)",
-     "--csv FILE\twhere to write the raw CSV\n"},
+    {"export", cli_export, "export SESSION (--csv FILE | --results FILE [--json] | --uff FILE)",
+     "write a stored session as raw CSV, its per-step results, or UFF dataset 58 (docs/report.md)",
+     "--csv FILE\tthe raw samples as raw CSV (FILE - is stdout; .gz compresses)\n"
+     "--results FILE\tone row per step: set-points, measured value and error, model, residual, THD (CSV)\n"
+     "--json\twith --results: JSON instead of CSV (also when FILE ends in .json)\n"
+     "--uff FILE\tone Universal File Format dataset 58 per run: the measured FRF over frequency\n"},
+    {"report", cli_report, "report SESSION [-o FILE]",
+     "the session's test report as one self-contained HTML file with inline SVG charts (docs/report.md)",
+     "-o FILE\twhere to write (default session-N.html; - is stdout)\n"},
     {"sessions", cli_sessions,
      "sessions [--json] [--operator NAME] [--test TEST] [--search TEXT] [--since DATE] [--until DATE]",
      "list stored sessions, oldest first",
