@@ -28,7 +28,9 @@
 #include "core/synth.h"
 #include "core/mount.h"
 #include "core/ss.h"
+#include "bench/fw_figures.h"
 #include "bench/hooks.h"
+#include "bench/report_ms.h"
 #include "drivers/link.h"
 #include "drivers/proto.h"
 #include "drivers/rig.h"
@@ -554,6 +556,12 @@ const bench_desc bench_table[] = {
     {{{"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss"}}, 1, bench_link},
     {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
+    {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
+    {{{"fw_cycles_per_sample", "cycles", 0, "firmware's sampling interrupt without the plant (QEMU icount x CPI 1.5)"},
+      {"fw_samples_per_s", "samples/s", 1, "emulated firmware over its pty, zero loss"}},
+     2, bench_fw_speed},
+    {{{"fw_flash_kib", "KiB", 0, "real board's firmware image: flash"}, {"fw_ram_kib", "KiB", 0, "static RAM"}},
+     2, bench_fw_size},
     {{{"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread"},
       {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording"}},
      2, bench_store},
