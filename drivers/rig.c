@@ -15,9 +15,11 @@
 #include <poll.h>
 #include <pthread.h>
 #include <stdatomic.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "core/rng.h"
 #include "core/sim.h"
@@ -76,6 +78,7 @@ rig_opts rig_opts_default(void)
     o.seed = 1;
     o.rate_hz = RIG_RATE_DEFAULT;
     o.noise = 1;
+    o.trace_fd = -1;
     return o;
 }
 
@@ -280,6 +283,33 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
     return PROTO_ST_OK;
 }
 
+/* One line of the trace: the command as the rig decoded it (%.9g: a float
+ * off the wire prints exactly) and how it answered. */
+static void trace_command(const rig *r, const proto_cmd *c, proto_status st)
+{
+    if (r->o.trace_fd < 0)
+        return;
+    const proto_msg_desc *md = proto_msg_find(c->id);
+    char line[160];
+    int n;
+    switch (c->id) {
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+        n = snprintf(line, sizeof line, "%s %.9g %s\n", md ? md->name : "?", c->u.value, proto_status_str(st));
+        break;
+    case PROTO_SET_TEST:
+        n = snprintf(line, sizeof line, "%s %s %s\n", md ? md->name : "?", mount_test_name((mount_test)c->u.test),
+                     proto_status_str(st));
+        break;
+    case PROTO_STREAM:
+        n = snprintf(line, sizeof line, "%s %d %s\n", md ? md->name : "?", c->u.on ? 1 : 0, proto_status_str(st));
+        break;
+    default:
+        n = snprintf(line, sizeof line, "%s - %s\n", md ? md->name : "?", proto_status_str(st));
+    }
+    if (n > 0 && write(r->o.trace_fd, line, (size_t)n < sizeof line ? (size_t)n : sizeof line - 1) < 0)
+        return; /* a trace that cannot be written must not stop the rig */
+}
+
 static void handle_command(rig *r, const proto_cmd *c)
 {
     proto_frame f = {.id = PROTO_ACK};
@@ -291,6 +321,7 @@ static void handle_command(rig *r, const proto_cmd *c)
     double detail;
     r->st.commands++;
     proto_status st = apply(r, c, &detail);
+    trace_command(r, c, st);
     f.u.ack = (proto_ack){c->tag, c->id, (uint8_t)st, (uint32_t)r->index, detail};
     r->have_last = 1;
     r->last_tag = c->tag;

@@ -68,6 +68,11 @@ typedef struct rig_opts {
     uint64_t seed;        /* noise seed */
     double rate_hz;       /* sample rate, Hz (1000..50000) */
     int noise;            /* 1 (default): sensor noise on; 0: quantisation only */
+    int trace_fd;         /* >= 0: one line per command received (not per resend),
+                             "CMD VALUE STATUS" e.g. "SET_BIAS 1.5 ok", "SET_TEST
+                             actuator ok", written as it is handled: what the rig
+                             was told, for tests and audits.  -1 (default): none.
+                             The caller owns the descriptor. */
 } rig_opts;
 
 rig_opts rig_opts_default(void);

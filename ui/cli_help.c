@@ -70,12 +70,13 @@ static const cli_command commands[] = {
      "--params FILE\tmodel parameters from a file instead of the nominal ones\n"
      "--json\tan array of {\"freq_hz\", \"re\", \"im\", \"mag\", \"phase_deg\"}\n"
      "--csv\tthe same as CSV columns\n"},
-    {"rig", cli_rig, "rig [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE]",
+    {"rig", cli_rig, "rig [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE] [--trace FILE]",
      "serve the virtual rig on a new pseudo-terminal until killed; prints \"port PATH\" first",
      "--effect NAME:P=V\thide a catalogue effect in the rig (repeatable)\n"
      "--seed N\tfix the rig's noise\n"
      "--rate HZ\tthe rig's sample rate (default 10000)\n"
-     "--params FILE\tthe rig's true parameters instead of the nominal ones\n"},
+     "--params FILE\tthe rig's true parameters instead of the nominal ones\n"
+     "--trace FILE\tone line per command received: \"SET_BIAS 1.5 ok\" (what the rig was told)\n"},
     {"ports", cli_ports, "ports", "list the serial ports present, with their USB descriptions", ""},
     {"simulate", cli_simulate,
      "simulate --csv FILE [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full]",

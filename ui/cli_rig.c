@@ -3,12 +3,14 @@
  * on a new pseudo-terminal), `ports` (list serial ports) and `probe`
  * (handshake, stream for N seconds, report the descriptor and link health).
  */
+#include <fcntl.h>
 #include <math.h>
 #include <poll.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "core/effects.h"
 #include "core/params.h"
@@ -75,6 +77,11 @@ int cli_rig(cli_ctx *c, int argc, char **argv)
                 return 2;
             o.rate_hz = x;
             i++;
+        } else if (strcmp(a, "--trace") == 0 && v) {
+            o.trace_fd = open(v, O_WRONLY | O_CREAT | O_TRUNC | O_APPEND, 0644);
+            if (o.trace_fd < 0)
+                return cli_usage("rig", "--trace: cannot open %s for writing", v);
+            i++;
         } else if (strcmp(a, "--params") == 0 && v) {
             char *text = slurp(v, &e);
             if (!text || params_parse(&o.params, text, v, &e) != ML_OK) {
@@ -84,12 +91,15 @@ int cli_rig(cli_ctx *c, int argc, char **argv)
             free(text);
             i++;
         } else {
-            return cli_usage("rig", "unknown or incomplete option '%s' (--effect NAME:P=V, --seed N, --rate HZ, --params FILE)", a);
+            return cli_usage("rig", "unknown or incomplete option '%s' (--effect NAME:P=V, --seed N, --rate HZ, --params FILE, --trace FILE)", a);
         }
     }
     rig *r;
-    if (rig_new(&r, &o, &e) != ML_OK)
+    if (rig_new(&r, &o, &e) != ML_OK) {
+        if (o.trace_fd >= 0)
+            close(o.trace_fd);
         return cli_fail(&e);
+    }
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_signal;
@@ -99,6 +109,8 @@ int cli_rig(cli_ctx *c, int argc, char **argv)
     fflush(stdout);
     ml_status st = rig_run(r, &rig_stop, &e);
     rig_free(r);
+    if (o.trace_fd >= 0)
+        close(o.trace_fd);
     return st == ML_OK ? 0 : cli_fail(&e);
 }
 
