@@ -56,6 +56,7 @@
 typedef struct pend {
     uint16_t tag;
     uint32_t seq;
+    sweep_cmd cmd;             /* what it asks: in force once acknowledged */
 } pend;
 
 struct shell {
@@ -84,6 +85,13 @@ struct shell {
     ml_status prog_status;
     char prog_msg[ML_ERR_MSG];
     mount_test run_test;
+    sweep_setpoints inforce;   /* acknowledged by the rig */
+    int inforce_known;
+    int runs_total;            /* runs of the program started last */
+    int *op_nfreq;             /* steps per run of each of its ops */
+    size_t nops;
+    int limit_tripped;
+    char limit_text[SWEEP_TEXT_LEN];
 
     sweep_sample *ring;
     size_t rcap, rhead, rn;
@@ -248,7 +256,7 @@ static void send_cmd(shell *sh, const sweep_action *a)
             sweep_fail(sh->sw, e.code == ML_EINTERLOCK || e.code == ML_ERANGE ? ML_EPROTO : e.code, e.msg, now);
         return;
     }
-    sh->pend[sh->npend++] = (pend){tag, a->seq};
+    sh->pend[sh->npend++] = (pend){tag, a->seq, a->cmd};
 }
 
 /* ---- steps ------------------------------------------------------------ */
@@ -385,6 +393,10 @@ static void handle(shell *sh, const sweep_action *a)
     case SWEEP_ACT_RUN_END:
         break;
     case SWEEP_ACT_EVENT:
+        if (a->event == SWEEP_EV_LIMIT) { /* the screen's alarm banner reads it */
+            sh->limit_tripped = 1;
+            snprintf(sh->limit_text, sizeof sh->limit_text, "%s", a->text);
+        }
         record_event(sh, a->event == SWEEP_EV_LIMIT ? STORE_EV_LIMIT : STORE_EV_INFO, a->level, a->line, NAN,
                      a->text);
         break;
@@ -501,6 +513,7 @@ void shell_free(shell *sh)
     free(sh->ring);
     recorder_free(sh->rec);
     free(sh->res);
+    free(sh->op_nfreq);
     free(sh);
 }
 
@@ -534,19 +547,41 @@ static void take_samples(shell *sh)
     }
 }
 
+/* The rig acknowledged c: it is in force. */
+static void acknowledged(shell *sh, const sweep_cmd *c)
+{
+    sweep_setpoints *p = &sh->inforce;
+    switch (c->kind) {
+    case SWEEP_CMD_TEST: p->test = (mount_test)(int)c->value; break;
+    case SWEEP_CMD_BIAS: p->bias_a = c->value; break;
+    case SWEEP_CMD_OSC: p->osc_a = c->value; break;
+    case SWEEP_CMD_AMP: p->amp_mm = c->value; break;
+    case SWEEP_CMD_FREQ: p->freq_hz = c->value; break;
+    case SWEEP_CMD_CONTROLLER: snprintf(p->controller, sizeof p->controller, "%s", c->text); break;
+    case SWEEP_CMD_SAFE: p->bias_a = p->osc_a = p->amp_mm = p->freq_hz = 0; break;
+    default: return;
+    }
+    sh->inforce_known = 1;
+    sh->flags |= SHELL_STATE;
+}
+
 static void take_acks(shell *sh)
 {
     link_ack a;
     while (link_next_ack(sh->ln, &a)) {
         uint32_t seq = 0;
+        sweep_cmd cmd = {0};
         for (int i = 0; i < sh->npend; i++)
             if (sh->pend[i].tag == a.tag) {
                 seq = sh->pend[i].seq;
+                cmd = sh->pend[i].cmd;
                 sh->pend[i] = sh->pend[--sh->npend];
                 break;
             }
         if (!seq)
             continue;
+        if (a.status == ML_OK)
+            acknowledged(sh, &cmd);
         if (a.status != ML_OK) {
             char what[64], msg[SWEEP_TEXT_LEN];
             proto_cmd pc = {.id = a.cmd};
@@ -660,6 +695,7 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
             char msg[SWEEP_TEXT_LEN];
             snprintf(msg, sizeof msg, "link lost: %s", le.msg[0] ? le.msg : "the rig went silent");
             sh->link_down = 1;
+            sh->inforce_known = 0;
             remember_error(sh, &le);
             record_event(sh, STORE_EV_LINK, SWEEP_ALARM, 0, NAN, msg);
             sweep_fail(sh->sw, ML_ELINK, msg, host_s(sh));
@@ -667,6 +703,8 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
         } else if (now == LINK_UP) {
             sweep_rig_reset(sh->sw);
             sh->link_down = 0;
+            sh->inforce_known = 0; /* its HELLO put the rig at rest; the next acks say more */
+            memset(&sh->inforce, 0, sizeof sh->inforce);
             record_event(sh, STORE_EV_LINK, SWEEP_INFO, 0, NAN, "link up");
         }
     }
@@ -701,8 +739,31 @@ static ml_status start_program(shell *sh, const sweep_program *p, ml_err *e)
         return ml_err_set(e, ML_ELINK, "the link to the rig is down");
     if (ensure_session(sh, e) != ML_OK)
         return e->code;
-    if (sweep_start(sh->sw, p, host_s(sh), e) != ML_OK)
+    int *nf = p->nops ? calloc(p->nops, sizeof *nf) : NULL;
+    if (p->nops && !nf)
+        return ml_err_set(e, ML_ENOMEM, "out of memory for the program's progress");
+    int runs = 0;
+    for (size_t i = 0; i < p->nops; i++) {
+        const sweep_op *op = &p->ops[i];
+        if (op->kind == SWEEP_OP_SWEEP) {
+            const sweep_plan *pl = &op->plan;
+            nf[i] = pl->nfreq;
+            runs += (pl->nbias ? pl->nbias : 1) * (pl->nosc ? pl->nosc : 1) * (pl->namp ? pl->namp : 1);
+        } else if (op->kind == SWEEP_OP_STREAM) {
+            nf[i] = 1;
+            runs++;
+        }
+    }
+    if (sweep_start(sh->sw, p, host_s(sh), e) != ML_OK) {
+        free(nf);
         return e->code;
+    }
+    free(sh->op_nfreq);
+    sh->op_nfreq = nf;
+    sh->nops = p->nops;
+    sh->runs_total = runs;
+    sh->limit_tripped = 0;
+    sh->limit_text[0] = 0;
     sh->busy = 1;
     sh->prog_status = ML_OK;
     sh->prog_msg[0] = 0;
@@ -810,6 +871,37 @@ void shell_get_status(const shell *sh, shell_status *out)
 }
 
 void shell_get_progress(const shell *sh, sweep_progress *out) { sweep_get_progress(sh->sw, out); }
+
+void shell_get_in_force(const shell *sh, shell_in_force *out)
+{
+    memset(out, 0, sizeof *out);
+    sweep_progress pg;
+    sweep_get_progress(sh->sw, &pg);
+    out->known = sh->inforce_known && !sh->link_down;
+    out->sp = sh->inforce;
+    out->pending = sh->npend;
+    out->state = pg.state;
+    out->busy = sh->busy;
+    out->held = pg.state == SWEEP_HELD;
+    out->steps_done = pg.steps_done;
+    out->steps_total = pg.steps_total;
+    out->remaining_s = pg.remaining_s;
+    if (sh->busy) {
+        out->run_no = pg.run_no;
+        out->runs_total = sh->runs_total;
+        int n = pg.op < sh->nops && sh->op_nfreq ? sh->op_nfreq[pg.op] : 0;
+        if (pg.run_no > 0 && n > 0) {
+            out->steps_in_run = n;
+            out->step_no = pg.step_no < n ? pg.step_no + 1 : n;
+            out->step_freq_hz = pg.step_freq_hz;
+        }
+    }
+    out->nlimits = pg.now.nlimits;
+    memcpy(out->limits, pg.now.limits, sizeof out->limits);
+    out->il = sh->il;
+    out->limit_tripped = sh->limit_tripped;
+    snprintf(out->limit_text, sizeof out->limit_text, "%s", sh->limit_text);
+}
 
 size_t shell_scope(const shell *sh, sweep_sample *out, size_t max)
 {

@@ -167,6 +167,32 @@ typedef struct shell_status {
 void shell_get_status(const shell *sh, shell_status *out);
 void shell_get_progress(const shell *sh, sweep_progress *out);
 
+/* What is in force on the rig: the one source the console's Controls
+ * panel, scope legend and status line all read.  The set-points are the
+ * rig's, from its acknowledgements (a command counts once the rig ACKed
+ * it, not when it was sent); the program's position (run r of m, step k of
+ * n, time left) and the active limits are the engine's.  After a link loss
+ * the set-points are unknown (known = 0) until the rig acknowledges again.
+ * Units: A, mm, Hz, s; limits in their channel's unit (N, mm, A). */
+typedef struct shell_in_force {
+    int known;                 /* 1: sp was acknowledged since the link came up */
+    sweep_setpoints sp;        /* acknowledged test, bias, osc, amp, freq (0: no excitation) */
+    int pending;               /* commands sent and not yet acknowledged */
+    sweep_state state;         /* the engine's state */
+    int busy, held;            /* a program runs / it is held */
+    int run_no, runs_total;    /* run r of m of the program (0: none) */
+    int step_no, steps_in_run; /* step k of n of the run, k from 1 (0: none) */
+    int steps_done, steps_total;
+    double step_freq_hz;       /* the step being taken, Hz (0: none) */
+    double remaining_s;        /* expected seconds left */
+    int nlimits;               /* the abort limits in force (set limit, the defaults) */
+    sweep_limit limits[SWEEP_MAX_LIMITS];
+    sweep_interlock il;        /* the hard interlocks: coil rating, gap current, travel */
+    int limit_tripped;         /* 1: the last program stopped on a limit */
+    char limit_text[SWEEP_TEXT_LEN]; /* its event text, "" = none */
+} shell_in_force;
+void shell_get_in_force(const shell *sh, shell_in_force *out);
+
 /* Copy the newest n (at most max) samples of the scope ring into out,
  * oldest first; returns n. */
 size_t shell_scope(const shell *sh, sweep_sample *out, size_t max);
