@@ -5,6 +5,7 @@
  * markers, the frame layout and the ASCII fallback.  Everything is checked
  * against hand-computed cells: the plot is a grid in memory, no terminal.
  */
+#include <complex.h>
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -432,6 +433,36 @@ static void test_scope_trigger(void **st)
     assert_int_equal(view_scope_trigger(t, y, 1, f, win), 0);
 }
 
+/* Issue 15: the 80 Hz point plotted at +180 deg while the model curve ran
+ * on to -200: points and curves unwrapped differently.  plot_phase_deg is
+ * the one rule: the branch of arg(h) nearest the reference. */
+static void test_phase_unwrap(void **state)
+{
+    (void)state;
+    const double D = M_PI / 180;
+    /* principal value with reference 0 */
+    assert_true(fabs(plot_phase_deg(cexp(I * 170 * D), 0) - 170) < 1e-9);
+    assert_true(fabs(plot_phase_deg(cexp(-I * 170 * D), 0) + 170) < 1e-9);
+    /* a curve passing -180: each sample on the branch of the previous one */
+    double prev = 0, last = 0;
+    for (int k = 0; k <= 40; k++) {
+        double want = -5.0 * k; /* 0 .. -200 deg */
+        last = plot_phase_deg(cexp(I * want * D), prev);
+        assert_true(fabs(last - want) < 1e-9);
+        prev = last;
+    }
+    assert_true(fabs(last + 200) < 1e-9);
+    /* a measured point at +179.29 deg (principal) beside the curve at -180.66:
+     * on the curve's branch it is -180.71, not 360 deg away */
+    double pt = plot_phase_deg(cexp(I * 179.29 * D), -180.66);
+    assert_true(fabs(pt + 180.71) < 1e-9);
+    /* and near +179.34 it stays +179.29 */
+    assert_true(fabs(plot_phase_deg(cexp(I * 179.29 * D), 179.34) - 179.29) < 1e-9);
+    /* non-finite in, NAN out; a non-finite reference gives the principal value */
+    assert_true(isnan(plot_phase_deg(NAN + 0 * I, 0)));
+    assert_true(fabs(plot_phase_deg(cexp(I * 30 * D), NAN) - 30) < 1e-9);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -442,7 +473,7 @@ int main(void)
         cmocka_unit_test(test_ascii_dots),     cmocka_unit_test(test_lines),
         cmocka_unit_test(test_clipping),       cmocka_unit_test(test_errbar_marker_log),
         cmocka_unit_test(test_frame_layout),   cmocka_unit_test(test_tiny),
-        cmocka_unit_test(test_scope_trigger),
+        cmocka_unit_test(test_scope_trigger),  cmocka_unit_test(test_phase_unwrap),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

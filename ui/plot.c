@@ -8,6 +8,7 @@
  */
 #include "ui/plot.h"
 
+#include <complex.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -538,4 +539,14 @@ size_t plot_row_utf8(const plot *p, int row, char *buf, size_t cap)
     }
     buf[n] = 0;
     return n;
+}
+
+double plot_phase_deg(double complex h, double ref_deg)
+{
+    double ph = carg(h) * (180.0 / M_PI);
+    if (!isfinite(ph) || !isfinite(creal(h)) || !isfinite(cimag(h)))
+        return NAN;
+    if (!isfinite(ref_deg))
+        return ph;
+    return ph + 360.0 * round((ref_deg - ph) / 360.0);
 }

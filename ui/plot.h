@@ -49,6 +49,7 @@
 #ifndef ML_PLOT_H
 #define ML_PLOT_H
 
+#include <complex.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -180,6 +181,15 @@ void plot_vline(plot *p, double x, int role);
 /* ASCII text at cell (col, row), clipped to the plot; returns the number of
  * cells written. */
 int plot_text(plot *p, int col, int row, const char *s, int role);
+
+/* --- phase ------------------------------------------------------------- */
+
+/* The phase of h in degrees on the branch nearest ref_deg (within +-180 of
+ * it): the one unwrapping rule of every chart.  A curve passes its previous
+ * point's phase as ref (the first: 0, the principal value); a measured
+ * point passes the curve's phase at its frequency, so a point and the curve
+ * through it are never drawn 360 degrees apart.  NAN for a non-finite h. */
+double plot_phase_deg(double complex h, double ref_deg);
 
 /* --- reading back -------------------------------------------------------- */
 
