@@ -641,9 +641,10 @@ static void take_replies(shell *sh)
             continue;
         }
         shell_write *w = &sh->write;
-        w->kind = r.kind == INGEST_REPLY_NOTE     ? SHELL_WRITE_NOTE
-                  : r.kind == INGEST_REPLY_REPORT ? SHELL_WRITE_REPORT
-                                                  : SHELL_WRITE_MODEL;
+        w->kind = r.kind == INGEST_REPLY_NOTE       ? SHELL_WRITE_NOTE
+                  : r.kind == INGEST_REPLY_REPORT   ? SHELL_WRITE_REPORT
+                  : r.kind == INGEST_REPLY_OPERATOR ? SHELL_WRITE_OPERATOR
+                                                    : SHELL_WRITE_MODEL;
         w->status = r.status;
         w->session = r.session;
         w->id = r.id;
@@ -975,6 +976,22 @@ ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err 
     }
     uint64_t token = 0;
     ml_status st = ingest_add_note(sh->g, session, text, &token, e);
+    return asked(sh, st, token);
+}
+
+ml_status shell_set_operator(shell *sh, long long session, const char *name, ml_err *e)
+{
+    if (need_writer(sh, "operator", e) != ML_OK)
+        return e ? e->code : ML_EINVAL;
+    if (!name || !*name)
+        return ml_err_set(e, ML_EINVAL, "operator: the name is empty");
+    if (session <= 0) {
+        if (!sh->session)
+            return ml_err_set(e, ML_EINVAL, "operator: no session is being recorded");
+        session = sh->session;
+    }
+    uint64_t token = 0;
+    ml_status st = ingest_set_operator(sh->g, session, name, &token, e);
     return asked(sh, st, token);
 }
 

@@ -128,6 +128,9 @@ int shell_busy(const shell *sh);
 /* A note on session (<= 0: the one being recorded, whose notes are also
  * events of shell_event_at at once). */
 ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err *e);
+/* The operator of session (<= 0: the one being recorded): who ran it, as
+ * the review list shows it (`:operator NAME` in the console). */
+ml_status shell_set_operator(shell *sh, long long session, const char *name, ml_err *e);
 /* A report (kind "diagnose", json as diagnose_json writes it) on session. */
 ml_status shell_add_report(shell *sh, long long session, const char *kind, const char *json, ml_err *e);
 /* Adopt what the diagnosis r of session found: the shell asks core/diagnose
@@ -137,7 +140,9 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
  * DIAG_NONE (nothing to adopt) or an adoption is still being stored. */
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
 
-typedef enum shell_write_kind { SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL } shell_write_kind;
+typedef enum shell_write_kind {
+    SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL, SHELL_WRITE_OPERATOR
+} shell_write_kind;
 
 /* The last request the writer answered, and how many so far. */
 typedef struct shell_write {

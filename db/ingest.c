@@ -28,7 +28,7 @@ enum msg_kind {
     M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_ABORT_STEP, M_EVENT, M_END_SESSION, M_FLUSH,
     M_RIG,
     /* the requests: each in a transaction of its own, answered by a reply */
-    M_NOTE, M_REPORT, M_MODEL
+    M_NOTE, M_REPORT, M_MODEL, M_OPERATOR
 };
 
 typedef struct msg {
@@ -228,6 +228,10 @@ static ml_status handle_request(writer *w, msg *m)
         r.kind = INGEST_REPLY_NOTE;
         r.status = store_add_note(w->st, m->u.req.session, m->u.req.text, &e);
         break;
+    case M_OPERATOR:
+        r.kind = INGEST_REPLY_OPERATOR;
+        r.status = store_set_operator(w->st, m->u.req.session, m->u.req.text, &e);
+        break;
     case M_REPORT:
         r.kind = INGEST_REPLY_REPORT;
         r.status = store_add_report(w->st, m->u.req.session, m->u.req.kind, m->u.req.text, &e);
@@ -369,6 +373,7 @@ static ml_status handle(writer *w, msg *m)
     case M_NOTE:
     case M_REPORT:
     case M_MODEL:
+    case M_OPERATOR:
         s = handle_request(w, m);
         break;
     }
@@ -400,11 +405,12 @@ static void refuse(ingest *g, msg *m)
     if (m->kind == M_RIG) {
         free(m->u.rig.name);
         free(m->u.rig.json);
-    } else if (m->kind == M_NOTE || m->kind == M_REPORT || m->kind == M_MODEL) {
+    } else if (m->kind == M_NOTE || m->kind == M_REPORT || m->kind == M_MODEL || m->kind == M_OPERATOR) {
         free(m->u.req.text);
-        ingest_reply r = {.kind = m->kind == M_NOTE     ? INGEST_REPLY_NOTE
-                                  : m->kind == M_REPORT ? INGEST_REPLY_REPORT
-                                                        : INGEST_REPLY_MODEL,
+        ingest_reply r = {.kind = m->kind == M_NOTE       ? INGEST_REPLY_NOTE
+                                  : m->kind == M_REPORT   ? INGEST_REPLY_REPORT
+                                  : m->kind == M_OPERATOR ? INGEST_REPLY_OPERATOR
+                                                          : INGEST_REPLY_MODEL,
                           .token = m->u.req.token, .session = m->u.req.session};
         pthread_mutex_lock(&g->mu);
         r.status = g->st.last_code != ML_OK ? g->st.last_code : ML_EDB;
@@ -881,6 +887,17 @@ ml_status ingest_add_note(ingest *g, int64_t session, const char *text, uint64_t
     m.u.req.session = session;
     if (!(m.u.req.text = strdup(text)))
         return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for a note");
+    return post_request(g, &m, token, e);
+}
+
+ml_status ingest_set_operator(ingest *g, int64_t session, const char *name, uint64_t *token, ml_err *e)
+{
+    if (session <= 0 || !name || !*name)
+        return ml_err_set(e, ML_EINVAL, "ingest: an operator needs a session and a name");
+    msg m = {.kind = M_OPERATOR};
+    m.u.req.session = session;
+    if (!(m.u.req.text = strdup(name)))
+        return ml_err_set(e, ML_ENOMEM, "ingest: out of memory for an operator");
     return post_request(g, &m, token, e);
 }
 

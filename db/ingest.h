@@ -124,6 +124,8 @@ ml_status ingest_set_rig(ingest *g, const char *name, const char *descriptor_jso
  * *token (may be NULL), which its reply carries.  session is any stored
  * session (not only the one being recorded). */
 ml_status ingest_add_note(ingest *g, int64_t session, const char *text, uint64_t *token, ml_err *e);
+/* The session's operator (store_set_operator); answered as INGEST_REPLY_OPERATOR. */
+ml_status ingest_set_operator(ingest *g, int64_t session, const char *name, uint64_t *token, ml_err *e);
 ml_status ingest_add_report(ingest *g, int64_t session, const char *kind, const char *json,
                             uint64_t *token, ml_err *e);
 /* Store the model as a new version (parent: the version it extends, 0 =
@@ -136,7 +138,8 @@ typedef enum ingest_reply_kind {
     INGEST_REPLY_STEP,     /* a recorded step is committed: run_no, step_no, id */
     INGEST_REPLY_NOTE,     /* the answers to the requests, by token */
     INGEST_REPLY_REPORT,
-    INGEST_REPLY_MODEL     /* id: the model version adopted */
+    INGEST_REPLY_MODEL,    /* id: the model version adopted */
+    INGEST_REPLY_OPERATOR
 } ingest_reply_kind;
 
 typedef struct ingest_reply {

@@ -140,6 +140,9 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
 
 /* Append text to the session's notes (one line each) and log a note event. */
 ml_status store_add_note(store *st, int64_t session, const char *text, ml_err *e);
+/* Set the session's operator (<= 63 bytes kept) and log it as an event.
+ * ML_ENOTFOUND for no such session. */
+ml_status store_set_operator(store *st, int64_t session, const char *name, ml_err *e);
 
 /* ---- live recording (one step at a time; see db/ingest for the thread) ---- */
 

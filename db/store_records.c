@@ -97,6 +97,32 @@ ml_status store_list_sessions(store *st, const store_filter *f, store_session **
     return s;
 }
 
+ml_status store_set_operator(store *st, int64_t session, const char *name, ml_err *e)
+{
+    if (!name || !*name)
+        return ml_err_set(e, ML_EINVAL, "set operator: no name");
+    int began;
+    ml_status s = store_begin_auto(st, &began, e);
+    if (s != ML_OK)
+        return s;
+    sqlite3_stmt *q;
+    s = store_prep(st, "UPDATE sessions SET operator = substr(?2, 1, 63) WHERE id = ?1", &q, e);
+    if (s == ML_OK) {
+        sqlite3_bind_int64(q, 1, session);
+        store_bind_text(q, 2, name);
+        s = store_done(st, q, "set operator", e);
+        if (s == ML_OK && sqlite3_changes(st->db) == 0)
+            s = ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session);
+        sqlite3_finalize(q);
+    }
+    if (s == ML_OK) {
+        char text[96];
+        snprintf(text, sizeof text, "operator: %.63s", name);
+        s = store_add_event(st, session, STORE_EV_NOTE, NAN, text, e);
+    }
+    return store_end_auto(st, began, s, e);
+}
+
 ml_status store_add_note(store *st, int64_t session, const char *text, ml_err *e)
 {
     if (!text)
