@@ -465,6 +465,35 @@ static void test_models(void **state)
 
 /* Scenario: notes, events and reports attach to a session and drive the
  * list filters (operator, test, text, date range). */
+/* Issue 15: the operator can be set after the session began (the console's
+ * :operator); the list shows it and the event log records it. */
+static void test_set_operator(void **state)
+{
+    (void)state;
+    store *st;
+    ml_err e = {0};
+    assert_int_equal(store_open(&st, tmp_path("op.db"), 0, &e), ML_OK);
+    dataset *d = make_dataset(1, 1, 10, 0);
+    int64_t a;
+    assert_int_equal(store_import_dataset(st, d, NULL, NULL, &a, &e), ML_OK);
+    ds_free(d);
+    assert_int_equal(store_set_operator(st, a, "Ada Lovelace", &e), ML_OK);
+    assert_int_equal(store_set_operator(st, a + 7, "x", &e), ML_ENOTFOUND);
+    assert_int_equal(store_set_operator(st, a, "", &e), ML_EINVAL);
+    store_session *ls;
+    size_t n;
+    assert_int_equal(store_list_sessions(st, NULL, &ls, &n, &e), ML_OK);
+    assert_int_equal(n, 1);
+    assert_string_equal(ls[0].operator_, "Ada Lovelace");
+    free(ls);
+    store_event *ev;
+    assert_int_equal(store_list_events(st, a, &ev, &n, &e), ML_OK);
+    assert_int_equal(n, 1);
+    assert_string_equal(ev[0].text, "operator: Ada Lovelace");
+    free(ev);
+    store_close(st);
+}
+
 static void test_events_reports_filters(void **state)
 {
     (void)state;
@@ -547,6 +576,7 @@ int main(void)
         cmocka_unit_test(test_results),
         cmocka_unit_test(test_models),
         cmocka_unit_test(test_events_reports_filters),
+        cmocka_unit_test(test_set_operator),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
