@@ -104,14 +104,14 @@ check "console starts on the virtual rig (link up, live page)" \
 cmdline main "set amp 0.5"
 cmdline main "set freq 10"
 check "continuous excitation shows on the scope (braille traces at 10 Hz)" \
-    'wait_for main "Shaker amp *0.500 mm" 5 && wait_for main "10 Hz" 5 && cap main | LC_ALL=C grep -q "$braille"'
+    'wait_for main "Shaker *0.500 *0.500 *mm" 5 && wait_for main "10.00 Hz" 5 && cap main | LC_ALL=C grep -q "$braille"'
 
 cmdline main "set bias 1.2"
-check "the bias changes through the command line" 'wait_for main "Bias *1.200 A" 5'
+check "the bias changes through the command line" 'wait_for main "Bias *1.200 *1.200 *A" 5'
 
 cmdline main "set osc 1.5"
 check "an oscillation above the bias is refused and shown, not sent" \
-    'wait_for main "refused" 5 && cap main | grep -q "Osc amp *0.000 A"'
+    'wait_for main "refused" 5 && cap main | grep -q "Osc amp *0.000 *0.000 *A"'
 
 cmdline main "sweep stiffness 10 40 3 log"
 check "a short sweep runs and finishes" 'wait_for main "sweep done" 60'
@@ -119,7 +119,7 @@ check "the Bode view shows measured points beside the model curve" \
     '[ "$(cap main | grep -o "●" | wc -l)" -ge 4 ] && cap main | grep -q "run 1" && cap main | grep -q "model"'
 screen live_100x30 main
 
-keys main 2
+keys main Tab
 check "review lists the recorded session" 'wait_for main "Sessions (1)" 5 && cap main | grep -q "stiffness"'
 keys main Enter
 check "Enter opens its curves (points against the model in force)" \
@@ -128,11 +128,11 @@ screen review_100x30 main
 keys main n
 T send-keys -t main -l "e2e note"; T send-keys -t main Enter; sleep 0.5
 check "n adds a note to the selected session" 'wait_for main "e2e note" 5'
-keys main 3
+keys main Tab
 keys main Enter
 check "the diagnosis runs on the session without blocking, and reports" \
     'wait_for main "diagnosing session\|verdict\|diagnosis failed" 5 && wait_for main "verdict: \|diagnosis failed" 60'
-keys main 1
+keys main Tab
 
 keys main "?"
 check "? opens the help with every key" 'wait_for main "Keys (Esc" 5 && cap main | grep -q "quit (asks first"'

@@ -121,15 +121,15 @@ check "every printable key into every field: the rig received only the typed val
     '[ "$(sets_since $start | tr "\n" ";")" = "SET_OSC 0.3 ok;SET_SHAKER 0.25 ok;SET_FREQ 12.5 ok;" ]'
 check "... the plan fields hold the typed values, the page did not change, nothing runs" \
     'cap con | grep -q "from *7\.00" && cap con | grep -q "to *30\.00" && cap con | grep -q "Points *4" &&
-     cap con | grep -q "Controls" && ! cap con | grep -q "recording"'
+     cap con | grep -q "Controls" && cap con | grep -q "s start sweep"'
 
 # ---- defect 2: the panel shows the running step -----------------------------
 cmdline con "set freq 0"
 cmdline con "sweep actuator 5 20 4 log biases 0.8,1.6"
 check "during run 2 of 2 the panel shows the run's bias and the test in force" \
-    'wait_for con "run 2/2" 90 && wait_for con "Bias .* 1\.600 A" 10 && cap con | grep -q "Test .* actuator"'
+    'wait_for con "run 2/2" 90 && wait_for con "Bias .* 1\.600 *A" 10 && cap con | grep -q "Test .* actuator"'
 check "... and the scope legend's frequency is the panel's in-force frequency" \
-    'f=$(cap con | sed -n "s/.*Freq[^0-9]*[0-9.]* *\([0-9.]*\) Hz.*/\1/p" | head -1);
+    'f=$(cap con | sed -n "s/.*Freq[^0-9]*[0-9.]* *\([0-9.]*\) *Hz.*/\1/p" | head -1);
      [ -n "$f" ] && cap con | grep -q "Scope.* $f Hz"'
 wait_for con "sweep done" 90 >/dev/null
 
@@ -156,8 +156,11 @@ PY'
 
 # ---- defect 5: review reaches every run ----------------------------------------
 keys con Tab
-check "Tab goes to review, which lists the session with its operator" \
+check "Tab goes to review, which lists the session with its operator (\$USER)" \
     'wait_for con "Sessions (1)" 10 && cap con | grep -q "e2e-op"'
+cmdline con "operator Ada Lovelace"
+check ":operator NAME is stored with the session (through the shell) and shown in review" \
+    'wait_for con "operator of session 1 stored" 20 && wait_for con "Ada Lovel" 10'
 keys con Enter
 check "the opened session shows run 1 of 3 with its test and bias" \
     'wait_for con "run 1/3 actuator bias 0\.8" 20'
@@ -176,14 +179,14 @@ sleep 0.5
 cap con | sed -n '/candidate/,$p' >"$tmp/cand1"
 check "moving the candidate selection changes the overlaid curve" '! cmp -s "$tmp/cand0" "$tmp/cand1"'
 check "the candidate curve is drawn with its own glyph and named in the legend" \
-    'cap con | grep -q "candidate [a-z_]*" && cap con | grep -q "~~ candidate\|: candidate"'
+    'cap con | grep -q "+ candidate [a-z_]" && cap con | grep -q "~ proposed"'
 
 # ---- small terminals --------------------------------------------------------
 T resize-window -t con -x 40 -y 12 2>/dev/null || T resize-pane -t con -x 40 -y 12
 check "at 40x12 the console says the terminal is too small and what it needs" \
     'wait_for con "terminal too small (need 80x24)" 10'
 T resize-window -t con -x 120 -y 40 2>/dev/null || T resize-pane -t con -x 120 -y 40
-check "resized back, the screen returns" 'wait_for con "Controls" 10 && ! cap con | grep -q "too small"'
+check "resized back, the screen returns" 'wait_for con "LINK UP" 10 && ! cap con | grep -q "too small"'
 
 # ---- link down ----------------------------------------------------------------
 keys con BTab; keys con BTab

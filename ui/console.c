@@ -1,15 +1,15 @@
 /*
  * console.c - the ncurses console: console_main() and its one event loop.
  *
- *     mountlab [--db PATH] [--port PORT] [--ascii] [--mono]
+ *     mountlab [--db PATH] [--port PORT] [--ascii] [--mono] [--operator NAME]
  *              [--exec "LINE; LINE"] [--bench-seconds N]
  *
  * What the operator lives in: the controls (set-points, the sweep plan,
  * start/stop), the live scope, the live Bode view with the model's curve,
  * the status line, the command line (`:`, the script grammar of cli.md),
  * session review and the diagnosis.  docs/console.md describes the screen
- * and every key; the key table below is the one source the help page and
- * the dispatcher both read.
+ * and every key; the key table (ui/console_keys.c) is the one source the
+ * help page and the dispatcher both read.
  *
  * The loop.  One wait point: shell_poll() waits on the rig link and the
  * shell's timers and, as extra descriptors, the terminal and the signal
@@ -59,48 +59,12 @@
 #include "ui/views.h"
 #include "ui/console.h"
 
-/* ---- the key table: dispatch and help from one source ----------------- */
-
-static const view_key keys[] = {
-    {"?  F1", "any", "show or close this help"},
-    {"q", "any", "quit (asks first while a sweep runs)"},
-    {":", "any", "command line: a script line (set, sweep, wait, note) or a console word"},
-    {"1 2 3", "any", "live page, session review, diagnosis"},
-    {"Ctrl-L", "any", "repaint the screen"},
-    {"Up Down", "live", "select a control"},
-    {"Enter", "live", "edit the selected control (Enter applies, Esc cancels)"},
-    {"0-9 .", "live", "start typing a new value into the selected control"},
-    {"Left Right", "live", "change the test or the spacing"},
-    {"s", "live", "start the sweep plan"},
-    {"x", "live", "stop the running sweep (coil kept at bias)"},
-    {"h", "live", "hold / resume the running sweep"},
-    {"Space", "scope", "pause / run the scope"},
-    {"c", "scope", "select the channel whose scale the y axis shows"},
-    {"+ -", "scope", "zoom the selected channel in / out (fixed scale)"},
-    {"a", "scope", "autoscale the selected channel"},
-    {"t T", "scope", "fewer / more cycles shown"},
-    {"< >", "scope", "move the cursor left / right (shows the readout)"},
-    {"Esc", "scope", "hide the cursor"},
-    {"b", "bode", "magnitude and phase / real and imaginary parts (K', K'')"},
-    {"Up Down", "review", "select a session"},
-    {"/", "review", "search notes and events (Enter keeps, Esc clears)"},
-    {"Enter", "review", "open the selected session's curves"},
-    {"m", "review", "mark the selected session to compare with the opened one"},
-    {"n", "review", "add a note to the selected session"},
-    {"r", "review", "reload the session list"},
-    {"b", "review", "magnitude and phase / real and imaginary parts"},
-    {"d", "review", "diagnose the selected session"},
-    {"Enter d", "diagnosis", "run the diagnosis on the session shown"},
-    {"Up Down", "diagnosis", "select a candidate effect (its curve is overlaid)"},
-    {"a", "diagnosis", "adopt the new model (asks first)"},
-};
-#define NKEYS (sizeof keys / sizeof keys[0])
-
 /* The console's own command-line words; every other line goes to the
  * shell, whose grammar is core/script.h's script_commands[] table (the help
  * page lists that table, so it cannot drift from the parser). */
 static const char *const console_words[] = {
-    "live | review | diag  switch page",
+    "live | review | diag  switch page (also Tab, Shift-Tab)",
+    "operator NAME         the operator recorded with this session",
     "search TEXT           filter the session list (review)",
     "open ID               open stored session ID's curves (review)",
     "diagnose [ID]         diagnose session ID (default: the opened or the live one)",
@@ -144,15 +108,44 @@ void console_say(console *c, int role, const char *fmt, ...)
     c->dirty = 1;
 }
 
-/* Run one command line through the shell; a refusal is shown, not sent. */
-static int shell_line(console *c, const char *line)
+/* The words a program's line may start with while the rig cannot be
+ * reached: they move nothing (a note is a store write, stop/hold/resume
+ * only ever bring the rig to rest). */
+static int harmless(const char *line)
 {
-    ml_err e = {0};
-    if (shell_command(c->sh, line, &e) != ML_OK) {
-        snprintf(c->live.refusal, sizeof c->live.refusal, "%s", e.msg[0] ? e.msg : ml_status_str(e.code));
-        console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
-        return -1;
+    static const char *const ok[] = {"note", "stop", "hold", "resume"};
+    while (*line == ' ')
+        line++;
+    for (size_t i = 0; i < sizeof ok / sizeof ok[0]; i++) {
+        size_t n = strlen(ok[i]);
+        if (!strncmp(line, ok[i], n) && (line[n] == 0 || line[n] == ' '))
+            return 1;
     }
+    return 0;
+}
+
+static int refuse(console *c, const char *why)
+{
+    snprintf(c->live.refusal, sizeof c->live.refusal, "%s", why);
+    console_say(c, TUI_ERR, "refused: %s", c->live.refusal);
+    return -1;
+}
+
+/* Run one command line through the shell; a refusal is shown, not sent.
+ * A later success clears the refusal shown before. */
+int console_line(console *c, const char *line)
+{
+    shell_status st;
+    shell_get_status(c->sh, &st);
+    if (!st.link_up && !harmless(line)) {
+        char why[ML_ERR_MSG];
+        snprintf(why, sizeof why, "the link to the rig is %s: nothing sent (%s)", st.link_state,
+                 st.last_error[0] ? st.last_error : "no rig");
+        return refuse(c, why);
+    }
+    ml_err e = {0};
+    if (shell_command(c->sh, line, &e) != ML_OK)
+        return refuse(c, e.msg[0] ? e.msg : ml_status_str(e.code));
     c->live.refusal[0] = 0;
     console_say(c, TUI_OK, "%s", line);
     return 0;
@@ -160,31 +153,39 @@ static int shell_line(console *c, const char *line)
 
 /* ---- live data -------------------------------------------------------- */
 
-static mount_test live_test(const console *c)
+static view_setpoints to_view(const sweep_setpoints *sp)
 {
-    sweep_progress pg;
-    shell_get_progress(c->sh, &pg);
-    return pg.now.sp.test;
+    return (view_setpoints){sp->test, sp->bias_a, sp->osc_a, sp->amp_mm, sp->freq_hz};
 }
 
+/* Planned (the engine's set-points between programs: what the operator
+ * set) and in force (the shell's snapshot of the rig's acks). */
 static void refresh_controls(console *c)
 {
     sweep_progress pg;
     shell_get_progress(c->sh, &pg);
-    c->live.ctl.test = pg.now.sp.test;
-    c->live.ctl.bias_a = pg.now.sp.bias_a;
-    c->live.ctl.osc_a = pg.now.sp.osc_a;
-    c->live.ctl.amp_mm = pg.now.sp.amp_mm;
-    c->live.ctl.freq_hz = pg.now.sp.freq_hz;
-    c->live.ctl.busy = shell_busy(c->sh);
-    c->live.ctl.state = sweep_state_name(pg.state);
-    c->live.ctl.held = pg.state == SWEEP_HELD;
-    c->live.ctl.steps_done = pg.steps_done;
-    c->live.ctl.steps_total = pg.steps_total;
-    c->live.ctl.step_freq_hz = pg.step_freq_hz;
-    c->live.ctl.remaining_s = pg.remaining_s;
-    c->live.ctl.refusal = c->live.refusal[0] ? c->live.refusal : NULL;
+    shell_get_in_force(c->sh, &c->live.force);
+    const shell_in_force *f = &c->live.force;
+    view_controls *v = &c->live.ctl;
+    v->plan = to_view(&pg.now.sp);
+    v->force = to_view(&f->sp);
+    v->force_known = f->known;
+    v->busy = f->busy;
+    v->state = sweep_state_name(f->state);
+    v->held = f->held;
+    v->run_no = f->run_no;
+    v->runs_total = f->runs_total;
+    v->step_no = f->step_no;
+    v->steps_in_run = f->steps_in_run;
+    v->steps_done = f->steps_done;
+    v->steps_total = f->steps_total;
+    v->step_freq_hz = f->step_freq_hz;
+    v->remaining_s = f->remaining_s;
+    v->refusal = c->live.refusal[0] ? c->live.refusal : NULL;
 }
+
+/* The excitation in force: what the scope triggers on and the legend says. */
+static double force_freq(const console *c) { return c->live.force.known ? c->live.force.sp.freq_hz : 0; }
 
 /* Copy the newest samples the scope window needs (plus trigger slack). */
 static void refresh_scope(console *c)
@@ -193,7 +194,7 @@ static void refresh_scope(console *c)
         return;
     shell_status st;
     shell_get_status(c->sh, &st);
-    double f = c->live.ctl.freq_hz, win = view_scope_window(&c->live.scope, f);
+    double f = force_freq(c), win = view_scope_window(&c->live.scope, f);
     double need_s = win + (f > 0 ? 4.0 / f : 0) + 0.05;
     double rate = st.rate_hz > 0 ? st.rate_hz : 10000;
     size_t want = (size_t)(need_s * rate) + 16;
@@ -222,36 +223,81 @@ void console_model_curve(const mount_params *p, const effect_set *eff, mount_tes
     }
 }
 
-/* The latest run's step results as Bode points. */
+/* One run's step results as Bode points: the run chosen with [ ] or,
+ * by default, the latest; the model's curve at that run's bias. */
 static void refresh_bode(console *c)
 {
+    console_live *l = &c->live;
     size_t n = shell_result_count(c->sh);
-    int run = 0;
-    mount_test t = live_test(c);
+    int last = 0;
     for (size_t i = n; i-- > 0;) {
         const shell_result *r = shell_result_at(c->sh, i);
         if (r) {
-            run = r->run_no;
-            t = r->test;
+            last = r->run_no;
             break;
         }
     }
-    c->live.npts = 0;
-    double lo = c->live.ctl.from_hz, hi = c->live.ctl.to_hz;
-    for (size_t i = 0; i < n && c->live.npts < CONSOLE_MAX_PTS; i++) {
+    int first = 0; /* the oldest run still held */
+    const shell_result *r0 = shell_result_at(c->sh, 0);
+    if (r0)
+        first = r0->run_no;
+    if (l->bode_pick && (l->bode_pick > last || l->bode_pick < first))
+        l->bode_pick = 0;
+    int run = l->bode_pick ? l->bode_pick : last;
+    mount_test t = l->force.known ? l->force.sp.test : l->ctl.plan.test;
+    double bias = l->ctl.plan.bias_a;
+    l->npts = 0;
+    double lo = l->ctl.from_hz, hi = l->ctl.to_hz;
+    for (size_t i = 0; i < n && l->npts < CONSOLE_MAX_PTS; i++) {
         const shell_result *r = shell_result_at(c->sh, i);
-        if (!r || !r->ok || r->run_no != run)
+        if (!r || r->run_no != run)
             continue;
-        c->live.pts[c->live.npts++] = (view_point){r->sp.freq_hz, r->meas, r->se};
+        t = r->test;
+        bias = r->sp.bias_a;
+        if (!r->ok)
+            continue;
+        l->pts[l->npts++] = (view_point){r->sp.freq_hz, r->meas, r->se, 1, r->model, r->resid, r->thd,
+                                         r->run_no, r->step_no};
         lo = fmin(lo, r->sp.freq_hz);
         hi = fmax(hi, r->sp.freq_hz);
     }
-    c->live.bode_run = run;
-    c->live.bode_test = t;
-    shell_get_model(c->sh, &c->live.params, &c->live.effects, NULL); /* the model in force, as the shell predicts */
-    const console_live *l = &c->live;
-    console_model_curve(&l->params, &l->effects, t, l->ctl.bias_a > 0 ? l->ctl.bias_a : 1, lo, hi, c->live.model_f,
-                        c->live.model_h);
+    l->bode_run = run;
+    l->bode_nruns = last;
+    l->bode_test = t;
+    l->bode_bias = bias;
+    if (run)
+        snprintf(l->bode_title, sizeof l->bode_title, "run %d/%d bias %.3g A%s", run, last, bias,
+                 l->bode_pick ? "" : " (latest)");
+    else
+        snprintf(l->bode_title, sizeof l->bode_title, "model only");
+    shell_get_model(c->sh, &l->params, &l->effects, NULL); /* the model in force, as the shell predicts */
+    console_model_curve(&l->params, &l->effects, t, bias > 0 ? bias : 1, lo, hi, l->model_f, l->model_h);
+}
+
+void console_step_run(console *c, int d)
+{
+    if (c->page == PAGE_REVIEW) {
+        if (c->review.view.open_id <= 0 || c->review.nruns < 1)
+            return;
+        c->review.run = (c->review.run + d + c->review.nruns) % c->review.nruns;
+        console_review_open(c);
+        return;
+    }
+    console_live *l = &c->live;
+    if (!l->bode_nruns)
+        return;
+    int run = (l->bode_pick ? l->bode_pick : l->bode_nruns) + d;
+    if (run < 1)
+        run = 1;
+    l->bode_pick = run >= l->bode_nruns ? 0 : run; /* past the latest: follow it again */
+}
+
+void console_set_page(console *c, int page)
+{
+    c->page = page;
+    if (page == PAGE_REVIEW)
+        c->review.stale = 1;
+    c->dirty = 1;
 }
 
 /* ---- drawing ---------------------------------------------------------- */
@@ -260,13 +306,32 @@ static void draw_title(console *c, int w)
 {
     tui_fill(0, 0, w, TUI_SEL, ' ');
     int col = tui_put(0, 0, TUI_SEL, w, " mountlab ");
-    static const char *names[] = {" 1 Live ", " 2 Review ", " 3 Diagnosis "};
+    static const char *names[] = {" Live ", " Review ", " Diagnosis "};
     for (int p = 0; p < 3; p++)
         col += tui_put(0, col, p == c->page && !c->help.on ? TUI_TITLE : TUI_SEL, w - col, names[p]);
-    const char *hint = " ?:help  ::command  q:quit ";
+    const char *hint = " Tab:page  ?:help  ::command  q:quit ";
     int hl = (int)strlen(hint);
     if (w - col > hl)
         tui_put(0, w - hl, TUI_SEL, hl, hint);
+}
+
+/* Banners under the title, in the error role: the link is down, a limit
+ * tripped.  Returns the rows used. */
+static int draw_banners(console *c, int w)
+{
+    shell_status st;
+    shell_get_status(c->sh, &st);
+    int row = 1;
+    if (!st.link_up) {
+        tui_fill(row, 0, w, TUI_ERR, ' ');
+        tui_printf(row++, 0, TUI_ERR, w, " LINK DOWN (%s): link down, no samples; set-points and sweeps are refused  %s",
+                   st.link_state, st.last_error);
+    }
+    if (c->live.force.limit_tripped) {
+        tui_fill(row, 0, w, TUI_ERR, ' ');
+        tui_printf(row++, 0, TUI_ERR, w, " ALARM: %s", c->live.force.limit_text);
+    }
+    return row - 1;
 }
 
 static void draw_bottom(console *c, int w, int h)
@@ -299,49 +364,70 @@ static void draw_bottom(console *c, int w, int h)
         tui_put(h - 1, 0, TUI_ERR, w, st.last_error);
 }
 
-static void draw_live(console *c, int w, int bh)
+/* The Bode chart or the step table in r, with the cursor clamped. */
+static void draw_bode(console *c, view_rect r, view_bode_data *bd)
 {
-    int cw = w >= 100 ? 28 : 24;
-    view_controls_draw((view_rect){1, 0, cw - 1, bh}, &c->live.ctl);
+    if (c->bode_cursor >= (int)bd->npts)
+        c->bode_cursor = bd->npts ? (int)bd->npts - 1 : 0;
+    bd->cursor = c->bode_cursor_on && bd->npts ? c->bode_cursor : -1;
+    if (c->bode_table)
+        view_steps_draw(r, bd);
+    else
+        view_bode_draw(r, c->bode_mode, bd);
+}
+
+static void draw_live(console *c, int w, int top, int bh)
+{
+    int cw = w >= 100 ? 34 : 31;
+    view_controls_draw((view_rect){top, 0, cw - 1, bh}, &c->live.ctl);
     int rx = cw, rw = w - cw;
-    mount_test t = live_test(c);
+    const shell_in_force *f = &c->live.force;
+    mount_test t = f->known ? f->sp.test : c->live.ctl.plan.test;
     int coil = t == TEST_ACTUATOR || t == TEST_PLUNGER;
-    double fa = 0;
-    if (c->live.ctl.freq_hz > 0) {
-        mount_drive d = {.bias_a = c->live.ctl.bias_a, .amp = 0, .h = 0};
-        double complex hh =
-            mount_response(&c->live.params, &c->live.effects, t, I * 2 * M_PI * c->live.ctl.freq_hz, &d);
-        fa = cabs(hh) * (coil ? c->live.ctl.osc_a : c->live.ctl.amp_mm);
+    double freq = force_freq(c), fa = 0;
+    if (freq > 0) {
+        mount_drive d = {.bias_a = f->sp.bias_a, .amp = 0, .h = 0};
+        double complex hh = mount_response(&c->live.params, &c->live.effects, t, I * 2 * M_PI * freq, &d);
+        fa = cabs(hh) * (coil ? f->sp.osc_a : f->sp.amp_mm);
     }
     view_scope_data sd = {.n = c->live.nscope, .t = c->live.col[0],
                           .ch = {c->live.col[1], c->live.col[2], c->live.col[3]},
-                          .freq_hz = c->live.ctl.freq_hz, .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
-                          .model_force_amp = t == TEST_PLUNGER ? 0 : fa};
-    char title[64];
-    snprintf(title, sizeof title, c->live.bode_run ? "run %d" : "model only", c->live.bode_run);
+                          .freq_hz = freq, .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
+                          .model_force_amp = t == TEST_PLUNGER ? 0 : fa,
+                          .limit = {0, f->il.shaker_max_mm, f->il.coil_rating_a}, .gap_a = f->il.gap_close_a};
+    static const int ch_of[SWEEP_CH_COUNT] = {[SWEEP_CH_FORCE] = VIEW_CH_FORCE, [SWEEP_CH_DISP] = VIEW_CH_DISP,
+                                               [SWEEP_CH_CURRENT] = VIEW_CH_CURR};
+    for (int i = 0; i < f->nlimits; i++) { /* a program's own limits are the tighter ones */
+        const sweep_limit *l = &f->limits[i];
+        if ((unsigned)l->ch < SWEEP_CH_COUNT) {
+            int k = ch_of[l->ch];
+            if (sd.limit[k] <= 0 || l->max_abs < sd.limit[k])
+                sd.limit[k] = l->max_abs;
+        }
+    }
     view_bode_data bd = {.test = c->live.bode_test, .pts = c->live.pts, .npts = c->live.npts,
                          .model_f = c->live.model_f, .model_h = c->live.model_h, .nmodel = CONSOLE_MODEL_N,
-                         .title = title};
+                         .title = c->live.bode_title};
     if (w >= 160) {
         int sw = rw / 2;
-        view_scope_draw((view_rect){1, rx, sw - 1, bh}, &c->live.scope, &sd);
-        view_bode_draw((view_rect){1, rx + sw, rw - sw, bh}, c->bode_mode, &bd);
+        view_scope_draw((view_rect){top, rx, sw - 1, bh}, &c->live.scope, &sd);
+        draw_bode(c, (view_rect){top, rx + sw, rw - sw, bh}, &bd);
     } else {
         int sh = bh * 2 / 5;
-        if (sh < 7)
-            sh = 7;
-        view_scope_draw((view_rect){1, rx, rw, sh}, &c->live.scope, &sd);
-        view_bode_draw((view_rect){1 + sh, rx, rw, bh - sh}, c->bode_mode, &bd);
+        if (sh < 8)
+            sh = 8;
+        view_scope_draw((view_rect){top, rx, rw, sh}, &c->live.scope, &sd);
+        draw_bode(c, (view_rect){top + sh, rx, rw, bh - sh}, &bd);
     }
 }
 
-static void draw_review(console *c, int w, int bh)
+static void draw_review(console *c, int w, int top, int bh)
 {
     if (c->review.stale)
         console_review_load(c);
     c->review.view.search = c->review.search;
     int list_h = c->review.view.open_id > 0 && bh > 14 ? bh * 2 / 5 : bh;
-    int used = view_review_draw((view_rect){1, 0, w, list_h}, &c->review.view);
+    int used = view_review_draw((view_rect){top, 0, w, list_h}, &c->review.view);
     if (c->review.view.open_id <= 0 || bh - used < 8)
         return;
     view_bode_data bd = {.test = c->review.test, .pts = c->review.pts[0], .npts = c->review.npts[0],
@@ -351,41 +437,51 @@ static void draw_review(console *c, int w, int bh)
                          .label1 = c->review.label[0], .label2 = c->review.label[1]};
     if (!c->review.pts[1])
         bd.pts2 = NULL;
-    view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
+    draw_bode(c, (view_rect){top + used, 0, w, bh - used}, &bd);
 }
 
-static void draw_diag(console *c, int w, int bh)
+static void draw_diag(console *c, int w, int top, int bh)
 {
-    int used = view_diag_draw((view_rect){1, 0, w, bh}, &c->diag.view);
+    int text_h = bh > 26 ? bh - 14 : bh - 8; /* the curves keep their rows */
+    int used = view_diag_draw((view_rect){top, 0, w, text_h > 4 ? text_h : bh}, &c->diag.view);
     if (!c->diag.view.have || bh - used < 8)
         return;
     char title[64];
-    snprintf(title, sizeof title, "session %lld: model before and after", c->diag.view.session_id);
+    snprintf(title, sizeof title, "session %lld: models before, proposed, candidate", c->diag.view.session_id);
     view_bode_data bd = {.test = c->diag.test, .pts = c->diag.pts, .npts = c->diag.npts,
                          .model_f = c->diag.f, .model_h = c->diag.h[0], .nmodel = CONSOLE_MODEL_N,
-                         .model2_h = c->diag.h[1], .title = title};
-    view_bode_draw((view_rect){1 + used, 0, w, bh - used}, c->bode_mode, &bd);
+                         .model2_h = c->diag.h[1], .label_model2 = "proposed",
+                         .model3_h = c->diag.cand_label[0] ? c->diag.h[2] : NULL, .label_model3 = c->diag.cand_label,
+                         .title = title};
+    draw_bode(c, (view_rect){top + used, 0, w, bh - used}, &bd);
 }
 
 static void draw(console *c)
 {
     int w = tui_cols(), h = tui_rows();
     tui_erase();
-    if (w < 40 || h < 10) {
-        tui_put(0, 0, TUI_WARN, w, "mountlab: the terminal is too small (80x24 or more)");
+    if (w < CONSOLE_MIN_W || h < CONSOLE_MIN_H) {
+        char msg[96];
+        snprintf(msg, sizeof msg, "terminal too small (need %dx%d)", CONSOLE_MIN_W, CONSOLE_MIN_H);
+        int used = view_wrap(0, 0, w, h, TUI_WARN, msg);
+        snprintf(msg, sizeof msg, "it is %dx%d: enlarge it and the console comes back", w, h);
+        view_wrap(used, 0, w, h - used, TUI_NORMAL, msg);
+        tui_cursor(-1, 0);
         tui_flush();
         return;
     }
-    int bh = h - 3;
     draw_title(c, w);
-    if (c->help.on)
-        view_help_draw((view_rect){1, 0, w, bh}, keys, NKEYS, cmd_words, ncmds, c->help.scroll);
-    else if (c->page == PAGE_LIVE)
-        draw_live(c, w, bh);
+    int nb = draw_banners(c, w), top = 1 + nb, bh = h - 3 - nb;
+    if (c->help.on) {
+        view_key vk[128];
+        size_t nk = console_keys_help(vk, 128);
+        view_help_draw((view_rect){top, 0, w, bh}, vk, nk, cmd_words, ncmds, c->help.scroll);
+    } else if (c->page == PAGE_LIVE)
+        draw_live(c, w, top, bh);
     else if (c->page == PAGE_REVIEW)
-        draw_review(c, w, bh);
+        draw_review(c, w, top, bh);
     else
-        draw_diag(c, w, bh);
+        draw_diag(c, w, top, bh);
     draw_bottom(c, w, h);
     tui_flush();
     c->frames++;
@@ -393,7 +489,7 @@ static void draw(console *c)
 
 /* ---- input ------------------------------------------------------------ */
 
-static void request_quit(console *c)
+void console_request_quit(console *c)
 {
     if (shell_busy(c->sh)) {
         c->confirm_quit = 1;
@@ -410,17 +506,26 @@ static int console_word(console *c, const char *line)
     if (sscanf(line, " %31s %199[^\n]", w, arg) < 1)
         return 1; /* empty line: nothing to do */
     if (!strcmp(w, "quit") || !strcmp(w, "q"))
-        request_quit(c);
+        console_request_quit(c);
     else if (!strcmp(w, "live"))
-        c->page = PAGE_LIVE;
+        console_set_page(c, PAGE_LIVE);
     else if (!strcmp(w, "review"))
-        c->page = PAGE_REVIEW, c->review.stale = 1;
+        console_set_page(c, PAGE_REVIEW);
     else if (!strcmp(w, "diag"))
-        c->page = PAGE_DIAG;
+        console_set_page(c, PAGE_DIAG);
     else if (!strcmp(w, "diagnose"))
         console_diag_start(c, atoll(arg));
     else if (!strcmp(w, "help"))
         c->help.on = 1;
+    else if (!strcmp(w, "operator")) {
+        ml_err e = {0};
+        if (!arg[0])
+            console_say(c, TUI_ERR, "usage: operator NAME");
+        else if (shell_set_operator(c->sh, 0, arg, &e) != ML_OK)
+            console_say(c, TUI_ERR, "operator: %s", e.msg);
+        else
+            console_say(c, TUI_OK, "operator %s: storing ...", arg);
+    }
     else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
         long long a = 0, b = 0;
         int n = sscanf(arg, "%lld %lld", &a, &b);
@@ -451,10 +556,10 @@ static void run_cmdline(console *c, const char *line)
         c->cl.n++;
     }
     if (!console_word(c, line))
-        shell_line(c, line);
+        console_line(c, line);
 }
 
-static void key_cmdline(console *c, int k)
+void console_key_cmdline(console *c, int k)
 {
     if (k == TUI_KEY_ESC) {
         c->cl.on = 0;
@@ -491,7 +596,7 @@ static void key_cmdline(console *c, int k)
 }
 
 /* Apply the typed value of the selected control. */
-static void commit_field(console *c)
+void console_commit_field(console *c)
 {
     view_controls *v = &c->live.ctl;
     v->editing = 0;
@@ -529,227 +634,15 @@ static void commit_field(console *c)
         return;
     default: return;
     }
-    shell_line(c, line);
+    console_line(c, line);
 }
 
-static void start_sweep(console *c)
+void console_start_sweep(console *c)
 {
     char line[160];
-    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->live.ctl.test), c->live.ctl.from_hz,
+    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->live.ctl.plan.test), c->live.ctl.from_hz,
              c->live.ctl.to_hz, c->live.ctl.points, c->live.ctl.log_spacing ? "log" : "lin");
-    shell_line(c, line);
-}
-
-static void key_scope(console *c, int k)
-{
-    view_scope_state *s = &c->live.scope;
-    switch (k) {
-    case ' ': s->paused = !s->paused; break;
-    case 'c': s->sel = (s->sel + 1) % VIEW_NCH; break;
-    case '+':
-    case '=':
-    case '-': {
-        /* Leave autoscale at the span it showed, then zoom by 2. */
-        if (s->autoscale[s->sel] && c->live.nscope > 1) {
-            const double *v = c->live.col[1 + s->sel];
-            double lo = INFINITY, hi = -INFINITY;
-            for (size_t i = 0; i < c->live.nscope; i++) {
-                lo = fmin(lo, v[i]);
-                hi = fmax(hi, v[i]);
-            }
-            if (hi > lo)
-                s->span[s->sel] = (hi - lo) / 2;
-        }
-        s->autoscale[s->sel] = 0;
-        s->span[s->sel] *= k == '-' ? 2 : 0.5;
-        break;
-    }
-    case 'a': s->autoscale[s->sel] = 1; break;
-    case 't': s->cycles = s->cycles > 1 ? s->cycles / 2 : 1; break;
-    case 'T': s->cycles = s->cycles < 50 ? s->cycles * 2 : 50; break;
-    case '<':
-    case '>':
-        s->cursor_on = 1;
-        s->cursor += k == '<' ? -0.02 : 0.02;
-        s->cursor = s->cursor < 0 ? 0 : s->cursor > 1 ? 1 : s->cursor;
-        break;
-    case TUI_KEY_ESC: s->cursor_on = 0; break;
-    case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
-    default: return;
-    }
-    c->dirty = 1;
-}
-
-static void key_live(console *c, int k)
-{
-    view_controls *v = &c->live.ctl;
-    if (v->editing) {
-        size_t n = strlen(v->edit);
-        if (k == TUI_KEY_ENTER)
-            commit_field(c);
-        else if (k == TUI_KEY_ESC)
-            v->editing = 0;
-        else if (k == TUI_KEY_BACKSPACE && n > 0)
-            v->edit[n - 1] = 0;
-        else if (((k >= '0' && k <= '9') || k == '.' || k == '-' || k == 'e') && n + 1 < sizeof v->edit)
-            v->edit[n] = (char)k, v->edit[n + 1] = 0;
-        c->dirty = 1;
-        return;
-    }
-    int numeric = v->sel != VIEW_F_TEST && v->sel != VIEW_F_SPACING;
-    switch (k) {
-    case TUI_KEY_UP: v->sel = (v->sel + VIEW_F_COUNT - 1) % VIEW_F_COUNT; break;
-    case TUI_KEY_DOWN: v->sel = (v->sel + 1) % VIEW_F_COUNT; break;
-    case TUI_KEY_LEFT:
-    case TUI_KEY_RIGHT:
-    case TUI_KEY_ENTER:
-        if (v->sel == VIEW_F_TEST) {
-            int d = k == TUI_KEY_LEFT ? TEST_RIG_COUNT - 1 : 1;
-            char line[64];
-            snprintf(line, sizeof line, "set test %s",
-                     mount_test_name((mount_test)((v->test + d) % TEST_RIG_COUNT)));
-            shell_line(c, line);
-        } else if (v->sel == VIEW_F_SPACING) {
-            v->log_spacing = !v->log_spacing;
-        } else if (k == TUI_KEY_ENTER) {
-            v->editing = 1;
-            v->edit[0] = 0;
-        }
-        break;
-    case 's': start_sweep(c); break;
-    case 'x':
-        if (v->busy) {
-            shell_stop(c->sh);
-            console_say(c, TUI_WARN, "sweep stopped: excitation off, coil kept at bias");
-        }
-        break;
-    case 'h':
-        if (v->busy && v->held) {
-            shell_resume(c->sh);
-            console_say(c, TUI_OK, "resumed");
-        } else {
-            shell_hold(c->sh);
-            console_say(c, TUI_WARN, "held: excitation off until h again");
-        }
-        break;
-    default:
-        if (numeric && ((k >= '0' && k <= '9') || k == '.')) {
-            v->editing = 1;
-            v->edit[0] = (char)k;
-            v->edit[1] = 0;
-            break;
-        }
-        key_scope(c, k);
-        return;
-    }
-    c->dirty = 1;
-}
-
-static void key_review(console *c, int k)
-{
-    view_review *v = &c->review.view;
-    if (v->searching) {
-        size_t n = strlen(c->review.search);
-        c->review.stale = 1;
-        if (k == TUI_KEY_ENTER)
-            v->searching = 0;
-        else if (k == TUI_KEY_ESC)
-            v->searching = 0, c->review.search[0] = 0;
-        else if (k == TUI_KEY_BACKSPACE && n)
-            c->review.search[n - 1] = 0;
-        else if (k >= 0x20 && k < 0x7f && n + 1 < sizeof c->review.search)
-            c->review.search[n] = (char)k, c->review.search[n + 1] = 0;
-        c->dirty = 1;
-        return;
-    }
-    switch (k) {
-    case TUI_KEY_UP: if (v->sel > 0) v->sel--; break;
-    case TUI_KEY_DOWN: if (v->sel + 1 < v->n) v->sel++; break;
-    case '/': v->searching = 1; break;
-    case TUI_KEY_ENTER: if (v->n) { v->open_id = v->s[v->sel].id; console_review_open(c); } break;
-    case 'm':
-        if (v->n) {
-            v->mark_id = v->mark_id == v->s[v->sel].id ? 0 : v->s[v->sel].id;
-            console_review_open(c);
-        }
-        break;
-    case 'n': if (v->n) { c->cl.note = 1; c->cl.on = 1; c->cl.len = 0; c->cl.text[0] = 0; } break;
-    case 'r': c->review.stale = 1; break;
-    case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
-    case 'd': if (v->n) console_diag_start(c, v->s[v->sel].id); break;
-    default: return;
-    }
-    c->dirty = 1;
-}
-
-static void key_diag(console *c, int k)
-{
-    view_diag *d = &c->diag.view;
-    switch (k) {
-    case TUI_KEY_UP: if (d->sel > 0) d->sel--; break;
-    case TUI_KEY_DOWN: if (d->sel + 1 < d->ncand) d->sel++; break;
-    case TUI_KEY_ENTER:
-    case 'd': console_diag_start(c, d->session_id); break;
-    case 'a':
-        if (c->diag.have_rep && !d->adopted)
-            c->diag.confirm_adopt = 1;
-        break;
-    case 'b': c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; break;
-    default: return;
-    }
-    c->dirty = 1;
-}
-
-static void on_key(console *c, int k)
-{
-    c->dirty = 1;
-    if (c->confirm_quit) {
-        if (k == 'y' || k == 'Y') {
-            shell_stop(c->sh);
-            c->quit = 1;
-        }
-        c->confirm_quit = 0;
-        return;
-    }
-    if (c->diag.confirm_adopt) {
-        if (k == 'y' || k == 'Y')
-            console_diag_adopt(c);
-        c->diag.confirm_adopt = 0;
-        return;
-    }
-    if (c->cl.on) {
-        key_cmdline(c, k);
-        return;
-    }
-    if (c->help.on) {
-        if (k == TUI_KEY_UP && c->help.scroll > 0)
-            c->help.scroll--;
-        else if (k == TUI_KEY_DOWN)
-            c->help.scroll++;
-        else if (k == '?' || k == TUI_KEY_ESC || k == TUI_KEY_F1 || k == 'q')
-            c->help.on = 0;
-        return;
-    }
-    int editing = c->live.ctl.editing || c->review.view.searching;
-    if (!editing) {
-        switch (k) {
-        case '?': case TUI_KEY_F1: c->help.on = 1; c->help.scroll = 0; return;
-        case 'q': request_quit(c); return;
-        case ':': c->cl.on = 1; c->cl.len = 0; c->cl.text[0] = 0; c->cl.pos = c->cl.n; return;
-        case '1': c->page = PAGE_LIVE; return;
-        case '2': c->page = PAGE_REVIEW; c->review.stale = 1; return;
-        case '3': c->page = PAGE_DIAG; return;
-        case 12: tui_repaint(); return; /* Ctrl-L */
-        case TUI_KEY_RESIZE: return; /* already applied; c->dirty is set */
-        default: break;
-        }
-    }
-    if (c->page == PAGE_LIVE)
-        key_live(c, k);
-    else if (c->page == PAGE_REVIEW)
-        key_review(c, k);
-    else
-        key_diag(c, k);
+    console_line(c, line);
 }
 
 /* ---- setup and the loop ----------------------------------------------- */
@@ -763,13 +656,15 @@ static int parse_args(console *c, int argc, char **argv, const char **exec)
             c->mono = 1;
         else if (!strcmp(argv[i], "--exec") && i + 1 < argc)
             *exec = argv[++i];
+        else if (!strcmp(argv[i], "--operator") && i + 1 < argc)
+            c->operator_name = argv[++i];
         else if (!strcmp(argv[i], "--bench-seconds") && i + 1 < argc) {
             if (cli_number("console", "--bench-seconds", argv[++i], &c->bench_s) != 0 ||
                 c->bench_s <= 0)
                 return cli_usage("console", "--bench-seconds needs a positive number of seconds");
         } else
             return cli_usage("console", "unknown option '%s' (--ascii, --mono, --exec LINES, "
-                                        "--bench-seconds N)", argv[i]);
+                                        "--operator NAME, --bench-seconds N)", argv[i]);
     }
     return 0;
 }
@@ -793,11 +688,11 @@ static void run_exec(console *c)
     }
 }
 
-static void console_init(console *c)
+void console_init(console *c)
 {
     memset(c, 0, sizeof *c);
     view_scope_state_init(&c->live.scope);
-    c->live.ctl.test = TEST_STIFFNESS;
+    c->live.ctl.plan.test = TEST_STIFFNESS;
     c->live.ctl.from_hz = 5;
     c->live.ctl.to_hz = 50;
     c->live.ctl.points = 8;
@@ -819,6 +714,14 @@ static void on_stored(console *c)
     shell_write w;
     shell_get_write(c->sh, &w);
     c->dirty = 1;
+    if (w.kind == SHELL_WRITE_OPERATOR) {
+        if (w.status != ML_OK)
+            console_say(c, TUI_ERR, "operator: %s", w.error);
+        else
+            console_say(c, TUI_OK, "operator of session %lld stored", w.session);
+        c->review.stale = 1;
+        return;
+    }
     if (w.kind != SHELL_WRITE_NOTE) {
         console_diag_stored(c, &w);
         return;
@@ -867,13 +770,16 @@ static int loop(console *c, double t_end)
             break;
         }
         if (sig & TUI_SIG_INTR)
-            request_quit(c);
+            console_request_quit(c);
         if (sig & TUI_SIG_RESIZE) {
             tui_resize();
             c->dirty = 1;
         }
-        for (int k; (k = tui_key()) != TUI_KEY_NONE;)
-            on_key(c, k);
+        for (int k; (k = tui_key()) != TUI_KEY_NONE;) {
+            c->dirty = 1;
+            if (k != TUI_KEY_RESIZE) /* a resize is applied already: redraw, nothing else */
+                console_key_dispatch(c, k);
+        }
         if (c->exec)
             run_exec(c);
         if (fl & (SHELL_SAMPLES | SHELL_STEP | SHELL_STATE | SHELL_EVENT | SHELL_FINISHED))
@@ -934,6 +840,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     shell_opts o = shell_opts_default();
     o.port = cx->port;
     o.db_path = db;
+    o.operator_name = c->operator_name; /* NULL: the shell takes $USER */
     c->db_path = db;
     c->sh = shell_new(&o, &e);
     if (!c->sh)
@@ -962,7 +869,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     shell_get_progress(c->sh, &pg);
     char line[64];
     snprintf(line, sizeof line, "set bias %.6g", pg.now.sp.bias_a);
-    shell_line(c, line);
+    console_line(c, line);
     c->msg[0] = 0;
     c->exec = exec;
     /* The live curves use the adopted model, as the shell's predictions do. */

@@ -37,11 +37,15 @@
 
 enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
 
+#define CONSOLE_MIN_W 80         /* below this, "terminal too small (need 80x24)" */
+#define CONSOLE_MIN_H 24
+
 /* ---- state: one struct per page, and what they share ---------------- */
 
 /* The live page: controls, scope and the latest run's Bode view. */
 typedef struct console_live {
     view_controls ctl;
+    shell_in_force force;    /* the shell's snapshot, taken once per redraw */
     char refusal[ML_ERR_MSG];
     view_scope_state scope;
     sweep_sample *ring;
@@ -50,7 +54,11 @@ typedef struct console_live {
     view_point pts[CONSOLE_MAX_PTS];
     size_t npts;
     int bode_run;            /* run_no shown */
+    int bode_pick;           /* run chosen with [ ] (0: follow the latest) */
+    int bode_nruns;          /* runs with results so far */
+    double bode_bias;        /* the shown run's bias, A */
     mount_test bode_test;
+    char bode_title[96];
     double model_f[CONSOLE_MODEL_N];
     double complex model_h[CONSOLE_MODEL_N];
     mount_params params;     /* the model in force (the shell's) */
@@ -63,7 +71,7 @@ typedef struct console_review {
     store *st;
     view_review view;
     view_session *sessions;
-    char search[128], error[ML_ERR_MSG], title[128], label[2][32];
+    char search[128], error[ML_ERR_MSG], title[200], label[2][64];
     char *notes;
     view_point *pts[2];
     size_t npts[2];
@@ -71,12 +79,18 @@ typedef struct console_review {
     double model_f[CONSOLE_MODEL_N];
     double complex model_h[CONSOLE_MODEL_N];
     int stale;               /* reload the list before the next draw */
+    int run;                 /* the opened session's run shown, 0-based ([ ] step) */
+    int nruns;               /* its runs with points */
     int reopen;              /* open again once the worker is done */
     struct console_review_job { /* the opened sessions' points, on a worker */
         pthread_t th;
         int running, pipe[2];
         char db_path[4096];
         long long ids[2];
+        int run;             /* asked: the run of slot 0 to show */
+        int nruns;           /* answer: slot 0's runs */
+        char label[2][64];   /* answer: each slot's legend, "s3 run 2/3 bias 1.6 A" */
+        char title[128];     /* answer: "session 3 run 2/3 actuator bias 1.6 A" */
         ml_status st;
         ml_err e;
         view_point *pts[2];
@@ -115,7 +129,9 @@ typedef struct console_diag {
     size_t npts;
     mount_test test;
     double f[CONSOLE_MODEL_N];
-    double complex h[2][CONSOLE_MODEL_N];   /* the model before, and the proposed one */
+    double complex h[3][CONSOLE_MODEL_N];   /* the model before, the proposed one, and the
+                                               selected candidate's (before + that effect) */
+    char cand_label[48];
 } console_diag;
 
 /* The help page over any page. */
@@ -144,6 +160,9 @@ typedef struct console {
     double lat_sum, lat_max; /* sample-to-screen delays, s (--bench-seconds) */
     unsigned long lat_n;
     view_bode_mode bode_mode; /* every page's Bode view */
+    int bode_table;           /* 1: the step table instead of the Bode plot */
+    int bode_cursor_on, bode_cursor; /* the Bode cursor: on, index of the point */
+    const char *operator_name; /* --operator (NULL: $USER) */
     char msg[ML_ERR_MSG];    /* the bottom line */
     int msg_role;
     console_live live;
@@ -153,8 +172,67 @@ typedef struct console {
     console_cmdline cl;
 } console;
 
+/* ---- the key table (console_keys.c) --------------------------------- */
+
+/* Where a key is pressed: a modal context takes every key; otherwise the
+ * page's, its charts', then the "any" rows are tried in that order. */
+typedef enum console_ctx {
+    CONSOLE_CTX_CONFIRM,  /* a y/n question */
+    CONSOLE_CTX_CMDLINE,  /* the `:` line (or a note) */
+    CONSOLE_CTX_HELP,     /* the help page */
+    CONSOLE_CTX_ENTRY,    /* a value being typed into a control */
+    CONSOLE_CTX_SEARCH,   /* review's search text being typed */
+    CONSOLE_CTX_LIVE,     /* the live page's controls */
+    CONSOLE_CTX_SCOPE,    /* the scope (live page) */
+    CONSOLE_CTX_BODE,     /* the Bode view (every page) */
+    CONSOLE_CTX_REVIEW,
+    CONSOLE_CTX_DIAG,
+    CONSOLE_CTX_ANY,
+    CONSOLE_CTX_COUNT
+} console_ctx;
+
+#define CONSOLE_KEY_ANY (-2)  /* code[] entry: every key (a modal context's catch-all) */
+
+/* One row: keys (printable characters in chars, others in code[], up to
+ * three, 0-terminated) in ctx do fn; label and what are the help's words. */
+typedef struct console_key {
+    console_ctx ctx;
+    const char *chars;
+    int code[3];
+    const char *label, *what;
+    void (*fn)(struct console *c, int key);
+} console_key;
+
+extern const console_key console_keys[];
+extern const size_t console_nkeys;
+const char *console_ctx_name(console_ctx x);
+int console_key_matches(const console_key *r, int key);
+/* The modal context in force (a CONSOLE_CTX_*), or -1 for none. */
+int console_key_modal(const struct console *c);
+/* The row key k would run now (NULL: none, the key does nothing). */
+const console_key *console_key_find(const struct console *c, int key);
+/* Run that row; returns it (NULL: nothing ran). */
+const console_key *console_key_dispatch(struct console *c, int key);
+/* The table as the help page lists it; returns the rows written. */
+size_t console_keys_help(view_key *out, size_t max);
+
 /* Show a message on the bottom line (role: TUI_OK, TUI_ERR, ...). */
 void console_say(console *c, int role, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+
+/* console.c: what the key handlers call.  A zeroed console with its
+ * defaults (no shell: the caller sets c->sh); the page (the review page
+ * reloads its list); apply the typed value of the selected control; start
+ * the sweep plan; quit (asks while a program runs); one line through the
+ * shell (a refusal is shown, nothing sent; 0 sent, -1 refused); the
+ * command line's keys; step the shown run of the page's Bode view. */
+void console_init(console *c);
+void console_set_page(console *c, int page);
+void console_commit_field(console *c);
+void console_start_sweep(console *c);
+void console_request_quit(console *c);
+int console_line(console *c, const char *line);
+void console_key_cmdline(console *c, int k);
+void console_step_run(console *c, int d);
 
 /* The model's curve for test t at bias_a over [lo, hi] Hz (1..100 Hz when
  * that is no range): CONSOLE_MODEL_N log-spaced f[] and h[] = H(j 2 pi f). */
@@ -170,13 +248,19 @@ void console_review_load(console *c);
 void console_review_open(console *c);
 void console_review_finish(console *c);
 void console_review_note(console *c, const char *text);
-/* The Bode points of a stored session for the views: the runs of one test
- * at one bias, from stored results or analysed from the samples (the
- * definition, with `want`, is in console_review.c); *out is malloc'd; the
- * frequency range of the points in *lo, *hi and their bias in *bias_a.
- * Slow for an import (its samples are analysed): workers call it. */
-size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                             view_point **out, double *bias_a, double *lo, double *hi);
+/* Which run of a stored session to show, and what was found. */
+typedef struct console_run_sel {
+    int run;                 /* in: index among the runs with steps; < 0: pick by want/bias */
+    int want;                /* in (run < 0): the test wanted (-1: any) */
+    double bias_a;           /* in (run < 0): the bias wanted (NAN: any), A; out: the run's */
+    int nruns, run_no;       /* out: runs with steps; the picked run's number */
+    mount_test test;         /* out: its test */
+    double lo, hi;           /* out: its points' frequency range, Hz */
+} console_run_sel;
+/* The Bode points of one run of a stored session for the views, from
+ * stored results or analysed from the samples; *out is malloc'd.  Slow for
+ * an import (its samples are analysed): workers call it. */
+size_t console_detail_points(store *st, const store_detail *d, console_run_sel *sel, view_point **out);
 
 /* console_diag.c: diagnose a stored session on the worker thread, take its
  * report when the worker signals (and ask the shell to store it), ask the
@@ -185,5 +269,7 @@ void console_diag_start(console *c, long long session);
 void console_diag_finish(console *c);
 void console_diag_adopt(console *c);
 void console_diag_stored(console *c, const shell_write *w);
+/* The candidate selected on the diagnosis page changed: its curve. */
+void console_diag_select(console *c);
 
 #endif

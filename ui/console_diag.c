@@ -44,16 +44,12 @@ static void *diag_worker(void *arg)
     c->diag.job.lo = c->diag.job.hi = 0; /* no range: the curves span 1..100 Hz */
     if (c->diag.job.st == ML_OK && store_get_detail(st, c->diag.job.session, &det, &de) == ML_OK) {
         const diag_report *r = &c->diag.job.rep;
-        c->diag.job.test = TEST_STIFFNESS;
-        int want = r->nwhere > 0 ? (int)r->where[0].test : -1;
-        c->diag.job.npts = console_detail_points(st, det, want, &c->diag.job.test,
-                                            &c->diag.job.pts, &c->diag.job.bias_a, &c->diag.job.lo, &c->diag.job.hi);
-        c->diag.job.bias_a = 1;
-        for (size_t i = 0; i < det->nruns; i++)
-            if (det->runs[i].test == c->diag.job.test && det->runs[i].nsteps) {
-                c->diag.job.bias_a = det->runs[i].steps[0].bias_a;
-                break;
-            }
+        console_run_sel sel = {.run = -1, .want = r->nwhere > 0 ? (int)r->where[0].test : -1,
+                               .bias_a = r->nwhere > 0 ? r->where[0].b_lo : NAN};
+        c->diag.job.npts = console_detail_points(st, det, &sel, &c->diag.job.pts);
+        c->diag.job.test = sel.nruns ? sel.test : TEST_STIFFNESS;
+        c->diag.job.bias_a = sel.nruns ? sel.bias_a : 1;
+        c->diag.job.lo = sel.lo, c->diag.job.hi = sel.hi;
         store_detail_free(det);
     }
     diagnose_free(dd);
@@ -144,7 +140,13 @@ void console_diag_finish(console *c)
     d->have = 1;
     copy_str(c->diag.status, sizeof c->diag.status, r->summary);
     d->status = c->diag.status;
+    /* The verdict in words from its enum, whatever it is (a verdict added
+     * to core/diagnose.h shows by name here).  Hook: once diag_report
+     * carries the description of an unexplained residual (branch diag,
+     * DIAG_UNEXPLAINED), point d->detail at it; view_diag wraps it below
+     * the verdict.  Until then the report's summary (status) says it. */
     snprintf(d->verdict, sizeof d->verdict, "%s", diagnose_verdict_name(r->verdict));
+    d->detail = NULL;
     if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
         size_t n = 0;
         for (int i = 0; i < r->neffects; i++)
@@ -193,6 +195,8 @@ void console_diag_finish(console *c)
     const double bias = c->diag.job.bias_a, lo = c->diag.job.lo, hi = c->diag.job.hi;
     console_model_curve(&r->p_before, &r->eff_before, c->diag.test, bias, lo, hi, c->diag.f, c->diag.h[0]);
     console_model_curve(&r->p_after, &r->eff_after, c->diag.test, bias, lo, hi, c->diag.f, c->diag.h[1]);
+    d->sel = 0;
+    console_diag_select(c);
     console_say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
 }
 
@@ -227,4 +231,25 @@ void console_diag_stored(console *c, const shell_write *w)
         c->diag.view.adopted = 1;
         console_say(c, TUI_OK, "model version %lld adopted: predictions use it from now on", w->id);
     }
+}
+
+/* The selected candidate's curve: the model before with that one effect
+ * switched on at its fitted parameters, on the same grid as the others. */
+void console_diag_select(console *c)
+{
+    const diag_report *r = &c->diag.rep;
+    size_t i = c->diag.view.sel;
+    c->diag.cand_label[0] = 0;
+    if (!c->diag.have_rep || i >= (size_t)r->ncand || i >= c->diag.view.ncand)
+        return;
+    const diag_candidate *k = &r->cand[i];
+    if (!k->ok)
+        return;
+    effect_set eff = r->eff_before;
+    effects_enable(&eff, k->id);
+    for (int p = 0; p < effects_table[k->id].nparams; p++)
+        eff.v[k->id][p] = k->v[p];
+    const struct console_diag_job *j = &c->diag.job;
+    console_model_curve(&r->p_before, &eff, c->diag.test, j->bias_a, j->lo, j->hi, c->diag.f, c->diag.h[2]);
+    snprintf(c->diag.cand_label, sizeof c->diag.cand_label, "%s", effects_table[k->id].name);
 }

@@ -6,6 +6,7 @@
  * reads and, for an import, analyses it on a worker thread with a
  * read-only connection of its own; a note is a request to the shell.
  */
+#include <complex.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -68,35 +69,55 @@ void console_review_load(console *c)
     c->review.view.error = NULL;
 }
 
-/* The points of a session: the runs of its first run's test at its first
- * run's bias (one curve against one model), from the stored results, or,
- * for a session stored without them (an import), analysed from its samples
- * here (core/phasor, as the live shell does). */
-static size_t detail_points(store *st, const store_detail *d, int want, mount_test *test, view_point **out,
-                            double *bias_a)
+/* The runs of d that have steps, in order: their indices into d->runs. */
+static size_t runs_with_steps(const store_detail *d, size_t *idx, size_t cap)
 {
-    size_t n = 0, k = 0, first = 0;
+    size_t n = 0;
+    for (size_t r = 0; r < d->nruns && n < cap; r++)
+        if (d->runs[r].nsteps)
+            idx[n++] = r;
+    return n;
+}
+
+/* The points of one run of a session (sel->run: its index among the runs
+ * with steps; or, when negative, the first run of test sel->want, at the
+ * bias nearest sel->bias_a when that is finite), from the stored results,
+ * or, for a session stored without them (an import), analysed from its
+ * samples here (core/phasor, as the live shell does). */
+static size_t detail_points(store *st, const store_detail *d, console_run_sel *sel, view_point **out)
+{
+    size_t idx[256], nr = runs_with_steps(d, idx, 256), k = 0;
     *out = NULL;
-    for (size_t r = 0; want >= 0 && r < d->nruns; r++)
-        if ((int)d->runs[r].test == want && d->runs[r].nsteps) {
-            first = r;
-            break;
+    sel->nruns = (int)nr;
+    if (nr == 0)
+        return 0;
+    size_t pick = 0;
+    if (sel->run >= 0) {
+        pick = (size_t)sel->run < nr ? (size_t)sel->run : nr - 1;
+    } else {
+        double best = INFINITY;
+        int found = 0;
+        for (size_t i = 0; i < nr; i++) {
+            const store_run_info *ri = &d->runs[idx[i]];
+            if (sel->want >= 0 && (int)ri->test != sel->want)
+                continue;
+            double dist = isfinite(sel->bias_a) ? fabs(ri->steps[0].bias_a - sel->bias_a) : 0;
+            if (!found || dist < best)
+                best = dist, pick = i, found = 1;
         }
-    if (d->nruns == 0 || d->runs[first].nsteps == 0)
-        return 0;
-    *test = d->runs[first].test;
-    double bias = *bias_a = d->runs[first].steps[0].bias_a;
-    for (size_t r = 0; r < d->nruns; r++)
-        n += d->runs[r].nsteps;
-    if (!(*out = calloc(n, sizeof **out)))
-        return 0;
-    for (size_t r = 0; r < d->nruns; r++) {
-        const store_run_info *ri = &d->runs[r];
-        for (size_t i = 0; ri->test == *test && i < ri->nsteps; i++)
-            if (ri->steps[i].has_result && ri->steps[i].bias_a == bias)
-                (*out)[k++] = (view_point){ri->steps[i].freq_hz, ri->steps[i].result.tf,
-                                           ri->steps[i].result.tf_se};
     }
+    const store_run_info *ri = &d->runs[idx[pick]];
+    sel->run = (int)pick;
+    sel->run_no = ri->run_no;
+    sel->test = ri->test;
+    sel->bias_a = ri->steps[0].bias_a;
+    if (!(*out = calloc(ri->nsteps, sizeof **out)))
+        return 0;
+    for (size_t i = 0; i < ri->nsteps; i++)
+        if (ri->steps[i].has_result)
+            (*out)[k++] = (view_point){.freq_hz = ri->steps[i].freq_hz, .h = ri->steps[i].result.tf,
+                                       .se = ri->steps[i].result.tf_se, .thd = NAN, .run_no = ri->run_no,
+                                       .step_no = ri->steps[i].step_no};
     if (k > 0)
         return k;
     dataset *ds = NULL;
@@ -105,28 +126,40 @@ static size_t detail_points(store *st, const store_detail *d, int want, mount_te
         return 0;
     for (size_t r = 0; r < ds->nruns; r++) {
         const ds_run *run = &ds->runs[r];
-        for (size_t i = 0; run->test == *test && i < run->nsteps && k < n; i++) {
+        if (run->run_no != ri->run_no)
+            continue;
+        for (size_t i = 0; i < run->nsteps && k < ri->nsteps; i++) {
             phasor_step ps;
-            if (run->steps[i].bias_a == bias &&
-                phasor_analyse(ds, run, &run->steps[i], 1, &ps, &e) == ML_OK)
-                (*out)[k++] = (view_point){ps.freq_hz, ps.h[0].v, ps.h[0].se};
+            if (phasor_analyse(ds, run, &run->steps[i], 1, &ps, &e) == ML_OK)
+                (*out)[k++] = (view_point){.freq_hz = ps.freq_hz, .h = ps.h[0].v, .se = ps.h[0].se, .thd = NAN,
+                                           .run_no = ri->run_no, .step_no = (int)i + 1};
         }
     }
     ds_free(ds);
     return k;
 }
 
-size_t console_detail_points(store *st, const store_detail *d, int want, mount_test *test,
-                             view_point **out, double *bias_a, double *lo, double *hi)
+size_t console_detail_points(store *st, const store_detail *d, console_run_sel *sel, view_point **out)
 {
-    *bias_a = 1;
-    size_t n = detail_points(st, d, want, test, out, bias_a);
-    *lo = INFINITY, *hi = -INFINITY;
+    size_t n = detail_points(st, d, sel, out);
+    sel->lo = INFINITY, sel->hi = -INFINITY;
     for (size_t i = 0; i < n; i++) {
-        *lo = fmin(*lo, (*out)[i].freq_hz);
-        *hi = fmax(*hi, (*out)[i].freq_hz);
+        sel->lo = fmin(sel->lo, (*out)[i].freq_hz);
+        sel->hi = fmax(sel->hi, (*out)[i].freq_hz);
     }
     return n;
+}
+
+/* The model's value beside each point, and the normalised residual. */
+static void add_model(view_point *pts, size_t n, const mount_params *p, const effect_set *eff, mount_test t,
+                      double bias_a)
+{
+    mount_drive dr = {.bias_a = bias_a, .amp = 0, .h = 0};
+    for (size_t i = 0; i < n; i++) {
+        pts[i].model = mount_response(p, eff, t, I * 2 * M_PI * pts[i].freq_hz, &dr);
+        pts[i].resid = pts[i].se > 0 ? cabs(pts[i].h - pts[i].model) / pts[i].se : NAN;
+        pts[i].has_model = 1;
+    }
 }
 
 /* The worker: its own read-only connection, the session (or the pair) and
@@ -143,18 +176,29 @@ static void *review_worker(void *arg)
         j->st = ids[1] > 0 ? store_get_pair(st, ids[0], ids[1], &d[0], &d[1], &j->e)
                            : store_get_detail(st, ids[0], &d[0], &j->e);
     if (j->st == ML_OK) {
-        double bias, lo, hi;
-        j->test = TEST_STIFFNESS;
-        j->npts[0] = console_detail_points(st, d[0], -1, &j->test, &j->pts[0], &bias, &j->lo, &j->hi);
-        if (d[1]) { /* the other session's runs of the same test */
-            mount_test t = j->test;
-            j->npts[1] = console_detail_points(st, d[1], (int)j->test, &t, &j->pts[1], &bias, &lo, &hi);
-        }
-        j->notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
+        console_run_sel s0 = {.run = j->run, .want = -1, .bias_a = NAN};
+        j->npts[0] = console_detail_points(st, d[0], &s0, &j->pts[0]);
+        j->test = s0.test;
+        j->nruns = s0.nruns;
+        j->lo = s0.lo, j->hi = s0.hi;
+        j->bias_a = s0.nruns ? s0.bias_a : 1;
         j->p = d[0]->has_params ? d[0]->params : params_nominal();
         j->eff = d[0]->has_params ? d[0]->effects : effects_none();
-        /* the curve is at the bias of the session's first step */
-        j->bias_a = d[0]->nruns && d[0]->runs[0].nsteps ? d[0]->runs[0].steps[0].bias_a : 1;
+        add_model(j->pts[0], j->npts[0], &j->p, &j->eff, j->test, j->bias_a);
+        snprintf(j->label[0], sizeof j->label[0], "s%lld run %d/%d bias %.3g A", ids[0], s0.run + 1, s0.nruns,
+                 s0.bias_a);
+        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A", ids[0], s0.run + 1, s0.nruns,
+                 mount_test_name(s0.test), s0.bias_a);
+        if (d[1]) { /* the other session's run of the same test, at the nearest bias */
+            console_run_sel s1 = {.run = -1, .want = (int)j->test, .bias_a = j->bias_a};
+            j->npts[1] = console_detail_points(st, d[1], &s1, &j->pts[1]);
+            if (j->npts[1])
+                snprintf(j->label[1], sizeof j->label[1], "s%lld run %d/%d bias %.3g A", ids[1], s1.run + 1,
+                         s1.nruns, s1.bias_a);
+            else
+                snprintf(j->label[1], sizeof j->label[1], "s%lld: no %s run", ids[1], mount_test_name(j->test));
+        }
+        j->notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
     }
     store_detail_free(d[0]);
     store_detail_free(d[1]);
@@ -182,6 +226,7 @@ void console_review_open(console *c)
     memset(&c->review.job.e, 0, sizeof c->review.job.e);
     c->review.job.ids[0] = ids[0];
     c->review.job.ids[1] = ids[1];
+    c->review.job.run = c->review.run;
     c->review.job.pts[0] = c->review.job.pts[1] = NULL;
     c->review.job.npts[0] = c->review.job.npts[1] = 0;
     c->review.job.notes = NULL;
@@ -216,17 +261,16 @@ void console_review_finish(console *c)
         console_say(c, TUI_ERR, "open session %lld: %s", ids[0], c->review.job.e.msg);
     } else {
         c->review.test = c->review.job.test;
-        for (int k = 0; k < 2; k++)
-            if (ids[k] > 0)
-                snprintf(c->review.label[k], sizeof c->review.label[k], "session %lld", ids[k]);
+        c->review.nruns = c->review.job.nruns;
+        /* alone: the title says which run, the legend "measured"; compared:
+         * each legend says its session's run and bias */
+        snprintf(c->review.label[0], sizeof c->review.label[0], "%s", ids[1] > 0 ? c->review.job.label[0] : "measured");
+        snprintf(c->review.label[1], sizeof c->review.label[1], "%s", ids[1] > 0 ? c->review.job.label[1] : "");
         /* The model in force when it was recorded, over the measured range. */
         const struct console_review_job *j = &c->review.job;
         console_model_curve(&j->p, &j->eff, c->review.test, j->bias_a, j->lo, j->hi,
                             c->review.model_f, c->review.model_h);
-        if (ids[1] > 0)
-            snprintf(c->review.title, sizeof c->review.title, "session %lld vs %lld", ids[0], ids[1]);
-        else
-            snprintf(c->review.title, sizeof c->review.title, "session %lld", ids[0]);
+        snprintf(c->review.title, sizeof c->review.title, "%s%s", c->review.job.title, ids[1] > 0 ? " vs" : "");
     }
     if (c->review.reopen)
         console_review_open(c);

@@ -7,6 +7,7 @@
  * about 1 when the model explains the data to within the noise).
  */
 #include <stdio.h>
+#include <string.h>
 
 #include "ui/tui.h"
 #include "ui/views.h"
@@ -20,12 +21,12 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_printf(row++, r.col, TUI_TITLE, r.w, "Diagnosis of session %lld", d->session_id);
     else
         tui_put(row++, r.col, TUI_TITLE, r.w, "Diagnosis");
-    if (d->status && row < end)
-        tui_put(row++, r.col, d->have ? TUI_DIM : TUI_WARN, r.w, d->status);
+    if (d->status && row < end) /* the report's summary, or why there is none: whole */
+        row += view_wrap(row, r.col, r.w, end - row > 3 ? 3 : end - row, d->have ? TUI_DIM : TUI_WARN, d->status);
     if (!d->have)
         return row - r.row;
     if (row < end) {
-        int role = d->verdict[0] == 'n' ? TUI_OK : TUI_WARN;
+        int role = !strcmp(d->verdict, "none") ? TUI_OK : TUI_WARN;
         int col = r.col + tui_put(row, r.col, TUI_NORMAL, r.w, "verdict: ");
         col += tui_put(row, col, role, r.col + r.w - col, d->verdict);
         if (d->effect[0])
@@ -34,24 +35,31 @@ int view_diag_draw(view_rect r, const view_diag *d)
             tui_printf(row, col, TUI_NORMAL, r.col + r.w - col, "  %s", d->effect_params);
         row++;
     }
+    if (d->detail && d->detail[0] && row < end) /* e.g. an unexplained residual, described */
+        row += view_wrap(row, r.col + 2, r.w - 2, end - row > 3 ? 3 : end - row, TUI_WARN, d->detail);
     if (row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  after %.4g%s", d->gap_before,
                    d->gap_after,
                    d->adopted ? "   [adopted: the new model is in force]"
-                   : d->verdict[0] == 'n' ? "" : "   (a: adopt the new model)");
+                   : !strcmp(d->verdict, "none") ? "" : "   (a: adopt the new model)");
     if (d->refit[0] && row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "refit: %s", d->refit);
     if (d->nwhere && row < end)
         tui_put(row++, r.col, TUI_TITLE, r.w, "Where model and data disagree");
     for (size_t i = 0; i < d->nwhere && row < end; i++) {
         const view_diag_where *w = &d->where[i];
-        tui_printf(row++, r.col + 1, TUI_NORMAL, r.w - 1, "%-10s %6.3g..%-6.3g Hz  bias %.2g..%.2g A  %s",
-                   w->test, w->f_lo, w->f_hi, w->bias_lo, w->bias_hi, w->what);
+        char line[256];
+        snprintf(line, sizeof line, "%-10s %6.3g..%-6.3g Hz  bias %.2g..%.2g A  %s", w->test, w->f_lo, w->f_hi,
+                 w->bias_lo, w->bias_hi, w->what);
+        row += view_wrap(row, r.col + 1, r.w - 1, end - row > 2 ? 2 : end - row, TUI_NORMAL, line);
     }
     if (d->ncand && row < end)
-        tui_printf(row++, r.col, TUI_TITLE, r.w, "Candidates (ranked)   %-18s %10s %12s  %s", "", "gap",
-                   "BIC", "parameters");
-    for (size_t i = 0; i < d->ncand && row < end; i++) {
+        tui_printf(row++, r.col, TUI_TITLE, r.w, "Candidates (ranked; Up/Down: its curve, +)   %-2s %10s %12s  %s",
+                   "", "gap", "BIC", "parameters");
+    size_t avail = end > row ? (size_t)(end - row) : 0, first = 0;
+    if (avail && d->sel >= avail) /* keep the selected candidate in view */
+        first = d->sel - avail + 1;
+    for (size_t i = first; i < d->ncand && row < end; i++) {
         const view_diag_cand *c = &d->cand[i];
         int sel = i == d->sel;
         if (sel)

@@ -198,15 +198,35 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
         col += tui_put(r.row, col, TUI_NORMAL, r.col + r.w - col, s->autoscale[c] ? "* " : "  ");
     }
     char info[64];
-    if (d->freq_hz > 0)
-        snprintf(info, sizeof info, "%.4g Hz", d->freq_hz);
+    if (d->freq_hz > 0) /* as the Controls panel prints the frequency in force */
+        snprintf(info, sizeof info, "%.2f Hz", d->freq_hz);
     else
         snprintf(info, sizeof info, "no excitation");
     col += tui_put(r.row, col, TUI_DIM, r.col + r.w - col, info);
     if (s->paused)
         tui_put(r.row, col, TUI_WARN, r.col + r.w - col, "  PAUSED");
 
-    int ph = r.h - 1 - readout, pw = r.w > VIEW_MAX_W ? VIEW_MAX_W : r.w;
+    int limrow = r.h >= 8; /* the limits and the window's peaks, beside each other */
+    if (limrow) {
+        int lc = r.col + tui_put(r.row + 1, r.col, TUI_DIM, r.w, "limits");
+        for (int c = 0; c < VIEW_NCH; c++) {
+            if (!(d->limit[c] > 0))
+                continue;
+            double pk = 0;
+            for (size_t i = a; i < b; i++)
+                if (isfinite(d->ch[c][i]) && fabs(d->ch[c][i]) > pk)
+                    pk = fabs(d->ch[c][i]);
+            int over = pk > d->limit[c];
+            char buf[80];
+            if (c == VIEW_CH_CURR && d->gap_a > 0)
+                snprintf(buf, sizeof buf, "  %s %.3g %s (gap %.3g) peak %.3g", chan[c].name, d->limit[c], chan[c].unit,
+                         d->gap_a, pk);
+            else
+                snprintf(buf, sizeof buf, "  %s %.3g %s peak %.3g", chan[c].name, d->limit[c], chan[c].unit, pk);
+            lc += tui_put(r.row + 1, lc, over ? TUI_ERR : chan[c].role, r.col + r.w - lc, buf);
+        }
+    }
+    int ph = r.h - 1 - limrow - readout, pw = r.w > VIEW_MAX_W ? VIEW_MAX_W : r.w;
     if (ph > VIEW_MAX_H)
         ph = VIEW_MAX_H;
     static plot_cell cells[VIEW_MAX_W * VIEW_MAX_H];
@@ -228,6 +248,23 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
                         plot_dot(&p, dx, (int)floor(y + 0.5), TUI_MODEL);
             }
         }
+        /* Active limits as dashed lines (dash-dot for the gap current) at
+         * +-limit where they fall inside the grid. */
+        for (int c = 0; c < VIEW_NCH; c++) {
+            if (s->hidden[c])
+                continue;
+            for (int m = 0; m < 2; m++) {
+                double lim = m ? (c == VIEW_CH_CURR ? d->gap_a : 0) : d->limit[c];
+                if (!(lim > 0))
+                    continue;
+                for (int sign = -1; sign <= 1; sign += 2) {
+                    double y = plot_dot_y(&p, to_sel(&ax[c], &p.y, sign * lim));
+                    if (isfinite(y) && y >= 0 && y < p.ah * 4)
+                        for (int dx = 0; dx < p.aw * 2; dx += m ? 6 : 3)
+                            plot_dot(&p, dx, (int)floor(y + 0.5), TUI_ERR);
+                }
+            }
+        }
         for (int k = 0; k < VIEW_NCH; k++) {
             int c = (s->sel + 1 + k) % VIEW_NCH; /* the selected channel on top */
             if (!s->hidden[c])
@@ -246,5 +283,5 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
     } else {
         plot_text(&p, p.ax + 2, p.ay + p.ah / 2, "no samples", TUI_DIM);
     }
-    tui_blit(r.row + 1, r.col, &p);
+    tui_blit(r.row + 1 + limrow, r.col, &p);
 }

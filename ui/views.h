@@ -58,6 +58,11 @@ typedef struct view_scope_data {
                                   VIEW_CH_CURR (coil tests) */
     double model_force_amp;    /* the model's force amplitude at freq, N (0 = none):
                                   drawn as a dashed envelope +-amp about the mean */
+    double limit[VIEW_NCH];    /* the active limit of each channel, |value| (N, mm, A;
+                                  0 = none): drawn as marks at +-limit on the y axis
+                                  when in range, with the window's peak beside it */
+    double gap_a;              /* the current that closes the air gap, A (0 = none):
+                                  a second mark on the current channel */
 } view_scope_data;
 
 /* Index of the first sample of the window to show: the latest rising
@@ -82,6 +87,11 @@ typedef struct view_point {
     double freq_hz;
     double complex h;   /* measured transfer function (mount_test_unit) */
     double se;          /* standard error of Re and of Im */
+    int has_model;      /* 1: model, resid and thd below are known */
+    double complex model; /* the model's value at freq_hz */
+    double resid;       /* |h - model| / se (normalised residual) */
+    double thd;         /* force harmonic distortion, 1 (NAN = unknown) */
+    int run_no, step_no;/* where it was measured (0 = unknown) */
 } view_point;
 
 typedef struct view_bode_data {
@@ -93,13 +103,22 @@ typedef struct view_bode_data {
     const double *model_f;         /* the model's curve on a frequency grid */
     const double complex *model_h;
     size_t nmodel;
-    const double complex *model2_h; /* a second model (a candidate, adopted-to-be) on
-                                       the same grid, or NULL */
-    const char *title;             /* e.g. "session 12 vs 9" */
+    const double complex *model2_h; /* a second model (the proposed one) on the same
+                                       grid, or NULL: drawn as '~' marks */
+    const double complex *model3_h; /* a third (the selected candidate), or NULL: '+' */
+    const char *label_model2, *label_model3; /* their legend names */
+    const char *title;             /* e.g. "session 12 run 2/3 actuator bias 1.6 A" */
     const char *label1, *label2;   /* legend names of pts and pts2 */
+    int cursor;                    /* index into pts sorted by frequency, -1 = none:
+                                      a readout of frequency, measured, model, residual */
 } view_bode_data;
 
 void view_bode_draw(view_rect r, view_bode_mode mode, const view_bode_data *d);
+
+/* The step table: one row per point (run, step, Hz, |H|, phase, the model's,
+ * the normalised residual, THD), in frequency order, scrolled to keep
+ * d->cursor visible. */
+void view_steps_draw(view_rect r, const view_bode_data *d);
 
 /* ---- controls and the status line -------------------------------------- */
 
@@ -121,9 +140,16 @@ typedef enum view_field {
 const char *view_field_name(view_field f);
 const char *view_field_unit(view_field f);
 
-typedef struct view_controls {
+/* The set-points of the rig, A, mm, Hz. */
+typedef struct view_setpoints {
     mount_test test;
-    double bias_a, osc_a, amp_mm, freq_hz;   /* in effect on the rig */
+    double bias_a, osc_a, amp_mm, freq_hz;
+} view_setpoints;
+
+typedef struct view_controls {
+    view_setpoints plan;                     /* planned: what the operator set */
+    view_setpoints force;                    /* in force: the rig's acknowledgements */
+    int force_known;                         /* 0: unknown (link down, nothing acked) */
     double from_hz, to_hz;                   /* the sweep plan */
     int points, log_spacing;
     int sel;                                 /* selected field, VIEW_F_* */
@@ -132,16 +158,18 @@ typedef struct view_controls {
     int busy;                                /* a program runs */
     const char *state;                       /* "idle", "record" ... (sweep_state_name) */
     int held;                                /* the program is held (h resumes it) */
+    int run_no, runs_total;                  /* run r of m (0: none) */
+    int step_no, steps_in_run;               /* step k of n of the run (0: none) */
     int steps_done, steps_total;
     double step_freq_hz, remaining_s;
-    const char *refusal;                     /* last interlock refusal, or NULL */
+    const char *refusal;                     /* last refusal, or NULL */
 } view_controls;
 
 void view_controls_draw(view_rect r, const view_controls *c);
 
 typedef struct view_status {
     const char *port;
-    int link_up;
+    int link_up;                  /* 0: the rate shows as "--" (nothing arrives) */
     double rate_hz;
     unsigned long long samples, crc_errors, dropped;
     int store_open;
@@ -200,7 +228,9 @@ typedef struct view_diag {
     int have;                          /* 0: no diagnosis yet (text says how) */
     long long session_id;
     const char *status;                /* "running ...", an error, or NULL */
-    char verdict[16];                  /* "effect", "none", "refit" */
+    char verdict[16];                  /* diagnose_verdict_name: "effect", "none", "refit", ... */
+    const char *detail;                /* the report's description (e.g. of an unexplained
+                                          residual), wrapped; NULL = none */
     char effect[32];                   /* the named effect ("" if none) */
     char effect_params[128];
     char refit[128];                   /* moved nominal parameters */
@@ -215,6 +245,10 @@ typedef struct view_diag {
 /* Text part (verdict, where, candidates) in r; returns the rows used, the
  * console draws the before/after curves below. */
 int view_diag_draw(view_rect r, const view_diag *d);
+
+/* Text s wrapped at blanks into rows row.. of width w at col (at most
+ * maxrows), in role; returns the rows used.  The views' one wrapper. */
+int view_wrap(int row, int col, int w, int maxrows, int role, const char *s);
 
 /* ---- help -------------------------------------------------------------- */
 

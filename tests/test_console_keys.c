@@ -1,0 +1,300 @@
+/*
+ * test_console_keys.c - the console's key table (ui/console_keys.c) is the
+ * dispatcher, the help page's source and what this test reads (issue 15,
+ * STYLE rule 11).  A real console state over a real shell on the built-in
+ * virtual rig (no terminal, no store), driven through console_key_dispatch:
+ *   - every key of every row reaches that row in its context (no row is
+ *     shadowed by another, nothing is special-cased around the table);
+ *   - the help lists exactly the table, row for row;
+ *   - each row does what its help text says (checked on the console state
+ *     and on the shell: the page, the fields, the scope, what was sent);
+ *   - while a value is typed, every printable key that is not part of a
+ *     number is swallowed: no page switch, no command, the field unchanged
+ *     (issue 15: `1` switched to the live page and `set bias .5` was sent).
+ */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "app/shell.h"
+#include "ui/console.h"
+#include "ui/tui.h"
+
+static console con;
+
+static int setup(void **state)
+{
+    (void)state;
+    console_init(&con);
+    shell_opts o = shell_opts_default();
+    o.port = "sim";
+    ml_err e = {0};
+    con.sh = shell_new(&o, &e);
+    assert_non_null(con.sh);
+    shell_status st = {0};
+    for (int i = 0; i < 600 && !st.link_up; i++) { /* a bound on turns, not a timed assertion */
+        shell_poll(con.sh, 50, NULL, 0, &e);
+        shell_get_status(con.sh, &st);
+    }
+    assert_true(st.link_up);
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    shell_free(con.sh);
+    con.sh = NULL;
+    return 0;
+}
+
+/* Back to the live page with nothing modal open. */
+static void neutral(console *c, int page)
+{
+    shell *sh = c->sh;
+    c->confirm_quit = c->diag.confirm_adopt = 0;
+    c->cl.on = c->cl.note = 0;
+    c->help.on = 0;
+    c->live.ctl.editing = 0;
+    c->live.ctl.edit[0] = 0;
+    c->review.view.searching = 0;
+    c->page = page;
+    c->quit = 0;
+    c->sh = sh;
+}
+
+/* Put c in the context ctx (a page for the page and chart contexts). */
+static void enter_ctx(console *c, console_ctx ctx, int page)
+{
+    neutral(c, page);
+    switch (ctx) {
+    case CONSOLE_CTX_CONFIRM: c->confirm_quit = 1; break;
+    case CONSOLE_CTX_CMDLINE: c->cl.on = 1; break;
+    case CONSOLE_CTX_HELP: c->help.on = 1; break;
+    case CONSOLE_CTX_ENTRY: c->page = PAGE_LIVE; c->live.ctl.editing = 1; break;
+    case CONSOLE_CTX_SEARCH: c->page = PAGE_REVIEW; c->review.view.searching = 1; break;
+    default: break;
+    }
+}
+
+/* The keys a row names, concretely (a catch-all: a key no other row takes). */
+static int row_keys(const console_key *r, int *out, int cap)
+{
+    int n = 0;
+    for (const char *p = r->chars; p && *p && n < cap; p++)
+        out[n++] = (unsigned char)*p;
+    for (int i = 0; i < 3 && r->code[i] && n < cap; i++)
+        out[n++] = r->code[i] == CONSOLE_KEY_ANY ? 0x7f00 : r->code[i];
+    return n;
+}
+
+/* Every key of every row runs that row in some page of its context. */
+static void test_every_row_reachable(void **state)
+{
+    (void)state;
+    for (size_t i = 0; i < console_nkeys; i++) {
+        const console_key *r = &console_keys[i];
+        int keys[32];
+        int nk = row_keys(r, keys, 32);
+        assert_true(nk > 0);
+        assert_non_null(r->fn);
+        assert_non_null(r->label);
+        assert_non_null(r->what);
+        for (int j = 0; j < nk; j++) {
+            int found = 0;
+            for (int page = 0; page < 3 && !found; page++) {
+                enter_ctx(&con, r->ctx, page);
+                found = console_key_find(&con, keys[j]) == r;
+            }
+            if (!found)
+                fail_msg("row %zu (%s, %s) is shadowed for key %d", i, r->label, console_ctx_name(r->ctx), keys[j]);
+        }
+    }
+}
+
+/* The help page's lines are the table's rows, in order. */
+static void test_help_is_the_table(void **state)
+{
+    (void)state;
+    view_key vk[256];
+    size_t n = console_keys_help(vk, 256);
+    assert_int_equal(n, console_nkeys);
+    for (size_t i = 0; i < n; i++) {
+        assert_string_equal(vk[i].keys, console_keys[i].label);
+        assert_string_equal(vk[i].what, console_keys[i].what);
+        assert_string_equal(vk[i].where, console_ctx_name(console_keys[i].ctx));
+    }
+}
+
+static sweep_setpoints planned(void)
+{
+    sweep_progress pg;
+    shell_get_progress(con.sh, &pg);
+    return pg.now.sp;
+}
+
+/* While a value is typed, nothing but number characters changes anything. */
+static void test_typing_swallows_other_keys(void **state)
+{
+    (void)state;
+    for (int f = VIEW_F_BIAS; f <= VIEW_F_POINTS; f++) {
+        neutral(&con, PAGE_LIVE);
+        con.live.ctl.sel = f;
+        const console_key *r = console_key_dispatch(&con, '1');
+        assert_non_null(r);
+        assert_int_equal(r->ctx, CONSOLE_CTX_LIVE);
+        assert_true(con.live.ctl.editing);
+        sweep_setpoints before = planned();
+        for (int k = 0x20; k < 0x7f; k++) {
+            if (strchr("0123456789.-+eE", k))
+                continue;
+            r = console_key_dispatch(&con, k);
+            assert_non_null(r);
+            assert_int_equal(r->ctx, CONSOLE_CTX_ENTRY);
+            assert_int_equal(con.page, PAGE_LIVE);
+            assert_false(con.quit || con.cl.on || con.help.on || con.confirm_quit);
+            assert_true(con.live.ctl.editing);
+            assert_string_equal(con.live.ctl.edit, "1");
+            assert_int_equal(con.live.ctl.sel, f);
+            assert_false(shell_busy(con.sh));
+        }
+        /* Tab and Shift-Tab (pages elsewhere) are swallowed too. */
+        console_key_dispatch(&con, TUI_KEY_TAB);
+        console_key_dispatch(&con, TUI_KEY_BTAB);
+        assert_int_equal(con.page, PAGE_LIVE);
+        sweep_setpoints after = planned();
+        assert_memory_equal(&before, &after, sizeof before);
+        console_key_dispatch(&con, TUI_KEY_ESC); /* cancel: nothing sent */
+        assert_false(con.live.ctl.editing);
+        after = planned();
+        assert_memory_equal(&before, &after, sizeof before);
+    }
+}
+
+/* Typing 1.5 Enter into Bias sets exactly 1.5 (the shell's set-point). */
+static void test_digits_go_to_the_field(void **state)
+{
+    (void)state;
+    neutral(&con, PAGE_LIVE);
+    con.live.ctl.sel = VIEW_F_BIAS;
+    const char *typed = "1.5";
+    for (const char *p = typed; *p; p++)
+        console_key_dispatch(&con, *p);
+    assert_string_equal(con.live.ctl.edit, "1.5");
+    assert_int_equal(con.page, PAGE_LIVE);
+    console_key_dispatch(&con, TUI_KEY_ENTER);
+    assert_false(con.live.ctl.editing);
+    assert_string_equal(con.msg, "set bias 1.5"); /* the line sent, exactly */
+    /* let the rig acknowledge it (a bound on turns, not a timed assertion) */
+    ml_err e = {0};
+    for (int i = 0; i < 600 && shell_busy(con.sh); i++)
+        shell_poll(con.sh, 50, NULL, 0, &e);
+    assert_false(shell_busy(con.sh));
+    assert_true(planned().bias_a == 1.5);
+    shell_in_force f;
+    shell_get_in_force(con.sh, &f);
+    assert_true(f.known);
+    assert_true(f.sp.bias_a == 1.5); /* in force: what the rig acknowledged */
+    /* digits on the other pages are no page keys either */
+    for (int page = 0; page < 3; page++)
+        for (int k = '0'; k <= '9'; k++) {
+            neutral(&con, page);
+            console_key_dispatch(&con, k);
+            assert_int_equal(con.page, page);
+        }
+}
+
+/* Each row does what its help says (the state it names changes so). */
+static void test_rows_do_what_they_say(void **state)
+{
+    (void)state;
+    console *c = &con;
+    neutral(c, PAGE_LIVE);
+    c->live.ctl.sel = VIEW_F_OSC;
+    console_key_dispatch(c, TUI_KEY_UP);
+    assert_int_equal(c->live.ctl.sel, VIEW_F_BIAS); /* select the control above */
+    console_key_dispatch(c, TUI_KEY_DOWN);
+    assert_int_equal(c->live.ctl.sel, VIEW_F_OSC);  /* ... below */
+    c->live.ctl.sel = VIEW_F_SPACING;
+    int sp = c->live.ctl.log_spacing;
+    console_key_dispatch(c, TUI_KEY_RIGHT);
+    assert_int_not_equal(c->live.ctl.log_spacing, sp); /* change the spacing */
+    c->live.ctl.sel = VIEW_F_FREQ;
+    console_key_dispatch(c, TUI_KEY_ENTER);
+    assert_true(c->live.ctl.editing);                /* Enter: type into the control */
+    console_key_dispatch(c, TUI_KEY_ESC);
+
+    int paused = c->live.scope.paused;
+    console_key_dispatch(c, ' ');
+    assert_int_not_equal(c->live.scope.paused, paused); /* pause the scope */
+    console_key_dispatch(c, ' ');
+    int ch = c->live.scope.sel;
+    console_key_dispatch(c, 'c');
+    assert_int_equal(c->live.scope.sel, (ch + 1) % VIEW_NCH); /* select the channel */
+    double cyc = c->live.scope.cycles;
+    console_key_dispatch(c, 'T');
+    assert_true(c->live.scope.cycles > cyc);         /* more cycles */
+    console_key_dispatch(c, 't');
+    assert_true(c->live.scope.cycles == cyc);        /* fewer */
+    console_key_dispatch(c, '-');
+    assert_false(c->live.scope.autoscale[c->live.scope.sel]); /* zoom: fixed scale */
+    console_key_dispatch(c, 'a');
+    assert_true(c->live.scope.autoscale[c->live.scope.sel]);  /* autoscale again */
+    console_key_dispatch(c, '>');
+    assert_true(c->live.scope.cursor_on);            /* the scope cursor */
+    console_key_dispatch(c, '}');
+    assert_true(c->bode_cursor_on);                  /* the Bode cursor */
+    console_key_dispatch(c, TUI_KEY_ESC);
+    assert_false(c->live.scope.cursor_on || c->bode_cursor_on); /* Esc hides both */
+    int mode = c->bode_mode;
+    console_key_dispatch(c, 'b');
+    assert_int_not_equal((int)c->bode_mode, mode);   /* magnitude/phase, Re/Im */
+    console_key_dispatch(c, 'v');
+    assert_true(c->bode_table);                      /* the step table */
+    console_key_dispatch(c, 'v');
+
+    console_key_dispatch(c, '?');
+    assert_true(c->help.on);                         /* help */
+    console_key_dispatch(c, TUI_KEY_DOWN);
+    assert_int_equal(c->help.scroll, 1);             /* scroll it */
+    console_key_dispatch(c, TUI_KEY_ESC);
+    assert_false(c->help.on);                        /* close it */
+    console_key_dispatch(c, ':');
+    assert_true(c->cl.on);                           /* the command line */
+    console_key_dispatch(c, TUI_KEY_ESC);
+    assert_false(c->cl.on);
+    console_key_dispatch(c, TUI_KEY_TAB);
+    assert_int_equal(c->page, PAGE_REVIEW);          /* next page */
+    console_key_dispatch(c, '/');
+    assert_true(c->review.view.searching);           /* search */
+    console_key_dispatch(c, 'x');
+    assert_string_equal(c->review.search, "x");
+    console_key_dispatch(c, TUI_KEY_ESC);
+    assert_false(c->review.view.searching);
+    assert_string_equal(c->review.search, "");
+    console_key_dispatch(c, TUI_KEY_TAB);
+    assert_int_equal(c->page, PAGE_DIAG);
+    console_key_dispatch(c, TUI_KEY_BTAB);
+    console_key_dispatch(c, TUI_KEY_BTAB);
+    assert_int_equal(c->page, PAGE_LIVE);            /* previous page, twice */
+
+    console_key_dispatch(c, 'q');
+    assert_true(c->quit);                            /* quit: nothing runs, so at once */
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_every_row_reachable),
+        cmocka_unit_test(test_help_is_the_table),
+        cmocka_unit_test(test_typing_swallows_other_keys),
+        cmocka_unit_test(test_digits_go_to_the_field),
+        cmocka_unit_test(test_rows_do_what_they_say),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
