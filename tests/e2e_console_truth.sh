@@ -15,6 +15,8 @@
 #   - at 80 Hz the phase point sits on the model curve on screen;
 #   - review reaches every run of a session (`]` steps through them);
 #   - the diagnosis' candidate selection changes the plot;
+#   - an active limit listed on the scope with its peak; a trip raises the
+#     ALARM banner and is in the session's events;
 #   - below 80x24 a "terminal too small" screen, restored when resized back;
 #   - the rig killed under the console: a LINK DOWN banner, rate `--`, and a
 #     set-point refused with the reason.
@@ -180,6 +182,18 @@ cap con | sed -n '/candidate/,$p' >"$tmp/cand1"
 check "moving the candidate selection changes the overlaid curve" '! cmp -s "$tmp/cand0" "$tmp/cand1"'
 check "the candidate curve is drawn with its own glyph and named in the legend" \
     'cap con | grep -q "+ candidate [a-z_]" && cap con | grep -q "~ proposed"'
+
+# ---- limits visible ------------------------------------------------------------
+keys con Tab   # diagnosis -> live
+cmdline con "set freq 10"
+cmdline con "set limit disp 0.1 stop"
+check "an active limit is listed on the scope with the live peak beside it" \
+    'wait_for con "limits .*x 0\.1 mm peak" 20'
+cmdline con "stream 3"
+check "a limit trip raises the ALARM banner" 'wait_for con "ALARM: " 30'
+check "... and the trip is in the session's event log (sessions --search finds it)" \
+    't=$(cap con | sed -n "s/.*ALARM: \(.\{1,16\}\).*/\1/p" | head -1);
+     [ -n "$t" ] && "$bin" --db "$tmp/s.db" sessions --search "$t" 2>/dev/null | grep -q "actuator"'
 
 # ---- small terminals --------------------------------------------------------
 T resize-window -t con -x 40 -y 12 2>/dev/null || T resize-pane -t con -x 40 -y 12

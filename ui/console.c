@@ -284,7 +284,7 @@ void console_step_run(console *c, int d)
         return;
     }
     console_live *l = &c->live;
-    if (!l->bode_nruns)
+    if (c->page != PAGE_LIVE || !l->bode_nruns) /* the diagnosis shows its one run */
         return;
     int run = (l->bode_pick ? l->bode_pick : l->bode_nruns) + d;
     if (run < 1)

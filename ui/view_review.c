@@ -11,6 +11,8 @@
 #include "ui/tui.h"
 #include "ui/views.h"
 
+#define NOTES_ROWS 3 /* the opened session's newest notes shown */
+
 int view_review_draw(view_rect r, view_review *v)
 {
     if (r.w < 20 || r.h < 3)
@@ -31,8 +33,8 @@ int view_review_draw(view_rect r, view_review *v)
     tui_printf(row++, r.col, TUI_DIM, r.w, "  %5s %-20s %-10s %-20s %4s %5s  %s", "id", "started",
                "operator", "tests", "runs", "steps", "note");
     int rows = r.h - 2;
-    if (v->notes)
-        rows -= 2;
+    if (v->notes && *v->notes)
+        rows -= 1 + NOTES_ROWS;
     if (rows < 1)
         rows = 1;
     if (v->sel >= v->n)
@@ -51,13 +53,20 @@ int view_review_draw(view_rect r, view_review *v)
                    "%c%c%5lld %-20s %-10.10s %-20.20s %4d %5zu  %s", flag0, flag1, s->id, s->started,
                    s->operator_, s->tests, s->nruns, s->nsteps, s->note);
     }
-    if (v->notes && *v->notes) {
+    if (v->notes && *v->notes) { /* the newest lines, as many as fit in NOTES_ROWS */
         tui_put(row++, r.col, TUI_TITLE, r.w, "Notes");
-        char line[256];
-        const char *nl = strchr(v->notes, '\n');
-        snprintf(line, sizeof line, "%.*s%s", nl ? (int)(nl - v->notes) : (int)strlen(v->notes),
-                 v->notes, nl && nl[1] ? " ..." : "");
-        tui_put(row++, r.col + 1, TUI_NORMAL, r.w - 1, line);
+        const char *start[NOTES_ROWS];
+        int n = 0;
+        for (const char *p = v->notes; p && *p; p = strchr(p, '\n') ? strchr(p, '\n') + 1 : NULL) {
+            if (n == NOTES_ROWS)
+                memmove(start, start + 1, sizeof start[0] * (NOTES_ROWS - 1)), n--;
+            start[n++] = p;
+        }
+        for (int i = 0; i < n && row < r.row + r.h; i++) {
+            const char *nl = strchr(start[i], '\n');
+            tui_printf(row++, r.col + 1, TUI_NORMAL, r.w - 1, "%.*s", nl ? (int)(nl - start[i]) : (int)strlen(start[i]),
+                       start[i]);
+        }
     }
     return row - r.row;
 }
