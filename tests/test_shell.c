@@ -203,6 +203,51 @@ static void test_console_lines(void **st)
     shell_free(sh);
 }
 
+/* Issue 15: the in-force snapshot is the rig's acknowledged set-points and
+ * the program's position, not the engine's planned settings: during run 2
+ * of a two-bias sweep it holds run 2's bias and the step's frequency while
+ * the plan (progress.now) still holds the bias set before the sweep. */
+static void test_in_force_snapshot(void **st)
+{
+    (void)st;
+    shell *sh = open_shell();
+    ml_err e = {0};
+    shell_in_force f;
+    assert_int_equal(shell_command(sh, "set bias 1", &e), ML_OK);
+    run_until_idle(sh, 100);
+    shell_get_in_force(sh, &f);
+    assert_true(f.known);
+    assert_true(f.sp.bias_a == 1);
+    assert_int_equal(f.pending, 0);
+    assert_true(f.il.coil_rating_a > 0 && f.il.gap_close_a > 0);
+    assert_int_equal(shell_command(sh, "set osc 0.2", &e), ML_OK);
+    run_until_idle(sh, 100);
+    assert_int_equal(shell_command(sh, "sweep actuator at 20,30 biases 0.6,1.4", &e), ML_OK);
+    int saw_run2 = 0;
+    for (long i = 0; i < 2000000 && shell_busy(sh); i++) { /* a bound on turns: each may be short */
+        shell_poll(sh, 50, NULL, 0, NULL);
+        shell_get_in_force(sh, &f);
+        if (!f.busy) /* it ended this turn */
+            break;
+        assert_int_equal(f.runs_total, 2);
+        if (f.run_no == 2 && f.step_no >= 1 && f.pending == 0 && f.known) {
+            assert_int_equal(f.steps_in_run, 2);
+            assert_true(f.sp.bias_a == 1.4);       /* acknowledged: run 2's bias */
+            assert_true(f.sp.test == TEST_ACTUATOR);
+            assert_true(f.sp.freq_hz == 20 || f.sp.freq_hz == 30);
+            sweep_progress pr;
+            shell_get_progress(sh, &pr);
+            assert_true(pr.now.sp.bias_a == 1);     /* the plan is unchanged */
+            saw_run2 = 1;
+        }
+    }
+    assert_false(shell_busy(sh));
+    assert_true(saw_run2);
+    shell_get_in_force(sh, &f);
+    assert_int_equal(f.run_no, 0); /* no program: no position */
+    shell_free(sh);
+}
+
 /* A model adopted while the console runs is the one the next steps are
  * predicted with (shell_set_model): with G_s 30% high the actuator points
  * stop agreeing, and back on the true model they agree again. */
@@ -471,6 +516,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_console_lines),
+        cmocka_unit_test(test_in_force_snapshot),
         cmocka_unit_test(test_hold_resume_stop),
         cmocka_unit_test(test_adopted_model_used_at_once),
         cmocka_unit_test(test_refused_script),
