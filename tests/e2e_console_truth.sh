@@ -170,6 +170,14 @@ keys con "]"
 check "] steps to run 2 (bias 1.6)" 'wait_for con "run 2/3 actuator bias 1\.6" 20'
 keys con "]"
 check "] steps to run 3 (the 60, 80 Hz run)" 'wait_for con "run 3/3 actuator" 20'
+keys con "}"
+check "the Bode cursor reads frequency, measured, model and the normalised residual" \
+    'wait_for con "cursor 60 Hz  measured .* deg  model .* deg  residual [0-9.]* se" 10'
+keys con v
+check "v shows the step table with the residual and THD columns, the cursor's step in it" \
+    'wait_for con "Steps actuator" 10 && cap con | grep -q "resid *THD" && cap con | grep -q "^ *3 *1 *60 "'
+keys con v
+keys con Escape
 
 # ---- defect 4: the diagnosis' candidate changes the plot ---------------------
 keys con Tab

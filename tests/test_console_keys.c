@@ -248,7 +248,10 @@ static void test_rows_do_what_they_say(void **state)
     console_key_dispatch(c, '>');
     assert_true(c->live.scope.cursor_on);            /* the scope cursor */
     console_key_dispatch(c, '}');
-    assert_true(c->bode_cursor_on);                  /* the Bode cursor */
+    assert_true(c->bode_cursor_on);                  /* the Bode cursor: shown where it was */
+    int bc = c->bode_cursor;
+    console_key_dispatch(c, '}');
+    assert_int_equal(c->bode_cursor, bc + 1);        /* ... then moved to the next point */
     console_key_dispatch(c, TUI_KEY_ESC);
     assert_false(c->live.scope.cursor_on || c->bode_cursor_on); /* Esc hides both */
     int mode = c->bode_mode;

@@ -100,6 +100,7 @@ static const cli_command commands[] = {
 static const char console_options[] =
     "--ascii\tplain ASCII plots\n"
     "--mono\tno colour\n"
+    "--operator NAME\tthe operator recorded with the session (default $USER)\n"
     "--exec \"LINE; LINE\"\tconsole command lines to run at start\n"
     "--bench-seconds N\trun N seconds, then report CPU use and latency and quit\n";
 

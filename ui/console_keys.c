@@ -231,7 +231,10 @@ static void k_bode_run(console *c, int k) { console_step_run(c, k == ']' ? 1 : -
 
 static void k_bode_cursor(console *c, int k)
 {
-    c->bode_cursor_on = 1;
+    if (!c->bode_cursor_on) { /* the first press shows it where it was */
+        c->bode_cursor_on = 1;
+        return;
+    }
     c->bode_cursor += k == '}' ? 1 : -1;
     if (c->bode_cursor < 0)
         c->bode_cursor = 0;
@@ -340,7 +343,7 @@ const console_key console_keys[] = {
     /* the Bode views of every page */
     {CONSOLE_CTX_BODE, "b", {0}, "b", "magnitude and phase / real and imaginary parts (K', K'')", k_bode_mode},
     {CONSOLE_CTX_BODE, "[]", {0}, "[ ]", "previous / next run (live sweep, reviewed session)", k_bode_run},
-    {CONSOLE_CTX_BODE, "{}", {0}, "{ }", "move the Bode cursor to the previous / next point (readout)", k_bode_cursor},
+    {CONSOLE_CTX_BODE, "{}", {0}, "{ }", "show the Bode cursor, then move it to the previous / next point (readout)", k_bode_cursor},
     {CONSOLE_CTX_BODE, "v", {0}, "v", "Bode plot / step table (THD, residual per step)", k_bode_table},
     {CONSOLE_CTX_BODE, NULL, {TUI_KEY_ESC}, "Esc", "hide the scope and Bode cursors", k_cursors_off},
     /* review */
