@@ -22,7 +22,7 @@
 #include <cmocka.h>
 
 #include "app/shell.h"
-#include "ui/console.h"
+#include "ui/console_state.h"
 #include "ui/tui.h"
 
 static console con;

@@ -21,7 +21,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "ui/console.h"
+#include "ui/console_state.h"
 
 /* ---- handlers: modal contexts --------------------------------------- */
 

@@ -1,12 +1,17 @@
 /*
- * console.h - what the console's files share (private to ui/console*.c).
+ * console_state.h - what the console's files share (private to ui/console*.c).
  *
  * The console is one family of files over one state: console.c (the loop,
  * the live page, drawing and keys), console_review.c (session review: a
  * read-only connection to the store, opened sessions analysed on a worker
- * thread) and console_diag.c (the diagnosis on a worker thread).  The
- * struct below is that state; nothing outside the family sees it (the rest
- * of the program knows console_main() from ui/cli.h only).
+ * thread), console_diag.c (the diagnosis on a worker thread) and, below
+ * them, console_state.c (what they share: the message line, the model's
+ * curve, a stored session's points).  console_keys.c is the loop's key
+ * table (its handlers are the loop's actions, declared below as console.c's).
+ * Calls go one way: console.c and console_keys.c call the pages, the pages
+ * call console_state.c.  The struct below is that state;
+ * nothing outside the family sees it (the rest of the program knows
+ * console_main() from ui/cli.h only).
  *
  * The console writes nothing: a note, a report or an adopted model is a
  * request to the shell (app/shell.h), whose writer thread stores it; the
@@ -14,8 +19,8 @@
  * at a later turn.  Anything slow (a diagnosis, re-analysing a stored
  * session's samples) runs on a worker that wakes the loop through a pipe.
  */
-#ifndef ML_CONSOLE_H
-#define ML_CONSOLE_H
+#ifndef ML_CONSOLE_STATE_H
+#define ML_CONSOLE_STATE_H
 
 #include <complex.h>
 #include <pthread.h>
@@ -216,6 +221,8 @@ const console_key *console_key_dispatch(struct console *c, int key);
 /* The table as the help page lists it; returns the rows written. */
 size_t console_keys_help(view_key *out, size_t max);
 
+/* ---- console_state.c ---------------------------------------------------- */
+
 /* Show a message on the bottom line (role: TUI_OK, TUI_ERR, ...). */
 void console_say(console *c, int role, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
 
@@ -239,15 +246,6 @@ void console_step_run(console *c, int d);
 void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
                          double lo, double hi, double *f, double complex *h);
 
-/* console_review.c: open the reading connection (0 ok, -1 shown), (re)load
- * the session list, open the selected session (or two, to compare) on the
- * worker, take the worker's result when it signals, ask the shell to add
- * a note to the selected session. */
-int console_review_store(console *c);
-void console_review_load(console *c);
-void console_review_open(console *c);
-void console_review_finish(console *c);
-void console_review_note(console *c, const char *text);
 /* Which run of a stored session to show, and what was found. */
 typedef struct console_run_sel {
     int run;                 /* in: index among the runs with steps; < 0: pick by want/bias */
@@ -262,6 +260,15 @@ typedef struct console_run_sel {
  * an import (its samples are analysed): workers call it. */
 size_t console_detail_points(store *st, const store_detail *d, console_run_sel *sel, view_point **out);
 
+/* console_review.c: open the reading connection (0 ok, -1 shown), (re)load
+ * the session list, open the selected session (or two, to compare) on the
+ * worker, take the worker's result when it signals, ask the shell to add
+ * a note to the selected session. */
+int console_review_store(console *c);
+void console_review_load(console *c);
+void console_review_open(console *c);
+void console_review_finish(console *c);
+void console_review_note(console *c, const char *text);
 /* console_diag.c: diagnose a stored session on the worker thread, take its
  * report when the worker signals (and ask the shell to store it), ask the
  * shell to adopt the extended model it found; the shell's answer. */
