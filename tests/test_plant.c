@@ -37,7 +37,8 @@ static void compare(int test, int eff, const sim_ctrl_sos *sos, double rel[4])
     if (sos)
         c.sos = *sos;
     double dt = 1 / RATE;
-    sim *s = sim_new(&c, dt, NULL);
+    sim *s = NULL;
+    assert_int_equal(sim_new(&s, &c, dt, NULL), ML_OK); /* the constructor shape of docs/conventions.md */
     assert_non_null(s);
     static plant p;
     plant_init(&p, &c.p, &c.eff, (float)dt, 2.6f);
