@@ -176,6 +176,72 @@ static double mag_force(const mount_params *p, const effect_set *eff, double bia
     return -p->G_s * d;
 }
 
+/* ---- coulomb_friction: the square wave of the plunger's dry friction ---- */
+
+/* The friction force -F_c*sign(v) on the plunger, harmonics 1..K (phasors,
+ * N), for the velocity whose harmonics are v[1..K] (phasors, mm/s): from v's
+ * zero crossings, each segment's integral in closed form. Returns 0, or -1
+ * when v never crosses zero (the plunger stuck or creeping). */
+static int friction_from_v(double fc, const double complex *v, int K, double complex *ff)
+{
+    enum { NS = 64 };
+    double y[NS + 1];
+    double complex u1 = cexp(I * 2 * M_PI / NS), u = 1;
+    for (int m = 0; m <= NS; m++, u *= u1) {
+        if ((m & 15) == 0)
+            u = cexp(I * 2 * M_PI * m / NS);
+        double complex z = u;
+        double a = 0;
+        for (int k = 1; k <= K; k++, z *= u)
+            a += cimag(v[k] * z);
+        y[m] = a;
+    }
+    double cross[NS];
+    int nc = 0;
+    for (int m = 0; m < NS; m++) {
+        if ((y[m] > 0) == (y[m + 1] > 0))
+            continue;
+        double lo = 2 * M_PI * m / NS, hi = 2 * M_PI * (m + 1) / NS;
+        double th = lo + (hi - lo) * y[m] / (y[m] - y[m + 1]);
+        /* Newton on the crossing (to rounding: smooth in the parameters), kept in its bracket */
+        for (int it = 0; it < 8; it++) {
+            double complex e1 = cexp(I * th), z = e1;
+            double g = 0, dg = 0;
+            for (int k = 1; k <= K; k++, z *= e1) {
+                double complex q = v[k] * z;
+                g += cimag(q);
+                dg += k * creal(q);
+            }
+            double nt = dg != 0 ? th - g / dg : NAN;
+            if (!(nt > lo && nt < hi))
+                nt = 0.5 * (lo + hi);
+            if ((g > 0) == (y[m] > 0))
+                lo = th;
+            else
+                hi = th;
+            if (fabs(nt - th) < 1e-13)
+                break;
+            th = nt;
+        }
+        cross[nc++] = th;
+    }
+    if (nc != 2) /* extra crossings: the plunger rings or dwells at its turnarounds (stick-slip) */
+        return -1;
+    for (int k = 1; k <= K; k++)
+        ff[k] = 0;
+    /* segments between crossings, sign of v on each: the sign alternates
+     * from one crossing to the next; harmonic k of sign(v) has the phasor
+     * (1/(pi k)) sum g (e^{-jk a} - e^{-jk b}) (sin reference) */
+    double g = y[0] > 0 ? 1.0 : -1.0; /* sign before the first crossing */
+    for (int j = 0; j < nc; j++) {
+        double sg = -g * (j % 2 ? -1.0 : 1.0); /* after crossing j */
+        double complex ea = cexp(-I * cross[j]), za = ea;
+        for (int k = 1; k <= K; k++, za *= ea)
+            ff[k] += -fc * 2 * sg * za / (M_PI * k);
+    }
+    return 0;
+}
+
 /* ---- the balance ------------------------------------------------------- */
 
 typedef struct hb {
@@ -543,6 +609,56 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
     return ML_OK;
 }
 
+/* Fold the plunger's friction into h->base: the describing function's
+ * closed form first (the velocity's fundamental V = V0 + Y*Ff1 with
+ * Ff1 = -(4 F_c/pi) V/|V|: a quadratic in |V|; stuck, Ff1 = -V0/Y, when
+ * |V0/Y| <= 4 F_c/pi), then the exact square wave of the velocity's zero
+ * crossings, iterated with the velocity it drives. */
+static void add_friction(hb *h, double fc, double w)
+{
+    int K = h->g.K;
+    double complex v0[HB_KMAX + 1], y[HB_KMAX + 1], ff[HB_KMAX + 1] = {0}, v[HB_KMAX + 1];
+    for (int k = 1; k <= K; k++) {
+        v0[k] = I * k * w * h->base[k][OUT_XS];
+        y[k] = I * k * w * h->map[k].c[OUT_XS][SRC_FB];
+    }
+    double c = 4 * fc / M_PI;
+    int stuck = cabs(v0[1]) <= c * cabs(y[1]);
+    if (stuck) {
+        ff[1] = -v0[1] / y[1];
+    } else {
+        double r = -c * creal(y[1]) + sqrt(fmax(cabs(v0[1]) * cabs(v0[1]) - c * c * cimag(y[1]) * cimag(y[1]), 0));
+        double complex u = v0[1] / (r + y[1] * c);
+        u /= cabs(u);
+        for (int k = 1; k <= K; k += 2)
+            ff[k] = -fc * 4 / (M_PI * k) * cpow(u, k);
+        double complex df[HB_KMAX + 1];
+        memcpy(df, ff, sizeof df);
+        int conv = 0;
+        for (int it = 0; it < 20; it++) {
+            for (int k = 1; k <= K; k++)
+                v[k] = v0[k] + y[k] * ff[k];
+            double complex fn[HB_KMAX + 1];
+            if (friction_from_v(fc, v, K, fn) != 0)
+                break;
+            double d = 0;
+            for (int k = 1; k <= K; k++) { /* relaxed: the crossings feed back on themselves */
+                d = fmax(d, cabs(fn[k] - ff[k]));
+                ff[k] = 0.6 * fn[k] + 0.4 * ff[k];
+            }
+            if (d < 1e-9 * fc) {
+                conv = 1;
+                break;
+            }
+        }
+        if (!conv) /* no steady two-crossing solution: the describing function's square wave */
+            memcpy(ff, df, sizeof df);
+    }
+    for (int k = 1; k <= K; k++)
+        for (int o = 0; o < NOUT; o++)
+            h->base[k][o] += h->map[k].c[o][SRC_FB] * ff[k];
+}
+
 static ml_status balance(const mount_params *p, const effect_set *eff, const predict_point *pt, predict_warm *warm,
                          double complex F[PREDICT_NHARM + 1], ml_err *e)
 {
@@ -586,6 +702,13 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
         double complex srcx = k == 1 ? xt : 0, srcf = coef_phasor(fmz, k);
         for (int o = 0; o < NOUT; o++)
             h->base[k][o] = h->map[k].c[o][SRC_XT] * srcx + h->map[k].c[o][SRC_FM] * srcf;
+    }
+    if (effects_is_on(eff, EFF_COULOMB_FRICTION)) {
+        if (effects_is_on(eff, EFF_BOTTOM_OUT)) {
+            st = ml_err_set(e, ML_EINVAL, "predict: bottom_out together with coulomb_friction is not modelled");
+            goto done;
+        }
+        add_friction(h, eff->v[EFF_COULOMB_FRICTION][0], w);
     }
     if (effects_is_on(eff, EFF_TURBULENT_TRACK)) {
         h->var_src[h->nv] = SRC_U;
@@ -658,6 +781,18 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
 {
     if (!(pt->freq_hz > 0) || !isfinite(pt->freq_hz))
         return ml_err_set(e, ML_EINVAL, "predict: frequency %g Hz is not positive", pt->freq_hz);
+    mount_params pd;
+    effect_set ed;
+    const unsigned clocked = (1u << EFF_STIFFNESS_DRIFT) | (1u << EFF_INTERFERENCE);
+    if (eff->on & clocked) { /* the step's K_r; the line is not a response */
+        pd = *p;
+        ed = *eff;
+        if (effects_is_on(eff, EFF_STIFFNESS_DRIFT))
+            pd.K_r *= 1 + eff->v[EFF_STIFFNESS_DRIFT][0] * pt->t_s;
+        ed.on &= ~clocked;
+        p = &pd;
+        eff = &ed;
+    }
     if (!predict_needs_balance(eff)) {
         mount_drive d = {pt->bias_a, pt->amp, pt->h};
         h[0] = mount_response(p, eff, pt->test, I * 2 * M_PI * pt->freq_hz, &d);
@@ -690,7 +825,7 @@ ml_status predict_response(const mount_params *p, const effect_set *eff, mount_t
         *out = mount_response(p, eff, t, I * 2 * M_PI * freq_hz, d);
         return ML_OK;
     }
-    predict_point pt = {t, freq_hz, d->bias_a, d->amp, d->h};
+    predict_point pt = {t, freq_hz, d->bias_a, d->amp, d->h, d->t_s};
     double complex h[PREDICT_NHARM];
     ml_status st = predict_point_response(p, eff, &pt, NULL, h, e);
     if (st == ML_OK)

@@ -39,15 +39,17 @@ struct rig {
     char path[128];
     /* protocol */
     proto_decoder dec;
+    proto_seq rxseq;         /* the console's sequence numbers, from its HELLO */
     uint16_t tx_seq;
     uint8_t txq[TXQ_CAP];
     size_t txn;
     /* state */
     uint64_t index;          /* next sample index */
     int streaming;
-    int armed;               /* a console has said HELLO */
+    int hello;               /* a console has said HELLO since power-up: commands run */
     int tripped;             /* watchdog tripped and not yet cleared */
     uint64_t last_rx_index;  /* index when the console was last heard */
+    uint64_t heard_index;    /* the index of "now" on the wall clock, for frames read this turn */
     int have_last;           /* last command's tag and answer, for resends */
     uint16_t last_tag;
     uint8_t last_cmd;
@@ -55,6 +57,8 @@ struct rig {
     uint16_t fault_count;
     uint8_t last_fault;
     int clamp_active;
+    int stopping;            /* SET_FREQ 0 given: running on at stop_from_hz to a zero crossing */
+    double stop_from_hz, prev_phase;
     uint64_t clamp_quiet;    /* samples since the clamp last bit */
     double avg[2], offset[2]; /* displacement, force: running mean and tare */
     proto_samples batch;
@@ -168,16 +172,55 @@ static void send_heartbeat(rig *r)
 
 /* --- commands ------------------------------------------------------------------ */
 
+/* The drive the simulation runs: the set-points, except that frequency 0
+ * means no excitation at all.  The oscillation and shaker amplitudes are
+ * kept (a later SET_FREQ applies them) but not driven: a sine at 0 Hz is a
+ * frozen phase, a DC offset of up to the amplitude on the coil.  The stop
+ * itself waits for the sine's next zero crossing (r->stopping: within half a
+ * period), so neither stopping nor starting again is a step in current or
+ * displacement. */
+static void apply_drive(rig *r)
+{
+    sim_drive d = r->cfg.drive;
+    if (r->stopping)
+        d.freq_hz = r->stop_from_hz;
+    else if (d.freq_hz == 0)
+        d.osc_a = d.disp_mm = 0;
+    sim_set_drive(r->s, &d);
+}
+
+/* Called after every sample while stopping: at a zero crossing of the
+ * excitation's sine (its phase passing 0 or pi) the stop takes effect. */
+static void stop_at_zero(rig *r)
+{
+    double ph = sim_phase(r->s);
+    int crossed = ph < r->prev_phase || (r->prev_phase < M_PI && ph >= M_PI);
+    r->prev_phase = ph;
+    if (crossed) {
+        r->stopping = 0;
+        apply_drive(r);
+    }
+}
+
+static int drive_on(const rig *r)
+{
+    const sim_drive *d = &r->cfg.drive;
+    return d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0;
+}
+
 static void drive_off(rig *r)
 {
     r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = 0;
-    sim_set_drive(r->s, &r->cfg.drive);
+    r->stopping = 0; /* at once: nothing to be smooth about */
+    apply_drive(r);
 }
 
 static int rebuild_sim(rig *r, mount_test t)
 {
     sim_config c = r->cfg;
     c.drive.test = t;
+    /* the clocked effects keep the rig's clock: the next sample is index r->index */
+    c.clock0_s = ((double)r->index - 1) * r->dt;
     sim *s;
     if (sim_new(&s, &c, r->dt, NULL) != ML_OK)
         return -1;
@@ -185,15 +228,19 @@ static int rebuild_sim(rig *r, mount_test t)
     sim_free(r->s);
     r->s = s;
     r->cfg = c;
+    r->stopping = 0; /* a new simulation: its own phase */
+    apply_drive(r);
     return 0;
 }
 
-/* Check and apply one command; returns its status, *detail the limit. */
-static proto_status apply(rig *r, const proto_cmd *c, double *detail)
+/* Check and apply one command; returns its status, *detail the limit and
+ * *compared the quantity checked against it (refusals by a limit). */
+static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *compared)
 {
     sim_drive d = r->cfg.drive;
     double v = c->u.value;
     *detail = 0;
+    *compared = NAN;
     switch (c->id) {
     case PROTO_SET_TEST:
         if (c->u.test >= TEST_RIG_COUNT || !(r->desc.tests & (1u << c->u.test)))
@@ -201,40 +248,43 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
         if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
             return PROTO_ST_RANGE;
         return PROTO_ST_OK;
+    /* Each refusal by a limit sets *compared to the quantity the rule
+     * compared (bias + oscillation for the gap and the rating), which the
+     * FAULT frame reports beside the limit. */
     case PROTO_SET_BIAS:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_COIL_A)
-            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_COIL_A, PROTO_ST_RANGE;
         if (d.osc_a > 0 && d.osc_a >= v)
-            return *detail = d.osc_a, PROTO_ST_INTERLOCK;   /* bias must exceed osc */
+            return *compared = v, *detail = d.osc_a, PROTO_ST_INTERLOCK; /* bias must exceed osc */
         if (v + d.osc_a >= RIG_GAP_A)
-            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+            return *compared = v + d.osc_a, *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
         d.bias_a = v;
         break;
     case PROTO_SET_OSC:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (d.bias_a + v > RIG_COIL_A)
-            return *detail = RIG_COIL_A, PROTO_ST_RANGE;
+            return *compared = d.bias_a + v, *detail = RIG_COIL_A, PROTO_ST_RANGE;
         if (v > 0 && v >= d.bias_a)
-            return *detail = d.bias_a, PROTO_ST_INTERLOCK;
+            return *compared = v, *detail = d.bias_a, PROTO_ST_INTERLOCK;
         if (d.bias_a + v >= RIG_GAP_A)
-            return *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
+            return *compared = d.bias_a + v, *detail = RIG_GAP_A, PROTO_ST_INTERLOCK;
         d.osc_a = v;
         break;
     case PROTO_SET_FREQ:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_FREQ_MAX_HZ)
-            return *detail = RIG_FREQ_MAX_HZ, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_FREQ_MAX_HZ, PROTO_ST_RANGE;
         d.freq_hz = v;
         break;
     case PROTO_SET_SHAKER:
         if (!isfinite(v) || v < 0)
             return PROTO_ST_BADARG;
         if (v > RIG_TRAVEL_MM)
-            return *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
+            return *compared = v, *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
         d.disp_mm = v;
         break;
     case PROTO_SET_SOS: {
@@ -278,8 +328,16 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail)
     default:
         return PROTO_ST_UNSUPPORTED;
     }
+    if (c->id == PROTO_SET_FREQ) {
+        double running = r->stopping ? r->stop_from_hz : r->cfg.drive.freq_hz;
+        r->stopping = v == 0 && running > 0 && (d.osc_a > 0 || d.disp_mm > 0);
+        r->stop_from_hz = running;
+        r->prev_phase = sim_phase(r->s);
+    }
     r->cfg.drive = d;
-    sim_set_drive(r->s, &d);
+    apply_drive(r);
+    if (c->id == PROTO_SET_FREQ && v == 0)
+        *detail = d.osc_a; /* says so: this oscillation amplitude is held, not driven, A */
     return PROTO_ST_OK;
 }
 
@@ -310,7 +368,7 @@ static void trace_command(const rig *r, const proto_cmd *c, proto_status st)
         return; /* a trace that cannot be written must not stop the rig */
 }
 
-static void handle_command(rig *r, const proto_cmd *c)
+static void handle_command(rig *r, const proto_cmd *c, int stale)
 {
     proto_frame f = {.id = PROTO_ACK};
     if (r->have_last && c->tag == r->last_tag && c->id == r->last_cmd) {
@@ -318,9 +376,21 @@ static void handle_command(rig *r, const proto_cmd *c)
         send_frame(r, &f);
         return;
     }
-    double detail;
+    if (stale) {
+        r->st.stale++; /* an old frame again, not the last command: never executed twice */
+        return;
+    }
+    if (!r->hello) {
+        /* Power-up: nothing runs before a console's HELLO, and the refusal
+         * tells a console that thought it had a session that the rig reset. */
+        r->st.refused++;
+        f.u.ack = (proto_ack){c->tag, c->id, PROTO_ST_NO_HELLO, (uint32_t)r->index, 0};
+        send_frame(r, &f);
+        return;
+    }
+    double detail, compared;
     r->st.commands++;
-    proto_status st = apply(r, c, &detail);
+    proto_status st = apply(r, c, &detail, &compared);
     trace_command(r, c, st);
     f.u.ack = (proto_ack){c->tag, c->id, (uint8_t)st, (uint32_t)r->index, detail};
     r->have_last = 1;
@@ -330,34 +400,47 @@ static void handle_command(rig *r, const proto_cmd *c)
     send_frame(r, &f);
     if (st != PROTO_ST_OK) {
         r->st.refused++;
-        if (st == PROTO_ST_INTERLOCK)
-            raise_fault(r, PROTO_FAULT_INTERLOCK, 1, c->u.value, detail);
+        if (st == PROTO_ST_INTERLOCK || (st == PROTO_ST_RANGE && isfinite(compared)))
+            raise_fault(r, PROTO_FAULT_INTERLOCK, 1, compared, detail);
     }
 }
 
 static void handle_frame(rig *r, const proto_frame *f)
 {
     r->st.frames_rx++;
-    r->last_rx_index = r->index;
+    /* heard now: at the index the wall clock is at, not the one the rig has
+       computed up to (after a stall of its own it catches up, and the
+       console's frames waiting meanwhile were sent during that time) */
+    r->last_rx_index = r->heard_index > r->index ? r->heard_index : r->index;
     if (r->tripped) {
         r->tripped = 0;
         raise_fault(r, PROTO_FAULT_WATCHDOG, 0, 0, PROTO_WATCHDOG_S);
     }
     const proto_msg_desc *md = proto_msg_find(f->id);
     if (f->id == PROTO_HELLO) {
+        /* A HELLO starts a session whatever its seq (a restarted console
+         * counts from 0 again): the console's count starts here. */
+        uint32_t gap;
+        r->rxseq.started = 0;
+        proto_seq_check(&r->rxseq, f->seq, &gap);
         proto_frame d = {.id = PROTO_DESCRIPTOR};
         drive_off(r);
         r->streaming = 0;
         r->batch.count = 0; /* a new session: the old one's partial batch is nobody's */
-        r->armed = 1;
+        r->hello = 1;
         r->have_last = 0;
         if (r->cfg.drive.test != TEST_STIFFNESS)
             rebuild_sim(r, TEST_STIFFNESS);
         d.u.desc = r->desc;
         send_frame(r, &d);
-    } else if (md && md->is_command && (md->dir & PROTO_DIR_C2R)) {
-        handle_command(r, &f->u.cmd);
+        return;
     }
+    uint32_t gap;
+    int stale = !proto_seq_check(&r->rxseq, f->seq, &gap);
+    if (md && md->is_command && (md->dir & PROTO_DIR_C2R))
+        handle_command(r, &f->u.cmd, stale);
+    else if (stale)
+        r->st.stale++;
     /* HEARTBEAT: being heard is all it is for */
 }
 
@@ -373,9 +456,14 @@ static int16_t adc(double v, double scale)
     return (int16_t)c;
 }
 
+/* Armed from power-up, not from the first HELLO: whatever is driving or
+ * streaming stops when no console has been heard for PROTO_WATCHDOG_S.  With
+ * nothing to stop (the state at power-up) there is nothing to trip. */
 static void watchdog(rig *r)
 {
-    if (!r->armed || r->tripped)
+    if (r->tripped || !(drive_on(r) || r->streaming))
+        return;
+    if (r->index <= r->last_rx_index)
         return;
     double silent = (double)(r->index - r->last_rx_index) / r->o.rate_hz;
     if (silent > PROTO_WATCHDOG_S) {
@@ -391,6 +479,8 @@ static void one_sample(rig *r)
     watchdog(r);
     sim_sample o;
     sim_step(r->s, &o);
+    if (r->stopping)
+        stop_at_zero(r);
     r->st.samples++;
     const sim_drive *d = &r->cfg.drive;
     int clamped = o.current_a >= RIG_COIL_A * (1 - 1e-12) || (o.current_a <= 0 && d->bias_a > 0);
@@ -404,7 +494,7 @@ static void one_sample(rig *r)
         r->clamp_active = 0;
         raise_fault(r, PROTO_FAULT_CLAMP, 0, o.current_a, RIG_COIL_A);
     }
-    if (fabs(o.x_s) > RIG_PLUNGER_MM && (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0)) {
+    if (fabs(o.x_s) > RIG_PLUNGER_MM && drive_on(r)) {
         drive_off(r);
         raise_fault(r, PROTO_FAULT_TRAVEL, 1, o.x_s, RIG_PLUNGER_MM);
     }
@@ -448,6 +538,7 @@ static ml_status rig_init(rig *r, const rig_opts *o, ml_err *e)
     r->cfg.drive.test = TEST_STIFFNESS;
     r->cfg.drive.bias_a = 0;
     r->cfg.current_limit_a = RIG_COIL_A;
+    r->cfg.clock0_s = -r->dt; /* sample index i is at i/rate, as the link stamps it */
     if (sim_new(&r->s, &r->cfg, r->dt, e) != ML_OK)
         return ml_err_prefix(e, "virtual rig: ");
     sim_warm_start(r->s);
@@ -507,16 +598,18 @@ static void flush_tx(rig *r)
 /* One turn: input, then the samples that are due, then output. */
 static void turn(rig *r)
 {
-    read_input(r);
     double now = mono_s();
     uint64_t due = r->index_start + (uint64_t)((now - r->t_start) * r->o.rate_hz);
+    r->heard_index = due;
+    read_input(r);
     uint64_t lag_max = (uint64_t)(RIG_MAX_LAG_S * r->o.rate_hz);
     if (due > r->index + lag_max) {
         /* the machine stalled us: skip ahead rather than fall ever further behind */
         uint64_t skip = due - r->index - RIG_BATCH;
         flush_batch(r); /* what was made is sent; only the skipped samples are lost */
         r->index += skip;
-        r->last_rx_index += skip; /* our stall is not the console's silence */
+        if (r->last_rx_index < r->index)
+            r->last_rx_index += skip; /* our stall is not the console's silence */
         r->st.overrun_samples += skip;
         raise_fault(r, PROTO_FAULT_OVERRUN, 1, (double)skip, (double)lag_max);
     }
@@ -608,8 +701,8 @@ ml_status rig_new_offline(rig **out, const rig_opts *o, ml_err *e)
 
 proto_status rig_offline_apply(rig *r, const proto_cmd *c)
 {
-    double detail;
-    return apply(r, c, &detail);
+    double detail, compared;
+    return apply(r, c, &detail, &compared);
 }
 
 void rig_offline_run(rig *r, uint64_t nsamples)

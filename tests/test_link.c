@@ -142,11 +142,19 @@ static void test_commands_acked_and_refused(void **st)
     cmd_ok(l, link_cmd_value(PROTO_SET_OSC, 0.2));
     int ev = 0;
     run_for(l, 0.3, NULL, 0, &ev);
+    /* every refusal by a limit raises its FAULT, with the quantity the rule
+       compared: bias + oscillation (2.2 A) against the gap, not the bias */
     proto_fault f;
-    int interlocks = 0;
-    while (link_next_fault(l, &f))
+    int interlocks = 0, gap = 0;
+    while (link_next_fault(l, &f)) {
         interlocks += f.code == PROTO_FAULT_INTERLOCK && f.active;
-    assert_int_equal(interlocks, 2);
+        if (f.code == PROTO_FAULT_INTERLOCK && f.limit == RIG_GAP_A) {
+            assert_true(fabs(f.value - 2.2) < 1e-12);
+            gap++;
+        }
+    }
+    assert_int_equal(interlocks, 4);
+    assert_int_equal(gap, 1);
     link_close(l);
     rig_free(r);
 }
@@ -365,6 +373,11 @@ static void test_hostile_relay_no_bad_sample_every_loss_counted(void **st)
     assert_true(ls.crc_errors + ls.bad_frames > 0);
     assert_true(ls.dropped > 0 && ls.samples_lost > 0);
     assert_true(ls.stale > 0);
+    /* transport damage is caught by the CRC and the sequence numbers: it never
+       looks like a rig breaking the protocol or restarting */
+    assert_int_equal(ls.proto_errors, 0);
+    assert_int_equal(ls.resyncs, 0);
+    assert_int_equal(ls.rig_restarts, 0);
     /* commands were damaged and resent; the few that lost all five tries
      * were reported failed, none silently */
     assert_true(commands_ok >= 20);
@@ -735,6 +748,8 @@ typedef struct script {
     char path[128];
     uint16_t version;       /* what its DESCRIPTOR claims */
     uint8_t nch;
+    uint32_t rate_hz;       /* what its DESCRIPTOR claims (0: 1000) */
+    int bad_rate;           /* 1: claim rate_hz even when 0 */
     proto_frame frames[16]; /* sent after the DESCRIPTOR, in order (seq as given) */
     int nframes;
     atomic_int stop;
@@ -769,8 +784,10 @@ static void *script_main(void *arg)
         }
     }
     proto_frame f = {.id = PROTO_DESCRIPTOR, .seq = 100}; /* frames[] continue from 101 */
-    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, 0, 0, 1000, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
-                            2.6, 2.2, 2.0, 500, 3.0};
+    uint32_t rate = sc->rate_hz || sc->bad_rate ? sc->rate_hz : 1000;
+    uint8_t caps = sc->nch == 4 ? PROTO_CAP_ACCEL : 0;
+    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, caps, 0, rate, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
+                            2.6, 2.2, 2.0, 3.0, 250}; /* ..., plunger mm, freq_max Hz */
     script_send(sc, &f);
     for (int i = 0; i < sc->nframes; i++)
         script_send(sc, &sc->frames[i]);
@@ -870,6 +887,34 @@ static void test_scripted_rig_other_version_refused(void **st)
     script_stop(&sc);
 }
 
+/* Issue 14: an absurd descriptor is refused at the handshake naming the
+ * field, its value and the accepted range (it was "no answer to HELLO");
+ * a SAMPLES frame that contradicts the descriptor loses the link for good
+ * (ML_EPROTO), and nothing of it reaches the ring. */
+static void test_scripted_rig_contradictions_refused(void **st)
+{
+    (void)st;
+    script sc = {.version = PROTO_VERSION, .nch = 4, .rate_hz = 0, .bad_rate = 1};
+    script_start(&sc);
+    ml_link *l = NULL;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, sc.path, NULL, &e), ML_EPROTO);
+    assert_non_null(strstr(e.msg, "rate_hz = 0 Hz; accepted 1000..100000 Hz"));
+    script_stop(&sc);
+
+    script sc2 = {.version = PROTO_VERSION, .nch = 4};
+    sc2.frames[0] = samples_frame(101, 1000, 4, 4);
+    sc2.frames[1] = samples_frame(102, 1004, 4, 3); /* 3 channels from a 4-channel rig */
+    sc2.frames[2] = samples_frame(103, 1008, 4, 4);
+    sc2.nframes = 3;
+    script_start(&sc2);
+    /* the frames follow the DESCRIPTOR at once: the handshake itself ends
+       in the loss, for good (a reopen would meet the same rig) */
+    assert_int_equal(link_open(&l, sc2.path, NULL, &e), ML_EPROTO);
+    assert_non_null(strstr(e.msg, "a SAMPLES frame has 3 channels, the descriptor advertised 4"));
+    script_stop(&sc2);
+}
+
 /* Nothing listening: the open fails with a message naming the port. */
 static void test_open_failures(void **st)
 {
@@ -907,6 +952,7 @@ int main(void)
         cmocka_unit_test(test_pty_goes_through_termios_not_libserialport),
         cmocka_unit_test(test_scripted_rig_index_wrap_duplicates_lost_fault),
         cmocka_unit_test(test_scripted_rig_other_version_refused),
+        cmocka_unit_test(test_scripted_rig_contradictions_refused),
         cmocka_unit_test(test_open_failures),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -215,7 +215,7 @@ int view_review_draw(view_rect r, view_review *v);
 typedef struct view_diag_where {
     char test[16];
     double f_lo, f_hi, bias_lo, bias_hi;
-    char what[96];
+    char what[160];
 } view_diag_where;
 
 typedef struct view_diag_cand {
@@ -231,6 +231,8 @@ typedef struct view_diag {
     char verdict[16];                  /* diagnose_verdict_name: "effect", "none", "refit", ... */
     const char *detail;                /* the report's description (e.g. of an unexplained
                                           residual), wrapped; NULL = none */
+    int adoptable;                     /* the verdict's model may be adopted (core/diagnose) */
+    char not_adoptable[200];           /* why not, when a model was proposed but may not be */
     char effect[32];                   /* the named effect ("" if none) */
     char effect_params[128];
     char refit[128];                   /* moved nominal parameters */
