@@ -128,6 +128,9 @@ int shell_busy(const shell *sh);
 /* A note on session (<= 0: the one being recorded, whose notes are also
  * events of shell_event_at at once). */
 ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err *e);
+/* The operator of session (<= 0: the one being recorded): who ran it, as
+ * the review list shows it (`:operator NAME` in the console). */
+ml_status shell_set_operator(shell *sh, long long session, const char *name, ml_err *e);
 /* A report (kind "diagnose", json as diagnose_json writes it) on session. */
 ml_status shell_add_report(shell *sh, long long session, const char *kind, const char *json, ml_err *e);
 /* Adopt what the diagnosis r of session found: the shell asks core/diagnose
@@ -137,7 +140,9 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
  * DIAG_NONE (nothing to adopt) or an adoption is still being stored. */
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
 
-typedef enum shell_write_kind { SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL } shell_write_kind;
+typedef enum shell_write_kind {
+    SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL, SHELL_WRITE_OPERATOR
+} shell_write_kind;
 
 /* The last request the writer answered, and how many so far. */
 typedef struct shell_write {
@@ -166,6 +171,32 @@ typedef struct shell_status {
 
 void shell_get_status(const shell *sh, shell_status *out);
 void shell_get_progress(const shell *sh, sweep_progress *out);
+
+/* What is in force on the rig: the one source the console's Controls
+ * panel, scope legend and status line all read.  The set-points are the
+ * rig's, from its acknowledgements (a command counts once the rig ACKed
+ * it, not when it was sent); the program's position (run r of m, step k of
+ * n, time left) and the active limits are the engine's.  After a link loss
+ * the set-points are unknown (known = 0) until the rig acknowledges again.
+ * Units: A, mm, Hz, s; limits in their channel's unit (N, mm, A). */
+typedef struct shell_in_force {
+    int known;                 /* 1: sp was acknowledged since the link came up */
+    sweep_setpoints sp;        /* acknowledged test, bias, osc, amp, freq (0: no excitation) */
+    int pending;               /* commands sent and not yet acknowledged */
+    sweep_state state;         /* the engine's state */
+    int busy, held;            /* a program runs / it is held */
+    int run_no, runs_total;    /* run r of m of the program (0: none) */
+    int step_no, steps_in_run; /* step k of n of the run, k from 1 (0: none) */
+    int steps_done, steps_total;
+    double step_freq_hz;       /* the step being taken, Hz (0: none) */
+    double remaining_s;        /* expected seconds left */
+    int nlimits;               /* the abort limits in force (set limit, the defaults) */
+    sweep_limit limits[SWEEP_MAX_LIMITS];
+    sweep_interlock il;        /* the hard interlocks: coil rating, gap current, travel */
+    int limit_tripped;         /* 1: the last program stopped on a limit */
+    char limit_text[SWEEP_TEXT_LEN]; /* its event text, "" = none */
+} shell_in_force;
+void shell_get_in_force(const shell *sh, shell_in_force *out);
 
 /* Copy the newest n (at most max) samples of the scope ring into out,
  * oldest first; returns n. */

@@ -6,6 +6,7 @@
  * reads and, for an import, analyses it on a worker thread with a
  * read-only connection of its own; a note is a request to the shell.
  */
+#include <complex.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -68,6 +69,18 @@ void console_review_load(console *c)
     c->review.view.error = NULL;
 }
 
+/* The model's value beside each point, and the normalised residual. */
+static void add_model(view_point *pts, size_t n, const mount_params *p, const effect_set *eff, mount_test t,
+                      double bias_a)
+{
+    mount_drive dr = {.bias_a = bias_a, .amp = 0, .h = 0};
+    for (size_t i = 0; i < n; i++) {
+        pts[i].model = mount_response(p, eff, t, I * 2 * M_PI * pts[i].freq_hz, &dr);
+        pts[i].resid = pts[i].se > 0 ? cabs(pts[i].h - pts[i].model) / pts[i].se : NAN;
+        pts[i].has_model = 1;
+    }
+}
+
 /* The worker: its own read-only connection, the session (or the pair) and
  * its points; one byte on the pipe wakes the loop.  It touches nothing but
  * c->review.job. */
@@ -82,18 +95,29 @@ static void *review_worker(void *arg)
         j->st = ids[1] > 0 ? store_get_pair(st, ids[0], ids[1], &d[0], &d[1], &j->e)
                            : store_get_detail(st, ids[0], &d[0], &j->e);
     if (j->st == ML_OK) {
-        double bias, lo, hi;
-        j->test = TEST_STIFFNESS;
-        j->npts[0] = console_detail_points(st, d[0], -1, &j->test, &j->pts[0], &bias, &j->lo, &j->hi);
-        if (d[1]) { /* the other session's runs of the same test */
-            mount_test t = j->test;
-            j->npts[1] = console_detail_points(st, d[1], (int)j->test, &t, &j->pts[1], &bias, &lo, &hi);
-        }
-        j->notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
+        console_run_sel s0 = {.run = j->run, .want = -1, .bias_a = NAN};
+        j->npts[0] = console_detail_points(st, d[0], &s0, &j->pts[0]);
+        j->test = s0.test;
+        j->nruns = s0.nruns;
+        j->lo = s0.lo, j->hi = s0.hi;
+        j->bias_a = s0.nruns ? s0.bias_a : 1;
         j->p = d[0]->has_params ? d[0]->params : params_nominal();
         j->eff = d[0]->has_params ? d[0]->effects : effects_none();
-        /* the curve is at the bias of the session's first step */
-        j->bias_a = d[0]->nruns && d[0]->runs[0].nsteps ? d[0]->runs[0].steps[0].bias_a : 1;
+        add_model(j->pts[0], j->npts[0], &j->p, &j->eff, j->test, j->bias_a);
+        snprintf(j->label[0], sizeof j->label[0], "s%lld run %d/%d bias %.3g A", ids[0], s0.run + 1, s0.nruns,
+                 s0.bias_a);
+        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A", ids[0], s0.run + 1, s0.nruns,
+                 mount_test_name(s0.test), s0.bias_a);
+        if (d[1]) { /* the other session's run of the same test, at the nearest bias */
+            console_run_sel s1 = {.run = -1, .want = (int)j->test, .bias_a = j->bias_a};
+            j->npts[1] = console_detail_points(st, d[1], &s1, &j->pts[1]);
+            if (j->npts[1])
+                snprintf(j->label[1], sizeof j->label[1], "s%lld run %d/%d bias %.3g A", ids[1], s1.run + 1,
+                         s1.nruns, s1.bias_a);
+            else
+                snprintf(j->label[1], sizeof j->label[1], "s%lld: no %s run", ids[1], mount_test_name(j->test));
+        }
+        j->notes = d[0]->notes ? strdup(d[0]->notes) : NULL;
     }
     store_detail_free(d[0]);
     store_detail_free(d[1]);
@@ -121,6 +145,7 @@ void console_review_open(console *c)
     memset(&c->review.job.e, 0, sizeof c->review.job.e);
     c->review.job.ids[0] = ids[0];
     c->review.job.ids[1] = ids[1];
+    c->review.job.run = c->review.run;
     c->review.job.pts[0] = c->review.job.pts[1] = NULL;
     c->review.job.npts[0] = c->review.job.npts[1] = 0;
     c->review.job.notes = NULL;
@@ -155,17 +180,16 @@ void console_review_finish(console *c)
         console_say(c, TUI_ERR, "open session %lld: %s", ids[0], c->review.job.e.msg);
     } else {
         c->review.test = c->review.job.test;
-        for (int k = 0; k < 2; k++)
-            if (ids[k] > 0)
-                snprintf(c->review.label[k], sizeof c->review.label[k], "session %lld", ids[k]);
+        c->review.nruns = c->review.job.nruns;
+        /* alone: the title says which run, the legend "measured"; compared:
+         * each legend says its session's run and bias */
+        snprintf(c->review.label[0], sizeof c->review.label[0], "%s", ids[1] > 0 ? c->review.job.label[0] : "measured");
+        snprintf(c->review.label[1], sizeof c->review.label[1], "%s", ids[1] > 0 ? c->review.job.label[1] : "");
         /* The model in force when it was recorded, over the measured range. */
         const struct console_review_job *j = &c->review.job;
         console_model_curve(&j->p, &j->eff, c->review.test, j->bias_a, j->lo, j->hi,
                             c->review.model_f, c->review.model_h);
-        if (ids[1] > 0)
-            snprintf(c->review.title, sizeof c->review.title, "session %lld vs %lld", ids[0], ids[1]);
-        else
-            snprintf(c->review.title, sizeof c->review.title, "session %lld", ids[0]);
+        snprintf(c->review.title, sizeof c->review.title, "%s%s", c->review.job.title, ids[1] > 0 ? " vs" : "");
     }
     if (c->review.reopen)
         console_review_open(c);

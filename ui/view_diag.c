@@ -22,8 +22,8 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_printf(row++, r.col, TUI_TITLE, r.w, "Diagnosis of session %lld", d->session_id);
     else
         tui_put(row++, r.col, TUI_TITLE, r.w, "Diagnosis");
-    if (d->status && !d->have && row < end)
-        tui_put(row++, r.col, TUI_WARN, r.w, d->status);
+    if (d->status && row < end) /* the report's summary, or why there is none: whole */
+        row += view_wrap(row, r.col, r.w, end - row > 3 ? 3 : end - row, d->have ? TUI_DIM : TUI_WARN, d->status);
     if (!d->have)
         return row - r.row;
     /* the summary, word-wrapped on up to four rows: for `unexplained` it is
@@ -50,6 +50,8 @@ int view_diag_draw(view_rect r, const view_diag *d)
             tui_printf(row, col, TUI_NORMAL, r.col + r.w - col, "  %s", d->effect_params);
         row++;
     }
+    if (d->detail && d->detail[0] && row < end) /* e.g. an unexplained residual, described */
+        row += view_wrap(row, r.col + 2, r.w - 2, end - row > 3 ? 3 : end - row, TUI_WARN, d->detail);
     if (row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  after %.4g%s", d->gap_before,
                    d->gap_after,
@@ -63,13 +65,18 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_put(row++, r.col, TUI_TITLE, r.w, "Where model and data disagree");
     for (size_t i = 0; i < d->nwhere && row < end; i++) {
         const view_diag_where *w = &d->where[i];
-        tui_printf(row++, r.col + 1, TUI_NORMAL, r.w - 1, "%-10s %6.3g..%-6.3g Hz  bias %.2g..%.2g A  %s",
-                   w->test, w->f_lo, w->f_hi, w->bias_lo, w->bias_hi, w->what);
+        char line[256];
+        snprintf(line, sizeof line, "%-10s %6.3g..%-6.3g Hz  bias %.2g..%.2g A  %s", w->test, w->f_lo, w->f_hi,
+                 w->bias_lo, w->bias_hi, w->what);
+        row += view_wrap(row, r.col + 1, r.w - 1, end - row > 2 ? 2 : end - row, TUI_NORMAL, line);
     }
     if (d->ncand && row < end)
-        tui_printf(row++, r.col, TUI_TITLE, r.w, "Candidates (ranked)   %-18s %10s %12s  %s", "", "gap",
-                   "BIC", "parameters");
-    for (size_t i = 0; i < d->ncand && row < end; i++) {
+        tui_printf(row++, r.col, TUI_TITLE, r.w, "Candidates (ranked; Up/Down: its curve, +)   %-2s %10s %12s  %s",
+                   "", "gap", "BIC", "parameters");
+    size_t avail = end > row ? (size_t)(end - row) : 0, first = 0;
+    if (avail && d->sel >= avail) /* keep the selected candidate in view */
+        first = d->sel - avail + 1;
+    for (size_t i = first; i < d->ncand && row < end; i++) {
         const view_diag_cand *c = &d->cand[i];
         int sel = i == d->sel;
         if (sel)
