@@ -4,6 +4,11 @@
  *
  * Each sample, board_analog_read() integrates the plant over the period
  * that just ended under the drive the firmware held (board_analog_write),
+ * on the session clock the link stamps: the reading is sample index i
+ * (fw_out.next_index; 0 for the first after power-on) at i/rate, as
+ * drivers/rig.c gives core/sim.c's clock0_s (stiffness_drift, interference;
+ * after an OVERRUN skip the one reading made then is stamped later than the
+ * plant thought, and the next is on the clock again),
  * adds the virtual rig's sensor noise (drivers/rig.c: Gaussian, 1e-3 A,
  * 2e-4 mm, 0.05 N, 0.05 m/s^2; xoshiro256** from core/rng.c and the
  * Marsaglia polar method, here in single precision) and quantises to the
@@ -132,7 +137,7 @@ void board_analog_init(uint32_t rate_hz)
     mount_params p = params_nominal();
     rng_seed(&noise, 1); /* the virtual rig's default seed */
     parse_options(&eff);
-    plant_init(&pl, &p, &eff, 1.0f / (float)rate_hz, (float)MOUNT_COIL_RATING_A);
+    plant_init(&pl, &p, &eff, 1.0 / rate_hz, (float)MOUNT_COIL_RATING_A);
     analog_plant_say("mountlab-qemu: options accepted\n"); /* qemu.sh waits for this line */
     memset(&held, 0, sizeof held);
 }
@@ -189,4 +194,5 @@ void board_analog_write(const fw_out *out)
     held.amp_mm = out->amp_mm;
     held.phase = (float)out->phase * (float)(2.0 * M_PI / 4294967296.0);
     held.dphase = (float)out->dphase * (float)(2.0 * M_PI / 4294967296.0);
+    held.index = out->next_index;
 }

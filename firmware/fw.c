@@ -501,6 +501,7 @@ void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind)
             flush_batch(f);
     }
     f->index++;
+    out->next_index = f->index;
     if (f->index % f->hb_period == 0)
         send_heartbeat(f);
 }

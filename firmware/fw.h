@@ -67,6 +67,9 @@ typedef struct fw_out {
     uint32_t phase, dphase; /* excitation phase at this sample and its increment
                                per sample, 2^32 = one cycle */
     uint8_t test;           /* mount_test in force (which fixture the rig is in) */
+    uint32_t next_index;    /* sample index of the next reading, the one this drive is held
+                               for: the session clock (index/rate) of the emulated plant's
+                               clocked effects */
 } fw_out;
 
 typedef struct fw_config {

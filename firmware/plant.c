@@ -14,6 +14,8 @@ enum { Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE };
 enum { W_XT, W_VT, W_I, NW };
 
 #define STOP_K 1000.0f /* bottom_out end-stop stiffness, N/mm (as core/sim.c) */
+
+#define FRICTION_V 0.01f /* coulomb_friction's tanh width, mm/s (core/sim.c) */
 #define ON(e) effects_is_on(&s->eff, (e))
 
 int plant_substeps(const plant *s) { return s->nsub; }
@@ -37,18 +39,21 @@ static void plan_substeps(plant *s)
         lr = fmax(lr, 1 / s->eff.v[EFF_EDDY_LAG][0]);
     if (s->maxwell)
         lr = fmax(lr, 1 / s->eff.v[EFF_RUBBER_VISCOELASTIC][1]);
+    /* the tanh's slope is a stiff damper (FRICTION_V, in double as core/sim.c) */
+    if (ON(EFF_COULOMB_FRICTION))
+        lr = fmax(lr, s->eff.v[EFF_COULOMB_FRICTION][0] / 0.01 / m);
     int n1 = (int)ceil(s->dt * lo / 0.3), n2 = (int)ceil(s->dt * lr / 1.2);
     s->nsub = n1 > n2 ? n1 : n2;
     if (s->nsub < 1)
         s->nsub = 1;
 }
 
-void plant_init(plant *s, const mount_params *p, const effect_set *eff, float dt, float current_limit_a)
+void plant_init(plant *s, const mount_params *p, const effect_set *eff, double dt, float current_limit_a)
 {
     memset(s, 0, sizeof *s);
     s->p = *p;
     s->eff = *eff;
-    s->dt = dt;
+    s->dt = (float)dt;
     s->current_limit_a = current_limit_a;
     s->K_r = (float)p->K_r, s->B_r = (float)p->B_r, s->A_r = (float)p->A_r;
     s->C1 = (float)p->C1, s->C2 = (float)p->C2, s->I_i = (float)p->I_i, s->R_i = (float)p->R_i;
@@ -64,6 +69,15 @@ void plant_init(plant *s, const mount_params *p, const effect_set *eff, float dt
     s->e_taum = (float)v[EFF_RUBBER_VISCOELASTIC][1];
     s->e_kf = (float)v[EFF_FIXTURE_COMPLIANCE][0];
     s->e_taud = (float)v[EFF_SENSOR_DELAY][0];
+    s->e_fc = (float)v[EFF_COULOMB_FRICTION][0];
+    s->e_rate = (float)v[EFF_STIFFNESS_DRIFT][0];
+    s->e_iamp = (float)v[EFF_INTERFERENCE][0];
+    s->e_iphase = (float)v[EFF_INTERFERENCE][2];
+    /* cycles per sample, |f_i*dt| < 1: its fraction in 64-bit fixed point */
+    double cyc = v[EFF_INTERFERENCE][1] * dt;
+    cyc -= floor(cyc);
+    s->i_inc = (uint64_t)ldexp(cyc, 64);
+    s->kr = s->K_r;
     plant_reset(s, TEST_STIFFNESS);
 }
 
@@ -132,14 +146,16 @@ static void rhs(const plant *s, const plant_drive *d, const float *z, const floa
         float pen = -s->e_xgap - xs;
         stop = pen > 0 ? STOP_K * pen : 0;
     }
+    /* the guide's dry friction: -fric on the plunger, +fric in F_T */
+    float fric = ON(EFF_COULOMB_FRICTION) ? s->e_fc * tanhf(vs / FRICTION_V) : 0;
     float fmx = s->maxwell ? z[Z_FM] : 0;
-    float rest = -s->A_r * p1 + s->k_s * xs + s->b_s * vs - fmag - stop + fmx;
+    float rest = -s->A_r * p1 + s->k_s * xs + s->b_s * vs - fmag - stop + fric + fmx;
     if (s->fixture)
-        ve = (s->e_kf * (w[W_XT] - xe) - s->K_r * xe - rest) / s->B_r;
+        ve = (s->e_kf * (w[W_XT] - xe) - s->kr * xe - rest) / s->B_r;
     if (s->bare)
-        rest = s->k_s * xs + s->b_s * vs - fmag - stop;
+        rest = s->k_s * xs + s->b_s * vs - fmag - stop + fric;
 
-    float acc = (fmag + stop - s->A_s * p1 - s->k_s * xs - s->b_s * vs) / s->m;
+    float acc = (fmag + stop - fric - s->A_s * p1 - s->k_s * xs - s->b_s * vs) / s->m;
     dz[Z_XS] = vs;
     dz[Z_VS] = acc;
     if (!s->bare) {
@@ -155,7 +171,7 @@ static void rhs(const plant *s, const plant_drive *d, const float *z, const floa
     dz[Z_XE] = s->fixture ? ve : 0;
     dz[Z_VE] = 0;
     if (o) {
-        o->ft = s->bare ? rest : s->K_r * xe + s->B_r * ve + rest;
+        o->ft = s->bare ? rest : s->kr * xe + s->B_r * ve + rest;
         o->i = i;
         o->xmeas = w[W_XT];
         o->acc = acc;
@@ -198,6 +214,8 @@ void plant_step(plant *s, const plant_drive *d, plant_sample *out)
 {
     if (d->test != s->test)
         plant_reset(s, d->test);
+    if (ON(EFF_STIFFNESS_DRIFT)) /* at the step's start, as core/sim.c's sim_clock(s, s->k) */
+        s->kr = s->K_r * (1 + s->e_rate * ((float)((int64_t)d->index - 1) * s->dt));
     int n = s->nsub;
     if (ON(EFF_TURBULENT_TRACK) && !s->bare) {
         float lt = 2 * s->e_rq * fabsf(s->z[Z_Q]) / s->I_i;
@@ -239,6 +257,11 @@ void plant_step(plant *s, const plant_drive *d, plant_sample *out)
         s->fbuf[s->fhead] = o.ft;
         s->fcount++;
         fmeas = delayed_force(s, o.ft);
+    }
+    if (ON(EFF_INTERFERENCE)) { /* at the step's end, t = index*dt */
+        uint64_t cyc = (uint64_t)d->index * s->i_inc;
+        float th = (float)(uint32_t)(cyc >> 32) * (float)(2.0 * M_PI / 4294967296.0);
+        fmeas += s->e_iamp * sinf(th + s->e_iphase);
     }
     out->current_a = o.i;
     out->disp_mm = o.xmeas;

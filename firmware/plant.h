@@ -26,6 +26,8 @@
 #ifndef ML_PLANT_H
 #define ML_PLANT_H
 
+#include <stdint.h>
+
 #include "core/effects.h"
 #include "core/params.h"
 
@@ -41,6 +43,9 @@ typedef struct plant_drive {
     float amp_mm;      /* shaker amplitude, mm (stiffness, tuning) */
     float phase;       /* excitation phase at the start of the step, rad in [0, 2*pi) */
     float dphase;      /* its advance over the step, rad */
+    uint32_t index;    /* sample index of the reading this step returns: the session clock
+                          (what stiffness_drift and interference read) is index/rate at the
+                          step's end, as drivers/rig.c stamps sample i at i/rate */
 } plant_drive;
 
 typedef struct plant_sample {
@@ -62,17 +67,28 @@ typedef struct plant {
     /* float parameters */
     float K_r, B_r, A_r, C1, C2, I_i, R_i, A_s, k_s, b_s, G_s;
     float e_kappa, e_isat, e_kmag, e_tau_e, e_xgap, e_rq, e_km, e_taum, e_kf, e_taud;
+    float e_fc, e_rate, e_iamp, e_iphase;
+    float kr;            /* K_r in force: stiffness_drift moves it once a step, N/mm */
+    uint64_t i_inc;      /* interference: f_i/rate as a fraction of a cycle, 2^64 = one cycle */
 } plant;
 
-/* Set up for parameters p, effects eff, step dt (s) and the coil clamp
- * current_limit_a (A, 0: none), at rest in the stiffness test. */
-void plant_init(plant *s, const mount_params *p, const effect_set *eff, float dt, float current_limit_a);
+/* Set up for parameters p, effects eff, step dt (s, 1/rate: in double, so
+ * that interference's line keeps its frequency over a long session; the
+ * step itself runs in float) and the coil clamp current_limit_a (A, 0:
+ * none), at rest in the stiffness test.  Not for the interrupt. */
+void plant_init(plant *s, const mount_params *p, const effect_set *eff, double dt, float current_limit_a);
 
 /* Rest (zero state) in test t: which states move depends on the fixture. */
 void plant_reset(plant *s, int test);
 
 /* Integrate one sample step under drive d (a change of d->test resets
- * first) and return what the sensors read at the step's end. */
+ * first) and return what the sensors read at the step's end, the sample
+ * d->index.  As core/sim.c with clock0_s = (index0 - 1)*dt: stiffness_drift
+ * takes K_r*(1 + rate*t) at the step's start, t = (index - 1)*dt;
+ * interference adds amp*sin(2*pi*f_i*t + phase) at its end, t = index*dt,
+ * the line's phase kept exactly as an integer fraction of a cycle
+ * (index*f_i/rate mod 1 in 64-bit fixed point), so float loses nothing
+ * however long the session. */
 void plant_step(plant *s, const plant_drive *d, plant_sample *out);
 
 /* Substeps per sample in use. */

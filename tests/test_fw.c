@@ -401,7 +401,11 @@ static void test_stream_tare_and_ack_index(void **st)
     send_cmd(b, PROTO_ZERO, 1, 0);
     send_cmd(b, PROTO_STREAM, 2, 1);
     uint32_t want = b->f.index;
+    /* the drive held until the next reading names that reading's index (the
+     * emulated plant's session clock): the first streamed sample, stamped want */
+    assert_int_equal(b->out.next_index, want);
     run(b, 1);
+    assert_int_equal(b->out.next_index, want + 1);
     /* the first sample whose readings follow the command: the next one */
     assert_int_equal(ack_for(b, 2)->sample_index, want + 1);
     /* read the samples directly off the ring */
@@ -409,7 +413,9 @@ static void test_stream_tare_and_ack_index(void **st)
     proto_decoder_init(&d);
     uint32_t next = want, nsamp = 0;
     for (int k = 0; k < 500; k++) {
+        uint32_t held = b->out.next_index;
         fw_sample(&b->f, &b->in, &b->out, 0);
+        assert_int_equal(b->out.next_index, held + 1);
         uint32_t m;
         const uint8_t *p = fw_tx_peek(&b->f, &m);
         for (uint32_t i = 0; i < m; i++) {
