@@ -172,7 +172,30 @@ check "and its 95% interval holds the true tau_e ($lo .. $hi)" \
     'awk -v a="$lo" -v b="$hi" "BEGIN { exit !(a != \"\" && a <= 0.002 && b >= 0.002) }"'
 stop
 
-# 8. a bad option is refused by the firmware itself (exit 2, named)
+# 8. a clocked effect in the emulated plant: stiffness_drift runs on the
+#    board's sample clock (sample i at i/rate since power-on), so K_r is
+#    above nominal by rate*t and grows from one step to the next
+boot --seed 9 --effect stiffness_drift:rate=0.01
+cat >"$tmp/drift.txt" <<'EOF'
+set settle 0.2
+set dwell 0.2 4cycles
+set bias 1
+set amp 0.25
+sweep stiffness 10 20 2
+EOF
+run "$tmp/drift.txt" "$tmp/r.db"
+rows "$tmp/out" | sed 's/^/# stiffness_drift rate 0.01\/s: /'
+read -r dsteps dmin r1 r2 <<EOF2
+$(rows "$tmp/out" | awk '{ r = $2 / $6; if (n == 0 || $8 < m) m = $8; n++; q[n] = r }
+                      END { printf "%d %g %.6f %.6f", n, m, q[1], q[2] }')
+EOF2
+check "qemu.sh --effect stiffness_drift:rate=0.01 is accepted and stiffens the plant: $dsteps steps, |K| beyond eq. 4.23 by at least $dmin standard errors" \
+    '[ $rrc -eq 0 ] && [ "$dsteps" -eq 2 ] && awk -v m="$dmin" "BEGIN { exit !(m > 20) }"' "$(cat "$tmp/out" "$tmp/err" "$tmp/q.err")"
+check "and the drift grows with the session clock: |K|/model $r1 then $r2" \
+    'awk -v a="$r1" -v b="$r2" "BEGIN { exit !(a > 1.001 && b > a + 0.002) }"'
+stop
+
+# 9. a bad option is refused by the firmware itself (exit 2, named)
 firmware/qemu.sh --effect no_such_effect >"$tmp/o" 2>"$tmp/e"; rc=$?
 check "qemu.sh refuses an unknown effect with exit 2, naming it" '[ $rc -eq 2 ] && grep -q no_such_effect "$tmp/e"' "$(cat "$tmp/o" "$tmp/e")"
 
