@@ -224,7 +224,7 @@ wait_screen "LINK UP"
 T send-keys -t con ":"; T send-keys -t con -l "report 2"; T send-keys -t con Enter
 wait_screen "report of session 2 written to $tmp/con/session-2.html" && grep -q "Session 2: test report" "$tmp/con/session-2.html"
 t $? "console :report 2 writes session-2.html and says where" "$(cat "$tmp/screen")"
-T send-keys -t con "2"; wait_screen "operator" >/dev/null
+T send-keys -t con ":"; T send-keys -t con -l "review"; T send-keys -t con Enter; wait_screen "operator" >/dev/null
 T send-keys -t con "p"
 wait_screen "report of session 1 written to $tmp/con/session-1.html" && grep -q "Session 1: test report" "$tmp/con/session-1.html"
 t $? "console review page: p writes the selected session's report" "$(cat "$tmp/screen")"
