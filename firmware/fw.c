@@ -466,7 +466,7 @@ void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind)
     }
     /* tare: running means of the raw displacement and force counts */
     for (int c = 0; c < 2; c++)
-        f->avg_q8[c] += (((int32_t)in->ch[c + 1] << 8) - f->avg_q8[c]) >> f->avg_shift;
+        f->avg_q8[c] += (((int32_t)in->ch[c + 1] * 256) - f->avg_q8[c]) >> f->avg_shift;
     int16_t x_cnt = sat16(in->ch[1] - f->tare[0]), f_cnt = sat16(in->ch[2] - f->tare[1]);
 
     const int shaker_test = f->test == TEST_STIFFNESS || f->test == TEST_TUNING;
