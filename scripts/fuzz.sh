@@ -6,11 +6,13 @@ set -eu
 secs=${1:-20}
 out=build-fuzz
 mkdir -p "$out"
+# the version header the Makefile writes for ui/cli_help.c
+printf '#define ML_VERSION_STRING "%s (fuzz build)"\n' "$(cat VERSION)" > "$out/build_version.h"
 pkgs="gsl libserialport sqlite3 ncursesw"
-cflags="-std=c11 -g -O1 -D_GNU_SOURCE -I. $(pkg-config --cflags $pkgs) -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all"
+cflags="-std=c11 -g -O1 -D_GNU_SOURCE -I. -I$out $(pkg-config --cflags $pkgs) -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all"
 libs="$(pkg-config --libs $pkgs) -lm -lpthread"
 objs=""
-for src in core/*.c drivers/*.c db/*.c ui/*.c; do
+for src in core/*.c drivers/*.c db/*.c app/*.c ui/*.c; do
     o="$out/$(echo "$src" | tr / _).o"
     if [ ! -f "$o" ] || [ "$src" -nt "$o" ]; then
         clang $cflags -c -o "$o" "$src"
