@@ -189,6 +189,12 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             dd->t_first = fmin(dd->t_first, s->t_mid);
             dd->t_last = fmax(dd->t_last, s->t_mid);
             s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp, 0, s->t_mid};
+            if (st->n > 1) { /* the window, for the time-domain predictor (core/steady) */
+                s->pt.win_t0 = st->t[0];
+                s->pt.win_dt = (st->t[st->n - 1] - st->t[0]) / (double)(st->n - 1);
+                s->pt.win_n = (int)st->n;
+                s->pt.in_phase = carg(ps.in.ph[0]);
+            }
             /* phasor.h divides harmonic k by the input's fundamental; predict.h
              * puts the input's phase at 0: rotate harmonic k+1 by k times the
              * input's phase as well (se is invariant under rotation). */

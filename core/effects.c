@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "core/params.h"
+#include "core/ueff.h"
 
 const effect_desc effects_table[EFF_COUNT] = {
     [EFF_SQUARE_LAW] = {"square_law", 1, {{"kappa", "N/A^2", 3.2, 0.5, 20, 0}}, 1, 0, 1, 0,
@@ -92,6 +93,63 @@ int effects_find_param(effect_id id, const char *pname)
     return -1;
 }
 
+int effects_exists(const effect_set *s, int id)
+{
+    if (id >= 0 && id < EFF_COUNT)
+        return 1;
+    return id >= EFF_COUNT && id < EFF_ALL && s->user[id - EFF_COUNT] != NULL;
+}
+
+const struct ueff *effects_user(const effect_set *s, int id)
+{
+    return id >= EFF_COUNT && id < EFF_ALL ? s->user[id - EFF_COUNT] : NULL;
+}
+
+const effect_desc *effects_desc(const effect_set *s, int id)
+{
+    if (id >= 0 && id < EFF_COUNT)
+        return &effects_table[id];
+    const ueff *u = effects_user(s, id);
+    return u ? ueff_desc(u) : NULL;
+}
+
+int effects_find_in(const effect_set *s, const char *name)
+{
+    int id = effects_find(name);
+    if (id >= 0)
+        return id;
+    for (int j = 0; j < EFF_USER_MAX; j++)
+        if (s->user[j] && !strcmp(ueff_name(s->user[j]), name))
+            return EFF_COUNT + j;
+    return -1;
+}
+
+ml_status effects_add_user(effect_set *s, const ueff *u, int *id, ml_err *e)
+{
+    int free_slot = -1;
+    for (int j = 0; j < EFF_USER_MAX; j++) {
+        if (s->user[j] == u) {
+            *id = EFF_COUNT + j;
+            return ML_OK;
+        }
+        if (s->user[j] && !strcmp(ueff_name(s->user[j]), ueff_name(u)))
+            return ml_err_set(e, ML_EINVAL, "%s: an effect named '%s' is already in the model (from %s)",
+                              ueff_file(u), ueff_name(u), ueff_file(s->user[j]));
+        if (!s->user[j] && free_slot < 0)
+            free_slot = j;
+    }
+    if (effects_find(ueff_name(u)) >= 0)
+        return ml_err_set(e, ML_EINVAL, "%s: '%s' is an effect of the catalogue", ueff_file(u), ueff_name(u));
+    if (free_slot < 0)
+        return ml_err_set(e, ML_EINVAL, "%s: at most %d written effects in one model", ueff_file(u), EFF_USER_MAX);
+    s->user[free_slot] = u;
+    *id = EFF_COUNT + free_slot;
+    s->on &= ~(1u << *id);
+    for (int k = 0; k < ueff_nparams(u); k++)
+        s->v[*id][k] = ueff_param_at(u, k)->start;
+    return ML_OK;
+}
+
 void effects_enable(effect_set *s, effect_id id) { s->on |= 1u << id; }
 
 ml_status effects_parse(effect_set *s, const char *spec, ml_err *e)
@@ -103,17 +161,19 @@ ml_status effects_parse(effect_set *s, const char *spec, ml_err *e)
     char *colon = strchr(buf, ':');
     if (colon)
         *colon = 0;
-    int id = effects_find(buf);
+    int id = effects_find_in(s, buf);
     if (id < 0) {
-        char names[400] = "";
-        for (int i = 0; i < EFF_COUNT; i++) {
+        char names[600] = "";
+        for (int i = 0; i < EFF_ALL; i++) {
+            if (!effects_exists(s, i))
+                continue;
             strcat(names, i ? ", " : "");
-            strcat(names, effects_table[i].name);
+            strcat(names, effects_desc(s, i)->name);
         }
         return ml_err_set(e, ML_ENOTFOUND, "unknown effect '%s' (known: %s)", buf, names);
     }
     effect_set t = *s;
-    const effect_desc *d = &effects_table[id];
+    const effect_desc *d = effects_desc(s, id);
     if (colon && colon[1]) {
         char *save = NULL;
         for (char *kv = strtok_r(colon + 1, ",", &save); kv; kv = strtok_r(NULL, ",", &save)) {
@@ -121,7 +181,10 @@ ml_status effects_parse(effect_set *s, const char *spec, ml_err *e)
             if (!eq)
                 return ml_err_set(e, ML_EPARSE, "effect %s: '%s' is not PARAM=VALUE", d->name, kv);
             *eq = 0;
-            int k = effects_find_param((effect_id)id, kv);
+            int k = -1;
+            for (int j = 0; j < d->nparams; j++)
+                if (!strcmp(d->p[j].name, kv))
+                    k = j;
             if (k < 0)
                 return ml_err_set(e, ML_ENOTFOUND, "effect %s has no parameter '%s'", d->name, kv);
             double v;
@@ -144,10 +207,10 @@ int effects_format(const effect_set *s, char *buf, int len)
     int n = 0;
     if (len > 0)
         buf[0] = 0;
-    for (int i = 0; i < EFF_COUNT; i++) {
-        if (!effects_is_on(s, (effect_id)i))
+    for (int i = 0; i < EFF_ALL; i++) {
+        if (!effects_is_on(s, (effect_id)i) || !effects_exists(s, i))
             continue;
-        const effect_desc *d = &effects_table[i];
+        const effect_desc *d = effects_desc(s, i);
         int w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s:", n ? ";" : "",
                          d->name);
         n += w;
@@ -163,6 +226,11 @@ int effects_format(const effect_set *s, char *buf, int len)
 ml_status effects_parse_list(effect_set *s, const char *text, ml_err *e)
 {
     effect_set t = effects_none();
+    for (int j = 0; j < EFF_USER_MAX; j++)
+        if (s->user[j]) {
+            int id;
+            effects_add_user(&t, s->user[j], &id, NULL);
+        }
     char buf[1024];
     if (strlen(text) >= sizeof buf)
         return ml_err_set(e, ML_EINVAL, "effect list too long");

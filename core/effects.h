@@ -40,7 +40,12 @@ typedef enum effect_id {
     EFF_COUNT
 } effect_id;
 
-#define EFFECT_MAX_PARAMS 3
+#define EFFECT_MAX_PARAMS 4
+
+/* Effects a person writes (core/ueff.h) take the ids after the catalogue's:
+ * EFF_COUNT .. EFF_ALL-1, one slot per file registered on an effect_set. */
+#define EFF_USER_MAX 4
+#define EFF_ALL (EFF_COUNT + EFF_USER_MAX)
 
 /* Which tests an effect can show in (bit per test), see mount_test. */
 #define EFF_SHOWS_STIFFNESS (1u << 0)
@@ -74,16 +79,44 @@ typedef struct effect_desc {
 
 extern const effect_desc effects_table[EFF_COUNT];
 
+struct ueff;
+
 typedef struct effect_set {
-    unsigned on;                               /* bit i: effect i switched on */
-    double v[EFF_COUNT][EFFECT_MAX_PARAMS];    /* parameter values, units of the table */
+    unsigned on;                               /* bit i: effect i switched on (i < EFF_ALL) */
+    double v[EFF_ALL][EFFECT_MAX_PARAMS];      /* parameter values, units of the table */
+    const struct ueff *user[EFF_USER_MAX];     /* written effects in slots EFF_COUNT+j (borrowed:
+                                                  the owner of the ueff keeps it alive) */
 } effect_set;
 
 /* No effect switched on; every value at its default. */
 effect_set effects_none(void);
 
-/* Index of the effect named name, or -1. */
+/* Index of the catalogue effect named name, or -1. */
 int effects_find(const char *name);
+
+/* Index of the effect named name in s: the catalogue's, or a written one
+ * registered on s; -1 if neither. */
+int effects_find_in(const effect_set *s, const char *name);
+
+/* Whether id names an effect in s (every catalogue id; a user id with a
+ * file registered in its slot). */
+int effects_exists(const effect_set *s, int id);
+
+/* The description of effect id in s: the catalogue's row, or the one a
+ * written effect's file declares (core/ueff.h).  NULL if none is there. */
+const effect_desc *effects_desc(const effect_set *s, int id);
+
+/* Register the written effect u on s (switched off, its parameters at
+ * their starting values) and return its id in *id.  The same file again
+ * returns its slot; another file with the same name is refused
+ * (ML_EINVAL), as is a fifth file (EFF_USER_MAX). */
+ml_status effects_add_user(effect_set *s, const struct ueff *u, int *id, ml_err *e);
+
+/* The written effect in slot id, or NULL. */
+const struct ueff *effects_user(const effect_set *s, int id);
+
+/* Bits of the written effects switched on in s. */
+static inline unsigned effects_user_on(const effect_set *s) { return s->on & ~((1u << EFF_COUNT) - 1u); }
 
 /* Index of parameter pname within effect id, or -1. */
 int effects_find_param(effect_id id, const char *pname);
@@ -94,16 +127,19 @@ static inline int effects_is_on(const effect_set *s, effect_id id) { return (s->
 void effects_enable(effect_set *s, effect_id id);
 
 /* Parse one --effect argument, "NAME[:PARAM=VALUE[,PARAM=VALUE]]", into *s
- * (switching NAME on; unnamed parameters keep their defaults).  Unknown
- * effect or parameter, a bad or non-finite number, or a value outside the
- * table's bounds is refused with a message naming it; *s is unchanged then. */
+ * (switching NAME on; unnamed parameters keep their defaults).  NAME may be
+ * a written effect registered on s.  Unknown effect or parameter, a bad or
+ * non-finite number, or a value outside the table's bounds is refused with
+ * a message naming it; *s is unchanged then. */
 ml_status effects_parse(effect_set *s, const char *spec, ml_err *e);
 
 /* Write s as "name:p=v,p=v;name:..." (the form effects_parse reads, one
  * effect per ';').  Returns the length written (snprintf semantics). */
 int effects_format(const effect_set *s, char *buf, int len);
 
-/* Parse effects_format's output back (empty string = none). */
+/* Parse effects_format's output back (empty string = none).  Written
+ * effects registered on *s stay registered (and may be named in text);
+ * every effect is switched off first. */
 ml_status effects_parse_list(effect_set *s, const char *text, ml_err *e);
 
 #endif

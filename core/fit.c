@@ -155,7 +155,7 @@ ml_status fit_run(const fit_param *p, int np, size_t n, fit_resid_fn f, void *ct
     gsl_multifit_nlinear_parameters par = gsl_multifit_nlinear_default_parameters();
     par.trs = gsl_multifit_nlinear_trs_lm;
     par.scale = gsl_multifit_nlinear_scale_more;
-    par.h_df = 1e-6;
+    par.h_df = opts && opts->h_df > 0 ? opts->h_df : 1e-6;
     gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, n, (size_t)np);
     gsl_vector *u = gsl_vector_alloc((size_t)np);
     double *r1 = malloc(sizeof(double) * n), *r2 = malloc(sizeof(double) * n);

@@ -51,6 +51,8 @@ typedef struct fit_param {
 typedef struct fit_opts {
     int max_iter;      /* default 60 */
     double xtol;       /* default 1e-8 */
+    double h_df;       /* finite-difference step of the Jacobian, relative (default 1e-6; a
+                          model computed to 1e-6, as the time-domain predictor is, wants 1e-4) */
 } fit_opts;
 
 typedef struct fit_result {

@@ -20,6 +20,7 @@
  * and its phasor (sine.h) at harmonic k is b_k + j*a_k.
  */
 #include "core/predict.h"
+#include "core/steady.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -98,6 +99,8 @@ static void lin_map_at(const mount_params *p, const effect_set *eff, double bias
 
 int predict_needs_balance(const effect_set *eff)
 {
+    if (steady_needed(eff))
+        return 1;
     for (int i = 0; i < EFF_COUNT; i++)
         if (effects_is_on(eff, (effect_id)i) && (effects_table[i].harmonics || !effects_table[i].closed_form))
             return 1;
@@ -781,6 +784,8 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
 {
     if (!(pt->freq_hz > 0) || !isfinite(pt->freq_hz))
         return ml_err_set(e, ML_EINVAL, "predict: frequency %g Hz is not positive", pt->freq_hz);
+    const mount_params *p0 = p;
+    const effect_set *eff0 = eff;
     mount_params pd;
     effect_set ed;
     const unsigned clocked = (1u << EFF_STIFFNESS_DRIFT) | (1u << EFF_INTERFERENCE);
@@ -805,6 +810,8 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
     if (!(pt->amp > 0) || !isfinite(pt->amp))
         return ml_err_set(e, ML_EINVAL, "predict: drive amplitude %g must be positive with nonlinear effects",
                           pt->amp);
+    if (steady_needed(eff)) /* the clocked ones were taken out above: the original set goes to the simulation */
+        return steady_point_response(p0, eff0, pt, warm, h, e);
     double complex F[PREDICT_NHARM + 1];
     ml_status st = balance(p, eff, pt, warm, F, e);
     if (st != ML_OK)
@@ -818,9 +825,11 @@ ml_status predict_response(const mount_params *p, const effect_set *eff, mount_t
                            const mount_drive *d, double complex *out, ml_err *e)
 {
     int closed = 1;
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(eff, (effect_id)i) && !effects_table[i].closed_form)
+    for (int i = 0; i < EFF_ALL; i++) {
+        const effect_desc *ed = effects_desc(eff, i);
+        if (ed && effects_is_on(eff, (effect_id)i) && !ed->closed_form)
             closed = 0;
+    }
     if (closed) {
         *out = mount_response(p, eff, t, I * 2 * M_PI * freq_hz, d);
         return ML_OK;

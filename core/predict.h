@@ -77,17 +77,36 @@ typedef struct predict_point {
     double complex h;    /* tuning only: controller I_s/X_e at the fundamental, A/mm */
     double t_s;          /* the middle of the step's window on the session clock, s
                             (stiffness_drift) */
+    /* the step's window, for the time-domain predictor (core/steady): the
+     * sample instants win_t0 + m*win_dt, m < win_n (win_n 0: none known),
+     * and the measured input's phase there (rad, sine reference, t = 0) */
+    double win_t0, win_dt;
+    int win_n;
+    double in_phase;
 } predict_point;
 
 /* Warm start for the harmonic balance: the last solution found for a step.
  * Zero it (or set valid = 0) for a cold start; predict_point_response()
  * updates it.  Reusing it while a fit moves the parameters a little cuts the
  * Newton iterations to one or two. */
+#define PREDICT_TD_NZ 32   /* the time simulation's state vector (sim_state_len) */
+#define PREDICT_TD_M 16    /* states that move, at most, for the shooting's Jacobian */
+
 typedef struct predict_warm {
     int valid;
     unsigned on;                                /* effect bits the solution belongs to */
     int K;                                      /* harmonics of the solution */
     double z[PREDICT_HB_VARS][PREDICT_HB_N];    /* Fourier coefficients (DC, cos, sin ...) */
+    /* the time-domain predictor's (core/steady): the periodic state at
+     * phase 0 and the SVD of its shooting Jacobian (a conserved quantity, the
+     * fluid's volume, makes it singular: the step is the minimum-norm one) */
+    int td_valid, td_jac, td_m, td_nsub;
+    unsigned td_on;
+    const void *td_user[4];                     /* the written effects it belongs to */
+    double td_z[PREDICT_TD_NZ];
+    double td_u[PREDICT_TD_M * PREDICT_TD_M], td_v[PREDICT_TD_M * PREDICT_TD_M];
+    double td_s[PREDICT_TD_M], td_sc[PREDICT_TD_M]; /* its SVD (scaled by td_sc) */
+    long td_periods;                            /* periods integrated, all calls */
 } predict_warm;
 
 /* Whether eff needs more than mount_response (harmonic or state-nonlinear

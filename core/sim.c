@@ -20,8 +20,25 @@
 #include <gsl/gsl_matrix_complex_double.h>
 #include <gsl/gsl_permutation.h>
 
-enum { Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE, Z_C0, NZ = Z_C0 + SIM_CTRL_MAX };
-enum { W_XT, W_VT, W_I, W_FE, NW }; /* inputs: table displacement/velocity, drive current, engine force */
+#include "core/ueff.h"
+
+enum {
+    Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE, Z_C0,
+    Z_U0 = Z_C0 + SIM_CTRL_MAX,                   /* written effects' states */
+    NZ = Z_U0 + EFF_USER_MAX * UEFF_MAX_STATES
+};
+/* inputs: table displacement/velocity, drive current, engine force, the session clock */
+enum { W_XT, W_VT, W_I, W_FE, W_T, NW };
+
+/* A written effect switched on, as the simulation runs it. */
+typedef struct sim_user {
+    const ueff *u;
+    int id;            /* its effect id (slot in the effect_set) */
+    double *env;       /* its environment: signals, nominal and own parameters, states, lets */
+    int z0, ns;        /* its states: z[z0 .. z0+ns) */
+    unsigned pts;      /* ueff_points() */
+    int ve_in_rubber;  /* a rubber term reads v_e (massless top: solved by a second pass) */
+} sim_user;
 
 #define STOP_K 1000.0 /* bottom_out end-stop stiffness, N/mm (effects.md) */
 #define FRICTION_V 0.01 /* coulomb_friction's tanh width, mm/s (effects.md) */
@@ -51,6 +68,16 @@ struct sim {
     int k1_valid;
     int nz; /* states that can move: the integrator skips the rest */
     double kr; /* K_r in force (stiffness_drift moves it with the clock), N/mm */
+    /* written effects */
+    int nuser;
+    sim_user us[EFF_USER_MAX];
+    int coupling;      /* index into us[] of the effect whose coupling links the top, or -1 */
+    double lam_user;   /* the written terms' fastest rate seen lately, 1/s (substeps) */
+    int frozen;        /* > 0: exactly this many substeps per output step (sim_freeze_substeps) */
+    int nmax;          /* the most substeps an output step took since sim_max_substeps */
+    /* the first failure: a written term not finite, or the state blown up */
+    ml_status fault;
+    char fault_msg[ML_ERR_MSG];
 };
 
 typedef struct sim_out {
@@ -58,6 +85,7 @@ typedef struct sim_out {
     double i;     /* coil current, A */
     double xmeas; /* displacement sensor, mm */
     double acc;   /* plunger acceleration, mm/s^2 */
+    double uf, ux, ui; /* written sensor terms: force, displacement, current */
 } sim_out;
 
 sim_config sim_config_default(void)
@@ -78,7 +106,7 @@ static void inputs_sc(const sim *s, double sn, double cs, double w[NW])
 {
     const sim_drive *d = &s->c.drive;
     double om = 2 * M_PI * d->freq_hz;
-    w[W_XT] = w[W_VT] = w[W_I] = w[W_FE] = 0;
+    w[W_XT] = w[W_VT] = w[W_I] = w[W_FE] = w[W_T] = 0;
     switch (d->test) {
     case TEST_STIFFNESS:
     case TEST_TUNING:
@@ -118,22 +146,66 @@ static double f_mag(const sim *s, double u, double xs)
     return f;
 }
 
+/* A written term failed (not finite, or a division by zero): remember the
+ * first failure, with the file, the line, the point and the time. */
+static void user_fault(sim *s, const sim_user *su, ueff_point pt, int line, double t)
+{
+    if (s->fault != ML_OK)
+        return;
+    s->fault = ML_ENUMERIC;
+    snprintf(s->fault_msg, sizeof s->fault_msg,
+             "%s:%d: the %s term of effect %s is not finite (a division by zero or an overflow) at t = %.6g s "
+             "(%s test, %g Hz)",
+             ueff_file(su->u), line, ueff_point_name(pt), ueff_name(su->u), t, mount_test_name(s->c.drive.test),
+             s->c.drive.freq_hz);
+}
+
+/* The sum of every written effect's terms at point pt. */
+static double user_sum(sim *s, ueff_point pt, double t)
+{
+    double sum = 0;
+    for (int j = 0; j < s->nuser; j++) {
+        sim_user *su = &s->us[j];
+        if (!(su->pts >> pt & 1u))
+            continue;
+        double v;
+        int line = 0;
+        if (ueff_eval(su->u, pt, su->env, &v, &line) != ML_OK) {
+            user_fault(s, su, pt, line, t);
+            continue;
+        }
+        sum += v;
+    }
+    return sum;
+}
+
+/* Put a signal into every written effect's environment. */
+static void user_set(sim *s, ueff_signal k, double v)
+{
+    for (int j = 0; j < s->nuser; j++)
+        s->us[j].env[k] = v;
+}
+
 /* dz = f(z, w); fills *o with the sensors' view.  u_hold is the discrete
- * controller's held output (0 without one). */
-static void rhs(const sim *s, const double *z, const double w[NW], double *dz, sim_out *o)
+ * controller's held output (0 without one).  Written effects' terms are
+ * added at their points; a massless top (fixture_compliance, or a written
+ * coupling) takes its velocity from the balance of forces on it, with a
+ * second pass when a written rubber term reads v_e. */
+static void rhs(sim *s, const double *z, const double w[NW], double *dz, sim_out *o)
 {
     const mount_params *p = &s->c.p;
     const effect_set *e = &s->c.eff;
     double xe, ve = 0, p1 = s->bare ? 0 : z[Z_P1], q = z[Z_Q];
     double xs = z[Z_XS], vs = z[Z_VS];
+    const int massless = s->fixture;
 
-    if (s->engine || s->fixture)
+    if (s->engine || massless)
         xe = z[Z_XE];
     else
         xe = w[W_XT];
     if (s->engine)
         ve = z[Z_VE];
-    else if (!s->fixture)
+    else if (!massless)
         ve = w[W_VT];
 
     /* the coil current */
@@ -160,6 +232,30 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
         u = i - b;
     }
 
+    /* written effects: the signals, then their terms at each point */
+    double ur = 0, up = 0, utr = 0, uch = 0, ulink = 0;
+    if (s->nuser) {
+        double sig[UEFF_NSIGNALS] = {xe, ve, w[W_XT], w[W_VT], xs, vs, q, p1, s->bare ? 0 : z[Z_P2], i, b, w[W_T], NAN};
+        for (int j = 0; j < s->nuser; j++) {
+            sim_user *su = &s->us[j];
+            memcpy(su->env, sig, sizeof sig);
+            for (int k = 0; k < su->ns; k++)
+                su->env[ueff_state_slot(su->u, k)] = z[su->z0 + k];
+        }
+        if (!s->bare) {
+            ur = user_sum(s, UEFF_RUBBER, w[W_T]);
+            utr = user_sum(s, UEFF_TRACK, w[W_T]);
+            uch = user_sum(s, UEFF_CHAMBER, w[W_T]);
+        }
+        up = user_sum(s, UEFF_PLUNGER, w[W_T]);
+        if (s->coupling >= 0) {
+            sim_user *su = &s->us[s->coupling];
+            int line = 0;
+            if (ueff_eval(su->u, UEFF_COUPLING, su->env, &ulink, &line) != ML_OK)
+                user_fault(s, su, UEFF_COUPLING, line, w[W_T]);
+        }
+    }
+
     double fm_inst = f_mag(s, u, xs);
     double fmag = s->eddy ? z[Z_F] : fm_inst;
     double stop = 0;
@@ -170,20 +266,36 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
     /* the guide's dry friction: -fric on the plunger, +fric in F_T */
     double fric = effects_is_on(e, EFF_COULOMB_FRICTION) ? e->v[EFF_COULOMB_FRICTION][0] * tanh(vs / FRICTION_V) : 0;
     double fmx = s->maxwell ? z[Z_FM] : 0;
-    double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fric + fmx;
-    if (s->fixture)
-        ve = (e->v[EFF_FIXTURE_COMPLIANCE][0] * (w[W_XT] - xe) - s->kr * xe - rest) / p->B_r;
+    /* the plunger's written force up acts on it; its reaction -up is in F_T */
+    double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fric + fmx + ur - up;
+    if (massless) {
+        double link = s->coupling >= 0 ? ulink : e->v[EFF_FIXTURE_COMPLIANCE][0] * (w[W_XT] - xe);
+        ve = (link - s->kr * xe - rest) / p->B_r;
+        if (s->nuser) {
+            int again = 0;
+            for (int j = 0; j < s->nuser; j++)
+                again |= s->us[j].ve_in_rubber;
+            user_set(s, UEFF_V_E, ve);
+            if (again) { /* the rubber's written force reads the velocity the balance gives */
+                double ur2 = user_sum(s, UEFF_RUBBER, w[W_T]);
+                rest += ur2 - ur;
+                ur = ur2;
+                ve = (link - s->kr * xe - rest) / p->B_r;
+                user_set(s, UEFF_V_E, ve);
+            }
+        }
+    }
     if (s->bare)
-        rest = p->k_s * xs + p->b_s * vs - fmag - stop + fric;
+        rest = p->k_s * xs + p->b_s * vs - fmag - stop + fric - up;
 
-    double acc = (fmag + stop - fric - p->A_s * p1 - p->k_s * xs - p->b_s * vs) / s->m;
+    double acc = (fmag + stop - fric + up - p->A_s * p1 - p->k_s * xs - p->b_s * vs) / s->m;
     dz[Z_XS] = vs;
     dz[Z_VS] = acc;
     if (!s->bare) {
         double rq = effects_is_on(e, EFF_TURBULENT_TRACK) ? e->v[EFF_TURBULENT_TRACK][0] * fabs(q) : 0;
-        dz[Z_P1] = (-p->A_r * ve + p->A_s * vs - q) / p->C1;
+        dz[Z_P1] = (-p->A_r * ve + p->A_s * vs - q + uch) / p->C1;
         dz[Z_P2] = q / p->C2;
-        dz[Z_Q] = (p1 - z[Z_P2] - (p->R_i + rq) * q) / p->I_i;
+        dz[Z_Q] = (p1 - z[Z_P2] - (p->R_i + rq) * q - utr) / p->I_i;
     } else {
         dz[Z_P1] = dz[Z_P2] = dz[Z_Q] = 0;
     }
@@ -191,8 +303,8 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
     dz[Z_FM] = s->maxwell ? e->v[EFF_RUBBER_VISCOELASTIC][0] * ve - z[Z_FM] / e->v[EFF_RUBBER_VISCOELASTIC][1] : 0;
     if (s->engine) {
         dz[Z_XE] = ve;
-        dz[Z_VE] = (w[W_FE] - s->kr * xe - p->B_r * ve + p->A_r * p1 - fmx) / p->M_e;
-    } else if (s->fixture) {
+        dz[Z_VE] = (w[W_FE] - s->kr * xe - p->B_r * ve + p->A_r * p1 - fmx - ur) / p->M_e;
+    } else if (massless) {
         dz[Z_XE] = ve;
         dz[Z_VE] = 0;
     } else {
@@ -201,11 +313,31 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
     if (!s->ctrl_ct)
         for (int j = 0; j < SIM_CTRL_MAX; j++)
             dz[Z_C0 + j] = 0;
+    double ft = s->bare ? rest : s->kr * xe + p->B_r * ve + rest;
+    for (int r = Z_U0; r < NZ; r++)
+        dz[r] = 0;
+    if (s->nuser) {
+        user_set(s, UEFF_F_T, ft);
+        for (int j = 0; j < s->nuser; j++) {
+            sim_user *su = &s->us[j];
+            if (!su->ns)
+                continue;
+            int line = 0;
+            if (ueff_eval(su->u, UEFF_DERIV, su->env, &dz[su->z0], &line) != ML_OK)
+                user_fault(s, su, UEFF_DERIV, line, w[W_T]);
+        }
+    }
     if (o) {
-        o->ft = s->bare ? rest : s->kr * xe + p->B_r * ve + rest;
+        o->ft = ft;
         o->i = i;
         o->xmeas = s->engine ? xe : w[W_XT];
         o->acc = acc;
+        o->uf = o->ux = o->ui = 0;
+        if (s->nuser) {
+            o->uf = user_sum(s, UEFF_FORCE, w[W_T]);
+            o->ux = user_sum(s, UEFF_DISPLACEMENT, w[W_T]);
+            o->ui = user_sum(s, UEFF_CURRENT, w[W_T]);
+        }
     }
 }
 
@@ -240,8 +372,10 @@ static void plan_substeps(sim *s)
     if (s->engine)
         lo = fmax(lo, sqrt((p->K_r + p->A_r * p->A_r / p->C1) / p->M_e));
     double lr = 0;
-    if (s->fixture)
+    if (s->fixture && effects_is_on(e, EFF_FIXTURE_COMPLIANCE))
         lr = fmax(lr, (p->K_r + p->A_r * p->A_r / p->C1 + e->v[EFF_FIXTURE_COMPLIANCE][0]) / p->B_r);
+    else if (s->fixture) /* a written coupling: the top's own relaxation at least */
+        lr = fmax(lr, (p->K_r + p->A_r * p->A_r / p->C1) / p->B_r);
     if (s->eddy)
         lr = fmax(lr, 1 / e->v[EFF_EDDY_LAG][0]);
     if (s->maxwell)
@@ -259,6 +393,8 @@ static void plan_substeps(sim *s)
     if (s->nsub < 1)
         s->nsub = 1;
 }
+
+static ml_status user_setup(sim *s, const sim_config *c, ml_err *e);
 
 ml_status sim_new(sim **out, const sim_config *c, double dt, ml_err *e)
 {
@@ -303,6 +439,15 @@ ml_status sim_new(sim **out, const sim_config *c, double dt, ml_err *e)
         }
     }
     s->nz = Z_C0 + (s->ctrl_ct ? c->ctrl.n : 0);
+    ml_status ust = user_setup(s, c, e);
+    if (ust != ML_OK) {
+        sim_free(s);
+        return ust;
+    }
+    s->fixture |= s->coupling >= 0;
+    for (int j = 0; j < s->nuser; j++)
+        for (int k = 0; k < s->us[j].ns; k++)
+            s->z[s->us[j].z0 + k] = ueff_state_at(s->us[j].u, k)->start;
     s->kr = c->p.K_r;
     if (effects_is_on(&c->eff, EFF_STIFFNESS_DRIFT))
         s->kr = c->p.K_r * (1 + c->eff.v[EFF_STIFFNESS_DRIFT][0] * c->clock0_s);
@@ -315,8 +460,52 @@ void sim_free(sim *s)
 {
     if (!s)
         return;
+    for (int j = 0; j < s->nuser; j++)
+        free(s->us[j].env);
     free(s->fbuf);
     free(s);
+}
+
+/* The written effects switched on in c, set up in s (environments, state
+ * slots, the coupling).  On error s is left for the caller to free. */
+static ml_status user_setup(sim *s, const sim_config *c, ml_err *e)
+{
+    s->coupling = -1;
+    int zn = Z_U0;
+    for (int id = EFF_COUNT; id < EFF_ALL; id++) {
+        const ueff *u = effects_user(&c->eff, id);
+        if (!u || !effects_is_on(&c->eff, (effect_id)id))
+            continue;
+        sim_user *su = &s->us[s->nuser++];
+        su->u = u;
+        su->id = id;
+        su->env = calloc((size_t)ueff_env_size(u), sizeof(double));
+        if (!su->env)
+            return ml_err_set(e, ML_ENOMEM, "out of memory for effect %s", ueff_name(u));
+        for (int k = 0; k < PARAM_COUNT; k++)
+            su->env[UEFF_ENV_PARAMS + k] = params_get(&c->p, k);
+        for (int k = 0; k < ueff_nparams(u); k++)
+            su->env[ueff_param_slot(u, k)] = c->eff.v[id][k];
+        su->z0 = zn;
+        su->ns = ueff_nstates(u);
+        zn += su->ns;
+        su->pts = ueff_points(u);
+        su->ve_in_rubber = ueff_reads(u, UEFF_RUBBER, UEFF_V_E);
+        if ((su->pts >> UEFF_COUPLING & 1u) && !s->engine && !s->bare) {
+            if (s->coupling >= 0)
+                return ml_err_set(e, ML_EINVAL, "%s and %s both write a coupling: the top has one link",
+                                  ueff_file(s->us[s->coupling].u), ueff_file(u));
+            if (effects_is_on(&c->eff, EFF_FIXTURE_COMPLIANCE))
+                return ml_err_set(e, ML_EINVAL,
+                                  "%s writes a coupling and fixture_compliance is on: both replace the link "
+                                  "between table and top",
+                                  ueff_file(u));
+            s->coupling = s->nuser - 1;
+        }
+    }
+    if (zn > Z_U0)
+        s->nz = zn;
+    return ML_OK;
 }
 
 int sim_substeps(const sim *s) { return s->nsub; }
@@ -339,6 +528,11 @@ void sim_set_sos(sim *s, const sim_ctrl_sos *sos)
     s->ctrl_dt = s->c.drive.test == TEST_TUNING && sos->nsec > 0;
     s->ctrl_ct = s->c.drive.test == TEST_TUNING && !s->ctrl_dt && (s->c.ctrl.n > 0 || s->c.ctrl.d != 0);
     s->nz = Z_C0 + (s->ctrl_ct ? s->c.ctrl.n : 0);
+    int zn = Z_U0;
+    for (int j = 0; j < s->nuser; j++)
+        zn += s->us[j].ns;
+    if (zn > Z_U0)
+        s->nz = zn;
     s->k1_valid = 0;
 }
 
@@ -373,7 +567,15 @@ static double complex sos_response_zoh(const sim *s, double om)
 
 /* --- warm start ----------------------------------------------------------- */
 
-static const double zscale[NZ] = {1e-2, 1e-2, 1e5, 1, 1e2, 10, 10, 1, 1e2, 1, 1, 1, 1, 1, 1};
+static const double zscale[NZ] = {1e-2, 1e-2, 1e5, 1, 1e2, 10, 10, 1, 1e2, 1, 1, 1, 1, 1, 1, [Z_U0 ... NZ - 1] = 1};
+
+/* The written states' values at rest, added to what is there. */
+static void user_starts(sim *s)
+{
+    for (int j = 0; j < s->nuser; j++)
+        for (int k = 0; k < s->us[j].ns; k++)
+            s->z[s->us[j].z0 + k] += ueff_state_at(s->us[j].u, k)->start;
+}
 
 void sim_warm_start(sim *s)
 {
@@ -382,13 +584,15 @@ void sim_warm_start(sim *s)
     memset(s->sos_s, 0, sizeof s->sos_s);
     s->u_hold = 0;
     s->k1_valid = 0;
-    if (!(om > 0))
+    if (!(om > 0)) {
+        user_starts(s);
         return;
+    }
     /* A = df/dz, B = df/dw at the bias point, by central differences in
      * scaled variables (the equations are linear there but for the
      * nonlinear effects, which this linearises). */
     double z0[NZ] = {0}, w0[NW] = {0}, dp[NZ], dm[NZ];
-    double wscale[NW] = {1, 1e2, 1, 10};
+    double wscale[NW] = {1, 1e2, 1, 10, 1};
     gsl_matrix_complex *m = gsl_matrix_complex_alloc(NZ, NZ);
     gsl_vector_complex *rhs_v = gsl_vector_complex_alloc(NZ), *x = gsl_vector_complex_alloc(NZ);
     gsl_permutation *perm = gsl_permutation_alloc(NZ);
@@ -464,6 +668,7 @@ void sim_warm_start(sim *s)
     double complex e0 = cexp(I * s->phase);
     for (int r = 0; r < NZ; r++)
         s->z[r] = cimag(zp[r] * e0);
+    user_starts(s);
     if (s->ctrl_dt) {
         /* DF2T states at steady state for the sampled input x_n = X sin(phase_n) */
         double complex zi = cexp(-I * om * s->dt), u = d->disp_mm * s->c.sos.gain;
@@ -531,9 +736,100 @@ static double delayed_force(const sim *s, double ft_now)
 /* The session clock at output step k. */
 static double sim_clock(const sim *s, long long k) { return s->c.clock0_s + (double)k * s->dt; }
 
-void sim_step(sim *s, sim_sample *out)
+/* Integrate s->z over one output step in n RK4 substeps from the phase and
+ * clock in force (neither is advanced here). */
+static void rk4_output_step(sim *s, int n)
 {
     double om = 2 * M_PI * s->c.drive.freq_hz;
+    double h = s->dt / n, dph = om * h, t0 = sim_clock(s, s->k);
+    double k1[NZ], k2[NZ], k3[NZ], k4[NZ], zt[NZ], w[NW];
+    memcpy(zt, s->z, sizeof zt);
+    double *z = s->z, ph = s->phase;
+    const int nz = s->nz;
+    /* the excitation's sine and cosine advance by rotation, re-anchored on
+     * every substep so no error accumulates */
+    double ch = cos(0.5 * dph), sh = sin(0.5 * dph);
+    for (int j = 0; j < n; j++) {
+        double sn0 = sin(ph), cs0 = cos(ph), tj = t0 + j * h;
+        double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
+        double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
+        if (j == 0 && s->k1_valid) {
+            memcpy(k1, s->k1, sizeof k1);
+        } else {
+            inputs_sc(s, sn0, cs0, w);
+            w[W_T] = tj;
+            rhs(s, z, w, k1, NULL);
+        }
+        for (int r = 0; r < nz; r++)
+            zt[r] = z[r] + 0.5 * h * k1[r];
+        inputs_sc(s, sn1, cs1, w);
+        w[W_T] = tj + 0.5 * h;
+        rhs(s, zt, w, k2, NULL);
+        for (int r = 0; r < nz; r++)
+            zt[r] = z[r] + 0.5 * h * k2[r];
+        rhs(s, zt, w, k3, NULL);
+        for (int r = 0; r < nz; r++)
+            zt[r] = z[r] + h * k3[r];
+        inputs_sc(s, sn2, cs2, w);
+        w[W_T] = tj + h;
+        rhs(s, zt, w, k4, NULL);
+        for (int r = 0; r < nz; r++)
+            z[r] += h / 6.0 * (k1[r] + 2 * k2[r] + 2 * k3[r] + k4[r]);
+        ph += dph;
+    }
+}
+
+/* The written terms' fastest rate at the present state, 1/s: the diagonal
+ * of the Jacobian of the rows they write (a damper-like stiffness: dry
+ * friction's slope, a Dahl state's relaxation, a stiff link on a massless
+ * top) and the plunger's spring (an end stop): what RK4's stability needs. */
+static double user_rate(sim *s)
+{
+    double w[NW], f0[NZ], f1[NZ], z1[NZ];
+    inputs_at(s, s->phase, w);
+    w[W_T] = sim_clock(s, s->k);
+    rhs(s, s->z, w, f0, NULL);
+    int rows[NZ], nr = 0;
+    rows[nr++] = Z_VS;
+    if (s->fixture)
+        rows[nr++] = Z_XE;
+    if (!s->bare) {
+        rows[nr++] = Z_Q;
+        rows[nr++] = Z_P1;
+    }
+    for (int j = 0; j < s->nuser; j++)
+        for (int k = 0; k < s->us[j].ns; k++)
+            rows[nr++] = s->us[j].z0 + k;
+    double lam = 0;
+    for (int a = 0; a < nr; a++) {
+        int r = rows[a];
+        double hz = 1e-7 * fmax(fabs(s->z[r]), zscale[r] * 1e-3);
+        memcpy(z1, s->z, sizeof z1);
+        z1[r] += hz;
+        rhs(s, z1, w, f1, NULL);
+        lam = fmax(lam, fabs(f1[r] - f0[r]) / hz);
+        if (r == Z_VS) { /* the plunger's spring: x_s's column of the v_s row */
+            memcpy(z1, s->z, sizeof z1);
+            double hx = 1e-7 * fmax(fabs(s->z[Z_XS]), 1e-3);
+            z1[Z_XS] += hx;
+            rhs(s, z1, w, f1, NULL);
+            double k = fabs(f1[Z_VS] - f0[Z_VS]) / hx;
+            lam = fmax(lam, 4 * sqrt(k)); /* an oscillatory mode wants |lambda h| <= 0.3, not 1.2 */
+        }
+    }
+    return isfinite(lam) ? lam : 0;
+}
+
+static int state_finite(const sim *s)
+{
+    for (int r = 0; r < s->nz; r++)
+        if (!isfinite(s->z[r]))
+            return 0;
+    return 1;
+}
+
+void sim_step(sim *s, sim_sample *out)
+{
     if (effects_is_on(&s->c.eff, EFF_STIFFNESS_DRIFT)) {
         double kr = s->c.p.K_r * (1 + s->c.eff.v[EFF_STIFFNESS_DRIFT][0] * sim_clock(s, s->k));
         if (kr != s->kr)
@@ -554,46 +850,49 @@ void sim_step(sim *s, sim_sample *out)
         if (nt > n)
             n = nt;
     }
-    double h = s->dt / n, dph = om * h;
-    double k1[NZ], k2[NZ], k3[NZ], k4[NZ], zt[NZ], w[NW];
-    memcpy(zt, s->z, sizeof zt);
-    double *z = s->z, ph = s->phase;
-    const int nz = s->nz;
-    /* the excitation's sine and cosine advance by rotation, re-anchored on
-     * every substep so no error accumulates */
-    double ch = cos(0.5 * dph), sh = sin(0.5 * dph);
-    for (int j = 0; j < n; j++) {
-        double sn0 = sin(ph), cs0 = cos(ph);
-        double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
-        double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
-        if (j == 0 && s->k1_valid) {
-            memcpy(k1, s->k1, sizeof k1);
-        } else {
-            inputs_sc(s, sn0, cs0, w);
-            rhs(s, z, w, k1, NULL);
-        }
-        for (int r = 0; r < nz; r++)
-            zt[r] = z[r] + 0.5 * h * k1[r];
-        inputs_sc(s, sn1, cs1, w);
-        rhs(s, zt, w, k2, NULL);
-        for (int r = 0; r < nz; r++)
-            zt[r] = z[r] + 0.5 * h * k2[r];
-        rhs(s, zt, w, k3, NULL);
-        for (int r = 0; r < nz; r++)
-            zt[r] = z[r] + h * k3[r];
-        inputs_sc(s, sn2, cs2, w);
-        rhs(s, zt, w, k4, NULL);
-        for (int r = 0; r < nz; r++)
-            z[r] += h / 6.0 * (k1[r] + 2 * k2[r] + 2 * k3[r] + k4[r]);
-        ph += dph;
+    if (s->frozen > 0) {
+        n = s->frozen;
+    } else if (s->nuser && s->fault == ML_OK) {
+        /* the rate seen lately: a term stiff at a turnaround is met again */
+        s->lam_user = fmax(user_rate(s), 0.995 * s->lam_user);
+        int nu = (int)ceil(s->dt * s->lam_user / 1.2);
+        if (nu > n)
+            n = nu;
     }
-    s->phase = fmod(ph, 2 * M_PI);
+    if (s->nuser && s->fault == ML_OK) { /* a written term may still outrun the estimate: retry finer */
+        double z0[NZ];
+        memcpy(z0, s->z, sizeof z0);
+        int tries = 0;
+        for (;;) {
+            rk4_output_step(s, n);
+            if (state_finite(s) || tries++ == 4)
+                break;
+            memcpy(s->z, z0, sizeof z0);
+            s->k1_valid = 0;
+            n *= 4;
+        }
+        if (!state_finite(s) && s->fault == ML_OK) {
+            s->fault = ML_ENUMERIC;
+            snprintf(s->fault_msg, sizeof s->fault_msg,
+                     "the equations blew up at t = %.6g s (%s test, %g Hz): a written term drives a state to "
+                     "infinity",
+                     sim_clock(s, s->k), mount_test_name(s->c.drive.test), s->c.drive.freq_hz);
+        }
+    } else {
+        rk4_output_step(s, n);
+    }
+    if (n > s->nmax)
+        s->nmax = n;
+    double om = 2 * M_PI * s->c.drive.freq_hz;
+    s->phase = fmod(s->phase + om * s->dt, 2 * M_PI);
     if (s->phase < 0)
         s->phase += 2 * M_PI;
     s->k++;
     sim_out o;
+    double w[NW];
     inputs_at(s, s->phase, w);
-    rhs(s, z, w, s->k1, &o);
+    w[W_T] = sim_clock(s, s->k);
+    rhs(s, s->z, w, s->k1, &o);
     s->k1_valid = 1;
     double fmeas = o.ft;
     if (s->fbuf) {
@@ -606,11 +905,77 @@ void sim_step(sim *s, sim_sample *out)
         const double *v = s->c.eff.v[EFF_INTERFERENCE];
         fmeas += v[0] * sin(2 * M_PI * v[1] * sim_clock(s, s->k) + v[2]);
     }
+    fmeas += o.uf;
     out->t = (double)s->k * s->dt;
-    out->current_a = o.i;
-    out->disp_mm = o.xmeas;
+    out->current_a = o.i + o.ui;
+    out->disp_mm = o.xmeas + o.ux;
     out->force_n = fmeas;
     out->accel_ms2 = o.acc * 1e-3;
-    out->x_s = z[Z_XS];
-    out->q = z[Z_Q];
+    out->x_s = s->z[Z_XS];
+    out->q = s->z[Z_Q];
+    if (s->fault != ML_OK || !isfinite(out->force_n) || !isfinite(out->disp_mm) || !isfinite(out->current_a) ||
+        !isfinite(out->accel_ms2)) { /* never a non-finite reading: the fault says why */
+        if (s->fault == ML_OK) {
+            s->fault = ML_ENUMERIC;
+            snprintf(s->fault_msg, sizeof s->fault_msg, "the simulation's outputs are not finite at t = %.6g s",
+                     sim_clock(s, s->k));
+        }
+        out->current_a = out->disp_mm = out->force_n = out->accel_ms2 = out->x_s = out->q = 0;
+    }
 }
+
+ml_status sim_status(const sim *s, ml_err *e)
+{
+    if (s->fault == ML_OK)
+        return ML_OK;
+    return ml_err_set(e, s->fault, "%s", s->fault_msg);
+}
+
+int sim_state_len(void) { return NZ; }
+
+void sim_freeze_substeps(sim *s, int n) { s->frozen = n > 0 ? n : 0; }
+
+int sim_max_substeps(sim *s)
+{
+    int n = s->nmax;
+    s->nmax = 0;
+    return n;
+}
+
+void sim_get_state(const sim *s, double *z) { memcpy(z, s->z, sizeof s->z); }
+
+void sim_set_state(sim *s, const double *z, double phase)
+{
+    memcpy(s->z, z, sizeof s->z);
+    s->phase = phase;
+    s->k1_valid = 0;
+}
+
+int sim_active_states(const sim *s, int *idx)
+{
+    int n = 0;
+    if (!s->bare) {
+        idx[n++] = Z_P1;
+        idx[n++] = Z_P2;
+        idx[n++] = Z_Q;
+    }
+    idx[n++] = Z_XS;
+    idx[n++] = Z_VS;
+    if (s->eddy)
+        idx[n++] = Z_F;
+    if (s->maxwell)
+        idx[n++] = Z_FM;
+    if (s->engine || s->fixture)
+        idx[n++] = Z_XE;
+    if (s->engine)
+        idx[n++] = Z_VE;
+    if (s->ctrl_ct)
+        for (int j = 0; j < s->c.ctrl.n; j++)
+            idx[n++] = Z_C0 + j;
+    for (int j = 0; j < s->nuser; j++)
+        for (int k = 0; k < s->us[j].ns; k++)
+            idx[n++] = s->us[j].z0 + k;
+    return n;
+}
+
+double sim_state_scale(int r) { return r >= 0 && r < NZ ? zscale[r] : 1; }

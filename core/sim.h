@@ -23,6 +23,16 @@
  *     for (int k = 0; k < n; k++) sim_step(s, &out);
  *     sim_free(s);
  *
+ * Written effects (core/ueff.h) switched on in the effect_set add their
+ * terms at their points of the equations and their states to the state
+ * vector; the RK4 substeps follow their fastest rate, estimated from the
+ * Jacobian as the simulation goes (and a step that blows up is retried
+ * finer).  A written term that is not finite stops the simulation's
+ * readings (sim_status says which file, line and time).  A written
+ * `coupling` makes the top massless in the stiffness, actuator and tuning
+ * tests; there is no table in the transmissibility and plunger tests, so
+ * it does nothing there.
+ *
  * The clocked effects (effects.h) read the session clock, clock0_s + the
  * simulated time: stiffness_drift sets K_r*(1 + rate*t) once per output
  * step (it moves by parts per million in one), interference adds its line to
@@ -118,6 +128,31 @@ void sim_set_sos(sim *s, const sim_ctrl_sos *sos);
 
 /* Advance one output step and return the sensors' reading at the new time. */
 void sim_step(sim *s, sim_sample *out);
+
+/* ML_OK, or the first failure since sim_new with its message: a written
+ * effect's term that was not finite ("FILE:LINE: the rubber term of effect
+ * E is not finite ... at t = ... s (stiffness test, 20 Hz)"), or states
+ * that blew up.  From the first failure on, sim_step's readings are 0 (never
+ * a non-finite number). */
+ml_status sim_status(const sim *s, ml_err *e);
+
+/* The state vector, for the periodic steady-state search (core/predict):
+ * sim_state_len() doubles, of which the sim_active_states() indices move;
+ * sim_state_scale(r) is the typical size of state r (units of the state). */
+int sim_state_len(void);
+void sim_get_state(const sim *s, double *z);
+/* Replace the state and the excitation phase (rad); the clock runs on. */
+void sim_set_state(sim *s, const double *z, double phase);
+int sim_active_states(const sim *s, int *idx);
+double sim_state_scale(int r);
+
+/* Fix the substeps per output step at n (0: back to the planned ones and
+ * the written terms' estimate), so that runs from different states take
+ * the same steps: the steady-state search's finite differences need it.
+ * A step that blows up is still retried finer. */
+void sim_freeze_substeps(sim *s, int n);
+/* The most substeps an output step took since the last call. */
+int sim_max_substeps(sim *s);
 
 /* Substeps per output step in use (for benchmarks and tests). */
 int sim_substeps(const sim *s);

@@ -66,9 +66,11 @@ synth_noise synth_noise_default(void) { return (synth_noise){0.05, 2e-4, 1e-3}; 
 
 static int any_nonlinear(const effect_set *eff)
 {
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (effects_is_on(eff, (effect_id)i) && (effects_table[i].harmonics || !effects_table[i].closed_form))
+    for (int i = 0; i < EFF_ALL; i++) {
+        const effect_desc *d = effects_desc(eff, i);
+        if (d && effects_is_on(eff, (effect_id)i) && (d->harmonics || !d->closed_form))
             return 1;
+    }
     return 0;
 }
 
@@ -105,6 +107,10 @@ static ml_status synth_step(const sim_config *base, const synth_plan *plan, cons
                            o.disp_mm + nz->disp_mm * rng_normal(r), o.force_n + nz->force_n * rng_normal(r), NULL);
     }
     *t0 += nwin / plan->sample_rate_hz;
+    if (rc == ML_OK && sim_status(s, e) != ML_OK) {
+        sim_free(s);
+        return ml_err_prefix(e, "simulate %s at %g Hz: ", mount_test_name(run->test), f);
+    }
     sim_free(s);
     return rc == ML_OK ? ML_OK : ml_err_set(e, rc, "simulate: out of memory for samples");
 }

@@ -22,6 +22,7 @@
 #include "core/synth.h"
 #include "db/rawcsv.h"
 #include "ui/cli.h"
+#include "ui/efile.h"
 
 #define CMD "simulate"
 
@@ -45,6 +46,9 @@ static int read_params(mount_params *p, const char *path)
     return st == ML_OK ? 0 : cli_usage(CMD, "--params: %s", e.msg);
 }
 
+static int simulate_run(int argc, char **argv, mount_params *pp, effect_set *effp, unsigned long long seed,
+                        double noise, const char *plan_name, const char *file);
+
 int cli_simulate(cli_ctx *c, int argc, char **argv)
 {
     (void)c;
@@ -54,9 +58,31 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
     unsigned long long seed = 1;
     double noise = 1;
     ml_err e = {0};
+    efile_list fl = {0};
+    /* the files first, so that --effect NAME:P=V can set a written effect's parameters */
+    for (int i = 1; i + 1 < argc; i++)
+        if (!strcmp(argv[i], "--effect-file")) {
+            int id;
+            if (efile_add(&fl, argv[++i], &eff, &id, &e) != ML_OK) {
+                efile_list_free(&fl);
+                return e.code == ML_EIO ? cli_fail(&e) : cli_usage(CMD, "--effect-file: %s", e.msg);
+            }
+            effects_enable(&eff, (effect_id)id);
+        }
+    int rc = simulate_run(argc, argv, &p, &eff, seed, noise, plan_name, file);
+    efile_list_free(&fl);
+    return rc;
+}
+
+static int simulate_run(int argc, char **argv, mount_params *pp, effect_set *effp, unsigned long long seed,
+                        double noise, const char *plan_name, const char *file)
+{
+    mount_params p = *pp;
+    effect_set eff = *effp;
+    ml_err e = {0};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        if (i + 1 >= argc && (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--seed") ||
+        if (i + 1 >= argc && (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--effect-file") || !strcmp(a, "--seed") ||
                               !strcmp(a, "--params") || !strcmp(a, "--plan") || !strcmp(a, "--noise")))
             return cli_usage(CMD, "%s needs a value", a);
         if (!strcmp(a, "--csv")) {
@@ -64,6 +90,8 @@ int cli_simulate(cli_ctx *c, int argc, char **argv)
         } else if (!strcmp(a, "--effect")) {
             if (effects_parse(&eff, argv[++i], &e) != ML_OK)
                 return cli_usage(CMD, "--effect: %s", e.msg);
+        } else if (!strcmp(a, "--effect-file")) {
+            i++; /* loaded before */
         } else if (!strcmp(a, "--seed")) {
             char *end = NULL;
             errno = 0;

@@ -1,0 +1,440 @@
+/*
+ * steady.c - periodic steady state by shooting on core/sim, and its analysis.
+ *
+ * The period map Phi takes the state at phase 0 to the state one period
+ * later.  Newton on Phi(x) - x = 0, with J = dPhi/dx - I by forward
+ * differences over the states that move (a handful: the chambers, the
+ * track, the plunger, the written states), converges in a few periods from
+ * the linear steady state, and in one or two from the last solution while a
+ * fit moves the parameters a little.  The solution must be a smooth
+ * function of the parameters (the fits take finite differences), so every
+ * call converges to the same tight tolerance rather than running a fixed
+ * number of periods.
+ */
+#include "core/steady.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <gsl/gsl_linalg.h>
+
+#include "core/sim.h"
+#include "core/sine.h"
+#include "core/ueff.h"
+
+#define NEWTON_MAX 12
+#define STALL_TOL 1e-5 /* ... or stalled below this (the map's own smoothness) */
+#define TOL 1e-9         /* |Phi(x) - x| per state, relative to its amplitude */
+#define SETTLE_S 0.5     /* a clocked effect: settling before the window */
+
+int steady_needed(const effect_set *eff) { return effects_user_on(eff) != 0; }
+
+long steady_periods(const predict_warm *warm) { return warm ? warm->td_periods : 0; }
+
+/* The configuration the step runs: the drive, and the effects the time
+ * simulation takes (the delay and the line are applied or ignored here). */
+static ml_status make_config(const mount_params *p, const effect_set *eff, const predict_point *pt, sim_config *c,
+                             ml_err *e)
+{
+    *c = sim_config_default();
+    c->p = *p;
+    c->eff = *eff;
+    c->eff.on &= ~((1u << EFF_SENSOR_DELAY) | (1u << EFF_INTERFERENCE) | (1u << EFF_STIFFNESS_DRIFT));
+    if (effects_is_on(eff, EFF_STIFFNESS_DRIFT))
+        c->p.K_r *= 1 + eff->v[EFF_STIFFNESS_DRIFT][0] * pt->t_s;
+    c->drive.test = pt->test;
+    c->drive.bias_a = pt->bias_a;
+    c->drive.freq_hz = pt->freq_hz;
+    if (pt->test == TEST_STIFFNESS)
+        c->drive.disp_mm = pt->amp;
+    else if (pt->test == TEST_ACTUATOR)
+        c->drive.osc_a = pt->amp;
+    else
+        return ml_err_set(e, ML_EINVAL, "predict: the time-domain predictor runs stiffness and actuator steps, not %s",
+                          mount_test_name(pt->test));
+    return ML_OK;
+}
+
+/* One period from state z at phase 0: z becomes the state after it; if y
+ * is given, the force, displacement and current readings at the end of each
+ * of the STEADY_NPER steps; amp[] (if given) the largest |state| seen. */
+static ml_status one_period(sim *s, double *z, double (*y)[3], const int *idx, int m, double *amp, ml_err *e)
+{
+    sim_set_state(s, z, 0);
+    sim_sample o;
+    double zz[PREDICT_TD_NZ];
+    for (int k = 0; k < STEADY_NPER; k++) {
+        sim_step(s, &o);
+        if (y) {
+            y[k][0] = o.force_n;
+            y[k][1] = o.disp_mm;
+            y[k][2] = o.current_a;
+        }
+        if (amp) {
+            sim_get_state(s, zz);
+            for (int j = 0; j < m; j++)
+                amp[j] = fmax(amp[j], fabs(zz[idx[j]]));
+        }
+    }
+    sim_get_state(s, z);
+    return sim_status(s, e);
+}
+
+/* The scaled Jacobian's SVD into w (J is m x m, row-major, scaled by
+ * sc: Js = D^-1 J D).  Returns 0, or -1 if it fails. */
+static int svd_store(predict_warm *w, const double *J, const double *sc, int m)
+{
+    gsl_matrix *a = gsl_matrix_alloc((size_t)m, (size_t)m), *v = gsl_matrix_alloc((size_t)m, (size_t)m);
+    gsl_vector *sv = gsl_vector_alloc((size_t)m), *work = gsl_vector_alloc((size_t)m);
+    int rc = -1;
+    if (a && v && sv && work) {
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < m; j++)
+                gsl_matrix_set(a, (size_t)i, (size_t)j, J[i * m + j] * sc[j] / sc[i]);
+        if (gsl_linalg_SV_decomp(a, v, sv, work) == 0) {
+            for (int i = 0; i < m; i++) {
+                w->td_s[i] = gsl_vector_get(sv, (size_t)i);
+                w->td_sc[i] = sc[i];
+                for (int j = 0; j < m; j++) {
+                    w->td_u[i * m + j] = gsl_matrix_get(a, (size_t)i, (size_t)j);
+                    w->td_v[i * m + j] = gsl_matrix_get(v, (size_t)i, (size_t)j);
+                }
+            }
+            rc = 0;
+        }
+    }
+    gsl_vector_free(work);
+    gsl_vector_free(sv);
+    gsl_matrix_free(v);
+    gsl_matrix_free(a);
+    return rc;
+}
+
+/* The minimum-norm solution of J x = b by the stored SVD, singular values
+ * below 1e-7 of the largest dropped (a conserved quantity stays put). */
+static void svd_solve(const predict_warm *w, int m, double *b)
+{
+    double c[PREDICT_TD_M], x[PREDICT_TD_M] = {0};
+    double smax = w->td_s[0];
+    for (int k = 0; k < m; k++) {
+        double d = 0;
+        for (int i = 0; i < m; i++)
+            d += w->td_u[i * m + k] * b[i] / w->td_sc[i];
+        c[k] = w->td_s[k] > 1e-7 * smax ? d / w->td_s[k] : 0;
+    }
+    for (int j = 0; j < m; j++) {
+        for (int k = 0; k < m; k++)
+            x[j] += w->td_v[j * m + k] * c[k];
+        b[j] = x[j] * w->td_sc[j];
+    }
+}
+
+/* Whether warm holds a solution for this configuration. */
+static int warm_fits(const predict_warm *w, const effect_set *eff, int m)
+{
+    if (!w || !w->td_valid || w->td_on != eff->on || w->td_m != m)
+        return 0;
+    for (int j = 0; j < 4 && j < EFF_USER_MAX; j++)
+        if (w->td_user[j] != (const void *)eff->user[j])
+            return 0;
+    return 1;
+}
+
+/* The periodic state: Newton from the warm or the linear start.  On
+ * success z holds it and y the period from it. */
+static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double *z, double (*y)[3], ml_err *e)
+{
+    int idx[PREDICT_TD_NZ];
+    int m = sim_active_states(s, idx);
+    if (m > PREDICT_TD_M)
+        return ml_err_set(e, ML_EINVAL, "predict: %d moving states (at most %d in the steady-state search)", m,
+                          PREDICT_TD_M);
+    predict_warm local;
+    memset(&local, 0, sizeof local);
+    predict_warm *w = warm ? warm : &local;
+    int have = warm_fits(w, eff, m);
+    if (have) {
+        memcpy(z, w->td_z, sizeof(double) * PREDICT_TD_NZ);
+    } else {
+        sim_warm_start(s);
+        sim_get_state(s, z);
+        w->td_jac = 0;
+    }
+    double amp[PREDICT_TD_NZ] = {0};
+    double x1[PREDICT_TD_NZ], r[PREDICT_TD_M], rprev = INFINITY;
+    /* the best state seen: a stick-slip orbit's map is smooth only to about
+     * 1e-6 (the transitions' timing), where Newton stalls */
+    double best_rn = INFINITY, zbest[PREDICT_TD_NZ];
+    double(*ybest)[3] = NULL;
+    if (have && w->td_nsub > 0) {
+        /* the substeps of the solution it starts from: the same discretisation
+         * from one evaluation to the next keeps the result smooth in the
+         * parameters */
+        sim_freeze_substeps(s, w->td_nsub);
+    } else {
+        /* one period with the substeps the terms ask for, then frozen at the
+         * most it took (with a margin): every later period takes the same steps */
+        memcpy(x1, z, sizeof x1);
+        sim_max_substeps(s);
+        ml_status st0 = one_period(s, x1, NULL, idx, m, amp, e);
+        w->td_periods++;
+        if (st0 != ML_OK)
+            return st0;
+        int nf = sim_max_substeps(s);
+        w->td_nsub = nf + (nf + 3) / 4;
+        if (getenv("STEADY_SUBX"))
+            w->td_nsub *= atoi(getenv("STEADY_SUBX"));
+        sim_freeze_substeps(s, w->td_nsub);
+    }
+    for (int it = 0; it < NEWTON_MAX; it++) {
+        memcpy(x1, z, sizeof x1);
+        ml_status st = one_period(s, x1, y, idx, m, amp, e);
+        w->td_periods++;
+        if (st != ML_OK) {
+            free(ybest);
+            return st;
+        }
+        double rn = 0;
+        for (int j = 0; j < m; j++) {
+            double sc = amp[j] > 0 ? amp[j] : sim_state_scale(idx[j]);
+            r[j] = x1[idx[j]] - z[idx[j]];
+            rn = fmax(rn, fabs(r[j]) / sc);
+        }
+        if (getenv("STEADY_DEBUG"))
+            fprintf(stderr, "it %d rn %g m %d\n", it, rn, m);
+        if (!isfinite(rn)) {
+            free(ybest);
+            return ml_err_set(e, ML_ENUMERIC, "predict: the time simulation diverged");
+        }
+        if (rn < best_rn && rn >= TOL) {
+            best_rn = rn;
+            memcpy(zbest, z, sizeof zbest);
+            if (!ybest)
+                ybest = malloc(sizeof(double[3]) * STEADY_NPER);
+            if (ybest && y)
+                memcpy(ybest, y, sizeof(double[3]) * STEADY_NPER);
+        }
+        int stalled = it >= 5 && best_rn < STALL_TOL && rn > 0.3 * rprev;
+        if (rn < TOL || stalled) {
+            if (stalled) {
+                memcpy(z, zbest, sizeof zbest);
+                if (ybest && y)
+                    memcpy(y, ybest, sizeof(double[3]) * STEADY_NPER);
+            }
+            free(ybest);
+            w->td_valid = 1;
+            w->td_on = eff->on;
+            w->td_m = m;
+            for (int j = 0; j < 4 && j < EFF_USER_MAX; j++)
+                w->td_user[j] = eff->user[j];
+            memcpy(w->td_z, z, sizeof w->td_z);
+            return ML_OK;
+        }
+        /* a stale Jacobian that no longer contracts fast: a fresh one */
+        if (!w->td_jac || rn > 0.2 * rprev) {
+            double J[PREDICT_TD_M * PREDICT_TD_M], sc[PREDICT_TD_M];
+            for (int j = 0; j < m; j++) {
+                double xp[PREDICT_TD_NZ];
+                memcpy(xp, z, sizeof xp);
+                sc[j] = amp[j] > 0 ? amp[j] : sim_state_scale(idx[j]);
+                double hj = 1e-6 * sc[j];
+                xp[idx[j]] += hj;
+                st = one_period(s, xp, NULL, idx, m, NULL, e);
+                w->td_periods++;
+                if (st != ML_OK) {
+                    free(ybest);
+                    return st;
+                }
+                for (int i = 0; i < m; i++)
+                    J[i * m + j] = (xp[idx[i]] - x1[idx[i]]) / hj - (i == j);
+            }
+            if (getenv("STEADY_DEBUG"))
+                for (int i = 0; i < m; i++) {
+                    for (int j = 0; j < m; j++)
+                        fprintf(stderr, " %10.3g", J[i * m + j]);
+                    fprintf(stderr, "   | r %g amp %g idx %d\n", r[i], amp[i], idx[i]);
+                }
+            if (svd_store(w, J, sc, m) != 0) {
+                free(ybest);
+                return ml_err_set(e, ML_ENUMERIC, "predict: the steady-state search's Jacobian has no SVD");
+            }
+            w->td_jac = 1;
+        }
+        rprev = rn;
+        for (int j = 0; j < m; j++)
+            r[j] = -r[j];
+        svd_solve(w, m, r);
+        for (int j = 0; j < m; j++)
+            z[idx[j]] += r[j];
+    }
+    free(ybest);
+    w->td_valid = 0;
+    if (have) { /* a stale start can mislead: once more from the linear one */
+        w->td_nsub = 0;
+        return shoot(s, eff, warm, z, y, e);
+    }
+    return ml_err_set(e, ML_ENUMERIC,
+                      "predict: no periodic steady state found in %d Newton steps (the motion may not be periodic)",
+                      NEWTON_MAX);
+}
+
+/* Fourier coefficients (phasors, sine reference) of harmonics 1..K of the
+ * period y[.][ch], sample k at phase 2*pi*(k+1)/N. */
+static void period_phasors(double (*y)[3], int ch, int K, double complex *Y)
+{
+    for (int k = 1; k <= K; k++) {
+        double complex acc = 0, u = cexp(I * 2 * M_PI * k / STEADY_NPER), z = u;
+        for (int n = 0; n < STEADY_NPER; n++, z *= u) {
+            if ((n & 31) == 31)
+                z = cexp(I * 2 * M_PI * k * (n + 1) / STEADY_NPER);
+            acc += y[n][ch] * (cimag(z) + I * creal(z));
+        }
+        Y[k] = acc * 2.0 / STEADY_NPER;
+    }
+}
+
+/* The two channels laid out on the window and fitted as the measurement is:
+ * h[k] = F_{k+1} / X_1 rotated to the input's phase. */
+static ml_status window_fit(const predict_point *pt, const double complex *F, const double complex *X,
+                            double complex h[PREDICT_NHARM], ml_err *e)
+{
+    int n = pt->win_n;
+    double *t = malloc(sizeof(double) * 3 * (size_t)n);
+    if (!t)
+        return ml_err_set(e, ML_ENOMEM, "predict: out of memory for a window of %d samples", n);
+    double *yf = t + n, *yx = t + 2 * n, w = 2 * M_PI * pt->freq_hz;
+    for (int i = 0; i < n; i++) {
+        t[i] = pt->win_t0 + i * pt->win_dt;
+        double th = w * t[i] + pt->in_phase;
+        double complex u = cexp(I * th), z = u;
+        double f = 0, x = 0;
+        for (int k = 1; k <= STEADY_KSYNTH; k++, z *= u) {
+            f += cimag(F[k] * z);
+            x += cimag(X[k] * z);
+        }
+        yf[i] = f;
+        yx[i] = x;
+    }
+    sine_fit ff, fx;
+    ml_status st = sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, e);
+    if (st == ML_OK)
+        st = sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, e);
+    free(t);
+    if (st != ML_OK)
+        return ml_err_prefix(e, "predict: the window's fit: ");
+    double complex x1 = fx.ph[0], u = x1 / cabs(x1);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        h[k] = ff.ph[k] / x1 * cpow(conj(u), k);
+    return ML_OK;
+}
+
+/* A clocked written effect: simulate through SETTLE_S and the window on the
+ * session clock, and fit the window. */
+static ml_status run_window(sim_config *c, const predict_point *pt, double complex h[PREDICT_NHARM], ml_err *e)
+{
+    if (pt->win_n <= 0 || !(pt->win_dt > 0))
+        return ml_err_set(e, ML_EINVAL, "predict: an effect that reads the clock t needs the step's window");
+    double dt = pt->win_dt;
+    int nset = (int)ceil(SETTLE_S / dt), n = pt->win_n;
+    c->clock0_s = pt->win_t0 - (nset + 1) * dt;
+    sim *s;
+    ml_status st = sim_new(&s, c, dt, e);
+    if (st != ML_OK)
+        return st;
+    /* the start at the input's phase at the clock's origin */
+    sim_warm_start(s);
+    double *t = malloc(sizeof(double) * 3 * (size_t)n);
+    if (!t) {
+        sim_free(s);
+        return ml_err_set(e, ML_ENOMEM, "predict: out of memory");
+    }
+    double *yf = t + n, *yx = t + 2 * n;
+    sim_sample o;
+    for (int k = 0; k < nset; k++)
+        sim_step(s, &o);
+    for (int i = 0; i < n; i++) {
+        sim_step(s, &o);
+        t[i] = pt->win_t0 + i * dt;
+        yf[i] = o.force_n;
+        yx[i] = pt->test == TEST_ACTUATOR ? o.current_a - pt->bias_a : o.disp_mm;
+    }
+    st = sim_status(s, e);
+    sim_free(s);
+    sine_fit ff, fx;
+    if (st == ML_OK)
+        st = sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, e);
+    if (st == ML_OK)
+        st = sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, e);
+    free(t);
+    if (st != ML_OK)
+        return st;
+    double complex x1 = fx.ph[0], u = x1 / cabs(x1);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        h[k] = ff.ph[k] / x1 * cpow(conj(u), k);
+    return ML_OK;
+}
+
+static int reads_clock(const effect_set *eff)
+{
+    for (int id = EFF_COUNT; id < EFF_ALL; id++)
+        if (effects_is_on(eff, (effect_id)id) && effects_user(eff, id) && effects_desc(eff, id)->clocked)
+            return 1;
+    return 0;
+}
+
+ml_status steady_point_response(const mount_params *p, const effect_set *eff, const predict_point *pt,
+                                predict_warm *warm, double complex h[PREDICT_NHARM], ml_err *e)
+{
+    if (!(pt->freq_hz > 0) || !isfinite(pt->freq_hz))
+        return ml_err_set(e, ML_EINVAL, "predict: frequency %g Hz is not positive", pt->freq_hz);
+    if (!(pt->amp > 0) || !isfinite(pt->amp))
+        return ml_err_set(e, ML_EINVAL, "predict: drive amplitude %g must be positive", pt->amp);
+    sim_config c;
+    ml_status st = make_config(p, eff, pt, &c, e);
+    if (st != ML_OK)
+        return st;
+    if (reads_clock(eff))
+        st = run_window(&c, pt, h, e);
+    else {
+        sim *s;
+        st = sim_new(&s, &c, 1.0 / (pt->freq_hz * STEADY_NPER), e);
+        if (st != ML_OK)
+            return st;
+        double z[PREDICT_TD_NZ] = {0};
+        double (*y)[3] = malloc(sizeof(double[3]) * STEADY_NPER);
+        if (!y) {
+            sim_free(s);
+            return ml_err_set(e, ML_ENOMEM, "predict: out of memory");
+        }
+        st = shoot(s, &c.eff, warm, z, y, e);
+        sim_free(s);
+        if (st == ML_OK) {
+            double complex F[STEADY_KSYNTH + 1] = {0}, X[STEADY_KSYNTH + 1] = {0};
+            period_phasors(y, 0, STEADY_KSYNTH, F);
+            for (int n = 0; n < STEADY_NPER; n++)
+                y[n][2] -= pt->bias_a;
+            period_phasors(y, pt->test == TEST_ACTUATOR ? 2 : 1, STEADY_KSYNTH, X);
+            if (effects_is_on(eff, EFF_SENSOR_DELAY))
+                for (int k = 1; k <= STEADY_KSYNTH; k++)
+                    F[k] *= cexp(-I * k * 2 * M_PI * pt->freq_hz * eff->v[EFF_SENSOR_DELAY][0]);
+            if (pt->win_n > 2 * PREDICT_NHARM + 1 && pt->win_dt > 0) {
+                st = window_fit(pt, F, X, h, e);
+            } else {
+                double complex u = X[1] / cabs(X[1]);
+                for (int k = 0; k < PREDICT_NHARM; k++)
+                    h[k] = F[k + 1] / X[1] * cpow(conj(u), k);
+            }
+        }
+        free(y);
+    }
+    if (st != ML_OK)
+        return ml_err_prefix(e, "%s step at %g Hz (bias %g A, amplitude %g): ", mount_test_name(pt->test),
+                             pt->freq_hz, pt->bias_a, pt->amp);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        if (!isfinite(creal(h[k])) || !isfinite(cimag(h[k])))
+            return ml_err_set(e, ML_ENUMERIC, "predict: %s step at %g Hz: the prediction is not finite",
+                              mount_test_name(pt->test), pt->freq_hz);
+    return ML_OK;
+}

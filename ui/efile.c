@@ -1,0 +1,70 @@
+/*
+ * efile.c - effect files: read, compile, keep.
+ */
+#include "ui/efile.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+ml_status efile_load(const char *path, ueff **out, ml_err *e)
+{
+    *out = NULL;
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return ml_err_set(e, ML_EIO, "cannot read effect file %s: %s", path, strerror(errno));
+    char *text = malloc(UEFF_TEXT_MAX + 1);
+    if (!text) {
+        fclose(f);
+        return ml_err_set(e, ML_ENOMEM, "%s: out of memory", path);
+    }
+    size_t len = fread(text, 1, UEFF_TEXT_MAX + 1, f);
+    int err = ferror(f);
+    fclose(f);
+    ml_status st;
+    if (err)
+        st = ml_err_set(e, ML_EIO, "cannot read effect file %s", path);
+    else if (len > UEFF_TEXT_MAX)
+        st = ml_err_set(e, ML_EINVAL, "%s: larger than %d bytes: not an effect file", path, UEFF_TEXT_MAX);
+    else
+        st = ueff_compile(out, path, text, len, e);
+    free(text);
+    return st;
+}
+
+static ml_status keep(efile_list *l, ueff *u, effect_set *eff, int *id, ml_err *e)
+{
+    if (l->n >= EFILE_MAX) {
+        ueff_free(u);
+        return ml_err_set(e, ML_EINVAL, "too many effect files (at most %d)", EFILE_MAX);
+    }
+    ml_status st = effects_add_user(eff, u, id, e);
+    if (st != ML_OK) {
+        ueff_free(u);
+        return st;
+    }
+    l->u[l->n++] = u;
+    return ML_OK;
+}
+
+ml_status efile_add(efile_list *l, const char *path, effect_set *eff, int *id, ml_err *e)
+{
+    ueff *u;
+    ml_status st = efile_load(path, &u, e);
+    return st != ML_OK ? st : keep(l, u, eff, id, e);
+}
+
+ml_status efile_add_text(efile_list *l, const char *name, const char *text, effect_set *eff, int *id, ml_err *e)
+{
+    ueff *u;
+    ml_status st = ueff_compile(&u, name, text, strlen(text), e);
+    return st != ML_OK ? st : keep(l, u, eff, id, e);
+}
+
+void efile_list_free(efile_list *l)
+{
+    for (int k = 0; k < l->n; k++)
+        ueff_free(l->u[k]);
+    l->n = 0;
+}
