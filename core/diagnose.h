@@ -27,6 +27,12 @@
  *  5. adopt: diagnose_extended_model() gives the model to store as the new
  *     version (the caller stores it: core/ does no I/O).
  *
+ * Written effects (core/ueff.h): every written effect registered on the
+ * model in force (effects_add_user) and switched off there is a candidate
+ * beside the catalogue, under the same rules; one switched on is part of
+ * the model in force.  Their steps are predicted by the time-domain
+ * predictor (core/steady.h).
+ *
  * Everything is pure computation on caller memory; a diagnosis of a
  * 144-step session over the whole catalogue takes about a second of CPU
  * with one effect hidden, 5-20 s with a pair or a triple (the bench times
@@ -78,9 +84,16 @@ typedef struct diag_where {
     char what[DIAG_TEXT];     /* "stiffness higher than predicted at every step" */
 } diag_where;
 
+/* How the model's prediction of a candidate's steps was made (the report
+ * says which): closed forms (mount.h), harmonic balance or the drive's own
+ * harmonics (predict.h), or the time-domain predictor (steady.h: dry
+ * friction's stick-slip, every written effect). */
+typedef enum diag_predictor { DIAG_PRED_CLOSED, DIAG_PRED_BALANCE, DIAG_PRED_TIME } diag_predictor;
+
 /* One scored candidate (an effect added to the model under test). */
 typedef struct diag_candidate {
-    effect_id id;
+    effect_id id;             /* a catalogue id, or EFF_COUNT.. for a written effect */
+    diag_predictor predictor;
     int ok;                   /* 0: its fit failed (then only gap = bic = inf) */
     double gap;               /* over all steps, reported term set */
     double gap_held;          /* over the steps held out of its fit */
@@ -148,11 +161,15 @@ typedef struct diag_report {
                                         best model still does) */
     diag_where where[DIAG_MAX_WHERE];
     int ncand;                       /* the first round's candidates, best (lowest BIC) first */
-    diag_candidate cand[EFF_COUNT];
+    diag_candidate cand[EFF_ALL];
+    int nwritten;                    /* written effects that were candidates (registered on the
+                                        model in force, switched off) */
+    double gap_catalogue;            /* with written candidates: the best gap the catalogue's
+                                        effects alone reached (the gap "without" the files) */
     int npath;                       /* the search's path, first step first */
     diag_path path[DIAG_MAX_PATH];
     int nlimits;                     /* none: per-effect detection limits */
-    diag_limit limits[EFF_COUNT];
+    diag_limit limits[EFF_ALL];
     diag_line line;
     size_t nsteps, nterms;           /* steps used, terms of the reported gap */
     size_t nskipped;                 /* steps left out (input within the noise) */
@@ -196,6 +213,9 @@ ml_status diagnose_session(const dataset *d, const mount_params *p, const effect
 /* The verdict's model: p_after/eff_after (for `--adopt`: the caller stores
  * it as a new version whose parent is the model in force). */
 void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *eff);
+
+/* "closed form", "harmonic balance", "time domain". */
+const char *diagnose_predictor_name(diag_predictor p);
 
 /* "effect", "none", "refit", "unexplained". */
 const char *diagnose_verdict_name(diag_verdict v);
