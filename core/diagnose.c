@@ -34,6 +34,7 @@
 #include "core/mount.h"
 #include "core/phasor.h"
 #include "core/predict.h"
+#include "core/steady.h"
 
 #define MAX_COMBOS 128
 /* coulomb_friction's prediction (a sign of the velocity for the tanh, no
@@ -56,6 +57,18 @@ unsigned diag_test_bit(mount_test t)
         return EFF_SHOWS_PLUNGER;
     default:
         return 0;
+    }
+}
+
+const char *diagnose_predictor_name(diag_predictor p)
+{
+    switch (p) {
+    case DIAG_PRED_CLOSED:
+        return "closed form";
+    case DIAG_PRED_TIME:
+        return "time domain";
+    default:
+        return "harmonic balance";
     }
 }
 
@@ -374,7 +387,7 @@ static void slot_param(const fctx *c, int k, fit_param *fp)
         const param_desc *d = &params_table[s->idx];
         *fp = (fit_param){d->name, params_get(&c->p, s->idx), d->lo, d->hi, 1};
     } else {
-        const effect_param_desc *d = &effects_table[s->effect].p[s->idx];
+        const effect_param_desc *d = &effects_desc(&c->eff, s->effect)->p[s->idx];
         *fp = (fit_param){d->name, c->eff.v[s->effect][s->idx], d->lo, d->hi, d->log_scale};
     }
     fp->x0 = fmin(fmax(fp->x0, fp->lo), fp->hi);
@@ -398,7 +411,10 @@ static ml_status fctx_fit(fctx *c, fit_result *fr, ml_err *e)
     size_t n = fctx_nresid(c);
     if (n <= (size_t)c->np)
         return ml_err_set(e, ML_EINVAL, "diagnose: too few steps to fit %d parameters", c->np);
-    fit_opts o = {40, 1e-7};
+    /* the time-domain predictor is smooth in the parameters to about 1e-6
+     * (a stick-slip orbit's transitions): the Jacobian's steps are larger */
+    int td = steady_needed(&c->eff) || effects_is_on(&c->eff, EFF_COULOMB_FRICTION);
+    fit_opts o = {40, 1e-7, td ? 1e-4 : 0};
     ml_status st = fit_run(fp, c->np, n, fctx_resid, c, &o, fr, e);
     if (st != ML_OK)
         return st;
@@ -546,32 +562,82 @@ static combo *find_combo(search *S, unsigned mask)
     return NULL;
 }
 
+/* A parameter's value at fraction f of its range (log or linear). */
+static double range_at(const effect_param_desc *pd, double f)
+{
+    return pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo))) : pd->lo + f * (pd->hi - pd->lo);
+}
+
+/* chi2 of c's model with effect id's parameters v on c's subset (INFINITY
+ * when the model cannot be evaluated there). */
+static double scan_chi2(fctx *c, effect_id id, const double *v)
+{
+    effect_set eff = c->eff;
+    memcpy(eff.v[id], v, sizeof eff.v[id]);
+    ml_err e = {0};
+    if (predict_steps(c->dd, &c->p, &eff, c->sub, &e) != ML_OK)
+        return INFINITY;
+    return sum_steps(c->dd, c->sub).chi2;
+}
+
 /* Coarse scan of effect id's parameters (others as in c) on c's subset;
- * leaves the best point in c->eff. */
+ * leaves the best point in c->eff.  A catalogue effect: a grid over its
+ * first two parameters.  A written one, whose steps cost a time-domain
+ * prediction each: its starting values, then a line through each
+ * parameter's range in turn. */
+static void scan_effect_(fctx *c, effect_id id);
+
+/* The scan of a catalogue effect is coarse: a sticking plunger there is
+ * the balance's describing function's, and whether the fit that follows
+ * needs the time-domain predictor is the fit's to find. */
 static void scan_effect(fctx *c, effect_id id)
 {
-    const effect_desc *d = &effects_table[id];
-    int np = d->nparams > 2 ? 2 : d->nparams;
-    int ng = np == 1 ? 9 : 6;
+    for (size_t i = 0; i < c->dd->n; i++) {
+        c->dd->s[i].warm.td_coarse = id < EFF_COUNT;
+        c->dd->s[i].warm.td_sticky = 0;
+    }
+    scan_effect_(c, id);
+    for (size_t i = 0; i < c->dd->n; i++)
+        c->dd->s[i].warm.td_coarse = c->dd->s[i].warm.td_sticky = 0;
+}
+
+static void scan_effect_(fctx *c, effect_id id)
+{
+    const effect_desc *d = effects_desc(&c->eff, id);
     double best = INFINITY, bv[EFFECT_MAX_PARAMS];
     memcpy(bv, c->eff.v[id], sizeof bv);
+    if (id >= EFF_COUNT) {
+        best = scan_chi2(c, id, bv);
+        int ng = d->nparams == 1 ? 7 : 5;
+        for (int k = 0; k < d->nparams; k++) {
+            double v[EFFECT_MAX_PARAMS];
+            for (int g = 0; g < ng; g++) {
+                memcpy(v, bv, sizeof v);
+                v[k] = range_at(&d->p[k], (g + 0.5) / ng);
+                double chi2 = scan_chi2(c, id, v);
+                if (chi2 < best) {
+                    best = chi2;
+                    memcpy(bv, v, sizeof bv);
+                }
+            }
+        }
+        memcpy(c->eff.v[id], bv, sizeof bv);
+        return;
+    }
+    int np = d->nparams > 2 ? 2 : d->nparams;
+    int ng = np == 1 ? 9 : 6;
     int total = np == 1 ? ng : ng * ng;
     for (int g = 0; g < total; g++) {
-        effect_set eff = c->eff;
+        double v[EFFECT_MAX_PARAMS];
+        memcpy(v, c->eff.v[id], sizeof v);
         for (int k = 0; k < np; k++) {
             int gi = k == 0 ? g % ng : g / ng;
-            double f = (gi + 0.5) / ng;
-            const effect_param_desc *pd = &d->p[k];
-            eff.v[id][k] = pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo)))
-                                         : pd->lo + f * (pd->hi - pd->lo);
+            v[k] = range_at(&d->p[k], (gi + 0.5) / ng);
         }
-        ml_err e = {0};
-        if (predict_steps(c->dd, &c->p, &eff, c->sub, &e) != ML_OK)
-            continue;
-        double chi2 = sum_steps(c->dd, c->sub).chi2;
+        double chi2 = scan_chi2(c, id, v);
         if (chi2 < best) {
             best = chi2;
-            memcpy(bv, eff.v[id], sizeof bv);
+            memcpy(bv, v, sizeof bv);
         }
     }
     memcpy(c->eff.v[id], bv, sizeof bv);
@@ -589,10 +655,10 @@ static void fctx_init(fctx *c, diag_data *dd, const mount_params *p, const effec
 /* Add the effects of mask (their parameters, as slots) to c. */
 static void add_effects(fctx *c, unsigned mask)
 {
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (mask >> i & 1u) {
+    for (int i = 0; i < EFF_ALL; i++)
+        if ((mask >> i & 1u) && effects_exists(&c->eff, i)) {
             effects_enable(&c->eff, (effect_id)i);
-            for (int k = 0; k < effects_table[i].nparams; k++)
+            for (int k = 0; k < effects_desc(&c->eff, i)->nparams; k++)
                 add_slot(c, i, k);
         }
 }
@@ -628,7 +694,7 @@ static combo *fit_combo(search *S, unsigned mask, const combo *from)
     unsigned fresh = mask & ~(from ? from->mask : 0u);
     add_effects(&c, mask);
     add_gains(&c, S->dd->tests);
-    for (int i = 0; i < EFF_COUNT; i++)
+    for (int i = 0; i < EFF_ALL; i++)
         if (fresh >> i & 1u)
             scan_effect(&c, (effect_id)i);
     fit_result fr;
@@ -658,7 +724,7 @@ static int earns(search *S, const combo *cb)
 {
     if (!cb->ok || !cb->pinned)
         return 0;
-    for (int i = 0; i < EFF_COUNT; i++) {
+    for (int i = 0; i < EFF_ALL; i++) {
         if (!(cb->mask >> i & 1u))
             continue;
         unsigned sub = cb->mask & ~(1u << i);
@@ -691,6 +757,15 @@ static void path_add(diag_report *r, unsigned mask, int refit, double gap, doubl
     r->path[r->npath++] = (diag_path){mask, refit, gap, bic, dbic};
 }
 
+/* Periods the time-domain predictor has integrated on dd's steps so far. */
+static long td_work(const diag_data *dd)
+{
+    long n = 0;
+    for (size_t i = 0; i < dd->n; i++)
+        n += steady_periods(&dd->s[i].warm);
+    return n;
+}
+
 /* The beam search: single effects against the gains-only model, then
  * combinations grown from the best few, each newcomer earning its place.
  * Returns the best combination that earned (lowest BIC), or NULL. */
@@ -702,15 +777,21 @@ static const combo *run_search(search *S, const combo *g0, int maxe, double gap_
     int nb = 0;
     const combo *best = NULL;
     r->ncand = 0;
-    for (int i = 0; i < EFF_COUNT; i++) {
-        if (i == EFF_INTERFERENCE || effects_is_on(S->e0, (effect_id)i) || !(effects_table[i].shows & dd->tests))
+    for (int i = 0; i < EFF_ALL; i++) {
+        const effect_desc *ed = effects_desc(S->e0, i);
+        if (!ed || i == EFF_INTERFERENCE || effects_is_on(S->e0, (effect_id)i) || !(ed->shows & dd->tests))
             continue;
+        long td0 = td_work(dd);
         const combo *cb = fit_combo(S, 1u << i, g0);
         if (!cb)
             continue;
         diag_candidate *cd = &r->cand[r->ncand++];
         memset(cd, 0, sizeof *cd);
         cd->id = (effect_id)i;
+        cd->predictor = td_work(dd) > td0 ? DIAG_PRED_TIME
+                        : ed->closed_form && !ed->harmonics ? DIAG_PRED_CLOSED
+                                                            : DIAG_PRED_BALANCE;
+        r->nwritten += i >= EFF_COUNT;
         cd->ok = cb->ok;
         cd->gap = cb->ok ? cb->sc.gap : INFINITY;
         cd->gap_held = cb->ok ? cb->sc.gap_held : INFINITY;
@@ -736,10 +817,10 @@ static const combo *run_search(search *S, const combo *g0, int maxe, double gap_
      * gap wins anyway: no combination that far off can beat it) */
     for (int round = 1; round < maxe && nb > 0 && best && best->sc.gap > gap_go_on && best->sc.gap < gap_stop;
          round++) {
-        const combo *next[DIAG_BEAM * EFF_COUNT];
+        const combo *next[DIAG_BEAM * EFF_ALL];
         int nn = 0;
         for (int b = 0; b < nb; b++)
-            for (int i = 0; i < EFF_COUNT; i++) {
+            for (int i = 0; i < EFF_ALL; i++) {
                 if (!(promising >> i & 1u) || (beam[b]->mask >> i & 1u))
                     continue;
                 unsigned m = beam[b]->mask | 1u << i;
@@ -794,7 +875,7 @@ static ml_status final_fit(diag_data *dd, const mount_params *p0, const effect_s
 
 static void report_effects(diag_report *r, const fctx *c, const fit_result *fr, unsigned mask)
 {
-    for (int i = 0; i < EFF_COUNT && r->neffects < DIAG_MAX_EFFECTS + 1; i++) {
+    for (int i = 0; i < EFF_ALL && r->neffects < DIAG_MAX_EFFECTS + 1; i++) {
         if (!(mask >> i & 1u))
             continue;
         diag_effect *de = &r->effects[r->neffects++];
@@ -849,7 +930,7 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     r->tests_seen = (int)dd->tests;
     r->gap_sd = 1 / (2 * sqrt((double)dd->nterms));
     for (size_t i = 0; i < dd->n; i++)
-        dd->s[i].warm.valid = 0;
+        memset(&dd->s[i].warm, 0, sizeof dd->s[i].warm);
     /* the line the model in force has, if it is the one in the data */
     const interfere_line *ln = &dd->line;
     int model_line = effects_is_on(e0, EFF_INTERFERENCE);
@@ -879,6 +960,19 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
         if (score_model(dd, p0, &e1, 0, &s0, e) != ML_OK)
             return ml_err_prefix(e, "diagnose: the model in force: ");
         path_add(r, LINE_BIT, 0, s0.gap, NAN, -(ln->dchi2 - 3 * log((double)ln->nsteps)));
+    }
+    /* every written candidate must evaluate at its starting values: a term
+     * that divides by zero or blows up is the file's error, said as such */
+    for (int id = EFF_COUNT; id < EFF_ALL; id++) {
+        if (!effects_user(&e1, id) || effects_is_on(&e1, (effect_id)id))
+            continue;
+        effect_set et = e1;
+        effects_enable(&et, (effect_id)id);
+        ml_err we = {0};
+        if (diag_predict_all(dd, p0, &et, &we) != ML_OK)
+            return ml_err_set(e, we.code == ML_EINVAL ? ML_EINVAL : ML_ENUMERIC,
+                              "diagnose: written effect %s at its starting values: %s",
+                              effects_desc(&e1, id)->name, we.msg);
     }
     r->gap_refit = s0.gap;
     r->bic_refit = s0.bic;
@@ -1036,6 +1130,15 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
         }
         r->nwhere = 0;
         diag_describe(dd, &pb, &eb, r);
+    }
+    if (r->nwritten > 0) { /* what the catalogue alone reached, for "with and without" */
+        const unsigned written = ~((1u << EFF_COUNT) - 1u);
+        r->gap_catalogue = fmin(s0.gap, refit_ok ? sref_all.gap : INFINITY);
+        for (int i = 0; i < S->n; i++)
+            if (S->c[i].ok && !(S->c[i].mask & written))
+                r->gap_catalogue = fmin(r->gap_catalogue, S->c[i].sc.gap);
+        if (r->verdict == DIAG_EFFECT && !(effects_user_on(&r->eff_after) & written))
+            r->gap_catalogue = fmin(r->gap_catalogue, r->gap_after);
     }
     r->fits = S->fits + 2;
     free(S);

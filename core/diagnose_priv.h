@@ -63,6 +63,6 @@ void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, 
 void diag_summarise(diag_report *r);
 
 /* "eddy_lag + sensor_delay" for a mask, into buf. */
-const char *diag_mask_names(unsigned mask, char *buf, size_t len);
+const char *diag_mask_names(const effect_set *s, unsigned mask, char *buf, size_t len);
 
 #endif

@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "core/diagnose_priv.h"
+#include "core/ueff.h"
 #include "core/phasor.h"
 
 static const char *ordinal(int k) { return k == 1 ? "2nd" : k == 2 ? "3rd" : k == 3 ? "4th" : "5th"; }
@@ -274,14 +275,22 @@ void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, 
     }
 }
 
-const char *diag_mask_names(unsigned mask, char *buf, size_t len)
+const char *diag_mask_names(const effect_set *s, unsigned mask, char *buf, size_t len)
 {
     size_t w = 0;
     buf[0] = 0;
-    for (int i = 0; i < EFF_COUNT && w < len; i++)
-        if (mask >> i & 1u)
-            w += (size_t)snprintf(buf + w, len - w, "%s%s", w ? " + " : "", effects_table[i].name);
+    for (int i = 0; i < EFF_ALL && w < len; i++)
+        if ((mask >> i & 1u) && effects_desc(s, i))
+            w += (size_t)snprintf(buf + w, len - w, "%s%s", w ? " + " : "", effects_desc(s, i)->name);
     return buf;
+}
+
+/* The description of effect id as the report's model knows it (its
+ * written effects are registered on eff_before). */
+static const effect_desc *rdesc(const diag_report *r, int id)
+{
+    const effect_desc *d = effects_desc(&r->eff_before, id);
+    return d ? d : effects_desc(&r->eff_after, id);
 }
 
 /* Append to the summary (snprintf semantics, never past its end). */
@@ -338,7 +347,7 @@ void diag_summarise(diag_report *r)
     case DIAG_EFFECT:
         sput(r, &w, "gap %.3g -> %.3g with", r->gap_before, r->gap_after);
         for (int j = 0; j < r->neffects; j++) {
-            const effect_desc *d = &effects_table[r->effects[j].id];
+            const effect_desc *d = rdesc(r, r->effects[j].id);
             sput(r, &w, "%s %s", j ? " and" : "", d->name);
             for (int k = 0; k < d->nparams; k++)
                 sput(r, &w, " %s=%.3g %s", d->p[k].name, r->effects[j].v[k], d->p[k].unit);
@@ -350,7 +359,7 @@ void diag_summarise(diag_report *r)
         sput(r, &w, "no refit and no combination of catalogue effects brings the gap to the noise: best %.3g (from %.3g)",
              r->gap_best, r->gap_before);
         if (r->best_mask)
-            sput(r, &w, " with %s%s", diag_mask_names(r->best_mask, names, sizeof names),
+            sput(r, &w, " with %s%s", diag_mask_names(&r->eff_before, r->best_mask, names, sizeof names),
                  r->best_refit ? " and the nominal parameters refitted" : "");
         else if (r->best_refit)
             sput(r, &w, " with the nominal parameters refitted");
@@ -381,13 +390,13 @@ static void json_pair(json_w *w, const char *key, double lo, double hi)
     json_close_array(w);
 }
 
-static void json_mask(json_w *w, const char *key, unsigned mask)
+static void json_mask(json_w *w, const diag_report *r, const char *key, unsigned mask)
 {
     json_write_key(w, key);
     json_open_array(w);
-    for (int i = 0; i < EFF_COUNT; i++)
-        if (mask >> i & 1u)
-            json_write_str(w, effects_table[i].name);
+    for (int i = 0; i < EFF_ALL; i++)
+        if ((mask >> i & 1u) && rdesc(r, i))
+            json_write_str(w, rdesc(r, i)->name);
     json_close_array(w);
 }
 
@@ -399,9 +408,11 @@ void diagnose_json_write(const diag_report *r, json_w *w)
     json_open_array(w);
     for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
         const diag_effect *de = &r->effects[i];
-        const effect_desc *d = &effects_table[de->id];
+        const effect_desc *d = rdesc(r, de->id);
         json_open_object(w);
         json_member_str(w, "name", d->name);
+        if (de->id >= EFF_COUNT)
+            json_member_str(w, "file", ueff_file(effects_user(&r->eff_after, de->id)));
         json_write_key(w, "params");
         json_open_object(w);
         for (int k = 0; k < d->nparams; k++)
@@ -439,7 +450,10 @@ void diagnose_json_write(const diag_report *r, json_w *w)
     for (int i = 0; i < r->ncand; i++) {
         const diag_candidate *c = &r->cand[i];
         json_open_object(w);
-        json_member_str(w, "name", effects_table[c->id].name);
+        json_member_str(w, "name", rdesc(r, c->id)->name);
+        json_member_str(w, "predictor", diagnose_predictor_name(c->predictor));
+        if (c->id >= EFF_COUNT)
+            json_member_bool(w, "written", 1);
         json_member_numf(w, "gap", DIAG_NUM, c->gap);
         json_member_numf(w, "bic", DIAG_NUM, c->bic);
         if (c->ok || c->dbic != 0) {
@@ -463,7 +477,7 @@ void diagnose_json_write(const diag_report *r, json_w *w)
         json_open_array(w);
         for (int i = 0; i < r->npath; i++) {
             json_open_object(w);
-            json_mask(w, "effects", r->path[i].mask);
+            json_mask(w, r, "effects", r->path[i].mask);
             json_member_bool(w, "refit", r->path[i].refit);
             json_member_numf(w, "gap", DIAG_NUM, r->path[i].gap);
             json_member_numf(w, "dbic", DIAG_NUM, r->path[i].dbic);
@@ -503,7 +517,7 @@ void diagnose_json_write(const diag_report *r, json_w *w)
     if (r->verdict == DIAG_UNEXPLAINED) {
         json_write_key(w, "best");
         json_open_object(w);
-        json_mask(w, "effects", r->best_mask);
+        json_mask(w, r, "effects", r->best_mask);
         json_member_bool(w, "refit", r->best_refit);
         json_member_numf(w, "gap", DIAG_NUM, r->gap_best);
         json_close_object(w);

@@ -617,8 +617,9 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
  * Ff1 = -(4 F_c/pi) V/|V|: a quadratic in |V|; stuck, Ff1 = -V0/Y, when
  * |V0/Y| <= 4 F_c/pi), then the exact square wave of the velocity's zero
  * crossings, iterated with the velocity it drives. */
-static void add_friction(hb *h, double fc, double w)
+static int add_friction(hb *h, double fc, double w)
 {
+    int exact = 1;
     int K = h->g.K;
     double complex v0[HB_KMAX + 1], y[HB_KMAX + 1], ff[HB_KMAX + 1] = {0}, v[HB_KMAX + 1];
     for (int k = 1; k <= K; k++) {
@@ -628,6 +629,9 @@ static void add_friction(hb *h, double fc, double w)
     double c = 4 * fc / M_PI;
     int stuck = cabs(v0[1]) <= c * cabs(y[1]);
     if (stuck) {
+        /* held all the cycle only if the force that holds it never exceeds
+         * F_c; between F_c and 4 F_c/pi it sticks and slips */
+        exact = cabs(v0[1]) <= fc * cabs(y[1]);
         ff[1] = -v0[1] / y[1];
     } else {
         double r = -c * creal(y[1]) + sqrt(fmax(cabs(v0[1]) * cabs(v0[1]) - c * c * cimag(y[1]) * cimag(y[1]), 0));
@@ -654,16 +658,19 @@ static void add_friction(hb *h, double fc, double w)
                 break;
             }
         }
-        if (!conv) /* no steady two-crossing solution: the describing function's square wave */
+        if (!conv) { /* no steady two-crossing solution: the describing function's square wave */
             memcpy(ff, df, sizeof df);
+            exact = 0;
+        }
     }
     for (int k = 1; k <= K; k++)
         for (int o = 0; o < NOUT; o++)
             h->base[k][o] += h->map[k].c[o][SRC_FB] * ff[k];
+    return exact;
 }
 
 static ml_status balance(const mount_params *p, const effect_set *eff, const predict_point *pt, predict_warm *warm,
-                         double complex F[PREDICT_NHARM + 1], ml_err *e)
+                         double complex F[PREDICT_NHARM + 1], int *dwell, ml_err *e)
 {
     hb *h = calloc(1, sizeof *h);
     if (!h)
@@ -711,7 +718,8 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
             st = ml_err_set(e, ML_EINVAL, "predict: bottom_out together with coulomb_friction is not modelled");
             goto done;
         }
-        add_friction(h, eff->v[EFF_COULOMB_FRICTION][0], w);
+        if (!add_friction(h, eff->v[EFF_COULOMB_FRICTION][0], w))
+            *dwell = 1;
     }
     if (effects_is_on(eff, EFF_TURBULENT_TRACK)) {
         h->var_src[h->nv] = SRC_U;
@@ -749,7 +757,7 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
         if (rc != 0 && warm_ok) { /* a stale start can mislead: retry cold */
             warm->valid = 0;
             free(h);
-            return balance(p, eff, pt, warm, F, e);
+            return balance(p, eff, pt, warm, F, dwell, e);
         }
         if (rc != 0) {
             st = ml_err_set(e, ML_ENUMERIC,
@@ -813,9 +821,20 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
     if (steady_needed(eff)) /* the clocked ones were taken out above: the original set goes to the simulation */
         return steady_point_response(p0, eff0, pt, warm, h, e);
     double complex F[PREDICT_NHARM + 1];
-    ml_status st = balance(p, eff, pt, warm, F, e);
+    int dwell = 0;
+    if (warm && warm->td_sticky && !warm->td_coarse && effects_is_on(eff, EFF_COULOMB_FRICTION))
+        return steady_point_response(p0, eff0, pt, warm, h, e);
+    ml_status st = balance(p, eff, pt, warm, F, &dwell, e);
     if (st != ML_OK)
         return st;
+    if (dwell && !(warm && warm->td_coarse) && (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
+        /* the plunger sticks and slips, which the balance's square wave
+         * cannot describe: the time-domain predictor, for this step from now
+         * on (a fit's evaluations must not switch back and forth) */
+        if (warm)
+            warm->td_sticky = 1;
+        return steady_point_response(p0, eff0, pt, warm, h, e);
+    }
     for (int k = 0; k < PREDICT_NHARM; k++)
         h[k] = F[k + 1] / pt->amp;
     return ML_OK;

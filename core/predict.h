@@ -101,6 +101,10 @@ typedef struct predict_warm {
      * phase 0 and the SVD of its shooting Jacobian (a conserved quantity, the
      * fluid's volume, makes it singular: the step is the minimum-norm one) */
     int td_valid, td_jac, td_m, td_nsub;
+    int td_sticky;                              /* this step's dry friction sticks and slips:
+                                                   predicted in the time domain from now on */
+    int td_coarse;                              /* set by the caller: a coarse scan, where the
+                                                   balance's describing function will do */
     unsigned td_on;
     const void *td_user[4];                     /* the written effects it belongs to */
     double td_z[PREDICT_TD_NZ];

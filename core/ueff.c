@@ -380,6 +380,12 @@ static int primary(cx *c)
         return f1 >= 0 ? emit(c, OP_F1, f1, 0) : emit(c, OP_F2, f2, -1);
     }
     int slot = name_slot(c, n);
+    if (slot == -1 && !strcmp(n, "pi")) {
+        if (c->u->nconst >= CONST_MAX)
+            return fail_at(c, at, ML_EINVAL, "%s", "too many numbers in the file (512)"), -1;
+        c->u->konst[c->u->nconst] = M_PI;
+        return emit(c, OP_CONST, c->u->nconst++, 1);
+    }
     if (slot == -2)
         return fail_at(c, at, ML_EPARSE, "let '%s' is used before its line (a let reads only the lets above it)", n),
                -1;
