@@ -91,6 +91,7 @@ typedef struct predict_point {
  * Newton iterations to one or two. */
 #define PREDICT_TD_NZ 32   /* the time simulation's state vector (sim_state_len) */
 #define PREDICT_TD_M 16    /* states that move, at most, for the shooting's Jacobian */
+#define PREDICT_TD_NPER 256 /* output points per period (core/steady) */
 
 typedef struct predict_warm {
     int valid;

@@ -356,6 +356,10 @@ static double ctrl_norm(const sim_ctrl_ss *c)
     return m;
 }
 
+/* |lambda*h| allowed for a real, decaying mode (RK4 is stable to 2.78; at
+ * 1.8 and above the steady-state search's period map turns noisy). */
+#define STIFF_MARGIN 1.2
+
 static void plan_substeps(sim *s)
 {
     const mount_params *p = &s->c.p;
@@ -388,7 +392,7 @@ static void plan_substeps(sim *s)
     s->lam_real = lr;
     /* RK4: |lambda*h| <= 0.3 keeps oscillatory modes accurate to ~1e-7 a
      * radian; real decaying modes only need stability margin (<= 1.2). */
-    int n1 = (int)ceil(s->dt * lo / 0.3), n2 = (int)ceil(s->dt * lr / 1.2);
+    int n1 = (int)ceil(s->dt * lo / 0.3), n2 = (int)ceil(s->dt * lr / STIFF_MARGIN);
     s->nsub = n1 > n2 ? n1 : n2;
     if (s->nsub < 1)
         s->nsub = 1;
@@ -746,11 +750,14 @@ static void rk4_output_step(sim *s, int n)
     memcpy(zt, s->z, sizeof zt);
     double *z = s->z, ph = s->phase;
     const int nz = s->nz;
-    /* the excitation's sine and cosine advance by rotation, re-anchored on
-     * every substep so no error accumulates */
-    double ch = cos(0.5 * dph), sh = sin(0.5 * dph);
+    /* the excitation's sine and cosine advance by rotation */
+    double ch = cos(0.5 * dph), sh = sin(0.5 * dph), sn0 = 0, cs0 = 1;
     for (int j = 0; j < n; j++) {
-        double sn0 = sin(ph), cs0 = cos(ph), tj = t0 + j * h;
+        if ((j & 7) == 0) { /* re-anchored every 8 substeps: no error accumulates */
+            sn0 = sin(ph);
+            cs0 = cos(ph);
+        }
+        double tj = t0 + j * h;
         double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
         double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
         if (j == 0 && s->k1_valid) {
@@ -776,6 +783,8 @@ static void rk4_output_step(sim *s, int n)
         for (int r = 0; r < nz; r++)
             z[r] += h / 6.0 * (k1[r] + 2 * k2[r] + 2 * k3[r] + k4[r]);
         ph += dph;
+        sn0 = sn2;
+        cs0 = cs2;
     }
 }
 
@@ -846,7 +855,7 @@ void sim_step(sim *s, sim_sample *out)
     if (effects_is_on(&s->c.eff, EFF_TURBULENT_TRACK) && !s->bare) {
         /* the quadratic loss stiffens the flow equation as |q| grows */
         double lt = 2 * s->c.eff.v[EFF_TURBULENT_TRACK][0] * fabs(s->z[Z_Q]) / s->c.p.I_i;
-        int nt = (int)ceil(s->dt * lt / 1.2);
+        int nt = (int)ceil(s->dt * lt / STIFF_MARGIN);
         if (nt > n)
             n = nt;
     }
@@ -855,7 +864,7 @@ void sim_step(sim *s, sim_sample *out)
     } else if (s->nuser && s->fault == ML_OK) {
         /* the rate seen lately: a term stiff at a turnaround is met again */
         s->lam_user = fmax(user_rate(s), 0.995 * s->lam_user);
-        int nu = (int)ceil(s->dt * s->lam_user / 1.2);
+        int nu = (int)ceil(s->dt * s->lam_user / STIFF_MARGIN);
         if (nu > n)
             n = nu;
     }

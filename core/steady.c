@@ -26,7 +26,7 @@
 
 #define NEWTON_MAX 12
 #define STALL_TOL 1e-5 /* ... or stalled below this (the map's own smoothness) */
-#define TOL 1e-9         /* |Phi(x) - x| per state, relative to its amplitude */
+#define TOL 1e-6   /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
 #define SETTLE_S 0.5     /* a clocked effect: settling before the window */
 
 int steady_needed(const effect_set *eff) { return effects_user_on(eff) != 0; }
@@ -184,8 +184,6 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             return st0;
         int nf = sim_max_substeps(s);
         w->td_nsub = nf + (nf + 3) / 4;
-        if (getenv("STEADY_SUBX"))
-            w->td_nsub *= atoi(getenv("STEADY_SUBX"));
         sim_freeze_substeps(s, w->td_nsub);
     }
     for (int it = 0; it < NEWTON_MAX; it++) {
@@ -202,8 +200,6 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             r[j] = x1[idx[j]] - z[idx[j]];
             rn = fmax(rn, fabs(r[j]) / sc);
         }
-        if (getenv("STEADY_DEBUG"))
-            fprintf(stderr, "it %d rn %g m %d\n", it, rn, m);
         if (!isfinite(rn)) {
             free(ybest);
             return ml_err_set(e, ML_ENUMERIC, "predict: the time simulation diverged");
@@ -250,12 +246,6 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
                 for (int i = 0; i < m; i++)
                     J[i * m + j] = (xp[idx[i]] - x1[idx[i]]) / hj - (i == j);
             }
-            if (getenv("STEADY_DEBUG"))
-                for (int i = 0; i < m; i++) {
-                    for (int j = 0; j < m; j++)
-                        fprintf(stderr, " %10.3g", J[i * m + j]);
-                    fprintf(stderr, "   | r %g amp %g idx %d\n", r[i], amp[i], idx[i]);
-                }
             if (svd_store(w, J, sc, m) != 0) {
                 free(ybest);
                 return ml_err_set(e, ML_ENUMERIC, "predict: the steady-state search's Jacobian has no SVD");

@@ -41,7 +41,7 @@
 #include "core/params.h"
 #include "core/predict.h"
 
-#define STEADY_NPER 256   /* output points per period */
+#define STEADY_NPER PREDICT_TD_NPER /* output points per period */
 #define STEADY_KSYNTH 40  /* harmonics laid out on the window */
 
 /* Whether eff needs the time-domain predictor (a written effect on). */

@@ -54,6 +54,7 @@ struct ueff {
     char name[UEFF_NAME];
     char *file, *text;
     int np, ns, nlet, nterm;
+    int state_line[UEFF_MAX_STATES]; /* where each state is declared */
     ueff_param p[UEFF_MAX_PARAMS];
     ueff_state s[UEFF_MAX_STATES];
     char let[MAX_LETS][UEFF_NAME];
@@ -652,7 +653,7 @@ static int decl_state(cx *c)
         return fail_at(c, uat, ML_EPARSE, "expected %s", "the state's unit (1 if none)"), -1;
     if (keyword(c, "start") || number_word(c, &s->start, "the state's value at rest (a number)") || end_of_line(c))
         return -1;
-    u->ns++;
+    u->state_line[u->ns++] = c->line;
     return 0;
 }
 
@@ -794,16 +795,16 @@ static ml_status run_pass(cx *c, ueff *u, int pass, const char *text, size_t len
     if (pass == 2) {
         for (int k = 0; k < u->ns; k++)
             if (!(derived >> k & 1u))
-                return ml_err_set(c->e, ML_EPARSE, "%s: state '%s' has no equation (expected 'd %s/dt = ...')",
-                                  c->file, u->s[k].name, u->s[k].name);
+                return ml_err_set(c->e, ML_EPARSE, "%s:%d:1: state '%s' has no equation (expected 'd %s/dt = ...')",
+                                  c->file, u->state_line[k], u->s[k].name, u->s[k].name);
         int nterms = 0;
         for (int j = 0; j < u->nterm; j++)
             nterms += u->t[j].pt != UEFF_LET && u->t[j].pt != UEFF_DERIV;
         if (nterms == 0)
             return ml_err_set(c->e, ML_EPARSE,
-                              "%s: expected at least one term at a point (rubber, coupling, plunger, track, chamber, "
+                              "%s:%d:1: expected at least one term at a point (rubber, coupling, plunger, track, chamber, "
                               "force, displacement, current): the effect changes nothing",
-                              c->file);
+                              c->file, c->line ? c->line : 1);
     }
     return ML_OK;
 }
@@ -814,10 +815,16 @@ ml_status ueff_compile(ueff **out, const char *file, const char *text, size_t le
     if (!file)
         file = "(effect)";
     if (len > UEFF_TEXT_MAX)
-        return ml_err_set(e, ML_EINVAL, "%s: %zu bytes is too long for an effect file (at most %d)", file, len,
+        return ml_err_set(e, ML_EINVAL, "%s:1:1: %zu bytes is too long for an effect file (at most %d)", file, len,
                           UEFF_TEXT_MAX);
-    if (memchr(text, 0, len))
-        return ml_err_set(e, ML_EPARSE, "%s: expected text (a NUL byte)", file);
+    const char *nul = memchr(text, 0, len);
+    if (nul) {
+        int line = 1, col = 1;
+        for (const char *q = text; q < nul; q++, col++)
+            if (*q == '\n')
+                line++, col = 0;
+        return ml_err_set(e, ML_EPARSE, "%s:%d:%d: expected text (a NUL byte)", file, line, col);
+    }
     ueff *u = calloc(1, sizeof *u);
     if (!u || !(u->file = strdup(file)) || !(u->text = malloc(len + 1))) {
         ueff_free(u);
