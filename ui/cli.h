@@ -35,6 +35,8 @@ int cli_ports(cli_ctx *c, int argc, char **argv);
 int cli_bench(cli_ctx *c, int argc, char **argv);
 /* Extension: synthetic sweeps from the model with noise, written as raw CSV. */
 int cli_simulate(cli_ctx *c, int argc, char **argv);
+/* Extension (issue 21): `effect check FILE`, an effect file a person wrote. */
+int cli_effect(cli_ctx *c, int argc, char **argv);
 /* Extension (issue 16): the HTML test report of a stored session. */
 int cli_report(cli_ctx *c, int argc, char **argv);
 /* `export SESSION --results FILE [--json]` and `--uff FILE` (ui/cli_export.c),

@@ -93,6 +93,9 @@ static const cli_command commands[] = {
      "--params FILE\ttrue parameters instead of the nominal ones\n"
      "--plan PLAN\tstiffness, actuator or full (default: full, 9 runs of 16 steps)\n"
      "--noise FACTOR\tscale every channel's noise (default 1)\n"},
+    {"effect", cli_effect, "effect check FILE",
+     "check an effect file a person wrote (docs/effects.md) and print what it declares, on one line",
+     ""},
     {"bench", cli_bench, "bench [--json] [--quick] [--no-peer] [--only KEY]",
      "run the performance benchmarks beside the scipy peer (docs/performance.md)",
      "--json\tone object of named figures\n"

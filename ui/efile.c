@@ -20,11 +20,11 @@ ml_status efile_load(const char *path, ueff **out, ml_err *e)
         return ml_err_set(e, ML_ENOMEM, "%s: out of memory", path);
     }
     size_t len = fread(text, 1, UEFF_TEXT_MAX + 1, f);
-    int err = ferror(f);
+    int err = ferror(f) ? errno : 0;
     fclose(f);
     ml_status st;
     if (err)
-        st = ml_err_set(e, ML_EIO, "cannot read effect file %s", path);
+        st = ml_err_set(e, ML_EIO, "cannot read effect file %s: %s", path, strerror(err));
     else if (len > UEFF_TEXT_MAX)
         st = ml_err_set(e, ML_EINVAL, "%s: larger than %d bytes: not an effect file", path, UEFF_TEXT_MAX);
     else
