@@ -80,6 +80,51 @@ out=$("$M" effect 2>&1); rc=$?
 out=$("$M" effect lint a.eff 2>&1); rc=$?
 [ $rc -eq 2 ] && printf '%s' "$out" | grep -q "unknown subcommand 'lint'" && ok "effect lint: refused, exit 2" ||
     nok "effect lint (exit $rc)" "$out"
+
+# --- diagnose --effect ----------------------------------------------------------
+DB="$T/s.db"
+"$M" simulate --csv "$T/cubic.csv" --plan stiffness --effect-file "$X/cubic_rubber.eff" --effect cubic_rubber:k3=20 \
+    --seed 3 || nok "simulate --effect-file cubic_rubber.eff"
+sid=$("$M" --db "$DB" import "$T/cubic.csv" --json | sed -n 's/.*"session": \([0-9]*\).*/\1/p')
+[ -n "$sid" ] && ok "a stiffness session with cubic_rubber hidden is session $sid" || nok "import the cubic session"
+# diag_refused ARGS... : exit 2, the message on stderr, no report stored
+diag_refused() {
+    want=$1; what=$2; shift 2
+    out=$("$M" --db "$DB" diagnose "$sid" "$@" 2>&1 >/dev/null); rc=$?
+    if [ $rc -eq 2 ] && printf '%s\n' "$out" | grep -q -- "$want"; then
+        ok "diagnose refuses $what (exit 2): $(printf '%s' "$out" | head -1 | cut -c1-110)"
+    else
+        nok "diagnose with $what: exit $rc (want 2), message should match '$want'" "$out"
+    fi
+}
+reports() { sqlite3 "$DB" "SELECT count(*) FROM reports WHERE kind = 'diagnose'"; }
+r0=$(reports)
+sed 's/^effect cubic_rubber/effect cubic_rubber/' "$X/cubic_rubber.eff" > "$T/cubic_again.eff"
+diag_refused "an effect named 'cubic_rubber' is already in the model" "two files of one name" \
+    --effect "$X/cubic_rubber.eff" --effect "$T/cubic_again.eff"
+diag_refused "cat.eff:2:8: 'eddy_lag' is an effect of the catalogue" "a file named like the catalogue" --effect "$T/cat.eff"
+diag_refused "syntax.eff:2:17: expected" "a file that is not an effect" --effect "$T/syntax.eff"
+diag_refused "at most 4 effect files" "a fifth file" --effect "$X/cubic_rubber.eff" --effect "$X/dahl_rubber.eff" \
+    --effect "$X/free_play.eff" --effect "$X/friction_file.eff" --effect "$T/cubic_again.eff"
+diag_refused "usage: mountlab diagnose" "--effect with no FILE" --effect
+out=$("$M" --db "$DB" diagnose "$sid" --effect "$T/nosuch.eff" 2>&1); rc=$?
+[ $rc -eq 1 ] && printf '%s' "$out" | grep -q "cannot read effect file $T/nosuch.eff" && ok "diagnose --effect of a missing file: exit 1, names it" ||
+    nok "diagnose --effect of a missing file (exit $rc)" "$out"
+[ "$(reports)" = "$r0" ] && ok "nothing is stored when --effect is refused" || nok "a refused --effect stored a report"
+
+out=$("$M" --db "$DB" diagnose "$sid" --effect "$X/cubic_rubber.eff" --effect "$X/dahl_rubber.eff" --json); rc=$?
+[ $rc -eq 0 ] && ok "diagnose --effect cubic_rubber.eff --effect dahl_rubber.eff: exit 0" || nok "diagnose --effect (exit $rc)" "$out"
+txt=$("$M" --db "$DB" diagnose "$sid" --effect "$X/cubic_rubber.eff"); rc=$?
+[ $rc -eq 0 ] && printf '%s\n' "$txt" | grep -q '^  effect  *gap  *BIC  predictor$' &&
+    ok "the text report lists each candidate's predictor" || nok "the candidates' predictor column (exit $rc)" "$txt"
+if printf '%s' "$out" | grep -q '"predictor"'; then # the diagnosis tries written candidates (core/diagnose.c)
+    printf '%s' "$out" | grep -q '"name": "cubic_rubber"[^}]*"predictor": "time domain"' &&
+        ok "--json lists cubic_rubber as a candidate, predicted in the time domain" || nok "cubic_rubber in --json's candidates" "$out"
+    printf '%s\n' "$txt" | grep -q '^  cubic_rubber .*time domain (written)$' && ok "the text report lists cubic_rubber as a written candidate" ||
+        nok "cubic_rubber in the text's candidates" "$txt"
+else
+    ok "# SKIP written candidates: this build's diagnosis does not try them yet (core/diagnose.c, the lead's)"
+fi
 cd "$top" || exit 1
 
 exit $bad

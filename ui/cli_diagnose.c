@@ -1,7 +1,7 @@
 /*
  * cli_diagnose.c - `diagnose`: the discrepancy workflow on a stored session.
  *
- *     mountlab diagnose SESSION [--json] [--adopt]
+ *     mountlab diagnose SESSION [--effect FILE]... [--json] [--adopt]
  *
  * Loads the session from the store, diagnoses it against the adopted model
  * version (the nominal model when none is adopted; core/diagnose.h), stores
@@ -12,6 +12,13 @@
  * it (nothing is stored as a model when the verdict is `none`).  An
  * `unexplained` verdict is never adopted (effects.md): the report is still
  * stored and printed, then --adopt is refused with exit 2, saying why.
+ *
+ * --effect FILE (up to EFF_USER_MAX; docs/effects.md, "Effects a person
+ * writes") registers the file's effect on the model in force, switched
+ * off, so that the diagnosis tries it as a candidate beside the catalogue;
+ * a file that is not an effect, or whose name clashes with the catalogue,
+ * another file or a written effect of the model in force, is refused
+ * (exit 2) before anything is diagnosed.
  *
  * Exit status: 0 done (whatever the verdict); 2 refused (bad arguments, no
  * such session, a session with nothing to compare, --adopt of an
@@ -25,8 +32,18 @@
 #include "app/records.h"
 #include "db/store.h"
 #include "ui/cli.h"
+#include "ui/efile.h"
 
 #define CMD "diagnose"
+
+/* The name of effect id of the report's model (catalogue or written). */
+static const char *eff_name(const diag_report *r, int id)
+{
+    const effect_desc *d = effects_desc(&r->eff_after, id);
+    if (!d)
+        d = effects_desc(&r->eff_before, id);
+    return d ? d->name : "?";
+}
 
 /* An effect set for people, into buf: 4 significant digits
  * (effects_format keeps 17, for machines). */
@@ -34,10 +51,10 @@ static const char *effects_text(const effect_set *eff, char *buf, size_t len)
 {
     size_t w = 0;
     buf[0] = 0;
-    for (int i = 0; i < EFF_COUNT && w < len; i++) {
-        if (!effects_is_on(eff, (effect_id)i))
+    for (int i = 0; i < EFF_ALL && w < len; i++) {
+        const effect_desc *d = effects_desc(eff, i);
+        if (!d || !effects_is_on(eff, (effect_id)i))
             continue;
-        const effect_desc *d = &effects_table[i];
         w += (size_t)snprintf(buf + w, len - w, "%s%s:", w ? ";" : "", d->name);
         for (int k = 0; k < d->nparams && w < len; k++)
             w += (size_t)snprintf(buf + w, len - w, "%s%s=%.4g", k ? "," : "", d->p[k].name, eff->v[i][k]);
@@ -66,18 +83,22 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
         printf("\nrefit of the nominal parameters alone: gap %.4g, BIC %.6g (model in force: BIC %.6g)\n",
                r->gap_refit, r->bic_refit, r->bic_before);
     if (r->ncand) {
-        printf("\ncandidates, best first:\n  %-20s %10s %14s\n", "effect", "gap", "BIC");
+        printf("\ncandidates, best first:\n  %-20s %10s %14s  %s\n", "effect", "gap", "BIC", "predictor");
         for (int i = 0; i < r->ncand; i++)
-            printf("  %-20s %10.4g %14.6g\n", effects_table[r->cand[i].id].name, r->cand[i].gap, r->cand[i].bic);
+            printf("  %-20s %10.4g %14.6g  %s%s\n", eff_name(r, r->cand[i].id), r->cand[i].gap, r->cand[i].bic,
+                   diagnose_predictor_name(r->cand[i].predictor), r->cand[i].id >= EFF_COUNT ? " (written)" : "");
     }
+    if (r->nwritten)
+        printf("\nwritten effects tried: %d; the best gap of the catalogue alone %.4g\n", r->nwritten,
+               r->gap_catalogue);
     if (r->npath) {
         printf("\nsearch path:");
         for (int i = 0; i < r->npath; i++) {
             char nb[160] = "";
             size_t w = 0;
-            for (int k = 0; k < EFF_COUNT; k++)
+            for (int k = 0; k < EFF_ALL && w < sizeof nb; k++)
                 if (r->path[i].mask >> k & 1u)
-                    w += (size_t)snprintf(nb + w, sizeof nb - w, "%s%s", w ? "+" : "", effects_table[k].name);
+                    w += (size_t)snprintf(nb + w, sizeof nb - w, "%s%s", w ? "+" : "", eff_name(r, k));
             printf("%s %s%s (gap %.3g, dBIC %.4g)", i ? " ->" : "", nb, r->path[i].refit ? "+refit" : "", r->path[i].gap,
                    r->path[i].dbic);
         }
@@ -87,19 +108,21 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
     printf("(a model that is the truth scores 1 +- %.2g on these %zu terms)\n", r->gap_sd, r->nterms);
     for (int i = 0; r->verdict == DIAG_NONE && i < r->nlimits; i++) {
         const diag_limit *L = &r->limits[i];
-        const effect_param_desc *pd = &effects_table[L->id].p[0];
+        const effect_desc *ld = effects_desc(&r->eff_before, L->id);
+        if (!ld || !ld->nparams)
+            continue;
+        const effect_param_desc *pd = &ld->p[0];
         if (L->shown && L->whole_range)
-            printf("  would have seen %-20s at any value of its range\n", effects_table[L->id].name);
+            printf("  would have seen %-20s at any value of its range\n", ld->name);
         else if (L->shown && L->v == L->v)
-            printf("  would have seen %-20s %s %s %.3g %s\n", effects_table[L->id].name, pd->name, L->below ? "<=" : ">=",
-                   L->v, pd->unit);
+            printf("  would have seen %-20s %s %s %.3g %s\n", ld->name, pd->name, L->below ? "<=" : ">=", L->v,
+                   pd->unit);
         else
-            printf("  cannot show     %-20s (no value in its range changes these tests enough)\n",
-                   effects_table[L->id].name);
+            printf("  cannot show     %-20s (no value in its range changes these tests enough)\n", ld->name);
     }
     for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
-        const effect_desc *d = &effects_table[r->effects[i].id];
-        for (int k = 0; k < d->nparams; k++)
+        const effect_desc *d = effects_desc(&r->eff_after, r->effects[i].id);
+        for (int k = 0; d && k < d->nparams; k++)
             printf("  %s.%s = %.4g %s   (95%%: %.4g .. %.4g)\n", d->name, d->p[k].name, r->effects[i].v[k],
                    d->p[k].unit, r->effects[i].ci_lo[k], r->effects[i].ci_hi[k]);
     }
@@ -119,10 +142,16 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
 
 int cli_diagnose(cli_ctx *c, int argc, char **argv)
 {
-    const char *sess = NULL;
-    int json = 0, adopt = 0;
+    const char *sess = NULL, *files[EFF_USER_MAX];
+    int json = 0, adopt = 0, nfiles = 0;
     for (int i = 1; i < argc; i++) {
-        if (!strcmp(argv[i], "--json"))
+        if (!strcmp(argv[i], "--effect")) {
+            if (i + 1 >= argc)
+                return cli_usage(CMD, "--effect needs an effect FILE");
+            if (nfiles == EFF_USER_MAX)
+                return cli_usage(CMD, "--effect: at most %d effect files", EFF_USER_MAX);
+            files[nfiles++] = argv[++i];
+        } else if (!strcmp(argv[i], "--json"))
             json = 1;
         else if (!strcmp(argv[i], "--adopt"))
             adopt = 1;
@@ -152,12 +181,22 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     mount_params p;
     effect_set eff;
     int64_t model_id = 0;
+    efile_list fl = {0};
     if (!r) {
         ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
         goto fail;
     }
-    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK ||
-        diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
+    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK)
+        goto fail;
+    for (int k = 0; k < nfiles; k++) { /* candidates: registered, switched off */
+        int id;
+        if (efile_add(&fl, files[k], &eff, &id, &e) != ML_OK) {
+            if (e.code != ML_EIO && e.code != ML_ENOMEM)
+                e.code = ML_EINVAL; /* not an effect, or its name is taken: refused */
+            goto fail;
+        }
+    }
+    if (diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
         goto fail;
     diagnose_json_write(r, &jw);
     if (!(js = json_finish(&jw, &e)))
@@ -192,5 +231,6 @@ done:
     diagnose_free(dd);
     ds_free(d);
     store_close(st);
+    efile_list_free(&fl);
     return rc;
 }

@@ -50,8 +50,9 @@ static const cli_command commands[] = {
      "--search TEXT\tcase-insensitive substring of the note, metadata or any event\n"
      "--since DATE\tstarted at or after DATE (YYYY-MM-DD or YYYY-MM-DDTHH:MM[:SS][Z], UTC)\n"
      "--until DATE\tstarted before DATE\n"},
-    {"diagnose", cli_diagnose, "diagnose SESSION [--json] [--adopt]",
+    {"diagnose", cli_diagnose, "diagnose SESSION [--effect FILE]... [--json] [--adopt]",
      "the discrepancy workflow: where the model misses the data, and which effect explains it",
+     "--effect FILE\ta written effect (docs/effects.md) as a candidate beside the catalogue (up to 4)\n"
      "--json\tone JSON object: verdict, effects, refit, gaps, where, candidates\n"
      "--adopt\tstore the explained model as the session's new model version\n"},
     {"identify", cli_identify, "identify SESSION [--what passive|solenoid|all] [--params FILE] [--no-store] [--json]",
