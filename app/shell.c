@@ -41,6 +41,7 @@
 
 #include "core/diagnose.h"
 #include "core/json.h"
+#include "core/ueffs.h"
 #include "core/phasor.h"
 #include "core/script.h"
 #include "core/sine.h"
@@ -80,6 +81,7 @@ struct shell {
     int nasked;
     mount_params params;
     effect_set eff;
+    ueffs written;             /* the adopted version's written effects (eff borrows them) */
 
     sweep *sw;
     sweep_interlock il;
@@ -473,7 +475,7 @@ shell *shell_new(const shell_opts *o, ml_err *e)
             goto fail;
         if (store_open(&sh->st, o->db_path, STORE_READONLY, e) != ML_OK)
             goto fail;
-        if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, e) != ML_OK)
+        if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, &sh->written, e) != ML_OK)
             goto fail;
     }
     if (!(sh->rec = recorder_new(sh->g, e)))
@@ -526,6 +528,7 @@ void shell_free(shell *sh)
     recorder_free(sh->rec);
     free(sh->res);
     free(sh->op_nfreq);
+    ueffs_free(&sh->written);
     free(sh);
 }
 

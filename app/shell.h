@@ -106,7 +106,9 @@ void shell_stop(shell *sh);
 
 /* Use this model (an adopted version, id as in the store) for every
  * prediction from now on (the shell does so itself when an adoption it
- * asked for is stored), so the next step's residual is against it. */
+ * asked for is stored), so the next step's residual is against it.  The
+ * written effects eff borrows (effects.h) must outlive the shell: the
+ * caller's keeper (core/ueffs.h) is freed after shell_free. */
 void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, long long model_id);
 /* The model in force (any pointer may be NULL). */
 void shell_get_model(const shell *sh, mount_params *p, effect_set *eff, long long *model_id);
@@ -137,7 +139,9 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
  * for the extended model, and queues it as a new model version (parent:
  * the one in force) adopted in the same transaction; once stored, the
  * shell predicts with it (shell_get_model).  ML_EINVAL when r's verdict is
- * DIAG_NONE (nothing to adopt) or an adoption is still being stored. */
+ * DIAG_NONE (nothing to adopt) or an adoption is still being stored.
+ * r's written effects are stored with the version (their texts); the
+ * keeper of them must outlive the shell, as for shell_set_model. */
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
 
 typedef enum shell_write_kind {

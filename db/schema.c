@@ -98,7 +98,21 @@ static const char step2[] =
     "CREATE INDEX runs_session ON runs(session_id);"
     "CREATE INDEX steps_run ON steps(run_id);";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2};
+/* Version 3 (issue 21): the texts of the written effects (core/ueff.h) a
+ * model version uses, so that whoever loads the version compiles them
+ * back; models.effects names them like the catalogue's.  One row per
+ * effect switched on in the version; name is the file's `effect NAME`,
+ * file the path it was read from (for people: reviews and reports say
+ * which written effect was in force). */
+static const char step3[] =
+    "CREATE TABLE model_effects("
+    " model_id INTEGER NOT NULL REFERENCES models(id) ON DELETE CASCADE,"
+    " name TEXT NOT NULL,"
+    " file TEXT NOT NULL,"
+    " text TEXT NOT NULL,"
+    " PRIMARY KEY(model_id, name));";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3};
 
 const char *schema_step(int v)
 {

@@ -7,7 +7,7 @@
  * recorded window), raw samples (chunks of up to STORE_CHUNK samples, lossless),
  * per-step results (phasors with standard errors, the transfer function),
  * model versions (parameters + effect set, with a parent link and one adopted
- * version), diagnosis reports (JSON) and events (limits, faults, link losses,
+ * version; the texts of the written effects a version uses), diagnosis reports (JSON) and events (limits, faults, link losses,
  * notes).
  *
  * Workloads: `import` writes ~80k samples in one transaction (all or
@@ -47,6 +47,7 @@
 #include "core/mount.h"
 #include "core/params.h"
 #include "core/sine.h"
+#include "core/ueffs.h"
 
 typedef struct store store;
 
@@ -226,13 +227,17 @@ typedef struct store_detail {
     double sample_rate_hz;
     int has_params;                /* params / effects below are the model in force */
     mount_params params;
-    effect_set effects;
+    effect_set effects;            /* its written effects (the session's model version's
+                                      texts, compiled) borrow from `written` below */
+    ueffs written;                 /* owned: freed by store_detail_free */
     size_t nruns;
     store_run_info *runs;
 } store_detail;
 
 /* A session's runs, steps (set-points, windows, counts) and stored results,
- * without samples.  Free with store_detail_free. */
+ * without samples.  Free with store_detail_free (d->effects is valid until
+ * then).  A written effect of the session's model version that no longer
+ * compiles is ML_EDB naming the version and the file's message. */
 ml_status store_get_detail(store *st, int64_t session, store_detail **out, ml_err *e);
 /* Two sessions read in one snapshot, to overlay their curves side by side. */
 ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db,
@@ -270,14 +275,23 @@ ml_status store_list_events(store *st, int64_t session, store_event **out, size_
 
 /* Store a model version: parameters, effects (effects_format text), where
  * it came from ("identify", "diagnose", "manual"), the session it was fitted
- * on (0: none) and its parent version (0: none). */
+ * on (0: none) and its parent version (0: none).  The text of every written
+ * effect switched on in eff (ueff_text, with its name and file) is stored
+ * with it; the effects must stay alive until the call returns. */
 ml_status store_add_model(store *st, int64_t parent, const mount_params *p, const effect_set *eff,
                           const char *origin, int64_t session, int64_t *id, ml_err *e);
 /* Make version id the adopted one (exactly one is adopted at a time). */
 ml_status store_adopt_model(store *st, int64_t id, ml_err *e);
 /* The adopted version; params_nominal(), effects_none() and *id = 0 when
- * none is.  Any output pointer may be NULL. */
-ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, int64_t *id,
+ * none is.  Any output pointer may be NULL.
+ *
+ * Written effects: the version's stored texts are compiled into `written`
+ * (core/ueffs.h) and registered on *eff before its effects are read, so
+ * *eff is valid while `written` keeps them (the caller frees it).
+ * `written` may be NULL when eff is NULL; a version with written effects
+ * read into an eff with no keeper is ML_EINVAL.  A stored text that does
+ * not compile (or names the catalogue) is ML_EDB naming the version. */
+ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, int64_t *id, ueffs *written,
                                   ml_err *e);
 
 typedef struct store_model {
@@ -289,9 +303,14 @@ typedef struct store_model {
     effect_set effects;
 } store_model;
 
-ml_status store_get_model(store *st, int64_t id, store_model *out, ml_err *e);
-/* Every version, oldest first (malloc'ed; free()). */
-ml_status store_list_models(store *st, store_model **out, size_t *n, ml_err *e);
+/* One version, its effects read as store_get_adopted_model reads them
+ * into the keeper `written`.  written NULL: the effects are not read
+ * (out->effects is effects_none(); for the lineage: ids, origins). */
+ml_status store_get_model(store *st, int64_t id, store_model *out, ueffs *written, ml_err *e);
+/* Every version, oldest first (malloc'ed; free()); effects as for
+ * store_get_model (a keeper must hold every version's written effects:
+ * pass NULL to list, then store_get_model the ones needed). */
+ml_status store_list_models(store *st, store_model **out, size_t *n, ueffs *written, ml_err *e);
 
 /* ---- reports ----------------------------------------------------------- */
 

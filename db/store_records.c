@@ -308,6 +308,8 @@ static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
     return rc == SQLITE_DONE ? ML_OK : store_fail_db(st, e, "session detail");
 }
 
+static ml_status read_effects(store *st, int64_t mid, const char *ef, effect_set *eff, ueffs *w, ml_err *e);
+
 static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_err *e)
 {
     *out = NULL;
@@ -330,9 +332,9 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
             if (sqlite3_column_type(q, 14) != SQLITE_NULL) {
                 d->has_params =
                     store_params_from_json((const char *)sqlite3_column_text(q, 14), &d->params) == 0;
-                const char *ef = (const char *)sqlite3_column_text(q, 15);
-                if (ef && effects_parse_list(&d->effects, ef, NULL) != ML_OK)
-                    d->effects = effects_none();
+                /* the written effects in force are the session's model version's */
+                s = read_effects(st, d->s.model_id, (const char *)sqlite3_column_text(q, 15), &d->effects,
+                                 &d->written, e);
             }
             if (!d->notes)
                 s = ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
@@ -416,6 +418,7 @@ void store_detail_free(store_detail *d)
         free(d->runs[i].steps);
     free(d->runs);
     free(d->notes);
+    ueffs_free(&d->written);
     free(d);
 }
 
@@ -504,6 +507,73 @@ ml_status store_list_events(store *st, int64_t session, store_event **out, size_
 
 /* ---- models ------------------------------------------------------------ */
 
+/* The texts of eff's written effects switched on, as version mid's. */
+static ml_status add_written(store *st, int64_t mid, const effect_set *eff, ml_err *e)
+{
+    ml_status s = ML_OK;
+    for (int j = 0; s == ML_OK && j < EFF_USER_MAX; j++) {
+        const ueff *u = eff->user[j];
+        if (!u || !effects_is_on(eff, (effect_id)(EFF_COUNT + j)))
+            continue;
+        sqlite3_stmt *q;
+        s = store_prep(st, "INSERT INTO model_effects(model_id, name, file, text) VALUES(?1, ?2, ?3, ?4)", &q, e);
+        if (s != ML_OK)
+            break;
+        sqlite3_bind_int64(q, 1, mid);
+        store_bind_text(q, 2, ueff_name(u));
+        store_bind_text(q, 3, ueff_file(u));
+        store_bind_text(q, 4, ueff_text(u));
+        s = store_done(st, q, "add model: its written effects", e);
+        sqlite3_finalize(q);
+    }
+    return s;
+}
+
+/* Version mid's written effects, compiled into w and registered on eff
+ * (switched off: its effects text switches them on). */
+static ml_status load_written(store *st, int64_t mid, effect_set *eff, ueffs *w, ml_err *e)
+{
+    sqlite3_stmt *q;
+    if (store_prep(st, "SELECT name, file, text FROM model_effects WHERE model_id = ?1 ORDER BY rowid", &q, e) != ML_OK)
+        return ML_EDB;
+    sqlite3_bind_int64(q, 1, mid);
+    ml_status s = ML_OK;
+    int rc;
+    while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
+        const char *name = (const char *)sqlite3_column_text(q, 0), *file = (const char *)sqlite3_column_text(q, 1);
+        const char *text = (const char *)sqlite3_column_text(q, 2);
+        size_t len = (size_t)sqlite3_column_bytes(q, 2);
+        if (!w) {
+            s = ml_err_set(e, ML_EINVAL, "model version %lld uses the written effect %s (%s): its reader keeps none",
+                           (long long)mid, name ? name : "?", file ? file : "?");
+            break;
+        }
+        ml_err ce = {0};
+        int id;
+        if (ueffs_add_text(w, file ? file : "(stored)", text ? text : "", text ? len : 0, eff, &id, &ce) != ML_OK) {
+            s = ml_err_set(e, ML_EDB, "model version %lld: its written effect %s: %s", (long long)mid,
+                           name ? name : "?", ce.msg);
+            break;
+        }
+    }
+    if (s == ML_OK && rc != SQLITE_DONE)
+        s = store_fail_db(st, e, "read written effects");
+    sqlite3_finalize(q);
+    return s;
+}
+
+/* Version mid's effects text ef (effects_format) into *eff, its written
+ * effects compiled into w first.  ef NULL: none. */
+static ml_status read_effects(store *st, int64_t mid, const char *ef, effect_set *eff, ueffs *w, ml_err *e)
+{
+    *eff = effects_none();
+    ml_status s = mid ? load_written(st, mid, eff, w, e) : ML_OK;
+    ml_err pe = {0};
+    if (s == ML_OK && ef && effects_parse_list(eff, ef, &pe) != ML_OK)
+        s = ml_err_set(e, ML_EDB, "model version %lld: its stored effects '%.200s': %s", (long long)mid, ef, pe.msg);
+    return s;
+}
+
 ml_status store_add_model(store *st, int64_t parent, const mount_params *p, const effect_set *eff,
                           const char *origin, int64_t session, int64_t *id, ml_err *e)
 {
@@ -534,9 +604,12 @@ ml_status store_add_model(store *st, int64_t parent, const mount_params *p, cons
         if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
             s = ml_err_set(e, ML_ENOTFOUND, "add model: no parent model %lld or session %lld",
                            (long long)parent, (long long)session);
+        int64_t mid = sqlite3_last_insert_rowid(st->db);
         if (s == ML_OK && id)
-            *id = sqlite3_last_insert_rowid(st->db);
+            *id = mid;
         sqlite3_finalize(q);
+        if (s == ML_OK && eff)
+            s = add_written(st, mid, eff, e);
     }
     return store_end_auto(st, began, s, e);
 }
@@ -567,7 +640,7 @@ ml_status store_adopt_model(store *st, int64_t id, ml_err *e)
 
 #define MODEL_COLS "id, coalesce(parent_id, 0), coalesce(session_id, 0), created, origin, adopted, params, effects"
 
-static void read_model(sqlite3_stmt *q, store_model *m)
+static ml_status read_model(store *st, sqlite3_stmt *q, store_model *m, int with_effects, ueffs *w, ml_err *e)
 {
     memset(m, 0, sizeof *m);
     m->id = sqlite3_column_int64(q, 0);
@@ -578,13 +651,13 @@ static void read_model(sqlite3_stmt *q, store_model *m)
     m->adopted = sqlite3_column_int(q, 5);
     store_params_from_json((const char *)sqlite3_column_text(q, 6), &m->params);
     m->effects = effects_none();
-    const char *ef = (const char *)sqlite3_column_text(q, 7);
-    if (ef && effects_parse_list(&m->effects, ef, NULL) != ML_OK)
-        m->effects = effects_none();
+    if (!with_effects)
+        return ML_OK;
+    return read_effects(st, m->id, (const char *)sqlite3_column_text(q, 7), &m->effects, w, e);
 }
 
 static ml_status one_model(store *st, const char *where, int64_t id, store_model *m, int *found,
-                           ml_err *e)
+                           int with_effects, ueffs *w, ml_err *e)
 {
     char sql[256];
     snprintf(sql, sizeof sql, "SELECT " MODEL_COLS " FROM models WHERE %s", where);
@@ -595,18 +668,19 @@ static ml_status one_model(store *st, const char *where, int64_t id, store_model
         sqlite3_bind_int64(q, 1, id);
     int rc = sqlite3_step(q);
     *found = rc == SQLITE_ROW;
+    ml_status s = rc == SQLITE_ROW || rc == SQLITE_DONE ? ML_OK : store_fail_db(st, e, "read model");
     if (*found)
-        read_model(q, m);
+        s = read_model(st, q, m, with_effects, w, e);
     sqlite3_finalize(q);
-    return rc == SQLITE_ROW || rc == SQLITE_DONE ? ML_OK : store_fail_db(st, e, "read model");
+    return s;
 }
 
-ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, int64_t *id,
+ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, int64_t *id, ueffs *written,
                                   ml_err *e)
 {
     store_model m;
     int found;
-    ml_status s = one_model(st, "adopted = 1", 0, &m, &found, e);
+    ml_status s = one_model(st, "adopted = 1", 0, &m, &found, eff != NULL, written, e);
     if (s != ML_OK)
         return s;
     if (p)
@@ -618,16 +692,16 @@ ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, i
     return ML_OK;
 }
 
-ml_status store_get_model(store *st, int64_t id, store_model *out, ml_err *e)
+ml_status store_get_model(store *st, int64_t id, store_model *out, ueffs *written, ml_err *e)
 {
     int found;
-    ml_status s = one_model(st, "id = ?1", id ? id : -1, out, &found, e);
+    ml_status s = one_model(st, "id = ?1", id ? id : -1, out, &found, written != NULL, written, e);
     if (s == ML_OK && !found)
         s = ml_err_set(e, ML_ENOTFOUND, "no model version %lld", (long long)id);
     return s;
 }
 
-ml_status store_list_models(store *st, store_model **out, size_t *n, ml_err *e)
+ml_status store_list_models(store *st, store_model **out, size_t *n, ueffs *written, ml_err *e)
 {
     *out = NULL;
     *n = 0;
@@ -647,7 +721,8 @@ ml_status store_list_models(store *st, store_model **out, size_t *n, ml_err *e)
             }
             *out = p;
         }
-        read_model(q, &(*out)[(*n)++]);
+        if ((s = read_model(st, q, &(*out)[(*n)++], written != NULL, written, e)) != ML_OK)
+            break;
     }
     if (s == ML_OK && rc != SQLITE_DONE)
         s = store_fail_db(st, e, "list models");

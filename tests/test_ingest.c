@@ -544,7 +544,7 @@ static void test_requests_answered(void **state)
     store *st;
     assert_int_equal(store_open(&st, path, STORE_READONLY, &e), ML_OK);
     int64_t adopted = 0;
-    assert_int_equal(store_get_adopted_model(st, &p, &eff, &adopted, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &adopted, NULL, &e), ML_OK);
     assert_int_equal(adopted, model_id);
     store_close(st);
 }

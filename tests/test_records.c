@@ -61,7 +61,7 @@ static size_t nmodels(store *st)
     store_model *m = NULL;
     size_t n = 0;
     ml_err e = {0};
-    assert_int_equal(store_list_models(st, &m, &n, &e), ML_OK);
+    assert_int_equal(store_list_models(st, &m, &n, NULL, &e), ML_OK);
     free(m);
     return n;
 }
@@ -74,7 +74,7 @@ static void test_diagnosis_adopted(void **state)
     ml_err e = {0};
     mount_params p;
     effect_set eff;
-    assert_int_equal(store_get_adopted_model(st, &p, &eff, &in_force, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &in_force, NULL, &e), ML_OK);
     size_t before = nmodels(st);
     diag_report r;
     memset(&r, 0, sizeof r);
@@ -87,11 +87,11 @@ static void test_diagnosis_adopted(void **state)
     assert_true(new_id > 0);
     assert_int_equal(nmodels(st), before + 1);
     int64_t adopted = 0;
-    assert_int_equal(store_get_adopted_model(st, &p, &eff, &adopted, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &adopted, NULL, &e), ML_OK);
     assert_int_equal(adopted, new_id);
     assert_true(p.K_r == r.p_after.K_r);
     store_model m;
-    assert_int_equal(store_get_model(st, new_id, &m, &e), ML_OK);
+    assert_int_equal(store_get_model(st, new_id, &m, NULL, &e), ML_OK);
     assert_int_equal(m.parent, in_force);
     char *js = NULL;
     assert_int_equal(store_get_report(st, sid, "diagnose", &js, &e), ML_OK);

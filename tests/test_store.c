@@ -432,7 +432,7 @@ static void test_models(void **state)
     mount_params p;
     effect_set eff;
     int64_t id = -1;
-    assert_int_equal(store_get_adopted_model(st, &p, &eff, &id, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &id, NULL, &e), ML_OK);
     assert_int_equal(id, 0);
     mount_params nom = params_nominal();
     assert_memory_equal(&p, &nom, sizeof p);
@@ -447,21 +447,117 @@ static void test_models(void **state)
     assert_int_equal(store_adopt_model(st, m1, &e), ML_OK);
     assert_int_equal(store_adopt_model(st, m2, &e), ML_OK);
     assert_int_equal(store_adopt_model(st, 77, &e), ML_ENOTFOUND);
-    assert_int_equal(store_get_adopted_model(st, &p, NULL, &id, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, NULL, &id, NULL, &e), ML_OK);
     assert_int_equal(id, m2);
     assert_memory_equal(&p, &fit, sizeof p);
     store_model m;
-    assert_int_equal(store_get_model(st, m2, &m, &e), ML_OK);
+    assert_int_equal(store_get_model(st, m2, &m, NULL, &e), ML_OK);
     assert_int_equal(m.parent, m1);
     assert_string_equal(m.origin, "identify");
     assert_int_equal(m.adopted, 1);
     store_model *all;
     size_t n;
-    assert_int_equal(store_list_models(st, &all, &n, &e), ML_OK);
+    assert_int_equal(store_list_models(st, &all, &n, NULL, &e), ML_OK);
     assert_int_equal(n, 2);
     assert_int_equal(all[0].adopted, 0);
     free(all);
     store_close(st);
+}
+
+
+/* Issue 21: a model version keeps the texts of the written effects it
+ * switches on (schema version 3, model_effects), and whoever loads it
+ * compiles them back: the adopted model, one version, a session recorded
+ * under it; an effect registered but switched off is not stored; reading
+ * the effects with no keeper is refused, not silently dropped; a version 2
+ * file with an adopted model upgrades in place and loads as before. */
+static const char cubic_text[] = "# hardening\neffect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\n"
+                                 "rubber += k3*x_e^3\n";
+static const char dahl_text[] = "effect dahl_rubber\nparam k_h N/mm range 0.1 1000 start 10 log\n"
+                                "param F_h N range 0.01 10 start 0.5 log\nstate z N start 0\n"
+                                "d z/dt = k_h*(v_e - abs(v_e)*z/F_h)\nrubber += z\n";
+
+static void test_models_written(void **state)
+{
+    (void)state;
+    store *st;
+    ml_err e = {0};
+    assert_int_equal(store_open(&st, tmp_path("written.db"), 0, &e), ML_OK);
+    ueffs mine = {0};
+    effect_set eff = effects_none();
+    int cubic, dahl;
+    assert_int_equal(ueffs_add_text(&mine, "cubic.eff", cubic_text, strlen(cubic_text), &eff, &cubic, &e), ML_OK);
+    assert_int_equal(ueffs_add_text(&mine, "dahl.eff", dahl_text, strlen(dahl_text), &eff, &dahl, &e), ML_OK);
+    assert_int_equal(effects_parse(&eff, "cubic_rubber:k3=20", &e), ML_OK);
+    assert_int_equal(effects_parse(&eff, "eddy_lag:tau_e=0.001", &e), ML_OK);
+    mount_params nom = params_nominal();
+    int64_t id;
+    assert_int_equal(store_add_model(st, 0, &nom, &eff, "diagnose", 0, &id, &e), ML_OK);
+    assert_int_equal(store_adopt_model(st, id, &e), ML_OK);
+    ueffs_free(&mine); /* the store keeps the texts, not the caller's effects */
+    store_close(st);
+
+    assert_int_equal(count(tmp_path("written.db"), "SELECT count(*) FROM model_effects"), 1); /* dahl is off */
+    assert_int_equal(store_open(&st, tmp_path("written.db"), STORE_READONLY, &e), ML_OK);
+    ueffs w = {0};
+    mount_params p;
+    effect_set got;
+    int64_t got_id;
+    assert_int_equal(store_get_adopted_model(st, &p, &got, &got_id, NULL, &e), ML_EINVAL);
+    assert_non_null(strstr(e.msg, "cubic_rubber"));
+    assert_int_equal(store_get_adopted_model(st, &p, &got, &got_id, &w, &e), ML_OK);
+    assert_int_equal(got_id, id);
+    int k = effects_find_in(&got, "cubic_rubber");
+    assert_true(k >= EFF_COUNT);
+    assert_true(effects_is_on(&got, (effect_id)k));
+    assert_true(got.v[k][0] == 20);
+    assert_true(effects_is_on(&got, EFF_EDDY_LAG));
+    assert_string_equal(ueff_file(effects_user(&got, k)), "cubic.eff");
+    assert_string_equal(ueff_text(effects_user(&got, k)), cubic_text);
+    assert_int_equal(effects_find_in(&got, "dahl_rubber"), -1);
+    store_model m;
+    assert_int_equal(store_get_model(st, id, &m, &w, &e), ML_OK);
+    assert_true(effects_is_on(&m.effects, (effect_id)effects_find_in(&m.effects, "cubic_rubber")));
+    assert_int_equal(store_get_model(st, id, &m, NULL, &e), ML_OK); /* the lineage: no effects read */
+    assert_int_equal(m.effects.on, 0);
+    ueffs_free(&w);
+    store_close(st);
+
+    /* a stored text that no longer compiles names the version and the file's message */
+    sqlite3 *db;
+    assert_int_equal(sqlite3_open(tmp_path("written.db"), &db), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db, "UPDATE model_effects SET text = 'effect cubic_rubber' || char(10) || 'rubber += (x_e'",
+                                  NULL, NULL, NULL),
+                     SQLITE_OK);
+    sqlite3_close(db);
+    assert_int_equal(store_open(&st, tmp_path("written.db"), 0, &e), ML_OK);
+    assert_int_equal(store_get_adopted_model(st, &p, &got, &got_id, &w, &e), ML_EDB);
+    assert_non_null(strstr(e.msg, "model version"));
+    assert_non_null(strstr(e.msg, "cubic.eff:2:"));
+    ueffs_free(&w);
+    store_close(st);
+
+    /* a version 2 file with an adopted model upgrades in place */
+    const char *path = tmp_path("v2.db");
+    assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
+    for (int v = 1; v <= 2; v++)
+        assert_int_equal(sqlite3_exec(db, schema_step(v), NULL, NULL, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db,
+                                  "PRAGMA user_version = 2;"
+                                  "INSERT INTO models(id, created, origin, params, effects, adopted)"
+                                  " VALUES(1, 1700000000, 'diagnose', '{\"C1\": 123}', 'eddy_lag:tau_e=0.002', 1);",
+                                  NULL, NULL, NULL),
+                     SQLITE_OK);
+    sqlite3_close(db);
+    assert_int_equal(store_open(&st, path, 0, &e), ML_OK);
+    assert_int_equal(store_schema_version(st), 3);
+    assert_int_equal(store_get_adopted_model(st, &p, &got, &got_id, &w, &e), ML_OK);
+    assert_int_equal(got_id, 1);
+    assert_true(p.C1 == 123);
+    assert_true(effects_is_on(&got, EFF_EDDY_LAG) && got.v[EFF_EDDY_LAG][0] == 0.002);
+    assert_int_equal(w.n, 0);
+    store_close(st);
+    assert_integrity_ok(path);
 }
 
 /* Scenario: notes, events and reports attach to a session and drive the
@@ -576,6 +672,7 @@ int main(void)
         cmocka_unit_test(test_sigkill_while_recording),
         cmocka_unit_test(test_results),
         cmocka_unit_test(test_models),
+        cmocka_unit_test(test_models_written),
         cmocka_unit_test(test_events_reports_filters),
         cmocka_unit_test(test_set_operator),
     };

@@ -186,7 +186,7 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
         goto fail;
     }
-    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &e) != ML_OK)
+    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &fl, &e) != ML_OK)
         goto fail;
     for (int k = 0; k < nfiles; k++) { /* candidates: registered, switched off */
         int id;

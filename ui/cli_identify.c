@@ -226,7 +226,7 @@ int cli_identify(cli_ctx *c, int argc, char **argv)
     size_t n = 0;
     identify_result res;
     long long model = 0;
-    if (store_get_adopted_model(st, &start, NULL, &parent, &e) != ML_OK ||
+    if (store_get_adopted_model(st, &start, NULL, &parent, NULL, &e) != ML_OK ||
         (o.params_file && read_params(o.params_file, &start, &e) != ML_OK) ||
         store_load_session(st, o.session, &d, &e) != ML_OK)
         goto fail;

@@ -877,6 +877,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     free(c->review.notes);
     free(c->review.pts[0]);
     free(c->review.pts[1]);
+    ueffs_free(&c->review.job.written);
     if (bench > 0)
         fprintf(stderr,
                 "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f latency_ms_mean %.2f "

@@ -81,6 +81,21 @@ static void add_model(view_point *pts, size_t n, const mount_params *p, const ef
     }
 }
 
+/* "  + NAME (FILE)" for each written effect switched on in eff (the file's
+ * last component), into buf. */
+static void written_in_force(const effect_set *eff, char *buf, size_t len)
+{
+    size_t w = 0;
+    buf[0] = 0;
+    for (int id = EFF_COUNT; id < EFF_ALL && w < len; id++) {
+        const ueff *u = effects_user(eff, id);
+        if (!u || !effects_is_on(eff, (effect_id)id))
+            continue;
+        const char *f = strrchr(ueff_file(u), '/');
+        w += (size_t)snprintf(buf + w, len - w, "  + %s (%s)", ueff_name(u), f ? f + 1 : ueff_file(u));
+    }
+}
+
 /* The worker: its own read-only connection, the session (or the pair) and
  * its points; one byte on the pipe wakes the loop.  It touches nothing but
  * c->review.job. */
@@ -103,11 +118,16 @@ static void *review_worker(void *arg)
         j->bias_a = s0.nruns ? s0.bias_a : 1;
         j->p = d[0]->has_params ? d[0]->params : params_nominal();
         j->eff = d[0]->has_params ? d[0]->effects : effects_none();
+        ueffs_free(&j->written); /* the last job's: its finish has drawn with them */
+        j->written = d[0]->written; /* j->eff borrows them past the detail's free */
+        d[0]->written = (ueffs){0};
+        char wr[96] = "";
+        written_in_force(&j->eff, wr, sizeof wr);
         add_model(j->pts[0], j->npts[0], &j->p, &j->eff, j->test, j->bias_a);
         snprintf(j->label[0], sizeof j->label[0], "s%lld run %d/%d bias %.3g A", ids[0], s0.run + 1, s0.nruns,
                  s0.bias_a);
-        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A", ids[0], s0.run + 1, s0.nruns,
-                 mount_test_name(s0.test), s0.bias_a);
+        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A%s", ids[0], s0.run + 1, s0.nruns,
+                 mount_test_name(s0.test), s0.bias_a, wr);
         if (d[1]) { /* the other session's run of the same test, at the nearest bias */
             console_run_sel s1 = {.run = -1, .want = (int)j->test, .bias_a = j->bias_a};
             j->npts[1] = console_detail_points(st, d[1], &s1, &j->pts[1]);

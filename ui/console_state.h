@@ -28,6 +28,7 @@
 #include "core/diagnose.h"
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/ueffs.h"
 #include "db/store.h"
 #include "app/shell.h"
 #include "ui/tui.h"
@@ -95,7 +96,8 @@ typedef struct console_review {
         int run;             /* asked: the run of slot 0 to show */
         int nruns;           /* answer: slot 0's runs */
         char label[2][64];   /* answer: each slot's legend, "s3 run 2/3 bias 1.6 A" */
-        char title[128];     /* answer: "session 3 run 2/3 actuator bias 1.6 A" */
+        char title[160];     /* answer: "session 3 run 2/3 actuator bias 1.6 A", and the
+                                written effects in force: "+ cubic_rubber (cubic.eff)" */
         ml_status st;
         ml_err e;
         view_point *pts[2];
@@ -103,7 +105,9 @@ typedef struct console_review {
         mount_test test;
         char *notes;
         mount_params p;      /* the model in force when it was recorded */
-        effect_set eff;
+        effect_set eff;      /* its written effects borrow from `written` */
+        ueffs written;       /* the recorded model version's written effects (the worker
+                                replaces them; freed with the console) */
         double bias_a, lo, hi;
     } job;
 } console_review;

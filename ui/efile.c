@@ -33,38 +33,16 @@ ml_status efile_load(const char *path, ueff **out, ml_err *e)
     return st;
 }
 
-static ml_status keep(efile_list *l, ueff *u, effect_set *eff, int *id, ml_err *e)
-{
-    if (l->n >= EFILE_MAX) {
-        ueff_free(u);
-        return ml_err_set(e, ML_EINVAL, "too many effect files (at most %d)", EFILE_MAX);
-    }
-    ml_status st = effects_add_user(eff, u, id, e);
-    if (st != ML_OK) {
-        ueff_free(u);
-        return st;
-    }
-    l->u[l->n++] = u;
-    return ML_OK;
-}
-
 ml_status efile_add(efile_list *l, const char *path, effect_set *eff, int *id, ml_err *e)
 {
     ueff *u;
     ml_status st = efile_load(path, &u, e);
-    return st != ML_OK ? st : keep(l, u, eff, id, e);
+    return st != ML_OK ? st : ueffs_keep(l, u, eff, id, e);
 }
 
 ml_status efile_add_text(efile_list *l, const char *name, const char *text, effect_set *eff, int *id, ml_err *e)
 {
-    ueff *u;
-    ml_status st = ueff_compile(&u, name, text, strlen(text), e);
-    return st != ML_OK ? st : keep(l, u, eff, id, e);
+    return ueffs_add_text(l, name, text, strlen(text), eff, id, e);
 }
 
-void efile_list_free(efile_list *l)
-{
-    for (int k = 0; k < l->n; k++)
-        ueff_free(l->u[k]);
-    l->n = 0;
-}
+void efile_list_free(efile_list *l) { ueffs_free(l); }

@@ -22,13 +22,13 @@
 #include "core/effects.h"
 #include "core/ml_err.h"
 #include "core/ueff.h"
+#include "core/ueffs.h"
 
-#define EFILE_MAX 16
+#define EFILE_MAX UEFFS_MAX
 
-typedef struct efile_list {
-    int n;
-    ueff *u[EFILE_MAX];
-} efile_list;
+/* The keeper of core/ueffs.h: an efile_list may be handed to anything that
+ * takes a ueffs (the store compiles an adopted model's texts into one). */
+typedef ueffs efile_list;
 
 /* Read and compile the file at path; *out is the caller's (ueff_free).
  * A file that cannot be read is ML_EIO naming it; a bad file is refused

@@ -97,14 +97,24 @@ static void model_params(svg_out *o, const mount_params *p, const effect_set *ef
     svg_printf(o, "</tbody></table>\n");
     svg_printf(o, "<p>effects: ");
     int any = 0;
-    for (int i = 0; i < EFF_COUNT; i++) {
-        if (!effects_is_on(eff, (effect_id)i))
+    for (int i = 0; i < EFF_ALL; i++) {
+        const effect_desc *d = effects_desc(eff, i);
+        if (!d || !effects_is_on(eff, (effect_id)i))
             continue;
-        const effect_desc *d = &effects_table[i];
-        svg_printf(o, "%s<b>%s</b>", any++ ? "; " : "", d->name);
+        svg_printf(o, "%s<b>", any++ ? "; " : "");
+        svg_text_escaped(o, d->name);
+        svg_printf(o, "</b>");
         for (int k = 0; k < d->nparams; k++) {
-            svg_printf(o, "%s%s = %.4g ", k ? ", " : " ", d->p[k].name, eff->v[i][k]);
+            svg_printf(o, "%s", k ? ", " : " ");
+            svg_text_escaped(o, d->p[k].name);
+            svg_printf(o, " = %.4g ", eff->v[i][k]);
             svg_text_escaped(o, d->p[k].unit);
+        }
+        const ueff *u = effects_user(eff, i);
+        if (u) { /* which written effect was in force: its name and file */
+            svg_printf(o, " <span class=\"written\">(written effect, file <code>");
+            svg_text_escaped(o, ueff_file(u));
+            svg_printf(o, "</code>)</span>");
         }
     }
     if (!any)
@@ -119,7 +129,7 @@ static void lineage(store *st, int64_t id, svg_out *o)
     for (int depth = 0; id > 0 && depth < 32; depth++) {
         store_model m;
         ml_err e = {0};
-        if (store_get_model(st, id, &m, &e) != ML_OK)
+        if (store_get_model(st, id, &m, NULL, &e) != ML_OK)
             break;
         char when[40];
         iso_time((double)m.created, when, sizeof when);
@@ -534,20 +544,22 @@ static void gm_section(const results_table *t, svg_out *o)
  * stored from this session if there is one (then its parent is the model
  * before), else the model in force with the report's refit and effects. */
 static void diag_models(store *st, const results_table *t, const report_tree *tr, mount_params *pb,
-                        effect_set *eb, mount_params *pa, effect_set *ea)
+                        effect_set *eb, mount_params *pa, effect_set *ea, ueffs *w)
 {
     *pb = *pa = t->params;
     *eb = *ea = t->eff;
     store_model *ms = NULL;
     size_t nm = 0;
     ml_err e = {0};
-    if (store_list_models(st, &ms, &nm, &e) == ML_OK)
+    store_model m;
+    if (store_list_models(st, &ms, &nm, NULL, &e) == ML_OK)
         for (size_t i = nm; i-- > 0;)
-            if (ms[i].session == t->detail->s.id && strcmp(ms[i].origin, "diagnose") == 0) {
-                *pa = ms[i].params;
-                *ea = ms[i].effects;
+            if (ms[i].session == t->detail->s.id && strcmp(ms[i].origin, "diagnose") == 0 &&
+                store_get_model(st, ms[i].id, &m, w, &e) == ML_OK) {
+                *pa = m.params;
+                *ea = m.effects;
                 store_model parent;
-                if (ms[i].parent && store_get_model(st, ms[i].parent, &parent, &e) == ML_OK) {
+                if (ms[i].parent && store_get_model(st, ms[i].parent, &parent, w, &e) == ML_OK) {
                     *pb = parent.params;
                     *eb = parent.effects;
                 } else if (!ms[i].parent) {
@@ -651,7 +663,8 @@ static void diag_section(store *st, const results_table *t, svg_out *o)
         text(o, "p", summary);
     mount_params pb, pa;
     effect_set eb, ea;
-    diag_models(st, t, &tr, &pb, &eb, &pa, &ea);
+    ueffs w = {0}; /* the written effects of the versions before and after */
+    diag_models(st, t, &tr, &pb, &eb, &pa, &ea, &w);
     svg_printf(o, "<div class=\"figs\">\n");
     for (size_t i = 0; i < t->nruns; i++)
         if (t->runs[i].test == TEST_STIFFNESS || t->runs[i].test == TEST_ACTUATOR)
@@ -661,6 +674,7 @@ static void diag_section(store *st, const results_table *t, svg_out *o)
     svg_printf(o, "</section>\n");
     report_tree_free(&tr);
     store_json_free(nodes, n);
+    ueffs_free(&w);
 }
 
 static void identify_params(const report_tree *tr, int params, int ci, svg_out *o)

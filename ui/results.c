@@ -116,7 +116,7 @@ static ml_status choose_model(store *st, results_table *t, ml_err *e)
         t->model_source = "recorded with the session";
         return ML_OK;
     }
-    if (store_get_adopted_model(st, &t->params, &t->eff, &t->model_id, e) != ML_OK)
+    if (store_get_adopted_model(st, &t->params, &t->eff, &t->model_id, &t->written, e) != ML_OK)
         return e->code;
     t->model_source = t->model_id ? "adopted version" : "nominal (none adopted)";
     return ML_OK;
@@ -183,6 +183,7 @@ void results_free(results_table *t)
     if (!t)
         return;
     store_detail_free(t->detail);
+    ueffs_free(&t->written);
     free(t->rows);
     free(t->runs);
     free(t);

@@ -36,6 +36,7 @@
 #include <stdint.h>
 
 #include "core/effects.h"
+#include "core/ueffs.h"
 #include "core/ml_err.h"
 #include "core/mount.h"
 #include "core/params.h"
@@ -77,7 +78,8 @@ typedef struct results_run {
 typedef struct results_table {
     store_detail *detail;          /* the session as stored (owned) */
     mount_params params;           /* the model in force */
-    effect_set eff;
+    effect_set eff;                /* its written effects borrow from detail or `written` */
+    ueffs written;                 /* the adopted version's written effects (owned) */
     int64_t model_id;              /* its version, 0: none stored */
     const char *model_source;      /* "recorded with the session", "adopted version", "nominal" */
     size_t nrows, nruns;
