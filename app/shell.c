@@ -645,13 +645,22 @@ static void take_faults(shell *sh)
     proto_fault f;
     while (link_next_fault(sh->ln, &f)) {
         char msg[SWEEP_TEXT_LEN];
-        snprintf(msg, sizeof msg, "rig fault %s: %s (value %g, limit %g)", f.active ? "raised" : "cleared",
-                 proto_fault_str(f.code), f.value, f.limit);
+        if (f.code == PROTO_FAULT_MODEL && f.active) /* value: the file's line, limit: simulated time */
+            snprintf(msg, sizeof msg,
+                     "rig fault raised: the rig's simulation failed: the written effect it hides gave a term "
+                     "that is not finite at line %g of its effect file (simulated t = %.4g s); drive off, "
+                     "streaming stopped",
+                     f.value, f.limit);
+        else
+            snprintf(msg, sizeof msg, "rig fault %s: %s (value %g, limit %g)", f.active ? "raised" : "cleared",
+                     proto_fault_str(f.code), f.value, f.limit);
         record_event(sh, STORE_EV_FAULT, f.active ? SWEEP_ALARM : SWEEP_INFO, 0,
                      sh->rate_hz > 0 ? f.sample_index / sh->rate_hz : NAN, msg);
         /* the rig has turned its drive off (watchdog, travel): the program cannot go on */
         if (f.active && (f.code == PROTO_FAULT_WATCHDOG || f.code == PROTO_FAULT_TRAVEL))
             sweep_fail(sh->sw, ML_ELIMIT, msg, host_s(sh));
+        else if (f.active && f.code == PROTO_FAULT_MODEL) /* no more samples will come */
+            sweep_fail(sh->sw, ML_ENUMERIC, msg, host_s(sh));
         else if (f.active && f.code == PROTO_FAULT_OVERRUN)
             sweep_retake_step(sh->sw, "the rig fell behind and skipped samples", host_s(sh));
         drain(sh);

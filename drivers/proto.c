@@ -73,7 +73,9 @@ const char *proto_fault_str(proto_fault_code c)
 {
     static const char *const s[] = {"none", "watchdog: console heartbeat lost, drive off",
                                     "coil current clamped at its rating", "set-point refused by an interlock",
-                                    "plunger travel limit: drive off", "rig fell behind real time"};
+                                    "plunger travel limit: drive off", "rig fell behind real time",
+                                    "the rig's simulation failed (a written effect's term is not finite): drive off, "
+                                    "streaming stopped"};
     return (unsigned)c < PROTO_FAULT_COUNT ? s[c] : "unknown fault";
 }
 

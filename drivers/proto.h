@@ -139,6 +139,9 @@ typedef enum proto_fault_code {
     PROTO_FAULT_INTERLOCK = 3, /* a set-point was refused by an interlock (value, limit) */
     PROTO_FAULT_TRAVEL = 4,    /* plunger travel beyond its limit: drive turned off */
     PROTO_FAULT_OVERRUN = 5,   /* the rig fell behind real time and skipped samples */
+    PROTO_FAULT_MODEL = 6,     /* the virtual rig's simulation failed (a written effect's term
+                                  not finite): drive off, streaming stopped; value: the
+                                  effect file's line, limit: the simulated time, s */
     PROTO_FAULT_COUNT
 } proto_fault_code;
 

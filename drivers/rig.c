@@ -60,6 +60,10 @@ struct rig {
     int stopping;            /* SET_FREQ 0 given: running on at stop_from_hz to a zero crossing */
     double stop_from_hz, prev_phase;
     uint64_t clamp_quiet;    /* samples since the clamp last bit */
+    int sim_failed;          /* this simulation's written term went non-finite: reported,
+                                drive off, nothing streamed until a new simulation
+                                (SET_TEST or HELLO makes one) */
+    double fail_line, fail_t; /* the MODEL fault's value and limit */
     double avg[2], offset[2]; /* displacement, force: running mean and tare */
     proto_samples batch;
     uint64_t hb_period;      /* samples between heartbeats */
@@ -229,6 +233,7 @@ static int rebuild_sim(rig *r, mount_test t)
     r->s = s;
     r->cfg = c;
     r->stopping = 0; /* a new simulation: its own phase */
+    r->sim_failed = 0;
     apply_drive(r);
     return 0;
 }
@@ -245,7 +250,7 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
     case PROTO_SET_TEST:
         if (c->u.test >= TEST_RIG_COUNT || !(r->desc.tests & (1u << c->u.test)))
             return PROTO_ST_UNSUPPORTED;
-        if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
+        if ((c->u.test != r->cfg.drive.test || r->sim_failed) && rebuild_sim(r, (mount_test)c->u.test) != 0)
             return PROTO_ST_RANGE;
         return PROTO_ST_OK;
     /* Each refusal by a limit sets *compared to the quantity the rule
@@ -312,6 +317,10 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
          * was already spent, which the console counted as lost.  A stop
          * sends the short batch it holds, before the ACK, so every sample
          * up to the stop arrives. */
+        if (c->u.on && r->sim_failed) { /* nothing good to stream: say why again */
+            raise_fault(r, PROTO_FAULT_MODEL, 1, r->fail_line, r->fail_t);
+            return PROTO_ST_OK;
+        }
         if (c->u.on && !r->streaming)
             r->batch.count = 0;
         else if (!c->u.on && r->streaming)
@@ -429,7 +438,7 @@ static void handle_frame(rig *r, const proto_frame *f)
         r->batch.count = 0; /* a new session: the old one's partial batch is nobody's */
         r->hello = 1;
         r->have_last = 0;
-        if (r->cfg.drive.test != TEST_STIFFNESS)
+        if (r->cfg.drive.test != TEST_STIFFNESS || r->sim_failed) /* a new console: a fresh simulation */
             rebuild_sim(r, TEST_STIFFNESS);
         d.u.desc = r->desc;
         send_frame(r, &d);
@@ -474,11 +483,40 @@ static void watchdog(rig *r)
     }
 }
 
+/* A written effect's term that is not finite (core/sim's sim_status): the
+ * rig says so once (a MODEL fault: the file's line, the simulated time;
+ * the whole message in the trace) and turns its drive and stream off, so
+ * the console never receives the zeros the failed simulation reads. */
+static void sim_failure(rig *r)
+{
+    ml_err e = {0};
+    if (r->sim_failed || sim_status(r->s, &e) == ML_OK)
+        return;
+    r->sim_failed = 1;
+    flush_batch(r); /* the samples before the failure are good */
+    drive_off(r);
+    r->streaming = 0;
+    double line = NAN, t = (double)r->index * r->dt;
+    const char *colon = strchr(e.msg, ':');
+    if (colon) /* "FILE:LINE: ..." */
+        line = strtod(colon + 1, NULL);
+    r->fail_line = line, r->fail_t = t;
+    raise_fault(r, PROTO_FAULT_MODEL, 1, line, t);
+    if (r->o.trace_fd >= 0) {
+        char msg[ML_ERR_MSG + 32];
+        int n = snprintf(msg, sizeof msg, "FAULT model %s\n", e.msg);
+        if (n > 0 && write(r->o.trace_fd, msg, (size_t)n < sizeof msg ? (size_t)n : sizeof msg - 1) < 0) {
+            /* the trace is for people; the FAULT frame is the report */
+        }
+    }
+}
+
 static void one_sample(rig *r)
 {
     watchdog(r);
     sim_sample o;
     sim_step(r->s, &o);
+    sim_failure(r);
     if (r->stopping)
         stop_at_zero(r);
     r->st.samples++;
@@ -501,7 +539,7 @@ static void one_sample(rig *r)
     double a = 1.0 / (0.05 * r->o.rate_hz); /* 50 ms running mean for ZERO */
     r->avg[0] += a * (o.disp_mm - r->avg[0]);
     r->avg[1] += a * (o.force_n - r->avg[1]);
-    if (r->streaming) {
+    if (r->streaming && !r->sim_failed) {
         double nz = r->o.noise ? 1.0 : 0.0;
         proto_samples *b = &r->batch;
         if (b->count == 0)

@@ -125,6 +125,67 @@ if printf '%s' "$out" | grep -q '"predictor"'; then # the diagnosis tries writte
 else
     ok "# SKIP written candidates: this build's diagnosis does not try them yet (core/diagnose.c, the lead's)"
 fi
+
+# --- an adopted model with a written effect, loaded back everywhere ---------------
+# median of the resid column of an export --results
+resid() { "$M" --db "$DB" export "$sid" --results "$T/res.csv" >/dev/null 2>&1 &&
+    awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "resid") c = i; next } { print $c }' "$T/res.csv" |
+    sort -g | awk '{ v[NR] = $1 } END { print v[int((NR + 1) / 2)] }'; }
+r_nominal=$(resid)
+adopted=""
+if printf '%s' "$out" | grep -q '"predictor"'; then # the diagnosis names written effects: adopt through it
+    js=$("$M" --db "$DB" diagnose "$sid" --effect "$X/cubic_rubber.eff" --json --adopt 2>/dev/null)
+    printf '%s' "$js" | grep -q '"name": "cubic_rubber", "params"' && adopted=1 &&
+        ok "diagnose --effect --adopt names cubic_rubber and adopts it" || nok "diagnose --adopt of cubic_rubber" "$js"
+else # the row --adopt writes (store_add_model: test_store checks the writer)
+    sqlite3 "$DB" "INSERT INTO models(created, origin, session_id, params, effects, adopted)
+                   VALUES(1700000000, 'diagnose', $sid, '{}', 'cubic_rubber:k3=20', 1);
+                   INSERT INTO model_effects VALUES(last_insert_rowid(), 'cubic_rubber', '$X/cubic_rubber.eff',
+                                                    readfile('$X/cubic_rubber.eff'));" && adopted=1
+    ok "# SKIP diagnose --adopt of a written effect (this build's diagnosis does not name them): the version is written as --adopt writes it"
+fi
+[ "$(sqlite3 "$DB" 'PRAGMA user_version')" = 3 ] && ok "the store is at schema version 3 (model_effects)" || nok "schema version"
+[ "$(sqlite3 "$DB" "SELECT name FROM model_effects m JOIN models v ON v.id = m.model_id WHERE v.adopted = 1")" = cubic_rubber ] &&
+    ok "the adopted version keeps cubic_rubber's text" || nok "model_effects of the adopted version"
+r_adopted=$(resid)
+awk -v a="$r_adopted" -v b="$r_nominal" 'BEGIN { exit !(a != "" && b != "" && a < 2 && b > 10 * a) }' &&
+    ok "export --results predicts with the adopted written effect: median residual $r_nominal -> $r_adopted" ||
+    nok "export --results with the adopted written effect: median residual $r_nominal -> $r_adopted"
+"$M" --db "$DB" report "$sid" -o "$T/r.html" 2>/dev/null
+grep -q "<b>cubic_rubber</b> k3 = 20 N/mm^3 <span class=\"written\">(written effect, file <code>$X/cubic_rubber.eff</code>)" "$T/r.html" &&
+    ok "the HTML report shows the written effect in force, its parameter and its file" || nok "the report's written effect"
+diag_refused "an effect named 'cubic_rubber' is already in the model" "a file clashing with the adopted written effect" \
+    --effect "$T/cubic_again.eff"
+sqlite3 "$DB" "UPDATE model_effects SET text = 'effect eddy_lag' || char(10) || 'rubber += x_e'"
+out2=$("$M" --db "$DB" export "$sid" --results "$T/res2.csv" 2>&1); rc=$?
+[ $rc -eq 1 ] && printf '%s' "$out2" | grep -q "model version [0-9]*: its written effect cubic_rubber: .*'eddy_lag' is an effect of the catalogue" &&
+    ok "a stored written effect named like the catalogue is refused when loaded, naming the version (exit $rc)" ||
+    nok "a stored catalogue name (exit $rc)" "$out2"
+sqlite3 "$DB" "UPDATE models SET adopted = 0"
+
+# --- rig --effect-file: a term that is not finite stops the rig's stream ----------
+printf '# grows until it overflows (exp: about 0.7 s after the simulation starts)\neffect blowup\nparam r 1/s range 1 100 start 10\nrubber += 1e-300*exp(r*t*100)\n' > "$T/blow.eff"
+out=$("$M" rig --effect-file "$T/syntax.eff" 2>&1); rc=$?
+[ $rc -eq 2 ] && printf '%s' "$out" | grep -q "syntax.eff:2:17" && ok "rig --effect-file refuses a bad file (exit 2)" || nok "rig --effect-file of a bad file (exit $rc)" "$out"
+out=$("$M" rig --effect-file "$T/cat.eff" 2>&1); rc=$?
+[ $rc -eq 2 ] && printf '%s' "$out" | grep -q "eddy_lag" && ok "rig --effect-file refuses a catalogue name (exit 2)" || nok "rig --effect-file of a catalogue name (exit $rc)" "$out"
+"$M" rig --effect-file "$T/blow.eff" --effect blowup:r=10 --seed 2 --trace "$T/trace" >"$T/rig.out" 2>"$T/rig.err" &
+rigpid=$!
+port=""
+for _ in 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20; do
+    port=$(sed -n '1s/^port //p' "$T/rig.out"); [ -n "$port" ] && break; sleep 0.25
+done
+RDB="$T/rig.db"
+out=$("$M" --db "$RDB" --port "$port" run "$top/examples/stiffness.txt" --quiet 2>&1); rc=$?
+kill "$rigpid" 2>/dev/null; wait "$rigpid" 2>/dev/null
+[ $rc -eq 1 ] && printf '%s' "$out" | grep -q "failed: rig fault raised: the rig's simulation failed: .*not finite at line 4 of its effect file" &&
+    ok "run against the rig exits 1, saying its simulation failed at line 4 of the effect file" || nok "run against a failing rig (exit $rc)" "$out"
+grep -q "^FAULT model $T/blow.eff:4: the rubber term of effect blowup is not finite" "$T/trace" &&
+    ok "the rig's trace names the file, the line and the simulated time" || nok "the rig's trace" "$(cat "$T/trace")"
+bad_stored=$(sqlite3 "$RDB" "SELECT count(*) FROM results WHERE NOT (abs(tf_re) < 1e300 AND abs(tf_im) < 1e300 AND abs(derived) < 1e300)")
+[ "$bad_stored" = 0 ] && ok "no non-finite result is stored" || nok "non-finite results stored: $bad_stored"
+[ "$(sqlite3 "$RDB" "SELECT count(*) FROM events WHERE kind = 'fault' AND text LIKE '%simulation failed%'")" -ge 1 ] &&
+    ok "the session's events record the rig's fault" || nok "the fault event"
 cd "$top" || exit 1
 
 exit $bad

@@ -468,8 +468,8 @@ static void test_docs_numbers_are_the_codes(void **st)
         snprintf(row, sizeof row, "| %d | %s |", s, proto_status_str((proto_status)s));
         doc_has(doc, row);
     }
-    static const char *const fault_names[] = {"", "WATCHDOG", "CLAMP", "INTERLOCK", "TRAVEL", "OVERRUN"};
-    assert_int_equal(PROTO_FAULT_COUNT, 6);
+    static const char *const fault_names[] = {"", "WATCHDOG", "CLAMP", "INTERLOCK", "TRAVEL", "OVERRUN", "MODEL"};
+    assert_int_equal(PROTO_FAULT_COUNT, 7);
     for (int c = 1; c < PROTO_FAULT_COUNT; c++) {
         snprintf(row, sizeof row, "| %d | %s |", c, fault_names[c]);
         doc_has(doc, row);

@@ -77,8 +77,9 @@ static const cli_command commands[] = {
      "--params FILE\tmodel parameters from a file instead of the nominal ones\n"
      "--json\tan array of {\"freq_hz\", \"re\", \"im\", \"mag\", \"phase_deg\"}\n"
      "--csv\tthe same as CSV columns\n"},
-    {"rig", cli_rig, "rig [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE] [--trace FILE]",
+    {"rig", cli_rig, "rig [--effect-file FILE]... [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE] [--trace FILE]",
      "serve the virtual rig on a new pseudo-terminal until killed; prints \"port PATH\" first",
+     "--effect-file FILE\thide a written effect (docs/effects.md) in the rig (repeatable; then --effect may set it)\n"
      "--effect NAME:P=V\thide a catalogue effect in the rig (repeatable)\n"
      "--seed N\tfix the rig's noise\n"
      "--rate HZ\tthe rig's sample rate (default 10000)\n"
@@ -86,9 +87,10 @@ static const cli_command commands[] = {
      "--trace FILE\tone line per command received: \"SET_BIAS 1.5 ok\" (what the rig was told)\n"},
     {"ports", cli_ports, "ports", "list the serial ports present, with their USB descriptions", ""},
     {"simulate", cli_simulate,
-     "simulate --csv FILE [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]",
+     "simulate --csv FILE [--effect-file FILE]... [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]",
      "synthetic sweeps from the model with the rig's noise, written as raw CSV",
      "--csv FILE\twhere to write (- is stdout)\n"
+     "--effect-file FILE\thide a written effect (docs/effects.md; repeatable; then --effect may set it)\n"
      "--effect NAME:P=V\thide a catalogue effect (repeatable)\n"
      "--seed N\tfix the noise\n"
      "--params FILE\ttrue parameters instead of the nominal ones\n"

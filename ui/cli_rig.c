@@ -20,6 +20,7 @@
 #include "drivers/rig.h"
 #include "drivers/serial.h"
 #include "ui/cli.h"
+#include "ui/efile.h"
 
 static volatile sig_atomic_t rig_stop;
 static void on_signal(int sig) { (void)sig; rig_stop = 1; }
@@ -55,15 +56,39 @@ static char *slurp(const char *path, ml_err *e)
     return b;
 }
 
+static int rig_serve(rig_opts *o, int argc, char **argv);
+
 int cli_rig(cli_ctx *c, int argc, char **argv)
 {
     (void)c;
     rig_opts o = rig_opts_default();
     ml_err e = {0};
+    efile_list fl = {0}; /* the written effects the rig hides: alive while it runs */
+    /* the files first, so that --effect NAME:P=V can set a written effect's parameters */
+    for (int i = 1; i + 1 < argc; i++)
+        if (!strcmp(argv[i], "--effect-file")) {
+            int id;
+            if (efile_add(&fl, argv[++i], &o.effects, &id, &e) != ML_OK) {
+                efile_list_free(&fl);
+                return e.code == ML_EIO ? cli_fail(&e) : cli_usage("rig", "--effect-file: %s", e.msg);
+            }
+            effects_enable(&o.effects, (effect_id)id);
+        }
+    int rc = rig_serve(&o, argc, argv);
+    efile_list_free(&fl);
+    return rc;
+}
+
+static int rig_serve(rig_opts *op, int argc, char **argv)
+{
+    rig_opts o = *op;
+    ml_err e = {0};
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         double x;
-        if (strcmp(a, "--effect") == 0 && v) {
+        if (strcmp(a, "--effect-file") == 0 && v) {
+            i++; /* loaded before */
+        } else if (strcmp(a, "--effect") == 0 && v) {
             if (effects_parse(&o.effects, v, &e) != ML_OK)
                 return cli_fail(&e);
             i++;
@@ -93,7 +118,7 @@ int cli_rig(cli_ctx *c, int argc, char **argv)
             free(text);
             i++;
         } else {
-            return cli_usage("rig", "unknown or incomplete option '%s' (--effect NAME:P=V, --seed N, --rate HZ, --params FILE, --trace FILE)", a);
+            return cli_usage("rig", "unknown or incomplete option '%s' (--effect NAME:P=V, --effect-file FILE, --seed N, --rate HZ, --params FILE, --trace FILE)", a);
         }
     }
     rig *r;
@@ -286,7 +311,7 @@ static void probe_json(const char *port, ml_link *l, const probe_obs *o, double 
     json_write_key(&w, "faults");
     json_open_object(&w);
     static const char *const fnames[PROTO_FAULT_COUNT + 1] = {"none", "watchdog", "clamp", "interlock",
-                                                              "travel", "overrun", "unknown"};
+                                                              "travel", "overrun", "model", "unknown"};
     for (int c = 1; c <= PROTO_FAULT_COUNT; c++)
         json_member_int(&w, fnames[c], o->raised[c]);
     json_member_int(&w, "cleared", o->cleared);
