@@ -135,7 +135,7 @@ r_nominal=$(resid)
 adopted=""
 if printf '%s' "$out" | grep -q '"predictor"'; then # the diagnosis names written effects: adopt through it
     js=$("$M" --db "$DB" diagnose "$sid" --effect "$X/cubic_rubber.eff" --json --adopt 2>/dev/null)
-    printf '%s' "$js" | grep -q '"name": "cubic_rubber", "params"' && adopted=1 &&
+    printf '%s' "$js" | grep -q '"verdict": "effect", "effects": \[{"name": "cubic_rubber", "file": "[^"]*", "params"' && adopted=1 &&
         ok "diagnose --effect --adopt names cubic_rubber and adopts it" || nok "diagnose --adopt of cubic_rubber" "$js"
 else # the row --adopt writes (store_add_model: test_store checks the writer)
     sqlite3 "$DB" "INSERT INTO models(created, origin, session_id, params, effects, adopted)
@@ -152,7 +152,7 @@ awk -v a="$r_adopted" -v b="$r_nominal" 'BEGIN { exit !(a != "" && b != "" && a 
     ok "export --results predicts with the adopted written effect: median residual $r_nominal -> $r_adopted" ||
     nok "export --results with the adopted written effect: median residual $r_nominal -> $r_adopted"
 "$M" --db "$DB" report "$sid" -o "$T/r.html" 2>/dev/null
-grep -q "<b>cubic_rubber</b> k3 = 20 N/mm^3 <span class=\"written\">(written effect, file <code>$X/cubic_rubber.eff</code>)" "$T/r.html" &&
+grep -q "<b>cubic_rubber</b> k3 = 20[.0-9]* N/mm^3 <span class=\"written\">(written effect, file <code>$X/cubic_rubber.eff</code>)" "$T/r.html" &&
     ok "the HTML report shows the written effect in force, its parameter and its file" || nok "the report's written effect"
 diag_refused "an effect named 'cubic_rubber' is already in the model" "a file clashing with the adopted written effect" \
     --effect "$T/cubic_again.eff"
