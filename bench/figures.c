@@ -37,6 +37,8 @@
 #include "core/rng.h"
 #include "core/sim.h"
 #include "core/sine.h"
+#include "core/steady.h"
+#include "core/ueff.h"
 
 static volatile double sink;
 
@@ -354,6 +356,117 @@ static ml_status bench_diagnose(bench_ctx *c, double *out, ml_err *e)
     return ML_OK;
 }
 
+
+/* --- written effects and the time-domain predictor ---------------------------- */
+
+/* The hardening rubber of the independent simulator's outside_cubic_rubber,
+ * as examples/effects/cubic_rubber.eff writes it (the peer writes the same
+ * term into its equations). */
+static const char cubic_text[] = "effect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\nrubber += k3*x_e^3\n";
+static ueff *bench_cubic;
+
+static ml_status cubic_set(effect_set *eff, double k3, int on, ml_err *e)
+{
+    if (!bench_cubic && ueff_compile(&bench_cubic, "cubic_rubber.eff", cubic_text, strlen(cubic_text), e) != ML_OK)
+        return failed(e);
+    *eff = effects_none();
+    int id;
+    if (effects_add_user(eff, bench_cubic, &id, e) != ML_OK)
+        return failed(e);
+    eff->v[id][0] = k3;
+    if (on)
+        effects_enable(eff, (effect_id)id);
+    return ML_OK;
+}
+
+/* The steps both sides predict: stiffness at 0.25 mm, 1 A bias, k3 = 6. */
+static const double steady_f[] = {5, 10, 20, 40};
+static int steady_n(const bench_ctx *c) { return c->quick ? 2 : 4; }
+
+/* Milliseconds per step for the time-domain predictor (core/steady) from a
+ * cold start: the periodic steady state by shooting on core/sim and its
+ * analysis; check 7: |F_T/X| at 10 Hz (N/mm), the peer's from solve_ivp
+ * integrated from rest until settled. */
+static ml_status bench_steady(bench_ctx *c, double *out, ml_err *e)
+{
+    mount_params p = params_nominal();
+    effect_set eff;
+    if (cubic_set(&eff, 6, 1, e) != ML_OK)
+        return failed(e);
+    double t0 = now_s();
+    for (int k = 0; k < steady_n(c); k++) {
+        predict_point pt = {TEST_STIFFNESS, steady_f[k], 1.0, 0.25, 0, 0, 0, 0, 0, 0};
+        static predict_warm w;
+        memset(&w, 0, sizeof w);
+        double complex h[PREDICT_NHARM];
+        if (steady_point_response(&p, &eff, &pt, &w, h, e) != ML_OK)
+            return failed(e);
+        if (k == 1)
+            c->check[7] = cabs(h[0]);
+    }
+    out[0] = (now_s() - t0) / steady_n(c) * 1e3;
+    return ML_OK;
+}
+
+/* The interpreter's cost: one evaluation of a written rubber term and a
+ * state's equation (the Dahl element of outside_dahl_rubber), ns. */
+static ml_status bench_ueff(bench_ctx *c, double *out, ml_err *e)
+{
+    static const char dahl[] = "effect dahl_rubber\nparam k_h N/mm range 0.1 1000 start 30 log\n"
+                               "param F_h N range 0.01 10 start 0.3 log\nstate z N start 0\n"
+                               "d z/dt = k_h*(v_e - abs(v_e)*z/F_h)\nrubber += z\n";
+    ueff *u;
+    if (ueff_compile(&u, "dahl_rubber.eff", dahl, strlen(dahl), e) != ML_OK)
+        return failed(e);
+    double *env = calloc((size_t)ueff_env_size(u), sizeof(double));
+    if (!env) {
+        ueff_free(u);
+        return ml_err_set(e, ML_ENOMEM, "out of memory");
+    }
+    env[ueff_param_slot(u, 0)] = 30;
+    env[ueff_param_slot(u, 1)] = 0.3;
+    long n = c->quick ? 200000 : 2000000;
+    double acc = 0, t0 = now_s();
+    for (long k = 0; k < n; k++) {
+        double r, dz;
+        env[UEFF_V_E] = 1e-3 * (double)(k % 1000) - 0.5;
+        env[ueff_state_slot(u, 0)] = 1e-4 * (double)(k % 3000);
+        ueff_eval(u, UEFF_RUBBER, env, &r, NULL);
+        ueff_eval(u, UEFF_DERIV, env, &dz, NULL);
+        acc += r + dz;
+    }
+    out[0] = (now_s() - t0) / (double)n * 1e9;
+    sink = acc;
+    free(env);
+    ueff_free(u);
+    return ML_OK;
+}
+
+/* A whole diagnosis of the 144-step synthetic session (synth_plan_default)
+ * with cubic_rubber hidden (k3 = 6, seed 12) and its file a candidate beside
+ * the catalogue; check 8: 1 when the verdict names it. */
+static dataset *diag_file_ds;
+
+static ml_status bench_diagnose_file(bench_ctx *c, double *out, ml_err *e)
+{
+    mount_params p = params_nominal();
+    effect_set hidden, model;
+    if (cubic_set(&hidden, 6, 1, e) != ML_OK || cubic_set(&model, 1, 0, e) != ML_OK)
+        return failed(e);
+    if (!diag_file_ds) {
+        synth_plan plan = synth_plan_default();
+        if (synth_session(&p, &hidden, &plan, NULL, 12, &diag_file_ds, e) != ML_OK)
+            return failed(e);
+    }
+    static diag_report rep;
+    double t0 = now_s();
+    if (diagnose_session(diag_file_ds, &p, &model, &rep, e) != ML_OK)
+        return failed(e);
+    out[0] = now_s() - t0;
+    c->check[8] = rep.verdict == DIAG_EFFECT && rep.neffects >= 1 && rep.effects[0].id >= EFF_COUNT;
+    return ML_OK;
+}
+
 /* --- the store ---------------------------------------------------------------- */
 
 /* Samples per second recorded durably through the live writer (db/ingest:
@@ -539,7 +652,9 @@ const double bench_check_tol[BENCH_NCHECK] = {
     1e-6, /* 1: fitted fundamental amplitude */
     1e-4, /* 2: nonlinear F_T at 0.05 s from rest (RK4 at 1e-4 s vs RK45 rtol 1e-8) */
     1e-6, /* 3: linear F_T at the last step (both exact ZOH) */
-    1e-4, /* 4: fitted K_r (trust-region LM both; stopping rules differ) */ 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6,
+    1e-4, /* 4: fitted K_r (trust-region LM both; stopping rules differ) */ 1e-6, 1e-6,
+    2e-4, /* 7: |F_T/X| of a written cubic rubber at 10 Hz (shooting vs solve_ivp settled from rest) */
+    1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6,
 };
 
 const bench_desc bench_table[] = {
@@ -556,6 +671,11 @@ const bench_desc bench_table[] = {
     {{{"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss"}}, 1, bench_link},
     {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
+    {{{"diagnose_file_s", "s", 0, "whole diagnosis, 144-step session, catalogue and one written effect"}},
+     1, bench_diagnose_file},
+    {{{"steady_step_ms", "ms", 0, "time-domain predictor, one step's periodic steady state (peer: solve_ivp)"}},
+     1, bench_steady},
+    {{{"ueff_eval_ns", "ns", 0, "a written rubber term and state equation, interpreted"}}, 1, bench_ueff},
     {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
     {{{"fw_cycles_per_sample", "cycles", 0, "firmware's sampling interrupt without the plant (QEMU icount x CPI 1.5)"},
       {"fw_samples_per_s", "samples/s", 1, "emulated firmware over its pty, zero loss"}},

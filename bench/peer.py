@@ -205,6 +205,45 @@ def identify(d, quick):
         emit("check_4", math.exp(sol.x[names.index("K_r")]))
 
 
+# --- the time-domain predictor: a written cubic rubber, settled by solve_ivp -------
+STEADY_F = [5, 10, 20, 40]
+
+
+def steady_rhs(t, z, p, om, X, k3):
+    p1, p2, q, xs, vs = z
+    ve = X * om * math.cos(om * t)
+    return [(-p["A_r"] * ve + p["A_s"] * vs - q) / p["C1"], q / p["C2"],
+            (p1 - p2 - p["R_i"] * q) / p["I_i"], vs,
+            (-p["A_s"] * p1 - p["k_s"] * xs - p["b_s"] * vs) / p["m_s"]]
+
+
+def steady(quick):
+    """Per step: the mount with a hardening rubber (K_r x + k3 x^3) driven at
+    0.25 mm, integrated from rest until its slowest mode (the compensation
+    chamber) has settled to 1e-5, then one period analysed: what a scipy user
+    does for a periodic steady state."""
+    p, X, k3 = P, 0.25, 6.0
+    fs = STEADY_F[:2] if quick else STEADY_F
+    t0 = time.perf_counter()
+    for k, f in enumerate(fs):
+        om = 2 * math.pi * f
+        T = 1 / f
+        settle = math.ceil(6.0 / T) * T
+        n = 256
+        t_eval = settle + np.arange(n) * T / n
+        sol = scipy.integrate.solve_ivp(steady_rhs, (0, settle + T), np.zeros(5), method="RK45", t_eval=t_eval,
+                                        args=(p, om, X, k3), rtol=1e-9, atol=1e-14)
+        p1, p2, q, xs, vs = sol.y
+        th = om * (t_eval - settle)
+        xe = X * np.sin(th)
+        ve = X * om * np.cos(th)
+        ft = p["K_r"] * xe + p["B_r"] * ve + k3 * xe ** 3 - p["A_r"] * p1 + p["k_s"] * xs + p["b_s"] * vs
+        F1 = 2 / n * np.sum(ft * (np.sin(th) + 1j * np.cos(th)))
+        if k == 1:
+            emit("check_7", float(abs(F1) / X))
+    emit("steady_step_ms", (time.perf_counter() - t0) / len(fs) * 1e3)
+
+
 def main():
     if len(sys.argv) < 2:
         sys.exit("usage: peer.py DIR [--quick]")
@@ -215,6 +254,7 @@ def main():
     sim_nonlinear(quick)
     sim_linear(quick)
     identify(d, quick)
+    steady(quick)
     extra = os.path.join(os.path.dirname(os.path.abspath(__file__)), "peer_more.py")
     if os.path.exists(extra):
         import importlib.util

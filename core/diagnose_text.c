@@ -356,7 +356,8 @@ void diag_summarise(diag_report *r)
             sput(r, &w, "%s %s -> %.4g", j ? "," : "; with", params_table[r->refit_idx[j]].name, r->refit_val[j]);
         break;
     case DIAG_UNEXPLAINED:
-        sput(r, &w, "no refit and no combination of catalogue effects brings the gap to the noise: best %.3g (from %.3g)",
+        sput(r, &w, "no refit and no combination of catalogue %s brings the gap to the noise: best %.3g (from %.3g)",
+             r->nwritten ? "or written effects" : "effects",
              r->gap_best, r->gap_before);
         if (r->best_mask)
             sput(r, &w, " with %s%s", diag_mask_names(&r->eff_before, r->best_mask, names, sizeof names),

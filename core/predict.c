@@ -732,6 +732,15 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
             amp += cabs(h->base[k][OUT_XS]);
         if (lo - 1.5 * amp - 0.02 * eff->v[EFF_BOTTOM_OUT][0] < -eff->v[EFF_BOTTOM_OUT][0]) {
             free(h);
+            /* the stop touches: the periodic steady state of the time
+             * simulation (core/steady: shooting, so the fluid's slow mode has
+             * settled, and the stop's instants located), but in a coarse scan
+             * or a test the time-domain predictor does not run, the fixed
+             * settling of td_solve */
+            if (!(warm && warm->td_coarse) && (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
+                *dwell = 1;
+                return ML_OK;
+            }
             return td_solve(p, eff, pt, xt, cur, F, e);
         }
     }
@@ -822,15 +831,17 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
         return steady_point_response(p0, eff0, pt, warm, h, e);
     double complex F[PREDICT_NHARM + 1];
     int dwell = 0;
-    if (warm && warm->td_sticky && !warm->td_coarse && effects_is_on(eff, EFF_COULOMB_FRICTION))
+    if (warm && warm->td_sticky && !warm->td_coarse &&
+        (effects_is_on(eff, EFF_COULOMB_FRICTION) || effects_is_on(eff, EFF_BOTTOM_OUT)))
         return steady_point_response(p0, eff0, pt, warm, h, e);
     ml_status st = balance(p, eff, pt, warm, F, &dwell, e);
     if (st != ML_OK)
         return st;
     if (dwell && !(warm && warm->td_coarse) && (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
         /* the plunger sticks and slips, which the balance's square wave
-         * cannot describe: the time-domain predictor, for this step from now
-         * on (a fit's evaluations must not switch back and forth) */
+         * cannot describe, or hits its end stop: the time-domain predictor,
+         * for this step from now on (a fit's evaluations must not switch
+         * back and forth) */
         if (warm)
             warm->td_sticky = 1;
         return steady_point_response(p0, eff0, pt, warm, h, e);

@@ -41,6 +41,7 @@ typedef struct sim_user {
 } sim_user;
 
 #define STOP_K 1000.0 /* bottom_out end-stop stiffness, N/mm (effects.md) */
+#define SUBSTEP_MAX 20000 /* RK4 substeps a sample, at most (a written term stiffer is a fault) */
 #define FRICTION_V 0.01 /* coulomb_friction's tanh width, mm/s (effects.md) */
 
 struct sim {
@@ -741,7 +742,8 @@ static double delayed_force(const sim *s, double ft_now)
 static double sim_clock(const sim *s, long long k) { return s->c.clock0_s + (double)k * s->dt; }
 
 /* Integrate s->z over one output step in n RK4 substeps from the phase and
- * clock in force (neither is advanced here). */
+ * clock in force (neither is advanced here).  k1 of each substep is f at
+ * the end of the one before. */
 static void rk4_output_step(sim *s, int n)
 {
     double om = 2 * M_PI * s->c.drive.freq_hz;
@@ -751,7 +753,14 @@ static void rk4_output_step(sim *s, int n)
     double *z = s->z, ph = s->phase;
     const int nz = s->nz;
     /* the excitation's sine and cosine advance by rotation */
-    double ch = cos(0.5 * dph), sh = sin(0.5 * dph), sn0 = 0, cs0 = 1;
+    double ch = cos(0.5 * dph), sh = sin(0.5 * dph), sn0 = sin(ph), cs0 = cos(ph);
+    if (s->k1_valid) {
+        memcpy(k1, s->k1, sizeof k1);
+    } else {
+        inputs_sc(s, sn0, cs0, w);
+        w[W_T] = t0;
+        rhs(s, z, w, k1, NULL);
+    }
     for (int j = 0; j < n; j++) {
         if ((j & 7) == 0) { /* re-anchored every 8 substeps: no error accumulates */
             sn0 = sin(ph);
@@ -760,13 +769,6 @@ static void rk4_output_step(sim *s, int n)
         double tj = t0 + j * h;
         double sn1 = sn0 * ch + cs0 * sh, cs1 = cs0 * ch - sn0 * sh;
         double sn2 = sn1 * ch + cs1 * sh, cs2 = cs1 * ch - sn1 * sh;
-        if (j == 0 && s->k1_valid) {
-            memcpy(k1, s->k1, sizeof k1);
-        } else {
-            inputs_sc(s, sn0, cs0, w);
-            w[W_T] = tj;
-            rhs(s, z, w, k1, NULL);
-        }
         for (int r = 0; r < nz; r++)
             zt[r] = z[r] + 0.5 * h * k1[r];
         inputs_sc(s, sn1, cs1, w);
@@ -785,6 +787,10 @@ static void rk4_output_step(sim *s, int n)
         ph += dph;
         sn0 = sn2;
         cs0 = cs2;
+        /* f at the new state: the next substep's k1 */
+        inputs_sc(s, sn0, cs0, w);
+        w[W_T] = tj + h;
+        rhs(s, z, w, k1, NULL);
     }
 }
 
@@ -864,9 +870,17 @@ void sim_step(sim *s, sim_sample *out)
     } else if (s->nuser && s->fault == ML_OK) {
         /* the rate seen lately: a term stiff at a turnaround is met again */
         s->lam_user = fmax(user_rate(s), 0.995 * s->lam_user);
-        int nu = (int)ceil(s->dt * s->lam_user / STIFF_MARGIN);
-        if (nu > n)
-            n = nu;
+        double nu = ceil(s->dt * s->lam_user / STIFF_MARGIN);
+        if (nu > SUBSTEP_MAX) { /* a written term too stiff to integrate: said, never a hang */
+            s->fault = ML_ENUMERIC;
+            snprintf(s->fault_msg, sizeof s->fault_msg,
+                     "the equations are too stiff at t = %.6g s (%s test, %g Hz): a written term's rate %.3g 1/s "
+                     "needs more than %d substeps a sample",
+                     sim_clock(s, s->k), mount_test_name(s->c.drive.test), s->c.drive.freq_hz, s->lam_user,
+                     SUBSTEP_MAX);
+        } else if (nu > n) {
+            n = (int)nu;
+        }
     }
     if (s->nuser && s->fault == ML_OK) { /* a written term may still outrun the estimate: retry finer */
         double z0[NZ];
@@ -874,7 +888,7 @@ void sim_step(sim *s, sim_sample *out)
         int tries = 0;
         for (;;) {
             rk4_output_step(s, n);
-            if (state_finite(s) || tries++ == 4)
+            if (state_finite(s) || tries++ == 4 || n > SUBSTEP_MAX / 4)
                 break;
             memcpy(s->z, z0, sizeof z0);
             s->k1_valid = 0;

@@ -112,8 +112,16 @@ static int svd_store(predict_warm *w, const double *J, const double *sc, int m)
     return rc;
 }
 
-/* The minimum-norm solution of J x = b by the stored SVD, singular values
- * below 1e-7 of the largest dropped (a conserved quantity stays put). */
+/* The solution of J x = b by the stored SVD that leaves every conserved
+ * quantity where it is.  A linear invariant c.z of the equations (the
+ * fluid's volume C1 p1 + C2 p2 - A_s x_s + A_r x_e) makes J singular: its
+ * left null vector is c (scaled), its right null vector the shift along the
+ * family of steady states.  The kept singular values give the minimum-norm
+ * step; along each dropped one the step takes the multiple of the right
+ * null vector that makes c.step = 0, so the periodic state keeps the
+ * invariant of the start (the mount's fluid volume) instead of drifting to
+ * another member of the family: a stop or a dead band sees the plunger and
+ * the top where they are. */
 static void svd_solve(const predict_warm *w, int m, double *b)
 {
     double c[PREDICT_TD_M], x[PREDICT_TD_M] = {0};
@@ -124,11 +132,23 @@ static void svd_solve(const predict_warm *w, int m, double *b)
             d += w->td_u[i * m + k] * b[i] / w->td_sc[i];
         c[k] = w->td_s[k] > 1e-7 * smax ? d / w->td_s[k] : 0;
     }
-    for (int j = 0; j < m; j++) {
+    for (int j = 0; j < m; j++)
         for (int k = 0; k < m; k++)
             x[j] += w->td_v[j * m + k] * c[k];
-        b[j] = x[j] * w->td_sc[j];
+    for (int k = 0; k < m; k++) {
+        if (w->td_s[k] > 1e-7 * smax)
+            continue;
+        double ux = 0, uv = 0;
+        for (int i = 0; i < m; i++) {
+            ux += w->td_u[i * m + k] * x[i];
+            uv += w->td_u[i * m + k] * w->td_v[i * m + k];
+        }
+        if (fabs(uv) > 1e-9)
+            for (int i = 0; i < m; i++)
+                x[i] -= ux / uv * w->td_v[i * m + k];
     }
+    for (int j = 0; j < m; j++)
+        b[j] = x[j] * w->td_sc[j];
 }
 
 /* Whether warm holds a solution for this configuration. */
