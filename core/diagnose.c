@@ -25,7 +25,6 @@
 #include "core/diagnose.h"
 
 #include <math.h>
-#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -38,7 +37,6 @@
 #include "core/steady.h"
 
 #define MAX_COMBOS 128
-#define DIAG_THREADS 2 /* the time-domain predictor's steps, shared */
 /* coulomb_friction's prediction (a sign of the velocity for the tanh, no
  * dwell at the turnarounds) errs by up to ~4e-4 of the fundamental where the
  * friction is a few per cent of the drive (tests/test_predict.c): about 2%
@@ -256,58 +254,16 @@ static int in_subset(const dstep *s, int sub)
     return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held);
 }
 
-/* One worker's share of predict_steps: every step i of the subset with
- * i % stride == first. */
-typedef struct pwork {
-    diag_data *dd;
-    const mount_params *p;
-    const effect_set *eff;
-    int sub;
-    size_t first, stride;
-    ml_status st;
-    ml_err e;
-} pwork;
-
-static void *predict_share(void *arg)
-{
-    pwork *w = arg;
-    w->st = ML_OK;
-    for (size_t i = w->first; i < w->dd->n && w->st == ML_OK; i += w->stride) {
-        dstep *s = &w->dd->s[i];
-        if (in_subset(s, w->sub))
-            w->st = predict_point_response(w->p, w->eff, &s->pt, &s->warm, s->pred, &w->e);
-    }
-    return NULL;
-}
-
-/* Every step's prediction.  Steps are independent (each keeps its own warm
- * start), so where the time-domain predictor runs they are shared between
- * two threads; the first failure, in step order, is the one reported. */
 static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, int sub, ml_err *e)
 {
-    int slow = steady_needed(eff) || effects_is_on(eff, EFF_COULOMB_FRICTION);
-    pwork w[DIAG_THREADS];
-    int nw = slow && dd->n >= 8 ? DIAG_THREADS : 1;
-    pthread_t th[DIAG_THREADS];
-    int started[DIAG_THREADS] = {0};
-    for (int k = 0; k < nw; k++) {
-        w[k] = (pwork){dd, p, eff, sub, (size_t)k, (size_t)nw, ML_OK, {0}};
-        if (k > 0)
-            started[k] = pthread_create(&th[k], NULL, predict_share, &w[k]) == 0;
+    for (size_t i = 0; i < dd->n; i++) {
+        dstep *s = &dd->s[i];
+        if (!in_subset(s, sub))
+            continue;
+        ml_status st = predict_point_response(p, eff, &s->pt, &s->warm, s->pred, e);
+        if (st != ML_OK)
+            return st;
     }
-    for (int k = 1; k < nw; k++)
-        if (!started[k]) /* no thread to be had: this one does its share */
-            predict_share(&w[k]);
-    predict_share(&w[0]);
-    for (int k = 1; k < nw; k++)
-        if (started[k])
-            pthread_join(th[k], NULL);
-    for (int k = 0; k < nw; k++)
-        if (w[k].st != ML_OK) {
-            if (e)
-                *e = w[k].e;
-            return w[k].st;
-        }
     return ML_OK;
 }
 

@@ -25,6 +25,7 @@
 #include "core/ueff.h"
 
 #define NEWTON_MAX 12
+#define NSUB_CAP 400     /* RK4 substeps an output interval, at most (102,400 a period) */
 #define STALL_TOL 1e-5 /* ... or stalled below this (the map's own smoothness) */
 #define TOL 1e-6   /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
 #define SETTLE_S 0.5     /* a clocked effect: settling before the window */
@@ -151,6 +152,19 @@ static void svd_solve(const predict_warm *w, int m, double *b)
         b[j] = x[j] * w->td_sc[j];
 }
 
+/* A step whose terms need more than NSUB_CAP RK4 substeps an output
+ * interval (dry friction far above any guide's, a link as stiff as steel):
+ * refused with ML_ERANGE, so that the caller can fall back on the
+ * balance's describing function (core/predict) or say so. */
+static ml_status too_stiff(sim *s, int n, ml_err *e)
+{
+    (void)s;
+    return ml_err_set(e, ML_ERANGE,
+                      "predict: the equations are too stiff for the time-domain predictor here (%d RK4 substeps an "
+                      "interval, at most %d)",
+                      n, NSUB_CAP);
+}
+
 /* Whether warm holds a solution for this configuration. */
 static int warm_fits(const predict_warm *w, const effect_set *eff, int m)
 {
@@ -188,6 +202,8 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
      * 1e-6 (the transitions' timing), where Newton stalls */
     double best_rn = INFINITY, zbest[PREDICT_TD_NZ];
     double(*ybest)[3] = NULL;
+    if (sim_substeps(s) > NSUB_CAP) /* the catalogue's stiff terms, known before a step is taken */
+        return too_stiff(s, sim_substeps(s), e);
     if (have && w->td_nsub > 0) {
         /* the substeps of the solution it starts from: the same discretisation
          * from one evaluation to the next keeps the result smooth in the
@@ -204,6 +220,8 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             return st0;
         int nf = sim_max_substeps(s);
         w->td_nsub = nf + (nf + 3) / 4;
+        if (w->td_nsub > NSUB_CAP)
+            return too_stiff(s, w->td_nsub, e);
         sim_freeze_substeps(s, w->td_nsub);
     }
     for (int it = 0; it < NEWTON_MAX; it++) {
