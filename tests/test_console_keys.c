@@ -11,12 +11,17 @@
  *   - while a value is typed, every printable key that is not part of a
  *     number is swallowed: no page switch, no command, the field unchanged
  *     (issue 15: `1` switched to the live page and `set bias .5` was sent).
+ * And the command line's words (ui/console_words.c) the same way: the help
+ * lists the table, the table runs them, anything else is a script line;
+ * `:effect FILE` (issue 21) keeps a good file and refuses a bad one with
+ * its FILE:LINE:COL, leaving the files in use as they were.
  */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -24,12 +29,15 @@
 #include "app/shell.h"
 #include "ui/console_state.h"
 #include "ui/tui.h"
+#include "tests/helpers/test_tmpdir.h"
 
 static console con;
 
 static int setup(void **state)
 {
     (void)state;
+    if (test_tmpdir_setup("test_console_keys") != 0)
+        return -1;
     console_init(&con);
     shell_opts o = shell_opts_default();
     o.port = "sim";
@@ -50,7 +58,8 @@ static int teardown(void **state)
     (void)state;
     shell_free(con.sh);
     con.sh = NULL;
-    return 0;
+    ueffs_free(&con.diag.written); /* after shell_free, as console_main does */
+    return test_tmpdir_teardown();
 }
 
 /* Back to the live page with nothing modal open. */
@@ -129,6 +138,84 @@ static void test_help_is_the_table(void **state)
         assert_string_equal(vk[i].what, console_keys[i].what);
         assert_string_equal(vk[i].where, console_ctx_name(console_keys[i].ctx));
     }
+}
+
+/* The command line's words are their table: each one with a synopsis is a
+ * help line, each runs its row, and a line that is no word goes on to the
+ * shell (console_word_run says 0). */
+static void test_words_are_the_table(void **state)
+{
+    (void)state;
+    char lines[64][160];
+    size_t n = console_words_help(lines, 64), k = 0;
+    for (size_t i = 0; i < console_nwords; i++) {
+        assert_non_null(console_words[i].fn);
+        if (!console_words[i].usage)
+            continue;
+        assert_true(k < n);
+        assert_non_null(strstr(lines[k], console_words[i].usage));
+        assert_non_null(strstr(lines[k], console_words[i].what));
+        k++;
+    }
+    assert_int_equal(k, n);
+    neutral(&con, PAGE_LIVE);
+    assert_int_equal(console_word_run(&con, "review"), 1);
+    assert_int_equal(con.page, PAGE_REVIEW);
+    assert_int_equal(console_word_run(&con, "  diag  "), 1);
+    assert_int_equal(con.page, PAGE_DIAG);
+    assert_int_equal(console_word_run(&con, "live"), 1);
+    assert_int_equal(con.page, PAGE_LIVE);
+    assert_int_equal(console_word_run(&con, "liveX"), 0);   /* a prefix is not the word */
+    assert_int_equal(console_word_run(&con, "set bias 1"), 0);
+    assert_int_equal(console_word_run(&con, ""), 1);         /* nothing to do */
+}
+
+static void write_file(const char *path, const char *text)
+{
+    FILE *f = fopen(path, "w");
+    assert_non_null(f);
+    fputs(text, f);
+    fclose(f);
+}
+
+/* `:effect FILE` (issue 21): from any page it switches to the diagnosis; a
+ * good file is in use (a diagnosis is asked for: here, with no session,
+ * refused in words), a bad one is refused with its FILE:LINE:COL and
+ * changes nothing, the same effect again replaces it, `-` forgets. */
+static void test_effect_word(void **state)
+{
+    (void)state;
+    char good[4096], bad[4096], word[4200];
+    snprintf(good, sizeof good, "%s", test_tmpdir_path("cubic.eff"));
+    snprintf(bad, sizeof bad, "%s", test_tmpdir_path("bad.eff"));
+    write_file(good, "effect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\nrubber += k3*x_e^3\n");
+    write_file(bad, "effect bad_one\nparam k3 N/mm^3 range 0.01 1000 start 1 log\nrubber += k3*(x_e\n");
+    neutral(&con, PAGE_LIVE);
+    snprintf(word, sizeof word, "effect %s", good);
+    assert_int_equal(console_word_run(&con, word), 1);
+    assert_int_equal(con.page, PAGE_DIAG);
+    assert_int_equal(con.diag.nfiles, 1);
+    assert_non_null(strstr(con.msg, "no session to diagnose")); /* no store, nothing recorded */
+    assert_false(con.diag.job.running);
+
+    snprintf(word, sizeof word, "effect %s", bad);
+    assert_int_equal(console_word_run(&con, word), 1);
+    assert_int_equal(con.diag.nfiles, 1);
+    char want[4200];
+    snprintf(want, sizeof want, "effect refused: %s:3:", bad);
+    assert_non_null(strstr(con.msg, want));
+    assert_int_equal(con.msg_role, TUI_ERR);
+
+    snprintf(word, sizeof word, "effect %s", good); /* the file edited, loaded again */
+    assert_int_equal(console_word_run(&con, word), 1);
+    assert_int_equal(con.diag.nfiles, 1);
+    assert_int_equal(console_word_run(&con, "effect"), 1);
+    assert_non_null(strstr(con.msg, "effect files tried: cubic_rubber"));
+    assert_int_equal(console_word_run(&con, "effect -"), 1);
+    assert_int_equal(con.diag.nfiles, 0);
+    assert_int_equal(console_word_run(&con, "effect"), 1);
+    assert_non_null(strstr(con.msg, "no file loaded"));
+    neutral(&con, PAGE_LIVE);
 }
 
 static sweep_setpoints planned(void)
@@ -298,6 +385,8 @@ int main(void)
         cmocka_unit_test(test_typing_swallows_other_keys),
         cmocka_unit_test(test_digits_go_to_the_field),
         cmocka_unit_test(test_rows_do_what_they_say),
+        cmocka_unit_test(test_words_are_the_table),
+        cmocka_unit_test(test_effect_word),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

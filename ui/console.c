@@ -59,21 +59,9 @@
 #include "ui/views.h"
 #include "ui/console_state.h"
 
-/* The console's own command-line words; every other line goes to the
- * shell, whose grammar is core/script.h's script_commands[] table (the help
- * page lists that table, so it cannot drift from the parser). */
-static const char *const console_words[] = {
-    "live | review | diag  switch page (also Tab, Shift-Tab)",
-    "operator NAME         the operator recorded with this session",
-    "search TEXT           filter the session list (review)",
-    "open ID               open stored session ID's curves (review)",
-    "diagnose [ID]         diagnose session ID (default: the opened or the live one)",
-    "compare A B           overlay sessions A and B (review)",
-    "report [ID]           write session ID's HTML report (default: the one in view)",
-    "help                  this page",
-    "quit                  leave (asks first while a sweep runs)",
-};
-#define NWORDS (sizeof console_words / sizeof console_words[0])
+/* The help's command lines: the script grammar (core/script.h's
+ * script_commands[], the parser's own table) and the console's words
+ * (console_words.c's table), so neither can drift from what runs. */
 #define NCMDS_MAX 64
 static const char *cmd_words[NCMDS_MAX];
 static char cmd_text[NCMDS_MAX][160];
@@ -82,14 +70,14 @@ static size_t ncmds;
 static void build_cmd_words(void)
 {
     ncmds = 0;
-    for (size_t i = 0; i < script_ncommands && ncmds < NCMDS_MAX - NWORDS; i++) {
+    for (size_t i = 0; i < script_ncommands && ncmds < NCMDS_MAX / 2; i++) {
         snprintf(cmd_text[ncmds], sizeof cmd_text[0], "%-44s %s", script_commands[i].synopsis,
                  script_commands[i].help);
-        cmd_words[ncmds] = cmd_text[ncmds];
         ncmds++;
     }
-    for (size_t i = 0; i < NWORDS; i++)
-        cmd_words[ncmds++] = console_words[i];
+    ncmds += console_words_help(cmd_text + ncmds, NCMDS_MAX - ncmds);
+    for (size_t i = 0; i < ncmds; i++)
+        cmd_words[i] = cmd_text[i];
 }
 
 static double now_s(void)
@@ -476,65 +464,13 @@ void console_request_quit(console *c)
     }
 }
 
-/* Console words of the command line; 0 when the line is not one of them. */
-static int console_word(console *c, const char *line)
-{
-    char w[32] = "", arg[200] = "";
-    if (sscanf(line, " %31s %199[^\n]", w, arg) < 1)
-        return 1; /* empty line: nothing to do */
-    if (!strcmp(w, "quit") || !strcmp(w, "q"))
-        console_request_quit(c);
-    else if (!strcmp(w, "live"))
-        console_set_page(c, PAGE_LIVE);
-    else if (!strcmp(w, "review"))
-        console_set_page(c, PAGE_REVIEW);
-    else if (!strcmp(w, "diag"))
-        console_set_page(c, PAGE_DIAG);
-    else if (!strcmp(w, "diagnose"))
-        console_diag_start(c, atoll(arg));
-    else if (!strcmp(w, "report"))
-        console_report(c, atoll(arg));
-    else if (!strcmp(w, "help"))
-        c->help.on = 1;
-    else if (!strcmp(w, "operator")) {
-        ml_err e = {0};
-        if (!arg[0])
-            console_say(c, TUI_ERR, "usage: operator NAME");
-        else if (shell_set_operator(c->sh, 0, arg, &e) != ML_OK)
-            console_say(c, TUI_ERR, "operator: %s", e.msg);
-        else
-            console_say(c, TUI_OK, "operator %s: storing ...", arg);
-    }
-    else if (!strcmp(w, "open") || !strcmp(w, "compare")) {
-        long long a = 0, b = 0;
-        int n = sscanf(arg, "%lld %lld", &a, &b);
-        if (n < 1 || a <= 0 || (!strcmp(w, "compare") && (n < 2 || b <= 0))) {
-            console_say(c, TUI_ERR, "usage: open ID | compare A B (session ids)");
-            return 1;
-        }
-        c->page = PAGE_REVIEW;
-        c->review.stale = 1;
-        c->review.view.open_id = a;
-        c->review.view.mark_id = !strcmp(w, "compare") ? b : 0;
-        console_review_open(c);
-    }
-    else if (!strcmp(w, "search")) {
-        snprintf(c->review.search, sizeof c->review.search, "%s", arg);
-        c->page = PAGE_REVIEW;
-        c->review.stale = 1;
-    } else
-        return 0;
-    c->dirty = 1;
-    return 1;
-}
-
 static void run_cmdline(console *c, const char *line)
 {
     if (c->cl.n == 0 || strcmp(c->cl.hist[(c->cl.n - 1) % CONSOLE_HIST], line) != 0) {
         snprintf(c->cl.hist[c->cl.n % CONSOLE_HIST], sizeof c->cl.hist[0], "%s", line);
         c->cl.n++;
     }
-    if (!console_word(c, line))
+    if (!console_word_run(c, line))
         console_line(c, line);
 }
 
@@ -878,6 +814,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
     free(c->review.pts[0]);
     free(c->review.pts[1]);
     ueffs_free(&c->review.job.written);
+    ueffs_free(&c->diag.written); /* after shell_free: an adopted model borrows the `:effect` files */
     if (bench > 0)
         fprintf(stderr,
                 "console-bench: seconds %.2f frames %lu samples %zu cpu_s %.3f latency_ms_mean %.2f "

@@ -4,6 +4,12 @@
  * not stop the loop), the report into the view, and asking the shell to
  * store the report and to adopt the model it found (the shell's writer
  * stores both; the view learns the outcome from the shell's answer).
+ *
+ * `:effect FILE` adds a written effect (ui/efile.h) to the candidates: the
+ * file is compiled into the console's keeper (c->diag.written, alive as
+ * long as the console, since reports and an adopted model borrow it) and
+ * registered, switched off, on the model in force of every diagnosis from
+ * then on, as `mountlab diagnose --effect FILE` does (ui/cli_diagnose.c).
  */
 #include <math.h>
 #include <stdio.h>
@@ -15,6 +21,7 @@
 #include "core/phasor.h"
 #include "db/store.h"
 #include "ui/console_state.h"
+#include "ui/efile.h"
 
 /* ---- diagnosis: core/diagnose on a worker thread ---------------------- */
 
@@ -62,6 +69,24 @@ static void *diag_worker(void *arg)
     return NULL;
 }
 
+/* Register the files in use on eff (the model in force), switched off: the
+ * diagnosis's written candidates.  A file whose name the model in force
+ * has already (adopted from another file) is left out, and said so.
+ * Returns the written effects eff has switched off (the candidates). */
+static int register_files(console *c, effect_set *eff)
+{
+    for (int i = 0; i < c->diag.nfiles; i++) {
+        int id;
+        ml_err e = {0};
+        if (effects_add_user(eff, c->diag.files[i].u, &id, &e) != ML_OK)
+            console_say(c, TUI_WARN, "effect not tried: %s", e.msg);
+    }
+    int n = 0;
+    for (int id = EFF_COUNT; id < EFF_ALL; id++)
+        n += effects_exists(eff, id) && !effects_is_on(eff, (effect_id)id);
+    return n;
+}
+
 void console_diag_start(console *c, long long session)
 {
     if (c->diag.job.running) {
@@ -78,6 +103,7 @@ void console_diag_start(console *c, long long session)
         return;
     }
     shell_get_model(c->sh, &c->diag.job.p, &c->diag.job.eff, &c->diag.job.model_id); /* the model in force */
+    int nwritten = register_files(c, &c->diag.job.eff);
     c->diag.job.session = session;
     snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path);
     memset(&c->diag.job.e, 0, sizeof c->diag.job.e);
@@ -89,19 +115,32 @@ void console_diag_start(console *c, long long session)
     c->page = PAGE_DIAG;
     c->diag.view.session_id = session;
     c->diag.view.have = 0;
-    snprintf(c->diag.status, sizeof c->diag.status,
-             "diagnosing session %lld: fitting every effect of the catalogue (the console stays live) ...",
-             session);
+    if (nwritten)
+        snprintf(c->diag.status, sizeof c->diag.status,
+                 "diagnosing session %lld: fitting every effect of the catalogue and %d written one%s (the "
+                 "console stays live) ...",
+                 session, nwritten, nwritten > 1 ? "s" : "");
+    else
+        snprintf(c->diag.status, sizeof c->diag.status,
+                 "diagnosing session %lld: fitting every effect of the catalogue (the console stays live) ...",
+                 session);
     c->diag.view.status = c->diag.status;
     c->dirty = 1;
 }
 
-static void fmt_effect(const diag_effect *ef, char *buf, size_t len)
+/* The description of effect id in the report (catalogue or written). */
+static const effect_desc *rep_desc(const diag_report *r, int id)
 {
-    const effect_desc *d = &effects_table[ef->id];
+    const effect_desc *d = effects_desc(&r->eff_after, id);
+    return d ? d : effects_desc(&r->eff_before, id);
+}
+
+static void fmt_effect(const diag_report *r, const diag_effect *ef, char *buf, size_t len)
+{
+    const effect_desc *d = rep_desc(r, ef->id);
     size_t n = 0;
     buf[0] = 0;
-    for (int k = 0; k < d->nparams && n < len; k++)
+    for (int k = 0; d && k < d->nparams && n < len; k++)
         n += (size_t)snprintf(buf + n, len - n, "%s%s=%.4g %s (95%%: %.4g..%.4g)", k ? ", " : "", d->p[k].name,
                               ef->v[k], d->p[k].unit, ef->ci_lo[k], ef->ci_hi[k]);
 }
@@ -115,6 +154,15 @@ static void copy_str(char *dst, size_t cap, const char *src)
         n = cap - 1;
     memmove(dst, src, n);
     dst[n] = 0;
+}
+
+/* An `:effect` file loaded while a diagnosis ran: diagnose again with it. */
+static void rerun_pending(console *c, long long sid)
+{
+    if (!c->diag.rerun)
+        return;
+    c->diag.rerun = 0;
+    console_diag_start(c, sid);
 }
 
 /* The worker is done: join it and turn the report into the view. */
@@ -132,6 +180,7 @@ void console_diag_finish(console *c)
     if (c->diag.job.st != ML_OK) {
         snprintf(c->diag.status, sizeof c->diag.status, "diagnosis failed: %s", c->diag.job.e.msg);
         d->status = c->diag.status;
+        rerun_pending(c, sid);
         return;
     }
     c->diag.rep = c->diag.job.rep;
@@ -155,8 +204,8 @@ void console_diag_finish(console *c)
         size_t n = 0;
         for (int i = 0; i < r->neffects; i++)
             n += (size_t)snprintf(d->effect + n, sizeof d->effect - n, "%s%s", i ? "+" : "",
-                                  effects_table[r->effects[i].id].name);
-        fmt_effect(&r->effects[0], d->effect_params, sizeof d->effect_params);
+                                  rep_desc(r, r->effects[i].id)->name);
+        fmt_effect(r, &r->effects[0], d->effect_params, sizeof d->effect_params);
     }
     size_t n = 0;
     for (int i = 0; i < r->nrefit && n < sizeof d->refit; i++)
@@ -164,6 +213,9 @@ void console_diag_finish(console *c)
                               params_table[r->refit_idx[i]].name, r->refit_val[i]);
     d->gap_before = r->gap_before;
     d->gap_after = r->gap_after;
+    d->nwritten = r->nwritten; /* the gap without the files and with them */
+    d->gap_catalogue = r->gap_catalogue;
+    d->gap_written = r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after;
     for (int i = 0; i < r->nwhere && d->nwhere < VIEW_DIAG_MAX; i++) {
         view_diag_where *w = &d->where[d->nwhere++];
         snprintf(w->test, sizeof w->test, "%s", mount_test_name(r->where[i].test));
@@ -174,8 +226,12 @@ void console_diag_finish(console *c)
     for (int i = 0; i < r->ncand && d->ncand < VIEW_DIAG_MAX; i++) {
         const diag_candidate *k = &r->cand[i];
         view_diag_cand *v = &d->cand[d->ncand++];
-        const effect_desc *ed = &effects_table[k->id];
+        const effect_desc *ed = rep_desc(r, k->id);
+        if (!ed)
+            continue;
         snprintf(v->name, sizeof v->name, "%s", ed->name);
+        snprintf(v->predictor, sizeof v->predictor, "%s", diagnose_predictor_name(k->predictor));
+        v->written = k->id >= EFF_COUNT;
         v->gap = k->ok ? k->gap : INFINITY;
         v->bic = k->ok ? k->bic : INFINITY;
         size_t m = 0;
@@ -202,6 +258,7 @@ void console_diag_finish(console *c)
     d->sel = 0;
     console_diag_select(c);
     console_say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
+    rerun_pending(c, sid);
 }
 
 /* Ask the shell to adopt the proposed model (a new version, parent: the
@@ -248,13 +305,89 @@ void console_diag_select(console *c)
     if (!c->diag.have_rep || i >= (size_t)r->ncand || i >= c->diag.view.ncand)
         return;
     const diag_candidate *k = &r->cand[i];
-    if (!k->ok)
+    const effect_desc *ed = effects_desc(&r->eff_before, k->id);
+    if (!k->ok || !ed)
         return;
     effect_set eff = r->eff_before;
     effects_enable(&eff, k->id);
-    for (int p = 0; p < effects_table[k->id].nparams; p++)
+    for (int p = 0; p < ed->nparams; p++)
         eff.v[k->id][p] = k->v[p];
     const struct console_diag_job *j = &c->diag.job;
     console_model_curve(&r->p_before, &eff, c->diag.test, j->bias_a, j->lo, j->hi, c->diag.f, c->diag.h[2]);
-    snprintf(c->diag.cand_label, sizeof c->diag.cand_label, "%s", effects_table[k->id].name);
+    snprintf(c->diag.cand_label, sizeof c->diag.cand_label, "%s", ed->name);
+}
+
+/* ---- `:effect FILE`: written effects as candidates ----------------------- */
+
+static void list_files(console *c)
+{
+    if (!c->diag.nfiles) {
+        console_say(c, TUI_OK, "effect: no file loaded (:effect FILE tries one in the diagnosis)");
+        return;
+    }
+    char b[ML_ERR_MSG];
+    size_t n = 0;
+    b[0] = 0;
+    for (int i = 0; i < c->diag.nfiles && n < sizeof b; i++)
+        n += (size_t)snprintf(b + n, sizeof b - n, "%s%s (%s)", i ? ", " : "", ueff_name(c->diag.files[i].u),
+                              c->diag.files[i].path);
+    console_say(c, TUI_OK, "effect files tried: %s", b);
+}
+
+void console_diag_effect(console *c, const char *arg)
+{
+    c->page = PAGE_DIAG;
+    c->dirty = 1;
+    if (!arg[0]) {
+        list_files(c);
+        return;
+    }
+    if (!strcmp(arg, "-")) {
+        /* The compiled effects stay in the keeper: the report shown and an
+         * adopted model may still borrow them. */
+        int n = c->diag.nfiles;
+        c->diag.nfiles = 0;
+        console_say(c, TUI_OK, "effect: %d file%s forgotten; the next diagnosis tries the catalogue alone", n,
+                    n == 1 ? "" : "s");
+        return;
+    }
+    /* Compile and check it against the model in force alone: the catalogue
+     * and the model's written effects are clashes; a file already in use
+     * under the same name is this file again (edited): it is replaced. */
+    effect_set eff;
+    shell_get_model(c->sh, NULL, &eff, NULL);
+    ml_err e = {0};
+    int id;
+    if (efile_add(&c->diag.written, arg, &eff, &id, &e) != ML_OK) {
+        console_say(c, TUI_ERR, "effect refused: %s", e.msg);
+        return;
+    }
+    const ueff *u = effects_user(&eff, id);
+    int slot = c->diag.nfiles, inmodel = 0;
+    for (int i = 0; i < c->diag.nfiles; i++)
+        if (!strcmp(ueff_name(c->diag.files[i].u), ueff_name(u)))
+            slot = i;
+    for (int j = EFF_COUNT; j < EFF_ALL; j++)
+        inmodel += effects_user(&eff, j) != NULL && j != id;
+    if (slot == c->diag.nfiles && c->diag.nfiles + inmodel >= EFF_USER_MAX) {
+        console_say(c, TUI_ERR, "effect refused: %s: at most %d written effects in one model (%d in use, %d in the "
+                    "model in force); :effect - forgets the files", arg, EFF_USER_MAX, c->diag.nfiles, inmodel);
+        return;
+    }
+    int replaced = slot < c->diag.nfiles;
+    c->diag.files[slot].u = u;
+    snprintf(c->diag.files[slot].path, sizeof c->diag.files[slot].path, "%s", arg);
+    if (!replaced)
+        c->diag.nfiles++;
+    long long sid = c->diag.view.session_id;
+    if (c->diag.job.running) {
+        c->diag.rerun = 1;
+        console_say(c, TUI_OK, "effect %s %s from %s: the diagnosis re-runs with it once the one running is done",
+                    ueff_name(u), replaced ? "reloaded" : "loaded", arg);
+        return;
+    }
+    console_diag_start(c, sid);
+    if (c->diag.job.running)
+        console_say(c, TUI_OK, "effect %s %s from %s: diagnosing session %lld again with it ...", ueff_name(u),
+                    replaced ? "reloaded" : "loaded", arg, c->diag.job.session);
 }

@@ -9,7 +9,9 @@
  * curve, a stored session's points).  console_keys.c is the loop's key
  * table (its handlers are the loop's actions, declared below as console.c's).
  * Calls go one way: console.c and console_keys.c call the pages, the pages
- * call console_state.c.  The struct below is that state;
+ * call console_state.c.  console_words.c is the command line's table of
+ * the console's own words (`:effect FILE`, `:open ID`, ...).
+ * The struct below is that state;
  * nothing outside the family sees it (the rest of the program knows
  * console_main() from ui/cli.h only).
  *
@@ -141,6 +143,18 @@ typedef struct console_diag {
     double complex h[3][CONSOLE_MODEL_N];   /* the model before, the proposed one, and the
                                                selected candidate's (before + that effect) */
     char cand_label[48];
+    /* `:effect FILE`: the written effects tried as candidates.  The keeper
+     * holds every file loaded for the console's whole life (a report, a
+     * running job and, once adopted, the shell's model borrow them: freed
+     * after shell_free); files[] are the ones in use, at most
+     * EFF_USER_MAX, each a distinct name. */
+    ueffs written;
+    struct console_diag_file {
+        const ueff *u;
+        char path[256];
+    } files[EFF_USER_MAX];
+    int nfiles;
+    int rerun;               /* re-run once the diagnosis running is done */
 } console_diag;
 
 /* The help page over any page. */
@@ -282,6 +296,26 @@ void console_diag_adopt(console *c);
 void console_diag_stored(console *c, const shell_write *w);
 /* The candidate selected on the diagnosis page changed: its curve. */
 void console_diag_select(console *c);
+/* `:effect ARG` (and the diagnosis page): ARG a file: load it (a bad file
+ * is refused with its FILE:LINE:COL message and nothing else changes), try
+ * it beside the catalogue and the files loaded before, and re-run the
+ * diagnosis of the session in view; "": list the files; "-": forget them. */
+void console_diag_effect(console *c, const char *arg);
+
+/* ---- console_words.c: the command line's own words ------------------- */
+
+/* One row: the word, its synopsis and help (NULL: listed with the row
+ * above), and what it does with the rest of the line. */
+typedef struct console_word {
+    const char *name, *usage, *what;
+    void (*fn)(struct console *c, const char *arg);
+} console_word;
+extern const console_word console_words[];
+extern const size_t console_nwords;
+/* Run line if its first word is a console word (1), else 0 (a script line). */
+int console_word_run(console *c, const char *line);
+/* The words as the help page lists them, one line each; returns the lines. */
+size_t console_words_help(char (*out)[160], size_t max);
 
 /* console_report.c: write the HTML report of session (0: the session in
  * view) to session-N.html and say where (`:report`, the `p` key). */

@@ -1,8 +1,10 @@
 /*
  * view_diag.c - the diagnosis: its summary, where model and data disagree
  * (for `unexplained`: what the best model still misses), the candidate
- * effects ranked, the named effects with their parameters, the gap before
- * and after, and whether the new model has been adopted (or may not be).
+ * effects ranked (with the predictor each used), the named effects with
+ * their parameters, the gap before and after, with written effects tried
+ * the gap without them (the catalogue alone) and with them, and whether
+ * the new model has been adopted (or may not be).
  *
  * The gap is the weighted misfit of core/diagnose (a chi-square per point:
  * about 1 when the model explains the data to within the noise).
@@ -57,6 +59,9 @@ int view_diag_draw(view_rect r, const view_diag *d)
                    d->gap_after,
                    d->adopted ? "   [adopted: the new model is in force]"
                    : d->adoptable ? "   (a: adopt the new model)" : "");
+    if (d->nwritten && row < end) /* `:effect FILE`: what the files changed */
+        tui_printf(row++, r.col, TUI_NORMAL, r.w, "written effects (%d): gap without them %.4g (the catalogue "
+                   "alone), with them %.4g", d->nwritten, d->gap_catalogue, d->gap_written);
     if (d->not_adoptable[0] && row < end)
         tui_printf(row++, r.col, TUI_WARN, r.w, "%s", d->not_adoptable);
     if (d->refit[0] && row < end)
@@ -71,8 +76,8 @@ int view_diag_draw(view_rect r, const view_diag *d)
         row += view_wrap(row, r.col + 1, r.w - 1, end - row > 2 ? 2 : end - row, TUI_NORMAL, line);
     }
     if (d->ncand && row < end)
-        tui_printf(row++, r.col, TUI_TITLE, r.w, "Candidates (ranked; Up/Down: its curve, +)   %-2s %10s %12s  %s",
-                   "", "gap", "BIC", "parameters");
+        tui_printf(row++, r.col, TUI_TITLE, r.w, "%-26s %10s %12s  %-16s %s", "Candidates (Up/Down: +)", "gap",
+                   "BIC", "predictor", "parameters");
     size_t avail = end > row ? (size_t)(end - row) : 0, first = 0;
     if (avail && d->sel >= avail) /* keep the selected candidate in view */
         first = d->sel - avail + 1;
@@ -81,8 +86,10 @@ int view_diag_draw(view_rect r, const view_diag *d)
         int sel = i == d->sel;
         if (sel)
             tui_fill(row, r.col, r.w, TUI_SEL, ' ');
-        tui_printf(row++, r.col, sel ? TUI_SEL : TUI_NORMAL, r.w, "%2zu. %-36s %10.4g %12.5g  %s",
-                   i + 1, c->name, c->gap, c->bic, c->params);
+        char name[48];
+        snprintf(name, sizeof name, "%s%s", c->name, c->written ? " (file)" : "");
+        tui_printf(row++, r.col, sel ? TUI_SEL : TUI_NORMAL, r.w, "%2zu. %-22s %10.4g %12.5g  %-16s %s", i + 1,
+                   name, c->gap, c->bic, c->predictor, c->params);
     }
     return row - r.row;
 }

@@ -220,6 +220,8 @@ typedef struct view_diag_where {
 
 typedef struct view_diag_cand {
     char name[32];
+    char predictor[20];    /* diagnose_predictor_name: "closed form", "time domain", ... */
+    int written;           /* 1: an effect a person wrote (`:effect FILE`) */
     double gap, bic;
     char params[96];       /* "tau_e=0.0009 (0.0008..0.0010)" */
 } view_diag_cand;
@@ -237,6 +239,9 @@ typedef struct view_diag {
     char effect_params[128];
     char refit[128];                   /* moved nominal parameters */
     double gap_before, gap_after;
+    int nwritten;                      /* written effects that were candidates (0: the catalogue's only) */
+    double gap_catalogue;              /* ... then the best gap of the catalogue alone (without them) */
+    double gap_written;                /* ... and with them: the verdict's (unexplained: the best reached) */
     size_t nwhere, ncand;
     view_diag_where where[VIEW_DIAG_MAX];
     view_diag_cand cand[VIEW_DIAG_MAX];
