@@ -43,6 +43,7 @@
 #include "core/json.h"
 #include "core/ueffs.h"
 #include "core/phasor.h"
+#include "core/predict.h"
 #include "core/script.h"
 #include "core/sine.h"
 #include "core/tf.h"
@@ -286,6 +287,30 @@ static void begin_window(shell *sh)
         record_failed(sh, &e);
 }
 
+/* The model in force's prediction for the step just analysed: the closed
+ * forms where they are exact (mount_response, phasor_predict), else the
+ * predictor the diagnosis uses (core/predict: harmonic balance, or the
+ * time-domain predictor for a written effect and stick-slip) on the
+ * step's own window, so that an adopted written effect is in the
+ * prediction beside each measured point.  Where that predictor refuses
+ * (a plunger test with a nonlinear effect) or fails, the closed forms. */
+static void predict_step(shell *sh, phasor_step *ps, const recorder_window *w)
+{
+    phasor_predict(ps, &sh->params, &sh->eff);
+    if (!predict_needs_balance(&sh->eff) || w->n < 2 || ps->test == TEST_PLUNGER)
+        return;
+    predict_point pt = {ps->test, ps->freq_hz, ps->bias_a, ps->in_amp, ps->ctrl.v, 0.5 * (w->t[0] + w->t[w->n - 1])};
+    pt.win_t0 = w->t[0];
+    pt.win_dt = (w->t[w->n - 1] - w->t[0]) / (double)(w->n - 1);
+    pt.win_n = (int)w->n;
+    pt.in_phase = carg(ps->in.ph[0]);
+    double complex h[PREDICT_NHARM];
+    ml_err e = {0};
+    if (predict_point_response(&sh->params, &sh->eff, &pt, NULL, h, &e) == ML_OK && isfinite(creal(h[0])) &&
+        isfinite(cimag(h[0])))
+        ps->pred[0] = h[0];
+}
+
 static void analyse_step(shell *sh, const sweep_action *a)
 {
     shell_result r;
@@ -306,7 +331,7 @@ static void analyse_step(shell *sh, const sweep_action *a)
         phasor_step ps;
         if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, w.t, in, out,
                                   r.test == TEST_TUNING ? w.current_a : NULL, w.n, NHARM, &ps, &e) == ML_OK) {
-            phasor_predict(&ps, &sh->params, &sh->eff);
+            predict_step(sh, &ps, &w);
             r.meas = ps.h[0].v;
             r.se = ps.h[0].se;
             r.model = ps.pred[0];

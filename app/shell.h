@@ -12,7 +12,9 @@
  *     step per recorded window with its samples, its fitted result and the
  *     model's prediction, and every event;
  *   - the analysis of each step (core/phasor) and the adopted model's
- *     prediction for it (core/mount mount_response);
+ *     prediction for it (core/mount mount_response where the closed forms
+ *     are exact; otherwise core/predict on the step's window: harmonic
+ *     balance, or the time-domain predictor for a written effect);
  * and waits in exactly one place, shell_poll(), on the link's descriptor, a
  * timer and whatever descriptors the caller adds (the console's terminal
  * and its signal self-pipe).  The data flows one way: link -> ring -> engine

@@ -7,6 +7,7 @@
  * inside a window leaves no partial step, and the rig's acceleration
  * channel is stored.
  */
+#include <complex.h>
 #include <math.h>
 #include <setjmp.h>
 #include <signal.h>
@@ -25,6 +26,7 @@
 
 #include "app/shell.h"
 #include "core/diagnose.h"
+#include "core/ueffs.h"
 #include "db/store.h"
 
 static char dbpath[256];
@@ -638,6 +640,63 @@ static void test_adopt_through_the_writer(void **st)
     assert_int_equal(query1(dbpath, "SELECT coalesce(parent_id, 0) FROM models WHERE id = ?1", w.id), before);
 }
 
+/* Issue 21: a verdict naming a written effect, adopted through the shell
+ * (the console's `:effect FILE`, then `a`), is stored with the file's text
+ * and is in the prediction beside each live point: the virtual rig has no
+ * hardening rubber, so with k3 = 200 N/mm^3 in force (3/4 k3 X^2 = 37.5
+ * N/mm at 0.5 mm, a fifth of K_r) the stiffness point at 20 Hz stops
+ * agreeing, and the model's value there is the nominal one plus about that
+ * (the closed forms alone would leave the nominal one). */
+static void test_adopted_written_effect_predicted(void **st)
+{
+    (void)st;
+    static const char text[] = "effect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\n"
+                               "rubber += k3*x_e^3\n";
+    ueffs keep = {0}; /* the console's keeper: outlives the shell */
+    diag_report r;
+    memset(&r, 0, sizeof r);
+    r.verdict = DIAG_EFFECT;
+    r.p_before = r.p_after = params_nominal();
+    r.eff_before = effects_none();
+    int id = -1;
+    ml_err e = {0};
+    assert_int_equal(ueffs_add_text(&keep, "cubic.eff", text, strlen(text), &r.eff_before, &id, &e), ML_OK);
+    r.eff_after = r.eff_before;
+    effects_enable(&r.eff_after, (effect_id)id);
+    r.eff_after.v[id][0] = 200;
+    r.neffects = 1;
+    r.effects[0].id = (effect_id)id;
+    r.effects[0].v[0] = 200;
+
+    shell *sh = open_shell();
+    shell_status ss;
+    shell_get_status(sh, &ss);
+    assert_int_equal(shell_command(sh, "set amp 0.5", &e), ML_OK);
+    run_until_idle(sh, 100);
+    assert_int_equal(shell_command(sh, "sweep stiffness at 20", &e), ML_OK);
+    run_until_idle(sh, 400);
+    const shell_result *r0 = shell_result_at(sh, shell_result_count(sh) - 1);
+    assert_true(r0 && r0->ok && r0->resid < 5); /* nominal model, nominal rig */
+    double nominal = cabs(r0->model);
+
+    assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_OK);
+    shell_write w = wait_writes(sh, 1, 500);
+    assert_int_equal(w.kind, SHELL_WRITE_MODEL);
+    assert_int_equal(w.status, ML_OK);
+    assert_int_equal(shell_command(sh, "sweep stiffness at 20", &e), ML_OK);
+    run_until_idle(sh, 400);
+    const shell_result *r1 = shell_result_at(sh, shell_result_count(sh) - 1);
+    assert_true(r1 && r1->ok);
+    assert_true(r1->resid > 50);
+    double added = cabs(r1->model) - nominal;
+    if (!(added > 0.7 * 37.5 && added < 1.3 * 37.5))
+        fail_msg("the written effect adds %g N/mm to the prediction, expected about 37.5", added);
+    shell_free(sh);
+    ueffs_free(&keep);
+    assert_int_equal(query1(dbpath, "SELECT count(*) FROM model_effects WHERE model_id = ?1 AND name = 'cubic_rubber'"
+                                    " AND text LIKE '%k3*x_e^3%'", w.id), 1);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -651,6 +710,7 @@ int main(void)
         cmocka_unit_test(test_stop_mid_window),
         cmocka_unit_test(test_notes_off_the_loop),
         cmocka_unit_test(test_adopt_through_the_writer),
+        cmocka_unit_test(test_adopted_written_effect_predicted),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
