@@ -102,13 +102,13 @@ check "... and names no written effect" '! grep -q "cubic_rubber\|written effect
 cmdline con "effect examples/effects/cubic_rubber.eff"
 check ":effect FILE re-runs the diagnosis with one written effect" \
     'wait_for con "fitting every effect of the catalogue and 1 written one\|written effects (1)" 20'
-check "the re-run reports with the file beside the catalogue" 'wait_for con "written effects (1): gap without" 120'
+check "the re-run reports with the file beside the catalogue" 'wait_for con "written effects (1): gap without [0-9]" 120'
 check "the verdict names cubic_rubber" 'grep -q "verdict: effect  cubic_rubber" "$tmp/last"'
 check "the candidate table marks the file and says its predictor" \
     'grep -q "cubic_rubber (file) .* time domain" "$tmp/last"'
 check "the candidate table has a predictor column" 'grep -q "Candidates .* predictor" "$tmp/last"'
-without=$(num_after "without them" "written effects (1)")
-with=$(num_after "with them" "written effects (1)")
+without=$(num_after "without" "written effects (1)")
+with=$(num_after "with" "written effects (1)")
 check "the gap without the file is far above 1.3 ($without)" \
     'awk -v g="$without" "BEGIN { exit !(g + 0 > 5) }"'
 check "the gap with the file is near 1 ($with)" \
