@@ -299,7 +299,8 @@ static void predict_step(shell *sh, phasor_step *ps, const recorder_window *w)
     phasor_predict(ps, &sh->params, &sh->eff);
     if (!predict_needs_balance(&sh->eff) || w->n < 2 || ps->test == TEST_PLUNGER)
         return;
-    predict_point pt = {ps->test, ps->freq_hz, ps->bias_a, ps->in_amp, ps->ctrl.v, 0.5 * (w->t[0] + w->t[w->n - 1])};
+    const double t_mid = 0.5 * (w->t[0] + w->t[w->n - 1]);
+    predict_point pt = {ps->test, ps->freq_hz, ps->bias_a, ps->in_amp, ps->ctrl.v, t_mid};
     pt.win_t0 = w->t[0];
     pt.win_dt = (w->t[w->n - 1] - w->t[0]) / (double)(w->n - 1);
     pt.win_n = (int)w->n;

@@ -370,8 +370,10 @@ void console_diag_effect(console *c, const char *arg)
     for (int j = EFF_COUNT; j < EFF_ALL; j++)
         inmodel += effects_user(&eff, j) != NULL && j != id;
     if (slot == c->diag.nfiles && c->diag.nfiles + inmodel >= EFF_USER_MAX) {
-        console_say(c, TUI_ERR, "effect refused: %s: at most %d written effects in one model (%d in use, %d in the "
-                    "model in force); :effect - forgets the files", arg, EFF_USER_MAX, c->diag.nfiles, inmodel);
+        console_say(c, TUI_ERR,
+                    "effect refused: %s: at most %d written effects in one model (%d in use, %d in the "
+                    "model in force); :effect - forgets the files",
+                    arg, EFF_USER_MAX, c->diag.nfiles, inmodel);
         return;
     }
     int replaced = slot < c->diag.nfiles;

@@ -16,13 +16,34 @@
 
 /* ---- handlers: arg is the rest of the line after the word ("" if none) */
 
-static void w_quit(console *c, const char *arg) { (void)arg; console_request_quit(c); }
-static void w_live(console *c, const char *arg) { (void)arg; console_set_page(c, PAGE_LIVE); }
-static void w_review(console *c, const char *arg) { (void)arg; console_set_page(c, PAGE_REVIEW); }
-static void w_diag(console *c, const char *arg) { (void)arg; console_set_page(c, PAGE_DIAG); }
+static void w_quit(console *c, const char *arg)
+{
+    (void)arg;
+    console_request_quit(c);
+}
+static void w_live(console *c, const char *arg)
+{
+    (void)arg;
+    console_set_page(c, PAGE_LIVE);
+}
+static void w_review(console *c, const char *arg)
+{
+    (void)arg;
+    console_set_page(c, PAGE_REVIEW);
+}
+static void w_diag(console *c, const char *arg)
+{
+    (void)arg;
+    console_set_page(c, PAGE_DIAG);
+}
 static void w_diagnose(console *c, const char *arg) { console_diag_start(c, atoll(arg)); }
 static void w_report(console *c, const char *arg) { console_report(c, atoll(arg)); }
-static void w_help(console *c, const char *arg) { (void)arg; c->help.on = 1; c->help.scroll = 0; }
+static void w_help(console *c, const char *arg)
+{
+    (void)arg;
+    c->help.on = 1;
+    c->help.scroll = 0;
+}
 static void w_effect(console *c, const char *arg) { console_diag_effect(c, arg); }
 
 static void w_operator(console *c, const char *arg)
