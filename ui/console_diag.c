@@ -347,6 +347,7 @@ void console_diag_effect(console *c, const char *arg)
          * adopted model may still borrow them. */
         int n = c->diag.nfiles;
         c->diag.nfiles = 0;
+        c->diag.rerun = 0; /* a re-run asked for the files is no longer wanted */
         console_say(c, TUI_OK, "effect: %d file%s forgotten; the next diagnosis tries the catalogue alone", n,
                     n == 1 ? "" : "s");
         return;
