@@ -25,6 +25,10 @@ ml_status records_store_diagnosis(store *st, int64_t session, const diag_report 
                                   int64_t parent, int64_t *new_id, ml_err *e)
 {
     *new_id = 0;
+    /* refused here, not only by the callers: an unexplained verdict's model
+       explains nothing (effects.md), so nothing is stored for it */
+    if (adopt && r->verdict == DIAG_UNEXPLAINED)
+        return diagnose_adoptable(r, e);
     ml_status s = store_tx_begin(st, e);
     if (s != ML_OK)
         return s;

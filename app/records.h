@@ -30,7 +30,9 @@ ml_status records_import(store *st, const dataset *d, const char *operator_, con
  * "diagnose" report and, when adopt is set and r found something (verdict
  * not DIAG_NONE), the extended model core/diagnose makes of it as a new
  * version (parent: the one in force) adopted at once.  *new_id = that
- * version, 0 when none was adopted. */
+ * version, 0 when none was adopted.  adopt with an unexplained verdict is
+ * refused (ML_EINVAL, diagnose_adoptable's reason) and stores nothing: the
+ * caller stores the report alone with adopt 0. */
 ml_status records_store_diagnosis(store *st, int64_t session, const diag_report *r, const char *json, int adopt,
                                   int64_t parent, int64_t *new_id, ml_err *e);
 

@@ -1055,8 +1055,9 @@ ml_status shell_adopt_diagnosis(shell *sh, const diag_report *r, long long sessi
 {
     if (need_writer(sh, "adopt", e) != ML_OK)
         return e ? e->code : ML_EINVAL;
-    if (r->verdict == DIAG_NONE)
-        return ml_err_set(e, ML_EINVAL, "nothing to adopt: the model in force explains the data");
+    ml_status ok = diagnose_adoptable(r, e); /* none: nothing to adopt; unexplained: refused */
+    if (ok != ML_OK)
+        return ok;
     if (sh->adopt_token)
         return ml_err_set(e, ML_EINVAL, "an adoption is being stored already");
     mount_params p;

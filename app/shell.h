@@ -137,7 +137,8 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
  * for the extended model, and queues it as a new model version (parent:
  * the one in force) adopted in the same transaction; once stored, the
  * shell predicts with it (shell_get_model).  ML_EINVAL when r's verdict is
- * DIAG_NONE (nothing to adopt) or an adoption is still being stored. */
+ * DIAG_NONE (nothing to adopt) or DIAG_UNEXPLAINED (diagnose_adoptable: no
+ * model explains the data), or an adoption is still being stored. */
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
 
 typedef enum shell_write_kind {

@@ -5,7 +5,9 @@
  * Guards: a diagnosis is stored as its report and, when adopted, the model
  * it proposes, adopted, with the model in force as parent; a refused report
  * leaves no model behind (one transaction: before the app layer the report
- * and the model were two); nothing is adopted for DIAG_NONE; an
+ * and the model were two); nothing is adopted for DIAG_NONE, and adopting
+ * an unexplained verdict is refused by records itself, storing nothing
+ * (issue 22: only its caller, cli_diagnose, refused it); an
  * identification stores the model and the report naming it together, and
  * neither when the report cannot be made; an import is a session.
  */
@@ -106,6 +108,24 @@ static void test_diagnosis_adopted(void **state)
     r.verdict = DIAG_NONE;
     assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"none\"}", 1, adopted, &new_id, &e), ML_OK);
     assert_int_equal(new_id, 0);
+    assert_int_equal(nmodels(st), before + 1);
+    /* unexplained: refused with the reason, no model and no new report */
+    r.verdict = DIAG_UNEXPLAINED;
+    e = (ml_err){0};
+    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 1, adopted, &new_id, &e),
+                     ML_EINVAL);
+    assert_non_null(strstr(e.msg, "unexplained"));
+    assert_int_equal(new_id, 0);
+    assert_int_equal(nmodels(st), before + 1);
+    int64_t still = 0;
+    assert_int_equal(store_get_adopted_model(st, &p, &eff, &still, &e), ML_OK);
+    assert_int_equal(still, adopted);
+    assert_int_equal(store_get_report(st, sid, "diagnose", &js, &e), ML_OK);
+    assert_null(strstr(js, "unexplained"));
+    free(js);
+    /* without adopt the report is stored */
+    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 0, adopted, &new_id, &e),
+                     ML_OK);
     assert_int_equal(nmodels(st), before + 1);
     store_close(st);
 }

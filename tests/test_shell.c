@@ -604,7 +604,9 @@ static void test_notes_off_the_loop(void **st)
 /* Scenario: adopting a diagnosis goes ui -> app -> db: the shell makes the
  * extended model (core/diagnose), queues it, and once the writer has stored
  * and adopted it predicts with it; the store's adopted model is it, with
- * the model in force as parent.  Nothing to adopt is refused. */
+ * the model in force as parent.  Nothing to adopt is refused, and so is an
+ * unexplained verdict (issue 22: the shell refused it only through its
+ * callers, the console; its extended model explains nothing). */
 static void test_adopt_through_the_writer(void **st)
 {
     (void)st;
@@ -618,10 +620,17 @@ static void test_adopt_through_the_writer(void **st)
     memset(&r, 0, sizeof r);
     r.verdict = DIAG_NONE;
     assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_EINVAL);
-    r.verdict = DIAG_REFIT;
     r.p_before = r.p_after = params_nominal();
     r.p_after.G_s *= 1.2;
     r.eff_before = r.eff_after = effects_none();
+    r.verdict = DIAG_UNEXPLAINED;
+    e = (ml_err){0};
+    assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_EINVAL);
+    assert_non_null(strstr(e.msg, "unexplained"));
+    long long still = -1;
+    shell_get_model(sh, NULL, NULL, &still);
+    assert_int_equal(still, before);
+    r.verdict = DIAG_REFIT;
     assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_OK);
     assert_int_equal(shell_adopt_diagnosis(sh, &r, ss.session_id, &e), ML_EINVAL); /* one at a time */
     shell_write w = wait_writes(sh, 1, 500);
