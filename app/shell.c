@@ -31,6 +31,7 @@
  */
 #include "app/shell.h"
 
+#include "app/login.h"
 #include "app/recorder.h"
 
 #include <errno.h>
@@ -173,7 +174,8 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         if (st != ML_OK)
             return st;
     }
-    const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
+    char who[LOGIN_NAME_LEN];
+    const char *op = sh->o.operator_name ? sh->o.operator_name : login_name(who, sizeof who);
     store_session_spec spec = {
         .operator_ = op,
         .note = sh->o.session_note,

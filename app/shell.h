@@ -48,7 +48,7 @@ struct diag_report;
 typedef struct shell_opts {
     const char *port;        /* "sim" (the built-in virtual rig) or a device/pty path */
     const char *db_path;     /* the session store; NULL: record nothing (tests, dry runs) */
-    const char *operator_name; /* recorded with the session; NULL = $USER */
+    const char *operator_name; /* recorded with the session; NULL = app/login.h's */
     const char *session_note;  /* recorded with the session; NULL = none */
     size_t ring_samples;     /* scope ring capacity in samples (default 65536) */
     int defer_session;       /* 1: create the store session only when the first

@@ -207,6 +207,14 @@ if [ $rc -eq 0 ] && printf '%s' "$out" | grep -q "^# GM requirement 3 .*: pass: 
     ok "stiffness run reports GM requirements 3 and 4 (high/low |K| ratio under 3): pass"
 else nok "GM requirement check (rc $rc)" "$out$(echo; tail -5 "$tmp/gm.err")"; fi
 
+# issue 22: with no $USER (a service, a container, env -i) the operator was
+# blank; it is the password database's name for the effective user
+who=$(id -un 2>/dev/null || echo unknown)
+env -i "$M" --db "$tmp/who.db" --port sim run "$tmp/gm.txt" >/dev/null 2>"$tmp/who.err"; rc=$?
+op=$(sqlite3 "$tmp/who.db" 'SELECT operator FROM sessions' 2>&1)
+[ $rc -eq 0 ] && [ -n "$who" ] && [ "$op" = "$who" ] && ok "env -i run: the session's operator is the login name ($op)" ||
+    nok "env -i run: operator '$op', want '$who' (rc $rc)" "$(tail -3 "$tmp/who.err")"
+
 # usage
 "$M" run 2>/dev/null; [ $? -eq 2 ] && ok "run without a script: exit 2" || nok "run without a script"
 "$M" run "$tmp/none.txt" 2>/dev/null; [ $? -eq 2 ] && ok "missing script file: exit 2" || nok "missing script file"

@@ -123,4 +123,11 @@ done
 echo "# killed imports: $none left nothing, $whole had committed (SIGKILL mid-transaction: tests/test_store.c)"
 t $ok "imports killed late in their run leave a sound store with each session whole or absent"
 ml sessions >/dev/null; t $? "the store still opens after the kills"
+
+# issue 22: an import with no $USER (env -i) recorded a blank operator; it is
+# the password database's name for the effective user
+who=$(id -un 2>/dev/null || echo unknown)
+env -i "$bin" --db "$tmp/who.db" import "$tmp/orig.csv" --json >/dev/null
+op=$(sqlite3 "$tmp/who.db" 'SELECT operator FROM sessions')
+[ -n "$who" ] && [ "$op" = "$who" ]; t $? "env -i import: the session's operator is the login name ('$op', want '$who')"
 exit $bad

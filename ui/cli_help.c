@@ -30,7 +30,7 @@ static const cli_command commands[] = {
     {"import", cli_import, "import FILE [--json] [--operator NAME] [--note TEXT]",
      "import a raw CSV (docs/raw-csv.md; .gz or - for stdin) as a new session",
      "--json\tprint {\"session\", \"runs\", \"steps\", \"samples\"}\n"
-     "--operator NAME\tthe session's operator (default: the file's metadata, else $USER)\n"
+     "--operator NAME\tthe session's operator (default: the file's metadata, else $USER, else the login name)\n"
      "--note TEXT\tthe session's note (default: the file's \"notes\" metadata)\n"},
     {"export", cli_export, "export SESSION (--csv FILE | --results FILE [--json] | --uff FILE)",
      "write a stored session as raw CSV, its per-step results, or UFF dataset 58 (docs/report.md)",
@@ -107,7 +107,7 @@ static const cli_command commands[] = {
 static const char console_options[] =
     "--ascii\tplain ASCII plots\n"
     "--mono\tno colour\n"
-    "--operator NAME\tthe operator recorded with the session (default $USER)\n"
+    "--operator NAME\tthe operator recorded with the session (default $USER, else the login name)\n"
     "--exec \"LINE; LINE\"\tconsole command lines to run at start\n"
     "--bench-seconds N\trun N seconds, then report CPU use and latency and quit\n";
 

@@ -27,6 +27,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "app/login.h"
 #include "app/records.h"
 #include "db/rawcsv.h"
 #include "db/store.h"
@@ -142,8 +143,9 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         return cli_fail(&e);
     if (!op)
         op = ds_get_meta(d, "operator");
+    char who[LOGIN_NAME_LEN];
     if (!op)
-        op = getenv("USER");
+        op = login_name(who, sizeof who);
     if (!note)
         note = ds_get_meta(d, "notes");
     store *st;
