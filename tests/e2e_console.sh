@@ -83,12 +83,13 @@ screen() {
 }
 
 # start NAME W H ARGS: the console in a private tmux session, wrapped so we
-# learn its exit status and the terminal settings before and after it.
+# learn its exit status and the terminal settings before and after it; the
+# operator is pinned (USER), the committed review screen shows it.
 start() {
     name=$1; w=$2; h=$3; shift 3
     cat >"$tmp/$name.sh" <<EOF
 stty -a >"$tmp/$name.before" 2>&1
-LANG=C.UTF-8 LC_ALL=C.UTF-8 "$bin" --db "$tmp/s.db" $* 2>"$tmp/$name.err"
+LANG=C.UTF-8 LC_ALL=C.UTF-8 USER=e2e-op "$bin" --db "$tmp/s.db" $* 2>"$tmp/$name.err"
 echo \$? >"$tmp/$name.rc"
 stty -a >"$tmp/$name.after" 2>&1
 sleep 30
