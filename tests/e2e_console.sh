@@ -19,40 +19,10 @@ here=$(cd "$(dirname "$0")" && pwd)
 screens=$here/screens
 sock=mountlab-test-$$
 tmp=$(mktemp -d)
-n=0
-fails=0
-T() { tmux -L "$sock" "$@"; }
-cleanup() { tmux -L "$sock" kill-server 2>/dev/null; rm -rf "$tmp"; }
+cleanup() { tmux_kill; rm -rf "$tmp"; }
 trap cleanup EXIT INT TERM
-ok() { n=$((n + 1)); echo "ok $n - $1"; }
-notok() {
-    n=$((n + 1)); fails=$((fails + 1)); echo "not ok $n - $1"
-    [ -f "$tmp/last" ] && sed 's/^/#   /' "$tmp/last"
-}
-check() { if eval "$2"; then ok "$1"; else notok "$1"; fi; }
-
-if ! command -v tmux >/dev/null 2>&1; then
-    echo "not ok 1 - tmux is not installed"; exit 1
-fi
-
-cap() { T capture-pane -p -t "$1" >"$tmp/last" 2>/dev/null; cat "$tmp/last"; }
-# wait_for SESSION REGEX SECONDS: poll the screen until REGEX shows up.
-wait_for() {
-    i=0; lim=$(($3 * 10))
-    while [ $i -lt $lim ]; do
-        cap "$1" | grep -q -- "$2" && return 0
-        sleep 0.1; i=$((i + 1))
-    done
-    return 1
-}
-# wait_exit FILE SECONDS: wait for the exit-status file the wrapper writes.
-wait_exit() {
-    i=0; lim=$(($2 * 10))
-    while [ $i -lt $lim ]; do [ -s "$1" ] && return 0; sleep 0.1; i=$((i + 1)); done
-    return 1
-}
-keys() { T send-keys -t "$1" "$2"; sleep 0.3; }
-cmdline() { T send-keys -t "$1" ":"; T send-keys -t "$1" -l "$2"; T send-keys -t "$1" Enter; sleep 0.5; }
+. "$here/helpers/tmux.sh"
+tmux_require
 
 # The masked form of a screen: what stays put from run to run.  Braille
 # cells, point markers and digits change with noise, autoscale and time, and
@@ -83,13 +53,14 @@ screen() {
 }
 
 # start NAME W H ARGS: the console in a private tmux session, wrapped so we
-# learn its exit status and the terminal settings before and after it; the
-# operator is pinned (USER), the committed review screen shows it.
+# learn its exit status and the terminal settings before and after it; its
+# store is $condb (default $tmp/s.db); the operator is pinned (USER), the
+# committed review screen shows it.
 start() {
     name=$1; w=$2; h=$3; shift 3
     cat >"$tmp/$name.sh" <<EOF
 stty -a >"$tmp/$name.before" 2>&1
-LANG=C.UTF-8 LC_ALL=C.UTF-8 USER=e2e-op "$bin" --db "$tmp/s.db" $* 2>"$tmp/$name.err"
+LANG=C.UTF-8 LC_ALL=C.UTF-8 USER=e2e-op "$bin" --db "${condb:-$tmp/s.db}" $* 2>"$tmp/$name.err"
 echo \$? >"$tmp/$name.rc"
 stty -a >"$tmp/$name.after" 2>&1
 sleep 30

@@ -26,36 +26,16 @@ set -u
 bin=${MOUNTLAB_BIN:-./mountlab}
 sock=mountlab-truth-$$
 tmp=$(mktemp -d)
-n=0
-fails=0
 rigpid=
-T() { tmux -L "$sock" "$@"; }
 cleanup() {
-    tmux -L "$sock" kill-server 2>/dev/null
+    tmux_kill
     [ -n "$rigpid" ] && kill "$rigpid" 2>/dev/null
     rm -rf "$tmp"
 }
 trap cleanup EXIT INT TERM
-ok() { n=$((n + 1)); echo "ok $n - $1"; }
-notok() {
-    n=$((n + 1)); fails=$((fails + 1)); echo "not ok $n - $1"
-    [ -f "$tmp/last" ] && sed 's/^/#   /' "$tmp/last"
-}
-check() { if eval "$2"; then ok "$1"; else notok "$1"; fi; }
+. "$(cd "$(dirname "$0")" && pwd)/helpers/tmux.sh"
+tmux_require
 
-if ! command -v tmux >/dev/null 2>&1; then
-    echo "not ok 1 - tmux is not installed"; exit 1
-fi
-
-cap() { T capture-pane -p -t "$1" >"$tmp/last" 2>/dev/null; cat "$tmp/last"; }
-wait_for() {
-    i=0; lim=$(($3 * 10))
-    while [ $i -lt $lim ]; do
-        cap "$1" | grep -q -- "$2" && return 0
-        sleep 0.1; i=$((i + 1))
-    done
-    return 1
-}
 # wait_trace REGEX SECONDS: poll the rig's trace until a line matches.
 wait_trace() {
     i=0; lim=$(($2 * 10))
@@ -66,9 +46,6 @@ wait_trace() {
     cp "$tmp/trace" "$tmp/last" 2>/dev/null
     return 1
 }
-keys() { T send-keys -t "$1" "$2"; sleep 0.3; }
-lit() { T send-keys -t "$1" -l "$2"; sleep 0.3; }
-cmdline() { T send-keys -t "$1" ":"; T send-keys -t "$1" -l "$2"; T send-keys -t "$1" Enter; sleep 0.5; }
 # The rig's set-point commands from line $1 of the trace on (streams and
 # safe-state commands are the engine's own bookkeeping, not set-points).
 sets_since() { tail -n +"$1" "$tmp/trace" | grep '^SET_' | grep -v '^SET_SOS'; }

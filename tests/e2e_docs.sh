@@ -21,13 +21,14 @@
 # must exit 0.
 top=$(cd "$(dirname "$0")/.." && pwd)
 bin=${MOUNTLAB_BIN:-$top/mountlab}
+. "$top/tests/helpers/tmux.sh"
 n=0; bad=0
 ok() { n=$((n + 1)); echo "ok $n - $1"; }
 nok() { n=$((n + 1)); bad=1; echo "not ok $n - $1"; [ -n "$2" ] && printf '%s\n' "$2" | tail -8 | sed 's/^/#   /'; }
 tmp=$(mktemp -d) || exit 1
 sock=docs$$
 rigpid=
-cleanup() { [ -n "$rigpid" ] && kill "$rigpid" 2>/dev/null; tmux -L "$sock" kill-server 2>/dev/null; rm -rf "$tmp"; }
+cleanup() { [ -n "$rigpid" ] && kill "$rigpid" 2>/dev/null; tmux_kill; rm -rf "$tmp"; }
 trap cleanup EXIT INT TERM
 
 mkdir -p "$tmp/bin" "$tmp/tests"
@@ -87,18 +88,13 @@ is_console() {
 }
 
 run_console() { # LINE XDG
-    tmux -L "$sock" kill-server 2>/dev/null
-    tmux -L "$sock" new-session -d -x 100 -y 30 "cd '$tmp/work' && XDG_DATA_HOME='$2' PATH='$PATH' $1; echo console-exit \$?; sleep 30"
-    for i in $(seq 60); do
-        tmux -L "$sock" capture-pane -p | grep -q 'Live' && break; sleep 0.2
-    done
-    up=$(tmux -L "$sock" capture-pane -p | grep -c 'Live')
-    tmux -L "$sock" send-keys q
-    for i in $(seq 50); do
-        tmux -L "$sock" capture-pane -p | grep -q 'console-exit' && break; sleep 0.2
-    done
-    scr=$(tmux -L "$sock" capture-pane -p)
-    tmux -L "$sock" kill-server 2>/dev/null
+    tmux_kill
+    T new-session -d -s con -x 100 -y 30 "cd '$tmp/work' && XDG_DATA_HOME='$2' PATH='$PATH' $1; echo console-exit \$?; sleep 30"
+    wait_for con 'Live' 12 && up=1 || up=0
+    T send-keys -t con q
+    wait_for con 'console-exit' 10
+    scr=$(cap con)
+    tmux_kill
     [ "$up" -gt 0 ] && printf '%s\n' "$scr" | grep -q 'console-exit 0'
 }
 

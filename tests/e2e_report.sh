@@ -211,27 +211,24 @@ t $? "UFF: one FRF record per run, ID lines name session/run/test/bias, values e
 # ---- the console: `:report ID` and the review page's `p` key write the
 # report of the session in view to session-N.html and say where
 sock=report$$
-T() { tmux -L "$sock" "$@"; }
-trap 'tmux -L "$sock" kill-server 2>/dev/null; rm -rf "$tmp"' EXIT
+. "$(cd "$(dirname "$0")" && pwd)/helpers/tmux.sh"
+trap 'tmux_kill; rm -rf "$tmp"' EXIT
 mkdir -p "$tmp/con"
 # wait_screen PATTERN: up to 15 s for the console's screen to show PATTERN
-wait_screen() {
-    i=0; while [ $i -lt 150 ]; do T capture-pane -p -t con >"$tmp/screen" 2>/dev/null
-        grep -q "$1" "$tmp/screen" && return 0; sleep 0.1; i=$((i + 1)); done; return 1
-}
+wait_screen() { wait_for con "$1" 15; }
 T new-session -d -s con -x 120 -y 30 "cd $tmp/con && LANG=C.UTF-8 '$bin' --db '$db' 2>'$tmp/con.err'; sleep 30"
 wait_screen "LINK UP"
 T send-keys -t con ":"; T send-keys -t con -l "report 2"; T send-keys -t con Enter
 wait_screen "report of session 2 written to $tmp/con/session-2.html" && grep -q "Session 2: test report" "$tmp/con/session-2.html"
-t $? "console :report 2 writes session-2.html and says where" "$(cat "$tmp/screen")"
+t $? "console :report 2 writes session-2.html and says where" "$(cat "$tmp/last")"
 T send-keys -t con ":"; T send-keys -t con -l "review"; T send-keys -t con Enter; wait_screen "operator" >/dev/null
 T send-keys -t con "p"
 wait_screen "report of session 1 written to $tmp/con/session-1.html" && grep -q "Session 1: test report" "$tmp/con/session-1.html"
-t $? "console review page: p writes the selected session's report" "$(cat "$tmp/screen")"
+t $? "console review page: p writes the selected session's report" "$(cat "$tmp/last")"
 T send-keys -t con ":"; T send-keys -t con -l "report 99"; T send-keys -t con Enter
 wait_screen "report: no session 99" && [ ! -e "$tmp/con/session-99.html" ]
-t $? "console :report of an unknown session says why and writes nothing" "$(cat "$tmp/screen")"
-T kill-server 2>/dev/null
+t $? "console :report of an unknown session says why and writes nothing" "$(cat "$tmp/last")"
+tmux_kill
 
 # ---- bad input: the reason, the status, and no file
 sqlite3 "$db" "INSERT INTO sessions(started, operator) VALUES(strftime('%s','now'), 'nobody')"
