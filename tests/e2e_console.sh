@@ -132,6 +132,36 @@ check "q then y quits with exit status 0" 'wait_exit "$tmp/main.rc" 10 && [ "$(c
 check "the terminal is restored after q (stty identical)" 'restored main'
 check "the console wrote nothing on stderr (no sanitizer report, no stray output)" '[ ! -s "$tmp/main.err" ]'
 
+# ---- the diagnosis page of an unexplained session (issue 22) ----------------
+# The page wrapped the summary twice (drawn twice, cut after three rows) and
+# said "gap before X after X" where the report gives the best gap reached.
+# outside_cubic_rubber is outside the catalogue: `unexplained` (tests/data).
+data=${MOUNTLAB_TESTDATA:-$here/data}
+"$bin" --db "$tmp/u.db" import "$data/outside_cubic_rubber.csv.gz" >/dev/null 2>&1
+cp "$tmp/u.db" "$tmp/u_cli.db"
+"$bin" --db "$tmp/u_cli.db" diagnose 1 --json >"$tmp/u.json" 2>/dev/null
+condb=$tmp/u.db start diag 100 30
+wait_for diag "LINK UP" 15 >/dev/null
+keys diag Tab
+wait_for diag "Sessions (1)" 10 >/dev/null
+keys diag Enter
+keys diag Tab
+keys diag Enter
+check "the diagnosis page reports the unexplained verdict" 'wait_for diag "verdict: unexplained" 120'
+# the rows between the title and the verdict, joined: the summary, once and whole
+cap diag | awk '/Diagnosis of session 1/ { on = 1; next } /^verdict: / { on = 0 } on' >"$tmp/u.rows"
+check "... its summary is drawn once and whole (the rows above the verdict are the report's summary)" \
+    'python3 -c "import json,sys
+want = \" \".join(json.load(open(sys.argv[1]))[\"summary\"].split())
+got = \" \".join(open(sys.argv[2]).read().split())
+sys.exit(got != want)" "$tmp/u.json" "$tmp/u.rows"'
+gapline=$(python3 -c 'import json,sys; d = json.load(open(sys.argv[1]))
+print("gap before %.4g  best reached %.4g" % (d["gap_before"], d["gap_after"]))' "$tmp/u.json")
+check "... its gap line gives the best gap reached, as the report does ($gapline)" \
+    'cap diag | grep -qF "$gapline"'
+keys diag q
+wait_exit "$tmp/diag.rc" 10 >/dev/null
+
 # ---- SIGTERM restores the terminal ------------------------------------------
 start term 100 30
 wait_for term "LINK UP" 15 >/dev/null

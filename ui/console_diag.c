@@ -138,8 +138,7 @@ void console_diag_finish(console *c)
     c->diag.have_rep = 1;
     const diag_report *r = &c->diag.rep;
     d->have = 1;
-    copy_str(c->diag.status, sizeof c->diag.status, r->summary);
-    d->status = c->diag.status;
+    d->status = r->summary; /* whole: status[] is shorter than a summary may be */
     /* The verdict in words from its enum, whatever it is (a verdict added
      * to core/diagnose.h shows by name here).  Hook: once diag_report
      * carries the description of an unexplained residual (branch diag,
@@ -163,7 +162,10 @@ void console_diag_finish(console *c)
         n += (size_t)snprintf(d->refit + n, sizeof d->refit - n, "%s%s=%.4g", i ? ", " : "",
                               params_table[r->refit_idx[i]].name, r->refit_val[i]);
     d->gap_before = r->gap_before;
-    d->gap_after = r->gap_after;
+    /* unexplained: the report's gap_after is gap_before (no model is
+       proposed); the best gap reached is what its summary and JSON give */
+    d->gap_is_best = r->verdict == DIAG_UNEXPLAINED;
+    d->gap_after = d->gap_is_best ? r->gap_best : r->gap_after;
     for (int i = 0; i < r->nwhere && d->nwhere < VIEW_DIAG_MAX; i++) {
         view_diag_where *w = &d->where[d->nwhere++];
         snprintf(w->test, sizeof w->test, "%s", mount_test_name(r->where[i].test));

@@ -22,24 +22,16 @@ int view_diag_draw(view_rect r, const view_diag *d)
         tui_printf(row++, r.col, TUI_TITLE, r.w, "Diagnosis of session %lld", d->session_id);
     else
         tui_put(row++, r.col, TUI_TITLE, r.w, "Diagnosis");
-    if (d->status && row < end) /* the report's summary, or why there is none: whole */
-        row += view_wrap(row, r.col, r.w, end - row > 3 ? 3 : end - row, d->have ? TUI_DIM : TUI_WARN, d->status);
+    /* The report's summary (for `unexplained`: the best gap reached and what
+     * the residual that remains looks like), or why there is none: wrapped
+     * once, whole, keeping a row for the verdict and one for the gaps (it
+     * was wrapped twice, and cut at three rows). */
+    if (d->status && row < end) {
+        int room = end - row - (d->have ? 2 : 0);
+        row += view_wrap(row, r.col, r.w, room > 1 ? room : 1, d->have ? TUI_DIM : TUI_WARN, d->status);
+    }
     if (!d->have)
         return row - r.row;
-    /* the summary, word-wrapped on up to four rows: for `unexplained` it is
-     * the best gap reached and what the residual that remains looks like */
-    for (const char *p = d->status ? d->status : ""; *p && row < end && row < r.row + 5;) {
-        int n = (int)strlen(p);
-        if (n > r.w) {
-            n = r.w;
-            while (n > r.w / 2 && p[n] != ' ')
-                n--;
-        }
-        tui_printf(row++, r.col, TUI_DIM, r.w, "%.*s", n, p);
-        p += n;
-        while (*p == ' ')
-            p++;
-    }
     if (row < end) {
         int role = d->verdict[0] == 'n' ? TUI_OK : d->verdict[0] == 'u' ? TUI_ERR : TUI_WARN;
         int col = r.col + tui_put(row, r.col, TUI_NORMAL, r.w, "verdict: ");
@@ -53,8 +45,8 @@ int view_diag_draw(view_rect r, const view_diag *d)
     if (d->detail && d->detail[0] && row < end) /* e.g. an unexplained residual, described */
         row += view_wrap(row, r.col + 2, r.w - 2, end - row > 3 ? 3 : end - row, TUI_WARN, d->detail);
     if (row < end)
-        tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  after %.4g%s", d->gap_before,
-                   d->gap_after,
+        tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  %s %.4g%s", d->gap_before,
+                   d->gap_is_best ? "best reached" : "after", d->gap_after,
                    d->adopted ? "   [adopted: the new model is in force]"
                    : d->adoptable ? "   (a: adopt the new model)" : "");
     if (d->not_adoptable[0] && row < end)

@@ -237,6 +237,8 @@ typedef struct view_diag {
     char effect_params[128];
     char refit[128];                   /* moved nominal parameters */
     double gap_before, gap_after;
+    int gap_is_best;                   /* unexplained: gap_after is the best gap any model
+                                          reached, not a proposed model's */
     size_t nwhere, ncand;
     view_diag_where where[VIEW_DIAG_MAX];
     view_diag_cand cand[VIEW_DIAG_MAX];
