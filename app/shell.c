@@ -111,6 +111,8 @@ struct shell {
 
     double t0;
     uint64_t lost_seen;        /* link samples lost or overwritten, as last seen */
+    uint64_t breaks_seen;      /* breaks in the link's sample index, as last seen */
+    uint64_t prog_breaks;      /* ... during the program in flight: it fails (issue 22) */
     char last_error[ML_ERR_MSG];
     unsigned flags;            /* accumulated during a turn */
 };
@@ -375,6 +377,13 @@ static void finished(shell *sh)
         remember_error(sh, &e);
     sh->prog_status = sweep_status(sh->sw, &e);
     snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
+    if (sh->prog_status == ML_OK && sh->prog_breaks) {
+        sh->prog_status = ML_ELINK;
+        snprintf(sh->prog_msg, sizeof sh->prog_msg,
+                 "the rig's sample index broke %llu time%s during the program: samples were lost or repeated "
+                 "(the session's events say where); the latest: %s",
+                 (unsigned long long)sh->prog_breaks, sh->prog_breaks == 1 ? "" : "s", link_index_break(sh->ln));
+    }
     sh->busy = 0;
     sh->flags |= SHELL_FINISHED | SHELL_STATE;
     if (sh->prog_status != ML_OK)
@@ -769,6 +778,14 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
         sh->lost_seen = lost;
         drain(sh);
     }
+    if (ls.index_breaks > sh->breaks_seen) {
+        /* samples lost or repeated, however far the index went: the session
+           says so, and the program in flight fails when it ends */
+        record_event(sh, STORE_EV_LINK, SWEEP_ALARM, 0, NAN, link_index_break(sh->ln));
+        if (sh->busy)
+            sh->prog_breaks += ls.index_breaks - sh->breaks_seen;
+        sh->breaks_seen = ls.index_breaks;
+    }
     take_acks(sh);
     take_faults(sh);
     take_replies(sh);
@@ -817,6 +834,7 @@ static ml_status start_program(shell *sh, const sweep_program *p, ml_err *e)
     sh->busy = 1;
     sh->prog_status = ML_OK;
     sh->prog_msg[0] = 0;
+    sh->prog_breaks = 0;
     drain(sh);
     return ML_OK;
 }

@@ -12,6 +12,7 @@
  */
 #include "drivers/link.h"
 
+#include <inttypes.h>
 #include <math.h>
 #include <poll.h>
 #include <stdarg.h>
@@ -72,6 +73,7 @@ struct ml_link {
     uint32_t cmd_ref_raw;
     char fw_text[PEER_FW_TEXT];
     char proto_msg[ML_ERR_MSG]; /* the latest protocol error, "" = none */
+    char break_msg[ML_ERR_MSG]; /* the latest break in the sample index, "" = none */
     /* ring */
     link_sample *ring;
     size_t cap, head, count;
@@ -359,6 +361,20 @@ static void set_ref(ml_link *l, uint32_t raw, uint64_t ext, double now)
     l->ref_t = now;
 }
 
+/* A SAMPLES frame not where the stream is: counted, and said in words. */
+static void index_break(ml_link *l, const proto_samples *s, int plausible, int32_t delta)
+{
+    uint32_t ahead = s->first_index - l->next_raw; /* mod 2^32 */
+    const char *what = !plausible ? "not where the rig's clock can be, frame dropped"
+                       : delta < 0 ? "samples repeated, frame dropped"
+                                   : "samples lost";
+    l->st.index_breaks++;
+    snprintf(l->break_msg, sizeof l->break_msg,
+             "sample index broke: first_index %" PRIu32 " where %" PRIu32 " was next (%+" PRId64 ", %" PRIu32
+             " ahead mod 2^32): %s",
+             s->first_index, l->next_raw, (int64_t)delta, ahead, what);
+}
+
 static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
 {
     if (s->nchannels != l->desc.nchannels)
@@ -377,8 +393,16 @@ static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
         ok = index_map(l, s->first_index, l->ref_raw, l->ref_ext, l->ref_t, now, l->desc.max_batch, &at, &delta);
     else
         ok = 1, at = s->first_index;
+    /* Any index but the next one (mod 2^32) loses or repeats samples,
+       whatever the distance: said, whatever the frame's fate below (a jump
+       of exactly 2^31 is as far behind as ahead, and used to pass as a
+       resynchronisation the session never heard of) */
+    if (l->have_index && s->first_index != l->next_raw && !(l->cand_n && s->first_index == l->cand_next))
+        index_break(l, s, ok, delta);
     if (ok && l->have_index && delta < 0) {
         l->st.stale++; /* samples we already have: never accept them twice */
+        uint64_t back = (uint64_t)(-(int64_t)delta);
+        l->st.samples_repeated += back < s->count ? back : s->count; /* its newer ones: lost */
         return 0;
     }
     if (!ok) {
@@ -812,6 +836,7 @@ void link_close(ml_link *l)
 link_state link_state_of(const ml_link *l) { return l->state; }
 const char *link_fw_text(const ml_link *l) { return l->have_desc ? l->fw_text : ""; }
 const char *link_protocol_error(const ml_link *l) { return l->proto_msg; }
+const char *link_index_break(const ml_link *l) { return l->break_msg; }
 const proto_desc *link_desc(const ml_link *l) { return l->have_desc ? &l->desc : NULL; }
 
 void link_get_stats(const ml_link *l, link_stats *out)

@@ -153,6 +153,12 @@ typedef struct link_stats {
                                  implausible sample index, an ACK outside the rig's clock, an
                                  unknown fault code (link_protocol_error: the latest) */
     uint64_t resyncs;         /* times the sample index was followed to a new place */
+    uint64_t index_breaks;    /* times a SAMPLES frame's first_index was not the stream's next
+                                 one (mod 2^32), forward or back, near or far: samples were
+                                 lost or repeated (link_index_break: the latest, in words).
+                                 A frame continuing the last break's is the same break. */
+    uint64_t samples_repeated; /* samples sent again (their index had passed): dropped with
+                                 their frame (its newer samples then count as lost) */
     uint64_t rig_restarts;    /* losses because the rig restarted (seq, uptime, NO_HELLO) */
     uint64_t acks;            /* commands acknowledged */
     double ack_rtt_min_s, ack_rtt_max_s, ack_rtt_sum_s; /* host s from the last sending to
@@ -210,6 +216,11 @@ link_state link_state_of(const ml_link *l);
 const char *link_fw_text(const ml_link *l);
 /* The latest protocol error as a sentence, "" when none. */
 const char *link_protocol_error(const ml_link *l);
+/* The latest break in the sample index, in words ("" = none): "sample
+ * index broke: first_index 2147483668 where 20 was next (-2147483648,
+ * 2147483648 ahead mod 2^32): not where the rig's clock can be, frame
+ * dropped" (under SWEEP_TEXT_LEN, so an event holds it whole). */
+const char *link_index_break(const ml_link *l);
 const proto_desc *link_desc(const ml_link *l);   /* valid once UP has been reached */
 void link_get_stats(const ml_link *l, link_stats *out);
 

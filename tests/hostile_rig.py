@@ -145,7 +145,8 @@ class Rig(threading.Thread):
     desc: descriptor fields to override; clock: samples delivered per claimed
     sample; mute_hello; no_ack; ack_after (ack only the first N commands);
     ack_index ('zero', 'ahead', 'behind'); sample_nch; jump_once / jump_stay
-    (frame number at which first_index moves by 0x7FFF0000, once or for good);
+    (frame number at which first_index moves by jump_by, default 0x7FFF0000,
+    once or for good; jump_by may be negative: samples sent again);
     at (seconds after the first STREAM 1) with hangup / silent / no_samples /
     reboot / desc_unasked; reboot_desc (descriptor fields after the reboot);
     flood (garbage bytes after each frame); flip_every (a bit flipped in
@@ -296,13 +297,14 @@ class Rig(threading.Thread):
         self.sample_frames += 1
         fno = self.sample_frames
         first = self.batch_first & 0xFFFFFFFF
+        by = self.k.get("jump_by", 0x7FFF0000)
         if self.k.get("jump_once") == fno:  # one frame's index wild, the stream goes on
-            first = (first + 0x7FFF0000) & 0xFFFFFFFF
+            first = (first + by) & 0xFFFFFFFF
         if self.k.get("jump_stay") == fno:  # the rig's clock itself moves (ACKs, heartbeats too)
-            self.jump += 0x7FFF0000
-            self.index += 0x7FFF0000
-            self.boot -= 0x7FFF0000 / (self.d["rate"] * self.k.get("clock", 1.0))
-            first = (first + 0x7FFF0000) & 0xFFFFFFFF
+            self.jump += by
+            self.index += by
+            self.boot -= by / (self.d["rate"] * self.k.get("clock", 1.0))
+            first = (first + by) & 0xFFFFFFFF
         payload = struct.pack("<IBB", first, len(self.batch), nch)
         payload += struct.pack("<%dh" % (len(self.batch) * nch), *[v for s in self.batch for v in s])
         if self.k.get("bad_size"):
@@ -428,7 +430,24 @@ SCENARIOS = [
     ("foreign-ids", "probe", {"foreign_ids": True}, 0, None, "frames of unknown ids ignored, no loss"),
     ("jump-once", "probe", {"jump_once": 30}, 1, r"samples lost", "one wild first_index: one frame lost, not 2.1e9"),
     ("jump-stay", "probe", {"jump_stay": 30}, 1, r"resynchronis", "a moved index is followed (no wedge)"),
-    ("jump-run", "run", {"jump_stay": 20}, 0, None, "a moved index mid-sweep: the step retaken, exit 0"),
+    # issue 22: any index but the next one (mod 2^32) loses or repeats samples,
+    # whatever the distance: an event says so and run/probe exit 1 (a jump of
+    # exactly 2^31 used to be followed silently and the run exit 0)
+    ("jump-run", "run", {"jump_stay": 20}, 1, r"sample index broke", "a moved index mid-sweep: exit 1, an event"),
+    ("jump-2^31-run", "run", {"jump_stay": 20, "jump_by": 1 << 31}, 1, r"sample index broke .*2147483648 ahead",
+     "an index 2^31 ahead mid-sweep: exit 1, an event"),
+    ("jump-2^31-probe", "probe", {"jump_stay": 30, "jump_by": 1 << 31}, 1, r"breaks in the sample index",
+     "probe: an index 2^31 ahead"),
+    ("jump-2^31-once-run", "run", {"jump_once": 20, "jump_by": 1 << 31}, 1, r"sample index broke",
+     "one frame 2^31 ahead mid-sweep: exit 1"),
+    ("jump-1-run", "run", {"jump_stay": 20, "jump_by": 1}, 1, r"sample index broke: .*\(\+1, 1 ahead",
+     "one sample skipped mid-sweep: exit 1"),
+    ("jump-back-run", "run", {"jump_stay": 20, "jump_by": -10}, 1, r"sample index broke: .*\(-10, .*repeated",
+     "the index 10 back mid-sweep (samples repeated): exit 1"),
+    ("jump-back-probe", "probe", {"jump_stay": 30, "jump_by": -10}, 1, r"breaks in the sample index",
+     "probe: the index 10 back"),
+    ("jump-back-far-run", "run", {"jump_stay": 20, "jump_by": 3 << 30}, 1, r"sample index broke: .*\(-1073741824,",
+     "the index 2^30 back (3 x 2^30 ahead mod 2^32) mid-sweep: exit 1"),
     ("ack-zero", "run", {"ack_index": "zero"}, 1, r"ACK for SET_\w+ says sample 0", "ACK index 0: protocol error"),
     ("ack-ahead", "run", {"ack_index": "ahead"}, 1, r"protocol error: the ACK", "ACK index far ahead: no hang"),
     ("ack-behind", "probe", {"ack_index": "behind"}, 1, r"protocol error: the ACK", "ACK index wrapped behind"),
@@ -451,7 +470,8 @@ SCENARIOS = [
      "a different DESCRIPTOR while UP ends the recording"),
     ("flood", "probe", {"flood": 300}, 0, None, "300 garbage bytes after every frame: no loss, no hang"),
     ("bitflips", "probe", {"flip_every": 40}, 1, r"samples lost", "bit flips: CRC errors, losses counted"),
-    ("bitflips-run", "run", {"flip_every": 60}, 0, None, "bit flips mid-sweep: steps retaken, results sound"),
+    ("bitflips-run", "run", {"flip_every": 60}, 1, r"sample index broke",
+     "bit flips mid-sweep: steps retaken, results sound, the losses said (exit 1)"),
     ("duplicates", "probe", {"dup_every": 5}, 0, None, "duplicated frames dropped as stale, no loss"),
     ("fault-storm", "probe", {"fault_storm": 200}, 1, r"faults raised", "200 faults a second: probe exits 1"),
 ]
@@ -467,11 +487,20 @@ JSON_CHECKS = {
                                         j["ack_rtt_ms"]["n"] >= 2 and j["problems"] == []) else "not a clean probe",
     "fw-quote-probe": lambda j: None if j["rig"]["firmware"] == 'rig "A" \\ x' else "name not kept",
     "fw-16": lambda j: None if j["rig"]["firmware"] == "0123456789abcdef" else "16-character name cut",
-    "foreign-ids": lambda j: None if j["samples_lost"] == 0 and j["bad_frames"] > 0 else "foreign frames not counted",
     "jump-once": lambda j: None if (j["samples_lost"] == 20 and j["resyncs"] == 0 and j["proto_errors"] == 1)
                            else "one wild index must cost one frame (20 samples)",
-    "jump-stay": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["samples"] > 1500)
-                           else "a moved index must cost two frames and resynchronise once",
+    "jump-stay": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["samples"] > 1500 and
+                                    j["index_breaks"] == 1)
+                           else "a moved index must cost two frames, resynchronise once, break once",
+    "jump-2^31-probe": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["index_breaks"] == 1)
+                                 else "an index 2^31 ahead must cost two frames, resynchronise once, break once",
+    # the frame 10 back holds 10 samples again and 10 new ones: it is dropped,
+    # so the next frame is 10 ahead of the stream (two breaks)
+    "jump-back-probe": lambda j: None if (j["index_breaks"] == 2 and j["samples_repeated"] == 10 and
+                                          j["samples_lost"] == 10)
+                                 else "an index 10 back: 10 samples repeated and 10 lost, two breaks",
+    "foreign-ids": lambda j: None if j["samples_lost"] == 0 and j["bad_frames"] > 0 and j["index_breaks"] == 0
+                           else "foreign frames not counted",
     "flood": lambda j: None if (j["samples_lost"] == 0 and j["bad_frames"] + j["crc_errors"] > 100 and
                                 j["samples"] > 1500) else "garbage must be counted, samples kept",
     "bitflips": lambda j: None if j["crc_errors"] + j["bad_frames"] > 0 and j["samples_lost"] > 0 else "flips not counted",

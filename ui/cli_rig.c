@@ -240,6 +240,9 @@ static int probe_problems(const ml_link *l, const probe_obs *o, char out[][ML_ER
         snprintf(out[n++], ML_ERR_MSG, "%llu samples lost (%llu frames dropped, %llu CRC errors, %llu overwritten)",
                  (unsigned long long)(st.samples_lost + st.ring_overflow), (unsigned long long)st.dropped,
                  (unsigned long long)st.crc_errors, (unsigned long long)st.ring_overflow);
+    if (st.index_breaks > 0 && n < PROBE_MAX_PROBLEMS) /* lost or repeated, however far (issue 22) */
+        snprintf(out[n++], ML_ERR_MSG, "%llu breaks in the sample index (%llu samples repeated); the latest: %s",
+                 (unsigned long long)st.index_breaks, (unsigned long long)st.samples_repeated, link_index_break(l));
     if (st.proto_errors > 0 && n < PROBE_MAX_PROBLEMS)
         snprintf(out[n++], ML_ERR_MSG, "%llu protocol errors (%llu resynchronisations); the latest: %s",
                  (unsigned long long)st.proto_errors, (unsigned long long)st.resyncs, link_protocol_error(l));
@@ -281,6 +284,8 @@ static void probe_json(const char *port, ml_link *l, const probe_obs *o, double 
     json_member_int(&w, "ring_overflow", (long long)st.ring_overflow);
     json_member_int(&w, "proto_errors", (long long)st.proto_errors);
     json_member_int(&w, "resyncs", (long long)st.resyncs);
+    json_member_int(&w, "index_breaks", (long long)st.index_breaks);
+    json_member_int(&w, "samples_repeated", (long long)st.samples_repeated);
     json_member_int(&w, "retries", (long long)st.retries);
     json_member_int(&w, "cmd_failed", (long long)st.cmd_failed);
     json_write_key(&w, "faults");
