@@ -36,6 +36,18 @@ inside() { # JSON PARAM TRUE
     set -- "$3" $(ci "$1" "$2")
     [ $# -eq 3 ] && awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN { exit !(v >= lo && v <= hi) }'
 }
+# near JSON PARAM TRUE K: TRUE within K half-widths of the 95% interval's
+# centre.  For sessions that are not bit-identical from run to run (the
+# virtual rig over a pty: a busy machine moves when commands land, retakes
+# steps), where a 95% interval misses the truth one run in twenty (issue 22:
+# rate 0.002 against [0.0020009, 0.002013] under load).  K = 3 is about 5.9
+# standard errors: a miss once in 10^8 runs for a Gaussian estimate.  The
+# deterministic sessions (tests/data, `simulate --seed`) keep `inside`.
+near() {
+    set -- "$3" "$4" $(ci "$1" "$2")
+    [ $# -eq 4 ] && awk -v v="$1" -v k="$2" -v lo="$3" -v hi="$4" \
+        'BEGIN { m = (lo + hi) / 2; h = (hi - lo) / 2; d = v - m; if (d < 0) d = -d; exit !(h >= 0 && d <= k * h) }'
+}
 lt() { awk -v a="$1" -v b="$2" 'BEGIN { exit !(a != "" && a + 0 < b + 0) }'; }
 diag() { # FILE -> JSON of its diagnosis
     sid=$(import "$1")
@@ -177,12 +189,13 @@ rigrun rigB 4 stiffness_drift:rate=0.002 interference:amp=0.05,f_i=55,phase=0.7
 check "rig session with coulomb_friction recorded (exit $(cat "$T/rigA.rc"); $(tail -1 "$T/rigA.err"))" '[ "$(cat "$T/rigA.rc")" = 0 ]'
 j=$("$M" --db "$T/rigA.db" diagnose 1 --json); echo "# rig coulomb_friction: $j"
 check "virtual rig, coulomb_friction hidden: named alone ('$(named "$j")')" '[ "$(named "$j")" = coulomb_friction ]'
-check "virtual rig: F_c = 0.02 inside its interval ($(ci "$j" F_c))" 'inside "$j" F_c 0.02'
+check "virtual rig: F_c = 0.02 within 3 half-widths of its 95% interval ($(ci "$j" F_c))" 'near "$j" F_c 0.02 3'
 check "rig session with stiffness_drift and interference recorded (exit $(cat "$T/rigB.rc"); $(tail -1 "$T/rigB.err"))" '[ "$(cat "$T/rigB.rc")" = 0 ]'
 j=$("$M" --db "$T/rigB.db" diagnose 1 --json); echo "# rig drift + interference: $j"
 check "virtual rig, stiffness_drift and interference hidden: both named ('$(named "$j")')" \
     '[ "$(named "$j")" = "interference stiffness_drift" ]'
-check "virtual rig: rate 0.002 and f_i 55 inside their intervals" 'inside "$j" rate 0.002 && inside "$j" f_i 55'
+check "virtual rig: rate 0.002 and f_i 55 within 3 half-widths of their 95% intervals ($(ci "$j" rate); $(ci "$j" f_i))" \
+    'near "$j" rate 0.002 3 && near "$j" f_i 55 3'
 check "virtual rig: the line's gap shrinks once it is taken out" \
     'lt "$(num "$j" gap_after)" "$(num "$j" gap_with_line)"'
 

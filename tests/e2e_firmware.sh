@@ -168,8 +168,13 @@ check "hidden eddy_lag (tau_e 2 ms): the sweep runs ($rrc) and diagnose names it
     '[ $rrc -eq 0 ] && [ "$named" = "eddy_lag " ]' "$(cat "$tmp/err")"
 lo=$(echo "$j" | sed -n 's/.*"ci95": {"tau_e": \[\([0-9.e-]*\), \([0-9.e-]*\)\]}.*/\1/p')
 hi=$(echo "$j" | sed -n 's/.*"ci95": {"tau_e": \[\([0-9.e-]*\), \([0-9.e-]*\)\]}.*/\2/p')
-check "and its 95% interval holds the true tau_e ($lo .. $hi)" \
-    'awk -v a="$lo" -v b="$hi" "BEGIN { exit !(a != \"\" && a <= 0.002 && b >= 0.002) }"'
+# the session is not bit-identical from run to run (when commands land on
+# the emulated board's clock depends on the host's load), so not "inside the
+# 95% interval" (a miss one run in twenty) but within 3 of its half-widths
+# of the centre: about 5.9 standard errors (issue 22)
+check "and the true tau_e is within 3 half-widths of its 95% interval ($lo .. $hi)" \
+    'awk -v a="$lo" -v b="$hi" "BEGIN { m = (a + b) / 2; h = (b - a) / 2; d = 0.002 - m; if (d < 0) d = -d
+                                        exit !(a != \"\" && h >= 0 && d <= 3 * h) }"'
 stop
 
 # 8. a clocked effect in the emulated plant: stiffness_drift runs on the
