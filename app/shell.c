@@ -321,6 +321,7 @@ static void analyse_step(shell *sh, const sweep_action *a)
             sr.tf = r.meas;
             sr.tf_se = r.se;
             sr.derived = cabs(r.meas);
+            sr.thd = r.thd;
             if (have_fit && !(isfinite(creal(sr.tf)) && isfinite(cimag(sr.tf)) && isfinite(sr.tf_se) &&
                               isfinite(sr.derived))) {
                 /* SQLite stores NaN as NULL: a NOT NULL failure would stop the

@@ -98,7 +98,11 @@ static const char step2[] =
     "CREATE INDEX runs_session ON runs(session_id);"
     "CREATE INDEX steps_run ON steps(run_id);";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2};
+/* Version 3: the step's THD beside its transfer function (issue 22: reviewed
+ * sessions showed none).  NULL in rows written before: not known. */
+static const char step3[] = "ALTER TABLE results ADD COLUMN thd REAL;";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3};
 
 const char *schema_step(int v)
 {

@@ -192,6 +192,9 @@ typedef struct store_result {
     double complex tf;              /* F/X (N/mm) or F/I (N/A): mount_test_unit */
     double tf_se;                   /* standard error of Re and of Im of tf */
     double derived;                 /* |tf|: dynamic stiffness N/mm or gain N/A */
+    double thd;                     /* THD of the test's output channel (force; acceleration
+                                       in the plunger test), 1; NAN: not known (a result
+                                       stored before schema version 3) */
 } store_result;
 
 /* Write (or replace) the results of a step. */

@@ -208,7 +208,7 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
         return s;
     sqlite3_stmt *q;
     s = store_prep(st, "INSERT OR REPLACE INTO results(step_id, tf_re, tf_im, tf_se, derived, nharm,"
-                 " fits, computed) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                 " fits, computed, thd) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
              &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, step);
@@ -219,6 +219,10 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
         sqlite3_bind_int(q, 6, r->force.nharm);
         sqlite3_bind_blob(q, 7, fits, sizeof fits, SQLITE_STATIC);
         sqlite3_bind_int64(q, 8, (int64_t)store_now());
+        if (isfinite(r->thd))
+            sqlite3_bind_double(q, 9, r->thd);
+        else
+            sqlite3_bind_null(q, 9);
         s = store_done(st, q, "store result", e);
         if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
             s = ml_err_set(e, ML_ENOTFOUND, "store result: no step %lld", (long long)step);
@@ -227,7 +231,7 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
     return store_end_auto(st, began, s, e);
 }
 
-/* Columns tf_re, tf_im, tf_se, derived, fits starting at col. */
+/* Columns tf_re, tf_im, tf_se, derived, fits, thd starting at col. */
 static int read_result(sqlite3_stmt *q, int col, store_result *r)
 {
     memset(r, 0, sizeof *r);
@@ -237,6 +241,7 @@ static int read_result(sqlite3_stmt *q, int col, store_result *r)
     r->tf = sqlite3_column_double(q, col) + I * sqlite3_column_double(q, col + 1);
     r->tf_se = sqlite3_column_double(q, col + 2);
     r->derived = sqlite3_column_double(q, col + 3);
+    r->thd = sqlite3_column_type(q, col + 5) == SQLITE_NULL ? NAN : sqlite3_column_double(q, col + 5);
     const unsigned char *p = sqlite3_column_blob(q, col + 4);
     fit_unpack(p, &r->current);
     fit_unpack(p + FITS_BYTES / 3, &r->disp);
@@ -247,7 +252,7 @@ static int read_result(sqlite3_stmt *q, int col, store_result *r)
 ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits FROM results WHERE step_id = ?1", &q,
+    if (store_prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits, thd FROM results WHERE step_id = ?1", &q,
              e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, step);
@@ -274,7 +279,7 @@ static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
              "SELECT p.id, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
              " coalesce(p.t0, 'nan'), coalesce(p.t1, 'nan'),"
              " (SELECT coalesce(sum(n), 0) FROM samples WHERE step_id = p.id),"
-             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits"
+             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits, x.thd"
              " FROM steps p LEFT JOIN results x ON x.step_id = p.id"
              " WHERE p.run_id = ?1 ORDER BY p.step_no, p.id",
              &q, e) != ML_OK)

@@ -97,6 +97,12 @@ keys main Enter
 check "Enter opens its curves (points against the model in force)" \
     'wait_for main "Bode stiffness  session 1" 5 && [ "$(cap main | grep -o "●" | wc -l)" -ge 4 ]'
 screen review_100x30 main
+# issue 22: a reviewed session showed no THD (the store kept none); the
+# step table (v) gives it per step from the stored results
+keys main v
+check "review's step table (v) shows each recorded step's THD" \
+    'wait_for main "THD %" 5 && [ "$(cap main | awk "/THD %/ { on = 1; next } on && \$1 == 1 && NF >= 9 && \$NF ~ /^[0-9]+\\.[0-9][0-9]\$/" | wc -l)" -ge 3 ]'
+keys main v
 keys main n
 T send-keys -t main -l "e2e note"; T send-keys -t main Enter; sleep 0.5
 check "n adds a note to the selected session" 'wait_for main "e2e note" 5'

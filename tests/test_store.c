@@ -245,6 +245,47 @@ static void test_migrate_v1(void **state)
     assert_non_null(strstr(e.msg, "newer"));
 }
 
+/* Scenario (issue 22): a version 2 file, whose results have no THD, opens,
+ * is upgraded in place, keeps its result with THD unknown (NAN), and takes
+ * a result with THD afterwards. */
+static void test_migrate_v2_thd(void **state)
+{
+    (void)state;
+    const char *path = tmp_path("v2.db");
+    sqlite3 *db;
+    assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db, schema_step(1), NULL, NULL, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db, schema_step(2), NULL, NULL, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db,
+                                  "PRAGMA user_version = 2;"
+                                  "INSERT INTO sessions(id, started, operator, note) VALUES(1, 1700000000, 'bob', '');"
+                                  "INSERT INTO runs VALUES(1, 1, 1, 'stiffness', '');"
+                                  "INSERT INTO steps VALUES(1, 1, 1, 10, 1, 0, 0.1, 0, 1);"
+                                  "INSERT INTO steps VALUES(2, 1, 2, 20, 1, 0, 0.1, 1, 2);"
+                                  "INSERT INTO results VALUES(1, 180, -20, 0.3, 181.1, 3, zeroblob(480), 1700000001);",
+                                  NULL, NULL, NULL),
+                     SQLITE_OK);
+    sqlite3_close(db);
+    store *st;
+    ml_err e = {0};
+    assert_int_equal(store_open(&st, path, 0, &e), ML_OK);
+    assert_int_equal(store_schema_version(st), SCHEMA_VERSION);
+    store_result r;
+    assert_int_equal(store_get_result(st, 1, &r, &e), ML_OK);
+    assert_true(creal(r.tf) == 180 && r.tf_se == 0.3);
+    assert_true(isnan(r.thd));
+    r.thd = 0.02;
+    assert_int_equal(store_put_result(st, 2, &r, &e), ML_OK);
+    store_detail *d;
+    assert_int_equal(store_get_detail(st, 1, &d, &e), ML_OK);
+    assert_true(isnan(d->runs[0].steps[0].result.thd));
+    assert_true(d->runs[0].steps[1].result.thd == 0.02);
+    store_detail_free(d);
+    store_close(st);
+    assert_int_equal(count(path, "PRAGMA user_version"), SCHEMA_VERSION);
+    assert_integrity_ok(path);
+}
+
 /* Scenario: the console reviews read-only while a recorder holds an open
  * transaction: the reader sees what was committed, not the open part, and
  * neither blocks the other; a read-only store refuses writes. */
@@ -394,8 +435,10 @@ static void test_results(void **state)
     r.tf = 180.5 - 20.25 * I;
     r.tf_se = 0.3;
     r.derived = cabs(r.tf);
+    r.thd = 0.0125;
     assert_int_equal(store_put_result(st, step, &r, &e), ML_OK);
     assert_int_equal(store_get_result(st, step, &back, &e), ML_OK);
+    assert_true(back.thd == 0.0125); /* issue 22: stored with the step's results */
     assert_memory_equal(&r.force.ph, &back.force.ph, sizeof r.force.ph);
     assert_memory_equal(&r.force.se, &back.force.se, sizeof r.force.se);
     assert_memory_equal(&r.disp.ph, &back.disp.ph, sizeof r.disp.ph);
@@ -409,6 +452,7 @@ static void test_results(void **state)
     assert_int_equal(db->runs[1].nsteps, 3);
     assert_int_equal(db->runs[1].steps[2].has_result, 1);
     assert_true(db->runs[1].steps[2].result.tf == r.tf);
+    assert_true(db->runs[1].steps[2].result.thd == 0.0125); /* what review shows */
     assert_int_equal(da->runs[1].steps[2].has_result, 0);
     assert_true(da->runs[1].steps[2].freq_hz == 15.0);
     assert_int_equal(da->runs[1].test, TEST_ACTUATOR);
@@ -572,6 +616,7 @@ int main(void)
         cmocka_unit_test(test_import_load_round_trip),
         cmocka_unit_test(test_import_all_or_nothing),
         cmocka_unit_test(test_migrate_v1),
+        cmocka_unit_test(test_migrate_v2_thd),
         cmocka_unit_test(test_reader_while_recording),
         cmocka_unit_test(test_sigkill_while_recording),
         cmocka_unit_test(test_results),

@@ -85,7 +85,7 @@ static size_t detail_points(store *st, const store_detail *d, console_run_sel *s
     for (size_t i = 0; i < ri->nsteps; i++)
         if (ri->steps[i].has_result)
             (*out)[k++] = (view_point){.freq_hz = ri->steps[i].freq_hz, .h = ri->steps[i].result.tf,
-                                       .se = ri->steps[i].result.tf_se, .thd = NAN, .run_no = ri->run_no,
+                                       .se = ri->steps[i].result.tf_se, .thd = ri->steps[i].result.thd, .run_no = ri->run_no,
                                        .step_no = ri->steps[i].step_no};
     if (k > 0)
         return k;

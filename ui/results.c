@@ -99,6 +99,8 @@ static void fill_row(results_table *t, results_row *r, const store_step_info *si
     }
     if (analysed)
         r->thd = ps.thd;
+    else if (si->has_result)
+        r->thd = si->result.thd; /* NAN when stored before schema version 3 */
     derive(r);
     mount_drive dv = results_drive(r, analysed ? ps.ctrl.v : 0);
     r->model = results_model_at(&t->params, &t->eff, r->test, r->freq_hz, &dv);
