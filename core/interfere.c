@@ -3,8 +3,8 @@
  *
  * Work: about 150 steps of 400-1200 samples.  One FFT per step for the
  * screen, a few hundred thousand complex rotations for the coherent search,
- * and a handful of sine fits per step for the joint fit: tens of
- * milliseconds for a session.
+ * and three sine fits per step for each Gauss-Newton step of the joint fit
+ * (two passes of 3-5 steps): about a tenth of a second for a session.
  */
 #include "core/interfere.h"
 
@@ -18,6 +18,8 @@
 
 #define COARSE_DF 0.05   /* Hz: grid of the per-step sums (windows <= a few s: smooth on it) */
 #define HALF_BAND 0.75   /* Hz: the coherent search around the screen's peak */
+#define INTERFERE_ITER 12 /* Gauss-Newton steps of the joint fit (3-5 from the coherent peak) */
+#define INTERFERE_KEEP 0.05 /* a step's line regressors keep this much (det, of (n/2)^2) off its harmonics */
 
 typedef struct istep {
     const double *t, *y;
@@ -27,7 +29,6 @@ typedef struct istep {
     double w;            /* 1/sigma^2 of the step's plain harmonic fit */
     double sigma;        /* that sigma, N */
     double *r0;          /* residual of the plain harmonic fit (no line) */
-    double *e;           /* y minus the harmonics fitted to (y - line): the line plus noise */
 } istep;
 
 double interfere_value(double amp, double f_hz, double phase, double t)
@@ -35,19 +36,15 @@ double interfere_value(double amp, double f_hz, double phase, double t)
     return amp * sin(2 * M_PI * f_hz * t + phase);
 }
 
-/* Harmonic fit of y - line (line given around t_ref as a sin + b cos);
- * out[m] = y - harmonics (so it still holds the line); *sig the fit's sigma. */
-static ml_status harm_remove(const istep *s, int nharm, double a, double b, double fl, double t_ref, double *buf,
-                             double *out, double *sig)
+/* out = x minus its fit by the step's drive harmonics 1..nharm and an offset:
+ * x projected off the harmonic span (P x, least squares, core/sine).  P y is
+ * the plain residual; P of the line's regressors is what of them a step can
+ * tell apart from its own harmonics.  *sig (may be NULL): the fit's sigma. */
+static ml_status harm_project(const istep *s, int nharm, const double *x, double *out, double *sig)
 {
-    double om = 2 * M_PI * fl;
-    for (size_t m = 0; m < s->n; m++) {
-        double x = om * (s->t[m] - t_ref);
-        buf[m] = s->y[m] - (a * sin(x) + b * cos(x));
-    }
     sine_fit f;
     ml_err e = {0};
-    ml_status st = sine_fit_channel(s->t, buf, s->n, s->f, nharm, &f, &e);
+    ml_status st = sine_fit_channel(s->t, x, s->n, s->f, nharm, &f, &e);
     if (st != ML_OK)
         return st;
     double ow = 2 * M_PI * s->f;
@@ -56,7 +53,7 @@ static ml_status harm_remove(const istep *s, int nharm, double a, double b, doub
         double complex u = cexp(I * ow * s->t[m]), z = u;
         for (int k = 0; k < nharm; k++, z *= u)
             v += cimag(f.ph[k] * z);
-        out[m] = s->y[m] - v;
+        out[m] = x[m] - v;
     }
     if (sig)
         *sig = f.sigma;
@@ -127,6 +124,62 @@ static int solve3(double g[3][3], double b[3], double x[3], double inv[3][3])
     return 0;
 }
 
+/* The line's regressors at step s, around t_ref: bs[0] sin, bs[1] cos,
+ * bs[2] P sin, bs[3] P cos, bs[4] P of the derivative in f of
+ * a sin + b cos (harm_project). */
+static ml_status line_basis(const istep *s, int nharm, double a, double b, double fl, double t_ref, double *bs[5])
+{
+    for (size_t m = 0; m < s->n; m++) {
+        double tt = s->t[m] - t_ref, x = 2 * M_PI * fl * tt, sn = sin(x), cs = cos(x);
+        bs[0][m] = sn;
+        bs[1][m] = cs;
+        bs[4][m] = 2 * M_PI * tt * (a * cs - b * sn);
+    }
+    ml_status st = harm_project(s, nharm, bs[0], bs[2], NULL);
+    if (st == ML_OK)
+        st = harm_project(s, nharm, bs[1], bs[3], NULL);
+    if (st == ML_OK)
+        st = harm_project(s, nharm, bs[4], bs[4], NULL);
+    return st;
+}
+
+/* Gauss-Newton on (a, b, f) of the line around t_ref against the steps'
+ * plain residuals r0, their harmonics eliminated (line_basis), weights
+ * s->w; *a, *b, *f start and end it, cov the last step's inverse normal
+ * matrix.  Returns the weighted chi-square of what the line leaves. */
+static double joint_fit(const istep *st, int ns, int nharm, double t_ref, double *a, double *b, double *f,
+                        double cov[3][3], double *bs[5])
+{
+    double chi2 = 0;
+    int conv = 0;
+    for (int it = 0; it < INTERFERE_ITER && !conv; it++) {
+        double g[3][3] = {{0}}, rhs[3] = {0}, dx[3];
+        chi2 = 0;
+        for (int i = 0; i < ns; i++) {
+            const istep *s = &st[i];
+            if (line_basis(s, nharm, *a, *b, *f, t_ref, bs) != ML_OK)
+                continue; /* a step whose fit fails says nothing of the line */
+            for (size_t m = 0; m < s->n; m++) {
+                double j[3] = {bs[2][m], bs[3][m], bs[4][m]};
+                double res = s->r0[m] - (*a * j[0] + *b * j[1]);
+                for (int p = 0; p < 3; p++) {
+                    rhs[p] += s->w * j[p] * res;
+                    for (int q = 0; q < 3; q++)
+                        g[p][q] += s->w * j[p] * j[q];
+                }
+                chi2 += s->w * res * res;
+            }
+        }
+        if (solve3(g, rhs, dx, cov) != 0)
+            break;
+        *a += dx[0];
+        *b += dx[1];
+        *f += dx[2];
+        conv = fabs(dx[2]) < 1e-9 && fabs(dx[0]) + fabs(dx[1]) <= 1e-9 * (fabs(*a) + fabs(*b));
+    }
+    return chi2;
+}
+
 ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_err *e)
 {
     memset(out, 0, sizeof *out);
@@ -142,8 +195,11 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
     double *buf = malloc(sizeof(double) * (nfft > nmax ? nfft : nmax)), *pw = calloc(nfft / 2 + 1, sizeof(double));
     double *sig = malloc(sizeof(double) * (cap ? cap : 1));
     double complex *coarse = NULL;
+    double *bs[5] = {NULL};
+    for (int k = 0; k < 5; k++)
+        bs[k] = malloc(sizeof(double) * (nmax ? nmax : 1));
     ml_status rc = ML_OK;
-    if (!st || !buf || !pw || !sig) {
+    if (!st || !buf || !pw || !sig || !bs[0] || !bs[1] || !bs[2] || !bs[3] || !bs[4]) {
         rc = ml_err_set(e, ML_ENOMEM, "interference: out of memory");
         goto done;
     }
@@ -169,19 +225,16 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
             if (fabs(1 / s->dt - rate) > 0.01 * rate) /* one sample rate: one set of bins */
                 continue;
             s->r0 = malloc(sizeof(double) * s->n);
-            s->e = malloc(sizeof(double) * s->n);
-            if (!s->r0 || !s->e) {
+            if (!s->r0) {
                 free(s->r0);
-                free(s->e);
-                s->r0 = s->e = NULL;
+                s->r0 = NULL;
                 rc = ml_err_set(e, ML_ENOMEM, "interference: out of memory");
                 goto done;
             }
             double sg;
-            if (harm_remove(s, nharm, 0, 0, 0, 0, buf, s->r0, &sg) != ML_OK || !(sg > 0)) {
+            if (harm_project(s, nharm, s->y, s->r0, &sg) != ML_OK || !(sg > 0)) {
                 free(s->r0);
-                free(s->e);
-                s->r0 = s->e = NULL;
+                s->r0 = NULL;
                 continue;
             }
             s->sigma = sg;
@@ -197,7 +250,7 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
         rc = ml_err_set(e, ML_EINVAL, "interference: fewer than two usable steps");
         goto done;
     }
-    double f_hi = 0.5 * rate - 2, span = t_hi - t_lo, dsum = 0;
+    double f_hi = 0.5 * rate - INTERFERE_F_EDGE, span = t_hi - t_lo, dsum = 0;
     for (int i = 0; i < ns; i++)
         dsum += st[i].w * (double)st[i].n / 2;
     double trials = fmax((f_hi - INTERFERE_F_MIN) * span, 1);
@@ -230,6 +283,17 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
         goto done;
     out->candidate = 1;
     double f0 = (double)kbest * rate / (double)nfft;
+    /* The steps' own sigmas hold the line itself: a strong line in a step
+     * whose harmonics cannot take it inflates its sigma, and weighing by it
+     * would leave the line to the steps that hide it (issue 22: a 3 N line
+     * on harmonics of some steps was found 0.14 Hz off).  So the search and
+     * the first fit weigh every step alike, the second by the noise left
+     * once the line is out. */
+    double w_all = 1 / (out->sigma_raw * out->sigma_raw), dsum_all = 0;
+    for (int i = 0; i < ns; i++) {
+        st[i].w = w_all;
+        dsum_all += w_all * (double)st[i].n / 2;
+    }
 
     /* 2. coherent: per-step sums on a coarse grid, interpolated onto a fine one */
     int nc = (int)ceil(2 * HALF_BAND / COARSE_DF) + 4;
@@ -243,7 +307,8 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
         for (int j = 0; j < nc; j++)
             coarse[(size_t)i * nc + j] = dft_at(&st[i], st[i].r0, g0 + j * COARSE_DF);
     double dfine = 1 / (8 * span), fbest = f0, pbest = -1;
-    for (double f = f0 - HALF_BAND; f <= f0 + HALF_BAND; f += dfine) {
+    double f_from = fmax(f0 - HALF_BAND, 0.5 * INTERFERE_F_MIN), f_to = fmin(f0 + HALF_BAND, 0.5 * rate);
+    for (double f = f_from; f <= f_to; f += dfine) {
         double x = (f - g0) / COARSE_DF;
         int j = (int)floor(x) - 1;
         if (j < 0)
@@ -265,55 +330,69 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
         }
     }
 
-    /* 3. the joint fit: harmonics per step and (a, b, f) around t_ref */
+    /* 3. the joint fit of every step's harmonics and the one line (a, b, f)
+     * around t_ref, by variable projection: the harmonics are eliminated
+     * exactly (the line's regressors projected off each step's harmonic
+     * span) and (a, b, f) fitted by Gauss-Newton to the plain residuals.  A
+     * step whose harmonic shares the line's frequency then weighs nothing
+     * for it by itself.  (Alternating the two fits, as before, converged
+     * slowly there and left the line short: issue 22, a line on the 5 Hz
+     * steps' 2nd harmonic came out at 0.6 of its amplitude, the steps
+     * disagreed with it and the session was unexplained.) */
     double t_ref = 0.5 * (t_lo + t_hi), a = 0, b = 0, fl = fbest, cov[3][3] = {{0}};
     {
         double complex c = 0;
         for (int i = 0; i < ns; i++)
             c += st[i].w * cexp(-I * 2 * M_PI * fl * (st[i].t0 - t_ref)) * dft_at(&st[i], st[i].r0, fl);
-        c /= dsum;
+        c /= dsum_all;
         b = creal(c);
         a = -cimag(c);
     }
     double chi2_line = 0;
-    for (int it = 0; it < 8; it++) {
-        for (int i = 0; i < ns; i++)
-            if (harm_remove(&st[i], nharm, a, b, fl, t_ref, buf, st[i].e, NULL) != ML_OK)
-                memcpy(st[i].e, st[i].r0, sizeof(double) * st[i].n);
-        double g[3][3] = {{0}}, rhs[3] = {0}, dx[3];
-        chi2_line = 0;
-        for (int i = 0; i < ns; i++) {
-            const istep *s = &st[i];
-            for (size_t m = 0; m < s->n; m++) {
-                double tt = s->t[m] - t_ref, x = 2 * M_PI * fl * tt, sn = sin(x), cs = cos(x);
-                double res = s->e[m] - (a * sn + b * cs);
-                double j[3] = {sn, cs, 2 * M_PI * tt * (a * cs - b * sn)};
-                for (int p = 0; p < 3; p++) {
-                    rhs[p] += s->w * j[p] * res;
-                    for (int q = 0; q < 3; q++)
-                        g[p][q] += s->w * j[p] * j[q];
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass == 1) /* reweigh: each step by its noise with the line out */
+            for (int i = 0; i < ns; i++) {
+                istep *s = &st[i];
+                if (line_basis(s, nharm, a, b, fl, t_ref, bs) != ML_OK)
+                    continue;
+                double ss = 0;
+                for (size_t m = 0; m < s->n; m++) {
+                    double res = s->r0[m] - (a * bs[2][m] + b * bs[3][m]);
+                    ss += res * res;
                 }
-                chi2_line += s->w * res * res;
+                size_t dof = s->n > (size_t)(2 * nharm + 4) ? s->n - (size_t)(2 * nharm + 4) : 1;
+                double sg = sqrt(ss / (double)dof);
+                if (sg > 0)
+                    s->w = 1 / (sg * sg);
             }
-        }
-        if (solve3(g, rhs, dx, cov) != 0)
-            break;
-        a += dx[0];
-        b += dx[1];
-        fl += dx[2];
-        if (fabs(dx[2]) < 1e-9 && fabs(dx[0]) + fabs(dx[1]) < 1e-9 * (fabs(a) + fabs(b)))
-            break;
+        chi2_line = joint_fit(st, ns, nharm, t_ref, &a, &b, &fl, cov, bs);
     }
-    double chi2_0 = 0;
+    /* What the line leaves per step, and (4.) each step's own least-squares
+     * (a, b) on the same projected regressors against the common one: its
+     * deviation weighed by the step's own information (a step whose
+     * harmonics share the line's frequency has little, and says little).
+     * A DFT of the step's window, as before, leaked a strong line's other
+     * half into it and made the steps disagree with the very line they hold. */
+    double chi2_0 = 0, cons = 0;
+    int ncons = 0;
     for (int i = 0; i < ns; i++) {
         const istep *s = &st[i];
-        double ss = 0;
+        double ss = 0, g11 = 0, g12 = 0, g22 = 0, r1 = 0, r2 = 0;
+        int have = line_basis(s, nharm, a, b, fl, t_ref, bs) == ML_OK;
         for (size_t m = 0; m < s->n; m++) {
             chi2_0 += s->w * s->r0[m] * s->r0[m];
-            double x = 2 * M_PI * fl * (s->t[m] - t_ref), res = s->e[m] - (a * sin(x) + b * cos(x));
+            double ps = have ? bs[2][m] : 0, pc = have ? bs[3][m] : 0, res = s->r0[m] - (a * ps + b * pc);
             ss += res * res;
+            g11 += ps * ps, g12 += ps * pc, g22 += pc * pc;
+            r1 += ps * s->r0[m], r2 += pc * s->r0[m];
         }
         sig[i] = sqrt(ss / (double)(s->n > (size_t)(2 * nharm + 4) ? s->n - (size_t)(2 * nharm + 4) : 1));
+        double det = g11 * g22 - g12 * g12, half = (double)s->n / 2;
+        if (!have || !(det > INTERFERE_KEEP * half * half))
+            continue; /* the step cannot tell the line from its harmonics (or, low, from its offset) */
+        double da = (g22 * r1 - g12 * r2) / det - a, db = (g11 * r2 - g12 * r1) / det - b;
+        cons += s->w * (g11 * da * da + 2 * g12 * da * db + g22 * db * db) / 2;
+        ncons++;
     }
     out->dchi2 = chi2_0 - chi2_line;
     double amp = hypot(a, b), ph_ref = atan2(b, a);
@@ -335,36 +414,19 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
     out->se_phase = sqrt(fmax(vp, 0));
     out->sigma_clean = median(sig, ns);
 
-    /* 4. one line in every step: each step's own (a, b) against the common one,
-     * where no drive harmonic shares the line's frequency */
-    double cons = 0;
-    int ncons = 0;
-    for (int i = 0; i < ns; i++) {
-        const istep *s = &st[i];
-        double tw = s->dt * (double)s->n, near = 1.5 / tw;
-        int clash = fl < near;
-        for (int k = 1; k <= nharm && !clash; k++)
-            clash = fabs(fl - k * s->f) < near;
-        if (clash)
-            continue;
-        double complex c = dft_at(s, s->e, fl) * cexp(-I * 2 * M_PI * fl * (s->t0 - t_ref)) / ((double)s->n / 2);
-        double complex c_all = b - I * a;
-        double dd = cabs(c - c_all);
-        cons += dd * dd * s->w * (double)s->n / 2 / 2;
-        ncons++;
-    }
     out->consistency = ncons > 1 ? cons / (ncons - 1) : NAN;
     out->found = out->dchi2 > out->threshold && amp > 3 * out->se_amp && fl > INTERFERE_F_MIN && fl < f_hi &&
                  !(out->consistency > 3);
 done:
     for (int i = 0; st && i < (int)cap; i++) {
         free(st[i].r0);
-        free(st[i].e);
     }
     free(st);
     free(buf);
     free(pw);
     free(sig);
     free(coarse);
+    for (int k = 0; k < 5; k++)
+        free(bs[k]);
     return rc;
 }

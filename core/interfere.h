@@ -16,14 +16,19 @@
  *     (the session clock ties them together): the frequency resolution is
  *     then 1/(session length), not 1/(window), found on a fine grid;
  *  3. joint least squares: the drive's harmonics of every step and the
- *     line's (amp, f_i, phase) fitted together by alternation (a line near a
- *     step's harmonic is shared fairly), with standard errors from the
+ *     line's (amp, f_i, phase) fitted together by variable projection (each
+ *     step's harmonics eliminated exactly: a line on a step's harmonic is
+ *     shared fairly, that step weighing little), every step weighed alike
+ *     and then by its noise with the line out (a strong line inflates the
+ *     sigma of the steps that show it), with standard errors from the
  *     weighted normal equations;
  *  4. accepted when the line's chi-square reduction on the samples beats the
  *     look-elsewhere threshold 2 ln(trials) + INTERFERE_MARGIN (trials: the
  *     independent frequencies searched, range x session length) and the
- *     steps agree with one line (a harmonic of the drive that happens to sit
- *     at one frequency in a few steps does not).
+ *     steps agree with one line: each step's own least-squares (a, b) on the
+ *     same projected regressors, weighed by its information (a harmonic of
+ *     the drive that happens to sit at one frequency in a few steps does
+ *     not agree).
  *
  * Pure computation on the caller's dataset (stiffness and actuator steps);
  * allocates scratch and frees it.  Units: N, Hz, rad, s.
@@ -36,7 +41,8 @@
 
 #define INTERFERE_Z 8.0       /* incoherent screen, standard deviations of the summed periodogram */
 #define INTERFERE_MARGIN 20.0 /* chi-square beyond the look-elsewhere term */
-#define INTERFERE_F_MIN 2.0   /* Hz: below, a line is a drift, not a line */
+#define INTERFERE_F_MIN 0.8   /* Hz: the catalogue's 1 Hz with room for the estimate's error */
+#define INTERFERE_F_EDGE 0.2  /* Hz: the search stops this far below half the sample rate */
 
 typedef struct interfere_line {
     int found;                    /* 1: accepted (amp, f_hz, phase meaningful) */
@@ -53,7 +59,8 @@ typedef struct interfere_line {
 } interfere_line;
 
 /* Search the stiffness and actuator steps of d (force channel) for a line
- * between INTERFERE_F_MIN and just below the Nyquist frequency, with the
+ * between INTERFERE_F_MIN and INTERFERE_F_EDGE below the Nyquist frequency
+ * (on a harmonic of some steps or not, below the lowest drive or not), with the
  * drive's harmonics 1..nharm fitted in each step.  Always fills *out
  * (found = 0 when there is none, amp_limit always); ML_EINVAL when no step
  * is usable, ML_ENOMEM. */

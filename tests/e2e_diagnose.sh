@@ -99,6 +99,36 @@ for spec in square_law:kappa=2.6 core_saturation:i_sat=0.45 magnetic_stiffness:k
     fi
 done
 
+# --- a line anywhere in the band (issue 22) --------------------------------------
+# From 1 Hz to half the sample rate: below the lowest drive (5 Hz), on a
+# harmonic of some steps (10 = 2 x 5, 25 = 5 x 5, 30.08 ~ 5 x 6.015, 45.95 a
+# drive and 3 x 15.16), between them, near Nyquist; weak and strong.  It used
+# to be `unexplained` on the harmonics (the line shared with them badly, the
+# steps then disagreed with it) and unseen outside 2 Hz .. Nyquist - 2 Hz.
+# Deterministic (simulate --seed): named, amp and f_i within 3 half-widths of
+# their 95% intervals (a stated bound over 16 draws), the gap to the noise.
+for line in 1.2:0.3:0.5 3.3:0.05:-2 10:3:2 25:0.5:1 30.08:3:0 45.95:1:-1 333:0.2:2.5 499.5:0.5:0.3; do
+    f=${line%%:*}; rest=${line#*:}; amp=${rest%%:*}; ph=${rest#*:}
+    for s in 81 82; do
+        spec="interference:amp=$amp,f_i=$f,phase=$ph"
+        "$M" simulate --csv "$T/line.csv" --effect "$spec" --seed $s
+        j=$(diag "$T/line.csv"); echo "# $spec seed $s: $(echo "$j" | grep -o '"interference": {[^}]*}')"
+        check "a line at $f Hz, $amp N (seed $s): interference named alone ('$(named "$j")'), gap to $(num "$j" gap_after)" \
+            '[ "$(named "$j")" = interference ] && lt "$(num "$j" gap_after)" 1.6'
+        check "... amp $amp and f_i $f within 3 half-widths of their 95% intervals ($(ci "$j" amp); $(ci "$j" f_i))" \
+            'near "$j" amp "$amp" 3 && near "$j" f_i "$f" 3'
+    done
+done
+# beside other effects: both named
+"$M" simulate --csv "$T/line2.csv" --effect interference:amp=0.5,f_i=2.2,phase=-1 --effect coulomb_friction:F_c=0.03 --seed 83
+j=$(diag "$T/line2.csv"); echo "# line 2.2 Hz + coulomb_friction: $j"
+check "a line at 2.2 Hz beside coulomb_friction: both named ('$(named "$j")')" \
+    '[ "$(named "$j")" = "interference coulomb_friction" ] && near "$j" f_i 2.2 3'
+"$M" simulate --csv "$T/line3.csv" --effect interference:amp=0.3,f_i=26.1,phase=0.4 --effect eddy_lag:tau_e=0.0008 --seed 84
+j=$(diag "$T/line3.csv"); echo "# line 26.1 Hz + eddy_lag: $j"
+check "a line at 26.1 Hz (near the 5 Hz steps' 5th harmonic) beside eddy_lag: both named ('$(named "$j")')" \
+    '[ "$(named "$j")" = "interference eddy_lag" ] && near "$j" f_i 26.1 3 && near "$j" tau_e 0.0008 3'
+
 # --- plain misfits: refit naming the parameter, never an effect --------------
 for pv in "K_r = 200" "G_s = 5.2" "k_s = 7.3"; do
     p=${pv%% *}; v=${pv##* }
