@@ -26,52 +26,8 @@ F_WATCHDOG, F_CLAMP, F_INTERLOCK, F_TRAVEL, F_OVERRUN = 1, 2, 3, 4, 5
 HB_STREAMING, HB_DRIVE, HB_TRIPPED = 1, 2, 4
 
 
-def crc32c_table():
-    t = []
-    for i in range(256):
-        c = i
-        for _ in range(8):
-            c = (c >> 1) ^ 0x82F63B78 if c & 1 else c >> 1
-        t.append(c)
-    return t
-
-
-CRC_T = crc32c_table()
-
-
-def crc32c(data):
-    c = 0xFFFFFFFF
-    for b in data:
-        c = CRC_T[(c ^ b) & 0xFF] ^ (c >> 8)
-    return c ^ 0xFFFFFFFF
-
-
-def cobs_encode(data):
-    out, block = bytearray(), bytearray()
-    for b in data:
-        if b == 0:
-            out += bytes([len(block) + 1]) + block
-            block = bytearray()
-        else:
-            block.append(b)
-            if len(block) == 254:
-                out += bytes([255]) + block
-                block = bytearray()
-    out += bytes([len(block) + 1]) + block
-    return bytes(out)
-
-
-def cobs_decode(data):
-    out, i = bytearray(), 0
-    while i < len(data):
-        code = data[i]
-        if code == 0 or i + code > len(data):
-            return None
-        out += data[i + 1:i + code]
-        i += code
-        if code < 255 and i < len(data):
-            out.append(0)
-    return bytes(out)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), 'helpers'))
+from framing import Decoder, cobs_encode, crc32c, frame  # noqa: E402  (docs/protocol.md's framing)
 
 
 class Rig:
@@ -80,7 +36,7 @@ class Rig:
         tty.setraw(self.fd)
         self.seq = 0
         self.tag = 100
-        self.buf = bytearray()
+        self.dec = Decoder()
         self.frames = []
         self.desc = None
         self.scale = [4 / 32767, 2.5 / 32767, 500 / 32767, 500 / 32767]
@@ -93,9 +49,7 @@ class Rig:
         if seq is None:
             seq = self.seq
             self.seq = (self.seq + 1) & 0xFFFF
-        raw = struct.pack('<BH', fid, seq) + payload
-        raw += struct.pack('<I', crc32c(raw))
-        self.write(cobs_encode(raw) + b'\0')
+        self.write(frame(fid, seq, payload))
         return seq
 
     def write(self, data):
@@ -132,11 +86,7 @@ class Rig:
     def heartbeat(self):
         self.send_raw(HEARTBEAT, struct.pack('<IBBHI', 0, 0, 0, 0, 0))
 
-    def on_frame(self, raw):
-        if len(raw) < 7 or crc32c(raw[:-4]) != struct.unpack('<I', raw[-4:])[0]:
-            return
-        fid = raw[0]
-        p = raw[3:-4]
+    def on_frame(self, fid, p):
         if fid == DESCRIPTOR and len(p) == 99:
             self.desc = struct.unpack('<HBBBBBI16s4d5d', p)
             self.scale = list(self.desc[8:12])
@@ -166,14 +116,8 @@ class Rig:
                 data = os.read(self.fd, 65536)
             except (BlockingIOError, OSError):
                 continue
-            self.buf += data
-            while b'\0' in self.buf:
-                i = self.buf.index(b'\0')
-                chunk, self.buf = bytes(self.buf[:i]), self.buf[i + 1:]
-                if chunk:
-                    raw = cobs_decode(chunk)
-                    if raw:
-                        self.on_frame(raw)
+            for fid, _seq, p in self.dec.push(data):
+                self.on_frame(fid, p)
 
     def wait(self, what, seconds=5.0):
         """Pump until what() is true or the bound passes; returns what()."""

@@ -34,6 +34,10 @@ import time
 import tty
 
 # ---- the protocol, from docs/protocol.md ----------------------------------
+# (the framing: tests/helpers/framing.py, shared with tests/fw_console.py)
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "helpers"))
+from framing import Decoder, frame  # noqa: E402
 
 HELLO, DESCRIPTOR, HEARTBEAT, ACK, SAMPLES, FAULT = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 SET_TEST, SET_BIAS, SET_OSC, SET_FREQ, SET_SHAKER, SET_SOS, STREAM, ZERO, SAFE = range(0x10, 0x19)
@@ -41,89 +45,6 @@ CMD_SIZE = {SET_TEST: 3, SET_BIAS: 10, SET_OSC: 10, SET_FREQ: 10, SET_SHAKER: 10
             STREAM: 3, ZERO: 2, SAFE: 2}
 ST_OK, ST_NO_HELLO = 0, 5
 FAULT_CLAMP = 2
-
-
-def _crc_table():
-    t = []
-    for i in range(256):
-        c = i
-        for _ in range(8):
-            c = (c >> 1) ^ 0x82F63B78 if c & 1 else c >> 1
-        t.append(c)
-    return t
-
-
-CRC_T = _crc_table()
-
-
-def crc32c(data):
-    c = 0xFFFFFFFF
-    for b in data:
-        c = CRC_T[(c ^ b) & 0xFF] ^ (c >> 8)
-    return c ^ 0xFFFFFFFF
-
-
-assert crc32c(b"123456789") == 0xE3069283
-
-
-def cobs_encode(data):
-    out = bytearray([0])
-    code_at, code = 0, 1
-    for b in data:
-        if b == 0:
-            out[code_at] = code
-            code_at = len(out)
-            out.append(0)
-            code = 1
-        else:
-            out.append(b)
-            code += 1
-            if code == 0xFF:
-                out[code_at] = code
-                code_at = len(out)
-                out.append(0)
-                code = 1
-    out[code_at] = code
-    return bytes(out)
-
-
-def cobs_decode(data):
-    out, i = bytearray(), 0
-    while i < len(data):
-        code = data[i]
-        i += 1
-        if code == 0 or i + code - 1 > len(data):
-            return None
-        out += data[i:i + code - 1]
-        i += code - 1
-        if code != 0xFF and i < len(data):
-            out.append(0)
-    return bytes(out)
-
-
-def frame(fid, seq, payload):
-    raw = bytes([fid]) + struct.pack("<H", seq & 0xFFFF) + payload
-    return cobs_encode(raw + struct.pack("<I", crc32c(raw))) + b"\0"
-
-
-class Decoder:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def push(self, data):
-        """Yield (id, seq, payload) for each good frame in data."""
-        for b in data:
-            if b != 0:
-                if len(self.buf) < 300:
-                    self.buf.append(b)
-                continue
-            raw = cobs_decode(bytes(self.buf)) if self.buf else None
-            self.buf.clear()
-            if not raw or len(raw) < 7:
-                continue
-            body, crc = raw[:-4], struct.unpack("<I", raw[-4:])[0]
-            if crc32c(body) == crc:
-                yield body[0], struct.unpack("<H", body[1:3])[0], body[3:]
 
 
 # ---- the fake rig -----------------------------------------------------------
