@@ -557,7 +557,7 @@ const bench_desc bench_table[] = {
     {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
     {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
-    {{{"fw_cycles_per_sample", "cycles", 0, "firmware's sampling interrupt without the plant (QEMU icount x CPI 1.5)"},
+    {{{"fw_cycles_per_sample_est", "cycles", 0, "firmware's sampling interrupt without the plant, estimated: QEMU icount x an assumed CPI 1.5"},
       {"fw_samples_per_s", "samples/s", 1, "emulated firmware over its pty, zero loss"}},
      2, bench_fw_speed},
     {{{"fw_flash_kib", "KiB", 0, "real board's firmware image: flash"}, {"fw_ram_kib", "KiB", 0, "static RAM"}},

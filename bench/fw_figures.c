@@ -93,7 +93,7 @@ static ml_status get(const char *key, double *out, ml_err *e)
 ml_status bench_fw_speed(bench_ctx *c, double *out, ml_err *e)
 {
     double lost = 1, dropped = 1;
-    if (run_once(c, e) != ML_OK || get("fw_cycles_per_sample", &out[0], e) != ML_OK ||
+    if (run_once(c, e) != ML_OK || get("fw_cycles_per_sample_est", &out[0], e) != ML_OK ||
         get("fw_samples_per_s", &out[1], e) != ML_OK || get("fw_samples_lost", &lost, e) != ML_OK ||
         get("fw_dropped", &dropped, e) != ML_OK)
         return e->code;

@@ -4,10 +4,11 @@
 #                         plant (sine, controller, interlocks, packing and
 #                         SAMPLES encoding), measured under QEMU with
 #                         -icount shift=0 (one virtual ns per instruction)
-#   fw_cycles_per_sample  that times FW_CPI (1.5: Cortex-M4F at 168 MHz with
-#                         5 flash wait states behind the ART cache; QEMU counts
-#                         instructions, not cycles; the DWT counter on the
-#                         real board gives the true figure); budget 2000
+#   fw_cycles_per_sample_est  that times FW_CPI (1.5: Cortex-M4F at 168 MHz with
+#                         5 flash wait states behind the ART cache): an
+#                         estimate, since QEMU counts instructions, not cycles;
+#                         on a board the firmware measures real cycles with the
+#                         DWT counter (`probe`: fw_cycles_per_sample); budget 2000
 #   fw_flash_kib, fw_ram_kib   the real board's image (budget 128 / 32 KiB),
 #                         and the emulated board's (fw_qemu_*)
 #   fw_samples_per_s      samples a second the emulated firmware delivers
@@ -58,11 +59,11 @@ adv=$(sed -n 's/.*"rig": {.*"rate_hz": \([0-9.]*\), "channels".*/\1/p' "$tmp/p.j
 lost=$(get samples_lost); dropped=$(get dropped); crc=$(get crc_errors)
 
 if [ $json -eq 1 ]; then
-    printf '{"fw_cycles_per_sample": %s, "fw_insns_per_sample": %s, "fw_cpi_assumed": %s, "fw_flash_kib": %s, "fw_ram_kib": %s, "fw_qemu_flash_kib": %s, "fw_qemu_ram_kib": %s, "fw_samples_per_s": %s, "fw_rate_hz": %s, "fw_samples_lost": %s, "fw_dropped": %s, "fw_crc_errors": %s}\n' \
+    printf '{"fw_cycles_per_sample_est": %s, "fw_insns_per_sample": %s, "fw_cpi_assumed": %s, "fw_flash_kib": %s, "fw_ram_kib": %s, "fw_qemu_flash_kib": %s, "fw_qemu_ram_kib": %s, "fw_samples_per_s": %s, "fw_rate_hz": %s, "fw_samples_lost": %s, "fw_dropped": %s, "fw_crc_errors": %s}\n' \
         "${cycles:-null}" "${insns:-null}" "$FW_CPI" "$flash" "$ram" "$qflash" "$qram" "${sps:-null}" "${adv:-null}" \
         "${lost:-null}" "${dropped:-null}" "${crc:-null}"
 else
-    echo "fw_cycles_per_sample $cycles (≤ 2000; $insns instructions x CPI $FW_CPI)"
+    echo "fw_cycles_per_sample_est $cycles (≤ 2000; $insns instructions x CPI $FW_CPI)"
     echo "fw_flash_kib $flash (≤ 128), fw_ram_kib $ram (≤ 32); emulated image $qflash / $qram"
     echo "fw_samples_per_s $sps over the pty (advertised $adv; lost $lost, dropped $dropped, CRC errors $crc)"
 fi

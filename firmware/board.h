@@ -75,6 +75,11 @@ void board_led(int on);
 /* Core cycle counter: DWT->CYCCNT on the real board; under QEMU (no DWT)
  * virtual nanoseconds, one per instruction with -icount shift=0. */
 uint32_t board_cycles(void);
+/* The real core cycle counter (DWT->CYCCNT, enabled by board_init through
+ * CoreDebug DEMCR.TRCENA and DWT_CTRL.CYCCNTENA): 1 and *cycles when the
+ * board has one that counts, 0 when not (QEMU: no DWT; a core whose counter
+ * reads 0 or stands still).  board_init found out which. */
+int board_dwt_cycles(uint32_t *cycles);
 
 /* Refresh the independent watchdog (main loop). */
 void board_kick_watchdog(void);

@@ -25,6 +25,7 @@
 
 #ifndef BOARD_EMULATED
 static volatile uint32_t millis;
+static int dwt_counts; /* board_init saw DWT_CYCCNT move */
 #endif
 static volatile uint8_t rx_ring[RX_RING];
 static volatile uint32_t rx_w, rx_r, rx_lost;
@@ -87,10 +88,15 @@ int board_init(void)
     NVIC_ISER(IRQ_USART2 / 32) = 1u << (IRQ_USART2 % 32);
     clock_start();
 #ifndef BOARD_EMULATED
-    /* cycle counter (DWT); QEMU has none (its registers are unassigned) */
+    /* cycle counter (DWT): TRCENA, then CYCCNTENA; present only if it counts
+       (QEMU has none: its registers are unassigned, so never touched there) */
     DEMCR |= 1u << 24;
     DWT_CYCCNT = 0;
     DWT_CTRL |= 1u;
+    uint32_t c0 = DWT_CYCCNT;
+    for (volatile int k = 0; k < 16; k++)
+        ;
+    dwt_counts = DWT_CYCCNT != c0;
 #endif
     /* independent watchdog: LSI 32 kHz / 32, reload 500 -> about 0.5 s */
     IWDG->KR = 0x5555;
@@ -264,6 +270,19 @@ uint32_t board_cycles(void)
     return TIM2->CNT;
 #else
     return DWT_CYCCNT;
+#endif
+}
+
+int board_dwt_cycles(uint32_t *cycles)
+{
+#ifdef BOARD_EMULATED
+    (void)cycles;
+    return 0;
+#else
+    if (!dwt_counts)
+        return 0;
+    *cycles = DWT_CYCCNT;
+    return 1;
 #endif
 }
 

@@ -243,8 +243,10 @@ static verdict apply(fw *f, const proto_cmd *c)
         return apply_sos(f, &c->u.sos);
     case PROTO_STREAM:
         /* idempotent; a stop first sends the short batch it holds */
-        if (c->u.on && !f->streaming)
+        if (c->u.on && !f->streaming) {
             f->batch.count = 0;
+            f->cycles_max = 0;
+        }
         else if (!c->u.on && f->streaming)
             flush_batch(f);
         f->streaming = c->u.on != 0;
@@ -278,6 +280,12 @@ static void send_ack(fw *f, const proto_ack *a)
     send_frame(f, &fr);
 }
 
+void fw_note_cycles(fw *f, uint32_t cycles)
+{
+    if (f->streaming && cycles > f->cycles_max)
+        f->cycles_max = cycles;
+}
+
 static void handle_command(fw *f, const proto_cmd *c)
 {
     if (f->have_last && c->tag == f->last_tag && c->id == f->last_cmd) {
@@ -286,12 +294,13 @@ static void handle_command(fw *f, const proto_cmd *c)
         return;
     }
     int was_osc = c->id == PROTO_SET_FREQ && c->u.value == 0 && f->freq != 0;
+    int was_streaming = c->id == PROTO_STREAM && !c->u.on && f->streaming;
     verdict r = apply(f, c);
     /* the drive made at this sample is held until the next, whose readings
      * are the first to show it (the converters read what the last period did) */
     proto_ack a = {c->tag, c->id, (uint8_t)r.st, f->index + 1, r.limit};
     if (r.st == PROTO_ST_OK)
-        a.detail = was_osc ? suspended(f) : 0;
+        a.detail = was_osc ? suspended(f) : was_streaming ? (double)f->cycles_max : 0;
     f->have_last = 1;
     f->last_tag = c->tag;
     f->last_cmd = c->id;

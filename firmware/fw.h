@@ -119,6 +119,8 @@ typedef struct fw {
     float bias, osc, amp, freq;
     uint32_t phase, dphase;
     int streaming;
+    uint32_t cycles_max;     /* the board's measured core cycles of one fw_sample (DWT),
+                                the most since STREAM 1; 0 = not measured (no counter) */
     /* controller, DF2T in float */
     uint8_t nsec;
     float gain, b[PROTO_SOS_MAX][3], a[PROTO_SOS_MAX][3], sos_st[PROTO_SOS_MAX][2];
@@ -158,6 +160,11 @@ void fw_rx_byte(fw *f, uint8_t byte);
  * time); beyond FW_LAG_MAX_S the index skips ahead and OVERRUN is raised.
  * Samples made up more than 10 ms late do not count as console silence. */
 void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind);
+
+/* The board measured one fw_sample at cycles core cycles (its DWT cycle
+ * counter; never called where there is none).  The most since STREAM 1 is
+ * what an accepted STREAM 0's ACK says in its detail (docs/protocol.md). */
+void fw_note_cycles(fw *f, uint32_t cycles);
 
 /* Transmitter: the bytes waiting, contiguous, (*n of them, 0 when empty). */
 const uint8_t *fw_tx_peek(const fw *f, uint32_t *n);

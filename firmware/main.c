@@ -33,7 +33,11 @@ uint32_t board_on_sample(void)
     board_analog_read(&in);
     uint64_t due = (uint64_t)(board_millis() - millis0) * the_fw.cfg.rate_hz / 1000u;
     uint32_t behind = due > (uint64_t)the_fw.index + 1 ? (uint32_t)(due - the_fw.index - 1) : 0;
+    uint32_t c0, c1;
+    int dwt = board_dwt_cycles(&c0); /* real cycles where the board counts them */
     fw_sample(&the_fw, &in, &out, behind);
+    if (dwt && board_dwt_cycles(&c1))
+        fw_note_cycles(&the_fw, c1 - c0);
     board_analog_write(&out);
     return due > the_fw.index ? (uint32_t)(due - the_fw.index) : 0;
 }

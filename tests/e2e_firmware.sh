@@ -146,6 +146,9 @@ console interlocks
 console hostile 18
 "$M" --port "$port" probe --seconds 0.5 --json >"$tmp/p2.json" 2>&1; rc=$?
 check "after the hostile console, probe still passes" '[ $rc -eq 0 ]' "$(cat "$tmp/p2.json")"
+# issue 22: QEMU has no cycle counter: the measured figure is absent, not 0
+check "under QEMU the firmware reports no measured cycles (fw_cycles_per_sample null)" \
+    'grep -q "\"fw_cycles_per_sample\": null" "$tmp/p2.json"' "$(cat "$tmp/p2.json")"
 
 # 7. a hidden effect in the emulated plant is named by diagnose
 boot --seed 7 --effect eddy_lag:tau_e=0.002

@@ -73,6 +73,7 @@ class Rig(threading.Thread):
     flood (garbage bytes after each frame); flip_every (a bit flipped in
     every N-th frame); dup_every (every N-th frame sent twice, same seq);
     fault_storm (FAULT frames per second); bad_size (SAMPLES one byte long);
+    cycles (what STREAM 0's ACK says a sample's work took, a board's DWT);
     foreign_ids (frames of ids the table lacks)."""
 
     def __init__(self, **kw):
@@ -183,6 +184,9 @@ class Rig(threading.Thread):
             elif not p[2] and self.streaming:
                 self.send_batch()
             self.streaming = bool(p[2])
+        detail = 0.0
+        if fid == STREAM and not p[2] and self.k.get("cycles"):
+            detail = float(self.k["cycles"])  # a board's measured cycles a sample (docs/protocol.md)
         idx = self.index
         mode = self.k.get("ack_index")
         if mode == "zero":
@@ -191,7 +195,7 @@ class Rig(threading.Thread):
             idx = self.index + 0x40000000
         elif mode == "behind":
             idx = self.index - 0x40000000
-        self.send(ACK, struct.pack("<HBBId", tag, fid, ST_OK, idx & 0xFFFFFFFF, 0.0))
+        self.send(ACK, struct.pack("<HBBId", tag, fid, ST_OK, idx & 0xFFFFFFFF, detail))
 
     # samples
     def sample(self, i):
@@ -326,6 +330,7 @@ def nan_desc(**f):
 SCENARIOS = [
     ("nominal-probe", "probe", {}, 0, None, "a well-behaved fake rig: probe exits 0"),
     ("nominal-run", "run", {}, 0, None, "a well-behaved fake rig: 3 steps recorded, exit 0"),
+    ("fw-cycles", "probe", {"cycles": 1234}, 0, None, "a rig that measures its cycles: probe reports them"),
     ("rate-4e9", "probe", nan_desc(rate=4000000000), 1, r"rate_hz = 4000000000 Hz; accepted 1000\.\.100000 Hz",
      "rate 4e9 refused, field/value/range named"),
     ("rate-4e9-run", "run", nan_desc(rate=4000000000), 1, r"rate_hz = 4000000000", "run refuses it too, no hang"),
@@ -405,7 +410,9 @@ def near(x, want, tol):
 # What probe --json must show beyond the exit status, per scenario.
 JSON_CHECKS = {
     "nominal-probe": lambda j: None if (j["samples"] > 1500 and near(j["rate_hz_host"], 2000, 0.2) and
-                                        j["ack_rtt_ms"]["n"] >= 2 and j["problems"] == []) else "not a clean probe",
+                                        j["ack_rtt_ms"]["n"] >= 2 and j["problems"] == [] and
+                                        j["fw_cycles_per_sample"] is None) else "not a clean probe",
+    "fw-cycles": lambda j: None if j["fw_cycles_per_sample"] == 1234 else "the rig's measured cycles not reported",
     "fw-quote-probe": lambda j: None if j["rig"]["firmware"] == 'rig "A" \\ x' else "name not kept",
     "fw-16": lambda j: None if j["rig"]["firmware"] == "0123456789abcdef" else "16-character name cut",
     "jump-once": lambda j: None if (j["samples_lost"] == 20 and j["resyncs"] == 0 and j["proto_errors"] == 1)

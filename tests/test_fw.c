@@ -475,6 +475,35 @@ static void test_hostile_console_never_drives_outside_limits(void **st)
     free(b);
 }
 
+/* Scenario (issue 22): the board's measured cycles of fw_sample (DWT) are
+ * reported by an accepted STREAM 0's ACK, as the most since STREAM 1; none
+ * measured (QEMU, no counter) says 0; notes while not streaming count for
+ * nothing, and a new STREAM 1 starts afresh. */
+static void test_stream_off_reports_cycles(void **st)
+{
+    (void)st;
+    bench *b = bench_new();
+    hello(b);
+    run(b, 10);
+    fw_note_cycles(&b->f, 9999); /* not streaming: ignored */
+    send_cmd(b, PROTO_STREAM, 1, 1);
+    run(b, 5);
+    fw_note_cycles(&b->f, 700);
+    fw_note_cycles(&b->f, 1200);
+    fw_note_cycles(&b->f, 900);
+    send_cmd(b, PROTO_STREAM, 2, 0);
+    run(b, 2);
+    assert_non_null(ack_for(b, 2));
+    assert_int_equal(ack_for(b, 2)->status, PROTO_ST_OK);
+    assert_true(ack_for(b, 2)->detail == 1200);
+    send_cmd(b, PROTO_STREAM, 3, 1);
+    run(b, 5);
+    send_cmd(b, PROTO_STREAM, 4, 0);
+    run(b, 2);
+    assert_true(ack_for(b, 4)->detail == 0); /* nothing measured: absent */
+    free(b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -489,6 +518,7 @@ int main(void)
         cmocka_unit_test(test_controller_is_clamped),
         cmocka_unit_test(test_travel_turns_drive_off),
         cmocka_unit_test(test_stream_tare_and_ack_index),
+        cmocka_unit_test(test_stream_off_reports_cycles),
         cmocka_unit_test(test_hostile_console_never_drives_outside_limits),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

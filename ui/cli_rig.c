@@ -155,6 +155,8 @@ typedef struct probe_obs {
     ml_err loss;
     int stream_failed;
     ml_err cmd;
+    double fw_cycles;             /* the rig's measured cycles of its sampling work, the most
+                                     while streaming (its STREAM 0 ACK); 0 = not reported */
 } probe_obs;
 
 #define PROBE_MAX_PROBLEMS 8
@@ -285,6 +287,11 @@ static void probe_json(const char *port, ml_link *l, const probe_obs *o, double 
     json_member_int(&w, "proto_errors", (long long)st.proto_errors);
     json_member_int(&w, "resyncs", (long long)st.resyncs);
     json_member_int(&w, "index_breaks", (long long)st.index_breaks);
+    json_write_key(&w, "fw_cycles_per_sample");
+    if (o->fw_cycles > 0)
+        json_write_uint(&w, (unsigned long long)o->fw_cycles);
+    else
+        json_write_null(&w);
     json_member_int(&w, "samples_repeated", (long long)st.samples_repeated);
     json_member_int(&w, "retries", (long long)st.retries);
     json_member_int(&w, "cmd_failed", (long long)st.cmd_failed);
@@ -335,6 +342,8 @@ static void probe_text(const char *port, ml_link *l, const probe_obs *o, double 
     if (st.acks)
         printf("ACK round trip: %.2f / %.2f / %.2f ms (min / mean / max of %llu)\n", 1e3 * st.ack_rtt_min_s,
                1e3 * st.ack_rtt_sum_s / (double)st.acks, 1e3 * st.ack_rtt_max_s, (unsigned long long)st.acks);
+    if (o->fw_cycles > 0)
+        printf("the rig's sampling work: at most %.0f core cycles a sample (its cycle counter)\n", o->fw_cycles);
 }
 
 /* Exit status (docs/cli.md): 0 the link is healthy; 1 the rig is unusable
@@ -374,7 +383,9 @@ int cli_probe(cli_ctx *c, int argc, char **argv)
         probe_stream(l, seconds, &ob);
     if (!ob.lost && link_state_of(l) == LINK_UP) {
         ml_err oe = {0};
-        link_command(l, &off, 2.0, NULL, &oe);
+        link_ack ack;
+        if (link_command(l, &off, 2.0, &ack, &oe) == ML_OK && isfinite(ack.detail) && ack.detail > 0)
+            ob.fw_cycles = ack.detail; /* a board with a cycle counter says it here (docs/protocol.md) */
         probe_take_faults(l, &ob);
     }
     static char problems[PROBE_MAX_PROBLEMS][ML_ERR_MSG];
