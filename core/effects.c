@@ -9,6 +9,7 @@
 
 #include "core/params.h"
 
+/* clang-format off */
 const effect_desc effects_table[EFF_COUNT] = {
     [EFF_SQUARE_LAW] = {"square_law", 1, {{"kappa", "N/A^2", 3.2, 0.5, 20, 0}}, 1, 0, 1, 0,
                         EFF_SHOWS_ACTUATOR | EFF_SHOWS_TUNING | EFF_SHOWS_PLUNGER,
@@ -65,6 +66,7 @@ const effect_desc effects_table[EFF_COUNT] = {
                           "F_measured(t) += amp*sin(2*pi*f_i*t + phase), t the session clock",
                           "a line at one absolute frequency in every step's fit residual"},
 };
+/* clang-format on */
 
 effect_set effects_none(void)
 {

@@ -12,6 +12,7 @@
 #define KG 1e-3 /* 1 kg in N*s^2/mm */
 #define P(f) offsetof(mount_params, f)
 
+/* clang-format off */
 const param_desc params_table[PARAM_COUNT] = {
     {"K_r", P(K_r), "N/mm", 180, 20, 2000, "Table 2-1", "rubber stiffness"},
     {"B_r", P(B_r), "N*s/mm", 0.19, 1e-3, 5, "Table 2-1", "rubber damping"},
@@ -31,6 +32,7 @@ const param_desc params_table[PARAM_COUNT] = {
     {"M_e", P(M_e), "N*s^2/mm", 100 * KG, 1 * KG, 1000 * KG, "a setting (100 kg)",
      "engine share on this mount"},
 };
+/* clang-format on */
 
 mount_params params_nominal(void)
 {

@@ -414,6 +414,7 @@ typedef struct cmd_impl {
     parse_fn parse;
 } cmd_impl;
 
+/* clang-format off */
 const script_cmd_desc script_commands[] = {
     {"set", "bias", "set bias A", "coil bias current, A", 0},
     {"set", "osc", "set osc A", "oscillation amplitude of the coil current, A (below the bias)", 0},
@@ -437,6 +438,7 @@ const script_cmd_desc script_commands[] = {
     {"hold", NULL, "hold", "hold the running program (excitation off)", 1},
     {"resume", NULL, "resume", "resume a held program (the step restarts)", 1},
 };
+/* clang-format on */
 const size_t script_ncommands = sizeof script_commands / sizeof script_commands[0];
 
 /* Parallel to script_commands (kept beside it so the two cannot drift). */

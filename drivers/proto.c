@@ -26,6 +26,7 @@ enum {
 #define C2R PROTO_DIR_C2R
 #define R2C PROTO_DIR_R2C
 
+/* clang-format off */
 const proto_msg_desc proto_msgs[] = {
     {PROTO_HELLO, "HELLO", SZ_HELLO, 0, C2R, 0, "version:u16; rig resets to safe, answers DESCRIPTOR"},
     {PROTO_DESCRIPTOR, "DESCRIPTOR", SZ_DESC, 0, R2C, 0, "version, channels, batch, tests, caps, rate, firmware, scales, limits"},
@@ -43,6 +44,7 @@ const proto_msg_desc proto_msgs[] = {
     {PROTO_ZERO, "ZERO", SZ_TAG, 0, C2R, 1, "tag:u16; tare displacement and force"},
     {PROTO_SAFE, "SAFE", SZ_TAG, 0, C2R, 1, "tag:u16; bias, oscillation, shaker to 0"},
 };
+/* clang-format on */
 const size_t proto_nmsgs = sizeof proto_msgs / sizeof proto_msgs[0];
 
 const proto_msg_desc *proto_msg_find(uint8_t id)

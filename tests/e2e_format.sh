@@ -3,7 +3,8 @@
 # passes a file laid out in the house style and fails (exit 1, the file
 # named) one that is not, without touching it; without --check the file is
 # rewritten into the style; a missing file is exit 2.  The modules written
-# after .clang-format (core/json, drivers/proto_json, bench/) follow it.
+# after .clang-format (core/json, drivers/proto_json, bench/) follow it; the
+# tables fenced with clang-format off/on keep their hand layout.
 src=$(cd "$(dirname "$0")/.." && pwd)
 n=0; bad=0
 t() { n=$((n + 1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $n - $2"; bad=1; fi; }
@@ -45,6 +46,16 @@ grep -q '^int sum(const int \*v, int n)$' "$tmp/bad.c" && ! grep -q "$(printf '\
 t $? "the rewrite puts the function brace on its own line, the pointer on the name, no tabs"
 
 "$f" --check "$tmp/none.c" >/dev/null 2>&1; [ $? -eq 2 ]; t $? "a missing file is exit 2"
+
+# issue 22: the tables are laid out by hand and kept so (clang-format off/on):
+# formatting a copy leaves every line between the markers as it was
+for tf in core/effects.c core/params.c drivers/proto.c ui/console_keys.c ui/cli_help.c core/script.c; do
+    cp "$src/$tf" "$tmp/table.c"
+    "$f" "$tmp/table.c" >/dev/null 2>&1
+    off() { awk '/clang-format off/ { on = 1 } on { print } /clang-format on/ { on = 0 }' "$1"; }
+    [ -n "$(off "$src/$tf")" ] && [ "$(off "$src/$tf")" = "$(off "$tmp/table.c")" ]
+    t $? "$tf: its table is fenced with clang-format off/on and formatting leaves it as laid out"
+done
 
 (cd "$src" && "$f" --check core/json.c core/json.h drivers/proto_json.c drivers/proto_json.h \
     bench/hooks.c bench/hooks.h bench/main.c tests/test_json.c >/dev/null 2>&1)

@@ -41,6 +41,7 @@ typedef struct col {
     col_kind kind;
 } col;
 
+/* clang-format off */
 static const col cols[] = {
     {"session", C_INT}, {"run", C_INT}, {"step", C_INT}, {"test", C_TEXT}, {"unit", C_TEXT},
     {"freq_hz", C_NUM}, {"bias_a", C_NUM}, {"osc_a", C_NUM}, {"amp_mm", C_NUM}, {"source", C_TEXT},
@@ -49,6 +50,7 @@ static const col cols[] = {
     {"loss_factor", C_NUM}, {"loss_factor_se", C_NUM}, {"thd", C_NUM}, {"model_re", C_NUM},
     {"model_im", C_NUM}, {"model_mag", C_NUM}, {"model_phase_deg", C_NUM}, {"resid", C_NUM},
 };
+/* clang-format on */
 #define NCOLS (sizeof cols / sizeof cols[0])
 
 typedef struct cell {

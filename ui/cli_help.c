@@ -17,6 +17,7 @@
 #include "build_version.h"
 
 /* Options are "NAME\tHELP" lines, one per option. */
+/* clang-format off */
 static const cli_command commands[] = {
     {"run", cli_run, "run SCRIPT [--json] [--quiet] [--check]",
      "execute a console script headless (SCRIPT - is stdin); one run is one session",
@@ -101,6 +102,7 @@ static const cli_command commands[] = {
      "--only KEY\tonly the figures whose name contains KEY\n"},
     {"help", cli_help, "help [COMMAND]", "print the usage of one command, or of all", ""},
 };
+/* clang-format on */
 #define NCOMMANDS (sizeof commands / sizeof commands[0])
 
 /* The console's own options (no command). */

@@ -62,6 +62,7 @@
 /* The console's own command-line words; every other line goes to the
  * shell, whose grammar is core/script.h's script_commands[] table (the help
  * page lists that table, so it cannot drift from the parser). */
+/* clang-format off */
 static const char *const console_words[] = {
     "live | review | diag  switch page (also Tab, Shift-Tab)",
     "operator NAME         the operator recorded with this session",
@@ -73,6 +74,7 @@ static const char *const console_words[] = {
     "help                  this page",
     "quit                  leave (asks first while a sweep runs)",
 };
+/* clang-format on */
 #define NWORDS (sizeof console_words / sizeof console_words[0])
 #define NCMDS_MAX 64
 static const char *cmd_words[NCMDS_MAX];

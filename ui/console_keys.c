@@ -321,6 +321,7 @@ static void k_diag_adopt(console *c, int k)
 #define ANY CONSOLE_KEY_ANY
 #define NUMBER_CHARS "0123456789.-+eE"
 
+/* clang-format off */
 const console_key console_keys[] = {
     /* anywhere */
     {CONSOLE_CTX_ANY, "?", {TUI_KEY_F1}, "? F1", "show or close this help", k_help},
@@ -378,6 +379,7 @@ const console_key console_keys[] = {
     {CONSOLE_CTX_ENTRY, NULL, {ANY}, "other", "nothing: no page switch, no command while a value is typed", k_entry_other},
     {CONSOLE_CTX_SEARCH, NULL, {ANY}, "text", "the search text (Enter keeps it, Esc clears it)", k_search},
 };
+/* clang-format on */
 const size_t console_nkeys = sizeof console_keys / sizeof console_keys[0];
 
 const char *console_ctx_name(console_ctx x)
