@@ -26,6 +26,7 @@ F_WATCHDOG, F_CLAMP, F_INTERLOCK, F_TRAVEL, F_OVERRUN = 1, 2, 3, 4, 5
 HB_STREAMING, HB_DRIVE, HB_TRIPPED = 1, 2, 4
 
 
+sys.dont_write_bytecode = True  # no __pycache__ left in the tree
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), 'helpers'))
 from framing import Decoder, cobs_encode, crc32c, frame  # noqa: E402  (docs/protocol.md's framing)
 

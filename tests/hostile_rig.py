@@ -36,6 +36,7 @@ import tty
 # ---- the protocol, from docs/protocol.md ----------------------------------
 # (the framing: tests/helpers/framing.py, shared with tests/fw_console.py)
 
+sys.dont_write_bytecode = True  # no __pycache__ left in the tree
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "helpers"))
 from framing import Decoder, frame  # noqa: E402
 
