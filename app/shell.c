@@ -42,6 +42,7 @@
 
 #include "core/diagnose.h"
 #include "core/json.h"
+#include "core/ueffs.h"
 #include "core/phasor.h"
 #include "core/script.h"
 #include "core/sine.h"
@@ -81,6 +82,7 @@ struct shell {
     int nasked;
     mount_params params;
     effect_set eff;
+    ueffs written;             /* the adopted version's written effects (eff borrows them) */
 
     sweep *sw;
     sweep_interlock il;
@@ -485,7 +487,7 @@ shell *shell_new(const shell_opts *o, ml_err *e)
             goto fail;
         if (store_open(&sh->st, o->db_path, STORE_READONLY, e) != ML_OK)
             goto fail;
-        if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, e) != ML_OK)
+        if (store_get_adopted_model(sh->st, &sh->params, &sh->eff, &sh->model_id, &sh->written, e) != ML_OK)
             goto fail;
     }
     if (!(sh->rec = recorder_new(sh->g, e)))
@@ -538,6 +540,7 @@ void shell_free(shell *sh)
     recorder_free(sh->rec);
     free(sh->res);
     free(sh->op_nfreq);
+    ueffs_free(&sh->written);
     free(sh);
 }
 
@@ -654,13 +657,22 @@ static void take_faults(shell *sh)
     proto_fault f;
     while (link_next_fault(sh->ln, &f)) {
         char msg[SWEEP_TEXT_LEN];
-        snprintf(msg, sizeof msg, "rig fault %s: %s (value %g, limit %g)", f.active ? "raised" : "cleared",
-                 proto_fault_str(f.code), f.value, f.limit);
+        if (f.code == PROTO_FAULT_MODEL && f.active) /* value: the file's line, limit: simulated time */
+            snprintf(msg, sizeof msg,
+                     "rig fault raised: the rig's simulation failed: the written effect it hides gave a term "
+                     "that is not finite at line %g of its effect file (simulated t = %.4g s); drive off, "
+                     "streaming stopped",
+                     f.value, f.limit);
+        else
+            snprintf(msg, sizeof msg, "rig fault %s: %s (value %g, limit %g)", f.active ? "raised" : "cleared",
+                     proto_fault_str(f.code), f.value, f.limit);
         record_event(sh, STORE_EV_FAULT, f.active ? SWEEP_ALARM : SWEEP_INFO, 0,
                      sh->rate_hz > 0 ? f.sample_index / sh->rate_hz : NAN, msg);
         /* the rig has turned its drive off (watchdog, travel): the program cannot go on */
         if (f.active && (f.code == PROTO_FAULT_WATCHDOG || f.code == PROTO_FAULT_TRAVEL))
             sweep_fail(sh->sw, ML_ELIMIT, msg, host_s(sh));
+        else if (f.active && f.code == PROTO_FAULT_MODEL) /* no more samples will come */
+            sweep_fail(sh->sw, ML_ENUMERIC, msg, host_s(sh));
         else if (f.active && f.code == PROTO_FAULT_OVERRUN)
             sweep_retake_step(sh->sw, "the rig fell behind and skipped samples", host_s(sh));
         drain(sh);

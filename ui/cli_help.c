@@ -51,8 +51,9 @@ static const cli_command commands[] = {
      "--search TEXT\tcase-insensitive substring of the note, metadata or any event\n"
      "--since DATE\tstarted at or after DATE (YYYY-MM-DD or YYYY-MM-DDTHH:MM[:SS][Z], UTC)\n"
      "--until DATE\tstarted before DATE\n"},
-    {"diagnose", cli_diagnose, "diagnose SESSION [--json] [--adopt]",
+    {"diagnose", cli_diagnose, "diagnose SESSION [--effect FILE]... [--json] [--adopt]",
      "the discrepancy workflow: where the model misses the data, and which effect explains it",
+     "--effect FILE\ta written effect (docs/effects.md) as a candidate beside the catalogue (up to 4)\n"
      "--json\tone JSON object: verdict, effects, refit, gaps, where, candidates\n"
      "--adopt\tstore the explained model as the session's new model version\n"},
     {"identify", cli_identify, "identify SESSION [--what passive|solenoid|all] [--params FILE] [--no-store] [--json]",
@@ -77,8 +78,9 @@ static const cli_command commands[] = {
      "--params FILE\tmodel parameters from a file instead of the nominal ones\n"
      "--json\tan array of {\"freq_hz\", \"re\", \"im\", \"mag\", \"phase_deg\"}\n"
      "--csv\tthe same as CSV columns\n"},
-    {"rig", cli_rig, "rig [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE] [--trace FILE]",
+    {"rig", cli_rig, "rig [--effect-file FILE]... [--effect NAME:P=V]... [--seed N] [--rate HZ] [--params FILE] [--trace FILE]",
      "serve the virtual rig on a new pseudo-terminal until killed; prints \"port PATH\" first",
+     "--effect-file FILE\thide a written effect (docs/effects.md) in the rig (repeatable; then --effect may set it)\n"
      "--effect NAME:P=V\thide a catalogue effect in the rig (repeatable)\n"
      "--seed N\tfix the rig's noise\n"
      "--rate HZ\tthe rig's sample rate (default 10000)\n"
@@ -86,14 +88,18 @@ static const cli_command commands[] = {
      "--trace FILE\tone line per command received: \"SET_BIAS 1.5 ok\" (what the rig was told)\n"},
     {"ports", cli_ports, "ports", "list the serial ports present, with their USB descriptions", ""},
     {"simulate", cli_simulate,
-     "simulate --csv FILE [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]",
+     "simulate --csv FILE [--effect-file FILE]... [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]",
      "synthetic sweeps from the model with the rig's noise, written as raw CSV",
      "--csv FILE\twhere to write (- is stdout)\n"
+     "--effect-file FILE\thide a written effect (docs/effects.md; repeatable; then --effect may set it)\n"
      "--effect NAME:P=V\thide a catalogue effect (repeatable)\n"
      "--seed N\tfix the noise\n"
      "--params FILE\ttrue parameters instead of the nominal ones\n"
      "--plan PLAN\tstiffness, actuator or full (default: full, 9 runs of 16 steps)\n"
      "--noise FACTOR\tscale every channel's noise (default 1)\n"},
+    {"effect", cli_effect, "effect check FILE",
+     "check an effect file a person wrote (docs/effects.md) and print what it declares, on one line",
+     ""},
     {"bench", cli_bench, "bench [--json] [--quick] [--no-peer] [--only KEY]",
      "run the performance benchmarks beside the scipy peer (docs/performance.md)",
      "--json\tone object of named figures\n"

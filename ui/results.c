@@ -100,7 +100,7 @@ static void fill_row(results_table *t, results_row *r, const store_step_info *si
     if (analysed)
         r->thd = ps.thd;
     else if (si->has_result)
-        r->thd = si->result.thd; /* NAN when stored before schema version 3 */
+        r->thd = si->result.thd; /* NAN when stored before schema version 4 */
     derive(r);
     mount_drive dv = results_drive(r, analysed ? ps.ctrl.v : 0);
     r->model = results_model_at(&t->params, &t->eff, r->test, r->freq_hz, &dv);
@@ -118,7 +118,7 @@ static ml_status choose_model(store *st, results_table *t, ml_err *e)
         t->model_source = "recorded with the session";
         return ML_OK;
     }
-    if (store_get_adopted_model(st, &t->params, &t->eff, &t->model_id, e) != ML_OK)
+    if (store_get_adopted_model(st, &t->params, &t->eff, &t->model_id, &t->written, e) != ML_OK)
         return e->code;
     t->model_source = t->model_id ? "adopted version" : "nominal (none adopted)";
     return ML_OK;
@@ -185,6 +185,7 @@ void results_free(results_table *t)
     if (!t)
         return;
     store_detail_free(t->detail);
+    ueffs_free(&t->written);
     free(t->rows);
     free(t->runs);
     free(t);
