@@ -390,6 +390,16 @@ ml_status interfere_find(const dataset *d, int nharm, interfere_line *out, ml_er
         double det = g11 * g22 - g12 * g12, half = (double)s->n / 2;
         if (!have || !(det > INTERFERE_KEEP * half * half))
             continue; /* the step cannot tell the line from its harmonics (or, low, from its offset) */
+        /* nor judge it near a drive harmonic: there a fundamental of 100 N
+           that moves at all in its window (a drift, settling) leaks more
+           than a weak line (a virtual-rig session: one 54 Hz step put a 55 Hz
+           line's consistency at 3.7, every other step at 1) */
+        double tw = s->dt * (double)s->n, near = 1.5 / tw;
+        int clash = fl < near;
+        for (int k = 1; k <= nharm && !clash; k++)
+            clash = fabs(fl - k * s->f) < near;
+        if (clash)
+            continue;
         double da = (g22 * r1 - g12 * r2) / det - a, db = (g11 * r2 - g12 * r1) / det - b;
         cons += s->w * (g11 * da * da + 2 * g12 * da * db + g22 * db * db) / 2;
         ncons++;
