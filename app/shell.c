@@ -31,6 +31,7 @@
  */
 #include "app/shell.h"
 
+#include "app/login.h"
 #include "app/recorder.h"
 
 #include <errno.h>
@@ -113,6 +114,8 @@ struct shell {
 
     double t0;
     uint64_t lost_seen;        /* link samples lost or overwritten, as last seen */
+    uint64_t breaks_seen;      /* breaks in the link's sample index, as last seen */
+    uint64_t prog_breaks;      /* ... during the program in flight: it fails (issue 22) */
     char last_error[ML_ERR_MSG];
     unsigned flags;            /* accumulated during a turn */
 };
@@ -176,7 +179,8 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         if (st != ML_OK)
             return st;
     }
-    const char *op = sh->o.operator_name ? sh->o.operator_name : getenv("USER");
+    char who[LOGIN_NAME_LEN];
+    const char *op = sh->o.operator_name ? sh->o.operator_name : login_name(who, sizeof who);
     store_session_spec spec = {
         .operator_ = op,
         .note = sh->o.session_note,
@@ -345,6 +349,7 @@ static void analyse_step(shell *sh, const sweep_action *a)
             sr.tf = r.meas;
             sr.tf_se = r.se;
             sr.derived = cabs(r.meas);
+            sr.thd = r.thd;
             if (have_fit && !(isfinite(creal(sr.tf)) && isfinite(cimag(sr.tf)) && isfinite(sr.tf_se) &&
                               isfinite(sr.derived))) {
                 /* SQLite stores NaN as NULL: a NOT NULL failure would stop the
@@ -401,6 +406,13 @@ static void finished(shell *sh)
         remember_error(sh, &e);
     sh->prog_status = sweep_status(sh->sw, &e);
     snprintf(sh->prog_msg, sizeof sh->prog_msg, "%s", e.msg);
+    if (sh->prog_status == ML_OK && sh->prog_breaks) {
+        sh->prog_status = ML_ELINK;
+        snprintf(sh->prog_msg, sizeof sh->prog_msg,
+                 "the rig's sample index broke %llu time%s during the program: samples were lost or repeated "
+                 "(the session's events say where); the latest: %s",
+                 (unsigned long long)sh->prog_breaks, sh->prog_breaks == 1 ? "" : "s", link_index_break(sh->ln));
+    }
     sh->busy = 0;
     sh->flags |= SHELL_FINISHED | SHELL_STATE;
     if (sh->prog_status != ML_OK)
@@ -805,6 +817,14 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
         sh->lost_seen = lost;
         drain(sh);
     }
+    if (ls.index_breaks > sh->breaks_seen) {
+        /* samples lost or repeated, however far the index went: the session
+           says so, and the program in flight fails when it ends */
+        record_event(sh, STORE_EV_LINK, SWEEP_ALARM, 0, NAN, link_index_break(sh->ln));
+        if (sh->busy)
+            sh->prog_breaks += ls.index_breaks - sh->breaks_seen;
+        sh->breaks_seen = ls.index_breaks;
+    }
     take_acks(sh);
     take_faults(sh);
     take_replies(sh);
@@ -853,6 +873,7 @@ static ml_status start_program(shell *sh, const sweep_program *p, ml_err *e)
     sh->busy = 1;
     sh->prog_status = ML_OK;
     sh->prog_msg[0] = 0;
+    sh->prog_breaks = 0;
     drain(sh);
     return ML_OK;
 }
@@ -1093,8 +1114,9 @@ ml_status shell_adopt_diagnosis(shell *sh, const diag_report *r, long long sessi
 {
     if (need_writer(sh, "adopt", e) != ML_OK)
         return e ? e->code : ML_EINVAL;
-    if (r->verdict == DIAG_NONE)
-        return ml_err_set(e, ML_EINVAL, "nothing to adopt: the model in force explains the data");
+    ml_status ok = diagnose_adoptable(r, e); /* none: nothing to adopt; unexplained: refused */
+    if (ok != ML_OK)
+        return ok;
     if (sh->adopt_token)
         return ml_err_set(e, ML_EINVAL, "an adoption is being stored already");
     mount_params p;

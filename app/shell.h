@@ -50,7 +50,7 @@ struct diag_report;
 typedef struct shell_opts {
     const char *port;        /* "sim" (the built-in virtual rig) or a device/pty path */
     const char *db_path;     /* the session store; NULL: record nothing (tests, dry runs) */
-    const char *operator_name; /* recorded with the session; NULL = $USER */
+    const char *operator_name; /* recorded with the session; NULL = app/login.h's */
     const char *session_note;  /* recorded with the session; NULL = none */
     size_t ring_samples;     /* scope ring capacity in samples (default 65536) */
     int defer_session;       /* 1: create the store session only when the first
@@ -141,7 +141,8 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
  * for the extended model, and queues it as a new model version (parent:
  * the one in force) adopted in the same transaction; once stored, the
  * shell predicts with it (shell_get_model).  ML_EINVAL when r's verdict is
- * DIAG_NONE (nothing to adopt) or an adoption is still being stored.
+ * DIAG_NONE (nothing to adopt) or DIAG_UNEXPLAINED (diagnose_adoptable: no
+ * model explains the data), or an adoption is still being stored.
  * r's written effects are stored with the version (their texts); the
  * keeper of them must outlive the shell, as for shell_set_model. */
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);

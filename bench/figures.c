@@ -677,7 +677,7 @@ const bench_desc bench_table[] = {
      1, bench_steady},
     {{{"ueff_eval_ns", "ns", 0, "a written rubber term and state equation, interpreted"}}, 1, bench_ueff},
     {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
-    {{{"fw_cycles_per_sample", "cycles", 0, "firmware's sampling interrupt without the plant (QEMU icount x CPI 1.5)"},
+    {{{"fw_cycles_per_sample_est", "cycles", 0, "firmware's sampling interrupt without the plant, estimated: QEMU icount x an assumed CPI 1.5"},
       {"fw_samples_per_s", "samples/s", 1, "emulated firmware over its pty, zero loss"}},
      2, bench_fw_speed},
     {{{"fw_flash_kib", "KiB", 0, "real board's firmware image: flash"}, {"fw_ram_kib", "KiB", 0, "static RAM"}},

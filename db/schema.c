@@ -112,7 +112,11 @@ static const char step3[] =
     " text TEXT NOT NULL,"
     " PRIMARY KEY(model_id, name));";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3};
+/* Version 4: the step's THD beside its transfer function (issue 22: reviewed
+ * sessions showed none).  NULL in rows written before: not known. */
+static const char step4[] = "ALTER TABLE results ADD COLUMN thd REAL;";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4};
 
 const char *schema_step(int v)
 {

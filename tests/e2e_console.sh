@@ -19,40 +19,10 @@ here=$(cd "$(dirname "$0")" && pwd)
 screens=$here/screens
 sock=mountlab-test-$$
 tmp=$(mktemp -d)
-n=0
-fails=0
-T() { tmux -L "$sock" "$@"; }
-cleanup() { tmux -L "$sock" kill-server 2>/dev/null; rm -rf "$tmp"; }
+cleanup() { tmux_kill; rm -rf "$tmp"; }
 trap cleanup EXIT INT TERM
-ok() { n=$((n + 1)); echo "ok $n - $1"; }
-notok() {
-    n=$((n + 1)); fails=$((fails + 1)); echo "not ok $n - $1"
-    [ -f "$tmp/last" ] && sed 's/^/#   /' "$tmp/last"
-}
-check() { if eval "$2"; then ok "$1"; else notok "$1"; fi; }
-
-if ! command -v tmux >/dev/null 2>&1; then
-    echo "not ok 1 - tmux is not installed"; exit 1
-fi
-
-cap() { T capture-pane -p -t "$1" >"$tmp/last" 2>/dev/null; cat "$tmp/last"; }
-# wait_for SESSION REGEX SECONDS: poll the screen until REGEX shows up.
-wait_for() {
-    i=0; lim=$(($3 * 10))
-    while [ $i -lt $lim ]; do
-        cap "$1" | grep -q -- "$2" && return 0
-        sleep 0.1; i=$((i + 1))
-    done
-    return 1
-}
-# wait_exit FILE SECONDS: wait for the exit-status file the wrapper writes.
-wait_exit() {
-    i=0; lim=$(($2 * 10))
-    while [ $i -lt $lim ]; do [ -s "$1" ] && return 0; sleep 0.1; i=$((i + 1)); done
-    return 1
-}
-keys() { T send-keys -t "$1" "$2"; sleep 0.3; }
-cmdline() { T send-keys -t "$1" ":"; T send-keys -t "$1" -l "$2"; T send-keys -t "$1" Enter; sleep 0.5; }
+. "$here/helpers/tmux.sh"
+tmux_require
 
 # The masked form of a screen: what stays put from run to run.  Braille
 # cells, point markers and digits change with noise, autoscale and time, and
@@ -83,12 +53,14 @@ screen() {
 }
 
 # start NAME W H ARGS: the console in a private tmux session, wrapped so we
-# learn its exit status and the terminal settings before and after it.
+# learn its exit status and the terminal settings before and after it; its
+# store is $condb (default $tmp/s.db); the operator is pinned (USER), the
+# committed review screen shows it.
 start() {
     name=$1; w=$2; h=$3; shift 3
     cat >"$tmp/$name.sh" <<EOF
 stty -a >"$tmp/$name.before" 2>&1
-LANG=C.UTF-8 LC_ALL=C.UTF-8 "$bin" --db "$tmp/s.db" $* 2>"$tmp/$name.err"
+LANG=C.UTF-8 LC_ALL=C.UTF-8 USER=e2e-op "$bin" --db "${condb:-$tmp/s.db}" $* 2>"$tmp/$name.err"
 echo \$? >"$tmp/$name.rc"
 stty -a >"$tmp/$name.after" 2>&1
 sleep 30
@@ -125,6 +97,12 @@ keys main Enter
 check "Enter opens its curves (points against the model in force)" \
     'wait_for main "Bode stiffness  session 1" 5 && [ "$(cap main | grep -o "●" | wc -l)" -ge 4 ]'
 screen review_100x30 main
+# issue 22: a reviewed session showed no THD (the store kept none); the
+# step table (v) gives it per step from the stored results
+keys main v
+check "review's step table (v) shows each recorded step's THD" \
+    'wait_for main "THD %" 5 && [ "$(cap main | awk "/THD %/ { on = 1; next } on && \$1 == 1 && NF >= 9 && \$NF ~ /^[0-9]+\\.[0-9][0-9]\$/" | wc -l)" -ge 3 ]'
+keys main v
 keys main n
 T send-keys -t main -l "e2e note"; T send-keys -t main Enter; sleep 0.5
 check "n adds a note to the selected session" 'wait_for main "e2e note" 5'
@@ -159,6 +137,36 @@ keys main y
 check "q then y quits with exit status 0" 'wait_exit "$tmp/main.rc" 10 && [ "$(cat "$tmp/main.rc")" = 0 ]'
 check "the terminal is restored after q (stty identical)" 'restored main'
 check "the console wrote nothing on stderr (no sanitizer report, no stray output)" '[ ! -s "$tmp/main.err" ]'
+
+# ---- the diagnosis page of an unexplained session (issue 22) ----------------
+# The page wrapped the summary twice (drawn twice, cut after three rows) and
+# said "gap before X after X" where the report gives the best gap reached.
+# outside_cubic_rubber is outside the catalogue: `unexplained` (tests/data).
+data=${MOUNTLAB_TESTDATA:-$here/data}
+"$bin" --db "$tmp/u.db" import "$data/outside_cubic_rubber.csv.gz" >/dev/null 2>&1
+cp "$tmp/u.db" "$tmp/u_cli.db"
+"$bin" --db "$tmp/u_cli.db" diagnose 1 --json >"$tmp/u.json" 2>/dev/null
+condb=$tmp/u.db start diag 100 30
+wait_for diag "LINK UP" 15 >/dev/null
+keys diag Tab
+wait_for diag "Sessions (1)" 10 >/dev/null
+keys diag Enter
+keys diag Tab
+keys diag Enter
+check "the diagnosis page reports the unexplained verdict" 'wait_for diag "verdict: unexplained" 120'
+# the rows between the title and the verdict, joined: the summary, once and whole
+cap diag | awk '/Diagnosis of session 1/ { on = 1; next } /^verdict: / { on = 0 } on' >"$tmp/u.rows"
+check "... its summary is drawn once and whole (the rows above the verdict are the report's summary)" \
+    'python3 -c "import json,sys
+want = \" \".join(json.load(open(sys.argv[1]))[\"summary\"].split())
+got = \" \".join(open(sys.argv[2]).read().split())
+sys.exit(got != want)" "$tmp/u.json" "$tmp/u.rows"'
+gapline=$(python3 -c 'import json,sys; d = json.load(open(sys.argv[1]))
+print("gap before %.4g  best reached %.4g" % (d["gap_before"], d["gap_after"]))' "$tmp/u.json")
+check "... its gap line gives the best gap reached, as the report does ($gapline)" \
+    'cap diag | grep -qF "$gapline"'
+keys diag q
+wait_exit "$tmp/diag.rc" 10 >/dev/null
 
 # ---- SIGTERM restores the terminal ------------------------------------------
 start term 100 30

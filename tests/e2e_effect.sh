@@ -144,7 +144,7 @@ else # the row --adopt writes (store_add_model: test_store checks the writer)
                                                     readfile('$X/cubic_rubber.eff'));" && adopted=1
     ok "# SKIP diagnose --adopt of a written effect (this build's diagnosis does not name them): the version is written as --adopt writes it"
 fi
-[ "$(sqlite3 "$DB" 'PRAGMA user_version')" = 3 ] && ok "the store is at schema version 3 (model_effects)" || nok "schema version"
+v=$(sqlite3 "$DB" "PRAGMA user_version"); [ "$v" -ge 3 ] && [ -n "$(sqlite3 "$DB" "SELECT name FROM sqlite_master WHERE name = 'model_effects'")" ] && ok "the store is at schema version $v (3: model_effects; 4: results.thd)" || nok "schema version $v"
 [ "$(sqlite3 "$DB" "SELECT name FROM model_effects m JOIN models v ON v.id = m.model_id WHERE v.adopted = 1")" = cubic_rubber ] &&
     ok "the adopted version keeps cubic_rubber's text" || nok "model_effects of the adopted version"
 r_adopted=$(resid)

@@ -34,6 +34,11 @@ import time
 import tty
 
 # ---- the protocol, from docs/protocol.md ----------------------------------
+# (the framing: tests/helpers/framing.py, shared with tests/fw_console.py)
+
+sys.dont_write_bytecode = True  # no __pycache__ left in the tree
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "helpers"))
+from framing import Decoder, frame  # noqa: E402
 
 HELLO, DESCRIPTOR, HEARTBEAT, ACK, SAMPLES, FAULT = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 SET_TEST, SET_BIAS, SET_OSC, SET_FREQ, SET_SHAKER, SET_SOS, STREAM, ZERO, SAFE = range(0x10, 0x19)
@@ -41,89 +46,6 @@ CMD_SIZE = {SET_TEST: 3, SET_BIAS: 10, SET_OSC: 10, SET_FREQ: 10, SET_SHAKER: 10
             STREAM: 3, ZERO: 2, SAFE: 2}
 ST_OK, ST_NO_HELLO = 0, 5
 FAULT_CLAMP = 2
-
-
-def _crc_table():
-    t = []
-    for i in range(256):
-        c = i
-        for _ in range(8):
-            c = (c >> 1) ^ 0x82F63B78 if c & 1 else c >> 1
-        t.append(c)
-    return t
-
-
-CRC_T = _crc_table()
-
-
-def crc32c(data):
-    c = 0xFFFFFFFF
-    for b in data:
-        c = CRC_T[(c ^ b) & 0xFF] ^ (c >> 8)
-    return c ^ 0xFFFFFFFF
-
-
-assert crc32c(b"123456789") == 0xE3069283
-
-
-def cobs_encode(data):
-    out = bytearray([0])
-    code_at, code = 0, 1
-    for b in data:
-        if b == 0:
-            out[code_at] = code
-            code_at = len(out)
-            out.append(0)
-            code = 1
-        else:
-            out.append(b)
-            code += 1
-            if code == 0xFF:
-                out[code_at] = code
-                code_at = len(out)
-                out.append(0)
-                code = 1
-    out[code_at] = code
-    return bytes(out)
-
-
-def cobs_decode(data):
-    out, i = bytearray(), 0
-    while i < len(data):
-        code = data[i]
-        i += 1
-        if code == 0 or i + code - 1 > len(data):
-            return None
-        out += data[i:i + code - 1]
-        i += code - 1
-        if code != 0xFF and i < len(data):
-            out.append(0)
-    return bytes(out)
-
-
-def frame(fid, seq, payload):
-    raw = bytes([fid]) + struct.pack("<H", seq & 0xFFFF) + payload
-    return cobs_encode(raw + struct.pack("<I", crc32c(raw))) + b"\0"
-
-
-class Decoder:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def push(self, data):
-        """Yield (id, seq, payload) for each good frame in data."""
-        for b in data:
-            if b != 0:
-                if len(self.buf) < 300:
-                    self.buf.append(b)
-                continue
-            raw = cobs_decode(bytes(self.buf)) if self.buf else None
-            self.buf.clear()
-            if not raw or len(raw) < 7:
-                continue
-            body, crc = raw[:-4], struct.unpack("<I", raw[-4:])[0]
-            if crc32c(body) == crc:
-                yield body[0], struct.unpack("<H", body[1:3])[0], body[3:]
 
 
 # ---- the fake rig -----------------------------------------------------------
@@ -145,12 +67,14 @@ class Rig(threading.Thread):
     desc: descriptor fields to override; clock: samples delivered per claimed
     sample; mute_hello; no_ack; ack_after (ack only the first N commands);
     ack_index ('zero', 'ahead', 'behind'); sample_nch; jump_once / jump_stay
-    (frame number at which first_index moves by 0x7FFF0000, once or for good);
+    (frame number at which first_index moves by jump_by, default 0x7FFF0000,
+    once or for good; jump_by may be negative: samples sent again);
     at (seconds after the first STREAM 1) with hangup / silent / no_samples /
     reboot / desc_unasked; reboot_desc (descriptor fields after the reboot);
     flood (garbage bytes after each frame); flip_every (a bit flipped in
     every N-th frame); dup_every (every N-th frame sent twice, same seq);
     fault_storm (FAULT frames per second); bad_size (SAMPLES one byte long);
+    cycles (what STREAM 0's ACK says a sample's work took, a board's DWT);
     foreign_ids (frames of ids the table lacks)."""
 
     def __init__(self, **kw):
@@ -261,6 +185,9 @@ class Rig(threading.Thread):
             elif not p[2] and self.streaming:
                 self.send_batch()
             self.streaming = bool(p[2])
+        detail = 0.0
+        if fid == STREAM and not p[2] and self.k.get("cycles"):
+            detail = float(self.k["cycles"])  # a board's measured cycles a sample (docs/protocol.md)
         idx = self.index
         mode = self.k.get("ack_index")
         if mode == "zero":
@@ -269,7 +196,7 @@ class Rig(threading.Thread):
             idx = self.index + 0x40000000
         elif mode == "behind":
             idx = self.index - 0x40000000
-        self.send(ACK, struct.pack("<HBBId", tag, fid, ST_OK, idx & 0xFFFFFFFF, 0.0))
+        self.send(ACK, struct.pack("<HBBId", tag, fid, ST_OK, idx & 0xFFFFFFFF, detail))
 
     # samples
     def sample(self, i):
@@ -296,13 +223,14 @@ class Rig(threading.Thread):
         self.sample_frames += 1
         fno = self.sample_frames
         first = self.batch_first & 0xFFFFFFFF
+        by = self.k.get("jump_by", 0x7FFF0000)
         if self.k.get("jump_once") == fno:  # one frame's index wild, the stream goes on
-            first = (first + 0x7FFF0000) & 0xFFFFFFFF
+            first = (first + by) & 0xFFFFFFFF
         if self.k.get("jump_stay") == fno:  # the rig's clock itself moves (ACKs, heartbeats too)
-            self.jump += 0x7FFF0000
-            self.index += 0x7FFF0000
-            self.boot -= 0x7FFF0000 / (self.d["rate"] * self.k.get("clock", 1.0))
-            first = (first + 0x7FFF0000) & 0xFFFFFFFF
+            self.jump += by
+            self.index += by
+            self.boot -= by / (self.d["rate"] * self.k.get("clock", 1.0))
+            first = (first + by) & 0xFFFFFFFF
         payload = struct.pack("<IBB", first, len(self.batch), nch)
         payload += struct.pack("<%dh" % (len(self.batch) * nch), *[v for s in self.batch for v in s])
         if self.k.get("bad_size"):
@@ -403,6 +331,7 @@ def nan_desc(**f):
 SCENARIOS = [
     ("nominal-probe", "probe", {}, 0, None, "a well-behaved fake rig: probe exits 0"),
     ("nominal-run", "run", {}, 0, None, "a well-behaved fake rig: 3 steps recorded, exit 0"),
+    ("fw-cycles", "probe", {"cycles": 1234}, 0, None, "a rig that measures its cycles: probe reports them"),
     ("rate-4e9", "probe", nan_desc(rate=4000000000), 1, r"rate_hz = 4000000000 Hz; accepted 1000\.\.100000 Hz",
      "rate 4e9 refused, field/value/range named"),
     ("rate-4e9-run", "run", nan_desc(rate=4000000000), 1, r"rate_hz = 4000000000", "run refuses it too, no hang"),
@@ -428,7 +357,24 @@ SCENARIOS = [
     ("foreign-ids", "probe", {"foreign_ids": True}, 0, None, "frames of unknown ids ignored, no loss"),
     ("jump-once", "probe", {"jump_once": 30}, 1, r"samples lost", "one wild first_index: one frame lost, not 2.1e9"),
     ("jump-stay", "probe", {"jump_stay": 30}, 1, r"resynchronis", "a moved index is followed (no wedge)"),
-    ("jump-run", "run", {"jump_stay": 20}, 0, None, "a moved index mid-sweep: the step retaken, exit 0"),
+    # issue 22: any index but the next one (mod 2^32) loses or repeats samples,
+    # whatever the distance: an event says so and run/probe exit 1 (a jump of
+    # exactly 2^31 used to be followed silently and the run exit 0)
+    ("jump-run", "run", {"jump_stay": 20}, 1, r"sample index broke", "a moved index mid-sweep: exit 1, an event"),
+    ("jump-2^31-run", "run", {"jump_stay": 20, "jump_by": 1 << 31}, 1, r"sample index broke .*2147483648 ahead",
+     "an index 2^31 ahead mid-sweep: exit 1, an event"),
+    ("jump-2^31-probe", "probe", {"jump_stay": 30, "jump_by": 1 << 31}, 1, r"breaks in the sample index",
+     "probe: an index 2^31 ahead"),
+    ("jump-2^31-once-run", "run", {"jump_once": 20, "jump_by": 1 << 31}, 1, r"sample index broke",
+     "one frame 2^31 ahead mid-sweep: exit 1"),
+    ("jump-1-run", "run", {"jump_stay": 20, "jump_by": 1}, 1, r"sample index broke: .*\(\+1, 1 ahead",
+     "one sample skipped mid-sweep: exit 1"),
+    ("jump-back-run", "run", {"jump_stay": 20, "jump_by": -10}, 1, r"sample index broke: .*\(-10, .*repeated",
+     "the index 10 back mid-sweep (samples repeated): exit 1"),
+    ("jump-back-probe", "probe", {"jump_stay": 30, "jump_by": -10}, 1, r"breaks in the sample index",
+     "probe: the index 10 back"),
+    ("jump-back-far-run", "run", {"jump_stay": 20, "jump_by": 3 << 30}, 1, r"sample index broke: .*\(-1073741824,",
+     "the index 2^30 back (3 x 2^30 ahead mod 2^32) mid-sweep: exit 1"),
     ("ack-zero", "run", {"ack_index": "zero"}, 1, r"ACK for SET_\w+ says sample 0", "ACK index 0: protocol error"),
     ("ack-ahead", "run", {"ack_index": "ahead"}, 1, r"protocol error: the ACK", "ACK index far ahead: no hang"),
     ("ack-behind", "probe", {"ack_index": "behind"}, 1, r"protocol error: the ACK", "ACK index wrapped behind"),
@@ -451,7 +397,8 @@ SCENARIOS = [
      "a different DESCRIPTOR while UP ends the recording"),
     ("flood", "probe", {"flood": 300}, 0, None, "300 garbage bytes after every frame: no loss, no hang"),
     ("bitflips", "probe", {"flip_every": 40}, 1, r"samples lost", "bit flips: CRC errors, losses counted"),
-    ("bitflips-run", "run", {"flip_every": 60}, 0, None, "bit flips mid-sweep: steps retaken, results sound"),
+    ("bitflips-run", "run", {"flip_every": 60}, 1, r"sample index broke",
+     "bit flips mid-sweep: steps retaken, results sound, the losses said (exit 1)"),
     ("duplicates", "probe", {"dup_every": 5}, 0, None, "duplicated frames dropped as stale, no loss"),
     ("fault-storm", "probe", {"fault_storm": 200}, 1, r"faults raised", "200 faults a second: probe exits 1"),
 ]
@@ -464,14 +411,25 @@ def near(x, want, tol):
 # What probe --json must show beyond the exit status, per scenario.
 JSON_CHECKS = {
     "nominal-probe": lambda j: None if (j["samples"] > 1500 and near(j["rate_hz_host"], 2000, 0.2) and
-                                        j["ack_rtt_ms"]["n"] >= 2 and j["problems"] == []) else "not a clean probe",
+                                        j["ack_rtt_ms"]["n"] >= 2 and j["problems"] == [] and
+                                        j["fw_cycles_per_sample"] is None) else "not a clean probe",
+    "fw-cycles": lambda j: None if j["fw_cycles_per_sample"] == 1234 else "the rig's measured cycles not reported",
     "fw-quote-probe": lambda j: None if j["rig"]["firmware"] == 'rig "A" \\ x' else "name not kept",
     "fw-16": lambda j: None if j["rig"]["firmware"] == "0123456789abcdef" else "16-character name cut",
-    "foreign-ids": lambda j: None if j["samples_lost"] == 0 and j["bad_frames"] > 0 else "foreign frames not counted",
     "jump-once": lambda j: None if (j["samples_lost"] == 20 and j["resyncs"] == 0 and j["proto_errors"] == 1)
                            else "one wild index must cost one frame (20 samples)",
-    "jump-stay": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["samples"] > 1500)
-                           else "a moved index must cost two frames and resynchronise once",
+    "jump-stay": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["samples"] > 1500 and
+                                    j["index_breaks"] == 1)
+                           else "a moved index must cost two frames, resynchronise once, break once",
+    "jump-2^31-probe": lambda j: None if (j["resyncs"] == 1 and j["samples_lost"] == 40 and j["index_breaks"] == 1)
+                                 else "an index 2^31 ahead must cost two frames, resynchronise once, break once",
+    # the frame 10 back holds 10 samples again and 10 new ones: it is dropped,
+    # so the next frame is 10 ahead of the stream (two breaks)
+    "jump-back-probe": lambda j: None if (j["index_breaks"] == 2 and j["samples_repeated"] == 10 and
+                                          j["samples_lost"] == 10)
+                                 else "an index 10 back: 10 samples repeated and 10 lost, two breaks",
+    "foreign-ids": lambda j: None if j["samples_lost"] == 0 and j["bad_frames"] > 0 and j["index_breaks"] == 0
+                           else "foreign frames not counted",
     "flood": lambda j: None if (j["samples_lost"] == 0 and j["bad_frames"] + j["crc_errors"] > 100 and
                                 j["samples"] > 1500) else "garbage must be counted, samples kept",
     "bitflips": lambda j: None if j["crc_errors"] + j["bad_frames"] > 0 and j["samples_lost"] > 0 else "flips not counted",

@@ -17,6 +17,7 @@
 #include "build_version.h"
 
 /* Options are "NAME\tHELP" lines, one per option. */
+/* clang-format off */
 static const cli_command commands[] = {
     {"run", cli_run, "run SCRIPT [--json] [--quiet] [--check]",
      "execute a console script headless (SCRIPT - is stdin); one run is one session",
@@ -30,7 +31,7 @@ static const cli_command commands[] = {
     {"import", cli_import, "import FILE [--json] [--operator NAME] [--note TEXT]",
      "import a raw CSV (docs/raw-csv.md; .gz or - for stdin) as a new session",
      "--json\tprint {\"session\", \"runs\", \"steps\", \"samples\"}\n"
-     "--operator NAME\tthe session's operator (default: the file's metadata, else $USER)\n"
+     "--operator NAME\tthe session's operator (default: the file's metadata, else $USER, else the login name)\n"
      "--note TEXT\tthe session's note (default: the file's \"notes\" metadata)\n"},
     {"export", cli_export, "export SESSION (--csv FILE | --results FILE [--json] | --uff FILE)",
      "write a stored session as raw CSV, its per-step results, or UFF dataset 58 (docs/report.md)",
@@ -107,13 +108,14 @@ static const cli_command commands[] = {
      "--only KEY\tonly the figures whose name contains KEY\n"},
     {"help", cli_help, "help [COMMAND]", "print the usage of one command, or of all", ""},
 };
+/* clang-format on */
 #define NCOMMANDS (sizeof commands / sizeof commands[0])
 
 /* The console's own options (no command). */
 static const char console_options[] =
     "--ascii\tplain ASCII plots\n"
     "--mono\tno colour\n"
-    "--operator NAME\tthe operator recorded with the session (default $USER)\n"
+    "--operator NAME\tthe operator recorded with the session (default $USER, else the login name)\n"
     "--exec \"LINE; LINE\"\tconsole command lines to run at start\n"
     "--bench-seconds N\trun N seconds, then report CPU use and latency and quit\n";
 

@@ -242,6 +242,8 @@ typedef struct view_diag {
     int nwritten;                      /* written effects that were candidates (0: the catalogue's only) */
     double gap_catalogue;              /* ... then the best gap of the catalogue alone (without them) */
     double gap_written;                /* ... and with them: the verdict's (unexplained: the best reached) */
+    int gap_is_best;                   /* unexplained: gap_after is the best gap any model
+                                          reached, not a proposed model's */
     size_t nwhere, ncand;
     view_diag_where where[VIEW_DIAG_MAX];
     view_diag_cand cand[VIEW_DIAG_MAX];
