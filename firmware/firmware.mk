@@ -26,7 +26,7 @@ FW_QEMU_TIMCLK ?= 1000000000
 FW_COMMON := firmware/fw.c firmware/board_f405.c firmware/main.c firmware/startup.c
 FW_F405_SRC := $(FW_COMMON) firmware/analog_adc.c
 FW_QEMU_SRC := $(FW_COMMON) firmware/analog_plant.c firmware/plant.c \
-               core/effects.c core/params.c core/rng.c core/ml_err.c
+               core/effects.c core/ueff.c core/params.c core/rng.c core/ml_err.c
 
 FW_F405_OBJ := $(FW_F405_SRC:%.c=$(BUILD)/firmware/f405/%.o) $(BUILD)/firmware/f405/proto.o
 FW_QEMU_OBJ := $(FW_QEMU_SRC:%.c=$(BUILD)/firmware/qemu/%.o) $(BUILD)/firmware/qemu/proto.o

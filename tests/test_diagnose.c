@@ -545,8 +545,8 @@ static void test_json_contract(void **state)
     r.nwhere = 1;
     r.where[0] = (diag_where){TEST_ACTUATOR, 35, 80, 0.5, 1.5, "phase \"lag\""};
     r.ncand = 2;
-    r.cand[0] = (diag_candidate){EFF_EDDY_LAG, 1, 1.01, 1.0, -12.5, {0}, -40, 1};
-    r.cand[1] = (diag_candidate){EFF_SENSOR_DELAY, 1, INFINITY, 1.0, 99, {0}, 0, 0};
+    r.cand[0] = (diag_candidate){.id = EFF_EDDY_LAG, .ok = 1, .gap = 1.01, .gap_held = 1.0, .bic = -12.5, .dbic = -40, .pinned = 1};
+    r.cand[1] = (diag_candidate){.id = EFF_SENSOR_DELAY, .ok = 1, .gap = INFINITY, .gap_held = 1.0, .bic = 99};
     snprintf(r.summary, sizeof r.summary, "gap 220 -> 1.01");
     char buf[4096];
     int n = diagnose_json(&r, buf, sizeof buf);
