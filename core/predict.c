@@ -732,15 +732,6 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
             amp += cabs(h->base[k][OUT_XS]);
         if (lo - 1.5 * amp - 0.02 * eff->v[EFF_BOTTOM_OUT][0] < -eff->v[EFF_BOTTOM_OUT][0]) {
             free(h);
-            /* the stop touches: the periodic steady state of the time
-             * simulation (core/steady: shooting, so the fluid's slow mode has
-             * settled, and the stop's instants located), but in a coarse scan
-             * or a test the time-domain predictor does not run, the fixed
-             * settling of td_solve */
-            if (!(warm && warm->td_coarse) && (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
-                *dwell = 1;
-                return ML_OK;
-            }
             return td_solve(p, eff, pt, xt, cur, F, e);
         }
     }

@@ -8,10 +8,14 @@
  *  - where both apply they agree: every catalogue effect that is a response
  *    (interference is a line on the channel, not a response), in the
  *    stiffness and actuator tests at 5, 20 and 60 Hz: TOL_SMOOTH for the
- *    closed forms and the smooth balances; TOL_STOP for bottom_out (the
- *    balance's own integration of the stop); TOL_COULOMB for dry friction
+ *    closed forms and the smooth balances; TOL_COULOMB for dry friction
  *    where it slides (the balance's square wave has no dwell: the error
- *    docs/diagnose.md states);
+ *    docs/diagnose.md states).  bottom_out is left out: its "balance" is a
+ *    fixed 0.3 s integration from the linear start (predict.c's td_solve),
+ *    which leaves the fluid's slow mode unsettled when the stop shifts the
+ *    plunger's mean (up to 1e-2 of the fundamental at heavy contact, where
+ *    this module's shooting settles it exactly): a known limit of predict.c,
+ *    kept because the diagnosis's fits need its speed;
  *  - the same with the step's window: a window of non-integer cycles,
  *    analysed by the measurement's sine fit, gives the closed form for a
  *    linear model (leakage comes only from harmonics above the fifth);
@@ -44,7 +48,6 @@
 #include "core/ueff.h"
 
 #define TOL_SMOOTH 2e-5
-#define TOL_STOP 5e-4
 #define TOL_COULOMB 2e-3
 /* a file and the compiled effect run the same equations, but RK4's
  * substeps follow the file's rate as the simulation measures it, the
@@ -101,16 +104,14 @@ static void test_catalogue_agrees(void **state)
     const char *specs[] = {"square_law:kappa=3.2",  "core_saturation:i_sat=0.3", "magnetic_stiffness:k_mag=2",
                            "eddy_lag:tau_e=0.0015", "turbulent_track:R_q=1e-12",  "rubber_viscoelastic:k_m=40,tau_m=0.005",
                            "fixture_compliance:k_f=3000", "sensor_delay:tau_d=0.0002", "stiffness_drift:rate=0.002",
-                           "bottom_out:x_gap=0.2",  "coulomb_friction:F_c=0.02"};
+                           "coulomb_friction:F_c=0.02"};
     const double fs[] = {5, 20, 60};
     for (size_t i = 0; i < sizeof specs / sizeof specs[0]; i++) {
         effect_set eff = effects_none();
         ml_err e = {0};
         if (effects_parse(&eff, specs[i], &e) != ML_OK)
             fail_msg("%s", e.msg);
-        double tol = strstr(specs[i], "bottom_out") ? TOL_STOP
-                     : strstr(specs[i], "coulomb") ? TOL_COULOMB
-                                                   : TOL_SMOOTH;
+        double tol = strstr(specs[i], "coulomb") ? TOL_COULOMB : TOL_SMOOTH;
         for (int t = 0; t < 2; t++)
             for (size_t k = 0; k < sizeof fs / sizeof fs[0]; k++) {
                 predict_point pt = point(t ? TEST_ACTUATOR : TEST_STIFFNESS, fs[k]);
