@@ -555,8 +555,8 @@ static void test_json_contract(void **state)
                              "0.0015}, \"ci95\": {\"tau_e\": [0.00149, 0.00151]}}], \"refit\": {\"G_s\": 6.5}, "
                              "\"gap_before\": 220.5, \"gap_after\": 1.01, \"where\": [{\"test\": \"actuator\", "
                              "\"freq_hz\": [35, 80], \"bias_a\": [0.5, 1.5], \"what\": \"phase \\\"lag\\\"\"}], "
-                             "\"candidates\": [{\"name\": \"eddy_lag\", \"gap\": 1.01, \"bic\": -12.5, \"dbic\": -40, "
-                             "\"pinned\": true}, {\"name\": \"sensor_delay\", \"gap\": null, \"bic\": 99, \"dbic\": 0, "
+                             "\"candidates\": [{\"name\": \"eddy_lag\", \"predictor\": \"closed form\", \"gap\": 1.01, \"bic\": -12.5, \"dbic\": -40, "
+                             "\"pinned\": true}, {\"name\": \"sensor_delay\", \"predictor\": \"closed form\", \"gap\": null, \"bic\": 99, \"dbic\": 0, "
                              "\"pinned\": false}], \"summary\": \"gap 220 -> 1.01\"}");
     char small[16];
     assert_int_equal(diagnose_json(&r, small, sizeof small), n); /* the length it needs */
