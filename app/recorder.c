@@ -14,20 +14,21 @@
 struct recorder {
     ingest *g;                 /* not owned; NULL: memory only */
     int accel;                 /* the session records accel_ms2 */
+    int rec_fe;                /* the session records fe_n */
     int run_open;              /* a run is begun in the writer */
     sweep_setpoints run_sp;    /* its set-points (its steps vary freq_hz) */
     int step_open;             /* a step is begun in the writer, not ended: */
     int win_run, win_step;     /*  its numbers and set-points */
     sweep_setpoints win_sp;
-    double *t, *i, *x, *f, *a; /* the window */
+    double *t, *i, *x, *f, *a, *fe; /* the window */
     size_t n, cap, sent;
 };
 
 static ml_status grow(recorder *r, ml_err *e)
 {
     size_t cap = r->cap ? 2 * r->cap : 16384;
-    double **arrs[5] = {&r->t, &r->i, &r->x, &r->f, &r->a};
-    for (int k = 0; k < 5; k++) {
+    double **arrs[6] = {&r->t, &r->i, &r->x, &r->f, &r->a, &r->fe};
+    for (int k = 0; k < 6; k++) {
         double *p = realloc(*arrs[k], cap * sizeof **arrs[k]);
         if (!p)
             return ml_err_set(e, ML_ENOMEM, "out of memory for a step's samples");
@@ -53,11 +54,12 @@ void recorder_free(recorder *r)
 {
     if (!r)
         return;
-    free(r->t), free(r->i), free(r->x), free(r->f), free(r->a);
+    free(r->t), free(r->i), free(r->x), free(r->f), free(r->a), free(r->fe);
     free(r);
 }
 
 void recorder_set_accel(recorder *r, int on) { r->accel = on != 0; }
+void recorder_set_fe(recorder *r, int on) { r->rec_fe = on != 0; }
 
 int recorder_step_open(const recorder *r) { return r->step_open; }
 
@@ -74,7 +76,7 @@ static ml_status open_step(recorder *r, int run_no, int step_no, const sweep_set
 {
     ml_status st = recorder_abort(r, e);
     if (st == ML_OK)
-        st = ingest_begin_step(r->g, step_no, sp->freq_hz, sp->bias_a, sp->osc_a, sp->amp_mm, e);
+        st = ingest_begin_step(r->g, step_no, sp->freq_hz, sp->bias_a, sp->osc_a, sp->amp_mm, sp->force_n, e);
     if (st != ML_OK)
         return st;
     r->step_open = 1;
@@ -119,6 +121,7 @@ ml_status recorder_add_sample(recorder *r, const sweep_sample *s, double accel_m
     r->x[r->n] = s->disp_mm;
     r->f[r->n] = s->force_n;
     r->a[r->n] = accel_ms2;
+    r->fe[r->n] = s->fe_n;
     r->n++;
     return ML_OK;
 }
@@ -128,8 +131,13 @@ ml_status recorder_flush(recorder *r, ml_err *e)
     if (!r->step_open || r->sent >= r->n)
         return ML_OK;
     size_t k = r->sent, n = r->n - k;
-    const double *extra[1] = {r->a + k};
-    ml_status st = ingest_samples(r->g, r->t + k, r->i + k, r->x + k, r->f + k, r->accel ? extra : NULL, n, e);
+    const double *extra[2];
+    int nx = 0;
+    if (r->accel)
+        extra[nx++] = r->a + k;
+    if (r->rec_fe)
+        extra[nx++] = r->fe + k;
+    ml_status st = ingest_samples(r->g, r->t + k, r->i + k, r->x + k, r->f + k, nx ? extra : NULL, n, e);
     if (st == ML_OK)
         r->sent = r->n;
     return st;
@@ -137,12 +145,13 @@ ml_status recorder_flush(recorder *r, ml_err *e)
 
 recorder_window recorder_get_window(const recorder *r)
 {
-    return (recorder_window){r->t, r->i, r->x, r->f, r->a, r->n};
+    return (recorder_window){r->t, r->i, r->x, r->f, r->a, r->fe, r->n};
 }
 
 static int same_setpoints(const sweep_setpoints *a, const sweep_setpoints *b)
 {
-    return a->freq_hz == b->freq_hz && a->bias_a == b->bias_a && a->osc_a == b->osc_a && a->amp_mm == b->amp_mm;
+    return a->freq_hz == b->freq_hz && a->bias_a == b->bias_a && a->osc_a == b->osc_a && a->amp_mm == b->amp_mm &&
+           a->force_n == b->force_n;
 }
 
 ml_status recorder_step_done(recorder *r, int run_no, int step_no, const sweep_setpoints *sp,

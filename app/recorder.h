@@ -54,6 +54,9 @@ void recorder_free(recorder *r);
 
 /* 1: the session records the acceleration channel (accel_ms2). */
 void recorder_set_accel(recorder *r, int on);
+/* 1: the session records the engine-force channel (fe_n, from sweep_sample's
+ * fe_n), after accel_ms2 when both are (extension: the transmissibility test). */
+void recorder_set_fe(recorder *r, int on);
 
 /* A run begins (the session is open): its set-points (freq_hz varies per
  * step) and its plan text for the store.  Drops a window left open. */
@@ -73,7 +76,7 @@ ml_status recorder_flush(recorder *r, ml_err *e);
 
 /* The window as it stands, oldest first; valid until the next call. */
 typedef struct recorder_window {
-    const double *t, *current_a, *disp_mm, *force_n, *accel_ms2;
+    const double *t, *current_a, *disp_mm, *force_n, *accel_ms2, *fe_n;
     size_t n;
 } recorder_window;
 recorder_window recorder_get_window(const recorder *r);

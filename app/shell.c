@@ -21,7 +21,8 @@
  *     window is dropped before it is recorded again; a program that ends
  *     inside a window drops it);
  *   - the rig's acceleration is stored as the extra channel accel_ms2
- *     whenever its descriptor has PROTO_CAP_ACCEL.
+ *     whenever its descriptor has PROTO_CAP_ACCEL, and its engine force F_e
+ *     as the extra channel fe_n whenever it has PROTO_CAP_FORCE_E.
  * Every other write the application makes - the rig's descriptor, notes,
  * reports, adopted models - is a request to the same writer
  * (shell_add_note, shell_add_report, shell_adopt_diagnosis), answered by a
@@ -39,6 +40,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "core/anc.h"
 #include "core/diagnose.h"
 #include "core/json.h"
 #include "core/phasor.h"
@@ -88,6 +90,9 @@ struct shell {
     char prog_msg[ML_ERR_MSG];
     mount_test run_test;
     sweep_setpoints inforce;   /* acknowledged by the rig */
+    uint64_t anc_seen;         /* ANC_STATUS frames taken */
+    int anc_state;             /* the last state recorded as an event (-1 none) */
+    shell_anc anc;             /* the cancellation as last reported */
     int inforce_known;
     int runs_total;            /* runs of the program started last */
     int *op_nfreq;             /* steps per run of each of its ops */
@@ -184,11 +189,14 @@ static ml_status ensure_session(shell *sh, ml_err *e)
         .model_id = sh->model_id,
     };
     /* the plunger test's output; recorded whenever the rig has the channel */
-    if (d && (d->caps & PROTO_CAP_ACCEL)) {
-        spec.nextra = 1;
-        spec.extra_name[0] = "accel_ms2";
-    }
-    recorder_set_accel(sh->rec, spec.nextra == 1);
+    int accel = d && (d->caps & PROTO_CAP_ACCEL), fe = d && (d->caps & PROTO_CAP_FORCE_E);
+    if (accel)
+        spec.extra_name[spec.nextra++] = "accel_ms2";
+    /* the transmissibility test's input (extension) */
+    if (fe)
+        spec.extra_name[spec.nextra++] = "fe_n";
+    recorder_set_accel(sh->rec, accel);
+    recorder_set_fe(sh->rec, fe);
     return ingest_begin_session(sh->g, &spec, &sh->session, e);
 }
 
@@ -209,6 +217,22 @@ static ml_status to_proto(shell *sh, const sweep_cmd *c, proto_cmd *out, ml_err 
     case SWEEP_CMD_AMP:
         *out = link_cmd_value(PROTO_SET_SHAKER, c->value);
         return ML_OK;
+    case SWEEP_CMD_FORCE:
+        *out = link_cmd_value(PROTO_SET_FORCE, c->value);
+        return ML_OK;
+    case SWEEP_CMD_ADAPT: { /* the secondary path from the model in force, where it adapts */
+        proto_cmd pc = {.id = PROTO_SET_ANC};
+        pc.u.anc.on = c->value > 0;
+        pc.u.anc.tau_s = c->value > 0 ? c->value : 1;
+        double complex s = shell_secondary_path(sh, (mount_test)(int)c->aux[2], c->aux[0]) *
+                           cexp(I * c->aux[1] * M_PI / 180);
+        pc.u.anc.s_re = creal(s);
+        pc.u.anc.s_im = cimag(s);
+        if (pc.u.anc.on && !(cabs(s) > 0 && isfinite(cabs(s))))
+            return ml_err_set(e, ML_EINVAL, "adaptive cancellation: no secondary path at %g Hz", c->aux[0]);
+        *out = pc;
+        return ML_OK;
+    }
     case SWEEP_CMD_FREQ:
         *out = link_cmd_value(PROTO_SET_FREQ, c->value);
         return ML_OK;
@@ -284,6 +308,40 @@ static void begin_window(shell *sh)
         record_failed(sh, &e);
 }
 
+/* The law in force as the rig runs it (the controller's H(s), Tustin at the
+ * rig's rate, held), I_s/F_e at freq_hz; NAN when there is none. */
+static double complex law_as_run(const shell *sh, const char *text, double freq_hz)
+{
+    if (!text[0])
+        return CMPLX(NAN, NAN);
+    tf h;
+    sim_ctrl_sos sos;
+    double fs = sh->rate_hz > 0 ? sh->rate_hz : 10000;
+    if (tf_parse(&h, text, NULL) != ML_OK || tf_tustin(&h, fs, 0, &sos, NULL) != ML_OK)
+        return CMPLX(NAN, NAN);
+    return tf_sos_response(&sos, fs, freq_hz);
+}
+
+/* Extension (issue 24): the reduction zeta_Tr (eq. 4.32) of a transmissibility
+ * step, measured and predicted, into r and the stored result. */
+static void reduction(shell *sh, const phasor_step *ps, const sweep_setpoints *sp, shell_result *r,
+                      store_result *sr)
+{
+    double complex s = I * ps->omega, hd = law_as_run(sh, sp->controller, sp->freq_hz);
+    mount_drive d0 = {.bias_a = sp->bias_a, .amp = ps->in_amp, .h = 0};
+    mount_drive dl = d0;
+    dl.h = isfinite(creal(hd)) ? hd : ps->ctrl.v;
+    double complex t0 = mount_response(&sh->params, &sh->eff, TEST_TRANSMISSIBILITY, s, &d0);
+    r->law = ps->ctrl.v;
+    r->zeta = ps->h[0].v / t0;
+    r->zeta_se = ps->h[0].se / cabs(t0);
+    r->zeta_model = mount_response(&sh->params, &sh->eff, TEST_TRANSMISSIBILITY, s, &dl) / t0;
+    sr->has_law = 1;
+    sr->law = r->law;
+    sr->zeta = r->zeta;
+    sr->zeta_model = r->zeta_model;
+}
+
 static void analyse_step(shell *sh, const sweep_action *a)
 {
     shell_result r;
@@ -299,11 +357,14 @@ static void analyse_step(shell *sh, const sweep_action *a)
     memset(&sr, 0, sizeof sr);
     int have_fit = 0;
     if (a->sp.freq_hz > 0 && w.n > 4 * NHARM + 4) {
-        const double *in = (r.test == TEST_STIFFNESS || r.test == TEST_TUNING) ? w.disp_mm : w.current_a;
+        const double *in = (r.test == TEST_STIFFNESS || r.test == TEST_TUNING) ? w.disp_mm
+                           : r.test == TEST_TRANSMISSIBILITY                   ? w.fe_n
+                                                                               : w.current_a;
         const double *out = r.test == TEST_PLUNGER ? w.accel_ms2 : w.force_n;
+        int law = r.test == TEST_TUNING || r.test == TEST_TRANSMISSIBILITY; /* the current law is measured too */
         phasor_step ps;
-        if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, w.t, in, out,
-                                  r.test == TEST_TUNING ? w.current_a : NULL, w.n, NHARM, &ps, &e) == ML_OK) {
+        if (phasor_analyse_arrays(r.test, a->sp.freq_hz, a->sp.bias_a, w.t, in, out, law ? w.current_a : NULL, w.n,
+                                  NHARM, &ps, &e) == ML_OK) {
             phasor_predict(&ps, &sh->params, &sh->eff);
             r.meas = ps.h[0].v;
             r.se = ps.h[0].se;
@@ -311,6 +372,8 @@ static void analyse_step(shell *sh, const sweep_action *a)
             r.resid = phasor_nresid(&ps, 0);
             r.thd = ps.thd;
             r.ok = 1;
+            if (r.test == TEST_TRANSMISSIBILITY)
+                reduction(sh, &ps, &a->sp, &r, &sr);
             have_fit = sine_fit_channel(w.t, w.current_a, w.n, a->sp.freq_hz, NHARM, &sr.current, NULL) == ML_OK &&
                        sine_fit_channel(w.t, w.disp_mm, w.n, a->sp.freq_hz, NHARM, &sr.disp, NULL) == ML_OK &&
                        sine_fit_channel(w.t, w.force_n, w.n, a->sp.freq_hz, NHARM, &sr.force, NULL) == ML_OK;
@@ -356,8 +419,12 @@ static void begin_run(shell *sh, const sweep_action *a)
     sh->run_test = a->sp.test;
     ml_err e = {0};
     char plan[160];
-    snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)", mount_test_name(a->sp.test),
-             a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
+    if (a->sp.test == TEST_TRANSMISSIBILITY)
+        snprintf(plan, sizeof plan, "%s bias %g A force %g N (script line %d)", mount_test_name(a->sp.test),
+                 a->sp.bias_a, a->sp.force_n, a->line);
+    else
+        snprintf(plan, sizeof plan, "%s bias %g A osc %g A amp %g mm (script line %d)",
+                 mount_test_name(a->sp.test), a->sp.bias_a, a->sp.osc_a, a->sp.amp_mm, a->line);
     if ((sh->g && ensure_session(sh, &e) != ML_OK) ||
         recorder_begin_run(sh->rec, a->run_no, &a->sp, plan, &e) != ML_OK) {
         remember_error(sh, &e);
@@ -450,6 +517,8 @@ static void tighten(sweep_interlock *il, const proto_desc *d)
 shell *shell_new(const shell_opts *o, ml_err *e)
 {
     shell *sh = calloc(1, sizeof *sh);
+    if (sh)
+        sh->anc_state = -1; /* no cancellation reported yet */
     if (!sh) {
         ml_err_set(e, ML_ENOMEM, "out of memory for the shell");
         return NULL;
@@ -537,7 +606,7 @@ static void take_samples(shell *sh)
     size_t n;
     while ((n = link_read_samples(sh->ln, buf, READ_BATCH)) > 0) {
         for (size_t k = 0; k < n; k++) {
-            sweep_sample s = {buf[k].t, buf[k].current_a, buf[k].disp_mm, buf[k].force_n};
+            sweep_sample s = {buf[k].t, buf[k].current_a, buf[k].disp_mm, buf[k].force_n, buf[k].fe_n};
             sh->ring[sh->rhead] = s;
             sh->rhead = (sh->rhead + 1) % sh->rcap;
             if (sh->rn < sh->rcap)
@@ -568,9 +637,10 @@ static void acknowledged(shell *sh, const sweep_cmd *c)
     case SWEEP_CMD_BIAS: p->bias_a = c->value; break;
     case SWEEP_CMD_OSC: p->osc_a = c->value; break;
     case SWEEP_CMD_AMP: p->amp_mm = c->value; break;
+    case SWEEP_CMD_FORCE: p->force_n = c->value; break;
     case SWEEP_CMD_FREQ: p->freq_hz = c->value; break;
     case SWEEP_CMD_CONTROLLER: snprintf(p->controller, sizeof p->controller, "%s", c->text); break;
-    case SWEEP_CMD_SAFE: p->bias_a = p->osc_a = p->amp_mm = p->freq_hz = 0; break;
+    case SWEEP_CMD_SAFE: p->bias_a = p->osc_a = p->amp_mm = p->force_n = p->freq_hz = 0; break;
     default: return;
     }
     sh->inforce_known = 1;
@@ -653,6 +723,65 @@ static void take_faults(shell *sh)
             sweep_retake_step(sh->sw, "the rig fell behind and skipped samples", host_s(sh));
         drain(sh);
     }
+}
+
+double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz)
+{
+    double complex s = I * 2 * M_PI * freq_hz;
+    mount_drive d = {.bias_a = sh->inforce.bias_a > 0 ? sh->inforce.bias_a : 1, .amp = 0, .h = 0};
+    if (t == TEST_TRANSMISSIBILITY) { /* F_T = T0 F_e + S I: eq. 4.30 is affine in I/F_e */
+        double complex t0 = mount_response(&sh->params, &sh->eff, t, s, &d);
+        d.h = 1;
+        return mount_response(&sh->params, &sh->eff, t, s, &d) - t0;
+    }
+    return mount_response(&sh->params, &sh->eff, TEST_ACTUATOR, s, &d);
+}
+
+void shell_get_anc(const shell *sh, shell_anc *out) { *out = sh->anc; }
+
+/* The rig's cancellation reports: kept for the console, each change of
+ * state an event (with F_T's fall in dB and the current against its limit),
+ * beside the model's optimum, the current that cancels F_T. */
+static void take_anc(shell *sh)
+{
+    proto_anc_status a;
+    uint64_t n;
+    if (!link_anc_status(sh->ln, &a, &n) || n == sh->anc_seen)
+        return;
+    sh->anc_seen = n;
+    shell_anc *s = &sh->anc;
+    double f = sh->inforce.freq_hz;
+    s->known = 1;
+    s->state = a.state;
+    s->why = a.why;
+    s->w = a.w_re + I * a.w_im;
+    s->ft = a.ft_re + I * a.ft_im;
+    s->w_max = a.w_max;
+    s->freq_hz = f;
+    s->ft0 = a.ft_start;
+    /* the optimum: F_T = D + S W = 0, D the F_T phasor of the excitation alone (F_e = F sin theta,
+       phasor -j F, through T_r(0); or the shaker's X through eq. 4.23) */
+    mount_test t = sh->inforce.test;
+    double complex sp = shell_secondary_path(sh, t, f), jw = I * 2 * M_PI * f, d;
+    mount_drive dr = {.bias_a = sh->inforce.bias_a, .amp = 0, .h = 0};
+    if (t == TEST_TRANSMISSIBILITY)
+        d = mount_response(&sh->params, &sh->eff, t, jw, &dr) * (-I * sh->inforce.force_n);
+    else
+        d = mount_response(&sh->params, &sh->eff, TEST_STIFFNESS, jw, &dr) * (-I * sh->inforce.amp_mm);
+    s->w_opt = cabs(sp) > 0 && f > 0 ? -d / sp : CMPLX(NAN, NAN);
+    s->opt_fits = cabs(s->w_opt) <= s->w_max;
+    sh->flags |= SHELL_STATE;
+    if (a.state == sh->anc_state)
+        return;
+    sh->anc_state = a.state;
+    char msg[SWEEP_TEXT_LEN];
+    double db = s->ft0 > 0 && cabs(s->ft) > 0 ? 20 * log10(cabs(s->ft) / s->ft0) : NAN;
+    snprintf(msg, sizeof msg, "adaptive cancellation %s%s%s at %g Hz: |F_T| %.3g N (%+.1f dB), |I| %.3g A of %.3g A; "
+             "the model's optimum %.3g A%s", anc_state_name((anc_state)a.state), a.state == ANC_DIVERGED ? ", " : "",
+             a.state == ANC_DIVERGED ? (a.why == ANC_WHY_GREW ? "stopped itself: F_T grew" : "stopped itself: held at the limit, F_T not falling") : "",
+             f, cabs(s->ft), db, cabs(s->w), s->w_max, cabs(s->w_opt), s->opt_fits ? "" : " (beyond the limit)");
+    record_event(sh, STORE_EV_INFO, a.state == ANC_DIVERGED || a.state == ANC_SATURATED ? SWEEP_WARN : SWEEP_INFO, 0,
+                 sh->rate_hz > 0 ? a.sample_index / sh->rate_hz : NAN, msg);
 }
 
 /* The writer's answers: step ids for the results, the fate of requests. */
@@ -769,6 +898,7 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
     }
     take_acks(sh);
     take_faults(sh);
+    take_anc(sh);
     take_replies(sh);
     sweep_on_tick(sh->sw, host_s(sh));
     drain(sh);

@@ -218,7 +218,36 @@ typedef struct shell_result {
     double resid;              /* |meas - model| / se (normalised residual) */
     double thd;                /* force harmonic distortion, 1 */
     int ok;                    /* 0: the fit failed (too few samples); meas invalid */
+    /* transmissibility (extension, issue 24): the current law measured (I/F_e, A/N), the
+     * reduction zeta_Tr = T_r over the model's passive T_r measured (its standard error
+     * per component, zeta_se), and the reduction the model predicts for the law in
+     * force (the controller's H(s) as the rig runs it: Tustin at its rate, held); with
+     * no law in force, the model's reduction is that of the measured law */
+    double complex law, zeta, zeta_model;
+    double zeta_se;
 } shell_result;
+
+/* ---- adaptive cancellation (extension, issue 24) ------------------------ */
+
+/* The secondary path F_T/I at freq_hz (N/A) in test t, from the model in
+ * force: with the engine mass on the mount (transmissibility) T_r(I/F_e = 1)
+ * - T_r(0) of eq. 4.30; with x_e imposed (stiffness, tuning) eq. 4.24. */
+double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz);
+
+/* The cancellation as the rig last reported it, and what the model says of it. */
+typedef struct shell_anc {
+    int known;                 /* 1: the rig has reported (the rest is meaningful) */
+    int state;                 /* anc_state (core/anc.h) */
+    int why;                   /* anc_why, when it stopped itself */
+    double complex w;          /* the current's component at the frequency, A */
+    double complex ft;         /* F_T's phasor there, N */
+    double w_max;              /* the rig's limit on |W|, A */
+    double ft0;                /* |F_T| there when the adaptation began, N (0: unknown) */
+    double freq_hz;            /* the frequency in force, Hz */
+    double complex w_opt;      /* the model's optimum: the current that cancels F_T, A */
+    int opt_fits;              /* 1: |w_opt| within w_max */
+} shell_anc;
+void shell_get_anc(const shell *sh, shell_anc *out);
 
 size_t shell_result_count(const shell *sh);
 /* i in 0..count-1, oldest first; NULL if out of range.  Valid until the

@@ -127,7 +127,7 @@ ml_status bench_ingest(const char *path, size_t nsamples, double *rate, double *
         s = ingest_begin_run(g, 1, TEST_STIFFNESS, "bench", e);
     size_t done = 0;
     for (int step = 1; s == ML_OK && done < nsamples; step++) {
-        s = ingest_begin_step(g, step, step, 1, 0, 0.05, e);
+        s = ingest_begin_step(g, step, step, 1, 0, 0.05, 0, e);
         for (size_t in = 0; s == ML_OK && in < PER_STEP && done < nsamples; in += BLOCK) {
             size_t n = nsamples - done < BLOCK ? nsamples - done : BLOCK;
             for (size_t k = 0; k < n; k++)

@@ -26,6 +26,8 @@ typedef struct ds_step {
     double bias_a;        /* bias current set-point, A */
     double osc_a;         /* oscillation amplitude set-point, A */
     double disp_amp_mm;   /* shaker amplitude set-point, mm */
+    double force_amp_n;   /* engine-force amplitude set-point, N (transmissibility; 0 otherwise;
+                             ds_add_step sets 0, the reader and the store set it after) */
     size_t n, cap;        /* samples held, allocated */
     double *t;            /* s, rising */
     double *current_a;    /* A */

@@ -19,6 +19,7 @@
 #include <gsl/gsl_poly.h>
 
 #include "core/mount.h"
+#include "core/sweep.h"
 
 typedef struct fit_data {
     size_t n;
@@ -386,6 +387,9 @@ ml_status design_check_current(const tf *h, double f1, double f2, double bias_a,
     if (bias_a + peak > MOUNT_COIL_RATING_A)
         return ml_err_set(e, ML_EINTERLOCK, "bias %.3g A + oscillation %.3g A at %.4g Hz exceeds the coil's %.3g A "
                                             "continuous rating", bias_a, peak, fpk, MOUNT_COIL_RATING_A);
+    if (bias_a + peak >= SWEEP_IL_GAP_A)
+        return ml_err_set(e, ML_EINTERLOCK, "bias %.3g A + oscillation %.3g A at %.4g Hz is not below the %.3g A "
+                                            "that closes the air gap (thesis 3.4)", bias_a, peak, fpk, SWEEP_IL_GAP_A);
     return ML_OK;
 }
 
@@ -413,7 +417,8 @@ static ml_status design_once(const mount_params *p, const design_spec *s, design
             z = mount_tuning(p, sk, hv) / mount_passive(p, sk);
         else
             z = mount_transmissibility(p, sk, hv) / mount_transmissibility(p, sk, 0);
-        res.achieved_err = fmax(res.achieved_err, cabs(z - s->zeta) / s->zeta);
+        /* relative to the target; a 100% reduction (zeta 0) in absolute terms */
+        res.achieved_err = fmax(res.achieved_err, cabs(z - s->zeta) / (s->zeta > 0 ? s->zeta : 1.0));
         double a = cabs(hv) * s->amp;
         if (a > res.peak_osc_a || k == 0)
             res.peak_osc_a = a, res.peak_freq_hz = fr[k];
@@ -432,8 +437,12 @@ static ml_status design_once(const mount_params *p, const design_spec *s, design
 static ml_status design_run(const mount_params *p, const design_spec *s, design_kind kind, design_result *r,
                             ml_err *e)
 {
-    if (!(s->zeta > 0) || !isfinite(s->zeta))
-        return ml_err_set(e, ML_EINVAL, "design: zeta %g is not a positive factor", s->zeta);
+    if (kind == KIND_TRANSMISSIBILITY ? !(s->zeta >= 0) || !(s->zeta < 1) : !(s->zeta > 0) || !isfinite(s->zeta))
+        return ml_err_set(e, ML_EINVAL,
+                          kind == KIND_TRANSMISSIBILITY
+                              ? "design: zeta_Tr %g is not a factor in [0, 1) (0: a 100%% reduction)"
+                              : "design: zeta %g is not a positive factor",
+                          s->zeta);
     if (!(s->f1 > 0) || !(s->f2 > s->f1) || !isfinite(s->f2))
         return ml_err_set(e, ML_EINVAL, "design: band [%g, %g] Hz is not 0 < f1 < f2", s->f1, s->f2);
     if (!(s->bias_a > 0) || !isfinite(s->bias_a))

@@ -59,7 +59,8 @@
 #define DESIGN_AUTO_TOL 0.02     /* auto order: achieved factor within 2% */
 
 typedef struct design_spec {
-    double zeta;   /* target factor: zeta_k (stiffness) or zeta_Tr (transmissibility), > 0 */
+    double zeta;   /* target factor: zeta_k (stiffness), > 0, or zeta_Tr (transmissibility) in
+                      [0, 1): 0.7 is the thesis's 30% reduction, 0 its 100% (Figure 4-12) */
     double f1, f2; /* band, Hz, 0 < f1 < f2 */
     double bias_a; /* coil bias current, A (> 0) */
     double amp;    /* drive amplitude: X in mm (stiffness) or F_e in N (transmissibility), >= 0 */
@@ -69,11 +70,13 @@ typedef struct design_spec {
 typedef struct design_result {
     tf h;                /* the fitted controller, A/mm or A/N */
     double fit_err;      /* max over the band of |H - h_req|/|h_req| */
-    double achieved_err; /* max over the band of |zeta_achieved - zeta|/zeta, in the model */
+    double achieved_err; /* max over the band of |zeta_achieved - zeta|/zeta, in the model
+                            (|zeta_achieved| for zeta 0) */
     double peak_osc_a;   /* max over the band of |H(j w)| * amp: the oscillation amplitude, A */
     double peak_freq_hz; /* where that maximum is */
     int stable;          /* 1: every pole of H in the open left half-plane */
-    int current_ok;      /* 1: peak_osc_a < bias_a and bias_a + peak_osc_a <= MOUNT_COIL_RATING_A */
+    int current_ok;      /* 1: peak_osc_a < bias_a, bias_a + peak_osc_a <= MOUNT_COIL_RATING_A
+                            and below the gap-closing SWEEP_IL_GAP_A (the interlocks) */
     char why[160];       /* when current_ok == 0 or stable == 0: which limit, where */
 } design_result;
 

@@ -54,6 +54,10 @@ unsigned diag_test_bit(mount_test t)
         return EFF_SHOWS_TUNING;
     case TEST_PLUNGER:
         return EFF_SHOWS_PLUNGER;
+    case TEST_TRANSMISSIBILITY: /* extension: the rubber carries the engine (K_r, B_r are its
+                                   gains, as in stiffness), and a current law on it shows what
+                                   tuning shows */
+        return EFF_SHOWS_STIFFNESS | EFF_SHOWS_TUNING;
     default:
         return 0;
     }
@@ -146,7 +150,7 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
     dd->t_last = -INFINITY;
     for (size_t r = 0; r < d->nruns; r++) {
         const ds_run *run = &d->runs[r];
-        if (run->test != TEST_STIFFNESS && run->test != TEST_ACTUATOR)
+        if (run->test != TEST_STIFFNESS && run->test != TEST_ACTUATOR && run->test != TEST_TRANSMISSIBILITY)
             continue;
         for (size_t i = 0; i < run->nsteps; i++) {
             const ds_step *st = &run->steps[i];
@@ -188,7 +192,8 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             s->t_mid = st->n ? 0.5 * (st->t[0] + st->t[st->n - 1]) : 0;
             dd->t_first = fmin(dd->t_first, s->t_mid);
             dd->t_last = fmax(dd->t_last, s->t_mid);
-            s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp, 0, s->t_mid};
+            s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp,
+                                    run->test == TEST_TRANSMISSIBILITY ? ps.ctrl.v : 0, s->t_mid};
             /* phasor.h divides harmonic k by the input's fundamental; predict.h
              * puts the input's phase at 0: rotate harmonic k+1 by k times the
              * input's phase as well (se is invariant under rotation). */
@@ -208,7 +213,7 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
     free(clean);
     free(buf);
     if (dd->n == 0) {
-        ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness or actuator step to compare%s%s",
+        ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness, actuator or transmissibility step to compare%s%s",
                    dd->nskipped ? ": " : "", dd->nskipped ? dd->skip_msg : "");
         diagnose_free(dd);
         return ML_EINVAL;

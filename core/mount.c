@@ -23,12 +23,16 @@ static const char *const test_units[TEST_COUNT] = {
 const char *mount_test_name(mount_test t) { return (unsigned)t < TEST_COUNT ? test_names[t] : "?"; }
 const char *mount_test_unit(mount_test t) { return (unsigned)t < TEST_COUNT ? test_units[t] : "?"; }
 
+int mount_test_on_rig(mount_test t)
+{
+    return ((int)t >= 0 && (int)t < TEST_RIG_COUNT) || t == TEST_TRANSMISSIBILITY;
+}
+
 int mount_test_parse(const char *name, int rig_only)
 {
-    int n = rig_only ? TEST_RIG_COUNT : TEST_COUNT;
-    for (int i = 0; i < n; i++)
+    for (int i = 0; i < TEST_COUNT; i++)
         if (strcmp(name, test_names[i]) == 0)
-            return i;
+            return !rig_only || mount_test_on_rig((mount_test)i) ? i : -1;
     return -1;
 }
 
@@ -263,9 +267,13 @@ double complex mount_response(const mount_params *p, const effect_set *eff, moun
         r = cx = l.zr + p->A_r * p->A_r * l.psi;
         break;
     case TEST_TRANSMISSIBILITY:
-        /* a model quantity (F_T over the engine force), not a rig measurement:
-         * the sensor and fixture effects belong to the rig's tests */
-        return lin_tr(p, &l, d->h);
+        /* F_T over the engine force F_e.  The base is rigid and the engine
+         * rides on the mount, so fixture_compliance has no place here; the
+         * load cell's sensor_delay does (F_e's own sensor is taken prompt) */
+        r = lin_tr(p, &l, d->h);
+        if (effects_is_on(eff, EFF_SENSOR_DELAY))
+            r *= cexp(-s * eff->v[EFF_SENSOR_DELAY][0]);
+        return r;
     default:
         return NAN;
     }

@@ -37,11 +37,18 @@ typedef enum mount_test {
     TEST_TUNING,           /* F_T/X_e with i = bias + H(s)*x_e (eq. 4.18), N/mm */
     TEST_PLUNGER,          /* bare-plunger acceleration per ampere (eq. 3.19), (m/s^2)/A */
     TEST_PASSIVE,          /* the passive mount of eq. 2.13, N/mm (model only) */
-    TEST_TRANSMISSIBILITY, /* F_T/F_e with an engine mass (eqs. 4.29-4.32), 1 (model only) */
+    TEST_TRANSMISSIBILITY, /* F_T/F_e with an engine mass (eqs. 4.29-4.32), 1; a rig test
+                              too (extension: physics.md) */
     TEST_COUNT
 } mount_test;
 
-#define TEST_RIG_COUNT 4 /* the first four are the rig's tests (physics.md) */
+#define TEST_RIG_COUNT 4 /* the first four are the thesis's rig tests (physics.md); the
+                            rig also runs TEST_TRANSMISSIBILITY: use mount_test_on_rig() */
+
+/* 1 when a rig can run test t (stiffness, actuator, tuning, plunger and,
+ * as an extension, transmissibility), else 0: the one definition the
+ * script, the protocol's test bits, the raw CSV and the analysis read. */
+int mount_test_on_rig(mount_test t);
 
 /* The coil's continuous rating: |bias| + oscillation never above it (AWG 21,
  * 3.0 ohm, 20 W continuous: physics.md), A.  The one definition: the sweep's
@@ -51,7 +58,8 @@ typedef enum mount_test {
 
 /* "stiffness", "actuator", ... */
 const char *mount_test_name(mount_test t);
-/* Index of the test named name, or -1.  rig_only: accept only rig tests. */
+/* Index of the test named name, or -1.  rig_only: accept only rig tests
+ * (mount_test_on_rig). */
 int mount_test_parse(const char *name, int rig_only);
 /* Unit of the test's transfer function: "N/mm", "N/A", "(m/s^2)/A", "1". */
 const char *mount_test_unit(mount_test t);

@@ -81,7 +81,7 @@ ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, 
                                 const double *in, const double *outp, const double *ctrl_in,
                                 size_t n, int nharm, phasor_step *out, ml_err *e)
 {
-    if ((int)test < 0 || (int)test >= TEST_RIG_COUNT)
+    if (!mount_test_on_rig(test))
         return ml_err_set(e, ML_EINVAL, "analysis: test %d is not a rig test", (int)test);
     if (!t || !in || !outp || !out)
         return ml_err_set(e, ML_EINVAL, "analysis: missing channel");
@@ -106,7 +106,7 @@ ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, 
     for (int k = 0; k < nharm; k++)
         out->h[k] = ratio(&out->out, k, &out->in);
     out->thd = out->out.thd;
-    if (test == TEST_TUNING && ctrl_in) {
+    if ((test == TEST_TUNING || test == TEST_TRANSMISSIBILITY) && ctrl_in) {
         sine_fit fc;
         if (sine_fit_channel(t, ctrl_in, n, freq_hz, 1, &fc, e) != ML_OK)
             return ml_err_prefix(e, "current channel: ");
@@ -144,6 +144,13 @@ ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st,
         if (!o)
             return ml_err_set(e, ML_EINVAL,
                               "run %d step %d: a plunger step needs an accel_ms2 channel",
+                              run->run_no, st->step_no);
+        break;
+    case TEST_TRANSMISSIBILITY: /* extension: F_T over the engine force, the current law I/F_e */
+        in = extra_channel(d, st, "fe_n"), o = st->force_n, ctrl = st->current_a;
+        if (!in)
+            return ml_err_set(e, ML_EINVAL,
+                              "run %d step %d: a transmissibility step needs an fe_n (engine force) channel",
                               run->run_no, st->step_no);
         break;
     default:

@@ -13,6 +13,8 @@
  *   stiffness, tuning   output force_n (N)           over input disp_mm (mm):   N/mm
  *   actuator            output force_n (N)           over input current_a (A):  N/A
  *   plunger             output extra "accel_ms2"     over input current_a (A):  (m/s^2)/A
+ *   transmissibility    output force_n (N)           over input extra "fe_n" (N): 1
+ *                       (extension: the engine force F_e; the current law I/F_e in ctrl)
  * Harmonic k of the output is divided by the input's fundamental (so h[1] is
  * the force's second harmonic per mm of displacement, not a ratio of second
  * harmonics).  The input amplitude is the measured one, never the set-point.
@@ -73,7 +75,8 @@ typedef struct phasor_step {
                                   starts); core/diagnose rotates it to the input's
                                   phase before comparing with core/predict */
     double thd;              /* THD of the output channel (force or acceleration), 1 */
-    phasor_c ctrl;           /* tuning only: the measured current law I/X, A/mm (else 0) */
+    phasor_c ctrl;           /* the measured current law: I/X in A/mm (tuning), I/F_e in A/N
+                                (transmissibility); else 0 */
 
     /* Derived from h[0] (eqs. 2.14-2.18); meaningful as stiffness for
      * stiffness/tuning, as plain Re/Im/|.|/phase for actuator/plunger. */

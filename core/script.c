@@ -75,14 +75,14 @@ static ml_status test_word(line_ctx *c, const char *s, mount_test *t)
 {
     int i = mount_test_parse(s, 1);
     if (i < 0)
-        return fail(c, ML_EPARSE, "unknown test '%s' (stiffness, actuator, tuning or plunger)", s);
+        return fail(c, ML_EPARSE, "unknown test '%s' (stiffness, actuator, tuning, plunger or transmissibility)", s);
     *t = (mount_test)i;
     return ML_OK;
 }
 
 /* ---- the interlock simulation ---------------------------------------- */
 
-/* |H(j 2 pi f)| of the settings' controller, A/mm (0 without one). */
+/* |H(j 2 pi f)| of the settings' controller, A/mm or A/N (0 without one). */
 static double controller_gain(const sweep_settings *s, double freq_hz)
 {
     tf h;
@@ -95,8 +95,8 @@ static double controller_gain(const sweep_settings *s, double freq_hz)
 static double dynamic_current(const sweep_settings *s, const sweep_setpoints *sp)
 {
     double dyn = sp->osc_a;
-    if (sp->test == TEST_TUNING && sp->freq_hz > 0) {
-        double h = controller_gain(s, sp->freq_hz) * sp->amp_mm;
+    if ((sp->test == TEST_TUNING || sp->test == TEST_TRANSMISSIBILITY) && sp->freq_hz > 0) {
+        double h = controller_gain(s, sp->freq_hz) * (sp->test == TEST_TUNING ? sp->amp_mm : sp->force_n);
         if (h > dyn)
             dyn = h;
     }
@@ -106,7 +106,8 @@ static double dynamic_current(const sweep_settings *s, const sweep_setpoints *sp
 static ml_status check_sp(line_ctx *c, const sweep_settings *s, const sweep_setpoints *sp, const char *where)
 {
     ml_err e = {0};
-    if (sweep_interlock_check(c->il, sp->bias_a, dynamic_current(s, sp), sp->amp_mm, sp->freq_hz, &e) != ML_OK)
+    if (sweep_interlock_check_force(c->il, sp->bias_a, dynamic_current(s, sp), sp->amp_mm, sp->force_n, sp->freq_hz,
+                                    &e) != ML_OK)
         return fail(c, ML_EINTERLOCK, "%s%s", where, e.msg);
     return ML_OK;
 }
@@ -137,6 +138,10 @@ static ml_status p_set_osc(line_ctx *c, sweep_op *op)
 static ml_status p_set_amp(line_ctx *c, sweep_op *op)
 {
     return set_value(c, op, &op->set.sp.amp_mm, "shaker amplitude", "set amp MM");
+}
+static ml_status p_set_force(line_ctx *c, sweep_op *op)
+{
+    return set_value(c, op, &op->set.sp.force_n, "engine-force amplitude", "set force N");
 }
 static ml_status p_set_freq(line_ctx *c, sweep_op *op)
 {
@@ -260,7 +265,7 @@ static ml_status list(line_ctx *c, const char *s, const char *what, double *v, i
 
 static ml_status p_sweep(line_ctx *c, sweep_op *op)
 {
-    const char *syn = "sweep TEST FROM TO POINTS [log|lin] [biases L] [oscs L] [amps L]";
+    const char *syn = "sweep TEST FROM TO POINTS [log|lin] [biases L] [oscs L] [amps L] [forces L]";
     if (c->argc < 3)
         return nargs(c, 5, 12, syn);
     sweep_plan *pl = &op->plan;
@@ -294,8 +299,9 @@ static ml_status p_sweep(line_ctx *c, sweep_op *op)
     }
     for (; i < c->argc; i += 2) {
         const char *kw = c->argv[i];
-        if (strcmp(kw, "biases") != 0 && strcmp(kw, "oscs") != 0 && strcmp(kw, "amps") != 0)
-            return fail(c, ML_EPARSE, "unexpected '%s' (biases, oscs or amps%s)", kw,
+        if (strcmp(kw, "biases") != 0 && strcmp(kw, "oscs") != 0 && strcmp(kw, "amps") != 0 &&
+            strcmp(kw, "forces") != 0)
+            return fail(c, ML_EPARSE, "unexpected '%s' (biases, oscs, amps or forces%s)", kw,
                         i == 5 ? ", or log|lin after POINTS" : "");
         if (i + 1 >= c->argc)
             return fail(c, ML_EPARSE, "'%s' needs a comma-separated list", kw);
@@ -306,10 +312,16 @@ static ml_status p_sweep(line_ctx *c, sweep_op *op)
         else if (strcmp(kw, "amps") == 0)
             st = list(c, c->argv[i + 1], "shaker amplitudes", pl->amp_mm, SWEEP_MAX_AXIS, &pl->namp);
         else
-            st = fail(c, ML_EPARSE, "unexpected '%s' (log, lin, biases, oscs or amps)", kw);
+            st = list(c, c->argv[i + 1], "engine-force amplitudes", pl->force_n, SWEEP_MAX_AXIS, &pl->nforce);
         if (st != ML_OK)
             return st;
     }
+    int tr = pl->test == TEST_TRANSMISSIBILITY;
+    if (tr && (pl->namp || pl->nosc))
+        return fail(c, ML_EPARSE, "a transmissibility sweep drives the engine force: 'forces L', not '%s'",
+                    pl->namp ? "amps" : "oscs");
+    if (!tr && pl->nforce)
+        return fail(c, ML_EPARSE, "'forces' belongs to a transmissibility sweep, not %s", mount_test_name(pl->test));
     op->kind = SWEEP_OP_SWEEP;
     return ML_OK;
 }
@@ -320,21 +332,27 @@ static ml_status check_sweep(line_ctx *c, const sweep_op *op)
     const sweep_plan *pl = &op->plan;
     const sweep_settings *s = &c->set;
     int exc_shaker = pl->test == TEST_STIFFNESS || pl->test == TEST_TUNING;
+    int exc_force = pl->test == TEST_TRANSMISSIBILITY;
     if (pl->test == TEST_TUNING && !s->sp.controller[0])
         return fail(c, ML_EPARSE, "a tuning sweep needs a controller: 'set controller \"H(s)\"' first");
+    int ninner = exc_force ? pl->nforce : pl->namp;
     for (int b = 0; b < (pl->nbias ? pl->nbias : 1); b++)
         for (int o = 0; o < (pl->nosc ? pl->nosc : 1); o++)
-            for (int a = 0; a < (pl->namp ? pl->namp : 1); a++) {
+            for (int a = 0; a < (ninner ? ninner : 1); a++) {
                 sweep_setpoints sp = s->sp;
                 sp.test = pl->test;
                 if (pl->nbias)
                     sp.bias_a = pl->bias_a[b];
-                sp.osc_a = exc_shaker ? 0 : pl->nosc ? pl->osc_a[o] : s->sp.osc_a;
+                sp.osc_a = exc_shaker || exc_force ? 0 : pl->nosc ? pl->osc_a[o] : s->sp.osc_a;
                 sp.amp_mm = exc_shaker ? (pl->namp ? pl->amp_mm[a] : s->sp.amp_mm) : 0;
+                sp.force_n = exc_force ? (pl->nforce ? pl->force_n[a] : s->sp.force_n) : 0;
                 if (exc_shaker && sp.amp_mm <= 0)
                     return fail(c, ML_ERANGE, "a %s sweep needs a shaker amplitude: 'set amp MM' or 'amps L'",
                                 mount_test_name(pl->test));
-                if (!exc_shaker && sp.osc_a <= 0)
+                if (exc_force && sp.force_n <= 0)
+                    return fail(c, ML_ERANGE,
+                                "a transmissibility sweep needs an engine-force amplitude: 'set force N' or 'forces L'");
+                if (!exc_shaker && !exc_force && sp.osc_a <= 0)
                     return fail(c, ML_ERANGE, "an %s sweep needs an oscillation amplitude: 'set osc A' or 'oscs L'",
                                 mount_test_name(pl->test));
                 for (int k = 0; k < pl->nfreq; k++) {
@@ -345,8 +363,12 @@ static ml_status check_sweep(line_ctx *c, const sweep_op *op)
                         return fail(c, ML_ERANGE, "a sweep step at %g Hz: every frequency must be above 0",
                                     sp.freq_hz);
                     char where[96];
-                    snprintf(where, sizeof where, "at %g Hz, bias %g A, osc %g A, amp %g mm: ", sp.freq_hz,
-                             sp.bias_a, sp.osc_a, sp.amp_mm);
+                    if (exc_force)
+                        snprintf(where, sizeof where, "at %g Hz, bias %g A, force %g N: ", sp.freq_hz, sp.bias_a,
+                                 sp.force_n);
+                    else
+                        snprintf(where, sizeof where, "at %g Hz, bias %g A, osc %g A, amp %g mm: ", sp.freq_hz,
+                                 sp.bias_a, sp.osc_a, sp.amp_mm);
                     ml_status st = check_sp(c, s, &sp, where);
                     if (st != ML_OK)
                         return st;
@@ -369,6 +391,41 @@ static ml_status seconds_op(line_ctx *c, sweep_op *op, sweep_op_kind kind, const
 }
 
 static ml_status p_wait(line_ctx *c, sweep_op *op) { return seconds_op(c, op, SWEEP_OP_WAIT, "wait SECONDS"); }
+
+/* Extension (issue 24): the rig's adaptive cancellation at the excitation
+ * frequency, a set-point like the others. */
+#define ADAPT_TAU_DEFAULT_S 0.2
+static ml_status p_adapt(line_ctx *c, sweep_op *op)
+{
+    const char *syn = "adapt on [TAU [SKEW_DEG]] | adapt off";
+    ml_status st = nargs(c, 2, 4, syn);
+    if (st != ML_OK)
+        return st;
+    op->kind = SWEEP_OP_SET;
+    sweep_setpoints *sp = &op->set.sp;
+    if (strcmp(c->argv[1], "off") == 0) {
+        if (c->argc != 2)
+            return fail(c, ML_EPARSE, "expected '%s'", syn);
+        sp->adapt_tau_s = sp->adapt_skew_deg = 0;
+        return ML_OK;
+    }
+    if (strcmp(c->argv[1], "on") != 0)
+        return fail(c, ML_EPARSE, "expected '%s', not 'adapt %s'", syn, c->argv[1]);
+    double tau = ADAPT_TAU_DEFAULT_S, skew = 0;
+    if (c->argc > 2 && (st = number(c, c->argv[2], "adaptation time constant", &tau)) != ML_OK)
+        return st;
+    if (!(tau >= 0.01 && tau <= 60))
+        return fail(c, ML_ERANGE, "adaptation time constant %g s is outside 0.01..60 s", tau);
+    if (c->argc > 3 && (st = number(c, c->argv[3], "secondary-path skew", &skew)) != ML_OK)
+        return st;
+    if (!(skew >= -180 && skew <= 180))
+        return fail(c, ML_ERANGE, "secondary-path skew %g degrees is outside -180..180", skew);
+    if (!(sp->freq_hz > 0))
+        return fail(c, ML_EPARSE, "adaptive cancellation needs an excitation to cancel: 'set freq HZ' first");
+    sp->adapt_tau_s = tau;
+    sp->adapt_skew_deg = skew;
+    return ML_OK;
+}
 static ml_status p_stream(line_ctx *c, sweep_op *op)
 {
     return seconds_op(c, op, SWEEP_OP_STREAM, "stream SECONDS");
@@ -419,16 +476,21 @@ const script_cmd_desc script_commands[] = {
     {"set", "osc", "set osc A", "oscillation amplitude of the coil current, A (below the bias)", 0},
     {"set", "amp", "set amp MM", "shaker displacement amplitude, mm", 0},
     {"set", "freq", "set freq HZ", "continuous excitation at HZ (0 = off), no sweep", 0},
-    {"set", "test", "set test TEST", "the test the rig runs: stiffness, actuator, tuning, plunger", 0},
+    {"set", "force", "set force N", "engine-force amplitude F_e of the transmissibility test, N", 0},
+    {"set", "test", "set test TEST", "the test the rig runs: stiffness, actuator, tuning, plunger, transmissibility", 0},
     {"set", "settle", "set settle S", "seconds discarded after every set-point change (default 0.5)", 0},
     {"set", "dwell", "set dwell S [N cycles]", "record max(S, N/f) seconds per step (default 0.4 s, 6 cycles)", 0},
-    {"set", "controller", "set controller \"H(s)\"", "tuning controller i - i_bias = H(s) x_e, A/mm (\"\" = none)", 0},
+    {"set", "controller", "set controller \"H(s)\"",
+     "current law i - i_bias = H(s) x_e, A/mm (tuning), or H(s) F_e, A/N (transmissibility); \"\" = none", 0},
     {"set", "limit", "set limit CH VALUE ACTION",
      "abort limit: CH force (N), disp (mm), current (A); ACTION warn, hold, stop, zero", 0},
-    {"sweep", NULL, "sweep TEST FROM TO POINTS [log|lin] [biases L] [oscs L] [amps L]",
-     "stepped-sine sweep (log by default), one run per bias x osc x amp", 0},
-    {"sweep", "at", "sweep TEST at F1,F2,... [biases L] [oscs L] [amps L]", "sweep at listed frequencies, Hz", 0},
+    {"sweep", NULL, "sweep TEST FROM TO POINTS [log|lin] [biases L] [oscs L] [amps L] [forces L]",
+     "stepped-sine sweep (log by default), one run per bias x osc x amp (or force)", 0},
+    {"sweep", "at", "sweep TEST at F1,F2,... [biases L] [oscs L] [amps L] [forces L]", "sweep at listed frequencies, Hz",
+     0},
     {"wait", NULL, "wait SECONDS", "hold the present set-points for SECONDS", 0},
+    {"adapt", NULL, "adapt on [TAU [SKEW_DEG]] | adapt off",
+     "adaptive cancellation of F_T at the excitation frequency (time constant TAU s, default 0.2)", 0},
     {"stream", NULL, "stream SECONDS", "record SECONDS of samples at the present set-points (one step)", 0},
     {"note", NULL, "note TEXT", "record a note in the session", 0},
     {"tare", NULL, "tare", "zero the force and displacement offsets", 0},
@@ -441,8 +503,8 @@ const size_t script_ncommands = sizeof script_commands / sizeof script_commands[
 
 /* Parallel to script_commands (kept beside it so the two cannot drift). */
 static const cmd_impl impls[sizeof script_commands / sizeof script_commands[0]] = {
-    {p_set_bias}, {p_set_osc},  {p_set_amp}, {p_set_freq}, {p_set_test}, {p_set_settle}, {p_set_dwell},
-    {p_set_controller}, {p_set_limit}, {p_sweep}, {p_sweep}, {p_wait}, {p_stream}, {p_note}, {p_tare},
+    {p_set_bias}, {p_set_osc},  {p_set_amp}, {p_set_freq}, {p_set_force}, {p_set_test}, {p_set_settle}, {p_set_dwell},
+    {p_set_controller}, {p_set_limit}, {p_sweep}, {p_sweep}, {p_wait}, {p_adapt}, {p_stream}, {p_note}, {p_tare},
     {p_safe}, {p_console}, {p_console}, {p_console},
 };
 
@@ -527,7 +589,7 @@ static ml_status parse_one(line_ctx *c, const char *raw, size_t len, sweep_op *o
     c->rest = first ? first + strlen(c->argv[0]) : "";
     int k = find_cmd(c);
     if (k == -2)
-        return fail(c, ML_EPARSE, "unknown setting 'set %s' (bias, osc, amp, freq, test, settle, dwell, controller, limit)",
+        return fail(c, ML_EPARSE, "unknown setting 'set %s' (bias, osc, amp, freq, force, test, settle, dwell, controller, limit)",
                     c->argc > 1 ? c->argv[1] : "");
     if (k < 0)
         return fail(c, ML_EPARSE, "unknown command '%s'", c->argv[0]);
@@ -553,7 +615,8 @@ static void apply(line_ctx *c, const sweep_op *op)
     if (op->kind == SWEEP_OP_SET)
         c->set = op->set;
     else if (op->kind == SWEEP_OP_SAFE)
-        c->set.sp.bias_a = c->set.sp.osc_a = c->set.sp.amp_mm = c->set.sp.freq_hz = 0;
+        c->set.sp.bias_a = c->set.sp.osc_a = c->set.sp.amp_mm = c->set.sp.force_n = c->set.sp.freq_hz = 0,
+        c->set.sp.adapt_tau_s = 0;
 }
 
 void script_diags_free(script_diags *d)
@@ -680,7 +743,7 @@ sweep_settings script_final_settings(const sweep_program *p, const sweep_setting
         if (p->ops[i].kind == SWEEP_OP_SET)
             s = p->ops[i].set;
         else if (p->ops[i].kind == SWEEP_OP_SAFE)
-            s.sp.bias_a = s.sp.osc_a = s.sp.amp_mm = s.sp.freq_hz = 0;
+            s.sp.bias_a = s.sp.osc_a = s.sp.amp_mm = s.sp.force_n = s.sp.freq_hz = 0;
     }
     return s;
 }

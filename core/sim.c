@@ -41,6 +41,9 @@ struct sim {
     /* discrete controller: DF2T states and the held output */
     double sos_s[SIM_SOS_MAX][2];
     double u_hold;
+    double u_ext;      /* sim_set_current_offset's held excursion, A */
+    double u_next;     /* the controller's output for the next step, computed at the end of */
+    int have_next;     /*  this one (so the current sensor can see the step: sim_step) */
     /* sensor_delay: ring of past F_T at output instants */
     double *fbuf;
     int fcap, fhead; /* fhead: index of the newest */
@@ -137,7 +140,7 @@ static void rhs(const sim *s, const double *z, const double w[NW], double *dz, s
         ve = w[W_VT];
 
     /* the coil current */
-    double u = w[W_I] + s->u_hold;
+    double u = w[W_I] + s->u_hold + s->u_ext;
     if (s->ctrl_ct) {
         const sim_ctrl_ss *c = &s->c.ctrl;
         double y = c->d * w[W_XT];
@@ -291,7 +294,7 @@ ml_status sim_new(sim **out, const sim_config *c, double dt, ml_err *e)
     s->fixture = !s->engine && !s->bare && effects_is_on(&c->eff, EFF_FIXTURE_COMPLIANCE);
     s->eddy = effects_is_on(&c->eff, EFF_EDDY_LAG);
     s->maxwell = !s->bare && effects_is_on(&c->eff, EFF_RUBBER_VISCOELASTIC);
-    s->ctrl_dt = t == TEST_TUNING && c->sos.nsec > 0;
+    s->ctrl_dt = (t == TEST_TUNING || t == TEST_TRANSMISSIBILITY) && c->sos.nsec > 0;
     s->ctrl_ct = t == TEST_TUNING && !s->ctrl_dt && (c->ctrl.n > 0 || c->ctrl.d != 0);
     s->m = s->bare ? c->p.m_s_bare : c->p.m_s;
     if (effects_is_on(&c->eff, EFF_SENSOR_DELAY)) {
@@ -331,12 +334,20 @@ void sim_set_drive(sim *s, const sim_drive *d)
     s->k1_valid = 0;
 }
 
+void sim_set_current_offset(sim *s, double u_a)
+{
+    if (u_a != s->u_ext)
+        s->k1_valid = 0;
+    s->u_ext = u_a;
+}
+
 void sim_set_sos(sim *s, const sim_ctrl_sos *sos)
 {
     s->c.sos = *sos;
     memset(s->sos_s, 0, sizeof s->sos_s);
     s->u_hold = 0;
-    s->ctrl_dt = s->c.drive.test == TEST_TUNING && sos->nsec > 0;
+    s->have_next = 0;
+    s->ctrl_dt = (s->c.drive.test == TEST_TUNING || s->c.drive.test == TEST_TRANSMISSIBILITY) && sos->nsec > 0;
     s->ctrl_ct = s->c.drive.test == TEST_TUNING && !s->ctrl_dt && (s->c.ctrl.n > 0 || s->c.ctrl.d != 0);
     s->nz = Z_C0 + (s->ctrl_ct ? s->c.ctrl.n : 0);
     s->k1_valid = 0;
@@ -381,6 +392,7 @@ void sim_warm_start(sim *s)
     memset(s->z, 0, sizeof s->z);
     memset(s->sos_s, 0, sizeof s->sos_s);
     s->u_hold = 0;
+    s->have_next = 0;
     s->k1_valid = 0;
     if (!(om > 0))
         return;
@@ -413,8 +425,10 @@ void sim_warm_start(sim *s)
         break;
     }
     /* with a discrete controller, the held current it produces */
+    /* the discrete controller's sensed input: x_e, or F_e with an engine */
+    double ctrl_amp = d->test == TEST_TRANSMISSIBILITY ? d->force_n : d->disp_mm;
     if (s->ctrl_dt)
-        wph[W_I] += sos_response_zoh(s, om) * d->disp_mm;
+        wph[W_I] += sos_response_zoh(s, om) * ctrl_amp;
     /* scaled system: (j*w*I - D^-1 A D) y = D^-1 B w, z = D y */
     double a[NZ][NZ];
     for (int j = 0; j < NZ; j++) {
@@ -466,7 +480,7 @@ void sim_warm_start(sim *s)
         s->z[r] = cimag(zp[r] * e0);
     if (s->ctrl_dt) {
         /* DF2T states at steady state for the sampled input x_n = X sin(phase_n) */
-        double complex zi = cexp(-I * om * s->dt), u = d->disp_mm * s->c.sos.gain;
+        double complex zi = cexp(-I * om * s->dt), u = ctrl_amp * s->c.sos.gain;
         for (int k = 0; k < s->c.sos.nsec; k++) {
             const double *bb = s->c.sos.b[k], *aa = s->c.sos.a[k];
             double complex y = u * (bb[0] + bb[1] * zi + bb[2] * zi * zi) / (1.0 + aa[1] * zi + aa[2] * zi * zi);
@@ -543,7 +557,8 @@ void sim_step(sim *s, sim_sample *out)
     if (s->ctrl_dt) {
         double w[NW];
         inputs_at(s, s->phase, w);
-        s->u_hold = sos_run(s, w[W_XT]);
+        s->u_hold = s->have_next ? s->u_next : sos_run(s, s->engine ? w[W_FE] : w[W_XT]);
+        s->have_next = 0;
         s->k1_valid = 0;
     }
     int n = s->nsub;
@@ -595,6 +610,28 @@ void sim_step(sim *s, sim_sample *out)
     inputs_at(s, s->phase, w);
     rhs(s, z, w, s->k1, &o);
     s->k1_valid = 1;
+    if (s->ctrl_dt && s->engine) {
+        /* The held current steps at this instant from u_hold to the
+         * controller's next output.  The sensors read the mean of the two
+         * sides (a real coil's current and force cannot step): so the
+         * samples' fundamental is the staircase's, half a step behind the
+         * controller's input, for current and force alike.  Reading the old
+         * side alone put the current a full step behind (0.7 degrees at
+         * 40 Hz at 10 kHz) and biased the measured current law I/F_e.  Only
+         * with an engine (the transmissibility test, issue 24): the tuning
+         * test reads the old side still, as the firmware's plant does
+         * (firmware/plant.c mirrors this file; moving both is left). */
+        s->u_next = sos_run(s, s->engine ? w[W_FE] : w[W_XT]);
+        s->have_next = 1;
+        double held = s->u_hold, dz2[NZ];
+        sim_out o2;
+        s->u_hold = s->u_next;
+        rhs(s, z, w, dz2, &o2);
+        s->u_hold = held;
+        o.i = 0.5 * (o.i + o2.i);
+        o.ft = 0.5 * (o.ft + o2.ft);
+        o.acc = 0.5 * (o.acc + o2.acc);
+    }
     double fmeas = o.ft;
     if (s->fbuf) {
         s->fhead = (s->fhead + 1) % s->fcap;
@@ -611,6 +648,7 @@ void sim_step(sim *s, sim_sample *out)
     out->disp_mm = o.xmeas;
     out->force_n = fmeas;
     out->accel_ms2 = o.acc * 1e-3;
+    out->fe_n = w[W_FE];
     out->x_s = z[Z_XS];
     out->q = z[Z_Q];
 }

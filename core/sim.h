@@ -58,11 +58,12 @@ typedef struct sim_ctrl_ss {
 } sim_ctrl_ss;
 
 /* A discrete controller run once per output step (as the rig's firmware
- * does): biquads in direct form II transposed, input x_measured (mm), output
- * i - i_bias (A), held for the step (zero-order hold). */
+ * does): biquads in direct form II transposed, input x_measured (mm; in the
+ * transmissibility test the engine force F_e, N), output i - i_bias (A),
+ * held for the step (zero-order hold). */
 typedef struct sim_ctrl_sos {
     int nsec;                           /* 0..SIM_SOS_MAX */
-    double gain;                        /* overall gain, A/mm */
+    double gain;                        /* overall gain, A/mm (A/N on F_e) */
     double b[SIM_SOS_MAX][3], a[SIM_SOS_MAX][3]; /* a[k][0] == 1 */
 } sim_ctrl_sos;
 
@@ -71,7 +72,8 @@ typedef struct sim_config {
     effect_set eff;
     sim_drive drive;
     sim_ctrl_ss ctrl;     /* used when drive.test == TEST_TUNING and sos.nsec == 0 */
-    sim_ctrl_sos sos;     /* used when drive.test == TEST_TUNING and nsec > 0 */
+    sim_ctrl_sos sos;     /* used when drive.test == TEST_TUNING (on x_e) or
+                             TEST_TRANSMISSIBILITY (on F_e) and nsec > 0 */
     double current_limit_a; /* clamp on the coil current, A (0: none) */
     double clock0_s;      /* the session clock (raw CSV t_s, the rig's sample index / rate) at
                              sim time 0, s: what stiffness_drift and interference read */
@@ -84,6 +86,7 @@ typedef struct sim_sample {
     double disp_mm;    /* displacement sensor (x_table; x_e when an engine mass), mm */
     double force_n;    /* load cell: F_T, delayed by sensor_delay, N */
     double accel_ms2;  /* plunger acceleration, m/s^2 */
+    double fe_n;       /* the engine force F_e driving the mass (transmissibility; else 0), N */
     double x_s;        /* plunger travel (not a rig channel), mm */
     double q;          /* inertia-track flow (not a rig channel), mm^3/s */
 } sim_sample;
@@ -118,6 +121,12 @@ void sim_set_sos(sim *s, const sim_ctrl_sos *sos);
 
 /* Advance one output step and return the sensors' reading at the new time. */
 void sim_step(sim *s, sim_sample *out);
+
+/* An extra coil-current excursion u_a (A), held from the next step on (zero-
+ * order hold, added to whatever the drive and the controller ask, before the
+ * clamp): how a rig-side adaptive controller (core/anc.h) drives the coil.
+ * 0 removes it. */
+void sim_set_current_offset(sim *s, double u_a);
 
 /* Substeps per output step in use (for benchmarks and tests). */
 int sim_substeps(const sim *s);

@@ -26,8 +26,20 @@ sweep_interlock sweep_interlock_default(void)
         .shaker_max_mm = SWEEP_IL_SHAKER_MM,
         .freq_min_hz = SWEEP_IL_FREQ_MIN_HZ,
         .freq_max_hz = SWEEP_IL_FREQ_MAX_HZ,
+        .exciter_max_n = SWEEP_IL_EXCITER_N,
     };
     return il;
+}
+
+ml_status sweep_interlock_check_force(const sweep_interlock *il, double bias_a, double dyn_a, double amp_mm,
+                                      double force_n, double freq_hz, ml_err *e)
+{
+    if (!(force_n >= 0))
+        return ml_err_set(e, ML_EINTERLOCK, "negative engine-force amplitude %g N", force_n);
+    if (force_n > il->exciter_max_n)
+        return ml_err_set(e, ML_EINTERLOCK, "engine-force amplitude %g N exceeds the exciter's rating %g N", force_n,
+                          il->exciter_max_n);
+    return sweep_interlock_check(il, bias_a, dyn_a, amp_mm, freq_hz, e);
 }
 
 ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a,
@@ -62,7 +74,7 @@ static const char *const channel_names[SWEEP_CH_COUNT] = {"force", "disp", "curr
 static const char *const channel_units[SWEEP_CH_COUNT] = {"N", "mm", "A"};
 static const char *const action_names[SWEEP_LIM_ACTION_COUNT] = {"warn", "hold", "stop", "zero"};
 static const char *const cmd_names[SWEEP_CMD_KIND_COUNT] = {"test", "bias", "osc", "amp",
-                                                            "freq", "controller", "stream", "tare", "safe"};
+                                                            "freq", "controller", "stream", "tare", "safe", "force", "adapt"};
 static const char *const state_names[SWEEP_STATE_COUNT] = {"idle",    "config",  "settle",    "record",
                                                            "waiting", "held",    "finishing", "done"};
 static const char *const level_names[] = {"info", "warn", "alarm"};
@@ -144,7 +156,10 @@ ml_status sweep_freq_spacing(double from, double to, int n, int log_spacing, dou
 
 static int axis_n(int n) { return n > 0 ? n : 1; }
 
-int sweep_plan_runs(const sweep_plan *p) { return axis_n(p->nbias) * axis_n(p->nosc) * axis_n(p->namp); }
+/* The inner axis: forces for transmissibility, shaker amplitudes otherwise. */
+static int inner_n(const sweep_plan *p) { return axis_n(p->test == TEST_TRANSMISSIBILITY ? p->nforce : p->namp); }
+
+int sweep_plan_runs(const sweep_plan *p) { return axis_n(p->nbias) * axis_n(p->nosc) * inner_n(p); }
 
 ml_status sweep_program_add(sweep_program *p, const sweep_op *op, ml_err *e)
 {
@@ -363,6 +378,12 @@ static void send_setpoints(sweep *sw, const sweep_setpoints *to)
         send(sw, SWEEP_CMD_OSC, to->osc_a, NULL), r->osc_a = to->osc_a;
     if (all || to->amp_mm < r->amp_mm)
         send(sw, SWEEP_CMD_AMP, to->amp_mm, NULL), r->amp_mm = to->amp_mm;
+    /* a rig that is told everything has just said HELLO (force 0), and a rig
+     * without the transmissibility test never hears of the exciter */
+    if (all && to->force_n == 0)
+        r->force_n = 0;
+    else if (all || to->force_n < r->force_n)
+        send(sw, SWEEP_CMD_FORCE, to->force_n, NULL), r->force_n = to->force_n;
     if (all || to->test != r->test)
         send(sw, SWEEP_CMD_TEST, (double)to->test, NULL), r->test = to->test;
     if (all || to->bias_a != r->bias_a)
@@ -375,8 +396,27 @@ static void send_setpoints(sweep *sw, const sweep_setpoints *to)
         send(sw, SWEEP_CMD_OSC, to->osc_a, NULL), r->osc_a = to->osc_a;
     if (to->amp_mm > r->amp_mm)
         send(sw, SWEEP_CMD_AMP, to->amp_mm, NULL), r->amp_mm = to->amp_mm;
-    if (to->freq_hz != r->freq_hz)
+    if (to->force_n > r->force_n)
+        send(sw, SWEEP_CMD_FORCE, to->force_n, NULL), r->force_n = to->force_n;
+    int freq_moved = to->freq_hz != r->freq_hz;
+    if (freq_moved)
         send(sw, SWEEP_CMD_FREQ, to->freq_hz, NULL), r->freq_hz = to->freq_hz;
+    if (to->freq_hz == 0) /* no excitation: the rig's cancellation stops with it */
+        r->adapt_tau_s = 0;
+    /* the cancellation last: after a frequency change it is retuned there */
+    int on = to->adapt_tau_s > 0 && to->freq_hz > 0;
+    if ((on && (freq_moved || to->adapt_tau_s != r->adapt_tau_s || to->adapt_skew_deg != r->adapt_skew_deg)) ||
+        (!on && r->adapt_tau_s > 0)) {
+        send(sw, SWEEP_CMD_ADAPT, on ? to->adapt_tau_s : 0, NULL);
+        if (sw->qn) { /* the action just queued */
+            sweep_action *a = &sw->q[(sw->qh + sw->qn - 1) % QCAP];
+            a->cmd.aux[0] = to->freq_hz;
+            a->cmd.aux[1] = to->adapt_skew_deg;
+            a->cmd.aux[2] = (double)to->test;
+        }
+        r->adapt_tau_s = on ? to->adapt_tau_s : 0;
+        r->adapt_skew_deg = to->adapt_skew_deg;
+    }
     sw->rig_known = 1;
 }
 
@@ -395,6 +435,7 @@ static void excitation_off(sweep *sw)
 {
     if (sw->rig.freq_hz != 0 || !sw->rig_known)
         send(sw, SWEEP_CMD_FREQ, 0, NULL), sw->rig.freq_hz = 0;
+    sw->rig.adapt_tau_s = 0; /* the rig's cancellation stops with the excitation */
 }
 
 static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
@@ -414,13 +455,14 @@ static void finish(sweep *sw, ml_status st, int zero_coil, const char *fmt, ...)
     if (sw->rest_at_end || zero_coil) {
         excitation_off(sw);
         send(sw, SWEEP_CMD_SAFE, 0, NULL);
-        sw->rig.osc_a = sw->rig.amp_mm = sw->rig.bias_a = 0;
-        sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
+        sw->rig.osc_a = sw->rig.amp_mm = sw->rig.force_n = sw->rig.bias_a = sw->rig.adapt_tau_s = 0;
+        sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.force_n = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
+        sw->now.sp.adapt_tau_s = 0;
         if (zero_coil && st != ML_OK)
             event(sw, SWEEP_EV_INFO, SWEEP_ALARM, "coil zeroed");
     } else if (st != ML_OK) {
         excitation_off(sw);
-        sw->now.sp.freq_hz = 0;
+        sw->now.sp.freq_hz = sw->now.sp.adapt_tau_s = 0;
     }
     if (sw->rest_at_end)
         send(sw, SWEEP_CMD_STREAM, 0, NULL);
@@ -460,13 +502,17 @@ static void begin_run(sweep *sw)
             sp.bias_a = pl->bias_a[sw->ib];
         if (pl->nosc)
             sp.osc_a = pl->osc_a[sw->io];
-        if (pl->namp)
+        if (pl->namp && pl->test != TEST_TRANSMISSIBILITY)
             sp.amp_mm = pl->amp_mm[sw->ia];
-        /* a test drives what it drives: the other excitation rests */
+        if (pl->nforce && pl->test == TEST_TRANSMISSIBILITY)
+            sp.force_n = pl->force_n[sw->ia];
+        /* a test drives what it drives: the other excitations rest */
         if (sp.test == TEST_STIFFNESS || sp.test == TEST_TUNING)
-            sp.osc_a = 0;
+            sp.osc_a = sp.force_n = 0;
+        else if (sp.test == TEST_TRANSMISSIBILITY)
+            sp.osc_a = sp.amp_mm = 0;
         else
-            sp.amp_mm = 0;
+            sp.amp_mm = sp.force_n = 0;
         sp.freq_hz = pl->freq_hz[0];
     }
     sw->step_sp = sp;
@@ -530,8 +576,10 @@ static void run_ops(sweep *sw)
             return;
         case SWEEP_OP_SAFE:
             send(sw, SWEEP_CMD_SAFE, 0, NULL);
-            sw->rig.osc_a = sw->rig.amp_mm = sw->rig.bias_a = sw->rig.freq_hz = 0;
-            sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
+            sw->rig.osc_a = sw->rig.amp_mm = sw->rig.force_n = sw->rig.bias_a = sw->rig.freq_hz = 0;
+            sw->rig.adapt_tau_s = 0;
+            sw->now.sp.osc_a = sw->now.sp.amp_mm = sw->now.sp.force_n = sw->now.sp.bias_a = sw->now.sp.freq_hz = 0;
+            sw->now.sp.adapt_tau_s = 0;
             await(sw, AFTER_NEXT_OP);
             return;
         default:
@@ -567,7 +615,7 @@ static void step_done(sweep *sw, double t1)
     if (op->kind == SWEEP_OP_SWEEP) {
         const sweep_plan *pl = &op->plan;
         sw->ifr = 0;
-        if (++sw->ia >= axis_n(pl->namp)) {
+        if (++sw->ia >= inner_n(pl)) {
             sw->ia = 0;
             if (++sw->io >= axis_n(pl->nosc)) {
                 sw->io = 0;

@@ -71,6 +71,8 @@ typedef struct sweep_interlock {
     double shaker_max_mm;   /* shaker displacement amplitude at most this, mm */
     double freq_min_hz;     /* excitation frequency range, Hz (0 = no excitation is */
     double freq_max_hz;     /*  always allowed) */
+    double exciter_max_n;   /* engine-force amplitude at most this, N (the transmissibility
+                               test's exciter; extension, the project's value) */
 } sweep_interlock;
 
 /* The table's values, as constants for code that needs them at compile
@@ -80,6 +82,7 @@ typedef struct sweep_interlock {
 #define SWEEP_IL_SHAKER_MM 2.0
 #define SWEEP_IL_FREQ_MIN_HZ 0.1
 #define SWEEP_IL_FREQ_MAX_HZ 250.0
+#define SWEEP_IL_EXCITER_N 200.0
 
 /* The table: coil 2.6 A, gap 2.0 A, shaker 2 mm, 0.1..250 Hz.  physics.md
  * names no gap-closing current; 2.0 A sits above the largest the thesis and
@@ -96,6 +99,11 @@ sweep_interlock sweep_interlock_default(void);
  *   amp_mm > shaker_max_mm; freq_hz != 0 outside [freq_min_hz, freq_max_hz]. */
 ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a,
                                 double amp_mm, double freq_hz, ml_err *e);
+
+/* The same, and the engine-force amplitude force_n (N) within the
+ * exciter's rating (extension, the transmissibility test). */
+ml_status sweep_interlock_check_force(const sweep_interlock *il, double bias_a, double dyn_a, double amp_mm,
+                                      double force_n, double freq_hz, ml_err *e);
 
 /* ---- abort limits ---------------------------------------------------- */
 
@@ -138,8 +146,14 @@ typedef struct sweep_setpoints {
     double bias_a;          /* coil bias, A */
     double osc_a;           /* coil oscillation amplitude, A */
     double amp_mm;          /* shaker displacement amplitude, mm */
+    double force_n;         /* engine-force amplitude F_e, N (transmissibility) */
     double freq_hz;         /* excitation frequency, Hz */
-    char controller[SWEEP_CTRL_LEN]; /* H(s) in A/mm for tuning, "" = none */
+    char controller[SWEEP_CTRL_LEN]; /* the current law: H(s) = I_s/X_e in A/mm for tuning,
+                                        I_s/F_e in A/N for transmissibility; "" = none */
+    double adapt_tau_s;     /* adaptive cancellation at freq_hz (core/anc.h): its time
+                               constant, s; 0 = off (extension) */
+    double adapt_skew_deg;  /* its secondary path estimate turned by this, degrees (0: the
+                               model's; a test of robustness) */
 } sweep_setpoints;
 
 /* Everything a program's `set` lines can change. */
@@ -169,10 +183,11 @@ typedef struct sweep_plan {
     mount_test test;
     int nfreq;
     double freq_hz[SWEEP_MAX_FREQ];   /* in the order stepped */
-    int nbias, nosc, namp;
+    int nbias, nosc, namp, nforce;
     double bias_a[SWEEP_MAX_AXIS];    /* outer axis */
     double osc_a[SWEEP_MAX_AXIS];     /* middle axis (actuator, plunger) */
     double amp_mm[SWEEP_MAX_AXIS];    /* inner axis (stiffness, tuning) */
+    double force_n[SWEEP_MAX_AXIS];   /* inner axis (transmissibility), N */
 } sweep_plan;
 
 /* Fill f[0..n) from..to, log (geometric) or linear spacing, end points
@@ -180,7 +195,8 @@ typedef struct sweep_plan {
  * log with a non-positive end. */
 ml_status sweep_freq_spacing(double from, double to, int n, int log_spacing, double *f, ml_err *e);
 
-/* Runs a plan makes: max(nbias,1) * max(nosc,1) * max(namp,1). */
+/* Runs a plan makes: max(nbias,1) * max(nosc,1) * max(n_inner,1), the inner
+ * axis being the forces for transmissibility, the amplitudes otherwise. */
 int sweep_plan_runs(const sweep_plan *p);
 
 typedef enum sweep_op_kind {
@@ -235,6 +251,8 @@ typedef enum sweep_cmd_kind {
     SWEEP_CMD_STREAM,      /* value 1 on, 0 off */
     SWEEP_CMD_TARE,        /* zero the force and displacement offsets */
     SWEEP_CMD_SAFE,        /* drive off now: bias, oscillation, shaker to 0 */
+    SWEEP_CMD_FORCE,       /* N: engine-force amplitude (transmissibility) */
+    SWEEP_CMD_ADAPT,       /* value = tau s (0: off), aux[0] = the frequency Hz, aux[1] = skew deg */
     SWEEP_CMD_KIND_COUNT
 } sweep_cmd_kind;
 
@@ -264,6 +282,8 @@ typedef enum sweep_event_kind {
 typedef struct sweep_cmd {
     sweep_cmd_kind kind;
     double value;
+    double aux[3];             /* ADAPT: the frequency it adapts at (Hz), the skew (deg) and
+                                  the test it runs in ((double)mount_test) */
     char text[SWEEP_CTRL_LEN];
 } sweep_cmd;
 
@@ -311,6 +331,7 @@ typedef struct sweep_sample {
     double current_a;   /* A */
     double disp_mm;     /* mm */
     double force_n;     /* N */
+    double fe_n;        /* engine force F_e, N (the rig's F_e channel; NAN without one) */
 } sweep_sample;
 
 /* Progress for the screen and stderr. */

@@ -20,6 +20,7 @@
 
 #define SIM_RATE 10000.0 /* internal output rate, Hz */
 #define SETTLE_S 0.5
+#define SETTLE_ENGINE_S 8.0 /* the engine mass's mode decays in ~1 s (Q ~ 20 at 100 kg) */
 
 synth_plan synth_plan_default(void)
 {
@@ -37,6 +38,8 @@ synth_plan synth_plan_default(void)
     p.sample_rate_hz = 1000;
     p.window_s = 0.4;
     p.window_cycles = 6;
+    p.tr_f_lo = 3;
+    p.tr_f_hi = 60;
     return p;
 }
 
@@ -50,9 +53,16 @@ ml_status synth_plan_named(const char *name, synth_plan *out, ml_err *e)
         want = TEST_STIFFNESS;
     else if (strcmp(name, "actuator") == 0)
         want = TEST_ACTUATOR;
+    else if (strcmp(name, "transmissibility") == 0)
+        want = TEST_TRANSMISSIBILITY;
     else
-        return ml_err_set(e, ML_EINVAL, "plan '%s': expected full, stiffness or actuator", name);
+        return ml_err_set(e, ML_EINVAL, "plan '%s': expected full, stiffness, actuator or transmissibility", name);
     *out = full;
+    if (want == TEST_TRANSMISSIBILITY) {
+        out->nruns = 1;
+        out->runs[0] = (synth_run){.test = TEST_TRANSMISSIBILITY, .bias_a = 1.0, .force_n = 10};
+        return ML_OK;
+    }
     if (want < 0)
         return ML_OK;
     out->nruns = 0;
@@ -81,11 +91,18 @@ static ml_status synth_step(const sim_config *base, const synth_plan *plan, cons
     c.drive.bias_a = run->bias_a;
     c.drive.osc_a = run->test == TEST_ACTUATOR ? run->osc_a : 0;
     c.drive.disp_mm = run->test == TEST_STIFFNESS ? run->disp_mm : 0;
+    c.drive.force_n = run->test == TEST_TRANSMISSIBILITY ? run->force_n : 0;
     c.drive.freq_hz = f;
+    if (run->test == TEST_TRANSMISSIBILITY) {
+        c.sos = run->law;
+        c.current_limit_a = MOUNT_COIL_RATING_A; /* the rig's clamp */
+    }
     int decim = (int)lround(SIM_RATE / plan->sample_rate_hz);
     double win = fmax(plan->window_s, plan->window_cycles / f);
     long nwin = (long)ceil(win * plan->sample_rate_hz);
     long nsettle = any_nonlinear(&c.eff) ? (long)ceil(SETTLE_S * SIM_RATE) : 0;
+    if (run->test == TEST_TRANSMISSIBILITY && (any_nonlinear(&c.eff) || c.sos.nsec > 0))
+        nsettle = (long)ceil(SETTLE_ENGINE_S * SIM_RATE); /* the warm start is only close */
     /* the file's clock: sample n of the window is at *t0 + n/rate (the
      * settling time is not written, raw-csv.md, so it precedes *t0) */
     c.clock0_s = *t0 - (double)(nsettle + decim) / SIM_RATE;
@@ -101,8 +118,15 @@ static ml_status synth_step(const sim_config *base, const synth_plan *plan, cons
         for (int k = 0; k < decim; k++)
             sim_step(s, &o);
         double t = *t0 + n / plan->sample_rate_hz;
-        rc = ds_add_sample(d, st, t, o.current_a + nz->current_a * rng_normal(r),
-                           o.disp_mm + nz->disp_mm * rng_normal(r), o.force_n + nz->force_n * rng_normal(r), NULL);
+        if (!d->nextra) { /* the calls' order is the compiler's; kept as it was so old seeds give old samples */
+            rc = ds_add_sample(d, st, t, o.current_a + nz->current_a * rng_normal(r),
+                               o.disp_mm + nz->disp_mm * rng_normal(r), o.force_n + nz->force_n * rng_normal(r),
+                               NULL);
+            continue;
+        }
+        double ci = o.current_a + nz->current_a * rng_normal(r), xi = o.disp_mm + nz->disp_mm * rng_normal(r);
+        double fi = o.force_n + nz->force_n * rng_normal(r), fe = o.fe_n + nz->force_n * rng_normal(r);
+        rc = ds_add_sample(d, st, t, ci, xi, fi, &fe);
     }
     *t0 += nwin / plan->sample_rate_hz;
     sim_free(s);
@@ -131,6 +155,11 @@ ml_status synth_session(const mount_params *p, const effect_set *eff, const synt
     ds_set_meta(d, "seed", buf);
     effects_format(eff, buf, sizeof buf);
     ds_set_meta(d, "effects", buf[0] ? buf : "none");
+    for (int i = 0; i < plan->nruns; i++)
+        if (plan->runs[i].test == TEST_TRANSMISSIBILITY && d->nextra == 0) {
+            d->nextra = 1;
+            snprintf(d->extra_name[0], DS_NAME_LEN, "fe_n");
+        }
     rng r;
     rng_seed(&r, seed);
     double t0 = 0;
@@ -142,9 +171,10 @@ ml_status synth_session(const mount_params *p, const effect_set *eff, const synt
             rc = ml_err_set(e, ML_ENOMEM, "simulate: out of memory");
             break;
         }
+        int tr = run->test == TEST_TRANSMISSIBILITY;
+        double lo = tr ? plan->tr_f_lo : plan->f_lo, hi = tr ? plan->tr_f_hi : plan->f_hi;
         for (int k = 0; k < plan->npoints && rc == ML_OK; k++) {
-            double f = plan->npoints == 1 ? plan->f_lo
-                                          : plan->f_lo * pow(plan->f_hi / plan->f_lo, (double)k / (plan->npoints - 1));
+            double f = plan->npoints == 1 ? lo : lo * pow(hi / lo, (double)k / (plan->npoints - 1));
             f = round(f * 1e6) / 1e6; /* a set-point as an operator would write it */
             ds_step *st = ds_add_step(dr, k + 1, f, run->bias_a, run->test == TEST_ACTUATOR ? run->osc_a : 0,
                                       run->test == TEST_STIFFNESS ? run->disp_mm : 0);
@@ -152,6 +182,7 @@ ml_status synth_session(const mount_params *p, const effect_set *eff, const synt
                 rc = ml_err_set(e, ML_ENOMEM, "simulate: out of memory");
                 break;
             }
+            st->force_amp_n = tr ? run->force_n : 0;
             rc = synth_step(&c, plan, run, f, &nz, &r, d, st, &t0, e);
         }
     }

@@ -38,21 +38,27 @@
 #include "core/ml_err.h"
 #include "core/mount.h"
 #include "core/params.h"
+#include "core/sim.h"
 
 #define SYNTH_MAX_RUNS 16
 
 typedef struct synth_run {
-    mount_test test;   /* TEST_STIFFNESS or TEST_ACTUATOR */
+    mount_test test;   /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TRANSMISSIBILITY */
     double bias_a;     /* coil bias, A */
     double osc_a;      /* coil oscillation amplitude (actuator), A */
     double disp_mm;    /* shaker amplitude (stiffness), mm */
+    double force_n;    /* engine-force amplitude (transmissibility), N */
+    sim_ctrl_sos law;  /* transmissibility: a current law I_s/F_e run at the simulation's
+                          10 kHz (A/N; nsec 0 = none), as the virtual rig runs it */
 } synth_run;
 
 typedef struct synth_plan {
     int nruns;
     synth_run runs[SYNTH_MAX_RUNS];
     int npoints;             /* frequencies per run, log-spaced */
-    double f_lo, f_hi;       /* Hz */
+    double f_lo, f_hi;       /* Hz (transmissibility runs: tr_f_lo..tr_f_hi) */
+    double tr_f_lo, tr_f_hi; /* the transmissibility runs' band, Hz (3..60: the engine
+                                mass's resonance, ~7.7 Hz at 100 kg, inside it) */
     double sample_rate_hz;   /* 1000 */
     double window_s;         /* minimum window, s (0.4); at least window_cycles cycles */
     double window_cycles;    /* 6 */
@@ -66,7 +72,10 @@ typedef struct synth_noise {
 synth_plan synth_plan_default(void);
 
 /* "full", "stiffness" (its 3 stiffness runs) or "actuator" (its 6 actuator
- * runs); ML_EINVAL naming the choices otherwise. */
+ * runs), or "transmissibility" (extension: one run at 1 A bias, 10 N of
+ * engine force, no current law); ML_EINVAL naming the choices otherwise.
+ * A plan with a transmissibility run records the engine force as the extra
+ * channel "fe_n" (0 in the other runs). */
 ml_status synth_plan_named(const char *name, synth_plan *out, ml_err *e);
 
 /* The example data's noise. */

@@ -37,7 +37,7 @@ typedef struct msg {
     uint64_t ticket;                /* synchronous requests: what to acknowledge */
     union {
         struct { int run_no; mount_test test; char plan[STORE_TEXT]; } run;
-        struct { int step_no; double freq_hz, bias_a, osc_a, disp_amp_mm; } step;
+        struct { int step_no; double freq_hz, bias_a, osc_a, disp_amp_mm, force_amp_n; } step;
         size_t n;                   /* M_SAMPLES: values waiting in the sample ring */
         struct { int has; store_result r; } end;
         struct { store_event_kind kind; double t_s; char text[STORE_TEXT]; } ev;
@@ -322,7 +322,7 @@ static ml_status handle(writer *w, msg *m)
         if (s == ML_OK)
             s = store_begin_step(w->st, w->run, m->u.step.step_no, m->u.step.freq_hz,
                                  m->u.step.bias_a, m->u.step.osc_a, m->u.step.disp_amp_mm,
-                                 &w->step, &w->e);
+                                 m->u.step.force_amp_n, &w->step, &w->e);
         w->step_open = s == ML_OK;
         w->step_no = m->u.step.step_no;
         w->step_samples = 0;
@@ -746,7 +746,7 @@ ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *p
 }
 
 ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
-                            double disp_amp_mm, ml_err *e)
+                            double disp_amp_mm, double force_amp_n, ml_err *e)
 {
     if (!g->p_run)
         return ml_err_set(e, ML_EINVAL, "ingest: step %d begun outside a run", step_no);
@@ -756,6 +756,7 @@ ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_
     m.u.step.bias_a = bias_a;
     m.u.step.osc_a = osc_a;
     m.u.step.disp_amp_mm = disp_amp_mm;
+    m.u.step.force_amp_n = force_amp_n;
     ml_status s = post(g, &m, 0, e);
     g->p_step = s == ML_OK;
     return s;

@@ -91,8 +91,9 @@ ml_status ingest_stop(ingest *g, ml_err *e);
 ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id,
                                ml_err *e);
 ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e);
+/* Set-points as store_begin_step's (force_amp_n: the engine-force amplitude, N). */
 ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
-                            double disp_amp_mm, ml_err *e);
+                            double disp_amp_mm, double force_amp_n, ml_err *e);
 /* Copies n samples (units as store_append_samples; extra[k] for each of the
  * session's extra channels, or NULL if none) into the queue. */
 ml_status ingest_samples(ingest *g, const double *t, const double *current_a,

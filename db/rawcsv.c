@@ -22,7 +22,11 @@
 static const char *const required[] = {"run",     "test",  "step", "freq_hz",
                                        "bias_a",  "osc_a", "disp_amp_mm", "t_s",
                                        "current_a", "displacement_mm", "force_n"};
-enum { NREQ = sizeof required / sizeof required[0], MAXCOL = NREQ + DS_MAX_EXTRA };
+/* Extension: an optional set-point column, the engine-force amplitude of
+ * the transmissibility test (N), anywhere among the extra columns; it is a
+ * step's set-point, not a channel.  Files without it read as 0. */
+#define FORCE_AMP_COL "force_amp_n"
+enum { NREQ = sizeof required / sizeof required[0], MAXCOL = NREQ + DS_MAX_EXTRA + 1 };
 
 typedef struct parser {
     const char *name;
@@ -35,6 +39,8 @@ typedef struct parser {
     int have_t;
     ds_run *run;
     ds_step *step;
+    int famp;             /* column of force_amp_n, or -1 */
+    int xcol[MAXCOL];     /* column of extra channel k */
     ml_err *e;
 } parser;
 
@@ -159,19 +165,40 @@ static ml_status header_line(parser *p, char *s)
             return fail(p, "%s", what);
         }
     }
-    if (n > MAXCOL)
+    p->famp = -1;
+    for (int i = NREQ; i < n; i++)
+        if (strcmp(f[i], FORCE_AMP_COL) == 0 && p->famp < 0)
+            p->famp = i;
+    if (n - NREQ - (p->famp >= 0) > DS_MAX_EXTRA)
         return fail(p, "bad header: more than %s extra columns", "4");
+    int nx = 0;
     for (int i = NREQ; i < n; i++) {
         if (!is_ident(f[i]) || strlen(f[i]) >= DS_NAME_LEN)
             return fail(p, "bad header: extra column name '%.64s' is not a short identifier", f[i]);
         for (int j = 0; j < i; j++)
             if (strcmp(f[i], f[j]) == 0)
                 return fail(p, "bad header: column '%.64s' appears twice", f[i]);
-        strcpy(p->d->extra_name[i - NREQ], f[i]);
+        if (i == p->famp)
+            continue;
+        strcpy(p->d->extra_name[nx], f[i]);
+        p->xcol[nx++] = i;
     }
-    p->d->nextra = n - NREQ;
+    p->d->nextra = nx;
     p->ncol = n;
     return ML_OK;
+}
+
+/* The header's name of column i. */
+static const char *col_name(const parser *p, int i)
+{
+    if (i < NREQ)
+        return required[i];
+    if (i == p->famp)
+        return FORCE_AMP_COL;
+    for (int k = 0; k < p->d->nextra; k++)
+        if (p->xcol[k] == i)
+            return p->d->extra_name[k];
+    return "?";
 }
 
 static ml_status data_line(parser *p, char *s)
@@ -196,8 +223,7 @@ static ml_status data_line(parser *p, char *s)
     for (int i = 3; i < n; i++) {
         if (parse_num(f[i], &v[i]) != 0) {
             char what[128];
-            snprintf(what, sizeof what, "%s '%.40s' is not a finite number",
-                     i < NREQ ? required[i] : p->d->extra_name[i - NREQ], f[i]);
+            snprintf(what, sizeof what, "%s '%.40s' is not a finite number", col_name(p, i), f[i]);
             return fail(p, "%s", what);
         }
     }
@@ -231,14 +257,24 @@ static ml_status data_line(parser *p, char *s)
         p->step = ds_add_step(p->run, step_no, v[3], v[4], v[5], v[6]);
         if (!p->step)
             return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+        if (p->famp >= 0) {
+            if (!(v[p->famp] >= 0))
+                return fail(p, "%s %.17g is negative", FORCE_AMP_COL, v[p->famp]);
+            p->step->force_amp_n = v[p->famp];
+        }
     } else {
         const double sp[4] = {p->step->freq_hz, p->step->bias_a, p->step->osc_a,
                               p->step->disp_amp_mm};
         for (int i = 0; i < 4; i++)
             if (sp[i] != v[3 + i])
                 return fail(p, "set-point %s changes within the step", required[3 + i]);
+        if (p->famp >= 0 && v[p->famp] != p->step->force_amp_n)
+            return fail(p, "set-point %s changes within the step", FORCE_AMP_COL);
     }
-    if (ds_add_sample(d, p->step, v[7], v[8], v[9], v[10], v + NREQ) != ML_OK)
+    double x[DS_MAX_EXTRA];
+    for (int k = 0; k < d->nextra; k++)
+        x[k] = v[p->xcol[k]];
+    if (ds_add_sample(d, p->step, v[7], v[8], v[9], v[10], x) != ML_OK)
         return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
     return ML_OK;
 }
@@ -383,7 +419,7 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
                               d->meta_key[k]);
     }
     for (size_t i = 0; i < d->nruns; i++)
-        if ((int)d->runs[i].test < 0 || d->runs[i].test >= TEST_RIG_COUNT)
+        if (!mount_test_on_rig(d->runs[i].test))
             return ml_err_set(e, ML_EINVAL, "export: run %d is not a rig test",
                               d->runs[i].run_no);
     writer *w = malloc(sizeof *w);
@@ -409,6 +445,13 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
         w_str(w, i ? "," : "");
         w_str(w, required[i]);
     }
+    /* the engine-force amplitude only where it means something: files of the
+     * other tests stay exactly version 1 */
+    int famp = 0;
+    for (size_t i = 0; i < d->nruns; i++)
+        famp |= d->runs[i].test == TEST_TRANSMISSIBILITY;
+    if (famp)
+        w_str(w, "," FORCE_AMP_COL);
     for (int k = 0; k < d->nextra; k++) {
         w_str(w, ",");
         w_str(w, d->extra_name[k]);
@@ -426,6 +469,12 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
                 np += json_fmt_double(pre + np, sp[k]); /* pre has room: 4 numbers of < JSON_NUM_MAX */
                 pre[np++] = ',';
             }
+            char fa[JSON_NUM_MAX + 2];
+            int nfa = 0;
+            if (famp) {
+                nfa = json_fmt_double(fa, s->force_amp_n);
+                fa[nfa++] = ',';
+            }
             for (size_t m = 0; m < s->n; m++) {
                 w_put(w, pre, (size_t)np);
                 w_num(w, s->t[m]);
@@ -435,6 +484,10 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
                 w_num(w, s->disp_mm[m]);
                 w_str(w, ",");
                 w_num(w, s->force_n[m]);
+                if (famp) {
+                    w_str(w, ",");
+                    w_put(w, fa, (size_t)nfa - 1);
+                }
                 for (int k = 0; k < d->nextra; k++) {
                     w_str(w, ",");
                     w_num(w, s->extra[k][m]);

@@ -98,7 +98,20 @@ static const char step2[] =
     "CREATE INDEX runs_session ON runs(session_id);"
     "CREATE INDEX steps_run ON steps(run_id);";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2};
+/* Version 3 (extension, the transmissibility test): the engine-force
+ * amplitude set-point of a step, N; 0 for every other test and every step
+ * recorded before. */
+static const char step3[] = "ALTER TABLE steps ADD COLUMN force_amp_n REAL NOT NULL DEFAULT 0;"
+                            /* and, with a current law in the loop, the law measured and the
+                               reduction zeta_Tr measured and predicted (NULL otherwise) */
+                            "ALTER TABLE results ADD COLUMN law_re REAL;"
+                            "ALTER TABLE results ADD COLUMN law_im REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_re REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_im REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_model_re REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_model_im REAL;";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3};
 
 const char *schema_step(int v)
 {

@@ -17,7 +17,7 @@
 
 #include "core/ml_err.h"
 
-#define SCHEMA_VERSION 2
+#define SCHEMA_VERSION 3
 
 /* The SQL of step v (1..SCHEMA_VERSION), or NULL.  Does not set
  * user_version. */

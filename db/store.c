@@ -545,7 +545,7 @@ static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t
 {
     sqlite3_stmt *q = store_cached(st, Q_STEP,
                              "INSERT INTO steps(run_id, step_no, freq_hz, bias_a, osc_a,"
-                             " disp_amp_mm, t0, t1) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                             " disp_amp_mm, t0, t1, force_amp_n) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
                              e);
     if (!q)
         return ML_EDB;
@@ -559,6 +559,7 @@ static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t
         sqlite3_bind_double(q, 7, t0);
     if (isfinite(t1))
         sqlite3_bind_double(q, 8, t1);
+    sqlite3_bind_double(q, 9, sp->force_amp_n);
     ml_status s = store_done(st, q, "begin step", e);
     if (s == ML_OK)
         *step_id = sqlite3_last_insert_rowid(st->db);
@@ -566,10 +567,10 @@ static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t
 }
 
 ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a,
-                           double osc_a, double disp_amp_mm, int64_t *step_id, ml_err *e)
+                           double osc_a, double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e)
 {
     ds_step sp = {.step_no = step_no, .freq_hz = freq_hz, .bias_a = bias_a, .osc_a = osc_a,
-                  .disp_amp_mm = disp_amp_mm};
+                  .disp_amp_mm = disp_amp_mm, .force_amp_n = force_amp_n};
     int began;
     ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
@@ -884,7 +885,7 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     if (s == ML_OK)
         s = store_prep(st,
                  "SELECT r.run_no, r.test, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
-                 " c.n, c.nch, c.enc, c.data, p.id, r.id"
+                 " c.n, c.nch, c.enc, c.data, p.id, r.id, p.force_amp_n"
                  " FROM runs r JOIN steps p ON p.run_id = r.id"
                  " LEFT JOIN samples c ON c.step_id = p.id"
                  " WHERE r.session_id = ?1 ORDER BY r.run_no, r.id, p.step_no, p.id, c.seq",
@@ -912,6 +913,8 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
                                    sqlite3_column_double(q, 6));
                 if (!step)
                     s = ml_err_set(e, ML_ENOMEM, "load session: out of memory");
+                else
+                    step->force_amp_n = sqlite3_column_double(q, 13);
             }
             if (s == ML_OK && sqlite3_column_type(q, 10) != SQLITE_NULL)
                 s = chunk_decode(d, step, sqlite3_column_blob(q, 10),

@@ -153,8 +153,9 @@ ml_status store_end_session(store *st, int64_t session, ml_err *e);
 /* plan: the sweep plan as text ("stiffness 5..80 Hz, 16 log"), may be NULL. */
 ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test,
                           const char *plan, int64_t *run_id, ml_err *e);
+/* force_amp_n: the engine-force amplitude set-point, N (transmissibility; 0 otherwise). */
 ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a,
-                           double osc_a, double disp_amp_mm, int64_t *step_id, ml_err *e);
+                           double osc_a, double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e);
 /* Append n samples to a step: t (s, rising, also across calls), current (A),
  * displacement (mm), force (N), and extra[k][0..n) for each of the session's
  * extra channels (extra may be NULL if it has none).  Written as chunks of
@@ -192,6 +193,11 @@ typedef struct store_result {
     double complex tf;              /* F/X (N/mm) or F/I (N/A): mount_test_unit */
     double tf_se;                   /* standard error of Re and of Im of tf */
     double derived;                 /* |tf|: dynamic stiffness N/mm or gain N/A */
+    /* extension (the transmissibility test with a current law, issue 24): */
+    int has_law;                    /* 1: the four below are meaningful */
+    double complex law;             /* the current law measured, I/F_e, A/N */
+    double complex zeta;            /* the reduction measured: T_r / T_r,passive of the model */
+    double complex zeta_model;      /* the reduction the model predicts for the law run */
 } store_result;
 
 /* Write (or replace) the results of a step. */
@@ -205,6 +211,7 @@ typedef struct store_step_info {
     int64_t id;
     int step_no;
     double freq_hz, bias_a, osc_a, disp_amp_mm;  /* set-points */
+    double force_amp_n;                          /* engine-force amplitude, N (transmissibility) */
     double t0, t1;                               /* recorded window, s */
     size_t nsamples;
     int has_result;                              /* result below is valid */

@@ -208,7 +208,8 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
         return s;
     sqlite3_stmt *q;
     s = store_prep(st, "INSERT OR REPLACE INTO results(step_id, tf_re, tf_im, tf_se, derived, nharm,"
-                 " fits, computed) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                 " fits, computed, law_re, law_im, zeta_re, zeta_im, zeta_model_re, zeta_model_im)"
+                 " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
              &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, step);
@@ -219,6 +220,13 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
         sqlite3_bind_int(q, 6, r->force.nharm);
         sqlite3_bind_blob(q, 7, fits, sizeof fits, SQLITE_STATIC);
         sqlite3_bind_int64(q, 8, (int64_t)store_now());
+        if (r->has_law) { /* NULL otherwise, and for anything not finite */
+            const double v[6] = {creal(r->law),  cimag(r->law),        creal(r->zeta),
+                                 cimag(r->zeta), creal(r->zeta_model), cimag(r->zeta_model)};
+            for (int k = 0; k < 6; k++)
+                if (isfinite(v[k]))
+                    sqlite3_bind_double(q, 9 + k, v[k]);
+        }
         s = store_done(st, q, "store result", e);
         if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
             s = ml_err_set(e, ML_ENOTFOUND, "store result: no step %lld", (long long)step);
@@ -237,6 +245,12 @@ static int read_result(sqlite3_stmt *q, int col, store_result *r)
     r->tf = sqlite3_column_double(q, col) + I * sqlite3_column_double(q, col + 1);
     r->tf_se = sqlite3_column_double(q, col + 2);
     r->derived = sqlite3_column_double(q, col + 3);
+    if (sqlite3_column_type(q, col + 5) != SQLITE_NULL) { /* the law columns follow the fits */
+        r->has_law = 1;
+        r->law = sqlite3_column_double(q, col + 5) + I * sqlite3_column_double(q, col + 6);
+        r->zeta = sqlite3_column_double(q, col + 7) + I * sqlite3_column_double(q, col + 8);
+        r->zeta_model = sqlite3_column_double(q, col + 9) + I * sqlite3_column_double(q, col + 10);
+    }
     const unsigned char *p = sqlite3_column_blob(q, col + 4);
     fit_unpack(p, &r->current);
     fit_unpack(p + FITS_BYTES / 3, &r->disp);
@@ -247,7 +261,8 @@ static int read_result(sqlite3_stmt *q, int col, store_result *r)
 ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits FROM results WHERE step_id = ?1", &q,
+    if (store_prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits, law_re, law_im, zeta_re, zeta_im, zeta_model_re,"
+                       " zeta_model_im FROM results WHERE step_id = ?1", &q,
              e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, step);
@@ -274,7 +289,8 @@ static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
              "SELECT p.id, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
              " coalesce(p.t0, 'nan'), coalesce(p.t1, 'nan'),"
              " (SELECT coalesce(sum(n), 0) FROM samples WHERE step_id = p.id),"
-             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits"
+             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits, x.law_re, x.law_im, x.zeta_re, x.zeta_im,"
+             " x.zeta_model_re, x.zeta_model_im, p.force_amp_n"
              " FROM steps p LEFT JOIN results x ON x.step_id = p.id"
              " WHERE p.run_id = ?1 ORDER BY p.step_no, p.id",
              &q, e) != ML_OK)
@@ -299,6 +315,7 @@ static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
         s->bias_a = sqlite3_column_double(q, 3);
         s->osc_a = sqlite3_column_double(q, 4);
         s->disp_amp_mm = sqlite3_column_double(q, 5);
+        s->force_amp_n = sqlite3_column_double(q, 20);
         s->t0 = sqlite3_column_type(q, 6) == SQLITE_FLOAT ? sqlite3_column_double(q, 6) : NAN;
         s->t1 = sqlite3_column_type(q, 7) == SQLITE_FLOAT ? sqlite3_column_double(q, 7) : NAN;
         s->nsamples = (size_t)sqlite3_column_int64(q, 8);

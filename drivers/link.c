@@ -84,6 +84,8 @@ struct ml_link {
     link_ack acks[LINK_ACKQ];
     size_t ah, an;
     proto_fault faults[LINK_FAULTQ];
+    proto_anc_status anc;      /* the latest ANC_STATUS */
+    uint64_t nanc;             /* how many have come */
     size_t fh, fn;
     int have_fc;
     uint16_t rig_fc;       /* the rig's fault count as last seen */
@@ -414,10 +416,12 @@ static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
     l->index_t = now;
     set_ref(l, l->next_raw, l->next_index, now);
     double rate = (double)l->desc.rate_hz;
+    const int ca = proto_channel_accel(&l->desc), cf = proto_channel_fe(&l->desc);
     for (int k = 0; k < s->count; k++) {
         const int16_t *v = s->v[k];
         link_sample x = {(double)(at + (uint64_t)k) / rate, v[0] * l->desc.scale[0], v[1] * l->desc.scale[1],
-                         v[2] * l->desc.scale[2], s->nchannels > 3 ? v[3] * l->desc.scale[3] : NAN};
+                         v[2] * l->desc.scale[2], ca >= 0 ? v[ca] * l->desc.scale[3] : NAN,
+                         cf >= 0 ? v[cf] * l->desc.scale[2] : NAN};
         push_sample(l, &x);
     }
     l->st.samples += s->count;
@@ -609,6 +613,14 @@ static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
         return LINK_EV_FAULT;
     case PROTO_HEARTBEAT:
         return on_heartbeat(l, &f->u.hb, now, e);
+    case PROTO_ANC_STATUS: /* the peer's numbers: a state outside the table is a protocol error */
+        if (f->u.anc.state > 4 || f->u.anc.why > 2) {
+            proto_error(l, "protocol error: ANC_STATUS state %u why %u out of range", f->u.anc.state, f->u.anc.why);
+            return 0;
+        }
+        l->anc = f->u.anc;
+        l->nanc++;
+        return LINK_EV_ANC;
     default:
         return 0;
     }
@@ -863,6 +875,16 @@ int link_next_ack(ml_link *l, link_ack *out)
     *out = l->acks[l->ah];
     l->ah = (l->ah + 1) % LINK_ACKQ;
     l->an--;
+    return 1;
+}
+
+int link_anc_status(const ml_link *l, proto_anc_status *out, uint64_t *count)
+{
+    if (count)
+        *count = l->nanc;
+    if (!l->nanc)
+        return 0;
+    *out = l->anc;
     return 1;
 }
 

@@ -109,6 +109,7 @@ const char *link_state_str(link_state s);
 #define LINK_EV_FAULT 0x02   /* a fault frame arrived (link_next_fault) */
 #define LINK_EV_STATE 0x04   /* link_state changed */
 #define LINK_EV_ACK 0x08     /* a command was answered or failed (link_next_ack) */
+#define LINK_EV_ANC 0x10     /* an ANC_STATUS arrived (link_anc_status; extension) */
 
 /* One sample, scaled to physical units. */
 typedef struct link_sample {
@@ -117,6 +118,7 @@ typedef struct link_sample {
     double disp_mm;    /* displacement, mm */
     double force_n;    /* load-cell force, N */
     double accel_ms2;  /* plunger acceleration, m/s^2; NAN when the rig has no such channel */
+    double fe_n;       /* engine force F_e, N (PROTO_CAP_FORCE_E); NAN when the rig has no such channel */
 } link_sample;
 
 /* The outcome of one command. */
@@ -231,6 +233,9 @@ ml_status link_send(ml_link *l, const proto_cmd *c, uint16_t *tag, ml_err *e);
 int link_next_ack(ml_link *l, link_ack *out);
 /* Next fault frame, oldest first; returns 1 and fills *out, or 0 when none. */
 int link_next_fault(ml_link *l, proto_fault *out);
+/* The latest ANC_STATUS (extension): 1 and *out, or 0 when none has come
+ * since the link opened.  *count (may be NULL) counts those received. */
+int link_anc_status(const ml_link *l, proto_anc_status *out, uint64_t *count);
 
 /* Blocking convenience for the headless mode: send c and poll the link until
  * its ack arrives or timeout_s passes.  Samples keep flowing into the ring

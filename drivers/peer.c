@@ -18,7 +18,7 @@
 #define FS_COUNTS 32767.0 /* an i16 channel's full scale in counts */
 
 const peer_rule peer_desc_rules[PEER_R_COUNT] = {
-    [PEER_R_NCHANNELS] = {"nchannels", "", 3, PROTO_CHANNELS, 0},
+    [PEER_R_NCHANNELS] = {"nchannels", "", 3, PROTO_MAX_CHANNELS, 0},
     [PEER_R_MAX_BATCH] = {"max_batch", "", 1, PROTO_MAX_BATCH, 0},
     [PEER_R_SOS_MAX] = {"sos_max", "", 0, PROTO_SOS_MAX, 0},
     [PEER_R_RATE] = {"rate_hz", "Hz", 1000, 100000, 0},
@@ -80,18 +80,25 @@ ml_status peer_desc_check(const proto_desc *d, ml_err *e)
         return ml_err_set(e, ML_EPROTO, "the rig speaks protocol version %u, this console %u", d->version,
                           PROTO_VERSION);
     for (int i = 0; i < PEER_R_COUNT; i++) {
-        if (i == PEER_R_FS_ACCEL && d->nchannels < 4)
-            continue; /* a 3-channel rig's fourth scale means nothing */
+        if (i == PEER_R_FS_ACCEL && !(d->caps & PROTO_CAP_ACCEL))
+            continue; /* a rig without the accelerometer: its fourth scale means nothing */
         double v = rule_value(d, (peer_rule_id)i);
         if (!in_rule(&peer_desc_rules[i], v))
             return refuse(e, &peer_desc_rules[i], (peer_rule_id)i, d, v);
     }
     int accel = (d->caps & PROTO_CAP_ACCEL) != 0;
-    if (accel != (d->nchannels == 4))
+    if ((int)d->nchannels != proto_channels_for(d->caps))
         return ml_err_set(e, ML_EPROTO,
                           "the rig's descriptor is unusable: nchannels = %u but caps 0x%02x %s the acceleration "
-                          "bit 0x%02x; accepted 4 channels with it, 3 without",
-                          d->nchannels, d->caps, accel ? "has" : "lacks", PROTO_CAP_ACCEL);
+                          "bit 0x%02x and %s the engine-force bit 0x%02x; accepted %d channels",
+                          d->nchannels, d->caps, accel ? "has" : "lacks", PROTO_CAP_ACCEL,
+                          (d->caps & PROTO_CAP_FORCE_E) ? "has" : "lacks", PROTO_CAP_FORCE_E,
+                          proto_channels_for(d->caps));
+    if ((int)d->max_batch * d->nchannels > PROTO_MAX_VALUES)
+        return ml_err_set(e, ML_EPROTO,
+                          "the rig's descriptor is unusable: max_batch %u x nchannels %u = %d values; accepted at most "
+                          "%d a SAMPLES frame",
+                          d->max_batch, d->nchannels, d->max_batch * d->nchannels, PROTO_MAX_VALUES);
     if (d->scale[0] * FS_COUNTS < d->coil_limit_a)
         return ml_err_set(e, ML_EPROTO,
                           "the rig's descriptor is unusable: current full scale %.6g A is below coil_limit_a "
@@ -149,13 +156,15 @@ void peer_desc_json(json_w *w, const proto_desc *d, const char *fw_text)
     json_member_int(w, "rate_hz", d->rate_hz);
     json_member_int(w, "channels", d->nchannels);
     json_member_bool(w, "accel", (d->caps & PROTO_CAP_ACCEL) != 0);
+    if (d->caps & PROTO_CAP_FORCE_E)
+        json_member_bool(w, "engine_force", 1); /* extension: F_e, the last channel, on the force scale */
     json_member_int(w, "caps", d->caps);
     json_member_int(w, "controller_sections", d->sos_max);
     json_member_int(w, "max_batch", d->max_batch);
     json_write_key(w, "tests");
     json_open_array(w);
-    for (int t = 0; t < TEST_RIG_COUNT; t++)
-        if (d->tests & (1u << t))
+    for (int t = 0; t < TEST_COUNT && t < 8; t++)
+        if ((d->tests & (1u << t)) && mount_test_on_rig((mount_test)t))
             json_write_str(w, mount_test_name((mount_test)t));
     json_close_array(w);
     json_write_key(w, "scales");

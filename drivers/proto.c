@@ -17,6 +17,8 @@ enum {
     SZ_ACK = 16,
     SZ_SAMPLES_HDR = 6,
     SZ_FAULT = 24,
+    SZ_ANC_STATUS = 2 + 4 + 8 * 6,
+    SZ_CMD_ANC = 2 + 1 + 8 * 3,
     SZ_TAG = 2,
     SZ_CMD_U8 = 3,
     SZ_CMD_F64 = 10,
@@ -33,7 +35,8 @@ const proto_msg_desc proto_msgs[] = {
     {PROTO_ACK, "ACK", SZ_ACK, 0, R2C, 0, "tag:u16 cmd:u8 status:u8 sample_index:u32 detail:f64"},
     {PROTO_SAMPLES, "SAMPLES", SZ_SAMPLES_HDR, 2, R2C, 0, "first_index:u32 count:u8 nch:u8 then count*nch i16 counts"},
     {PROTO_FAULT, "FAULT", SZ_FAULT, 0, R2C, 0, "code:u8 active:u8 count:u16 sample_index:u32 value:f64 limit:f64"},
-    {PROTO_SET_TEST, "SET_TEST", SZ_CMD_U8, 0, C2R, 1, "tag:u16 test:u8 (stiffness 0, actuator 1, tuning 2, plunger 3)"},
+    {PROTO_ANC_STATUS, "ANC_STATUS", SZ_ANC_STATUS, 0, R2C, 0, "state:u8 why:u8 sample_index:u32 w_re:f64 w_im:f64 ft_re:f64 ft_im:f64 w_max:f64 ft_start:f64 (extension)"},
+    {PROTO_SET_TEST, "SET_TEST", SZ_CMD_U8, 0, C2R, 1, "tag:u16 test:u8 (stiffness 0, actuator 1, tuning 2, plunger 3, transmissibility 5)"},
     {PROTO_SET_BIAS, "SET_BIAS", SZ_CMD_F64, 0, C2R, 1, "tag:u16 bias:f64 A"},
     {PROTO_SET_OSC, "SET_OSC", SZ_CMD_F64, 0, C2R, 1, "tag:u16 amplitude:f64 A"},
     {PROTO_SET_FREQ, "SET_FREQ", SZ_CMD_F64, 0, C2R, 1, "tag:u16 frequency:f64 Hz"},
@@ -42,8 +45,17 @@ const proto_msg_desc proto_msgs[] = {
     {PROTO_STREAM, "STREAM", SZ_CMD_U8, 0, C2R, 1, "tag:u16 on:u8"},
     {PROTO_ZERO, "ZERO", SZ_TAG, 0, C2R, 1, "tag:u16; tare displacement and force"},
     {PROTO_SAFE, "SAFE", SZ_TAG, 0, C2R, 1, "tag:u16; bias, oscillation, shaker to 0"},
+    {PROTO_SET_FORCE, "SET_FORCE", SZ_CMD_F64, 0, C2R, 1, "tag:u16 amplitude:f64 N (extension)"},
+    {PROTO_SET_ANC, "SET_ANC", SZ_CMD_ANC, 0, C2R, 1, "tag:u16 on:u8 tau_s:f64 s_re:f64 s_im:f64 (extension)"},
 };
 const size_t proto_nmsgs = sizeof proto_msgs / sizeof proto_msgs[0];
+
+int proto_channels_for(uint8_t caps)
+{
+    return 3 + ((caps & PROTO_CAP_ACCEL) ? 1 : 0) + ((caps & PROTO_CAP_FORCE_E) ? 1 : 0);
+}
+int proto_channel_accel(const proto_desc *d) { return (d->caps & PROTO_CAP_ACCEL) ? 3 : -1; }
+int proto_channel_fe(const proto_desc *d) { return (d->caps & PROTO_CAP_FORCE_E) ? proto_channels_for(d->caps) - 1 : -1; }
 
 const proto_msg_desc *proto_msg_find(uint8_t id)
 {
@@ -224,7 +236,7 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
     case PROTO_DESCRIPTOR: {
         const proto_desc *d = &f->u.desc;
         if (d->max_batch == 0 || d->max_batch > PROTO_MAX_BATCH || d->nchannels < 3 ||
-            d->nchannels > PROTO_CHANNELS || d->sos_max > PROTO_SOS_MAX)
+            d->nchannels > PROTO_MAX_CHANNELS || d->sos_max > PROTO_SOS_MAX)
             return -1;
         put_u16(p, d->version);
         p[2] = d->nchannels; p[3] = d->max_batch; p[4] = d->tests; p[5] = d->caps; p[6] = d->sos_max;
@@ -252,7 +264,8 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
         return SZ_ACK;
     case PROTO_SAMPLES: {
         const proto_samples *s = &f->u.samples;
-        if (s->count == 0 || s->count > PROTO_MAX_BATCH || s->nchannels < 3 || s->nchannels > PROTO_CHANNELS)
+        if (s->count == 0 || s->count > PROTO_MAX_BATCH || s->nchannels < 3 || s->nchannels > PROTO_MAX_CHANNELS ||
+            s->count * s->nchannels > PROTO_MAX_VALUES)
             return -1;
         put_u32(p, s->first_index);
         p[4] = s->count; p[5] = s->nchannels;
@@ -269,6 +282,18 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
         put_f64(p + 8, f->u.fault.value);
         put_f64(p + 16, f->u.fault.limit);
         return SZ_FAULT;
+    case PROTO_ANC_STATUS: {
+        const proto_anc_status *a = &f->u.anc;
+        p[0] = a->state; p[1] = a->why;
+        put_u32(p + 2, a->sample_index);
+        put_f64(p + 6, a->w_re);
+        put_f64(p + 14, a->w_im);
+        put_f64(p + 22, a->ft_re);
+        put_f64(p + 30, a->ft_im);
+        put_f64(p + 38, a->w_max);
+        put_f64(p + 46, a->ft_start);
+        return SZ_ANC_STATUS;
+    }
     default:
         break;
     }
@@ -281,9 +306,15 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
     case PROTO_STREAM:
         p[2] = f->u.cmd.u.on;
         return SZ_CMD_U8;
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
         put_f64(p + 2, f->u.cmd.u.value);
         return SZ_CMD_F64;
+    case PROTO_SET_ANC:
+        p[2] = f->u.cmd.u.anc.on;
+        put_f64(p + 3, f->u.cmd.u.anc.tau_s);
+        put_f64(p + 11, f->u.cmd.u.anc.s_re);
+        put_f64(p + 19, f->u.cmd.u.anc.s_im);
+        return SZ_CMD_ANC;
     case PROTO_SET_SOS: {
         const proto_sos *s = &f->u.cmd.u.sos;
         if (s->nsec > PROTO_SOS_MAX)
@@ -375,11 +406,13 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
         proto_samples *s = &f->u.samples;
         s->first_index = get_u32(p);
         s->count = p[4]; s->nchannels = p[5];
-        if (s->count == 0 || s->count > PROTO_MAX_BATCH || s->nchannels < 3 || s->nchannels > PROTO_CHANNELS)
+        if (s->count == 0 || s->count > PROTO_MAX_BATCH || s->nchannels < 3 || s->nchannels > PROTO_MAX_CHANNELS ||
+            s->count * s->nchannels > PROTO_MAX_VALUES)
             return PROTO_E_VALUE;
         if (n != SZ_SAMPLES_HDR + (size_t)s->count * s->nchannels * 2)
             return PROTO_E_SIZE;
         const uint8_t *q = p + SZ_SAMPLES_HDR;
+        memset(s->v, 0, sizeof s->v); /* the channels a frame does not carry read 0 */
         for (int k = 0; k < s->count; k++)
             for (int c = 0; c < s->nchannels; c++, q += 2)
                 s->v[k][c] = (int16_t)get_u16(q);
@@ -392,6 +425,18 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
         f->u.fault.value = get_f64(p + 8);
         f->u.fault.limit = get_f64(p + 16);
         return PROTO_OK;
+    case PROTO_ANC_STATUS: {
+        proto_anc_status *a = &f->u.anc;
+        a->state = p[0]; a->why = p[1];
+        a->sample_index = get_u32(p + 2);
+        a->w_re = get_f64(p + 6);
+        a->w_im = get_f64(p + 14);
+        a->ft_re = get_f64(p + 22);
+        a->ft_im = get_f64(p + 30);
+        a->w_max = get_f64(p + 38);
+        a->ft_start = get_f64(p + 46);
+        return PROTO_OK;
+    }
     default:
         break;
     }
@@ -404,8 +449,14 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
     case PROTO_STREAM:
         f->u.cmd.u.on = p[2];
         return PROTO_OK;
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
         f->u.cmd.u.value = get_f64(p + 2);
+        return PROTO_OK;
+    case PROTO_SET_ANC:
+        f->u.cmd.u.anc.on = p[2];
+        f->u.cmd.u.anc.tau_s = get_f64(p + 3);
+        f->u.cmd.u.anc.s_re = get_f64(p + 11);
+        f->u.cmd.u.anc.s_im = get_f64(p + 19);
         return PROTO_OK;
     case PROTO_SET_SOS: {
         proto_sos *s = &f->u.cmd.u.sos;

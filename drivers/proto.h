@@ -43,13 +43,18 @@
 
 #define PROTO_VERSION 1
 
-#define PROTO_CHANNELS 4      /* current, displacement, force, acceleration */
+#define PROTO_CHANNELS 4      /* channels with a scale of their own in the descriptor: current,
+                                 displacement, force, acceleration */
+#define PROTO_MAX_CHANNELS 5  /* channels a SAMPLES frame may carry: those four and the engine
+                                 force F_e (PROTO_CAP_FORCE_E, extension), which reads on the
+                                 force scale */
+#define PROTO_MAX_VALUES (PROTO_MAX_BATCH * PROTO_CHANNELS) /* count x nch of a SAMPLES frame at most */
 #define PROTO_MAX_BATCH 32    /* samples per SAMPLES frame at most */
 #define PROTO_SOS_MAX 3       /* biquad sections of an uploaded controller */
 #define PROTO_FW_LEN 16       /* firmware id on the wire: 16 bytes, NUL-padded, all 16 may be used */
 #define PROTO_HDR 3           /* id + seq */
 #define PROTO_CRC 4
-#define PROTO_MAX_PAYLOAD (6 + PROTO_MAX_BATCH * PROTO_CHANNELS * 2)
+#define PROTO_MAX_PAYLOAD (6 + PROTO_MAX_VALUES * 2)
 #define PROTO_MAX_RAW (PROTO_HDR + PROTO_MAX_PAYLOAD + PROTO_CRC)
 /* COBS adds one byte per 254 plus one; then the delimiter.  With a
  * 262-byte payload: raw 269 bytes, wire 272 (docs/protocol.md, checked by
@@ -72,6 +77,7 @@ typedef enum proto_msg {
     PROTO_ACK = 0x04,        /* R->C: a command's tag and outcome */
     PROTO_SAMPLES = 0x05,    /* R->C: a batch of samples */
     PROTO_FAULT = 0x06,      /* R->C: a fault raised or cleared */
+    PROTO_ANC_STATUS = 0x07, /* R->C: the adaptive cancellation's state (extension) */
     PROTO_SET_TEST = 0x10,   /* C->R: test (mount_test 0..3); the fixture follows */
     PROTO_SET_BIAS = 0x11,   /* C->R: coil bias current, A */
     PROTO_SET_OSC = 0x12,    /* C->R: coil oscillation amplitude, A */
@@ -81,6 +87,9 @@ typedef enum proto_msg {
     PROTO_STREAM = 0x16,     /* C->R: start (1) / stop (0) streaming samples */
     PROTO_ZERO = 0x17,       /* C->R: tare displacement and force offsets */
     PROTO_SAFE = 0x18,       /* C->R: drive off now (bias, osc, shaker to 0) */
+    PROTO_SET_FORCE = 0x19,  /* C->R: engine-force amplitude, N (transmissibility; extension) */
+    PROTO_SET_ANC = 0x1A,    /* C->R: adaptive cancellation at the excitation frequency on/off,
+                                its time constant and secondary path (extension, core/anc.h) */
 } proto_msg;
 
 #define PROTO_DIR_C2R 1u
@@ -148,6 +157,9 @@ const char *proto_fault_str(proto_fault_code c);
 #define PROTO_CAP_ACCEL 0x01u   /* acceleration channel fitted (4 channels, else 3) */
 #define PROTO_CAP_SOS 0x02u     /* runs an uploaded SET_SOS controller */
 #define PROTO_CAP_SHAKER 0x04u  /* has a shaker */
+#define PROTO_CAP_FORCE_E 0x08u /* engine-force channel F_e fitted: the last channel, N, on
+                                   scale[2] (the transmissibility test; extension) */
+#define PROTO_CAP_ANC 0x10u     /* runs the adaptive cancellation of SET_ANC (extension) */
 
 /* Heartbeat flag bits. */
 #define PROTO_HB_STREAMING 0x01u
@@ -157,9 +169,10 @@ const char *proto_fault_str(proto_fault_code c);
 /* The rig's self-description, sent in DESCRIPTOR after HELLO. */
 typedef struct proto_desc {
     uint16_t version;           /* PROTO_VERSION of the rig */
-    uint8_t nchannels;          /* 3 or 4 (PROTO_CAP_ACCEL) */
+    uint8_t nchannels;          /* 3 + (PROTO_CAP_ACCEL) + (PROTO_CAP_FORCE_E): 3..5 */
     uint8_t max_batch;          /* samples per SAMPLES frame at most, 1..PROTO_MAX_BATCH */
-    uint8_t tests;              /* bit t: mount_test t supported (rig tests 0..3) */
+    uint8_t tests;              /* bit t: mount_test t supported (rig tests 0..3, and 5,
+                                   transmissibility: mount_test_on_rig) */
     uint8_t caps;               /* PROTO_CAP_* */
     uint8_t sos_max;            /* biquad sections the controller takes, 0..PROTO_SOS_MAX */
     uint32_t rate_hz;           /* sample rate, Hz */
@@ -209,12 +222,33 @@ typedef struct proto_fault {
     double limit;           /* the limit it crossed, same unit */
 } proto_fault;
 
+/* SET_ANC (extension): on 1 starts (or, already adapting, retunes: W kept)
+ * the narrowband filtered-x LMS of core/anc.h at the excitation frequency,
+ * with adaptation time constant tau_s (s) and the secondary path estimate
+ * S_hat = F_T/I there (N/A); on 0 stops it (output 0). */
+typedef struct proto_anc {
+    uint8_t on;
+    double tau_s, s_re, s_im;
+} proto_anc;
+
+/* ANC_STATUS (extension): sent with each heartbeat while the adaptation is
+ * not off, and at once on every change of state. */
+typedef struct proto_anc_status {
+    uint8_t state;          /* anc_state (core/anc.h): off, adapting, converged, saturated, diverged */
+    uint8_t why;            /* anc_why: why it stopped itself (diverged) */
+    uint32_t sample_index;  /* when */
+    double w_re, w_im;      /* W: the coil current's component at the frequency, A */
+    double ft_re, ft_im;    /* F_T's phasor at the frequency (the envelope), N */
+    double w_max;           /* the interlocks' limit on |W|, A */
+    double ft_start;        /* |F_T| there when the adaptation began, N (0 before) */
+} proto_anc_status;
+
 /* A batch of samples, still in ADC counts (the link scales them). */
 typedef struct proto_samples {
     uint32_t first_index;   /* index of the first sample; t = index / rate_hz */
-    uint8_t count;          /* 1..PROTO_MAX_BATCH */
-    uint8_t nchannels;      /* 3 or 4 */
-    int16_t v[PROTO_MAX_BATCH][PROTO_CHANNELS]; /* [k][ch] */
+    uint8_t count;          /* 1..PROTO_MAX_BATCH, count x nchannels <= PROTO_MAX_VALUES */
+    uint8_t nchannels;      /* 3..PROTO_MAX_CHANNELS */
+    int16_t v[PROTO_MAX_BATCH][PROTO_MAX_CHANNELS]; /* [k][ch] */
 } proto_samples;
 
 /* A command from the console, with its tag (the rig acknowledges by tag and
@@ -225,8 +259,9 @@ typedef struct proto_cmd {
     union {
         uint8_t test;       /* SET_TEST: mount_test 0..3 */
         uint8_t on;         /* STREAM */
-        double value;       /* SET_BIAS A, SET_OSC A, SET_FREQ Hz, SET_SHAKER mm */
+        double value;       /* SET_BIAS A, SET_OSC A, SET_FREQ Hz, SET_SHAKER mm, SET_FORCE N */
         proto_sos sos;      /* SET_SOS */
+        proto_anc anc;      /* SET_ANC */
     } u;
 } proto_cmd;
 
@@ -241,9 +276,19 @@ typedef struct proto_frame {
         proto_ack ack;
         proto_samples samples;
         proto_fault fault;
+        proto_anc_status anc;
         proto_cmd cmd;
     } u;
 } proto_frame;
+
+/* Where a descriptor's channels sit in a SAMPLES frame: current 0,
+ * displacement 1, force 2, then acceleration (PROTO_CAP_ACCEL) and the
+ * engine force F_e (PROTO_CAP_FORCE_E) in that order.  The index, or -1
+ * when the rig has no such channel. */
+int proto_channel_accel(const proto_desc *d);
+int proto_channel_fe(const proto_desc *d);
+/* The channel count a descriptor's caps imply: 3 + accel + F_e. */
+int proto_channels_for(uint8_t caps);
 
 /* --- checks and primitives ------------------------------------------- */
 

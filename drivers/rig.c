@@ -21,6 +21,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "core/anc.h"
 #include "core/rng.h"
 #include "core/sim.h"
 #include "drivers/pty.h"
@@ -34,6 +35,13 @@ struct rig {
     sim_config cfg;
     sim *s;
     rng noise;
+    rng noise_fe;            /* F_e's own stream: the other channels' noise is as it was */
+    rng noise_anc;           /* the force sensor's noise as the cancellation reads it */
+    /* adaptive cancellation (SET_ANC, core/anc.h): adapted on every sample */
+    anc anc;
+    int anc_on;              /* configured (anc_init done): the envelope runs */
+    anc_state anc_last;      /* state last reported */
+    double anc_imin, anc_imax; /* coil current seen since the last report, A */
     /* pty */
     int master, keep;
     char path[128];
@@ -98,10 +106,10 @@ static void desc_init(rig *r)
     proto_desc *d = &r->desc;
     memset(d, 0, sizeof *d);
     d->version = PROTO_VERSION;
-    d->nchannels = 4;
     d->max_batch = RIG_BATCH;
-    d->tests = 0x0F; /* stiffness, actuator, tuning, plunger */
-    d->caps = PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER;
+    d->tests = 0x0F | 1u << TEST_TRANSMISSIBILITY; /* stiffness, actuator, tuning, plunger, transmissibility */
+    d->caps = PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER | PROTO_CAP_FORCE_E | PROTO_CAP_ANC;
+    d->nchannels = (uint8_t)proto_channels_for(d->caps);
     d->sos_max = SIM_SOS_MAX < PROTO_SOS_MAX ? SIM_SOS_MAX : PROTO_SOS_MAX;
     d->rate_hz = (uint32_t)lround(r->o.rate_hz);
     memcpy(d->fw, "mountlab-vrig 1", 16);
@@ -162,12 +170,98 @@ static void send_heartbeat(rig *r)
     const sim_drive *d = &r->cfg.drive;
     f.u.hb.uptime_ms = (uint32_t)(r->index * 1000 / r->desc.rate_hz);
     f.u.hb.flags = (uint8_t)((r->streaming ? PROTO_HB_STREAMING : 0) |
-                             (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 ? PROTO_HB_DRIVE : 0) |
+                             (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 || d->force_n > 0 ? PROTO_HB_DRIVE : 0) |
                              (r->tripped ? PROTO_HB_TRIPPED : 0));
     f.u.hb.last_fault = r->last_fault;
     f.u.hb.fault_count = r->fault_count;
     f.u.hb.sample_index = (uint32_t)r->index;
     send_frame(r, &f);
+}
+
+/* --- adaptive cancellation ------------------------------------------------------ */
+
+/* The interlocks' limit on the cancellation's amplitude |W|, A: the
+ * oscillating part of the coil current below the bias, bias + oscillation
+ * below the gap-closing current and within the rating (with whatever
+ * oscillation the test drives already counted), 2% inside each. */
+static double anc_limit(const rig *r)
+{
+    const sim_drive *d = &r->cfg.drive;
+    double w = d->bias_a - d->osc_a;
+    w = fmin(w, RIG_GAP_A - d->bias_a - d->osc_a);
+    w = fmin(w, RIG_COIL_A - d->bias_a - d->osc_a);
+    return 0.98 * w;
+}
+
+static void send_anc_status(rig *r)
+{
+    proto_frame f = {.id = PROTO_ANC_STATUS};
+    f.u.anc = (proto_anc_status){(uint8_t)r->anc.state, (uint8_t)r->anc.why, (uint32_t)r->index,
+                                 r->anc.w_re,          r->anc.w_im,        r->anc.env_re,
+                                 r->anc.env_im,        r->anc.c.w_max_a,   anc_start_amp(&r->anc)};
+    send_frame(r, &f);
+}
+
+/* One trace line per change of the cancellation's state: what the rig did
+ * and the coil current it drove meanwhile (the proof that no interlock was
+ * crossed is in these numbers and in the streamed current). */
+static void trace_anc(rig *r)
+{
+    if (r->o.trace_fd >= 0) {
+        char line[200];
+        double w = sqrt(r->anc.w_re * r->anc.w_re + r->anc.w_im * r->anc.w_im);
+        int n = snprintf(line, sizeof line, "ANC %s %s |W| %.6g A limit %.6g A |F_T| %.6g N current %.6g..%.6g A\n",
+                         anc_state_name(r->anc.state), anc_why_name(r->anc.why), w, r->anc.c.w_max_a,
+                         anc_error_amp(&r->anc), r->anc_imin, r->anc_imax);
+        if (n > 0 && write(r->o.trace_fd, line, (size_t)n < sizeof line ? (size_t)n : sizeof line - 1) < 0)
+            n = 0; /* a trace that cannot be written must not stop the rig */
+    }
+    r->anc_imin = INFINITY;
+    r->anc_imax = -INFINITY;
+}
+
+static void anc_off(rig *r)
+{
+    if (!r->anc_on)
+        return;
+    anc_stop(&r->anc);
+    sim_set_current_offset(r->s, 0);
+    if (r->anc.state != r->anc_last) {
+        r->anc_last = r->anc.state;
+        send_anc_status(r);
+        trace_anc(r);
+    }
+}
+
+/* SET_ANC: start (or retune) and stop. */
+static proto_status apply_anc(rig *r, const proto_anc *a, double *detail, double *compared)
+{
+    if (!a->on) {
+        anc_off(r);
+        return PROTO_ST_OK;
+    }
+    if (!isfinite(a->tau_s) || !(a->tau_s > 0) || !isfinite(a->s_re) || !isfinite(a->s_im) ||
+        !(a->s_re * a->s_re + a->s_im * a->s_im > 0))
+        return PROTO_ST_BADARG;
+    double w = anc_limit(r);
+    if (!(w > 0))
+        return *compared = r->cfg.drive.bias_a, *detail = 0, PROTO_ST_INTERLOCK; /* no room under the bias */
+    int adapting = r->anc_on && r->anc.state != ANC_OFF && r->anc.state != ANC_DIVERGED;
+    if (adapting) { /* the frequency moved: a new estimate, W kept */
+        r->anc.c.tau_s = a->tau_s;
+        r->anc.c.w_max_a = w;
+        anc_retune(&r->anc, a->s_re, a->s_im);
+        return PROTO_ST_OK;
+    }
+    anc_config c = {r->o.rate_hz, a->tau_s, a->s_re, a->s_im, w, 3.0, 1.0};
+    if (anc_init(&r->anc, &c) != 0)
+        return PROTO_ST_BADARG;
+    anc_start(&r->anc);
+    r->anc_on = 1;
+    r->anc_last = ANC_OFF;
+    r->anc_imin = INFINITY;
+    r->anc_imax = -INFINITY;
+    return PROTO_ST_OK;
 }
 
 /* --- commands ------------------------------------------------------------------ */
@@ -185,7 +279,7 @@ static void apply_drive(rig *r)
     if (r->stopping)
         d.freq_hz = r->stop_from_hz;
     else if (d.freq_hz == 0)
-        d.osc_a = d.disp_mm = 0;
+        d.osc_a = d.disp_mm = d.force_n = 0;
     sim_set_drive(r->s, &d);
 }
 
@@ -205,12 +299,15 @@ static void stop_at_zero(rig *r)
 static int drive_on(const rig *r)
 {
     const sim_drive *d = &r->cfg.drive;
-    return d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0;
+    return d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 || d->force_n > 0;
 }
+
+static void anc_off(rig *r);
 
 static void drive_off(rig *r)
 {
-    r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = 0;
+    anc_off(r);
+    r->cfg.drive.bias_a = r->cfg.drive.osc_a = r->cfg.drive.disp_mm = r->cfg.drive.force_n = 0;
     r->stopping = 0; /* at once: nothing to be smooth about */
     apply_drive(r);
 }
@@ -243,7 +340,7 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
     *compared = NAN;
     switch (c->id) {
     case PROTO_SET_TEST:
-        if (c->u.test >= TEST_RIG_COUNT || !(r->desc.tests & (1u << c->u.test)))
+        if (c->u.test >= 8 || !mount_test_on_rig((mount_test)c->u.test) || !(r->desc.tests & (1u << c->u.test)))
             return PROTO_ST_UNSUPPORTED;
         if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
             return PROTO_ST_RANGE;
@@ -287,6 +384,13 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
             return *compared = v, *detail = RIG_TRAVEL_MM, PROTO_ST_RANGE;
         d.disp_mm = v;
         break;
+    case PROTO_SET_FORCE:
+        if (!isfinite(v) || v < 0)
+            return PROTO_ST_BADARG;
+        if (v > RIG_EXCITER_N)
+            return *compared = v, *detail = RIG_EXCITER_N, PROTO_ST_RANGE;
+        d.force_n = v;
+        break;
     case PROTO_SET_SOS: {
         const proto_sos *q = &c->u.sos;
         if (q->nsec > r->desc.sos_max)
@@ -325,17 +429,27 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
     case PROTO_SAFE:
         drive_off(r);
         return PROTO_ST_OK;
+    case PROTO_SET_ANC:
+        return apply_anc(r, &c->u.anc, detail, compared);
     default:
         return PROTO_ST_UNSUPPORTED;
     }
     if (c->id == PROTO_SET_FREQ) {
         double running = r->stopping ? r->stop_from_hz : r->cfg.drive.freq_hz;
-        r->stopping = v == 0 && running > 0 && (d.osc_a > 0 || d.disp_mm > 0);
+        r->stopping = v == 0 && running > 0 && (d.osc_a > 0 || d.disp_mm > 0 || d.force_n > 0);
         r->stop_from_hz = running;
         r->prev_phase = sim_phase(r->s);
     }
     r->cfg.drive = d;
     apply_drive(r);
+    if (r->anc_on && (c->id == PROTO_SET_BIAS || c->id == PROTO_SET_OSC)) {
+        r->anc.c.w_max_a = anc_limit(r); /* the disc follows the set-points */
+        if (!(r->anc.c.w_max_a > 0))
+            anc_off(r);
+    }
+    if (c->id == PROTO_SET_FREQ && v == 0) {
+        anc_off(r); /* no excitation, nothing to cancel */
+    }
     if (c->id == PROTO_SET_FREQ && v == 0)
         *detail = d.osc_a; /* says so: this oscillation amplitude is held, not driven, A */
     return PROTO_ST_OK;
@@ -351,7 +465,7 @@ static void trace_command(const rig *r, const proto_cmd *c, proto_status st)
     char line[160];
     int n;
     switch (c->id) {
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
         n = snprintf(line, sizeof line, "%s %.9g %s\n", md ? md->name : "?", c->u.value, proto_status_str(st));
         break;
     case PROTO_SET_TEST:
@@ -478,7 +592,25 @@ static void one_sample(rig *r)
 {
     watchdog(r);
     sim_sample o;
+    int adapt = r->anc_on && r->anc.state != ANC_OFF && r->anc.state != ANC_DIVERGED;
+    if (adapt) { /* the cancellation's current, held over this sample */
+        double ph = sim_phase(r->s);
+        sim_set_current_offset(r->s, anc_output(&r->anc, cos(ph), sin(ph)));
+    }
     sim_step(r->s, &o);
+    if (r->anc_on) {
+        double ph = sim_phase(r->s), nz = r->o.noise ? 0.05 * rng_normal(&r->noise_anc) : 0;
+        anc_update(&r->anc, o.force_n - r->offset[1] + nz, cos(ph), sin(ph));
+        r->anc_imin = fmin(r->anc_imin, o.current_a);
+        r->anc_imax = fmax(r->anc_imax, o.current_a);
+        if (r->anc.state != r->anc_last) {
+            if (r->anc.state == ANC_DIVERGED)
+                sim_set_current_offset(r->s, 0);
+            r->anc_last = r->anc.state;
+            send_anc_status(r);
+            trace_anc(r);
+        }
+    }
     if (r->stopping)
         stop_at_zero(r);
     r->st.samples++;
@@ -511,13 +643,17 @@ static void one_sample(rig *r)
         v[1] = adc(o.disp_mm - r->offset[0] + nz * 2e-4 * rng_normal(&r->noise), r->desc.scale[1]);
         v[2] = adc(o.force_n - r->offset[1] + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[2]);
         v[3] = adc(o.accel_ms2 + nz * 0.05 * rng_normal(&r->noise), r->desc.scale[3]);
-        b->nchannels = 4;
+        v[4] = adc(o.fe_n + nz * 0.05 * rng_normal(&r->noise_fe), r->desc.scale[2]); /* F_e: the force scale */
+        b->nchannels = r->desc.nchannels;
         if (b->count == RIG_BATCH)
             flush_batch(r);
     }
     r->index++;
-    if (r->index % r->hb_period == 0)
+    if (r->index % r->hb_period == 0) {
         send_heartbeat(r);
+        if (r->anc_on && r->anc.state != ANC_OFF)
+            send_anc_status(r);
+    }
 }
 
 /* --- life cycle ------------------------------------------------------------------- */
@@ -543,6 +679,8 @@ static ml_status rig_init(rig *r, const rig_opts *o, ml_err *e)
         return ml_err_prefix(e, "virtual rig: ");
     sim_warm_start(r->s);
     rng_seed(&r->noise, r->o.seed);
+    rng_seed(&r->noise_fe, r->o.seed ^ 0x5ee0f0e5ull);
+    rng_seed(&r->noise_anc, r->o.seed ^ 0xa9c0a9c0ull);
     proto_decoder_init(&r->dec);
     pthread_mutex_init(&r->mu, NULL);
     return ML_OK;

@@ -67,6 +67,7 @@
 #define RIG_TRAVEL_MM SWEEP_IL_SHAKER_MM   /* shaker amplitude limit, mm */
 #define RIG_FREQ_MAX_HZ SWEEP_IL_FREQ_MAX_HZ /* highest excitation frequency, Hz */
 #define RIG_PLUNGER_MM 3.0       /* plunger travel limit, mm (the rig's own trip) */
+#define RIG_EXCITER_N SWEEP_IL_EXCITER_N /* engine-force amplitude limit, N (extension) */
 #define RIG_RANGE_A 4.0          /* ADC full scale: current +-4 A */
 #define RIG_RANGE_MM 2.5         /* displacement +-2.5 mm */
 #define RIG_RANGE_N 500.0        /* force +-500 N */

@@ -152,7 +152,11 @@ static void test_current_limits(void **st)
     assert_int_equal(design_check_current(&r.h, 35, 60, 1.0, 0.5, &e), ML_EINTERLOCK);
     assert_int_equal(design_check_current(&r.h, 35, 60, 2.5, 0.5 * 0.5 / peak, &e), ML_EINTERLOCK);
     assert_non_null(strstr(e.msg, "continuous rating"));
-    assert_int_equal(design_check_current(&r.h, 35, 60, 1.5, 0.5 * 0.5 / peak, &e), ML_OK);
+    /* bias + oscillation must stay below the gap-closing current as well
+     * (the sweep's interlock table, 2.0 A): 1.5 + 0.5 touches it */
+    assert_int_equal(design_check_current(&r.h, 35, 60, 1.5, 0.5 * 0.5 / peak, &e), ML_EINTERLOCK);
+    assert_non_null(strstr(e.msg, "air gap"));
+    assert_int_equal(design_check_current(&r.h, 35, 60, 1.4, 0.5 * 0.5 / peak, &e), ML_OK);
 }
 
 /* Bad specifications are refused, naming the field. */

@@ -107,7 +107,7 @@ static void test_record_and_load(void **state)
                              .nextra = 1, .extra_name = {"accel_ms2"}};
     int64_t sid = 0;
     assert_int_equal(ingest_samples(g, NULL, NULL, NULL, NULL, NULL, 1, &e), ML_EINVAL);
-    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_EINVAL);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_EINVAL);
     assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
     assert_int_equal(sid, 1);
     const size_t batches[] = {1, 7, 999, 1500};
@@ -119,7 +119,7 @@ static void test_record_and_load(void **state)
         assert_int_equal(ingest_begin_run(g, run, run == 1 ? TEST_STIFFNESS : TEST_ACTUATOR,
                                           "plan", &e), ML_OK);
         for (int st = 1; st <= 2; st++) {
-            assert_int_equal(ingest_begin_step(g, st, 5.0 * st, 1, 0.1 * run, 0.05, &e), ML_OK);
+            assert_int_equal(ingest_begin_step(g, st, 5.0 * st, 1, 0.1 * run, 0.05, 0, &e), ML_OK);
             size_t start = k;
             for (int rep = 0; rep < 3; rep++)
                 for (size_t b = 0; b < 4; b++) {
@@ -195,7 +195,7 @@ static void test_backpressure(void **state)
     int64_t sid;
     assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
     assert_int_equal(ingest_begin_run(g, 1, TEST_STIFFNESS, NULL, &e), ML_OK);
-    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_OK);
     for (size_t k = 0; k < 50000; k += 1000)
         assert_int_equal(feed(g, k, k + 1000, 0, &e), ML_OK);
     ingest_stats s;
@@ -221,7 +221,7 @@ static void test_periodic_commit(void **state)
     int64_t sid;
     assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
     assert_int_equal(ingest_begin_run(g, 1, TEST_STIFFNESS, NULL, &e), ML_OK);
-    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_OK);
     assert_int_equal(feed(g, 0, 1234, 0, &e), ML_OK);
     int64_t seen = 0;
     for (int i = 0; i < 500 && seen != 1234; i++) { /* waits for an event, not a deadline */
@@ -289,7 +289,7 @@ static void test_sigkill_recorder(void **state)
         if (ingest_start(&g, path, NULL, &e) != ML_OK ||
             ingest_begin_session(g, &sp, &sid, &e) != ML_OK ||
             ingest_begin_run(g, 1, TEST_STIFFNESS, NULL, &e) != ML_OK ||
-            ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e) != ML_OK)
+            ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e) != ML_OK)
             _exit(3);
         for (uint64_t k = 0;; k += 700) {
             if (feed(g, k, k + 700, 0, &e) != ML_OK)
@@ -383,25 +383,25 @@ static void test_abort_step(void **state)
     assert_int_equal(ingest_abort_step(g, &e), ML_EINVAL); /* no step open */
     store_result r = {.tf = 9 + 1 * I, .tf_se = 0.01, .derived = 9.05};
     /* step 1 whole: samples 0..1500 */
-    assert_int_equal(ingest_begin_step(g, 1, 10, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 10, 1, 0.2, 0, 0, &e), ML_OK);
     assert_int_equal(feed(g, 0, 1500, 1, &e), ML_OK);
     assert_int_equal(ingest_end_step(g, &r, &e), ML_OK);
     /* step 2: 2500 samples committed, then aborted, then 2000 others */
-    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, 0, &e), ML_OK);
     assert_int_equal(feed(g, 1500, 4000, 1, &e), ML_OK);
     assert_int_equal(ingest_flush(g, &e), ML_OK);
     assert_int_equal(count(path, "SELECT sum(n) FROM samples"), 4000);
     assert_int_equal(ingest_abort_step(g, &e), ML_OK);
     assert_int_equal(ingest_abort_step(g, &e), ML_EINVAL);
     assert_int_equal(ingest_samples(g, NULL, NULL, NULL, NULL, NULL, 1, &e), ML_EINVAL);
-    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 2, 20, 1, 0.2, 0, 0, &e), ML_OK);
     assert_int_equal(feed(g, 10000, 12000, 1, &e), ML_OK);
     assert_int_equal(ingest_end_step(g, &r, &e), ML_OK);
     /* step 3: aborted before anything of it was committed */
-    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, 0, &e), ML_OK);
     assert_int_equal(feed(g, 20000, 20700, 1, &e), ML_OK);
     assert_int_equal(ingest_abort_step(g, &e), ML_OK);
-    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 3, 30, 1, 0.2, 0, 0, &e), ML_OK);
     assert_int_equal(feed(g, 30000, 31200, 1, &e), ML_OK);
     assert_int_equal(ingest_end_step(g, NULL, &e), ML_OK);
     assert_int_equal(ingest_flush(g, &e), ML_OK);
@@ -458,7 +458,7 @@ static void test_reader_during_recording(void **state)
     int64_t sid;
     assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
     assert_int_equal(ingest_begin_run(g, 1, TEST_STIFFNESS, NULL, &e), ML_OK);
-    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_OK);
     store *r;
     assert_int_equal(store_open(&r, path, STORE_READONLY, &e), ML_OK);
     for (size_t k = 0; k < 5; k++) {
@@ -496,7 +496,7 @@ static void test_requests_answered(void **state)
     assert_int_equal(ingest_end_session(g, &e), ML_OK);
     assert_int_equal(ingest_begin_session(g, &sp, &sid, &e), ML_OK);
     assert_int_equal(ingest_begin_run(g, 1, TEST_STIFFNESS, "plan", &e), ML_OK);
-    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, &e), ML_OK);
+    assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_OK);
     assert_int_equal(feed(g, 0, 1500, 0, &e), ML_OK);
     uint64_t t_note = 0, t_other = 0, t_bad = 0, t_rep = 0, t_model = 0;
     assert_int_equal(ingest_add_note(g, sid, "live note", &t_note, &e), ML_OK);

@@ -93,7 +93,7 @@ static void cmd_ok(ml_link *l, proto_cmd c)
 }
 
 /* Handshake over a real pty: the descriptor arrives intact and says what
- * the rig is (protocol version, 4 channels, 10 kHz, the coil's 2.6 A). */
+ * the rig is (protocol version, 5 channels, 10 kHz, the coil's 2.6 A). */
 static void test_handshake_descriptor(void **st)
 {
     (void)st;
@@ -103,7 +103,8 @@ static void test_handshake_descriptor(void **st)
     assert_non_null(d);
     assert_int_equal(link_state_of(l), LINK_UP);
     assert_int_equal(d->version, PROTO_VERSION);
-    assert_int_equal(d->nchannels, 4);
+    assert_int_equal(d->nchannels, 5); /* issue 24: the engine force F_e, last */
+    assert_int_equal(proto_channel_fe(d), 4);
     assert_int_equal(d->rate_hz, 10000);
     assert_true(d->coil_limit_a == RIG_COIL_A && d->gap_current_a == RIG_GAP_A);
     assert_string_equal(d->fw, "mountlab-vrig 1");

@@ -40,6 +40,19 @@ static void test_good_descriptor_accepted(void **st)
     d.caps = PROTO_CAP_SHAKER;
     d.scale[3] = 0;
     assert_int_equal(peer_desc_check(&d, &e), ML_OK);
+    /* the virtual rig's five channels (issue 24: F_e last) and a four-channel
+     * rig with F_e but no accelerometer */
+    d = good();
+    d.caps |= PROTO_CAP_FORCE_E;
+    d.nchannels = 5;
+    assert_int_equal(peer_desc_check(&d, &e), ML_OK);
+    assert_int_equal(proto_channel_fe(&d), 4);
+    d.caps &= (uint8_t)~PROTO_CAP_ACCEL;
+    d.nchannels = 4;
+    d.scale[3] = 0;
+    assert_int_equal(peer_desc_check(&d, &e), ML_OK);
+    assert_int_equal(proto_channel_fe(&d), 3);
+    assert_int_equal(proto_channel_accel(&d), -1);
     /* the ends of each range are accepted */
     d = good();
     d.rate_hz = 1000;
@@ -61,6 +74,15 @@ static void rate_0(proto_desc *d) { d->rate_hz = 0; }
 static void ch_0(proto_desc *d) { d->nchannels = 0; }
 static void ch_200(proto_desc *d) { d->nchannels = 200; }
 static void ch_3_accel(proto_desc *d) { d->nchannels = 3; }
+/* issue 24: the engine-force channel is the fifth only with its caps bit,
+ * and five channels must fit a SAMPLES frame */
+static void ch_5_no_fe(proto_desc *d) { d->nchannels = 5; }
+static void fe_batch_32(proto_desc *d)
+{
+    d->caps |= PROTO_CAP_FORCE_E;
+    d->nchannels = 5;
+    d->max_batch = 32;
+}
 static void batch_0(proto_desc *d) { d->max_batch = 0; }
 static void batch_33(proto_desc *d) { d->max_batch = PROTO_MAX_BATCH + 1; }
 static void sos_4(proto_desc *d) { d->sos_max = PROTO_SOS_MAX + 1; }
@@ -86,8 +108,10 @@ static void test_each_rule_refuses_naming_field_value_range(void **st)
         {"rate 4e9 (the sweep waited for ever)", rate_4e9, "rate_hz = 4000000000 Hz", "1000..100000 Hz"},
         {"rate 1 (one-sample steps)", rate_1, "rate_hz = 1 Hz", "1000..100000 Hz"},
         {"rate 0", rate_0, "rate_hz = 0 Hz", "1000..100000"},
-        {"no channels", ch_0, "nchannels = 0", "3..4"},
-        {"200 channels", ch_200, "nchannels = 200", "3..4"},
+        {"no channels", ch_0, "nchannels = 0", "3..5"},
+        {"5 channels without the engine-force bit", ch_5_no_fe, "nchannels = 5", "engine-force bit"},
+        {"5 channels of 32 samples", fe_batch_32, "max_batch 32 x nchannels 5", "at most 128"},
+        {"200 channels", ch_200, "nchannels = 200", "3..5"},
         {"3 channels with the accel bit", ch_3_accel, "nchannels = 3", "caps"},
         {"batch 0", batch_0, "max_batch = 0", "1..32"},
         {"batch 33", batch_33, "max_batch = 33", "1..32"},

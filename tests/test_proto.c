@@ -78,11 +78,13 @@ static proto_frame sample_frame(uint8_t id, uint16_t seq)
                 f.u.samples.v[k][c] = (int16_t)(k * 1000 - c * 9000 + (k & 1 ? -32768 : 32767) / 3);
         break;
     case PROTO_FAULT: f.u.fault = (proto_fault){PROTO_FAULT_WATCHDOG, 1, 3, 5000, 0.31, 0.3}; break;
+    case PROTO_ANC_STATUS: f.u.anc = (proto_anc_status){3, 0, 123456, 0.1, -1.0 / 3.0, 2.5e-3, -7.0, 0.95, 1.25}; break;
     default:
         f.u.cmd.id = id;
         f.u.cmd.tag = 0xBEEF;
         if (id == PROTO_SET_TEST) f.u.cmd.u.test = 2;
         else if (id == PROTO_STREAM) f.u.cmd.u.on = 1;
+        else if (id == PROTO_SET_ANC) f.u.cmd.u.anc = (proto_anc){1, 0.2, -1.0 / 3.0, 2.75};
         else if (id == PROTO_SET_SOS) {
             f.u.cmd.u.sos.nsec = 2;
             f.u.cmd.u.sos.gain = 0.0123;
@@ -120,9 +122,17 @@ static void assert_frames_equal(const proto_frame *a, const proto_frame *b)
         assert_int_equal(a->u.fault.code, b->u.fault.code);
         assert_true(a->u.fault.value == b->u.fault.value && a->u.fault.limit == b->u.fault.limit);
         break;
+    case PROTO_ANC_STATUS:
+        assert_true(a->u.anc.state == b->u.anc.state && a->u.anc.sample_index == b->u.anc.sample_index &&
+                    a->u.anc.w_im == b->u.anc.w_im && a->u.anc.ft_im == b->u.anc.ft_im &&
+                    a->u.anc.w_max == b->u.anc.w_max);
+        break;
     default:
         assert_int_equal(a->u.cmd.tag, b->u.cmd.tag);
-        if (a->id == PROTO_SET_SOS)
+        if (a->id == PROTO_SET_ANC)
+            assert_true(a->u.cmd.u.anc.on == b->u.cmd.u.anc.on && a->u.cmd.u.anc.tau_s == b->u.cmd.u.anc.tau_s &&
+                        a->u.cmd.u.anc.s_re == b->u.cmd.u.anc.s_re && a->u.cmd.u.anc.s_im == b->u.cmd.u.anc.s_im);
+        else if (a->id == PROTO_SET_SOS)
             assert_memory_equal(&a->u.cmd.u.sos, &b->u.cmd.u.sos, sizeof a->u.cmd.u.sos);
         else if (a->id == PROTO_SET_TEST || a->id == PROTO_STREAM)
             assert_int_equal(a->u.cmd.u.test, b->u.cmd.u.test);

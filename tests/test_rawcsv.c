@@ -134,6 +134,45 @@ static const struct bad {
 };
 
 /* Scenario: every kind of malformed file of the spec and of the brief. */
+/* Scenario (issue 24, extension): a transmissibility file carries the
+ * engine-force amplitude set-point force_amp_n (anywhere among the extra
+ * columns, not a channel) and the engine force as the channel fe_n; it
+ * reads, a set-point that changes within a step is refused, and the writer
+ * puts force_amp_n right after force_n and reads back the same. */
+static void test_transmissibility_columns(void **state)
+{
+    (void)state;
+    static const char tr[] = "# mountlab-raw v1\n" HDR ",fe_n,force_amp_n\n"
+                             "1,transmissibility,1,12,1,0,0,0.000,1,0.01,2.5,9.5,10\n"
+                             "1,transmissibility,1,12,1,0,0,0.001,1,0.02,2.0,9.9,10\n"
+                             "2,stiffness,1,5,1,0,0.05,0.002,1,0.01,3,0,0\n";
+    ml_err e = {0};
+    dataset *d = parse(tr, &e);
+    assert_non_null(d);
+    assert_int_equal(d->nextra, 1);
+    assert_string_equal(d->extra_name[0], "fe_n");
+    assert_int_equal(d->runs[0].test, TEST_TRANSMISSIBILITY);
+    assert_true(d->runs[0].steps[0].force_amp_n == 10 && d->runs[1].steps[0].force_amp_n == 0);
+    assert_true(d->runs[0].steps[0].extra[0][1] == 9.9);
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&buf, &len);
+    assert_int_equal(rawcsv_write(f, d, &e), ML_OK);
+    fclose(f);
+    assert_non_null(strstr(buf, HDR ",force_amp_n,fe_n\n"));
+    dataset *d2 = parse(buf, &e);
+    assert_non_null(d2);
+    assert_true(d2->runs[0].steps[0].force_amp_n == 10 && d2->runs[0].steps[0].extra[0][0] == 9.5);
+    ds_free(d2);
+    free(buf);
+    ds_free(d);
+    static const char moves[] = "# mountlab-raw v1\n" HDR ",force_amp_n,fe_n\n"
+                                "1,transmissibility,1,12,1,0,0,0.000,1,0.01,2.5,10,9.5\n"
+                                "1,transmissibility,1,12,1,0,0,0.001,1,0.01,2.5,11,9.5\n";
+    assert_null(parse(moves, &e));
+    assert_non_null(strstr(e.msg, "f.csv:4: set-point force_amp_n changes within the step"));
+}
+
 static void test_bad_files(void **state)
 {
     (void)state;
@@ -245,6 +284,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_good_file),
+        cmocka_unit_test(test_transmissibility_columns),
         cmocka_unit_test(test_bad_files),
         cmocka_unit_test(test_nul_byte),
         cmocka_unit_test(test_write_read_exact),

@@ -447,6 +447,52 @@ static void test_current_clamp_fault(void **st)
     link_close(l);
 }
 
+/* Issue 24: a current law on the engine force that asks for more than the
+ * coil can give (a 100% reduction at 60 N would need amperes) is held by the
+ * rig all the same: the current saturates at the rating and at zero, never
+ * beyond, the CLAMP fault says so, and F_e streams as the fifth channel. */
+static void test_transmissibility_law_clamped(void **st)
+{
+    (void)st;
+    ml_link *l;
+    ml_err e = {0};
+    assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
+    sim_ctrl_sos so = {.nsec = 1, .gain = -0.2, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}}; /* -0.2 A/N */
+    proto_cmd cmds[] = {link_cmd_test(TEST_TRANSMISSIBILITY), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
+                        link_cmd_value(PROTO_SET_FORCE, 60),   link_cmd_value(PROTO_SET_FREQ, 30),
+                        link_cmd_stream(1)};
+    for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
+        assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
+    static link_sample s[8000];
+    size_t n = 0;
+    double t0 = link_now();
+    while (n < 5000 && link_now() - t0 < 10) {
+        struct pollfd p = {link_fd(l), POLLIN, 0};
+        poll(&p, 1, 10);
+        link_poll(l, link_now(), NULL);
+        n += link_read_samples(l, s + n, 8000 - n);
+    }
+    double imax = -1, imin = 9, femax = 0;
+    for (size_t k = 0; k < n; k++) {
+        imax = fmax(imax, s[k].current_a);
+        imin = fmin(imin, s[k].current_a);
+        femax = fmax(femax, fabs(s[k].fe_n));
+    }
+    proto_fault f;
+    int clamp = 0;
+    while (link_next_fault(l, &f))
+        clamp += f.code == PROTO_FAULT_CLAMP && f.active && f.limit == RIG_COIL_A;
+    fprintf(stderr, "# law clamped: current %.4f..%.4f A, |F_e| up to %.2f N\n", imin, imax, femax);
+    assert_true(n >= 5000);
+    assert_true(clamp >= 1);
+    assert_true(imax < RIG_COIL_A + 0.006 && imin > -0.006); /* never beyond the rating, never negative */
+    assert_true(femax > 59 && femax < 61.5);                   /* the engine force, on its own channel */
+    /* an engine force beyond the exciter's rating is refused */
+    proto_cmd over = link_cmd_value(PROTO_SET_FORCE, RIG_EXCITER_N + 1);
+    assert_int_equal(link_command(l, &over, 3, NULL, &e), ML_ERANGE);
+    link_close(l);
+}
+
 /* Issue 14, power-up: before any HELLO the rig executes nothing (each
  * command is answered PROTO_ST_NO_HELLO, not run) and streams nothing; its
  * heartbeats say no drive, no stream.  After the HELLO the same command
@@ -666,6 +712,7 @@ int main(void)
         cmocka_unit_test(test_stiffness_matches_closed_form),
         cmocka_unit_test(test_hidden_effect_shows),
         cmocka_unit_test(test_current_clamp_fault),
+        cmocka_unit_test(test_transmissibility_law_clamped),
         cmocka_unit_test(test_power_up_safe_watchdog_armed),
         cmocka_unit_test(test_stale_seq_not_executed),
         cmocka_unit_test(test_set_freq_zero_stops_oscillation),

@@ -109,11 +109,13 @@ static void assert_contiguous(const ds_step *p, double rate_hz)
 }
 
 /* The rig's acceleration is stored as the extra channel accel_ms2: real
- * numbers (sensor noise alone makes them vary). */
+ * numbers (sensor noise alone makes them vary); and its engine force as
+ * fe_n after it (issue 24). */
 static void assert_accel(const dataset *d, const ds_step *p)
 {
-    assert_int_equal(d->nextra, 1);
+    assert_int_equal(d->nextra, 2);
     assert_string_equal(d->extra_name[0], "accel_ms2");
+    assert_string_equal(d->extra_name[1], "fe_n");
     assert_non_null(p->extra[0]);
     double lo = INFINITY, hi = -INFINITY;
     for (size_t m = 0; m < p->n; m++) {

@@ -259,7 +259,7 @@ static void test_reader_while_recording(void **state)
     store_session_spec sp = {.operator_ = "eve", .note = "live", .sample_rate_hz = 1000};
     assert_int_equal(store_begin_session(w, &sp, &sid, &e), ML_OK);
     assert_int_equal(store_begin_run(w, sid, 1, TEST_STIFFNESS, "5..80 Hz", &run, &e), ML_OK);
-    assert_int_equal(store_begin_step(w, run, 1, 5, 1, 0, 0.05, &step, &e), ML_OK);
+    assert_int_equal(store_begin_step(w, run, 1, 5, 1, 0, 0.05, 0, &step, &e), ML_OK);
     double t[10], y[10];
     for (int i = 0; i < 10; i++)
         t[i] = i * 1e-3, y[i] = i;
@@ -327,7 +327,7 @@ static void test_sigkill_while_recording(void **state)
         double t0 = 0;
         for (int k = 1;; k++) {
             store_tx_begin(st, &e);
-            store_begin_step(st, run, k, k, 1, 0, 0.05, &step, &e);
+            store_begin_step(st, run, k, k, 1, 0, 0.05, 0, &step, &e);
             for (int rep = 0; rep < (k <= 3 ? 1 : 1000000); rep++) {
                 for (int i = 0; i < 5000; i++)
                     t[i] = t0 + i * 1e-3, y[i] = i;

@@ -48,6 +48,8 @@ static const col cols[] = {
     {"phase_deg", C_NUM}, {"phase_se_deg", C_NUM}, {"k_storage", C_NUM}, {"k_loss", C_NUM},
     {"loss_factor", C_NUM}, {"loss_factor_se", C_NUM}, {"thd", C_NUM}, {"model_re", C_NUM},
     {"model_im", C_NUM}, {"model_mag", C_NUM}, {"model_phase_deg", C_NUM}, {"resid", C_NUM},
+    /* extension: the transmissibility test */
+    {"force_n", C_NUM}, {"law_re", C_NUM}, {"law_im", C_NUM}, {"zeta_mag", C_NUM}, {"zeta_model_mag", C_NUM},
 };
 #define NCOLS (sizeof cols / sizeof cols[0])
 
@@ -88,6 +90,12 @@ static void row_cells(const results_table *t, const results_row *r, cell c[NCOLS
     c[24].v = mod ? cabs(r->model) : nan;
     c[25].v = mod ? carg(r->model) * deg : nan;
     c[26].v = r->resid;
+    int tr = r->test == TEST_TRANSMISSIBILITY;
+    c[27].v = tr ? r->force_n : nan;
+    c[28].v = tr ? creal(r->law) : nan;
+    c[29].v = tr ? cimag(r->law) : nan;
+    c[30].v = tr ? cabs(r->zeta) : nan;
+    c[31].v = tr ? cabs(r->zeta_model) : nan;
 }
 
 /* The project's round-trip number form (core/json), for CSV too. */
@@ -174,6 +182,9 @@ static void uff_axes(mount_test test, uff_frf *u)
     if (test == TEST_STIFFNESS || test == TEST_TUNING) {
         u->den = (uff_axis){UFF_DT_DISPLACEMENT, 1, 0, 0, "Engine displacement", "mm"};
         u->ref_entity = "SHAKER";
+    } else if (test == TEST_TRANSMISSIBILITY) {
+        u->den = (uff_axis){UFF_DT_EXCITATION_FORCE, 0, 1, 0, "Engine force", "N"};
+        u->ref_entity = "ENGINE";
     } else {
         u->den = (uff_axis){UFF_DT_GENERAL, 0, 0, 0, "Coil current", "A"};
         u->ref_entity = "COIL";
@@ -182,7 +193,7 @@ static void uff_axes(mount_test test, uff_frf *u)
     u->resp_node = 1;
     u->resp_dir = 3; /* +Z: the mount's axis, the force measured at the chassis */
     u->ref_node = 2;
-    u->ref_dir = test == TEST_STIFFNESS || test == TEST_TUNING ? 3 : 0;
+    u->ref_dir = test == TEST_STIFFNESS || test == TEST_TUNING || test == TEST_TRANSMISSIBILITY ? 3 : 0;
 }
 
 static ml_status write_uff(FILE *f, const results_table *t, ml_err *e)
@@ -215,14 +226,17 @@ static ml_status write_uff(FILE *f, const results_table *t, ml_err *e)
             h[n++] = r->meas;
         }
         int shaker = run->test == TEST_STIFFNESS || run->test == TEST_TUNING;
+        int tr = run->test == TEST_TRANSMISSIBILITY;
         char id1[96], id2[96], id4[96], id5[96];
         snprintf(id1, sizeof id1, "mountlab session %lld run %d %s %s %s", (long long)s->id, run->run_no,
-                 mount_test_name(run->test), shaker ? "dynamic stiffness" : "actuator gain",
+                 mount_test_name(run->test), shaker ? "dynamic stiffness" : tr ? "transmissibility" : "actuator gain",
                  mount_test_unit(run->test));
         snprintf(id2, sizeof id2, "session %lld run %d test %s bias %g A", (long long)s->id, run->run_no,
                  mount_test_name(run->test), run->bias_a);
         if (shaker)
             snprintf(id4, sizeof id4, "bias %g A amplitude %g mm", run->bias_a, run->amp_mm);
+        else if (tr)
+            snprintf(id4, sizeof id4, "bias %g A engine force %g N", run->bias_a, run->force_n);
         else
             snprintf(id4, sizeof id4, "bias %g A oscillation %g A", run->bias_a, run->osc_a);
         snprintf(id5, sizeof id5, "operator %s", s->operator_[0] ? s->operator_ : "unknown");

@@ -119,18 +119,45 @@ static void print_requirements(const shell *sh, int run)
                    gmreq_verdict_name(c[k].verdict), c[k].note);
 }
 
+/* Extension (issue 24): after a transmissibility run with a current law, the
+ * reduction zeta_Tr (eq. 4.32) per frequency, measured beside the model's,
+ * the difference in standard errors, and the current the law drew. */
+static void print_reduction(const shell *sh, int run)
+{
+    int head = 0;
+    for (size_t i = 0; i < shell_result_count(sh); i++) {
+        const shell_result *r = shell_result_at(sh, i);
+        if (r->run_no != run || !r->ok || r->test != TEST_TRANSMISSIBILITY || !r->sp.controller[0])
+            continue;
+        if (!head++)
+            printf("# reduction zeta_Tr = T_r / T_r,passive (model's passive), measured and predicted for the law:\n"
+                   "#  %8s %10s %9s %10s %7s %10s\n", "freq_hz", "zeta", "zeta_se", "model", "resid", "current_a");
+        double d = cabs(r->zeta - r->zeta_model) / (sqrt(2.0) * r->zeta_se);
+        printf("#  %8.4g %10.4f %9.2g %10.4f %7.2f %10.4g\n", r->sp.freq_hz, cabs(r->zeta), r->zeta_se,
+               cabs(r->zeta_model), d, cabs(r->law) * r->sp.force_n);
+    }
+}
+
 static void print_tables(const shell *sh)
 {
     int run = -1;
     for (size_t i = 0; i < shell_result_count(sh); i++) {
         const shell_result *r = shell_result_at(sh, i);
         if (r->run_no != run) {
-            if (run >= 0)
+            if (run >= 0) {
                 print_requirements(sh, run);
+                print_reduction(sh, run);
+            }
             run = r->run_no;
-            printf("%s# run %d: %s, bias %g A, osc %g A, amp %g mm; %s in %s\n", i ? "\n" : "", run,
-                   mount_test_name(r->test), r->sp.bias_a, r->sp.osc_a, r->sp.amp_mm,
-                   r->test == TEST_ACTUATOR || r->test == TEST_PLUNGER ? "|F/I|" : "|K|", mount_test_unit(r->test));
+            if (r->test == TEST_TRANSMISSIBILITY)
+                printf("%s# run %d: %s, bias %g A, force %g N%s%s%s; |T_r| in %s\n", i ? "\n" : "", run,
+                       mount_test_name(r->test), r->sp.bias_a, r->sp.force_n, r->sp.controller[0] ? ", law \"" : "",
+                       r->sp.controller, r->sp.controller[0] ? "\" A/N" : "", mount_test_unit(r->test));
+            else
+                printf("%s# run %d: %s, bias %g A, osc %g A, amp %g mm; %s in %s\n", i ? "\n" : "", run,
+                       mount_test_name(r->test), r->sp.bias_a, r->sp.osc_a, r->sp.amp_mm,
+                       r->test == TEST_ACTUATOR || r->test == TEST_PLUNGER ? "|F/I|" : "|K|",
+                       mount_test_unit(r->test));
             printf("%10s %12s %10s %10s %9s %12s %10s %8s\n", "freq_hz", "mag", "mag_se", "phase_deg", "phase_se",
                    "model_mag", "model_deg", "resid");
         }
@@ -142,8 +169,10 @@ static void print_tables(const shell *sh)
         printf("%10.4g %12.6g %10.3g %10.4f %9.4f %12.6g %10.4f %8.3f\n", r->sp.freq_hz, mag, r->se, deg(r->meas),
                mag > 0 ? r->se / mag * 180 / M_PI : NAN, cabs(r->model), deg(r->model), r->resid);
     }
-    if (run >= 0)
+    if (run >= 0) {
         print_requirements(sh, run);
+        print_reduction(sh, run);
+    }
 }
 
 /* The --json object (cli.md); measured numbers at 10 significant digits,
@@ -175,6 +204,8 @@ static int print_json(const shell *sh, int code, const ml_err *e)
             json_member_numf(&w, "bias_a", "%.10g", r->sp.bias_a);
             json_member_numf(&w, "osc_a", "%.10g", r->sp.osc_a);
             json_member_numf(&w, "amp_mm", "%.10g", r->sp.amp_mm);
+            if (r->test == TEST_TRANSMISSIBILITY) /* extension */
+                json_member_numf(&w, "force_n", "%.10g", r->sp.force_n);
             json_write_key(&w, "steps");
             json_open_array(&w);
             run = r->run_no;
@@ -205,6 +236,13 @@ static int print_json(const shell *sh, int code, const ml_err *e)
         };
         for (size_t k = 0; k < sizeof num / sizeof *num; k++)
             json_member_numf(&w, num[k].key, "%.10g", num[k].v);
+        if (r->test == TEST_TRANSMISSIBILITY && r->ok) { /* extension: the law and the reduction */
+            json_member_numf(&w, "law_re", "%.10g", creal(r->law));
+            json_member_numf(&w, "law_im", "%.10g", cimag(r->law));
+            json_member_numf(&w, "zeta_mag", "%.10g", cabs(r->zeta));
+            json_member_numf(&w, "zeta_se", "%.10g", r->zeta_se);
+            json_member_numf(&w, "zeta_model_mag", "%.10g", cabs(r->zeta_model));
+        }
         json_close_object(&w);
     }
     if (run >= 0) {
@@ -238,9 +276,12 @@ static void print_plan(const sweep_program *p, const sweep_settings *rest, const
         switch (op->kind) {
         case SWEEP_OP_SET:
             s = op->set;
-            printf("%s:%d: set: test %s, bias %g A, osc %g A, amp %g mm, freq %g Hz, settle %g s, dwell %g s/%g cycles\n",
+            printf("%s:%d: set: test %s, bias %g A, osc %g A, amp %g mm, freq %g Hz, settle %g s, dwell %g s/%g cycles",
                    path, op->line, mount_test_name(s.sp.test), s.sp.bias_a, s.sp.osc_a, s.sp.amp_mm, s.sp.freq_hz,
                    s.settle_s, s.dwell_s, s.dwell_cycles);
+            if (s.sp.force_n > 0 || s.sp.test == TEST_TRANSMISSIBILITY) /* extension */
+                printf(", force %g N", s.sp.force_n);
+            printf("\n");
             break;
         case SWEEP_OP_SWEEP: {
             const sweep_plan *pl = &op->plan;

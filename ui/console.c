@@ -365,7 +365,7 @@ static void draw_live(console *c, int w, int top, int bh)
     if (freq > 0) {
         mount_drive d = {.bias_a = f->sp.bias_a, .amp = 0, .h = 0};
         double complex hh = mount_response(&c->live.params, &c->live.effects, t, I * 2 * M_PI * freq, &d);
-        fa = cabs(hh) * (coil ? f->sp.osc_a : f->sp.amp_mm);
+        fa = cabs(hh) * (coil ? f->sp.osc_a : t == TEST_TRANSMISSIBILITY ? f->sp.force_n : f->sp.amp_mm);
     }
     view_scope_data sd = {.n = c->live.nscope, .t = c->live.col[0],
                           .ch = {c->live.col[1], c->live.col[2], c->live.col[3]},

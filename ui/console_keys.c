@@ -122,9 +122,13 @@ static void k_ctl_change(console *c, int k)
 {
     view_controls *v = &c->live.ctl;
     if (v->sel == VIEW_F_TEST) {
-        int d = k == TUI_KEY_LEFT ? TEST_RIG_COUNT - 1 : 1;
+        /* the rig's tests in turn (mount_test_on_rig: transmissibility too) */
+        int d = k == TUI_KEY_LEFT ? TEST_COUNT - 1 : 1, t = (int)v->plan.test;
+        do
+            t = (t + d) % TEST_COUNT;
+        while (!mount_test_on_rig((mount_test)t));
         char line[64];
-        snprintf(line, sizeof line, "set test %s", mount_test_name((mount_test)((v->plan.test + d) % TEST_RIG_COUNT)));
+        snprintf(line, sizeof line, "set test %s", mount_test_name((mount_test)t));
         console_line(c, line);
     } else if (v->sel == VIEW_F_SPACING) {
         v->log_spacing = !v->log_spacing;

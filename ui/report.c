@@ -74,7 +74,10 @@ static void iso_time(double unix_s, char *buf, size_t cap)
 
 static const char *in_label(mount_test t)
 {
-    return t == TEST_STIFFNESS || t == TEST_TUNING ? "|K|" : t == TEST_PLUNGER ? "|a/I|" : "|F/I|";
+    return t == TEST_STIFFNESS || t == TEST_TUNING ? "|K|"
+           : t == TEST_PLUNGER                      ? "|a/I|"
+           : t == TEST_TRANSMISSIBILITY             ? "|T_r|"
+                                                    : "|F/I|";
 }
 
 /* ---- header ------------------------------------------------------------ */
@@ -248,7 +251,10 @@ static int model_curve(const results_table *t, const results_run *run, const mou
                        const effect_set *eff, double *f, double complex *h, int cap)
 {
     const results_row *r0 = &t->rows[run->first];
-    if (run->test == TEST_TUNING) {
+    /* a current law in the loop (a transmissibility run whose coil current
+     * moves by a milliampere or more): the model only at the measured points */
+    int law = run->test == TEST_TRANSMISSIBILITY && isfinite(creal(r0->law)) && cabs(r0->law) * r0->force_n >= 1e-3;
+    if (run->test == TEST_TUNING || law) {
         int n = 0;
         for (size_t i = 0; i < run->n && n < cap; i++, n++) {
             f[n] = t->rows[run->first + i].freq_hz;
@@ -396,21 +402,21 @@ static void cell(svg_out *o, double v, const char *fmt)
 
 static void run_table(const results_table *t, const results_run *run, svg_out *o)
 {
-    int stiff = run->test == TEST_STIFFNESS || run->test == TEST_TUNING;
+    int stiff = run->test == TEST_STIFFNESS || run->test == TEST_TUNING, tr = run->test == TEST_TRANSMISSIBILITY;
     const char *u = mount_test_unit(run->test);
     svg_printf(o, "<table class=\"steps\"><thead><tr><th>step</th><th>f (Hz)</th><th>bias (A)</th><th>%s</th>"
                   "<th>%s (%s)</th><th>se</th><th>phase (deg)</th><th>se</th>",
-               stiff ? "amp (mm)" : "osc (A)", in_label(run->test), u);
+               stiff ? "amp (mm)" : tr ? "force (N)" : "osc (A)", in_label(run->test), u);
     if (stiff)
         svg_printf(o, "<th>K' (%s)</th><th>K'' (%s)</th><th>loss</th>", u, u);
-    svg_printf(o, "<th>model %s</th><th>model phase</th><th>resid</th><th>THD (%%)</th></tr></thead><tbody>\n",
-               in_label(run->test));
+    svg_printf(o, "<th>model %s</th><th>model phase</th><th>resid</th><th>THD (%%)</th>%s</tr></thead><tbody>\n",
+               in_label(run->test), tr ? "<th>|I/F_e| (A/N)</th><th>|&zeta;<sub>Tr</sub>|</th><th>model</th>" : "");
     for (size_t i = 0; i < run->n; i++) {
         const results_row *r = &t->rows[run->first + i];
         svg_printf(o, "<tr><td>%d</td>", r->step_no);
         cell(o, r->freq_hz, "%.4g");
         cell(o, r->bias_a, "%.3g");
-        cell(o, stiff ? r->amp_mm : r->osc_a, "%.3g");
+        cell(o, stiff ? r->amp_mm : tr ? r->force_n : r->osc_a, "%.3g");
         cell(o, r->mag, "%.5g");
         cell(o, r->mag_se, "%.2g");
         cell(o, r->phase_deg, "%.2f");
@@ -424,6 +430,11 @@ static void run_table(const results_table *t, const results_run *run, svg_out *o
         cell(o, carg(r->model) * 180 / M_PI, "%.2f");
         cell(o, r->resid, "%.2f");
         cell(o, 100 * r->thd, "%.2f");
+        if (tr) { /* the current law in the loop and the reduction it achieved (eq. 4.32) */
+            cell(o, cabs(r->law), "%.3g");
+            cell(o, cabs(r->zeta), "%.3f");
+            cell(o, cabs(r->zeta_model), "%.3f");
+        }
         svg_printf(o, "</tr>\n");
     }
     svg_printf(o, "</tbody></table>\n");
@@ -436,6 +447,8 @@ static void run_section(const results_table *t, const results_run *run, svg_out 
                mount_test_name(run->test), run->bias_a);
     if (stiff)
         svg_printf(o, "amplitude %g mm", run->amp_mm);
+    else if (run->test == TEST_TRANSMISSIBILITY)
+        svg_printf(o, "engine force %g N", run->force_n);
     else
         svg_printf(o, "oscillation %g A", run->osc_a);
     svg_printf(o, "</h2>\n");

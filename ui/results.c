@@ -31,8 +31,9 @@ double complex results_model_at(const mount_params *p, const effect_set *eff, mo
 
 mount_drive results_drive(const results_row *r, double complex h)
 {
-    int shaker = r->test == TEST_STIFFNESS || r->test == TEST_TUNING;
-    mount_drive d = {r->bias_a, shaker ? r->amp_mm : r->osc_a, r->test == TEST_TUNING ? h : 0};
+    int shaker = r->test == TEST_STIFFNESS || r->test == TEST_TUNING, tr = r->test == TEST_TRANSMISSIBILITY;
+    mount_drive d = {r->bias_a, tr ? r->force_n : shaker ? r->amp_mm : r->osc_a,
+                     r->test == TEST_TUNING || tr ? h : 0};
     return d;
 }
 
@@ -80,6 +81,7 @@ static void fill_row(results_table *t, results_row *r, const store_step_info *si
     r->bias_a = si->bias_a;
     r->osc_a = si->osc_a;
     r->amp_mm = si->disp_amp_mm;
+    r->force_n = si->force_amp_n;
     r->nsamples = si->nsamples;
     r->meas = CMPLX(NAN, NAN);
     r->se = r->thd = r->resid = NAN;
@@ -104,6 +106,19 @@ static void fill_row(results_table *t, results_row *r, const store_step_info *si
     r->model = results_model_at(&t->params, &t->eff, r->test, r->freq_hz, &dv);
     if (r->source != RESULTS_NONE && isfinite(creal(r->model)))
         r->resid = sqrt(phasor_nres2(r->meas, r->se, r->model));
+    r->law = analysed ? ps.ctrl.v : CMPLX(NAN, NAN);
+    r->zeta = r->zeta_model = CMPLX(NAN, NAN);
+    if (r->test == TEST_TRANSMISSIBILITY && si->has_result && si->result.has_law) {
+        /* as recorded: the model's reduction for the law as the rig ran it */
+        r->law = si->result.law;
+        r->zeta = si->result.zeta;
+        r->zeta_model = si->result.zeta_model;
+    } else if (r->test == TEST_TRANSMISSIBILITY) {
+        mount_drive d0 = results_drive(r, 0);
+        double complex tr0 = results_model_at(&t->params, &t->eff, r->test, r->freq_hz, &d0);
+        r->zeta = r->meas / tr0;
+        r->zeta_model = r->model / tr0;
+    }
 }
 
 static ml_status choose_model(store *st, results_table *t, ml_err *e)
@@ -160,6 +175,7 @@ ml_status results_load(store *st, int64_t session, results_table **out, ml_err *
         run->bias_a = ri->steps[0].bias_a;
         run->osc_a = ri->steps[0].osc_a;
         run->amp_mm = ri->steps[0].disp_amp_mm;
+        run->force_n = ri->steps[0].force_amp_n;
         snprintf(run->plan, sizeof run->plan, "%s", ri->plan);
         for (size_t j = 0; j < ri->nsteps; j++, k++) {
             results_row *r = &t->rows[k];

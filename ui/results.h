@@ -51,6 +51,7 @@ typedef struct results_row {
     int run_no, step_no;
     mount_test test;
     double freq_hz, bias_a, osc_a, amp_mm;  /* set-points: Hz, A, A, mm */
+    double force_n;                         /* engine-force amplitude set-point, N (transmissibility) */
     size_t nsamples;
     results_source source;
     /* measured (NAN when source is RESULTS_NONE) */
@@ -64,12 +65,19 @@ typedef struct results_row {
     /* the model in force at the set-points */
     double complex model;    /* NAN when it has no prediction there */
     double resid;            /* |meas - model| / (sqrt(2) se): about 1 on pure noise */
+    /* transmissibility (extension): the current law measured, I/F_e in A/N (0
+     * when none ran; NAN if not analysed), and the reduction zeta_Tr = T_r
+     * over the model's passive T_r (eq. 4.32), measured and as the model
+     * predicts with that law; NAN for the other tests */
+    double complex law;
+    double complex zeta, zeta_model;
 } results_row;
 
 typedef struct results_run {
     int run_no;
     mount_test test;
     double bias_a, osc_a, amp_mm;  /* the first step's set-points */
+    double force_n;                /* engine-force amplitude, N (transmissibility) */
     char plan[STORE_TEXT];
     size_t first, n;               /* rows[first .. first + n) */
 } results_run;
