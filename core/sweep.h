@@ -137,7 +137,7 @@ int sweep_limit_action_parse(const char *s);
 
 #define SWEEP_MAX_FREQ 256
 #define SWEEP_MAX_AXIS 16
-#define SWEEP_CTRL_LEN 160
+#define SWEEP_CTRL_LEN 640 /* a designed 6/6 H(s) at 17 digits is about 300 characters */
 #define SWEEP_TEXT_LEN 200
 
 /* What the rig is asked to do now.  freq_hz 0 = no excitation. */
