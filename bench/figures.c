@@ -317,6 +317,21 @@ static ml_status bench_link(bench_ctx *c, double *out, ml_err *e)
 
 /* The rig's real-time headroom: simulated seconds per wall second of its
  * whole per-sample work (simulation, noise, ADC, framing) at 10 kHz. */
+/* Issue 24: the adaptive cancellation's time to -30 dB on the virtual rig
+ * (rig time, not wall time: a property of the algorithm and the plant). */
+static ml_status bench_anc(bench_ctx *c, double *out, ml_err *e)
+{
+    (void)c;
+    rig_opts o = rig_opts_default();
+    mount_params p = params_nominal();
+    effect_set none = effects_none();
+    double complex s = I * 2 * M_PI * 20;
+    mount_drive d0 = {.bias_a = 1}, d1 = {.bias_a = 1, .h = 1};
+    double complex path = mount_response(&p, &none, TEST_TRANSMISSIBILITY, s, &d1) -
+                          mount_response(&p, &none, TEST_TRANSMISSIBILITY, s, &d0);
+    return bench_anc_converge(&o, 0.2, path, &out[0], e);
+}
+
 static ml_status bench_rig(bench_ctx *c, double *out, ml_err *e)
 {
     rig_opts o = rig_opts_default();
@@ -555,6 +570,8 @@ const bench_desc bench_table[] = {
     {{{"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte"}}, 1, bench_decoder},
     {{{"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss"}}, 1, bench_link},
     {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
+    {{{"anc_converge_s", "s", 0, "adaptive cancellation to -30 dB at 20 Hz, virtual rig, tau 0.2 s (rig time)"}},
+     1, bench_anc},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
     {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
     {{{"fw_cycles_per_sample", "cycles", 0, "firmware's sampling interrupt without the plant (QEMU icount x CPI 1.5)"},

@@ -13,6 +13,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/anc.h"
 #include "db/ingest.h"
 #include "drivers/rig_internal.h"
 
@@ -102,6 +103,48 @@ ml_status bench_rig_headroom(const rig_opts *o, double sim_s, double *rtf, ml_er
     double wall = mono() - t0;
     rig_free(r);
     *rtf = wall > 0 ? sim_s / wall : 1e9;
+    return ML_OK;
+}
+
+ml_status bench_anc_converge(const rig_opts *o, double tau_s, double complex s, double *t_s, ml_err *e)
+{
+    rig *r;
+    ml_status st = rig_new_offline(&r, o, e);
+    if (st != ML_OK)
+        return st;
+    const proto_cmd set[] = {
+        {.id = PROTO_SET_TEST, .u.test = TEST_TRANSMISSIBILITY},
+        {.id = PROTO_SET_BIAS, .u.value = 1.0},
+        {.id = PROTO_SET_FORCE, .u.value = 10},
+        {.id = PROTO_SET_FREQ, .u.value = 20},
+    };
+    for (size_t k = 0; k < sizeof set / sizeof *set; k++)
+        if (rig_offline_apply(r, &set[k]) != PROTO_ST_OK) {
+            rig_free(r);
+            return ml_err_set(e, ML_EPROTO, "anc convergence: the rig refused its set-point %zu", k);
+        }
+    double rate = o ? o->rate_hz : rig_opts_default().rate_hz;
+    rig_offline_run(r, (uint64_t)(4 * rate));
+    proto_cmd on = {.id = PROTO_SET_ANC, .u.anc = {1, tau_s, creal(s), cimag(s)}};
+    proto_status rs = rig_offline_apply(r, &on);
+    if (rs != PROTO_ST_OK) {
+        rig_free(r);
+        return ml_err_set(e, ML_EPROTO, "anc convergence: the rig refused SET_ANC (status %d, path %g%+gj N/A)", (int)rs, creal(s), cimag(s));
+    }
+    *t_s = NAN;
+    uint64_t chunk = (uint64_t)(rate / 1000); /* 1 ms */
+    for (uint64_t k = 0; k * chunk < (uint64_t)(10 * rate); k++) {
+        rig_offline_run(r, chunk);
+        proto_anc_status a;
+        rig_offline_anc(r, &a);
+        if (a.state == ANC_CONVERGED) {
+            *t_s = (double)((k + 1) * chunk) / rate;
+            break;
+        }
+        if (a.state == ANC_DIVERGED)
+            break;
+    }
+    rig_free(r);
     return ML_OK;
 }
 

@@ -11,6 +11,7 @@
 #ifndef ML_BENCH_HOOKS_H
 #define ML_BENCH_HOOKS_H
 
+#include <complex.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -41,6 +42,13 @@ ml_status bench_link_stream(const char *port, const link_opts *opts, double seco
  * 1 A / 0.4 A / 40 Hz actuator test, as fast as it goes, without a port.
  * *rtf = simulated seconds per wall second (> 1: keeps up). */
 ml_status bench_rig_headroom(const rig_opts *o, double sim_s, double *rtf, ml_err *e);
+
+/* Adaptive cancellation on the port-less virtual rig (issue 24): the engine
+ * mass at 20 Hz, 10 N, 1 A bias, settled 4 s; then SET_ANC with time constant
+ * tau_s and the model's secondary path s (N/A); *t_s receives the rig-time
+ * seconds until F_T at the frequency is 30 dB below its level at the start
+ * (ANC_CONVERGED), NAN if not within 10 s. */
+ml_status bench_anc_converge(const rig_opts *o, double tau_s, double complex s, double *t_s, ml_err *e);
 
 /* Record nsamples synthetic samples (steps of 100k, values that need
  * float64) into a new session of the store at path through the live writer

@@ -98,7 +98,7 @@ void anc_update(anc *a, anc_real ft, anc_real cs, anc_real sn)
 {
     /* the static part (preload, offsets) out, then the envelope: 2 e e^{-j theta},
        averaged, is F_T's phasor at the frequency */
-    a->dc += a->k_dc * (ft - a->dc);
+    a->dc = a->n_env ? a->dc + a->k_dc * (ft - a->dc) : ft; /* from the first sample on */
     ft -= a->dc;
     a->m1_re += a->k_env * (2 * ft * cs - a->m1_re);
     a->m1_im += a->k_env * (-2 * ft * sn - a->m1_im);
@@ -137,7 +137,7 @@ void anc_update(anc *a, anc_real ft, anc_real cs, anc_real sn)
         diverged(a, ANC_WHY_GREW);
         return;
     }
-    if (sat && (anc_real)a->n_sat > a->c.hold_s * a->c.fs_hz && !(e2 < a->sat2)) {
+    if (sat && (anc_real)a->n_sat > a->c.hold_s * a->c.fs_hz && !(e2 < a->start2)) {
         diverged(a, ANC_WHY_PINNED);
         return;
     }

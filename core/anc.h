@@ -27,8 +27,11 @@
  *    so the ripple at twice the frequency is below a per cent of the
  *    envelope at 10 Hz) is watched; once it exceeds diverge_ratio
  *    times the level it had when the adaptation started (after a first time
- *    constant), or W has sat on the limit for hold_s while the error grows,
- *    the adaptation stops itself: W = 0, ANC_DIVERGED, and the reason kept.
+ *    constant), or W has sat on the limit for hold_s with the error no lower
+ *    than at the start (going nowhere: a wrong estimate), the adaptation
+ *    stops itself: W = 0, ANC_DIVERGED, and the reason kept.  Held on the
+ *    limit with the error lower (the optimum lies beyond the interlocks: the
+ *    best the coil may do) it stays ANC_SATURATED and says so.
  *
  * The reference is the host's: it passes cos and sin of the order's phase
  * theta each sample (the virtual rig its excitation's phase, the firmware its
@@ -73,7 +76,7 @@ typedef enum anc_state {
 typedef enum anc_why {
     ANC_WHY_NONE,
     ANC_WHY_GREW,       /* the error's envelope grew past diverge_ratio x its start */
-    ANC_WHY_PINNED,     /* W sat on the limit for hold_s and the error did not fall */
+    ANC_WHY_PINNED,     /* W sat on the limit for hold_s, the error no lower than at the start */
     ANC_WHY_COUNT
 } anc_why;
 

@@ -837,6 +837,13 @@ ml_status rig_new_offline(rig **out, const rig_opts *o, ml_err *e)
     return ML_OK;
 }
 
+void rig_offline_anc(const rig *r, proto_anc_status *out)
+{
+    *out = (proto_anc_status){(uint8_t)r->anc.state, (uint8_t)r->anc.why, (uint32_t)r->index,
+                              r->anc.w_re,           r->anc.w_im,        r->anc.env_re,
+                              r->anc.env_im,         r->anc.c.w_max_a,   anc_start_amp(&r->anc)};
+}
+
 proto_status rig_offline_apply(rig *r, const proto_cmd *c)
 {
     double detail, compared;
@@ -847,6 +854,7 @@ void rig_offline_run(rig *r, uint64_t nsamples)
 {
     r->streaming = 1;
     for (uint64_t k = 0; k < nsamples; k++) {
+        r->last_rx_index = r->index; /* no port, no silence: the caller is the console */
         one_sample(r);
         if (r->txn > TXQ_CAP / 2)
             r->txn = 0; /* no port: the bytes are made, then discarded */

@@ -24,7 +24,12 @@ ml_status rig_new_offline(rig **out, const rig_opts *o, ml_err *e);
 proto_status rig_offline_apply(rig *r, const proto_cmd *c);
 
 /* nsamples samples of the rig's work, streaming whatever STREAM said (the
- * frames are made and dropped). */
+ * frames are made and dropped).  The caller is the console: the watchdog
+ * sees no silence (it used to turn the drive off 0.3 s in). */
 void rig_offline_run(rig *r, uint64_t nsamples);
+
+/* The adaptive cancellation as an ANC_STATUS would report it now (extension,
+ * issue 24): for the benchmark's convergence figure. */
+void rig_offline_anc(const rig *r, proto_anc_status *out);
 
 #endif

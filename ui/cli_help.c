@@ -85,14 +85,17 @@ static const cli_command commands[] = {
      "--trace FILE\tone line per command received: \"SET_BIAS 1.5 ok\" (what the rig was told)\n"},
     {"ports", cli_ports, "ports", "list the serial ports present, with their USB descriptions", ""},
     {"simulate", cli_simulate,
-     "simulate --csv FILE [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full] [--noise FACTOR]",
+     "simulate --csv FILE [--effect NAME:P=V]... [--seed N] [--params FILE] [--plan stiffness|actuator|full|transmissibility] [--noise FACTOR] [--force N] [--controller H] [--band F1:F2]",
      "synthetic sweeps from the model with the rig's noise, written as raw CSV",
      "--csv FILE\twhere to write (- is stdout)\n"
      "--effect NAME:P=V\thide a catalogue effect (repeatable)\n"
      "--seed N\tfix the noise\n"
      "--params FILE\ttrue parameters instead of the nominal ones\n"
-     "--plan PLAN\tstiffness, actuator or full (default: full, 9 runs of 16 steps)\n"
-     "--noise FACTOR\tscale every channel's noise (default 1)\n"},
+     "--plan PLAN\tstiffness, actuator, full (default: 9 runs of 16 steps) or transmissibility\n"
+     "--noise FACTOR\tscale every channel's noise (default 1)\n"
+     "--force N\ttransmissibility: the engine-force amplitude (default 10 N)\n"
+     "--controller H\ttransmissibility: a second run with the current law H(s) = I_s/F_e in A/N\n"
+     "--band F1:F2\ttransmissibility: the frequencies, Hz (default 3:60)\n"},
     {"bench", cli_bench, "bench [--json] [--quick] [--no-peer] [--only KEY]",
      "run the performance benchmarks beside the scipy peer (docs/performance.md)",
      "--json\tone object of named figures\n"

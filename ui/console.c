@@ -47,6 +47,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "core/anc.h"
 #include "core/diagnose.h"
 #include "core/mount.h"
 #include "core/params.h"
@@ -156,6 +157,7 @@ static void refresh_controls(console *c)
     sweep_progress pg;
     shell_get_progress(c->sh, &pg);
     shell_get_in_force(c->sh, &c->live.force);
+    shell_get_anc(c->sh, &c->live.anc);
     const shell_in_force *f = &c->live.force;
     view_controls *v = &c->live.ctl;
     v->plan = to_view(&pg.now.sp);
@@ -353,10 +355,36 @@ static void draw_bode(console *c, view_rect r, view_bode_data *bd)
         view_bode_draw(r, c->bode_mode, bd);
 }
 
+/* Extension (issue 24): the adaptive cancellation under the controls: its
+ * state, F_T at the frequency against its level at the start (dB), the
+ * current it drives against the interlocks' limit, and the model's optimum
+ * (the current that cancels F_T) and whether it fits. */
+static void draw_anc(const shell_anc *a, int row, int col, int w)
+{
+    char line[96];
+    int role = a->state == ANC_DIVERGED || a->state == ANC_SATURATED ? TUI_WARN
+               : a->state == ANC_CONVERGED                            ? TUI_OK
+                                                                      : TUI_NORMAL;
+    snprintf(line, sizeof line, "adapt %s%s%s @ %g Hz", anc_state_name((anc_state)a->state),
+             a->state == ANC_DIVERGED ? ": " : "", a->state == ANC_DIVERGED ? anc_why_name((anc_why)a->why) : "",
+             a->freq_hz);
+    tui_put(row, col, role, w, line);
+    double db = a->ft0 > 0 && cabs(a->ft) > 0 ? 20 * log10(cabs(a->ft) / a->ft0) : NAN;
+    snprintf(line, sizeof line, "F_T %.3g N (%+.1f dB)", cabs(a->ft), db);
+    tui_put(row + 1, col, TUI_NORMAL, w, line);
+    snprintf(line, sizeof line, "I %.3g A of %.3g A", cabs(a->w), a->w_max);
+    tui_put(row + 2, col, TUI_NORMAL, w, line);
+    snprintf(line, sizeof line, "optimum %.3g A %s", cabs(a->w_opt), a->opt_fits ? "(fits)" : "(beyond limit)");
+    tui_put(row + 3, col, a->opt_fits ? TUI_DIM : TUI_WARN, w, line);
+}
+
 static void draw_live(console *c, int w, int top, int bh)
 {
     int cw = w >= 100 ? 34 : 31;
-    view_controls_draw((view_rect){top, 0, cw - 1, bh}, &c->live.ctl);
+    int anc_rows = c->live.anc.known && bh > 24 ? 4 : 0;
+    view_controls_draw((view_rect){top, 0, cw - 1, bh - anc_rows}, &c->live.ctl);
+    if (anc_rows)
+        draw_anc(&c->live.anc, top + bh - anc_rows, 1, cw - 2);
     int rx = cw, rw = w - cw;
     const shell_in_force *f = &c->live.force;
     mount_test t = f->known ? f->sp.test : c->live.ctl.plan.test;

@@ -21,6 +21,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "core/anc.h"
 #include "ui/console_state.h"
 
 /* ---- handlers: modal contexts --------------------------------------- */
@@ -159,6 +160,16 @@ static void k_ctl_digit(console *c, int k)
 }
 
 static void k_start(console *c, int k) { (void)k; console_start_sweep(c); }
+
+/* Extension (issue 24): start or stop the rig's adaptive cancellation at the
+ * present excitation frequency (a script line, as every action here). */
+static void k_adapt(console *c, int k)
+{
+    (void)k;
+    const shell_anc *a = &c->live.anc;
+    int on = a->known && (a->state == ANC_ADAPTING || a->state == ANC_CONVERGED || a->state == ANC_SATURATED);
+    console_line(c, on ? "adapt off" : "adapt on");
+}
 
 static void k_stop(console *c, int k)
 {
@@ -341,6 +352,7 @@ const console_key console_keys[] = {
     {CONSOLE_CTX_LIVE, "s", {0}, "s", "start the sweep plan", k_start},
     {CONSOLE_CTX_LIVE, "x", {0}, "x", "stop the running sweep (coil kept at bias)", k_stop},
     {CONSOLE_CTX_LIVE, "h", {0}, "h", "hold / resume the running sweep", k_hold},
+    {CONSOLE_CTX_LIVE, "A", {0}, "A", "adaptive cancellation of F_T at the frequency on / off (adapt on|off)", k_adapt},
     {CONSOLE_CTX_SCOPE, " ", {0}, "Space", "pause / run the scope", k_scope_pause},
     {CONSOLE_CTX_SCOPE, "c", {0}, "c", "select the channel whose scale the y axis shows", k_scope_chan},
     {CONSOLE_CTX_SCOPE, "+=-", {0}, "+ -", "zoom the selected channel in / out (fixed scale)", k_scope_zoom},

@@ -51,6 +51,7 @@ enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
 typedef struct console_live {
     view_controls ctl;
     shell_in_force force;    /* the shell's snapshot, taken once per redraw */
+    shell_anc anc;           /* the rig's adaptive cancellation, as last reported (extension) */
     char refusal[ML_ERR_MSG];
     view_scope_state scope;
     sweep_sample *ring;
