@@ -16,12 +16,12 @@ static const char *const why_names[ANC_WHY_COUNT] = {"none", "grew", "pinned"};
 const char *anc_state_name(anc_state s) { return (unsigned)s < ANC_STATE_COUNT ? state_names[s] : "?"; }
 const char *anc_why_name(anc_why w) { return (unsigned)w < ANC_WHY_COUNT ? why_names[w] : "?"; }
 
-/* sqrt by Newton from a start within a factor of a few (x > 0). */
-static anc_real root(anc_real x)
+/* sqrt by Newton from r0 (> 0; the closer the fewer steps: from the
+ * limit's radius on the saturated path, two or three). */
+static anc_real root_from(anc_real x, anc_real r)
 {
     if (!(x > 0))
         return 0;
-    anc_real r = x > 1 ? x : 1;
     for (int k = 0; k < 60; k++) {
         anc_real n = (anc_real)0.5 * (r + x / r);
         if (n == r)
@@ -30,6 +30,8 @@ static anc_real root(anc_real x)
     }
     return r;
 }
+
+static anc_real root(anc_real x) { return root_from(x, x > 1 ? x : 1); }
 
 int anc_init(anc *a, const anc_config *c)
 {
@@ -122,7 +124,7 @@ void anc_update(anc *a, anc_real ft, anc_real cs, anc_real sn)
     anc_real e2 = a->env_re * a->env_re + a->env_im * a->env_im;
     int sat = w2 > lim2;
     if (sat) { /* back onto the interlocks' disc */
-        anc_real g = a->c.w_max_a / root(w2);
+        anc_real g = a->c.w_max_a / root_from(w2, a->c.w_max_a);
         a->w_re *= g;
         a->w_im *= g;
         if (a->n_sat++ == 0)

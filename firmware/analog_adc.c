@@ -90,6 +90,8 @@ void board_analog_init(uint32_t rate_hz)
     DAC->DHR12R2 = 2048;
 }
 
+int board_engine_force(void) { return 0; }
+
 void board_analog_read(fw_in *in)
 {
     for (int c = 0; c < PROTO_CHANNELS; c++)

@@ -121,6 +121,8 @@ const char *board_name(void) { return "mountlab-qemu 1"; }
 
 uint32_t board_rate_hz(void) { return RATE_HZ; }
 
+int board_engine_force(void) { return 1; }
+
 void board_scale(double scale[PROTO_CHANNELS])
 {
     scale[0] = RANGE_A / 32767.0;
@@ -182,6 +184,9 @@ void board_analog_read(fw_in *in)
     in->ch[1] = adc(o.disp_mm + nz * 2e-4f * normal(), (float)(32767.0 / RANGE_MM));
     in->ch[2] = adc(o.force_n + nz * 0.05f * normal(), (float)(32767.0 / RANGE_N));
     in->ch[3] = adc(o.accel_ms2 + nz * 0.05f * normal(), (float)(32767.0 / RANGE_MS2));
+    /* F_e, on the force scale; its noise drawn only in its test, so the other
+       tests' noise is as it always was */
+    in->ch[4] = held.test == TEST_TRANSMISSIBILITY ? adc(o.fe_n + nz * 0.05f * normal(), (float)(32767.0 / RANGE_N)) : 0;
     in->plunger_mm = o.x_s;
 }
 
@@ -192,6 +197,7 @@ void board_analog_write(const fw_out *out)
     held.ctrl_a = out->ctrl_a;
     held.osc_a = out->osc_a;
     held.amp_mm = out->amp_mm;
+    held.force_n = out->force_n;
     held.phase = (float)out->phase * (float)(2.0 * M_PI / 4294967296.0);
     held.dphase = (float)out->dphase * (float)(2.0 * M_PI / 4294967296.0);
     held.index = out->next_index;

@@ -91,6 +91,11 @@ void board_analog_init(uint32_t rate_hz);
 /* Firmware id for the descriptor ("mountlab-f405 1" / "mountlab-qemu 1"). */
 const char *board_name(void);
 
+/* 1 when the board has the engine mass's exciter and its force sensor F_e
+ * (channel 4 on the force scale; the transmissibility test, issue 24): the
+ * emulated board does, the real board's front end not yet (0). */
+int board_engine_force(void);
+
 /* Units per count of each channel (the descriptor's scales). */
 void board_scale(double scale[PROTO_CHANNELS]);
 

@@ -15,7 +15,7 @@ FW_SIZE := arm-none-eabi-size
 FW_NM   := arm-none-eabi-nm
 FW_ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 FW_CFLAGS := -std=c11 -Wall -Wextra -Werror -Wshadow -Wno-missing-field-initializers -Wno-format-truncation -O2 -g \
-             -ffunction-sections -fdata-sections -D_GNU_SOURCE $(FW_ARCH) -I.
+             -ffunction-sections -fdata-sections -D_GNU_SOURCE $(FW_ARCH) -I. -DANC_FLOAT
 FW_LDFLAGS := $(FW_ARCH) -T firmware/stm32f405.ld -nostartfiles --specs=nano.specs --specs=nosys.specs \
               -Wl,--gc-sections -Wl,--no-warn-rwx-segments
 FW_FLASH_MAX_KIB := 128
@@ -23,7 +23,7 @@ FW_RAM_MAX_KIB := 32
 # QEMU's STM32F405 timers count a fixed clock of the machine (no RCC model)
 FW_QEMU_TIMCLK ?= 1000000000
 
-FW_COMMON := firmware/fw.c firmware/board_f405.c firmware/main.c firmware/startup.c
+FW_COMMON := firmware/fw.c firmware/board_f405.c firmware/main.c firmware/startup.c core/anc.c
 FW_F405_SRC := $(FW_COMMON) firmware/analog_adc.c
 FW_QEMU_SRC := $(FW_COMMON) firmware/analog_plant.c firmware/plant.c \
                core/effects.c core/params.c core/rng.c core/ml_err.c
@@ -42,6 +42,7 @@ deps-firmware:
 
 # core/ checks enum ranges that the EABI's short enums make trivially true
 $(BUILD)/firmware/qemu/core/%.o: FW_CFLAGS += -Wno-type-limits
+$(BUILD)/firmware/f405/core/%.o: FW_CFLAGS += -Wno-type-limits
 
 $(BUILD)/firmware/f405/%.o: %.c
 	@mkdir -p $(dir $@)

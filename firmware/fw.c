@@ -22,10 +22,14 @@ static void desc_init(fw *f)
     proto_desc *d = &f->desc;
     memset(d, 0, sizeof *d);
     d->version = PROTO_VERSION;
-    d->nchannels = PROTO_CHANNELS;
     d->max_batch = 25;
     d->tests = 0x0F; /* stiffness, actuator, tuning, plunger */
-    d->caps = PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER;
+    d->caps = PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER | PROTO_CAP_ANC;
+    if (f->cfg.engine_force) { /* extension: the engine mass, its exciter and F_e */
+        d->tests |= 1u << TEST_TRANSMISSIBILITY;
+        d->caps |= PROTO_CAP_FORCE_E;
+    }
+    d->nchannels = (uint8_t)proto_channels_for(d->caps);
     d->sos_max = PROTO_SOS_MAX;
     d->rate_hz = f->cfg.rate_hz;
     memcpy(d->fw, f->cfg.fw_name, PROTO_FW_LEN);
@@ -55,7 +59,7 @@ void fw_init(fw *f, const fw_config *cfg)
     f->avg_shift = 0;
     while (f->avg_shift < 16 && (1u << (f->avg_shift + 1)) <= (uint32_t)(0.05 * cfg->rate_hz))
         f->avg_shift++;
-    f->batch.nchannels = PROTO_CHANNELS;
+    f->batch.nchannels = f->desc.nchannels;
 }
 
 const proto_desc *fw_desc(const fw *f) { return &f->desc; }
@@ -120,7 +124,39 @@ static void raise_fault(fw *f, proto_fault_code code, int active, double value, 
     send_frame(f, &fr);
 }
 
-static int driving(const fw *f) { return f->bias > 0 || f->osc > 0 || f->amp > 0; }
+static int driving(const fw *f) { return f->bias > 0 || f->osc > 0 || f->amp > 0 || f->force > 0; }
+
+/* --- adaptive cancellation (core/anc.h) ------------------------------------ */
+
+static void send_anc_status(fw *f)
+{
+    proto_frame fr = {.id = PROTO_ANC_STATUS};
+    fr.u.anc = (proto_anc_status){(uint8_t)f->anc.state, (uint8_t)f->anc.why, f->index,
+                                  f->anc.w_re,           f->anc.w_im,         f->anc.env_re,
+                                  f->anc.env_im,         f->anc.c.w_max_a,    anc_start_amp(&f->anc)};
+    send_frame(f, &fr);
+}
+
+/* The interlocks' room for |W|, A: as the virtual rig (drivers/rig.c). */
+static float anc_limit(const fw *f)
+{
+    float w = f->bias - f->osc, gap = (float)f->desc.gap_current_a - f->bias - f->osc,
+          coil = (float)f->desc.coil_limit_a - f->bias - f->osc;
+    w = gap < w ? gap : w;
+    w = coil < w ? coil : w;
+    return 0.98f * w;
+}
+
+static void anc_off(fw *f)
+{
+    if (!f->anc_on)
+        return;
+    anc_stop(&f->anc);
+    if (f->anc.state != f->anc_last) {
+        f->anc_last = (uint8_t)f->anc.state;
+        send_anc_status(f);
+    }
+}
 
 static void send_heartbeat(fw *f)
 {
@@ -136,7 +172,11 @@ static void send_heartbeat(fw *f)
 
 /* --- commands --------------------------------------------------------------- */
 
-static void drive_off(fw *f) { f->bias = f->osc = f->amp = 0; }
+static void drive_off(fw *f)
+{
+    f->bias = f->osc = f->amp = f->force = 0;
+    anc_off(f);
+}
 
 static void controller_reset(fw *f)
 {
@@ -197,7 +237,7 @@ static verdict apply(fw *f, const proto_cmd *c)
     const double coil = f->desc.coil_limit_a, gap = f->desc.gap_current_a;
     switch (c->id) {
     case PROTO_SET_TEST:
-        if (c->u.test >= TEST_RIG_COUNT || !(f->desc.tests & (1u << c->u.test)))
+        if (c->u.test >= 8 || !(f->desc.tests & (1u << c->u.test))) /* the bits name only rig tests */
             return refuse(PROTO_ST_UNSUPPORTED, c->u.test, 0);
         if (c->u.test != f->test)
             controller_reset(f);
@@ -239,6 +279,41 @@ static verdict apply(fw *f, const proto_cmd *c)
             return refuse(PROTO_ST_RANGE, v, f->desc.travel_mm);
         f->amp = (float)v;
         break;
+    case PROTO_SET_FORCE:
+        if (!(f->desc.tests & (1u << TEST_TRANSMISSIBILITY)))
+            return refuse(PROTO_ST_UNSUPPORTED, 0, 0);
+        if (!isfinite(v) || v < 0)
+            return refuse(PROTO_ST_BADARG, v, 0);
+        if (v > SWEEP_IL_EXCITER_N)
+            return refuse(PROTO_ST_RANGE, v, SWEEP_IL_EXCITER_N);
+        f->force = (float)v;
+        break;
+    case PROTO_SET_ANC: {
+        const proto_anc *q = &c->u.anc;
+        if (!q->on) {
+            anc_off(f);
+            break;
+        }
+        if (!isfinite(q->tau_s) || !(q->tau_s > 0) || !coef_ok(q->s_re) || !coef_ok(q->s_im) ||
+            !(q->s_re * q->s_re + q->s_im * q->s_im > 0))
+            return refuse(PROTO_ST_BADARG, 0, 0);
+        float w = anc_limit(f);
+        if (!(w > 0))
+            return refuse(PROTO_ST_INTERLOCK, f->bias, 0);
+        if (f->anc_on && f->anc.state != ANC_OFF && f->anc.state != ANC_DIVERGED) { /* retune, W kept */
+            f->anc.c.tau_s = (float)q->tau_s;
+            f->anc.c.w_max_a = w;
+            anc_retune(&f->anc, (float)q->s_re, (float)q->s_im);
+            break;
+        }
+        anc_config ac = {(float)f->cfg.rate_hz, (float)q->tau_s, (float)q->s_re, (float)q->s_im, w, 3.0f, 1.0f};
+        if (anc_init(&f->anc, &ac) != 0)
+            return refuse(PROTO_ST_BADARG, 0, 0);
+        anc_start(&f->anc);
+        f->anc_on = 1;
+        f->anc_last = ANC_OFF;
+        break;
+    }
     case PROTO_SET_SOS:
         return apply_sos(f, &c->u.sos);
     case PROTO_STREAM:
@@ -268,6 +343,8 @@ static double suspended(const fw *f)
 {
     if (f->test == TEST_ACTUATOR || f->test == TEST_PLUNGER)
         return f->osc;
+    if (f->test == TEST_TRANSMISSIBILITY)
+        return f->force;
     return f->amp;
 }
 
@@ -287,6 +364,13 @@ static void handle_command(fw *f, const proto_cmd *c)
     }
     int was_osc = c->id == PROTO_SET_FREQ && c->u.value == 0 && f->freq != 0;
     verdict r = apply(f, c);
+    if (r.st == PROTO_ST_OK && f->anc_on && (c->id == PROTO_SET_BIAS || c->id == PROTO_SET_OSC)) {
+        f->anc.c.w_max_a = anc_limit(f); /* the disc follows the set-points */
+        if (!(f->anc.c.w_max_a > 0))
+            anc_off(f);
+    }
+    if (r.st == PROTO_ST_OK && c->id == PROTO_SET_FREQ && c->u.value == 0)
+        anc_off(f); /* no excitation, nothing to cancel */
     /* the drive made at this sample is held until the next, whose readings
      * are the first to show it (the converters read what the last period did) */
     proto_ack a = {c->tag, c->id, (uint8_t)r.st, f->index + 1, r.limit};
@@ -470,19 +554,34 @@ void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind)
     int16_t x_cnt = sat16(in->ch[1] - f->tare[0]), f_cnt = sat16(in->ch[2] - f->tare[1]);
 
     const int shaker_test = f->test == TEST_STIFFNESS || f->test == TEST_TUNING;
-    float u = 0;
+    const int engine_test = f->test == TEST_TRANSMISSIBILITY;
+    const int fe_ch = f->desc.nchannels - 1; /* F_e, last, when the board has it */
+    float u = 0, fe = f->cfg.engine_force ? (float)in->ch[fe_ch] * (float)f->cfg.scale[2] : 0;
     if (f->test == TEST_TUNING && f->nsec > 0)
         u = sos_run(f, (float)x_cnt * (float)f->cfg.scale[1]);
-    f->u_hold = u;
+    else if (engine_test && f->nsec > 0) /* the thesis's current law I_s/F_e on the sensed F_e */
+        u = sos_run(f, fe);
     float s = sine_at(f, f->phase);
-    float want = f->bias + u + (shaker_test ? 0 : f->osc * s), i = want;
+    if (f->anc_on) { /* the reading is of the period that ends at this phase */
+        float cs = sine_at(f, f->phase + 0x40000000u);
+        anc_update(&f->anc, (float)f_cnt * (float)f->cfg.scale[2], cs, s);
+        if (f->anc.state != ANC_OFF && f->anc.state != ANC_DIVERGED)
+            u += anc_output(&f->anc, cs, s);
+        if (f->anc.state != f->anc_last) {
+            f->anc_last = (uint8_t)f->anc.state;
+            send_anc_status(f);
+        }
+    }
+    f->u_hold = u;
+    float want = f->bias + u + (shaker_test || engine_test ? 0 : f->osc * s), i = want;
     clamp_check(f, want, &i);
     *out = (fw_out){.coil_a = i,
                     .shaker_mm = shaker_test ? f->amp * s : 0,
                     .bias_a = f->bias,
                     .ctrl_a = u,
-                    .osc_a = shaker_test ? 0 : f->osc,
+                    .osc_a = shaker_test || engine_test ? 0 : f->osc,
                     .amp_mm = shaker_test ? f->amp : 0,
+                    .force_n = engine_test ? f->force : 0,
                     .phase = f->phase,
                     .dphase = f->dphase,
                     .test = f->test};
@@ -497,11 +596,16 @@ void fw_sample(fw *f, const fw_in *in, fw_out *out, uint32_t behind)
         v[1] = x_cnt;
         v[2] = f_cnt;
         v[3] = in->ch[3];
+        if (f->cfg.engine_force)
+            v[fe_ch] = in->ch[fe_ch];
         if (b->count == f->desc.max_batch)
             flush_batch(f);
     }
     f->index++;
     out->next_index = f->index;
-    if (f->index % f->hb_period == 0)
+    if (f->index % f->hb_period == 0) {
         send_heartbeat(f);
+        if (f->anc_on && f->anc.state != ANC_OFF)
+            send_anc_status(f);
+    }
 }

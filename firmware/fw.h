@@ -41,6 +41,7 @@
 
 #include <stdint.h>
 
+#include "core/anc.h"
 #include "drivers/proto.h"
 
 #define FW_MAILBOX 8          /* frames queued between the main loop and the ISR */
@@ -52,7 +53,8 @@
 /* Analog inputs, in the descriptor's counts (index = channel), plus the
  * plunger position used only by the TRAVEL interlock (mm, not streamed). */
 typedef struct fw_in {
-    int16_t ch[PROTO_CHANNELS]; /* current, displacement, force, acceleration */
+    int16_t ch[PROTO_MAX_CHANNELS]; /* current, displacement, force, acceleration, and the
+                                       engine force F_e where the board has it (fw_config) */
     float plunger_mm;           /* plunger travel x_s, mm */
 } fw_in;
 
@@ -64,6 +66,7 @@ typedef struct fw_out {
      * continuously (the emulated plant; a DAC only needs the two above) */
     float bias_a, ctrl_a;  /* bias and the controller's held output, A */
     float osc_a, amp_mm;   /* oscillation (A) and shaker (mm) amplitudes in force */
+    float force_n;         /* engine-force amplitude in force, N (transmissibility) */
     uint32_t phase, dphase; /* excitation phase at this sample and its increment
                                per sample, 2^32 = one cycle */
     uint8_t test;           /* mount_test in force (which fixture the rig is in) */
@@ -76,6 +79,9 @@ typedef struct fw_config {
     uint32_t rate_hz;             /* sample rate, Hz */
     double scale[PROTO_CHANNELS]; /* units per count: A, mm, N, m/s^2 */
     char fw_name[PROTO_FW_LEN];   /* descriptor's firmware id */
+    int engine_force;             /* 1: the board has an exciter and its force sensor F_e
+                                     (channel 4, on the force scale): the transmissibility
+                                     test (extension, issue 24) */
 } fw_config;
 
 typedef struct fw_stats {
@@ -116,13 +122,17 @@ typedef struct fw {
     proto_ack last_ack;
     /* drive (ISR only) */
     uint8_t test;
-    float bias, osc, amp, freq;
+    float bias, osc, amp, force, freq;
     uint32_t phase, dphase;
     int streaming;
     /* controller, DF2T in float */
     uint8_t nsec;
     float gain, b[PROTO_SOS_MAX][3], a[PROTO_SOS_MAX][3], sos_st[PROTO_SOS_MAX][2];
     float u_hold;
+    /* adaptive cancellation (SET_ANC, core/anc.h in float) */
+    anc anc;
+    int anc_on;
+    uint8_t anc_last;        /* state last reported */
     /* tare: running means of displacement and force counts (Q8), offsets */
     int32_t avg_q8[2];
     int32_t tare[2];

@@ -11,6 +11,7 @@
  * flashes a second after the watchdog tripped; 10 Hz flicker when the
  * crystal or the PLL failed at power-on.
  */
+#include <math.h>
 #include <string.h>
 
 #include "firmware/board.h"
@@ -83,25 +84,29 @@ static void feed(const proto_frame *fr)
             fw_rx_byte(&the_fw, w[i]);
 }
 
-/* The sampling work without the plant: a tuning test with a three-section
- * controller, the shaker at 40 Hz, streaming (SAMPLES encoded into the TX
- * ring), inputs from a fixed pattern.  Counts board_cycles() over n samples:
- * with QEMU's -icount shift=0, instructions (firmware/bench.sh). */
+/* The sampling work without the plant, with the controllers running (issue
+ * 24): the transmissibility test, a three-section current law on the sensed
+ * F_e and the adaptive cancellation at 40 Hz at once, streaming five
+ * channels (SAMPLES encoded into the TX ring), inputs from a fixed pattern.
+ * Counts board_cycles() over n samples: with QEMU's -icount shift=0,
+ * instructions (firmware/bench.sh). */
 static void bench(unsigned long n)
 {
     uint16_t seq = 0;
     proto_frame fr = {.id = PROTO_HELLO, .seq = seq++, .u.hello_version = PROTO_VERSION};
     feed(&fr);
-    proto_cmd cmds[5] = {
-        {.id = PROTO_SET_TEST, .tag = 1, .u.test = 2},
+    proto_cmd cmds[7] = {
+        {.id = PROTO_SET_TEST, .tag = 1, .u.test = 5},
         {.id = PROTO_SET_SOS, .tag = 2},
-        {.id = PROTO_SET_SHAKER, .tag = 3, .u.value = 0.5},
-        {.id = PROTO_SET_FREQ, .tag = 4, .u.value = 40},
-        {.id = PROTO_STREAM, .tag = 5, .u.on = 1},
+        {.id = PROTO_SET_BIAS, .tag = 3, .u.value = 1.0},
+        {.id = PROTO_SET_FORCE, .tag = 4, .u.value = 10},
+        {.id = PROTO_SET_FREQ, .tag = 5, .u.value = 40},
+        {.id = PROTO_STREAM, .tag = 6, .u.on = 1},
+        {.id = PROTO_SET_ANC, .tag = 7, .u.anc = {1, 0.2, 14.3, 0.1}},
     };
     proto_sos *q = &cmds[1].u.sos;
     q->nsec = 3;
-    q->gain = 0.01;
+    q->gain = 1e-6; /* the law's work is the same at any gain; this one leaves the coil unclamped */
     for (int k = 0; k < 3; k++) {
         double b[3] = {0.2, 0.1, -0.05}, a[3] = {1, -1.6, 0.64};
         memcpy(q->b[k], b, sizeof b);
@@ -109,19 +114,27 @@ static void bench(unsigned long n)
     }
     fw_in in = {{0}, 0};
     fw_out out;
-    for (int c = 0; c < 5; c++) {
+    for (int c = 0; c < 7; c++) {
         fr = (proto_frame){.id = cmds[c].id, .seq = seq++};
         fr.u.cmd = cmds[c];
         feed(&fr);
         fw_sample(&the_fw, &in, &out, 0);
     }
+    static float dist[125]; /* 40 Hz at 5 kHz: 125 samples a cycle, made before the clock starts */
+    for (int k = 0; k < 125; k++)
+        dist[k] = 3.0f * sinf((float)(2.0 * M_PI * 40.0 / (double)the_fw.cfg.rate_hz) * (float)k);
     uint32_t ndrain = 0;
     uint32_t t0 = board_cycles();
     for (unsigned long k = 0; k < n; k++) {
         in.ch[0] = (int16_t)(8192 + (k & 255));
         in.ch[1] = (int16_t)((k * 37) & 4095);
-        in.ch[2] = (int16_t)(-(int)(k & 1023));
+        /* F_T: a 40 Hz disturbance the cancellation works against through a path of
+           14.3 N/A (its estimate's), so it adapts, converges and stays on */
+        float ft = dist[k % 125] + 14.3f * out.ctrl_a;
+        in.ch[2] = (int16_t)(ft / (float)the_fw.cfg.scale[2]);
         in.ch[3] = (int16_t)(k & 511);
+        in.ch[4] = (int16_t)((k * 13) & 2047);
+        the_fw.last_heard = the_fw.index; /* a console is there: the watchdog keeps the drive on */
         fw_sample(&the_fw, &in, &out, 0);
         uint32_t m;
         fw_tx_peek(&the_fw, &m);
@@ -130,8 +143,9 @@ static void bench(unsigned long n)
     }
     uint32_t t1 = board_cycles();
     char line[160];
-    snprintf(line, sizeof line, "fw_bench samples %lu counts %lu bytes %lu frames %lu\n", n,
-             (unsigned long)(uint32_t)(t1 - t0), (unsigned long)ndrain, (unsigned long)the_fw.st.frames_tx);
+    snprintf(line, sizeof line, "fw_bench samples %lu counts %lu bytes %lu frames %lu anc %s\n", n,
+             (unsigned long)(uint32_t)(t1 - t0), (unsigned long)ndrain, (unsigned long)the_fw.st.frames_tx,
+             anc_state_name(the_fw.anc.state));
     analog_plant_say(line);
     analog_plant_exit(0);
 }
@@ -144,6 +158,7 @@ int main(void)
     memset(&cfg, 0, sizeof cfg);
     cfg.rate_hz = board_rate_hz();
     board_scale(cfg.scale);
+    cfg.engine_force = board_engine_force();
     strncpy(cfg.fw_name, board_name(), PROTO_FW_LEN - 1);
     fw_init(&the_fw, &cfg);
 #ifdef BOARD_EMULATED

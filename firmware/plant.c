@@ -11,7 +11,7 @@
 #include "core/mount.h"
 
 enum { Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE };
-enum { W_XT, W_VT, W_I, NW };
+enum { W_XT, W_VT, W_I, W_FE, NW };
 
 #define STOP_K 1000.0f /* bottom_out end-stop stiffness, N/mm (as core/sim.c) */
 
@@ -32,6 +32,8 @@ static void plan_substeps(plant *s)
     }
     if (ON(EFF_BOTTOM_OUT))
         lo = fmax(lo, sqrt((p->k_s + kc + STOP_K) / m));
+    if (s->engine)
+        lo = fmax(lo, sqrt((p->K_r + p->A_r * p->A_r / p->C1) / p->M_e));
     double lr = 0;
     if (s->fixture)
         lr = fmax(lr, (p->K_r + p->A_r * p->A_r / p->C1 + s->eff.v[EFF_FIXTURE_COMPLIANCE][0]) / p->B_r);
@@ -58,6 +60,7 @@ void plant_init(plant *s, const mount_params *p, const effect_set *eff, double d
     s->K_r = (float)p->K_r, s->B_r = (float)p->B_r, s->A_r = (float)p->A_r;
     s->C1 = (float)p->C1, s->C2 = (float)p->C2, s->I_i = (float)p->I_i, s->R_i = (float)p->R_i;
     s->A_s = (float)p->A_s, s->k_s = (float)p->k_s, s->b_s = (float)p->b_s, s->G_s = (float)p->G_s;
+    s->M_e = (float)p->M_e;
     const double(*v)[EFFECT_MAX_PARAMS] = eff->v;
     s->e_kappa = (float)v[EFF_SQUARE_LAW][0];
     s->e_isat = (float)v[EFF_CORE_SATURATION][0];
@@ -85,7 +88,8 @@ void plant_reset(plant *s, int test)
 {
     s->test = test;
     s->bare = test == TEST_PLUNGER;
-    s->fixture = !s->bare && ON(EFF_FIXTURE_COMPLIANCE);
+    s->engine = test == TEST_TRANSMISSIBILITY;
+    s->fixture = !s->bare && !s->engine && ON(EFF_FIXTURE_COMPLIANCE);
     s->eddy = ON(EFF_EDDY_LAG);
     s->maxwell = !s->bare && ON(EFF_RUBBER_VISCOELASTIC);
     s->m = (float)(s->bare ? s->p.m_s_bare : s->p.m_s);
@@ -125,7 +129,9 @@ static void rhs(const plant *s, const plant_drive *d, const float *z, const floa
 {
     float xe, ve = 0, p1 = s->bare ? 0 : z[Z_P1], q = z[Z_Q];
     float xs = z[Z_XS], vs = z[Z_VS];
-    if (s->fixture)
+    if (s->engine)
+        xe = z[Z_XE], ve = z[Z_VE];
+    else if (s->fixture)
         xe = z[Z_XE];
     else
         xe = w[W_XT], ve = w[W_VT];
@@ -168,22 +174,24 @@ static void rhs(const plant *s, const plant_drive *d, const float *z, const floa
     }
     dz[Z_F] = s->eddy ? (fm_inst - z[Z_F]) / s->e_tau_e : 0;
     dz[Z_FM] = s->maxwell ? s->e_km * ve - z[Z_FM] / s->e_taum : 0;
-    dz[Z_XE] = s->fixture ? ve : 0;
-    dz[Z_VE] = 0;
+    dz[Z_XE] = s->fixture || s->engine ? ve : 0;
+    dz[Z_VE] = s->engine ? (w[W_FE] - s->kr * xe - s->B_r * ve + s->A_r * p1 - fmx) / s->M_e : 0;
     if (o) {
         o->ft = s->bare ? rest : s->kr * xe + s->B_r * ve + rest;
         o->i = i;
-        o->xmeas = w[W_XT];
+        o->xmeas = s->engine ? xe : w[W_XT];
         o->acc = acc;
     }
 }
 
 static void inputs_sc(const plant *s, const plant_drive *d, float om, float sn, float cs, float w[NW])
 {
-    w[W_XT] = w[W_VT] = w[W_I] = 0;
+    w[W_XT] = w[W_VT] = w[W_I] = w[W_FE] = 0;
     if (s->test == TEST_STIFFNESS || s->test == TEST_TUNING) {
         w[W_XT] = d->amp_mm * sn;
         w[W_VT] = d->amp_mm * om * cs;
+    } else if (s->test == TEST_TRANSMISSIBILITY) {
+        w[W_FE] = d->force_n * sn;
     } else {
         w[W_I] = d->osc_a * sn;
     }
@@ -267,5 +275,6 @@ void plant_step(plant *s, const plant_drive *d, plant_sample *out)
     out->disp_mm = o.xmeas;
     out->force_n = fmeas;
     out->accel_ms2 = o.acc * 1e-3f;
+    out->fe_n = w[W_FE];
     out->x_s = z[Z_XS];
 }

@@ -36,11 +36,13 @@
 enum { PLANT_NZ = 9 };      /* p1, p2, q, x_s, v_s, F_eddy, f_maxwell, x_e, v_e */
 
 typedef struct plant_drive {
-    int test;          /* mount_test: TEST_STIFFNESS .. TEST_PLUNGER */
+    int test;          /* mount_test: TEST_STIFFNESS .. TEST_PLUNGER, TEST_TRANSMISSIBILITY */
     float bias_a;      /* coil bias, A */
     float ctrl_a;      /* controller output held over the step, A */
     float osc_a;       /* coil oscillation amplitude, A (actuator, plunger) */
     float amp_mm;      /* shaker amplitude, mm (stiffness, tuning) */
+    float force_n;     /* engine-force amplitude, N (transmissibility: the engine mass M_e
+                          rides on the mount, driven by F_e = force_n sin(phase)) */
     float phase;       /* excitation phase at the start of the step, rad in [0, 2*pi) */
     float dphase;      /* its advance over the step, rad */
     uint32_t index;    /* sample index of the reading this step returns: the session clock
@@ -49,7 +51,9 @@ typedef struct plant_drive {
 } plant_drive;
 
 typedef struct plant_sample {
-    float current_a, disp_mm, force_n, accel_ms2; /* the four channels */
+    float current_a, disp_mm, force_n, accel_ms2; /* the four channels (disp: the mass's x_e
+                                                     in the transmissibility test) */
+    float fe_n;                                   /* the engine force F_e, N (else 0) */
     float x_s;                                    /* plunger travel, mm */
 } plant_sample;
 
@@ -58,14 +62,14 @@ typedef struct plant {
     effect_set eff;
     float dt;
     float current_limit_a;
-    int test, bare, fixture, eddy, maxwell;
+    int test, bare, fixture, eddy, maxwell, engine;
     float m;
     int nsub;
     float z[PLANT_NZ];
     float fbuf[PLANT_DELAY_MAX];
     int fcap, fhead, fcount;
     /* float parameters */
-    float K_r, B_r, A_r, C1, C2, I_i, R_i, A_s, k_s, b_s, G_s;
+    float K_r, B_r, A_r, C1, C2, I_i, R_i, A_s, k_s, b_s, G_s, M_e;
     float e_kappa, e_isat, e_kmag, e_tau_e, e_xgap, e_rq, e_km, e_taum, e_kf, e_taud;
     float e_fc, e_rate, e_iamp, e_iphase;
     float kr;            /* K_r in force: stiffness_drift moves it once a step, N/mm */

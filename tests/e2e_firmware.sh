@@ -4,7 +4,8 @@
 # emulated board boots in qemu-system-arm (firmware/qemu.sh) and the
 # console, probe, run and diagnose work against it as against the virtual
 # rig; tests/fw_console.py checks the rig-side rules (power-on, watchdog,
-# interlocks, SET_FREQ 0, a hostile console).  Prints TAP-like lines.
+# interlocks, SET_FREQ 0, a hostile console); the transmissibility test and
+# the adaptive cancellation run on it (issue 24).  Prints TAP-like lines.
 #
 # The emulated board runs in real time on a shared host: a sweep that the
 # host starved of CPU (the firmware reports OVERRUN, a command times out) is
@@ -51,6 +52,8 @@ console() { # SCENARIO: tests/fw_console.py's lines become ours
         esac
     done <"$tmp/c.out"
     [ $crc -eq 0 ] || [ -s "$tmp/c.out" ] || nok "$1: fw_console.py failed to run (exit $crc)"
+    # a scenario that crashed part-way printed its 'ok' lines and a traceback: that is a failure
+    ! grep -q '^Traceback' "$tmp/c.out" || nok "$1: fw_console.py crashed (exit $crc)"
 }
 rows() { awk '$1 ~ /^[0-9.]+$/ && NF == 8' "$1"; }
 resid_stats() { rows "$1" | awk '{ r = $8 < 0 ? -$8 : $8; if (r > m) m = r; if (r < 3) k++; n++ }
@@ -139,6 +142,48 @@ k5=$(rows "$tmp/out" | awk 'NR == 1 { print $2 }')
 s5=$("$M" model stiffness --freq 5 --csv | awk -F, 'NR == 2 { print $4 }')
 check "the uploaded controller ran: |K| at 5 Hz is $k5 N/mm against $s5 without it" \
     'awk -v k="$k5" -v s="$s5" "BEGIN { exit !(k != \"\" && k > 1.08 * s) }"'
+
+# 5b. issue 24: the transmissibility test through the firmware.  A passive
+#     sweep agrees with eq. 4.30 (a settle of 8 s: the engine mass's mode
+#     rings down in about a second); then the adaptive cancellation at 20 Hz
+#     (core/anc.c in float on the board): F_T at the frequency >= 30 dB
+#     down within 2 s of adapt on, the current within the interlocks.
+cat >"$tmp/trans.txt" <<'EOF'
+set bias 1
+set settle 8
+set dwell 0.5 6cycles
+sweep transmissibility at 4,12,25 forces 10
+EOF
+run "$tmp/trans.txt" "$tmp/t.db"
+read -r steps within maxr <<EOF2
+$(resid_stats "$tmp/out")
+EOF2
+gap=$(rows "$tmp/out" | awk '{ s += $8 * $8; k++ } END { printf "%.3g", k ? sqrt(s / k) : 99 }')
+check "transmissibility sweep through the firmware: $steps steps agree with eq. 4.30 (max |resid| $maxr, gap $gap)" \
+    '[ $rrc -eq 0 ] && [ "$steps" -eq 3 ] && awk -v m="$maxr" -v g="$gap" "BEGIN { exit !(m < 4 && g < 2) }"' "$(cat "$tmp/out" "$tmp/err")"
+cat >"$tmp/anc.txt" <<'EOF'
+set test transmissibility
+set bias 1
+set force 10
+set freq 20
+wait 4
+set settle 0
+stream 0.5
+adapt on 0.2
+stream 2
+stream 0.5
+adapt off
+EOF
+run "$tmp/anc.txt" "$tmp/n.db"
+db=$(rows "$tmp/out" | awk '{ m[++k] = $2 } END { if (k == 3 && m[1] > 0 && m[3] > 0) printf "%.1f", 20 * log(m[3] / m[1]) / log(10); else print "none" }')
+cur=$("$M" --db "$tmp/n.db" export 1 --csv - 2>/dev/null |
+      awk -F, '!/^#/ && $1 ~ /^[0-9]/ { if (mn == "" || $9 < mn) mn = $9; if ($9 > mx) mx = $9 } END { print mn, mx }')
+anc_ok() {
+    [ $rrc -eq 0 ] && [ "$db" != none ] && awk -v d="$db" 'BEGIN { exit !(d <= -30) }' &&
+        echo "$cur" | awk '{ exit !($1 > 0 && $2 < 2.0) }' && grep -q 'adaptive cancellation converged at 20 Hz' "$tmp/err"
+}
+check "adaptive cancellation on the firmware: F_T at 20 Hz $db dB within 2 s (>= 30 dB down), current $cur A within 0..2 A" \
+    'anc_ok' "$(cat "$tmp/out" "$tmp/err" | tail -12)"
 
 # 6. the rig-side rules through a console written from the protocol document
 console watchdog

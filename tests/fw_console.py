@@ -84,6 +84,7 @@ class Rig:
         self.frames = []
         self.desc = None
         self.scale = [4 / 32767, 2.5 / 32767, 500 / 32767, 500 / 32767]
+        self.chscale = self.scale + [self.scale[2]]  # until the DESCRIPTOR says
         self.samples = []  # (index, [physical x4])
         self.acks = {}
         self.faults = []
@@ -140,6 +141,11 @@ class Rig:
         if fid == DESCRIPTOR and len(p) == 99:
             self.desc = struct.unpack('<HBBBBBI16s4d5d', p)
             self.scale = list(self.desc[8:12])
+            # channels: current, displacement, force, then acceleration (caps 0x01) and the
+            # engine force F_e on the force scale (caps 0x08, issue 24; docs/protocol.md)
+            caps = self.desc[4]
+            self.chscale = self.scale[:3] + ([self.scale[3]] if caps & 0x01 else []) + \
+                ([self.scale[2]] if caps & 0x08 else [])
         elif fid == HEARTBEAT and len(p) == 12:
             self.hbs.append(struct.unpack('<IBBHI', p))
         elif fid == ACK and len(p) == 16:
@@ -151,7 +157,7 @@ class Rig:
             first, count, nch = struct.unpack('<IBB', p[:6])
             v = struct.unpack('<%dh' % (count * nch), p[6:6 + 2 * count * nch])
             for k in range(count):
-                self.samples.append((first + k, [v[k * nch + c] * self.scale[c] for c in range(nch)]))
+                self.samples.append((first + k, [v[k * nch + c] * self.chscale[c] for c in range(nch)]))
 
     def pump(self, seconds):
         end = time.time() + seconds

@@ -33,6 +33,7 @@ static void compare_at(int test, int eff, const sim_ctrl_sos *sos, uint32_t i0, 
     c.drive.bias_a = 1.0;
     c.drive.osc_a = test == TEST_ACTUATOR || test == TEST_PLUNGER ? 0.4 : 0;
     c.drive.disp_mm = test == TEST_STIFFNESS || test == TEST_TUNING ? 0.5 : 0;
+    c.drive.force_n = test == TEST_TRANSMISSIBILITY ? 10 : 0;
     c.drive.freq_hz = FREQ;
     c.current_limit_a = 2.6;
     if (eff >= 0)
@@ -69,6 +70,7 @@ static void compare_at(int test, int eff, const sim_ctrl_sos *sos, uint32_t i0, 
                          .ctrl_a = (float)u,
                          .osc_a = (float)c.drive.osc_a,
                          .amp_mm = (float)c.drive.disp_mm,
+                         .force_n = (float)c.drive.force_n,
                          .phase = (float)ph,
                          .dphase = (float)dph,
                          .index = i0 + (uint32_t)k};
@@ -161,6 +163,23 @@ static void test_plant_clock_is_the_sample_index(void **st)
     assert_true(fabs(a.force_n - b.force_n) > 1e-3);
 }
 
+/* Issue 24: the engine mass on the mount, driven by 10 N of engine force
+ * from rest (its slow mode included), every channel and F_e. */
+static void test_plant_matches_sim_transmissibility(void **st)
+{
+    (void)st;
+    double rel[4];
+    compare(TEST_TRANSMISSIBILITY, -1, NULL, rel);
+    for (int j = 0; j < 4; j++)
+        if (!(rel[j] < 2e-5)) {
+            print_error("transmissibility channel %d: relative difference %g\n", j, rel[j]);
+            fail();
+        }
+    compare(TEST_TRANSMISSIBILITY, EFF_EDDY_LAG, NULL, rel);
+    for (int j = 0; j < 4; j++)
+        assert_true(rel[j] < 2e-5);
+}
+
 /* The tuning test with a controller's held output (a lead-lag biquad). */
 static void test_plant_matches_sim_with_controller(void **st)
 {
@@ -182,6 +201,7 @@ int main(void)
         cmocka_unit_test(test_plant_matches_sim_with_each_effect),
         cmocka_unit_test(test_plant_clock_is_the_sample_index),
         cmocka_unit_test(test_plant_matches_sim_with_controller),
+        cmocka_unit_test(test_plant_matches_sim_transmissibility),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
