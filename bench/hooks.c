@@ -129,7 +129,8 @@ ml_status bench_anc_converge(const rig_opts *o, double tau_s, double complex s, 
     proto_status rs = rig_offline_apply(r, &on);
     if (rs != PROTO_ST_OK) {
         rig_free(r);
-        return ml_err_set(e, ML_EPROTO, "anc convergence: the rig refused SET_ANC (status %d, path %g%+gj N/A)", (int)rs, creal(s), cimag(s));
+        return ml_err_set(e, ML_EPROTO, "anc convergence: the rig refused SET_ANC (status %d, path %g%+gj N/A)",
+                          (int)rs, creal(s), cimag(s));
     }
     *t_s = NAN;
     uint64_t chunk = (uint64_t)(rate / 1000); /* 1 ms */
