@@ -408,7 +408,7 @@ SCENARIOS = [
     ("rate-4e9-run", "run", nan_desc(rate=4000000000), 1, r"rate_hz = 4000000000", "run refuses it too, no hang"),
     ("rate-1", "run", nan_desc(rate=1), 1, r"rate_hz = 1 Hz", "rate 1 refused (no one-sample steps)"),
     ("rate-0", "probe", nan_desc(rate=0), 1, r"rate_hz = 0 Hz", "rate 0 refused, not 'no answer to HELLO'"),
-    ("channels-0", "probe", nan_desc(nch=0), 1, r"nchannels = 0; accepted 3\.\.4", "0 channels refused"),
+    ("channels-0", "probe", nan_desc(nch=0), 1, r"nchannels = 0; accepted 3\.\.5", "0 channels refused"),
     ("channels-200", "probe", nan_desc(nch=200), 1, r"nchannels = 200", "200 channels refused"),
     ("batch-0", "probe", nan_desc(max_batch=0), 1, r"max_batch = 0", "batch of 0 refused"),
     ("scale-1e-320", "run", nan_desc(scales=(4 / 32767, 2.5 / 32767, 1e-320, 500 / 32767)), 1, r"scale\[2\]",
