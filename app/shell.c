@@ -224,8 +224,10 @@ static ml_status to_proto(shell *sh, const sweep_cmd *c, proto_cmd *out, ml_err 
         proto_cmd pc = {.id = PROTO_SET_ANC};
         pc.u.anc.on = c->value > 0;
         pc.u.anc.tau_s = c->value > 0 ? c->value : 1;
-        double complex s = shell_secondary_path(sh, (mount_test)(int)c->aux[2], c->aux[0]) *
+        int measured = 0;
+        double complex s = shell_secondary_path(sh, (mount_test)(int)c->aux[2], c->aux[0], &measured) *
                            cexp(I * c->aux[1] * M_PI / 180);
+        sh->anc.path_measured = measured;
         pc.u.anc.s_re = creal(s);
         pc.u.anc.s_im = cimag(s);
         if (pc.u.anc.on && !(cabs(s) > 0 && isfinite(cabs(s))))
@@ -725,10 +727,22 @@ static void take_faults(shell *sh)
     }
 }
 
-double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz)
+double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz, int *measured)
 {
     double complex s = I * 2 * M_PI * freq_hz;
     mount_drive d = {.bias_a = sh->inforce.bias_a > 0 ? sh->inforce.bias_a : 1, .amp = 0, .h = 0};
+    if (measured)
+        *measured = 0;
+    if (t != TEST_TRANSMISSIBILITY)
+        for (size_t i = sh->nres; i-- > 0;) { /* the session's own actuator step there, the latest */
+            const shell_result *r = &sh->res[i];
+            if (r->ok && r->test == TEST_ACTUATOR && fabs(r->sp.freq_hz - freq_hz) <= 1e-9 * freq_hz &&
+                fabs(r->sp.bias_a - d.bias_a) <= 1e-9 && cabs(r->meas) > 0) {
+                if (measured)
+                    *measured = 1;
+                return r->meas;
+            }
+        }
     if (t == TEST_TRANSMISSIBILITY) { /* F_T = T0 F_e + S I: eq. 4.30 is affine in I/F_e */
         double complex t0 = mount_response(&sh->params, &sh->eff, t, s, &d);
         d.h = 1;
@@ -762,7 +776,7 @@ static void take_anc(shell *sh)
     /* the optimum: F_T = D + S W = 0, D the F_T phasor of the excitation alone (F_e = F sin theta,
        phasor -j F, through T_r(0); or the shaker's X through eq. 4.23) */
     mount_test t = sh->inforce.test;
-    double complex sp = shell_secondary_path(sh, t, f), jw = I * 2 * M_PI * f, d;
+    double complex sp = shell_secondary_path(sh, t, f, NULL), jw = I * 2 * M_PI * f, d;
     mount_drive dr = {.bias_a = sh->inforce.bias_a, .amp = 0, .h = 0};
     if (t == TEST_TRANSMISSIBILITY)
         d = mount_response(&sh->params, &sh->eff, t, jw, &dr) * (-I * sh->inforce.force_n);
@@ -775,11 +789,16 @@ static void take_anc(shell *sh)
         return;
     sh->anc_state = a.state;
     char msg[SWEEP_TEXT_LEN];
-    double db = s->ft0 > 0 && cabs(s->ft) > 0 ? 20 * log10(cabs(s->ft) / s->ft0) : NAN;
-    snprintf(msg, sizeof msg, "adaptive cancellation %s%s%s at %g Hz: |F_T| %.3g N (%+.1f dB), |I| %.3g A of %.3g A; "
-             "the model's optimum %.3g A%s", anc_state_name((anc_state)a.state), a.state == ANC_DIVERGED ? ", " : "",
+    char db[64] = "start level pending", opt[64] = "none (no excitation)";
+    if (isfinite(cabs(s->w_opt)))
+        snprintf(opt, sizeof opt, "%.3g A%s", cabs(s->w_opt), s->opt_fits ? "" : " (beyond the limit)");
+    if (s->ft0 > 0 && cabs(s->ft) > 0)
+        snprintf(db, sizeof db, "%+.1f dB", 20 * log10(cabs(s->ft) / s->ft0));
+    snprintf(msg, sizeof msg, "adaptive cancellation %s%s%s at %g Hz: |F_T| %.3g N (%s), |I| %.3g A of %.3g A; "
+             "the model's optimum %s; secondary path %s", anc_state_name((anc_state)a.state), a.state == ANC_DIVERGED ? ", " : "",
              a.state == ANC_DIVERGED ? (a.why == ANC_WHY_GREW ? "stopped itself: F_T grew" : "stopped itself: held at the limit, F_T not falling") : "",
-             f, cabs(s->ft), db, cabs(s->w), s->w_max, cabs(s->w_opt), s->opt_fits ? "" : " (beyond the limit)");
+             f, cabs(s->ft), db, cabs(s->w), s->w_max, opt,
+             s->path_measured ? "measured (actuator step)" : "the model's");
     record_event(sh, STORE_EV_INFO, a.state == ANC_DIVERGED || a.state == ANC_SATURATED ? SWEEP_WARN : SWEEP_INFO, 0,
                  sh->rate_hz > 0 ? a.sample_index / sh->rate_hz : NAN, msg);
 }

@@ -229,10 +229,14 @@ typedef struct shell_result {
 
 /* ---- adaptive cancellation (extension, issue 24) ------------------------ */
 
-/* The secondary path F_T/I at freq_hz (N/A) in test t, from the model in
- * force: with the engine mass on the mount (transmissibility) T_r(I/F_e = 1)
- * - T_r(0) of eq. 4.30; with x_e imposed (stiffness, tuning) eq. 4.24. */
-double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz);
+/* The secondary path F_T/I at freq_hz (N/A) in test t.  With x_e imposed
+ * (stiffness, tuning) it is eq. 4.24's F_T/I, which an actuator step of this
+ * session measures: the latest one at this frequency and bias is used when
+ * there is one (*measured = 1), else the model in force.  With the engine
+ * mass on the mount (transmissibility) the path is T_r(I/F_e = 1) - T_r(0)
+ * of eq. 4.30, from the model (an actuator step holds x_e: another
+ * configuration).  measured may be NULL. */
+double complex shell_secondary_path(const shell *sh, mount_test t, double freq_hz, int *measured);
 
 /* The cancellation as the rig last reported it, and what the model says of it. */
 typedef struct shell_anc {
@@ -246,6 +250,7 @@ typedef struct shell_anc {
     double freq_hz;            /* the frequency in force, Hz */
     double complex w_opt;      /* the model's optimum: the current that cancels F_T, A */
     int opt_fits;              /* 1: |w_opt| within w_max */
+    int path_measured;         /* 1: the secondary path sent was a measured actuator step's */
 } shell_anc;
 void shell_get_anc(const shell *sh, shell_anc *out);
 

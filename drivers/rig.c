@@ -187,9 +187,11 @@ static void send_heartbeat(rig *r)
 static double anc_limit(const rig *r)
 {
     const sim_drive *d = &r->cfg.drive;
-    double w = d->bias_a - d->osc_a;
-    w = fmin(w, RIG_GAP_A - d->bias_a - d->osc_a);
-    w = fmin(w, RIG_COIL_A - d->bias_a - d->osc_a);
+    mount_test t = r->cfg.drive.test; /* the oscillation set-point is driven only where the test drives the coil */
+    double osc = t == TEST_ACTUATOR || t == TEST_PLUNGER ? d->osc_a : 0;
+    double w = d->bias_a - osc;
+    w = fmin(w, RIG_GAP_A - d->bias_a - osc);
+    w = fmin(w, RIG_COIL_A - d->bias_a - osc);
     return 0.98 * w;
 }
 
@@ -344,6 +346,11 @@ static proto_status apply(rig *r, const proto_cmd *c, double *detail, double *co
             return PROTO_ST_UNSUPPORTED;
         if (c->u.test != r->cfg.drive.test && rebuild_sim(r, (mount_test)c->u.test) != 0)
             return PROTO_ST_RANGE;
+        if (r->anc_on) { /* which oscillation is driven follows the test */
+            r->anc.c.w_max_a = anc_limit(r);
+            if (!(r->anc.c.w_max_a > 0))
+                anc_off(r);
+        }
         return PROTO_ST_OK;
     /* Each refusal by a limit sets *compared to the quantity the rule
      * compared (bias + oscillation for the gap and the rating), which the

@@ -140,8 +140,10 @@ static void send_anc_status(fw *f)
 /* The interlocks' room for |W|, A: as the virtual rig (drivers/rig.c). */
 static float anc_limit(const fw *f)
 {
-    float w = f->bias - f->osc, gap = (float)f->desc.gap_current_a - f->bias - f->osc,
-          coil = (float)f->desc.coil_limit_a - f->bias - f->osc;
+    /* the oscillation set-point is driven only where the test drives the coil */
+    float osc = f->test == TEST_ACTUATOR || f->test == TEST_PLUNGER ? f->osc : 0;
+    float w = f->bias - osc, gap = (float)f->desc.gap_current_a - f->bias - osc,
+          coil = (float)f->desc.coil_limit_a - f->bias - osc;
     w = gap < w ? gap : w;
     w = coil < w ? coil : w;
     return 0.98f * w;
@@ -364,7 +366,8 @@ static void handle_command(fw *f, const proto_cmd *c)
     }
     int was_osc = c->id == PROTO_SET_FREQ && c->u.value == 0 && f->freq != 0;
     verdict r = apply(f, c);
-    if (r.st == PROTO_ST_OK && f->anc_on && (c->id == PROTO_SET_BIAS || c->id == PROTO_SET_OSC)) {
+    if (r.st == PROTO_ST_OK && f->anc_on &&
+        (c->id == PROTO_SET_BIAS || c->id == PROTO_SET_OSC || c->id == PROTO_SET_TEST)) {
         f->anc.c.w_max_a = anc_limit(f); /* the disc follows the set-points */
         if (!(f->anc.c.w_max_a > 0))
             anc_off(f);

@@ -15,6 +15,8 @@
 #     itself, and the event says why;
 #   - 150 N, where the optimum (1.45 A) is beyond the 0.98 A the interlocks
 #     leave: it saturates and says so, and keeps what the coil may give;
+#   - with the shaker imposing x_e, the session's own actuator step is the
+#     secondary path (measured): F_T >= 30 dB down within 2 s again;
 #   - the rig's trace and the recorded current prove no interlock crossed:
 #     |W| never above its limit, the coil current between 0 and 2.0 A.
 # Every wait is bounded by the script's own durations; no timing assertion
@@ -163,6 +165,34 @@ if [ $rc -eq 0 ] && grep -q 'adaptive cancellation saturated at 20 Hz: .* of 0.9
     ok "150 N: the optimum 1.45 A is beyond the limit; it saturates at 0.98 A and says so"
 else
     nok "150 N: it saturates and says so" "rc=$rc trace '$tr' $(grep -i 'adapt\|fault' "$tmp/s.err" | head)"
+fi
+
+# ---- the secondary path measured: the shaker imposes x_e, so an actuator
+#      step of the session measures F_T/I (eq. 4.24) itself ---------------
+cat >"$tmp/m.txt" <<'EOF'
+set bias 1
+set osc 0.2
+set dwell 0.5 6cycles
+sweep actuator at 20
+set test stiffness
+set amp 0.02
+set freq 20
+wait 2
+set settle 0
+stream 0.5
+adapt on 0.2
+stream 2
+stream 0.5
+EOF
+"$M" --db "$tmp/m.db" --port sim run "$tmp/m.txt" >"$tmp/m.out" 2>"$tmp/m.err"
+rc=$?
+mags=$(rows "$tmp/m.out" | awk '{ printf "%s ", $2 }')
+set -- $mags
+if [ $rc -eq 0 ] && [ $# -eq 4 ] && awk -v p="$2" -v a="$4" 'BEGIN { exit !(20 * log(a / p) / log(10) <= -30) }' &&
+    grep -q 'adaptive cancellation converged at 20 Hz: .*secondary path measured (actuator step)' "$tmp/m.err"; then
+    ok "with the session's actuator step as the secondary path (stiffness test, 0.02 mm): $(awk -v p="$2" -v a="$4" 'BEGIN { printf "%.1f", 20 * log(a / p) / log(10) }') dB within 2 s"
+else
+    nok "with the session's actuator step as the secondary path" "rc=$rc |K| $mags $(grep -i adapt "$tmp/m.err" | head -3)"
 fi
 
 echo "# e2e_anc: $n checks"
