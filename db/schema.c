@@ -116,7 +116,21 @@ static const char step3[] =
  * sessions showed none).  NULL in rows written before: not known. */
 static const char step4[] = "ALTER TABLE results ADD COLUMN thd REAL;";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4};
+
+/* Version 5 (extension, the transmissibility test, issue 24): the engine-force
+ * amplitude set-point of a step, N; 0 for every other test and every step
+ * recorded before. */
+static const char step5[] = "ALTER TABLE steps ADD COLUMN force_amp_n REAL NOT NULL DEFAULT 0;"
+                            /* and, with a current law in the loop, the law measured and the
+                               reduction zeta_Tr measured and predicted (NULL otherwise) */
+                            "ALTER TABLE results ADD COLUMN law_re REAL;"
+                            "ALTER TABLE results ADD COLUMN law_im REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_re REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_im REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_model_re REAL;"
+                            "ALTER TABLE results ADD COLUMN zeta_model_im REAL;";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4, step5};
 
 const char *schema_step(int v)
 {
