@@ -118,7 +118,7 @@ deps-test:
 	@scripts/deps.sh test
 
 # ./mountlab is the default build's; other builds (asan) test their own binary.
-test: deps-test layers
+test: deps-test layers format-check
 	@$(MAKE) --no-print-directory $(if $(filter build,$(BUILD)),mountlab,$(BUILD)/mountlab) $(BENCH_BIN) $(TEST_BIN) firmware
 	@scripts/runtests.sh $(BUILD) $(TEST_BIN)
 

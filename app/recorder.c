@@ -12,13 +12,13 @@
 #include <string.h>
 
 struct recorder {
-    ingest *g;                 /* not owned; NULL: memory only */
-    int accel;                 /* the session records accel_ms2 */
-    int rec_fe;                /* the session records fe_n */
-    int run_open;              /* a run is begun in the writer */
-    sweep_setpoints run_sp;    /* its set-points (its steps vary freq_hz) */
-    int step_open;             /* a step is begun in the writer, not ended: */
-    int win_run, win_step;     /*  its numbers and set-points */
+    ingest *g;              /* not owned; NULL: memory only */
+    int accel;              /* the session records accel_ms2 */
+    int rec_fe;             /* the session records fe_n */
+    int run_open;           /* a run is begun in the writer */
+    sweep_setpoints run_sp; /* its set-points (its steps vary freq_hz) */
+    int step_open;          /* a step is begun in the writer, not ended: */
+    int win_run, win_step;  /*  its numbers and set-points */
     sweep_setpoints win_sp;
     double *t, *i, *x, *f, *a, *fe; /* the window */
     size_t n, cap, sent;
@@ -87,8 +87,7 @@ static ml_status open_step(recorder *r, int run_no, int step_no, const sweep_set
     return ML_OK;
 }
 
-ml_status recorder_begin_run(recorder *r, int run_no, const sweep_setpoints *sp, const char *plan,
-                             ml_err *e)
+ml_status recorder_begin_run(recorder *r, int run_no, const sweep_setpoints *sp, const char *plan, ml_err *e)
 {
     r->run_sp = *sp;
     r->run_open = 0;

@@ -60,8 +60,7 @@ void recorder_set_fe(recorder *r, int on);
 
 /* A run begins (the session is open): its set-points (freq_hz varies per
  * step) and its plan text for the store.  Drops a window left open. */
-ml_status recorder_begin_run(recorder *r, int run_no, const sweep_setpoints *sp, const char *plan,
-                             ml_err *e);
+ml_status recorder_begin_run(recorder *r, int run_no, const sweep_setpoints *sp, const char *plan, ml_err *e);
 
 /* The first sample of a step's window: clears the in-memory window and, in
  * a run, begins step step_no at the run's set-points and freq_hz in the

@@ -6,8 +6,8 @@
 
 #include <stdlib.h>
 
-ml_status records_import(store *st, const dataset *d, const char *operator_, const char *note,
-                         int64_t *session, ml_err *e)
+ml_status records_import(store *st, const dataset *d, const char *operator_, const char *note, int64_t *session,
+                         ml_err *e)
 {
     return store_import_dataset(st, d, operator_, note, session, e);
 }

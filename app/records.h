@@ -23,8 +23,8 @@
 
 /* A dataset (a raw CSV read) as a new session (store_import_dataset);
  * operator_ / note may be NULL. */
-ml_status records_import(store *st, const dataset *d, const char *operator_, const char *note,
-                         int64_t *session, ml_err *e);
+ml_status records_import(store *st, const dataset *d, const char *operator_, const char *note, int64_t *session,
+                         ml_err *e);
 
 /* The diagnosis r of session (json: diagnose_json's text of it) as its
  * "diagnose" report and, when adopt is set and r found something (verdict

@@ -63,7 +63,7 @@
 typedef struct pend {
     uint16_t tag;
     uint32_t seq;
-    sweep_cmd cmd;             /* what it asks: in force once acknowledged */
+    sweep_cmd cmd; /* what it asks: in force once acknowledged */
 } pend;
 
 struct shell {
@@ -73,19 +73,19 @@ struct shell {
     int link_down;
     double rate_hz;
 
-    store *st;                 /* read-only: the adopted model at start */
-    ingest *g;                 /* every write, off the loop */
+    store *st; /* read-only: the adopted model at start */
+    ingest *g; /* every write, off the loop */
     int64_t session, model_id;
-    size_t first_unsynced;     /* results before it all have their step ids */
-    uint64_t adopt_token;      /* the adoption asked for, 0 = none: */
-    mount_params adopt_p;      /*  the model it will put in force */
+    size_t first_unsynced; /* results before it all have their step ids */
+    uint64_t adopt_token;  /* the adoption asked for, 0 = none: */
+    mount_params adopt_p;  /*  the model it will put in force */
     effect_set adopt_eff;
     shell_write write;         /* the last view's request answered */
     uint64_t asked[MAX_ASKED]; /* tokens of the views' requests not answered yet */
     int nasked;
     mount_params params;
     effect_set eff;
-    ueffs written;             /* the adopted version's written effects (eff borrows them) */
+    ueffs written; /* the adopted version's written effects (eff borrows them) */
 
     sweep *sw;
     sweep_interlock il;
@@ -93,13 +93,13 @@ struct shell {
     ml_status prog_status;
     char prog_msg[ML_ERR_MSG];
     mount_test run_test;
-    sweep_setpoints inforce;   /* acknowledged by the rig */
-    uint64_t anc_seen;         /* ANC_STATUS frames taken */
-    int anc_state;             /* the last state recorded as an event (-1 none) */
-    shell_anc anc;             /* the cancellation as last reported */
+    sweep_setpoints inforce; /* acknowledged by the rig */
+    uint64_t anc_seen;       /* ANC_STATUS frames taken */
+    int anc_state;           /* the last state recorded as an event (-1 none) */
+    shell_anc anc;           /* the cancellation as last reported */
     int inforce_known;
-    int runs_total;            /* runs of the program started last */
-    int *op_nfreq;             /* steps per run of each of its ops */
+    int runs_total; /* runs of the program started last */
+    int *op_nfreq;  /* steps per run of each of its ops */
     size_t nops;
     int limit_tripped;
     char limit_text[SWEEP_TEXT_LEN];
@@ -107,7 +107,7 @@ struct shell {
     sweep_sample *ring;
     size_t rcap, rhead, rn;
 
-    recorder *rec;             /* the window protocol and the window in memory */
+    recorder *rec; /* the window protocol and the window in memory */
 
     pend pend[MAX_PEND];
     int npend;
@@ -118,11 +118,11 @@ struct shell {
     size_t nev;
 
     double t0;
-    uint64_t lost_seen;        /* link samples lost or overwritten, as last seen */
-    uint64_t breaks_seen;      /* breaks in the link's sample index, as last seen */
-    uint64_t prog_breaks;      /* ... during the program in flight: it fails (issue 22) */
+    uint64_t lost_seen;   /* link samples lost or overwritten, as last seen */
+    uint64_t breaks_seen; /* breaks in the link's sample index, as last seen */
+    uint64_t prog_breaks; /* ... during the program in flight: it fails (issue 22) */
     char last_error[ML_ERR_MSG];
-    unsigned flags;            /* accumulated during a turn */
+    unsigned flags; /* accumulated during a turn */
 };
 
 shell_opts shell_opts_default(void)
@@ -155,7 +155,8 @@ static void log_event(shell *sh, sweep_level lv, int line, const char *text)
 }
 
 /* Record in the store (when a session is open) and in the event list. */
-static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int line, double t_rig, const char *text)
+static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int line, double t_rig,
+                         const char *text)
 {
     log_event(sh, lv, line, text);
     if (sh->g && sh->session) {
@@ -422,8 +423,8 @@ static void analyse_step(shell *sh, const sweep_action *a)
                    result */
                 have_fit = 0;
                 char msg[SWEEP_TEXT_LEN];
-                snprintf(msg, sizeof msg, "step %d.%d at %g Hz: the fit is not finite, no result stored", a->run_no,
-                         a->step_no, a->sp.freq_hz);
+                snprintf(msg, sizeof msg, "step %d.%d at %g Hz: the fit is not finite, no result stored",
+                         a->run_no, a->step_no, a->sp.freq_hz);
                 record_event(sh, STORE_EV_INFO, SWEEP_WARN, a->line, a->t0, msg);
             }
         } else {
@@ -676,15 +677,32 @@ static void acknowledged(shell *sh, const sweep_cmd *c)
 {
     sweep_setpoints *p = &sh->inforce;
     switch (c->kind) {
-    case SWEEP_CMD_TEST: p->test = (mount_test)(int)c->value; break;
-    case SWEEP_CMD_BIAS: p->bias_a = c->value; break;
-    case SWEEP_CMD_OSC: p->osc_a = c->value; break;
-    case SWEEP_CMD_AMP: p->amp_mm = c->value; break;
-    case SWEEP_CMD_FORCE: p->force_n = c->value; break;
-    case SWEEP_CMD_FREQ: p->freq_hz = c->value; break;
-    case SWEEP_CMD_CONTROLLER: snprintf(p->controller, sizeof p->controller, "%s", c->text); break;
-    case SWEEP_CMD_SAFE: p->bias_a = p->osc_a = p->amp_mm = p->force_n = p->freq_hz = 0; break;
-    default: return;
+    case SWEEP_CMD_TEST:
+        p->test = (mount_test)(int)c->value;
+        break;
+    case SWEEP_CMD_BIAS:
+        p->bias_a = c->value;
+        break;
+    case SWEEP_CMD_OSC:
+        p->osc_a = c->value;
+        break;
+    case SWEEP_CMD_AMP:
+        p->amp_mm = c->value;
+        break;
+    case SWEEP_CMD_FORCE:
+        p->force_n = c->value;
+        break;
+    case SWEEP_CMD_FREQ:
+        p->freq_hz = c->value;
+        break;
+    case SWEEP_CMD_CONTROLLER:
+        snprintf(p->controller, sizeof p->controller, "%s", c->text);
+        break;
+    case SWEEP_CMD_SAFE:
+        p->bias_a = p->osc_a = p->amp_mm = p->force_n = p->freq_hz = 0;
+        break;
+    default:
+        return;
     }
     sh->inforce_known = 1;
     sh->flags |= SHELL_STATE;
@@ -844,13 +862,18 @@ static void take_anc(shell *sh)
         snprintf(opt, sizeof opt, "%.3g A%s", cabs(s->w_opt), s->opt_fits ? "" : " (beyond the limit)");
     if (s->ft0 > 0 && cabs(s->ft) > 0)
         snprintf(db, sizeof db, "%+.1f dB", 20 * log10(cabs(s->ft) / s->ft0));
-    snprintf(msg, sizeof msg, "adaptive cancellation %s%s%s at %g Hz: |F_T| %.3g N (%s), |I| %.3g A of %.3g A; "
-             "the model's optimum %s; secondary path %s", anc_state_name((anc_state)a.state), a.state == ANC_DIVERGED ? ", " : "",
-             a.state == ANC_DIVERGED ? (a.why == ANC_WHY_GREW ? "stopped itself: F_T grew" : "stopped itself: held at the limit, F_T not falling") : "",
+    snprintf(msg, sizeof msg,
+             "adaptive cancellation %s%s%s at %g Hz: |F_T| %.3g N (%s), |I| %.3g A of %.3g A; "
+             "the model's optimum %s; secondary path %s",
+             anc_state_name((anc_state)a.state), a.state == ANC_DIVERGED ? ", " : "",
+             a.state == ANC_DIVERGED
+                 ? (a.why == ANC_WHY_GREW ? "stopped itself: F_T grew"
+                                          : "stopped itself: held at the limit, F_T not falling")
+                 : "",
              f, cabs(s->ft), db, cabs(s->w), s->w_max, opt,
              s->path_measured ? "measured (actuator step)" : "the model's");
-    record_event(sh, STORE_EV_INFO, a.state == ANC_DIVERGED || a.state == ANC_SATURATED ? SWEEP_WARN : SWEEP_INFO, 0,
-                 sh->rate_hz > 0 ? a.sample_index / sh->rate_hz : NAN, msg);
+    record_event(sh, STORE_EV_INFO, a.state == ANC_DIVERGED || a.state == ANC_SATURATED ? SWEEP_WARN : SWEEP_INFO,
+                 0, sh->rate_hz > 0 ? a.sample_index / sh->rate_hz : NAN, msg);
 }
 
 /* The writer's answers: step ids for the results, the fate of requests. */

@@ -48,12 +48,12 @@
 struct diag_report;
 
 typedef struct shell_opts {
-    const char *port;        /* "sim" (the built-in virtual rig) or a device/pty path */
-    const char *db_path;     /* the session store; NULL: record nothing (tests, dry runs) */
+    const char *port;          /* "sim" (the built-in virtual rig) or a device/pty path */
+    const char *db_path;       /* the session store; NULL: record nothing (tests, dry runs) */
     const char *operator_name; /* recorded with the session; NULL = app/login.h's */
     const char *session_note;  /* recorded with the session; NULL = none */
-    size_t ring_samples;     /* scope ring capacity in samples (default 65536) */
-    int defer_session;       /* 1: create the store session only when the first
+    size_t ring_samples;       /* scope ring capacity in samples (default 65536) */
+    int defer_session;         /* 1: create the store session only when the first
                                 program starts (run: a refused script leaves the
                                 store unchanged); 0: at shell_new */
 } shell_opts;
@@ -70,15 +70,15 @@ shell *shell_new(const shell_opts *o, ml_err *e);
 void shell_free(shell *sh);
 
 /* shell_poll's flags: what changed this turn (redraw once per turn). */
-#define SHELL_SAMPLES   0x01u  /* new samples in the scope ring */
-#define SHELL_STEP      0x02u  /* a new step result (shell_result_count grew) */
-#define SHELL_STATE     0x04u  /* engine state, progress or status changed */
-#define SHELL_EVENT     0x08u  /* a new event or note (shell_event_count grew) */
-#define SHELL_FINISHED  0x10u  /* a program ended (this turn) */
-#define SHELL_ABORTED   0x20u  /* ... and it did not end well: shell_program_status */
-#define SHELL_EXTRA     0x40u  /* one of the caller's extra descriptors has revents */
-#define SHELL_LINK_DOWN 0x80u  /* the link is down (set every turn until it is back UP) */
-#define SHELL_STORED    0x100u /* the writer answered a request (shell_get_write) */
+#define SHELL_SAMPLES 0x01u   /* new samples in the scope ring */
+#define SHELL_STEP 0x02u      /* a new step result (shell_result_count grew) */
+#define SHELL_STATE 0x04u     /* engine state, progress or status changed */
+#define SHELL_EVENT 0x08u     /* a new event or note (shell_event_count grew) */
+#define SHELL_FINISHED 0x10u  /* a program ended (this turn) */
+#define SHELL_ABORTED 0x20u   /* ... and it did not end well: shell_program_status */
+#define SHELL_EXTRA 0x40u     /* one of the caller's extra descriptors has revents */
+#define SHELL_LINK_DOWN 0x80u /* the link is down (set every turn until it is back UP) */
+#define SHELL_STORED 0x100u   /* the writer answered a request (shell_get_write) */
 
 /* Wait up to timeout_ms (the shell shortens it to its own timers) on the
  * link, the timer and extra[0..nextra) (their revents are filled in), then
@@ -148,16 +148,20 @@ ml_status shell_add_report(shell *sh, long long session, const char *kind, const
 ml_status shell_adopt_diagnosis(shell *sh, const struct diag_report *r, long long session, ml_err *e);
 
 typedef enum shell_write_kind {
-    SHELL_WRITE_NONE, SHELL_WRITE_NOTE, SHELL_WRITE_REPORT, SHELL_WRITE_MODEL, SHELL_WRITE_OPERATOR
+    SHELL_WRITE_NONE,
+    SHELL_WRITE_NOTE,
+    SHELL_WRITE_REPORT,
+    SHELL_WRITE_MODEL,
+    SHELL_WRITE_OPERATOR
 } shell_write_kind;
 
 /* The last request the writer answered, and how many so far. */
 typedef struct shell_write {
     shell_write_kind kind;
-    ml_status status;          /* ML_OK: stored */
-    long long session;         /* the session it was for */
-    long long id;              /* SHELL_WRITE_MODEL: the version adopted */
-    char error[ML_ERR_MSG];    /* why not, when status is not ML_OK */
+    ml_status status;       /* ML_OK: stored */
+    long long session;      /* the session it was for */
+    long long id;           /* SHELL_WRITE_MODEL: the version adopted */
+    char error[ML_ERR_MSG]; /* why not, when status is not ML_OK */
     unsigned long long done, failed;
 } shell_write;
 void shell_get_write(const shell *sh, shell_write *out);
@@ -165,13 +169,13 @@ void shell_get_write(const shell *sh, shell_write *out);
 /* ---- read-only views for the screen -------------------------------- */
 
 typedef struct shell_status {
-    char port[256];          /* what was opened */
-    int link_up;             /* 1 while the link works */
-    char link_state[16];     /* "connecting", "up", "lost" (link_state_str) */
-    double rate_hz;          /* measured sample rate */
+    char port[256];                                  /* what was opened */
+    int link_up;                                     /* 1 while the link works */
+    char link_state[16];                             /* "connecting", "up", "lost" (link_state_str) */
+    double rate_hz;                                  /* measured sample rate */
     unsigned long long samples, crc_errors, dropped; /* link counters */
-    int store_open;          /* 1 when recording */
-    long long session_id;    /* store session, 0 = none yet */
+    int store_open;                                  /* 1 when recording */
+    long long session_id;                            /* store session, 0 = none yet */
     char db_path[256];
     char last_error[ML_ERR_MSG]; /* "" = none */
 } shell_status;
@@ -195,12 +199,12 @@ typedef struct shell_in_force {
     int run_no, runs_total;    /* run r of m of the program (0: none) */
     int step_no, steps_in_run; /* step k of n of the run, k from 1 (0: none) */
     int steps_done, steps_total;
-    double step_freq_hz;       /* the step being taken, Hz (0: none) */
-    double remaining_s;        /* expected seconds left */
-    int nlimits;               /* the abort limits in force (set limit, the defaults) */
+    double step_freq_hz; /* the step being taken, Hz (0: none) */
+    double remaining_s;  /* expected seconds left */
+    int nlimits;         /* the abort limits in force (set limit, the defaults) */
     sweep_limit limits[SWEEP_MAX_LIMITS];
-    sweep_interlock il;        /* the hard interlocks: coil rating, gap current, travel */
-    int limit_tripped;         /* 1: the last program stopped on a limit */
+    sweep_interlock il;              /* the hard interlocks: coil rating, gap current, travel */
+    int limit_tripped;               /* 1: the last program stopped on a limit */
     char limit_text[SWEEP_TEXT_LEN]; /* its event text, "" = none */
 } shell_in_force;
 void shell_get_in_force(const shell *sh, shell_in_force *out);
@@ -212,19 +216,19 @@ size_t shell_scope(const shell *sh, sweep_sample *out, size_t max);
 /* A step's result: the measured transfer function with its standard error,
  * the model's prediction and their normalised distance. */
 typedef struct shell_result {
-    long long step_id;         /* store id, once the writer has committed the step and
+    long long step_id; /* store id, once the writer has committed the step and
                                   said so (a later turn than SHELL_STEP's first); 0
                                   before, or if not recorded */
     int run_no, step_no;
     mount_test test;
-    sweep_setpoints sp;        /* freq_hz is the step's frequency */
+    sweep_setpoints sp; /* freq_hz is the step's frequency */
     size_t nsamples;
-    double complex meas;       /* F/X (N/mm) or F/I (N/A): mount_test_unit(test) */
-    double se;                 /* standard error of Re and of Im of meas, same unit */
-    double complex model;      /* mount_response with the adopted model */
-    double resid;              /* |meas - model| / se (normalised residual) */
-    double thd;                /* force harmonic distortion, 1 */
-    int ok;                    /* 0: the fit failed (too few samples); meas invalid */
+    double complex meas;  /* F/X (N/mm) or F/I (N/A): mount_test_unit(test) */
+    double se;            /* standard error of Re and of Im of meas, same unit */
+    double complex model; /* mount_response with the adopted model */
+    double resid;         /* |meas - model| / se (normalised residual) */
+    double thd;           /* force harmonic distortion, 1 */
+    int ok;               /* 0: the fit failed (too few samples); meas invalid */
     /* transmissibility (extension, issue 24): the current law measured (I/F_e, A/N), the
      * reduction zeta_Tr = T_r over the model's passive T_r measured (its standard error
      * per component, zeta_se), and the reduction the model predicts for the law in
@@ -247,17 +251,17 @@ double complex shell_secondary_path(const shell *sh, mount_test t, double freq_h
 
 /* The cancellation as the rig last reported it, and what the model says of it. */
 typedef struct shell_anc {
-    int known;                 /* 1: the rig has reported (the rest is meaningful) */
-    int state;                 /* anc_state (core/anc.h) */
-    int why;                   /* anc_why, when it stopped itself */
-    double complex w;          /* the current's component at the frequency, A */
-    double complex ft;         /* F_T's phasor there, N */
-    double w_max;              /* the rig's limit on |W|, A */
-    double ft0;                /* |F_T| there when the adaptation began, N (0: unknown) */
-    double freq_hz;            /* the frequency in force, Hz */
-    double complex w_opt;      /* the model's optimum: the current that cancels F_T, A */
-    int opt_fits;              /* 1: |w_opt| within w_max */
-    int path_measured;         /* 1: the secondary path sent was a measured actuator step's */
+    int known;            /* 1: the rig has reported (the rest is meaningful) */
+    int state;            /* anc_state (core/anc.h) */
+    int why;              /* anc_why, when it stopped itself */
+    double complex w;     /* the current's component at the frequency, A */
+    double complex ft;    /* F_T's phasor there, N */
+    double w_max;         /* the rig's limit on |W|, A */
+    double ft0;           /* |F_T| there when the adaptation began, N (0: unknown) */
+    double freq_hz;       /* the frequency in force, Hz */
+    double complex w_opt; /* the model's optimum: the current that cancels F_T, A */
+    int opt_fits;         /* 1: |w_opt| within w_max */
+    int path_measured;    /* 1: the secondary path sent was a measured actuator step's */
 } shell_anc;
 void shell_get_anc(const shell *sh, shell_anc *out);
 
@@ -269,12 +273,12 @@ const shell_result *shell_result_at(const shell *sh, size_t i);
 /* Events and notes, oldest first (the last SHELL_EVENT_KEEP are kept). */
 #define SHELL_EVENT_KEEP 64
 typedef struct shell_event {
-    double t_host;             /* seconds since shell_new */
+    double t_host; /* seconds since shell_new */
     sweep_level level;
-    int line;                  /* program line, 0 = none */
+    int line; /* program line, 0 = none */
     char text[SWEEP_TEXT_LEN];
 } shell_event;
-size_t shell_event_count(const shell *sh);   /* total ever, not only kept */
+size_t shell_event_count(const shell *sh);                    /* total ever, not only kept */
 const shell_event *shell_event_at(const shell *sh, size_t i); /* i < count, NULL if dropped */
 
 #endif

@@ -34,10 +34,10 @@ typedef struct bench_ctx {
 } bench_ctx;
 
 typedef struct bench_fig {
-    const char *key;      /* "frf_ns_per_point" */
-    const char *unit;     /* "ns/point" */
-    int higher_better;    /* 1: a larger figure is better (rates); 0: times */
-    const char *what;     /* one line */
+    const char *key;   /* "frf_ns_per_point" */
+    const char *unit;  /* "ns/point" */
+    int higher_better; /* 1: a larger figure is better (rates); 0: times */
+    const char *what;  /* one line */
 } bench_fig;
 
 typedef struct bench_desc {

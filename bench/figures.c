@@ -43,10 +43,7 @@
 static volatile double sink;
 
 /* The status of a measurement that could not run (e says why). */
-static ml_status failed(const ml_err *e)
-{
-    return e && e->code != ML_OK ? e->code : ML_EIO;
-}
+static ml_status failed(const ml_err *e) { return e && e->code != ML_OK ? e->code : ML_EIO; }
 
 static double now_s(void)
 {
@@ -371,13 +368,13 @@ static ml_status bench_diagnose(bench_ctx *c, double *out, ml_err *e)
     return ML_OK;
 }
 
-
 /* --- written effects and the time-domain predictor ---------------------------- */
 
 /* The hardening rubber of the independent simulator's outside_cubic_rubber,
  * as examples/effects/cubic_rubber.eff writes it (the peer writes the same
  * term into its equations). */
-static const char cubic_text[] = "effect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\nrubber += k3*x_e^3\n";
+static const char cubic_text[] =
+    "effect cubic_rubber\nparam k3 N/mm^3 range 0.01 1000 start 1 log\nrubber += k3*x_e^3\n";
 static ueff *bench_cubic;
 
 static ml_status cubic_set(effect_set *eff, double k3, int on, ml_err *e)
@@ -548,8 +545,9 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
         size_t samples;
         double lmean = NAN;
         while (fgets(line, sizeof line, f))
-            if (sscanf(line, "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf latency_ms_mean %lf "
-                             "latency_ms_max %lf",
+            if (sscanf(line,
+                       "console-bench: seconds %lf frames %lu samples %zu cpu_s %lf latency_ms_mean %lf "
+                       "latency_ms_max %lf",
                        &wall, &frames, &samples, &cpu, &lmean, &lmax) >= 4)
                 break;
         fclose(f);
@@ -567,7 +565,6 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
     out[1] = lmax; /* NAN if the console reported none: that figure fails alone */
     return ML_OK;
 }
-
 
 /* --- the loop ------------------------------------------------------------------ */
 
@@ -667,44 +664,58 @@ const double bench_check_tol[BENCH_NCHECK] = {
     1e-6, /* 1: fitted fundamental amplitude */
     1e-4, /* 2: nonlinear F_T at 0.05 s from rest (RK4 at 1e-4 s vs RK45 rtol 1e-8) */
     1e-6, /* 3: linear F_T at the last step (both exact ZOH) */
-    1e-4, /* 4: fitted K_r (trust-region LM both; stopping rules differ) */ 1e-6, 1e-6,
-    2e-4, /* 7: |F_T/X| of a written cubic rubber at 10 Hz (shooting vs solve_ivp settled from rest) */
-    1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6,
+    1e-4, /* 4: fitted K_r (trust-region LM both; stopping rules differ) */ 1e-6,
+    1e-6, 2e-4, /* 7: |F_T/X| of a written cubic rubber at 10 Hz (shooting vs solve_ivp settled from rest) */
+    1e-6, 1e-6,
+    1e-6, 1e-6,
+    1e-6, 1e-6,
+    1e-6, 1e-6,
 };
 
 const bench_desc bench_table[] = {
     {{{"frf_ns_per_point", "ns/point", 0, "dynamic stiffness eq. 2.13 per point (peer: numpy vectorised)"},
       {"frf_freqresp_ns_per_point", "ns/point", 0, "the same (peer: scipy.signal.freqresp)"}},
-     2, bench_frf},
+     2,
+     bench_frf},
     {{{"sim_nonlinear_rtf", "x real time", 1, "nonlinear simulation, 4 effects on, 10 kHz output"}},
-     1, bench_sim_nonlinear},
+     1,
+     bench_sim_nonlinear},
     {{{"sim_linear_rtf", "x real time", 1, "linear 7-state simulation, exact ZOH, 10 kHz output"}},
-     1, bench_sim_linear},
+     1,
+     bench_sim_linear},
     {{{"sine_fit_us", "us", 0, "5-harmonic sine fit of a 1000-sample step"}}, 1, bench_sine},
     {{{"identify_ms", "ms", 0, "passive identification, 60-step stiffness sweep"}}, 1, bench_identify},
     {{{"decoder_mb_s", "MB/s", 1, "protocol decoder, SAMPLES frames byte by byte"}}, 1, bench_decoder},
     {{{"link_samples_per_s", "samples/s", 1, "virtual rig over a pty at 50 kHz, zero loss"}}, 1, bench_link},
     {{{"rig_headroom_rtf", "x real time", 1, "the rig's per-sample work at 10 kHz"}}, 1, bench_rig},
     {{{"anc_converge_s", "s", 0, "adaptive cancellation to -30 dB at 20 Hz, virtual rig, tau 0.2 s (rig time)"}},
-     1, bench_anc},
+     1,
+     bench_anc},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
     {{{"diagnose_file_s", "s", 0, "whole diagnosis, 144-step session, catalogue and one written effect"}},
-     1, bench_diagnose_file},
+     1,
+     bench_diagnose_file},
     {{{"steady_step_ms", "ms", 0, "time-domain predictor, one step's periodic steady state (peer: solve_ivp)"}},
-     1, bench_steady},
+     1,
+     bench_steady},
     {{{"ueff_eval_ns", "ns", 0, "a written rubber term and state equation, interpreted"}}, 1, bench_ueff},
     {{{"report_ms", "ms", 0, "HTML report, 144-step session with its diagnosis"}}, 1, bench_report},
-    {{{"fw_cycles_per_sample_est", "cycles", 0, "firmware's sampling interrupt without the plant, estimated: QEMU icount x an assumed CPI 1.5"},
+    {{{"fw_cycles_per_sample_est", "cycles", 0,
+       "firmware's sampling interrupt without the plant, estimated: QEMU icount x an assumed CPI 1.5"},
       {"fw_samples_per_s", "samples/s", 1, "emulated firmware over its pty, zero loss"}},
-     2, bench_fw_speed},
+     2,
+     bench_fw_speed},
     {{{"fw_flash_kib", "KiB", 0, "real board's firmware image: flash"}, {"fw_ram_kib", "KiB", 0, "static RAM"}},
-     2, bench_fw_size},
+     2,
+     bench_fw_size},
     {{{"store_samples_per_s", "samples/s", 1, "durable recording through the writer thread"},
       {"store_latency_ms", "ms", 0, "worst arrival-to-durable delay while recording"}},
-     2, bench_store},
+     2,
+     bench_store},
     {{{"console_cpu_pct", "% of a core", 0, "the console streaming 10 kS/s, scope and Bode live"},
       {"console_latency_ms", "ms", 0, "worst sample-to-screen delay in that run"}},
-     2, bench_console},
+     2,
+     bench_console},
     {{{"loop_max_ms", "ms", 0, "the shell's longest loop turn, 10 kS/s recording, notes added"}}, 1, bench_loop},
 };
 const int bench_count = sizeof bench_table / sizeof bench_table[0];

@@ -98,7 +98,8 @@ ml_status bench_fw_speed(bench_ctx *c, double *out, ml_err *e)
         get("fw_dropped", &dropped, e) != ML_OK)
         return e->code;
     if (lost != 0 || dropped != 0)
-        return ml_err_set(e, ML_EPROTO, "the emulated firmware lost %g samples (%g frames dropped)", lost, dropped);
+        return ml_err_set(e, ML_EPROTO, "the emulated firmware lost %g samples (%g frames dropped)", lost,
+                          dropped);
     return ML_OK;
 }
 

@@ -64,44 +64,44 @@ typedef double anc_real;
 #endif
 
 typedef enum anc_state {
-    ANC_OFF,        /* not adapting, no output */
-    ANC_ADAPTING,   /* adapting; the error has not yet fallen 30 dB */
-    ANC_CONVERGED,  /* the error's envelope is 30 dB or more below its start */
-    ANC_SATURATED,  /* W held on the interlocks' disc |W| = w_max */
-    ANC_DIVERGED,   /* stopped itself (anc_why says why); output 0 */
+    ANC_OFF,       /* not adapting, no output */
+    ANC_ADAPTING,  /* adapting; the error has not yet fallen 30 dB */
+    ANC_CONVERGED, /* the error's envelope is 30 dB or more below its start */
+    ANC_SATURATED, /* W held on the interlocks' disc |W| = w_max */
+    ANC_DIVERGED,  /* stopped itself (anc_why says why); output 0 */
     ANC_STATE_COUNT
 } anc_state;
 
 /* Why an adaptation stopped (ANC_DIVERGED). */
 typedef enum anc_why {
     ANC_WHY_NONE,
-    ANC_WHY_GREW,       /* the error's envelope grew past diverge_ratio x its start */
-    ANC_WHY_PINNED,     /* W sat on the limit for hold_s, the error no lower than at the start */
+    ANC_WHY_GREW,   /* the error's envelope grew past diverge_ratio x its start */
+    ANC_WHY_PINNED, /* W sat on the limit for hold_s, the error no lower than at the start */
     ANC_WHY_COUNT
 } anc_why;
 
 typedef struct anc_config {
-    anc_real fs_hz;          /* sample rate, Hz (> 0) */
-    anc_real tau_s;          /* adaptation time constant with S_hat = S, s (> 0) */
-    anc_real s_re, s_im;     /* S_hat, the secondary path F_T/I at the frequency, N/A */
-    anc_real w_max_a;        /* |W| at most this, A (the interlocks; > 0) */
-    anc_real diverge_ratio;  /* stop when the envelope exceeds this x its start (e.g. 3) */
-    anc_real hold_s;         /* stop when pinned on the limit this long with no progress, s */
+    anc_real fs_hz;         /* sample rate, Hz (> 0) */
+    anc_real tau_s;         /* adaptation time constant with S_hat = S, s (> 0) */
+    anc_real s_re, s_im;    /* S_hat, the secondary path F_T/I at the frequency, N/A */
+    anc_real w_max_a;       /* |W| at most this, A (the interlocks; > 0) */
+    anc_real diverge_ratio; /* stop when the envelope exceeds this x its start (e.g. 3) */
+    anc_real hold_s;        /* stop when pinned on the limit this long with no progress, s */
 } anc_config;
 
 typedef struct anc {
     anc_config c;
-    anc_real mu;                 /* the step, A/N^2 per sample, from tau */
-    anc_real w_re, w_im;         /* W, A */
-    anc_real env_re, env_im;     /* demodulated error, running mean (phasor of F_T, N) */
-    anc_real m1_re, m1_im;       /* the first of its two one-pole stages */
-    anc_real k_env;              /* their smoothing per sample (ANC_ENV_TAU_S each) */
-    anc_real dc, k_dc;           /* F_T's running mean (the static preload), taken out first */
-    anc_real start2;             /* |envelope|^2 when adaptation began, N^2 */
-    anc_real sat2;               /* |envelope|^2 when W last reached the limit, N^2 */
-    long n, n_sat;               /* samples adapted; of them, on the limit in a row */
-    long n_env;                  /* samples demodulated since anc_init */
-    int primed;                  /* the envelope had ANC_PRIME_S to settle when adapting began */
+    anc_real mu;             /* the step, A/N^2 per sample, from tau */
+    anc_real w_re, w_im;     /* W, A */
+    anc_real env_re, env_im; /* demodulated error, running mean (phasor of F_T, N) */
+    anc_real m1_re, m1_im;   /* the first of its two one-pole stages */
+    anc_real k_env;          /* their smoothing per sample (ANC_ENV_TAU_S each) */
+    anc_real dc, k_dc;       /* F_T's running mean (the static preload), taken out first */
+    anc_real start2;         /* |envelope|^2 when adaptation began, N^2 */
+    anc_real sat2;           /* |envelope|^2 when W last reached the limit, N^2 */
+    long n, n_sat;           /* samples adapted; of them, on the limit in a row */
+    long n_env;              /* samples demodulated since anc_init */
+    int primed;              /* the envelope had ANC_PRIME_S to settle when adapting began */
     anc_state state;
     anc_why why;
 } anc;

@@ -71,8 +71,7 @@ ds_run *ds_add_run(dataset *d, int run_no, mount_test test)
     return r;
 }
 
-ds_step *ds_add_step(ds_run *r, int step_no, double freq_hz, double bias_a, double osc_a,
-                     double disp_amp_mm)
+ds_step *ds_add_step(ds_run *r, int step_no, double freq_hz, double bias_a, double osc_a, double disp_amp_mm)
 {
     if (!r || grow((void **)&r->steps, &r->cap, r->nsteps + 1, sizeof(ds_step)) != 0)
         return NULL;
@@ -104,8 +103,8 @@ static ml_status step_reserve(const dataset *d, ds_step *s, size_t ncap)
     return ML_OK;
 }
 
-ml_status ds_add_sample(const dataset *d, ds_step *s, double t, double current_a, double disp_mm,
-                        double force_n, const double *extra)
+ml_status ds_add_sample(const dataset *d, ds_step *s, double t, double current_a, double disp_mm, double force_n,
+                        const double *extra)
 {
     if (!d || !s || (d->nextra > 0 && !extra))
         return ML_EINVAL;

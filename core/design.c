@@ -282,8 +282,10 @@ ml_status design_fit(const double *freq_hz, const double complex *target, size_t
     for (size_t k = 0; k < n; k++) {
         if (!(freq_hz[k] > 0) || !isfinite(freq_hz[k]) || !isfinite(creal(target[k])) ||
             !isfinite(cimag(target[k])) || cabs(target[k]) == 0)
-            return ml_err_set(e, ML_EINVAL, "design: point %zu (%g Hz) is not a positive frequency with a finite, "
-                                            "non-zero target", k, freq_hz[k]);
+            return ml_err_set(e, ML_EINVAL,
+                              "design: point %zu (%g Hz) is not a positive frequency with a finite, "
+                              "non-zero target",
+                              k, freq_hz[k]);
         fmin = fmin < freq_hz[k] ? fmin : freq_hz[k];
         fmax_ = fmax_ > freq_hz[k] ? fmax_ : freq_hz[k];
     }
@@ -382,14 +384,20 @@ ml_status design_check_current(const tf *h, double f1, double f2, double bias_a,
             peak = a, fpk = f;
     }
     if (!(peak < bias_a))
-        return ml_err_set(e, ML_EINTERLOCK, "the current law needs %.3g A of oscillation at %.4g Hz, not below the "
-                                            "%.3g A bias", peak, fpk, bias_a);
+        return ml_err_set(e, ML_EINTERLOCK,
+                          "the current law needs %.3g A of oscillation at %.4g Hz, not below the "
+                          "%.3g A bias",
+                          peak, fpk, bias_a);
     if (bias_a + peak > MOUNT_COIL_RATING_A)
-        return ml_err_set(e, ML_EINTERLOCK, "bias %.3g A + oscillation %.3g A at %.4g Hz exceeds the coil's %.3g A "
-                                            "continuous rating", bias_a, peak, fpk, MOUNT_COIL_RATING_A);
+        return ml_err_set(e, ML_EINTERLOCK,
+                          "bias %.3g A + oscillation %.3g A at %.4g Hz exceeds the coil's %.3g A "
+                          "continuous rating",
+                          bias_a, peak, fpk, MOUNT_COIL_RATING_A);
     if (bias_a + peak >= SWEEP_IL_GAP_A)
-        return ml_err_set(e, ML_EINTERLOCK, "bias %.3g A + oscillation %.3g A at %.4g Hz is not below the %.3g A "
-                                            "that closes the air gap (thesis 3.4)", bias_a, peak, fpk, SWEEP_IL_GAP_A);
+        return ml_err_set(e, ML_EINTERLOCK,
+                          "bias %.3g A + oscillation %.3g A at %.4g Hz is not below the %.3g A "
+                          "that closes the air gap (thesis 3.4)",
+                          bias_a, peak, fpk, SWEEP_IL_GAP_A);
     return ML_OK;
 }
 

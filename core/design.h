@@ -55,8 +55,8 @@
 #include "core/params.h"
 #include "core/tf.h"
 
-#define DESIGN_NPTS 64           /* frequencies the requirement is sampled at */
-#define DESIGN_AUTO_TOL 0.02     /* auto order: achieved factor within 2% */
+#define DESIGN_NPTS 64       /* frequencies the requirement is sampled at */
+#define DESIGN_AUTO_TOL 0.02 /* auto order: achieved factor within 2% */
 
 typedef struct design_spec {
     double zeta;   /* target factor: zeta_k (stiffness), > 0, or zeta_Tr (transmissibility) in

@@ -205,8 +205,9 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             s->t_mid = st->n ? 0.5 * (st->t[0] + st->t[st->n - 1]) : 0;
             dd->t_first = fmin(dd->t_first, s->t_mid);
             dd->t_last = fmax(dd->t_last, s->t_mid);
-            s->pt = (predict_point){run->test, st->freq_hz, st->bias_a, ps.in_amp,
-                                    run->test == TEST_TRANSMISSIBILITY ? ps.ctrl.v : 0, s->t_mid};
+            s->pt = (predict_point){
+                run->test, st->freq_hz, st->bias_a, ps.in_amp, run->test == TEST_TRANSMISSIBILITY ? ps.ctrl.v : 0,
+                s->t_mid};
             if (st->n > 1) { /* the window, for the time-domain predictor (core/steady) */
                 s->pt.win_t0 = st->t[0];
                 s->pt.win_dt = (st->t[st->n - 1] - st->t[0]) / (double)(st->n - 1);
@@ -232,7 +233,8 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
     free(clean);
     free(buf);
     if (dd->n == 0) {
-        ml_err_set(e, ML_EINVAL, "diagnose: the session has no stiffness, actuator or transmissibility step to compare%s%s",
+        ml_err_set(e, ML_EINVAL,
+                   "diagnose: the session has no stiffness, actuator or transmissibility step to compare%s%s",
                    dd->nskipped ? ": " : "", dd->nskipped ? dd->skip_msg : "");
         diagnose_free(dd);
         return ML_EINVAL;
@@ -254,10 +256,7 @@ static void set_line(diag_data *dd, int on, double amp, double phase)
 
 /* ---- model evaluation -------------------------------------------------- */
 
-static int in_subset(const dstep *s, int sub)
-{
-    return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held);
-}
+static int in_subset(const dstep *s, int sub) { return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held); }
 
 static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, int sub, ml_err *e)
 {
@@ -278,9 +277,9 @@ ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_se
 }
 
 typedef struct sums {
-    double chi2;     /* every component, (d/se)^2 */
+    double chi2; /* every component, (d/se)^2 */
     size_t ncomp;
-    double g2;       /* reported terms, |d|^2 / (2 se^2) */
+    double g2; /* reported terms, |d|^2 / (2 se^2) */
     size_t nterm;
 } sums;
 
@@ -329,7 +328,7 @@ ml_status diagnose_gap(diag_data *dd, const mount_params *p, const effect_set *e
 /* ---- fits: a parameter vector mapped onto (mount_params, effect_set) ----- */
 
 typedef struct fslot {
-    int effect;        /* -1: nominal parameter `idx`; else effect id, parameter idx */
+    int effect; /* -1: nominal parameter `idx`; else effect id, parameter idx */
     int idx;
 } fslot;
 
@@ -526,7 +525,8 @@ static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, cons
         fit_param fp;
         slot_param(c, k, &fp);
         fp.x0 = x;
-        if (dl > 3 * fr->se[k] && dl > log10(1 + DIAG_MOVED_MIN) && pinned(&fp, x, fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k])) {
+        if (dl > 3 * fr->se[k] && dl > log10(1 + DIAG_MOVED_MIN) &&
+            pinned(&fp, x, fr->ci_lo[k], fr->ci_hi[k], fr->at_bound[k])) {
             int j = r->nrefit++;
             r->refit_idx[j] = i;
             r->refit_val[j] = x;
@@ -544,7 +544,7 @@ static void note_moved(diag_report *r, const fctx *c, const fit_result *fr, cons
 typedef struct combo {
     unsigned mask;
     int ok, np;
-    int pinned;              /* every added effect's parameters pinned down */
+    int pinned; /* every added effect's parameters pinned down */
     score sc;
     mount_params p;
     effect_set eff;
@@ -570,7 +570,8 @@ static combo *find_combo(search *S, unsigned mask)
 /* A parameter's value at fraction f of its range (log or linear). */
 static double range_at(const effect_param_desc *pd, double f)
 {
-    return pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo))) : pd->lo + f * (pd->hi - pd->lo);
+    return pd->log_scale ? pow(10, log10(pd->lo) + f * (log10(pd->hi) - log10(pd->lo)))
+                         : pd->lo + f * (pd->hi - pd->lo);
 }
 
 /* chi2 of c's model with effect id's parameters v on c's subset (INFINITY
@@ -774,7 +775,8 @@ static long td_work(const diag_data *dd)
 /* The beam search: single effects against the gains-only model, then
  * combinations grown from the best few, each newcomer earning its place.
  * Returns the best combination that earned (lowest BIC), or NULL. */
-static const combo *run_search(search *S, const combo *g0, int maxe, double gap_go_on, double gap_stop, diag_report *r)
+static const combo *run_search(search *S, const combo *g0, int maxe, double gap_go_on, double gap_stop,
+                               diag_report *r)
 {
     diag_data *dd = S->dd;
     unsigned promising = 0;
@@ -793,7 +795,7 @@ static const combo *run_search(search *S, const combo *g0, int maxe, double gap_
         diag_candidate *cd = &r->cand[r->ncand++];
         memset(cd, 0, sizeof *cd);
         cd->id = (effect_id)i;
-        cd->predictor = td_work(dd) > td0 ? DIAG_PRED_TIME
+        cd->predictor = td_work(dd) > td0                   ? DIAG_PRED_TIME
                         : ed->closed_form && !ed->harmonics ? DIAG_PRED_CLOSED
                                                             : DIAG_PRED_BALANCE;
         r->nwritten += i >= EFF_COUNT;
@@ -958,8 +960,8 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
         r->line.gap_raw = s0.gap;
         set_line(dd, 1, ln->amp, ln->phase);
         effects_enable(&e1, EFF_INTERFERENCE);
-        e1.v[EFF_INTERFERENCE][0] = fmin(fmax(ln->amp, effects_table[EFF_INTERFERENCE].p[0].lo),
-                                         effects_table[EFF_INTERFERENCE].p[0].hi);
+        e1.v[EFF_INTERFERENCE][0] =
+            fmin(fmax(ln->amp, effects_table[EFF_INTERFERENCE].p[0].lo), effects_table[EFF_INTERFERENCE].p[0].hi);
         e1.v[EFF_INTERFERENCE][1] = ln->f_hz;
         e1.v[EFF_INTERFERENCE][2] = ln->phase;
         if (score_model(dd, p0, &e1, 0, &s0, e) != ML_OK)
@@ -990,7 +992,8 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
             r->eff_after = e1;
             r->gap_after = s0.gap;
             r->neffects = 1;
-            r->effects[0] = (diag_effect){EFF_INTERFERENCE, {ln->amp, ln->f_hz, ln->phase},
+            r->effects[0] = (diag_effect){EFF_INTERFERENCE,
+                                          {ln->amp, ln->f_hz, ln->phase},
                                           {r->line.ci_lo[0], r->line.ci_lo[1], r->line.ci_lo[2]},
                                           {r->line.ci_hi[0], r->line.ci_hi[1], r->line.ci_hi[2]}};
         } else {
@@ -1017,7 +1020,8 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
         score_model(dd, &rc.p, &rc.eff, rc.np, &sref, &fe);
     fctx_init(&rca, dd, &rc.p, &e1, SUB_ALL);
     add_refit(&rca, dd->tests);
-    int refit_ok = fctx_fit(&rca, &rfra, &fe) == ML_OK && score_model(dd, &rca.p, &rca.eff, rca.np, &sref_all, &fe) == ML_OK;
+    int refit_ok =
+        fctx_fit(&rca, &rfra, &fe) == ML_OK && score_model(dd, &rca.p, &rca.eff, rca.np, &sref_all, &fe) == ML_OK;
     if (refit_ok) {
         r->gap_refit = sref_all.gap;
         r->bic_refit = sref_all.bic;
@@ -1036,7 +1040,8 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     int have_c = 0, closes_c = 0, closes_r = refit_ok && sref_all.gap <= DIAG_GAP_CLOSE;
     if (best) {
         ml_err ee = {0};
-        have_c = final_fit(dd, p0, &e1, best, best->mask, 0, &cf, &ffr, &sfin, &ee) == ML_OK && fit_pinned(&cf, &ffr);
+        have_c =
+            final_fit(dd, p0, &e1, best, best->mask, 0, &cf, &ffr, &sfin, &ee) == ML_OK && fit_pinned(&cf, &ffr);
         closes_c = have_c && sfin.gap <= DIAG_GAP_CLOSE;
     }
     r->gap_best = fmin(s0.gap, refit_ok ? sref_all.gap : INFINITY);
@@ -1114,7 +1119,8 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
             r->verdict = DIAG_EFFECT;
         if (r->verdict == DIAG_EFFECT && r->neffects < DIAG_MAX_EFFECTS + 1) {
             memmove(&r->effects[1], &r->effects[0], sizeof r->effects[0] * (size_t)r->neffects);
-            r->effects[0] = (diag_effect){EFF_INTERFERENCE, {ln->amp, ln->f_hz, ln->phase},
+            r->effects[0] = (diag_effect){EFF_INTERFERENCE,
+                                          {ln->amp, ln->f_hz, ln->phase},
                                           {r->line.ci_lo[0], r->line.ci_lo[1], r->line.ci_lo[2]},
                                           {r->line.ci_hi[0], r->line.ci_hi[1], r->line.ci_hi[2]}};
             r->neffects++;

@@ -61,12 +61,12 @@
 #include "core/params.h"
 
 /* Thresholds (docs/diagnose.md says why). */
-#define DIAG_GAP_NOISE 1.25   /* ceiling of `none`: at or below, and nothing earns its place */
-#define DIAG_GAP_CLOSE 1.6    /* a fix must bring the gap at or below this */
-#define DIAG_DBIC 10.0        /* "clearly better": BIC lower by at least this */
-#define DIAG_MOVED_MIN 0.005  /* a refitted parameter "moved" only beyond 3 se and this fraction */
-#define DIAG_MAX_EFFECTS 3    /* effects named together at most (interference apart) */
-#define DIAG_BEAM 3           /* combinations carried from one round of the search to the next */
+#define DIAG_GAP_NOISE 1.25  /* ceiling of `none`: at or below, and nothing earns its place */
+#define DIAG_GAP_CLOSE 1.6   /* a fix must bring the gap at or below this */
+#define DIAG_DBIC 10.0       /* "clearly better": BIC lower by at least this */
+#define DIAG_MOVED_MIN 0.005 /* a refitted parameter "moved" only beyond 3 se and this fraction */
+#define DIAG_MAX_EFFECTS 3   /* effects named together at most (interference apart) */
+#define DIAG_BEAM 3          /* combinations carried from one round of the search to the next */
 #define DIAG_MAX_WHERE 12
 #define DIAG_MAX_PATH 8
 #define DIAG_TEXT 200
@@ -79,9 +79,9 @@ typedef struct diag_data diag_data;
 /* A region where the residuals are significant. */
 typedef struct diag_where {
     mount_test test;
-    double f_lo, f_hi;        /* Hz */
-    double b_lo, b_hi;        /* bias, A */
-    char what[DIAG_TEXT];     /* "stiffness higher than predicted at every step" */
+    double f_lo, f_hi;    /* Hz */
+    double b_lo, b_hi;    /* bias, A */
+    char what[DIAG_TEXT]; /* "stiffness higher than predicted at every step" */
 } diag_where;
 
 /* How the model's prediction of a candidate's steps was made (the report
@@ -92,16 +92,16 @@ typedef enum diag_predictor { DIAG_PRED_CLOSED, DIAG_PRED_BALANCE, DIAG_PRED_TIM
 
 /* One scored candidate (an effect added to the model under test). */
 typedef struct diag_candidate {
-    effect_id id;             /* a catalogue id, or EFF_COUNT.. for a written effect */
+    effect_id id; /* a catalogue id, or EFF_COUNT.. for a written effect */
     diag_predictor predictor;
-    int ok;                   /* 0: its fit failed (then only gap = bic = inf) */
-    double gap;               /* over all steps, reported term set */
-    double gap_held;          /* over the steps held out of its fit */
-    double bic;               /* over all steps, every term */
+    int ok;                      /* 0: its fit failed (then only gap = bic = inf) */
+    double gap;                  /* over all steps, reported term set */
+    double gap_held;             /* over the steps held out of its fit */
+    double bic;                  /* over all steps, every term */
     double v[EFFECT_MAX_PARAMS]; /* fitted effect parameters (table units) */
-    double dbic;              /* bic minus that of the same model with the effect off and the
+    double dbic;                 /* bic minus that of the same model with the effect off and the
                                  same gains freed: it earns its place at <= -DIAG_DBIC */
-    int pinned;               /* its parameters pinned down by the data (95% interval within
+    int pinned;                  /* its parameters pinned down by the data (95% interval within
                                  half the physical range, off every bound, excluding zero) */
 } diag_candidate;
 
@@ -114,9 +114,9 @@ typedef struct diag_effect {
 
 /* One step of the search's path: the combination it went to. */
 typedef struct diag_path {
-    unsigned mask;            /* effects (bit per effect_id) */
-    int refit;                /* 1: with the nominal parameters refitted too */
-    double gap, bic, dbic;    /* dbic against the step before */
+    unsigned mask;         /* effects (bit per effect_id) */
+    int refit;             /* 1: with the nominal parameters refitted too */
+    double gap, bic, dbic; /* dbic against the step before */
 } diag_path;
 
 /* The smallest value of an effect's first parameter this session could
@@ -124,63 +124,63 @@ typedef struct diag_path {
  * gains refitted): for `none`. */
 typedef struct diag_limit {
     effect_id id;
-    int shown;                /* 0: this session cannot show the effect at any value */
-    int whole_range;          /* 1: it would show at every value of its range (v is the range's end) */
-    int below;                /* 1: values at or below v show (the effect fades as the value grows:
+    int shown;       /* 0: this session cannot show the effect at any value */
+    int whole_range; /* 1: it would show at every value of its range (v is the range's end) */
+    int below;       /* 1: values at or below v show (the effect fades as the value grows:
                                  bottom_out's gap, fixture_compliance's k_f); else at or above */
-    double v;                 /* table units */
+    double v;        /* table units */
 } diag_limit;
 
 /* interference found in the samples (core/interfere.h), in the report. */
 typedef struct diag_line {
-    int found, named;         /* named: not in the model in force, so the verdict's */
-    double amp, f_hz, phase;  /* N, Hz, rad */
+    int found, named;        /* named: not in the model in force, so the verdict's */
+    double amp, f_hz, phase; /* N, Hz, rad */
     double ci_lo[3], ci_hi[3];
     double dchi2, threshold, amp_limit;
     double sigma_raw, sigma_clean; /* median force residual RMS before/after its removal, N */
-    double gap_raw;           /* the model in force's gap with the line left in */
+    double gap_raw;                /* the model in force's gap with the line left in */
 } diag_line;
 
 typedef struct diag_report {
     diag_verdict verdict;
-    double gap_before, gap_after;    /* effects.md's gap: fundamentals + resolved harmonics */
-    double gap_sd;                   /* the gap's expected scatter about 1 for a true model here */
-    double gap_fund_before;          /* fundamentals only, output-channel errors (the data README's figure) */
+    double gap_before, gap_after; /* effects.md's gap: fundamentals + resolved harmonics */
+    double gap_sd;                /* the gap's expected scatter about 1 for a true model here */
+    double gap_fund_before;       /* fundamentals only, output-channel errors (the data README's figure) */
     double gap_refit, bic_before, bic_refit;
-    double gap_best;                 /* unexplained: the best gap any model reached */
-    unsigned best_mask;              /* ... with these effects */
-    int best_refit;                  /* ... and the nominal parameters refitted */
-    mount_params p_before, p_after;  /* the model in force, and the model the verdict proposes */
+    double gap_best;                /* unexplained: the best gap any model reached */
+    unsigned best_mask;             /* ... with these effects */
+    int best_refit;                 /* ... and the nominal parameters refitted */
+    mount_params p_before, p_after; /* the model in force, and the model the verdict proposes */
     effect_set eff_before, eff_after;
-    int neffects;                    /* verdict effect: the effects named */
+    int neffects; /* verdict effect: the effects named */
     diag_effect effects[DIAG_MAX_EFFECTS + 1];
-    int nrefit;                      /* nominal parameters that moved (index into params_table) */
+    int nrefit; /* nominal parameters that moved (index into params_table) */
     int refit_idx[PARAM_COUNT];
     double refit_val[PARAM_COUNT], refit_lo[PARAM_COUNT], refit_hi[PARAM_COUNT];
-    int nwhere;                      /* where the model in force misses (unexplained: where the
+    int nwhere; /* where the model in force misses (unexplained: where the
                                         best model still does) */
     diag_where where[DIAG_MAX_WHERE];
-    int ncand;                       /* the first round's candidates, best (lowest BIC) first */
+    int ncand; /* the first round's candidates, best (lowest BIC) first */
     diag_candidate cand[EFF_ALL];
-    int nwritten;                    /* written effects that were candidates (registered on the
+    int nwritten;         /* written effects that were candidates (registered on the
                                         model in force, switched off) */
-    double gap_catalogue;            /* with written candidates: the best gap the catalogue's
+    double gap_catalogue; /* with written candidates: the best gap the catalogue's
                                         effects alone reached (the gap "without" the files) */
-    int npath;                       /* the search's path, first step first */
+    int npath;            /* the search's path, first step first */
     diag_path path[DIAG_MAX_PATH];
-    int nlimits;                     /* none: per-effect detection limits */
+    int nlimits; /* none: per-effect detection limits */
     diag_limit limits[EFF_ALL];
     diag_line line;
-    size_t nsteps, nterms;           /* steps used, terms of the reported gap */
-    size_t nskipped;                 /* steps left out (input within the noise) */
-    int tests_seen;                  /* EFF_SHOWS_* bits of the tests in the data */
-    int fits;                        /* model fits the search made */
-    char summary[DIAG_TEXT * 4];     /* for a human */
+    size_t nsteps, nterms;       /* steps used, terms of the reported gap */
+    size_t nskipped;             /* steps left out (input within the noise) */
+    int tests_seen;              /* EFF_SHOWS_* bits of the tests in the data */
+    int fits;                    /* model fits the search made */
+    char summary[DIAG_TEXT * 4]; /* for a human */
 } diag_report;
 
 typedef struct diag_opts {
-    int no_candidates;    /* 1: gap, where and refit only (fast) */
-    int max_effects;      /* 0: DIAG_MAX_EFFECTS */
+    int no_candidates; /* 1: gap, where and refit only (fast) */
+    int max_effects;   /* 0: DIAG_MAX_EFFECTS */
 } diag_opts;
 
 /* Analyse every stiffness and actuator step of d (phasors with five
@@ -190,8 +190,8 @@ typedef struct diag_opts {
  * says why). */
 ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e);
 void diagnose_free(diag_data *dd);
-size_t diagnose_nsteps(const diag_data *dd);    /* steps compared */
-size_t diagnose_nskipped(const diag_data *dd);  /* steps left out */
+size_t diagnose_nsteps(const diag_data *dd);   /* steps compared */
+size_t diagnose_nskipped(const diag_data *dd); /* steps left out */
 
 /* The gap of a model on the data: effects.md's (fundamentals + the
  * harmonics the data resolve, full errors), or with fund_only the data

@@ -153,4 +153,3 @@ done:
     for (size_t i = 0; i < dd->n; i++)
         dd->s[i].warm.valid = 0;
 }
-

@@ -18,29 +18,29 @@
 
 typedef struct dstep {
     mount_test test;
-    int run_no, step_no, held;   /* held: odd step numbers, kept out of the fits */
+    int run_no, step_no, held; /* held: odd step numbers, kept out of the fits */
     double freq_hz, bias_a, osc_a, disp_mm;
-    double t_mid;                /* the middle of the window on the session clock, s */
+    double t_mid; /* the middle of the window on the session clock, s */
     predict_point pt;
-    double complex raw[NH];      /* harmonic k+1 per input amplitude, input phase 0, as recorded */
+    double complex raw[NH];        /* harmonic k+1 per input amplitude, input phase 0, as recorded */
     double complex ls[NH], lc[NH]; /* the detected line's share of raw per unit amplitude of
                                       sin(2 pi f t), cos(2 pi f t) (zero without a line) */
-    double complex meas[NH];     /* raw minus the line in use: what models are compared with */
-    double se[NH], se_out0;      /* per component (the line taken out); se_out0: output-only */
-    int use[NH];                 /* in the reported gap */
-    double complex pred[NH];     /* scratch: the model under evaluation */
+    double complex meas[NH];       /* raw minus the line in use: what models are compared with */
+    double se[NH], se_out0;        /* per component (the line taken out); se_out0: output-only */
+    int use[NH];                   /* in the reported gap */
+    double complex pred[NH];       /* scratch: the model under evaluation */
     predict_warm warm;
 } dstep;
 
 struct diag_data {
     size_t n;
     dstep *s;
-    unsigned tests;              /* EFF_SHOWS_* bits present */
-    size_t nterms;               /* reported-gap terms */
-    size_t nskipped;             /* steps the analysis refused */
-    char skip_msg[200];          /* why, for the last of them */
-    interfere_line line;         /* the samples' line search */
-    double t_first, t_last;      /* session clock span of the steps, s */
+    unsigned tests;         /* EFF_SHOWS_* bits present */
+    size_t nterms;          /* reported-gap terms */
+    size_t nskipped;        /* steps the analysis refused */
+    char skip_msg[200];     /* why, for the last of them */
+    interfere_line line;    /* the samples' line search */
+    double t_first, t_last; /* session clock span of the steps, s */
 };
 
 enum { SUB_ALL, SUB_TRAIN, SUB_HELD };

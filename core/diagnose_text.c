@@ -151,8 +151,9 @@ static void where_fundamental(const diag_data *dd, mount_test t, diag_report *r)
             every = 0;
     }
     const char *ext = nsig * 10 >= nall * 9 ? " at every step"
-                      : every && nr_all > 1 ? (t == TEST_STIFFNESS ? " in every stiffness run" : " in every actuator run")
-                                            : "";
+                      : every && nr_all > 1
+                          ? (t == TEST_STIFFNESS ? " in every stiffness run" : " in every actuator run")
+                          : "";
     char what[DIAG_TEXT];
     snprintf(what, sizeof what, "%s%s%s%s", part, ext, trend, ampt);
     where_add(r, t, f0, f1, b0, b1, what);
@@ -187,7 +188,8 @@ static void where_harmonics(const diag_data *dd, mount_test t, diag_report *r)
                 snprintf(pred, sizeof pred, "none");
             else
                 snprintf(pred, sizeof pred, "%.2g%%", 100 * pbest);
-            snprintf(what, sizeof what, "%s harmonic up to %.2g%% of the fundamental (%d steps) where the model predicts %s",
+            snprintf(what, sizeof what,
+                     "%s harmonic up to %.2g%% of the fundamental (%d steps) where the model predicts %s",
                      ordinal(k), 100 * best, n, pred);
             where_add(r, t, hf0, hf1, hb0, hb1, what);
         }
@@ -338,7 +340,8 @@ void diag_summarise(diag_report *r)
         }
         break;
     case DIAG_REFIT:
-        sput(r, &w, "refitting the nominal parameters brings the gap from %.3g to %.3g:", r->gap_before, r->gap_after);
+        sput(r, &w, "refitting the nominal parameters brings the gap from %.3g to %.3g:", r->gap_before,
+             r->gap_after);
         for (int j = 0; j < r->nrefit; j++) {
             int i = r->refit_idx[j];
             sput(r, &w, " %s %.4g -> %.4g", params_table[i].name, params_get(&r->p_before, i), r->refit_val[j]);
@@ -356,9 +359,9 @@ void diag_summarise(diag_report *r)
             sput(r, &w, "%s %s -> %.4g", j ? "," : "; with", params_table[r->refit_idx[j]].name, r->refit_val[j]);
         break;
     case DIAG_UNEXPLAINED:
-        sput(r, &w, "no refit and no combination of catalogue %s brings the gap to the noise: best %.3g (from %.3g)",
-             r->nwritten ? "or written effects" : "effects",
-             r->gap_best, r->gap_before);
+        sput(r, &w,
+             "no refit and no combination of catalogue %s brings the gap to the noise: best %.3g (from %.3g)",
+             r->nwritten ? "or written effects" : "effects", r->gap_best, r->gap_before);
         if (r->best_mask)
             sput(r, &w, " with %s%s", diag_mask_names(&r->eff_before, r->best_mask, names, sizeof names),
                  r->best_refit ? " and the nominal parameters refitted" : "");

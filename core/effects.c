@@ -191,11 +191,10 @@ ml_status effects_parse(effect_set *s, const char *spec, ml_err *e)
                 return ml_err_set(e, ML_ENOTFOUND, "effect %s has no parameter '%s'", d->name, kv);
             double v;
             if (params_parse_double(eq + 1, &v) != 0)
-                return ml_err_set(e, ML_EPARSE, "effect %s: %s='%s' is not a finite number", d->name, kv,
-                                  eq + 1);
+                return ml_err_set(e, ML_EPARSE, "effect %s: %s='%s' is not a finite number", d->name, kv, eq + 1);
             if (v < d->p[k].lo || v > d->p[k].hi)
-                return ml_err_set(e, ML_ERANGE, "effect %s: %s=%g is outside its range [%g, %g] %s",
-                                  d->name, kv, v, d->p[k].lo, d->p[k].hi, d->p[k].unit);
+                return ml_err_set(e, ML_ERANGE, "effect %s: %s=%g is outside its range [%g, %g] %s", d->name, kv,
+                                  v, d->p[k].lo, d->p[k].hi, d->p[k].unit);
             t.v[id][k] = v;
         }
     }
@@ -213,12 +212,12 @@ int effects_format(const effect_set *s, char *buf, int len)
         if (!effects_is_on(s, (effect_id)i) || !effects_exists(s, i))
             continue;
         const effect_desc *d = effects_desc(s, i);
-        int w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s:", n ? ";" : "",
-                         d->name);
+        int w =
+            snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s:", n ? ";" : "", d->name);
         n += w;
         for (int k = 0; k < d->nparams; k++) {
-            w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s=%.17g",
-                         k ? "," : "", d->p[k].name, s->v[i][k]);
+            w = snprintf(buf + (n < len ? n : len), n < len ? (size_t)(len - n) : 0, "%s%s=%.17g", k ? "," : "",
+                         d->p[k].name, s->v[i][k]);
             n += w;
         }
     }

@@ -55,15 +55,15 @@ typedef enum effect_id {
 #define EFF_SHOWS_ALL 0xFu
 
 typedef struct effect_param_desc {
-    const char *name;  /* "tau_e" */
-    const char *unit;  /* "s" */
-    double def;        /* default value when switched on without a value */
-    double lo, hi;     /* plausible physical range (fit bounds) */
-    int log_scale;     /* 1: fit and draw in log10 (spans decades) */
+    const char *name; /* "tau_e" */
+    const char *unit; /* "s" */
+    double def;       /* default value when switched on without a value */
+    double lo, hi;    /* plausible physical range (fit bounds) */
+    int log_scale;    /* 1: fit and draw in log10 (spans decades) */
 } effect_param_desc;
 
 typedef struct effect_desc {
-    const char *name;      /* "eddy_lag", as effects.md spells it */
+    const char *name; /* "eddy_lag", as effects.md spells it */
     int nparams;
     effect_param_desc p[EFFECT_MAX_PARAMS];
     int closed_form;       /* 1: the fundamental has a closed form in mount.c (given the
@@ -82,9 +82,9 @@ extern const effect_desc effects_table[EFF_COUNT];
 struct ueff;
 
 typedef struct effect_set {
-    unsigned on;                               /* bit i: effect i switched on (i < EFF_ALL) */
-    double v[EFF_ALL][EFFECT_MAX_PARAMS];      /* parameter values, units of the table */
-    const struct ueff *user[EFF_USER_MAX];     /* written effects in slots EFF_COUNT+j (borrowed:
+    unsigned on;                           /* bit i: effect i switched on (i < EFF_ALL) */
+    double v[EFF_ALL][EFFECT_MAX_PARAMS];  /* parameter values, units of the table */
+    const struct ueff *user[EFF_USER_MAX]; /* written effects in slots EFF_COUNT+j (borrowed:
                                                   the owner of the ueff keeps it alive) */
 } effect_set;
 

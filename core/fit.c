@@ -26,8 +26,8 @@ typedef struct fit_ctx {
     size_t n;
     fit_resid_fn f;
     void *ctx;
-    ml_err err;      /* the last evaluation's failure */
-    double *rbuf;    /* contiguous residuals (GSL may hand a strided vector) */
+    ml_err err;   /* the last evaluation's failure */
+    double *rbuf; /* contiguous residuals (GSL may hand a strided vector) */
     int nfail, nevals;
 } fit_ctx;
 
@@ -156,7 +156,8 @@ ml_status fit_run(const fit_param *p, int np, size_t n, fit_resid_fn f, void *ct
     par.trs = gsl_multifit_nlinear_trs_lm;
     par.scale = gsl_multifit_nlinear_scale_more;
     par.h_df = opts && opts->h_df > 0 ? opts->h_df : 1e-6;
-    gsl_multifit_nlinear_workspace *w = gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, n, (size_t)np);
+    gsl_multifit_nlinear_workspace *w =
+        gsl_multifit_nlinear_alloc(gsl_multifit_nlinear_trust, &par, n, (size_t)np);
     gsl_vector *u = gsl_vector_alloc((size_t)np);
     double *r1 = malloc(sizeof(double) * n), *r2 = malloc(sizeof(double) * n);
     c.rbuf = malloc(sizeof(double) * n);

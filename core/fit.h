@@ -42,31 +42,31 @@
 typedef ml_status (*fit_resid_fn)(const double *x, double *r, void *ctx, ml_err *e);
 
 typedef struct fit_param {
-    const char *name;  /* for messages and reports */
-    double x0;         /* start, physical units, inside [lo, hi] */
-    double lo, hi;     /* bounds, physical units (lo > 0 for log scale) */
-    int log_scale;     /* 1: fit log10(x) */
+    const char *name; /* for messages and reports */
+    double x0;        /* start, physical units, inside [lo, hi] */
+    double lo, hi;    /* bounds, physical units (lo > 0 for log scale) */
+    int log_scale;    /* 1: fit log10(x) */
 } fit_param;
 
 typedef struct fit_opts {
-    int max_iter;      /* default 60 */
-    double xtol;       /* default 1e-8 */
-    double h_df;       /* finite-difference step of the Jacobian, relative (default 1e-6; a
+    int max_iter; /* default 60 */
+    double xtol;  /* default 1e-8 */
+    double h_df;  /* finite-difference step of the Jacobian, relative (default 1e-6; a
                           model computed to 1e-6, as the time-domain predictor is, wants 1e-4) */
 } fit_opts;
 
 typedef struct fit_result {
     int np;
-    size_t n;                     /* residuals */
-    double x[FIT_MAX_P];          /* best fit, physical units */
-    double se[FIT_MAX_P];         /* standard error in the fitted scale (log10 for log params) */
+    size_t n;                                  /* residuals */
+    double x[FIT_MAX_P];                       /* best fit, physical units */
+    double se[FIT_MAX_P];                      /* standard error in the fitted scale (log10 for log params) */
     double ci_lo[FIT_MAX_P], ci_hi[FIT_MAX_P]; /* 95% interval, physical units */
-    int at_bound[FIT_MAX_P];      /* 1 if the fit ended against a bound */
-    double chi2;                  /* sum of squared residuals at x */
-    double redchi2;               /* chi2 / (n - np) */
-    double bic;                   /* chi2 + np*ln(n) */
-    int iters;                    /* solver iterations */
-    int nevals;                   /* residual evaluations */
+    int at_bound[FIT_MAX_P];                   /* 1 if the fit ended against a bound */
+    double chi2;                               /* sum of squared residuals at x */
+    double redchi2;                            /* chi2 / (n - np) */
+    double bic;                                /* chi2 + np*ln(n) */
+    int iters;                                 /* solver iterations */
+    int nevals;                                /* residual evaluations */
 } fit_result;
 
 /* Minimise sum r^2 over the np parameters.  np in 1..FIT_MAX_P, n > np.

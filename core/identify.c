@@ -46,8 +46,8 @@ static int pindex(size_t off)
 static pix pix_get(void)
 {
 #define X(f) .f = pindex(offsetof(mount_params, f))
-    pix x = {X(K_r), X(B_r), X(A_r), X(C1), X(C2), X(I_i), X(R_i), X(A_s), X(m_s), X(m_s_bare),
-             X(k_s), X(b_s), X(G_s)};
+    pix x = {X(K_r), X(B_r), X(A_r),      X(C1),  X(C2),  X(I_i), X(R_i),
+             X(A_s), X(m_s), X(m_s_bare), X(k_s), X(b_s), X(G_s)};
 #undef X
     return x;
 }
@@ -89,8 +89,7 @@ static void psi_chain(const pix *x, const psi_d *q, double complex c, double com
     d[x->R_i] += c * q->dR;
 }
 
-static double complex model_eval(const pix *x, mount_test test, const mount_params *p, double w,
-                                 double complex *d)
+static double complex model_eval(const pix *x, mount_test test, const mount_params *p, double w, double complex *d)
 {
     const double complex s = I * w;
     if (d)
@@ -147,10 +146,9 @@ static double complex model_eval(const pix *x, mount_test test, const mount_para
         d[x->b_s] = s * dk;
         d[x->m_s] = -nn * s * s * idp * idp;
         d[x->A_r] = 2.0 * ar * q.v + (qk * as * q.v - 2.0 * as * as * ar * q.v * q.v) * idp;
-        d[x->A_s] = (qk * ar * q.v - 2.0 * as * ar * ar * q.v * q.v) * idp -
-                    nn * 2.0 * as * q.v * idp * idp;
-        const double complex dpsi = ar * ar + (qk * as * ar - 2.0 * as * as * ar * ar * q.v) * idp -
-                                    nn * as * as * idp * idp;
+        d[x->A_s] = (qk * ar * q.v - 2.0 * as * ar * ar * q.v * q.v) * idp - nn * 2.0 * as * q.v * idp * idp;
+        const double complex dpsi =
+            ar * ar + (qk * as * ar - 2.0 * as * as * ar * ar * q.v) * idp - nn * as * as * idp * idp;
         psi_chain(x, &q, dpsi, d);
     }
     return v;
@@ -174,10 +172,10 @@ int identify_uses(identify_what what, mount_test test)
 
 typedef struct fitctx {
     const identify_point *pts;
-    const size_t *use;  /* indices of the points of this problem */
-    size_t n;           /* points used */
+    const size_t *use; /* indices of the points of this problem */
+    size_t n;          /* points used */
     pix x;
-    mount_params p;     /* current parameters (free ones overwritten from x) */
+    mount_params p; /* current parameters (free ones overwritten from x) */
     int nfree;
     int fidx[PARAM_COUNT];
     /* Jacobian cache: df at the x of the last f */
@@ -231,8 +229,8 @@ static int fix_rank(const pix *x, identify_what what, int i)
 {
     const int pas[] = {x->C2, x->A_r, x->I_i, x->R_i, x->B_r, x->C1, x->K_r};
     const int sol[] = {x->m_s_bare, x->m_s, x->k_s, x->b_s, x->G_s};
-    const int all[] = {x->C2, x->A_r, x->m_s_bare, x->m_s, x->k_s, x->I_i,
-                       x->R_i, x->b_s, x->B_r, x->C1, x->G_s, x->K_r};
+    const int all[] = {x->C2,  x->A_r, x->m_s_bare, x->m_s, x->k_s, x->I_i,
+                       x->R_i, x->b_s, x->B_r,      x->C1,  x->G_s, x->K_r};
     const int *o = what == IDENTIFY_PASSIVE ? pas : what == IDENTIFY_SOLENOID ? sol : all;
     const int n = what == IDENTIFY_PASSIVE ? 7 : what == IDENTIFY_SOLENOID ? 5 : 12;
     for (int k = 0; k < n; k++)
@@ -317,8 +315,8 @@ static ml_status run_lm(fitctx *c, size_t maxiter, int *iters, double *chi2, ml_
     if (!buf)
         return ml_err_set(e, ML_ENOMEM, "identify: out of memory for the fit");
     double *f = buf, *ft = buf + nr, *jsave = buf + 2 * nr;
-    double x[PARAM_COUNT], xt[PARAM_COUNT], a[PARAM_COUNT][PARAM_COUNT], g[PARAM_COUNT], l[PARAM_COUNT][PARAM_COUNT],
-        dx[PARAM_COUNT];
+    double x[PARAM_COUNT], xt[PARAM_COUNT], a[PARAM_COUNT][PARAM_COUNT], g[PARAM_COUNT],
+        l[PARAM_COUNT][PARAM_COUNT], dx[PARAM_COUNT];
     for (size_t k = 0; k < np; k++)
         x[k] = log(params_get(&c->p, c->fidx[k]));
     gsl_vector_view fv = gsl_vector_view_array(f, nr), ftv = gsl_vector_view_array(ft, nr);
@@ -467,8 +465,7 @@ static ml_status run_lm(fitctx *c, size_t maxiter, int *iters, double *chi2, ml_
 #define ID_RESTARTS 24
 #define ID_RESTART_GAP 3.0
 
-static ml_status restarts(fitctx *c, const mount_params *start, int *iters, double *chi2,
-                          ml_err *e)
+static ml_status restarts(fitctx *c, const mount_params *start, int *iters, double *chi2, ml_err *e)
 {
     mount_params best = c->p;
     double best_chi2 = *chi2;
@@ -539,8 +536,8 @@ static void fix_param(fitctx *c, identify_result *out, int pos, double value, co
 
 /* Decide whether the current fit leaves a direction undetermined; if so
  * fix one parameter and return 1. */
-static int fix_unidentified(fitctx *c, identify_what what, const mount_params *start,
-                            identify_result *out, double *sdlog)
+static int fix_unidentified(fitctx *c, identify_what what, const mount_params *start, identify_result *out,
+                            double *sdlog)
 {
     const size_t np = (size_t)c->nfree;
     gsl_matrix *v = gsl_matrix_alloc(np, np);
@@ -586,15 +583,13 @@ static int fix_unidentified(fitctx *c, identify_what what, const mount_params *s
         for (size_t k = 0; k < np; k++)
             if ((int)k != pick && fabs(gsl_matrix_get(v, k, np - 1)) >= 0.25 * vmax) {
                 size_t l = strlen(with);
-                snprintf(with + l, sizeof with - l, "%s%s", l ? ", " : "",
-                         params_table[c->fidx[k]].name);
+                snprintf(with + l, sizeof with - l, "%s%s", l ? ", " : "", params_table[c->fidx[k]].name);
             }
         const int i = c->fidx[pick];
         char why[IDENTIFY_WHY];
         snprintf(why, sizeof why,
-                 "not identifiable from these data (log-sd %.2g, condition %.2g)%s%s; held at %g %s",
-                 sdlog[pick], cond, with[0] ? ": trades off against " : "", with,
-                 params_get(start, i), params_table[i].unit);
+                 "not identifiable from these data (log-sd %.2g, condition %.2g)%s%s; held at %g %s", sdlog[pick],
+                 cond, with[0] ? ": trades off against " : "", with, params_get(start, i), params_table[i].unit);
         fix_param(c, out, pick, params_get(start, i), why);
         fixed = 1;
     }
@@ -612,8 +607,8 @@ static int fix_bounds(fitctx *c, const mount_params *start, identify_result *out
         if (v >= lo && v <= hi)
             continue;
         char why[IDENTIFY_WHY];
-        snprintf(why, sizeof why, "the fit drove it to %.3g %s, outside [%g, %g]; held at the bound",
-                 v, params_table[i].unit, lo, hi);
+        snprintf(why, sizeof why, "the fit drove it to %.3g %s, outside [%g, %g]; held at the bound", v,
+                 params_table[i].unit, lo, hi);
         /* Restart the others from the start values: the excursion may have
          * dragged them too. */
         for (int j = 0; j < c->nfree; j++)
@@ -624,8 +619,8 @@ static int fix_bounds(fitctx *c, const mount_params *start, identify_result *out
     return 0;
 }
 
-ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
-                       const mount_params *start, identify_result *out, ml_err *e)
+ml_status identify_fit(const identify_point *pts, size_t n, identify_what what, const mount_params *start,
+                       identify_result *out, ml_err *e)
 {
     if (!pts || !start || !out)
         return ml_err_set(e, ML_EINVAL, "identify: null argument");
@@ -641,8 +636,8 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
             if (!(pts[i].se > 0) || !isfinite(creal(pts[i].h)) || !isfinite(cimag(pts[i].h)) ||
                 !(pts[i].freq_hz > 0))
                 return ml_err_set(e, ML_EINVAL,
-                                  "identify: point %zu (%g Hz) has no usable value or standard error",
-                                  i, pts[i].freq_hz);
+                                  "identify: point %zu (%g Hz) has no usable value or standard error", i,
+                                  pts[i].freq_hz);
             nuse++;
             has[pts[i].test] = 1;
         }
@@ -671,7 +666,8 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
         out->role[c.x.A_r] = IDENTIFY_FIXED;
         snprintf(out->why[c.x.A_r], IDENTIFY_WHY,
                  "enters a stiffness sweep only with the compliances (A_r^2/C1, physics.md); "
-                 "held at %g mm^2", start->A_r);
+                 "held at %g mm^2",
+                 start->A_r);
     }
     out->npoints = nuse;
     ml_status rc = ML_OK;
@@ -685,8 +681,7 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
         if (c.nfree == 0)
             break;
         if (2 * nuse <= (size_t)c.nfree) {
-            rc = ml_err_set(e, ML_EINVAL,
-                            "identify: %zu %s steps give %zu values for %d parameters", nuse, need,
+            rc = ml_err_set(e, ML_EINVAL, "identify: %zu %s steps give %zu values for %d parameters", nuse, need,
                             2 * nuse, c.nfree);
             break;
         }
@@ -734,15 +729,14 @@ ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
     return rc;
 }
 
-ml_status identify_steps(const phasor_step *steps, size_t n, identify_what what,
-                         const mount_params *start, identify_result *out, ml_err *e)
+ml_status identify_steps(const phasor_step *steps, size_t n, identify_what what, const mount_params *start,
+                         identify_result *out, ml_err *e)
 {
     identify_point *pts = malloc((n ? n : 1) * sizeof *pts);
     if (!pts)
         return ml_err_set(e, ML_ENOMEM, "identify: out of memory");
     for (size_t i = 0; i < n; i++)
-        pts[i] = (identify_point){steps[i].test, steps[i].freq_hz, steps[i].h[0].v,
-                                  steps[i].h[0].se};
+        pts[i] = (identify_point){steps[i].test, steps[i].freq_hz, steps[i].h[0].v, steps[i].h[0].se};
     ml_status rc = identify_fit(pts, n, what, start, out, e);
     free(pts);
     return rc;

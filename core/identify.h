@@ -53,34 +53,34 @@ typedef enum identify_what {
 
 /* One measured point: the in-memory input (the bench times this path). */
 typedef struct identify_point {
-    mount_test test;       /* TEST_STIFFNESS, TEST_PASSIVE, TEST_ACTUATOR or TEST_PLUNGER */
-    double freq_hz;        /* Hz */
-    double complex h;      /* measured transfer function, mount_test_unit(test) */
-    double se;             /* its standard error per component (> 0) */
+    mount_test test;  /* TEST_STIFFNESS, TEST_PASSIVE, TEST_ACTUATOR or TEST_PLUNGER */
+    double freq_hz;   /* Hz */
+    double complex h; /* measured transfer function, mount_test_unit(test) */
+    double se;        /* its standard error per component (> 0) */
 } identify_point;
 
 #define IDENTIFY_MAX_LOGSD 0.7 /* a 95% interval wider than about x/4 is "not identified" */
 #define IDENTIFY_WHY 160
 
 typedef enum identify_role {
-    IDENTIFY_HELD = 0,     /* not a candidate of this problem: kept from start */
-    IDENTIFY_FITTED,       /* fitted, with an interval */
-    IDENTIFY_FIXED,        /* a candidate the data could not identify: held, see why[] */
+    IDENTIFY_HELD = 0, /* not a candidate of this problem: kept from start */
+    IDENTIFY_FITTED,   /* fitted, with an interval */
+    IDENTIFY_FIXED,    /* a candidate the data could not identify: held, see why[] */
 } identify_role;
 
 typedef struct identify_result {
-    mount_params p;                     /* start with the fitted values put in */
-    identify_role role[PARAM_COUNT];    /* per params_table index */
+    mount_params p;                                /* start with the fitted values put in */
+    identify_role role[PARAM_COUNT];               /* per params_table index */
     double ci_lo[PARAM_COUNT], ci_hi[PARAM_COUNT]; /* 95%, parameter units (FITTED only) */
-    double sd_log[PARAM_COUNT];         /* standard error of ln p (FITTED only) */
-    char why[PARAM_COUNT][IDENTIFY_WHY];/* for FIXED: the reason, one sentence */
-    double gap_before;                  /* gap of the start parameters */
-    double gap;                         /* gap of the fit: sqrt(chi2 / (2 n)) */
-    double chi2, chi2_red;              /* sum r^2; chi2 / dof */
-    int dof;                            /* 2 n - fitted */
-    int nfit;                           /* parameters fitted */
-    int iterations;                     /* LM iterations, all refits included */
-    int restarted;                      /* 1: the first fit was poor and a design of
+    double sd_log[PARAM_COUNT];                    /* standard error of ln p (FITTED only) */
+    char why[PARAM_COUNT][IDENTIFY_WHY];           /* for FIXED: the reason, one sentence */
+    double gap_before;                             /* gap of the start parameters */
+    double gap;                                    /* gap of the fit: sqrt(chi2 / (2 n)) */
+    double chi2, chi2_red;                         /* sum r^2; chi2 / dof */
+    int dof;                                       /* 2 n - fitted */
+    int nfit;                                      /* parameters fitted */
+    int iterations;                                /* LM iterations, all refits included */
+    int restarted;                                 /* 1: the first fit was poor and a design of
                                            restarts was tried (the best is kept) */
     size_t npoints;
 } identify_result;
@@ -88,12 +88,12 @@ typedef struct identify_result {
 /* Fit on pts[0..n).  Points whose test does not belong to `what` are
  * ignored; none left, or fewer real values than candidates, is refused
  * (ML_EINVAL).  ML_ENUMERIC if the fit fails to converge. */
-ml_status identify_fit(const identify_point *pts, size_t n, identify_what what,
-                       const mount_params *start, identify_result *out, ml_err *e);
+ml_status identify_fit(const identify_point *pts, size_t n, identify_what what, const mount_params *start,
+                       identify_result *out, ml_err *e);
 
 /* The same from analysed steps (their fundamentals, h[0] and se). */
-ml_status identify_steps(const phasor_step *steps, size_t n, identify_what what,
-                         const mount_params *start, identify_result *out, ml_err *e);
+ml_status identify_steps(const phasor_step *steps, size_t n, identify_what what, const mount_params *start,
+                         identify_result *out, ml_err *e);
 
 /* The model of a point and its derivatives d model / d p_i for every
  * params_table index i (dmodel may be NULL): the closed forms of mount.h,

@@ -16,19 +16,19 @@
 
 #include "core/sine.h"
 
-#define COARSE_DF 0.05   /* Hz: grid of the per-step sums (windows <= a few s: smooth on it) */
-#define HALF_BAND 0.75   /* Hz: the coherent search around the screen's peak */
-#define INTERFERE_ITER 12 /* Gauss-Newton steps of the joint fit (3-5 from the coherent peak) */
+#define COARSE_DF 0.05      /* Hz: grid of the per-step sums (windows <= a few s: smooth on it) */
+#define HALF_BAND 0.75      /* Hz: the coherent search around the screen's peak */
+#define INTERFERE_ITER 12   /* Gauss-Newton steps of the joint fit (3-5 from the coherent peak) */
 #define INTERFERE_KEEP 0.05 /* a step's line regressors keep this much (det, of (n/2)^2) off its harmonics */
 
 typedef struct istep {
     const double *t, *y;
     size_t n;
-    double f;            /* the drive's frequency, Hz */
-    double t0, dt;       /* first sample, spacing */
-    double w;            /* 1/sigma^2 of the step's plain harmonic fit */
-    double sigma;        /* that sigma, N */
-    double *r0;          /* residual of the plain harmonic fit (no line) */
+    double f;      /* the drive's frequency, Hz */
+    double t0, dt; /* first sample, spacing */
+    double w;      /* 1/sigma^2 of the step's plain harmonic fit */
+    double sigma;  /* that sigma, N */
+    double *r0;    /* residual of the plain harmonic fit (no line) */
 } istep;
 
 double interfere_value(double amp, double f_hz, double phase, double t)

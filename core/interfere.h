@@ -45,17 +45,17 @@
 #define INTERFERE_F_EDGE 0.2  /* Hz: the search stops this far below half the sample rate */
 
 typedef struct interfere_line {
-    int found;                    /* 1: accepted (amp, f_hz, phase meaningful) */
-    int candidate;                /* 1: the incoherent screen found a peak (f_hz its place) */
-    double amp, f_hz, phase;      /* N, Hz, rad: amp*sin(2*pi*f_hz*t + phase), t the session clock */
+    int found;               /* 1: accepted (amp, f_hz, phase meaningful) */
+    int candidate;           /* 1: the incoherent screen found a peak (f_hz its place) */
+    double amp, f_hz, phase; /* N, Hz, rad: amp*sin(2*pi*f_hz*t + phase), t the session clock */
     double se_amp, se_f, se_phase;
-    double dchi2;                 /* chi-square reduction of the line on the samples */
-    double threshold;             /* what dchi2 had to beat */
-    double zscore;                /* the incoherent peak, sigmas */
-    double consistency;           /* chi2/dof of the steps' own estimates about the one line (~1) */
-    double amp_limit;             /* the smallest amplitude this session could have found, N */
+    double dchi2;                  /* chi-square reduction of the line on the samples */
+    double threshold;              /* what dchi2 had to beat */
+    double zscore;                 /* the incoherent peak, sigmas */
+    double consistency;            /* chi2/dof of the steps' own estimates about the one line (~1) */
+    double amp_limit;              /* the smallest amplitude this session could have found, N */
     double sigma_raw, sigma_clean; /* median per-step force residual RMS before/after removal, N */
-    int nsteps;                   /* steps searched */
+    int nsteps;                    /* steps searched */
 } interfere_line;
 
 /* Search the stiffness and actuator steps of d (force channel) for a line

@@ -67,7 +67,8 @@ static lin lin_nominal(const mount_params *p, double complex s)
 static double complex lin_c_ftxe(const mount_params *p, const lin *l)
 {
     double complex ar = p->A_r, as = p->A_s, psi = l->psi;
-    return l->zr + ar * ar * psi + ((l->ks + p->b_s * l->s) * (as * ar * psi) - as * as * ar * ar * psi * psi) / l->dp;
+    return l->zr + ar * ar * psi +
+           ((l->ks + p->b_s * l->s) * (as * ar * psi) - as * as * ar * ar * psi * psi) / l->dp;
 }
 
 static double complex lin_c_ftis(const mount_params *p, const lin *l)
@@ -238,8 +239,8 @@ static lin lin_effects(const mount_params *p, const effect_set *eff, mount_test 
     return l;
 }
 
-double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t,
-                              double complex s, const mount_drive *d)
+double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t, double complex s,
+                              const mount_drive *d)
 {
     mount_params pd;
     if (effects_is_on(eff, EFF_STIFFNESS_DRIFT)) {

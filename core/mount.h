@@ -42,7 +42,8 @@ typedef enum mount_test {
     TEST_COUNT
 } mount_test;
 
-#define TEST_RIG_COUNT 4 /* the first four are the thesis's rig tests (physics.md); the
+#define TEST_RIG_COUNT \
+    4 /* the first four are the thesis's rig tests (physics.md); the
                             rig also runs TEST_TRANSMISSIBILITY: use mount_test_on_rig() */
 
 /* 1 when a rig can run test t (stiffness, actuator, tuning, plunger and,
@@ -107,13 +108,13 @@ double complex mount_design_transmissibility(const mount_params *p, double compl
 /* --- what a test measures, with effects ------------------------------ */
 
 typedef struct mount_drive {
-    double bias_a;       /* coil bias current, A */
-    double amp;          /* drive amplitude for amplitude-dependent effects: mm for
+    double bias_a;    /* coil bias current, A */
+    double amp;       /* drive amplitude for amplitude-dependent effects: mm for
                             stiffness/tuning, A for actuator/plunger, N for
                             transmissibility; 0 = small-signal limit */
-    double complex h;    /* controller value at s: I_s/X_e (A/mm) for tuning,
+    double complex h; /* controller value at s: I_s/X_e (A/mm) for tuning,
                             I_s/F_e (A/N) for transmissibility; else ignored */
-    double t_s;          /* the session clock (raw CSV t_s) for stiffness_drift, s; 0 = its start */
+    double t_s;       /* the session clock (raw CSV t_s) for stiffness_drift, s; 0 = its start */
 } mount_drive;
 
 /* The fundamental's transfer function that test t measures at s = j*omega,
@@ -122,8 +123,8 @@ typedef struct mount_drive {
  * stiffness_drift makes K_r*(1 + rate*d->t_s); interference is a line on the
  * force channel, not a response to the drive, and changes nothing here.
  * Unit: mount_test_unit(t). */
-double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t,
-                              double complex s, const mount_drive *d);
+double complex mount_response(const mount_params *p, const effect_set *eff, mount_test t, double complex s,
+                              const mount_drive *d);
 
 /* Describing-function gain of core_saturation: the fundamental of
  * i_sat*tanh(a*sin(th)/i_sat) divided by a*sin(th); 1 as a -> 0. */

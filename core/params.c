@@ -57,10 +57,7 @@ double params_get(const mount_params *p, int i)
     return v;
 }
 
-void params_set(mount_params *p, int i, double v)
-{
-    memcpy((char *)p + params_table[i].offset, &v, sizeof v);
-}
+void params_set(mount_params *p, int i, double v) { memcpy((char *)p + params_table[i].offset, &v, sizeof v); }
 
 int params_parse_double(const char *s, double *out)
 {
@@ -87,8 +84,8 @@ ml_status params_check(const mount_params *p, ml_err *e)
         double v = params_get(p, i);
         const param_desc *d = &params_table[i];
         if (!isfinite(v) || v < d->lo || v > d->hi)
-            return ml_err_set(e, ML_ERANGE, "parameter %s = %g %s is outside its physical range [%g, %g]",
-                              d->name, v, d->unit, d->lo, d->hi);
+            return ml_err_set(e, ML_ERANGE, "parameter %s = %g %s is outside its physical range [%g, %g]", d->name,
+                              v, d->unit, d->lo, d->hi);
     }
     return ML_OK;
 }
@@ -128,12 +125,11 @@ ml_status params_parse(mount_params *p, const char *text, const char *what, ml_e
             return ml_err_set(e, ML_ENOTFOUND, "%s:%d: unknown parameter '%s'", what, line, k);
         double v;
         if (params_parse_double(eq + 1, &v) != 0)
-            return ml_err_set(e, ML_EPARSE, "%s:%d: %s: '%s' is not a finite number", what, line, k,
-                              eq + 1);
+            return ml_err_set(e, ML_EPARSE, "%s:%d: %s: '%s' is not a finite number", what, line, k, eq + 1);
         const param_desc *d = &params_table[i];
         if (v < d->lo || v > d->hi)
-            return ml_err_set(e, ML_ERANGE, "%s:%d: %s = %g is outside its physical range [%g, %g] %s",
-                              what, line, k, v, d->lo, d->hi, d->unit);
+            return ml_err_set(e, ML_ERANGE, "%s:%d: %s = %g is outside its physical range [%g, %g] %s", what, line,
+                              k, v, d->lo, d->hi, d->unit);
         params_set(&q, i, v);
     }
     *p = q;

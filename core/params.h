@@ -17,20 +17,20 @@
 #include "core/ml_err.h"
 
 typedef struct mount_params {
-    double K_r;    /* rubber stiffness, N/mm */
-    double B_r;    /* rubber damping, N*s/mm */
-    double A_r;    /* effective pumping area of the rubber, mm^2 */
-    double C1;     /* pumping-chamber compliance, mm^5/N */
-    double C2;     /* compensation-chamber compliance, mm^5/N */
-    double I_i;    /* inertia-track fluid inertia, N*s^2/mm^5 */
-    double R_i;    /* inertia-track resistance, N*s/mm^5 */
-    double A_s;    /* plunger pumping area, mm^2 */
-    double m_s;    /* plunger mass in the mount, N*s^2/mm (0.261 kg) */
+    double K_r;      /* rubber stiffness, N/mm */
+    double B_r;      /* rubber damping, N*s/mm */
+    double A_r;      /* effective pumping area of the rubber, mm^2 */
+    double C1;       /* pumping-chamber compliance, mm^5/N */
+    double C2;       /* compensation-chamber compliance, mm^5/N */
+    double I_i;      /* inertia-track fluid inertia, N*s^2/mm^5 */
+    double R_i;      /* inertia-track resistance, N*s/mm^5 */
+    double A_s;      /* plunger pumping area, mm^2 */
+    double m_s;      /* plunger mass in the mount, N*s^2/mm (0.261 kg) */
     double m_s_bare; /* bare solenoid plunger mass (ch. 3 scale), N*s^2/mm (0.2 kg) */
-    double k_s;    /* plunger spring/seal stiffness, N/mm */
-    double b_s;    /* plunger damping, N*s/mm */
-    double G_s;    /* linearised solenoid gain at 1 A bias, N/A */
-    double M_e;    /* engine share on this mount, N*s^2/mm (transmissibility only) */
+    double k_s;      /* plunger spring/seal stiffness, N/mm */
+    double b_s;      /* plunger damping, N*s/mm */
+    double G_s;      /* linearised solenoid gain at 1 A bias, N/A */
+    double M_e;      /* engine share on this mount, N*s^2/mm (transmissibility only) */
 } mount_params;
 
 enum { PARAM_COUNT = 14 };

@@ -77,9 +77,9 @@ static void derive(phasor_step *ps)
     ps->damping = (phasor_q){im / ps->omega, sqrt(vi) / ps->omega};
 }
 
-ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, const double *t,
-                                const double *in, const double *outp, const double *ctrl_in,
-                                size_t n, int nharm, phasor_step *out, ml_err *e)
+ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, const double *t, const double *in,
+                                const double *outp, const double *ctrl_in, size_t n, int nharm, phasor_step *out,
+                                ml_err *e)
 {
     if (!mount_test_on_rig(test))
         return ml_err_set(e, ML_EINVAL, "analysis: test %d is not a rig test", (int)test);
@@ -100,8 +100,7 @@ ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, 
     /* An input at the noise floor makes every ratio noise: refuse rather
      * than report a transfer function with a meaningless error. */
     if (!(out->in_amp > 3.0 * out->in.se[0]))
-        return ml_err_set(e, ML_EINVAL,
-                          "analysis: input amplitude %.3g is within noise (se %.3g) at %g Hz",
+        return ml_err_set(e, ML_EINVAL, "analysis: input amplitude %.3g is within noise (se %.3g) at %g Hz",
                           out->in_amp, out->in.se[0], freq_hz);
     for (int k = 0; k < nharm; k++)
         out->h[k] = ratio(&out->out, k, &out->in);
@@ -125,8 +124,8 @@ static const double *extra_channel(const dataset *d, const ds_step *st, const ch
     return NULL;
 }
 
-ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st, int nharm,
-                         phasor_step *out, ml_err *e)
+ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st, int nharm, phasor_step *out,
+                         ml_err *e)
 {
     const double *in = NULL, *o = NULL, *ctrl = NULL;
     switch (run->test) {
@@ -142,8 +141,7 @@ ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st,
     case TEST_PLUNGER:
         in = st->current_a, o = extra_channel(d, st, "accel_ms2");
         if (!o)
-            return ml_err_set(e, ML_EINVAL,
-                              "run %d step %d: a plunger step needs an accel_ms2 channel",
+            return ml_err_set(e, ML_EINVAL, "run %d step %d: a plunger step needs an accel_ms2 channel",
                               run->run_no, st->step_no);
         break;
     case TEST_TRANSMISSIBILITY: /* extension: F_T over the engine force, the current law I/F_e */
@@ -154,11 +152,10 @@ ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st,
                               run->run_no, st->step_no);
         break;
     default:
-        return ml_err_set(e, ML_EINVAL, "run %d: '%s' is not a rig test", run->run_no,
-                          mount_test_name(run->test));
+        return ml_err_set(e, ML_EINVAL, "run %d: '%s' is not a rig test", run->run_no, mount_test_name(run->test));
     }
-    ml_status rc = phasor_analyse_arrays(run->test, st->freq_hz, st->bias_a, st->t, in, o, ctrl,
-                                         st->n, nharm, out, e);
+    ml_status rc =
+        phasor_analyse_arrays(run->test, st->freq_hz, st->bias_a, st->t, in, o, ctrl, st->n, nharm, out, e);
     if (rc != ML_OK)
         return ml_err_prefix(e, "run %d step %d (%g Hz): ", run->run_no, st->step_no, st->freq_hz);
     out->step_no = st->step_no;
@@ -195,8 +192,7 @@ int phasor_resolved(const phasor_step *ps, int k)
     if (k >= ps->nharm)
         return 0;
     const double se = ps->h[k].se;
-    return cabs(ps->h[k].v) >= PHASOR_RESOLVED * se ||
-           (ps->has_pred && cabs(ps->pred[k]) >= PHASOR_RESOLVED * se);
+    return cabs(ps->h[k].v) >= PHASOR_RESOLVED * se || (ps->has_pred && cabs(ps->pred[k]) >= PHASOR_RESOLVED * se);
 }
 
 double phasor_gap(const phasor_step *steps, size_t n, int max_harm, size_t *nterms)

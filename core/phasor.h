@@ -47,9 +47,9 @@
 /* A complex phasor with its uncertainty (units of the transfer function). */
 typedef struct phasor_c {
     double complex v;
-    double se;                     /* per component: sqrt((var_re + var_im)/2) */
+    double se; /* per component: sqrt((var_re + var_im)/2) */
     double var_re, var_im, cov_reim;
-    double se_out;                 /* per component, from the output channel alone
+    double se_out; /* per component, from the output channel alone
                                       (input taken exact): what the data README's
                                       gaps use; see docs/analysis.md */
 } phasor_c;
@@ -62,30 +62,30 @@ typedef struct phasor_q {
 typedef struct phasor_step {
     mount_test test;
     int step_no;
-    double freq_hz;          /* set-point frequency, Hz (the fit's frequency) */
-    double omega;            /* 2*pi*freq_hz, rad/s */
-    double bias_a;           /* bias current set-point, A */
-    double in_amp;           /* measured input amplitude |fundamental|: mm or A */
+    double freq_hz; /* set-point frequency, Hz (the fit's frequency) */
+    double omega;   /* 2*pi*freq_hz, rad/s */
+    double bias_a;  /* bias current set-point, A */
+    double in_amp;  /* measured input amplitude |fundamental|: mm or A */
     double in_amp_se;
-    int nharm;               /* harmonics fitted and held, 1..SINE_MAX_HARM */
-    sine_fit in, out;        /* the two channel fits (channel units) */
+    int nharm;                 /* harmonics fitted and held, 1..SINE_MAX_HARM */
+    sine_fit in, out;          /* the two channel fits (channel units) */
     phasor_c h[SINE_MAX_HARM]; /* output harmonic k+1 over input fundamental: the
                                   complex ratio, NOT rotated by k times the input's
                                   phase (so for k >= 1 it depends on where the window
                                   starts); core/diagnose rotates it to the input's
                                   phase before comparing with core/predict */
-    double thd;              /* THD of the output channel (force or acceleration), 1 */
-    phasor_c ctrl;           /* the measured current law: I/X in A/mm (tuning), I/F_e in A/N
+    double thd;                /* THD of the output channel (force or acceleration), 1 */
+    phasor_c ctrl;             /* the measured current law: I/X in A/mm (tuning), I/F_e in A/N
                                 (transmissibility); else 0 */
 
     /* Derived from h[0] (eqs. 2.14-2.18); meaningful as stiffness for
      * stiffness/tuning, as plain Re/Im/|.|/phase for actuator/plunger. */
-    phasor_q k_re;           /* K' = Re K, N/mm (2.17) */
-    phasor_q k_im;           /* K'' = Im K, N/mm */
-    phasor_q mag;            /* |K| (2.18) */
-    phasor_q phase_deg;      /* arg K, degrees, in (-180, 180] */
-    phasor_q loss;           /* loss factor K''/K', 1 */
-    phasor_q damping;        /* B = K''/omega, N*s/mm (2.17) */
+    phasor_q k_re;      /* K' = Re K, N/mm (2.17) */
+    phasor_q k_im;      /* K'' = Im K, N/mm */
+    phasor_q mag;       /* |K| (2.18) */
+    phasor_q phase_deg; /* arg K, degrees, in (-180, 180] */
+    phasor_q loss;      /* loss factor K''/K', 1 */
+    phasor_q damping;   /* B = K''/omega, N*s/mm (2.17) */
 
     /* Model prediction (phasor_predict, or filled by a caller that simulates
      * harmonics): pred[k] in the unit of h[k]. */
@@ -101,16 +101,16 @@ typedef struct phasor_step {
  *     phasor_step ps;
  *     if (phasor_analyse(d, run, &run->steps[i], 5, &ps, &e) != ML_OK) ...
  *     // ps.mag.v N/mm at ps.phase_deg.v degrees, each with its .se */
-ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st, int nharm,
-                         phasor_step *out, ml_err *e);
+ml_status phasor_analyse(const dataset *d, const ds_run *run, const ds_step *st, int nharm, phasor_step *out,
+                         ml_err *e);
 
 /* The same from channel arrays already chosen (the console's live window,
  * the bench): in[] and outp[] sampled at t[0..n), ctrl_in (tuning's current,
  * may be NULL).  test only decides how the quantities are labelled and
  * predicted. */
-ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, const double *t,
-                                const double *in, const double *outp, const double *ctrl_in,
-                                size_t n, int nharm, phasor_step *out, ml_err *e);
+ml_status phasor_analyse_arrays(mount_test test, double freq_hz, double bias_a, const double *t, const double *in,
+                                const double *outp, const double *ctrl_in, size_t n, int nharm, phasor_step *out,
+                                ml_err *e);
 
 /* Fill ps->pred from the closed form: pred[0] = mount_response(p, eff,
  * ps->test, j*omega, drive) with drive = {set-point bias, measured input

@@ -110,8 +110,8 @@ int predict_needs_balance(const effect_set *eff)
 /* ---- Fourier helpers on an M-point grid -------------------------------- */
 
 typedef struct grid {
-    int K, M, n;                     /* harmonics kept, samples per cycle, 2K+1 */
-    double c[HB_MMAX], s[HB_MMAX];   /* cos, sin of 2*pi*m/M */
+    int K, M, n;                   /* harmonics kept, samples per cycle, 2K+1 */
+    double c[HB_MMAX], s[HB_MMAX]; /* cos, sin of 2*pi*m/M */
 } grid;
 
 static void grid_init(grid *g, int K)
@@ -306,7 +306,7 @@ static void hb_sources(hb *h, const double *z, double src[PREDICT_HB_VARS][HB_N]
             dz[2 * k - 1] = 2 * a / M; /* a_k of df (valid for k < M/2) */
             dz[2 * k] = 2 * b / M;
         }
-#define DA(k) ((k) == 0 ? 2 * dz[0] : dz[2 * (k) - 1]) /* a_k, with a_0 = 2*mean */
+#define DA(k) ((k) == 0 ? 2 * dz[0] : dz[2 * (k)-1]) /* a_k, with a_0 = 2*mean */
 #define DB(k) ((k) == 0 ? 0.0 : dz[2 * (k)])
         for (int i = 0; i < n; i++) {
             int ki = (i + 1) / 2, ci = (i == 0) ? 2 : ((i & 1) ? 0 : 1); /* 2: DC, 0: cos, 1: sin */
@@ -495,10 +495,10 @@ static int hb_newton(hb *h, double *z)
 typedef struct td {
     const mount_params *p;
     const effect_set *eff;
-    double w, bias, xamp;   /* drive */
-    double complex cur;     /* current phasor (i - i_bias), A */
+    double w, bias, xamp; /* drive */
+    double complex cur;   /* current phasor (i - i_bias), A */
     double rq, gap, kmb, tau_e, km, tau_m;
-    double fm0;             /* the magnetic force at the bias, removed (an offset) */
+    double fm0; /* the magnetic force at the bias, removed (an offset) */
 } td;
 
 enum { TD_XS, TD_VS, TD_P1, TD_P2, TD_Q, TD_F, TD_FM, TD_NS };
@@ -551,7 +551,9 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
     m.fm0 = mag_force(p, eff, pt->bias_a, 0);
     m.rq = effects_is_on(eff, EFF_TURBULENT_TRACK) ? eff->v[EFF_TURBULENT_TRACK][0] : 0;
     m.gap = eff->v[EFF_BOTTOM_OUT][0];
-    m.kmb = effects_is_on(eff, EFF_MAGNETIC_STIFFNESS) ? eff->v[EFF_MAGNETIC_STIFFNESS][0] * pt->bias_a * pt->bias_a : 0;
+    m.kmb = effects_is_on(eff, EFF_MAGNETIC_STIFFNESS)
+                ? eff->v[EFF_MAGNETIC_STIFFNESS][0] * pt->bias_a * pt->bias_a
+                : 0;
     m.tau_e = effects_is_on(eff, EFF_EDDY_LAG) ? eff->v[EFF_EDDY_LAG][0] : 0;
     if (effects_is_on(eff, EFF_RUBBER_VISCOELASTIC)) {
         m.km = eff->v[EFF_RUBBER_VISCOELASTIC][0];
@@ -572,7 +574,7 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
     double complex src[NSRC] = {xt, fm1, 0, 0}, o[NOUT];
     lin_direct(p, eff, pt->bias_a, s, src, xt, o);
     double x[TD_NS] = {cimag(o[OUT_XS]), cimag(s * o[OUT_XS]), cimag(o[OUT_P1]), cimag(o[OUT_P2]),
-                       cimag(o[OUT_Q]), cimag(o[OUT_FL]), cimag(o[OUT_FMX])};
+                       cimag(o[OUT_Q]),  cimag(o[OUT_FL]),     cimag(o[OUT_FMX])};
     double T = 1.0 / pt->freq_hz;
     int nper = (int)ceil(T / 5e-5); /* the stop's mode, 1960 rad/s: 64 steps a period */
     if (nper < 256)

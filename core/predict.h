@@ -63,19 +63,19 @@
 #include "core/mount.h"
 #include "core/params.h"
 
-#define PREDICT_NHARM 5       /* fundamental + harmonics 2..5 */
+#define PREDICT_NHARM 5    /* fundamental + harmonics 2..5 */
 #define PREDICT_HB_HARM 12 /* harmonics kept in the balance */
 #define PREDICT_HB_VARS 1  /* nonlinear states in the balance: q (turbulent_track) */
 #define PREDICT_HB_N (2 * PREDICT_HB_HARM + 1)
 
 /* One sweep step's set-point, as the model needs it. */
 typedef struct predict_point {
-    mount_test test;     /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TUNING */
-    double freq_hz;      /* excitation frequency, Hz (> 0) */
-    double bias_a;       /* coil bias current, A */
-    double amp;          /* input amplitude: shaker mm (stiffness, tuning), coil A (actuator) */
-    double complex h;    /* tuning only: controller I_s/X_e at the fundamental, A/mm */
-    double t_s;          /* the middle of the step's window on the session clock, s
+    mount_test test;  /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TUNING */
+    double freq_hz;   /* excitation frequency, Hz (> 0) */
+    double bias_a;    /* coil bias current, A */
+    double amp;       /* input amplitude: shaker mm (stiffness, tuning), coil A (actuator) */
+    double complex h; /* tuning only: controller I_s/X_e at the fundamental, A/mm */
+    double t_s;       /* the middle of the step's window on the session clock, s
                             (stiffness_drift) */
     /* the step's window, for the time-domain predictor (core/steady): the
      * sample instants win_t0 + m*win_dt, m < win_n (win_n 0: none known),
@@ -89,29 +89,29 @@ typedef struct predict_point {
  * Zero it (or set valid = 0) for a cold start; predict_point_response()
  * updates it.  Reusing it while a fit moves the parameters a little cuts the
  * Newton iterations to one or two. */
-#define PREDICT_TD_NZ 32   /* the time simulation's state vector (sim_state_len) */
-#define PREDICT_TD_M 16    /* states that move, at most, for the shooting's Jacobian */
+#define PREDICT_TD_NZ 32    /* the time simulation's state vector (sim_state_len) */
+#define PREDICT_TD_M 16     /* states that move, at most, for the shooting's Jacobian */
 #define PREDICT_TD_NPER 256 /* output points per period (core/steady) */
 
 typedef struct predict_warm {
     int valid;
-    unsigned on;                                /* effect bits the solution belongs to */
-    int K;                                      /* harmonics of the solution */
-    double z[PREDICT_HB_VARS][PREDICT_HB_N];    /* Fourier coefficients (DC, cos, sin ...) */
+    unsigned on;                             /* effect bits the solution belongs to */
+    int K;                                   /* harmonics of the solution */
+    double z[PREDICT_HB_VARS][PREDICT_HB_N]; /* Fourier coefficients (DC, cos, sin ...) */
     /* the time-domain predictor's (core/steady): the periodic state at
      * phase 0 and the SVD of its shooting Jacobian (a conserved quantity, the
      * fluid's volume, makes it singular: the step is the minimum-norm one) */
     int td_valid, td_jac, td_m, td_nsub;
-    int td_sticky;                              /* this step's dry friction sticks and slips:
+    int td_sticky; /* this step's dry friction sticks and slips:
                                                    predicted in the time domain from now on */
-    int td_coarse;                              /* set by the caller: a coarse scan, where the
+    int td_coarse; /* set by the caller: a coarse scan, where the
                                                    balance's describing function will do */
     unsigned td_on;
-    const void *td_user[4];                     /* the written effects it belongs to */
+    const void *td_user[4]; /* the written effects it belongs to */
     double td_z[PREDICT_TD_NZ];
     double td_u[PREDICT_TD_M * PREDICT_TD_M], td_v[PREDICT_TD_M * PREDICT_TD_M];
     double td_s[PREDICT_TD_M], td_sc[PREDICT_TD_M]; /* its SVD (scaled by td_sc) */
-    long td_periods;                            /* periods integrated, all calls */
+    long td_periods;                                /* periods integrated, all calls */
 } predict_warm;
 
 /* Whether eff needs more than mount_response (harmonic or state-nonlinear

@@ -13,7 +13,7 @@
 
 typedef struct rng {
     uint64_t s[4];
-    double spare;   /* second polar deviate, valid when has_spare */
+    double spare; /* second polar deviate, valid when has_spare */
     int has_spare;
 } rng;
 

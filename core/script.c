@@ -28,11 +28,11 @@ typedef struct line_ctx {
     const char *name;
     int line;
     const sweep_interlock *il;
-    sweep_settings set;       /* simulated settings before this line */
+    sweep_settings set; /* simulated settings before this line */
     int argc;
     char *argv[MAX_WORDS];
-    const char *rest;         /* the raw text after the first word (for note) */
-    char *err;                /* where to write a message, ML_ERR_MSG */
+    const char *rest; /* the raw text after the first word (for note) */
+    char *err;        /* where to write a message, ML_ERR_MSG */
 } line_ctx;
 
 typedef ml_status (*parse_fn)(line_ctx *c, sweep_op *op);
@@ -75,7 +75,8 @@ static ml_status test_word(line_ctx *c, const char *s, mount_test *t)
 {
     int i = mount_test_parse(s, 1);
     if (i < 0)
-        return fail(c, ML_EPARSE, "unknown test '%s' (stiffness, actuator, tuning, plunger or transmissibility)", s);
+        return fail(c, ML_EPARSE, "unknown test '%s' (stiffness, actuator, tuning, plunger or transmissibility)",
+                    s);
     *t = (mount_test)i;
     return ML_OK;
 }
@@ -106,8 +107,8 @@ static double dynamic_current(const sweep_settings *s, const sweep_setpoints *sp
 static ml_status check_sp(line_ctx *c, const sweep_settings *s, const sweep_setpoints *sp, const char *where)
 {
     ml_err e = {0};
-    if (sweep_interlock_check_force(c->il, sp->bias_a, dynamic_current(s, sp), sp->amp_mm, sp->force_n, sp->freq_hz,
-                                    &e) != ML_OK)
+    if (sweep_interlock_check_force(c->il, sp->bias_a, dynamic_current(s, sp), sp->amp_mm, sp->force_n,
+                                    sp->freq_hz, &e) != ML_OK)
         return fail(c, ML_EINTERLOCK, "%s%s", where, e.msg);
     return ML_OK;
 }
@@ -211,8 +212,7 @@ static ml_status p_set_controller(line_ctx *c, sweep_op *op)
         if (tf_parse(&h, text, &e) != ML_OK)
             return fail(c, e.code == ML_OK ? ML_EPARSE : e.code, "controller: %s", e.msg);
         if (!tf_is_proper(&h))
-            return fail(c, ML_EPARSE, "controller '%s' is improper (more zeros than poles): not realisable",
-                        text);
+            return fail(c, ML_EPARSE, "controller '%s' is improper (more zeros than poles): not realisable", text);
     }
     snprintf(op->set.sp.controller, sizeof op->set.sp.controller, "%s", text);
     op->kind = SWEEP_OP_SET;
@@ -283,7 +283,8 @@ static ml_status p_sweep(line_ctx *c, sweep_op *op)
         if (c->argc < 5)
             return nargs(c, 5, 12, syn);
         double from, to, pts;
-        if ((st = number(c, c->argv[2], "FROM", &from)) != ML_OK || (st = number(c, c->argv[3], "TO", &to)) != ML_OK ||
+        if ((st = number(c, c->argv[2], "FROM", &from)) != ML_OK ||
+            (st = number(c, c->argv[3], "TO", &to)) != ML_OK ||
             (st = number(c, c->argv[4], "POINTS", &pts)) != ML_OK)
             return st;
         if (pts != floor(pts) || pts < 1 || pts > SWEEP_MAX_FREQ)
@@ -321,7 +322,8 @@ static ml_status p_sweep(line_ctx *c, sweep_op *op)
         return fail(c, ML_EPARSE, "a transmissibility sweep drives the engine force: 'forces L', not '%s'",
                     pl->namp ? "amps" : "oscs");
     if (!tr && pl->nforce)
-        return fail(c, ML_EPARSE, "'forces' belongs to a transmissibility sweep, not %s", mount_test_name(pl->test));
+        return fail(c, ML_EPARSE, "'forces' belongs to a transmissibility sweep, not %s",
+                    mount_test_name(pl->test));
     op->kind = SWEEP_OP_SWEEP;
     return ML_OK;
 }
@@ -350,10 +352,12 @@ static ml_status check_sweep(line_ctx *c, const sweep_op *op)
                     return fail(c, ML_ERANGE, "a %s sweep needs a shaker amplitude: 'set amp MM' or 'amps L'",
                                 mount_test_name(pl->test));
                 if (exc_force && sp.force_n <= 0)
-                    return fail(c, ML_ERANGE,
-                                "a transmissibility sweep needs an engine-force amplitude: 'set force N' or 'forces L'");
+                    return fail(
+                        c, ML_ERANGE,
+                        "a transmissibility sweep needs an engine-force amplitude: 'set force N' or 'forces L'");
                 if (!exc_shaker && !exc_force && sp.osc_a <= 0)
-                    return fail(c, ML_ERANGE, "an %s sweep needs an oscillation amplitude: 'set osc A' or 'oscs L'",
+                    return fail(c, ML_ERANGE,
+                                "an %s sweep needs an oscillation amplitude: 'set osc A' or 'oscs L'",
                                 mount_test_name(pl->test));
                 for (int k = 0; k < pl->nfreq; k++) {
                     sp.freq_hz = pl->freq_hz[k];
@@ -505,9 +509,9 @@ const size_t script_ncommands = sizeof script_commands / sizeof script_commands[
 
 /* Parallel to script_commands (kept beside it so the two cannot drift). */
 static const cmd_impl impls[sizeof script_commands / sizeof script_commands[0]] = {
-    {p_set_bias}, {p_set_osc},  {p_set_amp}, {p_set_freq}, {p_set_force}, {p_set_test}, {p_set_settle}, {p_set_dwell},
-    {p_set_controller}, {p_set_limit}, {p_sweep}, {p_sweep}, {p_wait}, {p_adapt}, {p_stream}, {p_note}, {p_tare},
-    {p_safe}, {p_console}, {p_console}, {p_console},
+    {p_set_bias},  {p_set_osc},        {p_set_amp},   {p_set_freq}, {p_set_force}, {p_set_test}, {p_set_settle},
+    {p_set_dwell}, {p_set_controller}, {p_set_limit}, {p_sweep},    {p_sweep},     {p_wait},     {p_adapt},
+    {p_stream},    {p_note},           {p_tare},      {p_safe},     {p_console},   {p_console},  {p_console},
 };
 
 static int find_cmd(const line_ctx *c)
@@ -591,8 +595,10 @@ static ml_status parse_one(line_ctx *c, const char *raw, size_t len, sweep_op *o
     c->rest = first ? first + strlen(c->argv[0]) : "";
     int k = find_cmd(c);
     if (k == -2)
-        return fail(c, ML_EPARSE, "unknown setting 'set %s' (bias, osc, amp, freq, force, test, settle, dwell, controller, limit)",
-                    c->argc > 1 ? c->argv[1] : "");
+        return fail(
+            c, ML_EPARSE,
+            "unknown setting 'set %s' (bias, osc, amp, freq, force, test, settle, dwell, controller, limit)",
+            c->argc > 1 ? c->argv[1] : "");
     if (k < 0)
         return fail(c, ML_EPARSE, "unknown command '%s'", c->argv[0]);
     op->set = c->set;
@@ -726,8 +732,8 @@ static ml_status parse_text(const char *text, const char *name, const sweep_sett
     return ML_OK;
 }
 
-ml_status script_parse(const char *text, const char *name, const sweep_settings *start,
-                       const sweep_interlock *il, sweep_program *out, script_diags *diags, ml_err *e)
+ml_status script_parse(const char *text, const char *name, const sweep_settings *start, const sweep_interlock *il,
+                       sweep_program *out, script_diags *diags, ml_err *e)
 {
     return parse_text(text, name, start, il, out, diags, e, 0);
 }
@@ -756,8 +762,8 @@ int script_help(char *buf, size_t len)
     char one[512];
     for (size_t i = 0; i < script_ncommands; i++) {
         const script_cmd_desc *d = &script_commands[i];
-        int n = snprintf(one, sizeof one, "%-58s %s%s\n", d->synopsis, d->help,
-                         d->console_only ? " [console]" : "");
+        int n =
+            snprintf(one, sizeof one, "%-58s %s%s\n", d->synopsis, d->help, d->console_only ? " [console]" : "");
         if (n < 0)
             return n;
         if (buf && used + (size_t)n < len)

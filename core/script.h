@@ -39,11 +39,11 @@
 #include "core/sweep.h"
 
 typedef struct script_cmd_desc {
-    const char *word;       /* first word: "set", "sweep", "wait", ... */
-    const char *sub;        /* second word for `set` ("bias"), else NULL */
-    const char *synopsis;   /* "set bias A" */
-    const char *help;       /* one line, units included */
-    int console_only;       /* 1: acts on a running program (stop, hold, resume) */
+    const char *word;     /* first word: "set", "sweep", "wait", ... */
+    const char *sub;      /* second word for `set` ("bias"), else NULL */
+    const char *synopsis; /* "set bias A" */
+    const char *help;     /* one line, units included */
+    int console_only;     /* 1: acts on a running program (stop, hold, resume) */
 } script_cmd_desc;
 
 extern const script_cmd_desc script_commands[];
@@ -51,14 +51,14 @@ extern const size_t script_ncommands;
 
 /* One refusal. */
 typedef struct script_diag {
-    int line;                       /* 1-based */
-    ml_status code;                 /* ML_EPARSE, ML_EINTERLOCK, ML_ERANGE */
-    char msg[ML_ERR_MSG];           /* "NAME:LINE: what" */
+    int line;             /* 1-based */
+    ml_status code;       /* ML_EPARSE, ML_EINTERLOCK, ML_ERANGE */
+    char msg[ML_ERR_MSG]; /* "NAME:LINE: what" */
 } script_diag;
 
 typedef struct script_diags {
     size_t n, cap;
-    script_diag *d;                 /* owned; script_diags_free */
+    script_diag *d; /* owned; script_diags_free */
 } script_diags;
 
 void script_diags_free(script_diags *d);
@@ -71,8 +71,8 @@ void script_diags_free(script_diags *d);
  * every bad line is in *diags (may be NULL), and *e gets the first code and
  * all the messages, one per line (truncated to fit).  An empty script (no
  * commands) is refused too ("nothing to do"). */
-ml_status script_parse(const char *text, const char *name, const sweep_settings *start,
-                       const sweep_interlock *il, sweep_program *out, script_diags *diags, ml_err *e);
+ml_status script_parse(const char *text, const char *name, const sweep_settings *start, const sweep_interlock *il,
+                       sweep_program *out, script_diags *diags, ml_err *e);
 
 /* The console's command line: parse one line exactly as a script line,
  * returning the program of that one line (rest_at_end = 0).  Console-only

@@ -23,8 +23,17 @@
 #include "core/ueff.h"
 
 enum {
-    Z_P1, Z_P2, Z_Q, Z_XS, Z_VS, Z_F, Z_FM, Z_XE, Z_VE, Z_C0,
-    Z_U0 = Z_C0 + SIM_CTRL_MAX,                   /* written effects' states */
+    Z_P1,
+    Z_P2,
+    Z_Q,
+    Z_XS,
+    Z_VS,
+    Z_F,
+    Z_FM,
+    Z_XE,
+    Z_VE,
+    Z_C0,
+    Z_U0 = Z_C0 + SIM_CTRL_MAX, /* written effects' states */
     NZ = Z_U0 + EFF_USER_MAX * UEFF_MAX_STATES
 };
 /* inputs: table displacement/velocity, drive current, engine force, the session clock */
@@ -33,35 +42,35 @@ enum { W_XT, W_VT, W_I, W_FE, W_T, NW };
 /* A written effect switched on, as the simulation runs it. */
 typedef struct sim_user {
     const ueff *u;
-    int id;            /* its effect id (slot in the effect_set) */
-    double *env;       /* its environment: signals, nominal and own parameters, states, lets */
-    int z0, ns;        /* its states: z[z0 .. z0+ns) */
-    unsigned pts;      /* ueff_points() */
-    int ve_in_rubber;  /* a rubber term reads v_e (massless top: solved by a second pass) */
+    int id;           /* its effect id (slot in the effect_set) */
+    double *env;      /* its environment: signals, nominal and own parameters, states, lets */
+    int z0, ns;       /* its states: z[z0 .. z0+ns) */
+    unsigned pts;     /* ueff_points() */
+    int ve_in_rubber; /* a rubber term reads v_e (massless top: solved by a second pass) */
 } sim_user;
 
-#define STOP_K 1000.0 /* bottom_out end-stop stiffness, N/mm (effects.md) */
+#define STOP_K 1000.0     /* bottom_out end-stop stiffness, N/mm (effects.md) */
 #define SUBSTEP_MAX 20000 /* RK4 substeps a sample, at most (a written term stiffer is a fault) */
-#define FRICTION_V 0.01 /* coulomb_friction's tanh width, mm/s (effects.md) */
+#define FRICTION_V 0.01   /* coulomb_friction's tanh width, mm/s (effects.md) */
 
 struct sim {
     sim_config c;
     double dt;
-    int nsub;          /* substeps per output step from the static modes */
+    int nsub;                 /* substeps per output step from the static modes */
     double lam_osc, lam_real; /* fastest oscillatory and real modes, rad/s and 1/s */
     /* what moves */
     int bare, engine, fixture, eddy, maxwell, ctrl_ct, ctrl_dt;
-    double m;          /* plunger mass in use */
+    double m; /* plunger mass in use */
     /* excitation */
-    double phase;      /* rad, at the current output time */
-    long long k;       /* output steps taken */
+    double phase; /* rad, at the current output time */
+    long long k;  /* output steps taken */
     double z[NZ];
     /* discrete controller: DF2T states and the held output */
     double sos_s[SIM_SOS_MAX][2];
     double u_hold;
-    double u_ext;      /* sim_set_current_offset's held excursion, A */
-    double u_next;     /* the controller's output for the next step, computed at the end of */
-    int have_next;     /*  this one (so the current sensor can see the step: sim_step) */
+    double u_ext;  /* sim_set_current_offset's held excursion, A */
+    double u_next; /* the controller's output for the next step, computed at the end of */
+    int have_next; /*  this one (so the current sensor can see the step: sim_step) */
     /* sensor_delay: ring of past F_T at output instants */
     double *fbuf;
     int fcap, fhead; /* fhead: index of the newest */
@@ -70,25 +79,25 @@ struct sim {
      * RK4 stage when nothing changed in between */
     double k1[NZ];
     int k1_valid;
-    int nz; /* states that can move: the integrator skips the rest */
+    int nz;    /* states that can move: the integrator skips the rest */
     double kr; /* K_r in force (stiffness_drift moves it with the clock), N/mm */
     /* written effects */
     int nuser;
     sim_user us[EFF_USER_MAX];
-    int coupling;      /* index into us[] of the effect whose coupling links the top, or -1 */
-    double lam_user;   /* the written terms' fastest rate seen lately, 1/s (substeps) */
-    int frozen;        /* > 0: exactly this many substeps per output step (sim_freeze_substeps) */
-    int nmax;          /* the most substeps an output step took since sim_max_substeps */
+    int coupling;    /* index into us[] of the effect whose coupling links the top, or -1 */
+    double lam_user; /* the written terms' fastest rate seen lately, 1/s (substeps) */
+    int frozen;      /* > 0: exactly this many substeps per output step (sim_freeze_substeps) */
+    int nmax;        /* the most substeps an output step took since sim_max_substeps */
     /* the first failure: a written term not finite, or the state blown up */
     ml_status fault;
     char fault_msg[ML_ERR_MSG];
 };
 
 typedef struct sim_out {
-    double ft;    /* F_T, N */
-    double i;     /* coil current, A */
-    double xmeas; /* displacement sensor, mm */
-    double acc;   /* plunger acceleration, mm/s^2 */
+    double ft;         /* F_T, N */
+    double i;          /* coil current, A */
+    double xmeas;      /* displacement sensor, mm */
+    double acc;        /* plunger acceleration, mm/s^2 */
     double uf, ux, ui; /* written sensor terms: force, displacement, current */
 } sim_out;
 
@@ -239,7 +248,8 @@ static void rhs(sim *s, const double *z, const double w[NW], double *dz, sim_out
     /* written effects: the signals, then their terms at each point */
     double ur = 0, up = 0, utr = 0, uch = 0, ulink = 0;
     if (s->nuser) {
-        double sig[UEFF_NSIGNALS] = {xe, ve, w[W_XT], w[W_VT], xs, vs, q, p1, s->bare ? 0 : z[Z_P2], i, b, w[W_T], NAN};
+        double sig[UEFF_NSIGNALS] = {xe, ve, w[W_XT], w[W_VT], xs, vs, q, p1, s->bare ? 0 : z[Z_P2],
+                                     i,  b,  w[W_T],  NAN};
         for (int j = 0; j < s->nuser; j++) {
             sim_user *su = &s->us[j];
             memcpy(su->env, sig, sizeof sig);
@@ -268,7 +278,8 @@ static void rhs(sim *s, const double *z, const double w[NW], double *dz, sim_out
         stop = pen > 0 ? STOP_K * pen : 0;
     }
     /* the guide's dry friction: -fric on the plunger, +fric in F_T */
-    double fric = effects_is_on(e, EFF_COULOMB_FRICTION) ? e->v[EFF_COULOMB_FRICTION][0] * tanh(vs / FRICTION_V) : 0;
+    double fric =
+        effects_is_on(e, EFF_COULOMB_FRICTION) ? e->v[EFF_COULOMB_FRICTION][0] * tanh(vs / FRICTION_V) : 0;
     double fmx = s->maxwell ? z[Z_FM] : 0;
     /* the plunger's written force up acts on it; its reaction -up is in F_T */
     double rest = -p->A_r * p1 + p->k_s * xs + p->b_s * vs - fmag - stop + fric + fmx + ur - up;
@@ -574,8 +585,8 @@ static double complex sos_response_zoh(const sim *s, double om)
     const sim_ctrl_sos *f = &s->c.sos;
     double complex zi = cexp(-I * om * s->dt), h = f->gain;
     for (int k = 0; k < f->nsec; k++)
-        h *= (f->b[k][0] + f->b[k][1] * zi + f->b[k][2] * zi * zi) /
-             (1.0 + f->a[k][1] * zi + f->a[k][2] * zi * zi);
+        h *=
+            (f->b[k][0] + f->b[k][1] * zi + f->b[k][2] * zi * zi) / (1.0 + f->a[k][1] * zi + f->a[k][2] * zi * zi);
     if (om > 0)
         h *= (1.0 - zi) / (I * om * s->dt);
     return h;
@@ -583,7 +594,7 @@ static double complex sos_response_zoh(const sim *s, double om)
 
 /* --- warm start ----------------------------------------------------------- */
 
-static const double zscale[NZ] = {1e-2, 1e-2, 1e5, 1, 1e2, 10, 10, 1, 1e2, 1, 1, 1, 1, 1, 1, [Z_U0 ... NZ - 1] = 1};
+static const double zscale[NZ] = {1e-2, 1e-2, 1e5, 1, 1e2, 10, 10, 1, 1e2, 1, 1, 1, 1, 1, 1, [Z_U0... NZ - 1] = 1};
 
 /* The written states' values at rest, added to what is there. */
 static void user_starts(sim *s)

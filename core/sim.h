@@ -48,22 +48,22 @@
 #include "core/mount.h"
 #include "core/params.h"
 
-#define SIM_CTRL_MAX 6  /* controller order, continuous or 2*sections discrete */
-#define SIM_SOS_MAX 3   /* second-order sections of a discrete controller */
+#define SIM_CTRL_MAX 6 /* controller order, continuous or 2*sections discrete */
+#define SIM_SOS_MAX 3  /* second-order sections of a discrete controller */
 
 typedef struct sim_drive {
-    mount_test test;   /* TEST_STIFFNESS, _ACTUATOR, _TUNING, _PLUNGER or _TRANSMISSIBILITY */
-    double bias_a;     /* coil bias current i_bias, A */
-    double osc_a;      /* coil oscillation amplitude I (actuator, plunger), A */
-    double disp_mm;    /* shaker displacement amplitude X (stiffness, tuning), mm */
-    double force_n;    /* engine force amplitude (transmissibility), N */
-    double freq_hz;    /* excitation frequency, Hz (0: no excitation) */
+    mount_test test; /* TEST_STIFFNESS, _ACTUATOR, _TUNING, _PLUNGER or _TRANSMISSIBILITY */
+    double bias_a;   /* coil bias current i_bias, A */
+    double osc_a;    /* coil oscillation amplitude I (actuator, plunger), A */
+    double disp_mm;  /* shaker displacement amplitude X (stiffness, tuning), mm */
+    double force_n;  /* engine force amplitude (transmissibility), N */
+    double freq_hz;  /* excitation frequency, Hz (0: no excitation) */
 } sim_drive;
 
 /* A continuous controller i - i_bias = H(s) * x_measured, H proper, as a
  * state-space realisation (any; tf.h builds one from an operator's H(s)). */
 typedef struct sim_ctrl_ss {
-    int n;                            /* states, 0..SIM_CTRL_MAX (0 and d=0: none) */
+    int n; /* states, 0..SIM_CTRL_MAX (0 and d=0: none) */
     double a[SIM_CTRL_MAX][SIM_CTRL_MAX], b[SIM_CTRL_MAX], c[SIM_CTRL_MAX], d; /* A/mm */
 } sim_ctrl_ss;
 
@@ -72,8 +72,8 @@ typedef struct sim_ctrl_ss {
  * transmissibility test the engine force F_e, N), output i - i_bias (A),
  * held for the step (zero-order hold). */
 typedef struct sim_ctrl_sos {
-    int nsec;                           /* 0..SIM_SOS_MAX */
-    double gain;                        /* overall gain, A/mm (A/N on F_e) */
+    int nsec;                                    /* 0..SIM_SOS_MAX */
+    double gain;                                 /* overall gain, A/mm (A/N on F_e) */
     double b[SIM_SOS_MAX][3], a[SIM_SOS_MAX][3]; /* a[k][0] == 1 */
 } sim_ctrl_sos;
 
@@ -81,24 +81,24 @@ typedef struct sim_config {
     mount_params p;
     effect_set eff;
     sim_drive drive;
-    sim_ctrl_ss ctrl;     /* used when drive.test == TEST_TUNING and sos.nsec == 0 */
-    sim_ctrl_sos sos;     /* used when drive.test == TEST_TUNING (on x_e) or
+    sim_ctrl_ss ctrl;       /* used when drive.test == TEST_TUNING and sos.nsec == 0 */
+    sim_ctrl_sos sos;       /* used when drive.test == TEST_TUNING (on x_e) or
                              TEST_TRANSMISSIBILITY (on F_e) and nsec > 0 */
     double current_limit_a; /* clamp on the coil current, A (0: none) */
-    double clock0_s;      /* the session clock (raw CSV t_s, the rig's sample index / rate) at
+    double clock0_s;        /* the session clock (raw CSV t_s, the rig's sample index / rate) at
                              sim time 0, s: what stiffness_drift and interference read */
 } sim_config;
 
 /* What the sensors read at one instant. */
 typedef struct sim_sample {
-    double t;          /* s since sim_new */
-    double current_a;  /* coil current i, A */
-    double disp_mm;    /* displacement sensor (x_table; x_e when an engine mass), mm */
-    double force_n;    /* load cell: F_T, delayed by sensor_delay, N */
-    double accel_ms2;  /* plunger acceleration, m/s^2 */
-    double fe_n;       /* the engine force F_e driving the mass (transmissibility; else 0), N */
-    double x_s;        /* plunger travel (not a rig channel), mm */
-    double q;          /* inertia-track flow (not a rig channel), mm^3/s */
+    double t;         /* s since sim_new */
+    double current_a; /* coil current i, A */
+    double disp_mm;   /* displacement sensor (x_table; x_e when an engine mass), mm */
+    double force_n;   /* load cell: F_T, delayed by sensor_delay, N */
+    double accel_ms2; /* plunger acceleration, m/s^2 */
+    double fe_n;      /* the engine force F_e driving the mass (transmissibility; else 0), N */
+    double x_s;       /* plunger travel (not a rig channel), mm */
+    double q;         /* inertia-track flow (not a rig channel), mm^3/s */
 } sim_sample;
 
 typedef struct sim sim;

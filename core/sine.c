@@ -93,12 +93,12 @@ static void sine_chol_solve(double l[SINE_M][SINE_M], int m, double *b)
 typedef struct sine_sums {
     double c[2 * SINE_MAX_HARM + 1], s[2 * SINE_MAX_HARM + 1]; /* sum cos/sin(m th) */
     double yc[SINE_MAX_HARM + 1], ys[SINE_MAX_HARM + 1];       /* sum y cos/sin(k th); yc[0] = sum y */
-    double yy;                                                  /* sum y^2 */
+    double yy;                                                 /* sum y^2 */
 } sine_sums;
 
-static inline __attribute__((always_inline)) void
-sine_accumulate(const double *t, const double *y, size_t n, double w, double t0, double y0,
-                const int nh, sine_sums *sm)
+static inline __attribute__((always_inline)) void sine_accumulate(const double *t, const double *y, size_t n,
+                                                                  double w, double t0, double y0, const int nh,
+                                                                  sine_sums *sm)
 {
     double c[2 * SINE_MAX_HARM + 1] = {0}, s[2 * SINE_MAX_HARM + 1] = {0};
     double yc[SINE_MAX_HARM + 1] = {0}, ys[SINE_MAX_HARM + 1] = {0};
@@ -158,8 +158,7 @@ sine_accumulate(const double *t, const double *y, size_t n, double w, double t0,
 
 /* Assemble the lower triangle of A^T A and A^T y from the sums; column
  * order 1, cos th, sin th, cos 2th, sin 2th, ... */
-static void sine_gram(const sine_sums *sm, double n, int nharm, double g[SINE_M][SINE_M],
-                      double *aty)
+static void sine_gram(const sine_sums *sm, double n, int nharm, double g[SINE_M][SINE_M], double *aty)
 {
     /* C(m), S(m) for any integer m: C(-m) = C(m), S(-m) = -S(m), C(0) = n. */
 #define SC(m) ((m) == 0 ? n : sm->c[(m) < 0 ? -(m) : (m)])
@@ -185,14 +184,13 @@ static void sine_gram(const sine_sums *sm, double n, int nharm, double g[SINE_M]
 #undef SS
 }
 
-ml_status sine_fit_channel(const double *t, const double *y, size_t n, double freq_hz, int nharm,
-                           sine_fit *out, ml_err *e)
+ml_status sine_fit_channel(const double *t, const double *y, size_t n, double freq_hz, int nharm, sine_fit *out,
+                           ml_err *e)
 {
     if (!t || !y || !out)
         return ml_err_set(e, ML_EINVAL, "sine fit: null argument");
     if (nharm < 1 || nharm > SINE_MAX_HARM)
-        return ml_err_set(e, ML_EINVAL, "sine fit: %d harmonics requested (1..%d)", nharm,
-                          SINE_MAX_HARM);
+        return ml_err_set(e, ML_EINVAL, "sine fit: %d harmonics requested (1..%d)", nharm, SINE_MAX_HARM);
     const int m = 2 * nharm + 1;
     if (n <= (size_t)m)
         return ml_err_set(e, ML_EINVAL, "sine fit: %zu samples for %d unknowns", n, m);
@@ -202,20 +200,29 @@ ml_status sine_fit_channel(const double *t, const double *y, size_t n, double fr
     /* Less than ~a cycle leaves the offset and the fundamental's cosine
      * nearly collinear: the numbers would be noise-amplified guesses. */
     if (!(span * freq_hz >= 0.75))
-        return ml_err_set(e, ML_EINVAL,
-                          "sine fit: window of %g s holds %.3g cycles at %g Hz (need about 1)",
-                          span, span * freq_hz, freq_hz);
+        return ml_err_set(e, ML_EINVAL, "sine fit: window of %g s holds %.3g cycles at %g Hz (need about 1)", span,
+                          span * freq_hz, freq_hz);
 
     const double w = 2.0 * M_PI * freq_hz;
     const double t0 = 0.5 * (t[0] + t[n - 1]);
     const double y0 = y[0];
     sine_sums sm;
     switch (nharm) { /* constant nh: each case unrolls into registers */
-    case 1: sine_accumulate(t, y, n, w, t0, y0, 1, &sm); break;
-    case 2: sine_accumulate(t, y, n, w, t0, y0, 2, &sm); break;
-    case 3: sine_accumulate(t, y, n, w, t0, y0, 3, &sm); break;
-    case 4: sine_accumulate(t, y, n, w, t0, y0, 4, &sm); break;
-    default: sine_accumulate(t, y, n, w, t0, y0, 5, &sm); break;
+    case 1:
+        sine_accumulate(t, y, n, w, t0, y0, 1, &sm);
+        break;
+    case 2:
+        sine_accumulate(t, y, n, w, t0, y0, 2, &sm);
+        break;
+    case 3:
+        sine_accumulate(t, y, n, w, t0, y0, 3, &sm);
+        break;
+    case 4:
+        sine_accumulate(t, y, n, w, t0, y0, 4, &sm);
+        break;
+    default:
+        sine_accumulate(t, y, n, w, t0, y0, 5, &sm);
+        break;
     }
     const double yty = sm.yy;
     if (!isfinite(yty) || !isfinite(sm.c[1]) || !isfinite(sm.s[1]))

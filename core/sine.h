@@ -23,19 +23,19 @@
 #define SINE_MAX_HARM 5
 
 typedef struct sine_fit {
-    int nharm;                          /* harmonics fitted, 1..SINE_MAX_HARM */
-    double offset;                      /* c0, channel units */
-    double complex ph[SINE_MAX_HARM];   /* phasor of harmonic k+1 (sin reference), peak */
-    double se[SINE_MAX_HARM];           /* standard error of ph[k] per component: the
+    int nharm;                        /* harmonics fitted, 1..SINE_MAX_HARM */
+    double offset;                    /* c0, channel units */
+    double complex ph[SINE_MAX_HARM]; /* phasor of harmonic k+1 (sin reference), peak */
+    double se[SINE_MAX_HARM];         /* standard error of ph[k] per component: the
                                            root mean square of the Re and Im standard
                                            errors, sqrt((var_re + var_im)/2), so that
                                            E|error|^2 = 2*se^2 exactly (docs/analysis.md) */
-    double var_re[SINE_MAX_HARM];       /* variance of Re ph[k], channel units^2 */
-    double var_im[SINE_MAX_HARM];       /* variance of Im ph[k] */
-    double cov_reim[SINE_MAX_HARM];     /* covariance of Re and Im of ph[k] */
-    double sigma;                       /* residual RMS (noise estimate), channel units */
-    double thd;                         /* sqrt(sum_{k>=2}|ph_k|^2)/|ph_1| */
-    size_t n;                           /* samples used */
+    double var_re[SINE_MAX_HARM];     /* variance of Re ph[k], channel units^2 */
+    double var_im[SINE_MAX_HARM];     /* variance of Im ph[k] */
+    double cov_reim[SINE_MAX_HARM];   /* covariance of Re and Im of ph[k] */
+    double sigma;                     /* residual RMS (noise estimate), channel units */
+    double thd;                       /* sqrt(sum_{k>=2}|ph_k|^2)/|ph_1| */
+    size_t n;                         /* samples used */
 } sine_fit;
 
 /* Fit channel y[0..n) sampled at times t[0..n) (s, rising) with fundamental
@@ -47,8 +47,8 @@ typedef struct sine_fit {
  *     sine_fit f;
  *     if (sine_fit_channel(st->t, st->force_n, st->n, st->freq_hz, 5, &f, &e) != ML_OK) ...
  *     double amp = cabs(f.ph[0]), phase = carg(f.ph[0]);   (N, rad) */
-ml_status sine_fit_channel(const double *t, const double *y, size_t n, double freq_hz, int nharm,
-                           sine_fit *out, ml_err *e);
+ml_status sine_fit_channel(const double *t, const double *y, size_t n, double freq_hz, int nharm, sine_fit *out,
+                           ml_err *e);
 
 /* Ratio of two fitted phasors num/den (e.g. force over displacement) with
  * its standard error (first-order propagation, independent channels),

@@ -271,8 +271,8 @@ ml_status ss_c2d_zoh(const ss_model *m, double dt, ss_disc *out, ml_err *e)
         for (int k = 0; k < n; k++)
             d.ad[i][k] = gsl_matrix_get(ea, (size_t)i, (size_t)k) * di / gsl_vector_get(dv, (size_t)k);
         for (int j = 0; j < nin; j++)
-            d.bd[i][j] = gsl_matrix_get(ea, (size_t)i, (size_t)(n + j)) * di / gsl_vector_get(dv, (size_t)(n + j)) /
-                         gs[j];
+            d.bd[i][j] =
+                gsl_matrix_get(ea, (size_t)i, (size_t)(n + j)) * di / gsl_vector_get(dv, (size_t)(n + j)) / gs[j];
     }
     gsl_matrix_free(ma);
     gsl_matrix_free(ea);

@@ -63,11 +63,11 @@
 #define SS_INMAX 3  /* inputs */
 #define SS_OUTMAX 9 /* outputs */
 
-enum { SS_E_XE, SS_E_VE, SS_E_P1, SS_E_P2, SS_E_XS, SS_E_VS, SS_E_Q, SS_E_N };     /* engine-model states */
-enum { SS_E_IN_FE, SS_E_IN_I };                                                       /* engine-model inputs */
-enum { SS_M_P1, SS_M_P2, SS_M_XS, SS_M_VS, SS_M_Q, SS_M_N };                          /* imposed-model states */
-enum { SS_M_IN_XE, SS_M_IN_VE, SS_M_IN_I };                                           /* imposed-model inputs */
-#define SS_OUT_FT 0 /* output 0 of both models: F_T, N */
+enum { SS_E_XE, SS_E_VE, SS_E_P1, SS_E_P2, SS_E_XS, SS_E_VS, SS_E_Q, SS_E_N }; /* engine-model states */
+enum { SS_E_IN_FE, SS_E_IN_I };                                                /* engine-model inputs */
+enum { SS_M_P1, SS_M_P2, SS_M_XS, SS_M_VS, SS_M_Q, SS_M_N };                   /* imposed-model states */
+enum { SS_M_IN_XE, SS_M_IN_VE, SS_M_IN_I };                                    /* imposed-model inputs */
+#define SS_OUT_FT 0                 /* output 0 of both models: F_T, N */
 #define SS_M_OUT_ACCEL (1 + SS_M_N) /* imposed model: plunger acceleration, m/s^2 */
 
 /* x' = A x + B u, y = C x + D u, in balanced internal state coordinates. */

@@ -25,10 +25,10 @@
 #include "core/ueff.h"
 
 #define NEWTON_MAX 12
-#define NSUB_CAP 400     /* RK4 substeps an output interval, at most (102,400 a period) */
+#define NSUB_CAP 400   /* RK4 substeps an output interval, at most (102,400 a period) */
 #define STALL_TOL 1e-5 /* ... or stalled below this (the map's own smoothness) */
-#define TOL 1e-6   /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
-#define SETTLE_S 0.5     /* a clocked effect: settling before the window */
+#define TOL 1e-6       /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
+#define SETTLE_S 0.5   /* a clocked effect: settling before the window */
 
 int steady_needed(const effect_set *eff) { return effects_user_on(eff) != 0; }
 
@@ -53,7 +53,8 @@ static ml_status make_config(const mount_params *p, const effect_set *eff, const
     else if (pt->test == TEST_ACTUATOR)
         c->drive.osc_a = pt->amp;
     else
-        return ml_err_set(e, ML_EINVAL, "predict: the time-domain predictor runs stiffness and actuator steps, not %s",
+        return ml_err_set(e, ML_EINVAL,
+                          "predict: the time-domain predictor runs stiffness and actuator steps, not %s",
                           mount_test_name(pt->test));
     return ML_OK;
 }
@@ -159,10 +160,11 @@ static void svd_solve(const predict_warm *w, int m, double *b)
 static ml_status too_stiff(sim *s, int n, ml_err *e)
 {
     (void)s;
-    return ml_err_set(e, ML_ERANGE,
-                      "predict: the equations are too stiff for the time-domain predictor here (%d RK4 substeps an "
-                      "interval, at most %d)",
-                      n, NSUB_CAP);
+    return ml_err_set(
+        e, ML_ERANGE,
+        "predict: the equations are too stiff for the time-domain predictor here (%d RK4 substeps an "
+        "interval, at most %d)",
+        n, NSUB_CAP);
 }
 
 /* Whether warm holds a solution for this configuration. */
@@ -303,9 +305,9 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
         w->td_nsub = 0;
         return shoot(s, eff, warm, z, y, e);
     }
-    return ml_err_set(e, ML_ENUMERIC,
-                      "predict: no periodic steady state found in %d Newton steps (the motion may not be periodic)",
-                      NEWTON_MAX);
+    return ml_err_set(
+        e, ML_ENUMERIC,
+        "predict: no periodic steady state found in %d Newton steps (the motion may not be periodic)", NEWTON_MAX);
 }
 
 /* Fourier coefficients (phasors, sine reference) of harmonics 1..K of the
@@ -431,7 +433,7 @@ ml_status steady_point_response(const mount_params *p, const effect_set *eff, co
         if (st != ML_OK)
             return st;
         double z[PREDICT_TD_NZ] = {0};
-        double (*y)[3] = malloc(sizeof(double[3]) * STEADY_NPER);
+        double(*y)[3] = malloc(sizeof(double[3]) * STEADY_NPER);
         if (!y) {
             sim_free(s);
             return ml_err_set(e, ML_ENOMEM, "predict: out of memory");

@@ -42,7 +42,7 @@
 #include "core/predict.h"
 
 #define STEADY_NPER PREDICT_TD_NPER /* output points per period */
-#define STEADY_KSYNTH 40  /* harmonics laid out on the window */
+#define STEADY_KSYNTH 40            /* harmonics laid out on the window */
 
 /* Whether eff needs the time-domain predictor (a written effect on). */
 int steady_needed(const effect_set *eff);

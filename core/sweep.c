@@ -37,20 +37,20 @@ ml_status sweep_interlock_check_force(const sweep_interlock *il, double bias_a, 
     if (!(force_n >= 0))
         return ml_err_set(e, ML_EINTERLOCK, "negative engine-force amplitude %g N", force_n);
     if (force_n > il->exciter_max_n)
-        return ml_err_set(e, ML_EINTERLOCK, "engine-force amplitude %g N exceeds the exciter's rating %g N", force_n,
-                          il->exciter_max_n);
+        return ml_err_set(e, ML_EINTERLOCK, "engine-force amplitude %g N exceeds the exciter's rating %g N",
+                          force_n, il->exciter_max_n);
     return sweep_interlock_check(il, bias_a, dyn_a, amp_mm, freq_hz, e);
 }
 
-ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a,
-                                double amp_mm, double freq_hz, ml_err *e)
+ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a, double amp_mm,
+                                double freq_hz, ml_err *e)
 {
     if (!(bias_a >= 0) || !(dyn_a >= 0) || !(amp_mm >= 0))
         return ml_err_set(e, ML_EINTERLOCK, "negative set-point (bias %g A, oscillation %g A, amplitude %g mm)",
                           bias_a, dyn_a, amp_mm);
     if (dyn_a > 0 && dyn_a >= bias_a)
-        return ml_err_set(e, ML_EINTERLOCK,
-                          "oscillating current %g A is not below the bias %g A (thesis 3.4)", dyn_a, bias_a);
+        return ml_err_set(e, ML_EINTERLOCK, "oscillating current %g A is not below the bias %g A (thesis 3.4)",
+                          dyn_a, bias_a);
     double peak = bias_a + dyn_a;
     if (peak > il->coil_rating_a)
         return ml_err_set(e, ML_EINTERLOCK, "peak current %g A exceeds the coil's continuous rating %g A", peak,
@@ -73,10 +73,10 @@ ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double
 static const char *const channel_names[SWEEP_CH_COUNT] = {"force", "disp", "current"};
 static const char *const channel_units[SWEEP_CH_COUNT] = {"N", "mm", "A"};
 static const char *const action_names[SWEEP_LIM_ACTION_COUNT] = {"warn", "hold", "stop", "zero"};
-static const char *const cmd_names[SWEEP_CMD_KIND_COUNT] = {"test", "bias", "osc", "amp",
-                                                            "freq", "controller", "stream", "tare", "safe", "force", "adapt"};
-static const char *const state_names[SWEEP_STATE_COUNT] = {"idle",    "config",  "settle",    "record",
-                                                           "waiting", "held",    "finishing", "done"};
+static const char *const cmd_names[SWEEP_CMD_KIND_COUNT] = {
+    "test", "bias", "osc", "amp", "freq", "controller", "stream", "tare", "safe", "force", "adapt"};
+static const char *const state_names[SWEEP_STATE_COUNT] = {"idle",    "config", "settle",    "record",
+                                                           "waiting", "held",   "finishing", "done"};
 static const char *const level_names[] = {"info", "warn", "alarm"};
 
 static int find_name(const char *const *names, int n, const char *s)
@@ -238,14 +238,14 @@ typedef enum after_ack { AFTER_NEXT_OP, AFTER_SETTLE, AFTER_FINISH } after_ack;
 
 struct sweep {
     sweep_config cfg;
-    sweep_settings now;       /* the program's settings in effect */
-    sweep_setpoints rig;      /* what the rig was last told */
-    int rig_known;            /* 0 until the rig has been told everything once */
+    sweep_settings now;  /* the program's settings in effect */
+    sweep_setpoints rig; /* what the rig was last told */
+    int rig_known;       /* 0 until the rig has been told everything once */
     sweep_program prog;
     int started, rest_at_end;
     sweep_state state, held_from;
     size_t op;
-    int in_op;                /* the current op has begun */
+    int in_op; /* the current op has begun */
 
     /* the sweep op (or stream op) being stepped */
     int ib, io, ia, ifr;
@@ -267,14 +267,14 @@ struct sweep {
     double wait_start, wait_end, wait_left;
     unsigned long long nsamples, nsamples_at_tick;
     double last_progress;
-    double step_started;      /* host s the step (or its retake) began settling */
+    double step_started; /* host s the step (or its retake) began settling */
 
     int warned[SWEEP_MAX_LIMITS];
-    int retakes;              /* of the step in hand */
+    int retakes; /* of the step in hand */
 
     ml_status status;
     char msg[ML_ERR_MSG];
-    int limit_tripped;         /* the program ends because an abort limit tripped */
+    int limit_tripped; /* the program ends because an abort limit tripped */
     int zero_on_finish;
 
     int steps_done, steps_total;
@@ -918,7 +918,8 @@ void sweep_retake_step(sweep *sw, const char *why, double now_s)
         return;
     }
     sw->retakes++;
-    event(sw, SWEEP_EV_INFO, SWEEP_WARN, "step %d at %g Hz retaken: %s", sw->step_no + 1, sw->step_sp.freq_hz, why);
+    event(sw, SWEEP_EV_INFO, SWEEP_WARN, "step %d at %g Hz retaken: %s", sw->step_no + 1, sw->step_sp.freq_hz,
+          why);
     sw->state = SWEEP_SETTLE;
     sw->have_ref = 0;
     sw->last_progress = now_s;

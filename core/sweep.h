@@ -64,14 +64,14 @@
 /* The rig's hard limits.  sweep_interlock_default() is the one source of
  * truth the script checker, the console and the rig (drivers/rig) share. */
 typedef struct sweep_interlock {
-    double coil_rating_a;   /* continuous rating: peak |i| at most this, A (2.6: AWG 21,
+    double coil_rating_a; /* continuous rating: peak |i| at most this, A (2.6: AWG 21,
                                3.0 ohm, 20 W; physics.md) */
-    double gap_close_a;     /* bias + oscillation must stay BELOW this, A: the current
+    double gap_close_a;   /* bias + oscillation must stay BELOW this, A: the current
                                that closes the air gap (thesis §3.4; 2.0, see below) */
-    double shaker_max_mm;   /* shaker displacement amplitude at most this, mm */
-    double freq_min_hz;     /* excitation frequency range, Hz (0 = no excitation is */
-    double freq_max_hz;     /*  always allowed) */
-    double exciter_max_n;   /* engine-force amplitude at most this, N (the transmissibility
+    double shaker_max_mm; /* shaker displacement amplitude at most this, mm */
+    double freq_min_hz;   /* excitation frequency range, Hz (0 = no excitation is */
+    double freq_max_hz;   /*  always allowed) */
+    double exciter_max_n; /* engine-force amplitude at most this, N (the transmissibility
                                test's exciter; extension, the project's value) */
 } sweep_interlock;
 
@@ -97,8 +97,8 @@ sweep_interlock sweep_interlock_default(void);
  *   dyn_a > 0 and dyn_a >= bias ("oscillation 0.6 A is not below the bias 0.5 A");
  *   bias + dyn_a >= gap_close_a; bias + dyn_a > coil_rating_a;
  *   amp_mm > shaker_max_mm; freq_hz != 0 outside [freq_min_hz, freq_max_hz]. */
-ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a,
-                                double amp_mm, double freq_hz, ml_err *e);
+ml_status sweep_interlock_check(const sweep_interlock *il, double bias_a, double dyn_a, double amp_mm,
+                                double freq_hz, ml_err *e);
 
 /* The same, and the engine-force amplitude force_n (N) within the
  * exciter's rating (extension, the transmissibility test). */
@@ -111,16 +111,16 @@ typedef enum sweep_channel { SWEEP_CH_FORCE, SWEEP_CH_DISP, SWEEP_CH_CURRENT, SW
 
 /* Graded, in rising severity. */
 typedef enum sweep_limit_action {
-    SWEEP_LIM_WARN,   /* record an event, carry on */
-    SWEEP_LIM_HOLD,   /* excitation off, program held until sweep_resume */
-    SWEEP_LIM_STOP,   /* program stopped, excitation off, status ML_ELIMIT */
-    SWEEP_LIM_ZERO,   /* as stop, and the coil to zero current */
+    SWEEP_LIM_WARN, /* record an event, carry on */
+    SWEEP_LIM_HOLD, /* excitation off, program held until sweep_resume */
+    SWEEP_LIM_STOP, /* program stopped, excitation off, status ML_ELIMIT */
+    SWEEP_LIM_ZERO, /* as stop, and the coil to zero current */
     SWEEP_LIM_ACTION_COUNT
 } sweep_limit_action;
 
 typedef struct sweep_limit {
     sweep_channel ch;
-    double max_abs;            /* trips when |sample| > max_abs (N, mm or A) */
+    double max_abs; /* trips when |sample| > max_abs (N, mm or A) */
     sweep_limit_action action;
 } sweep_limit;
 
@@ -142,26 +142,26 @@ int sweep_limit_action_parse(const char *s);
 
 /* What the rig is asked to do now.  freq_hz 0 = no excitation. */
 typedef struct sweep_setpoints {
-    mount_test test;        /* TEST_STIFFNESS .. TEST_PLUNGER */
-    double bias_a;          /* coil bias, A */
-    double osc_a;           /* coil oscillation amplitude, A */
-    double amp_mm;          /* shaker displacement amplitude, mm */
-    double force_n;         /* engine-force amplitude F_e, N (transmissibility) */
-    double freq_hz;         /* excitation frequency, Hz */
+    mount_test test;                 /* TEST_STIFFNESS .. TEST_PLUNGER */
+    double bias_a;                   /* coil bias, A */
+    double osc_a;                    /* coil oscillation amplitude, A */
+    double amp_mm;                   /* shaker displacement amplitude, mm */
+    double force_n;                  /* engine-force amplitude F_e, N (transmissibility) */
+    double freq_hz;                  /* excitation frequency, Hz */
     char controller[SWEEP_CTRL_LEN]; /* the current law: H(s) = I_s/X_e in A/mm for tuning,
                                         I_s/F_e in A/N for transmissibility; "" = none */
-    double adapt_tau_s;     /* adaptive cancellation at freq_hz (core/anc.h): its time
+    double adapt_tau_s;              /* adaptive cancellation at freq_hz (core/anc.h): its time
                                constant, s; 0 = off (extension) */
-    double adapt_skew_deg;  /* its secondary path estimate turned by this, degrees (0: the
+    double adapt_skew_deg;           /* its secondary path estimate turned by this, degrees (0: the
                                model's; a test of robustness) */
 } sweep_setpoints;
 
 /* Everything a program's `set` lines can change. */
 typedef struct sweep_settings {
     sweep_setpoints sp;
-    double settle_s;        /* discarded after every set-point change, s (default 0.5) */
-    double dwell_s;         /* window at least this long, s (default 0.4) */
-    double dwell_cycles;    /* and at least this many cycles (default 6) */
+    double settle_s;     /* discarded after every set-point change, s (default 0.5) */
+    double dwell_s;      /* window at least this long, s (default 0.4) */
+    double dwell_cycles; /* and at least this many cycles (default 6) */
     int nlimits;
     sweep_limit limits[SWEEP_MAX_LIMITS]; /* default: current > coil rating -> zero */
 } sweep_settings;
@@ -182,12 +182,12 @@ double sweep_window_s(const sweep_settings *s, double freq_hz);
 typedef struct sweep_plan {
     mount_test test;
     int nfreq;
-    double freq_hz[SWEEP_MAX_FREQ];   /* in the order stepped */
+    double freq_hz[SWEEP_MAX_FREQ]; /* in the order stepped */
     int nbias, nosc, namp, nforce;
-    double bias_a[SWEEP_MAX_AXIS];    /* outer axis */
-    double osc_a[SWEEP_MAX_AXIS];     /* middle axis (actuator, plunger) */
-    double amp_mm[SWEEP_MAX_AXIS];    /* inner axis (stiffness, tuning) */
-    double force_n[SWEEP_MAX_AXIS];   /* inner axis (transmissibility), N */
+    double bias_a[SWEEP_MAX_AXIS];  /* outer axis */
+    double osc_a[SWEEP_MAX_AXIS];   /* middle axis (actuator, plunger) */
+    double amp_mm[SWEEP_MAX_AXIS];  /* inner axis (stiffness, tuning) */
+    double force_n[SWEEP_MAX_AXIS]; /* inner axis (transmissibility), N */
 } sweep_plan;
 
 /* Fill f[0..n) from..to, log (geometric) or linear spacing, end points
@@ -200,33 +200,33 @@ ml_status sweep_freq_spacing(double from, double to, int n, int log_spacing, dou
 int sweep_plan_runs(const sweep_plan *p);
 
 typedef enum sweep_op_kind {
-    SWEEP_OP_SET,       /* settings = op.set (the whole settings after the line) */
-    SWEEP_OP_SWEEP,     /* run op.plan */
-    SWEEP_OP_WAIT,      /* op.seconds of host time, set-points held */
-    SWEEP_OP_NOTE,      /* record op.text */
-    SWEEP_OP_STREAM,    /* after the settle time, record op.seconds of samples at the
+    SWEEP_OP_SET,    /* settings = op.set (the whole settings after the line) */
+    SWEEP_OP_SWEEP,  /* run op.plan */
+    SWEEP_OP_WAIT,   /* op.seconds of host time, set-points held */
+    SWEEP_OP_NOTE,   /* record op.text */
+    SWEEP_OP_STREAM, /* after the settle time, record op.seconds of samples at the
                            present set-points: one run of one step (analysed when
                            freq_hz > 0) */
-    SWEEP_OP_TARE,      /* the rig zeroes its force and displacement offsets */
-    SWEEP_OP_SAFE,      /* excitation off, coil to zero current (the script's `safe`) */
+    SWEEP_OP_TARE,   /* the rig zeroes its force and displacement offsets */
+    SWEEP_OP_SAFE,   /* excitation off, coil to zero current (the script's `safe`) */
     SWEEP_OP_KIND_COUNT
 } sweep_op_kind;
 
 typedef struct sweep_op {
     sweep_op_kind kind;
-    int line;                   /* 1-based source line, for messages */
-    sweep_settings set;         /* SET: the settings from this line on */
-    sweep_plan plan;            /* SWEEP */
-    double seconds;             /* WAIT, STREAM */
-    char text[SWEEP_TEXT_LEN];  /* NOTE */
+    int line;                  /* 1-based source line, for messages */
+    sweep_settings set;        /* SET: the settings from this line on */
+    sweep_plan plan;           /* SWEEP */
+    double seconds;            /* WAIT, STREAM */
+    char text[SWEEP_TEXT_LEN]; /* NOTE */
 } sweep_op;
 
 /* A program: owned ops (sweep_program_free releases them). */
 typedef struct sweep_program {
     size_t nops, cap;
     sweep_op *ops;
-    char name[64];              /* the script's name, for messages */
-    int rest_at_end;            /* 1: when it ends, excitation off, coil to zero, stream
+    char name[64];   /* the script's name, for messages */
+    int rest_at_end; /* 1: when it ends, excitation off, coil to zero, stream
                                    off (a script); 0: leave the set-points (a console line) */
 } sweep_program;
 
@@ -242,31 +242,31 @@ double sweep_program_duration(const sweep_program *p, const sweep_settings *star
 
 /* Rig commands the engine asks for. */
 typedef enum sweep_cmd_kind {
-    SWEEP_CMD_TEST,        /* value = (double)mount_test */
-    SWEEP_CMD_BIAS,        /* A */
-    SWEEP_CMD_OSC,         /* A */
-    SWEEP_CMD_AMP,         /* mm */
-    SWEEP_CMD_FREQ,        /* Hz (0: excitation off) */
-    SWEEP_CMD_CONTROLLER,  /* text = H(s), "" removes it */
-    SWEEP_CMD_STREAM,      /* value 1 on, 0 off */
-    SWEEP_CMD_TARE,        /* zero the force and displacement offsets */
-    SWEEP_CMD_SAFE,        /* drive off now: bias, oscillation, shaker to 0 */
-    SWEEP_CMD_FORCE,       /* N: engine-force amplitude (transmissibility) */
-    SWEEP_CMD_ADAPT,       /* value = tau s (0: off), aux[0] = the frequency Hz, aux[1] = skew deg */
+    SWEEP_CMD_TEST,       /* value = (double)mount_test */
+    SWEEP_CMD_BIAS,       /* A */
+    SWEEP_CMD_OSC,        /* A */
+    SWEEP_CMD_AMP,        /* mm */
+    SWEEP_CMD_FREQ,       /* Hz (0: excitation off) */
+    SWEEP_CMD_CONTROLLER, /* text = H(s), "" removes it */
+    SWEEP_CMD_STREAM,     /* value 1 on, 0 off */
+    SWEEP_CMD_TARE,       /* zero the force and displacement offsets */
+    SWEEP_CMD_SAFE,       /* drive off now: bias, oscillation, shaker to 0 */
+    SWEEP_CMD_FORCE,      /* N: engine-force amplitude (transmissibility) */
+    SWEEP_CMD_ADAPT,      /* value = tau s (0: off), aux[0] = the frequency Hz, aux[1] = skew deg */
     SWEEP_CMD_KIND_COUNT
 } sweep_cmd_kind;
 
 const char *sweep_cmd_name(sweep_cmd_kind k);
 
 typedef enum sweep_action_kind {
-    SWEEP_ACT_SEND,        /* send cmd to the rig, then sweep_on_ack(seq) */
-    SWEEP_ACT_RUN_BEGIN,   /* a run begins: run_no, sp (the run's set-points) */
-    SWEEP_ACT_STEP,        /* a step's window is complete: run_no, step_no, sp, t0..t1;
+    SWEEP_ACT_SEND,      /* send cmd to the rig, then sweep_on_ack(seq) */
+    SWEEP_ACT_RUN_BEGIN, /* a run begins: run_no, sp (the run's set-points) */
+    SWEEP_ACT_STEP,      /* a step's window is complete: run_no, step_no, sp, t0..t1;
                               the samples were those sweep_on_sample flagged in-window */
-    SWEEP_ACT_RUN_END,     /* run_no ended */
-    SWEEP_ACT_EVENT,       /* something to record: level, text (limit trips, holds, stops) */
-    SWEEP_ACT_NOTE,        /* an operator's note: text */
-    SWEEP_ACT_FINISHED,    /* the program ended; sweep_status says how */
+    SWEEP_ACT_RUN_END,   /* run_no ended */
+    SWEEP_ACT_EVENT,     /* something to record: level, text (limit trips, holds, stops) */
+    SWEEP_ACT_NOTE,      /* an operator's note: text */
+    SWEEP_ACT_FINISHED,  /* the program ended; sweep_status says how */
     SWEEP_ACT_KIND_COUNT
 } sweep_action_kind;
 
@@ -275,14 +275,14 @@ const char *sweep_level_name(sweep_level l);
 
 /* What an EVENT is about, for the record (the text is for people). */
 typedef enum sweep_event_kind {
-    SWEEP_EV_INFO,         /* holds, resumes, retakes, a program that failed */
-    SWEEP_EV_LIMIT         /* an abort limit of the program tripped (warn, hold or stop) */
+    SWEEP_EV_INFO, /* holds, resumes, retakes, a program that failed */
+    SWEEP_EV_LIMIT /* an abort limit of the program tripped (warn, hold or stop) */
 } sweep_event_kind;
 
 typedef struct sweep_cmd {
     sweep_cmd_kind kind;
     double value;
-    double aux[3];             /* ADAPT: the frequency it adapts at (Hz), the skew (deg) and
+    double aux[3]; /* ADAPT: the frequency it adapts at (Hz), the skew (deg) and
                                   the test it runs in ((double)mount_test) */
     char text[SWEEP_CTRL_LEN];
 } sweep_cmd;
@@ -301,14 +301,14 @@ typedef struct sweep_action {
 } sweep_action;
 
 typedef enum sweep_state {
-    SWEEP_IDLE,       /* no program */
-    SWEEP_CONFIG,     /* commands sent, waiting for their acks */
-    SWEEP_SETTLE,     /* set-points in effect, discarding the transient */
-    SWEEP_RECORD,     /* recording a step's window */
-    SWEEP_WAITING,    /* a wait op */
-    SWEEP_HELD,       /* held by the operator or a limit */
-    SWEEP_FINISHING,  /* rig being returned to rest, waiting for acks */
-    SWEEP_DONE,       /* finished; sweep_status tells how */
+    SWEEP_IDLE,      /* no program */
+    SWEEP_CONFIG,    /* commands sent, waiting for their acks */
+    SWEEP_SETTLE,    /* set-points in effect, discarding the transient */
+    SWEEP_RECORD,    /* recording a step's window */
+    SWEEP_WAITING,   /* a wait op */
+    SWEEP_HELD,      /* held by the operator or a limit */
+    SWEEP_FINISHING, /* rig being returned to rest, waiting for acks */
+    SWEEP_DONE,      /* finished; sweep_status tells how */
     SWEEP_STATE_COUNT
 } sweep_state;
 
@@ -316,9 +316,9 @@ const char *sweep_state_name(sweep_state s);
 
 typedef struct sweep_config {
     sweep_interlock interlock;
-    sweep_settings start;     /* the settings when the program starts */
-    double ack_timeout_s;     /* host seconds an ack may take (default 2) */
-    double stall_s;           /* host seconds without a sample while stepping (default 3) */
+    sweep_settings start; /* the settings when the program starts */
+    double ack_timeout_s; /* host seconds an ack may take (default 2) */
+    double stall_s;       /* host seconds without a sample while stepping (default 3) */
 } sweep_config;
 
 /* Defaults: the interlock table, settings at rest, 2 s, 3 s. */
@@ -327,24 +327,24 @@ sweep_config sweep_config_default(void);
 typedef struct sweep sweep;
 
 typedef struct sweep_sample {
-    double t;           /* rig time, s */
-    double current_a;   /* A */
-    double disp_mm;     /* mm */
-    double force_n;     /* N */
-    double fe_n;        /* engine force F_e, N (the rig's F_e channel; NAN without one) */
+    double t;         /* rig time, s */
+    double current_a; /* A */
+    double disp_mm;   /* mm */
+    double force_n;   /* N */
+    double fe_n;      /* engine force F_e, N (the rig's F_e channel; NAN without one) */
 } sweep_sample;
 
 /* Progress for the screen and stderr. */
 typedef struct sweep_progress {
     sweep_state state;
-    int line;                 /* program line being executed (0: none) */
-    size_t op, nops;          /* op index, count */
-    int run_no, step_no;      /* last begun, from 1 (0: none yet) */
+    int line;            /* program line being executed (0: none) */
+    size_t op, nops;     /* op index, count */
+    int run_no, step_no; /* last begun, from 1 (0: none yet) */
     int steps_done, steps_total;
-    double step_freq_hz;      /* the step being taken */
-    double fraction;          /* 0..1 of the expected duration */
-    double remaining_s;       /* expected seconds left (settle + windows + waits) */
-    sweep_settings now;       /* settings in effect */
+    double step_freq_hz; /* the step being taken */
+    double fraction;     /* 0..1 of the expected duration */
+    double remaining_s;  /* expected seconds left (settle + windows + waits) */
+    sweep_settings now;  /* settings in effect */
 } sweep_progress;
 
 /* A new idle engine; cfg copied.  NULL + ML_ENOMEM. */

@@ -43,12 +43,12 @@
 #define SYNTH_MAX_RUNS 16
 
 typedef struct synth_run {
-    mount_test test;   /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TRANSMISSIBILITY */
-    double bias_a;     /* coil bias, A */
-    double osc_a;      /* coil oscillation amplitude (actuator), A */
-    double disp_mm;    /* shaker amplitude (stiffness), mm */
-    double force_n;    /* engine-force amplitude (transmissibility), N */
-    sim_ctrl_sos law;  /* transmissibility: a current law I_s/F_e run at the simulation's
+    mount_test test;  /* TEST_STIFFNESS, TEST_ACTUATOR or TEST_TRANSMISSIBILITY */
+    double bias_a;    /* coil bias, A */
+    double osc_a;     /* coil oscillation amplitude (actuator), A */
+    double disp_mm;   /* shaker amplitude (stiffness), mm */
+    double force_n;   /* engine-force amplitude (transmissibility), N */
+    sim_ctrl_sos law; /* transmissibility: a current law I_s/F_e run at the simulation's
                           10 kHz (A/N; nsec 0 = none), as the virtual rig runs it */
 } synth_run;
 

@@ -128,16 +128,13 @@ static ml_status fail(parser *ps, ml_status code, size_t at, const char *what)
     return ps->st;
 }
 
-static int starts_primary(char ch)
-{
-    return isdigit((unsigned char)ch) || ch == '.' || ch == 's' || ch == '(';
-}
+static int starts_primary(char ch) { return isdigit((unsigned char)ch) || ch == '.' || ch == 's' || ch == '('; }
 
 static ml_status range_fail(parser *ps, size_t at)
 {
     if (ps->st == ML_OK)
-        ps->st = ml_err_set(ps->e, ML_ERANGE, "H(s) column %zu: degree exceeds %d once expanded", at + 1,
-                            TF_MAX_DEG);
+        ps->st =
+            ml_err_set(ps->e, ML_ERANGE, "H(s) column %zu: degree exceeds %d once expanded", at + 1, TF_MAX_DEG);
     return ps->st;
 }
 
@@ -166,8 +163,7 @@ static int rat_add(parser *ps, rat *a, const rat *b, double sign, size_t at)
         return 0;
     }
     poly ad, bn, dd;
-    if (poly_mul(&a->n, &b->d, &ad) != 0 || poly_mul(&b->n, &a->d, &bn) != 0 ||
-        poly_mul(&a->d, &b->d, &dd) != 0)
+    if (poly_mul(&a->n, &b->d, &ad) != 0 || poly_mul(&b->n, &a->d, &bn) != 0 || poly_mul(&a->d, &b->d, &dd) != 0)
         return range_fail(ps, at), -1;
     poly_add(&ad, &bn, sign, &a->n);
     a->d = dd;
@@ -220,8 +216,8 @@ static int parse_primary(parser *ps, rat *out)
             return fail(ps, ML_EPARSE, at, "a number"), -1;
         if (!isfinite(v)) {
             if (ps->st == ML_OK)
-                ps->st = ml_err_set(ps->e, ML_EPARSE, "H(s) column %zu: the number '%.*s' is not finite",
-                                    at + 1, (int)(end - (ps->txt + at)), ps->txt + at);
+                ps->st = ml_err_set(ps->e, ML_EPARSE, "H(s) column %zu: the number '%.*s' is not finite", at + 1,
+                                    (int)(end - (ps->txt + at)), ps->txt + at);
             return -1;
         }
         ps->pos = (size_t)(end - ps->txt);
@@ -329,7 +325,8 @@ ml_status tf_parse(tf *h, const char *text, ml_err *e)
     rat r;
     skip_blanks(&ps);
     if (text[ps.pos] == 0)
-        return ml_err_set(e, ML_EPARSE, "H(s) is empty: expected an expression in s such as \"(s+90)^2/(s*(s+240))\"");
+        return ml_err_set(e, ML_EPARSE,
+                          "H(s) is empty: expected an expression in s such as \"(s+90)^2/(s*(s+240))\"");
     if (parse_expr(&ps, &r) != 0)
         return ps.st;
     skip_blanks(&ps);
@@ -362,7 +359,8 @@ ml_status tf_parse(tf *h, const char *text, ml_err *e)
      * numerator left with a zero leading coefficient). */
     for (int i = 0; i <= r.n.deg; i++)
         if (r.n.c[i] != 0.0 && t.num[i] == 0.0)
-            return ml_err_set(e, ML_ERANGE, "H(s): a numerator coefficient underflows double precision once normalised");
+            return ml_err_set(e, ML_ERANGE,
+                              "H(s): a numerator coefficient underflows double precision once normalised");
     for (int i = 0; i <= t.nd; i++)
         if (r.d.c[i] != 0.0 && t.den[i] == 0.0)
             return ml_err_set(e, ML_ERANGE,
@@ -385,8 +383,10 @@ static int tf_is_zero(const tf *h) { return h->nn == 0 && h->num[0] == 0.0; }
 ml_status tf_to_ss(const tf *h, sim_ctrl_ss *out, ml_err *e)
 {
     if (!tf_is_proper(h))
-        return ml_err_set(e, ML_ERANGE, "H(s) is improper (numerator degree %d above denominator degree %d): "
-                                        "no controller can realise it", h->nn, h->nd);
+        return ml_err_set(e, ML_ERANGE,
+                          "H(s) is improper (numerator degree %d above denominator degree %d): "
+                          "no controller can realise it",
+                          h->nn, h->nd);
     int n = h->nd;
     if (n > SIM_CTRL_MAX)
         return ml_err_set(e, ML_ERANGE, "H(s) has order %d; the simulation takes at most %d", n, SIM_CTRL_MAX);
@@ -555,8 +555,10 @@ ml_status tf_tustin(const tf *h, double fs, double f_warp, sim_ctrl_sos *out, ml
         return ml_err_set(e, ML_EINVAL, "tustin: pre-warp frequency %g Hz is not in [0, fs/2 = %g Hz)", f_warp,
                           fs / 2);
     if (!tf_is_proper(h))
-        return ml_err_set(e, ML_ERANGE, "tustin: H(s) is improper (numerator degree %d above denominator "
-                                        "degree %d)", h->nn, h->nd);
+        return ml_err_set(e, ML_ERANGE,
+                          "tustin: H(s) is improper (numerator degree %d above denominator "
+                          "degree %d)",
+                          h->nn, h->nd);
     int n = h->nd;
     if (n > 2 * SIM_SOS_MAX)
         return ml_err_set(e, ML_ERANGE, "tustin: H(s) has order %d; the rig's filter takes at most %d", n,
@@ -612,7 +614,8 @@ double complex tf_sos_eval(const sim_ctrl_sos *c, double complex z)
 {
     double complex zi = 1.0 / z, v = c->gain;
     for (int k = 0; k < c->nsec; k++)
-        v *= (c->b[k][0] + zi * (c->b[k][1] + zi * c->b[k][2])) / (c->a[k][0] + zi * (c->a[k][1] + zi * c->a[k][2]));
+        v *= (c->b[k][0] + zi * (c->b[k][1] + zi * c->b[k][2])) /
+             (c->a[k][0] + zi * (c->a[k][1] + zi * c->a[k][2]));
     return v;
 }
 
@@ -635,7 +638,8 @@ double complex tf_sos_sampled(const sim_ctrl_sos *c, double fs, double freq_hz)
 static int put_poly(char *buf, int len, int at, const double *c, int deg)
 {
     int n = 0;
-#define OUT(...) (n += snprintf(buf + (at + n < len ? at + n : len), at + n < len ? (size_t)(len - at - n) : 0, __VA_ARGS__))
+#define OUT(...) \
+    (n += snprintf(buf + (at + n < len ? at + n : len), at + n < len ? (size_t)(len - at - n) : 0, __VA_ARGS__))
     int any = 0;
     for (int k = deg; k >= 0; k--) {
         if (c[k] == 0.0 && !(k == 0 && !any))

@@ -26,17 +26,31 @@
 
 typedef enum opcode { OP_CONST, OP_LOAD, OP_ADD, OP_SUB, OP_MUL, OP_DIV, OP_POW, OP_NEG, OP_F1, OP_F2 } opcode;
 
-typedef enum fn1 { F_ABS, F_SIGN, F_SQRT, F_EXP, F_LOG, F_SIN, F_COS, F_TAN, F_TANH, F_ATAN, F_SINH, F_COSH, NF1 } fn1;
+typedef enum fn1 {
+    F_ABS,
+    F_SIGN,
+    F_SQRT,
+    F_EXP,
+    F_LOG,
+    F_SIN,
+    F_COS,
+    F_TAN,
+    F_TANH,
+    F_ATAN,
+    F_SINH,
+    F_COSH,
+    NF1
+} fn1;
 typedef enum fn2 { F_MIN, F_MAX, F_POW, F_ATAN2, NF2 } fn2;
 
-static const char *const fn1_names[NF1] = {"abs", "sign", "sqrt", "exp", "log", "sin", "cos", "tan", "tanh", "atan",
-                                           "sinh", "cosh"};
+static const char *const fn1_names[NF1] = {"abs", "sign", "sqrt", "exp",  "log",  "sin",
+                                           "cos", "tan",  "tanh", "atan", "sinh", "cosh"};
 static const char *const fn2_names[NF2] = {"min", "max", "pow", "atan2"};
 
-static const char *const signal_names[UEFF_NSIGNALS] = {"x_e", "v_e", "x_t", "v_t", "x_s", "v_s", "q",
-                                                        "p1",  "p2",  "i",   "i_bias", "t", "F_T"};
-static const char *const point_names[UEFF_NPOINTS] = {"rubber", "coupling", "plunger", "track", "chamber",
-                                                      "force",  "displacement", "current", "d/dt", "let"};
+static const char *const signal_names[UEFF_NSIGNALS] = {"x_e", "v_e", "x_t", "v_t",    "x_s", "v_s", "q",
+                                                        "p1",  "p2",  "i",   "i_bias", "t",   "F_T"};
+static const char *const point_names[UEFF_NPOINTS] = {"rubber", "coupling",     "plunger", "track", "chamber",
+                                                      "force",  "displacement", "current", "d/dt",  "let"};
 
 typedef struct instr {
     int op, arg;
@@ -44,9 +58,9 @@ typedef struct instr {
 
 typedef struct term {
     ueff_point pt;
-    int target;       /* UEFF_DERIV: state index; UEFF_LET: let index */
+    int target; /* UEFF_DERIV: state index; UEFF_LET: let index */
     int line;
-    int off, len;     /* code */
+    int off, len;             /* code */
     unsigned long long reads; /* env slots below 64 it reads, lets folded in */
 } term;
 
@@ -73,28 +87,44 @@ struct ueff {
 static double apply1(int f, double x)
 {
     switch (f) {
-    case F_ABS: return fabs(x);
-    case F_SIGN: return x > 0 ? 1.0 : (x < 0 ? -1.0 : 0.0);
-    case F_SQRT: return sqrt(x);
-    case F_EXP: return exp(x);
-    case F_LOG: return log(x);
-    case F_SIN: return sin(x);
-    case F_COS: return cos(x);
-    case F_TAN: return tan(x);
-    case F_TANH: return tanh(x);
-    case F_ATAN: return atan(x);
-    case F_SINH: return sinh(x);
-    default: return cosh(x);
+    case F_ABS:
+        return fabs(x);
+    case F_SIGN:
+        return x > 0 ? 1.0 : (x < 0 ? -1.0 : 0.0);
+    case F_SQRT:
+        return sqrt(x);
+    case F_EXP:
+        return exp(x);
+    case F_LOG:
+        return log(x);
+    case F_SIN:
+        return sin(x);
+    case F_COS:
+        return cos(x);
+    case F_TAN:
+        return tan(x);
+    case F_TANH:
+        return tanh(x);
+    case F_ATAN:
+        return atan(x);
+    case F_SINH:
+        return sinh(x);
+    default:
+        return cosh(x);
     }
 }
 
 static double apply2(int f, double a, double b)
 {
     switch (f) {
-    case F_MIN: return a < b ? a : b;
-    case F_MAX: return a > b ? a : b;
-    case F_POW: return pow(a, b);
-    default: return atan2(a, b);
+    case F_MIN:
+        return a < b ? a : b;
+    case F_MAX:
+        return a > b ? a : b;
+    case F_POW:
+        return pow(a, b);
+    default:
+        return atan2(a, b);
     }
 }
 
@@ -107,21 +137,44 @@ static int run(const ueff *u, const term *tm, const double *env, double *out)
     const instr *c = u->code + tm->off, *end = c + tm->len;
     for (; c < end; c++) {
         switch (c->op) {
-        case OP_CONST: st[sp++] = u->konst[c->arg]; break;
-        case OP_LOAD: st[sp++] = env[c->arg]; break;
-        case OP_ADD: sp--; st[sp - 1] += st[sp]; break;
-        case OP_SUB: sp--; st[sp - 1] -= st[sp]; break;
-        case OP_MUL: sp--; st[sp - 1] *= st[sp]; break;
+        case OP_CONST:
+            st[sp++] = u->konst[c->arg];
+            break;
+        case OP_LOAD:
+            st[sp++] = env[c->arg];
+            break;
+        case OP_ADD:
+            sp--;
+            st[sp - 1] += st[sp];
+            break;
+        case OP_SUB:
+            sp--;
+            st[sp - 1] -= st[sp];
+            break;
+        case OP_MUL:
+            sp--;
+            st[sp - 1] *= st[sp];
+            break;
         case OP_DIV:
             sp--;
             if (st[sp] == 0)
                 return -1;
             st[sp - 1] /= st[sp];
             break;
-        case OP_POW: sp--; st[sp - 1] = pow(st[sp - 1], st[sp]); break;
-        case OP_NEG: st[sp - 1] = -st[sp - 1]; break;
-        case OP_F1: st[sp - 1] = apply1(c->arg, st[sp - 1]); break;
-        default: sp--; st[sp - 1] = apply2(c->arg, st[sp - 1], st[sp]); break;
+        case OP_POW:
+            sp--;
+            st[sp - 1] = pow(st[sp - 1], st[sp]);
+            break;
+        case OP_NEG:
+            st[sp - 1] = -st[sp - 1];
+            break;
+        case OP_F1:
+            st[sp - 1] = apply1(c->arg, st[sp - 1]);
+            break;
+        default:
+            sp--;
+            st[sp - 1] = apply2(c->arg, st[sp - 1], st[sp]);
+            break;
         }
     }
     *out = st[0];
@@ -182,7 +235,11 @@ int ueff_nstates(const ueff *u) { return u->ns; }
 const ueff_state *ueff_state_at(const ueff *u, int k) { return &u->s[k]; }
 unsigned ueff_points(const ueff *u) { return u->points; }
 int ueff_env_size(const ueff *u) { return u->env_size; }
-int ueff_param_slot(const ueff *u, int k) { (void)u; return UEFF_ENV_PARAMS + PARAM_COUNT + k; }
+int ueff_param_slot(const ueff *u, int k)
+{
+    (void)u;
+    return UEFF_ENV_PARAMS + PARAM_COUNT + k;
+}
 int ueff_state_slot(const ueff *u, int k) { return UEFF_ENV_PARAMS + PARAM_COUNT + u->np + k; }
 const effect_desc *ueff_desc(const ueff *u) { return &u->desc; }
 const char *ueff_point_name(ueff_point pt) { return pt < UEFF_NPOINTS ? point_names[pt] : "?"; }
@@ -223,9 +280,9 @@ typedef struct cx {
     const char *base; /* the line's first character: columns count from it */
     const char *p;
     int depth, maxdepth;
-    int nest;         /* parentheses and unary operators open (the recursion's depth) */
-    ueff_point pt;    /* the term being compiled */
-    int let_limit;    /* a let may read only the lets before it */
+    int nest;      /* parentheses and unary operators open (the recursion's depth) */
+    ueff_point pt; /* the term being compiled */
+    int let_limit; /* a let may read only the lets before it */
     unsigned long long reads;
     ml_status st;
 } cx;
@@ -388,7 +445,8 @@ static int primary(cx *c)
         return emit(c, OP_CONST, c->u->nconst++, 1);
     }
     if (slot == -2)
-        return fail_at(c, at, ML_EPARSE, "let '%s' is used before its line (a let reads only the lets above it)", n),
+        return fail_at(c, at, ML_EPARSE, "let '%s' is used before its line (a let reads only the lets above it)",
+                       n),
                -1;
     if (slot < 0)
         return fail_at(c, at, ML_ENOTFOUND,
@@ -581,8 +639,9 @@ static int new_name(cx *c, char *out, const char *what)
     for (int k = 0; k < NF2; k++)
         taken |= !strcmp(fn2_names[k], w);
     if (taken)
-        return fail_at(c, at, ML_EINVAL, "'%s' is already a signal, a nominal parameter, a function or a name of "
-                                         "the file",
+        return fail_at(c, at, ML_EINVAL,
+                       "'%s' is already a signal, a nominal parameter, a function or a name of "
+                       "the file",
                        w),
                -1;
     strcpy(out, w);
@@ -633,7 +692,8 @@ static int decl_param(cx *c)
         return fail_at(c, sat, ML_ERANGE, "%s", msg), -1;
     }
     if (p->log_scale && !(p->lo > 0)) {
-        snprintf(msg, sizeof msg, "parameter %s: 'log' needs a range above zero, not [%g, %g]", p->name, p->lo, p->hi);
+        snprintf(msg, sizeof msg, "parameter %s: 'log' needs a range above zero, not [%g, %g]", p->name, p->lo,
+                 p->hi);
         return fail_at(c, at, ML_ERANGE, "%s", msg), -1;
     }
     u->np++;
@@ -683,7 +743,8 @@ static int one_line(cx *c, int pass, int *seen_effect, int *ncoupling, unsigned 
             return fail_at(c, nat, ML_EPARSE, "expected %s", "the effect's name (letters, digits, '_')"), -1;
         if (effects_find(u->name) >= 0)
             return fail_at(c, nat, ML_EINVAL,
-                           "'%s' is an effect of the catalogue: a written effect needs a name of its own", u->name),
+                           "'%s' is an effect of the catalogue: a written effect needs a name of its own",
+                           u->name),
                    -1;
         return end_of_line(c);
     }
@@ -723,8 +784,8 @@ static int one_line(cx *c, int pass, int *seen_effect, int *ncoupling, unsigned 
             if (!strcmp(u->s[j].name, n))
                 k = j;
         if (k < 0)
-            return fail_at(c, sat, ML_ENOTFOUND, "'%s' is not a state of the file (declare it: state NAME UNIT start V)",
-                           n),
+            return fail_at(c, sat, ML_ENOTFOUND,
+                           "'%s' is not a state of the file (declare it: state NAME UNIT start V)", n),
                    -1;
         if (*derived >> k & 1u)
             return fail_at(c, sat, ML_EINVAL, "a second equation for state '%s'", n), -1;
@@ -737,10 +798,10 @@ static int one_line(cx *c, int pass, int *seen_effect, int *ncoupling, unsigned 
     }
     int pt = ueff_point_find(w);
     if (pt < 0)
-        return fail_at(c, at, ML_EPARSE,
-                       "expected %s",
-                       "a declaration (effect, param, state, let, d STATE/dt) or a point (rubber, coupling, plunger, "
-                       "track, chamber, force, displacement, current)"),
+        return fail_at(
+                   c, at, ML_EPARSE, "expected %s",
+                   "a declaration (effect, param, state, let, d STATE/dt) or a point (rubber, coupling, plunger, "
+                   "track, chamber, force, displacement, current)"),
                -1;
     if (pass == 1)
         return 0;
@@ -779,8 +840,8 @@ static ml_status run_pass(cx *c, ueff *u, int pass, const char *text, size_t len
         buf[n] = 0;
         for (size_t k = 0; k < n; k++)
             if ((unsigned char)buf[k] < 0x20 && buf[k] != '\t')
-                return ml_err_set(c->e, ML_EPARSE, "%s:%d:%zu: expected text (a control character 0x%02x)", c->file,
-                                  c->line, k + 1, (unsigned char)buf[k]);
+                return ml_err_set(c->e, ML_EPARSE, "%s:%d:%zu: expected text (a control character 0x%02x)",
+                                  c->file, c->line, k + 1, (unsigned char)buf[k]);
         char *hash = strchr(buf, '#');
         if (hash)
             *hash = 0;
@@ -795,16 +856,18 @@ static ml_status run_pass(cx *c, ueff *u, int pass, const char *text, size_t len
     if (pass == 2) {
         for (int k = 0; k < u->ns; k++)
             if (!(derived >> k & 1u))
-                return ml_err_set(c->e, ML_EPARSE, "%s:%d:1: state '%s' has no equation (expected 'd %s/dt = ...')",
-                                  c->file, u->state_line[k], u->s[k].name, u->s[k].name);
+                return ml_err_set(c->e, ML_EPARSE,
+                                  "%s:%d:1: state '%s' has no equation (expected 'd %s/dt = ...')", c->file,
+                                  u->state_line[k], u->s[k].name, u->s[k].name);
         int nterms = 0;
         for (int j = 0; j < u->nterm; j++)
             nterms += u->t[j].pt != UEFF_LET && u->t[j].pt != UEFF_DERIV;
         if (nterms == 0)
-            return ml_err_set(c->e, ML_EPARSE,
-                              "%s:%d:1: expected at least one term at a point (rubber, coupling, plunger, track, chamber, "
-                              "force, displacement, current): the effect changes nothing",
-                              c->file, c->line ? c->line : 1);
+            return ml_err_set(
+                c->e, ML_EPARSE,
+                "%s:%d:1: expected at least one term at a point (rubber, coupling, plunger, track, chamber, "
+                "force, displacement, current): the effect changes nothing",
+                c->file, c->line ? c->line : 1);
     }
     return ML_OK;
 }
@@ -848,8 +911,8 @@ ml_status ueff_compile(ueff **out, const char *file, const char *text, size_t le
     d->name = u->name;
     d->nparams = u->np;
     for (int k = 0; k < u->np; k++)
-        d->p[k] = (effect_param_desc){u->p[k].name, u->p[k].unit, u->p[k].start, u->p[k].lo, u->p[k].hi,
-                                      u->p[k].log_scale};
+        d->p[k] = (effect_param_desc){u->p[k].name, u->p[k].unit, u->p[k].start,
+                                      u->p[k].lo,   u->p[k].hi,   u->p[k].log_scale};
     d->closed_form = 0;
     d->amp_dependent = 1;
     d->harmonics = 1;

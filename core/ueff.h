@@ -55,7 +55,7 @@
 
 #include "core/ml_err.h"
 
-#define UEFF_MAX_PARAMS 4   /* = EFFECT_MAX_PARAMS */
+#define UEFF_MAX_PARAMS 4 /* = EFFECT_MAX_PARAMS */
 #define UEFF_MAX_STATES 4
 #define UEFF_MAX_TERMS 16
 #define UEFF_NAME 32
@@ -78,8 +78,19 @@ typedef enum ueff_point {
 
 /* Signals: the first slots of the environment, filled by the simulation. */
 typedef enum ueff_signal {
-    UEFF_X_E, UEFF_V_E, UEFF_X_T, UEFF_V_T, UEFF_X_S, UEFF_V_S, UEFF_Q, UEFF_P1, UEFF_P2,
-    UEFF_I, UEFF_I_BIAS, UEFF_T, UEFF_F_T,
+    UEFF_X_E,
+    UEFF_V_E,
+    UEFF_X_T,
+    UEFF_V_T,
+    UEFF_X_S,
+    UEFF_V_S,
+    UEFF_Q,
+    UEFF_P1,
+    UEFF_P2,
+    UEFF_I,
+    UEFF_I_BIAS,
+    UEFF_T,
+    UEFF_F_T,
     UEFF_NSIGNALS
 } ueff_signal;
 
@@ -106,8 +117,8 @@ ml_status ueff_compile(ueff **out, const char *file, const char *text, size_t le
 void ueff_free(ueff *u);
 
 const char *ueff_name(const ueff *u);
-const char *ueff_file(const ueff *u);   /* as given to ueff_compile */
-const char *ueff_text(const ueff *u);   /* the source, NUL-terminated (what --adopt stores) */
+const char *ueff_file(const ueff *u); /* as given to ueff_compile */
+const char *ueff_text(const ueff *u); /* the source, NUL-terminated (what --adopt stores) */
 int ueff_nparams(const ueff *u);
 const ueff_param *ueff_param_at(const ueff *u, int k);
 int ueff_nstates(const ueff *u);

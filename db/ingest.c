@@ -25,36 +25,63 @@
 #include <time.h>
 
 enum msg_kind {
-    M_SESSION, M_RUN, M_STEP, M_SAMPLES, M_END_STEP, M_ABORT_STEP, M_EVENT, M_END_SESSION, M_FLUSH,
+    M_SESSION,
+    M_RUN,
+    M_STEP,
+    M_SAMPLES,
+    M_END_STEP,
+    M_ABORT_STEP,
+    M_EVENT,
+    M_END_SESSION,
+    M_FLUSH,
     M_RIG,
     /* the requests: each in a transaction of its own, answered by a reply */
-    M_NOTE, M_REPORT, M_MODEL, M_OPERATOR
+    M_NOTE,
+    M_REPORT,
+    M_MODEL,
+    M_OPERATOR
 };
 
 typedef struct msg {
     enum msg_kind kind;
-    double arrival;                 /* monotonic s, when handed in */
-    uint64_t ticket;                /* synchronous requests: what to acknowledge */
+    double arrival;  /* monotonic s, when handed in */
+    uint64_t ticket; /* synchronous requests: what to acknowledge */
     union {
-        struct { int run_no; mount_test test; char plan[STORE_TEXT]; } run;
-        struct { int step_no; double freq_hz, bias_a, osc_a, disp_amp_mm, force_amp_n; } step;
-        size_t n;                   /* M_SAMPLES: values waiting in the sample ring */
-        struct { int has; store_result r; } end;
-        struct { store_event_kind kind; double t_s; char text[STORE_TEXT]; } ev;
-        struct { char *name, *json; } rig;           /* malloc'd, the writer frees */
-        struct {                                     /* M_NOTE, M_REPORT, M_MODEL */
+        struct {
+            int run_no;
+            mount_test test;
+            char plan[STORE_TEXT];
+        } run;
+        struct {
+            int step_no;
+            double freq_hz, bias_a, osc_a, disp_amp_mm, force_amp_n;
+        } step;
+        size_t n; /* M_SAMPLES: values waiting in the sample ring */
+        struct {
+            int has;
+            store_result r;
+        } end;
+        struct {
+            store_event_kind kind;
+            double t_s;
+            char text[STORE_TEXT];
+        } ev;
+        struct {
+            char *name, *json;
+        } rig;   /* malloc'd, the writer frees */
+        struct { /* M_NOTE, M_REPORT, M_MODEL */
             uint64_t token;
             int64_t session, parent;
-            char kind[32];                           /* report kind, model source */
-            char *text;                              /* note, report JSON: malloc'd */
+            char kind[32]; /* report kind, model source */
+            char *text;    /* note, report JSON: malloc'd */
             mount_params p;
             effect_set eff;
         } req;
     } u;
 } msg;
 
-#define REPLY_KEEP 1024      /* replies not taken yet; the oldest go first */
-#define PENDING_STEPS 256    /* step ids reported at the next commit, at most */
+#define REPLY_KEEP 1024   /* replies not taken yet; the oldest go first */
+#define PENDING_STEPS 256 /* step ids reported at the next commit, at most */
 
 enum { NCH_MAX = 4 + DS_MAX_EXTRA };
 
@@ -62,17 +89,17 @@ struct ingest {
     pthread_t thread, ckpt_thread;
     int ckpt_running;
     pthread_mutex_t mu;
-    pthread_cond_t more;            /* to the writer: queued, or stop */
-    pthread_cond_t space;           /* to the producer: queue space freed */
-    pthread_cond_t acked;           /* to the producer: a synchronous request done */
+    pthread_cond_t more;  /* to the writer: queued, or stop */
+    pthread_cond_t space; /* to the producer: queue space freed */
+    pthread_cond_t acked; /* to the producer: a synchronous request done */
     char *path;
     ingest_opts o;
     msg *q;
     size_t qcap, qhead, qn;
     double *ring[NCH_MAX];
     size_t rcap, rhead, rn;
-    int nch;                        /* channels of the current session */
-    int stop, opened;               /* opened: 1 ok, -1 failed */
+    int nch;          /* channels of the current session */
+    int stop, opened; /* opened: 1 ok, -1 failed */
     uint64_t next_ticket, done_ticket;
     /* the session being started (M_SESSION), copied from the caller */
     store_session_spec spec;
@@ -80,8 +107,8 @@ struct ingest {
     mount_params spec_params;
     effect_set spec_effects;
     int64_t new_session;
-    ingest_stats st;                /* under mu */
-    ml_err fail;                    /* the writer's failure (st.last_code) */
+    ingest_stats st; /* under mu */
+    ml_err fail;     /* the writer's failure (st.last_code) */
     /* producer-side state, for refusing calls out of order */
     int p_session, p_run, p_step;
     uint64_t next_token;
@@ -118,15 +145,15 @@ typedef struct writer {
     double tx_start, tx_oldest;
     uint64_t tx_samples;
     int64_t session, run, step;
-    int run_no, step_no;            /* of the open run and step */
-    int64_t rig_id;                 /* the rig row for the next session (M_RIG) */
+    int run_no, step_no; /* of the open run and step */
+    int64_t rig_id;      /* the rig row for the next session (M_RIG) */
     int step_open;
     ingest_reply pending[PENDING_STEPS]; /* steps ended in the open transaction */
     size_t npending;
-    uint64_t step_samples;          /* handed in for the open step */
+    uint64_t step_samples;            /* handed in for the open step */
     double acc[NCH_MAX][STORE_CHUNK]; /* the step's growing chunk */
     size_t acc_n;
-    int acc_dirty;                  /* acc holds samples not yet written */
+    int acc_dirty; /* acc holds samples not yet written */
     int64_t seq;
     ml_err e;
 } writer;
@@ -203,9 +230,12 @@ static ml_status close_step(writer *w, const store_result *r)
             w->tx_start = w->tx_oldest = mono();
         }
         if (s == ML_OK)
-            w->pending[w->npending++] = (ingest_reply){.kind = INGEST_REPLY_STEP, .status = ML_OK,
-                                                       .session = w->session, .run_no = w->run_no,
-                                                       .step_no = w->step_no, .id = w->step};
+            w->pending[w->npending++] = (ingest_reply){.kind = INGEST_REPLY_STEP,
+                                                       .status = ML_OK,
+                                                       .session = w->session,
+                                                       .run_no = w->run_no,
+                                                       .step_no = w->step_no,
+                                                       .id = w->step};
     }
     return s;
 }
@@ -313,16 +343,14 @@ static ml_status handle(writer *w, msg *m)
     case M_RUN:
         s = close_step(w, NULL);
         if (s == ML_OK)
-            s = store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan,
-                                &w->run, &w->e);
+            s = store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan, &w->run, &w->e);
         w->run_no = m->u.run.run_no;
         break;
     case M_STEP:
         s = close_step(w, NULL);
         if (s == ML_OK)
-            s = store_begin_step(w->st, w->run, m->u.step.step_no, m->u.step.freq_hz,
-                                 m->u.step.bias_a, m->u.step.osc_a, m->u.step.disp_amp_mm,
-                                 m->u.step.force_amp_n, &w->step, &w->e);
+            s = store_begin_step(w->st, w->run, m->u.step.step_no, m->u.step.freq_hz, m->u.step.bias_a,
+                                 m->u.step.osc_a, m->u.step.disp_amp_mm, m->u.step.force_amp_n, &w->step, &w->e);
         w->step_open = s == ML_OK;
         w->step_no = m->u.step.step_no;
         w->step_samples = 0;
@@ -411,7 +439,8 @@ static void refuse(ingest *g, msg *m)
                                   : m->kind == M_REPORT   ? INGEST_REPLY_REPORT
                                   : m->kind == M_OPERATOR ? INGEST_REPLY_OPERATOR
                                                           : INGEST_REPLY_MODEL,
-                          .token = m->u.req.token, .session = m->u.req.session};
+                          .token = m->u.req.token,
+                          .session = m->u.req.session};
         pthread_mutex_lock(&g->mu);
         r.status = g->st.last_code != ML_OK ? g->st.last_code : ML_EDB;
         snprintf(r.msg, sizeof r.msg, "not stored: %s", g->st.last_error);
@@ -661,12 +690,10 @@ static ml_status wait_slot(ingest *g, int need_samples, ml_err *e)
         if (s != ML_OK)
             return s;
         int tail_samples = g->qn && g->q[(g->qhead + g->qn - 1) % g->qcap].kind == M_SAMPLES;
-        if (need_samples ? g->rn < g->rcap && (g->qn < g->qcap || tail_samples)
-                         : g->qn < g->qcap)
+        if (need_samples ? g->rn < g->rcap && (g->qn < g->qcap || tail_samples) : g->qn < g->qcap)
             return ML_OK;
         if (pthread_cond_timedwait(&g->space, &g->mu, &ts) == ETIMEDOUT)
-            return ml_err_set(e, ML_ETIMEOUT,
-                              "the store's writer is %d ms behind; recording cannot keep up",
+            return ml_err_set(e, ML_ETIMEOUT, "the store's writer is %d ms behind; recording cannot keep up",
                               g->o.block_ms);
     }
 }
@@ -690,8 +717,7 @@ static ml_status post(ingest *g, msg *m, int sync, ml_err *e)
     return s;
 }
 
-ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id,
-                               ml_err *e)
+ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id, ml_err *e)
 {
     if (!spec || spec->nextra < 0 || spec->nextra > DS_MAX_EXTRA)
         return ml_err_set(e, ML_EINVAL, "ingest: bad session description");
@@ -762,15 +788,13 @@ ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_
     return s;
 }
 
-ml_status ingest_samples(ingest *g, const double *t, const double *current_a,
-                         const double *disp_mm, const double *force_n,
-                         const double *const *extra, size_t n, ml_err *e)
+ml_status ingest_samples(ingest *g, const double *t, const double *current_a, const double *disp_mm,
+                         const double *force_n, const double *const *extra, size_t n, ml_err *e)
 {
     if (!g->p_step)
         return ml_err_set(e, ML_EINVAL, "ingest: samples outside a step");
     if (g->nch > 4 && !extra)
-        return ml_err_set(e, ML_EINVAL, "ingest: the session records %d extra channels",
-                          g->nch - 4);
+        return ml_err_set(e, ML_EINVAL, "ingest: the session records %d extra channels", g->nch - 4);
     const double *src[NCH_MAX] = {t, current_a, disp_mm, force_n};
     for (int c = 4; c < g->nch; c++)
         src[c] = extra[c - 4];

@@ -58,25 +58,25 @@
 typedef struct ingest ingest;
 
 typedef struct ingest_opts {
-    size_t queue_samples;   /* samples the queue holds; 0: 1 << 17 (~40 ms at 3 MS/s) */
-    size_t queue_msgs;      /* messages (boundaries, events, sample batches); 0: 4096 */
-    int commit_ms;          /* commit interval; 0: 100; at most 250 */
-    size_t commit_samples;  /* commit sooner once this many are pending; 0: 1 << 17 */
-    int block_ms;           /* how long a full queue blocks the producer; 0: 2000 */
+    size_t queue_samples;  /* samples the queue holds; 0: 1 << 17 (~40 ms at 3 MS/s) */
+    size_t queue_msgs;     /* messages (boundaries, events, sample batches); 0: 4096 */
+    int commit_ms;         /* commit interval; 0: 100; at most 250 */
+    size_t commit_samples; /* commit sooner once this many are pending; 0: 1 << 17 */
+    int block_ms;          /* how long a full queue blocks the producer; 0: 2000 */
 } ingest_opts;
 
 typedef struct ingest_stats {
-    int64_t session;            /* the session being recorded, 0 if none */
-    size_t queued_msgs;         /* waiting in the queue */
+    int64_t session;    /* the session being recorded, 0 if none */
+    size_t queued_msgs; /* waiting in the queue */
     size_t queued_samples;
-    uint64_t received;          /* samples handed in */
-    uint64_t committed;         /* samples durable in the store (aborted ones included) */
-    uint64_t aborted;           /* samples of aborted steps, deleted again */
+    uint64_t received;  /* samples handed in */
+    uint64_t committed; /* samples durable in the store (aborted ones included) */
+    uint64_t aborted;   /* samples of aborted steps, deleted again */
     uint64_t commits;
-    double last_latency_s;      /* oldest arrival to durable, last commit */
-    double max_latency_s;       /* the worst so far */
-    uint64_t replies_dropped;   /* replies not taken before REPLY_KEEP more came */
-    ml_status last_code;        /* ML_OK, or the failure that stopped the writer */
+    double last_latency_s;    /* oldest arrival to durable, last commit */
+    double max_latency_s;     /* the worst so far */
+    uint64_t replies_dropped; /* replies not taken before REPLY_KEEP more came */
+    ml_status last_code;      /* ML_OK, or the failure that stopped the writer */
     char last_error[ML_ERR_MSG];
 } ingest_stats;
 
@@ -88,17 +88,15 @@ ml_status ingest_start(ingest **out, const char *path, const ingest_opts *opts, 
 ml_status ingest_stop(ingest *g, ml_err *e);
 
 /* Synchronous: returns when the session row is committed (its id is known). */
-ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id,
-                               ml_err *e);
+ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id, ml_err *e);
 ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e);
 /* Set-points as store_begin_step's (force_amp_n: the engine-force amplitude, N). */
 ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
                             double disp_amp_mm, double force_amp_n, ml_err *e);
 /* Copies n samples (units as store_append_samples; extra[k] for each of the
  * session's extra channels, or NULL if none) into the queue. */
-ml_status ingest_samples(ingest *g, const double *t, const double *current_a,
-                         const double *disp_mm, const double *force_n,
-                         const double *const *extra, size_t n, ml_err *e);
+ml_status ingest_samples(ingest *g, const double *t, const double *current_a, const double *disp_mm,
+                         const double *force_n, const double *const *extra, size_t n, ml_err *e);
 /* Close the current step; r (copied) may be NULL. */
 ml_status ingest_end_step(ingest *g, const store_result *r, ml_err *e);
 /* Drop the current step (a retaken window): the writer deletes its row and
@@ -127,8 +125,8 @@ ml_status ingest_set_rig(ingest *g, const char *name, const char *descriptor_jso
 ml_status ingest_add_note(ingest *g, int64_t session, const char *text, uint64_t *token, ml_err *e);
 /* The session's operator (store_set_operator); answered as INGEST_REPLY_OPERATOR. */
 ml_status ingest_set_operator(ingest *g, int64_t session, const char *name, uint64_t *token, ml_err *e);
-ml_status ingest_add_report(ingest *g, int64_t session, const char *kind, const char *json,
-                            uint64_t *token, ml_err *e);
+ml_status ingest_add_report(ingest *g, int64_t session, const char *kind, const char *json, uint64_t *token,
+                            ml_err *e);
 /* Store the model as a new version (parent: the version it extends, 0 =
  * none; source "diagnose", ...) and adopt it, in one transaction; the
  * reply's id is the new version. */
@@ -136,21 +134,21 @@ ml_status ingest_adopt_model(ingest *g, int64_t parent, const mount_params *p, c
                              const char *source, int64_t session, uint64_t *token, ml_err *e);
 
 typedef enum ingest_reply_kind {
-    INGEST_REPLY_STEP,     /* a recorded step is committed: run_no, step_no, id */
-    INGEST_REPLY_NOTE,     /* the answers to the requests, by token */
+    INGEST_REPLY_STEP, /* a recorded step is committed: run_no, step_no, id */
+    INGEST_REPLY_NOTE, /* the answers to the requests, by token */
     INGEST_REPLY_REPORT,
-    INGEST_REPLY_MODEL,    /* id: the model version adopted */
+    INGEST_REPLY_MODEL, /* id: the model version adopted */
     INGEST_REPLY_OPERATOR
 } ingest_reply_kind;
 
 typedef struct ingest_reply {
     ingest_reply_kind kind;
-    ml_status status;           /* ML_OK, or why the request was not stored */
-    uint64_t token;             /* the request's; 0 for INGEST_REPLY_STEP */
+    ml_status status; /* ML_OK, or why the request was not stored */
+    uint64_t token;   /* the request's; 0 for INGEST_REPLY_STEP */
     int64_t session;
-    int run_no, step_no;        /* INGEST_REPLY_STEP */
-    int64_t id;                 /* the step's or the model version's id */
-    char msg[ML_ERR_MSG];       /* the failure, "" when status is ML_OK */
+    int run_no, step_no;  /* INGEST_REPLY_STEP */
+    int64_t id;           /* the step's or the model version's id */
+    char msg[ML_ERR_MSG]; /* the failure, "" when status is ML_OK */
 } ingest_reply;
 
 /* Take the oldest reply not taken yet: 1 and *out filled, or 0 if none.

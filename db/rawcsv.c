@@ -19,9 +19,8 @@
 
 #include "core/json.h"
 
-static const char *const required[] = {"run",     "test",  "step", "freq_hz",
-                                       "bias_a",  "osc_a", "disp_amp_mm", "t_s",
-                                       "current_a", "displacement_mm", "force_n"};
+static const char *const required[] = {"run",         "test", "step",      "freq_hz",         "bias_a", "osc_a",
+                                       "disp_amp_mm", "t_s",  "current_a", "displacement_mm", "force_n"};
 /* Extension: an optional set-point column, the engine-force amplitude of
  * the transmissibility test (N), anywhere among the extra columns; it is a
  * step's set-point, not a channel.  Files without it read as 0. */
@@ -32,15 +31,15 @@ typedef struct parser {
     const char *name;
     size_t line;
     dataset *d;
-    char *buf;            /* the current line, NUL-terminated, cut at commas */
+    char *buf; /* the current line, NUL-terminated, cut at commas */
     size_t cap;
-    int ncol;             /* columns of the header; 0 before it */
+    int ncol; /* columns of the header; 0 before it */
     double last_t;
     int have_t;
     ds_run *run;
     ds_step *step;
-    int famp;             /* column of force_amp_n, or -1 */
-    int xcol[MAXCOL];     /* column of extra channel k */
+    int famp;         /* column of force_amp_n, or -1 */
+    int xcol[MAXCOL]; /* column of extra channel k */
     ml_err *e;
 } parser;
 
@@ -160,8 +159,8 @@ static ml_status header_line(parser *p, char *s)
             return fail(p, "bad header: column '%s' is missing", required[i]);
         if (strcmp(f[i], required[i]) != 0) {
             char what[160];
-            snprintf(what, sizeof what, "bad header: column %d must be '%s', found '%.64s'", i + 1,
-                     required[i], f[i]);
+            snprintf(what, sizeof what, "bad header: column %d must be '%s', found '%.64s'", i + 1, required[i],
+                     f[i]);
             return fail(p, "%s", what);
         }
     }
@@ -207,8 +206,7 @@ static ml_status data_line(parser *p, char *s)
     int n = split(s, f);
     if (n != p->ncol) {
         char what[96];
-        snprintf(what, sizeof what, "%d columns, the header has %d", n > MAXCOL ? n - 1 : n,
-                 p->ncol);
+        snprintf(what, sizeof what, "%d columns, the header has %d", n > MAXCOL ? n - 1 : n, p->ncol);
         return fail(p, n > MAXCOL ? "more than %s" : "%s", what);
     }
     int run_no, step_no;
@@ -246,8 +244,8 @@ static ml_status data_line(parser *p, char *s)
             return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
     } else if ((int)p->run->test != test) {
         char what[128];
-        snprintf(what, sizeof what, "test changes from %s to %.40s within run %d",
-                 mount_test_name(p->run->test), f[1], run_no);
+        snprintf(what, sizeof what, "test changes from %s to %.40s within run %d", mount_test_name(p->run->test),
+                 f[1], run_no);
         return fail(p, "%s", what);
     }
     if (!p->step || p->step->step_no != step_no) {
@@ -263,8 +261,7 @@ static ml_status data_line(parser *p, char *s)
             p->step->force_amp_n = v[p->famp];
         }
     } else {
-        const double sp[4] = {p->step->freq_hz, p->step->bias_a, p->step->osc_a,
-                              p->step->disp_amp_mm};
+        const double sp[4] = {p->step->freq_hz, p->step->bias_a, p->step->osc_a, p->step->disp_amp_mm};
         for (int i = 0; i < 4; i++)
             if (sp[i] != v[3 + i])
                 return fail(p, "set-point %s changes within the step", required[3 + i]);
@@ -397,10 +394,7 @@ static void w_put(writer *w, const char *s, size_t len)
     w->n += len;
 }
 
-static void w_str(writer *w, const char *s)
-{
-    w_put(w, s, strlen(s));
-}
+static void w_str(writer *w, const char *s) { w_put(w, s, strlen(s)); }
 
 static void w_num(writer *w, double v)
 {
@@ -412,16 +406,13 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
 {
     for (int k = 0; k < d->nmeta; k++) {
         const char *v = d->meta_val[k] ? d->meta_val[k] : "";
-        if (!is_ident(d->meta_key[k]) || strcmp(d->meta_key[k], "sample_rate_hz") == 0 ||
-            strpbrk(v, "\r\n"))
-            return ml_err_set(e, ML_EINVAL,
-                              "export: metadata '%s' cannot be written as one '# key=value' line",
+        if (!is_ident(d->meta_key[k]) || strcmp(d->meta_key[k], "sample_rate_hz") == 0 || strpbrk(v, "\r\n"))
+            return ml_err_set(e, ML_EINVAL, "export: metadata '%s' cannot be written as one '# key=value' line",
                               d->meta_key[k]);
     }
     for (size_t i = 0; i < d->nruns; i++)
         if (!mount_test_on_rig(d->runs[i].test))
-            return ml_err_set(e, ML_EINVAL, "export: run %d is not a rig test",
-                              d->runs[i].run_no);
+            return ml_err_set(e, ML_EINVAL, "export: run %d is not a rig test", d->runs[i].run_no);
     writer *w = malloc(sizeof *w);
     if (!w)
         return ml_err_set(e, ML_ENOMEM, "export: out of memory");
@@ -462,8 +453,7 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
         for (size_t j = 0; j < r->nsteps; j++) {
             const ds_step *s = &r->steps[j];
             char pre[256];
-            int np = snprintf(pre, sizeof pre, "%d,%s,%d,", r->run_no, mount_test_name(r->test),
-                              s->step_no);
+            int np = snprintf(pre, sizeof pre, "%d,%s,%d,", r->run_no, mount_test_name(r->test), s->step_no);
             const double sp[4] = {s->freq_hz, s->bias_a, s->osc_a, s->disp_amp_mm};
             for (int k = 0; k < 4; k++) {
                 np += json_fmt_double(pre + np, sp[k]); /* pre has room: 4 numbers of < JSON_NUM_MAX */

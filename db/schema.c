@@ -15,32 +15,31 @@
 #include <stdio.h>
 
 /* Version 1: sessions of runs of steps of raw samples, nothing else. */
-static const char step1[] =
-    "CREATE TABLE sessions("
-    " id INTEGER PRIMARY KEY,"
-    " started INTEGER NOT NULL,"            /* Unix s */
-    " operator TEXT NOT NULL DEFAULT '',"
-    " note TEXT NOT NULL DEFAULT '');"
-    "CREATE TABLE runs("
-    " id INTEGER PRIMARY KEY,"
-    " session_id INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,"
-    " run_no INTEGER NOT NULL,"
-    " test TEXT NOT NULL,"
-    " UNIQUE(session_id, run_no));"
-    "CREATE TABLE steps("
-    " id INTEGER PRIMARY KEY,"
-    " run_id INTEGER NOT NULL REFERENCES runs(id) ON DELETE CASCADE,"
-    " step_no INTEGER NOT NULL,"
-    " freq_hz REAL NOT NULL, bias_a REAL NOT NULL, osc_a REAL NOT NULL,"
-    " disp_amp_mm REAL NOT NULL,"
-    " UNIQUE(run_id, step_no));"
-    "CREATE TABLE samples("
-    " id INTEGER PRIMARY KEY,"
-    " step_id INTEGER NOT NULL REFERENCES steps(id) ON DELETE CASCADE,"
-    " seq INTEGER NOT NULL,"
-    " n INTEGER NOT NULL,"
-    " data BLOB NOT NULL,"
-    " UNIQUE(step_id, seq));";
+static const char step1[] = "CREATE TABLE sessions("
+                            " id INTEGER PRIMARY KEY,"
+                            " started INTEGER NOT NULL," /* Unix s */
+                            " operator TEXT NOT NULL DEFAULT '',"
+                            " note TEXT NOT NULL DEFAULT '');"
+                            "CREATE TABLE runs("
+                            " id INTEGER PRIMARY KEY,"
+                            " session_id INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,"
+                            " run_no INTEGER NOT NULL,"
+                            " test TEXT NOT NULL,"
+                            " UNIQUE(session_id, run_no));"
+                            "CREATE TABLE steps("
+                            " id INTEGER PRIMARY KEY,"
+                            " run_id INTEGER NOT NULL REFERENCES runs(id) ON DELETE CASCADE,"
+                            " step_no INTEGER NOT NULL,"
+                            " freq_hz REAL NOT NULL, bias_a REAL NOT NULL, osc_a REAL NOT NULL,"
+                            " disp_amp_mm REAL NOT NULL,"
+                            " UNIQUE(run_id, step_no));"
+                            "CREATE TABLE samples("
+                            " id INTEGER PRIMARY KEY,"
+                            " step_id INTEGER NOT NULL REFERENCES steps(id) ON DELETE CASCADE,"
+                            " seq INTEGER NOT NULL,"
+                            " n INTEGER NOT NULL,"
+                            " data BLOB NOT NULL,"
+                            " UNIQUE(step_id, seq));";
 
 /* Version 2: rigs, the model in force, recorded windows, sample encodings,
  * results, model versions, reports and events. */
@@ -56,8 +55,8 @@ static const char step2[] =
     " created INTEGER NOT NULL,"
     " origin TEXT NOT NULL,"
     " session_id INTEGER REFERENCES sessions(id) ON DELETE SET NULL,"
-    " params TEXT NOT NULL CHECK(json_valid(params)),"   /* {"K_r": 180, ...} */
-    " effects TEXT NOT NULL DEFAULT '',"                 /* effects_format */
+    " params TEXT NOT NULL CHECK(json_valid(params))," /* {"K_r": 180, ...} */
+    " effects TEXT NOT NULL DEFAULT '',"               /* effects_format */
     " adopted INTEGER NOT NULL DEFAULT 0 CHECK(adopted IN (0, 1)));"
     "CREATE UNIQUE INDEX models_adopted ON models(adopted) WHERE adopted = 1;"
     "ALTER TABLE sessions ADD COLUMN ended INTEGER;"
@@ -65,7 +64,7 @@ static const char step2[] =
     "ALTER TABLE sessions ADD COLUMN model_id INTEGER REFERENCES models(id);"
     "ALTER TABLE sessions ADD COLUMN sample_rate_hz REAL NOT NULL DEFAULT 0;"
     "ALTER TABLE sessions ADD COLUMN channels TEXT NOT NULL DEFAULT '';" /* extras, "a,b" */
-    "ALTER TABLE sessions ADD COLUMN meta TEXT NOT NULL DEFAULT '[]';"  /* [[k,v],...] */
+    "ALTER TABLE sessions ADD COLUMN meta TEXT NOT NULL DEFAULT '[]';"   /* [[k,v],...] */
     "ALTER TABLE sessions ADD COLUMN params TEXT;"
     "ALTER TABLE sessions ADD COLUMN effects TEXT;"
     "ALTER TABLE runs ADD COLUMN plan TEXT NOT NULL DEFAULT '';"
@@ -78,7 +77,7 @@ static const char step2[] =
     " tf_re REAL NOT NULL, tf_im REAL NOT NULL, tf_se REAL NOT NULL,"
     " derived REAL NOT NULL,"
     " nharm INTEGER NOT NULL,"
-    " fits BLOB NOT NULL,"                  /* 3 x 20 float64, docs/store.md */
+    " fits BLOB NOT NULL," /* 3 x 20 float64, docs/store.md */
     " computed INTEGER NOT NULL);"
     "CREATE TABLE reports("
     " id INTEGER PRIMARY KEY,"
@@ -90,7 +89,7 @@ static const char step2[] =
     "CREATE TABLE events("
     " id INTEGER PRIMARY KEY,"
     " session_id INTEGER REFERENCES sessions(id) ON DELETE CASCADE,"
-    " at REAL NOT NULL,"                    /* Unix s */
+    " at REAL NOT NULL," /* Unix s */
     " t_s REAL,"
     " kind TEXT NOT NULL CHECK(kind IN ('note', 'limit', 'fault', 'link', 'info')),"
     " text TEXT NOT NULL);"
@@ -104,18 +103,16 @@ static const char step2[] =
  * effect switched on in the version; name is the file's `effect NAME`,
  * file the path it was read from (for people: reviews and reports say
  * which written effect was in force). */
-static const char step3[] =
-    "CREATE TABLE model_effects("
-    " model_id INTEGER NOT NULL REFERENCES models(id) ON DELETE CASCADE,"
-    " name TEXT NOT NULL,"
-    " file TEXT NOT NULL,"
-    " text TEXT NOT NULL,"
-    " PRIMARY KEY(model_id, name));";
+static const char step3[] = "CREATE TABLE model_effects("
+                            " model_id INTEGER NOT NULL REFERENCES models(id) ON DELETE CASCADE,"
+                            " name TEXT NOT NULL,"
+                            " file TEXT NOT NULL,"
+                            " text TEXT NOT NULL,"
+                            " PRIMARY KEY(model_id, name));";
 
 /* Version 4: the step's THD beside its transfer function (issue 22: reviewed
  * sessions showed none).  NULL in rows written before: not known. */
 static const char step4[] = "ALTER TABLE results ADD COLUMN thd REAL;";
-
 
 /* Version 5 (extension, the transmissibility test, issue 24): the engine-force
  * amplitude set-point of a step, N; 0 for every other test and every step
@@ -132,10 +129,7 @@ static const char step5[] = "ALTER TABLE steps ADD COLUMN force_amp_n REAL NOT N
 
 static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4, step5};
 
-const char *schema_step(int v)
-{
-    return v >= 1 && v <= SCHEMA_VERSION ? steps[v - 1] : NULL;
-}
+const char *schema_step(int v) { return v >= 1 && v <= SCHEMA_VERSION ? steps[v - 1] : NULL; }
 
 int schema_version(sqlite3 *db)
 {
@@ -173,8 +167,7 @@ ml_status schema_migrate(sqlite3 *db, ml_err *e)
         sqlite3_exec(db, "ROLLBACK", NULL, NULL, NULL);
         if (v < 0)
             return ml_err_set(e, ML_EDB, "read schema version: %s", sqlite3_errmsg(db));
-        return ml_err_set(e, ML_EDB,
-                          "store has schema version %d, newer than this mountlab's %d", v,
+        return ml_err_set(e, ML_EDB, "store has schema version %d, newer than this mountlab's %d", v,
                           SCHEMA_VERSION);
     }
     for (int s = v + 1; s <= SCHEMA_VERSION; s++) {

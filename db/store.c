@@ -56,8 +56,7 @@ ml_status store_prep(store *st, const char *sql, sqlite3_stmt **q, ml_err *e)
 sqlite3_stmt *store_cached(store *st, int which, const char *sql, ml_err *e)
 {
     if (!st->q[which]) {
-        if (sqlite3_prepare_v3(st->db, sql, -1, SQLITE_PREPARE_PERSISTENT, &st->q[which], NULL) !=
-            SQLITE_OK) {
+        if (sqlite3_prepare_v3(st->db, sql, -1, SQLITE_PREPARE_PERSISTENT, &st->q[which], NULL) != SQLITE_OK) {
             store_fail_db(st, e, "prepare");
             return NULL;
         }
@@ -146,8 +145,7 @@ ml_status store_open(store **out, const char *path, unsigned flags, ml_err *e)
     st->readonly = (flags & STORE_READONLY) != 0;
     int oflags = st->readonly ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE;
     if (sqlite3_open_v2(path, &st->db, oflags | SQLITE_OPEN_NOMUTEX, NULL) != SQLITE_OK) {
-        ml_err_set(e, ML_EDB, "open store %s: %s", path,
-                   st->db ? sqlite3_errmsg(st->db) : "out of memory");
+        ml_err_set(e, ML_EDB, "open store %s: %s", path, st->db ? sqlite3_errmsg(st->db) : "out of memory");
         store_close(st);
         return ML_EDB;
     }
@@ -201,10 +199,7 @@ ml_status store_checkpoint(store *st, ml_err *e)
     return rc == SQLITE_OK || rc == SQLITE_BUSY ? ML_OK : store_fail_db(st, e, "checkpoint");
 }
 
-int store_schema_version(store *st)
-{
-    return schema_version(st->db);
-}
+int store_schema_version(store *st) { return schema_version(st->db); }
 
 ml_status store_tx_begin(store *st, ml_err *e)
 {
@@ -238,8 +233,7 @@ void store_tx_rollback(store *st)
 
 /* ---- rigs -------------------------------------------------------------- */
 
-ml_status store_add_rig(store *st, const char *name, const char *descriptor_json, int64_t *rig_id,
-                        ml_err *e)
+ml_status store_add_rig(store *st, const char *name, const char *descriptor_json, int64_t *rig_id, ml_err *e)
 {
     int began;
     if (!descriptor_json)
@@ -249,9 +243,9 @@ ml_status store_add_rig(store *st, const char *name, const char *descriptor_json
         return s;
     sqlite3_stmt *q;
     s = store_prep(st,
-             "INSERT INTO rigs(name, descriptor, first_seen) VALUES(?1, ?2, ?3)"
-             " ON CONFLICT(descriptor) DO UPDATE SET name = name RETURNING id",
-             &q, e);
+                   "INSERT INTO rigs(name, descriptor, first_seen) VALUES(?1, ?2, ?3)"
+                   " ON CONFLICT(descriptor) DO UPDATE SET name = name RETURNING id",
+                   &q, e);
     if (s == ML_OK) {
         store_bind_text(q, 1, name ? name : "");
         store_bind_text(q, 2, descriptor_json);
@@ -336,15 +330,14 @@ static size_t chunk_encode(store *st, const double *const *ch, int nch, size_t n
 }
 
 /* Decode one chunk into the step's channels (nch must match the dataset). */
-static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char *p, size_t len,
-                              size_t n, int nch, unsigned enc, ml_err *e)
+static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char *p, size_t len, size_t n, int nch,
+                              unsigned enc, ml_err *e)
 {
     size_t need = 0;
     for (int c = 0; c < nch; c++)
         need += n * ((enc >> c & 1) ? 4 : 8);
     if (nch != 4 + d->nextra || need != len)
-        return ml_err_set(e, ML_EDB, "corrupt sample chunk (%zu bytes for %zu x %d values)", len, n,
-                          nch);
+        return ml_err_set(e, ML_EDB, "corrupt sample chunk (%zu bytes for %zu x %d values)", len, n, nch);
     size_t off = 0;
     double row[4 + DS_MAX_EXTRA] = {0};
     size_t base = s->n;
@@ -352,8 +345,11 @@ static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char 
         if (ds_add_sample(d, s, 0, 0, 0, 0, row + 4) != ML_OK)
             return ml_err_set(e, ML_ENOMEM, "load samples: out of memory");
     for (int c = 0; c < nch; c++) {
-        double *dst = c == 0 ? s->t : c == 1 ? s->current_a : c == 2 ? s->disp_mm
-                    : c == 3 ? s->force_n : s->extra[c - 4];
+        double *dst = c == 0   ? s->t
+                      : c == 1 ? s->current_a
+                      : c == 2 ? s->disp_mm
+                      : c == 3 ? s->force_n
+                               : s->extra[c - 4];
         int w = (enc >> c & 1) ? 4 : 8;
         if (w == 8 && LITTLE_ENDIAN_HOST) {
             memcpy(&dst[base], p + off, n * 8);
@@ -375,17 +371,17 @@ static ml_status chunk_decode(const dataset *d, ds_step *s, const unsigned char 
     return ML_OK;
 }
 
-static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double *const *ch,
-                              int nch, size_t n, ml_err *e)
+static ml_status insert_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch, size_t n,
+                              ml_err *e)
 {
     unsigned enc;
     size_t len = chunk_encode(st, ch, nch, n, &enc);
     if (!len)
         return ml_err_set(e, ML_ENOMEM, "store samples: out of memory");
     sqlite3_stmt *q = store_cached(st, Q_CHUNK,
-                             "INSERT OR REPLACE INTO samples(step_id, seq, n, nch, enc, data)"
-                             " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
-                             e);
+                                   "INSERT OR REPLACE INTO samples(step_id, seq, n, nch, enc, data)"
+                                   " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
+                                   e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, step);
@@ -439,8 +435,7 @@ int store_params_from_json(const char *js, mount_params *p)
 /* ---- sessions, runs, steps ----------------------------------------------- */
 
 /* ended: 1 for an import (complete when committed), 0 for a live session. */
-static ml_status insert_session(store *st, const store_session_spec *sp, int ended, int64_t *sid,
-                                ml_err *e)
+static ml_status insert_session(store *st, const store_session_spec *sp, int ended, int64_t *sid, ml_err *e)
 {
     char channels[DS_MAX_EXTRA * DS_NAME_LEN + DS_MAX_EXTRA] = "";
     for (int k = 0; k < sp->nextra && k < DS_MAX_EXTRA; k++) {
@@ -456,10 +451,10 @@ static ml_status insert_session(store *st, const store_session_spec *sp, int end
         effects_format(sp->effects, effects, sizeof effects);
     sqlite3_stmt *q;
     if (store_prep(st,
-             "INSERT INTO sessions(started, operator, note, rig_id, model_id, sample_rate_hz,"
-             " channels, params, effects, ended)"
-             " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, CASE WHEN ?10 THEN ?1 END)",
-             &q, e) != ML_OK)
+                   "INSERT INTO sessions(started, operator, note, rig_id, model_id, sample_rate_hz,"
+                   " channels, params, effects, ended)"
+                   " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, CASE WHEN ?10 THEN ?1 END)",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, (int64_t)store_now());
     store_bind_text(q, 2, sp->operator_ ? sp->operator_ : "");
@@ -480,8 +475,7 @@ static ml_status insert_session(store *st, const store_session_spec *sp, int end
     return s;
 }
 
-ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t *session_id,
-                              ml_err *e)
+ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t *session_id, ml_err *e)
 {
     int began;
     ml_status s = store_begin_auto(st, &began, e);
@@ -509,15 +503,14 @@ ml_status store_end_session(store *st, int64_t session, ml_err *e)
     return store_end_auto(st, began, s, e);
 }
 
-static ml_status insert_run(store *st, int64_t session, int run_no, mount_test test,
-                            const char *plan, int64_t *run_id, ml_err *e)
+static ml_status insert_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
+                            int64_t *run_id, ml_err *e)
 {
     const char *name = mount_test_name(test);
     if (!name || (int)test < 0 || (int)test >= TEST_COUNT)
         return ml_err_set(e, ML_EINVAL, "begin run %d: unknown test %d", run_no, (int)test);
-    sqlite3_stmt *q = store_cached(st, Q_RUN,
-                             "INSERT INTO runs(session_id, run_no, test, plan) VALUES(?1, ?2, ?3, ?4)",
-                             e);
+    sqlite3_stmt *q =
+        store_cached(st, Q_RUN, "INSERT INTO runs(session_id, run_no, test, plan) VALUES(?1, ?2, ?3, ?4)", e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
@@ -530,8 +523,8 @@ static ml_status insert_run(store *st, int64_t session, int run_no, mount_test t
     return s;
 }
 
-ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test,
-                          const char *plan, int64_t *run_id, ml_err *e)
+ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
+                          int64_t *run_id, ml_err *e)
 {
     int began;
     ml_status s = store_begin_auto(st, &began, e);
@@ -540,13 +533,13 @@ ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test tes
     return store_end_auto(st, began, s, e);
 }
 
-static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t0, double t1,
-                             int64_t *step_id, ml_err *e)
+static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t0, double t1, int64_t *step_id,
+                             ml_err *e)
 {
     sqlite3_stmt *q = store_cached(st, Q_STEP,
-                             "INSERT INTO steps(run_id, step_no, freq_hz, bias_a, osc_a,"
-                             " disp_amp_mm, t0, t1, force_amp_n) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-                             e);
+                                   "INSERT INTO steps(run_id, step_no, freq_hz, bias_a, osc_a,"
+                                   " disp_amp_mm, t0, t1, force_amp_n) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                                   e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, run);
@@ -566,11 +559,15 @@ static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t
     return s;
 }
 
-ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a,
-                           double osc_a, double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e)
+ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a, double osc_a,
+                           double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e)
 {
-    ds_step sp = {.step_no = step_no, .freq_hz = freq_hz, .bias_a = bias_a, .osc_a = osc_a,
-                  .disp_amp_mm = disp_amp_mm, .force_amp_n = force_amp_n};
+    ds_step sp = {.step_no = step_no,
+                  .freq_hz = freq_hz,
+                  .bias_a = bias_a,
+                  .osc_a = osc_a,
+                  .disp_amp_mm = disp_amp_mm,
+                  .force_amp_n = force_amp_n};
     int began;
     ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
@@ -582,18 +579,17 @@ ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, 
 static ml_status step_tail(store *st, int64_t step, int64_t *seq, int *nch, ml_err *e)
 {
     sqlite3_stmt *q = store_cached(st, Q_CHUNK_SEQ,
-                             "SELECT (SELECT coalesce(max(seq) + 1, 0) FROM samples WHERE step_id = ?1),"
-                             " s.channels FROM steps JOIN runs r ON steps.run_id = r.id"
-                             " JOIN sessions s ON r.session_id = s.id WHERE steps.id = ?1",
-                             e);
+                                   "SELECT (SELECT coalesce(max(seq) + 1, 0) FROM samples WHERE step_id = ?1),"
+                                   " s.channels FROM steps JOIN runs r ON steps.run_id = r.id"
+                                   " JOIN sessions s ON r.session_id = s.id WHERE steps.id = ?1",
+                                   e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, step);
     int rc = sqlite3_step(q);
     if (rc != SQLITE_ROW) {
-        ml_status s = rc == SQLITE_DONE
-                          ? ml_err_set(e, ML_ENOTFOUND, "no step %lld", (long long)step)
-                          : store_fail_db(st, e, "find step");
+        ml_status s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "no step %lld", (long long)step)
+                                        : store_fail_db(st, e, "find step");
         sqlite3_reset(q);
         return s;
     }
@@ -610,8 +606,8 @@ static ml_status step_tail(store *st, int64_t step, int64_t *seq, int *nch, ml_e
 }
 
 ml_status store_append_samples(store *st, int64_t step, const double *t, const double *current_a,
-                               const double *disp_mm, const double *force_n,
-                               const double *const *extra, size_t n, ml_err *e)
+                               const double *disp_mm, const double *force_n, const double *const *extra, size_t n,
+                               ml_err *e)
 {
     int64_t seq = 0;
     int nch = 4, began;
@@ -619,12 +615,10 @@ ml_status store_append_samples(store *st, int64_t step, const double *t, const d
     if (s == ML_OK)
         s = step_tail(st, step, &seq, &nch, e);
     if (s == ML_OK && nch > 4 && !extra)
-        s = ml_err_set(e, ML_EINVAL, "append samples: the session records %d extra channels",
-                       nch - 4);
+        s = ml_err_set(e, ML_EINVAL, "append samples: the session records %d extra channels", nch - 4);
     for (size_t off = 0; s == ML_OK && off < n; off += STORE_CHUNK, seq++) {
         size_t m = n - off < STORE_CHUNK ? n - off : STORE_CHUNK;
-        const double *ch[4 + DS_MAX_EXTRA] = {t + off, current_a + off, disp_mm + off,
-                                              force_n + off};
+        const double *ch[4 + DS_MAX_EXTRA] = {t + off, current_a + off, disp_mm + off, force_n + off};
         for (int k = 4; k < nch && k < 4 + DS_MAX_EXTRA; k++)
             ch[k] = extra[k - 4] + off;
         s = insert_chunk(st, step, seq, ch, nch, m, e);
@@ -632,8 +626,8 @@ ml_status store_append_samples(store *st, int64_t step, const double *t, const d
     return store_end_auto(st, began, s, e);
 }
 
-ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch,
-                            size_t n, ml_err *e)
+ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch, size_t n,
+                            ml_err *e)
 {
     if (nch < 4 || nch > 4 + DS_MAX_EXTRA || n == 0)
         return ml_err_set(e, ML_EINVAL, "write chunk: %d channels of %zu samples", nch, n);
@@ -655,10 +649,11 @@ ml_status store_end_step(store *st, int64_t step, const store_result *r, ml_err 
     /* The window's ends are the first value of the first chunk and the last
      * of the last: decode just those two numbers. */
     sqlite3_stmt *q;
-    s = store_prep(st, "SELECT n, enc, data FROM samples WHERE step_id = ?1 AND seq IN"
-                 " ((SELECT min(seq) FROM samples WHERE step_id = ?1),"
-                 "  (SELECT max(seq) FROM samples WHERE step_id = ?1)) ORDER BY seq",
-             &q, e);
+    s = store_prep(st,
+                   "SELECT n, enc, data FROM samples WHERE step_id = ?1 AND seq IN"
+                   " ((SELECT min(seq) FROM samples WHERE step_id = ?1),"
+                   "  (SELECT max(seq) FROM samples WHERE step_id = ?1)) ORDER BY seq",
+                   &q, e);
     double t0 = NAN, t1 = NAN;
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, step);
@@ -729,13 +724,13 @@ ml_status store_delete_step(store *st, int64_t step, ml_err *e)
     return store_end_auto(st, began, s, e);
 }
 
-ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id,
-                          ml_err *e)
+ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT steps.id FROM steps JOIN runs ON steps.run_id = runs.id"
-                 " WHERE runs.session_id = ?1 AND runs.run_no = ?2 AND steps.step_no = ?3",
-             &q, e) != ML_OK)
+    if (store_prep(st,
+                   "SELECT steps.id FROM steps JOIN runs ON steps.run_id = runs.id"
+                   " WHERE runs.session_id = ?1 AND runs.run_no = ?2 AND steps.step_no = ?3",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     sqlite3_bind_int(q, 2, run_no);
@@ -745,8 +740,7 @@ ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, i
     if (rc == SQLITE_ROW)
         *step_id = sqlite3_column_int64(q, 0);
     else if (rc == SQLITE_DONE)
-        s = ml_err_set(e, ML_ENOTFOUND, "session %lld has no run %d step %d", (long long)session,
-                       run_no, step_no);
+        s = ml_err_set(e, ML_ENOTFOUND, "session %lld has no run %d step %d", (long long)session, run_no, step_no);
     else
         s = store_fail_db(st, e, "find step");
     sqlite3_finalize(q);
@@ -758,9 +752,10 @@ ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, i
 static ml_status import_meta(store *st, int64_t sid, const dataset *d, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "UPDATE sessions SET meta = json_insert(meta, '$[#]', json_array(?2, ?3))"
-                 " WHERE id = ?1",
-             &q, e) != ML_OK)
+    if (store_prep(st,
+                   "UPDATE sessions SET meta = json_insert(meta, '$[#]', json_array(?2, ?3))"
+                   " WHERE id = ?1",
+                   &q, e) != ML_OK)
         return ML_EDB;
     ml_status s = ML_OK;
     for (int k = 0; s == ML_OK && k < d->nmeta; k++) {
@@ -778,8 +773,8 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
 {
     if (!d || d->nextra < 0 || d->nextra > DS_MAX_EXTRA)
         return ml_err_set(e, ML_EINVAL, "import: bad dataset");
-    store_session_spec sp = {.operator_ = operator_, .note = note,
-                             .sample_rate_hz = d->sample_rate_hz, .nextra = d->nextra};
+    store_session_spec sp = {
+        .operator_ = operator_, .note = note, .sample_rate_hz = d->sample_rate_hz, .nextra = d->nextra};
     for (int k = 0; k < d->nextra; k++)
         sp.extra_name[k] = d->extra_name[k];
     int began;
@@ -797,13 +792,12 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
         for (size_t j = 0; s == ML_OK && j < r->nsteps; j++) {
             const ds_step *sp2 = &r->steps[j];
             int64_t step;
-            s = insert_step(st, rid, sp2, sp2->n ? sp2->t[0] : NAN,
-                            sp2->n ? sp2->t[sp2->n - 1] : NAN, &step, e);
+            s = insert_step(st, rid, sp2, sp2->n ? sp2->t[0] : NAN, sp2->n ? sp2->t[sp2->n - 1] : NAN, &step, e);
             int64_t seq = 0;
             for (size_t off = 0; s == ML_OK && off < sp2->n; off += STORE_CHUNK, seq++) {
                 size_t m = sp2->n - off < STORE_CHUNK ? sp2->n - off : STORE_CHUNK;
-                const double *ch[4 + DS_MAX_EXTRA] = {sp2->t + off, sp2->current_a + off,
-                                                      sp2->disp_mm + off, sp2->force_n + off};
+                const double *ch[4 + DS_MAX_EXTRA] = {sp2->t + off, sp2->current_a + off, sp2->disp_mm + off,
+                                                      sp2->force_n + off};
                 for (int k = 0; k < d->nextra; k++)
                     ch[4 + k] = sp2->extra[k] + off;
                 s = insert_chunk(st, step, seq, ch, nch, m, e);
@@ -824,8 +818,8 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
 static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT sample_rate_hz, channels, operator, note FROM sessions WHERE id = ?1", &q,
-             e) != ML_OK)
+    if (store_prep(st, "SELECT sample_rate_hz, channels, operator, note FROM sessions WHERE id = ?1", &q, e) !=
+        ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     int rc = sqlite3_step(q);
@@ -845,9 +839,10 @@ static ml_status load_header(store *st, int64_t session, dataset *d, ml_err *e)
     store_copy_col(op, sizeof op, q, 2);
     store_copy_col(note, sizeof note, q, 3);
     sqlite3_finalize(q);
-    if (store_prep(st, "SELECT json_extract(value, '$[0]'), json_extract(value, '$[1]')"
-                 " FROM sessions, json_each(sessions.meta) WHERE sessions.id = ?1 ORDER BY key",
-             &q, e) != ML_OK)
+    if (store_prep(st,
+                   "SELECT json_extract(value, '$[0]'), json_extract(value, '$[1]')"
+                   " FROM sessions, json_each(sessions.meta) WHERE sessions.id = ?1 ORDER BY key",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     ml_status s = ML_OK;
@@ -884,12 +879,12 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     sqlite3_stmt *q = NULL;
     if (s == ML_OK)
         s = store_prep(st,
-                 "SELECT r.run_no, r.test, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
-                 " c.n, c.nch, c.enc, c.data, p.id, r.id, p.force_amp_n"
-                 " FROM runs r JOIN steps p ON p.run_id = r.id"
-                 " LEFT JOIN samples c ON c.step_id = p.id"
-                 " WHERE r.session_id = ?1 ORDER BY r.run_no, r.id, p.step_no, p.id, c.seq",
-                 &q, e);
+                       "SELECT r.run_no, r.test, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
+                       " c.n, c.nch, c.enc, c.data, p.id, r.id, p.force_amp_n"
+                       " FROM runs r JOIN steps p ON p.run_id = r.id"
+                       " LEFT JOIN samples c ON c.step_id = p.id"
+                       " WHERE r.session_id = ?1 ORDER BY r.run_no, r.id, p.step_no, p.id, c.seq",
+                       &q, e);
     int64_t last_run = -1, last_step = -1;
     ds_run *run = NULL;
     ds_step *step = NULL;
@@ -901,8 +896,8 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
                 last_run = sqlite3_column_int64(q, 12);
                 int t = mount_test_parse((const char *)sqlite3_column_text(q, 1), 0);
                 if (t < 0)
-                    s = ml_err_set(e, ML_EDB, "session %lld: unknown test '%s'",
-                                   (long long)session, sqlite3_column_text(q, 1));
+                    s = ml_err_set(e, ML_EDB, "session %lld: unknown test '%s'", (long long)session,
+                                   sqlite3_column_text(q, 1));
                 else if (!(run = ds_add_run(d, sqlite3_column_int(q, 0), (mount_test)t)))
                     s = ml_err_set(e, ML_ENOMEM, "load session: out of memory");
             }
@@ -917,8 +912,7 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
                     step->force_amp_n = sqlite3_column_double(q, 13);
             }
             if (s == ML_OK && sqlite3_column_type(q, 10) != SQLITE_NULL)
-                s = chunk_decode(d, step, sqlite3_column_blob(q, 10),
-                                 (size_t)sqlite3_column_bytes(q, 10),
+                s = chunk_decode(d, step, sqlite3_column_blob(q, 10), (size_t)sqlite3_column_bytes(q, 10),
                                  (size_t)sqlite3_column_int64(q, 7), sqlite3_column_int(q, 8),
                                  (unsigned)sqlite3_column_int(q, 9), e);
         }
@@ -935,4 +929,3 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     *out = d;
     return ML_OK;
 }
-

@@ -52,19 +52,19 @@
 typedef struct store store;
 
 enum {
-    STORE_READONLY = 1u << 0, /* open an existing file read-only (no migration) */
+    STORE_READONLY = 1u << 0,          /* open an existing file read-only (no migration) */
     STORE_NO_AUTOCHECKPOINT = 1u << 1, /* commits never copy the WAL back into the file:
                                           another connection calls store_checkpoint */
 };
 
-#define STORE_CHUNK 1000   /* samples per BLOB chunk written by the store */
-#define STORE_TEXT 256     /* fixed text fields in the listing structs */
+#define STORE_CHUNK 1000 /* samples per BLOB chunk written by the store */
+#define STORE_TEXT 256   /* fixed text fields in the listing structs */
 
 /* Open (creating it unless STORE_READONLY) the store at path, upgrading an
  * older schema in place (store_schema_version).  A read-only open of an
  * older or newer schema is refused (ML_EDB, says which version). */
 ml_status store_open(store **st, const char *path, unsigned flags, ml_err *e);
-void store_close(store *st);  /* NULL is fine */
+void store_close(store *st); /* NULL is fine */
 /* Copy committed WAL content back into the database file without blocking
  * writers (a passive checkpoint); for a helper thread beside a writer opened
  * with STORE_NO_AUTOCHECKPOINT. */
@@ -82,8 +82,7 @@ void store_tx_rollback(store *st);
 
 /* Record a rig by its capability descriptor (JSON text); an identical
  * descriptor already stored returns the same id. */
-ml_status store_add_rig(store *st, const char *name, const char *descriptor_json, int64_t *rig_id,
-                        ml_err *e);
+ml_status store_add_rig(store *st, const char *name, const char *descriptor_json, int64_t *rig_id, ml_err *e);
 
 /* ---- sessions ---------------------------------------------------------- */
 
@@ -91,42 +90,41 @@ ml_status store_add_rig(store *st, const char *name, const char *descriptor_json
 typedef struct store_session_spec {
     const char *operator_;
     const char *note;
-    int64_t rig_id;                /* 0: none */
-    double sample_rate_hz;         /* 0: unknown */
-    int nextra;                    /* extra channels recorded beyond t,i,x,F */
+    int64_t rig_id;        /* 0: none */
+    double sample_rate_hz; /* 0: unknown */
+    int nextra;            /* extra channels recorded beyond t,i,x,F */
     const char *extra_name[DS_MAX_EXTRA];
-    const mount_params *params;    /* the model in force, or NULL */
-    const effect_set *effects;     /* its effects, or NULL */
-    int64_t model_id;              /* the model version in force, 0: none */
+    const mount_params *params; /* the model in force, or NULL */
+    const effect_set *effects;  /* its effects, or NULL */
+    int64_t model_id;           /* the model version in force, 0: none */
 } store_session_spec;
 
 /* One line of the session list. */
 typedef struct store_session {
     int64_t id;
-    int64_t started;               /* Unix s */
-    char started_iso[24];          /* "2026-12-14T01:02:03Z" */
-    int64_t ended;                 /* Unix s (an import: its start); 0 while a live
+    int64_t started;      /* Unix s */
+    char started_iso[24]; /* "2026-12-14T01:02:03Z" */
+    int64_t ended;        /* Unix s (an import: its start); 0 while a live
                                       recording runs, or if it was interrupted */
     char operator_[64];
-    char note[STORE_TEXT];         /* the session note, truncated to fit */
-    char tests[64];                /* the tests of its runs, "stiffness,actuator" */
+    char note[STORE_TEXT]; /* the session note, truncated to fit */
+    char tests[64];        /* the tests of its runs, "stiffness,actuator" */
     int nruns;
     size_t nsteps, nsamples;
-    int64_t rig_id, model_id;      /* 0: none */
+    int64_t rig_id, model_id; /* 0: none */
 } store_session;
 
 /* Filters for store_list_sessions; zero / NULL fields match everything. */
 typedef struct store_filter {
-    int64_t since, until;          /* started in [since, until), Unix s */
-    const char *operator_;         /* exact operator name */
-    const char *test;              /* has a run of this test ("actuator") */
-    const char *search;            /* substring of the note, notes or events */
+    int64_t since, until;  /* started in [since, until), Unix s */
+    const char *operator_; /* exact operator name */
+    const char *test;      /* has a run of this test ("actuator") */
+    const char *search;    /* substring of the note, notes or events */
 } store_filter;
 
 /* Sessions matching f (may be NULL), oldest first.  *out is malloc'ed
  * (free() it); *n may be 0. */
-ml_status store_list_sessions(store *st, const store_filter *f, store_session **out, size_t *n,
-                              ml_err *e);
+ml_status store_list_sessions(store *st, const store_filter *f, store_session **out, size_t *n, ml_err *e);
 
 /* Import a whole dataset as a new session in ONE transaction: either every
  * run, step and sample is stored, or nothing is (the store is unchanged).
@@ -147,30 +145,29 @@ ml_status store_set_operator(store *st, int64_t session, const char *name, ml_er
 
 /* ---- live recording (one step at a time; see db/ingest for the thread) ---- */
 
-ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t *session_id,
-                              ml_err *e);
+ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t *session_id, ml_err *e);
 /* Mark the session finished (its `ended` time). */
 ml_status store_end_session(store *st, int64_t session, ml_err *e);
 /* plan: the sweep plan as text ("stiffness 5..80 Hz, 16 log"), may be NULL. */
-ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test,
-                          const char *plan, int64_t *run_id, ml_err *e);
+ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
+                          int64_t *run_id, ml_err *e);
 /* force_amp_n: the engine-force amplitude set-point, N (transmissibility; 0 otherwise). */
-ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a,
-                           double osc_a, double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e);
+ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a, double osc_a,
+                           double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e);
 /* Append n samples to a step: t (s, rising, also across calls), current (A),
  * displacement (mm), force (N), and extra[k][0..n) for each of the session's
  * extra channels (extra may be NULL if it has none).  Written as chunks of
  * at most STORE_CHUNK samples; lossless (float32 when every value of a
  * channel in a chunk is exactly a float, else float64). */
 ml_status store_append_samples(store *st, int64_t step, const double *t, const double *current_a,
-                               const double *disp_mm, const double *force_n,
-                               const double *const *extra, size_t n, ml_err *e);
+                               const double *disp_mm, const double *force_n, const double *const *extra, size_t n,
+                               ml_err *e);
 /* Write (or rewrite, same seq) chunk seq of a step from n values of each of
  * the session's channels (t, current, displacement, force, extras...).
  * For writers that batch on their own (db/ingest rewrites the growing
  * last chunk at each commit); n <= STORE_CHUNK is advised, not required. */
-ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch,
-                            size_t n, ml_err *e);
+ml_status store_write_chunk(store *st, int64_t step, int64_t seq, const double *const *ch, int nch, size_t n,
+                            ml_err *e);
 /* Close a step: records its window (first and last t) and, if r != NULL,
  * its results (store_put_result). */
 struct store_result;
@@ -182,26 +179,25 @@ ml_status store_delete_step(store *st, int64_t step, ml_err *e);
 
 /* The id of step step_no of run run_no of a session (e.g. to attach results
  * to an imported session). */
-ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id,
-                          ml_err *e);
+ml_status store_find_step(store *st, int64_t session, int run_no, int step_no, int64_t *step_id, ml_err *e);
 
 /* ---- per-step results -------------------------------------------------- */
 
 /* The analysis of one step (core/sine's fits of the measured channels and
  * the test's transfer function at the fundamental). */
 typedef struct store_result {
-    sine_fit current, disp, force;  /* fits of i (A), x (mm), F (N) */
-    double complex tf;              /* F/X (N/mm) or F/I (N/A): mount_test_unit */
-    double tf_se;                   /* standard error of Re and of Im of tf */
-    double derived;                 /* |tf|: dynamic stiffness N/mm or gain N/A */
-    double thd;                     /* THD of the test's output channel (force; acceleration
+    sine_fit current, disp, force; /* fits of i (A), x (mm), F (N) */
+    double complex tf;             /* F/X (N/mm) or F/I (N/A): mount_test_unit */
+    double tf_se;                  /* standard error of Re and of Im of tf */
+    double derived;                /* |tf|: dynamic stiffness N/mm or gain N/A */
+    double thd;                    /* THD of the test's output channel (force; acceleration
                                        in the plunger test), 1; NAN: not known (a result
                                        stored before schema version 4) */
     /* extension (the transmissibility test with a current law, issue 24): */
-    int has_law;                    /* 1: the four below are meaningful */
-    double complex law;             /* the current law measured, I/F_e, A/N */
-    double complex zeta;            /* the reduction measured: T_r / T_r,passive of the model */
-    double complex zeta_model;      /* the reduction the model predicts for the law run */
+    int has_law;               /* 1: the four below are meaningful */
+    double complex law;        /* the current law measured, I/F_e, A/N */
+    double complex zeta;       /* the reduction measured: T_r / T_r,passive of the model */
+    double complex zeta_model; /* the reduction the model predicts for the law run */
 } store_result;
 
 /* Write (or replace) the results of a step. */
@@ -214,11 +210,11 @@ ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e);
 typedef struct store_step_info {
     int64_t id;
     int step_no;
-    double freq_hz, bias_a, osc_a, disp_amp_mm;  /* set-points */
-    double force_amp_n;                          /* engine-force amplitude, N (transmissibility) */
-    double t0, t1;                               /* recorded window, s */
+    double freq_hz, bias_a, osc_a, disp_amp_mm; /* set-points */
+    double force_amp_n;                         /* engine-force amplitude, N (transmissibility) */
+    double t0, t1;                              /* recorded window, s */
     size_t nsamples;
-    int has_result;                              /* result below is valid */
+    int has_result; /* result below is valid */
     store_result result;
 } store_step_info;
 
@@ -233,13 +229,13 @@ typedef struct store_run_info {
 
 typedef struct store_detail {
     store_session s;
-    char *notes;                   /* all notes, full text (owned) */
+    char *notes; /* all notes, full text (owned) */
     double sample_rate_hz;
-    int has_params;                /* params / effects below are the model in force */
+    int has_params; /* params / effects below are the model in force */
     mount_params params;
-    effect_set effects;            /* its written effects (the session's model version's
+    effect_set effects; /* its written effects (the session's model version's
                                       texts, compiled) borrow from `written` below */
-    ueffs written;                 /* owned: freed by store_detail_free */
+    ueffs written;      /* owned: freed by store_detail_free */
     size_t nruns;
     store_run_info *runs;
 } store_detail;
@@ -250,34 +246,33 @@ typedef struct store_detail {
  * compiles is ML_EDB naming the version and the file's message. */
 ml_status store_get_detail(store *st, int64_t session, store_detail **out, ml_err *e);
 /* Two sessions read in one snapshot, to overlay their curves side by side. */
-ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db,
-                         ml_err *e);
+ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db, ml_err *e);
 void store_detail_free(store_detail *d);
 
 /* ---- events ------------------------------------------------------------ */
 
 typedef enum store_event_kind {
-    STORE_EV_NOTE,      /* an operator note */
-    STORE_EV_LIMIT,     /* an abort limit tripped */
-    STORE_EV_FAULT,     /* the rig reported a fault */
-    STORE_EV_LINK,      /* the link was lost or came back */
-    STORE_EV_INFO,      /* anything else worth a line in the log */
+    STORE_EV_NOTE,  /* an operator note */
+    STORE_EV_LIMIT, /* an abort limit tripped */
+    STORE_EV_FAULT, /* the rig reported a fault */
+    STORE_EV_LINK,  /* the link was lost or came back */
+    STORE_EV_INFO,  /* anything else worth a line in the log */
     STORE_EV_COUNT
 } store_event_kind;
 
-const char *store_event_name(store_event_kind k);   /* "note", "limit", ... */
+const char *store_event_name(store_event_kind k); /* "note", "limit", ... */
 
 typedef struct store_event {
     int64_t id;
-    double at;               /* wall clock, Unix s (ms resolution) */
-    double t_s;              /* rig time, s; NAN if none */
+    double at;  /* wall clock, Unix s (ms resolution) */
+    double t_s; /* rig time, s; NAN if none */
     store_event_kind kind;
     char text[STORE_TEXT];
 } store_event;
 
 /* Log an event in a session (session 0: not tied to one). t_s may be NAN. */
-ml_status store_add_event(store *st, int64_t session, store_event_kind kind, double t_s,
-                          const char *text, ml_err *e);
+ml_status store_add_event(store *st, int64_t session, store_event_kind kind, double t_s, const char *text,
+                          ml_err *e);
 /* A session's events in time order (malloc'ed; free()). */
 ml_status store_list_events(store *st, int64_t session, store_event **out, size_t *n, ml_err *e);
 
@@ -306,7 +301,7 @@ ml_status store_get_adopted_model(store *st, mount_params *p, effect_set *eff, i
 
 typedef struct store_model {
     int64_t id, parent, session;
-    int64_t created;           /* Unix s */
+    int64_t created; /* Unix s */
     char origin[64];
     int adopted;
     mount_params params;
@@ -326,8 +321,7 @@ ml_status store_list_models(store *st, store_model **out, size_t *n, ueffs *writ
 
 /* Store a JSON report (kind: "diagnose", "identify", ...) on a session;
  * json must be valid JSON (ML_EINVAL otherwise). */
-ml_status store_add_report(store *st, int64_t session, const char *kind, const char *json,
-                           ml_err *e);
+ml_status store_add_report(store *st, int64_t session, const char *kind, const char *json, ml_err *e);
 /* The latest report of that kind (malloc'ed string; free()), ML_ENOTFOUND if none. */
 ml_status store_get_report(store *st, int64_t session, const char *kind, char **json, ml_err *e);
 
@@ -342,17 +336,22 @@ ml_status store_get_rig(store *st, int64_t rig_id, char name[STORE_TEXT], char *
  * Callers that render a report walk it generically, so a field added to a
  * report shows without a change here. */
 typedef enum store_json_type {
-    STORE_JSON_NULL, STORE_JSON_TRUE, STORE_JSON_FALSE, STORE_JSON_NUMBER,
-    STORE_JSON_TEXT, STORE_JSON_ARRAY, STORE_JSON_OBJECT
+    STORE_JSON_NULL,
+    STORE_JSON_TRUE,
+    STORE_JSON_FALSE,
+    STORE_JSON_NUMBER,
+    STORE_JSON_TEXT,
+    STORE_JSON_ARRAY,
+    STORE_JSON_OBJECT
 } store_json_type;
 
 typedef struct store_json_node {
-    int parent;              /* index of the parent node, -1 for the root */
-    int index;               /* position in the parent array, -1 in an object */
-    char key[64];            /* member name in the parent object ("" otherwise; truncated) */
+    int parent;   /* index of the parent node, -1 for the root */
+    int index;    /* position in the parent array, -1 in an object */
+    char key[64]; /* member name in the parent object ("" otherwise; truncated) */
     store_json_type type;
-    double num;              /* STORE_JSON_NUMBER */
-    char *text;              /* TEXT: the decoded string; NUMBER: as written; else NULL */
+    double num; /* STORE_JSON_NUMBER */
+    char *text; /* TEXT: the decoded string; NUMBER: as written; else NULL */
 } store_json_node;
 
 /* Parse json into *out (store_json_free it); ML_EPARSE if it is not JSON. */

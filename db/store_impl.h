@@ -16,15 +16,15 @@ enum { Q_CHUNK, Q_STEP, Q_RUN, Q_CHUNK_SEQ, Q_COUNT };
 struct store {
     sqlite3 *db;
     int readonly;
-    int in_tx;                 /* an explicit store_tx_begin is open */
-    sqlite3_stmt *q[Q_COUNT];  /* cached hot statements */
-    unsigned char *buf;        /* chunk encoding buffer */
+    int in_tx;                /* an explicit store_tx_begin is open */
+    sqlite3_stmt *q[Q_COUNT]; /* cached hot statements */
+    unsigned char *buf;       /* chunk encoding buffer */
     size_t bufcap;
 };
 
 /* "what: SQLite's message" as ML_EDB. */
 ml_status store_fail_db(store *st, ml_err *e, const char *what);
-double store_now(void);                       /* wall clock, Unix s */
+double store_now(void); /* wall clock, Unix s */
 ml_status store_exec(store *st, const char *sql, ml_err *e);
 ml_status store_prep(store *st, const char *sql, sqlite3_stmt **q, ml_err *e);
 /* Cached statement number which (Q_*), reset with bindings cleared. */

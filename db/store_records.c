@@ -44,8 +44,7 @@ static void read_session(sqlite3_stmt *q, store_session *o)
     o->model_id = sqlite3_column_int64(q, 11);
 }
 
-ml_status store_list_sessions(store *st, const store_filter *f, store_session **out, size_t *n,
-                              ml_err *e)
+ml_status store_list_sessions(store *st, const store_filter *f, store_session **out, size_t *n, ml_err *e)
 {
     static const store_filter all = {0};
     if (!f)
@@ -54,16 +53,16 @@ ml_status store_list_sessions(store *st, const store_filter *f, store_session **
     *n = 0;
     sqlite3_stmt *q;
     if (store_prep(st,
-             "SELECT " SESSION_COLS " FROM sessions s"
-             " WHERE (?1 = 0 OR s.started >= ?1) AND (?2 = 0 OR s.started < ?2)"
-             " AND (?3 IS NULL OR s.operator = ?3)"
-             " AND (?4 IS NULL OR EXISTS (SELECT 1 FROM runs WHERE session_id = s.id AND test = ?4))"
-             " AND (?5 IS NULL OR instr(lower(s.note), lower(?5)) > 0"
-             "  OR instr(lower(s.meta), lower(?5)) > 0"
-             "  OR EXISTS (SELECT 1 FROM events WHERE session_id = s.id"
-             "   AND instr(lower(text), lower(?5)) > 0))"
-             " ORDER BY s.started, s.id",
-             &q, e) != ML_OK)
+                   "SELECT " SESSION_COLS " FROM sessions s"
+                   " WHERE (?1 = 0 OR s.started >= ?1) AND (?2 = 0 OR s.started < ?2)"
+                   " AND (?3 IS NULL OR s.operator = ?3)"
+                   " AND (?4 IS NULL OR EXISTS (SELECT 1 FROM runs WHERE session_id = s.id AND test = ?4))"
+                   " AND (?5 IS NULL OR instr(lower(s.note), lower(?5)) > 0"
+                   "  OR instr(lower(s.meta), lower(?5)) > 0"
+                   "  OR EXISTS (SELECT 1 FROM events WHERE session_id = s.id"
+                   "   AND instr(lower(text), lower(?5)) > 0))"
+                   " ORDER BY s.started, s.id",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, f->since);
     sqlite3_bind_int64(q, 2, f->until);
@@ -133,9 +132,9 @@ ml_status store_add_note(store *st, int64_t session, const char *text, ml_err *e
         return s;
     sqlite3_stmt *q;
     s = store_prep(st,
-             "UPDATE sessions SET note = CASE WHEN note = '' THEN ?2 ELSE note || char(10) || ?2 END"
-             " WHERE id = ?1",
-             &q, e);
+                   "UPDATE sessions SET note = CASE WHEN note = '' THEN ?2 ELSE note || char(10) || ?2 END"
+                   " WHERE id = ?1",
+                   &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, session);
         store_bind_text(q, 2, text);
@@ -207,10 +206,11 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = store_prep(st, "INSERT OR REPLACE INTO results(step_id, tf_re, tf_im, tf_se, derived, nharm,"
-                 " fits, computed, thd, law_re, law_im, zeta_re, zeta_im, zeta_model_re, zeta_model_im)"
-                 " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
-             &q, e);
+    s = store_prep(st,
+                   "INSERT OR REPLACE INTO results(step_id, tf_re, tf_im, tf_se, derived, nharm,"
+                   " fits, computed, thd, law_re, law_im, zeta_re, zeta_im, zeta_model_re, zeta_model_im)"
+                   " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15)",
+                   &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, step);
         sqlite3_bind_double(q, 2, creal(r->tf));
@@ -243,8 +243,7 @@ ml_status store_put_result(store *st, int64_t step, const store_result *r, ml_er
 static int read_result(sqlite3_stmt *q, int col, store_result *r)
 {
     memset(r, 0, sizeof *r);
-    if (sqlite3_column_type(q, col) == SQLITE_NULL ||
-        sqlite3_column_bytes(q, col + 4) != FITS_BYTES)
+    if (sqlite3_column_type(q, col) == SQLITE_NULL || sqlite3_column_bytes(q, col + 4) != FITS_BYTES)
         return 0;
     r->tf = sqlite3_column_double(q, col) + I * sqlite3_column_double(q, col + 1);
     r->tf_se = sqlite3_column_double(q, col + 2);
@@ -266,9 +265,10 @@ static int read_result(sqlite3_stmt *q, int col, store_result *r)
 ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT tf_re, tf_im, tf_se, derived, fits, thd, law_re, law_im, zeta_re, zeta_im,"
-                       " zeta_model_re, zeta_model_im FROM results WHERE step_id = ?1", &q,
-             e) != ML_OK)
+    if (store_prep(st,
+                   "SELECT tf_re, tf_im, tf_se, derived, fits, thd, law_re, law_im, zeta_re, zeta_im,"
+                   " zeta_model_re, zeta_model_im FROM results WHERE step_id = ?1",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, step);
     int rc = sqlite3_step(q);
@@ -277,9 +277,8 @@ ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
         if (!read_result(q, 0, r))
             s = ml_err_set(e, ML_EDB, "step %lld: corrupt result", (long long)step);
     } else {
-        s = rc == SQLITE_DONE
-                ? ml_err_set(e, ML_ENOTFOUND, "step %lld has no result", (long long)step)
-                : store_fail_db(st, e, "read result");
+        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "step %lld has no result", (long long)step)
+                              : store_fail_db(st, e, "read result");
     }
     sqlite3_finalize(q);
     return s;
@@ -290,15 +289,16 @@ ml_status store_get_result(store *st, int64_t step, store_result *r, ml_err *e)
 static ml_status load_steps(store *st, store_run_info *r, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st,
-             "SELECT p.id, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
-             " coalesce(p.t0, 'nan'), coalesce(p.t1, 'nan'),"
-             " (SELECT coalesce(sum(n), 0) FROM samples WHERE step_id = p.id),"
-             " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits, x.thd, x.law_re, x.law_im, x.zeta_re, x.zeta_im,"
-             " x.zeta_model_re, x.zeta_model_im, p.force_amp_n"
-             " FROM steps p LEFT JOIN results x ON x.step_id = p.id"
-             " WHERE p.run_id = ?1 ORDER BY p.step_no, p.id",
-             &q, e) != ML_OK)
+    if (store_prep(
+            st,
+            "SELECT p.id, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
+            " coalesce(p.t0, 'nan'), coalesce(p.t1, 'nan'),"
+            " (SELECT coalesce(sum(n), 0) FROM samples WHERE step_id = p.id),"
+            " x.tf_re, x.tf_im, x.tf_se, x.derived, x.fits, x.thd, x.law_re, x.law_im, x.zeta_re, x.zeta_im,"
+            " x.zeta_model_re, x.zeta_model_im, p.force_amp_n"
+            " FROM steps p LEFT JOIN results x ON x.step_id = p.id"
+            " WHERE p.run_id = ?1 ORDER BY p.step_no, p.id",
+            &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, r->id);
     size_t cap = 0;
@@ -339,9 +339,10 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
     if (!d)
         return ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
     sqlite3_stmt *q;
-    ml_status s = store_prep(st, "SELECT " SESSION_COLS ", s.note, s.sample_rate_hz, s.params, s.effects"
-                           " FROM sessions s WHERE s.id = ?1",
-                       &q, e);
+    ml_status s = store_prep(st,
+                             "SELECT " SESSION_COLS ", s.note, s.sample_rate_hz, s.params, s.effects"
+                             " FROM sessions s WHERE s.id = ?1",
+                             &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, session);
         int rc = sqlite3_step(q);
@@ -352,8 +353,7 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
             d->params = params_nominal();
             d->effects = effects_none();
             if (sqlite3_column_type(q, 14) != SQLITE_NULL) {
-                d->has_params =
-                    store_params_from_json((const char *)sqlite3_column_text(q, 14), &d->params) == 0;
+                d->has_params = store_params_from_json((const char *)sqlite3_column_text(q, 14), &d->params) == 0;
                 /* the written effects in force are the session's model version's */
                 s = read_effects(st, d->s.model_id, (const char *)sqlite3_column_text(q, 15), &d->effects,
                                  &d->written, e);
@@ -361,16 +361,16 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
             if (!d->notes)
                 s = ml_err_set(e, ML_ENOMEM, "session detail: out of memory");
         } else {
-            s = rc == SQLITE_DONE
-                    ? ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session)
-                    : store_fail_db(st, e, "session detail");
+            s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session)
+                                  : store_fail_db(st, e, "session detail");
         }
         sqlite3_finalize(q);
     }
     if (s == ML_OK)
-        s = store_prep(st, "SELECT id, run_no, test, plan FROM runs WHERE session_id = ?1"
-                     " ORDER BY run_no, id",
-                 &q, e);
+        s = store_prep(st,
+                       "SELECT id, run_no, test, plan FROM runs WHERE session_id = ?1"
+                       " ORDER BY run_no, id",
+                       &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, session);
         size_t cap = 0;
@@ -415,8 +415,7 @@ ml_status store_get_detail(store *st, int64_t session, store_detail **out, ml_er
     return s;
 }
 
-ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db,
-                         ml_err *e)
+ml_status store_get_pair(store *st, int64_t a, int64_t b, store_detail **da, store_detail **db, ml_err *e)
 {
     *da = *db = NULL;
     int snap = !st->in_tx;
@@ -453,8 +452,8 @@ const char *store_event_name(store_event_kind k)
     return (int)k >= 0 && k < STORE_EV_COUNT ? event_names[k] : "?";
 }
 
-ml_status store_add_event(store *st, int64_t session, store_event_kind kind, double t_s,
-                          const char *text, ml_err *e)
+ml_status store_add_event(store *st, int64_t session, store_event_kind kind, double t_s, const char *text,
+                          ml_err *e)
 {
     if ((int)kind < 0 || kind >= STORE_EV_COUNT)
         return ml_err_set(e, ML_EINVAL, "add event: unknown kind %d", (int)kind);
@@ -463,8 +462,7 @@ ml_status store_add_event(store *st, int64_t session, store_event_kind kind, dou
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = store_prep(st, "INSERT INTO events(session_id, at, t_s, kind, text) VALUES(?1, ?2, ?3, ?4, ?5)",
-             &q, e);
+    s = store_prep(st, "INSERT INTO events(session_id, at, t_s, kind, text) VALUES(?1, ?2, ?3, ?4, ?5)", &q, e);
     if (s == ML_OK) {
         if (session)
             sqlite3_bind_int64(q, 1, session);
@@ -486,9 +484,10 @@ ml_status store_list_events(store *st, int64_t session, store_event **out, size_
     *out = NULL;
     *n = 0;
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT id, at, coalesce(t_s, 'nan'), kind, text FROM events"
-                 " WHERE session_id IS ?1 ORDER BY at, id",
-             &q, e) != ML_OK)
+    if (store_prep(st,
+                   "SELECT id, at, coalesce(t_s, 'nan'), kind, text FROM events"
+                   " WHERE session_id IS ?1 ORDER BY at, id",
+                   &q, e) != ML_OK)
         return ML_EDB;
     if (session)
         sqlite3_bind_int64(q, 1, session);
@@ -556,23 +555,27 @@ static ml_status add_written(store *st, int64_t mid, const effect_set *eff, ml_e
 static ml_status load_written(store *st, int64_t mid, effect_set *eff, ueffs *w, ml_err *e)
 {
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT name, file, text FROM model_effects WHERE model_id = ?1 ORDER BY rowid", &q, e) != ML_OK)
+    if (store_prep(st, "SELECT name, file, text FROM model_effects WHERE model_id = ?1 ORDER BY rowid", &q, e) !=
+        ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, mid);
     ml_status s = ML_OK;
     int rc;
     while ((rc = sqlite3_step(q)) == SQLITE_ROW) {
-        const char *name = (const char *)sqlite3_column_text(q, 0), *file = (const char *)sqlite3_column_text(q, 1);
+        const char *name = (const char *)sqlite3_column_text(q, 0),
+                   *file = (const char *)sqlite3_column_text(q, 1);
         const char *text = (const char *)sqlite3_column_text(q, 2);
         size_t len = (size_t)sqlite3_column_bytes(q, 2);
         if (!w) {
-            s = ml_err_set(e, ML_EINVAL, "model version %lld uses the written effect %s (%s): its reader keeps none",
+            s = ml_err_set(e, ML_EINVAL,
+                           "model version %lld uses the written effect %s (%s): its reader keeps none",
                            (long long)mid, name ? name : "?", file ? file : "?");
             break;
         }
         ml_err ce = {0};
         int id;
-        if (ueffs_add_text(w, file ? file : "(stored)", text ? text : "", text ? len : 0, eff, &id, &ce) != ML_OK) {
+        if (ueffs_add_text(w, file ? file : "(stored)", text ? text : "", text ? len : 0, eff, &id, &ce) !=
+            ML_OK) {
             s = ml_err_set(e, ML_EDB, "model version %lld: its written effect %s: %s", (long long)mid,
                            name ? name : "?", ce.msg);
             break;
@@ -592,7 +595,8 @@ static ml_status read_effects(store *st, int64_t mid, const char *ef, effect_set
     ml_status s = mid ? load_written(st, mid, eff, w, e) : ML_OK;
     ml_err pe = {0};
     if (s == ML_OK && ef && effects_parse_list(eff, ef, &pe) != ML_OK)
-        s = ml_err_set(e, ML_EDB, "model version %lld: its stored effects '%.200s': %s", (long long)mid, ef, pe.msg);
+        s = ml_err_set(e, ML_EDB, "model version %lld: its stored effects '%.200s': %s", (long long)mid, ef,
+                       pe.msg);
     return s;
 }
 
@@ -610,9 +614,10 @@ ml_status store_add_model(store *st, int64_t parent, const mount_params *p, cons
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = store_prep(st, "INSERT INTO models(parent_id, created, origin, session_id, params, effects)"
-                 " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
-             &q, e);
+    s = store_prep(st,
+                   "INSERT INTO models(parent_id, created, origin, session_id, params, effects)"
+                   " VALUES(?1, ?2, ?3, ?4, ?5, ?6)",
+                   &q, e);
     if (s == ML_OK) {
         if (parent)
             sqlite3_bind_int64(q, 1, parent);
@@ -624,8 +629,8 @@ ml_status store_add_model(store *st, int64_t parent, const mount_params *p, cons
         store_bind_text(q, 6, effects);
         s = store_done(st, q, "add model", e);
         if (s == ML_EDB && sqlite3_extended_errcode(st->db) == SQLITE_CONSTRAINT_FOREIGNKEY)
-            s = ml_err_set(e, ML_ENOTFOUND, "add model: no parent model %lld or session %lld",
-                           (long long)parent, (long long)session);
+            s = ml_err_set(e, ML_ENOTFOUND, "add model: no parent model %lld or session %lld", (long long)parent,
+                           (long long)session);
         int64_t mid = sqlite3_last_insert_rowid(st->db);
         if (s == ML_OK && id)
             *id = mid;
@@ -678,8 +683,8 @@ static ml_status read_model(store *st, sqlite3_stmt *q, store_model *m, int with
     return read_effects(st, m->id, (const char *)sqlite3_column_text(q, 7), &m->effects, w, e);
 }
 
-static ml_status one_model(store *st, const char *where, int64_t id, store_model *m, int *found,
-                           int with_effects, ueffs *w, ml_err *e)
+static ml_status one_model(store *st, const char *where, int64_t id, store_model *m, int *found, int with_effects,
+                           ueffs *w, ml_err *e)
 {
     char sql[256];
     snprintf(sql, sizeof sql, "SELECT " MODEL_COLS " FROM models WHERE %s", where);
@@ -759,8 +764,7 @@ ml_status store_list_models(store *st, store_model **out, size_t *n, ueffs *writ
 
 /* ---- reports ----------------------------------------------------------- */
 
-ml_status store_add_report(store *st, int64_t session, const char *kind, const char *json,
-                           ml_err *e)
+ml_status store_add_report(store *st, int64_t session, const char *kind, const char *json, ml_err *e)
 {
     if (!kind || !json)
         return ml_err_set(e, ML_EINVAL, "add report: no kind or body");
@@ -769,8 +773,7 @@ ml_status store_add_report(store *st, int64_t session, const char *kind, const c
     if (s != ML_OK)
         return s;
     sqlite3_stmt *q;
-    s = store_prep(st, "INSERT INTO reports(session_id, kind, created, body) VALUES(?1, ?2, ?3, ?4)", &q,
-             e);
+    s = store_prep(st, "INSERT INTO reports(session_id, kind, created, body) VALUES(?1, ?2, ?3, ?4)", &q, e);
     if (s == ML_OK) {
         sqlite3_bind_int64(q, 1, session);
         store_bind_text(q, 2, kind);
@@ -791,9 +794,10 @@ ml_status store_get_report(store *st, int64_t session, const char *kind, char **
 {
     *json = NULL;
     sqlite3_stmt *q;
-    if (store_prep(st, "SELECT body FROM reports WHERE session_id = ?1 AND kind = ?2"
-                 " ORDER BY id DESC LIMIT 1",
-             &q, e) != ML_OK)
+    if (store_prep(st,
+                   "SELECT body FROM reports WHERE session_id = ?1 AND kind = ?2"
+                   " ORDER BY id DESC LIMIT 1",
+                   &q, e) != ML_OK)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     store_bind_text(q, 2, kind ? kind : "");
@@ -804,8 +808,8 @@ ml_status store_get_report(store *st, int64_t session, const char *kind, char **
         if (!*json)
             s = ml_err_set(e, ML_ENOMEM, "read report: out of memory");
     } else {
-        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "session %lld has no %s report",
-                                           (long long)session, kind ? kind : "")
+        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "session %lld has no %s report", (long long)session,
+                                           kind ? kind : "")
                               : store_fail_db(st, e, "read report");
     }
     sqlite3_finalize(q);
@@ -848,9 +852,9 @@ void store_json_free(store_json_node *nodes, size_t n)
 static store_json_type json_type_of(const char *t)
 {
     static const char *names[] = {"null", "true", "false", "integer", "real", "text", "array", "object"};
-    static const store_json_type types[] = {STORE_JSON_NULL, STORE_JSON_TRUE, STORE_JSON_FALSE,
+    static const store_json_type types[] = {STORE_JSON_NULL,   STORE_JSON_TRUE,   STORE_JSON_FALSE,
                                             STORE_JSON_NUMBER, STORE_JSON_NUMBER, STORE_JSON_TEXT,
-                                            STORE_JSON_ARRAY, STORE_JSON_OBJECT};
+                                            STORE_JSON_ARRAY,  STORE_JSON_OBJECT};
     for (size_t i = 0; t && i < sizeof names / sizeof names[0]; i++)
         if (strcmp(t, names[i]) == 0)
             return types[i];

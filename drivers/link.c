@@ -34,14 +34,14 @@ struct ml_link {
     char port[256];
     link_opts o;
     int kind;
-    rig *rig;              /* T_SIM: the built-in rig */
-    int fd;                /* T_SIM/T_PTY: the tty, -1 when closed */
-    serial *ser;           /* T_SERIAL */
+    rig *rig;    /* T_SIM: the built-in rig */
+    int fd;      /* T_SIM/T_PTY: the tty, -1 when closed */
+    serial *ser; /* T_SERIAL */
     link_state state;
     proto_desc desc;
     int have_desc, was_up;
-    ml_status fatal;       /* a loss reopening cannot fix: a version refusal, a hung-up pty */
-    ml_err loss;           /* why the link went LOST */
+    ml_status fatal; /* a loss reopening cannot fix: a version refusal, a hung-up pty */
+    ml_err loss;     /* why the link went LOST */
     proto_decoder dec;
     proto_seq rxseq;
     uint16_t tx_seq;
@@ -69,7 +69,7 @@ struct ml_link {
     uint16_t stale_next;
     int have_uptime;
     uint32_t uptime_ms;
-    int cmd_have_ref;      /* the rig's clock when the command in flight was first sent */
+    int cmd_have_ref; /* the rig's clock when the command in flight was first sent */
     uint32_t cmd_ref_raw;
     char fw_text[PEER_FW_TEXT];
     char proto_msg[ML_ERR_MSG]; /* the latest protocol error, "" = none */
@@ -86,11 +86,11 @@ struct ml_link {
     link_ack acks[LINK_ACKQ];
     size_t ah, an;
     proto_fault faults[LINK_FAULTQ];
-    proto_anc_status anc;      /* the latest ANC_STATUS */
-    uint64_t nanc;             /* how many have come */
+    proto_anc_status anc; /* the latest ANC_STATUS */
+    uint64_t nanc;        /* how many have come */
     size_t fh, fn;
     int have_fc;
-    uint16_t rig_fc;       /* the rig's fault count as last seen */
+    uint16_t rig_fc; /* the rig's fault count as last seen */
     link_stats st;
 };
 
@@ -289,10 +289,14 @@ static void begin_handshake(ml_link *l, double now)
 static ml_status ack_status(proto_status s)
 {
     switch (s) {
-    case PROTO_ST_OK: return ML_OK;
-    case PROTO_ST_INTERLOCK: return ML_EINTERLOCK;
-    case PROTO_ST_RANGE: return ML_ERANGE;
-    default: return ML_EINVAL;
+    case PROTO_ST_OK:
+        return ML_OK;
+    case PROTO_ST_INTERLOCK:
+        return ML_EINTERLOCK;
+    case PROTO_ST_RANGE:
+        return ML_ERANGE;
+    default:
+        return ML_EINVAL;
     }
 }
 
@@ -310,7 +314,8 @@ static void proto_error(ml_link *l, const char *fmt, ...)
 
 /* A rig that contradicts its own descriptor cannot be believed about
  * anything: the link is lost for good (ML_EPROTO), with the sentence. */
-static int proto_fatal(ml_link *l, double now, ml_err *e, const char *fmt, ...) __attribute__((format(printf, 4, 5)));
+static int proto_fatal(ml_link *l, double now, ml_err *e, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
 static int proto_fatal(ml_link *l, double now, ml_err *e, const char *fmt, ...)
 {
     char why[ML_ERR_MSG - 64];
@@ -344,8 +349,8 @@ static int rig_restarted(ml_link *l, double now, ml_err *e, const char *why)
  * behind and no further ahead than the rig's clock can have run since t
  * (its rate over the host's elapsed time plus the link timeout, plus two
  * batches).  Returns 1 and *ext, or 0 with *delta. */
-static int index_map(const ml_link *l, uint32_t raw, uint32_t base_raw, uint64_t base_ext, double base_t, double now,
-                     double back, uint64_t *ext, int32_t *delta)
+static int index_map(const ml_link *l, uint32_t raw, uint32_t base_raw, uint64_t base_ext, double base_t,
+                     double now, double back, uint64_t *ext, int32_t *delta)
 {
     *delta = (int32_t)(raw - base_raw);
     double ahead = l->desc.rate_hz * (now - base_t + PROTO_LINK_TIMEOUT_S) + 2.0 * l->desc.max_batch;
@@ -367,7 +372,7 @@ static void set_ref(ml_link *l, uint32_t raw, uint64_t ext, double now)
 static void index_break(ml_link *l, const proto_samples *s, int plausible, int32_t delta)
 {
     uint32_t ahead = s->first_index - l->next_raw; /* mod 2^32 */
-    const char *what = !plausible ? "not where the rig's clock can be, frame dropped"
+    const char *what = !plausible  ? "not where the rig's clock can be, frame dropped"
                        : delta < 0 ? "samples repeated, frame dropped"
                                    : "samples lost";
     l->st.index_breaks++;
@@ -380,10 +385,12 @@ static void index_break(ml_link *l, const proto_samples *s, int plausible, int32
 static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
 {
     if (s->nchannels != l->desc.nchannels)
-        return proto_fatal(l, now, e, "protocol error: a SAMPLES frame has %u channels, the descriptor advertised %u",
+        return proto_fatal(l, now, e,
+                           "protocol error: a SAMPLES frame has %u channels, the descriptor advertised %u",
                            s->nchannels, l->desc.nchannels);
     if (s->count > l->desc.max_batch)
-        return proto_fatal(l, now, e, "protocol error: a SAMPLES frame has %u samples, the descriptor's max_batch is %u",
+        return proto_fatal(l, now, e,
+                           "protocol error: a SAMPLES frame has %u samples, the descriptor's max_batch is %u",
                            s->count, l->desc.max_batch);
     uint64_t at = 0;
     int32_t delta = 0;
@@ -420,8 +427,8 @@ static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
         l->cand_next = s->first_index + s->count;
         l->cand_lost += s->count;
         if (l->cand_n < LINK_RESYNC_FRAMES) {
-            proto_error(l, "protocol error: SAMPLES first_index %u is %ld samples from the stream's %u", s->first_index,
-                        (long)delta, l->have_index ? l->next_raw : l->ref_raw);
+            proto_error(l, "protocol error: SAMPLES first_index %u is %ld samples from the stream's %u",
+                        s->first_index, (long)delta, l->have_index ? l->next_raw : l->ref_raw);
             return 0;
         }
         proto_error(l, "resynchronised: the rig's sample index moved from %u to %u (%d frames agreed)",
@@ -443,8 +450,11 @@ static int on_samples(ml_link *l, const proto_samples *s, double now, ml_err *e)
     const int ca = proto_channel_accel(&l->desc), cf = proto_channel_fe(&l->desc);
     for (int k = 0; k < s->count; k++) {
         const int16_t *v = s->v[k];
-        link_sample x = {(double)(at + (uint64_t)k) / rate, v[0] * l->desc.scale[0], v[1] * l->desc.scale[1],
-                         v[2] * l->desc.scale[2], ca >= 0 ? v[ca] * l->desc.scale[3] : NAN,
+        link_sample x = {(double)(at + (uint64_t)k) / rate,
+                         v[0] * l->desc.scale[0],
+                         v[1] * l->desc.scale[1],
+                         v[2] * l->desc.scale[2],
+                         ca >= 0 ? v[ca] * l->desc.scale[3] : NAN,
                          cf >= 0 ? v[cf] * l->desc.scale[2] : NAN};
         push_sample(l, &x);
     }
@@ -538,8 +548,10 @@ static int on_descriptor(ml_link *l, const proto_desc *d, double now, ml_err *e)
     if (peer_desc_check(d, &ve) != ML_OK)
         return proto_fatal(l, now, e, "%s", ve.msg);
     if (l->was_up && peer_desc_diff(&l->desc, d, diff, sizeof diff))
-        return proto_fatal(l, now, e, "the rig's descriptor changed across a reconnect (%s): a rebooted or "
-                           "different rig, not the one this session recorded", diff);
+        return proto_fatal(l, now, e,
+                           "the rig's descriptor changed across a reconnect (%s): a rebooted or "
+                           "different rig, not the one this session recorded",
+                           diff);
     l->desc = *d;
     peer_text_sanitise(d->fw, PROTO_FW_LEN, l->fw_text, sizeof l->fw_text);
     l->have_desc = 1;
@@ -606,7 +618,8 @@ static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
             (int32_t)(f->u.hb.uptime_ms - l->uptime_ms) < -LINK_RESTART_UPTIME_MS) {
             /* an old heartbeat replayed is a few ms old, never seconds */
             char why[128];
-            snprintf(why, sizeof why, "the rig restarted: its sequence numbers and its uptime went back (%.1f s to %.1f s)",
+            snprintf(why, sizeof why,
+                     "the rig restarted: its sequence numbers and its uptime went back (%.1f s to %.1f s)",
                      l->uptime_ms / 1000.0, f->u.hb.uptime_ms / 1000.0);
             return rig_restarted(l, now, e, why);
         }
@@ -629,7 +642,8 @@ static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
         return on_descriptor(l, &f->u.desc, now, e);
     case PROTO_FAULT:
         if (f->u.fault.code >= PROTO_FAULT_COUNT || f->u.fault.code == PROTO_FAULT_NONE)
-            proto_error(l, "protocol error: FAULT code %u is not one of 1..%d", f->u.fault.code, PROTO_FAULT_COUNT - 1);
+            proto_error(l, "protocol error: FAULT code %u is not one of 1..%d", f->u.fault.code,
+                        PROTO_FAULT_COUNT - 1);
         l->st.faults++;
         l->have_fc = 1;
         l->rig_fc = f->u.fault.count;
@@ -639,7 +653,8 @@ static int on_frame(ml_link *l, const proto_frame *f, double now, ml_err *e)
         return on_heartbeat(l, &f->u.hb, now, e);
     case PROTO_ANC_STATUS: /* the peer's numbers: a state outside the table is a protocol error */
         if (f->u.anc.state > 4 || f->u.anc.why > 2) {
-            proto_error(l, "protocol error: ANC_STATUS state %u why %u out of range", f->u.anc.state, f->u.anc.why);
+            proto_error(l, "protocol error: ANC_STATUS state %u why %u out of range", f->u.anc.state,
+                        f->u.anc.why);
             return 0;
         }
         l->anc = f->u.anc;
@@ -942,10 +957,15 @@ static int take_ack(ml_link *l, uint16_t tag, link_ack *out)
 static const char *cmd_unit(uint8_t id)
 {
     switch (id) {
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: return "A";
-    case PROTO_SET_FREQ: return "Hz";
-    case PROTO_SET_SHAKER: return "mm";
-    default: return "";
+    case PROTO_SET_BIAS:
+    case PROTO_SET_OSC:
+        return "A";
+    case PROTO_SET_FREQ:
+        return "Hz";
+    case PROTO_SET_SHAKER:
+        return "mm";
+    default:
+        return "";
     }
 }
 
@@ -954,7 +974,10 @@ void link_cmd_describe(const proto_cmd *c, char *buf, size_t len)
     const proto_msg_desc *md = proto_msg_find(c->id);
     const char *name = md ? md->name : "?";
     switch (c->id) {
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER:
+    case PROTO_SET_BIAS:
+    case PROTO_SET_OSC:
+    case PROTO_SET_FREQ:
+    case PROTO_SET_SHAKER:
         snprintf(buf, len, "%s %g %s", name, c->u.value, cmd_unit(c->id));
         break;
     case PROTO_SET_TEST:
@@ -989,7 +1012,8 @@ ml_status link_command(ml_link *l, const proto_cmd *c, double timeout_s, link_ac
         if ((ev & LINK_EV_STATE) && l->state == LINK_LOST)
             return e ? (*e = l->loss, l->loss.code) : l->loss.code;
         if (link_now() - t0 > timeout_s)
-            return ml_err_set(e, ML_ETIMEOUT, "%s: no acknowledgement from the rig within %.1f s", what, timeout_s);
+            return ml_err_set(e, ML_ETIMEOUT, "%s: no acknowledgement from the rig within %.1f s", what,
+                              timeout_s);
         struct pollfd p = {link_fd(l), POLLIN, 0};
         poll(&p, link_fd(l) >= 0, 10);
     }

@@ -82,16 +82,18 @@
 #include "core/sim.h"
 #include "drivers/proto.h"
 
-#define LINK_POLL_MAX_S 0.05   /* call link_poll at least this often */
-#define LINK_REOPEN_S 0.5      /* while LOST, retry opening the port this often */
+#define LINK_POLL_MAX_S 0.05    /* call link_poll at least this often */
+#define LINK_REOPEN_S 0.5       /* while LOST, retry opening the port this often */
 #define LINK_RING_DEFAULT 65536 /* samples (6.5 s at 10 kHz) */
-#define LINK_ACKQ 16           /* acks kept until read */
-#define LINK_FAULTQ 16         /* faults kept until read */
-#define LINK_CMDQ 32           /* commands queued, one in flight */
-#define LINK_RESYNC_FRAMES 3   /* SAMPLES frames agreeing with each other, not the stream: follow them */
-#define LINK_RESTART_FRAMES 32 /* stale frames in sequence: the rig restarted its count (a
+#define LINK_ACKQ 16            /* acks kept until read */
+#define LINK_FAULTQ 16          /* faults kept until read */
+#define LINK_CMDQ 32            /* commands queued, one in flight */
+#define LINK_RESYNC_FRAMES 3    /* SAMPLES frames agreeing with each other, not the stream: follow them */
+#define LINK_RESTART_FRAMES \
+    32 /* stale frames in sequence: the rig restarted its count (a
                                   replayed chunk of a 4 KiB read is ~20 frames) */
-#define LINK_RESTART_UPTIME_MS 300 /* a stale heartbeat this far behind: the rig restarted (a
+#define LINK_RESTART_UPTIME_MS \
+    300 /* a stale heartbeat this far behind: the rig restarted (a
                                       replayed one is milliseconds old) */
 
 typedef struct ml_link ml_link;
@@ -113,74 +115,74 @@ const char *link_state_str(link_state s);
 
 /* One sample, scaled to physical units. */
 typedef struct link_sample {
-    double t;          /* rig time, s: sample index / rate (continuous across batches) */
-    double current_a;  /* coil current, A */
-    double disp_mm;    /* displacement, mm */
-    double force_n;    /* load-cell force, N */
-    double accel_ms2;  /* plunger acceleration, m/s^2; NAN when the rig has no such channel */
-    double fe_n;       /* engine force F_e, N (PROTO_CAP_FORCE_E); NAN when the rig has no such channel */
+    double t;         /* rig time, s: sample index / rate (continuous across batches) */
+    double current_a; /* coil current, A */
+    double disp_mm;   /* displacement, mm */
+    double force_n;   /* load-cell force, N */
+    double accel_ms2; /* plunger acceleration, m/s^2; NAN when the rig has no such channel */
+    double fe_n;      /* engine force F_e, N (PROTO_CAP_FORCE_E); NAN when the rig has no such channel */
 } link_sample;
 
 /* The outcome of one command. */
 typedef struct link_ack {
-    uint16_t tag;        /* as returned by link_send */
-    uint8_t cmd;         /* proto_msg id */
-    ml_status status;    /* ML_OK; ML_EINTERLOCK/ML_ERANGE/ML_EINVAL refused by the rig;
+    uint16_t tag;            /* as returned by link_send */
+    uint8_t cmd;             /* proto_msg id */
+    ml_status status;        /* ML_OK; ML_EINTERLOCK/ML_ERANGE/ML_EINVAL refused by the rig;
                             ML_ETIMEOUT no ack after PROTO_RETRIES resends; ML_ELINK link lost;
                             ML_EPROTO the ACK contradicted the command or the stream
                             (link_protocol_error says how) */
     proto_status rig_status; /* the rig's own code (PROTO_ST_OK when not refused) */
-    double t_effect;     /* rig time (s) of the first sample with the command in effect;
+    double t_effect;         /* rig time (s) of the first sample with the command in effect;
                             NAN when the command failed (timeout, link lost) */
-    double detail;       /* on refusal: the limit that refused it (A, mm, Hz) */
+    double detail;           /* on refusal: the limit that refused it (A, mm, Hz) */
 } link_ack;
 
 typedef struct link_stats {
     link_state state;
     uint64_t bytes_rx, bytes_tx;
-    uint64_t frames;          /* good frames received */
-    uint64_t samples;         /* samples received (and put in the ring) */
-    uint64_t crc_errors;      /* frames failing their CRC */
-    uint64_t bad_frames;      /* malformed frames (COBS, size, unknown id) */
-    uint64_t dropped;         /* frames lost: gaps in the rig's sequence numbers */
-    uint64_t stale;           /* duplicate or out-of-order frames discarded */
-    uint64_t samples_lost;    /* gaps in the sample index (lost frames, rig overruns);
+    uint64_t frames;           /* good frames received */
+    uint64_t samples;          /* samples received (and put in the ring) */
+    uint64_t crc_errors;       /* frames failing their CRC */
+    uint64_t bad_frames;       /* malformed frames (COBS, size, unknown id) */
+    uint64_t dropped;          /* frames lost: gaps in the rig's sequence numbers */
+    uint64_t stale;            /* duplicate or out-of-order frames discarded */
+    uint64_t samples_lost;     /* gaps in the sample index (lost frames, rig overruns);
                                  a STREAM 0 then 1 is not one: the index starts afresh */
-    uint64_t ring_overflow;   /* samples overwritten before the caller read them */
-    uint64_t retries;         /* command resends */
-    uint64_t cmd_failed;      /* commands never acknowledged */
-    uint64_t faults;          /* FAULT frames received */
-    uint64_t reconnects;      /* times the link came back UP after LOST */
-    uint64_t proto_errors;    /* good frames contradicting the descriptor or the stream: an
+    uint64_t ring_overflow;    /* samples overwritten before the caller read them */
+    uint64_t retries;          /* command resends */
+    uint64_t cmd_failed;       /* commands never acknowledged */
+    uint64_t faults;           /* FAULT frames received */
+    uint64_t reconnects;       /* times the link came back UP after LOST */
+    uint64_t proto_errors;     /* good frames contradicting the descriptor or the stream: an
                                  implausible sample index, an ACK outside the rig's clock, an
                                  unknown fault code (link_protocol_error: the latest) */
-    uint64_t resyncs;         /* times the sample index was followed to a new place */
-    uint64_t index_breaks;    /* times a SAMPLES frame's first_index was not the stream's next
+    uint64_t resyncs;          /* times the sample index was followed to a new place */
+    uint64_t index_breaks;     /* times a SAMPLES frame's first_index was not the stream's next
                                  one (mod 2^32), forward or back, near or far: samples were
                                  lost or repeated (link_index_break: the latest, in words).
                                  A frame continuing the last break's is the same break. */
     uint64_t samples_repeated; /* samples sent again (their index had passed): dropped with
                                  their frame (its newer samples then count as lost) */
-    uint64_t rig_restarts;    /* losses because the rig restarted (seq, uptime, NO_HELLO) */
-    uint64_t acks;            /* commands acknowledged */
+    uint64_t rig_restarts;     /* losses because the rig restarted (seq, uptime, NO_HELLO) */
+    uint64_t acks;             /* commands acknowledged */
     double ack_rtt_min_s, ack_rtt_max_s, ack_rtt_sum_s; /* host s from the last sending to
                                  its ACK (mean = sum / acks) */
     int has_fault;
-    proto_fault last_fault;   /* the latest fault frame */
-    double last_rx_s;         /* link_now() of the last good frame */
+    proto_fault last_fault; /* the latest fault frame */
+    double last_rx_s;       /* link_now() of the last good frame */
 } link_stats;
 
 typedef struct link_opts {
     /* the built-in virtual rig ("sim") only: */
-    mount_params params;      /* the mount it simulates (default nominal) */
-    effect_set effects;       /* effects hidden in it (default none) */
-    uint64_t seed;            /* its noise seed */
-    double rate_hz;           /* its sample rate (default 10000) */
+    mount_params params; /* the mount it simulates (default nominal) */
+    effect_set effects;  /* effects hidden in it (default none) */
+    uint64_t seed;       /* its noise seed */
+    double rate_hz;      /* its sample rate (default 10000) */
     /* every port: */
-    int baud;                 /* serial ports only (default 921600) */
-    double open_timeout_s;    /* handshake deadline in link_open (default 2 s) */
-    size_t ring_samples;      /* sample ring capacity (default LINK_RING_DEFAULT) */
-    int no_heartbeat;         /* tests: never send heartbeats, so the rig's watchdog trips */
+    int baud;              /* serial ports only (default 921600) */
+    double open_timeout_s; /* handshake deadline in link_open (default 2 s) */
+    size_t ring_samples;   /* sample ring capacity (default LINK_RING_DEFAULT) */
+    int no_heartbeat;      /* tests: never send heartbeats, so the rig's watchdog trips */
 } link_opts;
 
 link_opts link_opts_default(void);
@@ -223,7 +225,7 @@ const char *link_protocol_error(const ml_link *l);
  * 2147483648 ahead mod 2^32): not where the rig's clock can be, frame
  * dropped" (under SWEEP_TEXT_LEN, so an event holds it whole). */
 const char *link_index_break(const ml_link *l);
-const proto_desc *link_desc(const ml_link *l);   /* valid once UP has been reached */
+const proto_desc *link_desc(const ml_link *l); /* valid once UP has been reached */
 void link_get_stats(const ml_link *l, link_stats *out);
 
 /* Move up to max samples, oldest first, from the ring into buf; returns how
@@ -260,7 +262,7 @@ proto_cmd link_cmd_test(mount_test t);
 proto_cmd link_cmd_value(proto_msg id, double v); /* SET_BIAS A, SET_OSC A, SET_FREQ Hz, SET_SHAKER mm */
 proto_cmd link_cmd_stream(int on);
 proto_cmd link_cmd_sos(const sim_ctrl_sos *sos);
-proto_cmd link_cmd_plain(proto_msg id);           /* ZERO, SAFE */
+proto_cmd link_cmd_plain(proto_msg id); /* ZERO, SAFE */
 
 /* A one-line description of a command for messages ("SET_BIAS 1.5 A"). */
 void link_cmd_describe(const proto_cmd *c, char *buf, size_t len);

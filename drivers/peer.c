@@ -36,20 +36,34 @@ const peer_rule peer_desc_rules[PEER_R_COUNT] = {
 static double rule_value(const proto_desc *d, peer_rule_id id)
 {
     switch (id) {
-    case PEER_R_NCHANNELS: return d->nchannels;
-    case PEER_R_MAX_BATCH: return d->max_batch;
-    case PEER_R_SOS_MAX: return d->sos_max;
-    case PEER_R_RATE: return d->rate_hz;
-    case PEER_R_FS_CURRENT: return d->scale[0] * FS_COUNTS;
-    case PEER_R_FS_DISP: return d->scale[1] * FS_COUNTS;
-    case PEER_R_FS_FORCE: return d->scale[2] * FS_COUNTS;
-    case PEER_R_FS_ACCEL: return d->scale[3] * FS_COUNTS;
-    case PEER_R_COIL: return d->coil_limit_a;
-    case PEER_R_GAP: return d->gap_current_a;
-    case PEER_R_TRAVEL: return d->travel_mm;
-    case PEER_R_PLUNGER: return d->plunger_travel_mm;
-    case PEER_R_FREQ_MAX: return d->freq_max_hz;
-    default: return NAN;
+    case PEER_R_NCHANNELS:
+        return d->nchannels;
+    case PEER_R_MAX_BATCH:
+        return d->max_batch;
+    case PEER_R_SOS_MAX:
+        return d->sos_max;
+    case PEER_R_RATE:
+        return d->rate_hz;
+    case PEER_R_FS_CURRENT:
+        return d->scale[0] * FS_COUNTS;
+    case PEER_R_FS_DISP:
+        return d->scale[1] * FS_COUNTS;
+    case PEER_R_FS_FORCE:
+        return d->scale[2] * FS_COUNTS;
+    case PEER_R_FS_ACCEL:
+        return d->scale[3] * FS_COUNTS;
+    case PEER_R_COIL:
+        return d->coil_limit_a;
+    case PEER_R_GAP:
+        return d->gap_current_a;
+    case PEER_R_TRAVEL:
+        return d->travel_mm;
+    case PEER_R_PLUNGER:
+        return d->plunger_travel_mm;
+    case PEER_R_FREQ_MAX:
+        return d->freq_max_hz;
+    default:
+        return NAN;
     }
 }
 
@@ -95,10 +109,11 @@ ml_status peer_desc_check(const proto_desc *d, ml_err *e)
                           (d->caps & PROTO_CAP_FORCE_E) ? "has" : "lacks", PROTO_CAP_FORCE_E,
                           proto_channels_for(d->caps));
     if ((int)d->max_batch * d->nchannels > PROTO_MAX_VALUES)
-        return ml_err_set(e, ML_EPROTO,
-                          "the rig's descriptor is unusable: max_batch %u x nchannels %u = %d values; accepted at most "
-                          "%d a SAMPLES frame",
-                          d->max_batch, d->nchannels, d->max_batch * d->nchannels, PROTO_MAX_VALUES);
+        return ml_err_set(
+            e, ML_EPROTO,
+            "the rig's descriptor is unusable: max_batch %u x nchannels %u = %d values; accepted at most "
+            "%d a SAMPLES frame",
+            d->max_batch, d->nchannels, d->max_batch * d->nchannels, PROTO_MAX_VALUES);
     if (d->scale[0] * FS_COUNTS < d->coil_limit_a)
         return ml_err_set(e, ML_EPROTO,
                           "the rig's descriptor is unusable: current full scale %.6g A is below coil_limit_a "
@@ -186,12 +201,12 @@ int peer_desc_diff(const proto_desc *a, const proto_desc *b, char *buf, size_t l
     char tmp[8];
     if (!buf)
         buf = tmp, len = sizeof tmp;
-#define DIFF_U(f)                                                                                  \
-    if (a->f != b->f)                                                                              \
-        return snprintf(buf, len, #f " %lu -> %lu", (unsigned long)a->f, (unsigned long)b->f), 1
-#define DIFF_D(f, name)                                                                            \
-    if (memcmp(&a->f, &b->f, sizeof a->f) != 0)                                                    \
-        return snprintf(buf, len, name " %.9g -> %.9g", a->f, b->f), 1
+#define DIFF_U(f)     \
+    if (a->f != b->f) \
+    return snprintf(buf, len, #f " %lu -> %lu", (unsigned long)a->f, (unsigned long)b->f), 1
+#define DIFF_D(f, name)                         \
+    if (memcmp(&a->f, &b->f, sizeof a->f) != 0) \
+    return snprintf(buf, len, name " %.9g -> %.9g", a->f, b->f), 1
     DIFF_U(version);
     DIFF_U(nchannels);
     DIFF_U(max_batch);

@@ -40,20 +40,20 @@ typedef struct peer_rule {
 
 /* Indices into peer_desc_rules[] (one row each, in this order). */
 typedef enum peer_rule_id {
-    PEER_R_NCHANNELS,     /* 3..4 */
-    PEER_R_MAX_BATCH,     /* 1..PROTO_MAX_BATCH */
-    PEER_R_SOS_MAX,       /* 0..PROTO_SOS_MAX */
-    PEER_R_RATE,          /* 1000..100000 Hz: enough samples for a 250 Hz fit, and what a
+    PEER_R_NCHANNELS,  /* 3..4 */
+    PEER_R_MAX_BATCH,  /* 1..PROTO_MAX_BATCH */
+    PEER_R_SOS_MAX,    /* 0..PROTO_SOS_MAX */
+    PEER_R_RATE,       /* 1000..100000 Hz: enough samples for a 250 Hz fit, and what a
                              full-speed USB CDC link (~1 MB/s) carries with 4 channels */
-    PEER_R_FS_CURRENT,    /* scale[0] x 32767: 1..100 A */
-    PEER_R_FS_DISP,       /* scale[1] x 32767: 0.1..100 mm */
-    PEER_R_FS_FORCE,      /* scale[2] x 32767: 1..100000 N */
-    PEER_R_FS_ACCEL,      /* scale[3] x 32767: 1..1000000 m/s^2 (only with 4 channels) */
-    PEER_R_COIL,          /* coil_limit_a: > 0 .. 2.6 A, the coil's rating (MOUNT_COIL_RATING_A) */
-    PEER_R_GAP,           /* gap_current_a: > 0 .. 2.6 A (and <= coil_limit_a) */
-    PEER_R_TRAVEL,        /* travel_mm: > 0 .. 10 mm */
-    PEER_R_PLUNGER,       /* plunger_travel_mm: > 0 .. 10 mm */
-    PEER_R_FREQ_MAX,      /* freq_max_hz: > 0 .. 25000 Hz (and <= rate_hz / 4) */
+    PEER_R_FS_CURRENT, /* scale[0] x 32767: 1..100 A */
+    PEER_R_FS_DISP,    /* scale[1] x 32767: 0.1..100 mm */
+    PEER_R_FS_FORCE,   /* scale[2] x 32767: 1..100000 N */
+    PEER_R_FS_ACCEL,   /* scale[3] x 32767: 1..1000000 m/s^2 (only with 4 channels) */
+    PEER_R_COIL,       /* coil_limit_a: > 0 .. 2.6 A, the coil's rating (MOUNT_COIL_RATING_A) */
+    PEER_R_GAP,        /* gap_current_a: > 0 .. 2.6 A (and <= coil_limit_a) */
+    PEER_R_TRAVEL,     /* travel_mm: > 0 .. 10 mm */
+    PEER_R_PLUNGER,    /* plunger_travel_mm: > 0 .. 10 mm */
+    PEER_R_FREQ_MAX,   /* freq_max_hz: > 0 .. 25000 Hz (and <= rate_hz / 4) */
     PEER_R_COUNT
 } peer_rule_id;
 

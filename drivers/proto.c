@@ -57,7 +57,10 @@ int proto_channels_for(uint8_t caps)
     return 3 + ((caps & PROTO_CAP_ACCEL) ? 1 : 0) + ((caps & PROTO_CAP_FORCE_E) ? 1 : 0);
 }
 int proto_channel_accel(const proto_desc *d) { return (d->caps & PROTO_CAP_ACCEL) ? 3 : -1; }
-int proto_channel_fe(const proto_desc *d) { return (d->caps & PROTO_CAP_FORCE_E) ? proto_channels_for(d->caps) - 1 : -1; }
+int proto_channel_fe(const proto_desc *d)
+{
+    return (d->caps & PROTO_CAP_FORCE_E) ? proto_channels_for(d->caps) - 1 : -1;
+}
 
 const proto_msg_desc *proto_msg_find(uint8_t id)
 {
@@ -69,27 +72,38 @@ const proto_msg_desc *proto_msg_find(uint8_t id)
 
 const char *proto_rc_str(proto_rc rc)
 {
-    static const char *const s[] = {"ok", "incomplete frame", "CRC mismatch", "broken COBS encoding",
-                                    "frame too short", "frame too long", "unknown message id",
+    static const char *const s[] = {"ok",
+                                    "incomplete frame",
+                                    "CRC mismatch",
+                                    "broken COBS encoding",
+                                    "frame too short",
+                                    "frame too long",
+                                    "unknown message id",
                                     "payload size disagrees with the message table",
-                                    "field out of its domain", "output buffer too small"};
+                                    "field out of its domain",
+                                    "output buffer too small"};
     return (unsigned)rc < sizeof s / sizeof s[0] ? s[rc] : "unknown protocol error";
 }
 
 const char *proto_status_str(proto_status st)
 {
-    static const char *const s[] = {"ok", "refused by an interlock", "out of range", "bad argument",
-                                    "not supported by this rig", "no HELLO since the rig powered up"};
+    static const char *const s[] = {
+        "ok",           "refused by an interlock",   "out of range",
+        "bad argument", "not supported by this rig", "no HELLO since the rig powered up"};
     return (unsigned)st < PROTO_ST_COUNT ? s[st] : "unknown status";
 }
 
 const char *proto_fault_str(proto_fault_code c)
 {
-    static const char *const s[] = {"none", "watchdog: console heartbeat lost, drive off",
-                                    "coil current clamped at its rating", "set-point refused by an interlock",
-                                    "plunger travel limit: drive off", "rig fell behind real time",
-                                    "the rig's simulation failed (a written effect's term is not finite): drive off, "
-                                    "streaming stopped"};
+    static const char *const s[] = {
+        "none",
+        "watchdog: console heartbeat lost, drive off",
+        "coil current clamped at its rating",
+        "set-point refused by an interlock",
+        "plunger travel limit: drive off",
+        "rig fell behind real time",
+        "the rig's simulation failed (a written effect's term is not finite): drive off, "
+        "streaming stopped"};
     return (unsigned)c < PROTO_FAULT_COUNT ? s[c] : "unknown fault";
 }
 
@@ -98,49 +112,38 @@ const char *proto_fault_str(proto_fault_code c)
 /* Reflected polynomial 0x82F63B78, bytewise; a const table so it sits in
  * flash on a microcontroller and is shared by threads without a race. */
 static const uint32_t crc_table[256] = {
-    0x00000000u, 0xF26B8303u, 0xE13B70F7u, 0x1350F3F4u, 0xC79A971Fu, 0x35F1141Cu,
-    0x26A1E7E8u, 0xD4CA64EBu, 0x8AD958CFu, 0x78B2DBCCu, 0x6BE22838u, 0x9989AB3Bu,
-    0x4D43CFD0u, 0xBF284CD3u, 0xAC78BF27u, 0x5E133C24u, 0x105EC76Fu, 0xE235446Cu,
-    0xF165B798u, 0x030E349Bu, 0xD7C45070u, 0x25AFD373u, 0x36FF2087u, 0xC494A384u,
-    0x9A879FA0u, 0x68EC1CA3u, 0x7BBCEF57u, 0x89D76C54u, 0x5D1D08BFu, 0xAF768BBCu,
-    0xBC267848u, 0x4E4DFB4Bu, 0x20BD8EDEu, 0xD2D60DDDu, 0xC186FE29u, 0x33ED7D2Au,
-    0xE72719C1u, 0x154C9AC2u, 0x061C6936u, 0xF477EA35u, 0xAA64D611u, 0x580F5512u,
-    0x4B5FA6E6u, 0xB93425E5u, 0x6DFE410Eu, 0x9F95C20Du, 0x8CC531F9u, 0x7EAEB2FAu,
-    0x30E349B1u, 0xC288CAB2u, 0xD1D83946u, 0x23B3BA45u, 0xF779DEAEu, 0x05125DADu,
-    0x1642AE59u, 0xE4292D5Au, 0xBA3A117Eu, 0x4851927Du, 0x5B016189u, 0xA96AE28Au,
-    0x7DA08661u, 0x8FCB0562u, 0x9C9BF696u, 0x6EF07595u, 0x417B1DBCu, 0xB3109EBFu,
-    0xA0406D4Bu, 0x522BEE48u, 0x86E18AA3u, 0x748A09A0u, 0x67DAFA54u, 0x95B17957u,
-    0xCBA24573u, 0x39C9C670u, 0x2A993584u, 0xD8F2B687u, 0x0C38D26Cu, 0xFE53516Fu,
-    0xED03A29Bu, 0x1F682198u, 0x5125DAD3u, 0xA34E59D0u, 0xB01EAA24u, 0x42752927u,
-    0x96BF4DCCu, 0x64D4CECFu, 0x77843D3Bu, 0x85EFBE38u, 0xDBFC821Cu, 0x2997011Fu,
-    0x3AC7F2EBu, 0xC8AC71E8u, 0x1C661503u, 0xEE0D9600u, 0xFD5D65F4u, 0x0F36E6F7u,
-    0x61C69362u, 0x93AD1061u, 0x80FDE395u, 0x72966096u, 0xA65C047Du, 0x5437877Eu,
-    0x4767748Au, 0xB50CF789u, 0xEB1FCBADu, 0x197448AEu, 0x0A24BB5Au, 0xF84F3859u,
-    0x2C855CB2u, 0xDEEEDFB1u, 0xCDBE2C45u, 0x3FD5AF46u, 0x7198540Du, 0x83F3D70Eu,
-    0x90A324FAu, 0x62C8A7F9u, 0xB602C312u, 0x44694011u, 0x5739B3E5u, 0xA55230E6u,
-    0xFB410CC2u, 0x092A8FC1u, 0x1A7A7C35u, 0xE811FF36u, 0x3CDB9BDDu, 0xCEB018DEu,
-    0xDDE0EB2Au, 0x2F8B6829u, 0x82F63B78u, 0x709DB87Bu, 0x63CD4B8Fu, 0x91A6C88Cu,
-    0x456CAC67u, 0xB7072F64u, 0xA457DC90u, 0x563C5F93u, 0x082F63B7u, 0xFA44E0B4u,
-    0xE9141340u, 0x1B7F9043u, 0xCFB5F4A8u, 0x3DDE77ABu, 0x2E8E845Fu, 0xDCE5075Cu,
-    0x92A8FC17u, 0x60C37F14u, 0x73938CE0u, 0x81F80FE3u, 0x55326B08u, 0xA759E80Bu,
-    0xB4091BFFu, 0x466298FCu, 0x1871A4D8u, 0xEA1A27DBu, 0xF94AD42Fu, 0x0B21572Cu,
-    0xDFEB33C7u, 0x2D80B0C4u, 0x3ED04330u, 0xCCBBC033u, 0xA24BB5A6u, 0x502036A5u,
-    0x4370C551u, 0xB11B4652u, 0x65D122B9u, 0x97BAA1BAu, 0x84EA524Eu, 0x7681D14Du,
-    0x2892ED69u, 0xDAF96E6Au, 0xC9A99D9Eu, 0x3BC21E9Du, 0xEF087A76u, 0x1D63F975u,
-    0x0E330A81u, 0xFC588982u, 0xB21572C9u, 0x407EF1CAu, 0x532E023Eu, 0xA145813Du,
-    0x758FE5D6u, 0x87E466D5u, 0x94B49521u, 0x66DF1622u, 0x38CC2A06u, 0xCAA7A905u,
-    0xD9F75AF1u, 0x2B9CD9F2u, 0xFF56BD19u, 0x0D3D3E1Au, 0x1E6DCDEEu, 0xEC064EEDu,
-    0xC38D26C4u, 0x31E6A5C7u, 0x22B65633u, 0xD0DDD530u, 0x0417B1DBu, 0xF67C32D8u,
-    0xE52CC12Cu, 0x1747422Fu, 0x49547E0Bu, 0xBB3FFD08u, 0xA86F0EFCu, 0x5A048DFFu,
-    0x8ECEE914u, 0x7CA56A17u, 0x6FF599E3u, 0x9D9E1AE0u, 0xD3D3E1ABu, 0x21B862A8u,
-    0x32E8915Cu, 0xC083125Fu, 0x144976B4u, 0xE622F5B7u, 0xF5720643u, 0x07198540u,
-    0x590AB964u, 0xAB613A67u, 0xB831C993u, 0x4A5A4A90u, 0x9E902E7Bu, 0x6CFBAD78u,
-    0x7FAB5E8Cu, 0x8DC0DD8Fu, 0xE330A81Au, 0x115B2B19u, 0x020BD8EDu, 0xF0605BEEu,
-    0x24AA3F05u, 0xD6C1BC06u, 0xC5914FF2u, 0x37FACCF1u, 0x69E9F0D5u, 0x9B8273D6u,
-    0x88D28022u, 0x7AB90321u, 0xAE7367CAu, 0x5C18E4C9u, 0x4F48173Du, 0xBD23943Eu,
-    0xF36E6F75u, 0x0105EC76u, 0x12551F82u, 0xE03E9C81u, 0x34F4F86Au, 0xC69F7B69u,
-    0xD5CF889Du, 0x27A40B9Eu, 0x79B737BAu, 0x8BDCB4B9u, 0x988C474Du, 0x6AE7C44Eu,
-    0xBE2DA0A5u, 0x4C4623A6u, 0x5F16D052u, 0xAD7D5351u,
+    0x00000000u, 0xF26B8303u, 0xE13B70F7u, 0x1350F3F4u, 0xC79A971Fu, 0x35F1141Cu, 0x26A1E7E8u, 0xD4CA64EBu,
+    0x8AD958CFu, 0x78B2DBCCu, 0x6BE22838u, 0x9989AB3Bu, 0x4D43CFD0u, 0xBF284CD3u, 0xAC78BF27u, 0x5E133C24u,
+    0x105EC76Fu, 0xE235446Cu, 0xF165B798u, 0x030E349Bu, 0xD7C45070u, 0x25AFD373u, 0x36FF2087u, 0xC494A384u,
+    0x9A879FA0u, 0x68EC1CA3u, 0x7BBCEF57u, 0x89D76C54u, 0x5D1D08BFu, 0xAF768BBCu, 0xBC267848u, 0x4E4DFB4Bu,
+    0x20BD8EDEu, 0xD2D60DDDu, 0xC186FE29u, 0x33ED7D2Au, 0xE72719C1u, 0x154C9AC2u, 0x061C6936u, 0xF477EA35u,
+    0xAA64D611u, 0x580F5512u, 0x4B5FA6E6u, 0xB93425E5u, 0x6DFE410Eu, 0x9F95C20Du, 0x8CC531F9u, 0x7EAEB2FAu,
+    0x30E349B1u, 0xC288CAB2u, 0xD1D83946u, 0x23B3BA45u, 0xF779DEAEu, 0x05125DADu, 0x1642AE59u, 0xE4292D5Au,
+    0xBA3A117Eu, 0x4851927Du, 0x5B016189u, 0xA96AE28Au, 0x7DA08661u, 0x8FCB0562u, 0x9C9BF696u, 0x6EF07595u,
+    0x417B1DBCu, 0xB3109EBFu, 0xA0406D4Bu, 0x522BEE48u, 0x86E18AA3u, 0x748A09A0u, 0x67DAFA54u, 0x95B17957u,
+    0xCBA24573u, 0x39C9C670u, 0x2A993584u, 0xD8F2B687u, 0x0C38D26Cu, 0xFE53516Fu, 0xED03A29Bu, 0x1F682198u,
+    0x5125DAD3u, 0xA34E59D0u, 0xB01EAA24u, 0x42752927u, 0x96BF4DCCu, 0x64D4CECFu, 0x77843D3Bu, 0x85EFBE38u,
+    0xDBFC821Cu, 0x2997011Fu, 0x3AC7F2EBu, 0xC8AC71E8u, 0x1C661503u, 0xEE0D9600u, 0xFD5D65F4u, 0x0F36E6F7u,
+    0x61C69362u, 0x93AD1061u, 0x80FDE395u, 0x72966096u, 0xA65C047Du, 0x5437877Eu, 0x4767748Au, 0xB50CF789u,
+    0xEB1FCBADu, 0x197448AEu, 0x0A24BB5Au, 0xF84F3859u, 0x2C855CB2u, 0xDEEEDFB1u, 0xCDBE2C45u, 0x3FD5AF46u,
+    0x7198540Du, 0x83F3D70Eu, 0x90A324FAu, 0x62C8A7F9u, 0xB602C312u, 0x44694011u, 0x5739B3E5u, 0xA55230E6u,
+    0xFB410CC2u, 0x092A8FC1u, 0x1A7A7C35u, 0xE811FF36u, 0x3CDB9BDDu, 0xCEB018DEu, 0xDDE0EB2Au, 0x2F8B6829u,
+    0x82F63B78u, 0x709DB87Bu, 0x63CD4B8Fu, 0x91A6C88Cu, 0x456CAC67u, 0xB7072F64u, 0xA457DC90u, 0x563C5F93u,
+    0x082F63B7u, 0xFA44E0B4u, 0xE9141340u, 0x1B7F9043u, 0xCFB5F4A8u, 0x3DDE77ABu, 0x2E8E845Fu, 0xDCE5075Cu,
+    0x92A8FC17u, 0x60C37F14u, 0x73938CE0u, 0x81F80FE3u, 0x55326B08u, 0xA759E80Bu, 0xB4091BFFu, 0x466298FCu,
+    0x1871A4D8u, 0xEA1A27DBu, 0xF94AD42Fu, 0x0B21572Cu, 0xDFEB33C7u, 0x2D80B0C4u, 0x3ED04330u, 0xCCBBC033u,
+    0xA24BB5A6u, 0x502036A5u, 0x4370C551u, 0xB11B4652u, 0x65D122B9u, 0x97BAA1BAu, 0x84EA524Eu, 0x7681D14Du,
+    0x2892ED69u, 0xDAF96E6Au, 0xC9A99D9Eu, 0x3BC21E9Du, 0xEF087A76u, 0x1D63F975u, 0x0E330A81u, 0xFC588982u,
+    0xB21572C9u, 0x407EF1CAu, 0x532E023Eu, 0xA145813Du, 0x758FE5D6u, 0x87E466D5u, 0x94B49521u, 0x66DF1622u,
+    0x38CC2A06u, 0xCAA7A905u, 0xD9F75AF1u, 0x2B9CD9F2u, 0xFF56BD19u, 0x0D3D3E1Au, 0x1E6DCDEEu, 0xEC064EEDu,
+    0xC38D26C4u, 0x31E6A5C7u, 0x22B65633u, 0xD0DDD530u, 0x0417B1DBu, 0xF67C32D8u, 0xE52CC12Cu, 0x1747422Fu,
+    0x49547E0Bu, 0xBB3FFD08u, 0xA86F0EFCu, 0x5A048DFFu, 0x8ECEE914u, 0x7CA56A17u, 0x6FF599E3u, 0x9D9E1AE0u,
+    0xD3D3E1ABu, 0x21B862A8u, 0x32E8915Cu, 0xC083125Fu, 0x144976B4u, 0xE622F5B7u, 0xF5720643u, 0x07198540u,
+    0x590AB964u, 0xAB613A67u, 0xB831C993u, 0x4A5A4A90u, 0x9E902E7Bu, 0x6CFBAD78u, 0x7FAB5E8Cu, 0x8DC0DD8Fu,
+    0xE330A81Au, 0x115B2B19u, 0x020BD8EDu, 0xF0605BEEu, 0x24AA3F05u, 0xD6C1BC06u, 0xC5914FF2u, 0x37FACCF1u,
+    0x69E9F0D5u, 0x9B8273D6u, 0x88D28022u, 0x7AB90321u, 0xAE7367CAu, 0x5C18E4C9u, 0x4F48173Du, 0xBD23943Eu,
+    0xF36E6F75u, 0x0105EC76u, 0x12551F82u, 0xE03E9C81u, 0x34F4F86Au, 0xC69F7B69u, 0xD5CF889Du, 0x27A40B9Eu,
+    0x79B737BAu, 0x8BDCB4B9u, 0x988C474Du, 0x6AE7C44Eu, 0xBE2DA0A5u, 0x4C4623A6u, 0x5F16D052u, 0xAD7D5351u,
 };
 
 uint32_t proto_crc32c(uint32_t crc, const void *buf, size_t n)
@@ -202,7 +205,11 @@ size_t proto_cobs_decode(const uint8_t *in, size_t n, uint8_t *out, size_t cap)
 
 /* --- field codec ---------------------------------------------------------- */
 
-static void put_u16(uint8_t *p, uint16_t v) { p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); }
+static void put_u16(uint8_t *p, uint16_t v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+}
 static void put_u32(uint8_t *p, uint32_t v)
 {
     for (int k = 0; k < 4; k++)
@@ -243,26 +250,34 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
             d->nchannels > PROTO_MAX_CHANNELS || d->sos_max > PROTO_SOS_MAX)
             return -1;
         put_u16(p, d->version);
-        p[2] = d->nchannels; p[3] = d->max_batch; p[4] = d->tests; p[5] = d->caps; p[6] = d->sos_max;
+        p[2] = d->nchannels;
+        p[3] = d->max_batch;
+        p[4] = d->tests;
+        p[5] = d->caps;
+        p[6] = d->sos_max;
         put_u32(p + 7, d->rate_hz);
         memcpy(p + 11, d->fw, PROTO_FW_LEN);
         uint8_t *q = p + 11 + PROTO_FW_LEN;
         for (int c = 0; c < PROTO_CHANNELS; c++, q += 8)
             put_f64(q, d->scale[c]);
-        put_f64(q, d->coil_limit_a); put_f64(q + 8, d->gap_current_a);
-        put_f64(q + 16, d->travel_mm); put_f64(q + 24, d->freq_max_hz);
+        put_f64(q, d->coil_limit_a);
+        put_f64(q + 8, d->gap_current_a);
+        put_f64(q + 16, d->travel_mm);
+        put_f64(q + 24, d->freq_max_hz);
         put_f64(q + 32, d->plunger_travel_mm);
         return SZ_DESC;
     }
     case PROTO_HEARTBEAT:
         put_u32(p, f->u.hb.uptime_ms);
-        p[4] = f->u.hb.flags; p[5] = f->u.hb.last_fault;
+        p[4] = f->u.hb.flags;
+        p[5] = f->u.hb.last_fault;
         put_u16(p + 6, f->u.hb.fault_count);
         put_u32(p + 8, f->u.hb.sample_index);
         return SZ_HB;
     case PROTO_ACK:
         put_u16(p, f->u.ack.tag);
-        p[2] = f->u.ack.cmd; p[3] = f->u.ack.status;
+        p[2] = f->u.ack.cmd;
+        p[3] = f->u.ack.status;
         put_u32(p + 4, f->u.ack.sample_index);
         put_f64(p + 8, f->u.ack.detail);
         return SZ_ACK;
@@ -272,7 +287,8 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
             s->count * s->nchannels > PROTO_MAX_VALUES)
             return -1;
         put_u32(p, s->first_index);
-        p[4] = s->count; p[5] = s->nchannels;
+        p[4] = s->count;
+        p[5] = s->nchannels;
         uint8_t *q = p + SZ_SAMPLES_HDR;
         for (int k = 0; k < s->count; k++)
             for (int c = 0; c < s->nchannels; c++, q += 2)
@@ -280,7 +296,8 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
         return (int)(q - p);
     }
     case PROTO_FAULT:
-        p[0] = f->u.fault.code; p[1] = f->u.fault.active;
+        p[0] = f->u.fault.code;
+        p[1] = f->u.fault.active;
         put_u16(p + 2, f->u.fault.count);
         put_u32(p + 4, f->u.fault.sample_index);
         put_f64(p + 8, f->u.fault.value);
@@ -288,7 +305,8 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
         return SZ_FAULT;
     case PROTO_ANC_STATUS: {
         const proto_anc_status *a = &f->u.anc;
-        p[0] = a->state; p[1] = a->why;
+        p[0] = a->state;
+        p[1] = a->why;
         put_u32(p + 2, a->sample_index);
         put_f64(p + 6, a->w_re);
         put_f64(p + 14, a->w_im);
@@ -310,7 +328,11 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
     case PROTO_STREAM:
         p[2] = f->u.cmd.u.on;
         return SZ_CMD_U8;
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
+    case PROTO_SET_BIAS:
+    case PROTO_SET_OSC:
+    case PROTO_SET_FREQ:
+    case PROTO_SET_SHAKER:
+    case PROTO_SET_FORCE:
         put_f64(p + 2, f->u.cmd.u.value);
         return SZ_CMD_F64;
     case PROTO_SET_ANC:
@@ -333,7 +355,8 @@ static int payload_encode(const proto_frame *f, uint8_t *p)
             }
         return SZ_CMD_SOS;
     }
-    case PROTO_ZERO: case PROTO_SAFE:
+    case PROTO_ZERO:
+    case PROTO_SAFE:
         return SZ_TAG;
     default:
         return -1;
@@ -379,15 +402,21 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
     case PROTO_DESCRIPTOR: {
         proto_desc *d = &f->u.desc;
         d->version = get_u16(p);
-        d->nchannels = p[2]; d->max_batch = p[3]; d->tests = p[4]; d->caps = p[5]; d->sos_max = p[6];
+        d->nchannels = p[2];
+        d->max_batch = p[3];
+        d->tests = p[4];
+        d->caps = p[5];
+        d->sos_max = p[6];
         d->rate_hz = get_u32(p + 7);
         memcpy(d->fw, p + 11, PROTO_FW_LEN);
         d->fw[PROTO_FW_LEN] = 0;
         const uint8_t *q = p + 11 + PROTO_FW_LEN;
         for (int c = 0; c < PROTO_CHANNELS; c++, q += 8)
             d->scale[c] = get_f64(q);
-        d->coil_limit_a = get_f64(q); d->gap_current_a = get_f64(q + 8);
-        d->travel_mm = get_f64(q + 16); d->freq_max_hz = get_f64(q + 24);
+        d->coil_limit_a = get_f64(q);
+        d->gap_current_a = get_f64(q + 8);
+        d->travel_mm = get_f64(q + 16);
+        d->freq_max_hz = get_f64(q + 24);
         d->plunger_travel_mm = get_f64(q + 32);
         /* No range checks here: nothing in the decoder is sized by these
          * fields, and the console must see an absurd descriptor to say which
@@ -396,20 +425,23 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
     }
     case PROTO_HEARTBEAT:
         f->u.hb.uptime_ms = get_u32(p);
-        f->u.hb.flags = p[4]; f->u.hb.last_fault = p[5];
+        f->u.hb.flags = p[4];
+        f->u.hb.last_fault = p[5];
         f->u.hb.fault_count = get_u16(p + 6);
         f->u.hb.sample_index = get_u32(p + 8);
         return PROTO_OK;
     case PROTO_ACK:
         f->u.ack.tag = get_u16(p);
-        f->u.ack.cmd = p[2]; f->u.ack.status = p[3];
+        f->u.ack.cmd = p[2];
+        f->u.ack.status = p[3];
         f->u.ack.sample_index = get_u32(p + 4);
         f->u.ack.detail = get_f64(p + 8);
         return PROTO_OK;
     case PROTO_SAMPLES: {
         proto_samples *s = &f->u.samples;
         s->first_index = get_u32(p);
-        s->count = p[4]; s->nchannels = p[5];
+        s->count = p[4];
+        s->nchannels = p[5];
         if (s->count == 0 || s->count > PROTO_MAX_BATCH || s->nchannels < 3 || s->nchannels > PROTO_MAX_CHANNELS ||
             s->count * s->nchannels > PROTO_MAX_VALUES)
             return PROTO_E_VALUE;
@@ -423,7 +455,8 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
         return PROTO_OK;
     }
     case PROTO_FAULT:
-        f->u.fault.code = p[0]; f->u.fault.active = p[1];
+        f->u.fault.code = p[0];
+        f->u.fault.active = p[1];
         f->u.fault.count = get_u16(p + 2);
         f->u.fault.sample_index = get_u32(p + 4);
         f->u.fault.value = get_f64(p + 8);
@@ -431,7 +464,8 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
         return PROTO_OK;
     case PROTO_ANC_STATUS: {
         proto_anc_status *a = &f->u.anc;
-        a->state = p[0]; a->why = p[1];
+        a->state = p[0];
+        a->why = p[1];
         a->sample_index = get_u32(p + 2);
         a->w_re = get_f64(p + 6);
         a->w_im = get_f64(p + 14);
@@ -453,7 +487,11 @@ static proto_rc payload_decode(uint8_t id, const uint8_t *p, size_t n, proto_fra
     case PROTO_STREAM:
         f->u.cmd.u.on = p[2];
         return PROTO_OK;
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
+    case PROTO_SET_BIAS:
+    case PROTO_SET_OSC:
+    case PROTO_SET_FREQ:
+    case PROTO_SET_SHAKER:
+    case PROTO_SET_FORCE:
         f->u.cmd.u.value = get_f64(p + 2);
         return PROTO_OK;
     case PROTO_SET_ANC:

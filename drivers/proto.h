@@ -43,16 +43,18 @@
 
 #define PROTO_VERSION 1
 
-#define PROTO_CHANNELS 4      /* channels with a scale of their own in the descriptor: current,
+#define PROTO_CHANNELS \
+    4 /* channels with a scale of their own in the descriptor: current,
                                  displacement, force, acceleration */
-#define PROTO_MAX_CHANNELS 5  /* channels a SAMPLES frame may carry: those four and the engine
+#define PROTO_MAX_CHANNELS \
+    5 /* channels a SAMPLES frame may carry: those four and the engine
                                  force F_e (PROTO_CAP_FORCE_E, extension), which reads on the
                                  force scale */
 #define PROTO_MAX_VALUES (PROTO_MAX_BATCH * PROTO_CHANNELS) /* count x nch of a SAMPLES frame at most */
-#define PROTO_MAX_BATCH 32    /* samples per SAMPLES frame at most */
-#define PROTO_SOS_MAX 3       /* biquad sections of an uploaded controller */
-#define PROTO_FW_LEN 16       /* firmware id on the wire: 16 bytes, NUL-padded, all 16 may be used */
-#define PROTO_HDR 3           /* id + seq */
+#define PROTO_MAX_BATCH 32                                  /* samples per SAMPLES frame at most */
+#define PROTO_SOS_MAX 3                                     /* biquad sections of an uploaded controller */
+#define PROTO_FW_LEN 16 /* firmware id on the wire: 16 bytes, NUL-padded, all 16 may be used */
+#define PROTO_HDR 3     /* id + seq */
 #define PROTO_CRC 4
 #define PROTO_MAX_PAYLOAD (6 + PROTO_MAX_VALUES * 2)
 #define PROTO_MAX_RAW (PROTO_HDR + PROTO_MAX_PAYLOAD + PROTO_CRC)
@@ -62,12 +64,12 @@
 #define PROTO_MAX_WIRE (PROTO_MAX_RAW + PROTO_MAX_RAW / 254 + 2)
 
 /* Timing (docs/protocol.md, "timing"); both ends use these. */
-#define PROTO_HEARTBEAT_S 0.1     /* each side sends a HEARTBEAT this often */
-#define PROTO_LINK_TIMEOUT_S 0.5  /* console: nothing heard for this long = link lost */
-#define PROTO_WATCHDOG_S 0.3      /* rig: console silent this long = drive off */
-#define PROTO_ACK_TIMEOUT_S 0.1   /* console: resend a command unacknowledged this long */
-#define PROTO_RETRIES 4           /* resends before a command is reported failed */
-#define PROTO_HELLO_PERIOD_S 0.2  /* console: HELLO repeated until DESCRIPTOR */
+#define PROTO_HEARTBEAT_S 0.1    /* each side sends a HEARTBEAT this often */
+#define PROTO_LINK_TIMEOUT_S 0.5 /* console: nothing heard for this long = link lost */
+#define PROTO_WATCHDOG_S 0.3     /* rig: console silent this long = drive off */
+#define PROTO_ACK_TIMEOUT_S 0.1  /* console: resend a command unacknowledged this long */
+#define PROTO_RETRIES 4          /* resends before a command is reported failed */
+#define PROTO_HELLO_PERIOD_S 0.2 /* console: HELLO repeated until DESCRIPTOR */
 
 /* Message ids.  Values are the wire ids: never renumber, only append. */
 typedef enum proto_msg {
@@ -96,13 +98,13 @@ typedef enum proto_msg {
 #define PROTO_DIR_R2C 2u
 
 typedef struct proto_msg_desc {
-    uint8_t id;          /* proto_msg */
-    const char *name;    /* "SET_BIAS" */
-    uint16_t size;       /* payload bytes (fixed), or the header size when per_item */
-    uint16_t per_item;   /* SAMPLES: bytes per sample per channel (2); else 0 */
-    uint8_t dir;         /* PROTO_DIR_* bits */
-    uint8_t is_command;  /* 1: carries a tag and is acknowledged */
-    const char *what;    /* one line for docs and help */
+    uint8_t id;         /* proto_msg */
+    const char *name;   /* "SET_BIAS" */
+    uint16_t size;      /* payload bytes (fixed), or the header size when per_item */
+    uint16_t per_item;  /* SAMPLES: bytes per sample per channel (2); else 0 */
+    uint8_t dir;        /* PROTO_DIR_* bits */
+    uint8_t is_command; /* 1: carries a tag and is acknowledged */
+    const char *what;   /* one line for docs and help */
 } proto_msg_desc;
 
 extern const proto_msg_desc proto_msgs[];
@@ -114,15 +116,15 @@ const proto_msg_desc *proto_msg_find(uint8_t id);
 /* Outcomes of the protocol's own functions. */
 typedef enum proto_rc {
     PROTO_OK = 0,
-    PROTO_NEED_MORE,   /* decoder: frame not complete yet (not an error) */
-    PROTO_E_CRC,       /* frame failed its CRC */
-    PROTO_E_COBS,      /* COBS structure broken (a code byte points past the end) */
-    PROTO_E_SHORT,     /* shorter than header + CRC */
-    PROTO_E_LONG,      /* longer than PROTO_MAX_WIRE before a delimiter */
-    PROTO_E_UNKNOWN,   /* an id not in proto_msgs */
-    PROTO_E_SIZE,      /* payload length disagrees with the table */
-    PROTO_E_VALUE,     /* a field out of its domain (batch count, nsec, NaN) */
-    PROTO_E_SPACE,     /* the caller's output buffer is too small */
+    PROTO_NEED_MORE, /* decoder: frame not complete yet (not an error) */
+    PROTO_E_CRC,     /* frame failed its CRC */
+    PROTO_E_COBS,    /* COBS structure broken (a code byte points past the end) */
+    PROTO_E_SHORT,   /* shorter than header + CRC */
+    PROTO_E_LONG,    /* longer than PROTO_MAX_WIRE before a delimiter */
+    PROTO_E_UNKNOWN, /* an id not in proto_msgs */
+    PROTO_E_SIZE,    /* payload length disagrees with the table */
+    PROTO_E_VALUE,   /* a field out of its domain (batch count, nsec, NaN) */
+    PROTO_E_SPACE,   /* the caller's output buffer is too small */
 } proto_rc;
 
 const char *proto_rc_str(proto_rc rc);
@@ -157,38 +159,39 @@ typedef enum proto_fault_code {
 const char *proto_fault_str(proto_fault_code c);
 
 /* Capability bits of the descriptor. */
-#define PROTO_CAP_ACCEL 0x01u   /* acceleration channel fitted (4 channels, else 3) */
-#define PROTO_CAP_SOS 0x02u     /* runs an uploaded SET_SOS controller */
-#define PROTO_CAP_SHAKER 0x04u  /* has a shaker */
-#define PROTO_CAP_FORCE_E 0x08u /* engine-force channel F_e fitted: the last channel, N, on
+#define PROTO_CAP_ACCEL 0x01u  /* acceleration channel fitted (4 channels, else 3) */
+#define PROTO_CAP_SOS 0x02u    /* runs an uploaded SET_SOS controller */
+#define PROTO_CAP_SHAKER 0x04u /* has a shaker */
+#define PROTO_CAP_FORCE_E \
+    0x08u                   /* engine-force channel F_e fitted: the last channel, N, on
                                    scale[2] (the transmissibility test; extension) */
-#define PROTO_CAP_ANC 0x10u     /* runs the adaptive cancellation of SET_ANC (extension) */
+#define PROTO_CAP_ANC 0x10u /* runs the adaptive cancellation of SET_ANC (extension) */
 
 /* Heartbeat flag bits. */
 #define PROTO_HB_STREAMING 0x01u
-#define PROTO_HB_DRIVE 0x02u    /* any current or shaker motion commanded */
-#define PROTO_HB_TRIPPED 0x04u  /* watchdog tripped since the last HELLO or set-point */
+#define PROTO_HB_DRIVE 0x02u   /* any current or shaker motion commanded */
+#define PROTO_HB_TRIPPED 0x04u /* watchdog tripped since the last HELLO or set-point */
 
 /* The rig's self-description, sent in DESCRIPTOR after HELLO. */
 typedef struct proto_desc {
-    uint16_t version;           /* PROTO_VERSION of the rig */
-    uint8_t nchannels;          /* 3 + (PROTO_CAP_ACCEL) + (PROTO_CAP_FORCE_E): 3..5 */
-    uint8_t max_batch;          /* samples per SAMPLES frame at most, 1..PROTO_MAX_BATCH */
-    uint8_t tests;              /* bit t: mount_test t supported (rig tests 0..3, and 5,
+    uint16_t version;             /* PROTO_VERSION of the rig */
+    uint8_t nchannels;            /* 3 + (PROTO_CAP_ACCEL) + (PROTO_CAP_FORCE_E): 3..5 */
+    uint8_t max_batch;            /* samples per SAMPLES frame at most, 1..PROTO_MAX_BATCH */
+    uint8_t tests;                /* bit t: mount_test t supported (rig tests 0..3, and 5,
                                    transmissibility: mount_test_on_rig) */
-    uint8_t caps;               /* PROTO_CAP_* */
-    uint8_t sos_max;            /* biquad sections the controller takes, 0..PROTO_SOS_MAX */
-    uint32_t rate_hz;           /* sample rate, Hz */
-    char fw[PROTO_FW_LEN + 1];  /* firmware id, NUL-padded ("mountlab-vrig 1"); the
+    uint8_t caps;                 /* PROTO_CAP_* */
+    uint8_t sos_max;              /* biquad sections the controller takes, 0..PROTO_SOS_MAX */
+    uint32_t rate_hz;             /* sample rate, Hz */
+    char fw[PROTO_FW_LEN + 1];    /* firmware id, NUL-padded ("mountlab-vrig 1"); the
                                    decoder always NUL-terminates fw[PROTO_FW_LEN], so
                                    a 16-byte name is kept whole.  Raw bytes from the
                                    peer: not necessarily UTF-8 (drivers/peer sanitises) */
     double scale[PROTO_CHANNELS]; /* units per ADC count: A, mm, N, m/s^2 */
-    double coil_limit_a;        /* coil continuous rating: |current| never above, A */
-    double gap_current_a;       /* bias + osc must stay below this (air gap closes), A */
-    double travel_mm;           /* shaker displacement amplitude limit, mm */
-    double plunger_travel_mm;   /* plunger travel beyond +-this trips PROTO_FAULT_TRAVEL, mm */
-    double freq_max_hz;         /* highest excitation frequency accepted, Hz */
+    double coil_limit_a;          /* coil continuous rating: |current| never above, A */
+    double gap_current_a;         /* bias + osc must stay below this (air gap closes), A */
+    double travel_mm;             /* shaker displacement amplitude limit, mm */
+    double plunger_travel_mm;     /* plunger travel beyond +-this trips PROTO_FAULT_TRAVEL, mm */
+    double freq_max_hz;           /* highest excitation frequency accepted, Hz */
 } proto_desc;
 
 /* A controller for SET_SOS (same meaning as core/sim.h's sim_ctrl_sos:
@@ -201,28 +204,28 @@ typedef struct proto_sos {
 } proto_sos;
 
 typedef struct proto_heartbeat {
-    uint32_t uptime_ms;     /* sender's clock */
-    uint8_t flags;          /* PROTO_HB_* (rig); 0 from the console */
-    uint8_t last_fault;     /* proto_fault_code of the latest fault */
-    uint16_t fault_count;   /* faults raised since power-up (lets a lost FAULT be noticed) */
-    uint32_t sample_index;  /* the rig's next sample index */
+    uint32_t uptime_ms;    /* sender's clock */
+    uint8_t flags;         /* PROTO_HB_* (rig); 0 from the console */
+    uint8_t last_fault;    /* proto_fault_code of the latest fault */
+    uint16_t fault_count;  /* faults raised since power-up (lets a lost FAULT be noticed) */
+    uint32_t sample_index; /* the rig's next sample index */
 } proto_heartbeat;
 
 typedef struct proto_ack {
-    uint16_t tag;           /* the command's tag */
-    uint8_t cmd;            /* the command's proto_msg id */
-    uint8_t status;         /* proto_status */
-    uint32_t sample_index;  /* first sample taken with the command in effect */
-    double detail;          /* on refusal: the limit that refused it (A, mm, Hz); else 0 */
+    uint16_t tag;          /* the command's tag */
+    uint8_t cmd;           /* the command's proto_msg id */
+    uint8_t status;        /* proto_status */
+    uint32_t sample_index; /* first sample taken with the command in effect */
+    double detail;         /* on refusal: the limit that refused it (A, mm, Hz); else 0 */
 } proto_ack;
 
 typedef struct proto_fault {
-    uint8_t code;           /* proto_fault_code */
-    uint8_t active;         /* 1 raised, 0 cleared */
-    uint16_t count;         /* the rig's fault count after this one */
-    uint32_t sample_index;  /* when */
-    double value;           /* what tripped it (A, mm, s of silence, samples skipped) */
-    double limit;           /* the limit it crossed, same unit */
+    uint8_t code;          /* proto_fault_code */
+    uint8_t active;        /* 1 raised, 0 cleared */
+    uint16_t count;        /* the rig's fault count after this one */
+    uint32_t sample_index; /* when */
+    double value;          /* what tripped it (A, mm, s of silence, samples skipped) */
+    double limit;          /* the limit it crossed, same unit */
 } proto_fault;
 
 /* SET_ANC (extension): on 1 starts (or, already adapting, retunes: W kept)
@@ -237,34 +240,34 @@ typedef struct proto_anc {
 /* ANC_STATUS (extension): sent with each heartbeat while the adaptation is
  * not off, and at once on every change of state. */
 typedef struct proto_anc_status {
-    uint8_t state;          /* anc_state (core/anc.h): off, adapting, converged, saturated, diverged */
-    uint8_t why;            /* anc_why: why it stopped itself (diverged) */
-    uint32_t sample_index;  /* when */
-    double w_re, w_im;      /* W: the coil current's component at the frequency, A */
-    double ft_re, ft_im;    /* F_T's phasor at the frequency (the envelope), N */
-    double w_max;           /* the interlocks' limit on |W|, A */
-    double ft_start;        /* |F_T| there when the adaptation began, N (0 before) */
+    uint8_t state;         /* anc_state (core/anc.h): off, adapting, converged, saturated, diverged */
+    uint8_t why;           /* anc_why: why it stopped itself (diverged) */
+    uint32_t sample_index; /* when */
+    double w_re, w_im;     /* W: the coil current's component at the frequency, A */
+    double ft_re, ft_im;   /* F_T's phasor at the frequency (the envelope), N */
+    double w_max;          /* the interlocks' limit on |W|, A */
+    double ft_start;       /* |F_T| there when the adaptation began, N (0 before) */
 } proto_anc_status;
 
 /* A batch of samples, still in ADC counts (the link scales them). */
 typedef struct proto_samples {
-    uint32_t first_index;   /* index of the first sample; t = index / rate_hz */
-    uint8_t count;          /* 1..PROTO_MAX_BATCH, count x nchannels <= PROTO_MAX_VALUES */
-    uint8_t nchannels;      /* 3..PROTO_MAX_CHANNELS */
+    uint32_t first_index;                           /* index of the first sample; t = index / rate_hz */
+    uint8_t count;                                  /* 1..PROTO_MAX_BATCH, count x nchannels <= PROTO_MAX_VALUES */
+    uint8_t nchannels;                              /* 3..PROTO_MAX_CHANNELS */
     int16_t v[PROTO_MAX_BATCH][PROTO_MAX_CHANNELS]; /* [k][ch] */
 } proto_samples;
 
 /* A command from the console, with its tag (the rig acknowledges by tag and
  * executes a repeated tag only once, so a resend after a lost ACK is safe). */
 typedef struct proto_cmd {
-    uint8_t id;             /* a proto_msg with is_command */
+    uint8_t id; /* a proto_msg with is_command */
     uint16_t tag;
     union {
-        uint8_t test;       /* SET_TEST: mount_test 0..3 */
-        uint8_t on;         /* STREAM */
-        double value;       /* SET_BIAS A, SET_OSC A, SET_FREQ Hz, SET_SHAKER mm, SET_FORCE N */
-        proto_sos sos;      /* SET_SOS */
-        proto_anc anc;      /* SET_ANC */
+        uint8_t test;  /* SET_TEST: mount_test 0..3 */
+        uint8_t on;    /* STREAM */
+        double value;  /* SET_BIAS A, SET_OSC A, SET_FREQ Hz, SET_SHAKER mm, SET_FORCE N */
+        proto_sos sos; /* SET_SOS */
+        proto_anc anc; /* SET_ANC */
     } u;
 } proto_cmd;
 
@@ -324,12 +327,12 @@ proto_rc proto_encode(const proto_frame *f, uint8_t *out, size_t cap, size_t *le
 typedef struct proto_decoder {
     uint8_t buf[PROTO_MAX_WIRE];
     size_t n;
-    int overflow;          /* discarding until the next delimiter */
+    int overflow; /* discarding until the next delimiter */
     /* counters, never reset except by proto_decoder_init */
-    uint32_t frames;       /* good frames */
-    uint32_t crc_errors;   /* frames failing the CRC */
-    uint32_t bad_frames;   /* COBS/length/unknown-id/size/value errors */
-    uint32_t bytes;        /* bytes pushed */
+    uint32_t frames;     /* good frames */
+    uint32_t crc_errors; /* frames failing the CRC */
+    uint32_t bad_frames; /* COBS/length/unknown-id/size/value errors */
+    uint32_t bytes;      /* bytes pushed */
 } proto_decoder;
 
 void proto_decoder_init(proto_decoder *d);

@@ -35,52 +35,52 @@ struct rig {
     sim_config cfg;
     sim *s;
     rng noise;
-    rng noise_fe;            /* F_e's own stream: the other channels' noise is as it was */
-    rng noise_anc;           /* the force sensor's noise as the cancellation reads it */
+    rng noise_fe;  /* F_e's own stream: the other channels' noise is as it was */
+    rng noise_anc; /* the force sensor's noise as the cancellation reads it */
     /* adaptive cancellation (SET_ANC, core/anc.h): adapted on every sample */
     anc anc;
-    int anc_on;              /* configured (anc_init done): the envelope runs */
-    anc_state anc_last;      /* state last reported */
+    int anc_on;                /* configured (anc_init done): the envelope runs */
+    anc_state anc_last;        /* state last reported */
     double anc_imin, anc_imax; /* coil current seen since the last report, A */
     /* pty */
     int master, keep;
     char path[128];
     /* protocol */
     proto_decoder dec;
-    proto_seq rxseq;         /* the console's sequence numbers, from its HELLO */
+    proto_seq rxseq; /* the console's sequence numbers, from its HELLO */
     uint16_t tx_seq;
     uint8_t txq[TXQ_CAP];
     size_t txn;
     /* state */
-    uint64_t index;          /* next sample index */
+    uint64_t index; /* next sample index */
     int streaming;
-    int hello;               /* a console has said HELLO since power-up: commands run */
-    int tripped;             /* watchdog tripped and not yet cleared */
-    uint64_t last_rx_index;  /* index when the console was last heard */
-    uint64_t heard_index;    /* the index of "now" on the wall clock, for frames read this turn */
-    int have_last;           /* last command's tag and answer, for resends */
+    int hello;              /* a console has said HELLO since power-up: commands run */
+    int tripped;            /* watchdog tripped and not yet cleared */
+    uint64_t last_rx_index; /* index when the console was last heard */
+    uint64_t heard_index;   /* the index of "now" on the wall clock, for frames read this turn */
+    int have_last;          /* last command's tag and answer, for resends */
     uint16_t last_tag;
     uint8_t last_cmd;
     proto_ack last_ack;
     uint16_t fault_count;
     uint8_t last_fault;
     int clamp_active;
-    int stopping;            /* SET_FREQ 0 given: running on at stop_from_hz to a zero crossing */
+    int stopping; /* SET_FREQ 0 given: running on at stop_from_hz to a zero crossing */
     double stop_from_hz, prev_phase;
-    uint64_t clamp_quiet;    /* samples since the clamp last bit */
-    int sim_failed;          /* this simulation's written term went non-finite: reported,
+    uint64_t clamp_quiet;     /* samples since the clamp last bit */
+    int sim_failed;           /* this simulation's written term went non-finite: reported,
                                 drive off, nothing streamed until a new simulation
                                 (SET_TEST or HELLO makes one) */
     double fail_line, fail_t; /* the MODEL fault's value and limit */
     double avg[2], offset[2]; /* displacement, force: running mean and tare */
     proto_samples batch;
-    uint64_t hb_period;      /* samples between heartbeats */
-    double t_start;          /* wall clock at index_start */
+    uint64_t hb_period; /* samples between heartbeats */
+    double t_start;     /* wall clock at index_start */
     uint64_t index_start;
     /* thread */
     pthread_t thread;
     int started;
-    atomic_int quit;         /* rig_free asks a started thread to stop */
+    atomic_int quit; /* rig_free asks a started thread to stop */
     pthread_mutex_t mu;
     rig_stats st;
 };
@@ -173,9 +173,10 @@ static void send_heartbeat(rig *r)
     proto_frame f = {.id = PROTO_HEARTBEAT};
     const sim_drive *d = &r->cfg.drive;
     f.u.hb.uptime_ms = (uint32_t)(r->index * 1000 / r->desc.rate_hz);
-    f.u.hb.flags = (uint8_t)((r->streaming ? PROTO_HB_STREAMING : 0) |
-                             (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 || d->force_n > 0 ? PROTO_HB_DRIVE : 0) |
-                             (r->tripped ? PROTO_HB_TRIPPED : 0));
+    f.u.hb.flags =
+        (uint8_t)((r->streaming ? PROTO_HB_STREAMING : 0) |
+                  (d->bias_a > 0 || d->osc_a > 0 || d->disp_mm > 0 || d->force_n > 0 ? PROTO_HB_DRIVE : 0) |
+                  (r->tripped ? PROTO_HB_TRIPPED : 0));
     f.u.hb.last_fault = r->last_fault;
     f.u.hb.fault_count = r->fault_count;
     f.u.hb.sample_index = (uint32_t)r->index;
@@ -203,8 +204,8 @@ static void send_anc_status(rig *r)
 {
     proto_frame f = {.id = PROTO_ANC_STATUS};
     f.u.anc = (proto_anc_status){(uint8_t)r->anc.state, (uint8_t)r->anc.why, (uint32_t)r->index,
-                                 r->anc.w_re,          r->anc.w_im,        r->anc.env_re,
-                                 r->anc.env_im,        r->anc.c.w_max_a,   anc_start_amp(&r->anc)};
+                                 r->anc.w_re,           r->anc.w_im,         r->anc.env_re,
+                                 r->anc.env_im,         r->anc.c.w_max_a,    anc_start_amp(&r->anc)};
     send_frame(r, &f);
 }
 
@@ -216,9 +217,10 @@ static void trace_anc(rig *r)
     if (r->o.trace_fd >= 0) {
         char line[200];
         double w = sqrt(r->anc.w_re * r->anc.w_re + r->anc.w_im * r->anc.w_im);
-        int n = snprintf(line, sizeof line, "ANC %s %s |W| %.6g A limit %.6g A |F_T| %.6g N current %.6g..%.6g A\n",
-                         anc_state_name(r->anc.state), anc_why_name(r->anc.why), w, r->anc.c.w_max_a,
-                         anc_error_amp(&r->anc), r->anc_imin, r->anc_imax);
+        int n =
+            snprintf(line, sizeof line, "ANC %s %s |W| %.6g A limit %.6g A |F_T| %.6g N current %.6g..%.6g A\n",
+                     anc_state_name(r->anc.state), anc_why_name(r->anc.why), w, r->anc.c.w_max_a,
+                     anc_error_amp(&r->anc), r->anc_imin, r->anc_imax);
         if (n > 0 && write(r->o.trace_fd, line, (size_t)n < sizeof line ? (size_t)n : sizeof line - 1) < 0)
             n = 0; /* a trace that cannot be written must not stop the rig */
     }
@@ -481,7 +483,11 @@ static void trace_command(const rig *r, const proto_cmd *c, proto_status st)
     char line[160];
     int n;
     switch (c->id) {
-    case PROTO_SET_BIAS: case PROTO_SET_OSC: case PROTO_SET_FREQ: case PROTO_SET_SHAKER: case PROTO_SET_FORCE:
+    case PROTO_SET_BIAS:
+    case PROTO_SET_OSC:
+    case PROTO_SET_FREQ:
+    case PROTO_SET_SHAKER:
+    case PROTO_SET_FORCE:
         n = snprintf(line, sizeof line, "%s %.9g %s\n", md ? md->name : "?", c->u.value, proto_status_str(st));
         break;
     case PROTO_SET_TEST:
@@ -885,8 +891,8 @@ ml_status rig_new_offline(rig **out, const rig_opts *o, ml_err *e)
 void rig_offline_anc(const rig *r, proto_anc_status *out)
 {
     *out = (proto_anc_status){(uint8_t)r->anc.state, (uint8_t)r->anc.why, (uint32_t)r->index,
-                              r->anc.w_re,           r->anc.w_im,        r->anc.env_re,
-                              r->anc.env_im,         r->anc.c.w_max_a,   anc_start_amp(&r->anc)};
+                              r->anc.w_re,           r->anc.w_im,         r->anc.env_re,
+                              r->anc.env_im,         r->anc.c.w_max_a,    anc_start_amp(&r->anc)};
 }
 
 proto_status rig_offline_apply(rig *r, const proto_cmd *c)

@@ -62,27 +62,27 @@
 #define RIG_BATCH 25             /* samples per SAMPLES frame */
 /* The hard limits are the project's one interlock table (core/sweep.h), so
  * the firmware refuses exactly what the script checker and the console do. */
-#define RIG_COIL_A MOUNT_COIL_RATING_A     /* coil continuous rating, A */
-#define RIG_GAP_A SWEEP_IL_GAP_A           /* bias + oscillation that closes the air gap, A */
-#define RIG_TRAVEL_MM SWEEP_IL_SHAKER_MM   /* shaker amplitude limit, mm */
+#define RIG_COIL_A MOUNT_COIL_RATING_A       /* coil continuous rating, A */
+#define RIG_GAP_A SWEEP_IL_GAP_A             /* bias + oscillation that closes the air gap, A */
+#define RIG_TRAVEL_MM SWEEP_IL_SHAKER_MM     /* shaker amplitude limit, mm */
 #define RIG_FREQ_MAX_HZ SWEEP_IL_FREQ_MAX_HZ /* highest excitation frequency, Hz */
-#define RIG_PLUNGER_MM 3.0       /* plunger travel limit, mm (the rig's own trip) */
-#define RIG_EXCITER_N SWEEP_IL_EXCITER_N /* engine-force amplitude limit, N (extension) */
-#define RIG_RANGE_A 4.0          /* ADC full scale: current +-4 A */
-#define RIG_RANGE_MM 2.5         /* displacement +-2.5 mm */
-#define RIG_RANGE_N 500.0        /* force +-500 N */
-#define RIG_RANGE_MS2 500.0      /* acceleration +-500 m/s^2 */
-#define RIG_MAX_LAG_S 0.25       /* behind real time by more than this: skip ahead (OVERRUN) */
+#define RIG_PLUNGER_MM 3.0                   /* plunger travel limit, mm (the rig's own trip) */
+#define RIG_EXCITER_N SWEEP_IL_EXCITER_N     /* engine-force amplitude limit, N (extension) */
+#define RIG_RANGE_A 4.0                      /* ADC full scale: current +-4 A */
+#define RIG_RANGE_MM 2.5                     /* displacement +-2.5 mm */
+#define RIG_RANGE_N 500.0                    /* force +-500 N */
+#define RIG_RANGE_MS2 500.0                  /* acceleration +-500 m/s^2 */
+#define RIG_MAX_LAG_S 0.25                   /* behind real time by more than this: skip ahead (OVERRUN) */
 
 typedef struct rig rig;
 
 typedef struct rig_opts {
-    mount_params params;  /* the mount (default nominal) */
-    effect_set effects;   /* hidden effects (default none) */
-    uint64_t seed;        /* noise seed */
-    double rate_hz;       /* sample rate, Hz (1000..50000) */
-    int noise;            /* 1 (default): sensor noise on; 0: quantisation only */
-    int trace_fd;         /* >= 0: one line per command received (not per resend),
+    mount_params params; /* the mount (default nominal) */
+    effect_set effects;  /* hidden effects (default none) */
+    uint64_t seed;       /* noise seed */
+    double rate_hz;      /* sample rate, Hz (1000..50000) */
+    int noise;           /* 1 (default): sensor noise on; 0: quantisation only */
+    int trace_fd;        /* >= 0: one line per command received (not per resend),
                              "CMD VALUE STATUS" e.g. "SET_BIAS 1.5 ok", "SET_TEST
                              actuator ok", written as it is handled: what the rig
                              was told, for tests and audits.  -1 (default): none.
@@ -98,7 +98,7 @@ typedef struct rig_stats {
     uint64_t frames_rx;      /* good frames from the console */
     uint64_t crc_errors, bad_frames;
     uint64_t commands, refused;
-    uint64_t stale;          /* frames behind the console's sequence: not executed */
+    uint64_t stale; /* frames behind the console's sequence: not executed */
     uint64_t watchdog_trips;
     uint64_t overrun_samples; /* samples skipped to catch up with real time */
 } rig_stats;

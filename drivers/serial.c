@@ -83,10 +83,7 @@ ssize_t serial_write(serial *s, const void *buf, size_t n, ml_err *e)
     return -1;
 }
 
-static void copy(char *dst, size_t len, const char *src)
-{
-    snprintf(dst, len, "%s", src ? src : "");
-}
+static void copy(char *dst, size_t len, const char *src) { snprintf(dst, len, "%s", src ? src : ""); }
 
 ml_status serial_list(serial_info **out, size_t *n, ml_err *e)
 {

@@ -21,7 +21,7 @@ typedef struct serial serial;
 /* Open name at baud (bits/s), 8N1, no flow control.  ML_ENOTFOUND if no such
  * port, ML_EIO if it cannot be opened or configured. */
 ml_status serial_open(serial **out, const char *name, int baud, ml_err *e);
-void serial_close(serial *s);  /* NULL is fine */
+void serial_close(serial *s); /* NULL is fine */
 
 /* The OS descriptor, for poll(). */
 int serial_fd(const serial *s);
@@ -32,10 +32,10 @@ ssize_t serial_read(serial *s, void *buf, size_t n, ml_err *e);
 ssize_t serial_write(serial *s, const void *buf, size_t n, ml_err *e);
 
 typedef struct serial_info {
-    char name[64];          /* "/dev/ttyACM0" */
-    char description[128];  /* libserialport's one-line description */
-    int usb;                /* 1 if a USB device (the fields below are valid) */
-    int vid, pid;           /* USB vendor and product id */
+    char name[64];         /* "/dev/ttyACM0" */
+    char description[128]; /* libserialport's one-line description */
+    int usb;               /* 1 if a USB device (the fields below are valid) */
+    int vid, pid;          /* USB vendor and product id */
     char manufacturer[64], product[64], serial_no[64];
 } serial_info;
 

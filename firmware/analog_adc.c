@@ -40,7 +40,7 @@ static const chan chans[5] = {
     {8, 2048, 2.0},   /* PB0  plunger position (TRAVEL interlock only): 2 mm/V */
 };
 
-#define COIL_A_PER_V 1.0  /* servo amplifier transconductance, A/V (DAC1) */
+#define COIL_A_PER_V 1.0    /* servo amplifier transconductance, A/V (DAC1) */
 #define SHAKER_MM_PER_V 1.5 /* shaker displacement demand, mm/V about mid-scale (DAC2) */
 
 const char *board_name(void) { return "mountlab-f405 1"; }
@@ -57,7 +57,7 @@ static void analog_pin(gpio_regs *g, int pin) { g->MODER |= 3u << (2 * pin); }
 
 void board_analog_init(uint32_t rate_hz)
 {
-    (void)rate_hz; /* the converters follow TIM2's trigger, whatever its rate */
+    (void)rate_hz;                         /* the converters follow TIM2's trigger, whatever its rate */
     RCC->APB2ENR |= (1u << 8) | (1u << 9); /* ADC1, ADC2 */
     RCC->APB1ENR |= 1u << 29;              /* DAC */
     analog_pin(GPIOA, 0);

@@ -186,7 +186,8 @@ void board_analog_read(fw_in *in)
     in->ch[3] = adc(o.accel_ms2 + nz * 0.05f * normal(), (float)(32767.0 / RANGE_MS2));
     /* F_e, on the force scale; its noise drawn only in its test, so the other
        tests' noise is as it always was */
-    in->ch[4] = held.test == TEST_TRANSMISSIBILITY ? adc(o.fe_n + nz * 0.05f * normal(), (float)(32767.0 / RANGE_N)) : 0;
+    in->ch[4] =
+        held.test == TEST_TRANSMISSIBILITY ? adc(o.fe_n + nz * 0.05f * normal(), (float)(32767.0 / RANGE_N)) : 0;
     in->plunger_mm = o.x_s;
 }
 

@@ -43,13 +43,13 @@ static int clock_init(void)
         if (n > 500000u)
             return -1;
     RCC->PLLCFGR = 8u | (336u << 6) | (0u << 16) | (1u << 22) | (7u << 24); /* M=8 N=336 P=2 src=HSE Q=7 */
-    RCC->CR |= 1u << 24; /* PLLON */
+    RCC->CR |= 1u << 24;                                                    /* PLLON */
     for (uint32_t n = 0; !(RCC->CR & (1u << 25)); n++)
         if (n > 500000u)
             return -1;
     FLASH_ACR = 5u | (1u << 8) | (1u << 9) | (1u << 10); /* 5 wait states, prefetch, I/D cache */
-    RCC->CFGR = (5u << 10) | (4u << 13);                /* APB1 /4, APB2 /2 */
-    RCC->CFGR |= 2u;                                    /* SW = PLL */
+    RCC->CFGR = (5u << 10) | (4u << 13);                 /* APB1 /4, APB2 /2 */
+    RCC->CFGR |= 2u;                                     /* SW = PLL */
     for (uint32_t n = 0; ((RCC->CFGR >> 2) & 3u) != 2u; n++)
         if (n > 500000u)
             return -1;
@@ -72,8 +72,8 @@ int board_init(void)
 {
     SCB_CPACR |= 0xFu << 20; /* the FPU, before any float */
     int rc = clock_init();
-    RCC->AHB1ENR |= 0x7u;                       /* GPIOA, B, C */
-    RCC->APB1ENR |= (1u << 0) | (1u << 17);     /* TIM2, USART2 */
+    RCC->AHB1ENR |= 0x7u;                   /* GPIOA, B, C */
+    RCC->APB1ENR |= (1u << 0) | (1u << 17); /* TIM2, USART2 */
     /* LED: PC12 (Olimex STM32-H405), push-pull output */
     GPIOC->MODER = (GPIOC->MODER & ~(3u << 24)) | (1u << 24);
     /* USART2: PA2 TX, PA3 RX, AF7 */
@@ -124,7 +124,7 @@ void board_sampling_start(uint32_t rate_hz)
 
 void TIM2_IRQHandler(void)
 {
-    TIM2->SR = ~1u; /* rc_w0: clear UIF only */
+    TIM2->SR = ~1u;          /* rc_w0: clear UIF only */
     (void)board_on_sample(); /* paced by hardware: one sample per update */
 }
 
@@ -203,7 +203,6 @@ uint32_t board_millis(void)
     return ms;
 }
 #endif
-
 
 void USART2_IRQHandler(void)
 {

@@ -323,8 +323,7 @@ static verdict apply(fw *f, const proto_cmd *c)
         if (c->u.on && !f->streaming) {
             f->batch.count = 0;
             f->cycles_max = 0;
-        }
-        else if (!c->u.on && f->streaming)
+        } else if (!c->u.on && f->streaming)
             flush_batch(f);
         f->streaming = c->u.on != 0;
         break;

@@ -44,29 +44,29 @@
 #include "core/anc.h"
 #include "drivers/proto.h"
 
-#define FW_MAILBOX 8          /* frames queued between the main loop and the ISR */
-#define FW_TX_RING 8192       /* bytes of the TX ring (power of two) */
-#define FW_SINE_BITS 10       /* sine table: 1024 points, linear interpolation */
-#define FW_LAG_MAX_S 0.25     /* behind real time by more than this: skip (OVERRUN) */
-#define FW_PLUNGER_MM 3.0     /* plunger travel limit, mm (the virtual rig's RIG_PLUNGER_MM) */
+#define FW_MAILBOX 8      /* frames queued between the main loop and the ISR */
+#define FW_TX_RING 8192   /* bytes of the TX ring (power of two) */
+#define FW_SINE_BITS 10   /* sine table: 1024 points, linear interpolation */
+#define FW_LAG_MAX_S 0.25 /* behind real time by more than this: skip (OVERRUN) */
+#define FW_PLUNGER_MM 3.0 /* plunger travel limit, mm (the virtual rig's RIG_PLUNGER_MM) */
 
 /* Analog inputs, in the descriptor's counts (index = channel), plus the
  * plunger position used only by the TRAVEL interlock (mm, not streamed). */
 typedef struct fw_in {
     int16_t ch[PROTO_MAX_CHANNELS]; /* current, displacement, force, acceleration, and the
                                        engine force F_e where the board has it (fw_config) */
-    float plunger_mm;           /* plunger travel x_s, mm */
+    float plunger_mm;               /* plunger travel x_s, mm */
 } fw_in;
 
 /* What the sampling step commands, held until the next sample. */
 typedef struct fw_out {
-    float coil_a;      /* coil current command, A, always within [0, coil_limit_a] */
-    float shaker_mm;   /* shaker displacement command, mm, within +-travel_mm */
+    float coil_a;    /* coil current command, A, always within [0, coil_limit_a] */
+    float shaker_mm; /* shaker displacement command, mm, within +-travel_mm */
     /* the excitation's parts, for a front end that reconstructs the sine
      * continuously (the emulated plant; a DAC only needs the two above) */
-    float bias_a, ctrl_a;  /* bias and the controller's held output, A */
-    float osc_a, amp_mm;   /* oscillation (A) and shaker (mm) amplitudes in force */
-    float force_n;         /* engine-force amplitude in force, N (transmissibility) */
+    float bias_a, ctrl_a;   /* bias and the controller's held output, A */
+    float osc_a, amp_mm;    /* oscillation (A) and shaker (mm) amplitudes in force */
+    float force_n;          /* engine-force amplitude in force, N (transmissibility) */
     uint32_t phase, dphase; /* excitation phase at this sample and its increment
                                per sample, 2^32 = one cycle */
     uint8_t test;           /* mount_test in force (which fixture the rig is in) */
@@ -85,11 +85,11 @@ typedef struct fw_config {
 } fw_config;
 
 typedef struct fw_stats {
-    uint32_t frames_rx, frames_tx, tx_dropped;   /* frames in, out, not fitting the ring */
-    uint32_t mailbox_full;   /* good frames dropped: the ISR had not caught up */
-    uint32_t ignored;        /* commands before the first HELLO */
-    uint32_t stale;          /* frames with a stale or repeated seq (not executed) */
-    uint32_t reacks;         /* ACKs repeated for a resent tag or a repeated seq */
+    uint32_t frames_rx, frames_tx, tx_dropped; /* frames in, out, not fitting the ring */
+    uint32_t mailbox_full;                     /* good frames dropped: the ISR had not caught up */
+    uint32_t ignored;                          /* commands before the first HELLO */
+    uint32_t stale;                            /* frames with a stale or repeated seq (not executed) */
+    uint32_t reacks;                           /* ACKs repeated for a resent tag or a repeated seq */
     uint32_t refused, watchdog_trips, clamps, overrun_samples;
 } fw_stats;
 
@@ -108,13 +108,13 @@ typedef struct fw {
     /* main loop side */
     proto_decoder dec;
     fw_mail mail[FW_MAILBOX];
-    uint32_t mail_w, mail_r;   /* written by the main loop / the ISR (atomic) */
+    uint32_t mail_w, mail_r; /* written by the main loop / the ISR (atomic) */
     /* TX ring: head written by the ISR, tail by the transmitter */
     uint8_t tx[FW_TX_RING];
     uint32_t tx_head, tx_tail; /* atomic */
     uint16_t tx_seq;
     /* protocol state (ISR only) */
-    int hello;               /* a console has said HELLO since power-on */
+    int hello; /* a console has said HELLO since power-on */
     proto_seq rxseq;
     int have_last;
     uint16_t last_tag;
@@ -125,7 +125,7 @@ typedef struct fw {
     float bias, osc, amp, force, freq;
     uint32_t phase, dphase;
     int streaming;
-    uint32_t cycles_max;     /* the board's measured core cycles of one fw_sample (DWT),
+    uint32_t cycles_max; /* the board's measured core cycles of one fw_sample (DWT),
                                 the most since STREAM 1; 0 = not measured (no counter) */
     /* controller, DF2T in float */
     uint8_t nsec;
@@ -134,14 +134,14 @@ typedef struct fw {
     /* adaptive cancellation (SET_ANC, core/anc.h in float) */
     anc anc;
     int anc_on;
-    uint8_t anc_last;        /* state last reported */
+    uint8_t anc_last; /* state last reported */
     /* tare: running means of displacement and force counts (Q8), offsets */
     int32_t avg_q8[2];
     int32_t tare[2];
     int avg_shift;
     /* watchdog, faults */
-    uint32_t index;          /* next sample index */
-    uint32_t last_heard;     /* index when a frame was last accepted */
+    uint32_t index;      /* next sample index */
+    uint32_t last_heard; /* index when a frame was last accepted */
     int tripped;
     uint16_t fault_count;
     uint8_t last_fault;

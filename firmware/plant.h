@@ -33,19 +33,19 @@
 
 #define PLANT_DELAY_MAX 256 /* sensor_delay ring, samples (tau_d <= 1e-2 s at 24 kHz) */
 
-enum { PLANT_NZ = 9 };      /* p1, p2, q, x_s, v_s, F_eddy, f_maxwell, x_e, v_e */
+enum { PLANT_NZ = 9 }; /* p1, p2, q, x_s, v_s, F_eddy, f_maxwell, x_e, v_e */
 
 typedef struct plant_drive {
-    int test;          /* mount_test: TEST_STIFFNESS .. TEST_PLUNGER, TEST_TRANSMISSIBILITY */
-    float bias_a;      /* coil bias, A */
-    float ctrl_a;      /* controller output held over the step, A */
-    float osc_a;       /* coil oscillation amplitude, A (actuator, plunger) */
-    float amp_mm;      /* shaker amplitude, mm (stiffness, tuning) */
-    float force_n;     /* engine-force amplitude, N (transmissibility: the engine mass M_e
+    int test;       /* mount_test: TEST_STIFFNESS .. TEST_PLUNGER, TEST_TRANSMISSIBILITY */
+    float bias_a;   /* coil bias, A */
+    float ctrl_a;   /* controller output held over the step, A */
+    float osc_a;    /* coil oscillation amplitude, A (actuator, plunger) */
+    float amp_mm;   /* shaker amplitude, mm (stiffness, tuning) */
+    float force_n;  /* engine-force amplitude, N (transmissibility: the engine mass M_e
                           rides on the mount, driven by F_e = force_n sin(phase)) */
-    float phase;       /* excitation phase at the start of the step, rad in [0, 2*pi) */
-    float dphase;      /* its advance over the step, rad */
-    uint32_t index;    /* sample index of the reading this step returns: the session clock
+    float phase;    /* excitation phase at the start of the step, rad in [0, 2*pi) */
+    float dphase;   /* its advance over the step, rad */
+    uint32_t index; /* sample index of the reading this step returns: the session clock
                           (what stiffness_drift and interference read) is index/rate at the
                           step's end, as drivers/rig.c stamps sample i at i/rate */
 } plant_drive;
@@ -58,7 +58,7 @@ typedef struct plant_sample {
 } plant_sample;
 
 typedef struct plant {
-    mount_params p;      /* float copies are taken at plant_reset */
+    mount_params p; /* float copies are taken at plant_reset */
     effect_set eff;
     float dt;
     float current_limit_a;
@@ -72,8 +72,8 @@ typedef struct plant {
     float K_r, B_r, A_r, C1, C2, I_i, R_i, A_s, k_s, b_s, G_s, M_e;
     float e_kappa, e_isat, e_kmag, e_tau_e, e_xgap, e_rq, e_km, e_taum, e_kf, e_taud;
     float e_fc, e_rate, e_iamp, e_iphase;
-    float kr;            /* K_r in force: stiffness_drift moves it once a step, N/mm */
-    uint64_t i_inc;      /* interference: f_i/rate as a fraction of a cycle, 2^64 = one cycle */
+    float kr;       /* K_r in force: stiffness_drift moves it once a step, N/mm */
+    uint64_t i_inc; /* interference: f_i/rate as a fraction of a cycle, 2^64 = one cycle */
 } plant;
 
 /* Set up for parameters p, effects eff, step dt (s, 1/rate: in double, so

@@ -36,16 +36,12 @@ void Reset_Handler(void)
 typedef void (*handler)(void);
 
 __attribute__((section(".isr_vector"), used)) static const handler vectors[16 + IRQS] = {
-    [0] = (handler)&_estack,
-    [1] = Reset_Handler,
-    [2] = Default_Handler,  /* NMI */
-    [3] = Default_Handler,  /* HardFault */
-    [4] = Default_Handler,  /* MemManage */
-    [5] = Default_Handler,  /* BusFault */
-    [6] = Default_Handler,  /* UsageFault */
-    [11] = Default_Handler, /* SVC */
-    [14] = Default_Handler, /* PendSV */
-    [15] = SysTick_Handler,
-    [16 + 28] = TIM2_IRQHandler,
-    [16 + 38] = USART2_IRQHandler,
+    [0] = (handler)&_estack, [1] = Reset_Handler,         [2] = Default_Handler, /* NMI */
+    [3] = Default_Handler,                                                       /* HardFault */
+    [4] = Default_Handler,                                                       /* MemManage */
+    [5] = Default_Handler,                                                       /* BusFault */
+    [6] = Default_Handler,                                                       /* UsageFault */
+    [11] = Default_Handler,                                                      /* SVC */
+    [14] = Default_Handler,                                                      /* PendSV */
+    [15] = SysTick_Handler,  [16 + 28] = TIM2_IRQHandler, [16 + 38] = USART2_IRQHandler,
 };

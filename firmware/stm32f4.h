@@ -11,8 +11,8 @@
 #define REG(addr) (*(volatile uint32_t *)(addr))
 
 typedef struct {
-    volatile uint32_t CR, PLLCFGR, CFGR, CIR, AHB1RSTR, AHB2RSTR, AHB3RSTR, r0, APB1RSTR, APB2RSTR, r1[2],
-        AHB1ENR, AHB2ENR, AHB3ENR, r2, APB1ENR, APB2ENR;
+    volatile uint32_t CR, PLLCFGR, CFGR, CIR, AHB1RSTR, AHB2RSTR, AHB3RSTR, r0, APB1RSTR, APB2RSTR, r1[2], AHB1ENR,
+        AHB2ENR, AHB3ENR, r2, APB1ENR, APB2ENR;
 } rcc_regs;
 #define RCC ((rcc_regs *)0x40023800u)
 #define FLASH_ACR REG(0x40023C00u)
@@ -52,8 +52,8 @@ typedef struct {
 #define ADC_CCR REG(0x40012304u)
 
 typedef struct {
-    volatile uint32_t CR, SWTRIGR, DHR12R1, DHR12L1, DHR8R1, DHR12R2, DHR12L2, DHR8R2, DHR12RD, DHR12LD,
-        DHR8RD, DOR1, DOR2, SR;
+    volatile uint32_t CR, SWTRIGR, DHR12R1, DHR12L1, DHR8R1, DHR12R2, DHR12L2, DHR8R2, DHR12RD, DHR12LD, DHR8RD,
+        DOR1, DOR2, SR;
 } dac_regs;
 #define DAC ((dac_regs *)0x40007400u)
 

@@ -25,10 +25,10 @@ static int same(const dataset *a, const dataset *b)
         for (size_t j = 0; j < ra->nsteps; j++) {
             const ds_step *x = &ra->steps[j], *y = &rb->steps[j];
             size_t bytes = x->n * sizeof(double);
-            if (x->step_no != y->step_no || x->n != y->n || x->freq_hz != y->freq_hz ||
-                x->bias_a != y->bias_a || x->osc_a != y->osc_a || x->disp_amp_mm != y->disp_amp_mm ||
-                memcmp(x->t, y->t, bytes) || memcmp(x->current_a, y->current_a, bytes) ||
-                memcmp(x->disp_mm, y->disp_mm, bytes) || memcmp(x->force_n, y->force_n, bytes))
+            if (x->step_no != y->step_no || x->n != y->n || x->freq_hz != y->freq_hz || x->bias_a != y->bias_a ||
+                x->osc_a != y->osc_a || x->disp_amp_mm != y->disp_amp_mm || memcmp(x->t, y->t, bytes) ||
+                memcmp(x->current_a, y->current_a, bytes) || memcmp(x->disp_mm, y->disp_mm, bytes) ||
+                memcmp(x->force_n, y->force_n, bytes))
                 return 0;
             for (int k = 0; k < a->nextra; k++)
                 if (memcmp(x->extra[k], y->extra[k], bytes))

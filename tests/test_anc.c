@@ -26,7 +26,7 @@
 #define F 20.0
 
 typedef struct run_out {
-    double t_30db;   /* s from the start to the first CONVERGED, or -1 */
+    double t_30db; /* s from the start to the first CONVERGED, or -1 */
     double w_max_seen;
     anc_state final;
     anc_why why;
@@ -91,8 +91,8 @@ static void test_wrong_beyond_ninety_stops_itself(void **st)
 {
     (void)st;
     run_out r = run(120, 0.9, 1, 6);
-    fprintf(stderr, "# 120 degrees wrong: %s (%s), |W| at most %.3f A\n", anc_state_name(r.final), anc_why_name(r.why),
-            r.w_max_seen);
+    fprintf(stderr, "# 120 degrees wrong: %s (%s), |W| at most %.3f A\n", anc_state_name(r.final),
+            anc_why_name(r.why), r.w_max_seen);
     assert_int_equal(r.final, ANC_DIVERGED);
     assert_true(r.why == ANC_WHY_GREW || r.why == ANC_WHY_PINNED);
     assert_true(r.w_re == 0 && r.w_im == 0);  /* output 0 once stopped */
@@ -104,7 +104,8 @@ static void test_optimum_beyond_the_limit_saturates(void **st)
     (void)st;
     /* |W_opt| = 0.29 x 5 = 1.45 A against a 0.5 A disc */
     run_out r = run(0, 0.5, 5, 5);
-    fprintf(stderr, "# optimum 1.45 A, limit 0.5 A: %s, |W| at most %.6f A\n", anc_state_name(r.final), r.w_max_seen);
+    fprintf(stderr, "# optimum 1.45 A, limit 0.5 A: %s, |W| at most %.6f A\n", anc_state_name(r.final),
+            r.w_max_seen);
     assert_int_equal(r.final, ANC_SATURATED);
     assert_true(r.w_max_seen <= 0.5 + 1e-12);
     assert_true(fabs(hypot(r.w_re, r.w_im) - 0.5) < 1e-9);

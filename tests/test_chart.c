@@ -83,7 +83,8 @@ static void test_curve_breaks_and_bars(void **state)
     frame(o.buf, &fx, &fy, &fw, &fh);
     /* the bar's vertical line runs from y(2) to y(4) at x(3) */
     double xb = fx + (3 - c.x.lo) / (c.x.hi - c.x.lo) * fw;
-    double y2 = fy + (1 - (2 - c.y.lo) / (c.y.hi - c.y.lo)) * fh, y4 = fy + (1 - (4 - c.y.lo) / (c.y.hi - c.y.lo)) * fh;
+    double y2 = fy + (1 - (2 - c.y.lo) / (c.y.hi - c.y.lo)) * fh,
+           y4 = fy + (1 - (4 - c.y.lo) / (c.y.hi - c.y.lo)) * fh;
     char want[128];
     snprintf(want, sizeof want, "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\"", xb, y2, xb, y4);
     assert_non_null(strstr(o.buf, want));

@@ -82,12 +82,25 @@ static void enter_ctx(console *c, console_ctx ctx, int page)
 {
     neutral(c, page);
     switch (ctx) {
-    case CONSOLE_CTX_CONFIRM: c->confirm_quit = 1; break;
-    case CONSOLE_CTX_CMDLINE: c->cl.on = 1; break;
-    case CONSOLE_CTX_HELP: c->help.on = 1; break;
-    case CONSOLE_CTX_ENTRY: c->page = PAGE_LIVE; c->live.ctl.editing = 1; break;
-    case CONSOLE_CTX_SEARCH: c->page = PAGE_REVIEW; c->review.view.searching = 1; break;
-    default: break;
+    case CONSOLE_CTX_CONFIRM:
+        c->confirm_quit = 1;
+        break;
+    case CONSOLE_CTX_CMDLINE:
+        c->cl.on = 1;
+        break;
+    case CONSOLE_CTX_HELP:
+        c->help.on = 1;
+        break;
+    case CONSOLE_CTX_ENTRY:
+        c->page = PAGE_LIVE;
+        c->live.ctl.editing = 1;
+        break;
+    case CONSOLE_CTX_SEARCH:
+        c->page = PAGE_REVIEW;
+        c->review.view.searching = 1;
+        break;
+    default:
+        break;
     }
 }
 
@@ -121,7 +134,8 @@ static void test_every_row_reachable(void **state)
                 found = console_key_find(&con, keys[j]) == r;
             }
             if (!found)
-                fail_msg("row %zu (%s, %s) is shadowed for key %d", i, r->label, console_ctx_name(r->ctx), keys[j]);
+                fail_msg("row %zu (%s, %s) is shadowed for key %d", i, r->label, console_ctx_name(r->ctx),
+                         keys[j]);
         }
     }
 }
@@ -165,9 +179,9 @@ static void test_words_are_the_table(void **state)
     assert_int_equal(con.page, PAGE_DIAG);
     assert_int_equal(console_word_run(&con, "live"), 1);
     assert_int_equal(con.page, PAGE_LIVE);
-    assert_int_equal(console_word_run(&con, "liveX"), 0);   /* a prefix is not the word */
+    assert_int_equal(console_word_run(&con, "liveX"), 0); /* a prefix is not the word */
     assert_int_equal(console_word_run(&con, "set bias 1"), 0);
-    assert_int_equal(console_word_run(&con, ""), 1);         /* nothing to do */
+    assert_int_equal(console_word_run(&con, ""), 1); /* nothing to do */
 }
 
 static void write_file(const char *path, const char *text)
@@ -306,14 +320,14 @@ static void test_rows_do_what_they_say(void **state)
     console_key_dispatch(c, TUI_KEY_UP);
     assert_int_equal(c->live.ctl.sel, VIEW_F_BIAS); /* select the control above */
     console_key_dispatch(c, TUI_KEY_DOWN);
-    assert_int_equal(c->live.ctl.sel, VIEW_F_OSC);  /* ... below */
+    assert_int_equal(c->live.ctl.sel, VIEW_F_OSC); /* ... below */
     c->live.ctl.sel = VIEW_F_SPACING;
     int sp = c->live.ctl.log_spacing;
     console_key_dispatch(c, TUI_KEY_RIGHT);
     assert_int_not_equal(c->live.ctl.log_spacing, sp); /* change the spacing */
     c->live.ctl.sel = VIEW_F_FREQ;
     console_key_dispatch(c, TUI_KEY_ENTER);
-    assert_true(c->live.ctl.editing);                /* Enter: type into the control */
+    assert_true(c->live.ctl.editing); /* Enter: type into the control */
     console_key_dispatch(c, TUI_KEY_ESC);
 
     int paused = c->live.scope.paused;
@@ -325,43 +339,43 @@ static void test_rows_do_what_they_say(void **state)
     assert_int_equal(c->live.scope.sel, (ch + 1) % VIEW_NCH); /* select the channel */
     double cyc = c->live.scope.cycles;
     console_key_dispatch(c, 'T');
-    assert_true(c->live.scope.cycles > cyc);         /* more cycles */
+    assert_true(c->live.scope.cycles > cyc); /* more cycles */
     console_key_dispatch(c, 't');
-    assert_true(c->live.scope.cycles == cyc);        /* fewer */
+    assert_true(c->live.scope.cycles == cyc); /* fewer */
     console_key_dispatch(c, '-');
     assert_false(c->live.scope.autoscale[c->live.scope.sel]); /* zoom: fixed scale */
     console_key_dispatch(c, 'a');
-    assert_true(c->live.scope.autoscale[c->live.scope.sel]);  /* autoscale again */
+    assert_true(c->live.scope.autoscale[c->live.scope.sel]); /* autoscale again */
     console_key_dispatch(c, '>');
-    assert_true(c->live.scope.cursor_on);            /* the scope cursor */
+    assert_true(c->live.scope.cursor_on); /* the scope cursor */
     console_key_dispatch(c, '}');
-    assert_true(c->bode_cursor_on);                  /* the Bode cursor: shown where it was */
+    assert_true(c->bode_cursor_on); /* the Bode cursor: shown where it was */
     int bc = c->bode_cursor;
     console_key_dispatch(c, '}');
-    assert_int_equal(c->bode_cursor, bc + 1);        /* ... then moved to the next point */
+    assert_int_equal(c->bode_cursor, bc + 1); /* ... then moved to the next point */
     console_key_dispatch(c, TUI_KEY_ESC);
     assert_false(c->live.scope.cursor_on || c->bode_cursor_on); /* Esc hides both */
     int mode = c->bode_mode;
     console_key_dispatch(c, 'b');
-    assert_int_not_equal((int)c->bode_mode, mode);   /* magnitude/phase, Re/Im */
+    assert_int_not_equal((int)c->bode_mode, mode); /* magnitude/phase, Re/Im */
     console_key_dispatch(c, 'v');
-    assert_true(c->bode_table);                      /* the step table */
+    assert_true(c->bode_table); /* the step table */
     console_key_dispatch(c, 'v');
 
     console_key_dispatch(c, '?');
-    assert_true(c->help.on);                         /* help */
+    assert_true(c->help.on); /* help */
     console_key_dispatch(c, TUI_KEY_DOWN);
-    assert_int_equal(c->help.scroll, 1);             /* scroll it */
+    assert_int_equal(c->help.scroll, 1); /* scroll it */
     console_key_dispatch(c, TUI_KEY_ESC);
-    assert_false(c->help.on);                        /* close it */
+    assert_false(c->help.on); /* close it */
     console_key_dispatch(c, ':');
-    assert_true(c->cl.on);                           /* the command line */
+    assert_true(c->cl.on); /* the command line */
     console_key_dispatch(c, TUI_KEY_ESC);
     assert_false(c->cl.on);
     console_key_dispatch(c, TUI_KEY_TAB);
-    assert_int_equal(c->page, PAGE_REVIEW);          /* next page */
+    assert_int_equal(c->page, PAGE_REVIEW); /* next page */
     console_key_dispatch(c, '/');
-    assert_true(c->review.view.searching);           /* search */
+    assert_true(c->review.view.searching); /* search */
     console_key_dispatch(c, 'x');
     assert_string_equal(c->review.search, "x");
     console_key_dispatch(c, TUI_KEY_ESC);
@@ -371,10 +385,10 @@ static void test_rows_do_what_they_say(void **state)
     assert_int_equal(c->page, PAGE_DIAG);
     console_key_dispatch(c, TUI_KEY_BTAB);
     console_key_dispatch(c, TUI_KEY_BTAB);
-    assert_int_equal(c->page, PAGE_LIVE);            /* previous page, twice */
+    assert_int_equal(c->page, PAGE_LIVE); /* previous page, twice */
 
     console_key_dispatch(c, 'q');
-    assert_true(c->quit);                            /* quit: nothing runs, so at once */
+    assert_true(c->quit); /* quit: nothing runs, so at once */
 }
 
 int main(void)

@@ -37,7 +37,7 @@ static void test_fit_recovers_known(void **st)
         assert_true(fabs(h.num[i] - h0.num[i]) < 1e-6 * fabs(h0.num[i]));
         assert_true(fabs(h.den[i] - h0.den[i]) < 1e-6 * fabs(h0.den[i]));
     }
-    assert_int_equal(design_fit(fr, tg, 4, 2, 2, &h, &err, &e), ML_EINVAL); /* too few points */
+    assert_int_equal(design_fit(fr, tg, 4, 2, 2, &h, &err, &e), ML_EINVAL);  /* too few points */
     assert_int_equal(design_fit(fr, tg, 40, 3, 2, &h, &err, &e), ML_EINVAL); /* improper */
 }
 
@@ -59,7 +59,8 @@ static double achieved_tr(const mount_params *p, const tf *h, double f1, double 
     double worst = 0;
     for (int k = 0; k <= 300; k++) {
         double f = f1 * pow(f2 / f1, k / 300.0);
-        double complex z = mount_transmissibility(p, HZ(f), tf_eval(h, HZ(f))) / mount_transmissibility(p, HZ(f), 0);
+        double complex z =
+            mount_transmissibility(p, HZ(f), tf_eval(h, HZ(f))) / mount_transmissibility(p, HZ(f), 0);
         worst = fmax(worst, cabs(z - zeta) / zeta);
     }
     return worst;
@@ -73,7 +74,9 @@ static void test_design_stiffness(void **st)
 {
     (void)st;
     mount_params p = params_nominal();
-    struct { double zeta, f1, f2; } cases[] = {{0.6, 35, 60}, {1.4, 10, 30}, {0.8, 20, 45}};
+    struct {
+        double zeta, f1, f2;
+    } cases[] = {{0.6, 35, 60}, {1.4, 10, 30}, {0.8, 20, 45}};
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
         ml_err e = {0};
         design_spec s = {cases[i].zeta, cases[i].f1, cases[i].f2, 1.0, 0.05, 0, 0}; /* auto order */
@@ -81,8 +84,8 @@ static void test_design_stiffness(void **st)
         assert_int_equal(design_stiffness(&p, &s, &r, &e), ML_OK);
         double got = achieved_stiffness(&p, &r.h, s.f1, s.f2, s.zeta);
         if (!(got < 0.05) || !(r.achieved_err < 0.05))
-            fail_msg("zeta_k %g over %g-%g Hz: achieved within %.3g (report %.3g, fit %.3g)", s.zeta, s.f1, s.f2, got,
-                     r.achieved_err, r.fit_err);
+            fail_msg("zeta_k %g over %g-%g Hz: achieved within %.3g (report %.3g, fit %.3g)", s.zeta, s.f1, s.f2,
+                     got, r.achieved_err, r.fit_err);
         assert_true(r.stable);
         assert_true(r.current_ok);
         assert_true(r.peak_osc_a > 0 && r.peak_osc_a < 1.0);
@@ -165,8 +168,8 @@ static void test_bad_specs(void **st)
     (void)st;
     mount_params p = params_nominal();
     design_result r;
-    design_spec bad[] = {{0, 35, 60, 1, 0.05, 2, 2},  {0.6, 60, 35, 1, 0.05, 2, 2}, {0.6, 0, 60, 1, 0.05, 2, 2},
-                         {0.6, 35, 60, 0, 0.05, 2, 2}, {0.6, 35, 60, 1, -1, 2, 2},  {0.6, 35, 60, 1, 0.05, 3, 2},
+    design_spec bad[] = {{0, 35, 60, 1, 0.05, 2, 2},   {0.6, 60, 35, 1, 0.05, 2, 2}, {0.6, 0, 60, 1, 0.05, 2, 2},
+                         {0.6, 35, 60, 0, 0.05, 2, 2}, {0.6, 35, 60, 1, -1, 2, 2},   {0.6, 35, 60, 1, 0.05, 3, 2},
                          {NAN, 35, 60, 1, 0.05, 2, 2}};
     const char *what[] = {"zeta", "band", "band", "bias", "amplitude", "orders", "zeta"};
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
@@ -198,10 +201,13 @@ static void test_eq_4_35_sign(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_fit_recovers_known),      cmocka_unit_test(test_design_stiffness),
-        cmocka_unit_test(test_design_transmissibility), cmocka_unit_test(test_current_limits),
+        cmocka_unit_test(test_fit_recovers_known),
+        cmocka_unit_test(test_design_stiffness),
+        cmocka_unit_test(test_design_transmissibility),
+        cmocka_unit_test(test_current_limits),
         cmocka_unit_test(test_low_order_reported),
-        cmocka_unit_test(test_bad_specs),               cmocka_unit_test(test_eq_4_35_sign),
+        cmocka_unit_test(test_bad_specs),
+        cmocka_unit_test(test_eq_4_35_sign),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

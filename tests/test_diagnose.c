@@ -106,7 +106,8 @@ static diag_report run_diag_noise(const mount_params *ptrue, const effect_set *h
     return r;
 }
 
-static diag_report run_diag(const mount_params *ptrue, const effect_set *hidden, const char *plan_name, uint64_t seed)
+static diag_report run_diag(const mount_params *ptrue, const effect_set *hidden, const char *plan_name,
+                            uint64_t seed)
 {
     return run_diag_noise(ptrue, hidden, plan_name, seed, 1.0);
 }
@@ -239,7 +240,8 @@ static void test_misfits_refit(void **state)
             mount_params p = params_nominal();
             int idx = params_find(cases[i].name);
             params_set(&p, idx, params_get(&p, idx) * cases[i].factor);
-            print_message("%s x %.2f, seed %llu\n", cases[i].name, cases[i].factor, (unsigned long long)(seed + 10 * i));
+            print_message("%s x %.2f, seed %llu\n", cases[i].name, cases[i].factor,
+                          (unsigned long long)(seed + 10 * i));
             diag_report r = run_diag(&p, &none, "full", seed + 10 * i);
             assert_int_equal(r.verdict, DIAG_REFIT);
             assert_int_equal(r.neffects, 0);
@@ -284,7 +286,8 @@ static void test_triple_named(void **state)
     assert_int_equal(effects_parse(&hid, "sensor_delay:tau_d=0.0002", NULL), ML_OK);
     assert_int_equal(effects_parse(&hid, "turbulent_track:R_q=1e-12", NULL), ML_OK);
     assert_int_equal(effects_parse(&hid, "rubber_viscoelastic:k_m=20,tau_m=0.005", NULL), ML_OK);
-    print_message("hidden sensor_delay:tau_d=0.0002, turbulent_track:R_q=1e-12, rubber_viscoelastic:k_m=20,tau_m=0.005\n");
+    print_message(
+        "hidden sensor_delay:tau_d=0.0002, turbulent_track:R_q=1e-12, rubber_viscoelastic:k_m=20,tau_m=0.005\n");
     diag_report r = run_diag(&p, &hid, "full", 17);
     assert_int_equal(r.verdict, DIAG_EFFECT);
     assert_int_equal(r.neffects, 3);
@@ -352,7 +355,8 @@ static dataset *outside_session(double b2, uint64_t seed)
             qsim m = {params_nominal(), b2, 2 * M_PI * f, run->test == TEST_STIFFNESS ? run->disp_mm : 0,
                       run->test == TEST_ACTUATOR ? run->osc_a : 0};
             double z[5] = {0}, k1[5], k2[5], k3[5], k4[5], y[5], t = 0, ft;
-            long nset = 15000, nwin = (long)ceil(fmax(plan.window_s, plan.window_cycles / f) * plan.sample_rate_hz);
+            long nset = 15000,
+                 nwin = (long)ceil(fmax(plan.window_s, plan.window_cycles / f) * plan.sample_rate_hz);
             long per = (long)lround(1 / (h * plan.sample_rate_hz));
             for (long n = 0; n < nset + nwin * per; n++) {
                 q_rhs(&m, t, z, k1, NULL);
@@ -375,7 +379,8 @@ static dataset *outside_session(double b2, uint64_t seed)
                 double tt = t0 + (double)(w / per - 1) / plan.sample_rate_hz;
                 double xe = m.xamp * sin(m.om * t), cur = run->bias_a + m.iamp * sin(m.om * t);
                 assert_int_equal(ds_add_sample(d, st, tt, cur + nz.current_a * rng_normal(&g),
-                                               xe + nz.disp_mm * rng_normal(&g), ft + nz.force_n * rng_normal(&g), NULL),
+                                               xe + nz.disp_mm * rng_normal(&g), ft + nz.force_n * rng_normal(&g),
+                                               NULL),
                                  ML_OK);
             }
             t0 += (double)nwin / plan.sample_rate_hz;
@@ -390,8 +395,8 @@ static void test_outside_unexplained(void **state)
 {
     (void)state;
     for (uint64_t seed = 1; seed <= 1; seed++) { /* a second seed in tests/e2e_diagnose.sh */
-        print_message("quadratic plunger damping b2 = %g N*s^2/mm^2 (outside the catalogue), seed %llu\n", OUTSIDE_B2,
-                      (unsigned long long)seed);
+        print_message("quadratic plunger damping b2 = %g N*s^2/mm^2 (outside the catalogue), seed %llu\n",
+                      OUTSIDE_B2, (unsigned long long)seed);
         dataset *d = outside_session(OUTSIDE_B2, seed);
         diag_report r = diag_of(d);
         ds_free(d);
@@ -430,7 +435,8 @@ static void test_noisy_none_limit(void **state)
         if (r.limits[i].id == EFF_EDDY_LAG) {
             found = 1;
             print_message("  eddy_lag detection limit %.3g s (hidden 1e-5)\n", r.limits[i].v);
-            assert_true(r.limits[i].shown && !r.limits[i].whole_range && r.limits[i].v > 1e-5 && r.limits[i].v < 2e-3);
+            assert_true(r.limits[i].shown && !r.limits[i].whole_range && r.limits[i].v > 1e-5 &&
+                        r.limits[i].v < 2e-3);
         }
     assert_true(found);
     char js[16384];
@@ -545,19 +551,23 @@ static void test_json_contract(void **state)
     r.nwhere = 1;
     r.where[0] = (diag_where){TEST_ACTUATOR, 35, 80, 0.5, 1.5, "phase \"lag\""};
     r.ncand = 2;
-    r.cand[0] = (diag_candidate){.id = EFF_EDDY_LAG, .ok = 1, .gap = 1.01, .gap_held = 1.0, .bic = -12.5, .dbic = -40, .pinned = 1};
+    r.cand[0] = (diag_candidate){
+        .id = EFF_EDDY_LAG, .ok = 1, .gap = 1.01, .gap_held = 1.0, .bic = -12.5, .dbic = -40, .pinned = 1};
     r.cand[1] = (diag_candidate){.id = EFF_SENSOR_DELAY, .ok = 1, .gap = INFINITY, .gap_held = 1.0, .bic = 99};
     snprintf(r.summary, sizeof r.summary, "gap 220 -> 1.01");
     char buf[4096];
     int n = diagnose_json(&r, buf, sizeof buf);
     assert_int_equal(n, (int)strlen(buf));
-    assert_string_equal(buf, "{\"verdict\": \"effect\", \"effects\": [{\"name\": \"eddy_lag\", \"params\": {\"tau_e\": "
-                             "0.0015}, \"ci95\": {\"tau_e\": [0.00149, 0.00151]}}], \"refit\": {\"G_s\": 6.5}, "
-                             "\"gap_before\": 220.5, \"gap_after\": 1.01, \"where\": [{\"test\": \"actuator\", "
-                             "\"freq_hz\": [35, 80], \"bias_a\": [0.5, 1.5], \"what\": \"phase \\\"lag\\\"\"}], "
-                             "\"candidates\": [{\"name\": \"eddy_lag\", \"predictor\": \"closed form\", \"gap\": 1.01, \"bic\": -12.5, \"dbic\": -40, "
-                             "\"pinned\": true}, {\"name\": \"sensor_delay\", \"predictor\": \"closed form\", \"gap\": null, \"bic\": 99, \"dbic\": 0, "
-                             "\"pinned\": false}], \"summary\": \"gap 220 -> 1.01\"}");
+    assert_string_equal(buf,
+                        "{\"verdict\": \"effect\", \"effects\": [{\"name\": \"eddy_lag\", \"params\": {\"tau_e\": "
+                        "0.0015}, \"ci95\": {\"tau_e\": [0.00149, 0.00151]}}], \"refit\": {\"G_s\": 6.5}, "
+                        "\"gap_before\": 220.5, \"gap_after\": 1.01, \"where\": [{\"test\": \"actuator\", "
+                        "\"freq_hz\": [35, 80], \"bias_a\": [0.5, 1.5], \"what\": \"phase \\\"lag\\\"\"}], "
+                        "\"candidates\": [{\"name\": \"eddy_lag\", \"predictor\": \"closed form\", \"gap\": 1.01, "
+                        "\"bic\": -12.5, \"dbic\": -40, "
+                        "\"pinned\": true}, {\"name\": \"sensor_delay\", \"predictor\": \"closed form\", \"gap\": "
+                        "null, \"bic\": 99, \"dbic\": 0, "
+                        "\"pinned\": false}], \"summary\": \"gap 220 -> 1.01\"}");
     char small[16];
     assert_int_equal(diagnose_json(&r, small, sizeof small), n); /* the length it needs */
     assert_int_equal(strlen(small), sizeof small - 1);
@@ -568,8 +578,9 @@ static void test_json_contract(void **state)
     r.verdict = DIAG_UNEXPLAINED;
     r.gap_best = 7.5;
     diagnose_json(&r, buf, sizeof buf);
-    assert_non_null(strstr(buf, "\"verdict\": \"unexplained\", \"effects\": [], \"refit\": {}, \"gap_before\": 220.5, "
-                                "\"gap_after\": 7.5, "));
+    assert_non_null(strstr(buf,
+                           "\"verdict\": \"unexplained\", \"effects\": [], \"refit\": {}, \"gap_before\": 220.5, "
+                           "\"gap_after\": 7.5, "));
     assert_non_null(strstr(buf, "\"best\": {\"effects\": [], "));
 }
 
@@ -593,18 +604,12 @@ int main(int argc, char **argv)
     if (argc == 4 && strcmp(argv[1], "--write-outside") == 0)
         return write_outside(argv[2], argv[3]);
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_json_contract),
-        cmocka_unit_test(test_dead_step_left_out),
-        cmocka_unit_test(test_fit_helper),
-        cmocka_unit_test(test_shared_gaps),
-        cmocka_unit_test(test_none_without_effect),
-        cmocka_unit_test(test_each_effect_named),
-        cmocka_unit_test(test_misfits_refit),
-        cmocka_unit_test(test_two_effects_both_named),
-        cmocka_unit_test(test_triple_named),
-        cmocka_unit_test(test_outside_unexplained),
-        cmocka_unit_test(test_noisy_none_limit),
-        cmocka_unit_test(test_unrevealable_not_named),
+        cmocka_unit_test(test_json_contract),       cmocka_unit_test(test_dead_step_left_out),
+        cmocka_unit_test(test_fit_helper),          cmocka_unit_test(test_shared_gaps),
+        cmocka_unit_test(test_none_without_effect), cmocka_unit_test(test_each_effect_named),
+        cmocka_unit_test(test_misfits_refit),       cmocka_unit_test(test_two_effects_both_named),
+        cmocka_unit_test(test_triple_named),        cmocka_unit_test(test_outside_unexplained),
+        cmocka_unit_test(test_noisy_none_limit),    cmocka_unit_test(test_unrevealable_not_named),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -282,11 +282,11 @@ static void test_interlocks_report_what_they_compared(void **st)
         proto_status want;
         double value, limit;
     } cases[] = {
-        {PROTO_SET_OSC, 0.9, PROTO_ST_INTERLOCK, 2.1, SWEEP_IL_GAP_A},  /* bias 1.2 + osc vs the gap */
-        {PROTO_SET_OSC, 1.3, PROTO_ST_INTERLOCK, 1.3, 1.2},             /* osc vs the bias */
-        {PROTO_SET_BIAS, 0.4, PROTO_ST_INTERLOCK, 0.4, 0.5},            /* bias vs osc 0.5 */
-        {PROTO_SET_BIAS, 1.6, PROTO_ST_INTERLOCK, 2.1, SWEEP_IL_GAP_A}, /* bias + osc vs the gap */
-        {PROTO_SET_BIAS, 2.5, PROTO_ST_RANGE, 3.0, MOUNT_COIL_RATING_A},    /* bias + osc vs the rating */
+        {PROTO_SET_OSC, 0.9, PROTO_ST_INTERLOCK, 2.1, SWEEP_IL_GAP_A},   /* bias 1.2 + osc vs the gap */
+        {PROTO_SET_OSC, 1.3, PROTO_ST_INTERLOCK, 1.3, 1.2},              /* osc vs the bias */
+        {PROTO_SET_BIAS, 0.4, PROTO_ST_INTERLOCK, 0.4, 0.5},             /* bias vs osc 0.5 */
+        {PROTO_SET_BIAS, 1.6, PROTO_ST_INTERLOCK, 2.1, SWEEP_IL_GAP_A},  /* bias + osc vs the gap */
+        {PROTO_SET_BIAS, 2.5, PROTO_ST_RANGE, 3.0, MOUNT_COIL_RATING_A}, /* bias + osc vs the rating */
         {PROTO_SET_FREQ, 300, PROTO_ST_RANGE, 300, SWEEP_IL_FREQ_MAX_HZ},
         {PROTO_SET_SHAKER, 2.5, PROTO_ST_RANGE, 2.5, SWEEP_IL_SHAKER_MM},
     };
@@ -451,8 +451,9 @@ static void test_hostile_console_never_drives_outside_limits(void **st)
             for (int i = 0; i < 40; i++)
                 fw_rx_byte(&b->f, (uint8_t)rng_u64(&r));
         } else {
-            static const uint8_t ids[] = {PROTO_SET_TEST, PROTO_SET_BIAS, PROTO_SET_OSC, PROTO_SET_FREQ,
-                                          PROTO_SET_SHAKER, PROTO_STREAM, PROTO_SAFE, PROTO_ZERO, PROTO_HELLO};
+            static const uint8_t ids[] = {PROTO_SET_TEST, PROTO_SET_BIAS,   PROTO_SET_OSC,
+                                          PROTO_SET_FREQ, PROTO_SET_SHAKER, PROTO_STREAM,
+                                          PROTO_SAFE,     PROTO_ZERO,       PROTO_HELLO};
             uint8_t id = ids[rng_u64(&r) % sizeof ids];
             double v = (rng_uniform(&r) * 6 - 1) * (kind == 3 ? 1e3 : 1);
             if (id == PROTO_SET_TEST)

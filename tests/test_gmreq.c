@@ -23,8 +23,8 @@
 #include "tests/helpers/phasor_testcsv.h"
 
 /* A constructed sweep: |K|(f) given by kf, loss factor 0.2, se 0.5 N/mm. */
-static size_t make_sweep(phasor_step *s, double f0, double f1, int n, double amp_mm,
-                         double (*kf)(double), mount_test test)
+static size_t make_sweep(phasor_step *s, double f0, double f1, int n, double amp_mm, double (*kf)(double),
+                         mount_test test)
 {
     for (int i = 0; i < n; i++) {
         memset(&s[i], 0, sizeof s[i]);
@@ -168,12 +168,9 @@ static void test_data_nominal(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_ratio_pass),
-        cmocka_unit_test(test_ratio_fail),
-        cmocka_unit_test(test_missing_low_band),
-        cmocka_unit_test(test_large_amplitude_class),
-        cmocka_unit_test(test_refusals),
-        cmocka_unit_test(test_data_nominal),
+        cmocka_unit_test(test_ratio_pass),       cmocka_unit_test(test_ratio_fail),
+        cmocka_unit_test(test_missing_low_band), cmocka_unit_test(test_large_amplitude_class),
+        cmocka_unit_test(test_refusals),         cmocka_unit_test(test_data_nominal),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

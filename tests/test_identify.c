@@ -61,8 +61,8 @@ static void test_jacobian_vs_differences(void **st)
                 double x = params_get(&p, i), h = 1e-6 * x;
                 params_set(&a, i, x + h);
                 params_set(&b, i, x - h);
-                double complex fd = (identify_model(models[m], &a, f, NULL) -
-                                     identify_model(models[m], &b, f, NULL)) / (2 * h);
+                double complex fd =
+                    (identify_model(models[m], &a, f, NULL) - identify_model(models[m], &b, f, NULL)) / (2 * h);
                 /* compare x*d (sensitivity in log-parameter) against |v| */
                 assert_true(cabs((d[i] - fd) * x) <= 1e-7 * cabs(v) + 1e-5 * cabs(fd * x));
             }
@@ -71,8 +71,7 @@ static void test_jacobian_vs_differences(void **st)
 
 /* A sweep of n log-spaced points, 5..80 Hz, of model `test` at truth, with
  * Gaussian noise of se on Re and Im. */
-static void sweep(mount_test test, const mount_params *truth, int n, double se, rng *r,
-                  identify_point *pts)
+static void sweep(mount_test test, const mount_params *truth, int n, double se, rng *r, identify_point *pts)
 {
     for (int i = 0; i < n; i++) {
         double f = 5.0 * pow(16.0, i / (double)(n - 1));
@@ -253,8 +252,7 @@ static void test_far_start_restarts(void **st)
 {
     (void)st;
     mount_params truth = params_nominal(), start = params_nominal();
-    truth.K_r *= 1.44, truth.B_r *= 0.49, truth.C1 *= 1.69, truth.C2 *= 0.64, truth.I_i *= 1.32,
-        truth.R_i *= 0.72;
+    truth.K_r *= 1.44, truth.B_r *= 0.49, truth.C1 *= 1.69, truth.C2 *= 0.64, truth.I_i *= 1.32, truth.R_i *= 0.72;
     identify_point pts[60];
     rng r;
     rng_seed(&r, 5);
@@ -323,8 +321,8 @@ static void test_sim_chain(void **st)
             sim_sample o;
             sim_step(s, &o);
             assert_int_equal(ds_add_sample(d, stp, o.t, o.current_a + 1e-3 * rng_normal(&r),
-                                           o.disp_mm + 2e-4 * rng_normal(&r),
-                                           o.force_n + 0.05 * rng_normal(&r), NULL),
+                                           o.disp_mm + 2e-4 * rng_normal(&r), o.force_n + 0.05 * rng_normal(&r),
+                                           NULL),
                              ML_OK);
         }
         sim_free(s);
@@ -343,8 +341,7 @@ static void test_sim_chain(void **st)
         assert_int_equal(res.role[i], IDENTIFY_FITTED);
         double z = log(params_get(&res.p, i) / params_get(&c.p, i)) / res.sd_log[i];
         if (fabs(z) > 4.0)
-            fail_msg("%s: %g against %g (%.1f sd)", names[k], params_get(&res.p, i),
-                     params_get(&c.p, i), z);
+            fail_msg("%s: %g against %g (%.1f sd)", names[k], params_get(&res.p, i), params_get(&c.p, i), z);
     }
     ds_free(d);
 }
@@ -366,8 +363,7 @@ static void test_data_nominal(void **st)
     phasor_step *ps = calloc(n, sizeof *ps);
     for (size_t i = 0; i < d->nruns; i++)
         for (size_t j = 0; j < d->runs[i].nsteps; j++)
-            assert_int_equal(phasor_analyse(d, &d->runs[i], &d->runs[i].steps[j], 5, &ps[m++], &e),
-                             ML_OK);
+            assert_int_equal(phasor_analyse(d, &d->runs[i], &d->runs[i].steps[j], 5, &ps[m++], &e), ML_OK);
     mount_params nom = params_nominal(), start = nom;
     start.K_r *= 1.15, start.C1 *= 0.8, start.I_i *= 1.2, start.G_s *= 0.8, start.b_s *= 1.5;
     identify_result res;
@@ -379,23 +375,22 @@ static void test_data_nominal(void **st)
     for (int i = 0; i < PARAM_COUNT; i++)
         if (res.role[i] == IDENTIFY_FITTED &&
             fabs(log(params_get(&res.p, i) / params_get(&nom, i))) > 3.3 * res.sd_log[i])
-            fail_msg("joint: %s = %g (sd_log %g) misses %g", params_table[i].name,
-                     params_get(&res.p, i), res.sd_log[i], params_get(&nom, i));
+            fail_msg("joint: %s = %g (sd_log %g) misses %g", params_table[i].name, params_get(&res.p, i),
+                     res.sd_log[i], params_get(&nom, i));
     for (int w = 0; w < 2; w++) {
         mount_params s0 = start;
         if (w == 0) /* the passive fit holds the solenoid at its values, and vice versa */
             s0.G_s = nom.G_s, s0.b_s = nom.b_s;
         else
             s0.K_r = nom.K_r, s0.C1 = nom.C1, s0.I_i = nom.I_i;
-        assert_int_equal(identify_steps(ps, m, w ? IDENTIFY_SOLENOID : IDENTIFY_PASSIVE, &s0, &res, &e),
-                         ML_OK);
+        assert_int_equal(identify_steps(ps, m, w ? IDENTIFY_SOLENOID : IDENTIFY_PASSIVE, &s0, &res, &e), ML_OK);
         print_message("%s: %d fitted, gap %.3f\n", w ? "solenoid" : "passive", res.nfit, res.gap);
         assert_true(res.gap < 1.2);
         for (int i = 0; i < PARAM_COUNT; i++)
             if (res.role[i] == IDENTIFY_FITTED &&
                 fabs(log(params_get(&res.p, i) / params_get(&nom, i))) > 3.3 * res.sd_log[i])
-                fail_msg("%s = %g (sd_log %g) misses %g", params_table[i].name,
-                         params_get(&res.p, i), res.sd_log[i], params_get(&nom, i));
+                fail_msg("%s = %g (sd_log %g) misses %g", params_table[i].name, params_get(&res.p, i),
+                         res.sd_log[i], params_get(&nom, i));
         assert_int_equal(res.nfit, w ? 4 : 6);
     }
     free(ps);

@@ -103,8 +103,8 @@ static void test_record_and_load(void **state)
     ingest *g;
     ml_err e = {0};
     assert_int_equal(ingest_start(&g, path, NULL, &e), ML_OK);
-    store_session_spec sp = {.operator_ = "ada", .note = "live", .sample_rate_hz = 1000,
-                             .nextra = 1, .extra_name = {"accel_ms2"}};
+    store_session_spec sp = {
+        .operator_ = "ada", .note = "live", .sample_rate_hz = 1000, .nextra = 1, .extra_name = {"accel_ms2"}};
     int64_t sid = 0;
     assert_int_equal(ingest_samples(g, NULL, NULL, NULL, NULL, NULL, 1, &e), ML_EINVAL);
     assert_int_equal(ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e), ML_EINVAL);
@@ -116,8 +116,7 @@ static void test_record_and_load(void **state)
     r.force.nharm = 2;
     r.force.ph[1] = 0.25 + 0.125 * I;
     for (int run = 1; run <= 2; run++) {
-        assert_int_equal(ingest_begin_run(g, run, run == 1 ? TEST_STIFFNESS : TEST_ACTUATOR,
-                                          "plan", &e), ML_OK);
+        assert_int_equal(ingest_begin_run(g, run, run == 1 ? TEST_STIFFNESS : TEST_ACTUATOR, "plan", &e), ML_OK);
         for (int st = 1; st <= 2; st++) {
             assert_int_equal(ingest_begin_step(g, st, 5.0 * st, 1, 0.1 * run, 0.05, 0, &e), ML_OK);
             size_t start = k;
@@ -286,8 +285,7 @@ static void test_sigkill_recorder(void **state)
         ml_err e = {0};
         store_session_spec sp = {.operator_ = "kill"};
         int64_t sid;
-        if (ingest_start(&g, path, NULL, &e) != ML_OK ||
-            ingest_begin_session(g, &sp, &sid, &e) != ML_OK ||
+        if (ingest_start(&g, path, NULL, &e) != ML_OK || ingest_begin_session(g, &sp, &sid, &e) != ML_OK ||
             ingest_begin_run(g, 1, TEST_STIFFNESS, NULL, &e) != ML_OK ||
             ingest_begin_step(g, 1, 5, 1, 0, 0.05, 0, &e) != ML_OK)
             _exit(3);
@@ -552,14 +550,10 @@ static void test_requests_answered(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_record_and_load),
-        cmocka_unit_test(test_backpressure),
-        cmocka_unit_test(test_periodic_commit),
-        cmocka_unit_test(test_writer_failure),
-        cmocka_unit_test(test_sigkill_recorder),
-        cmocka_unit_test(test_abort_step),
-        cmocka_unit_test(test_reader_during_recording),
-        cmocka_unit_test(test_requests_answered),
+        cmocka_unit_test(test_record_and_load),         cmocka_unit_test(test_backpressure),
+        cmocka_unit_test(test_periodic_commit),         cmocka_unit_test(test_writer_failure),
+        cmocka_unit_test(test_sigkill_recorder),        cmocka_unit_test(test_abort_step),
+        cmocka_unit_test(test_reader_during_recording), cmocka_unit_test(test_requests_answered),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

@@ -220,10 +220,10 @@ static void test_full_rate_stream_and_actuator_physics(void **st)
 enum { RELAY_PASS, RELAY_CORRUPT, RELAY_SILENT, RELAY_DROP_C2R };
 
 typedef struct relay {
-    int up;              /* the rig's pty, as a client */
-    int down, keep;      /* the console's pty pair (master + kept slave) */
-    char path[128];      /* what the link opens */
-    atomic_int mode;     /* RELAY_*, set by the test while the relay runs */
+    int up;          /* the rig's pty, as a client */
+    int down, keep;  /* the console's pty pair (master + kept slave) */
+    char path[128];  /* what the link opens */
+    atomic_int mode; /* RELAY_*, set by the test while the relay runs */
     atomic_int stop;
     rng r;
     pthread_t th;
@@ -747,7 +747,7 @@ static void test_pty_goes_through_termios_not_libserialport(void **st)
 typedef struct script {
     int master, keep;
     char path[128];
-    uint16_t version;       /* what its DESCRIPTOR claims */
+    uint16_t version; /* what its DESCRIPTOR claims */
     uint8_t nch;
     uint32_t rate_hz;       /* what its DESCRIPTOR claims (0: 1000) */
     int bad_rate;           /* 1: claim rate_hz even when 0 */
@@ -787,8 +787,8 @@ static void *script_main(void *arg)
     proto_frame f = {.id = PROTO_DESCRIPTOR, .seq = 100}; /* frames[] continue from 101 */
     uint32_t rate = sc->rate_hz || sc->bad_rate ? sc->rate_hz : 1000;
     uint8_t caps = sc->nch == 4 ? PROTO_CAP_ACCEL : 0;
-    f.u.desc = (proto_desc){sc->version, sc->nch, 4, 0x0F, caps, 0, rate, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
-                            2.6, 2.2, 2.0, 3.0, 250}; /* ..., plunger mm, freq_max Hz */
+    f.u.desc = (proto_desc){sc->version, sc->nch, 4,   0x0F, caps, 0, rate, "scripted", {1e-3, 1e-3, 1e-2, 1e-2},
+                            2.6,         2.2,     2.0, 3.0,  250}; /* ..., plunger mm, freq_max Hz */
     script_send(sc, &f);
     for (int i = 0; i < sc->nframes; i++)
         script_send(sc, &sc->frames[i]);

@@ -226,8 +226,8 @@ static void test_effect_fixture_compliance(void **st)
                      "fixture, stiffness", f);
         expect_close(with(&p, EFF_FIXTURE_COMPLIANCE, kf, 0, TEST_ACTUATOR, f, &d), C * kf / (K + kf), 1e-12,
                      "fixture, actuator", f);
-        expect_close(with(&p, EFF_FIXTURE_COMPLIANCE, kf, 0, TEST_TUNING, f, &d), (K + C * h) * kf / (K + kf), 1e-12,
-                     "fixture, tuning", f);
+        expect_close(with(&p, EFF_FIXTURE_COMPLIANCE, kf, 0, TEST_TUNING, f, &d), (K + C * h) * kf / (K + kf),
+                     1e-12, "fixture, tuning", f);
     }
 }
 
@@ -245,7 +245,8 @@ static void test_effect_eddy_lag(void **st)
         double complex s = HZ(f), lag = 1.0 / (1.0 + s * tau);
         double complex K = ref_4_23(&p, s, p.k_s), C = ref_4_24(&p, s, p.k_s, p.G_s);
         expect_close(with(&p, EFF_EDDY_LAG, tau, 0, TEST_ACTUATOR, f, &d), C * lag, 1e-12, "eddy, actuator", f);
-        expect_close(with(&p, EFF_EDDY_LAG, tau, 0, TEST_TUNING, f, &d), K + C * lag * h, 1e-12, "eddy, tuning", f);
+        expect_close(with(&p, EFF_EDDY_LAG, tau, 0, TEST_TUNING, f, &d), K + C * lag * h, 1e-12, "eddy, tuning",
+                     f);
         expect_close(with(&p, EFF_EDDY_LAG, tau, 0, TEST_STIFFNESS, f, &d), K, 1e-13, "eddy, stiffness", f);
         expect_close(with(&p, EFF_EDDY_LAG, tau, 0, TEST_PLUNGER, f, &d), mount_plunger(&p, s) * lag, 1e-12,
                      "eddy, plunger", f);
@@ -283,12 +284,12 @@ static void test_effect_rubber_viscoelastic(void **st)
     for (size_t i = 0; i < NF; i++) {
         double f = freqs[i];
         double complex s = HZ(f), mx = km * tau * s / (1 + tau * s);
-        expect_close(with(&p, EFF_RUBBER_VISCOELASTIC, km, tau, TEST_STIFFNESS, f, &d), ref_4_23(&p, s, p.k_s) + mx,
-                     1e-12, "viscoelastic, stiffness", f);
+        expect_close(with(&p, EFF_RUBBER_VISCOELASTIC, km, tau, TEST_STIFFNESS, f, &d),
+                     ref_4_23(&p, s, p.k_s) + mx, 1e-12, "viscoelastic, stiffness", f);
         expect_close(with(&p, EFF_RUBBER_VISCOELASTIC, km, tau, TEST_PASSIVE, f, &d), mount_passive(&p, s) + mx,
                      1e-12, "viscoelastic, passive", f);
-        expect_close(with(&p, EFF_RUBBER_VISCOELASTIC, km, tau, TEST_ACTUATOR, f, &d), ref_4_24(&p, s, p.k_s, p.G_s),
-                     1e-12, "viscoelastic, actuator (x_e = 0)", f);
+        expect_close(with(&p, EFF_RUBBER_VISCOELASTIC, km, tau, TEST_ACTUATOR, f, &d),
+                     ref_4_24(&p, s, p.k_s, p.G_s), 1e-12, "viscoelastic, actuator (x_e = 0)", f);
     }
 }
 
@@ -305,8 +306,8 @@ static void test_effect_square_law(void **st)
             double f = freqs[i];
             double complex s = HZ(f);
             double g = 2 * kappa * biases[b];
-            expect_close(with(&p, EFF_SQUARE_LAW, kappa, 0, TEST_ACTUATOR, f, &d), ref_4_24(&p, s, p.k_s, g), 1e-12,
-                         "square_law, actuator", f);
+            expect_close(with(&p, EFF_SQUARE_LAW, kappa, 0, TEST_ACTUATOR, f, &d), ref_4_24(&p, s, p.k_s, g),
+                         1e-12, "square_law, actuator", f);
             mount_params q = p;
             q.G_s = g;
             expect_close(with(&p, EFF_SQUARE_LAW, kappa, 0, TEST_PLUNGER, f, &d), mount_plunger(&q, s), 1e-12,
@@ -356,8 +357,8 @@ static void test_effect_core_saturation(void **st)
         double complex C = ref_4_24(&p, s, p.k_s, p.G_s), K = ref_4_23(&p, s, p.k_s);
         expect_close(with(&p, EFF_CORE_SATURATION, isat, 0, TEST_ACTUATOR, f, &d), C * ref_df(amp, isat), 1e-10,
                      "saturation, actuator", f);
-        expect_close(with(&p, EFF_CORE_SATURATION, isat, 0, TEST_TUNING, f, &d), K + C * h * ref_df(0.8 * amp, isat),
-                     1e-10, "saturation, tuning", f);
+        expect_close(with(&p, EFF_CORE_SATURATION, isat, 0, TEST_TUNING, f, &d),
+                     K + C * h * ref_df(0.8 * amp, isat), 1e-10, "saturation, tuning", f);
     }
 }
 
@@ -414,18 +415,18 @@ static int load_steps(const char *name, data_step *steps, int max)
     lsq a;
     double wsum = 0;
     /* The fit for the step just finished: force and input fundamentals. */
-#define FINISH()                                                                                             \
-    do {                                                                                                     \
-        if (n >= 0 && n < max) {                                                                             \
-            double cf[3], cx[3];                                                                             \
-            lsq_fit(&a, a.vf, cf);                                                                           \
-            lsq_fit(&a, a.vx, cx);                                                                           \
+#define FINISH()                                                                                                  \
+    do {                                                                                                          \
+        if (n >= 0 && n < max) {                                                                                  \
+            double cf[3], cx[3];                                                                                  \
+            lsq_fit(&a, a.vf, cf);                                                                                \
+            lsq_fit(&a, a.vx, cx);                                                                                \
             double complex F = cf[1] - I * cf[0], X = cx[1] - I * cx[0]; /* a sin + b cos = Re((b - ja) e^jwt) */ \
-            double res = a.ff - (cf[0] * a.vf[0] + cf[1] * a.vf[1] + cf[2] * a.vf[2]);                       \
-            double sigma = sqrt(fmax(res, 0) / (a.n - 3));                                                   \
-            steps[n].h = F / X;                                                                              \
-            steps[n].se = sigma * sqrt(2.0 / a.n) / cabs(X);                                                 \
-        }                                                                                                    \
+            double res = a.ff - (cf[0] * a.vf[0] + cf[1] * a.vf[1] + cf[2] * a.vf[2]);                            \
+            double sigma = sqrt(fmax(res, 0) / (a.n - 3));                                                        \
+            steps[n].h = F / X;                                                                                   \
+            steps[n].se = sigma * sqrt(2.0 / a.n) / cabs(X);                                                      \
+        }                                                                                                         \
     } while (0)
     while (fgets(line, sizeof line, f)) {
         if (line[0] == '#' || strncmp(line, "run,", 4) == 0)
@@ -493,7 +494,8 @@ static void test_independent_simulator(void **st)
     static data_step nom[400], eddy[400];
     int nn = load_steps("nominal.csv.gz", nom, 400), ne = load_steps("eddy_lag.csv.gz", eddy, 400);
     if (nn < 0 || ne < 0)
-        fail_msg("cannot read tests/data (MOUNTLAB_TESTDATA=%s)", getenv("MOUNTLAB_TESTDATA") ? getenv("MOUNTLAB_TESTDATA") : "unset");
+        fail_msg("cannot read tests/data (MOUNTLAB_TESTDATA=%s)",
+                 getenv("MOUNTLAB_TESTDATA") ? getenv("MOUNTLAB_TESTDATA") : "unset");
     assert_int_equal(nn, 144); /* 9 runs of 16 steps */
     assert_int_equal(ne, 144);
     effect_set none = effects_none(), lag = effects_none();
@@ -503,18 +505,25 @@ static void test_independent_simulator(void **st)
     print_message("gaps: nominal %.3f, eddy data nominal model %.1f, with eddy_lag %.3f\n", g_nom, g_miss, g_hit);
     if (!(g_nom < 1.5 && g_miss > 100 && g_hit < 1.5))
         fail_msg("gaps: nominal data %.3g (want ~1.09), eddy data with the nominal model %.3g (want ~234), "
-                 "with eddy_lag 1.5 ms %.3g (want ~1)", g_nom, g_miss, g_hit);
+                 "with eddy_lag 1.5 ms %.3g (want ~1)",
+                 g_nom, g_miss, g_hit);
 }
 
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_passive_asymptotes),        cmocka_unit_test(test_track_resonance),
-        cmocka_unit_test(test_bare_plunger),              cmocka_unit_test(test_equations_against_text),
-        cmocka_unit_test(test_transmissibility_and_design), cmocka_unit_test(test_effect_sensor_delay),
-        cmocka_unit_test(test_effect_fixture_compliance), cmocka_unit_test(test_effect_eddy_lag),
-        cmocka_unit_test(test_effect_magnetic_stiffness), cmocka_unit_test(test_effect_rubber_viscoelastic),
-        cmocka_unit_test(test_effect_square_law),         cmocka_unit_test(test_effect_core_saturation),
+        cmocka_unit_test(test_passive_asymptotes),
+        cmocka_unit_test(test_track_resonance),
+        cmocka_unit_test(test_bare_plunger),
+        cmocka_unit_test(test_equations_against_text),
+        cmocka_unit_test(test_transmissibility_and_design),
+        cmocka_unit_test(test_effect_sensor_delay),
+        cmocka_unit_test(test_effect_fixture_compliance),
+        cmocka_unit_test(test_effect_eddy_lag),
+        cmocka_unit_test(test_effect_magnetic_stiffness),
+        cmocka_unit_test(test_effect_rubber_viscoelastic),
+        cmocka_unit_test(test_effect_square_law),
+        cmocka_unit_test(test_effect_core_saturation),
         cmocka_unit_test(test_independent_simulator),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -22,10 +22,21 @@
 /* The virtual rig's descriptor, as rig.c builds it. */
 static proto_desc good(void)
 {
-    proto_desc d = {PROTO_VERSION, 4, RIG_BATCH, 0x0F, PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER, 3,
-                    10000, "mountlab-vrig 1",
-                    {RIG_RANGE_A / 32767.0, RIG_RANGE_MM / 32767.0, RIG_RANGE_N / 32767.0, RIG_RANGE_MS2 / 32767.0},
-                    RIG_COIL_A, RIG_GAP_A, RIG_TRAVEL_MM, RIG_PLUNGER_MM, RIG_FREQ_MAX_HZ};
+    proto_desc d = {
+        PROTO_VERSION,
+        4,
+        RIG_BATCH,
+        0x0F,
+        PROTO_CAP_ACCEL | PROTO_CAP_SOS | PROTO_CAP_SHAKER,
+        3,
+        10000,
+        "mountlab-vrig 1",
+        {RIG_RANGE_A / 32767.0, RIG_RANGE_MM / 32767.0, RIG_RANGE_N / 32767.0, RIG_RANGE_MS2 / 32767.0},
+        RIG_COIL_A,
+        RIG_GAP_A,
+        RIG_TRAVEL_MM,
+        RIG_PLUNGER_MM,
+        RIG_FREQ_MAX_HZ};
     return d;
 }
 
@@ -64,8 +75,8 @@ static void test_good_descriptor_accepted(void **st)
 typedef struct bad_case {
     const char *what;
     void (*spoil)(proto_desc *d);
-    const char *field;  /* must appear in the message */
-    const char *range;  /* ... and so must the range */
+    const char *field; /* must appear in the message */
+    const char *range; /* ... and so must the range */
 } bad_case;
 
 static void rate_4e9(proto_desc *d) { d->rate_hz = 4000000000u; }
@@ -154,11 +165,19 @@ static void test_firmware_name_sanitised(void **st)
     peer_text_sanitise("vrig\0\0\0\0\0\0\0\0\0\0\0\0", PROTO_FW_LEN, out, sizeof out);
     assert_string_equal(out, "vrig");
     /* valid UTF-8 kept: "Prüfstand µ" */
-    peer_text_sanitise("Pr\xC3\xBC" "fstand \xC2\xB5", PROTO_FW_LEN, out, sizeof out);
-    assert_string_equal(out, "Pr\xC3\xBC" "fstand \xC2\xB5");
+    peer_text_sanitise("Pr\xC3\xBC"
+                       "fstand \xC2\xB5",
+                       PROTO_FW_LEN, out, sizeof out);
+    assert_string_equal(out, "Pr\xC3\xBC"
+                             "fstand \xC2\xB5");
     /* invalid bytes and controls become U+FFFD, one per byte */
-    peer_text_sanitise("a\xFF" "b\xC0\xAF" "c\x1B[2Jd\x7F", PROTO_FW_LEN, out, sizeof out);
-    assert_string_equal(out, "a\xEF\xBF\xBD" "b\xEF\xBF\xBD\xEF\xBF\xBD" "c\xEF\xBF\xBD[2Jd\xEF\xBF\xBD");
+    peer_text_sanitise("a\xFF"
+                       "b\xC0\xAF"
+                       "c\x1B[2Jd\x7F",
+                       PROTO_FW_LEN, out, sizeof out);
+    assert_string_equal(out, "a\xEF\xBF\xBD"
+                             "b\xEF\xBF\xBD\xEF\xBF\xBD"
+                             "c\xEF\xBF\xBD[2Jd\xEF\xBF\xBD");
     /* a surrogate (3 subparts), beyond U+10FFFF (4), a C1 control, a truncated
        sequence at the end (one maximal subpart) */
     peer_text_sanitise("\xED\xA0\x80\xF4\x90\x80\x80\xC2\x85\xE2\x82", PROTO_FW_LEN, out, sizeof out);

@@ -30,8 +30,8 @@
 
 /* One synthetic step: input amplitude xa with phase 0.3, output = K*input
  * plus harmonics hk (per unit input amplitude) and noise. */
-static void synth(double f, double xa, double complex K, const double complex *hk, double sx,
-                  double sy, rng *r, double *t, double *x, double *y)
+static void synth(double f, double xa, double complex K, const double complex *hk, double sx, double sy, rng *r,
+                  double *t, double *x, double *y)
 {
     const double w = 2 * M_PI * f;
     for (int i = 0; i < N; i++) {
@@ -60,8 +60,7 @@ static void test_derived_exact(void **st)
     synth(f, 0.05, Kt, hk, 0, 0, NULL, t, x, y);
     phasor_step ps;
     ml_err e = {0};
-    assert_int_equal(phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &ps, &e),
-                     ML_OK);
+    assert_int_equal(phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &ps, &e), ML_OK);
     const double tol = 1e-9;
     assert_true(cabs(ps.h[0].v - Kt) < tol * cabs(Kt));
     for (int k = 1; k < 5; k++)
@@ -88,13 +87,12 @@ static void test_se_monte_carlo(void **st)
     rng r;
     rng_seed(&r, 2024);
     const int trials = 1500;
-    double s_h = 0, s_se = 0, s_n2 = 0, m_mag = 0, m_mag2 = 0, s_mag = 0, m_ph = 0, m_ph2 = 0,
-           s_ph = 0, m_l = 0, m_l2 = 0, s_l = 0, s_h2 = 0, s_se2 = 0;
+    double s_h = 0, s_se = 0, s_n2 = 0, m_mag = 0, m_mag2 = 0, s_mag = 0, m_ph = 0, m_ph2 = 0, s_ph = 0, m_l = 0,
+           m_l2 = 0, s_l = 0, s_h2 = 0, s_se2 = 0;
     for (int i = 0; i < trials; i++) {
         synth(f, xa, Kt, hk, sx, sy, &r, t, x, y);
         phasor_step ps;
-        assert_int_equal(
-            phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &ps, NULL), ML_OK);
+        assert_int_equal(phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &ps, NULL), ML_OK);
         s_h += pow(cabs(ps.h[0].v - Kt), 2);
         s_se += ps.h[0].se * ps.h[0].se;
         s_h2 += pow(cabs(ps.h[1].v - hk[1]), 2);
@@ -129,9 +127,8 @@ static void test_gap_pure_noise(void **st)
     for (int i = 0; i < 200; i++) {
         double f = 5.0 + i * 0.3;
         synth(f, 0.05, Kt, hk, 2e-4, 0.05, &r, t, x, y);
-        assert_int_equal(
-            phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &steps[i], NULL),
-            ML_OK);
+        assert_int_equal(phasor_analyse_arrays(TEST_STIFFNESS, f, 1.0, t, x, y, NULL, N, 5, &steps[i], NULL),
+                         ML_OK);
         steps[i].has_pred = 1;
         memcpy(steps[i].pred, hk, sizeof hk);
         steps[i].pred[0] = Kt;
@@ -171,7 +168,8 @@ static void test_dataset_channels(void **st)
     for (int i = 0; i < 500; i++) {
         double tt = i * 1e-3, cur = 1.0 + 0.4 * sin(w * tt);
         double acc = 3.0 * 0.4 * sin(w * tt + 1.0);
-        assert_int_equal(ds_add_sample(d, sa, tt, cur, 1e-9 * sin(7 * tt), 8.0 * 0.4 * sin(w * tt - 0.5), &acc), ML_OK);
+        assert_int_equal(ds_add_sample(d, sa, tt, cur, 1e-9 * sin(7 * tt), 8.0 * 0.4 * sin(w * tt - 0.5), &acc),
+                         ML_OK);
         assert_int_equal(ds_add_sample(d, sp, tt, cur, 0, 0, &acc), ML_OK);
     }
     phasor_step ps;
@@ -247,16 +245,15 @@ static void test_square_law_second_harmonic(void **st)
     }
     sim_free(s);
     phasor_step ps;
-    assert_int_equal(phasor_analyse_arrays(TEST_ACTUATOR, f, ib, t, i_a, fo, NULL, M, 3, &ps, &e),
-                     ML_OK);
+    assert_int_equal(phasor_analyse_arrays(TEST_ACTUATOR, f, ib, t, i_a, fo, NULL, M, 3, &ps, &e), ML_OK);
     mount_params p = params_nominal();
     p.G_s = 2 * kappa * ib;
     const double w = 2 * M_PI * f;
     const double complex h1 = mount_c_ftis(&p, I * w);
     const double complex h2 = -I * mount_c_ftis(&p, 2 * I * w) * amp / (4 * ib);
     print_message("square_law: h1 %.5g%+.5gi (want %.5g%+.5gi), h2 %.5g%+.5gi (want %.5g%+.5gi)\n",
-                  creal(ps.h[0].v), cimag(ps.h[0].v), creal(h1), cimag(h1), creal(ps.h[1].v),
-                  cimag(ps.h[1].v), creal(h2), cimag(h2));
+                  creal(ps.h[0].v), cimag(ps.h[0].v), creal(h1), cimag(h1), creal(ps.h[1].v), cimag(ps.h[1].v),
+                  creal(h2), cimag(h2));
     assert_true(cabs(ps.h[0].v - h1) < 1e-4 * cabs(h1));
     assert_true(cabs(ps.h[1].v - h2) < 1e-4 * cabs(h2));
     assert_true(fabs(ps.thd - cabs(h2) / cabs(h1)) < 1e-3 * ps.thd);
@@ -328,14 +325,10 @@ static void test_data_effect_gaps(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_derived_exact),
-        cmocka_unit_test(test_se_monte_carlo),
-        cmocka_unit_test(test_gap_pure_noise),
-        cmocka_unit_test(test_dataset_channels),
-        cmocka_unit_test(test_tuning_ctrl),
-        cmocka_unit_test(test_square_law_second_harmonic),
-        cmocka_unit_test(test_data_nominal_gap),
-        cmocka_unit_test(test_data_effect_gaps),
+        cmocka_unit_test(test_derived_exact),    cmocka_unit_test(test_se_monte_carlo),
+        cmocka_unit_test(test_gap_pure_noise),   cmocka_unit_test(test_dataset_channels),
+        cmocka_unit_test(test_tuning_ctrl),      cmocka_unit_test(test_square_law_second_harmonic),
+        cmocka_unit_test(test_data_nominal_gap), cmocka_unit_test(test_data_effect_gaps),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -466,14 +466,14 @@ static void test_phase_unwrap(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_axis_linear),    cmocka_unit_test(test_axis_log),
-        cmocka_unit_test(test_nice_num),       cmocka_unit_test(test_ticks_linear),
-        cmocka_unit_test(test_ticks_log),      cmocka_unit_test(test_tick_labels),
-        cmocka_unit_test(test_autoscale),      cmocka_unit_test(test_braille_bits),
-        cmocka_unit_test(test_ascii_dots),     cmocka_unit_test(test_lines),
-        cmocka_unit_test(test_clipping),       cmocka_unit_test(test_errbar_marker_log),
-        cmocka_unit_test(test_frame_layout),   cmocka_unit_test(test_tiny),
-        cmocka_unit_test(test_scope_trigger),  cmocka_unit_test(test_phase_unwrap),
+        cmocka_unit_test(test_axis_linear),   cmocka_unit_test(test_axis_log),
+        cmocka_unit_test(test_nice_num),      cmocka_unit_test(test_ticks_linear),
+        cmocka_unit_test(test_ticks_log),     cmocka_unit_test(test_tick_labels),
+        cmocka_unit_test(test_autoscale),     cmocka_unit_test(test_braille_bits),
+        cmocka_unit_test(test_ascii_dots),    cmocka_unit_test(test_lines),
+        cmocka_unit_test(test_clipping),      cmocka_unit_test(test_errbar_marker_log),
+        cmocka_unit_test(test_frame_layout),  cmocka_unit_test(test_tiny),
+        cmocka_unit_test(test_scope_trigger), cmocka_unit_test(test_phase_unwrap),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

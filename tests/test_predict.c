@@ -135,7 +135,7 @@ static void test_saturation_fundamental(void **state)
         mount_drive d = {1.0, 0.4, 0};
         double complex r = mount_response(&p, &eff, TEST_ACTUATOR, I * 2 * M_PI * f, &d);
         assert_true(cabs(h[0] - r) <= 1e-9 * cabs(r));
-        assert_true(cabs(h[2]) > 1e-3 * cabs(h[0])); /* odd nonlinearity: a 3rd harmonic */
+        assert_true(cabs(h[2]) > 1e-3 * cabs(h[0]));   /* odd nonlinearity: a 3rd harmonic */
         assert_true(cabs(h[1]) <= 1e-12 * cabs(h[0])); /* ... and no even ones */
     }
 }
@@ -194,8 +194,8 @@ static void test_turbulent_balance_vs_sim(void **state)
         sim_harmonics(&eff, pts[i].t, pts[i].f, pts[i].amp, hs);
         double scale = cabs(hs[0]);
         print_message("turbulent %s %g Hz: |h1 diff| %.2e |h3 diff| %.2e of |h1| (h3 = %.2e)\n",
-                      mount_test_name(pts[i].t), pts[i].f, cabs(hb[0] - hs[0]) / scale, cabs(hb[2] - hs[2]) / scale,
-                      cabs(hs[2]) / scale);
+                      mount_test_name(pts[i].t), pts[i].f, cabs(hb[0] - hs[0]) / scale,
+                      cabs(hb[2] - hs[2]) / scale, cabs(hs[2]) / scale);
         assert_true(cabs(hb[0] - hs[0]) <= 1e-6 * scale);
         assert_true(cabs(hb[2] - hs[2]) <= 1e-6 * scale);
         assert_true(cabs(hs[2]) > 1e-4 * scale); /* the comparison is not trivially of zeros */
@@ -249,8 +249,8 @@ static void test_coulomb_vs_sim(void **state)
         sim_harmonics(&eff, pts[i].t, pts[i].f, pts[i].amp, hs);
         double scale = cabs(hs[0]);
         print_message("%s %s %g Hz: effect %.2e, |h1 diff| %.2e |h3 diff| %.2e of |h1| (h3 = %.2e)\n", pts[i].spec,
-                      mount_test_name(pts[i].t), pts[i].f, cabs(hs[0] - hn[0]) / scale, cabs(hp[0] - hs[0]) / scale,
-                      cabs(hp[2] - hs[2]) / scale, cabs(hs[2]) / scale);
+                      mount_test_name(pts[i].t), pts[i].f, cabs(hs[0] - hn[0]) / scale,
+                      cabs(hp[0] - hs[0]) / scale, cabs(hp[2] - hs[2]) / scale, cabs(hs[2]) / scale);
         assert_true(cabs(hs[0] - hn[0]) > 2e-3 * scale); /* friction matters here */
         assert_true(cabs(hs[2]) > 1e-4 * scale);
         for (int k = 0; k < 5; k++)

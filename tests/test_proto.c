@@ -62,13 +62,20 @@ static proto_frame sample_frame(uint8_t id, uint16_t seq)
     f.id = id;
     f.seq = seq;
     switch (id) {
-    case PROTO_HELLO: f.u.hello_version = PROTO_VERSION; break;
-    case PROTO_DESCRIPTOR:
-        f.u.desc = (proto_desc){PROTO_VERSION, 4, 25, 0x0F, 0x07, 3, 10000, "vrig-test", {1e-4, 6e-5, 0.015, 0.02},
-                                2.6, 2.2, 2.0, 500, 3.0};
+    case PROTO_HELLO:
+        f.u.hello_version = PROTO_VERSION;
         break;
-    case PROTO_HEARTBEAT: f.u.hb = (proto_heartbeat){123456, 5, 1, 7, 99999}; break;
-    case PROTO_ACK: f.u.ack = (proto_ack){4242, PROTO_SET_BIAS, PROTO_ST_INTERLOCK, 777, 2.2}; break;
+    case PROTO_DESCRIPTOR:
+        f.u.desc =
+            (proto_desc){PROTO_VERSION, 4,   25,  0x0F, 0x07, 3, 10000, "vrig-test", {1e-4, 6e-5, 0.015, 0.02},
+                         2.6,           2.2, 2.0, 500,  3.0};
+        break;
+    case PROTO_HEARTBEAT:
+        f.u.hb = (proto_heartbeat){123456, 5, 1, 7, 99999};
+        break;
+    case PROTO_ACK:
+        f.u.ack = (proto_ack){4242, PROTO_SET_BIAS, PROTO_ST_INTERLOCK, 777, 2.2};
+        break;
     case PROTO_SAMPLES:
         f.u.samples.first_index = 0xFFFFFFF0u;
         f.u.samples.count = PROTO_MAX_BATCH;
@@ -77,14 +84,21 @@ static proto_frame sample_frame(uint8_t id, uint16_t seq)
             for (int c = 0; c < 4; c++)
                 f.u.samples.v[k][c] = (int16_t)(k * 1000 - c * 9000 + (k & 1 ? -32768 : 32767) / 3);
         break;
-    case PROTO_FAULT: f.u.fault = (proto_fault){PROTO_FAULT_WATCHDOG, 1, 3, 5000, 0.31, 0.3}; break;
-    case PROTO_ANC_STATUS: f.u.anc = (proto_anc_status){3, 0, 123456, 0.1, -1.0 / 3.0, 2.5e-3, -7.0, 0.95, 1.25}; break;
+    case PROTO_FAULT:
+        f.u.fault = (proto_fault){PROTO_FAULT_WATCHDOG, 1, 3, 5000, 0.31, 0.3};
+        break;
+    case PROTO_ANC_STATUS:
+        f.u.anc = (proto_anc_status){3, 0, 123456, 0.1, -1.0 / 3.0, 2.5e-3, -7.0, 0.95, 1.25};
+        break;
     default:
         f.u.cmd.id = id;
         f.u.cmd.tag = 0xBEEF;
-        if (id == PROTO_SET_TEST) f.u.cmd.u.test = 2;
-        else if (id == PROTO_STREAM) f.u.cmd.u.on = 1;
-        else if (id == PROTO_SET_ANC) f.u.cmd.u.anc = (proto_anc){1, 0.2, -1.0 / 3.0, 2.75};
+        if (id == PROTO_SET_TEST)
+            f.u.cmd.u.test = 2;
+        else if (id == PROTO_STREAM)
+            f.u.cmd.u.on = 1;
+        else if (id == PROTO_SET_ANC)
+            f.u.cmd.u.anc = (proto_anc){1, 0.2, -1.0 / 3.0, 2.75};
         else if (id == PROTO_SET_SOS) {
             f.u.cmd.u.sos.nsec = 2;
             f.u.cmd.u.sos.gain = 0.0123;
@@ -93,7 +107,8 @@ static proto_frame sample_frame(uint8_t id, uint16_t seq)
                     f.u.cmd.u.sos.b[k][j] = 0.1 * (k + 1) + j;
                     f.u.cmd.u.sos.a[k][j] = j == 0 ? 1.0 : -0.97 / (j + k);
                 }
-        } else f.u.cmd.u.value = 1.0 / 3.0; /* not representable in float: binary64 survives */
+        } else
+            f.u.cmd.u.value = 1.0 / 3.0; /* not representable in float: binary64 survives */
     }
     return f;
 }
@@ -103,9 +118,15 @@ static void assert_frames_equal(const proto_frame *a, const proto_frame *b)
     assert_int_equal(a->id, b->id);
     assert_int_equal(a->seq, b->seq);
     switch (a->id) {
-    case PROTO_HELLO: assert_int_equal(a->u.hello_version, b->u.hello_version); break;
-    case PROTO_DESCRIPTOR: assert_memory_equal(&a->u.desc, &b->u.desc, sizeof a->u.desc); break;
-    case PROTO_HEARTBEAT: assert_memory_equal(&a->u.hb, &b->u.hb, sizeof a->u.hb); break;
+    case PROTO_HELLO:
+        assert_int_equal(a->u.hello_version, b->u.hello_version);
+        break;
+    case PROTO_DESCRIPTOR:
+        assert_memory_equal(&a->u.desc, &b->u.desc, sizeof a->u.desc);
+        break;
+    case PROTO_HEARTBEAT:
+        assert_memory_equal(&a->u.hb, &b->u.hb, sizeof a->u.hb);
+        break;
     case PROTO_ACK:
         assert_int_equal(a->u.ack.tag, b->u.ack.tag);
         assert_int_equal(a->u.ack.status, b->u.ack.status);
@@ -268,11 +289,11 @@ static void test_corruption_never_accepts_bad_frames(void **st)
             touched[fi] = 1;
             if (clean[i] == 0 && fi + 1 < NF)
                 touched[fi + 1] = 1; /* a flipped delimiter merges two frames */
-        } else if (u < 0.0008) { /* deletion */
+        } else if (u < 0.0008) {     /* deletion */
             touched[fi] = 1;
             if (clean[i] == 0 && fi + 1 < NF)
                 touched[fi + 1] = 1; /* a lost delimiter merges two frames */
-        } else if (u < 0.0011) { /* insertion of a random byte */
+        } else if (u < 0.0011) {     /* insertion of a random byte */
             dirty[m++] = (uint8_t)rng_u64(&r);
             dirty[m++] = clean[i];
             touched[fi] = 1;
@@ -352,7 +373,7 @@ static void test_sequence_gaps_duplicates_wrap(void **st)
     assert_int_equal(gap, 0);
     assert_int_equal(proto_seq_check(&s, 1, &gap), 1); /* 65535 and 0 lost */
     assert_int_equal(gap, 2);
-    assert_int_equal(proto_seq_check(&s, 1, &gap), 0); /* duplicate */
+    assert_int_equal(proto_seq_check(&s, 1, &gap), 0);     /* duplicate */
     assert_int_equal(proto_seq_check(&s, 65535, &gap), 0); /* late, reordered */
     assert_int_equal(proto_seq_check(&s, 2, &gap), 1);
     assert_int_equal(gap, 0);
@@ -412,7 +433,9 @@ static void test_docs_follow_the_table(void **st)
     for (size_t i = 0; i < proto_nmsgs; i++) {
         const proto_msg_desc *m = &proto_msgs[i];
         char row[128];
-        const char *dir = m->dir == (PROTO_DIR_C2R | PROTO_DIR_R2C) ? "both" : m->dir == PROTO_DIR_C2R ? "C->R" : "R->C";
+        const char *dir = m->dir == (PROTO_DIR_C2R | PROTO_DIR_R2C) ? "both"
+                          : m->dir == PROTO_DIR_C2R                 ? "C->R"
+                                                                    : "R->C";
         if (m->per_item)
             snprintf(row, sizeof row, "| 0x%02X | %s | %u + %u x count x nch | %s |", m->id, m->name, m->size,
                      m->per_item, dir);
@@ -451,16 +474,28 @@ static void test_docs_numbers_are_the_codes(void **st)
     (void)st;
     const char *doc = read_doc();
     char row[200];
-    const struct { const char *name; double v; } k[] = {
-        {"PROTO_VERSION", PROTO_VERSION}, {"PROTO_CHANNELS", PROTO_CHANNELS},
-        {"PROTO_MAX_BATCH", PROTO_MAX_BATCH}, {"PROTO_SOS_MAX", PROTO_SOS_MAX},
-        {"PROTO_FW_LEN", PROTO_FW_LEN}, {"PROTO_MAX_PAYLOAD", PROTO_MAX_PAYLOAD},
-        {"PROTO_MAX_RAW", PROTO_MAX_RAW}, {"PROTO_MAX_WIRE", PROTO_MAX_WIRE},
-        {"PROTO_HEARTBEAT_S", PROTO_HEARTBEAT_S}, {"PROTO_LINK_TIMEOUT_S", PROTO_LINK_TIMEOUT_S},
-        {"PROTO_WATCHDOG_S", PROTO_WATCHDOG_S}, {"PROTO_ACK_TIMEOUT_S", PROTO_ACK_TIMEOUT_S},
-        {"PROTO_RETRIES", PROTO_RETRIES}, {"PROTO_HELLO_PERIOD_S", PROTO_HELLO_PERIOD_S},
-        {"LINK_RESYNC_FRAMES", LINK_RESYNC_FRAMES}, {"LINK_RESTART_FRAMES", LINK_RESTART_FRAMES},
-        {"LINK_RESTART_UPTIME_MS", LINK_RESTART_UPTIME_MS}, {"RIG_BATCH", RIG_BATCH},
+    const struct {
+        const char *name;
+        double v;
+    } k[] = {
+        {"PROTO_VERSION", PROTO_VERSION},
+        {"PROTO_CHANNELS", PROTO_CHANNELS},
+        {"PROTO_MAX_BATCH", PROTO_MAX_BATCH},
+        {"PROTO_SOS_MAX", PROTO_SOS_MAX},
+        {"PROTO_FW_LEN", PROTO_FW_LEN},
+        {"PROTO_MAX_PAYLOAD", PROTO_MAX_PAYLOAD},
+        {"PROTO_MAX_RAW", PROTO_MAX_RAW},
+        {"PROTO_MAX_WIRE", PROTO_MAX_WIRE},
+        {"PROTO_HEARTBEAT_S", PROTO_HEARTBEAT_S},
+        {"PROTO_LINK_TIMEOUT_S", PROTO_LINK_TIMEOUT_S},
+        {"PROTO_WATCHDOG_S", PROTO_WATCHDOG_S},
+        {"PROTO_ACK_TIMEOUT_S", PROTO_ACK_TIMEOUT_S},
+        {"PROTO_RETRIES", PROTO_RETRIES},
+        {"PROTO_HELLO_PERIOD_S", PROTO_HELLO_PERIOD_S},
+        {"LINK_RESYNC_FRAMES", LINK_RESYNC_FRAMES},
+        {"LINK_RESTART_FRAMES", LINK_RESTART_FRAMES},
+        {"LINK_RESTART_UPTIME_MS", LINK_RESTART_UPTIME_MS},
+        {"RIG_BATCH", RIG_BATCH},
         {"RIG_MAX_LAG_S", RIG_MAX_LAG_S},
     };
     for (size_t i = 0; i < sizeof k / sizeof k[0]; i++) {
@@ -472,7 +507,8 @@ static void test_docs_numbers_are_the_codes(void **st)
     snprintf(row, sizeof row, "272 bytes (`PROTO_MAX_WIRE`)");
     assert_int_equal(PROTO_MAX_WIRE, 272);
     doc_has(doc, row);
-    snprintf(row, sizeof row, "%d + %d x %d x 2 = %d bytes", 6, PROTO_MAX_BATCH, PROTO_CHANNELS, PROTO_MAX_PAYLOAD);
+    snprintf(row, sizeof row, "%d + %d x %d x 2 = %d bytes", 6, PROTO_MAX_BATCH, PROTO_CHANNELS,
+             PROTO_MAX_PAYLOAD);
     doc_has(doc, row);
     for (int s = 0; s < PROTO_ST_COUNT; s++) {
         snprintf(row, sizeof row, "| %d | %s |", s, proto_status_str((proto_status)s));
@@ -486,14 +522,18 @@ static void test_docs_numbers_are_the_codes(void **st)
     }
     assert_int_equal(PROTO_FAULT_WATCHDOG, 1);
     assert_int_equal(PROTO_FAULT_OVERRUN, 5);
-    const struct { unsigned bit; const char *name; } flags[] = {
-        {PROTO_HB_STREAMING, "STREAMING"}, {PROTO_HB_DRIVE, "DRIVE"}, {PROTO_HB_TRIPPED, "TRIPPED"}};
+    const struct {
+        unsigned bit;
+        const char *name;
+    } flags[] = {{PROTO_HB_STREAMING, "STREAMING"}, {PROTO_HB_DRIVE, "DRIVE"}, {PROTO_HB_TRIPPED, "TRIPPED"}};
     for (size_t i = 0; i < 3; i++) {
         snprintf(row, sizeof row, "| 0x%02X | %s |", flags[i].bit, flags[i].name);
         doc_has(doc, row);
     }
-    const struct { unsigned bit; const char *name; } caps[] = {
-        {PROTO_CAP_ACCEL, "ACCEL"}, {PROTO_CAP_SOS, "SOS"}, {PROTO_CAP_SHAKER, "SHAKER"}};
+    const struct {
+        unsigned bit;
+        const char *name;
+    } caps[] = {{PROTO_CAP_ACCEL, "ACCEL"}, {PROTO_CAP_SOS, "SOS"}, {PROTO_CAP_SHAKER, "SHAKER"}};
     for (size_t i = 0; i < 3; i++) {
         snprintf(row, sizeof row, "| 0x%02X | %s:", caps[i].bit, caps[i].name);
         doc_has(doc, row);

@@ -22,17 +22,15 @@
 
 #define HDR "run,test,step,freq_hz,bias_a,osc_a,disp_amp_mm,t_s,current_a,displacement_mm,force_n"
 
-static const char good[] =
-    "# mountlab-raw v1\n"
-    "# sample_rate_hz=1000\n"
-    "# rig=bay 2\n"
-    "# a plain comment is ignored\n"
-    HDR ",accel_ms2\n"
-    "1,stiffness,1,5,1,0,0.05,0.000000,1.00035,-6.70096e-05,0.724623,0.5\n"
-    "1,stiffness,1,5,1,0,0.05,0.001000,1.00035,-6.70096e-05,0.724623,0.25\n"
-    "# operator=ada\n"
-    "1,stiffness,2,6.5,1,0,0.05,1.5,1,2,3,4\n"
-    "2,actuator,1,5,1.5,0.4,0,2.5,1,2,3,4\n";
+static const char good[] = "# mountlab-raw v1\n"
+                           "# sample_rate_hz=1000\n"
+                           "# rig=bay 2\n"
+                           "# a plain comment is ignored\n" HDR ",accel_ms2\n"
+                           "1,stiffness,1,5,1,0,0.05,0.000000,1.00035,-6.70096e-05,0.724623,0.5\n"
+                           "1,stiffness,1,5,1,0,0.05,0.001000,1.00035,-6.70096e-05,0.724623,0.25\n"
+                           "# operator=ada\n"
+                           "1,stiffness,2,6.5,1,0,0.05,1.5,1,2,3,4\n"
+                           "2,actuator,1,5,1.5,0.4,0,2.5,1,2,3,4\n";
 
 static dataset *parse(const char *text, ml_err *e)
 {
@@ -89,7 +87,8 @@ static const struct bad {
     {"# mountlab-raw v1\n" HDR "\n", 2, "no samples"},
     {"# mountlab-raw v1\nrun,test,step,freq_hz\n", 2, "missing"},
     {"# mountlab-raw v1\nrun,test,step,bias_a,freq_hz,osc_a,disp_amp_mm,t_s,current_a,"
-     "displacement_mm,force_n\n", 2, "column 4"},
+     "displacement_mm,force_n\n",
+     2, "column 4"},
     {"# mountlab-raw v1\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n", 2, "bad header"},
     {"# mountlab-raw v1\n" HDR ",a,b,c,d,e\n", 2, "extra"},
     {"# mountlab-raw v1\n" HDR ",force_n\n", 2, "twice"},
@@ -98,9 +97,11 @@ static const struct bad {
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2\n", 3, "10 columns"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3,4\n", 3, "12 columns"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,stiffness,1,5,1,0,0.05,0.001,1,2,3,4,5,6,7,8,9\n", 4, "columns"},
+     "1,stiffness,1,5,1,0,0.05,0.001,1,2,3,4,5,6,7,8,9\n",
+     4, "columns"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,passive,1,5,1,0,0.05,0.001,1,2,3\n", 4, "unknown test"},
+     "1,passive,1,5,1,0,0.05,0.001,1,2,3\n",
+     4, "unknown test"},
     {"# mountlab-raw v1\n" HDR "\n1,Stiffness,1,5,1,0,0.05,0,1,2,3\n", 3, "unknown test"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,nan,3\n", 3, "displacement_mm"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,inf\n", 3, "force_n"},
@@ -112,21 +113,26 @@ static const struct bad {
     {"# mountlab-raw v1\n" HDR "\n1.5,stiffness,1,5,1,0,0.05,0,1,2,3\n", 3, "run"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,-2,5,1,0,0.05,0,1,2,3\n", 3, "step"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,stiffness,1,5,1,0,0.05,0,1,2,3\n", 4, "does not rise"},
+     "1,stiffness,1,5,1,0,0.05,0,1,2,3\n",
+     4, "does not rise"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,1,1,2,3\n"
-     "1,stiffness,2,6,1,0,0.05,0.5,1,2,3\n", 4, "does not rise"},
+     "1,stiffness,2,6,1,0,0.05,0.5,1,2,3\n",
+     4, "does not rise"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,stiffness,1,5,1.1,0,0.05,0.001,1,2,3\n", 4, "bias_a changes"},
+     "1,stiffness,1,5,1.1,0,0.05,0.001,1,2,3\n",
+     4, "bias_a changes"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,stiffness,1,5.0000001,1,0,0.05,0.001,1,2,3\n", 4, "freq_hz changes"},
+     "1,stiffness,1,5.0000001,1,0,0.05,0.001,1,2,3\n",
+     4, "freq_hz changes"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,actuator,2,5,1,0,0.05,0.001,1,2,3\n", 4, "test changes"},
+     "1,actuator,2,5,1,0,0.05,0.001,1,2,3\n",
+     4, "test changes"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "2,stiffness,1,5,1,0,0.05,0.001,1,2,3\n1,stiffness,2,5,1,0,0.05,0.002,1,2,3\n", 5,
-     "appears again"},
+     "2,stiffness,1,5,1,0,0.05,0.001,1,2,3\n1,stiffness,2,5,1,0,0.05,0.002,1,2,3\n",
+     5, "appears again"},
     {"# mountlab-raw v1\n" HDR "\n1,stiffness,1,5,1,0,0.05,0,1,2,3\n"
-     "1,stiffness,2,5,1,0,0.05,0.001,1,2,3\n1,stiffness,1,5,1,0,0.05,0.002,1,2,3\n", 5,
-     "appears again"},
+     "1,stiffness,2,5,1,0,0.05,0.001,1,2,3\n1,stiffness,1,5,1,0,0.05,0.002,1,2,3\n",
+     5, "appears again"},
     {"# mountlab-raw v1\n# sample_rate_hz=fast\n" HDR "\n", 2, "sample_rate_hz"},
     {"# mountlab-raw v1\n# sample_rate_hz=-5\n" HDR "\n", 2, "sample_rate_hz"},
     {"# mountlab-raw v1\n# rig=a\n# rig=b\n" HDR "\n", 3, "twice"},
@@ -182,10 +188,8 @@ static void test_bad_files(void **state)
         ml_status s = rawcsv_parse(bad[i].text, strlen(bad[i].text), "f.csv", &d, &e);
         char want[32];
         snprintf(want, sizeof want, "f.csv:%d: ", bad[i].line);
-        if (s != ML_EPARSE || d != NULL || strncmp(e.msg, want, strlen(want)) != 0 ||
-            !strstr(e.msg, bad[i].why))
-            fail_msg("case %zu: status %d, message '%s'; wanted '%s...%s'", i, s, e.msg, want,
-                     bad[i].why);
+        if (s != ML_EPARSE || d != NULL || strncmp(e.msg, want, strlen(want)) != 0 || !strstr(e.msg, bad[i].why))
+            fail_msg("case %zu: status %d, message '%s'; wanted '%s...%s'", i, s, e.msg, want, bad[i].why);
     }
 }
 
@@ -228,8 +232,7 @@ static void test_write_read_exact(void **state)
             for (int i = 0; i < 500; i++) {
                 t += 1e-3 * (1 + rnd(&seed));
                 double ex = (i % 3 == 0) ? -0.0 : (i % 3 == 1) ? 1e-300 * rnd(&seed) : 1e300;
-                ds_add_sample(d, s, t, rnd(&seed), rnd(&seed) - 0.5, 400 * (rnd(&seed) - 0.5),
-                              &ex);
+                ds_add_sample(d, s, t, rnd(&seed), rnd(&seed) - 0.5, 400 * (rnd(&seed) - 0.5), &ex);
             }
         }
     }
@@ -283,10 +286,8 @@ static void test_write_read_exact(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_good_file),
-        cmocka_unit_test(test_transmissibility_columns),
-        cmocka_unit_test(test_bad_files),
-        cmocka_unit_test(test_nul_byte),
+        cmocka_unit_test(test_good_file),        cmocka_unit_test(test_transmissibility_columns),
+        cmocka_unit_test(test_bad_files),        cmocka_unit_test(test_nul_byte),
         cmocka_unit_test(test_write_read_exact),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -128,7 +128,7 @@ static void test_restart_keeps_last_copy(void **state)
     assert_int_equal(recorder_begin_run(f.r, 1, &f.sp, "plan", &e), ML_OK);
     assert_int_equal(recorder_first_sample(f.r, 1, 1, 20.0, &e), ML_OK);
     feed(f.r, 0.0, 1500);
-    assert_int_equal(ingest_flush(f.g, &e), ML_OK); /* the first try is committed */
+    assert_int_equal(ingest_flush(f.g, &e), ML_OK);                      /* the first try is committed */
     assert_int_equal(recorder_first_sample(f.r, 1, 1, 20.0, &e), ML_OK); /* a retake */
     feed(f.r, 1.0, 1200);
     sweep_setpoints sp = f.sp;
@@ -245,12 +245,9 @@ static void test_without_writer(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_streamed_window),
-        cmocka_unit_test(test_restart_keeps_last_copy),
-        cmocka_unit_test(test_abort_leaves_nothing),
-        cmocka_unit_test(test_renumbered_step_recorded_whole),
-        cmocka_unit_test(test_outside_run_memory_only),
-        cmocka_unit_test(test_accel_channel),
+        cmocka_unit_test(test_streamed_window),         cmocka_unit_test(test_restart_keeps_last_copy),
+        cmocka_unit_test(test_abort_leaves_nothing),    cmocka_unit_test(test_renumbered_step_recorded_whole),
+        cmocka_unit_test(test_outside_run_memory_only), cmocka_unit_test(test_accel_channel),
         cmocka_unit_test(test_without_writer),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -106,14 +106,16 @@ static void test_diagnosis_adopted(void **state)
     assert_int_equal(nmodels(st), before + 1);
     /* nothing to adopt */
     r.verdict = DIAG_NONE;
-    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"none\"}", 1, adopted, &new_id, &e), ML_OK);
+    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"none\"}", 1, adopted, &new_id, &e),
+                     ML_OK);
     assert_int_equal(new_id, 0);
     assert_int_equal(nmodels(st), before + 1);
     /* unexplained: refused with the reason, no model and no new report */
     r.verdict = DIAG_UNEXPLAINED;
     e = (ml_err){0};
-    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 1, adopted, &new_id, &e),
-                     ML_EINVAL);
+    assert_int_equal(
+        records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 1, adopted, &new_id, &e),
+        ML_EINVAL);
     assert_non_null(strstr(e.msg, "unexplained"));
     assert_int_equal(new_id, 0);
     assert_int_equal(nmodels(st), before + 1);
@@ -124,8 +126,8 @@ static void test_diagnosis_adopted(void **state)
     assert_null(strstr(js, "unexplained"));
     free(js);
     /* without adopt the report is stored */
-    assert_int_equal(records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 0, adopted, &new_id, &e),
-                     ML_OK);
+    assert_int_equal(
+        records_store_diagnosis(st, sid, &r, "{\"verdict\": \"unexplained\"}", 0, adopted, &new_id, &e), ML_OK);
     assert_int_equal(nmodels(st), before + 1);
     store_close(st);
 }

@@ -130,14 +130,14 @@ static void test_interlock_table(void **st)
         proto_status want;
         double detail;
     } rows[] = {
-        {PROTO_SET_OSC, 0.2, PROTO_ST_INTERLOCK, 0},        /* no bias yet: osc >= bias */
+        {PROTO_SET_OSC, 0.2, PROTO_ST_INTERLOCK, 0}, /* no bias yet: osc >= bias */
         {PROTO_SET_BIAS, -0.1, PROTO_ST_BADARG, 0},
-        {PROTO_SET_BIAS, 2.7, PROTO_ST_RANGE, RIG_COIL_A},  /* coil rating */
+        {PROTO_SET_BIAS, 2.7, PROTO_ST_RANGE, RIG_COIL_A},    /* coil rating */
         {PROTO_SET_BIAS, 2.2, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* at the gap current */
         {PROTO_SET_BIAS, 1.0, PROTO_ST_OK, 0},
-        {PROTO_SET_OSC, 1.0, PROTO_ST_INTERLOCK, 1.0},      /* osc == bias */
+        {PROTO_SET_OSC, 1.0, PROTO_ST_INTERLOCK, 1.0}, /* osc == bias */
         {PROTO_SET_OSC, 0.6, PROTO_ST_OK, 0},
-        {PROTO_SET_BIAS, 0.5, PROTO_ST_INTERLOCK, 0.6},     /* bias may not drop under osc */
+        {PROTO_SET_BIAS, 0.5, PROTO_ST_INTERLOCK, 0.6},       /* bias may not drop under osc */
         {PROTO_SET_BIAS, 1.5, PROTO_ST_INTERLOCK, RIG_GAP_A}, /* 1.5 + 0.6 >= 2.0 */
         {PROTO_SET_BIAS, 1.3, PROTO_ST_OK, 0},
         {PROTO_SET_SHAKER, 2.5, PROTO_ST_RANGE, RIG_TRAVEL_MM},
@@ -145,7 +145,7 @@ static void test_interlock_table(void **st)
         {PROTO_SET_FREQ, 600, PROTO_ST_RANGE, RIG_FREQ_MAX_HZ},
         {PROTO_SET_FREQ, INFINITY, PROTO_ST_BADARG, 0},
         {PROTO_SET_FREQ, 25, PROTO_ST_OK, 0},
-        {PROTO_SET_TEST, 4, PROTO_ST_UNSUPPORTED, 0},       /* passive is model-only */
+        {PROTO_SET_TEST, 4, PROTO_ST_UNSUPPORTED, 0}, /* passive is model-only */
         {PROTO_SET_TEST, TEST_PLUNGER, PROTO_ST_OK, 0},
     };
     for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
@@ -294,9 +294,9 @@ static void test_uploaded_controller_runs(void **st)
     ml_err e = {0};
     assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
     sim_ctrl_sos so = {.nsec = 1, .gain = 0.5, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}};
-    proto_cmd cmds[] = {link_cmd_test(TEST_TUNING), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
-                        link_cmd_value(PROTO_SET_SHAKER, 0.2), link_cmd_value(PROTO_SET_FREQ, 20),
-                        link_cmd_stream(1)};
+    proto_cmd cmds[] = {link_cmd_test(TEST_TUNING),          link_cmd_sos(&so),
+                        link_cmd_value(PROTO_SET_BIAS, 1.0), link_cmd_value(PROTO_SET_SHAKER, 0.2),
+                        link_cmd_value(PROTO_SET_FREQ, 20),  link_cmd_stream(1)};
     link_ack a;
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         assert_int_equal(link_command(l, &cmds[i], 3, &a, &e), ML_OK);
@@ -339,8 +339,11 @@ static double complex measure(const char *effect, mount_test t, double bias, dou
     if (effect)
         assert_int_equal(effects_parse(&o.effects, effect, &e), ML_OK);
     assert_int_equal(link_open(&l, "sim", &o, &e), ML_OK);
-    proto_cmd cmds[] = {link_cmd_test(t), link_cmd_value(PROTO_SET_BIAS, bias), link_cmd_value(PROTO_SET_OSC, osc),
-                        link_cmd_value(PROTO_SET_SHAKER, disp), link_cmd_value(PROTO_SET_FREQ, f_hz),
+    proto_cmd cmds[] = {link_cmd_test(t),
+                        link_cmd_value(PROTO_SET_BIAS, bias),
+                        link_cmd_value(PROTO_SET_OSC, osc),
+                        link_cmd_value(PROTO_SET_SHAKER, disp),
+                        link_cmd_value(PROTO_SET_FREQ, f_hz),
                         link_cmd_stream(1)};
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
@@ -417,9 +420,9 @@ static void test_current_clamp_fault(void **st)
     ml_err e = {0};
     assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
     sim_ctrl_sos so = {.nsec = 1, .gain = 20, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}};
-    proto_cmd cmds[] = {link_cmd_test(TEST_TUNING), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
-                        link_cmd_value(PROTO_SET_FREQ, 20), link_cmd_stream(1),
-                        link_cmd_value(PROTO_SET_SHAKER, 0.2)};
+    proto_cmd cmds[] = {
+        link_cmd_test(TEST_TUNING),         link_cmd_sos(&so),  link_cmd_value(PROTO_SET_BIAS, 1.0),
+        link_cmd_value(PROTO_SET_FREQ, 20), link_cmd_stream(1), link_cmd_value(PROTO_SET_SHAKER, 0.2)};
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
     static link_sample s[8000];
@@ -458,9 +461,9 @@ static void test_transmissibility_law_clamped(void **st)
     ml_err e = {0};
     assert_int_equal(link_open(&l, "sim", NULL, &e), ML_OK);
     sim_ctrl_sos so = {.nsec = 1, .gain = -0.2, .b = {{1, 0, 0}}, .a = {{1, 0, 0}}}; /* -0.2 A/N */
-    proto_cmd cmds[] = {link_cmd_test(TEST_TRANSMISSIBILITY), link_cmd_sos(&so), link_cmd_value(PROTO_SET_BIAS, 1.0),
-                        link_cmd_value(PROTO_SET_FORCE, 60),   link_cmd_value(PROTO_SET_FREQ, 30),
-                        link_cmd_stream(1)};
+    proto_cmd cmds[] = {link_cmd_test(TEST_TRANSMISSIBILITY), link_cmd_sos(&so),
+                        link_cmd_value(PROTO_SET_BIAS, 1.0),  link_cmd_value(PROTO_SET_FORCE, 60),
+                        link_cmd_value(PROTO_SET_FREQ, 30),   link_cmd_stream(1)};
     for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++)
         assert_int_equal(link_command(l, &cmds[i], 3, NULL, &e), ML_OK);
     static link_sample s[8000];
@@ -486,7 +489,7 @@ static void test_transmissibility_law_clamped(void **st)
     assert_true(n >= 5000);
     assert_true(clamp >= 1);
     assert_true(imax < RIG_COIL_A + 0.006 && imin > -0.006); /* never beyond the rating, never negative */
-    assert_true(femax > 59 && femax < 61.5);                   /* the engine force, on its own channel */
+    assert_true(femax > 59 && femax < 61.5);                 /* the engine force, on its own channel */
     /* an engine force beyond the exciter's rating is refused */
     proto_cmd over = link_cmd_value(PROTO_SET_FORCE, RIG_EXCITER_N + 1);
     assert_int_equal(link_command(l, &over, 3, NULL, &e), ML_ERANGE);

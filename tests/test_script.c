@@ -98,9 +98,9 @@ static void test_every_command(void **st)
 }
 
 typedef struct bad_case {
-    const char *line;      /* preceded by "set bias 1\nset amp 0.1\n" (line 3) */
+    const char *line; /* preceded by "set bias 1\nset amp 0.1\n" (line 3) */
     ml_status code;
-    const char *what;      /* a fragment of the message */
+    const char *what; /* a fragment of the message */
 } bad_case;
 
 /* Every kind of bad line, refused with its line number and a reason. */
@@ -167,7 +167,7 @@ static void test_interlocks_refused(void **st)
 {
     (void)st;
     static const bad_case cases[] = {
-        {"set osc 0.4", ML_EINTERLOCK, "not below the bias 0 A"},         /* osc before bias */
+        {"set osc 0.4", ML_EINTERLOCK, "not below the bias 0 A"}, /* osc before bias */
         {"set bias 1\nset osc 1", ML_EINTERLOCK, "not below the bias"},
         {"set bias 1.5\nset osc 0.6", ML_EINTERLOCK, "gap-closing"},
         {"set bias 2.7", ML_EINTERLOCK, "rating"},
@@ -178,7 +178,8 @@ static void test_interlocks_refused(void **st)
         {"set bias 1\nset osc 0.2\nsweep actuator 5 300 4", ML_EINTERLOCK, "at 300 Hz"},
         {"set bias 1\nsweep stiffness 5 80 4 amps 0.5,2.5", ML_EINTERLOCK, "stroke"},
         /* tuning: |H| * amp is the oscillating current: H = 10 A/mm at 0.2 mm -> 2 A > bias */
-        {"set bias 1\nset amp 0.2\nset controller \"10\"\nsweep tuning 5 80 4", ML_EINTERLOCK, "not below the bias"},
+        {"set bias 1\nset amp 0.2\nset controller \"10\"\nsweep tuning 5 80 4", ML_EINTERLOCK,
+         "not below the bias"},
         {"set bias 1\nset osc 0.4\nset bias 0.3", ML_EINTERLOCK, "not below the bias 0.3 A"},
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
@@ -289,9 +290,12 @@ static void test_docs_list_every_command(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_every_command),     cmocka_unit_test(test_bad_lines),
-        cmocka_unit_test(test_interlocks_refused), cmocka_unit_test(test_all_bad_lines_reported),
-        cmocka_unit_test(test_console_line),      cmocka_unit_test(test_help_table),
+        cmocka_unit_test(test_every_command),
+        cmocka_unit_test(test_bad_lines),
+        cmocka_unit_test(test_interlocks_refused),
+        cmocka_unit_test(test_all_bad_lines_reported),
+        cmocka_unit_test(test_console_line),
+        cmocka_unit_test(test_help_table),
         cmocka_unit_test(test_docs_list_every_command),
     };
     return cmocka_run_group_tests(tests, setup, NULL);

@@ -88,8 +88,8 @@ static int64_t query1(const char *path, const char *sql, int64_t arg)
 }
 
 /* Samples committed of steps begun but not ended (window times unset). */
-#define OPEN_STEP_SAMPLES                                                                          \
-    "SELECT coalesce(sum(samples.n), 0) FROM samples JOIN steps ON samples.step_id = steps.id"    \
+#define OPEN_STEP_SAMPLES                                                                      \
+    "SELECT coalesce(sum(samples.n), 0) FROM samples JOIN steps ON samples.step_id = steps.id" \
     " WHERE steps.t0 IS NULL"
 
 static void sleep_ms(int ms)
@@ -105,8 +105,7 @@ static void assert_contiguous(const ds_step *p, double rate_hz)
     for (size_t m = 1; m < p->n; m++) {
         double dt = p->t[m] - p->t[m - 1];
         if (fabs(dt * rate_hz - 1) > 1e-6)
-            fail_msg("step %d: samples %zu and %zu are %g s apart, not 1/%g s", p->step_no, m - 1, m, dt,
-                     rate_hz);
+            fail_msg("step %d: samples %zu and %zu are %g s apart, not 1/%g s", p->step_no, m - 1, m, dt, rate_hz);
     }
 }
 
@@ -237,12 +236,12 @@ static void test_in_force_snapshot(void **st)
         assert_int_equal(f.runs_total, 2);
         if (f.run_no == 2 && f.step_no >= 1 && f.pending == 0 && f.known) {
             assert_int_equal(f.steps_in_run, 2);
-            assert_true(f.sp.bias_a == 1.4);       /* acknowledged: run 2's bias */
+            assert_true(f.sp.bias_a == 1.4); /* acknowledged: run 2's bias */
             assert_true(f.sp.test == TEST_ACTUATOR);
             assert_true(f.sp.freq_hz == 20 || f.sp.freq_hz == 30);
             sweep_progress pr;
             shell_get_progress(sh, &pr);
-            assert_true(pr.now.sp.bias_a == 1);     /* the plan is unchanged */
+            assert_true(pr.now.sp.bias_a == 1); /* the plan is unchanged */
             saw_run2 = 1;
         }
     }
@@ -290,8 +289,9 @@ static void test_hold_resume_stop(void **st)
     (void)st;
     shell *sh = open_shell();
     ml_err e = {0};
-    assert_int_equal(shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 0.3\n"
-                                           "sweep actuator at 30,60\n",
+    assert_int_equal(shell_load_script(sh,
+                                       "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 0.3\n"
+                                       "sweep actuator at 30,60\n",
                                        "hold.txt", &e),
                      ML_OK);
     for (int i = 0; i < 10; i++)
@@ -343,8 +343,10 @@ static void test_sigkill_mid_step(void **st)
         o.db_path = path;
         ml_err e = {0};
         shell *sh = shell_new(&o, &e);
-        if (!sh || shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1.5\n"
-                                         "sweep actuator at 40,20\n", "kill.txt", &e) != ML_OK)
+        if (!sh || shell_load_script(sh,
+                                     "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1.5\n"
+                                     "sweep actuator at 40,20\n",
+                                     "kill.txt", &e) != ML_OK)
             _exit(3);
         alarm(30); /* should the parent not kill it */
         while (shell_busy(sh))
@@ -416,8 +418,10 @@ static void test_retake_one_copy(void **st)
     shell_get_status(sh, &ss);
     int64_t sid = ss.session_id;
     ml_err e = {0};
-    assert_int_equal(shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
-                                           "sweep actuator at 30\n", "retake.txt", &e),
+    assert_int_equal(shell_load_script(sh,
+                                       "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
+                                       "sweep actuator at 30\n",
+                                       "retake.txt", &e),
                      ML_OK);
     int64_t part = 0;
     for (int i = 0; i < 400 && part < 1000; i++) {
@@ -455,8 +459,11 @@ static void test_retake_one_copy(void **st)
     long long step_id = r->step_id;
     shell_free(sh); /* the writer commits all and stops */
 
-    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
-                                    " WHERE runs.session_id = ?1", sid), 1);
+    assert_int_equal(query1(dbpath,
+                            "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                            " WHERE runs.session_id = ?1",
+                            sid),
+                     1);
     assert_int_equal(query1(dbpath, "SELECT sum(n) FROM samples WHERE step_id = ?1", step_id), (int64_t)nsamples);
     assert_int_equal(query1(dbpath, "SELECT count(*) FROM samples WHERE step_id NOT IN (SELECT id FROM steps)", 0),
                      0);
@@ -485,8 +492,10 @@ static void test_stop_mid_window(void **st)
     shell_get_status(sh, &ss);
     int64_t sid = ss.session_id;
     ml_err e = {0};
-    assert_int_equal(shell_load_script(sh, "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
-                                           "sweep actuator at 30,60\n", "stop.txt", &e),
+    assert_int_equal(shell_load_script(sh,
+                                       "set bias 1\nset osc 0.2\nset settle 0.1\nset dwell 1\n"
+                                       "sweep actuator at 30,60\n",
+                                       "stop.txt", &e),
                      ML_OK);
     int64_t part = 0;
     for (int i = 0; i < 400 && part < 500; i++) {
@@ -499,8 +508,11 @@ static void test_stop_mid_window(void **st)
     assert_true(f & SHELL_ABORTED);
     assert_int_equal(shell_result_count(sh), 0);
     shell_free(sh);
-    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
-                                    " WHERE runs.session_id = ?1", sid), 0);
+    assert_int_equal(query1(dbpath,
+                            "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                            " WHERE runs.session_id = ?1",
+                            sid),
+                     0);
     assert_int_equal(query1(dbpath, OPEN_STEP_SAMPLES, 0), 0);
 }
 
@@ -601,8 +613,11 @@ static void test_notes_off_the_loop(void **st)
     shell_free(sh);
     assert_int_equal(query1(dbpath, "SELECT count(*) FROM events WHERE kind = 'note' AND session_id = ?1", sid),
                      (int64_t)(5 + notes));
-    assert_int_equal(query1(dbpath, "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
-                                    " WHERE runs.session_id = ?1 AND steps.t0 IS NOT NULL", sid), 3);
+    assert_int_equal(query1(dbpath,
+                            "SELECT count(*) FROM steps JOIN runs ON steps.run_id = runs.id"
+                            " WHERE runs.session_id = ?1 AND steps.t0 IS NOT NULL",
+                            sid),
+                     3);
 }
 
 /* Scenario: adopting a diagnosis goes ui -> app -> db: the shell makes the
@@ -704,8 +719,11 @@ static void test_adopted_written_effect_predicted(void **st)
         fail_msg("the written effect adds %g N/mm to the prediction, expected about 37.5", added);
     shell_free(sh);
     ueffs_free(&keep);
-    assert_int_equal(query1(dbpath, "SELECT count(*) FROM model_effects WHERE model_id = ?1 AND name = 'cubic_rubber'"
-                                    " AND text LIKE '%k3*x_e^3%'", w.id), 1);
+    assert_int_equal(query1(dbpath,
+                            "SELECT count(*) FROM model_effects WHERE model_id = ?1 AND name = 'cubic_rubber'"
+                            " AND text LIKE '%k3*x_e^3%'",
+                            w.id),
+                     1);
 }
 
 int main(void)

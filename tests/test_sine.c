@@ -39,8 +39,8 @@ static double sig_eval(const sig *s, double f, double t)
     return v;
 }
 
-static void make(const sig *s, double f, double t0, double dt, size_t n, double *t, double *y,
-                 rng *r, double sigma)
+static void make(const sig *s, double f, double t0, double dt, size_t n, double *t, double *y, rng *r,
+                 double sigma)
 {
     for (size_t i = 0; i < n; i++) {
         t[i] = t0 + (double)i * dt;
@@ -83,9 +83,9 @@ static void test_exact_integer_cycles(void **st)
 static void test_exact_noninteger_cycles(void **st)
 {
     (void)st;
-    check_exact(7.37, 0.0, 1e-3, 1000);  /* 7.37 cycles */
-    check_exact(5.0, 0.0, 1e-3, 400);    /* 2 cycles, the data's shortest windows */
-    check_exact(1.3, 0.0, 1e-3, 1000);   /* 1.3 cycles */
+    check_exact(7.37, 0.0, 1e-3, 1000); /* 7.37 cycles */
+    check_exact(5.0, 0.0, 1e-3, 400);   /* 2 cycles, the data's shortest windows */
+    check_exact(1.3, 0.0, 1e-3, 1000);  /* 1.3 cycles */
 }
 
 /* A step recorded 40 minutes into a session: phases still refer to t = 0. */

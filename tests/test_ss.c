@@ -314,9 +314,12 @@ static void test_loop_matches_recursion(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_freqresp_matches_closed_form), cmocka_unit_test(test_balance_and_null_vector),
-        cmocka_unit_test(test_zoh_step_vs_ode),              cmocka_unit_test(test_zoh_statics),
-        cmocka_unit_test(test_zoh_semigroup),                cmocka_unit_test(test_loop_matches_recursion),
+        cmocka_unit_test(test_freqresp_matches_closed_form),
+        cmocka_unit_test(test_balance_and_null_vector),
+        cmocka_unit_test(test_zoh_step_vs_ode),
+        cmocka_unit_test(test_zoh_statics),
+        cmocka_unit_test(test_zoh_semigroup),
+        cmocka_unit_test(test_loop_matches_recursion),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

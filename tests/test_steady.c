@@ -101,10 +101,11 @@ static void test_catalogue_agrees(void **state)
 {
     (void)state;
     mount_params p = params_nominal();
-    const char *specs[] = {"square_law:kappa=3.2",  "core_saturation:i_sat=0.3", "magnetic_stiffness:k_mag=2",
-                           "eddy_lag:tau_e=0.0015", "turbulent_track:R_q=1e-12",  "rubber_viscoelastic:k_m=40,tau_m=0.005",
-                           "fixture_compliance:k_f=3000", "sensor_delay:tau_d=0.0002", "stiffness_drift:rate=0.002",
-                           "coulomb_friction:F_c=0.02"};
+    const char *specs[] = {"square_law:kappa=3.2",        "core_saturation:i_sat=0.3",
+                           "magnetic_stiffness:k_mag=2",  "eddy_lag:tau_e=0.0015",
+                           "turbulent_track:R_q=1e-12",   "rubber_viscoelastic:k_m=40,tau_m=0.005",
+                           "fixture_compliance:k_f=3000", "sensor_delay:tau_d=0.0002",
+                           "stiffness_drift:rate=0.002",  "coulomb_friction:F_c=0.02"};
     const double fs[] = {5, 20, 60};
     for (size_t i = 0; i < sizeof specs / sizeof specs[0]; i++) {
         effect_set eff = effects_none();
@@ -119,9 +120,10 @@ static void test_catalogue_agrees(void **state)
                 both(&p, &eff, &pt, td, hb);
                 double d = diff(td, hb);
                 if (!(d <= tol))
-                    fail_msg("%s, %s at %g Hz: time domain and balance differ by %.3g of the fundamental (tolerance "
-                             "%g)",
-                             specs[i], t ? "actuator" : "stiffness", fs[k], d, tol);
+                    fail_msg(
+                        "%s, %s at %g Hz: time domain and balance differ by %.3g of the fundamental (tolerance "
+                        "%g)",
+                        specs[i], t ? "actuator" : "stiffness", fs[k], d, tol);
             }
     }
 }
@@ -283,9 +285,12 @@ static void test_warm_start(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_catalogue_agrees), cmocka_unit_test(test_window_fit),
-        cmocka_unit_test(test_files_restate_catalogue), cmocka_unit_test(test_interference_file),
-        cmocka_unit_test(test_faults), cmocka_unit_test(test_warm_start),
+        cmocka_unit_test(test_catalogue_agrees),
+        cmocka_unit_test(test_window_fit),
+        cmocka_unit_test(test_files_restate_catalogue),
+        cmocka_unit_test(test_interference_file),
+        cmocka_unit_test(test_faults),
+        cmocka_unit_test(test_warm_start),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

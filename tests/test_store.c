@@ -202,8 +202,11 @@ static void test_migrate_v1(void **state)
                      SQLITE_OK);
     double v[8] = {0.0, 0.001, 1.0, 1.1, 0, 0, 3.5, -3.5}; /* t, i, x, F; 2 samples */
     sqlite3_stmt *q;
-    assert_int_equal(sqlite3_prepare_v2(db, "INSERT INTO samples(step_id, seq, n, data)"
-                                            " VALUES(1, 0, 2, ?1)", -1, &q, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_prepare_v2(db,
+                                        "INSERT INTO samples(step_id, seq, n, data)"
+                                        " VALUES(1, 0, 2, ?1)",
+                                        -1, &q, NULL),
+                     SQLITE_OK);
     sqlite3_bind_blob(q, 1, v, sizeof v, SQLITE_STATIC); /* v1 blobs: LE float64 (x86) */
     assert_int_equal(sqlite3_step(q), SQLITE_DONE);
     sqlite3_finalize(q);
@@ -256,15 +259,16 @@ static void test_migrate_v2_thd(void **state)
     assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
     assert_int_equal(sqlite3_exec(db, schema_step(1), NULL, NULL, NULL), SQLITE_OK);
     assert_int_equal(sqlite3_exec(db, schema_step(2), NULL, NULL, NULL), SQLITE_OK);
-    assert_int_equal(sqlite3_exec(db,
-                                  "PRAGMA user_version = 2;"
-                                  "INSERT INTO sessions(id, started, operator, note) VALUES(1, 1700000000, 'bob', '');"
-                                  "INSERT INTO runs VALUES(1, 1, 1, 'stiffness', '');"
-                                  "INSERT INTO steps VALUES(1, 1, 1, 10, 1, 0, 0.1, 0, 1);"
-                                  "INSERT INTO steps VALUES(2, 1, 2, 20, 1, 0, 0.1, 1, 2);"
-                                  "INSERT INTO results VALUES(1, 180, -20, 0.3, 181.1, 3, zeroblob(480), 1700000001);",
-                                  NULL, NULL, NULL),
-                     SQLITE_OK);
+    assert_int_equal(
+        sqlite3_exec(db,
+                     "PRAGMA user_version = 2;"
+                     "INSERT INTO sessions(id, started, operator, note) VALUES(1, 1700000000, 'bob', '');"
+                     "INSERT INTO runs VALUES(1, 1, 1, 'stiffness', '');"
+                     "INSERT INTO steps VALUES(1, 1, 1, 10, 1, 0, 0.1, 0, 1);"
+                     "INSERT INTO steps VALUES(2, 1, 2, 20, 1, 0, 0.1, 1, 2);"
+                     "INSERT INTO results VALUES(1, 180, -20, 0.3, 181.1, 3, zeroblob(480), 1700000001);",
+                     NULL, NULL, NULL),
+        SQLITE_OK);
     sqlite3_close(db);
     store *st;
     ml_err e = {0};
@@ -508,7 +512,6 @@ static void test_models(void **state)
     store_close(st);
 }
 
-
 /* Issue 21: a model version keeps the texts of the written effects it
  * switches on (schema version 3, model_effects), and whoever loads it
  * compiles them back: the adopted model, one version, a session recorded
@@ -570,9 +573,10 @@ static void test_models_written(void **state)
     /* a stored text that no longer compiles names the version and the file's message */
     sqlite3 *db;
     assert_int_equal(sqlite3_open(tmp_path("written.db"), &db), SQLITE_OK);
-    assert_int_equal(sqlite3_exec(db, "UPDATE model_effects SET text = 'effect cubic_rubber' || char(10) || 'rubber += (x_e'",
-                                  NULL, NULL, NULL),
-                     SQLITE_OK);
+    assert_int_equal(
+        sqlite3_exec(db, "UPDATE model_effects SET text = 'effect cubic_rubber' || char(10) || 'rubber += (x_e'",
+                     NULL, NULL, NULL),
+        SQLITE_OK);
     sqlite3_close(db);
     assert_int_equal(store_open(&st, tmp_path("written.db"), 0, &e), ML_OK);
     assert_int_equal(store_get_adopted_model(st, &p, &got, &got_id, &w, &e), ML_EDB);
@@ -586,12 +590,13 @@ static void test_models_written(void **state)
     assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
     for (int v = 1; v <= 2; v++)
         assert_int_equal(sqlite3_exec(db, schema_step(v), NULL, NULL, NULL), SQLITE_OK);
-    assert_int_equal(sqlite3_exec(db,
-                                  "PRAGMA user_version = 2;"
-                                  "INSERT INTO models(id, created, origin, params, effects, adopted)"
-                                  " VALUES(1, 1700000000, 'diagnose', '{\"C1\": 123}', 'eddy_lag:tau_e=0.002', 1);",
-                                  NULL, NULL, NULL),
-                     SQLITE_OK);
+    assert_int_equal(
+        sqlite3_exec(db,
+                     "PRAGMA user_version = 2;"
+                     "INSERT INTO models(id, created, origin, params, effects, adopted)"
+                     " VALUES(1, 1700000000, 'diagnose', '{\"C1\": 123}', 'eddy_lag:tau_e=0.002', 1);",
+                     NULL, NULL, NULL),
+        SQLITE_OK);
     sqlite3_close(db);
     assert_int_equal(store_open(&st, path, 0, &e), ML_OK);
     assert_int_equal(store_schema_version(st), SCHEMA_VERSION);

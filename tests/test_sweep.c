@@ -21,21 +21,21 @@
 
 typedef struct fake {
     sweep *sw;
-    double t;                 /* rig time of the next sample */
+    double t; /* rig time of the next sample */
     int nsend[SWEEP_CMD_KIND_COUNT];
     double last[SWEEP_CMD_KIND_COUNT];
     int nsteps, nruns, nevents, nnotes, finished;
-    int in_window;            /* samples flagged for the current step */
+    int in_window; /* samples flagged for the current step */
     int step_samples[64];
     double step_freq[64];
     sweep_setpoints run_sp[16];
     char event[8][SWEEP_TEXT_LEN];
     sweep_event_kind event_kind[8];
-    double force_amp;         /* force = force_amp * sin(...) */
-    int ack_ok;               /* 0: NAK everything */
-    int no_acks;              /* 1: acks never come */
-    double effect_delay;      /* > 0: acks report t_effect = now + this (rig time) */
-    double last_effect;       /* the latest t_effect reported */
+    double force_amp;    /* force = force_amp * sin(...) */
+    int ack_ok;          /* 0: NAK everything */
+    int no_acks;         /* 1: acks never come */
+    double effect_delay; /* > 0: acks report t_effect = now + this (rig time) */
+    double last_effect;  /* the latest t_effect reported */
     double step_t0[64];
 } fake;
 
@@ -554,13 +554,20 @@ static void test_slow_rig_clock_bounded_by_host(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_freq_spacing),       cmocka_unit_test(test_window),
-        cmocka_unit_test(test_interlocks),         cmocka_unit_test(test_nested_axes),
-        cmocka_unit_test(test_command_order_safe), cmocka_unit_test(test_limit_trip_zero),
-        cmocka_unit_test(test_limit_warn_and_hold), cmocka_unit_test(test_nak_and_timeout),
-        cmocka_unit_test(test_progress),           cmocka_unit_test(test_stop_and_wait),
-        cmocka_unit_test(test_stall),              cmocka_unit_test(test_settle_from_t_effect),
-        cmocka_unit_test(test_retake_step),        cmocka_unit_test(test_slow_rig_clock_bounded_by_host),
+        cmocka_unit_test(test_freq_spacing),
+        cmocka_unit_test(test_window),
+        cmocka_unit_test(test_interlocks),
+        cmocka_unit_test(test_nested_axes),
+        cmocka_unit_test(test_command_order_safe),
+        cmocka_unit_test(test_limit_trip_zero),
+        cmocka_unit_test(test_limit_warn_and_hold),
+        cmocka_unit_test(test_nak_and_timeout),
+        cmocka_unit_test(test_progress),
+        cmocka_unit_test(test_stop_and_wait),
+        cmocka_unit_test(test_stall),
+        cmocka_unit_test(test_settle_from_t_effect),
+        cmocka_unit_test(test_retake_step),
+        cmocka_unit_test(test_slow_rig_clock_bounded_by_host),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -150,8 +150,10 @@ static void test_seeds(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_default_plan),    cmocka_unit_test(test_named_plans),
-        cmocka_unit_test(test_noise_free_is_closed_form), cmocka_unit_test(test_noise_level),
+        cmocka_unit_test(test_default_plan),
+        cmocka_unit_test(test_named_plans),
+        cmocka_unit_test(test_noise_free_is_closed_form),
+        cmocka_unit_test(test_noise_level),
         cmocka_unit_test(test_seeds),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -160,8 +160,8 @@ static void test_parse_refusals(void **st)
 static void test_format_roundtrip(void **st)
 {
     (void)st;
-    const char *texts[] = {"(s+90)^2/(s*(s+240))", "-(0.13s^2+2s+5000)/(0.13s^2+2s+5200)", "-2.5",
-                           "1e3/(s+1e3)", "(s-3)(s^2-0.1s+7)/(s^3+2s^2+3s+4)"};
+    const char *texts[] = {"(s+90)^2/(s*(s+240))", "-(0.13s^2+2s+5000)/(0.13s^2+2s+5200)", "-2.5", "1e3/(s+1e3)",
+                           "(s-3)(s^2-0.1s+7)/(s^3+2s^2+3s+4)"};
     for (size_t i = 0; i < sizeof texts / sizeof texts[0]; i++) {
         ml_err e = {0};
         tf a, b;
@@ -186,7 +186,7 @@ static void test_to_ss(void **st)
 {
     (void)st;
     const char *texts[] = {"(s+90)^2/(s*(s+240))", "(0.3*s^2 + 4*s + 5000)/(0.3*s^2+4*s+5200)", "-2.5",
-                           "1e3/(s+1e3)", "(s+1e3)^3*(s+1)^3/((s+2e3)^3*(s+0.5)^3)", "7/(s^2+2s+1e6)"};
+                           "1e3/(s+1e3)",          "(s+1e3)^3*(s+1)^3/((s+2e3)^3*(s+0.5)^3)",   "7/(s^2+2s+1e6)"};
     for (size_t i = 0; i < sizeof texts / sizeof texts[0]; i++) {
         ml_err e = {0};
         tf h;
@@ -218,8 +218,8 @@ static void test_to_ss(void **st)
 static void test_tustin(void **st)
 {
     (void)st;
-    const char *texts[] = {"(s+90)^2/(s*(s+240))", "(0.3*s^2 + 4*s + 5000)/(0.3*s^2+4*s+5200)",
-                           "1e3/(s+1e3)", "(s-3)(s^2-0.1s+7e4)/((s^2+20s+4e4)*(s+100)*(s^2+300s+9e4))", "-2.5"};
+    const char *texts[] = {"(s+90)^2/(s*(s+240))", "(0.3*s^2 + 4*s + 5000)/(0.3*s^2+4*s+5200)", "1e3/(s+1e3)",
+                           "(s-3)(s^2-0.1s+7e4)/((s^2+20s+4e4)*(s+100)*(s^2+300s+9e4))", "-2.5"};
     double fs = 5000;
     for (size_t i = 0; i < sizeof texts / sizeof texts[0]; i++) {
         ml_err e = {0};
@@ -341,7 +341,7 @@ static void test_discrete_controller_in_sim(void **st)
         fail_msg("sim measures %g%+gj, the sampled prediction is %g%+gj (held: %g%+gj, continuous H: %g%+gj)",
                  creal(meas), cimag(meas), creal(want), cimag(want), creal(held), cimag(held), creal(cont),
                  cimag(cont));
-    assert_true(cabs(held - meas) < 5e-3 * cabs(meas));    /* the hold alone: within 0.5% */
+    assert_true(cabs(held - meas) < 5e-3 * cabs(meas));      /* the hold alone: within 0.5% */
     assert_true(cabs(cont - meas) > 10 * cabs(meas - want)); /* the continuous H is visibly off */
 }
 
@@ -384,11 +384,15 @@ static void test_continuous_controller_in_sim(void **st)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_parse_examples), cmocka_unit_test(test_parse_refusals),
+        cmocka_unit_test(test_parse_examples),
+        cmocka_unit_test(test_parse_refusals),
         cmocka_unit_test(test_parse_hostile),
-        cmocka_unit_test(test_format_roundtrip), cmocka_unit_test(test_to_ss),
-        cmocka_unit_test(test_tustin), cmocka_unit_test(test_sos_filter_run),
-        cmocka_unit_test(test_discrete_controller_in_sim), cmocka_unit_test(test_continuous_controller_in_sim),
+        cmocka_unit_test(test_format_roundtrip),
+        cmocka_unit_test(test_to_ss),
+        cmocka_unit_test(test_tustin),
+        cmocka_unit_test(test_sos_filter_run),
+        cmocka_unit_test(test_discrete_controller_in_sim),
+        cmocka_unit_test(test_continuous_controller_in_sim),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -36,11 +36,11 @@
 #include "core/rng.h"
 #include "core/ueff.h"
 
-#define assert_double_equal(a, b, tol)                                                                         \
-    do {                                                                                                       \
-        double a_ = (a), b_ = (b);                                                                             \
-        if (!(fabs(a_ - b_) <= (tol)))                                                                         \
-            fail_msg("%s = %.17g, expected %.17g (tolerance %g)", #a, a_, b_, (double)(tol));                 \
+#define assert_double_equal(a, b, tol)                                                        \
+    do {                                                                                      \
+        double a_ = (a), b_ = (b);                                                            \
+        if (!(fabs(a_ - b_) <= (tol)))                                                        \
+            fail_msg("%s = %.17g, expected %.17g (tolerance %g)", #a, a_, b_, (double)(tol)); \
     } while (0)
 
 static ueff *compile_ok(const char *text)
@@ -202,7 +202,8 @@ static void test_hostile_text(void **state)
     (void)state;
     rng r;
     rng_seed(&r, 21);
-    const char alphabet[] = "effectparamstaterangestartlogd/dt=+-*/^()x_ev_ep1q 0123456789.,#\n\tF_Tcouplingrubber";
+    const char alphabet[] =
+        "effectparamstaterangestartlogd/dt=+-*/^()x_ev_ep1q 0123456789.,#\n\tF_Tcouplingrubber";
     char text[600];
     for (int it = 0; it < 3000; it++) {
         int n = (int)(rng_uniform(&r) * 500);
@@ -268,8 +269,8 @@ static void test_registration(void **state)
 static void test_examples_compile(void **state)
 {
     (void)state;
-    const char *names[] = {"cubic_rubber", "dahl_rubber", "free_play", "friction_file", "eddy_lag_file",
-                           "bottom_out_file", "interference_file"};
+    const char *names[] = {"cubic_rubber",  "dahl_rubber",     "free_play",        "friction_file",
+                           "eddy_lag_file", "bottom_out_file", "interference_file"};
     for (size_t k = 0; k < sizeof names / sizeof names[0]; k++) {
         char path[256];
         snprintf(path, sizeof path, "examples/effects/%s.eff", names[k]);
@@ -289,9 +290,9 @@ static void test_examples_compile(void **state)
 int main(void)
 {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_expressions),   cmocka_unit_test(test_lets_and_states),
-        cmocka_unit_test(test_refusals),      cmocka_unit_test(test_runtime_faults),
-        cmocka_unit_test(test_hostile_text),  cmocka_unit_test(test_registration),
+        cmocka_unit_test(test_expressions),      cmocka_unit_test(test_lets_and_states),
+        cmocka_unit_test(test_refusals),         cmocka_unit_test(test_runtime_faults),
+        cmocka_unit_test(test_hostile_text),     cmocka_unit_test(test_registration),
         cmocka_unit_test(test_examples_compile),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -38,10 +38,10 @@ static void test_fortran_e(void **state)
     expect_e(0.0, 13, 5, "  0.00000E+00");
     expect_e(1.0, 13, 5, "  0.10000E+01");
     expect_e(-0.000123456789, 20, 12, " -0.123456789000E-03");
-    expect_e(9.999996, 13, 5, "  0.10000E+02");  /* rounding carries into the exponent */
+    expect_e(9.999996, 13, 5, "  0.10000E+02"); /* rounding carries into the exponent */
     expect_e(0.1, 13, 5, "  0.10000E+00");
     expect_e(189.731304226, 20, 12, "  0.189731304226E+03");
-    expect_e(1e100, 13, 5, "  0.10000+101");     /* |exponent| > 99: no E */
+    expect_e(1e100, 13, 5, "  0.10000+101"); /* |exponent| > 99: no E */
     expect_e(-2.5e-120, 13, 5, " -0.25000-119");
     expect_e(NAN, 13, 5, "*************");
     expect_e(INFINITY, 20, 12, "********************");
@@ -64,14 +64,22 @@ static void test_records(void **state)
     double fr[2] = {5, 80};
     double complex h[2] = {CMPLX(189.75, 14.625), CMPLX(-3.5, 0.001)};
     uff_frf r = {.id = {"session 1 run 2", NULL, "16-DEC-26 13:28:11", "", "operator ada"},
-                 .func_id = 2, .version = 1,
-                 .resp_entity = "MOUNT", .resp_node = 1, .resp_dir = 3,
-                 .ref_entity = "SHAKER", .ref_node = 2, .ref_dir = 3, .z = 1.0,
+                 .func_id = 2,
+                 .version = 1,
+                 .resp_entity = "MOUNT",
+                 .resp_node = 1,
+                 .resp_dir = 3,
+                 .ref_entity = "SHAKER",
+                 .ref_node = 2,
+                 .ref_dir = 3,
+                 .z = 1.0,
                  .x = {UFF_DT_FREQUENCY, 0, 0, 0, "Frequency", "Hz"},
                  .num = {UFF_DT_REACTION_FORCE, 0, 1, 0, "Transmitted force", "N"},
                  .den = {UFF_DT_DISPLACEMENT, 1, 0, 0, "Engine displacement", "mm"},
                  .zax = {UFF_DT_UNKNOWN, 0, 0, 0, NULL, NULL},
-                 .n = 2, .freq_hz = fr, .h = h};
+                 .n = 2,
+                 .freq_hz = fr,
+                 .h = h};
     ml_status st;
     char *out = write_frf(&r, &st);
     assert_int_equal(st, ML_OK);

@@ -19,8 +19,8 @@ static const struct {
     const char *colour, *dash;
     double width;
 } styles[CHART_STYLE_COUNT] = {
-    [CHART_DATA] = {"#1a1a1a", NULL, 1.0},      [CHART_MODEL] = {"#1f5fbf", NULL, 1.6},
-    [CHART_BEFORE] = {"#8a8a8a", "5 3", 1.4},   [CHART_AFTER] = {"#d9631e", NULL, 1.6},
+    [CHART_DATA] = {"#1a1a1a", NULL, 1.0},    [CHART_MODEL] = {"#1f5fbf", NULL, 1.6},
+    [CHART_BEFORE] = {"#8a8a8a", "5 3", 1.4}, [CHART_AFTER] = {"#d9631e", NULL, 1.6},
     [CHART_DATA2] = {"#2a8a3a", NULL, 1.0},
 };
 
@@ -91,15 +91,9 @@ typedef struct area {
     double x, y, w, h;
 } area;
 
-static double px(const chart *c, const area *a, double v)
-{
-    return a->x + plot_axis_frac(&c->x, v) * a->w;
-}
+static double px(const chart *c, const area *a, double v) { return a->x + plot_axis_frac(&c->x, v) * a->w; }
 
-static double py(const chart *c, const area *a, double v)
-{
-    return a->y + (1 - plot_axis_frac(&c->y, v)) * a->h;
-}
+static double py(const chart *c, const area *a, double v) { return a->y + (1 - plot_axis_frac(&c->y, v)) * a->h; }
 
 static void axes(const chart *c, const area *a, svg_out *o)
 {
@@ -125,8 +119,10 @@ static void axes(const chart *c, const area *a, svg_out *o)
     }
     svg_rect(o, a->x, a->y, a->w, a->h, "none", "#444");
     svg_text(o, a->x + a->w / 2, a->y + a->h + 31, SVG_MIDDLE, 11, "#222", c->xlabel);
-    svg_printf(o, "<text transform=\"translate(13 %.2f) rotate(-90)\" text-anchor=\"middle\" font-size=\"11\" "
-                  "fill=\"#222\">", a->y + a->h / 2);
+    svg_printf(o,
+               "<text transform=\"translate(13 %.2f) rotate(-90)\" text-anchor=\"middle\" font-size=\"11\" "
+               "fill=\"#222\">",
+               a->y + a->h / 2);
     svg_text_escaped(o, c->ylabel);
     svg_printf(o, "</text>\n");
     svg_text(o, a->x, 15, SVG_START, 12, "#000", c->title);
@@ -194,12 +190,14 @@ void chart_svg(const chart *c, svg_out *o)
     area a = {MARGIN_L, MARGIN_T, c->w - MARGIN_L - MARGIN_R, c->h - MARGIN_T - MARGIN_B};
     char clip[32];
     svg_new_id(o, "clip", clip, sizeof clip);
-    svg_printf(o, "<svg class=\"chart\" viewBox=\"0 0 %d %d\" width=\"%d\" height=\"%d\" role=\"img\" "
-                  "font-family=\"sans-serif\"><title>",
+    svg_printf(o,
+               "<svg class=\"chart\" viewBox=\"0 0 %d %d\" width=\"%d\" height=\"%d\" role=\"img\" "
+               "font-family=\"sans-serif\"><title>",
                c->w, c->h, c->w, c->h);
     svg_text_escaped(o, c->title);
-    svg_printf(o, "</title>\n<defs><clipPath id=\"%s\"><rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\"/>"
-                  "</clipPath></defs>\n",
+    svg_printf(o,
+               "</title>\n<defs><clipPath id=\"%s\"><rect x=\"%.2f\" y=\"%.2f\" width=\"%.2f\" height=\"%.2f\"/>"
+               "</clipPath></defs>\n",
                clip, a.x, a.y, a.w, a.h);
     svg_rect(o, 0, 0, c->w, c->h, "#ffffff", "none");
     axes(c, &a, o);

@@ -28,20 +28,20 @@
 #include "ui/svg.h"
 
 #define CHART_MAX_SERIES 8
-#define CHART_W 330   /* default size, px: two charts side by side on A4 */
+#define CHART_W 330 /* default size, px: two charts side by side on A4 */
 #define CHART_H 230
 
 typedef enum chart_style {
-    CHART_DATA,     /* measured: dark dots, error bars */
-    CHART_MODEL,    /* the model in force: solid line */
-    CHART_BEFORE,   /* a diagnosis' model before: dashed grey */
-    CHART_AFTER,    /* its model after: solid orange */
-    CHART_DATA2,    /* a second measured set: hollow-looking blue dots */
+    CHART_DATA,   /* measured: dark dots, error bars */
+    CHART_MODEL,  /* the model in force: solid line */
+    CHART_BEFORE, /* a diagnosis' model before: dashed grey */
+    CHART_AFTER,  /* its model after: solid orange */
+    CHART_DATA2,  /* a second measured set: hollow-looking blue dots */
     CHART_STYLE_COUNT
 } chart_style;
 
 typedef struct chart_series {
-    const char *name;        /* legend text (escaped on output) */
+    const char *name; /* legend text (escaped on output) */
     chart_style style;
     int points;              /* 1: markers (+ bars when ylo/yhi); 0: a polyline */
     const double *x, *y;     /* n values each */
@@ -52,7 +52,7 @@ typedef struct chart_series {
 typedef struct chart {
     const char *title, *xlabel, *ylabel;
     plot_axis x, y;
-    int w, h;                /* px */
+    int w, h; /* px */
     int ns;
     chart_series s[CHART_MAX_SERIES];
 } chart;

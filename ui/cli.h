@@ -16,8 +16,8 @@
 #include "core/ml_err.h"
 
 typedef struct cli_ctx {
-    const char *db_path;  /* --db, or NULL for the default (cli_db_path) */
-    const char *port;     /* --port, default "sim" */
+    const char *db_path; /* --db, or NULL for the default (cli_db_path) */
+    const char *port;    /* --port, default "sim" */
     char db_buf[4096];
 } cli_ctx;
 

@@ -56,8 +56,9 @@ int cli_bench(cli_ctx *cc, int argc, char **argv)
         found = access(prog, X_OK) == 0;
     }
     if (!found) {
-        fprintf(stderr, "mountlab bench: the benchmark program is not built or installed (looked for %s%s%s/{%s,%s,%s}; "
-                        "`make` builds build/mountlab-bench)\n",
+        fprintf(stderr,
+                "mountlab bench: the benchmark program is not built or installed (looked for %s%s%s/{%s,%s,%s}; "
+                "`make` builds build/mountlab-bench)\n",
                 env && *env ? env : "", env && *env ? " and " : "", dir, bench_places[0], bench_places[1],
                 bench_places[2]);
         return 1;

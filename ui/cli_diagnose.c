@@ -99,8 +99,8 @@ static void print_text(const diag_report *r, long long sid, int64_t model_id)
             for (int k = 0; k < EFF_ALL && w < sizeof nb; k++)
                 if (r->path[i].mask >> k & 1u)
                     w += (size_t)snprintf(nb + w, sizeof nb - w, "%s%s", w ? "+" : "", eff_name(r, k));
-            printf("%s %s%s (gap %.3g, dBIC %.4g)", i ? " ->" : "", nb, r->path[i].refit ? "+refit" : "", r->path[i].gap,
-                   r->path[i].dbic);
+            printf("%s %s%s (gap %.3g, dBIC %.4g)", i ? " ->" : "", nb, r->path[i].refit ? "+refit" : "",
+                   r->path[i].gap, r->path[i].dbic);
         }
         printf("\n");
     }
@@ -186,7 +186,8 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         ml_err_set(&e, ML_ENOMEM, "diagnose: out of memory");
         goto fail;
     }
-    if (store_load_session(st, sid, &d, &e) != ML_OK || store_get_adopted_model(st, &p, &eff, &model_id, &fl, &e) != ML_OK)
+    if (store_load_session(st, sid, &d, &e) != ML_OK ||
+        store_get_adopted_model(st, &p, &eff, &model_id, &fl, &e) != ML_OK)
         goto fail;
     for (int k = 0; k < nfiles; k++) { /* candidates: registered, switched off */
         int id;
@@ -211,8 +212,9 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     } else {
         print_text(r, sid, model_id);
         if (adopt && !refused)
-            new_id ? printf("\nadopted as model version %lld (parent %lld)\n", (long long)new_id, (long long)model_id)
-                   : printf("\nnothing to adopt: the model in force stays\n");
+            new_id
+                ? printf("\nadopted as model version %lld (parent %lld)\n", (long long)new_id, (long long)model_id)
+                : printf("\nnothing to adopt: the model in force stays\n");
     }
     if (refused) { /* the report is stored and shown; the model is not */
         fflush(stdout);

@@ -39,8 +39,8 @@ static void print_summary(const ueff *u)
     printf(np ? "params " : "no params");
     for (int k = 0; k < np; k++) {
         const ueff_param *p = ueff_param_at(u, k);
-        printf("%s%s %s [%.6g, %.6g] start %.6g%s", k ? ", " : "", p->name, p->unit[0] ? p->unit : "-", p->lo, p->hi,
-               p->start, p->log_scale ? " log" : "");
+        printf("%s%s %s [%.6g, %.6g] start %.6g%s", k ? ", " : "", p->name, p->unit[0] ? p->unit : "-", p->lo,
+               p->hi, p->start, p->log_scale ? " log" : "");
     }
     printf(ns ? "; states " : "; no states");
     for (int k = 0; k < ns; k++) {

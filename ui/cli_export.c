@@ -231,7 +231,10 @@ static ml_status write_uff(FILE *f, const results_table *t, ml_err *e)
         int tr = run->test == TEST_TRANSMISSIBILITY;
         char id1[96], id2[96], id4[96], id5[96];
         snprintf(id1, sizeof id1, "mountlab session %lld run %d %s %s %s", (long long)s->id, run->run_no,
-                 mount_test_name(run->test), shaker ? "dynamic stiffness" : tr ? "transmissibility" : "actuator gain",
+                 mount_test_name(run->test),
+                 shaker ? "dynamic stiffness"
+                 : tr   ? "transmissibility"
+                        : "actuator gain",
                  mount_test_unit(run->test));
         snprintf(id2, sizeof id2, "session %lld run %d test %s bias %g A", (long long)s->id, run->run_no,
                  mount_test_name(run->test), run->bias_a);

@@ -80,8 +80,8 @@ static ml_status read_params(const char *path, mount_params *p, ml_err *e)
 {
     FILE *f = fopen(path, "rb");
     if (!f)
-        return ml_err_set(e, errno == ENOENT ? ML_ENOTFOUND : ML_EIO, "--params: open %s: %s",
-                          path, strerror(errno));
+        return ml_err_set(e, errno == ENOENT ? ML_ENOTFOUND : ML_EIO, "--params: open %s: %s", path,
+                          strerror(errno));
     char buf[16384];
     size_t n = fread(buf, 1, sizeof buf - 1, f);
     int bad = ferror(f) || !feof(f);
@@ -174,22 +174,24 @@ static char *report_json(const identify_result *r, size_t nsteps, long long mode
     return out;
 }
 
-static void print_human(const identify_result *r, identify_what what, size_t nsteps,
-                        long long sid, long long model)
+static void print_human(const identify_result *r, identify_what what, size_t nsteps, long long sid,
+                        long long model)
 {
     printf("identify %s on session %lld: %zu steps, %d parameters fitted\n",
-           what == IDENTIFY_PASSIVE ? "passive" : what == IDENTIFY_SOLENOID ? "solenoid" : "all",
+           what == IDENTIFY_PASSIVE    ? "passive"
+           : what == IDENTIFY_SOLENOID ? "solenoid"
+                                       : "all",
            sid, nsteps, r->nfit);
     printf("  %-9s %14s   %-31s %s\n", "parameter", "value", "95% interval", "unit");
     for (int i = 0; i < PARAM_COUNT; i++)
         if (r->role[i] == IDENTIFY_FITTED)
-            printf("  %-9s %14.6g   [%12.6g, %12.6g]   %s\n", params_table[i].name,
-                   params_get(&r->p, i), r->ci_lo[i], r->ci_hi[i], params_table[i].unit);
+            printf("  %-9s %14.6g   [%12.6g, %12.6g]   %s\n", params_table[i].name, params_get(&r->p, i),
+                   r->ci_lo[i], r->ci_hi[i], params_table[i].unit);
     for (int i = 0; i < PARAM_COUNT; i++)
         if (r->role[i] == IDENTIFY_FIXED)
             printf("  %-9s fixed: %s\n", params_table[i].name, r->why[i]);
-    printf("  gap %.4g (before %.4g); reduced chi^2 %.4g on %d degrees of freedom\n", r->gap,
-           r->gap_before, r->chi2_red, r->dof);
+    printf("  gap %.4g (before %.4g); reduced chi^2 %.4g on %d degrees of freedom\n", r->gap, r->gap_before,
+           r->chi2_red, r->dof);
     if (model)
         printf("  stored as model version %lld (not adopted)\n", model);
 }

@@ -259,11 +259,15 @@ static int parse_args(model_opts *o, int argc, char **argv)
         }
     }
     if (!test)
-        return cli_usage(CMD, "no TEST given (stiffness, actuator, tuning, plunger, passive, transmissibility)"), -1;
+        return cli_usage(CMD, "no TEST given (stiffness, actuator, tuning, plunger, passive, transmissibility)"),
+               -1;
     int t = mount_test_parse(test, 0);
     if (t < 0)
-        return cli_usage(CMD, "unknown test '%s' (known: stiffness, actuator, tuning, plunger, passive, "
-                              "transmissibility)", test), -1;
+        return cli_usage(CMD,
+                         "unknown test '%s' (known: stiffness, actuator, tuning, plunger, passive, "
+                         "transmissibility)",
+                         test),
+               -1;
     o->test = (mount_test)t;
     if (json && csv)
         return cli_usage(CMD, "--json and --csv exclude each other"), -1;
@@ -281,7 +285,8 @@ static int run_design(model_opts *o)
         return cli_usage(CMD, "--design and --controller exclude each other"), -1;
     if (o->test != TEST_TUNING && o->test != TEST_TRANSMISSIBILITY)
         return cli_usage(CMD, "--design applies to the tuning and transmissibility tests, not %s",
-                         mount_test_name(o->test)), -1;
+                         mount_test_name(o->test)),
+               -1;
     char buf[256];
     snprintf(buf, sizeof buf, "%s", o->design);
     char *part[4] = {0};
@@ -299,7 +304,8 @@ static int run_design(model_opts *o)
         params_parse_double(part[2], &sp.f2) != 0 || (np == 4 && params_parse_double(part[3], &ord) != 0))
         return cli_usage(CMD, "--design: '%s' is not ZETA:F1:F2[:ORDER] with finite numbers", o->design), -1;
     if (np == 4 && (ord != floor(ord) || ord < 1 || ord > SIM_CTRL_MAX))
-        return cli_usage(CMD, "--design: order '%s' is not a whole number from 1 to %d", part[3], SIM_CTRL_MAX), -1;
+        return cli_usage(CMD, "--design: order '%s' is not a whole number from 1 to %d", part[3], SIM_CTRL_MAX),
+               -1;
     sp.nn = sp.nd = (int)ord;
     sp.bias_a = o->bias;
     sp.amp = o->amp;
@@ -312,10 +318,11 @@ static int run_design(model_opts *o)
     tf_format(&r.h, o->design_text, sizeof o->design_text);
     o->controller = o->design_text;
     fprintf(stderr, "mountlab model: designed H(s) = %s\n", o->design_text);
-    fprintf(stderr, "mountlab model: order %d/%d, fit within %.2g%%, achieves %s %g within %.2g%% over %g-%g Hz, "
-                    "%s; peak oscillation %.3g A at %.4g Hz\n", r.h.nn, r.h.nd, 100 * r.fit_err,
-            o->test == TEST_TUNING ? "zeta_k" : "zeta_Tr", sp.zeta, 100 * r.achieved_err, sp.f1, sp.f2,
-            r.stable ? "stable" : "NOT STABLE", r.peak_osc_a, r.peak_freq_hz);
+    fprintf(stderr,
+            "mountlab model: order %d/%d, fit within %.2g%%, achieves %s %g within %.2g%% over %g-%g Hz, "
+            "%s; peak oscillation %.3g A at %.4g Hz\n",
+            r.h.nn, r.h.nd, 100 * r.fit_err, o->test == TEST_TUNING ? "zeta_k" : "zeta_Tr", sp.zeta,
+            100 * r.achieved_err, sp.f1, sp.f2, r.stable ? "stable" : "NOT STABLE", r.peak_osc_a, r.peak_freq_hz);
     if (!r.current_ok)
         fprintf(stderr, "mountlab model: warning: %s (the rig's interlocks would refuse it)\n", r.why);
     return 0;
@@ -332,7 +339,8 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
     }
     if (o->controller && !wants_h)
         return cli_usage(CMD, "--controller applies to the tuning and transmissibility tests, not %s",
-                         mount_test_name(o->test)), -1;
+                         mount_test_name(o->test)),
+               -1;
     if (o->test == TEST_TUNING && !o->controller)
         return cli_usage(CMD, "the tuning test needs --controller \"H(s)\" (I_s/X_e in A/mm) or --design"), -1;
     if (o->fs > 0 && !o->controller)
@@ -342,8 +350,11 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
         if (tf_parse(h, o->controller, &e) != ML_OK)
             return cli_usage(CMD, "--controller \"%s\": %s", o->controller, e.msg), -1;
         if (!tf_is_proper(h))
-            return cli_usage(CMD, "--controller \"%s\": H(s) is improper (numerator degree %d above denominator "
-                                  "degree %d); no controller can run it", o->controller, h->nn, h->nd), -1;
+            return cli_usage(CMD,
+                             "--controller \"%s\": H(s) is improper (numerator degree %d above denominator "
+                             "degree %d); no controller can run it",
+                             o->controller, h->nn, h->nd),
+                   -1;
         if (o->fs > 0 && tf_tustin(h, o->fs, o->warp, sos, &e) != ML_OK)
             return cli_usage(CMD, "--fs %g: %s", o->fs, e.msg), -1;
     }
@@ -352,12 +363,15 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
             continue;
         /* no closed form: predict.h's harmonic balance or time integration */
         if (o->test != TEST_STIFFNESS && o->test != TEST_ACTUATOR && o->test != TEST_TUNING)
-            return cli_usage(CMD, "--effect %s has no closed form, and its prediction covers the stiffness, "
-                                  "actuator and tuning tests only, not %s", effects_table[i].name,
-                             mount_test_name(o->test)), -1;
+            return cli_usage(CMD,
+                             "--effect %s has no closed form, and its prediction covers the stiffness, "
+                             "actuator and tuning tests only, not %s",
+                             effects_table[i].name, mount_test_name(o->test)),
+                   -1;
         if (!(o->amp > 0))
             return cli_usage(CMD, "--effect %s depends on the drive amplitude: give --amp > 0 (%s)",
-                             effects_table[i].name, o->test == TEST_ACTUATOR ? "A" : "mm"), -1;
+                             effects_table[i].name, o->test == TEST_ACTUATOR ? "A" : "mm"),
+                   -1;
         o->nonlinear = 1;
     }
     if (effects_is_on(&o->eff, EFF_MAGNETIC_STIFFNESS)) {
@@ -366,8 +380,11 @@ static int check_model(model_opts *o, tf *h, sim_ctrl_sos *sos)
         double fluid = o->test == TEST_PLUNGER ? 0.0 : o->p.A_s * o->p.A_s / (o->p.C1 + o->p.C2);
         double net = o->p.k_s - kmag * o->bias * o->bias + fluid;
         if (!(net > 0) && o->test != TEST_PASSIVE)
-            return cli_usage(CMD, "--effect magnetic_stiffness: k_mag=%g at %g A bias leaves the plunger unstable "
-                                  "(net stiffness %.3g N/mm); no linear prediction exists", kmag, o->bias, net), -1;
+            return cli_usage(CMD,
+                             "--effect magnetic_stiffness: k_mag=%g at %g A bias leaves the plunger unstable "
+                             "(net stiffness %.3g N/mm); no linear prediction exists",
+                             kmag, o->bias, net),
+                   -1;
     }
     ml_err e = {0};
     if (params_check(&o->p, &e) != ML_OK)
@@ -424,8 +441,8 @@ static double complex sampled_feedthrough(const model_opts *o, const sim_ctrl_so
     mount_drive da = *d;
     da.amp = cabs(d->h) * o->amp; /* the coil's current amplitude, for core_saturation */
     double complex gff = mount_response(&o->p, &bare, TEST_ACTUATOR, I * 1e9, &da);
-    double complex path = mount_response(&o->p, &o->eff, TEST_STIFFNESS, s, d) /
-                          mount_response(&o->p, &bare, TEST_STIFFNESS, s, d);
+    double complex path =
+        mount_response(&o->p, &o->eff, TEST_STIFFNESS, s, d) / mount_response(&o->p, &bare, TEST_STIFFNESS, s, d);
     return gff * (tf_sos_sampled(sos, o->fs, freq_hz) - tf_sos_response(sos, o->fs, freq_hz)) * path;
 }
 
@@ -474,8 +491,10 @@ int cli_model(cli_ctx *c, int argc, char **argv)
         if (o.fs > 0 && o.test == TEST_TUNING)
             r[k] += sampled_feedthrough(&o, &sos, s, o.freq[k], &d);
         if (!isfinite(creal(r[k])) || !isfinite(cimag(r[k]))) {
-            fprintf(stderr, "mountlab model: the prediction is not finite at %g Hz (a pole of H(s) or of the "
-                            "model there)\n", o.freq[k]);
+            fprintf(stderr,
+                    "mountlab model: the prediction is not finite at %g Hz (a pole of H(s) or of the "
+                    "model there)\n",
+                    o.freq[k]);
             free(r);
             free(o.freq);
             return 2;

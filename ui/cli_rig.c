@@ -23,7 +23,11 @@
 #include "ui/efile.h"
 
 static volatile sig_atomic_t rig_stop;
-static void on_signal(int sig) { (void)sig; rig_stop = 1; }
+static void on_signal(int sig)
+{
+    (void)sig;
+    rig_stop = 1;
+}
 
 /* Read a whole file for --params (small: a parameter list). */
 static char *slurp(const char *path, ml_err *e)
@@ -118,7 +122,10 @@ static int rig_serve(rig_opts *op, int argc, char **argv)
             free(text);
             i++;
         } else {
-            return cli_usage("rig", "unknown or incomplete option '%s' (--effect NAME:P=V, --effect-file FILE, --seed N, --rate HZ, --params FILE, --trace FILE)", a);
+            return cli_usage("rig",
+                             "unknown or incomplete option '%s' (--effect NAME:P=V, --effect-file FILE, --seed N, "
+                             "--rate HZ, --params FILE, --trace FILE)",
+                             a);
         }
     }
     rig *r;
@@ -169,23 +176,23 @@ int cli_ports(cli_ctx *c, int argc, char **argv)
 
 /* What a probe saw, for the verdict and the report. */
 typedef struct probe_obs {
-    uint64_t n;                   /* samples read */
-    double t_first, t_last;       /* their rig times, s */
-    double h_first, h_last;       /* host times of the first and last read, s */
-    uint64_t n_first;             /* samples in the first read (before h_first) */
+    uint64_t n;                                      /* samples read */
+    double t_first, t_last;                          /* their rig times, s */
+    double h_first, h_last;                          /* host times of the first and last read, s */
+    uint64_t n_first;                                /* samples in the first read (before h_first) */
     unsigned raised[PROTO_FAULT_COUNT + 1], cleared; /* faults by code (last slot: unknown codes) */
     int have_fault;
     proto_fault last;
-    int lost;                     /* the link was lost */
+    int lost; /* the link was lost */
     ml_err loss;
     int stream_failed;
     ml_err cmd;
-    double fw_cycles;             /* the rig's measured cycles of its sampling work, the most
+    double fw_cycles; /* the rig's measured cycles of its sampling work, the most
                                      while streaming (its STREAM 0 ACK); 0 = not reported */
 } probe_obs;
 
 #define PROBE_MAX_PROBLEMS 8
-#define PROBE_RATE_TOLERANCE 0.2  /* host-clock rate within 20% of the descriptor's */
+#define PROBE_RATE_TOLERANCE 0.2   /* host-clock rate within 20% of the descriptor's */
 #define PROBE_RATE_MIN_SPAN_S 0.25 /* ... judged only over at least this much host time */
 
 static void probe_take_faults(ml_link *l, probe_obs *o)
@@ -264,12 +271,14 @@ static int probe_problems(const ml_link *l, const probe_obs *o, char out[][ML_ER
     if (o->n == 0 && n < PROBE_MAX_PROBLEMS)
         snprintf(out[n++], ML_ERR_MSG, "no samples arrived");
     if (st.samples_lost + st.ring_overflow > 0 && n < PROBE_MAX_PROBLEMS)
-        snprintf(out[n++], ML_ERR_MSG, "%llu samples lost (%llu frames dropped, %llu CRC errors, %llu overwritten)",
+        snprintf(out[n++], ML_ERR_MSG,
+                 "%llu samples lost (%llu frames dropped, %llu CRC errors, %llu overwritten)",
                  (unsigned long long)(st.samples_lost + st.ring_overflow), (unsigned long long)st.dropped,
                  (unsigned long long)st.crc_errors, (unsigned long long)st.ring_overflow);
     if (st.index_breaks > 0 && n < PROBE_MAX_PROBLEMS) /* lost or repeated, however far (issue 22) */
         snprintf(out[n++], ML_ERR_MSG, "%llu breaks in the sample index (%llu samples repeated); the latest: %s",
-                 (unsigned long long)st.index_breaks, (unsigned long long)st.samples_repeated, link_index_break(l));
+                 (unsigned long long)st.index_breaks, (unsigned long long)st.samples_repeated,
+                 link_index_break(l));
     if (st.proto_errors > 0 && n < PROBE_MAX_PROBLEMS)
         snprintf(out[n++], ML_ERR_MSG, "%llu protocol errors (%llu resynchronisations); the latest: %s",
                  (unsigned long long)st.proto_errors, (unsigned long long)st.resyncs, link_protocol_error(l));
@@ -280,14 +289,15 @@ static int probe_problems(const ml_link *l, const probe_obs *o, char out[][ML_ER
         snprintf(out[n++], ML_ERR_MSG, "%llu commands never acknowledged", (unsigned long long)st.cmd_failed);
     double host = probe_rate_host(o);
     if (d && isfinite(host) && fabs(host / d->rate_hz - 1) > PROBE_RATE_TOLERANCE && n < PROBE_MAX_PROBLEMS)
-        snprintf(out[n++], ML_ERR_MSG,
-                 "samples arrive at %.0f Hz on the host's clock, the descriptor says %u Hz (more than %.0f%% apart)",
-                 host, d->rate_hz, 100 * PROBE_RATE_TOLERANCE);
+        snprintf(
+            out[n++], ML_ERR_MSG,
+            "samples arrive at %.0f Hz on the host's clock, the descriptor says %u Hz (more than %.0f%% apart)",
+            host, d->rate_hz, 100 * PROBE_RATE_TOLERANCE);
     return n;
 }
 
-static void probe_json(const char *port, ml_link *l, const probe_obs *o, double seconds, char problems[][ML_ERR_MSG],
-                       int np)
+static void probe_json(const char *port, ml_link *l, const probe_obs *o, double seconds,
+                       char problems[][ML_ERR_MSG], int np)
 {
     link_stats st;
     link_get_stats(l, &st);
@@ -322,8 +332,8 @@ static void probe_json(const char *port, ml_link *l, const probe_obs *o, double 
     json_member_int(&w, "cmd_failed", (long long)st.cmd_failed);
     json_write_key(&w, "faults");
     json_open_object(&w);
-    static const char *const fnames[PROTO_FAULT_COUNT + 1] = {"none", "watchdog", "clamp", "interlock",
-                                                              "travel", "overrun", "model", "unknown"};
+    static const char *const fnames[PROTO_FAULT_COUNT + 1] = {"none",   "watchdog", "clamp", "interlock",
+                                                              "travel", "overrun",  "model", "unknown"};
     for (int c = 1; c <= PROTO_FAULT_COUNT; c++)
         json_member_int(&w, fnames[c], o->raised[c]);
     json_member_int(&w, "cleared", o->cleared);

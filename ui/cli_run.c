@@ -130,8 +130,10 @@ static void print_reduction(const shell *sh, int run)
         if (r->run_no != run || !r->ok || r->test != TEST_TRANSMISSIBILITY || !r->sp.controller[0])
             continue;
         if (!head++)
-            printf("# reduction zeta_Tr = T_r / T_r,passive (model's passive), measured and predicted for the law:\n"
-                   "#  %8s %10s %9s %10s %7s %10s\n", "freq_hz", "zeta", "zeta_se", "model", "resid", "current_a");
+            printf(
+                "# reduction zeta_Tr = T_r / T_r,passive (model's passive), measured and predicted for the law:\n"
+                "#  %8s %10s %9s %10s %7s %10s\n",
+                "freq_hz", "zeta", "zeta_se", "model", "resid", "current_a");
         double d = cabs(r->zeta - r->zeta_model) / (sqrt(2.0) * r->zeta_se);
         printf("#  %8.4g %10.4f %9.2g %10.4f %7.2f %10.4g\n", r->sp.freq_hz, cabs(r->zeta), r->zeta_se,
                cabs(r->zeta_model), d, cabs(r->law) * r->sp.force_n);
@@ -151,8 +153,9 @@ static void print_tables(const shell *sh)
             run = r->run_no;
             if (r->test == TEST_TRANSMISSIBILITY)
                 printf("%s# run %d: %s, bias %g A, force %g N%s%s%s; |T_r| in %s\n", i ? "\n" : "", run,
-                       mount_test_name(r->test), r->sp.bias_a, r->sp.force_n, r->sp.controller[0] ? ", law \"" : "",
-                       r->sp.controller, r->sp.controller[0] ? "\" A/N" : "", mount_test_unit(r->test));
+                       mount_test_name(r->test), r->sp.bias_a, r->sp.force_n,
+                       r->sp.controller[0] ? ", law \"" : "", r->sp.controller,
+                       r->sp.controller[0] ? "\" A/N" : "", mount_test_unit(r->test));
             else
                 printf("%s# run %d: %s, bias %g A, osc %g A, amp %g mm; %s in %s\n", i ? "\n" : "", run,
                        mount_test_name(r->test), r->sp.bias_a, r->sp.osc_a, r->sp.amp_mm,
@@ -276,7 +279,8 @@ static void print_plan(const sweep_program *p, const sweep_settings *rest, const
         switch (op->kind) {
         case SWEEP_OP_SET:
             s = op->set;
-            printf("%s:%d: set: test %s, bias %g A, osc %g A, amp %g mm, freq %g Hz, settle %g s, dwell %g s/%g cycles",
+            printf("%s:%d: set: test %s, bias %g A, osc %g A, amp %g mm, freq %g Hz, settle %g s, dwell %g s/%g "
+                   "cycles",
                    path, op->line, mount_test_name(s.sp.test), s.sp.bias_a, s.sp.osc_a, s.sp.amp_mm, s.sp.freq_hz,
                    s.settle_s, s.dwell_s, s.dwell_cycles);
             if (s.sp.force_n > 0 || s.sp.test == TEST_TRANSMISSIBILITY) /* extension */
@@ -329,7 +333,8 @@ static void progress(const shell *sh, size_t *shown_res, size_t *shown_ev, int q
             continue;
         sweep_progress pr;
         shell_get_progress(sh, &pr);
-        fprintf(stderr, "mountlab run: run %d step %d (%d/%d) %s %.4g Hz: %.5g %s at %.2f deg, resid %.2f; %.0f s left\n",
+        fprintf(stderr,
+                "mountlab run: run %d step %d (%d/%d) %s %.4g Hz: %.5g %s at %.2f deg, resid %.2f; %.0f s left\n",
                 r->run_no, r->step_no, pr.steps_done, pr.steps_total, mount_test_name(r->test), r->sp.freq_hz,
                 cabs(r->meas), mount_test_unit(r->test), deg(r->meas), r->resid, pr.remaining_s);
     }

@@ -93,10 +93,10 @@ static int simulate_run(int argc, char **argv, mount_params *pp, effect_set *eff
     const char *law = NULL;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
-        if (i + 1 >= argc && (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--effect-file") ||
-                              !strcmp(a, "--seed") || !strcmp(a, "--params") || !strcmp(a, "--plan") ||
-                              !strcmp(a, "--noise") || !strcmp(a, "--force") || !strcmp(a, "--controller") ||
-                              !strcmp(a, "--band")))
+        if (i + 1 >= argc &&
+            (!strcmp(a, "--csv") || !strcmp(a, "--effect") || !strcmp(a, "--effect-file") ||
+             !strcmp(a, "--seed") || !strcmp(a, "--params") || !strcmp(a, "--plan") || !strcmp(a, "--noise") ||
+             !strcmp(a, "--force") || !strcmp(a, "--controller") || !strcmp(a, "--band")))
             return cli_usage(CMD, "%s needs a value", a);
         if (!strcmp(a, "--csv")) {
             file = argv[++i];
@@ -139,8 +139,7 @@ static int simulate_run(int argc, char **argv, mount_params *pp, effect_set *eff
                 return cli_usage(CMD, "--band: '%s' is not F1:F2 with 0 < F1 < F2 <= %g Hz", argv[i],
                                  SWEEP_IL_FREQ_MAX_HZ);
         } else {
-            return cli_usage(CMD, "unexpected argument '%s'",
-                             a);
+            return cli_usage(CMD, "unexpected argument '%s'", a);
         }
     }
     if (!file)

@@ -86,8 +86,7 @@ static ml_status read_csv(const char *path, dataset **d, ml_err *e)
         return rawcsv_read(stdin, "stdin", d, e);
     FILE *f = fopen(path, "rb");
     if (!f)
-        return ml_err_set(e, errno == ENOENT ? ML_ENOTFOUND : ML_EIO, "open %s: %s", path,
-                          strerror(errno));
+        return ml_err_set(e, errno == ENOENT ? ML_ENOTFOUND : ML_EIO, "open %s: %s", path, strerror(errno));
     unsigned char magic[2] = {0};
     int gz = fread(magic, 1, 2, f) == 2 && magic[0] == 0x1f && magic[1] == 0x8b;
     if (!gz) {
@@ -105,8 +104,8 @@ static ml_status read_csv(const char *path, dataset **d, ml_err *e)
     if (st != 0) {
         ds_free(*d);
         *d = NULL;
-        return ml_err_set(e, ML_EPARSE, "%s: not a valid gzip file (gzip -dc exited with %d)",
-                          path, WIFEXITED(st) ? WEXITSTATUS(st) : st);
+        return ml_err_set(e, ML_EPARSE, "%s: not a valid gzip file (gzip -dc exited with %d)", path,
+                          WIFEXITED(st) ? WEXITSTATUS(st) : st);
     }
     return s;
 }
@@ -176,8 +175,8 @@ int cli_import(cli_ctx *c, int argc, char **argv)
         json_close_object(&w);
         status = cli_print_json(&w);
     } else {
-        printf("imported %s as session %lld: %zu runs, %zu steps, %zu samples\n", file,
-               (long long)sid, d->nruns, steps, samples);
+        printf("imported %s as session %lld: %zu runs, %zu steps, %zu samples\n", file, (long long)sid, d->nruns,
+               steps, samples);
     }
     ds_free(d);
     return status;
@@ -218,7 +217,8 @@ int cli_export(cli_ctx *c, int argc, char **argv)
     int json = 0;
     for (int i = 1; i < argc; i++) {
         if ((strcmp(argv[i], "--csv") == 0 || strcmp(argv[i], "--results") == 0 ||
-             strcmp(argv[i], "--uff") == 0) && i + 1 < argc) {
+             strcmp(argv[i], "--uff") == 0) &&
+            i + 1 < argc) {
             if (opt)
                 return cli_usage("export", "one of --csv, --results, --uff at a time");
             opt = argv[i];
@@ -276,8 +276,8 @@ static int64_t parse_date(const char *s)
     }
     if (*r == 'Z')
         r++;
-    if (*r || tm.tm_mon < 1 || tm.tm_mon > 12 || tm.tm_mday < 1 || tm.tm_mday > 31 ||
-        tm.tm_hour > 23 || tm.tm_min > 59 || tm.tm_sec > 60)
+    if (*r || tm.tm_mon < 1 || tm.tm_mon > 12 || tm.tm_mday < 1 || tm.tm_mday > 31 || tm.tm_hour > 23 ||
+        tm.tm_min > 59 || tm.tm_sec > 60)
         return -1;
     tm.tm_year -= 1900;
     tm.tm_mon -= 1;
@@ -309,8 +309,7 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         } else {
             int64_t t = parse_date(v);
             if (t < 0)
-                return cli_usage("sessions", "%s: '%s' is not a date (YYYY-MM-DD[THH:MM[:SS]], UTC)",
-                                 a, v);
+                return cli_usage("sessions", "%s: '%s' is not a date (YYYY-MM-DD[THH:MM[:SS]], UTC)", a, v);
             if (strcmp(a, "--since") == 0)
                 f.since = t;
             else
@@ -345,17 +344,17 @@ int cli_sessions(cli_ctx *c, int argc, char **argv)
         json_close_array(&w);
         status = cli_print_json(&w);
     } else {
-        printf("%7s  %-20s  %-12s %4s %5s %9s  %-20s %s\n", "session", "started (UTC)", "operator",
-               "runs", "steps", "samples", "tests", "note");
+        printf("%7s  %-20s  %-12s %4s %5s %9s  %-20s %s\n", "session", "started (UTC)", "operator", "runs",
+               "steps", "samples", "tests", "note");
         for (size_t i = 0; i < n; i++) {
             char note[64];
             snprintf(note, sizeof note, "%s", ls[i].note);
             for (char *p = note; *p; p++)
                 if (*p == '\n')
                     *p = ' ';
-            printf("%7lld  %-20s  %-12s %4d %5zu %9zu  %-20s %s%s\n", (long long)ls[i].id,
-                   ls[i].started_iso, ls[i].operator_, ls[i].nruns, ls[i].nsteps, ls[i].nsamples,
-                   ls[i].tests, note, ls[i].ended ? "" : " (open or interrupted)");
+            printf("%7lld  %-20s  %-12s %4d %5zu %9zu  %-20s %s%s\n", (long long)ls[i].id, ls[i].started_iso,
+                   ls[i].operator_, ls[i].nruns, ls[i].nsteps, ls[i].nsamples, ls[i].tests, note,
+                   ls[i].ended ? "" : " (open or interrupted)");
         }
     }
     free(ls);

@@ -223,8 +223,8 @@ static void refresh_bode(console *c)
         bias = r->sp.bias_a;
         if (!r->ok)
             continue;
-        l->pts[l->npts++] = (view_point){r->sp.freq_hz, r->meas, r->se, 1, r->model, r->resid, r->thd,
-                                         r->run_no, r->step_no};
+        l->pts[l->npts++] =
+            (view_point){r->sp.freq_hz, r->meas, r->se, 1, r->model, r->resid, r->thd, r->run_no, r->step_no};
         lo = fmin(lo, r->sp.freq_hz);
         hi = fmax(hi, r->sp.freq_hz);
     }
@@ -291,8 +291,9 @@ static int draw_banners(console *c, int w)
     int row = 1;
     if (!st.link_up) {
         tui_fill(row, 0, w, TUI_ERR, ' ');
-        tui_printf(row++, 0, TUI_ERR, w, " LINK DOWN (%s): link down, no samples; set-points and sweeps are refused  %s",
-                   st.link_state, st.last_error);
+        tui_printf(row++, 0, TUI_ERR, w,
+                   " LINK DOWN (%s): link down, no samples; set-points and sweeps are refused  %s", st.link_state,
+                   st.last_error);
     }
     if (c->live.force.limit_tripped) {
         tui_fill(row, 0, w, TUI_ERR, ' ');
@@ -305,9 +306,14 @@ static void draw_bottom(console *c, int w, int h)
 {
     shell_status st;
     shell_get_status(c->sh, &st);
-    view_status vs = {.port = st.port, .link_up = st.link_up, .rate_hz = st.rate_hz,
-                      .samples = st.samples, .crc_errors = st.crc_errors, .dropped = st.dropped,
-                      .store_open = st.store_open, .session_id = st.session_id,
+    view_status vs = {.port = st.port,
+                      .link_up = st.link_up,
+                      .rate_hz = st.rate_hz,
+                      .samples = st.samples,
+                      .crc_errors = st.crc_errors,
+                      .dropped = st.dropped,
+                      .store_open = st.store_open,
+                      .session_id = st.session_id,
                       .paused = c->live.scope.paused};
     view_status_draw((view_rect){h - 2, 0, w, 1}, &vs);
     if (c->cl.on) {
@@ -351,8 +357,8 @@ static void draw_anc(const shell_anc *a, int row, int col, int w)
 {
     char line[96];
     int role = a->state == ANC_DIVERGED || a->state == ANC_SATURATED ? TUI_WARN
-               : a->state == ANC_CONVERGED                            ? TUI_OK
-                                                                      : TUI_NORMAL;
+               : a->state == ANC_CONVERGED                           ? TUI_OK
+                                                                     : TUI_NORMAL;
     snprintf(line, sizeof line, "adapt %s%s%s @ %g Hz", anc_state_name((anc_state)a->state),
              a->state == ANC_DIVERGED ? ": " : "", a->state == ANC_DIVERGED ? anc_why_name((anc_why)a->why) : "",
              a->freq_hz);
@@ -383,13 +389,16 @@ static void draw_live(console *c, int w, int top, int bh)
         double complex hh = mount_response(&c->live.params, &c->live.effects, t, I * 2 * M_PI * freq, &d);
         fa = cabs(hh) * (coil ? f->sp.osc_a : t == TEST_TRANSMISSIBILITY ? f->sp.force_n : f->sp.amp_mm);
     }
-    view_scope_data sd = {.n = c->live.nscope, .t = c->live.col[0],
+    view_scope_data sd = {.n = c->live.nscope,
+                          .t = c->live.col[0],
                           .ch = {c->live.col[1], c->live.col[2], c->live.col[3]},
-                          .freq_hz = freq, .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
+                          .freq_hz = freq,
+                          .ref = coil ? VIEW_CH_CURR : VIEW_CH_DISP,
                           .model_force_amp = t == TEST_PLUNGER ? 0 : fa,
-                          .limit = {0, f->il.shaker_max_mm, f->il.coil_rating_a}, .gap_a = f->il.gap_close_a};
-    static const int ch_of[SWEEP_CH_COUNT] = {[SWEEP_CH_FORCE] = VIEW_CH_FORCE, [SWEEP_CH_DISP] = VIEW_CH_DISP,
-                                               [SWEEP_CH_CURRENT] = VIEW_CH_CURR};
+                          .limit = {0, f->il.shaker_max_mm, f->il.coil_rating_a},
+                          .gap_a = f->il.gap_close_a};
+    static const int ch_of[SWEEP_CH_COUNT] = {
+        [SWEEP_CH_FORCE] = VIEW_CH_FORCE, [SWEEP_CH_DISP] = VIEW_CH_DISP, [SWEEP_CH_CURRENT] = VIEW_CH_CURR};
     for (int i = 0; i < f->nlimits; i++) { /* a program's own limits are the tighter ones */
         const sweep_limit *l = &f->limits[i];
         if ((unsigned)l->ch < SWEEP_CH_COUNT) {
@@ -398,8 +407,12 @@ static void draw_live(console *c, int w, int top, int bh)
                 sd.limit[k] = l->max_abs;
         }
     }
-    view_bode_data bd = {.test = c->live.bode_test, .pts = c->live.pts, .npts = c->live.npts,
-                         .model_f = c->live.model_f, .model_h = c->live.model_h, .nmodel = CONSOLE_MODEL_N,
+    view_bode_data bd = {.test = c->live.bode_test,
+                         .pts = c->live.pts,
+                         .npts = c->live.npts,
+                         .model_f = c->live.model_f,
+                         .model_h = c->live.model_h,
+                         .nmodel = CONSOLE_MODEL_N,
                          .title = c->live.bode_title};
     if (w >= 160) {
         int sw = rw / 2;
@@ -423,11 +436,17 @@ static void draw_review(console *c, int w, int top, int bh)
     int used = view_review_draw((view_rect){top, 0, w, list_h}, &c->review.view);
     if (c->review.view.open_id <= 0 || bh - used < 8)
         return;
-    view_bode_data bd = {.test = c->review.test, .pts = c->review.pts[0], .npts = c->review.npts[0],
-                         .pts2 = c->review.pts[1], .npts2 = c->review.npts[1],
-                         .model_f = c->review.model_f, .model_h = c->review.model_h,
-                         .nmodel = CONSOLE_MODEL_N, .title = c->review.title,
-                         .label1 = c->review.label[0], .label2 = c->review.label[1]};
+    view_bode_data bd = {.test = c->review.test,
+                         .pts = c->review.pts[0],
+                         .npts = c->review.npts[0],
+                         .pts2 = c->review.pts[1],
+                         .npts2 = c->review.npts[1],
+                         .model_f = c->review.model_f,
+                         .model_h = c->review.model_h,
+                         .nmodel = CONSOLE_MODEL_N,
+                         .title = c->review.title,
+                         .label1 = c->review.label[0],
+                         .label2 = c->review.label[1]};
     if (!c->review.pts[1])
         bd.pts2 = NULL;
     draw_bode(c, (view_rect){top + used, 0, w, bh - used}, &bd);
@@ -441,10 +460,16 @@ static void draw_diag(console *c, int w, int top, int bh)
         return;
     char title[64];
     snprintf(title, sizeof title, "session %lld: models before, proposed, candidate", c->diag.view.session_id);
-    view_bode_data bd = {.test = c->diag.test, .pts = c->diag.pts, .npts = c->diag.npts,
-                         .model_f = c->diag.f, .model_h = c->diag.h[0], .nmodel = CONSOLE_MODEL_N,
-                         .model2_h = c->diag.h[1], .label_model2 = "proposed",
-                         .model3_h = c->diag.cand_label[0] ? c->diag.h[2] : NULL, .label_model3 = c->diag.cand_label,
+    view_bode_data bd = {.test = c->diag.test,
+                         .pts = c->diag.pts,
+                         .npts = c->diag.npts,
+                         .model_f = c->diag.f,
+                         .model_h = c->diag.h[0],
+                         .nmodel = CONSOLE_MODEL_N,
+                         .model2_h = c->diag.h[1],
+                         .label_model2 = "proposed",
+                         .model3_h = c->diag.cand_label[0] ? c->diag.h[2] : NULL,
+                         .label_model3 = c->diag.cand_label,
                          .title = title};
     draw_bode(c, (view_rect){top + used, 0, w, bh - used}, &bd);
 }
@@ -551,10 +576,18 @@ void console_commit_field(console *c)
     }
     char line[128];
     switch (v->sel) {
-    case VIEW_F_BIAS: snprintf(line, sizeof line, "set bias %s", v->edit); break;
-    case VIEW_F_OSC: snprintf(line, sizeof line, "set osc %s", v->edit); break;
-    case VIEW_F_AMP: snprintf(line, sizeof line, "set amp %s", v->edit); break;
-    case VIEW_F_FREQ: snprintf(line, sizeof line, "set freq %s", v->edit); break;
+    case VIEW_F_BIAS:
+        snprintf(line, sizeof line, "set bias %s", v->edit);
+        break;
+    case VIEW_F_OSC:
+        snprintf(line, sizeof line, "set osc %s", v->edit);
+        break;
+    case VIEW_F_AMP:
+        snprintf(line, sizeof line, "set amp %s", v->edit);
+        break;
+    case VIEW_F_FREQ:
+        snprintf(line, sizeof line, "set freq %s", v->edit);
+        break;
     case VIEW_F_FROM:
     case VIEW_F_TO:
         if (!(x > 0)) {
@@ -575,7 +608,8 @@ void console_commit_field(console *c)
         v->points = (int)x;
         c->live.refusal[0] = 0;
         return;
-    default: return;
+    default:
+        return;
     }
     console_line(c, line);
 }
@@ -583,8 +617,8 @@ void console_commit_field(console *c)
 void console_start_sweep(console *c)
 {
     char line[160];
-    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->live.ctl.plan.test), c->live.ctl.from_hz,
-             c->live.ctl.to_hz, c->live.ctl.points, c->live.ctl.log_spacing ? "log" : "lin");
+    snprintf(line, sizeof line, "sweep %s %g %g %d %s", mount_test_name(c->live.ctl.plan.test),
+             c->live.ctl.from_hz, c->live.ctl.to_hz, c->live.ctl.points, c->live.ctl.log_spacing ? "log" : "lin");
     console_line(c, line);
 }
 
@@ -602,12 +636,13 @@ static int parse_args(console *c, int argc, char **argv, const char **exec)
         else if (!strcmp(argv[i], "--operator") && i + 1 < argc)
             c->operator_name = argv[++i];
         else if (!strcmp(argv[i], "--bench-seconds") && i + 1 < argc) {
-            if (cli_number("console", "--bench-seconds", argv[++i], &c->bench_s) != 0 ||
-                c->bench_s <= 0)
+            if (cli_number("console", "--bench-seconds", argv[++i], &c->bench_s) != 0 || c->bench_s <= 0)
                 return cli_usage("console", "--bench-seconds needs a positive number of seconds");
         } else
-            return cli_usage("console", "unknown option '%s' (--ascii, --mono, --exec LINES, "
-                                        "--operator NAME, --bench-seconds N)", argv[i]);
+            return cli_usage("console",
+                             "unknown option '%s' (--ascii, --mono, --exec LINES, "
+                             "--operator NAME, --bench-seconds N)",
+                             argv[i]);
     }
     return 0;
 }
@@ -696,8 +731,10 @@ static int loop(console *c, double t_end)
             timeout = next_frame > now ? (int)((next_frame - now) * 1e3) + 1 : 0;
         if (t_end > 0 && (t_end - now) * 1e3 < timeout)
             timeout = t_end > now ? (int)((t_end - now) * 1e3) + 1 : 0;
-        struct pollfd extra[4] = {{tui_input_fd(), POLLIN, 0}, {tui_signal_fd(), POLLIN, 0},
-                                  {c->diag.job.pipe[0], POLLIN, 0}, {c->review.job.pipe[0], POLLIN, 0}};
+        struct pollfd extra[4] = {{tui_input_fd(), POLLIN, 0},
+                                  {tui_signal_fd(), POLLIN, 0},
+                                  {c->diag.job.pipe[0], POLLIN, 0},
+                                  {c->review.job.pipe[0], POLLIN, 0}};
         unsigned fl = shell_poll(c->sh, timeout, extra, 4, &e);
         if (extra[2].revents & POLLIN) {
             console_diag_finish(c);

@@ -51,7 +51,8 @@ static void *diag_worker(void *arg)
     c->diag.job.lo = c->diag.job.hi = 0; /* no range: the curves span 1..100 Hz */
     if (c->diag.job.st == ML_OK && store_get_detail(st, c->diag.job.session, &det, &de) == ML_OK) {
         const diag_report *r = &c->diag.job.rep;
-        console_run_sel sel = {.run = -1, .want = r->nwhere > 0 ? (int)r->where[0].test : -1,
+        console_run_sel sel = {.run = -1,
+                               .want = r->nwhere > 0 ? (int)r->where[0].test : -1,
                                .bias_a = r->nwhere > 0 ? r->where[0].b_lo : NAN};
         c->diag.job.npts = console_detail_points(st, det, &sel, &c->diag.job.pts);
         c->diag.job.test = sel.nruns ? sel.test : TEST_STIFFNESS;
@@ -238,8 +239,8 @@ void console_diag_finish(console *c)
         v->bic = k->ok ? k->bic : INFINITY;
         size_t m = 0;
         for (int p = 0; p < ed->nparams && m < sizeof v->params; p++)
-            m += (size_t)snprintf(v->params + m, sizeof v->params - m, "%s%s=%.3g", p ? " " : "",
-                                  ed->p[p].name, k->v[p]);
+            m += (size_t)snprintf(v->params + m, sizeof v->params - m, "%s%s=%.3g", p ? " " : "", ed->p[p].name,
+                                  k->v[p]);
     }
     /* The report goes on the session, as `mountlab diagnose` stores it. */
     char json[16384];

@@ -44,10 +44,27 @@ static void k_confirm(console *c, int k)
 
 static void k_cmdline(console *c, int k) { console_key_cmdline(c, k); }
 
-static void k_help_up(console *c, int k) { (void)k; if (c->help.scroll > 0) c->help.scroll--; }
-static void k_help_down(console *c, int k) { (void)k; c->help.scroll++; }
-static void k_help_close(console *c, int k) { (void)k; c->help.on = 0; }
-static void k_swallow(console *c, int k) { (void)c; (void)k; }
+static void k_help_up(console *c, int k)
+{
+    (void)k;
+    if (c->help.scroll > 0)
+        c->help.scroll--;
+}
+static void k_help_down(console *c, int k)
+{
+    (void)k;
+    c->help.scroll++;
+}
+static void k_help_close(console *c, int k)
+{
+    (void)k;
+    c->help.on = 0;
+}
+static void k_swallow(console *c, int k)
+{
+    (void)c;
+    (void)k;
+}
 
 /* The value being typed into the selected control. */
 static void k_entry_char(console *c, int k)
@@ -66,8 +83,16 @@ static void k_entry_back(console *c, int k)
         c->live.ctl.edit[n - 1] = 0;
 }
 
-static void k_entry_send(console *c, int k) { (void)k; console_commit_field(c); }
-static void k_entry_cancel(console *c, int k) { (void)k; c->live.ctl.editing = 0; }
+static void k_entry_send(console *c, int k)
+{
+    (void)k;
+    console_commit_field(c);
+}
+static void k_entry_cancel(console *c, int k)
+{
+    (void)k;
+    c->live.ctl.editing = 0;
+}
 
 static void k_entry_other(console *c, int k)
 {
@@ -92,8 +117,17 @@ static void k_search(console *c, int k)
 
 /* ---- handlers: anywhere ---------------------------------------------- */
 
-static void k_help(console *c, int k) { (void)k; c->help.on = 1; c->help.scroll = 0; }
-static void k_quit(console *c, int k) { (void)k; console_request_quit(c); }
+static void k_help(console *c, int k)
+{
+    (void)k;
+    c->help.on = 1;
+    c->help.scroll = 0;
+}
+static void k_quit(console *c, int k)
+{
+    (void)k;
+    console_request_quit(c);
+}
 
 static void k_colon(console *c, int k)
 {
@@ -105,19 +139,29 @@ static void k_colon(console *c, int k)
     c->cl.pos = c->cl.n;
 }
 
-static void k_page(console *c, int k)
-{
-    console_set_page(c, (c->page + (k == TUI_KEY_BTAB ? 2 : 1)) % 3);
-}
+static void k_page(console *c, int k) { console_set_page(c, (c->page + (k == TUI_KEY_BTAB ? 2 : 1)) % 3); }
 
-static void k_repaint(console *c, int k) { (void)c; (void)k; tui_repaint(); }
+static void k_repaint(console *c, int k)
+{
+    (void)c;
+    (void)k;
+    tui_repaint();
+}
 
 /* ---- handlers: the live page's controls ------------------------------- */
 
 static int numeric_field(int f) { return f != VIEW_F_TEST && f != VIEW_F_SPACING; }
 
-static void k_ctl_up(console *c, int k) { (void)k; c->live.ctl.sel = (c->live.ctl.sel + VIEW_F_COUNT - 1) % VIEW_F_COUNT; }
-static void k_ctl_down(console *c, int k) { (void)k; c->live.ctl.sel = (c->live.ctl.sel + 1) % VIEW_F_COUNT; }
+static void k_ctl_up(console *c, int k)
+{
+    (void)k;
+    c->live.ctl.sel = (c->live.ctl.sel + VIEW_F_COUNT - 1) % VIEW_F_COUNT;
+}
+static void k_ctl_down(console *c, int k)
+{
+    (void)k;
+    c->live.ctl.sel = (c->live.ctl.sel + 1) % VIEW_F_COUNT;
+}
 
 static void k_ctl_change(console *c, int k)
 {
@@ -159,7 +203,11 @@ static void k_ctl_digit(console *c, int k)
     v->edit[1] = 0;
 }
 
-static void k_start(console *c, int k) { (void)k; console_start_sweep(c); }
+static void k_start(console *c, int k)
+{
+    (void)k;
+    console_start_sweep(c);
+}
 
 /* Extension (issue 24): start or stop the rig's adaptive cancellation at the
  * present excitation frequency (a script line, as every action here). */
@@ -198,8 +246,16 @@ static void k_hold(console *c, int k)
 
 /* ---- handlers: the scope --------------------------------------------- */
 
-static void k_scope_pause(console *c, int k) { (void)k; c->live.scope.paused = !c->live.scope.paused; }
-static void k_scope_chan(console *c, int k) { (void)k; c->live.scope.sel = (c->live.scope.sel + 1) % VIEW_NCH; }
+static void k_scope_pause(console *c, int k)
+{
+    (void)k;
+    c->live.scope.paused = !c->live.scope.paused;
+}
+static void k_scope_chan(console *c, int k)
+{
+    (void)k;
+    c->live.scope.sel = (c->live.scope.sel + 1) % VIEW_NCH;
+}
 
 static void k_scope_zoom(console *c, int k)
 {
@@ -219,7 +275,11 @@ static void k_scope_zoom(console *c, int k)
     s->span[s->sel] *= k == '-' ? 2 : 0.5;
 }
 
-static void k_scope_auto(console *c, int k) { (void)k; c->live.scope.autoscale[c->live.scope.sel] = 1; }
+static void k_scope_auto(console *c, int k)
+{
+    (void)k;
+    c->live.scope.autoscale[c->live.scope.sel] = 1;
+}
 
 static void k_scope_cycles(console *c, int k)
 {
@@ -240,8 +300,16 @@ static void k_scope_cursor(console *c, int k)
 
 /* ---- handlers: the Bode views (every page) ------------------------------ */
 
-static void k_bode_mode(console *c, int k) { (void)k; c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES; }
-static void k_bode_table(console *c, int k) { (void)k; c->bode_table = !c->bode_table; }
+static void k_bode_mode(console *c, int k)
+{
+    (void)k;
+    c->bode_mode = (c->bode_mode + 1) % VIEW_BODE_MODES;
+}
+static void k_bode_table(console *c, int k)
+{
+    (void)k;
+    c->bode_table = !c->bode_table;
+}
 static void k_bode_run(console *c, int k) { console_step_run(c, k == ']' ? 1 : -1); }
 
 static void k_bode_cursor(console *c, int k)
@@ -264,9 +332,23 @@ static void k_cursors_off(console *c, int k)
 
 /* ---- handlers: review -------------------------------------------------- */
 
-static void k_rev_up(console *c, int k) { (void)k; if (c->review.view.sel > 0) c->review.view.sel--; }
-static void k_rev_down(console *c, int k) { (void)k; if (c->review.view.sel + 1 < c->review.view.n) c->review.view.sel++; }
-static void k_rev_search(console *c, int k) { (void)k; c->review.view.searching = 1; }
+static void k_rev_up(console *c, int k)
+{
+    (void)k;
+    if (c->review.view.sel > 0)
+        c->review.view.sel--;
+}
+static void k_rev_down(console *c, int k)
+{
+    (void)k;
+    if (c->review.view.sel + 1 < c->review.view.n)
+        c->review.view.sel++;
+}
+static void k_rev_search(console *c, int k)
+{
+    (void)k;
+    c->review.view.searching = 1;
+}
 
 static void k_rev_open(console *c, int k)
 {
@@ -298,7 +380,11 @@ static void k_rev_note(console *c, int k)
     }
 }
 
-static void k_rev_reload(console *c, int k) { (void)k; c->review.stale = 1; }
+static void k_rev_reload(console *c, int k)
+{
+    (void)k;
+    c->review.stale = 1;
+}
 
 static void k_rev_diag(console *c, int k)
 {
@@ -309,10 +395,22 @@ static void k_rev_diag(console *c, int k)
 
 /* ---- handlers: diagnosis ------------------------------------------------ */
 
-static void k_diag_run(console *c, int k) { (void)k; console_diag_start(c, c->diag.view.session_id); }
+static void k_diag_run(console *c, int k)
+{
+    (void)k;
+    console_diag_start(c, c->diag.view.session_id);
+}
 
-static void k_rev_report(console *c, int k) { (void)k; console_report(c, 0); }
-static void k_diag_report(console *c, int k) { (void)k; console_report(c, c->diag.view.session_id); }
+static void k_rev_report(console *c, int k)
+{
+    (void)k;
+    console_report(c, 0);
+}
+static void k_diag_report(console *c, int k)
+{
+    (void)k;
+    console_report(c, c->diag.view.session_id);
+}
 
 static void k_diag_sel(console *c, int k)
 {
@@ -402,9 +500,9 @@ const char *console_ctx_name(console_ctx x)
 {
     static const char *const names[CONSOLE_CTX_COUNT] = {
         [CONSOLE_CTX_CONFIRM] = "question", [CONSOLE_CTX_CMDLINE] = "cmdline", [CONSOLE_CTX_HELP] = "help",
-        [CONSOLE_CTX_ENTRY] = "typing", [CONSOLE_CTX_SEARCH] = "search", [CONSOLE_CTX_LIVE] = "live",
-        [CONSOLE_CTX_SCOPE] = "scope", [CONSOLE_CTX_BODE] = "bode", [CONSOLE_CTX_REVIEW] = "review",
-        [CONSOLE_CTX_DIAG] = "diagnosis", [CONSOLE_CTX_ANY] = "any",
+        [CONSOLE_CTX_ENTRY] = "typing",     [CONSOLE_CTX_SEARCH] = "search",   [CONSOLE_CTX_LIVE] = "live",
+        [CONSOLE_CTX_SCOPE] = "scope",      [CONSOLE_CTX_BODE] = "bode",       [CONSOLE_CTX_REVIEW] = "review",
+        [CONSOLE_CTX_DIAG] = "diagnosis",   [CONSOLE_CTX_ANY] = "any",
     };
     return (unsigned)x < CONSOLE_CTX_COUNT ? names[x] : "?";
 }

@@ -118,7 +118,7 @@ static void *review_worker(void *arg)
         j->bias_a = s0.nruns ? s0.bias_a : 1;
         j->p = d[0]->has_params ? d[0]->params : params_nominal();
         j->eff = d[0]->has_params ? d[0]->effects : effects_none();
-        ueffs_free(&j->written); /* the last job's: its finish has drawn with them */
+        ueffs_free(&j->written);    /* the last job's: its finish has drawn with them */
         j->written = d[0]->written; /* j->eff borrows them past the detail's free */
         d[0]->written = (ueffs){0};
         char wr[96] = "";
@@ -126,8 +126,8 @@ static void *review_worker(void *arg)
         add_model(j->pts[0], j->npts[0], &j->p, &j->eff, j->test, j->bias_a);
         snprintf(j->label[0], sizeof j->label[0], "s%lld run %d/%d bias %.3g A", ids[0], s0.run + 1, s0.nruns,
                  s0.bias_a);
-        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A%s", ids[0], s0.run + 1, s0.nruns,
-                 mount_test_name(s0.test), s0.bias_a, wr);
+        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A%s", ids[0], s0.run + 1,
+                 s0.nruns, mount_test_name(s0.test), s0.bias_a, wr);
         if (d[1]) { /* the other session's run of the same test, at the nearest bias */
             console_run_sel s1 = {.run = -1, .want = (int)j->test, .bias_a = j->bias_a};
             j->npts[1] = console_detail_points(st, d[1], &s1, &j->pts[1]);
@@ -203,12 +203,13 @@ void console_review_finish(console *c)
         c->review.nruns = c->review.job.nruns;
         /* alone: the title says which run, the legend "measured"; compared:
          * each legend says its session's run and bias */
-        snprintf(c->review.label[0], sizeof c->review.label[0], "%s", ids[1] > 0 ? c->review.job.label[0] : "measured");
+        snprintf(c->review.label[0], sizeof c->review.label[0], "%s",
+                 ids[1] > 0 ? c->review.job.label[0] : "measured");
         snprintf(c->review.label[1], sizeof c->review.label[1], "%s", ids[1] > 0 ? c->review.job.label[1] : "");
         /* The model in force when it was recorded, over the measured range. */
         const struct console_review_job *j = &c->review.job;
-        console_model_curve(&j->p, &j->eff, c->review.test, j->bias_a, j->lo, j->hi,
-                            c->review.model_f, c->review.model_h);
+        console_model_curve(&j->p, &j->eff, c->review.test, j->bias_a, j->lo, j->hi, c->review.model_f,
+                            c->review.model_h);
         snprintf(c->review.title, sizeof c->review.title, "%s%s", c->review.job.title, ids[1] > 0 ? " vs" : "");
     }
     if (c->review.reopen)

@@ -24,8 +24,8 @@ void console_say(console *c, int role, const char *fmt, ...)
     c->dirty = 1;
 }
 
-void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
-                         double lo, double hi, double *f, double complex *h)
+void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a, double lo,
+                         double hi, double *f, double complex *h)
 {
     if (!(lo > 0) || !(hi > lo)) {
         lo = 1;
@@ -84,8 +84,11 @@ static size_t detail_points(store *st, const store_detail *d, console_run_sel *s
         return 0;
     for (size_t i = 0; i < ri->nsteps; i++)
         if (ri->steps[i].has_result)
-            (*out)[k++] = (view_point){.freq_hz = ri->steps[i].freq_hz, .h = ri->steps[i].result.tf,
-                                       .se = ri->steps[i].result.tf_se, .thd = ri->steps[i].result.thd, .run_no = ri->run_no,
+            (*out)[k++] = (view_point){.freq_hz = ri->steps[i].freq_hz,
+                                       .h = ri->steps[i].result.tf,
+                                       .se = ri->steps[i].result.tf_se,
+                                       .thd = ri->steps[i].result.thd,
+                                       .run_no = ri->run_no,
                                        .step_no = ri->steps[i].step_no};
     if (k > 0)
         return k;
@@ -100,8 +103,12 @@ static size_t detail_points(store *st, const store_detail *d, console_run_sel *s
         for (size_t i = 0; i < run->nsteps && k < ri->nsteps; i++) {
             phasor_step ps;
             if (phasor_analyse(ds, run, &run->steps[i], 1, &ps, &e) == ML_OK)
-                (*out)[k++] = (view_point){.freq_hz = ps.freq_hz, .h = ps.h[0].v, .se = ps.h[0].se, .thd = NAN,
-                                           .run_no = ri->run_no, .step_no = (int)i + 1};
+                (*out)[k++] = (view_point){.freq_hz = ps.freq_hz,
+                                           .h = ps.h[0].v,
+                                           .se = ps.h[0].se,
+                                           .thd = NAN,
+                                           .run_no = ri->run_no,
+                                           .step_no = (int)i + 1};
         }
     }
     ds_free(ds);

@@ -36,16 +36,16 @@
 #include "ui/tui.h"
 #include "ui/views.h"
 
-#define CONSOLE_FRAME_MS 33      /* at most 30 redraws a second */
-#define CONSOLE_IDLE_MS 250      /* wait when nothing is pending */
-#define CONSOLE_SCOPE_MAX 65536  /* samples copied for the scope at most */
-#define CONSOLE_MODEL_N 160      /* points of the model curve */
-#define CONSOLE_MAX_PTS 1024     /* Bode points shown */
-#define CONSOLE_HIST 32          /* command-line history */
+#define CONSOLE_FRAME_MS 33     /* at most 30 redraws a second */
+#define CONSOLE_IDLE_MS 250     /* wait when nothing is pending */
+#define CONSOLE_SCOPE_MAX 65536 /* samples copied for the scope at most */
+#define CONSOLE_MODEL_N 160     /* points of the model curve */
+#define CONSOLE_MAX_PTS 1024    /* Bode points shown */
+#define CONSOLE_HIST 32         /* command-line history */
 
 enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
 
-#define CONSOLE_MIN_W 80         /* below this, "terminal too small (need 80x24)" */
+#define CONSOLE_MIN_W 80 /* below this, "terminal too small (need 80x24)" */
 #define CONSOLE_MIN_H 24
 
 /* ---- state: one struct per page, and what they share ---------------- */
@@ -53,24 +53,24 @@ enum page { PAGE_LIVE, PAGE_REVIEW, PAGE_DIAG };
 /* The live page: controls, scope and the latest run's Bode view. */
 typedef struct console_live {
     view_controls ctl;
-    shell_in_force force;    /* the shell's snapshot, taken once per redraw */
-    shell_anc anc;           /* the rig's adaptive cancellation, as last reported (extension) */
+    shell_in_force force; /* the shell's snapshot, taken once per redraw */
+    shell_anc anc;        /* the rig's adaptive cancellation, as last reported (extension) */
     char refusal[ML_ERR_MSG];
     view_scope_state scope;
     sweep_sample *ring;
-    double *col[4];          /* t, F, x, i */
+    double *col[4]; /* t, F, x, i */
     size_t nscope;
     view_point pts[CONSOLE_MAX_PTS];
     size_t npts;
-    int bode_run;            /* run_no shown */
-    int bode_pick;           /* run chosen with [ ] (0: follow the latest) */
-    int bode_nruns;          /* runs with results so far */
-    double bode_bias;        /* the shown run's bias, A */
+    int bode_run;     /* run_no shown */
+    int bode_pick;    /* run chosen with [ ] (0: follow the latest) */
+    int bode_nruns;   /* runs with results so far */
+    double bode_bias; /* the shown run's bias, A */
     mount_test bode_test;
     char bode_title[96];
     double model_f[CONSOLE_MODEL_N];
     double complex model_h[CONSOLE_MODEL_N];
-    mount_params params;     /* the model in force (the shell's) */
+    mount_params params; /* the model in force (the shell's) */
     effect_set effects;
 } console_live;
 
@@ -87,19 +87,19 @@ typedef struct console_review {
     mount_test test;
     double model_f[CONSOLE_MODEL_N];
     double complex model_h[CONSOLE_MODEL_N];
-    int stale;               /* reload the list before the next draw */
-    int run;                 /* the opened session's run shown, 0-based ([ ] step) */
-    int nruns;               /* its runs with points */
-    int reopen;              /* open again once the worker is done */
+    int stale;                  /* reload the list before the next draw */
+    int run;                    /* the opened session's run shown, 0-based ([ ] step) */
+    int nruns;                  /* its runs with points */
+    int reopen;                 /* open again once the worker is done */
     struct console_review_job { /* the opened sessions' points, on a worker */
         pthread_t th;
         int running, pipe[2];
         char db_path[4096];
         long long ids[2];
-        int run;             /* asked: the run of slot 0 to show */
-        int nruns;           /* answer: slot 0's runs */
-        char label[2][64];   /* answer: each slot's legend, "s3 run 2/3 bias 1.6 A" */
-        char title[160];     /* answer: "session 3 run 2/3 actuator bias 1.6 A", and the
+        int run;           /* asked: the run of slot 0 to show */
+        int nruns;         /* answer: slot 0's runs */
+        char label[2][64]; /* answer: each slot's legend, "s3 run 2/3 bias 1.6 A" */
+        char title[160];   /* answer: "session 3 run 2/3 actuator bias 1.6 A", and the
                                 written effects in force: "+ cubic_rubber (cubic.eff)" */
         ml_status st;
         ml_err e;
@@ -107,9 +107,9 @@ typedef struct console_review {
         size_t npts[2];
         mount_test test;
         char *notes;
-        mount_params p;      /* the model in force when it was recorded */
-        effect_set eff;      /* its written effects borrow from `written` */
-        ueffs written;       /* the recorded model version's written effects (the worker
+        mount_params p; /* the model in force when it was recorded */
+        effect_set eff; /* its written effects borrow from `written` */
+        ueffs written;  /* the recorded model version's written effects (the worker
                                 replaces them; freed with the console) */
         double bias_a, lo, hi;
     } job;
@@ -129,7 +129,7 @@ typedef struct console_diag {
         diag_report rep;
         ml_status st;
         ml_err e;
-        view_point *pts;     /* the session's points where the report looks */
+        view_point *pts; /* the session's points where the report looks */
         size_t npts;
         mount_test test;
         double bias_a, lo, hi;
@@ -141,7 +141,7 @@ typedef struct console_diag {
     size_t npts;
     mount_test test;
     double f[CONSOLE_MODEL_N];
-    double complex h[3][CONSOLE_MODEL_N];   /* the model before, the proposed one, and the
+    double complex h[3][CONSOLE_MODEL_N]; /* the model before, the proposed one, and the
                                                selected candidate's (before + that effect) */
     char cand_label[48];
     /* `:effect FILE`: the written effects tried as candidates.  The keeper
@@ -155,7 +155,7 @@ typedef struct console_diag {
         char path[256];
     } files[EFF_USER_MAX];
     int nfiles;
-    int rerun;               /* re-run once the diagnosis running is done */
+    int rerun; /* re-run once the diagnosis running is done */
 } console_diag;
 
 /* The help page over any page. */
@@ -166,7 +166,7 @@ typedef struct console_help {
 /* The command line (`:`) and its history; also the note prompt (`n`). */
 typedef struct console_cmdline {
     int on;
-    int note;                /* the line takes a note for the selected session */
+    int note; /* the line takes a note for the selected session */
     char text[256];
     size_t len;
     char hist[CONSOLE_HIST][256];
@@ -177,17 +177,17 @@ typedef struct console {
     shell *sh;
     const char *db_path;
     int quit, confirm_quit, page, dirty;
-    const char *exec;        /* --exec lines not yet run */
+    const char *exec; /* --exec lines not yet run */
     int ascii, mono;
     double bench_s;
     unsigned long frames;
     double lat_sum, lat_max; /* sample-to-screen delays, s (--bench-seconds) */
     unsigned long lat_n;
-    view_bode_mode bode_mode; /* every page's Bode view */
-    int bode_table;           /* 1: the step table instead of the Bode plot */
+    view_bode_mode bode_mode;        /* every page's Bode view */
+    int bode_table;                  /* 1: the step table instead of the Bode plot */
     int bode_cursor_on, bode_cursor; /* the Bode cursor: on, index of the point */
-    const char *operator_name; /* --operator (NULL: $USER) */
-    char msg[ML_ERR_MSG];    /* the bottom line */
+    const char *operator_name;       /* --operator (NULL: $USER) */
+    char msg[ML_ERR_MSG];            /* the bottom line */
     int msg_role;
     console_live live;
     console_review review;
@@ -201,21 +201,21 @@ typedef struct console {
 /* Where a key is pressed: a modal context takes every key; otherwise the
  * page's, its charts', then the "any" rows are tried in that order. */
 typedef enum console_ctx {
-    CONSOLE_CTX_CONFIRM,  /* a y/n question */
-    CONSOLE_CTX_CMDLINE,  /* the `:` line (or a note) */
-    CONSOLE_CTX_HELP,     /* the help page */
-    CONSOLE_CTX_ENTRY,    /* a value being typed into a control */
-    CONSOLE_CTX_SEARCH,   /* review's search text being typed */
-    CONSOLE_CTX_LIVE,     /* the live page's controls */
-    CONSOLE_CTX_SCOPE,    /* the scope (live page) */
-    CONSOLE_CTX_BODE,     /* the Bode view (every page) */
+    CONSOLE_CTX_CONFIRM, /* a y/n question */
+    CONSOLE_CTX_CMDLINE, /* the `:` line (or a note) */
+    CONSOLE_CTX_HELP,    /* the help page */
+    CONSOLE_CTX_ENTRY,   /* a value being typed into a control */
+    CONSOLE_CTX_SEARCH,  /* review's search text being typed */
+    CONSOLE_CTX_LIVE,    /* the live page's controls */
+    CONSOLE_CTX_SCOPE,   /* the scope (live page) */
+    CONSOLE_CTX_BODE,    /* the Bode view (every page) */
     CONSOLE_CTX_REVIEW,
     CONSOLE_CTX_DIAG,
     CONSOLE_CTX_ANY,
     CONSOLE_CTX_COUNT
 } console_ctx;
 
-#define CONSOLE_KEY_ANY (-2)  /* code[] entry: every key (a modal context's catch-all) */
+#define CONSOLE_KEY_ANY (-2) /* code[] entry: every key (a modal context's catch-all) */
 
 /* One row: keys (printable characters in chars, others in code[], up to
  * three, 0-terminated) in ctx do fn; label and what are the help's words. */
@@ -262,17 +262,17 @@ void console_step_run(console *c, int d);
 
 /* The model's curve for test t at bias_a over [lo, hi] Hz (1..100 Hz when
  * that is no range): CONSOLE_MODEL_N log-spaced f[] and h[] = H(j 2 pi f). */
-void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a,
-                         double lo, double hi, double *f, double complex *h);
+void console_model_curve(const mount_params *p, const effect_set *eff, mount_test t, double bias_a, double lo,
+                         double hi, double *f, double complex *h);
 
 /* Which run of a stored session to show, and what was found. */
 typedef struct console_run_sel {
-    int run;                 /* in: index among the runs with steps; < 0: pick by want/bias */
-    int want;                /* in (run < 0): the test wanted (-1: any) */
-    double bias_a;           /* in (run < 0): the bias wanted (NAN: any), A; out: the run's */
-    int nruns, run_no;       /* out: runs with steps; the picked run's number */
-    mount_test test;         /* out: its test */
-    double lo, hi;           /* out: its points' frequency range, Hz */
+    int run;           /* in: index among the runs with steps; < 0: pick by want/bias */
+    int want;          /* in (run < 0): the test wanted (-1: any) */
+    double bias_a;     /* in (run < 0): the bias wanted (NAN: any), A; out: the run's */
+    int nruns, run_no; /* out: runs with steps; the picked run's number */
+    mount_test test;   /* out: its test */
+    double lo, hi;     /* out: its points' frequency range, Hz */
 } console_run_sel;
 /* The Bode points of one run of a stored session for the views, from
  * stored results or analysed from the samples; *out is malloc'd.  Slow for

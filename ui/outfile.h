@@ -21,8 +21,8 @@
 #include "core/ml_err.h"
 
 typedef struct outfile {
-    FILE *f;            /* write here */
-    char *tmp;          /* the temporary name (NULL for stdout) */
+    FILE *f;   /* write here */
+    char *tmp; /* the temporary name (NULL for stdout) */
     const char *path;
 } outfile;
 

@@ -18,10 +18,14 @@ static const struct {
     const char *utf8;
     char ascii;
 } glyphs[PLOT_G_COUNT] = {
-    [PLOT_G_NONE] = {" ", ' '},          [PLOT_G_VLINE] = {"\xe2\x94\x82", '|'},
-    [PLOT_G_HLINE] = {"\xe2\x94\x80", '-'}, [PLOT_G_CORNER] = {"\xe2\x94\x94", '+'},
-    [PLOT_G_TICK_B] = {"\xe2\x94\xac", '+'}, [PLOT_G_TICK_L] = {"\xe2\x94\xa4", '+'},
-    [PLOT_G_BULLET] = {"\xe2\x97\x8f", 'o'}, [PLOT_G_DIAMOND] = {"\xe2\x97\x86", 'x'},
+    [PLOT_G_NONE] = {" ", ' '},
+    [PLOT_G_VLINE] = {"\xe2\x94\x82", '|'},
+    [PLOT_G_HLINE] = {"\xe2\x94\x80", '-'},
+    [PLOT_G_CORNER] = {"\xe2\x94\x94", '+'},
+    [PLOT_G_TICK_B] = {"\xe2\x94\xac", '+'},
+    [PLOT_G_TICK_L] = {"\xe2\x94\xa4", '+'},
+    [PLOT_G_BULLET] = {"\xe2\x97\x8f", 'o'},
+    [PLOT_G_DIAMOND] = {"\xe2\x97\x86", 'x'},
 };
 
 /* Bit of dot (c, r) in a braille cell, ISO/TR 11548-1. */
@@ -45,10 +49,7 @@ void plot_init(plot *p, plot_cell *cells, int w, int h, int ascii)
     plot_clear(p);
 }
 
-void plot_clear(plot *p)
-{
-    memset(p->cell, 0, sizeof *p->cell * (size_t)p->w * (size_t)p->h);
-}
+void plot_clear(plot *p) { memset(p->cell, 0, sizeof *p->cell * (size_t)p->w * (size_t)p->h); }
 
 void plot_set_area(plot *p, int ax, int ay, int aw, int ah)
 {
@@ -101,15 +102,9 @@ int plot_text(plot *p, int col, int row, const char *s, int role)
     return n;
 }
 
-double plot_dot_x(const plot *p, double v)
-{
-    return plot_axis_frac(&p->x, v) * (p->aw * 2 - 1);
-}
+double plot_dot_x(const plot *p, double v) { return plot_axis_frac(&p->x, v) * (p->aw * 2 - 1); }
 
-double plot_dot_y(const plot *p, double v)
-{
-    return (1 - plot_axis_frac(&p->y, v)) * (p->ah * 4 - 1);
-}
+double plot_dot_y(const plot *p, double v) { return (1 - plot_axis_frac(&p->y, v)) * (p->ah * 4 - 1); }
 
 void plot_dot(plot *p, int dx, int dy, int role)
 {

@@ -58,9 +58,9 @@
 #define PLOT_BRAILLE_BASE 0x2800u
 
 typedef struct plot_cell {
-    uint8_t dots;   /* braille bit pattern (see above); 0 = none */
-    uint8_t role;   /* colour role of whatever is in the cell */
-    char ch;        /* text or marker: printable ASCII, or a plot_glyph below
+    uint8_t dots; /* braille bit pattern (see above); 0 = none */
+    uint8_t role; /* colour role of whatever is in the cell */
+    char ch;      /* text or marker: printable ASCII, or a plot_glyph below
                        0x20; 0 = show the dots */
 } plot_cell;
 
@@ -78,17 +78,16 @@ typedef enum plot_glyph {
 } plot_glyph;
 
 /* plot.flags */
-#define PLOT_HIDE_X 1u  /* plot_frame: no x axis line or labels (stacked strips) */
-
+#define PLOT_HIDE_X 1u /* plot_frame: no x axis line or labels (stacked strips) */
 
 typedef struct plot {
-    int w, h;               /* size in cells */
-    int ascii;              /* 1: show dots as ASCII (see above) */
-    plot_cell *cell;        /* w*h cells, row-major, caller-owned */
-    int ax, ay, aw, ah;     /* data area in cells (set by plot_frame or plot_set_area) */
-    plot_axis x, y;         /* the axes the drawing functions map through */
-    unsigned flags;         /* PLOT_HIDE_X */
-    int label_w;            /* plot_frame: y labels take at least this many cells
+    int w, h;           /* size in cells */
+    int ascii;          /* 1: show dots as ASCII (see above) */
+    plot_cell *cell;    /* w*h cells, row-major, caller-owned */
+    int ax, ay, aw, ah; /* data area in cells (set by plot_frame or plot_set_area) */
+    plot_axis x, y;     /* the axes the drawing functions map through */
+    unsigned flags;     /* PLOT_HIDE_X */
+    int label_w;        /* plot_frame: y labels take at least this many cells
                                (aligns stacked charts); 0 = as wide as needed */
 } plot;
 

@@ -19,8 +19,8 @@
 #define PLOT_MAX_TICKS 16 /* room enough for plot_ticks on any chart */
 
 typedef struct plot_axis {
-    double lo, hi;  /* data range shown (lo < hi; for log axes lo > 0) */
-    int log;        /* 1: log10 mapping */
+    double lo, hi; /* data range shown (lo < hi; for log axes lo > 0) */
+    int log;       /* 1: log10 mapping */
 } plot_axis;
 
 /* --- axes ---------------------------------------------------------------- */

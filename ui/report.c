@@ -24,15 +24,16 @@
 #include "ui/report_tree.h"
 #include "ui/results.h"
 
-#define NCURVE 80        /* model curve points per chart */
+#define NCURVE 80         /* model curve points per chart */
 #define NCURVE_BALANCE 24 /* ... when the model needs the harmonic balance (slow) */
-#define Z95 1.959963985  /* two-sided 95% normal quantile: error bars are +-Z95 se */
+#define Z95 1.959963985   /* two-sided 95% normal quantile: error bars are +-Z95 se */
 
 static const char css[] =
     "body{font-family:sans-serif;font-size:10.5pt;color:#111;margin:1.5em auto;max-width:720px;padding:0 1em}"
     "h1{font-size:17pt;margin:0 0 .3em}h2{font-size:13pt;margin:1.4em 0 .4em;border-bottom:1px solid #999;"
     "break-after:avoid}h3{font-size:11pt;margin:1em 0 .3em;break-after:avoid}"
-    "table{border-collapse:collapse;margin:.3em 0;font-size:8.5pt}table.steps{font-size:8pt}th,td{border:1px solid #ccc;padding:1px 3px;"
+    "table{border-collapse:collapse;margin:.3em 0;font-size:8.5pt}table.steps{font-size:8pt}th,td{border:1px "
+    "solid #ccc;padding:1px 3px;"
     "text-align:right;vertical-align:top}th{background:#f0f0f0}table.kv th{text-align:left}"
     "table.kv td,table.tree td,table.text td{text-align:left}"
     ".figs{display:flex;flex-wrap:wrap;gap:6px}figure.panel{margin:0;break-inside:avoid}"
@@ -75,9 +76,9 @@ static void iso_time(double unix_s, char *buf, size_t cap)
 static const char *in_label(mount_test t)
 {
     return t == TEST_STIFFNESS || t == TEST_TUNING ? "|K|"
-           : t == TEST_PLUNGER                      ? "|a/I|"
-           : t == TEST_TRANSMISSIBILITY             ? "|T_r|"
-                                                    : "|F/I|";
+           : t == TEST_PLUNGER                     ? "|a/I|"
+           : t == TEST_TRANSMISSIBILITY            ? "|T_r|"
+                                                   : "|F/I|";
 }
 
 /* ---- header ------------------------------------------------------------ */
@@ -263,7 +264,8 @@ static int model_curve(const results_table *t, const results_run *run, const mou
     const results_row *r0 = &t->rows[run->first];
     /* a current law in the loop (a transmissibility run whose coil current
      * moves by a milliampere or more): the model only at the measured points */
-    int law = run->test == TEST_TRANSMISSIBILITY && isfinite(creal(r0->law)) && cabs(r0->law) * r0->force_n >= 1e-3;
+    int law =
+        run->test == TEST_TRANSMISSIBILITY && isfinite(creal(r0->law)) && cabs(r0->law) * r0->force_n >= 1e-3;
     if (run->test == TEST_TUNING || law) {
         int n = 0;
         for (size_t i = 0; i < run->n && n < cap; i++, n++) {
@@ -291,20 +293,32 @@ static const char *panel_name[] = {"mag", "phase", "kre", "kim"};
 static double panel_value(const results_row *r, enum panel p, double *se)
 {
     switch (p) {
-    case P_MAG: *se = r->mag_se; return r->mag;
-    case P_PHASE: *se = r->phase_se_deg; return r->phase_deg;
-    case P_KRE: *se = r->se; return r->k_re;
-    default: *se = r->se; return r->k_im;
+    case P_MAG:
+        *se = r->mag_se;
+        return r->mag;
+    case P_PHASE:
+        *se = r->phase_se_deg;
+        return r->phase_deg;
+    case P_KRE:
+        *se = r->se;
+        return r->k_re;
+    default:
+        *se = r->se;
+        return r->k_im;
     }
 }
 
 static double complex_panel(double complex h, enum panel p)
 {
     switch (p) {
-    case P_MAG: return cabs(h);
-    case P_PHASE: return carg(h) * 180 / M_PI;
-    case P_KRE: return creal(h);
-    default: return cimag(h);
+    case P_MAG:
+        return cabs(h);
+    case P_PHASE:
+        return carg(h) * 180 / M_PI;
+    case P_KRE:
+        return creal(h);
+    default:
+        return cimag(h);
     }
 }
 
@@ -378,8 +392,7 @@ static void unwrap_phase(double *cy, const double *cf, int nc, run_arrays *a)
     }
 }
 
-static void run_panel(const results_table *t, const results_run *run, enum panel p, const curve *cv,
-                      svg_out *o)
+static void run_panel(const results_table *t, const results_run *run, enum panel p, const curve *cv, svg_out *o)
 {
     static run_arrays a; /* large; the report is rendered by one thread at a time */
     double cy[NCURVE];
@@ -414,13 +427,18 @@ static void run_table(const results_table *t, const results_run *run, svg_out *o
 {
     int stiff = run->test == TEST_STIFFNESS || run->test == TEST_TUNING, tr = run->test == TEST_TRANSMISSIBILITY;
     const char *u = mount_test_unit(run->test);
-    svg_printf(o, "<table class=\"steps\"><thead><tr><th>step</th><th>f (Hz)</th><th>bias (A)</th><th>%s</th>"
-                  "<th>%s (%s)</th><th>se</th><th>phase (deg)</th><th>se</th>",
-               stiff ? "amp (mm)" : tr ? "force (N)" : "osc (A)", in_label(run->test), u);
+    svg_printf(o,
+               "<table class=\"steps\"><thead><tr><th>step</th><th>f (Hz)</th><th>bias (A)</th><th>%s</th>"
+               "<th>%s (%s)</th><th>se</th><th>phase (deg)</th><th>se</th>",
+               stiff ? "amp (mm)"
+               : tr  ? "force (N)"
+                     : "osc (A)",
+               in_label(run->test), u);
     if (stiff)
         svg_printf(o, "<th>K' (%s)</th><th>K'' (%s)</th><th>loss</th>", u, u);
     svg_printf(o, "<th>model %s</th><th>model phase</th><th>resid</th><th>THD (%%)</th>%s</tr></thead><tbody>\n",
-               in_label(run->test), tr ? "<th>|I/F_e| (A/N)</th><th>|&zeta;<sub>Tr</sub>|</th><th>model</th>" : "");
+               in_label(run->test),
+               tr ? "<th>|I/F_e| (A/N)</th><th>|&zeta;<sub>Tr</sub>|</th><th>model</th>" : "");
     for (size_t i = 0; i < run->n; i++) {
         const results_row *r = &t->rows[run->first + i];
         svg_printf(o, "<tr><td>%d</td>", r->step_no);
@@ -501,8 +519,8 @@ static void gm_run(const results_table *t, const results_run *run, svg_out *o)
     }
     gmreq_check c[GMREQ_COUNT];
     ml_err e = {0};
-    svg_printf(o, "<h3>Run %d (%s, %g mm, bias %g A)</h3>\n", run->run_no, mount_test_name(run->test),
-               run->amp_mm, run->bias_a);
+    svg_printf(o, "<h3>Run %d (%s, %g mm, bias %g A)</h3>\n", run->run_no, mount_test_name(run->test), run->amp_mm,
+               run->bias_a);
     if (!ps || n < 2 || gmreq_evaluate(ps, n, 0, c, &e) != ML_OK) {
         svg_printf(o, "<p class=\"muted\">not checked: ");
         svg_text_escaped(o, ps ? (n < 2 ? "fewer than two analysed steps" : e.msg) : "out of memory");
@@ -556,8 +574,8 @@ static void gm_section(const results_table *t, svg_out *o)
 /* The model the stored diagnosis proposes: the version `diagnose --adopt`
  * stored from this session if there is one (then its parent is the model
  * before), else the model in force with the report's refit and effects. */
-static void diag_models(store *st, const results_table *t, const report_tree *tr, mount_params *pb,
-                        effect_set *eb, mount_params *pa, effect_set *ea, ueffs *w)
+static void diag_models(store *st, const results_table *t, const report_tree *tr, mount_params *pb, effect_set *eb,
+                        mount_params *pa, effect_set *ea, ueffs *w)
 {
     *pb = *pa = t->params;
     *eb = *ea = t->eff;
@@ -633,8 +651,7 @@ static void diag_chart(const results_table *t, const results_run *run, const mou
 }
 
 /* Parse a stored report of kind into *tr (nodes owned by *nodes). */
-static int load_tree(store *st, int64_t sid, const char *kind, store_json_node **nodes, size_t *n,
-                     report_tree *tr)
+static int load_tree(store *st, int64_t sid, const char *kind, store_json_node **nodes, size_t *n, report_tree *tr)
 {
     char *js = NULL;
     ml_err e = {0};
@@ -659,8 +676,10 @@ static void diag_section(store *st, const results_table *t, svg_out *o)
     size_t n;
     report_tree tr;
     if (load_tree(st, t->detail->s.id, "diagnose", &nodes, &n, &tr) != 0) {
-        svg_printf(o, "<p class=\"muted\">no diagnosis stored (run <code>mountlab diagnose %lld</code>)</p>\n"
-                      "</section>\n", (long long)t->detail->s.id);
+        svg_printf(o,
+                   "<p class=\"muted\">no diagnosis stored (run <code>mountlab diagnose %lld</code>)</p>\n"
+                   "</section>\n",
+                   (long long)t->detail->s.id);
         return;
     }
     const char *verdict = report_tree_text(&tr, 0, "verdict");
@@ -740,9 +759,10 @@ ml_status report_render(store *st, int64_t session, svg_out *o, ml_err *e)
     ml_status s = results_load(st, session, &t, e);
     if (s != ML_OK)
         return s;
-    svg_printf(o, "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-                  "<meta name=\"viewport\" content=\"width=device-width\">\n<title>mountlab session %lld</title>\n"
-                  "<style>%s</style>\n</head>\n<body>\n",
+    svg_printf(o,
+               "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+               "<meta name=\"viewport\" content=\"width=device-width\">\n<title>mountlab session %lld</title>\n"
+               "<style>%s</style>\n</head>\n<body>\n",
                (long long)session, css);
     header(st, t, o);
     for (size_t i = 0; i < t->nruns; i++)
@@ -750,9 +770,10 @@ ml_status report_render(store *st, int64_t session, svg_out *o, ml_err *e)
     gm_section(t, o);
     diag_section(st, t, o);
     identify_section(st, t, o);
-    svg_printf(o, "<footer><p class=\"muted\">written by mountlab from store session %lld; error bars are "
-                  "95%% (1.96 standard errors); resid = |measured &minus; model| / (&radic;2 se).</p></footer>\n"
-                  "</body>\n</html>\n",
+    svg_printf(o,
+               "<footer><p class=\"muted\">written by mountlab from store session %lld; error bars are "
+               "95%% (1.96 standard errors); resid = |measured &minus; model| / (&radic;2 se).</p></footer>\n"
+               "</body>\n</html>\n",
                (long long)session);
     results_free(t);
     if (svg_failed(o))

@@ -83,12 +83,23 @@ static int is_scalar(const store_json_node *n)
 static void scalar(const store_json_node *n, svg_out *o)
 {
     switch (n->type) {
-    case STORE_JSON_NULL: svg_printf(o, "&ndash;"); break;
-    case STORE_JSON_TRUE: svg_printf(o, "yes"); break;
-    case STORE_JSON_FALSE: svg_printf(o, "no"); break;
-    case STORE_JSON_NUMBER: report_tree_num_html(o, n->num); break;
-    case STORE_JSON_TEXT: svg_text_escaped(o, n->text); break;
-    default: break;
+    case STORE_JSON_NULL:
+        svg_printf(o, "&ndash;");
+        break;
+    case STORE_JSON_TRUE:
+        svg_printf(o, "yes");
+        break;
+    case STORE_JSON_FALSE:
+        svg_printf(o, "no");
+        break;
+    case STORE_JSON_NUMBER:
+        report_tree_num_html(o, n->num);
+        break;
+    case STORE_JSON_TEXT:
+        svg_text_escaped(o, n->text);
+        break;
+    default:
+        break;
     }
 }
 

@@ -24,7 +24,7 @@
 typedef struct report_tree {
     const store_json_node *node;
     size_t n;
-    int *first, *next;  /* first child and next sibling of each node, -1: none */
+    int *first, *next; /* first child and next sibling of each node, -1: none */
 } report_tree;
 
 /* Index the children of nodes[0..n); 0 or -1 on out of memory. */

@@ -32,7 +32,10 @@ double complex results_model_at(const mount_params *p, const effect_set *eff, mo
 mount_drive results_drive(const results_row *r, double complex h)
 {
     int shaker = r->test == TEST_STIFFNESS || r->test == TEST_TUNING, tr = r->test == TEST_TRANSMISSIBILITY;
-    mount_drive d = {r->bias_a, tr ? r->force_n : shaker ? r->amp_mm : r->osc_a,
+    mount_drive d = {r->bias_a,
+                     tr       ? r->force_n
+                     : shaker ? r->amp_mm
+                              : r->osc_a,
                      r->test == TEST_TUNING || tr ? h : 0};
     return d;
 }
@@ -153,7 +156,8 @@ ml_status results_load(store *st, int64_t session, results_table **out, ml_err *
         for (size_t i = 0; i < t->detail->nruns; i++)
             t->nrows += t->detail->runs[i].nsteps;
         if (t->nrows == 0)
-            s = ml_err_set(e, ML_EINVAL, "session %lld has no steps: nothing to report or export", (long long)session);
+            s = ml_err_set(e, ML_EINVAL, "session %lld has no steps: nothing to report or export",
+                           (long long)session);
     }
     if (s == ML_OK)
         s = store_load_session(st, session, &d, e);

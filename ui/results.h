@@ -43,29 +43,29 @@
 #include "db/store.h"
 
 typedef enum results_source {
-    RESULTS_NONE,      /* not analysed (no samples, or the fit refused them) */
-    RESULTS_STORED,    /* the result stored with the step */
-    RESULTS_ANALYSED,  /* analysed now from the stored samples */
+    RESULTS_NONE,     /* not analysed (no samples, or the fit refused them) */
+    RESULTS_STORED,   /* the result stored with the step */
+    RESULTS_ANALYSED, /* analysed now from the stored samples */
 } results_source;
 
 typedef struct results_row {
     int run_no, step_no;
     mount_test test;
-    double freq_hz, bias_a, osc_a, amp_mm;  /* set-points: Hz, A, A, mm */
-    double force_n;                         /* engine-force amplitude set-point, N (transmissibility) */
+    double freq_hz, bias_a, osc_a, amp_mm; /* set-points: Hz, A, A, mm */
+    double force_n;                        /* engine-force amplitude set-point, N (transmissibility) */
     size_t nsamples;
     results_source source;
     /* measured (NAN when source is RESULTS_NONE) */
-    double complex meas;     /* transfer function at the fundamental */
-    double se;               /* standard error of Re and of Im (phasor.h) */
-    double mag, mag_se;      /* |H| and its standard error */
+    double complex meas; /* transfer function at the fundamental */
+    double se;           /* standard error of Re and of Im (phasor.h) */
+    double mag, mag_se;  /* |H| and its standard error */
     double phase_deg, phase_se_deg;
-    double k_re, k_im;       /* K', K'' N/mm (stiffness, tuning; NAN otherwise), se = se */
-    double loss, loss_se;    /* loss factor K''/K' (stiffness, tuning; NAN otherwise) */
-    double thd;              /* THD of the output channel; NAN if not analysed */
+    double k_re, k_im;    /* K', K'' N/mm (stiffness, tuning; NAN otherwise), se = se */
+    double loss, loss_se; /* loss factor K''/K' (stiffness, tuning; NAN otherwise) */
+    double thd;           /* THD of the output channel; NAN if not analysed */
     /* the model in force at the set-points */
-    double complex model;    /* NAN when it has no prediction there */
-    double resid;            /* |meas - model| / (sqrt(2) se): about 1 on pure noise */
+    double complex model; /* NAN when it has no prediction there */
+    double resid;         /* |meas - model| / (sqrt(2) se): about 1 on pure noise */
     /* transmissibility (extension): the current law measured, I/F_e in A/N (0
      * when none ran; NAN if not analysed), and the reduction zeta_Tr = T_r
      * over the model's passive T_r (eq. 4.32), measured and as the model
@@ -77,19 +77,19 @@ typedef struct results_row {
 typedef struct results_run {
     int run_no;
     mount_test test;
-    double bias_a, osc_a, amp_mm;  /* the first step's set-points */
-    double force_n;                /* engine-force amplitude, N (transmissibility) */
+    double bias_a, osc_a, amp_mm; /* the first step's set-points */
+    double force_n;               /* engine-force amplitude, N (transmissibility) */
     char plan[STORE_TEXT];
-    size_t first, n;               /* rows[first .. first + n) */
+    size_t first, n; /* rows[first .. first + n) */
 } results_run;
 
 typedef struct results_table {
-    store_detail *detail;          /* the session as stored (owned) */
-    mount_params params;           /* the model in force */
-    effect_set eff;                /* its written effects borrow from detail or `written` */
-    ueffs written;                 /* the adopted version's written effects (owned) */
-    int64_t model_id;              /* its version, 0: none stored */
-    const char *model_source;      /* "recorded with the session", "adopted version", "nominal" */
+    store_detail *detail;     /* the session as stored (owned) */
+    mount_params params;      /* the model in force */
+    effect_set eff;           /* its written effects borrow from detail or `written` */
+    ueffs written;            /* the adopted version's written effects (owned) */
+    int64_t model_id;         /* its version, 0: none stored */
+    const char *model_source; /* "recorded with the session", "adopted version", "nominal" */
     size_t nrows, nruns;
     results_row *rows;
     results_run *runs;

@@ -11,10 +11,7 @@
 
 #include "core/json.h"
 
-void svg_init(svg_out *o)
-{
-    memset(o, 0, sizeof *o);
-}
+void svg_init(svg_out *o) { memset(o, 0, sizeof *o); }
 
 void svg_free(svg_out *o)
 {
@@ -22,10 +19,7 @@ void svg_free(svg_out *o)
     memset(o, 0, sizeof *o);
 }
 
-int svg_failed(const svg_out *o)
-{
-    return o->failed;
-}
+int svg_failed(const svg_out *o) { return o->failed; }
 
 static int reserve(svg_out *o, size_t more)
 {
@@ -84,11 +78,21 @@ static void escaped(svg_out *o, const char *s)
     for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
         const char *rep = NULL;
         switch (*c) {
-        case '&': rep = "&amp;"; break;
-        case '<': rep = "&lt;"; break;
-        case '>': rep = "&gt;"; break;
-        case '"': rep = "&quot;"; break;
-        case '\'': rep = "&#39;"; break;
+        case '&':
+            rep = "&amp;";
+            break;
+        case '<':
+            rep = "&lt;";
+            break;
+        case '>':
+            rep = "&gt;";
+            break;
+        case '"':
+            rep = "&quot;";
+            break;
+        case '\'':
+            rep = "&#39;";
+            break;
         default:
             if (*c < 0x20 && *c != '\t' && *c != '\n')
                 rep = " ";
@@ -123,10 +127,7 @@ void svg_text_escaped(svg_out *o, const char *s)
     free(clean);
 }
 
-void svg_num(svg_out *o, double v)
-{
-    svg_printf(o, "%.2f", isfinite(v) ? v : 0.0);
-}
+void svg_num(svg_out *o, double v) { svg_printf(o, "%.2f", isfinite(v) ? v : 0.0); }
 
 void svg_new_id(svg_out *o, const char *prefix, char *out, size_t cap)
 {
@@ -135,23 +136,21 @@ void svg_new_id(svg_out *o, const char *prefix, char *out, size_t cap)
 
 void svg_open(svg_out *o, double w, double h, const char *title)
 {
-    svg_printf(o, "<svg viewBox=\"0 0 %.0f %.0f\" width=\"%.0f\" "
-                  "height=\"%.0f\" role=\"img\" font-family=\"sans-serif\"><title>",
+    svg_printf(o,
+               "<svg viewBox=\"0 0 %.0f %.0f\" width=\"%.0f\" "
+               "height=\"%.0f\" role=\"img\" font-family=\"sans-serif\"><title>",
                w, h, w, h);
     svg_text_escaped(o, title);
     svg_printf(o, "</title>\n");
 }
 
-void svg_close(svg_out *o)
-{
-    svg_printf(o, "</svg>\n");
-}
+void svg_close(svg_out *o) { svg_printf(o, "</svg>\n"); }
 
 void svg_line(svg_out *o, double x0, double y0, double x1, double y1, const char *stroke, double width,
               const char *dash)
 {
-    svg_printf(o, "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\" stroke=\"%s\" stroke-width=\"%.2g\"", x0, y0,
-               x1, y1, stroke, width);
+    svg_printf(o, "<line x1=\"%.2f\" y1=\"%.2f\" x2=\"%.2f\" y2=\"%.2f\" stroke=\"%s\" stroke-width=\"%.2g\"", x0,
+               y0, x1, y1, stroke, width);
     if (dash)
         svg_printf(o, " stroke-dasharray=\"%s\"", dash);
     svg_printf(o, "/>\n");

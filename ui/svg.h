@@ -30,10 +30,10 @@
 #include <stddef.h>
 
 typedef struct svg_out {
-    char *buf;      /* NUL-terminated text so far (owned) */
+    char *buf; /* NUL-terminated text so far (owned) */
     size_t len, cap;
-    int failed;     /* 1: an allocation failed; the text is incomplete */
-    int ids;        /* counter for svg_new_id */
+    int failed; /* 1: an allocation failed; the text is incomplete */
+    int ids;    /* counter for svg_new_id */
 } svg_out;
 
 typedef enum svg_anchor { SVG_START, SVG_MIDDLE, SVG_END } svg_anchor;

@@ -114,8 +114,9 @@ ml_status tui_open(const tui_opts *o, ml_err *e)
     if (T.open)
         return ML_OK;
     if (!isatty(STDIN_FILENO) || !isatty(STDOUT_FILENO))
-        return ml_err_set(e, ML_EINVAL, "the console needs a terminal on stdin and stdout "
-                                        "(use 'mountlab run' for scripts)");
+        return ml_err_set(e, ML_EINVAL,
+                          "the console needs a terminal on stdin and stdout "
+                          "(use 'mountlab run' for scripts)");
     setlocale(LC_ALL, "");
     const char *cs = nl_langinfo(CODESET);
     T.unicode = !o->ascii && cs && strcmp(cs, "UTF-8") == 0;
@@ -207,24 +208,46 @@ int tui_key(void)
         return TUI_KEY_NONE;
     int c = getch();
     switch (c) {
-    case ERR: return TUI_KEY_NONE;
-    case KEY_UP: return TUI_KEY_UP;
-    case KEY_DOWN: return TUI_KEY_DOWN;
-    case KEY_LEFT: return TUI_KEY_LEFT;
-    case KEY_RIGHT: return TUI_KEY_RIGHT;
-    case KEY_PPAGE: return TUI_KEY_PGUP;
-    case KEY_NPAGE: return TUI_KEY_PGDN;
-    case KEY_HOME: return TUI_KEY_HOME;
-    case KEY_END: return TUI_KEY_END;
-    case KEY_BACKSPACE: case 127: case 8: return TUI_KEY_BACKSPACE;
-    case KEY_DC: return TUI_KEY_DELETE;
-    case KEY_ENTER: case '\n': case '\r': return TUI_KEY_ENTER;
-    case 27: return TUI_KEY_ESC;
-    case '\t': return TUI_KEY_TAB;
-    case KEY_BTAB: return TUI_KEY_BTAB;
-    case KEY_F(1): return TUI_KEY_F1;
-    case KEY_RESIZE: return TUI_KEY_RESIZE;
-    default: return (c >= 0 && c < 0x100) ? c : TUI_KEY_NONE;
+    case ERR:
+        return TUI_KEY_NONE;
+    case KEY_UP:
+        return TUI_KEY_UP;
+    case KEY_DOWN:
+        return TUI_KEY_DOWN;
+    case KEY_LEFT:
+        return TUI_KEY_LEFT;
+    case KEY_RIGHT:
+        return TUI_KEY_RIGHT;
+    case KEY_PPAGE:
+        return TUI_KEY_PGUP;
+    case KEY_NPAGE:
+        return TUI_KEY_PGDN;
+    case KEY_HOME:
+        return TUI_KEY_HOME;
+    case KEY_END:
+        return TUI_KEY_END;
+    case KEY_BACKSPACE:
+    case 127:
+    case 8:
+        return TUI_KEY_BACKSPACE;
+    case KEY_DC:
+        return TUI_KEY_DELETE;
+    case KEY_ENTER:
+    case '\n':
+    case '\r':
+        return TUI_KEY_ENTER;
+    case 27:
+        return TUI_KEY_ESC;
+    case '\t':
+        return TUI_KEY_TAB;
+    case KEY_BTAB:
+        return TUI_KEY_BTAB;
+    case KEY_F(1):
+        return TUI_KEY_F1;
+    case KEY_RESIZE:
+        return TUI_KEY_RESIZE;
+    default:
+        return (c >= 0 && c < 0x100) ? c : TUI_KEY_NONE;
     }
 }
 
@@ -234,10 +257,7 @@ void tui_erase(void)
         erase();
 }
 
-static attr_t role_attr(int role)
-{
-    return (role >= 0 && role < TUI_ROLE_COUNT) ? T.attr[role] : A_NORMAL;
-}
+static attr_t role_attr(int role) { return (role >= 0 && role < TUI_ROLE_COUNT) ? T.attr[role] : A_NORMAL; }
 
 int tui_put(int row, int col, int role, int maxw, const char *s)
 {

@@ -41,19 +41,19 @@
 /* Colour roles: what a thing is, not what colour it has. */
 typedef enum tui_role {
     TUI_NORMAL = 0,
-    TUI_DIM,      /* axes, frames, secondary text */
-    TUI_TITLE,    /* panel titles */
-    TUI_KEY,      /* key names in help and hints */
-    TUI_SEL,      /* selected field or list row */
-    TUI_OK,       /* link up, sweep done */
-    TUI_WARN,     /* attention: paused, stale */
-    TUI_ERR,      /* refused, link lost, interlock */
-    TUI_FORCE,    /* force trace and force-derived data */
-    TUI_DISP,     /* displacement trace */
-    TUI_CURR,     /* current trace */
-    TUI_MODEL,    /* the model's curve */
-    TUI_DATA,     /* measured points */
-    TUI_DATA2,    /* the second session in a comparison */
+    TUI_DIM,   /* axes, frames, secondary text */
+    TUI_TITLE, /* panel titles */
+    TUI_KEY,   /* key names in help and hints */
+    TUI_SEL,   /* selected field or list row */
+    TUI_OK,    /* link up, sweep done */
+    TUI_WARN,  /* attention: paused, stale */
+    TUI_ERR,   /* refused, link lost, interlock */
+    TUI_FORCE, /* force trace and force-derived data */
+    TUI_DISP,  /* displacement trace */
+    TUI_CURR,  /* current trace */
+    TUI_MODEL, /* the model's curve */
+    TUI_DATA,  /* measured points */
+    TUI_DATA2, /* the second session in a comparison */
     TUI_ROLE_COUNT
 } tui_role;
 
@@ -80,12 +80,12 @@ enum {
 
 /* tui_signals() bits */
 #define TUI_SIG_RESIZE 1u
-#define TUI_SIG_QUIT 2u    /* SIGTERM or SIGHUP arrived: leave now */
-#define TUI_SIG_INTR 4u    /* SIGINT (^C): leave, asking first if work would be lost */
+#define TUI_SIG_QUIT 2u /* SIGTERM or SIGHUP arrived: leave now */
+#define TUI_SIG_INTR 4u /* SIGINT (^C): leave, asking first if work would be lost */
 
 typedef struct tui_opts {
-    int ascii;  /* 1: no Unicode even in a UTF-8 locale (--ascii) */
-    int mono;   /* 1: no colour even if the terminal has it */
+    int ascii; /* 1: no Unicode even in a UTF-8 locale (--ascii) */
+    int mono;  /* 1: no colour even if the terminal has it */
 } tui_opts;
 
 /* Take over the terminal (stdin/stdout must be a terminal: ML_EINVAL
@@ -122,8 +122,7 @@ void tui_erase(void);
 /* Draw UTF-8 text at (row, col), at most maxw cells (maxw < 0: to the right
  * edge); returns the cells used.  Control characters show as '?'. */
 int tui_put(int row, int col, int role, int maxw, const char *s);
-int tui_printf(int row, int col, int role, int maxw, const char *fmt, ...)
-    __attribute__((format(printf, 5, 6)));
+int tui_printf(int row, int col, int role, int maxw, const char *fmt, ...) __attribute__((format(printf, 5, 6)));
 
 /* Fill cells [col, col+w) of row with ch in role (e.g. a highlighted bar). */
 void tui_fill(int row, int col, int w, int role, char ch);

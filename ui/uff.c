@@ -84,8 +84,8 @@ ml_status uff_write_frf(FILE *f, const uff_frf *r, ml_err *e)
     char re[12], fe[12];
     a_field(re, r->resp_entity, 10, 1);
     a_field(fe, r->ref_entity, 10, 1);
-    fprintf(f, "%5d%10d%5d%10d %s%10d%4d %s%10d%4d\n", 4, r->func_id, r->version, 0, re, r->resp_node,
-            r->resp_dir, fe, r->ref_node, r->ref_dir);
+    fprintf(f, "%5d%10d%5d%10d %s%10d%4d %s%10d%4d\n", 4, r->func_id, r->version, 0, re, r->resp_node, r->resp_dir,
+            fe, r->ref_node, r->ref_dir);
     char a[16], b[16], c[16];
     uff_fortran_e(0.0, 13, 5, a);
     uff_fortran_e(0.0, 13, 5, b);

@@ -40,28 +40,33 @@
 
 /* Specific data types of records 8-11 (the published table). */
 enum {
-    UFF_DT_UNKNOWN = 0, UFF_DT_GENERAL = 1, UFF_DT_DISPLACEMENT = 8, UFF_DT_REACTION_FORCE = 9,
-    UFF_DT_ACCELERATION = 12, UFF_DT_EXCITATION_FORCE = 13, UFF_DT_FREQUENCY = 18,
+    UFF_DT_UNKNOWN = 0,
+    UFF_DT_GENERAL = 1,
+    UFF_DT_DISPLACEMENT = 8,
+    UFF_DT_REACTION_FORCE = 9,
+    UFF_DT_ACCELERATION = 12,
+    UFF_DT_EXCITATION_FORCE = 13,
+    UFF_DT_FREQUENCY = 18,
 };
 
 /* One axis' characteristics (records 8-11). */
 typedef struct uff_axis {
-    int data_type;               /* UFF_DT_* */
+    int data_type; /* UFF_DT_* */
     int len_exp, force_exp, temp_exp;
-    const char *label, *units;   /* at most 20 characters shown; NULL: "NONE" */
+    const char *label, *units; /* at most 20 characters shown; NULL: "NONE" */
 } uff_axis;
 
 /* One dataset 58 record: a frequency response function. */
 typedef struct uff_frf {
-    const char *id[5];           /* ID lines 1-5 (NULL or "": "NONE"), cut to 80 */
-    int func_id, version;        /* record 6 fields 2 and 3 */
-    const char *resp_entity;     /* 10 characters at most, e.g. "MOUNT" */
+    const char *id[5];       /* ID lines 1-5 (NULL or "": "NONE"), cut to 80 */
+    int func_id, version;    /* record 6 fields 2 and 3 */
+    const char *resp_entity; /* 10 characters at most, e.g. "MOUNT" */
     int resp_node, resp_dir;
     const char *ref_entity;
     int ref_node, ref_dir;
-    double z;                    /* record 7 z-axis value */
-    uff_axis x, num, den, zax;   /* records 8, 9, 10, 11 */
-    size_t n;                    /* points, >= 1 */
+    double z;                  /* record 7 z-axis value */
+    uff_axis x, num, den, zax; /* records 8, 9, 10, 11 */
+    size_t n;                  /* points, >= 1 */
     const double *freq_hz;
     const double complex *h;
 } uff_frf;

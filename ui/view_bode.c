@@ -42,7 +42,7 @@ static double comp_err(view_bode_mode m, int k, const view_point *p)
 /* What one chart draws, every value already in the chart's unit. */
 typedef struct chart_vals {
     size_t nmodel;
-    double ym[3][BODE_MAX_MODEL];  /* model, model2, model3 */
+    double ym[3][BODE_MAX_MODEL]; /* model, model2, model3 */
     int has[3];
     size_t np[2];
     double yp[2][BODE_MAX_PTS], ep[2][BODE_MAX_PTS];
@@ -180,8 +180,8 @@ static void cursor_readout(int row, int col, int w, const view_bode_data *d, con
 {
     const char *unit = mount_test_unit(d->test);
     if (!pt->has_model) {
-        tui_printf(row, col, TUI_NORMAL, w, "cursor %.4g Hz  |H| %.4g %s  phase %.1f deg", pt->freq_hz, cabs(pt->h),
-                   unit, plot_phase_deg(pt->h, 0));
+        tui_printf(row, col, TUI_NORMAL, w, "cursor %.4g Hz  |H| %.4g %s  phase %.1f deg", pt->freq_hz,
+                   cabs(pt->h), unit, plot_phase_deg(pt->h, 0));
         return;
     }
     double pm = plot_phase_deg(pt->model, 0), ph = plot_phase_deg(pt->h, pm);
@@ -196,21 +196,23 @@ void view_bode_draw(view_rect r, view_bode_mode mode, const view_bode_data *d)
         return;
     const char *unit = mount_test_unit(d->test);
     char title[200];
-    snprintf(title, sizeof title, "Bode %s%s%s", mount_test_name(d->test),
-             d->title ? "  " : "", d->title ? d->title : "");
+    snprintf(title, sizeof title, "Bode %s%s%s", mount_test_name(d->test), d->title ? "  " : "",
+             d->title ? d->title : "");
     int col = r.col + tui_put(r.row, r.col, TUI_TITLE, r.w, title);
     const char *bullet = tui_unicode() ? "\xe2\x97\x8f" : "o";
     const char *diamond = tui_unicode() ? "\xe2\x97\x86" : "x";
-    col += tui_printf(r.row, col, TUI_DATA, r.col + r.w - col, "  %s %s", bullet,
-                      d->label1 ? d->label1 : "measured");
+    col +=
+        tui_printf(r.row, col, TUI_DATA, r.col + r.w - col, "  %s %s", bullet, d->label1 ? d->label1 : "measured");
     if (d->pts2)
         col += tui_printf(r.row, col, TUI_DATA2, r.col + r.w - col, "  %s %s", diamond,
                           d->label2 ? d->label2 : "compare");
     col += tui_put(r.row, col, TUI_MODEL, r.col + r.w - col, "  -- model");
     if (d->model2_h)
-        col += tui_printf(r.row, col, TUI_WARN, r.col + r.w - col, "  ~ %s", d->label_model2 ? d->label_model2 : "model 2");
+        col += tui_printf(r.row, col, TUI_WARN, r.col + r.w - col, "  ~ %s",
+                          d->label_model2 ? d->label_model2 : "model 2");
     if (d->model3_h)
-        tui_printf(r.row, col, TUI_KEY, r.col + r.w - col, "  + candidate %s", d->label_model3 ? d->label_model3 : "");
+        tui_printf(r.row, col, TUI_KEY, r.col + r.w - col, "  + candidate %s",
+                   d->label_model3 ? d->label_model3 : "");
 
     size_t ord[BODE_MAX_PTS];
     size_t ns = sorted_points(d, ord);
@@ -263,8 +265,7 @@ void view_bode_draw(view_rect r, view_bode_mode mode, const view_bode_data *d)
         draw_points(&p[k], d->pts2, v->np[1], v->yp[1], v->ep[1], PLOT_G_DIAMOND, TUI_DATA2);
         draw_points(&p[k], d->pts, v->np[0], v->yp[0], v->ep[0], PLOT_G_BULLET, TUI_DATA);
         if (d->npts == 0 && d->npts2 == 0 && k == 0)
-            plot_text(&p[k], p[k].ax + 2, p[k].ay + p[k].ah / 2, "no measured points yet",
-                      TUI_DIM);
+            plot_text(&p[k], p[k].ax + 2, p[k].ay + p[k].ah / 2, "no measured points yet", TUI_DIM);
     }
     tui_blit(r.row + 1, r.col, &p[0]);
     tui_blit(r.row + 1 + top_h, r.col, &p[1]);
@@ -280,8 +281,8 @@ void view_steps_draw(view_rect r, const view_bode_data *d)
     tui_printf(row++, r.col, TUI_TITLE, r.w, "Steps %s%s%s  (v: Bode plot)", mount_test_name(d->test),
                d->title ? "  " : "", d->title ? d->title : "");
     const char *unit = mount_test_unit(d->test);
-    tui_printf(row++, r.col, TUI_DIM, r.w, " %4s %4s %9s %10s %8s %10s %8s %8s %7s   (%s, deg)", "run", "step", "Hz",
-               "|H|", "phase", "model", "phase", "resid", "THD %", unit);
+    tui_printf(row++, r.col, TUI_DIM, r.w, " %4s %4s %9s %10s %8s %10s %8s %8s %7s   (%s, deg)", "run", "step",
+               "Hz", "|H|", "phase", "model", "phase", "resid", "THD %", unit);
     size_t ord[BODE_MAX_PTS];
     size_t n = sorted_points(d, ord);
     if (n == 0 && row < end)
@@ -303,7 +304,7 @@ void view_steps_draw(view_rect r, const view_bode_data *d)
         if (pt->has_model && isfinite(pt->thd))
             snprintf(thd, sizeof thd, "%.2f", 100 * pt->thd);
         int role = sel ? TUI_SEL : pt->has_model && pt->resid > 3 ? TUI_WARN : TUI_NORMAL;
-        tui_printf(row++, r.col, role, r.w, " %4d %4d %9.4g %10.4g %8.2f %10s %8s %8s %7s", pt->run_no, pt->step_no,
-                   pt->freq_hz, cabs(pt->h), plot_phase_deg(pt->h, pm), model, mph, res, thd);
+        tui_printf(row++, r.col, role, r.w, " %4d %4d %9.4g %10.4g %8.2f %10s %8s %8s %7s", pt->run_no,
+                   pt->step_no, pt->freq_hz, cabs(pt->h), plot_phase_deg(pt->h, pm), model, mph, res, thd);
     }
 }

@@ -49,11 +49,14 @@ int view_diag_draw(view_rect r, const view_diag *d)
     if (row < end)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "gap before %.4g  %s %.4g%s", d->gap_before,
                    d->gap_is_best ? "best reached" : "after", d->gap_after,
-                   d->adopted ? "   [adopted: the new model is in force]"
-                   : d->adoptable ? "   (a: adopt the new model)" : "");
+                   d->adopted     ? "   [adopted: the new model is in force]"
+                   : d->adoptable ? "   (a: adopt the new model)"
+                                  : "");
     if (d->nwritten && row < end) /* `:effect FILE`: what the files changed */
-        tui_printf(row++, r.col, TUI_NORMAL, r.w, "written effects (%d): gap without %.4g (the catalogue alone), "
-                   "with %.4g", d->nwritten, d->gap_catalogue, d->gap_written);
+        tui_printf(row++, r.col, TUI_NORMAL, r.w,
+                   "written effects (%d): gap without %.4g (the catalogue alone), "
+                   "with %.4g",
+                   d->nwritten, d->gap_catalogue, d->gap_written);
     if (d->not_adoptable[0] && row < end)
         tui_printf(row++, r.col, TUI_WARN, r.w, "%s", d->not_adoptable);
     if (d->refit[0] && row < end)

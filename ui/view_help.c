@@ -7,8 +7,8 @@
 #include "ui/tui.h"
 #include "ui/views.h"
 
-void view_help_draw(view_rect r, const view_key *keys, size_t nkeys, const char *const *cmds,
-                    size_t ncmds, int scroll)
+void view_help_draw(view_rect r, const view_key *keys, size_t nkeys, const char *const *cmds, size_t ncmds,
+                    int scroll)
 {
     if (r.w < 20 || r.h < 3)
         return;

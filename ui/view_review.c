@@ -30,8 +30,8 @@ int view_review_draw(view_rect r, view_review *v)
         tui_put(row++, r.col, TUI_DIM, r.w, "no sessions (a sweep on the live page records one)");
         return row - r.row;
     }
-    tui_printf(row++, r.col, TUI_DIM, r.w, "  %5s %-20s %-10s %-20s %4s %5s  %s", "id", "started",
-               "operator", "tests", "runs", "steps", "note");
+    tui_printf(row++, r.col, TUI_DIM, r.w, "  %5s %-20s %-10s %-20s %4s %5s  %s", "id", "started", "operator",
+               "tests", "runs", "steps", "note");
     int rows = r.h - 2;
     if (v->notes && *v->notes)
         rows -= 1 + NOTES_ROWS;
@@ -49,8 +49,11 @@ int view_review_draw(view_rect r, view_review *v)
         if (sel)
             tui_fill(row, r.col, r.w, TUI_SEL, ' ');
         char flag0 = s->id == v->open_id ? '>' : ' ', flag1 = s->id == v->mark_id ? '*' : ' ';
-        tui_printf(row++, r.col, sel ? TUI_SEL : s->id == v->mark_id ? TUI_DATA2 : TUI_NORMAL, r.w,
-                   "%c%c%5lld %-20s %-10.10s %-20.20s %4d %5zu  %s", flag0, flag1, s->id, s->started,
+        tui_printf(row++, r.col,
+                   sel                   ? TUI_SEL
+                   : s->id == v->mark_id ? TUI_DATA2
+                                         : TUI_NORMAL,
+                   r.w, "%c%c%5lld %-20s %-10.10s %-20.20s %4d %5zu  %s", flag0, flag1, s->id, s->started,
                    s->operator_, s->tests, s->nruns, s->nsteps, s->note);
     }
     if (v->notes && *v->notes) { /* the newest lines, as many as fit in NOTES_ROWS */
@@ -64,8 +67,8 @@ int view_review_draw(view_rect r, view_review *v)
         }
         for (int i = 0; i < n && row < r.row + r.h; i++) {
             const char *nl = strchr(start[i], '\n');
-            tui_printf(row++, r.col + 1, TUI_NORMAL, r.w - 1, "%.*s", nl ? (int)(nl - start[i]) : (int)strlen(start[i]),
-                       start[i]);
+            tui_printf(row++, r.col + 1, TUI_NORMAL, r.w - 1, "%.*s",
+                       nl ? (int)(nl - start[i]) : (int)strlen(start[i]), start[i]);
         }
     }
     return row - r.row;

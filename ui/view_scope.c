@@ -48,8 +48,7 @@ double view_scope_window(const view_scope_state *s, double freq_hz)
     return freq_hz > 0 ? cyc / freq_hz : cyc / 10.0;
 }
 
-size_t view_scope_trigger(const double *t, const double *ref, size_t n, double freq_hz,
-                          double window_s)
+size_t view_scope_trigger(const double *t, const double *ref, size_t n, double freq_hz, double window_s)
 {
     if (n < 2)
         return 0;
@@ -92,8 +91,7 @@ size_t view_scope_trigger(const double *t, const double *ref, size_t n, double f
 }
 
 /* The axis channel c uses in the window [a, b). */
-static plot_axis channel_axis(const view_scope_state *s, const view_scope_data *d, int c,
-                              size_t a, size_t b)
+static plot_axis channel_axis(const view_scope_state *s, const view_scope_data *d, int c, size_t a, size_t b)
 {
     plot_axis ax;
     if (s->autoscale[c]) {
@@ -125,8 +123,8 @@ static double to_sel(const plot_axis *from, const plot_axis *to, double v)
     return to->lo + (v - from->lo) / (from->hi - from->lo) * (to->hi - to->lo);
 }
 
-static void draw_trace(plot *p, const view_scope_data *d, int c, const plot_axis *ax, size_t a,
-                       size_t b, double t0)
+static void draw_trace(plot *p, const view_scope_data *d, int c, const plot_axis *ax, size_t a, size_t b,
+                       double t0)
 {
     int cols = p->aw * 2;
     double span_ms = p->x.hi - p->x.lo;
@@ -219,8 +217,8 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
             int over = pk > d->limit[c];
             char buf[80];
             if (c == VIEW_CH_CURR && d->gap_a > 0)
-                snprintf(buf, sizeof buf, "  %s %.3g %s (gap %.3g) peak %.3g", chan[c].name, d->limit[c], chan[c].unit,
-                         d->gap_a, pk);
+                snprintf(buf, sizeof buf, "  %s %.3g %s (gap %.3g) peak %.3g", chan[c].name, d->limit[c],
+                         chan[c].unit, d->gap_a, pk);
             else
                 snprintf(buf, sizeof buf, "  %s %.3g %s peak %.3g", chan[c].name, d->limit[c], chan[c].unit, pk);
             lc += tui_put(r.row + 1, lc, over ? TUI_ERR : chan[c].role, r.col + r.w - lc, buf);
@@ -241,8 +239,7 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
         if (d->model_force_amp > 0 && !s->hidden[VIEW_CH_FORCE]) {
             double mid = (ax[VIEW_CH_FORCE].lo + ax[VIEW_CH_FORCE].hi) / 2;
             for (int sign = -1; sign <= 1; sign += 2) {
-                double y = plot_dot_y(&p, to_sel(&ax[VIEW_CH_FORCE], &p.y,
-                                                 mid + sign * d->model_force_amp));
+                double y = plot_dot_y(&p, to_sel(&ax[VIEW_CH_FORCE], &p.y, mid + sign * d->model_force_amp));
                 if (isfinite(y))
                     for (int dx = 0; dx < p.aw * 2; dx += 4)
                         plot_dot(&p, dx, (int)floor(y + 0.5), TUI_MODEL);
@@ -276,9 +273,8 @@ void view_scope_draw(view_rect r, const view_scope_state *s, const view_scope_da
             size_t k = a;
             while (k + 1 < b && d->t[k] - t0 < tc)
                 k++;
-            tui_printf(r.row + r.h - 1, r.col, TUI_NORMAL, r.w,
-                       "cursor t=%.2f ms  F=%.4g N  x=%.4g mm  i=%.4g A", tc * 1e3,
-                       d->ch[VIEW_CH_FORCE][k], d->ch[VIEW_CH_DISP][k], d->ch[VIEW_CH_CURR][k]);
+            tui_printf(r.row + r.h - 1, r.col, TUI_NORMAL, r.w, "cursor t=%.2f ms  F=%.4g N  x=%.4g mm  i=%.4g A",
+                       tc * 1e3, d->ch[VIEW_CH_FORCE][k], d->ch[VIEW_CH_DISP][k], d->ch[VIEW_CH_CURR][k]);
         }
     } else {
         plot_text(&p, p.ax + 2, p.ay + p.ah / 2, "no samples", TUI_DIM);

@@ -17,11 +17,9 @@
 static const struct {
     const char *name, *unit;
 } fields[VIEW_F_COUNT] = {
-    [VIEW_F_TEST] = {"Test", ""},        [VIEW_F_BIAS] = {"Bias", "A"},
-    [VIEW_F_OSC] = {"Osc amp", "A"},     [VIEW_F_AMP] = {"Shaker", "mm"},
-    [VIEW_F_FREQ] = {"Freq", "Hz"},      [VIEW_F_FROM] = {"from", "Hz"},
-    [VIEW_F_TO] = {"to", "Hz"},          [VIEW_F_POINTS] = {"Points", ""},
-    [VIEW_F_SPACING] = {"Spacing", ""},
+    [VIEW_F_TEST] = {"Test", ""},    [VIEW_F_BIAS] = {"Bias", "A"},    [VIEW_F_OSC] = {"Osc amp", "A"},
+    [VIEW_F_AMP] = {"Shaker", "mm"}, [VIEW_F_FREQ] = {"Freq", "Hz"},   [VIEW_F_FROM] = {"from", "Hz"},
+    [VIEW_F_TO] = {"to", "Hz"},      [VIEW_F_POINTS] = {"Points", ""}, [VIEW_F_SPACING] = {"Spacing", ""},
 };
 
 const char *view_field_name(view_field f) { return f < VIEW_F_COUNT ? fields[f].name : "?"; }
@@ -31,23 +29,43 @@ const char *view_field_unit(view_field f) { return f < VIEW_F_COUNT ? fields[f].
 static void setpoint_value(const view_setpoints *sp, int f, char *buf, size_t len)
 {
     switch (f) {
-    case VIEW_F_TEST: snprintf(buf, len, "%s", mount_test_name(sp->test)); break;
-    case VIEW_F_BIAS: snprintf(buf, len, "%.3f", sp->bias_a); break;
-    case VIEW_F_OSC: snprintf(buf, len, "%.3f", sp->osc_a); break;
-    case VIEW_F_AMP: snprintf(buf, len, "%.3f", sp->amp_mm); break;
-    case VIEW_F_FREQ: snprintf(buf, len, "%.2f", sp->freq_hz); break;
-    default: buf[0] = 0;
+    case VIEW_F_TEST:
+        snprintf(buf, len, "%s", mount_test_name(sp->test));
+        break;
+    case VIEW_F_BIAS:
+        snprintf(buf, len, "%.3f", sp->bias_a);
+        break;
+    case VIEW_F_OSC:
+        snprintf(buf, len, "%.3f", sp->osc_a);
+        break;
+    case VIEW_F_AMP:
+        snprintf(buf, len, "%.3f", sp->amp_mm);
+        break;
+    case VIEW_F_FREQ:
+        snprintf(buf, len, "%.2f", sp->freq_hz);
+        break;
+    default:
+        buf[0] = 0;
     }
 }
 
 static void plan_value(const view_controls *c, int f, char *buf, size_t len)
 {
     switch (f) {
-    case VIEW_F_FROM: snprintf(buf, len, "%.2f", c->from_hz); break;
-    case VIEW_F_TO: snprintf(buf, len, "%.2f", c->to_hz); break;
-    case VIEW_F_POINTS: snprintf(buf, len, "%d", c->points); break;
-    case VIEW_F_SPACING: snprintf(buf, len, "%s", c->log_spacing ? "log" : "lin"); break;
-    default: setpoint_value(&c->plan, f, buf, len);
+    case VIEW_F_FROM:
+        snprintf(buf, len, "%.2f", c->from_hz);
+        break;
+    case VIEW_F_TO:
+        snprintf(buf, len, "%.2f", c->to_hz);
+        break;
+    case VIEW_F_POINTS:
+        snprintf(buf, len, "%d", c->points);
+        break;
+    case VIEW_F_SPACING:
+        snprintf(buf, len, "%s", c->log_spacing ? "log" : "lin");
+        break;
+    default:
+        setpoint_value(&c->plan, f, buf, len);
     }
 }
 
@@ -121,12 +139,15 @@ void view_controls_draw(view_rect r, const view_controls *c)
             tui_put(row++, r.col, TUI_DIM, r.w, c->state ? c->state : "idle");
     }
     if (row < end && c->busy && c->run_no > 0)
-        tui_printf(row++, r.col, TUI_NORMAL, r.w, "run %d/%d  step %d/%d", c->run_no, c->runs_total,
-                   c->step_no, c->steps_in_run);
+        tui_printf(row++, r.col, TUI_NORMAL, r.w, "run %d/%d  step %d/%d", c->run_no, c->runs_total, c->step_no,
+                   c->steps_in_run);
     if (row < end && c->busy && c->step_freq_hz > 0)
         tui_printf(row++, r.col, TUI_NORMAL, r.w, "at %.2f Hz, %.0f s left", c->step_freq_hz, c->remaining_s);
     if (row < end)
-        tui_put(row++, r.col, TUI_KEY, r.w, !c->busy ? "s start sweep" : c->held ? "x stop  h resume" : "x stop  h hold");
+        tui_put(row++, r.col, TUI_KEY, r.w,
+                !c->busy  ? "s start sweep"
+                : c->held ? "x stop  h resume"
+                          : "x stop  h hold");
     if (c->refusal && row < end) /* the refusal must be read whole */
         row += view_wrap(row, r.col, r.w, end - row, TUI_ERR, c->refusal);
 }
@@ -138,15 +159,13 @@ void view_status_draw(view_rect r, const view_status *s)
     tui_fill(r.row, r.col, r.w, TUI_SEL, ' ');
     char buf[512];
     int col = r.col;
-    snprintf(buf, sizeof buf, " %s %s ", s->link_up ? "LINK UP" : "LINK DOWN",
-             s->port ? s->port : "-");
+    snprintf(buf, sizeof buf, " %s %s ", s->link_up ? "LINK UP" : "LINK DOWN", s->port ? s->port : "-");
     col += tui_put(r.row, col, s->link_up ? TUI_SEL : TUI_ERR, r.col + r.w - col, buf);
     if (s->link_up)
         snprintf(buf, sizeof buf, "| %.0f S/s | crc %llu drop %llu | ", s->rate_hz, s->crc_errors, s->dropped);
     else /* nothing arrives: no rate to show */
         snprintf(buf, sizeof buf, "| -- S/s | crc %llu drop %llu | ", s->crc_errors, s->dropped);
-    col += tui_put(r.row, col, (s->crc_errors || s->dropped) ? TUI_WARN : TUI_SEL,
-                   r.col + r.w - col, buf);
+    col += tui_put(r.row, col, (s->crc_errors || s->dropped) ? TUI_WARN : TUI_SEL, r.col + r.w - col, buf);
     if (s->store_open && s->session_id > 0)
         snprintf(buf, sizeof buf, "store: recording session %lld ", s->session_id);
     else if (s->store_open)

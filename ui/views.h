@@ -35,15 +35,15 @@ enum { VIEW_CH_FORCE, VIEW_CH_DISP, VIEW_CH_CURR, VIEW_NCH };
 
 /* The operator's scope settings (the console changes them on keys). */
 typedef struct view_scope_state {
-    int paused;            /* 1: show the frozen copy */
-    int sel;               /* channel whose scale the y axis shows: VIEW_CH_* */
+    int paused;              /* 1: show the frozen copy */
+    int sel;                 /* channel whose scale the y axis shows: VIEW_CH_* */
     int autoscale[VIEW_NCH]; /* 1: each channel fits its window */
-    double span[VIEW_NCH]; /* half-height of the screen in channel units when not auto */
-    double cycles;         /* excitation periods shown (2..50); without excitation,
+    double span[VIEW_NCH];   /* half-height of the screen in channel units when not auto */
+    double cycles;           /* excitation periods shown (2..50); without excitation,
                               cycles / 10 Hz seconds */
-    int cursor_on;         /* 1: show the cursor and its readout */
-    double cursor;         /* cursor position, 0..1 of the window */
-    int hidden[VIEW_NCH];  /* 1: channel not drawn */
+    int cursor_on;           /* 1: show the cursor and its readout */
+    double cursor;           /* cursor position, 0..1 of the window */
+    int hidden[VIEW_NCH];    /* 1: channel not drawn */
 } view_scope_state;
 
 void view_scope_state_init(view_scope_state *s);
@@ -51,17 +51,17 @@ void view_scope_state_init(view_scope_state *s);
 /* Samples to draw, oldest first (the console's copy of the ring). */
 typedef struct view_scope_data {
     size_t n;
-    const double *t;           /* s, rising */
-    const double *ch[VIEW_NCH];/* N, mm, A */
-    double freq_hz;            /* excitation now (0 = none): trigger and window */
-    int ref;                   /* trigger channel: VIEW_CH_DISP (shaker tests) or
+    const double *t;            /* s, rising */
+    const double *ch[VIEW_NCH]; /* N, mm, A */
+    double freq_hz;             /* excitation now (0 = none): trigger and window */
+    int ref;                    /* trigger channel: VIEW_CH_DISP (shaker tests) or
                                   VIEW_CH_CURR (coil tests) */
-    double model_force_amp;    /* the model's force amplitude at freq, N (0 = none):
+    double model_force_amp;     /* the model's force amplitude at freq, N (0 = none):
                                   drawn as a dashed envelope +-amp about the mean */
-    double limit[VIEW_NCH];    /* the active limit of each channel, |value| (N, mm, A;
+    double limit[VIEW_NCH];     /* the active limit of each channel, |value| (N, mm, A;
                                   0 = none): drawn as marks at +-limit on the y axis
                                   when in range, with the window's peak beside it */
-    double gap_a;              /* the current that closes the air gap, A (0 = none):
+    double gap_a;               /* the current that closes the air gap, A (0 = none):
                                   a second mark on the current channel */
 } view_scope_data;
 
@@ -71,8 +71,7 @@ typedef struct view_scope_data {
  * usable crossing, the phase reference of the rig clock (t * freq integer);
  * without excitation, the newest window.  Stable for a periodic signal: the
  * same phase starts every frame. */
-size_t view_scope_trigger(const double *t, const double *ref, size_t n, double freq_hz,
-                          double window_s);
+size_t view_scope_trigger(const double *t, const double *ref, size_t n, double freq_hz, double window_s);
 
 /* Window length the state asks for at freq_hz, s. */
 double view_scope_window(const view_scope_state *s, double freq_hz);
@@ -85,31 +84,31 @@ typedef enum view_bode_mode { VIEW_BODE_MAGPHASE, VIEW_BODE_REIM, VIEW_BODE_MODE
 
 typedef struct view_point {
     double freq_hz;
-    double complex h;   /* measured transfer function (mount_test_unit) */
-    double se;          /* standard error of Re and of Im */
-    int has_model;      /* 1: model, resid and thd below are known */
+    double complex h;     /* measured transfer function (mount_test_unit) */
+    double se;            /* standard error of Re and of Im */
+    int has_model;        /* 1: model, resid and thd below are known */
     double complex model; /* the model's value at freq_hz */
-    double resid;       /* |h - model| / se (normalised residual) */
-    double thd;         /* force harmonic distortion, 1 (NAN = unknown) */
-    int run_no, step_no;/* where it was measured (0 = unknown) */
+    double resid;         /* |h - model| / se (normalised residual) */
+    double thd;           /* force harmonic distortion, 1 (NAN = unknown) */
+    int run_no, step_no;  /* where it was measured (0 = unknown) */
 } view_point;
 
 typedef struct view_bode_data {
-    mount_test test;               /* unit and labels */
-    const view_point *pts;         /* measured, in any order */
+    mount_test test;       /* unit and labels */
+    const view_point *pts; /* measured, in any order */
     size_t npts;
-    const view_point *pts2;        /* a second session (comparison), or NULL */
+    const view_point *pts2; /* a second session (comparison), or NULL */
     size_t npts2;
-    const double *model_f;         /* the model's curve on a frequency grid */
+    const double *model_f; /* the model's curve on a frequency grid */
     const double complex *model_h;
     size_t nmodel;
-    const double complex *model2_h; /* a second model (the proposed one) on the same
+    const double complex *model2_h;          /* a second model (the proposed one) on the same
                                        grid, or NULL: drawn as '~' marks */
-    const double complex *model3_h; /* a third (the selected candidate), or NULL: '+' */
+    const double complex *model3_h;          /* a third (the selected candidate), or NULL: '+' */
     const char *label_model2, *label_model3; /* their legend names */
-    const char *title;             /* e.g. "session 12 run 2/3 actuator bias 1.6 A" */
-    const char *label1, *label2;   /* legend names of pts and pts2 */
-    int cursor;                    /* index into pts sorted by frequency, -1 = none:
+    const char *title;                       /* e.g. "session 12 run 2/3 actuator bias 1.6 A" */
+    const char *label1, *label2;             /* legend names of pts and pts2 */
+    int cursor;                              /* index into pts sorted by frequency, -1 = none:
                                       a readout of frequency, measured, model, residual */
 } view_bode_data;
 
@@ -147,34 +146,34 @@ typedef struct view_setpoints {
 } view_setpoints;
 
 typedef struct view_controls {
-    view_setpoints plan;                     /* planned: what the operator set */
-    view_setpoints force;                    /* in force: the rig's acknowledgements */
-    int force_known;                         /* 0: unknown (link down, nothing acked) */
-    double from_hz, to_hz;                   /* the sweep plan */
+    view_setpoints plan;   /* planned: what the operator set */
+    view_setpoints force;  /* in force: the rig's acknowledgements */
+    int force_known;       /* 0: unknown (link down, nothing acked) */
+    double from_hz, to_hz; /* the sweep plan */
     int points, log_spacing;
-    int sel;                                 /* selected field, VIEW_F_* */
-    int editing;                             /* 1: edit[] is being typed into sel */
+    int sel;     /* selected field, VIEW_F_* */
+    int editing; /* 1: edit[] is being typed into sel */
     char edit[64];
-    int busy;                                /* a program runs */
-    const char *state;                       /* "idle", "record" ... (sweep_state_name) */
-    int held;                                /* the program is held (h resumes it) */
-    int run_no, runs_total;                  /* run r of m (0: none) */
-    int step_no, steps_in_run;               /* step k of n of the run (0: none) */
+    int busy;                  /* a program runs */
+    const char *state;         /* "idle", "record" ... (sweep_state_name) */
+    int held;                  /* the program is held (h resumes it) */
+    int run_no, runs_total;    /* run r of m (0: none) */
+    int step_no, steps_in_run; /* step k of n of the run (0: none) */
     int steps_done, steps_total;
     double step_freq_hz, remaining_s;
-    const char *refusal;                     /* last refusal, or NULL */
+    const char *refusal; /* last refusal, or NULL */
 } view_controls;
 
 void view_controls_draw(view_rect r, const view_controls *c);
 
 typedef struct view_status {
     const char *port;
-    int link_up;                  /* 0: the rate shows as "--" (nothing arrives) */
+    int link_up; /* 0: the rate shows as "--" (nothing arrives) */
     double rate_hz;
     unsigned long long samples, crc_errors, dropped;
     int store_open;
     long long session_id;
-    int paused;                   /* the scope is frozen */
+    int paused; /* the scope is frozen */
 } view_status;
 
 /* One line. */
@@ -184,7 +183,7 @@ void view_status_draw(view_rect r, const view_status *s);
 
 typedef struct view_session {
     long long id;
-    char started[24];     /* ISO 8601, UTC */
+    char started[24]; /* ISO 8601, UTC */
     char operator_[32];
     char tests[48];
     int nruns;
@@ -195,13 +194,13 @@ typedef struct view_session {
 typedef struct view_review {
     const view_session *s;
     size_t n;
-    size_t sel;                   /* selected row */
-    size_t top;                   /* first row shown (the view keeps sel visible) */
-    long long open_id, mark_id;   /* the opened session and the one marked to compare */
-    const char *search;           /* the filter in force, "" = none */
-    int searching;                /* 1: the search text is being typed */
-    const char *error;            /* e.g. "no store" */
-    const char *notes;            /* the opened session's notes, or NULL */
+    size_t sel;                 /* selected row */
+    size_t top;                 /* first row shown (the view keeps sel visible) */
+    long long open_id, mark_id; /* the opened session and the one marked to compare */
+    const char *search;         /* the filter in force, "" = none */
+    int searching;              /* 1: the search text is being typed */
+    const char *error;          /* e.g. "no store" */
+    const char *notes;          /* the opened session's notes, or NULL */
 } view_review;
 
 /* The list in the top part of r; returns the rows used, so the console can
@@ -220,35 +219,35 @@ typedef struct view_diag_where {
 
 typedef struct view_diag_cand {
     char name[32];
-    char predictor[20];    /* diagnose_predictor_name: "closed form", "time domain", ... */
-    int written;           /* 1: an effect a person wrote (`:effect FILE`) */
+    char predictor[20]; /* diagnose_predictor_name: "closed form", "time domain", ... */
+    int written;        /* 1: an effect a person wrote (`:effect FILE`) */
     double gap, bic;
-    char params[96];       /* "tau_e=0.0009 (0.0008..0.0010)" */
+    char params[96]; /* "tau_e=0.0009 (0.0008..0.0010)" */
 } view_diag_cand;
 
 typedef struct view_diag {
-    int have;                          /* 0: no diagnosis yet (text says how) */
+    int have; /* 0: no diagnosis yet (text says how) */
     long long session_id;
-    const char *status;                /* "running ...", an error, or NULL */
-    char verdict[16];                  /* diagnose_verdict_name: "effect", "none", "refit", ... */
-    const char *detail;                /* the report's description (e.g. of an unexplained
+    const char *status;      /* "running ...", an error, or NULL */
+    char verdict[16];        /* diagnose_verdict_name: "effect", "none", "refit", ... */
+    const char *detail;      /* the report's description (e.g. of an unexplained
                                           residual), wrapped; NULL = none */
-    int adoptable;                     /* the verdict's model may be adopted (core/diagnose) */
-    char not_adoptable[200];           /* why not, when a model was proposed but may not be */
-    char effect[32];                   /* the named effect ("" if none) */
+    int adoptable;           /* the verdict's model may be adopted (core/diagnose) */
+    char not_adoptable[200]; /* why not, when a model was proposed but may not be */
+    char effect[32];         /* the named effect ("" if none) */
     char effect_params[128];
-    char refit[128];                   /* moved nominal parameters */
+    char refit[128]; /* moved nominal parameters */
     double gap_before, gap_after;
-    int nwritten;                      /* written effects that were candidates (0: the catalogue's only) */
-    double gap_catalogue;              /* ... then the best gap of the catalogue alone (without them) */
-    double gap_written;                /* ... and with them: the verdict's (unexplained: the best reached) */
-    int gap_is_best;                   /* unexplained: gap_after is the best gap any model
+    int nwritten;         /* written effects that were candidates (0: the catalogue's only) */
+    double gap_catalogue; /* ... then the best gap of the catalogue alone (without them) */
+    double gap_written;   /* ... and with them: the verdict's (unexplained: the best reached) */
+    int gap_is_best;      /* unexplained: gap_after is the best gap any model
                                           reached, not a proposed model's */
     size_t nwhere, ncand;
     view_diag_where where[VIEW_DIAG_MAX];
     view_diag_cand cand[VIEW_DIAG_MAX];
-    size_t sel;                        /* selected candidate */
-    int adopted;                       /* 1: the new model is in force */
+    size_t sel;  /* selected candidate */
+    int adopted; /* 1: the new model is in force */
 } view_diag;
 
 /* Text part (verdict, where, candidates) in r; returns the rows used, the
@@ -262,13 +261,13 @@ int view_wrap(int row, int col, int w, int maxrows, int role, const char *s);
 /* ---- help -------------------------------------------------------------- */
 
 typedef struct view_key {
-    const char *keys;      /* "q", "Up/Down", ":" */
-    const char *where;     /* "any", "live", "review", "diagnosis", "scope" */
+    const char *keys;  /* "q", "Up/Down", ":" */
+    const char *where; /* "any", "live", "review", "diagnosis", "scope" */
     const char *what;
 } view_key;
 
 /* The table of keys and, below it, the command-line words (cmds may be NULL). */
-void view_help_draw(view_rect r, const view_key *keys, size_t nkeys, const char *const *cmds,
-                    size_t ncmds, int scroll);
+void view_help_draw(view_rect r, const view_key *keys, size_t nkeys, const char *const *cmds, size_t ncmds,
+                    int scroll);
 
 #endif
