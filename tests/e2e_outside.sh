@@ -16,6 +16,9 @@
 # takes seconds to a minute (the time-domain predictor); under the
 # sanitizers (build-asan, 3-10 times slower) only the fast half runs: that
 # build checks memory, and the default build checks the numbers.
+# Not checked here, because it does not hold yet: outside_free_play with
+# examples/effects/free_play.eff (the time-domain predictor's RK4 does not
+# converge on the stiff, kinked link: gap 3.25 at the true parameters).
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -73,9 +76,11 @@ run "outside_dahl_rubber with dahl_rubber.eff: named, k_h and F_h within 10% of 
     --effect "$X/dahl_rubber.eff"
 run "outside_dahl_rubber with cubic_rubber.eff: not named" "$s" '"cubic_rubber" not in named' --effect "$X/cubic_rubber.eff"
 
-s=$(import outside_free_play)
-run "outside_free_play, the catalogue alone: unexplained" "$s" 'j["verdict"] == "unexplained" and not named'
-run "outside_free_play with cubic_rubber.eff: not named" "$s" '"cubic_rubber" not in named' --effect "$X/cubic_rubber.eff"
+if [ $full -eq 1 ]; then # free play's stiff link makes every time-domain step slow: not under the sanitizers
+    s=$(import outside_free_play)
+    run "outside_free_play, the catalogue alone: unexplained" "$s" 'j["verdict"] == "unexplained" and not named'
+    run "outside_free_play with cubic_rubber.eff: not named" "$s" '"cubic_rubber" not in named' --effect "$X/cubic_rubber.eff"
+fi
 
 # --- dry friction of a real guide: stick-slip, predicted in the time domain -------
 s=$(import friction_0.05)
@@ -92,6 +97,6 @@ if [ $full -eq 1 ]; then
     run "friction_delay: coulomb_friction and sensor_delay named, F_c within 10% of 0.15 N, tau_d within 10% of 1e-4 s, gap <= 1.3" "$s" \
         'j["verdict"] == "effect" and near("coulomb_friction", "F_c", 0.15) and near("sensor_delay", "tau_d", 1e-4) and j["gap_after"] <= 1.3'
 else
-    ok "# SKIP friction_0.2, friction_0.4, friction_delay under the sanitizers (the default build checks them)"
+    ok "# SKIP outside_free_play, friction_0.2, friction_0.4, friction_delay under the sanitizers (the default build checks them)"
 fi
 [ $bad -eq 0 ]
