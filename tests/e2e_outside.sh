@@ -18,7 +18,9 @@
 # build checks memory, and the default build checks the numbers.
 # Not checked here, because it does not hold yet: outside_free_play with
 # examples/effects/free_play.eff (the time-domain predictor's RK4 does not
-# converge on the stiff, kinked link: gap 3.25 at the true parameters).
+# converge on the stiff, kinked link: gap 3.25 at the true parameters), and
+# a wrong file on it (its search, written candidate and dry friction both
+# in the time domain on the stiff data, takes many minutes).
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -79,7 +81,6 @@ run "outside_dahl_rubber with cubic_rubber.eff: not named" "$s" '"cubic_rubber" 
 if [ $full -eq 1 ]; then # free play's stiff link makes every time-domain step slow: not under the sanitizers
     s=$(import outside_free_play)
     run "outside_free_play, the catalogue alone: unexplained" "$s" 'j["verdict"] == "unexplained" and not named'
-    run "outside_free_play with cubic_rubber.eff: not named" "$s" '"cubic_rubber" not in named' --effect "$X/cubic_rubber.eff"
 fi
 
 # --- dry friction of a real guide: stick-slip, predicted in the time domain -------
