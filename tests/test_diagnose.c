@@ -53,6 +53,15 @@
 /* A realistic range for each effect's parameters (where its signature is
  * plainly visible in the default plan, and the physics stays sane:
  * magnetic_stiffness keeps the plunger stable at 1.5 A). */
+/* Under AddressSanitizer (make asan, 3-10 times slower) one draw per
+ * effect and no triple: that build checks memory, the default build the
+ * statistics; CI's 90 minutes hold both. */
+#ifdef __SANITIZE_ADDRESS__
+#define SAN_DRAWS(n) 1
+#else
+#define SAN_DRAWS(n) (n)
+#endif
+
 static const struct {
     const char *name;
     double lo[3], hi[3];
@@ -205,7 +214,7 @@ static void test_each_effect_named(void **state)
         int id = effects_find(ranges[i].name);
         assert_true(id >= 0);
         const effect_desc *d = &effects_table[id];
-        for (int draw = 0; draw < ranges[i].draws; draw++) {
+        for (int draw = 0; draw < SAN_DRAWS(ranges[i].draws); draw++) {
             effect_set hid = effects_none();
             effects_enable(&hid, (effect_id)id);
             char desc[160];
@@ -281,6 +290,10 @@ static void test_two_effects_both_named(void **state)
 static void test_triple_named(void **state)
 {
     (void)state;
+#ifdef __SANITIZE_ADDRESS__
+    print_message("the triple's search is left to the default build (the sanitizers check memory)\n");
+    return;
+#endif
     mount_params p = params_nominal();
     effect_set hid = effects_none();
     assert_int_equal(effects_parse(&hid, "sensor_delay:tau_d=0.0002", NULL), ML_OK);
