@@ -214,7 +214,7 @@ static void test_each_effect_named(void **state)
         int id = effects_find(ranges[i].name);
         assert_true(id >= 0);
         const effect_desc *d = &effects_table[id];
-        for (int draw = 0; draw < SAN_DRAWS(ranges[i].draws); draw++) {
+        for (int draw = 0; draw < ranges[i].draws; draw++) {
             effect_set hid = effects_none();
             effects_enable(&hid, (effect_id)id);
             char desc[160];
@@ -227,6 +227,8 @@ static void test_each_effect_named(void **state)
                               hid.v[id][k]);
             }
             uint64_t seed = rng_u64(&g) % 100000;
+            if (draw >= SAN_DRAWS(ranges[i].draws)) /* the draws are made all the same: the next effect's stay */
+                continue;
             print_message("hidden %s, noise seed %llu\n", desc, (unsigned long long)seed);
             diag_report r = run_diag(&p, &hid, "full", seed);
             check_named(&r, id, &hid);
