@@ -454,8 +454,8 @@ static ml_status bench_ueff(bench_ctx *c, double *out, ml_err *e)
     return ML_OK;
 }
 
-/* A whole diagnosis of the 144-step synthetic session (synth_plan_default)
- * with cubic_rubber hidden (k3 = 6, seed 12) and its file a candidate beside
+/* A whole diagnosis of the 144-step synthetic session (synth_plan_default;
+ * with --quick its 48 stiffness steps) with cubic_rubber hidden (k3 = 6, seed 12) and its file a candidate beside
  * the catalogue; check 8: 1 when the verdict names it. */
 static dataset *diag_file_ds;
 
@@ -466,7 +466,11 @@ static ml_status bench_diagnose_file(bench_ctx *c, double *out, ml_err *e)
     if (cubic_set(&hidden, 6, 1, e) != ML_OK || cubic_set(&model, 1, 0, e) != ML_OK)
         return failed(e);
     if (!diag_file_ds) {
+        /* --quick (the test suite's smoke run, under the sanitizers too): the
+         * three stiffness runs only, so the rows after this one keep their time */
         synth_plan plan = synth_plan_default();
+        if (c->quick && synth_plan_named("stiffness", &plan, e) != ML_OK)
+            return failed(e);
         if (synth_session(&p, &hidden, &plan, NULL, 12, &diag_file_ds, e) != ML_OK)
             return failed(e);
     }
