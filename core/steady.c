@@ -325,6 +325,24 @@ static void period_phasors(double (*y)[3], int ch, int K, double complex *Y)
     }
 }
 
+/* Both channels of a window sine-fitted as the measurement is (core/sine),
+ * and h[k] = F_{k+1} / X_1 rotated to the input's phase, as core/diagnose
+ * refers the measured phasors. */
+static ml_status fit_channels(const predict_point *pt, const double *t, const double *yf, const double *yx, int n,
+                              double complex h[PREDICT_NHARM], ml_err *e)
+{
+    sine_fit ff, fx;
+    ml_status st = sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, e);
+    if (st == ML_OK)
+        st = sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, e);
+    if (st != ML_OK)
+        return st;
+    double complex x1 = fx.ph[0], u = x1 / cabs(x1);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        h[k] = ff.ph[k] / x1 * cpow(conj(u), k);
+    return ML_OK;
+}
+
 /* The two channels laid out on the window and fitted as the measurement is:
  * h[k] = F_{k+1} / X_1 rotated to the input's phase. */
 static ml_status window_fit(const predict_point *pt, const double complex *F, const double complex *X,
@@ -347,17 +365,9 @@ static ml_status window_fit(const predict_point *pt, const double complex *F, co
         yf[i] = f;
         yx[i] = x;
     }
-    sine_fit ff, fx;
-    ml_status st = sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, e);
-    if (st == ML_OK)
-        st = sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, e);
+    ml_status st = fit_channels(pt, t, yf, yx, n, h, e);
     free(t);
-    if (st != ML_OK)
-        return ml_err_prefix(e, "predict: the window's fit: ");
-    double complex x1 = fx.ph[0], u = x1 / cabs(x1);
-    for (int k = 0; k < PREDICT_NHARM; k++)
-        h[k] = ff.ph[k] / x1 * cpow(conj(u), k);
-    return ML_OK;
+    return st == ML_OK ? ML_OK : ml_err_prefix(e, "predict: the window's fit: ");
 }
 
 /* A clocked written effect: simulate through SETTLE_S and the window on the
@@ -392,18 +402,10 @@ static ml_status run_window(sim_config *c, const predict_point *pt, double compl
     }
     st = sim_status(s, e);
     sim_free(s);
-    sine_fit ff, fx;
     if (st == ML_OK)
-        st = sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, e);
-    if (st == ML_OK)
-        st = sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, e);
+        st = fit_channels(pt, t, yf, yx, n, h, e);
     free(t);
-    if (st != ML_OK)
-        return st;
-    double complex x1 = fx.ph[0], u = x1 / cabs(x1);
-    for (int k = 0; k < PREDICT_NHARM; k++)
-        h[k] = ff.ph[k] / x1 * cpow(conj(u), k);
-    return ML_OK;
+    return st;
 }
 
 static int reads_clock(const effect_set *eff)
