@@ -824,45 +824,27 @@ ml_status predict_point_response(const mount_params *p, const effect_set *eff, c
         return steady_point_response(p0, eff0, pt, warm, h, e);
     double complex F[PREDICT_NHARM + 1];
     int dwell = 0;
-    int sticky = warm && warm->td_sticky && !warm->td_coarse &&
-                 (effects_is_on(eff, EFF_COULOMB_FRICTION) || effects_is_on(eff, EFF_BOTTOM_OUT));
-    if (sticky) {
+    if (warm && warm->td_sticky && !warm->td_coarse && effects_is_on(eff, EFF_COULOMB_FRICTION)) {
         ml_status ts = steady_point_response(p0, eff0, pt, warm, h, e);
         if (ts != ML_ERANGE)
             return ts;
-        warm->td_coarse = 1; /* too stiff here: the balance's own answer, this once */
-        ml_status bs = balance(p, eff, pt, warm, F, &dwell, e);
-        warm->td_coarse = 0;
-        if (bs != ML_OK)
-            return bs;
-        for (int k = 0; k < PREDICT_NHARM; k++)
-            h[k] = F[k + 1] / pt->amp;
-        return ML_OK;
+        /* too stiff here: the balance's own answer (below), this once */
     }
     ml_status st = balance(p, eff, pt, warm, F, &dwell, e);
     if (st != ML_OK)
         return st;
-    if (dwell && !(warm && warm->td_coarse) && (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
+    if (dwell && !(warm && warm->td_coarse) && !(warm && warm->td_sticky) &&
+        (pt->test == TEST_STIFFNESS || pt->test == TEST_ACTUATOR)) {
         /* the plunger sticks and slips, which the balance's square wave
-         * cannot describe, or hits its end stop: the time-domain predictor,
-         * for this step from now on (a fit's evaluations must not switch
-         * back and forth) */
+         * cannot describe: the time-domain predictor, for this step from now
+         * on (a fit's evaluations must not switch back and forth); too stiff
+         * to integrate (friction far above a real guide's), the describing
+         * function's square wave the balance gave */
         if (warm)
             warm->td_sticky = 1;
         ml_status ts = steady_point_response(p0, eff0, pt, warm, h, e);
         if (ts != ML_ERANGE)
             return ts;
-        /* too stiff to integrate (friction far above a real guide's): the
-         * describing function's square wave, or the stop's fixed settling */
-        if (effects_is_on(eff, EFF_BOTTOM_OUT)) {
-            predict_warm coarse;
-            memset(&coarse, 0, sizeof coarse);
-            coarse.td_coarse = 1;
-            int d2 = 0;
-            st = balance(p, eff, pt, &coarse, F, &d2, e);
-            if (st != ML_OK)
-                return st;
-        }
     }
     for (int k = 0; k < PREDICT_NHARM; k++)
         h[k] = F[k + 1] / pt->amp;
