@@ -26,8 +26,9 @@ ml_status records_store_diagnosis(store *st, int64_t session, const diag_report 
 {
     *new_id = 0;
     /* refused here, not only by the callers: an unexplained verdict's model
-       explains nothing (effects.md), so nothing is stored for it */
-    if (adopt && r->verdict == DIAG_UNEXPLAINED)
+       explains nothing, an ambiguous one's is not yet known (effects.md), so
+       nothing is stored for them */
+    if (adopt && (r->verdict == DIAG_UNEXPLAINED || r->verdict == DIAG_AMBIGUOUS))
         return diagnose_adoptable(r, e);
     ml_status s = store_tx_begin(st, e);
     if (s != ML_OK)

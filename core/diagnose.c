@@ -85,6 +85,8 @@ const char *diagnose_verdict_name(diag_verdict v)
         return "refit";
     case DIAG_UNEXPLAINED:
         return "unexplained";
+    case DIAG_AMBIGUOUS:
+        return "ambiguous";
     default:
         return "none";
     }
@@ -99,6 +101,11 @@ ml_status diagnose_adoptable(const diag_report *r, ml_err *e)
                           "not adopted: the verdict is unexplained (no refit and no combination of catalogue "
                           "effects brings the gap to the noise: best %.3g), so no model here explains the data",
                           r->gap_best);
+    if (r->verdict == DIAG_AMBIGUOUS)
+        return ml_err_set(e, ML_EINVAL,
+                          "not adopted: the verdict is ambiguous (%d explanations reach the noise and the data "
+                          "cannot tell them apart); run the experiment `mountlab design` proposes first",
+                          r->nalt);
     return ML_OK;
 }
 
@@ -227,6 +234,23 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
                 dd->nterms += (size_t)s->use[k];
             }
             s->se_out0 = pc.h[0].se_out;
+            s->sig_out = pc.out.sigma;
+            s->sig_in = pc.in.sigma;
+            s->nsamp = st->n;
+            s->dt = s->pt.win_dt;
+            s->sig_other = NAN;
+            const double *oth = run->test == TEST_STIFFNESS  ? st->current_a
+                                : run->test == TEST_ACTUATOR ? st->disp_mm
+                                                             : NULL;
+            if (oth && st->n > 2) {
+                double m1 = 0, m2 = 0;
+                for (size_t m = 0; m < st->n; m++)
+                    m1 += oth[m];
+                m1 /= (double)st->n;
+                for (size_t m = 0; m < st->n; m++)
+                    m2 += (oth[m] - m1) * (oth[m] - m1);
+                s->sig_other = sqrt(m2 / (double)(st->n - 1));
+            }
             dd->tests |= diag_test_bit(run->test);
         }
     }
@@ -490,6 +514,17 @@ static void add_refit(fctx *c, unsigned tests)
     for (int i = 0; i < PARAM_COUNT; i++)
         if (refit_param(i, tests) && !(i == params_find("G_s") && effects_is_on(&c->eff, EFF_SQUARE_LAW)))
             add_slot(c, -1, i);
+}
+
+int diag_refit_params(unsigned tests, const effect_set *eff, int idx[PARAM_COUNT])
+{
+    fctx c;
+    memset(&c, 0, sizeof c);
+    c.eff = *eff;
+    add_refit(&c, tests);
+    for (int k = 0; k < c.np; k++)
+        idx[k] = c.slot[k].idx;
+    return c.np;
 }
 
 /* ---- pinned parameters --------------------------------------------------- */
@@ -902,6 +937,37 @@ static void report_effects(diag_report *r, const fctx *c, const fit_result *fr, 
     }
 }
 
+/* An explanation fitted on every step (c, fr, sc) into a: its effects with
+ * their intervals, the nominal parameters that moved (refit). */
+static void alt_fill(diag_alt *a, diag_report *r, const fctx *c, const fit_result *fr, const score *sc,
+                     unsigned mask, int refit, const mount_params *p0)
+{
+    memset(a, 0, sizeof *a);
+    a->mask = mask;
+    a->refit = refit;
+    a->gap = sc->gap;
+    a->bic = sc->bic;
+    a->p = c->p;
+    a->eff = c->eff;
+    int ne = r->neffects, nr = r->nrefit;
+    report_effects(r, c, fr, mask);
+    for (int i = ne; i < r->neffects && a->neffects < DIAG_MAX_EFFECTS; i++)
+        a->effects[a->neffects++] = r->effects[i];
+    r->neffects = ne;
+    if (refit) {
+        note_moved(r, c, fr, p0);
+        for (int i = nr; i < r->nrefit; i++) {
+            a->refit_idx[a->nrefit] = r->refit_idx[i];
+            a->refit_val[a->nrefit++] = r->refit_val[i];
+        }
+        r->nrefit = nr;
+    }
+}
+
+/* Masks neither of which holds the other: rival explanations (a superset
+ * that adds an effect doing nothing, or a subset, is the same explanation). */
+static int rival_masks(unsigned a, unsigned b) { return (a & ~b) && (b & ~a); }
+
 /* ---- the workflow ------------------------------------------------------ */
 
 static void line_report(diag_data *dd, diag_report *r, int named)
@@ -1061,8 +1127,69 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
                   final_fit(dd, p0, &e1, best, best->mask, 1, &cr, &crr, &scr, &ee) == ML_OK &&
                   scr.bic + DIAG_DBIC < sref_all.bic;
     }
-    S->fits += 2;
+    /* a refit that pins none of the parameters it moved fits the noise with
+     * its freedom, not a mechanism: it is no rival to effects that close */
+    int refit_moves = 0;
+    if (closes_r) {
+        int nr = r->nrefit;
+        note_moved(r, &rca, &rfra, p0);
+        refit_moves = r->nrefit > nr;
+        r->nrefit = nr;
+    }
+    if (closes_c && !beats_r && !refit_moves)
+        beats_r = 1;
+    /* the rivals of the best combination: others that earn their place, close
+     * the gap and come within the naming margin of its BIC */
     if (closes_c && beats_r) {
+        alt_fill(&r->alt[0], r, &cf, &ffr, &sfin, best->mask, 0, p0);
+        r->nalt = 1;
+        for (int i = 0; i < S->n && r->nalt < DIAG_MAX_ALT; i++) {
+            combo *cb = &S->c[i];
+            if (!cb->ok || !cb->mask || !rival_masks(cb->mask, best->mask) || !(cb->sc.gap <= DIAG_GAP_CLOSE) ||
+                !(cb->sc.bic < best->sc.bic + DIAG_DBIC) || !(cb->sc.gap_held < g0->sc.gap_held) || !earns(S, cb))
+                continue;
+            int dup = 0;
+            for (int a = 1; a < r->nalt; a++)
+                dup |= !rival_masks(r->alt[a].mask, cb->mask);
+            fctx ca;
+            fit_result car;
+            score sca;
+            ml_err ee = {0};
+            S->fits++;
+            if (dup || final_fit(dd, p0, &e1, cb, cb->mask, 0, &ca, &car, &sca, &ee) != ML_OK ||
+                !fit_pinned(&ca, &car) || !(sca.gap <= DIAG_GAP_CLOSE) || !(sca.bic < sfin.bic + DIAG_DBIC))
+                continue;
+            alt_fill(&r->alt[r->nalt++], r, &ca, &car, &sca, cb->mask, 0, p0);
+        }
+        /* and the refit, when it pins what it moved and the effects do not beat it clearly */
+        if (closes_r && refit_moves && !(sfin.bic + DIAG_DBIC < sref_all.bic) && r->nalt < DIAG_MAX_ALT)
+            alt_fill(&r->alt[r->nalt++], r, &rca, &rfra, &sref_all, 0, 1, p0);
+    } else if (closes_c && closes_r && refit_moves && !(sref_all.bic + DIAG_DBIC < sfin.bic) &&
+               sref_all.bic + DIAG_DBIC < s0.bic) {
+        /* the refit does not beat the effects clearly either: both explain */
+        alt_fill(&r->alt[0], r, &rca, &rfra, &sref_all, 0, 1, p0);
+        alt_fill(&r->alt[1], r, &cf, &ffr, &sfin, best->mask, 0, p0);
+        r->nalt = 2;
+    }
+    S->fits += 2;
+    if (r->nalt >= 2) {
+        for (int a = 0; a < r->nalt; a++) /* best first */
+            for (int b = a + 1; b < r->nalt; b++)
+                if (r->alt[b].bic < r->alt[a].bic) {
+                    diag_alt t = r->alt[a];
+                    r->alt[a] = r->alt[b];
+                    r->alt[b] = t;
+                }
+        r->verdict = DIAG_AMBIGUOUS;
+        r->p_after = *p0;
+        r->eff_after = e1;
+        r->gap_after = r->alt[0].gap;
+        r->gap_best = r->alt[0].gap;
+        r->best_mask = r->alt[0].mask;
+        r->best_refit = r->alt[0].refit;
+        diag_separation(dd, r);
+    } else if (closes_c && beats_r) {
+        r->nalt = 0;
         r->verdict = DIAG_EFFECT;
         r->p_after = cf.p;
         r->eff_after = cf.eff;

@@ -21,8 +21,12 @@
  *     (report.path); the verdict is `effect` when the combination closes
  *     the gap and beats the refit, `refit` when the refit does and a pinned
  *     parameter moved, `none` when nothing earns its place and the gap is
- *     near the noise (with detection limits), `unexplained` otherwise (with
- *     the residual described);  interference is found in the samples
+ *     near the noise (with detection limits), `ambiguous` when two or more
+ *     explanations (combinations that each earn their place, or the refit)
+ *     reach the noise with BICs within DIAG_DBIC of each other (report.alt,
+ *     report.separate), `unexplained` otherwise (with the residual
+ *     described); a refit that pins no parameter it moved is no rival to a
+ *     combination that closes (it fits the noise, not a mechanism); interference is found in the samples
  *     (core/interfere.h) and taken out before anything else;
  *  5. adopt: diagnose_extended_model() gives the model to store as the new
  *     version (the caller stores it: core/ does no I/O).
@@ -71,7 +75,9 @@
 #define DIAG_MAX_PATH 8
 #define DIAG_TEXT 200
 
-typedef enum diag_verdict { DIAG_NONE, DIAG_REFIT, DIAG_EFFECT, DIAG_UNEXPLAINED } diag_verdict;
+typedef enum diag_verdict { DIAG_NONE, DIAG_REFIT, DIAG_EFFECT, DIAG_UNEXPLAINED, DIAG_AMBIGUOUS } diag_verdict;
+
+#define DIAG_MAX_ALT 4 /* explanations an ambiguous verdict lists at most */
 
 /* The session analysed once: per-step phasors and what the model needs. */
 typedef struct diag_data diag_data;
@@ -141,6 +147,23 @@ typedef struct diag_line {
     double gap_raw;                /* the model in force's gap with the line left in */
 } diag_line;
 
+/* One explanation of the data: effects (mask) and/or the nominal
+ * parameters refitted, fitted on every step.  An `ambiguous` verdict lists
+ * every explanation that reaches the noise; the design of the next
+ * experiment (core/nextexp.h) tells them apart with their models. */
+typedef struct diag_alt {
+    unsigned mask; /* effects (bit per effect_id) */
+    int refit;     /* 1: the nominal parameters refitted (refit_* say which moved) */
+    int neffects;
+    diag_effect effects[DIAG_MAX_EFFECTS];
+    int nrefit;
+    int refit_idx[PARAM_COUNT];
+    double refit_val[PARAM_COUNT];
+    double gap, bic;
+    mount_params p; /* the fitted model */
+    effect_set eff;
+} diag_alt;
+
 typedef struct diag_report {
     diag_verdict verdict;
     double gap_before, gap_after; /* effects.md's gap: fundamentals + resolved harmonics */
@@ -171,11 +194,16 @@ typedef struct diag_report {
     int nlimits; /* none: per-effect detection limits */
     diag_limit limits[EFF_ALL];
     diag_line line;
-    size_t nsteps, nterms;       /* steps used, terms of the reported gap */
-    size_t nskipped;             /* steps left out (input within the noise) */
-    int tests_seen;              /* EFF_SHOWS_* bits of the tests in the data */
-    int fits;                    /* model fits the search made */
-    char summary[DIAG_TEXT * 4]; /* for a human */
+    int nalt; /* ambiguous: the explanations that reach the noise, best (lowest BIC) first;
+                 otherwise the first round's two best candidates when their BICs are within
+                 DIAG_DBIC of each other (the hypotheses an experiment should separate) */
+    diag_alt alt[DIAG_MAX_ALT];
+    char separate[DIAG_TEXT * 2]; /* ambiguous: which tests and frequencies would separate them */
+    size_t nsteps, nterms;        /* steps used, terms of the reported gap */
+    size_t nskipped;              /* steps left out (input within the noise) */
+    int tests_seen;               /* EFF_SHOWS_* bits of the tests in the data */
+    int fits;                     /* model fits the search made */
+    char summary[DIAG_TEXT * 4];  /* for a human */
 } diag_report;
 
 typedef struct diag_opts {
@@ -217,12 +245,14 @@ void diagnose_extended_model(const diag_report *r, mount_params *p, effect_set *
 /* "closed form", "harmonic balance", "time domain". */
 const char *diagnose_predictor_name(diag_predictor p);
 
-/* "effect", "none", "refit", "unexplained". */
+/* "effect", "none", "refit", "unexplained", "ambiguous". */
 const char *diagnose_verdict_name(diag_verdict v);
 
 /* Whether the verdict's model may be adopted: ML_OK for effect and refit;
- * ML_EINVAL with the reason for none (nothing to adopt) and unexplained
- * (no model explains the data: effects.md says --adopt refuses it). */
+ * ML_EINVAL with the reason for none (nothing to adopt), unexplained
+ * (no model explains the data: effects.md says --adopt refuses it) and
+ * ambiguous (several do and the data cannot tell which: refused until an
+ * experiment has told them apart). */
 ml_status diagnose_adoptable(const diag_report *r, ml_err *e);
 
 /* The cli.md object, one line, written into w (core/json.h: strings escaped,

@@ -1,7 +1,9 @@
 /*
  * diagnose_priv.h - what core/diagnose.c (the workflow) and
  * core/diagnose_text.c (where, residual descriptions, summaries, JSON) and
- * core/diagnose_limits.c (detection limits) share.  Not a public interface: nothing outside those two includes it.
+ * core/diagnose_limits.c (detection limits) and core/nextexp.c (the next
+ * experiment, which predicts steps not yet recorded from the same data)
+ * share.  Not a public interface: nothing else includes it.
  */
 #ifndef ML_DIAGNOSE_PRIV_H
 #define ML_DIAGNOSE_PRIV_H
@@ -29,6 +31,12 @@ typedef struct dstep {
     double se[NH], se_out0;        /* per component (the line taken out); se_out0: output-only */
     int use[NH];                   /* in the reported gap */
     double complex pred[NH];       /* scratch: the model under evaluation */
+    double sig_out, sig_in;        /* residual noise RMS of the output (force) and input channels */
+    double sig_other;              /* RMS of the input channel this test does not drive (the
+                                      current in a stiffness step, the blocked shaker's displacement
+                                      in an actuator step): the other test's input noise */
+    double dt;                     /* sample interval, s (0: unknown) */
+    size_t nsamp;                  /* samples in the window */
     predict_warm warm;
 } dstep;
 
@@ -53,6 +61,9 @@ ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_se
 /* The gains every candidate frees (params_table indices, at most 3). */
 int diag_gain_params(unsigned tests, const effect_set *eff, int idx[3]);
 
+/* The nominal parameters a refit frees (params_table indices). */
+int diag_refit_params(unsigned tests, const effect_set *eff, int idx[PARAM_COUNT]);
+
 /* r->limits for the model in force (diagnose_limits.c). */
 void diag_detection_limits(diag_data *dd, const mount_params *p0, const effect_set *e0, diag_report *r);
 
@@ -61,6 +72,10 @@ void diag_describe(diag_data *dd, const mount_params *p, const effect_set *eff, 
 
 /* r->summary from the rest of the report. */
 void diag_summarise(diag_report *r);
+
+/* r->separate for an ambiguous verdict: which steps would tell r->alt[0]
+ * from r->alt[1] (core/nextexp.c). */
+void diag_separation(diag_data *dd, diag_report *r);
 
 /* "eddy_lag + sensor_delay" for a mask, into buf. */
 const char *diag_mask_names(const effect_set *s, unsigned mask, char *buf, size_t len);

@@ -10,6 +10,7 @@
  * which harmonics the data resolve where the model predicts none, and a line
  * at a fixed absolute frequency (core/interfere).
  */
+#include <ctype.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -358,6 +359,30 @@ void diag_summarise(diag_report *r)
         for (int j = 0; j < r->nrefit; j++)
             sput(r, &w, "%s %s -> %.4g", j ? "," : "; with", params_table[r->refit_idx[j]].name, r->refit_val[j]);
         break;
+    case DIAG_AMBIGUOUS:
+        sput(r, &w,
+             "gap %.3g: %d explanations reach the noise and the data cannot tell them apart (BIC within %g):",
+             r->gap_before, r->nalt, DIAG_DBIC);
+        for (int j = 0; j < r->nalt; j++) {
+            const diag_alt *a = &r->alt[j];
+            sput(r, &w, "%s", j ? "; or" : "");
+            for (int i = 0; i < a->neffects; i++) {
+                const effect_desc *d = rdesc(r, a->effects[i].id);
+                sput(r, &w, "%s %s", i ? " and" : "", d->name);
+                for (int k = 0; k < d->nparams; k++)
+                    sput(r, &w, " %s=%.3g %s", d->p[k].name, a->effects[i].v[k], d->p[k].unit);
+            }
+            if (a->refit) {
+                sput(r, &w, "%s the nominal parameters refitted", a->neffects ? " with" : "");
+                for (int i = 0; i < a->nrefit; i++)
+                    sput(r, &w, "%s %s -> %.4g", i ? "," : ":", params_table[a->refit_idx[i]].name,
+                         a->refit_val[i]);
+            }
+            sput(r, &w, " (gap %.3g, BIC %.1f)", a->gap, a->bic);
+        }
+        if (r->separate[0])
+            sput(r, &w, ". %c%s", toupper((unsigned char)r->separate[0]), r->separate + 1);
+        break;
     case DIAG_UNEXPLAINED:
         sput(r, &w,
              "no refit and no combination of catalogue %s brings the gap to the noise: best %.3g (from %.3g)",
@@ -517,6 +542,44 @@ void diagnose_json_write(const diag_report *r, json_w *w)
         json_member_numf(w, "sigma_clean", DIAG_NUM, r->line.sigma_clean);
         json_member_bool(w, "named", r->line.named);
         json_close_object(w);
+    }
+    if (r->verdict == DIAG_AMBIGUOUS) { /* cli.md: each explanation that reaches the noise */
+        json_write_key(w, "alternatives");
+        json_open_array(w);
+        for (int j = 0; j < r->nalt; j++) {
+            const diag_alt *a = &r->alt[j];
+            json_open_object(w);
+            json_write_key(w, "effects");
+            json_open_array(w);
+            for (int i = 0; i < a->neffects; i++) {
+                const diag_effect *de = &a->effects[i];
+                const effect_desc *d = rdesc(r, de->id);
+                json_open_object(w);
+                json_member_str(w, "name", d->name);
+                json_write_key(w, "params");
+                json_open_object(w);
+                for (int k = 0; k < d->nparams; k++)
+                    json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
+                json_close_object(w);
+                json_write_key(w, "ci95");
+                json_open_object(w);
+                for (int k = 0; k < d->nparams; k++)
+                    json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
+                json_close_object(w);
+                json_close_object(w);
+            }
+            json_close_array(w);
+            json_write_key(w, "refit");
+            json_open_object(w);
+            for (int i = 0; i < a->nrefit; i++)
+                json_member_numf(w, params_table[a->refit_idx[i]].name, DIAG_NUM, a->refit_val[i]);
+            json_close_object(w);
+            json_member_numf(w, "gap", DIAG_NUM, a->gap);
+            json_member_numf(w, "bic", DIAG_NUM, a->bic);
+            json_close_object(w);
+        }
+        json_close_array(w);
+        json_member_str(w, "separate", r->separate);
     }
     if (r->verdict == DIAG_UNEXPLAINED) {
         json_write_key(w, "best");

@@ -29,6 +29,7 @@ int cli_import(cli_ctx *c, int argc, char **argv);
 int cli_export(cli_ctx *c, int argc, char **argv);
 int cli_sessions(cli_ctx *c, int argc, char **argv);
 int cli_diagnose(cli_ctx *c, int argc, char **argv);
+int cli_design(cli_ctx *c, int argc, char **argv);
 int cli_identify(cli_ctx *c, int argc, char **argv);
 int cli_rig(cli_ctx *c, int argc, char **argv);
 int cli_ports(cli_ctx *c, int argc, char **argv);

@@ -10,8 +10,9 @@
  * before and after side by side.  --adopt stores the verdict's model as a
  * new model version whose parent is the one diagnosed against, and adopts
  * it (nothing is stored as a model when the verdict is `none`).  An
- * `unexplained` verdict is never adopted (effects.md): the report is still
- * stored and printed, then --adopt is refused with exit 2, saying why.
+ * `unexplained` or `ambiguous` verdict is never adopted (effects.md): the
+ * report is still stored and printed, then --adopt is refused with exit 2,
+ * saying why (for ambiguous: run the experiment `mountlab design` proposes).
  *
  * --effect FILE (up to EFF_USER_MAX; docs/effects.md, "Effects a person
  * writes") registers the file's effect on the model in force, switched
@@ -204,7 +205,8 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
         goto fail;
     int64_t new_id = 0;
     ml_err ae = {0};
-    int refused = adopt && r->verdict == DIAG_UNEXPLAINED && diagnose_adoptable(r, &ae) != ML_OK;
+    int refused = adopt && (r->verdict == DIAG_UNEXPLAINED || r->verdict == DIAG_AMBIGUOUS) &&
+                  diagnose_adoptable(r, &ae) != ML_OK;
     if (records_store_diagnosis(st, sid, r, js, adopt && !refused, model_id, &new_id, &e) != ML_OK)
         goto fail;
     if (json) {

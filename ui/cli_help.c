@@ -56,6 +56,13 @@ static const cli_command commands[] = {
      "--effect FILE\ta written effect (docs/effects.md) as a candidate beside the catalogue (up to 4)\n"
      "--json\tone JSON object: verdict, effects, refit, gaps, where, candidates\n"
      "--adopt\tstore the explained model as the session's new model version\n"},
+    {"design", cli_design, "design SESSION [--budget SECONDS] [--for EFFECT] [--effect FILE]... [--json] [-o SCRIPT]",
+     "the next experiment: the steps that would tell what the session's diagnosis left open",
+     "--budget SECONDS\trig time at most this (default 60 s)\n"
+     "--for EFFECT\tlower this effect's detection limit (default: every catalogue effect)\n"
+     "--effect FILE\ta written effect (docs/effects.md) as a hypothesis beside the catalogue (up to 4)\n"
+     "--json\tone JSON object: goal, steps, expect, summary\n"
+     "-o SCRIPT\twrite the proposal as a script for `mountlab run --append SESSION SCRIPT` (- is stdout)\n"},
     {"identify", cli_identify, "identify SESSION [--what passive|solenoid|all] [--params FILE] [--no-store] [--json]",
      "fit the nominal parameters to a stored session, with 95% intervals",
      "--what SET\twhich parameters to fit: passive, solenoid or all\n"

@@ -198,7 +198,7 @@ void console_diag_finish(console *c)
     d->detail = NULL;
     ml_err ae = {0};
     d->adoptable = diagnose_adoptable(r, &ae) == ML_OK;
-    if (!d->adoptable && r->verdict == DIAG_UNEXPLAINED)
+    if (!d->adoptable && (r->verdict == DIAG_UNEXPLAINED || r->verdict == DIAG_AMBIGUOUS))
         copy_str(d->not_adoptable, sizeof d->not_adoptable, ae.msg);
     if (r->verdict == DIAG_EFFECT && r->neffects > 0) {
         size_t n = 0;
