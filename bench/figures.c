@@ -24,6 +24,7 @@
 #include "app/shell.h"
 #include "core/dataset.h"
 #include "core/diagnose.h"
+#include "core/nextexp.h"
 #include "core/identify.h"
 #include "core/synth.h"
 #include "core/mount.h"
@@ -483,6 +484,45 @@ static ml_status bench_diagnose_file(bench_ctx *c, double *out, ml_err *e)
     return ML_OK;
 }
 
+/* --- the next experiment --------------------------------------------------------- */
+
+/* A proposal for the 144-step synthetic session with nothing hidden (seed
+ * 13; verdict none, so the proposal lowers every catalogue effect's
+ * detection limit: the goal with the most model evaluations), budget 60 s;
+ * the diagnosis is made once, outside the timing (design re-derives it the
+ * same way: `diagnose_s` times it).  check 9: 1 when the proposal is
+ * within its budget and lowers at least one limit. */
+static dataset *design_ds;
+static diag_data *design_dd;
+static diag_report design_rep;
+
+static ml_status bench_design(bench_ctx *c, double *out, ml_err *e)
+{
+    mount_params p = params_nominal();
+    effect_set none = effects_none();
+    if (!design_ds) {
+        synth_plan plan = synth_plan_default();
+        if (c->quick && synth_plan_named("stiffness", &plan, e) != ML_OK)
+            return failed(e);
+        if (synth_session(&p, &none, &plan, NULL, 13, &design_ds, e) != ML_OK ||
+            diagnose_prepare(design_ds, &design_dd, e) != ML_OK ||
+            diagnose_run(design_dd, &p, &none, NULL, &design_rep, e) != ML_OK)
+            return failed(e);
+    }
+    static nx_plan plan;
+    double t0 = now_s();
+    if (nextexp_design(design_dd, &design_rep, NULL, &plan, e) != ML_OK)
+        return failed(e);
+    out[0] = now_s() - t0;
+    int lowered = 0;
+    for (int i = 0; i < plan.nlim; i++)
+        lowered |= plan.lim[i].shown_after &&
+                   (!plan.lim[i].shown_before || (plan.lim[i].below ? plan.lim[i].after > plan.lim[i].before
+                                                                    : plan.lim[i].after < plan.lim[i].before));
+    c->check[9] = plan.goal == NX_DETECT && plan.seconds <= plan.budget_s + 1e-9 && lowered;
+    return ML_OK;
+}
+
 /* --- the store ---------------------------------------------------------------- */
 
 /* Samples per second recorded durably through the live writer (db/ingest:
@@ -699,6 +739,9 @@ const bench_desc bench_table[] = {
     {{{"diagnose_file_s", "s", 0, "whole diagnosis, 144-step session, catalogue and one written effect"}},
      1,
      bench_diagnose_file},
+    {{{"design_s", "s", 0, "the next experiment for a 144-step session, verdict none, every catalogue effect"}},
+     1,
+     bench_design},
     {{{"steady_step_ms", "ms", 0, "time-domain predictor, one step's periodic steady state (peer: solve_ivp)"}},
      1,
      bench_steady},

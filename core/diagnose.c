@@ -204,7 +204,10 @@ ml_status diagnose_prepare(const dataset *d, diag_data **out, ml_err *e)
             s->test = run->test;
             s->run_no = run->run_no;
             s->step_no = st->step_no;
-            s->held = st->step_no % 2 == 0;
+            /* every other step compared, in the session's order: the even
+             * step numbers of runs of an even length (the example plan), and
+             * a share of the one-step runs an appended experiment makes */
+            s->held = (int)((dd->n - 1) % 2);
             s->freq_hz = st->freq_hz;
             s->bias_a = st->bias_a;
             s->osc_a = st->osc_a;

@@ -25,9 +25,10 @@
 
 #define NROW (2 * NH)
 #define NF 18
-#define NV 8 /* detection: values per effect on its range */
+#define NV 6 /* detection: values per effect on its range */
 #define MAXP FIT_MAX_P
-#define NX_MIN_STEPS 4 /* a goal reached sooner still gets this many steps: one step that tells on
+#define NX_MIN_STEPS \
+    4 /* a goal reached sooner still gets this many steps: one step that tells on
                           the linearised models is fragile against their error */
 
 static const double g_bias[] = {0.5, 1.0, 1.5};
@@ -36,10 +37,7 @@ static const double g_amp[] = {0.05, 0.25, 0.5};
 static const double g_win[] = {0, 1.0, 2.0}; /* 0: 6 cycles, at least the default dwell */
 #define NWIN 3
 
-const char *nextexp_goal_name(nx_goal g)
-{
-    return g == NX_SEPARATE ? "separate" : g == NX_PIN ? "pin" : "detect";
-}
+const char *nextexp_goal_name(nx_goal g) { return g == NX_SEPARATE ? "separate" : g == NX_PIN ? "pin" : "detect"; }
 
 /* ---- the grid and its noise ------------------------------------------- */
 
@@ -137,8 +135,8 @@ static double base_window(const sweep_settings *st, double f)
     return fmax(w, st->dwell_s);
 }
 
-static ml_status make_grid(diag_data *dd, const diag_report *r, const noise *nz, const sweep_settings *st,
-                           grid *g, ml_err *e)
+static ml_status make_grid(diag_data *dd, const diag_report *r, const noise *nz, const sweep_settings *st, grid *g,
+                           ml_err *e)
 {
     sweep_interlock il = sweep_interlock_default();
     int cap = 2 * 3 * 3 * NF + 8;
@@ -148,6 +146,11 @@ static ml_status make_grid(diag_data *dd, const diag_report *r, const noise *nz,
     g->n = 0;
     double f[NF];
     sweep_freq_spacing(4, 120, NF, 1, f, e);
+    for (int q = 0; q < NF; q++) { /* 4 digits: the script writes them exactly */
+        char b[32];
+        snprintf(b, sizeof b, "%.4g", f[q]);
+        f[q] = strtod(b, NULL);
+    }
     predict_warm *w = calloc(1, sizeof *w);
     if (!w)
         return ml_err_set(e, ML_ENOMEM, "design: out of memory");
@@ -225,6 +228,7 @@ static ml_status model_rows(diag_data *dd, const grid *g, const mount_params *p,
     for (int i = 0; i < g->n; i++) {
         const cfg *c = &g->c[i];
         w->w[i].td_coarse = w->coarse;
+        w->w[i].td_quick = w->coarse;
         ml_status st = predict_point_response(p, eff, &c->pt, &w->w[i], h, e);
         if (st != ML_OK)
             return st;
@@ -237,6 +241,7 @@ static ml_status model_rows(diag_data *dd, const grid *g, const mount_params *p,
         const dstep *s = &dd->s[i];
         predict_warm *pw = &w->w[(size_t)g->n + i];
         pw->td_coarse = w->coarse;
+        pw->td_quick = w->coarse;
         ml_status st = predict_point_response(p, eff, &s->pt, pw, h, e);
         if (st != ML_OK)
             return st;
@@ -475,7 +480,8 @@ static void stats_plus(const stats *s, const cstats *c, double w, stats *out)
 
 /* The figure of merit of a goal for the chosen set, to maximise. */
 typedef struct objective objective;
-typedef double (*merit_fn)(const objective *o, int cand, double w); /* with cand added at weight w; cand -1: none */
+typedef double (*merit_fn)(const objective *o, int cand,
+                           double w); /* with cand added at weight w; cand -1: none */
 typedef void (*accept_fn)(objective *o, int cand, double w);
 
 struct objective {
@@ -539,7 +545,7 @@ static void greedy(const grid *g, const sweep_settings *st, double budget, objec
 
 /* ---- NX_SEPARATE ------------------------------------------------------------ */
 
-#define SEP_CAP (4 * DIAG_DBIC)    /* a direction counts fully up to this chi-square */
+#define SEP_CAP (4 * DIAG_DBIC)     /* a direction counts fully up to this chi-square */
 #define SEP_ENOUGH (12 * DIAG_DBIC) /* both directions past this: stop spending */
 
 typedef struct sep_ctx {
@@ -548,10 +554,7 @@ typedef struct sep_ctx {
     cstats *c[2]; /* per candidate */
 } sep_ctx;
 
-static double sep_figure(double l0, double l1)
-{
-    return fmin(l0, SEP_CAP) + fmin(l1, SEP_CAP) + 0.05 * (l0 + l1);
-}
+static double sep_figure(double l0, double l1) { return fmin(l0, SEP_CAP) + fmin(l1, SEP_CAP) + 0.05 * (l0 + l1); }
 
 static double sep_merit(const objective *o, int cand, double w)
 {
@@ -803,9 +806,9 @@ typedef struct det_eff {
     effect_id id;
     double s_off, s_on; /* ends of its range on the fitted scale: off (does nothing) and on */
     int log_scale;
-    double thr;         /* chi-square the search needs: DIAG_DBIC + k ln m */
-    stats s[NV];        /* per value on the grid: the signal against the gains */
-    cstats *c[NV];      /* per candidate */
+    double thr;    /* chi-square the search needs: DIAG_DBIC + k ln m */
+    stats s[NV];   /* per value on the grid: the signal against the gains */
+    cstats *c[NV]; /* per candidate */
 } det_eff;
 
 typedef struct det_ctx {
@@ -903,8 +906,8 @@ static ml_status design_detect(diag_data *dd, const diag_report *r, const grid *
         goto done;
     for (int id = 0; id < EFF_ALL; id++) {
         const effect_desc *ed = effects_desc(&h0->eff, id);
-        if (!ed || id == EFF_INTERFERENCE || effects_is_on(&h0->eff, (effect_id)id) || (for_id >= 0 && id != for_id) ||
-            (for_id < 0 && id >= EFF_COUNT))
+        if (!ed || id == EFF_INTERFERENCE || effects_is_on(&h0->eff, (effect_id)id) ||
+            (for_id >= 0 && id != for_id) || (for_id < 0 && id >= EFF_COUNT))
             continue;
         if (!(ed->shows & (EFF_SHOWS_STIFFNESS | EFF_SHOWS_ACTUATOR)))
             continue;
@@ -918,20 +921,26 @@ static ml_status design_detect(diag_data *dd, const diag_report *r, const grid *
             lo = 0;
         double slo = pd->log_scale ? log10(lo) : lo, shi = pd->log_scale ? log10(hi) : hi;
         d->thr = DIAG_DBIC + ed->nparams * lnm;
-        /* which end does nothing: the smaller signal over everything */
+        /* which end does nothing: the smaller signal over every fourth candidate */
         double sig[2];
         for (int end = 0; end < 2; end++) {
             effect_set eff = h0->eff;
             effects_enable(&eff, (effect_id)id);
             eff.v[id][0] = end ? hi : lo;
             ml_err pe = {0};
-            sig[end] = INFINITY;
-            if (model_rows(dd, g, &h0->p, &eff, w, &sv, &pe) != ML_OK)
-                continue;
-            double q = 0;
-            for (int i = 0; i < g->n * NROW; i++)
-                q += (sv.c[i] - h0->r.c[i]) * (sv.c[i] - h0->r.c[i]);
-            sig[end] = q;
+            double complex hh[NH];
+            sig[end] = 0;
+            for (int i = 0; i < g->n; i += 4) {
+                if (predict_point_response(&h0->p, &eff, &g->c[i].pt, &w->w[i], hh, &pe) != ML_OK) {
+                    sig[end] = INFINITY;
+                    break;
+                }
+                for (int k = 0; k < NH; k++) {
+                    double dr = creal(hh[k]) / g->c[i].se[k] - h0->r.c[(size_t)i * NROW + 2 * k];
+                    double di = cimag(hh[k]) / g->c[i].se[k] - h0->r.c[(size_t)i * NROW + 2 * k + 1];
+                    sig[end] += dr * dr + di * di;
+                }
+            }
         }
         d->s_off = sig[0] <= sig[1] ? slo : shi;
         d->s_on = sig[0] <= sig[1] ? shi : slo;
@@ -1164,15 +1173,16 @@ static void plan_summary(nx_plan *p, const diag_report *r)
         snprintf(o, left,
                  "To tell %s from %s: the chi-square difference each leaves the other goes from %.3g and %.3g "
                  "to %.3g and %.3g (the search names one at %g).",
-                 alt_words(r, p->a, a, sizeof a), alt_words(r, p->b, b, sizeof b), p->dchi2_now_ab, p->dchi2_now_ba,
-                 p->dchi2_after_ab, p->dchi2_after_ba, DIAG_DBIC);
+                 alt_words(r, p->a, a, sizeof a), alt_words(r, p->b, b, sizeof b), p->dchi2_now_ab,
+                 p->dchi2_now_ba, p->dchi2_after_ab, p->dchi2_after_ba, DIAG_DBIC);
         break;
     case NX_PIN: {
         size_t m = 0;
         for (int i = 0; i < p->npin && m < left; i++)
-            m += (size_t)snprintf(o + m, left - m, "%s%s %.4g: 95%% interval [%.4g, %.4g] expected to [%.4g, %.4g]",
-                                  i ? "; " : "To pin down ", p->pin[i].name, p->pin[i].v, p->pin[i].lo_now,
-                                  p->pin[i].hi_now, p->pin[i].lo_after, p->pin[i].hi_after);
+            m +=
+                (size_t)snprintf(o + m, left - m, "%s%s %.4g: 95%% interval [%.4g, %.4g] expected to [%.4g, %.4g]",
+                                 i ? "; " : "To pin down ", p->pin[i].name, p->pin[i].v, p->pin[i].lo_now,
+                                 p->pin[i].hi_now, p->pin[i].lo_after, p->pin[i].hi_after);
         if (m < left)
             snprintf(o + m, left - m, ".");
         break;
@@ -1196,11 +1206,11 @@ static void plan_summary(nx_plan *p, const diag_report *r)
 int nextexp_script(const nx_plan *p, const diag_report *r, char *buf, size_t len)
 {
     size_t n = 0;
-#define OUT(...)                                                                                                      \
-    do {                                                                                                               \
-        int k_ = snprintf(n < len ? buf + n : NULL, n < len ? len - n : 0, __VA_ARGS__);                               \
-        if (k_ > 0)                                                                                                    \
-            n += (size_t)k_;                                                                                           \
+#define OUT(...)                                                                         \
+    do {                                                                                 \
+        int k_ = snprintf(n < len ? buf + n : NULL, n < len ? len - n : 0, __VA_ARGS__); \
+        if (k_ > 0)                                                                      \
+            n += (size_t)k_;                                                             \
     } while (0)
     (void)r;
     const char *sum = p->summary;
@@ -1229,12 +1239,12 @@ int nextexp_script(const nx_plan *p, const diag_report *r, char *buf, size_t len
                                                     p->step[j].amp_mm, 0, p->step[j].window_s, 0, 0}) == 0)
             j++;
         if (a->window_s != dwell) {
-            OUT("set dwell %.6g 6 cycles\n", a->window_s);
+            OUT("set dwell %.17g 6 cycles\n", a->window_s);
             dwell = a->window_s;
         }
         OUT("sweep %s at ", test_word(a->test));
         for (int k = i; k < j; k++)
-            OUT("%s%.6g", k > i ? "," : "", p->step[k].freq_hz);
+            OUT("%s%.17g", k > i ? "," : "", p->step[k].freq_hz);
         if (a->test == TEST_ACTUATOR)
             OUT(" biases %.6g oscs %.6g\n", a->bias_a, a->osc_a);
         else
@@ -1339,7 +1349,8 @@ void diag_separation(diag_data *dd, diag_report *r)
         snprintf(r->separate, sizeof r->separate,
                  "%s would separate them (`mountlab design` proposes %d steps, %.0f s of rig time; the chi-square "
                  "difference each leaves the other goes from %.3g and %.3g to %.3g and %.3g)",
-                 sw, p->nsteps, p->seconds, p->dchi2_now_ab, p->dchi2_now_ba, p->dchi2_after_ab, p->dchi2_after_ba);
+                 sw, p->nsteps, p->seconds, p->dchi2_now_ab, p->dchi2_now_ba, p->dchi2_after_ab,
+                 p->dchi2_after_ba);
     } else {
         snprintf(r->separate, sizeof r->separate, "no step within the interlocks separates them: %s", e.msg);
     }

@@ -63,14 +63,14 @@ typedef enum nx_goal { NX_SEPARATE, NX_PIN, NX_DETECT } nx_goal;
 
 /* One proposed step. */
 typedef struct nx_step {
-    mount_test test;  /* TEST_STIFFNESS or TEST_ACTUATOR */
-    double bias_a;    /* A */
-    double osc_a;     /* A (actuator; 0 for stiffness) */
-    double amp_mm;    /* mm (stiffness; 0 for actuator) */
-    double freq_hz;   /* Hz */
-    double window_s;  /* recorded window, s (at least 6 cycles) */
-    double seconds;   /* rig time: settle + window, s */
-    double gain;      /* what it added to the goal's figure when chosen */
+    mount_test test; /* TEST_STIFFNESS or TEST_ACTUATOR */
+    double bias_a;   /* A */
+    double osc_a;    /* A (actuator; 0 for stiffness) */
+    double amp_mm;   /* mm (stiffness; 0 for actuator) */
+    double freq_hz;  /* Hz */
+    double window_s; /* recorded window, s (at least 6 cycles) */
+    double seconds;  /* rig time: settle + window, s */
+    double gain;     /* what it added to the goal's figure when chosen */
 } nx_step;
 
 /* An interval a NX_PIN proposal shrinks. */
@@ -93,8 +93,8 @@ typedef struct nx_limit {
 } nx_limit;
 
 typedef struct nx_opts {
-    double budget_s; /* rig time at most this, s (0: NX_BUDGET_S) */
-    int for_id;      /* NX_DETECT: the effect whose limit to lower; -1: every catalogue effect */
+    double budget_s;             /* rig time at most this, s (0: NX_BUDGET_S) */
+    int for_id;                  /* NX_DETECT: the effect whose limit to lower; -1: every catalogue effect */
     const sweep_settings *start; /* the settings the script starts from (settle, dwell); NULL:
                                     sweep_settings_default */
 } nx_opts;

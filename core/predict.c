@@ -543,7 +543,7 @@ static void td_rk4(const td *m, double t, double dt, double *x)
 }
 
 static ml_status td_solve(const mount_params *p, const effect_set *eff, const predict_point *pt, double complex xt,
-                          double complex cur, double complex F[PREDICT_NHARM + 1], ml_err *e)
+                          double complex cur, int quick, double complex F[PREDICT_NHARM + 1], ml_err *e)
 {
     if (effects_is_on(eff, EFF_FIXTURE_COMPLIANCE))
         return ml_err_set(e, ML_EINVAL, "predict: bottom_out together with fixture_compliance is not modelled");
@@ -584,9 +584,9 @@ static ml_status td_solve(const mount_params *p, const effect_set *eff, const pr
      * result must be a smooth function of the parameters for the fits'
      * finite differences, and a start from elsewhere leaves a transient that
      * depends on where it came from */
-    int settle = (int)ceil(0.3 / T);
-    if (settle < 3)
-        settle = 3;
+    int settle = (int)ceil((quick ? 0.1 : 0.3) / T);
+    if (settle < (quick ? 1 : 3))
+        settle = quick ? 1 : 3;
     double t = 0;
     for (int c = 0; c < settle; c++)
         for (int n = 0; n < nper; n++) {
@@ -734,7 +734,7 @@ static ml_status balance(const mount_params *p, const effect_set *eff, const pre
             amp += cabs(h->base[k][OUT_XS]);
         if (lo - 1.5 * amp - 0.02 * eff->v[EFF_BOTTOM_OUT][0] < -eff->v[EFF_BOTTOM_OUT][0]) {
             free(h);
-            return td_solve(p, eff, pt, xt, cur, F, e);
+            return td_solve(p, eff, pt, xt, cur, warm && warm->td_quick, F, e);
         }
     }
     double z[PREDICT_HB_VARS * HB_N];

@@ -106,6 +106,10 @@ typedef struct predict_warm {
                                                    predicted in the time domain from now on */
     int td_coarse; /* set by the caller: a coarse scan, where the
                                                    balance's describing function will do */
+    int td_quick;  /* set by the caller (core/nextexp's scans of steps not yet
+                                                   recorded): bottom_out's integration settles 0.1 s
+                                                   (at least a period) instead of 0.3 s (at least
+                                                   three) before its period is taken */
     unsigned td_on;
     const void *td_user[4]; /* the written effects it belongs to */
     double td_z[PREDICT_TD_NZ];
