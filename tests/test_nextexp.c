@@ -39,7 +39,6 @@
 #include "core/rng.h"
 #include "core/script.h"
 #include "core/synth.h"
-#include "db/rawcsv.h"
 
 /* A plan of one run. */
 static synth_plan one_run(mount_test t, double bias, double osc, double amp, double f_lo, double f_hi, int n)
@@ -262,11 +261,6 @@ static void test_detect_then_named(void **state)
         assert_true(pl->lim[0].after < tau);
         assert_true(pl->seconds <= 30);
         dataset *d2 = grow(d, pl, &hidden, seed);
-        if (getenv("NX_DUMP")) {
-            FILE *f = fopen(getenv("NX_DUMP"), "w");
-            rawcsv_write(f, d2, NULL);
-            fclose(f);
-        }
         diag *g2 = diagnose(d2);
         assert_true(names_only(&g2->r, EFF_EDDY_LAG));
         assert_true(fabs(g2->r.effects[0].v[0] / tau - 1) <= 0.25);
