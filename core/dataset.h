@@ -12,6 +12,7 @@
 #define ML_DATASET_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "core/ml_err.h"
 #include "core/mount.h"
@@ -39,6 +40,10 @@ typedef struct ds_step {
 typedef struct ds_run {
     int run_no;      /* numbers a sweep within the session, from 1 */
     mount_test test; /* one of the rig's tests */
+    int64_t started; /* when the run began, Unix s (UTC); 0: not known apart from its
+                          session's start (ds_add_run sets 0) */
+    int appended;    /* 1: appended to its session after the session was recorded
+                          (`mountlab run --append`); started is then its own */
     size_t nsteps, cap;
     ds_step *steps;
 } ds_run;

@@ -127,7 +127,17 @@ static const char step5[] = "ALTER TABLE steps ADD COLUMN force_amp_n REAL NOT N
                             "ALTER TABLE results ADD COLUMN zeta_model_re REAL;"
                             "ALTER TABLE results ADD COLUMN zeta_model_im REAL;";
 
-static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4, step5};
+/* Version 6 (issue 23, `mountlab run --append`): a run's own start and rig.
+ * A run appended to a session recorded before has its start time (Unix s)
+ * and the rig it was taken on, and appended = 1; a live run records its
+ * start.  NULL in the rows written before: the session's start, the
+ * session's rig (and appended 0: recorded with its session). */
+static const char step6[] = "ALTER TABLE runs ADD COLUMN started INTEGER;"
+                            "ALTER TABLE runs ADD COLUMN rig_id INTEGER REFERENCES rigs(id);"
+                            "ALTER TABLE runs ADD COLUMN appended INTEGER NOT NULL DEFAULT 0"
+                            " CHECK(appended IN (0, 1));";
+
+static const char *const steps[SCHEMA_VERSION] = {step1, step2, step3, step4, step5, step6};
 
 const char *schema_step(int v) { return v >= 1 && v <= SCHEMA_VERSION ? steps[v - 1] : NULL; }
 

@@ -17,7 +17,7 @@
 
 #include "core/ml_err.h"
 
-#define SCHEMA_VERSION 5
+#define SCHEMA_VERSION 6
 
 /* The SQL of step v (1..SCHEMA_VERSION), or NULL.  Does not set
  * user_version. */

@@ -503,20 +503,34 @@ ml_status store_end_session(store *st, int64_t session, ml_err *e)
     return store_end_auto(st, began, s, e);
 }
 
+/* where: when the run began (Unix s, 0: NULL, the session's), its rig (0:
+ * NULL, the session's), and whether it was appended later. */
+typedef struct run_origin {
+    int64_t started, rig_id;
+    int appended;
+} run_origin;
+
 static ml_status insert_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
-                            int64_t *run_id, ml_err *e)
+                            const run_origin *where, int64_t *run_id, ml_err *e)
 {
     const char *name = mount_test_name(test);
     if (!name || (int)test < 0 || (int)test >= TEST_COUNT)
         return ml_err_set(e, ML_EINVAL, "begin run %d: unknown test %d", run_no, (int)test);
-    sqlite3_stmt *q =
-        store_cached(st, Q_RUN, "INSERT INTO runs(session_id, run_no, test, plan) VALUES(?1, ?2, ?3, ?4)", e);
+    sqlite3_stmt *q = store_cached(st, Q_RUN,
+                                   "INSERT INTO runs(session_id, run_no, test, plan, started, rig_id, appended)"
+                                   " VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                                   e);
     if (!q)
         return ML_EDB;
     sqlite3_bind_int64(q, 1, session);
     sqlite3_bind_int(q, 2, run_no);
     store_bind_text(q, 3, name);
     store_bind_text(q, 4, plan ? plan : "");
+    if (where->started > 0)
+        sqlite3_bind_int64(q, 5, where->started);
+    if (where->rig_id > 0)
+        sqlite3_bind_int64(q, 6, where->rig_id);
+    sqlite3_bind_int(q, 7, where->appended != 0);
     ml_status s = store_done(st, q, "begin run", e);
     if (s == ML_OK)
         *run_id = sqlite3_last_insert_rowid(st->db);
@@ -527,10 +541,78 @@ ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test tes
                           int64_t *run_id, ml_err *e)
 {
     int began;
+    run_origin now = {.started = (int64_t)store_now()};
     ml_status s = store_begin_auto(st, &began, e);
     if (s == ML_OK)
-        s = insert_run(st, session, run_no, test, plan, run_id, e);
+        s = insert_run(st, session, run_no, test, plan, &now, run_id, e);
     return store_end_auto(st, began, s, e);
+}
+
+ml_status store_append_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
+                           int64_t rig_id, int64_t *run_id, ml_err *e)
+{
+    int began;
+    run_origin now = {.started = (int64_t)store_now(), .rig_id = rig_id, .appended = 1};
+    ml_status s = store_begin_auto(st, &began, e);
+    if (s == ML_OK)
+        s = insert_run(st, session, run_no, test, plan, &now, run_id, e);
+    return store_end_auto(st, began, s, e);
+}
+
+ml_status store_reopen_session(store *st, int64_t session, ml_err *e)
+{
+    int began;
+    ml_status s = store_begin_auto(st, &began, e);
+    if (s != ML_OK)
+        return s;
+    sqlite3_stmt *q;
+    s = store_prep(st, "UPDATE sessions SET ended = NULL WHERE id = ?1", &q, e);
+    if (s == ML_OK) {
+        sqlite3_bind_int64(q, 1, session);
+        s = store_done(st, q, "reopen session", e);
+        if (s == ML_OK && sqlite3_changes(st->db) == 0)
+            s = ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session);
+        sqlite3_finalize(q);
+    }
+    return store_end_auto(st, began, s, e);
+}
+
+ml_status store_get_append_target(store *st, int64_t session, store_append_target *out, ml_err *e)
+{
+    memset(out, 0, sizeof *out);
+    sqlite3_stmt *q;
+    if (store_prep(
+            st,
+            "SELECT coalesce(s.ended, 0), (SELECT coalesce(max(run_no), 0) FROM runs WHERE session_id = s.id),"
+            " coalesce(s.rig_id, 0), r.name, r.descriptor, s.sample_rate_hz, s.channels"
+            " FROM sessions s LEFT JOIN rigs r ON r.id = s.rig_id WHERE s.id = ?1",
+            &q, e) != ML_OK)
+        return ML_EDB;
+    sqlite3_bind_int64(q, 1, session);
+    int rc = sqlite3_step(q);
+    ml_status s = ML_OK;
+    if (rc == SQLITE_ROW) {
+        out->session = session;
+        out->ended = sqlite3_column_int64(q, 0);
+        out->last_run = sqlite3_column_int(q, 1);
+        out->rig_id = sqlite3_column_int64(q, 2);
+        store_copy_col(out->rig_name, sizeof out->rig_name, q, 3);
+        const char *js = (const char *)sqlite3_column_text(q, 4);
+        if (js && !(out->rig_descriptor = strdup(js)))
+            s = ml_err_set(e, ML_ENOMEM, "session %lld: out of memory", (long long)session);
+        out->sample_rate_hz = sqlite3_column_double(q, 5);
+        const char *ch = (const char *)sqlite3_column_text(q, 6);
+        while (ch && *ch && out->nextra < DS_MAX_EXTRA) {
+            size_t len = strcspn(ch, ",");
+            snprintf(out->extra_name[out->nextra++], DS_NAME_LEN, "%.*s", (int)len, ch);
+            ch += len + (ch[len] == ',');
+        }
+    } else {
+        s = rc == SQLITE_DONE ? ml_err_set(e, ML_ENOTFOUND, "no session %lld", (long long)session)
+                              : store_fail_db(st, e, "session to append to");
+    }
+    sqlite3_finalize(q);
+    return s;
 }
 
 static ml_status insert_step(store *st, int64_t run, const ds_step *sp, double t0, double t1, int64_t *step_id,
@@ -788,7 +870,8 @@ ml_status store_import_dataset(store *st, const dataset *d, const char *operator
     for (size_t i = 0; s == ML_OK && i < d->nruns; i++) {
         const ds_run *r = &d->runs[i];
         int64_t rid;
-        s = insert_run(st, sid, r->run_no, r->test, NULL, &rid, e);
+        run_origin where = {.started = r->started, .appended = r->appended};
+        s = insert_run(st, sid, r->run_no, r->test, NULL, &where, &rid, e);
         for (size_t j = 0; s == ML_OK && j < r->nsteps; j++) {
             const ds_step *sp2 = &r->steps[j];
             int64_t step;
@@ -880,7 +963,8 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
     if (s == ML_OK)
         s = store_prep(st,
                        "SELECT r.run_no, r.test, p.step_no, p.freq_hz, p.bias_a, p.osc_a, p.disp_amp_mm,"
-                       " c.n, c.nch, c.enc, c.data, p.id, r.id, p.force_amp_n"
+                       " c.n, c.nch, c.enc, c.data, p.id, r.id, p.force_amp_n,"
+                       " coalesce(r.started, 0), r.appended"
                        " FROM runs r JOIN steps p ON p.run_id = r.id"
                        " LEFT JOIN samples c ON c.step_id = p.id"
                        " WHERE r.session_id = ?1 ORDER BY r.run_no, r.id, p.step_no, p.id, c.seq",
@@ -900,6 +984,10 @@ ml_status store_load_session(store *st, int64_t session, dataset **out, ml_err *
                                    sqlite3_column_text(q, 1));
                 else if (!(run = ds_add_run(d, sqlite3_column_int(q, 0), (mount_test)t)))
                     s = ml_err_set(e, ML_ENOMEM, "load session: out of memory");
+                else {
+                    run->started = sqlite3_column_int64(q, 14);
+                    run->appended = sqlite3_column_int(q, 15);
+                }
             }
             if (s == ML_OK && sqlite3_column_int64(q, 11) != last_step) {
                 last_step = sqlite3_column_int64(q, 11);

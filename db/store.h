@@ -148,9 +148,42 @@ ml_status store_set_operator(store *st, int64_t session, const char *name, ml_er
 ml_status store_begin_session(store *st, const store_session_spec *spec, int64_t *session_id, ml_err *e);
 /* Mark the session finished (its `ended` time). */
 ml_status store_end_session(store *st, int64_t session, ml_err *e);
-/* plan: the sweep plan as text ("stiffness 5..80 Hz, 16 log"), may be NULL. */
+/* plan: the sweep plan as text ("stiffness 5..80 Hz, 16 log"), may be NULL.
+ * The run's start time is now; its rig is the session's. */
 ml_status store_begin_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
                           int64_t *run_id, ml_err *e);
+
+/* ---- appending to a stored session (`mountlab run --append`) ------------ */
+
+/* What an append needs to know of the session it continues. */
+typedef struct store_append_target {
+    int64_t session;
+    int64_t ended;             /* Unix s; 0: open (being recorded) or interrupted */
+    int last_run;              /* its highest run number, 0: no run */
+    int64_t rig_id;            /* the rig it was recorded on, 0: none (an import) */
+    char rig_name[STORE_TEXT]; /* that rig's name ("" when none) */
+    char *rig_descriptor;      /* its descriptor JSON (malloc'd: free() it), NULL when none */
+    double sample_rate_hz;     /* 0: unknown */
+    int nextra;                /* the extra channels it records, in order */
+    char extra_name[DS_MAX_EXTRA][DS_NAME_LEN];
+} store_append_target;
+
+/* Read the session an append would continue.  ML_ENOTFOUND for no such
+ * session.  Reads only: any connection, read-only included. */
+ml_status store_get_append_target(store *st, int64_t session, store_append_target *out, ml_err *e);
+
+/* The session is being appended to: its ended time is cleared (NULL: open)
+ * until store_end_session moves it to the end of the appended runs, so a
+ * crash in between leaves it as interrupted, never as ended before its last
+ * runs.  ML_ENOTFOUND for no such session. */
+ml_status store_reopen_session(store *st, int64_t session, ml_err *e);
+
+/* A run appended to a stored session: as store_begin_run, marked appended
+ * (store_run_info.appended), started now, taken on rig rig_id (0: the
+ * session's).  run_no must be above the session's runs (UNIQUE otherwise:
+ * ML_EDB). */
+ml_status store_append_run(store *st, int64_t session, int run_no, mount_test test, const char *plan,
+                           int64_t rig_id, int64_t *run_id, ml_err *e);
 /* force_amp_n: the engine-force amplitude set-point, N (transmissibility; 0 otherwise). */
 ml_status store_begin_step(store *st, int64_t run, int step_no, double freq_hz, double bias_a, double osc_a,
                            double disp_amp_mm, double force_amp_n, int64_t *step_id, ml_err *e);
@@ -223,6 +256,10 @@ typedef struct store_run_info {
     int run_no;
     mount_test test;
     char plan[STORE_TEXT];
+    int64_t started;      /* when it began, Unix s; 0: the session's start (schema < 6, an import) */
+    char started_iso[24]; /* "2026-12-17T21:04:05Z", "" when started is 0 */
+    int64_t rig_id;       /* the rig it was taken on, 0: the session's */
+    int appended;         /* 1: appended to the session later (`mountlab run --append`) */
     size_t nsteps;
     store_step_info *steps;
 } store_run_info;

@@ -368,7 +368,9 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
     }
     if (s == ML_OK)
         s = store_prep(st,
-                       "SELECT id, run_no, test, plan FROM runs WHERE session_id = ?1"
+                       "SELECT id, run_no, test, plan, coalesce(started, 0),"
+                       " coalesce(strftime('%Y-%m-%dT%H:%M:%SZ', started, 'unixepoch'), ''),"
+                       " coalesce(rig_id, 0), appended FROM runs WHERE session_id = ?1"
                        " ORDER BY run_no, id",
                        &q, e);
     if (s == ML_OK) {
@@ -392,6 +394,10 @@ static ml_status load_detail(store *st, int64_t session, store_detail **out, ml_
             int t = mount_test_parse((const char *)sqlite3_column_text(q, 2), 0);
             r->test = t < 0 ? TEST_STIFFNESS : (mount_test)t;
             store_copy_col(r->plan, sizeof r->plan, q, 3);
+            r->started = sqlite3_column_int64(q, 4);
+            store_copy_col(r->started_iso, sizeof r->started_iso, q, 5);
+            r->rig_id = sqlite3_column_int64(q, 6);
+            r->appended = sqlite3_column_int(q, 7);
             s = load_steps(st, r, e);
         }
         sqlite3_finalize(q);
