@@ -17,12 +17,14 @@
 #include "db/ingest.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 enum msg_kind {
     M_SESSION,
@@ -33,6 +35,7 @@ enum msg_kind {
     M_ABORT_STEP,
     M_EVENT,
     M_END_SESSION,
+    M_CONTINUE, /* a stored session is appended to */
     M_FLUSH,
     M_RIG,
     /* the requests: each in a transaction of its own, answered by a reply */
@@ -56,7 +59,8 @@ typedef struct msg {
             int step_no;
             double freq_hz, bias_a, osc_a, disp_amp_mm, force_amp_n;
         } step;
-        size_t n; /* M_SAMPLES: values waiting in the sample ring */
+        size_t n;          /* M_SAMPLES: values waiting in the sample ring */
+        int64_t continued; /* M_CONTINUE: the session */
         struct {
             int has;
             store_result r;
@@ -112,6 +116,12 @@ struct ingest {
     /* producer-side state, for refusing calls out of order */
     int p_session, p_run, p_step;
     uint64_t next_token;
+    /* the live marks: byte N of PATH-live is locked while session N is
+       recorded (live_fd: -1 until the first session; live_session: the
+       byte held, 0 none); the writer and the producer take turns on them
+       (the synchronous requests) */
+    int live_fd;
+    int64_t live_session;
     /* replies to the producer, under mu */
     ingest_reply reply[REPLY_KEEP];
     size_t rp_head, rp_n;
@@ -136,6 +146,69 @@ static void abs_deadline(struct timespec *ts, double at)
     }
 }
 
+/* ---- the live marks ---------------------------------------------------- */
+
+/* An open file description's lock (OFD: two connections of one process
+ * see each other's; it goes with the descriptor, so a crash or SIGKILL
+ * drops it) on byte `session` of PATH-live. */
+#ifdef F_OFD_SETLK
+#define LIVE_SETLK F_OFD_SETLK
+#define LIVE_GETLK F_OFD_GETLK
+#else
+#define LIVE_SETLK F_SETLK
+#define LIVE_GETLK F_GETLK
+#endif
+
+static int live_open(const char *db_path, int create)
+{
+    char p[4096];
+    if (snprintf(p, sizeof p, "%s-live", db_path) >= (int)sizeof p)
+        return -1;
+    int fd = open(p, O_RDWR | O_CLOEXEC | (create ? O_CREAT : 0), 0644);
+    return fd >= 0 || create ? fd : open(p, O_RDONLY | O_CLOEXEC);
+}
+
+static int live_lock(int fd, int64_t session, short type)
+{
+    struct flock fl = {.l_type = type, .l_whence = SEEK_SET, .l_start = (off_t)session, .l_len = 1};
+    return fcntl(fd, LIVE_SETLK, &fl);
+}
+
+/* Mark session live (best effort: a store whose folder cannot take the
+ * file records unmarked); -1 when another holds the mark. */
+static int live_hold(ingest *g, int64_t session)
+{
+    if (g->live_fd < 0)
+        g->live_fd = live_open(g->path, 1);
+    if (g->live_fd < 0)
+        return 0;
+    if (g->live_session && g->live_session != session)
+        live_lock(g->live_fd, g->live_session, F_UNLCK);
+    g->live_session = 0;
+    if (live_lock(g->live_fd, session, F_WRLCK) != 0)
+        return errno == EACCES || errno == EAGAIN ? -1 : 0;
+    g->live_session = session;
+    return 0;
+}
+
+static void live_release(ingest *g)
+{
+    if (g->live_fd >= 0 && g->live_session)
+        live_lock(g->live_fd, g->live_session, F_UNLCK);
+    g->live_session = 0;
+}
+
+int ingest_session_live(const char *db_path, int64_t session)
+{
+    int fd = db_path && session > 0 ? live_open(db_path, 0) : -1;
+    if (fd < 0)
+        return 0; /* no recorder ever marked a session of this store */
+    struct flock fl = {.l_type = F_WRLCK, .l_whence = SEEK_SET, .l_start = (off_t)session, .l_len = 1};
+    int live = fcntl(fd, LIVE_GETLK, &fl) == 0 && fl.l_type != F_UNLCK;
+    close(fd);
+    return live;
+}
+
 /* ---- the writer -------------------------------------------------------- */
 
 typedef struct writer {
@@ -147,6 +220,8 @@ typedef struct writer {
     int64_t session, run, step;
     int run_no, step_no; /* of the open run and step */
     int64_t rig_id;      /* the rig row for the next session (M_RIG) */
+    int appending;       /* the session is a stored one continued (M_CONTINUE):
+                            its runs are appended runs, on rig_id */
     int step_open;
     ingest_reply pending[PENDING_STEPS]; /* steps ended in the open transaction */
     size_t npending;
@@ -339,11 +414,27 @@ static ml_status handle(writer *w, msg *m)
             s = store_begin_session(w->st, &g->spec, &w->session, &w->e);
         if (s == ML_OK)
             s = commit(w);
+        if (s == ML_OK)
+            live_hold(g, w->session); /* a new id: no one else holds it */
+        w->appending = 0;
+        break;
+    case M_CONTINUE:
+        s = close_step(w, NULL);
+        if (s == ML_OK)
+            s = store_reopen_session(w->st, m->u.continued, &w->e);
+        if (s == ML_OK) {
+            w->session = m->u.continued;
+            w->appending = 1;
+            s = commit(w);
+        }
         break;
     case M_RUN:
         s = close_step(w, NULL);
         if (s == ML_OK)
-            s = store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan, &w->run, &w->e);
+            s = w->appending ? store_append_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan,
+                                                w->rig_id, &w->run, &w->e)
+                             : store_begin_run(w->st, w->session, m->u.run.run_no, m->u.run.test, m->u.run.plan,
+                                               &w->run, &w->e);
         w->run_no = m->u.run.run_no;
         break;
     case M_STEP:
@@ -389,6 +480,9 @@ static ml_status handle(writer *w, msg *m)
             s = store_end_session(w->st, w->session, &w->e);
         if (s == ML_OK)
             s = commit(w);
+        if (s == ML_OK)
+            live_release(g);
+        w->appending = 0;
         break;
     case M_FLUSH:
         s = commit(w);
@@ -533,7 +627,7 @@ static void *writer_main(void *arg)
         }
         pthread_mutex_lock(&g->mu);
         if (m.ticket) {
-            if (m.kind == M_SESSION)
+            if (m.kind == M_SESSION || m.kind == M_CONTINUE)
                 g->new_session = failed ? 0 : w->session;
             g->done_ticket = m.ticket;
             pthread_cond_broadcast(&g->acked);
@@ -581,6 +675,8 @@ static void ingest_free(ingest *g)
         free(g->ring[c]);
     free(g->q);
     free(g->path);
+    if (g->live_fd >= 0)
+        close(g->live_fd); /* drops the live mark with it */
     pthread_mutex_destroy(&g->mu);
     pthread_cond_destroy(&g->more);
     pthread_cond_destroy(&g->space);
@@ -594,6 +690,7 @@ ml_status ingest_start(ingest **out, const char *path, const ingest_opts *opts, 
     ingest *g = calloc(1, sizeof *g);
     if (!g)
         return ml_err_set(e, ML_ENOMEM, "ingest: out of memory");
+    g->live_fd = -1;
     if (opts)
         g->o = *opts;
     if (!g->o.queue_samples)
@@ -755,6 +852,34 @@ ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_
         g->p_run = g->p_step = 0;
     }
     return s;
+}
+
+ml_status ingest_continue_session(ingest *g, int64_t session, int nextra, ml_err *e)
+{
+    if (session <= 0 || nextra < 0 || nextra > DS_MAX_EXTRA)
+        return ml_err_set(e, ML_EINVAL, "ingest: bad session to continue");
+    if (g->p_session)
+        return ml_err_set(e, ML_EINVAL, "ingest: a session is being recorded; end it first");
+    if (ingest_flush(g, e) != ML_OK)
+        return e ? e->code : ML_EDB;
+    /* the writer is idle: the mark and nch are the producer's now */
+    if (live_hold(g, session) != 0)
+        return ml_err_set(e, ML_EINVAL, "session %lld is being recorded by another mountlab process",
+                          (long long)session);
+    g->nch = 4 + nextra;
+    msg m = {.kind = M_CONTINUE};
+    m.u.continued = session;
+    ml_status s = post(g, &m, 1, e);
+    if (s != ML_OK) {
+        live_release(g);
+        return s;
+    }
+    pthread_mutex_lock(&g->mu);
+    g->st.session = session;
+    pthread_mutex_unlock(&g->mu);
+    g->p_session = 1;
+    g->p_run = g->p_step = 0;
+    return ML_OK;
 }
 
 ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e)

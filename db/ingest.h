@@ -89,6 +89,27 @@ ml_status ingest_stop(ingest *g, ml_err *e);
 
 /* Synchronous: returns when the session row is committed (its id is known). */
 ml_status ingest_begin_session(ingest *g, const store_session_spec *spec, int64_t *session_id, ml_err *e);
+/* Continue the stored session `session` instead of beginning one
+ * (`mountlab run --append`; synchronous like ingest_begin_session): the
+ * runs begun from now on are appended to it (store_append_run: started
+ * now, on the rig of the last ingest_set_rig, numbered as the caller
+ * numbers them: after the session's last run), its ended time is cleared
+ * until ingest_end_session moves it to their end (store_reopen_session),
+ * and nextra is the number of extra channels the session records (the
+ * caller hands that many per sample, in the session's order).  ML_EINVAL
+ * while a session is being recorded here (end it first) or when another
+ * process records this one (ingest_session_live); ML_ENOTFOUND (the
+ * writer's) when it does not exist. */
+ml_status ingest_continue_session(ingest *g, int64_t session, int nextra, ml_err *e);
+
+/* 1 while some process's writer records session of the store at db_path
+ * (began or continued it, and has not ended it): the writer marks the
+ * session it records with a lock on byte N of the file PATH-live beside the
+ * store, which the system drops with the process, so a session whose
+ * recorder crashed (ended NULL, no mark) is interrupted, not live.  0 when
+ * no writer ever marked a session of that store. */
+int ingest_session_live(const char *db_path, int64_t session);
+
 ml_status ingest_begin_run(ingest *g, int run_no, mount_test test, const char *plan, ml_err *e);
 /* Set-points as store_begin_step's (force_amp_n: the engine-force amplitude, N). */
 ml_status ingest_begin_step(ingest *g, int step_no, double freq_hz, double bias_a, double osc_a,
