@@ -928,6 +928,17 @@ void sweep_retake_step(sweep *sw, const char *why, double now_s)
 
 void sweep_rig_reset(sweep *sw) { sw->rig_known = 0; }
 
+ml_status sweep_set_run_no(sweep *sw, int last, ml_err *e)
+{
+    if (!sweep_finished(sw))
+        return ml_err_set(e, ML_EINVAL, "a program is running");
+    if (last < 0)
+        return ml_err_set(e, ML_EINVAL, "run number %d", last);
+    sw->run_no = last;
+    sw->step_no = 0;
+    return ML_OK;
+}
+
 double sweep_step_bound_s(double settle_s, double window_s, double stall_s)
 {
     return 2 * (settle_s + window_s) + stall_s;

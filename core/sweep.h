@@ -408,6 +408,12 @@ void sweep_retake_step(sweep *sw, const char *why, double now_s);
  * state): the next program tells it every set-point again. */
 void sweep_rig_reset(sweep *sw);
 
+/* Number the runs begun from now on after last (runs continue from one
+ * program to the next, from 1 at sweep_new): a session continued from the
+ * store (app/shell's appended runs, after its last run), or 0 for a fresh
+ * session.  ML_EINVAL while a program runs or for last < 0. */
+ml_status sweep_set_run_no(sweep *sw, int last, ml_err *e);
+
 /* Pop the oldest queued action into *out; 1 if there was one.  Drain after
  * every call above. */
 int sweep_next_action(sweep *sw, sweep_action *out);
