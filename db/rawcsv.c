@@ -16,6 +16,7 @@
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "core/json.h"
 
@@ -26,6 +27,13 @@ static const char *const required[] = {"run",         "test", "step",      "freq
  * step's set-point, not a channel.  Files without it read as 0. */
 #define FORCE_AMP_COL "force_amp_n"
 enum { NREQ = sizeof required / sizeof required[0], MAXCOL = NREQ + DS_MAX_EXTRA + 1 };
+/* Extension (issue 23): the metadata `appended_runs=RUN@TIME,...` names the
+ * runs appended to the session later (`mountlab run --append`), each with
+ * its start (UTC, YYYY-MM-DDTHH:MM:SSZ); such a run was recorded on the
+ * rig's clock afresh, so t_s may restart at its first line (and rises
+ * strictly from there).  Not kept as metadata: the runs carry it. */
+#define APPENDED_KEY "appended_runs"
+#define APPENDED_MAX 256
 
 typedef struct parser {
     const char *name;
@@ -40,6 +48,11 @@ typedef struct parser {
     ds_step *step;
     int famp;         /* column of force_amp_n, or -1 */
     int xcol[MAXCOL]; /* column of extra channel k */
+    int nappended, have_appended;
+    struct {
+        int run_no, seen;
+        int64_t started;
+    } appended[APPENDED_MAX];
     ml_err *e;
 } parser;
 
@@ -93,6 +106,73 @@ static int is_ident(const char *s)
     return 1;
 }
 
+/* "2026-12-17T21:04:05Z" exactly (the writer's form), as Unix s. */
+static int parse_utc(const char *s, size_t len, int64_t *out)
+{
+    struct tm tm = {0};
+    int used = -1;
+    if (len != 20 ||
+        sscanf(s, "%4d-%2d-%2dT%2d:%2d:%2dZ%n", &tm.tm_year, &tm.tm_mon, &tm.tm_mday, &tm.tm_hour, &tm.tm_min,
+               &tm.tm_sec, &used) != 6 ||
+        used != 20)
+        return -1;
+    tm.tm_year -= 1900;
+    tm.tm_mon -= 1;
+    time_t t = timegm(&tm);
+    struct tm back;
+    char again[32];
+    if (t == (time_t)-1 || !gmtime_r(&t, &back) ||
+        strftime(again, sizeof again, "%Y-%m-%dT%H:%M:%SZ", &back) != 20 ||
+        memcmp(again, s, 20) != 0) /* 2026-02-30 and the like */
+        return -1;
+    *out = (int64_t)t;
+    return 0;
+}
+
+/* appended_runs=RUN@TIME[,RUN@TIME...] */
+static ml_status appended_runs(parser *p, const char *val)
+{
+    if (p->have_appended)
+        return fail(p, "metadata '%s' given twice", APPENDED_KEY);
+    p->have_appended = 1;
+    const char *c = val;
+    while (*c) {
+        const char *at = strchr(c, '@'), *end = c + strcspn(c, ",");
+        char num[16];
+        int run_no;
+        int64_t t;
+        if (!at || at > end || at - c >= (int)sizeof num)
+            return fail(p, "%s: '%.40s' is not RUN@YYYY-MM-DDTHH:MM:SSZ", APPENDED_KEY, c);
+        snprintf(num, sizeof num, "%.*s", (int)(at - c), c);
+        if (parse_pos_int(num, &run_no) != 0 || parse_utc(at + 1, (size_t)(end - at - 1), &t) != 0)
+            return fail(p, "%s: '%.*s' is not RUN@YYYY-MM-DDTHH:MM:SSZ", APPENDED_KEY,
+                        (int)(end - c < 40 ? end - c : 40), c);
+        for (int k = 0; k < p->nappended; k++)
+            if (p->appended[k].run_no == run_no)
+                return fail(p, "%s: run %d named twice", APPENDED_KEY, run_no);
+        if (p->nappended == APPENDED_MAX)
+            return fail(p, "%s: more than %d runs", APPENDED_KEY, APPENDED_MAX);
+        p->appended[p->nappended].run_no = run_no;
+        p->appended[p->nappended].seen = 0;
+        p->appended[p->nappended++].started = t;
+        c = *end ? end + 1 : end;
+        if (*end && !*c)
+            return fail(p, "%s: a trailing comma", APPENDED_KEY);
+    }
+    if (!p->nappended)
+        return fail(p, "%s: names no run", APPENDED_KEY);
+    return ML_OK;
+}
+
+/* Its index in appended_runs, or -1. */
+static int appended_index(const parser *p, int run_no)
+{
+    for (int k = 0; k < p->nappended; k++)
+        if (p->appended[k].run_no == run_no)
+            return k;
+    return -1;
+}
+
 /* "# key=value": metadata when key is an identifier; any other comment is
  * ignored. */
 static ml_status comment_line(parser *p, char *s)
@@ -123,6 +203,11 @@ static ml_status comment_line(parser *p, char *s)
             return fail(p, "metadata '%s' given twice", s);
         p->d->sample_rate_hz = v;
         return ML_OK;
+    }
+    if (strcmp(s, APPENDED_KEY) == 0) {
+        if (p->ncol)
+            return fail(p, "metadata '%s' after the header (it must precede the samples)", APPENDED_KEY);
+        return appended_runs(p, val);
     }
     if (ds_get_meta(p->d, s))
         return fail(p, "metadata '%s' given twice", s);
@@ -225,7 +310,8 @@ static ml_status data_line(parser *p, char *s)
             return fail(p, "%s", what);
         }
     }
-    if (p->have_t && !(v[7] > p->last_t)) {
+    int fresh = (!p->run || p->run->run_no != run_no) ? appended_index(p, run_no) : -1;
+    if (p->have_t && !(v[7] > p->last_t) && fresh < 0) {
         char what[96];
         snprintf(what, sizeof what, "t_s %.17g does not rise (previous %.17g)", v[7], p->last_t);
         return fail(p, "%s", what);
@@ -242,6 +328,11 @@ static ml_status data_line(parser *p, char *s)
         p->step = NULL;
         if (!p->run)
             return ml_err_set(p->e, ML_ENOMEM, "%s:%zu: out of memory", p->name, p->line);
+        if (fresh >= 0) {
+            p->run->appended = 1;
+            p->run->started = p->appended[fresh].started;
+            p->appended[fresh].seen = 1;
+        }
     } else if ((int)p->run->test != test) {
         char what[128];
         snprintf(what, sizeof what, "test changes from %s to %.40s within run %d", mount_test_name(p->run->test),
@@ -325,6 +416,9 @@ ml_status rawcsv_parse(const char *text, size_t len, const char *name, dataset *
     }
     if (s == ML_OK && ds_count_samples(p.d) == 0)
         s = fail(&p, "%s", p.ncol ? "no samples" : "no header line");
+    for (int k = 0; s == ML_OK && k < p.nappended; k++)
+        if (!p.appended[k].seen)
+            s = fail(&p, "%s names run %d, which the file does not have", APPENDED_KEY, p.appended[k].run_no);
     free(p.buf);
     if (s != ML_OK) {
         ds_free(p.d);
@@ -426,12 +520,30 @@ ml_status rawcsv_write(FILE *f, const dataset *d, ml_err *e)
         w_str(w, "\n");
     }
     for (int k = 0; k < d->nmeta; k++) {
+        if (strcmp(d->meta_key[k], APPENDED_KEY) == 0) /* the runs say it (below) */
+            continue;
         w_str(w, "# ");
         w_str(w, d->meta_key[k]);
         w_str(w, "=");
         w_str(w, d->meta_val[k] ? d->meta_val[k] : "");
         w_str(w, "\n");
     }
+    const char *sep = "# " APPENDED_KEY "=";
+    for (size_t i = 0; i < d->nruns; i++) {
+        if (!d->runs[i].appended)
+            continue;
+        char item[64];
+        time_t t = (time_t)d->runs[i].started;
+        struct tm tm;
+        if (!gmtime_r(&t, &tm))
+            memset(&tm, 0, sizeof tm);
+        size_t k = (size_t)snprintf(item, sizeof item, "%s%d@", sep, d->runs[i].run_no);
+        strftime(item + k, sizeof item - k, "%Y-%m-%dT%H:%M:%SZ", &tm);
+        w_str(w, item);
+        sep = ",";
+    }
+    if (sep[0] == ',')
+        w_str(w, "\n");
     for (int i = 0; i < NREQ; i++) {
         w_str(w, i ? "," : "");
         w_str(w, required[i]);
