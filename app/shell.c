@@ -73,9 +73,12 @@ struct shell {
     int link_down;
     double rate_hz;
 
-    store *st; /* read-only: the adopted model at start */
+    store *st; /* read-only: the adopted model at start, an append's target */
     ingest *g; /* every write, off the loop */
     int64_t session, model_id;
+    int appended;          /* session is a stored one continued (shell_run_appended) */
+    int session_ended;     /* ... and its program has ended it: the next program
+                          records a fresh session */
     size_t first_unsynced; /* results before it all have their step ids */
     uint64_t adopt_token;  /* the adoption asked for, 0 = none: */
     mount_params adopt_p;  /*  the model it will put in force */
@@ -143,6 +146,9 @@ static void remember_error(shell *sh, const ml_err *e)
     snprintf(sh->last_error, sizeof sh->last_error, "%s", e->msg[0] ? e->msg : ml_status_str(e->code));
 }
 
+/* 1 while the shell's session takes what the loop records. */
+static int recording(const shell *sh) { return sh->g && sh->session && !sh->session_ended; }
+
 static void log_event(shell *sh, sweep_level lv, int line, const char *text)
 {
     shell_event *x = &sh->ev[sh->nev % SHELL_EVENT_KEEP];
@@ -159,7 +165,7 @@ static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int l
                          const char *text)
 {
     log_event(sh, lv, line, text);
-    if (sh->g && sh->session) {
+    if (recording(sh)) {
         ml_err e = {0};
         if (ingest_event(sh->g, kind, t_rig, text, &e) != ML_OK)
             remember_error(sh, &e);
@@ -168,23 +174,51 @@ static void record_event(shell *sh, store_event_kind kind, sweep_level lv, int l
 
 /* ---- the session ----------------------------------------------------- */
 
+/* The rig's descriptor as the store keeps it (*out malloc'd; NULL when the
+ * link has none).  The firmware name is the rig's text: sanitised by the
+ * link, escaped by the one JSON writer (a '"' in it used to make every run
+ * refuse); one writer, so one rig is always the same text (rigs.descriptor
+ * is UNIQUE on it). */
+static ml_status rig_json(const shell *sh, char **out, ml_err *e)
+{
+    *out = NULL;
+    const proto_desc *d = link_desc(sh->ln);
+    if (!d)
+        return ML_OK;
+    json_w w;
+    json_init(&w, JSON_SPACED);
+    proto_json_desc(d, &w);
+    const char *json = json_finish(&w, e);
+    if (json && !(*out = strdup(json)))
+        ml_err_set(e, ML_ENOMEM, "out of memory for the rig's descriptor");
+    json_free(&w);
+    return *out ? ML_OK : e->code;
+}
+
+/* The rig's descriptor row, to the writer (before the session that refers to it). */
+static ml_status send_rig(shell *sh, ml_err *e)
+{
+    char *json;
+    if (rig_json(sh, &json, e) != ML_OK)
+        return e->code;
+    ml_status st = json ? ingest_set_rig(sh->g, link_fw_text(sh->ln), json, e) : ML_OK;
+    free(json);
+    return st;
+}
+
 static ml_status ensure_session(shell *sh, ml_err *e)
 {
-    if (!sh->g || sh->session)
+    if (!sh->g || recording(sh))
         return ML_OK;
-    const proto_desc *d = link_desc(sh->ln);
-    if (d) {
-        /* the firmware name is the rig's text: sanitised by the link, escaped
-           by the one JSON writer (a '"' in it used to make every run refuse) */
-        json_w w;
-        json_init(&w, JSON_SPACED);
-        proto_json_desc(d, &w);
-        const char *json = json_finish(&w, e);
-        ml_status st = json ? ingest_set_rig(sh->g, link_fw_text(sh->ln), json, e) : e->code;
-        json_free(&w);
-        if (st != ML_OK)
-            return st;
+    if (sh->session_ended) { /* after an appended program: a session of its own again, from run 1 */
+        sh->session = 0;
+        sh->session_ended = sh->appended = 0;
+        if (sweep_set_run_no(sh->sw, 0, e) != ML_OK)
+            return e->code;
     }
+    const proto_desc *d = link_desc(sh->ln);
+    if (send_rig(sh, e) != ML_OK)
+        return e->code;
     char who[LOGIN_NAME_LEN];
     const char *op = sh->o.operator_name ? sh->o.operator_name : login_name(who, sizeof who);
     store_session_spec spec = {
@@ -487,6 +521,14 @@ static void finished(shell *sh)
     sh->flags |= SHELL_FINISHED | SHELL_STATE;
     if (sh->prog_status != ML_OK)
         sh->flags |= SHELL_ABORTED;
+    if (sh->appended && recording(sh)) {
+        /* the session's end moves to the end of the appended runs (a bounded
+           wait for the commit, once per appended program) */
+        ml_err ee = {0};
+        if (ingest_end_session(sh->g, &ee) != ML_OK)
+            remember_error(sh, &ee);
+        sh->session_ended = 1;
+    }
 }
 
 /* A note on the live session: in the event list at once, to the writer. */
@@ -494,7 +536,7 @@ static void live_note(shell *sh, int line, const char *text)
 {
     log_event(sh, SWEEP_INFO, line, text);
     ml_err e = {0};
-    if (sh->g && sh->session && ingest_add_note(sh->g, sh->session, text, NULL, &e) != ML_OK)
+    if (recording(sh) && ingest_add_note(sh->g, sh->session, text, NULL, &e) != ML_OK)
         remember_error(sh, &e);
 }
 
@@ -628,7 +670,7 @@ void shell_free(shell *sh)
     if (sh->g) {
         ml_err e = {0};
         recorder_abort(sh->rec, &e); /* the rig would not go to rest in time */
-        if (sh->session)
+        if (recording(sh))
             ingest_end_session(sh->g, &e);
         ingest_stop(sh->g, &e);
     }
@@ -1070,6 +1112,167 @@ ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_er
     return st;
 }
 
+/* ---- appending to a stored session ---------------------------------------- */
+
+/* The descriptors' members that differ ("rate_hz 10000 there, 5000 here"),
+ * read by the store's one JSON reader; "" when it cannot tell. */
+static void rig_differences(shell *sh, const char *there, const char *here, char *buf, size_t cap)
+{
+    buf[0] = 0;
+    store_json_node *a = NULL, *b = NULL;
+    size_t na = 0, nb = 0, len = 0;
+    if (store_json_tree(sh->st, there, &a, &na, NULL) == ML_OK &&
+        store_json_tree(sh->st, here, &b, &nb, NULL) == ML_OK)
+        for (size_t i = 1; i < na && len < cap; i++) {
+            if (a[i].parent != 0)
+                continue;
+            const char *va = a[i].text ? a[i].text : "null", *vb = NULL;
+            for (size_t j = 1; j < nb && !vb; j++)
+                if (b[j].parent == 0 && strcmp(a[i].key, b[j].key) == 0)
+                    vb = b[j].text ? b[j].text : "null";
+            if (vb && strcmp(va, vb) == 0)
+                continue;
+            len += (size_t)snprintf(buf + len, cap - len, "%s%s %s there, %s here", len ? "; " : "", a[i].key, va,
+                                    vb ? vb : "none");
+        }
+    store_json_free(a, na);
+    store_json_free(b, nb);
+}
+
+/* Is this rig the one session t was recorded on?  Identity is the stored
+ * descriptor's text (one writer: rig_json).  A session without a rig (an
+ * import) cannot be shown to be this rig: that is a difference too.  Not
+ * the same: refused (ML_EINVAL) naming both rigs, unless force: then *why
+ * says how they differ, for the session's event. */
+static ml_status check_rig(shell *sh, const store_append_target *t, const char *here, int force, char *why,
+                           size_t cap, ml_err *e)
+{
+    why[0] = 0;
+    if (t->rig_descriptor && here && strcmp(t->rig_descriptor, here) == 0)
+        return ML_OK;
+    const char *name = link_fw_text(sh->ln);
+    char diff[192] = "";
+    if (!t->rig_descriptor)
+        snprintf(why, cap,
+                 "session %lld has no recorded rig (imported from raw CSV), so it cannot be shown to be this "
+                 "rig '%s' (%s)",
+                 (long long)t->session, name, sh->port);
+    else if (!here)
+        snprintf(why, cap,
+                 "session %lld was recorded on rig '%s' (rig %lld); this rig '%s' (%s) sent no descriptor",
+                 (long long)t->session, t->rig_name, (long long)t->rig_id, name, sh->port);
+    else {
+        rig_differences(sh, t->rig_descriptor, here, diff, sizeof diff);
+        snprintf(why, cap, "session %lld was recorded on rig '%s' (rig %lld); this rig '%s' (%s) differs: %s",
+                 (long long)t->session, t->rig_name, (long long)t->rig_id, name, sh->port,
+                 diff[0] ? diff : "another descriptor");
+    }
+    if (force)
+        return ML_OK;
+    return ml_err_set(e, ML_EINVAL, "%s; nothing appended (--force appends anyway)", why);
+}
+
+/* The session's extra channels are the ones the appended samples carry: a
+ * rig that cannot record one of them cannot append to it; a channel the
+ * rig has beyond them is analysed but not stored. */
+static ml_status check_channels(const shell *sh, const store_append_target *t, int *accel, int *fe, ml_err *e)
+{
+    const proto_desc *d = link_desc(sh->ln);
+    int k = 0;
+    *accel = k < t->nextra && strcmp(t->extra_name[k], "accel_ms2") == 0;
+    k += *accel;
+    *fe = k < t->nextra && strcmp(t->extra_name[k], "fe_n") == 0;
+    k += *fe;
+    if (k < t->nextra)
+        return ml_err_set(e, ML_EINVAL,
+                          "session %lld records the channel '%s', which a rig does not record live "
+                          "(accel_ms2 and fe_n, in that order): nothing appended",
+                          (long long)t->session, t->extra_name[k]);
+    if ((*accel && !(d && (d->caps & PROTO_CAP_ACCEL))) || (*fe && !(d && (d->caps & PROTO_CAP_FORCE_E))))
+        return ml_err_set(e, ML_EINVAL, "session %lld records %s, which this rig (%s) does not: nothing appended",
+                          (long long)t->session,
+                          *accel && !(d && (d->caps & PROTO_CAP_ACCEL)) ? "accel_ms2" : "fe_n", sh->port);
+    return ML_OK;
+}
+
+/* Every check passed: end a session of the shell's own, continue the
+ * stored one in the writer, number the runs after its last, record why. */
+static ml_status begin_append(shell *sh, const store_append_target *t, int accel, int fe, const char *name,
+                              const char *forced, ml_err *e)
+{
+    if (recording(sh) && ingest_end_session(sh->g, e) != ML_OK)
+        return e->code;
+    sh->session = 0;
+    sh->session_ended = sh->appended = 0;
+    if (ingest_continue_session(sh->g, t->session, t->nextra, e) != ML_OK)
+        return e->code;
+    sh->session = t->session;
+    sh->appended = 1;
+    recorder_set_accel(sh->rec, accel);
+    recorder_set_fe(sh->rec, fe);
+    ml_status st = send_rig(sh, e);
+    if (st == ML_OK)
+        st = sweep_set_run_no(sh->sw, t->last_run, e);
+    if (st != ML_OK) {
+        ml_err ee = {0};
+        ingest_end_session(sh->g, &ee);
+        sh->session_ended = 1;
+        return st;
+    }
+    char msg[SWEEP_TEXT_LEN];
+    snprintf(msg, sizeof msg, "appended from run %d: %s on rig '%s' (%s)", t->last_run + 1,
+             name ? name : "a script", link_fw_text(sh->ln), sh->port);
+    record_event(sh, STORE_EV_INFO, SWEEP_INFO, 0, NAN, msg);
+    if (forced[0]) {
+        snprintf(msg, sizeof msg, "the rig differs (appended with --force): %s", forced);
+        record_event(sh, STORE_EV_INFO, SWEEP_WARN, 0, NAN, msg);
+    }
+    return ML_OK;
+}
+
+ml_status shell_run_appended(shell *sh, long long session, const char *text, const char *name, int force,
+                             ml_err *e)
+{
+    if (!sh->g)
+        return ml_err_set(e, ML_EINVAL, "append: no store is open");
+    if (sh->busy)
+        return ml_err_set(e, ML_EINVAL, "a program is running");
+    if (sh->link_down)
+        return ml_err_set(e, ML_ELINK, "the link to the rig is down");
+    if (recording(sh) && session == sh->session)
+        return ml_err_set(e, ML_EINVAL,
+                          "session %lld is the one being recorded here: run the script without --append", session);
+    sweep_program p;
+    sweep_settings now = present(sh);
+    if (script_parse(text, name, &now, &sh->il, &p, NULL, e) != ML_OK)
+        return e->code;
+    store_append_target t;
+    char *here = NULL, forced[SWEEP_TEXT_LEN] = "";
+    int accel = 0, fe = 0;
+    ml_status st = store_get_append_target(sh->st, session, &t, e);
+    if (st == ML_OK && ingest_session_live(sh->db_path, session))
+        st = ml_err_set(e, ML_EINVAL,
+                        "session %lld is still being recorded (by another mountlab): append once it has ended",
+                        session);
+    if (st == ML_OK)
+        st = check_channels(sh, &t, &accel, &fe, e);
+    if (st == ML_OK)
+        st = rig_json(sh, &here, e);
+    if (st == ML_OK)
+        st = check_rig(sh, &t, here, force, forced, sizeof forced, e);
+    if (st == ML_OK)
+        st = begin_append(sh, &t, accel, fe, name, forced, e);
+    if (st == ML_OK && (st = start_program(sh, &p, e)) != ML_OK) {
+        ml_err ee = {0};
+        ingest_end_session(sh->g, &ee);
+        sh->session_ended = 1;
+    }
+    free(here);
+    free(t.rig_descriptor);
+    sweep_program_free(&p);
+    return st;
+}
+
 ml_status shell_command(shell *sh, const char *line, ml_err *e)
 {
     char word[16] = "";
@@ -1145,6 +1348,7 @@ void shell_get_status(const shell *sh, shell_status *out)
     out->dropped = ls.dropped + ls.samples_lost;
     out->store_open = sh->st != NULL;
     out->session_id = sh->session;
+    out->appended = sh->appended;
     snprintf(out->db_path, sizeof out->db_path, "%s", sh->db_path);
     snprintf(out->last_error, sizeof out->last_error, "%s", sh->last_error);
 }
@@ -1246,8 +1450,8 @@ ml_status shell_add_note(shell *sh, long long session, const char *text, ml_err 
         return e ? e->code : ML_EINVAL;
     if (!text || !*text)
         return ml_err_set(e, ML_EINVAL, "note: the text is empty");
-    if (session <= 0 || session == sh->session) {
-        if (!sh->session)
+    if (session <= 0 || (recording(sh) && session == sh->session)) {
+        if (!recording(sh))
             return ml_err_set(e, ML_EINVAL, "note: no session is being recorded");
         log_event(sh, SWEEP_INFO, 0, text); /* the live session's notes are events too */
         session = sh->session;
@@ -1264,7 +1468,7 @@ ml_status shell_set_operator(shell *sh, long long session, const char *name, ml_
     if (!name || !*name)
         return ml_err_set(e, ML_EINVAL, "operator: the name is empty");
     if (session <= 0) {
-        if (!sh->session)
+        if (!recording(sh))
             return ml_err_set(e, ML_EINVAL, "operator: no session is being recorded");
         session = sh->session;
     }

@@ -10,7 +10,8 @@
  *     acks it returns;
  *   - the live recorder (db/): one session per shell, a run per sweep run, a
  *     step per recorded window with its samples, its fitted result and the
- *     model's prediction, and every event;
+ *     model's prediction, and every event (or, shell_run_appended, a stored
+ *     session continued: its program's runs appended to it);
  *   - the analysis of each step (core/phasor) and the adopted model's
  *     prediction for it (core/mount mount_response where the closed forms
  *     are exact; otherwise core/predict on the step's window: harmonic
@@ -97,6 +98,34 @@ unsigned shell_poll(shell *sh, int timeout_ms, struct pollfd *extra, int nextra,
  * when it is refused. */
 ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_err *e);
 
+/* Run a script appended to the stored session `session` (`mountlab run
+ * --append SESSION SCRIPT`; the console's diagnosis page on the session it
+ * has open): the script is parsed and checked exactly as shell_load_script
+ * does, then run as one program ending with the rig at rest, but its runs
+ * are recorded into that session, numbered after its last run, each with
+ * its own start time and the rig it was taken on (store_append_run); when
+ * the program ends, the session's ended time moves to the end of these runs
+ * (SHELL_FINISHED's turn waits for that commit) and shell_get_status still
+ * names the session (appended = 1).  The next program the shell starts
+ * records a session of its own again; a session of the shell's own that was
+ * being recorded is ended first.  The shell's read-only connection reads the
+ * session, so data flows one way: store -> check -> writer.
+ *
+ * Refused before anything moves or is stored (the rig only opened):
+ *   - ML_EPARSE / ML_EINTERLOCK: the script, as shell_load_script;
+ *   - ML_ENOTFOUND: no such session;
+ *   - ML_EINVAL: the session is still being recorded (here, or by another
+ *     process: ingest_session_live), it records a channel this rig does not,
+ *     or this rig's descriptor is not the one the session was recorded on
+ *     (a session without a rig, an import, included) and force is 0; the
+ *     message names both rigs and the descriptor's members that differ.
+ * With force, a rig that differs is recorded as an event of the session
+ * ("the rig differs (appended with --force): ...").  Also ML_EINVAL with no
+ * store or while a program runs, ML_ELINK with the link down.  name is the
+ * script's, for messages ("sweep.txt:7: ..."). */
+ml_status shell_run_appended(shell *sh, long long session, const char *text, const char *name, int force,
+                             ml_err *e);
+
 /* One console command line (script grammar): `set ...` applies at once,
  * `sweep ...`, `stream`, `wait`, `zero` start a one-line program (the rig is
  * not returned to rest afterwards), `note` is recorded at once.  Also the
@@ -176,6 +205,8 @@ typedef struct shell_status {
     unsigned long long samples, crc_errors, dropped; /* link counters */
     int store_open;                                  /* 1 when recording */
     long long session_id;                            /* store session, 0 = none yet */
+    int appended;                                    /* 1: session_id is a stored session the
+                                                        last program appended to */
     char db_path[256];
     char last_error[ML_ERR_MSG]; /* "" = none */
 } shell_status;

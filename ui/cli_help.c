@@ -19,11 +19,13 @@
 /* Options are "NAME\tHELP" lines, one per option. */
 /* clang-format off */
 static const cli_command commands[] = {
-    {"run", cli_run, "run SCRIPT [--json] [--quiet] [--check]",
+    {"run", cli_run, "run [--append SESSION [--force]] SCRIPT [--json] [--quiet] [--check]",
      "execute a console script headless (SCRIPT - is stdin); one run is one session",
      "--json\tprint the per-step results as one JSON object on stdout\n"
      "--quiet\tno progress lines on stderr\n"
-     "--check\tcheck the script against the interlocks and stop, moving nothing\n"},
+     "--check\tcheck the script against the interlocks and stop, moving nothing\n"
+     "--append SESSION\tappend the script's runs to stored session SESSION (its rig only)\n"
+     "--force\twith --append: append from a rig whose descriptor differs (an event says so)\n"},
     {"probe", cli_probe, "probe [--seconds N] [--json]",
      "connect to the rig, check the protocol version, stream for N seconds (default 3)",
      "--seconds N\thow long to stream, in (0, 3600] s\n"

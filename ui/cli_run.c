@@ -1,7 +1,7 @@
 /*
  * cli_run.c - `mountlab run SCRIPT`: a console script, headless.
  *
- *     mountlab [--db PATH] [--port PORT] run SCRIPT|- [--json] [--quiet] [--check]
+ *     mountlab [--db PATH] [--port PORT] run [--append SESSION [--force]] SCRIPT|- [--json] [--quiet] [--check]
  *
  * --check parses and checks the script, prints its plan and exits (0 or 2)
  * without opening the rig or the store.
@@ -15,6 +15,12 @@
  * errors, the adopted model's value, the normalised residual), or one JSON
  * object with --json.  Exit 0 done, 1 failed at run time (link lost, a
  * limit tripped: the event is recorded and the coil zeroed), 2 refused.
+ *
+ * --append SESSION (issue 23) records the runs into that stored session
+ * instead, numbered after its last (app/shell's shell_run_appended): an
+ * unknown session, one still being recorded, a rig that is not the
+ * session's (unless --force) are refused with exit 2 before anything moves
+ * or is stored, like a bad script.
  */
 #include <errno.h>
 #include <math.h>
@@ -22,6 +28,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "core/gmreq.h"
 #include "core/phasor.h"
@@ -188,6 +195,8 @@ static int print_json(const shell *sh, int code, const ml_err *e)
     json_init(&w, JSON_SPACED);
     json_open_object(&w);
     json_member_int(&w, "session", ss.session_id);
+    if (ss.appended) /* extension (issue 23): the runs were appended to it */
+        json_member_bool(&w, "appended", 1);
     json_member_int(&w, "exit", code);
     json_member_str(&w, "error", code ? e->msg : NULL);
     json_write_key(&w, "runs");
@@ -342,11 +351,17 @@ static void progress(const shell *sh, size_t *shown_res, size_t *shown_ev, int q
 
 int cli_run(cli_ctx *c, int argc, char **argv)
 {
-    const char *path = NULL;
-    int json = 0, quiet = 0, check_only = 0;
+    const char *path = NULL, *append = NULL;
+    int json = 0, quiet = 0, check_only = 0, force = 0;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--json") == 0)
             json = 1;
+        else if (strcmp(argv[i], "--append") == 0) {
+            if (++i >= argc)
+                return cli_usage("run", "--append needs a SESSION number (see `mountlab sessions`)");
+            append = argv[i];
+        } else if (strcmp(argv[i], "--force") == 0)
+            force = 1;
         else if (strcmp(argv[i], "--check") == 0)
             check_only = 1;
         else if (strcmp(argv[i], "--quiet") == 0)
@@ -356,10 +371,22 @@ int cli_run(cli_ctx *c, int argc, char **argv)
                 return cli_usage("run", "one SCRIPT only ('%s' and '%s')", path, argv[i]);
             path = argv[i];
         } else
-            return cli_usage("run", "unknown option '%s' (run SCRIPT|- [--json] [--quiet] [--check])", argv[i]);
+            return cli_usage("run",
+                             "unknown option '%s' (run [--append SESSION [--force]] SCRIPT|- [--json] [--quiet] "
+                             "[--check])",
+                             argv[i]);
     }
     if (!path)
         return cli_usage("run", "needs a SCRIPT (a file, or - for stdin)");
+    long long session = 0;
+    if (append) {
+        char *end = NULL;
+        session = strtoll(append, &end, 10);
+        if (!*append || *end || session < 1)
+            return cli_usage(
+                "run", "--append: SESSION must be a session number (see `mountlab sessions`), not '%s'", append);
+    } else if (force)
+        return cli_usage("run", "--force only goes with --append SESSION");
     ml_err e = {0};
     char *text = read_script(path, &e);
     if (!text)
@@ -388,6 +415,11 @@ int cli_run(cli_ctx *c, int argc, char **argv)
         free(text);
         return cli_fail(&e);
     }
+    if (session && access(db, F_OK) != 0) { /* no store, no session: and none is created */
+        free(text);
+        ml_err_set(&e, ML_ENOTFOUND, "--append: no session %lld (there is no store %s)", session, db);
+        return refuse(&e);
+    }
     /* from here on an interrupt stops the program cleanly (the rig put at rest) */
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -406,15 +438,18 @@ int cli_run(cli_ctx *c, int argc, char **argv)
         free(text);
         return cli_fail(&e);
     }
-    /* again, now with the rig's own limits (it may be stricter) */
-    if (shell_load_script(sh, text, path, &e) != ML_OK) {
+    /* again, now with the rig's own limits (it may be stricter); appended:
+       the session and the rig checked too, still before anything moves */
+    if ((session ? shell_run_appended(sh, session, text, path, force, &e)
+                 : shell_load_script(sh, text, path, &e)) != ML_OK) {
         free(text);
         shell_free(sh);
         return refuse(&e);
     }
     free(text);
     if (!quiet)
-        fprintf(stderr, "mountlab run: %s: %d steps, about %.0f s, on %s\n", path, steps, dur, c->port);
+        fprintf(stderr, "mountlab run: %s: %d steps, about %.0f s, on %s%s\n", path, steps, dur, c->port,
+                session ? ", appended to the session" : "");
 
     size_t shown_res = 0, shown_ev = 0;
     int stopping = 0;
@@ -444,7 +479,8 @@ int cli_run(cli_ctx *c, int argc, char **argv)
     if (st != ML_OK)
         fprintf(stderr, "mountlab run: failed: %s\n", e.msg);
     else if (!quiet)
-        fprintf(stderr, "mountlab run: done: session %lld in %s\n", (long long)ss.session_id, ss.db_path);
+        fprintf(stderr, "mountlab run: done: session %lld in %s%s\n", (long long)ss.session_id, ss.db_path,
+                ss.appended ? " (runs appended)" : "");
     shell_free(sh);
     return code;
 }
