@@ -126,8 +126,9 @@ static void *review_worker(void *arg)
         add_model(j->pts[0], j->npts[0], &j->p, &j->eff, j->test, j->bias_a);
         snprintf(j->label[0], sizeof j->label[0], "s%lld run %d/%d bias %.3g A", ids[0], s0.run + 1, s0.nruns,
                  s0.bias_a);
-        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A%s", ids[0], s0.run + 1,
-                 s0.nruns, mount_test_name(s0.test), s0.bias_a, wr);
+        snprintf(j->title, sizeof j->title, "session %lld run %d/%d %s bias %.3g A%s%s%s", ids[0], s0.run + 1,
+                 s0.nruns, mount_test_name(s0.test), s0.bias_a, s0.appended[0] ? ", appended " : "", s0.appended,
+                 wr);
         if (d[1]) { /* the other session's run of the same test, at the nearest bias */
             console_run_sel s1 = {.run = -1, .want = (int)j->test, .bias_a = j->bias_a};
             j->npts[1] = console_detail_points(st, d[1], &s1, &j->pts[1]);

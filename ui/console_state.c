@@ -78,6 +78,7 @@ static size_t detail_points(store *st, const store_detail *d, console_run_sel *s
     const store_run_info *ri = &d->runs[idx[pick]];
     sel->run = (int)pick;
     sel->run_no = ri->run_no;
+    snprintf(sel->appended, sizeof sel->appended, "%s", ri->appended ? ri->started_iso : "");
     sel->test = ri->test;
     sel->bias_a = ri->steps[0].bias_a;
     if (!(*out = calloc(ri->nsteps, sizeof **out)))

@@ -271,6 +271,7 @@ typedef struct console_run_sel {
     int want;          /* in (run < 0): the test wanted (-1: any) */
     double bias_a;     /* in (run < 0): the bias wanted (NAN: any), A; out: the run's */
     int nruns, run_no; /* out: runs with steps; the picked run's number */
+    char appended[24]; /* out: its start when it was appended later (`run --append`), else "" */
     mount_test test;   /* out: its test */
     double lo, hi;     /* out: its points' frequency range, Hz */
 } console_run_sel;

@@ -209,6 +209,14 @@ static void header(store *st, const results_table *t, svg_out *o)
     kv_row(o, "tests", s->tests);
     snprintf(buf, sizeof buf, "%d runs, %zu steps, %zu samples", s->nruns, s->nsteps, s->nsamples);
     kv_row(o, "recorded", buf);
+    size_t len = 0; /* issue 23: the runs appended later, with when they began */
+    buf[0] = 0;
+    for (size_t i = 0; i < t->nruns && len < sizeof buf; i++)
+        if (t->runs[i].appended)
+            len += (size_t)snprintf(buf + len, sizeof buf - len, "%srun %d, appended %s", len ? "; " : "",
+                                    t->runs[i].run_no, t->runs[i].started_iso);
+    if (buf[0])
+        kv_row(o, "appended", buf);
     if (t->detail->sample_rate_hz > 0) {
         snprintf(buf, sizeof buf, "%g Hz", t->detail->sample_rate_hz);
         kv_row(o, "sample rate", buf);
@@ -471,8 +479,13 @@ static void run_table(const results_table *t, const results_run *run, svg_out *o
 static void run_section(const results_table *t, const results_run *run, svg_out *o)
 {
     int stiff = run->test == TEST_STIFFNESS || run->test == TEST_TUNING;
-    svg_printf(o, "<section class=\"run\" id=\"run%d\">\n<h2>Run %d: %s, bias %g A, ", run->run_no, run->run_no,
-               mount_test_name(run->test), run->bias_a);
+    svg_printf(o, "<section class=\"run%s\" id=\"run%d\">\n<h2>Run %d", run->appended ? " appended" : "",
+               run->run_no, run->run_no);
+    if (run->appended) /* issue 23: taken later, with `run --append` */
+        svg_printf(o, ", appended %s", run->started_iso[0] ? run->started_iso : "(time not known)");
+    if (run->rig_id)
+        svg_printf(o, " on rig %lld", (long long)run->rig_id);
+    svg_printf(o, ": %s, bias %g A, ", mount_test_name(run->test), run->bias_a);
     if (stiff)
         svg_printf(o, "amplitude %g mm", run->amp_mm);
     else if (run->test == TEST_TRANSMISSIBILITY)

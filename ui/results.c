@@ -183,6 +183,9 @@ ml_status results_load(store *st, int64_t session, results_table **out, ml_err *
         run->amp_mm = ri->steps[0].disp_amp_mm;
         run->force_n = ri->steps[0].force_amp_n;
         snprintf(run->plan, sizeof run->plan, "%s", ri->plan);
+        run->appended = ri->appended;
+        snprintf(run->started_iso, sizeof run->started_iso, "%s", ri->started_iso);
+        run->rig_id = ri->rig_id && ri->rig_id != t->detail->s.rig_id ? ri->rig_id : 0;
         for (size_t j = 0; j < ri->nsteps; j++, k++) {
             results_row *r = &t->rows[k];
             r->run_no = ri->run_no;

@@ -80,7 +80,10 @@ typedef struct results_run {
     double bias_a, osc_a, amp_mm; /* the first step's set-points */
     double force_n;               /* engine-force amplitude, N (transmissibility) */
     char plan[STORE_TEXT];
-    size_t first, n; /* rows[first .. first + n) */
+    int appended;         /* 1: appended to the session later (`run --append`) */
+    char started_iso[24]; /* when it began, UTC ("" when only the session's start is known) */
+    int64_t rig_id;       /* the rig it was taken on when not the session's, else 0 */
+    size_t first, n;      /* rows[first .. first + n) */
 } results_run;
 
 typedef struct results_table {
