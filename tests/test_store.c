@@ -290,6 +290,101 @@ static void test_migrate_v2_thd(void **state)
     assert_integrity_ok(path);
 }
 
+/* Scenario (issue 23): a version 5 file, whose runs have no start time, rig
+ * or appended mark, is upgraded to 6: its runs read as the session's (0,
+ * not appended); a run appended afterwards has its own start and rig, the
+ * session reads as the append's target (its last run, its rig), and a
+ * dataset loaded or imported carries the appended mark and start. */
+static void test_migrate_v5_appended_runs(void **state)
+{
+    (void)state;
+    const char *path = tmp_path("v5_append.db");
+    sqlite3 *db;
+    assert_int_equal(sqlite3_open(path, &db), SQLITE_OK);
+    for (int v = 1; v <= 5; v++)
+        assert_int_equal(sqlite3_exec(db, schema_step(v), NULL, NULL, NULL), SQLITE_OK);
+    assert_int_equal(sqlite3_exec(db,
+                                  "PRAGMA user_version = 5;"
+                                  "INSERT INTO rigs VALUES(1, 'vrig', '{\"rate_hz\": 10000}', 1700000000);"
+                                  "INSERT INTO sessions(id, started, ended, operator, note, rig_id)"
+                                  " VALUES(1, 1700000000, 1700000100, 'bob', '', 1);"
+                                  "INSERT INTO runs VALUES(1, 1, 1, 'stiffness', '');"
+                                  "INSERT INTO runs VALUES(2, 1, 2, 'actuator', '');"
+                                  "INSERT INTO steps(id, run_id, step_no, freq_hz, bias_a, osc_a, disp_amp_mm)"
+                                  " VALUES(1, 1, 1, 10, 1, 0, 0.1);",
+                                  NULL, NULL, NULL),
+                     SQLITE_OK);
+    sqlite3_close(db);
+    store *st;
+    ml_err e = {0};
+    assert_int_equal(store_open(&st, path, 0, &e), ML_OK);
+    assert_int_equal(store_schema_version(st), 6);
+    store_detail *d;
+    assert_int_equal(store_get_detail(st, 1, &d, &e), ML_OK);
+    assert_int_equal(d->nruns, 2);
+    assert_int_equal(d->runs[0].started, 0); /* NULL: the session's */
+    assert_string_equal(d->runs[0].started_iso, "");
+    assert_int_equal(d->runs[0].rig_id, 0);
+    assert_int_equal(d->runs[0].appended, 0);
+    store_detail_free(d);
+
+    store_append_target t;
+    assert_int_equal(store_get_append_target(st, 1, &t, &e), ML_OK);
+    assert_int_equal(t.last_run, 2);
+    assert_int_equal(t.rig_id, 1);
+    assert_int_equal(t.ended, 1700000100);
+    assert_string_equal(t.rig_name, "vrig");
+    assert_string_equal(t.rig_descriptor, "{\"rate_hz\": 10000}");
+    free(t.rig_descriptor);
+    assert_int_equal(store_get_append_target(st, 7, &t, &e), ML_ENOTFOUND);
+
+    /* append run 3 on another rig: the session reopens until it is ended again */
+    int64_t rig2, rid, sid;
+    assert_int_equal(store_add_rig(st, "vrig", "{\"rate_hz\": 5000}", &rig2, &e), ML_OK);
+    assert_int_equal(store_reopen_session(st, 1, &e), ML_OK);
+    assert_int_equal(count(path, "SELECT count(*) FROM sessions WHERE ended IS NULL"), 1);
+    assert_int_equal(store_append_run(st, 1, 3, TEST_STIFFNESS, "more", rig2, &rid, &e), ML_OK);
+    assert_int_equal(store_append_run(st, 1, 3, TEST_STIFFNESS, "again", rig2, &rid, &e), ML_EDB); /* UNIQUE */
+    int64_t step;
+    assert_int_equal(store_begin_step(st, rid, 1, 20, 1, 0, 0.1, 0, &step, &e), ML_OK);
+    double tt[2] = {0.5, 0.6}, v[2] = {0, 0}; /* the appended run's rig clock started afresh */
+    const double *ex[2] = {v, v};
+    assert_int_equal(store_append_samples(st, step, tt, v, v, v, ex, 2, &e), ML_OK);
+    assert_int_equal(store_end_session(st, 1, &e), ML_OK);
+    assert_int_equal(count(path, "SELECT ended >= 1700000100 FROM sessions WHERE id = 1"), 1);
+    assert_int_equal(store_reopen_session(st, 9, &e), ML_ENOTFOUND);
+
+    assert_int_equal(store_get_detail(st, 1, &d, &e), ML_OK);
+    assert_int_equal(d->nruns, 3);
+    assert_int_equal(d->s.nruns, 3);
+    assert_int_equal(d->runs[2].run_no, 3);
+    assert_int_equal(d->runs[2].appended, 1);
+    assert_int_equal(d->runs[2].rig_id, rig2);
+    assert_true(d->runs[2].started >= 1700000100);
+    assert_int_equal(strlen(d->runs[2].started_iso), 20);
+    int64_t started3 = d->runs[2].started;
+    store_detail_free(d);
+
+    /* the dataset carries it, and an import of it keeps it */
+    dataset *ds;
+    assert_int_equal(store_load_session(st, 1, &ds, &e), ML_OK);
+    assert_int_equal(ds->nruns, 2); /* the steps' runs: run 2 has none */
+    assert_int_equal(ds->runs[0].appended, 0);
+    assert_int_equal(ds->runs[1].run_no, 3);
+    assert_int_equal(ds->runs[1].appended, 1);
+    assert_int_equal(ds->runs[1].started, started3);
+    ds->nextra = 0;
+    assert_int_equal(store_import_dataset(st, ds, NULL, NULL, &sid, &e), ML_OK);
+    ds_free(ds);
+    assert_int_equal(store_get_detail(st, sid, &d, &e), ML_OK);
+    assert_int_equal(d->runs[1].appended, 1);
+    assert_int_equal(d->runs[1].started, started3);
+    assert_int_equal(d->runs[0].started, 0);
+    store_detail_free(d);
+    store_close(st);
+    assert_integrity_ok(path);
+}
+
 /* Scenario: the console reviews read-only while a recorder holds an open
  * transaction: the reader sees what was committed, not the open part, and
  * neither blocks the other; a read-only store refuses writes. */
@@ -718,6 +813,7 @@ int main(void)
         cmocka_unit_test(test_import_all_or_nothing),
         cmocka_unit_test(test_migrate_v1),
         cmocka_unit_test(test_migrate_v2_thd),
+        cmocka_unit_test(test_migrate_v5_appended_runs),
         cmocka_unit_test(test_reader_while_recording),
         cmocka_unit_test(test_sigkill_while_recording),
         cmocka_unit_test(test_results),
