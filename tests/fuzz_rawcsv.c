@@ -20,7 +20,8 @@ static int same(const dataset *a, const dataset *b)
         return 0;
     for (size_t i = 0; i < a->nruns; i++) {
         const ds_run *ra = &a->runs[i], *rb = &b->runs[i];
-        if (ra->run_no != rb->run_no || ra->test != rb->test || ra->nsteps != rb->nsteps)
+        if (ra->run_no != rb->run_no || ra->test != rb->test || ra->nsteps != rb->nsteps ||
+            ra->appended != rb->appended || ra->started != rb->started) /* appended_runs (issue 23) */
             return 0;
         for (size_t j = 0; j < ra->nsteps; j++) {
             const ds_step *x = &ra->steps[j], *y = &rb->steps[j];

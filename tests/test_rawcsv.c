@@ -179,6 +179,57 @@ static void test_transmissibility_columns(void **state)
     assert_non_null(strstr(e.msg, "f.csv:4: set-point force_amp_n changes within the step"));
 }
 
+/* Scenario (issue 23): a session grown by `run --append` exports its
+ * appended runs in appended_runs, and t_s restarts at them (each was
+ * recorded on the rig's clock afresh); the runs carry the mark and their
+ * start, and the writer writes them back the same.  A restart elsewhere, a
+ * run the file lacks, a malformed time are refused. */
+static void test_appended_runs(void **state)
+{
+    (void)state;
+    static const char ap[] = "# mountlab-raw v1\n"
+                             "# operator=ada\n"
+                             "# appended_runs=2@2026-12-17T21:04:05Z\n" HDR "\n"
+                             "1,stiffness,1,5,1,0,0.05,1.000,1,0.01,3\n"
+                             "1,stiffness,1,5,1,0,0.05,1.001,1,0.01,3\n"
+                             "2,stiffness,1,5,1,0,0.1,0.200,1,0.01,3\n"
+                             "2,stiffness,1,5,1,0,0.1,0.201,1,0.01,3\n";
+    ml_err e = {0};
+    dataset *d = parse(ap, &e);
+    assert_non_null(d);
+    assert_int_equal(d->nmeta, 1); /* operator only: the runs carry the rest */
+    assert_int_equal(d->runs[0].appended, 0);
+    assert_int_equal(d->runs[0].started, 0);
+    assert_int_equal(d->runs[1].appended, 1);
+    assert_int_equal(d->runs[1].started, 1797541445); /* 2026-12-17T21:04:05Z */
+    char *buf = NULL;
+    size_t len = 0;
+    FILE *f = open_memstream(&buf, &len);
+    assert_int_equal(rawcsv_write(f, d, &e), ML_OK);
+    fclose(f);
+    assert_non_null(strstr(buf, "# operator=ada\n# appended_runs=2@2026-12-17T21:04:05Z\n" HDR "\n"));
+    ds_free(d);
+    free(buf);
+    static const struct {
+        const char *meta, *why;
+    } no[] = {
+        {"", "t_s 0.20000000000000001 does not rise"},
+        {"# appended_runs=3@2026-12-17T21:04:05Z\n", "t_s 0.20000000000000001 does not rise"},
+        {"# appended_runs=2@2026-12-17T21:04:05Z,3@2026-12-17T21:04:06Z\n",
+         "names run 3, which the file does not"},
+        {"# appended_runs=2@2026-02-30T21:04:05Z\n", "is not RUN@YYYY-MM-DDTHH:MM:SSZ"},
+        {"# appended_runs=2@2026-12-17 21:04:05\n", "is not RUN@YYYY-MM-DDTHH:MM:SSZ"},
+        {"# appended_runs=2@2026-12-17T21:04:05Z,2@2026-12-17T21:04:05Z\n", "run 2 named twice"},
+    };
+    for (size_t i = 0; i < sizeof no / sizeof no[0]; i++) {
+        char text[1024];
+        snprintf(text, sizeof text, "# mountlab-raw v1\n%s%s", no[i].meta, strstr(ap, HDR));
+        assert_null(parse(text, &e));
+        if (!strstr(e.msg, no[i].why))
+            fail_msg("case %zu: '%s', wanted '%s'", i, e.msg, no[i].why);
+    }
+}
+
 static void test_bad_files(void **state)
 {
     (void)state;
@@ -288,7 +339,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_good_file),        cmocka_unit_test(test_transmissibility_columns),
         cmocka_unit_test(test_bad_files),        cmocka_unit_test(test_nul_byte),
-        cmocka_unit_test(test_write_read_exact),
+        cmocka_unit_test(test_write_read_exact), cmocka_unit_test(test_appended_runs),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
