@@ -534,7 +534,7 @@ static void greedy(const grid *g, const sweep_settings *st, double budget, objec
         double wd = weight(c, bw);
         ob->accept(ob, bi, wd);
         nx_step *s = &out->step[out->nsteps++];
-        *s = (nx_step){c->test, c->bias, c->osc, c->amp, c->f, c->w0 * wd, cost_s(st, c, bw), bm - cur};
+        *s = (nx_step){c->test, c->bias, c->osc, c->amp, c->f, c->w0 * wd, bw == 0, cost_s(st, c, bw), bm - cur};
         spent += s->seconds;
         cur = bm;
         if (cur >= stop_at && out->nsteps >= NX_MIN_STEPS)
@@ -1042,15 +1042,23 @@ ml_status nextexp_goal(const diag_report *r, nx_goal *goal, ml_err *e)
     return ML_OK;
 }
 
-static int step_cmp(const void *a, const void *b)
+/* Steps that share a sweep: test, set-points and window (a base window is
+ * one setting whatever its length). */
+static int group_cmp(const nx_step *x, const nx_step *y)
 {
-    const nx_step *x = a, *y = b;
-    double k[2][5] = {{x->test, x->bias_a, x->osc_a + x->amp_mm, x->window_s, x->freq_hz},
-                      {y->test, y->bias_a, y->osc_a + y->amp_mm, y->window_s, y->freq_hz}};
-    for (int i = 0; i < 5; i++)
+    double k[2][4] = {{x->test, x->bias_a, x->osc_a + x->amp_mm, x->base ? -1 : x->window_s},
+                      {y->test, y->bias_a, y->osc_a + y->amp_mm, y->base ? -1 : y->window_s}};
+    for (int i = 0; i < 4; i++)
         if (k[0][i] != k[1][i])
             return k[0][i] < k[1][i] ? -1 : 1;
     return 0;
+}
+
+static int step_cmp(const void *a, const void *b)
+{
+    const nx_step *x = a, *y = b;
+    int g = group_cmp(x, y);
+    return g ? g : (x->freq_hz > y->freq_hz) - (x->freq_hz < y->freq_hz);
 }
 
 ml_status nextexp_design(diag_data *dd, const diag_report *r, const nx_opts *o, nx_plan *out, ml_err *e)
@@ -1061,6 +1069,7 @@ ml_status nextexp_design(diag_data *dd, const diag_report *r, const nx_opts *o, 
     double budget = o && o->budget_s > 0 ? o->budget_s : NX_BUDGET_S;
     int for_id = o ? o->for_id : -1;
     out->budget_s = budget;
+    out->dwell_s = st.dwell_s;
     out->a = out->b = -1;
     ml_status rc = nextexp_goal(r, &out->goal, e);
     if (rc != ML_OK)
@@ -1234,17 +1243,16 @@ int nextexp_script(const nx_plan *p, const diag_report *r, char *buf, size_t len
     for (int i = 0; i < p->nsteps;) {
         const nx_step *a = &p->step[i];
         int j = i;
-        while (j < p->nsteps && step_cmp(&(nx_step){a->test, a->bias_a, a->osc_a, a->amp_mm, 0, a->window_s, 0, 0},
-                                         &(nx_step){p->step[j].test, p->step[j].bias_a, p->step[j].osc_a,
-                                                    p->step[j].amp_mm, 0, p->step[j].window_s, 0, 0}) == 0)
+        while (j < p->nsteps && group_cmp(a, &p->step[j]) == 0)
             j++;
-        if (a->window_s != dwell) {
-            OUT("set dwell %.17g 6 cycles\n", a->window_s);
-            dwell = a->window_s;
+        double want = a->base ? p->dwell_s : a->window_s;
+        if (want != dwell) {
+            OUT("set dwell %.10g 6 cycles\n", want);
+            dwell = want;
         }
         OUT("sweep %s at ", test_word(a->test));
         for (int k = i; k < j; k++)
-            OUT("%s%.17g", k > i ? "," : "", p->step[k].freq_hz);
+            OUT("%s%.10g", k > i ? "," : "", p->step[k].freq_hz);
         if (a->test == TEST_ACTUATOR)
             OUT(" biases %.6g oscs %.6g\n", a->bias_a, a->osc_a);
         else

@@ -69,6 +69,8 @@ typedef struct nx_step {
     double amp_mm;   /* mm (stiffness; 0 for actuator) */
     double freq_hz;  /* Hz */
     double window_s; /* recorded window, s (at least 6 cycles) */
+    int base;        /* 1: the window is 6 cycles or the dwell, whichever is longer (the
+                        script's `set dwell DWELL 6 cycles`); 0: window_s itself */
     double seconds;  /* rig time: settle + window, s */
     double gain;     /* what it added to the goal's figure when chosen */
 } nx_step;
@@ -105,6 +107,7 @@ typedef struct nx_plan {
     nx_step step[NX_MAX_STEPS];
     double seconds;  /* rig time of the script (sweep_program_duration), s */
     double budget_s; /* the budget it was made for, s */
+    double dwell_s;  /* the settings' dwell a base window is at least, s */
     /* NX_SEPARATE: the hypotheses (indices into report.alt) and the
      * chi-square difference each would leave the other: now (from the
      * recorded steps, linearised) and expected after */

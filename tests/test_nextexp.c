@@ -76,8 +76,8 @@ static void copy_run(dataset *d, const ds_run *r, int run_no, double dt)
         ds_step *q = ds_add_step(o, s->step_no, s->freq_hz, s->bias_a, s->osc_a, s->disp_amp_mm);
         assert_non_null(q);
         for (size_t m = 0; m < s->n; m++)
-            assert_int_equal(ds_add_sample(d, q, s->t[m] + dt, s->current_a[m], s->disp_mm[m], s->force_n[m], NULL),
-                             ML_OK);
+            assert_int_equal(
+                ds_add_sample(d, q, s->t[m] + dt, s->current_a[m], s->disp_mm[m], s->force_n[m], NULL), ML_OK);
     }
 }
 
@@ -325,8 +325,9 @@ static void test_property_interlocks_budget(void **state)
     for (int k = 0; k < 16; k++) {
         effect_set hidden = specs[k % 8][0] ? hide(specs[k % 8]) : effects_none();
         int test = (int)(rng_uniform(&r) * 2);
-        synth_plan p = test ? one_run(TEST_ACTUATOR, 0.5 + rng_uniform(&r), 0.2, 0, 5, 60, 5)
-                            : one_run(TEST_STIFFNESS, 0.5 + rng_uniform(&r), 0, 0.1 + 0.4 * rng_uniform(&r), 5, 60, 5);
+        synth_plan p =
+            test ? one_run(TEST_ACTUATOR, 0.5 + rng_uniform(&r), 0.2, 0, 5, 60, 5)
+                 : one_run(TEST_STIFFNESS, 0.5 + rng_uniform(&r), 0, 0.1 + 0.4 * rng_uniform(&r), 5, 60, 5);
         dataset *d = session(&hidden, &p, 400 + (uint64_t)k);
         diag *g = diagnose(d);
         double budget = 1 + 150 * rng_uniform(&r) * rng_uniform(&r);
@@ -348,7 +349,8 @@ static void test_property_interlocks_budget(void **state)
                 const nx_limit *L = &pl->lim[i];
                 if (L->shown_before) {
                     assert_true(L->shown_after);
-                    assert_true(L->below ? L->after >= L->before * (1 - 1e-9) : L->after <= L->before * (1 + 1e-9));
+                    assert_true(L->below ? L->after >= L->before * (1 - 1e-9)
+                                         : L->after <= L->before * (1 + 1e-9));
                 }
             }
             n++;

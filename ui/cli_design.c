@@ -63,7 +63,7 @@ int cli_design(cli_ctx *c, int argc, char **argv)
                 return cli_usage(CMD, "--effect: at most %d effect files", EFF_USER_MAX);
             files[nfiles++] = argv[++i];
         } else if (!strcmp(argv[i], "--budget")) {
-            if (i + 1 >= argc || !params_parse_double(argv[i + 1], &budget) || !(budget > 0))
+            if (i + 1 >= argc || params_parse_double(argv[i + 1], &budget) != 0 || !(budget > 0))
                 return cli_usage(CMD, "--budget needs a positive number of seconds, not '%s'",
                                  i + 1 < argc ? argv[i + 1] : "");
             i++;
