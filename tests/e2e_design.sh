@@ -128,6 +128,35 @@ echo "# after: $j2" | cut -c1-400
 check "after it eddy_lag is named (got '$(named "$j2")', $(verdict "$j2"))" '[ "$(named "$j2")" = eddy_lag ]'
 check "tau_e = $(param "$j2" tau_e) within 25% of 0.0004" 'within "$(param "$j2" tau_e)" 0.0004 0.25'
 
+# --- the interval expected and the one reported, five seeds ---------------
+cat >"$T/pin.txt" <<'EOF2'
+set bias 1
+set osc 0.2
+sweep actuator 5 60 8
+EOF2
+ci() { echo "$1" | sed -n "s/.*\"ci95\": {\"$2\": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p" | head -1; }
+width() { set -- $1; awk -v a="${1:-}" -v b="${2:-}" 'BEGIN { if (a == "" || b == "") print ""; else print b - a }'; }
+agree=0
+for seed in 51 52 53 54 55; do
+    db="$T/pin$seed.db"
+    start_rig --effect eddy_lag:tau_e=0.0006 --seed "$seed"
+    "$M" --db "$db" --port "$port" run "$T/pin.txt" >/dev/null 2>&1
+    j=$("$M" --db "$db" diagnose 1 --json)
+    dj=$("$M" --db "$db" design 1 --budget 10 --json)
+    "$M" --db "$db" design 1 --budget 10 -o "$T/next.txt" >/dev/null 2>&1
+    "$M" --db "$db" --port "$port" run --append 1 "$T/next.txt" >/dev/null 2>&1
+    stop_rig
+    j2=$("$M" --db "$db" diagnose 1 --json)
+    wnow=$(width "$(ci "$j" tau_e)")
+    wexp=$(width "$(echo "$dj" | sed -n 's/.*"ci95_after": {"tau_e": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p')")
+    wafter=$(width "$(ci "$j2" tau_e)")
+    echo "# seed $seed: $(named "$j") -> $(named "$j2"); 95% width of tau_e now $wnow, expected $wexp, reported after $wafter"
+    if [ "$(named "$j2")" = eddy_lag ] && awk -v e="$wexp" -v a="$wafter" 'BEGIN { exit !(e > 0 && a > 0 && e / a <= 2 && a / e <= 2) }'; then
+        agree=$((agree + 1))
+    fi
+done
+check "over 5 seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of 5)" '[ $agree -eq 5 ]'
+
 # --- refusals: exit 2, nothing stored --------------------------------------
 db="$T/fresh.db"
 "$M" simulate --csv "$T/s.csv" --plan stiffness --seed 7 >/dev/null 2>&1
