@@ -89,9 +89,10 @@ typedef struct predict_point {
  * Zero it (or set valid = 0) for a cold start; predict_point_response()
  * updates it.  Reusing it while a fit moves the parameters a little cuts the
  * Newton iterations to one or two. */
-#define PREDICT_TD_NZ 32    /* the time simulation's state vector (sim_state_len) */
-#define PREDICT_TD_M 16     /* states that move, at most, for the shooting's Jacobian */
-#define PREDICT_TD_NPER 256 /* output points per period (core/steady) */
+#define PREDICT_TD_NZ 32     /* the time simulation's state vector (sim_state_len) */
+#define PREDICT_TD_M 16      /* states that move, at most, for the shooting's Jacobian */
+#define PREDICT_TD_NPER 256  /* output points per period (core/steady) */
+#define PREDICT_TD_KSYNTH 40 /* harmonics of the period laid out on a step's window (core/steady) */
 
 typedef struct predict_warm {
     int valid;
@@ -113,6 +114,15 @@ typedef struct predict_warm {
     unsigned td_on;
     const void *td_user[4]; /* the written effects it belongs to */
     double td_z[PREDICT_TD_NZ];
+    /* the step's window fit as a linear map (core/steady): the measurement's
+     * sine fit of sin(k theta) and cos(k theta) on the window's instants,
+     * theta = 2 pi f t + in_phase, for k = 1..PREDICT_TD_KSYNTH; built on
+     * first use, kept while the window (td_wkey) is the same */
+    int td_wvalid;
+    double td_wkey[5];
+    double complex td_ws[PREDICT_TD_KSYNTH + 1][PREDICT_NHARM], td_wc[PREDICT_TD_KSYNTH + 1][PREDICT_NHARM];
+    double complex td_wm[PREDICT_NHARM][PREDICT_TD_NPER]; /* the same from the period's points:
+                                                              the table after the period's Fourier sums */
     double td_u[PREDICT_TD_M * PREDICT_TD_M], td_v[PREDICT_TD_M * PREDICT_TD_M];
     double td_s[PREDICT_TD_M], td_sc[PREDICT_TD_M]; /* its SVD (scaled by td_sc) */
     long td_periods;                                /* periods integrated, all calls */

@@ -343,11 +343,98 @@ static ml_status fit_channels(const predict_point *pt, const double *t, const do
     return ML_OK;
 }
 
-/* The two channels laid out on the window and fitted as the measurement is:
- * h[k] = F_{k+1} / X_1 rotated to the input's phase. */
-static ml_status window_fit(const predict_point *pt, const double complex *F, const double complex *X,
-                            double complex h[PREDICT_NHARM], ml_err *e)
+/* The window's fit as a linear map (the fit is linear in the samples):
+ * warm->td_ws[k] / td_wc[k] = the sine fit's phasors of sin(k theta) /
+ * cos(k theta) on the window's instants, theta = 2 pi f t + in_phase.  A
+ * period laid out on the window, sum_k Im(F_k e^{i k theta}) = sum_k
+ * Re F_k sin(k theta) + Im F_k cos(k theta), then fits to the same sums of
+ * the table's rows: the fit of the synthesised window without the window.
+ * Built once per window (PREDICT_TD_KSYNTH x 2 fits; a diagnosis evaluates a
+ * step some 70 times). */
+static ml_status window_table(const predict_point *pt, predict_warm *w, ml_err *e)
 {
+    double key[5] = {pt->win_t0, pt->win_dt, (double)pt->win_n, pt->freq_hz, pt->in_phase};
+    if (w->td_wvalid && !memcmp(key, w->td_wkey, sizeof key))
+        return ML_OK;
+    int n = pt->win_n;
+    double *t = malloc(sizeof(double) * 4 * (size_t)n);
+    if (!t)
+        return ml_err_set(e, ML_ENOMEM, "predict: out of memory for a window of %d samples", n);
+    double *ys = t + n, *yc = t + 2 * n, *th = t + 3 * n, om = 2 * M_PI * pt->freq_hz;
+    for (int i = 0; i < n; i++) {
+        t[i] = pt->win_t0 + i * pt->win_dt;
+        th[i] = om * t[i] + pt->in_phase;
+    }
+    ml_status st = ML_OK;
+    for (int k = 1; k <= STEADY_KSYNTH && st == ML_OK; k++) {
+        for (int i = 0; i < n; i++) {
+            ys[i] = sin(k * th[i]);
+            yc[i] = cos(k * th[i]);
+        }
+        sine_fit fs, fc;
+        st = sine_fit_channel(t, ys, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fs, e);
+        if (st == ML_OK)
+            st = sine_fit_channel(t, yc, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fc, e);
+        for (int j = 0; st == ML_OK && j < PREDICT_NHARM; j++) {
+            w->td_ws[k][j] = fs.ph[j];
+            w->td_wc[k][j] = fc.ph[j];
+        }
+    }
+    free(t);
+    if (st != ML_OK)
+        return st;
+    /* composed with period_phasors: F_k = (2/N) sum_n y_n (sin + i cos)(2 pi k (n+1) / N) */
+    for (int j = 0; j < PREDICT_NHARM; j++)
+        for (int m = 0; m < STEADY_NPER; m++) {
+            double complex acc = 0;
+            for (int k = 1; k <= STEADY_KSYNTH; k++) {
+                double a = 2 * M_PI * (double)(((long)k * (m + 1)) % STEADY_NPER) / STEADY_NPER;
+                acc += sin(a) * w->td_ws[k][j] + cos(a) * w->td_wc[k][j];
+            }
+            w->td_wm[j][m] = acc * 2.0 / STEADY_NPER;
+        }
+    memcpy(w->td_wkey, key, sizeof key);
+    w->td_wvalid = 1;
+    return ML_OK;
+}
+
+/* h from the period's points through the window's map (window_table):
+ * the window laid out and fitted, in 2 x 5 x STEADY_NPER products. */
+static void period_fit(double (*y)[3], int ch, double off, const predict_warm *w, double complex h[PREDICT_NHARM])
+{
+    double complex pf[PREDICT_NHARM] = {0}, px[PREDICT_NHARM] = {0};
+    for (int j = 0; j < PREDICT_NHARM; j++)
+        for (int m = 0; m < STEADY_NPER; m++) {
+            pf[j] += y[m][0] * w->td_wm[j][m];
+            px[j] += (y[m][ch] - off) * w->td_wm[j][m];
+        }
+    double complex x1 = px[0], u = x1 / cabs(x1);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        h[k] = pf[k] / x1 * cpow(conj(u), k);
+}
+
+/* The two channels laid out on the window and fitted as the measurement is:
+ * h[k] = F_{k+1} / X_1 rotated to the input's phase.  With a warm start the
+ * fit is the window's table (window_table); without one, the window is
+ * synthesised and fitted. */
+static ml_status window_fit(const predict_point *pt, predict_warm *warm, const double complex *F,
+                            const double complex *X, double complex h[PREDICT_NHARM], ml_err *e)
+{
+    if (warm) {
+        ml_status st = window_table(pt, warm, e);
+        if (st != ML_OK)
+            return ml_err_prefix(e, "predict: the window's fit: ");
+        double complex pf[PREDICT_NHARM] = {0}, px[PREDICT_NHARM] = {0};
+        for (int k = 1; k <= STEADY_KSYNTH; k++)
+            for (int j = 0; j < PREDICT_NHARM; j++) {
+                pf[j] += creal(F[k]) * warm->td_ws[k][j] + cimag(F[k]) * warm->td_wc[k][j];
+                px[j] += creal(X[k]) * warm->td_ws[k][j] + cimag(X[k]) * warm->td_wc[k][j];
+            }
+        double complex x1 = px[0], u = x1 / cabs(x1);
+        for (int k = 0; k < PREDICT_NHARM; k++)
+            h[k] = pf[k] / x1 * cpow(conj(u), k);
+        return ML_OK;
+    }
     int n = pt->win_n;
     double *t = malloc(sizeof(double) * 3 * (size_t)n);
     if (!t)
@@ -442,7 +529,15 @@ ml_status steady_point_response(const mount_params *p, const effect_set *eff, co
         }
         st = shoot(s, &c.eff, warm, z, y, e);
         sim_free(s);
-        if (st == ML_OK) {
+        int win = pt->win_n > 2 * PREDICT_NHARM + 1 && pt->win_dt > 0;
+        if (st == ML_OK && win && warm && !effects_is_on(eff, EFF_SENSOR_DELAY)) {
+            st = window_table(pt, warm, e);
+            if (st == ML_OK)
+                period_fit(y, pt->test == TEST_ACTUATOR ? 2 : 1, pt->test == TEST_ACTUATOR ? pt->bias_a : 0, warm,
+                           h);
+            else
+                ml_err_prefix(e, "predict: the window's fit: ");
+        } else if (st == ML_OK) {
             double complex F[STEADY_KSYNTH + 1] = {0}, X[STEADY_KSYNTH + 1] = {0};
             period_phasors(y, 0, STEADY_KSYNTH, F);
             for (int n = 0; n < STEADY_NPER; n++)
@@ -451,8 +546,8 @@ ml_status steady_point_response(const mount_params *p, const effect_set *eff, co
             if (effects_is_on(eff, EFF_SENSOR_DELAY))
                 for (int k = 1; k <= STEADY_KSYNTH; k++)
                     F[k] *= cexp(-I * k * 2 * M_PI * pt->freq_hz * eff->v[EFF_SENSOR_DELAY][0]);
-            if (pt->win_n > 2 * PREDICT_NHARM + 1 && pt->win_dt > 0) {
-                st = window_fit(pt, F, X, h, e);
+            if (win) {
+                st = window_fit(pt, warm, F, X, h, e);
             } else {
                 double complex u = X[1] / cabs(X[1]);
                 for (int k = 0; k < PREDICT_NHARM; k++)

@@ -41,8 +41,8 @@
 #include "core/params.h"
 #include "core/predict.h"
 
-#define STEADY_NPER PREDICT_TD_NPER /* output points per period */
-#define STEADY_KSYNTH 40            /* harmonics laid out on the window */
+#define STEADY_NPER PREDICT_TD_NPER     /* output points per period */
+#define STEADY_KSYNTH PREDICT_TD_KSYNTH /* harmonics laid out on the window */
 
 /* Whether eff needs the time-domain predictor (a written effect on). */
 int steady_needed(const effect_set *eff);

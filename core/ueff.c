@@ -114,6 +114,25 @@ static double apply1(int f, double x)
     }
 }
 
+/* a^b, by multiplication for a small whole exponent (a cube, a square: what
+ * effect files write), else pow. */
+static double ipow(double a, double b)
+{
+    if (b == 2)
+        return a * a;
+    if (b == 3)
+        return a * a * a;
+    if (b >= -8 && b <= 8 && b == (double)(int)b) {
+        int n = (int)(b < 0 ? -b : b);
+        double r = 1, x = a;
+        for (; n; n >>= 1, x *= x)
+            if (n & 1)
+                r *= x;
+        return b < 0 ? 1 / r : r;
+    }
+    return pow(a, b);
+}
+
 static double apply2(int f, double a, double b)
 {
     switch (f) {
@@ -122,7 +141,7 @@ static double apply2(int f, double a, double b)
     case F_MAX:
         return a > b ? a : b;
     case F_POW:
-        return pow(a, b);
+        return ipow(a, b);
     default:
         return atan2(a, b);
     }
@@ -163,7 +182,7 @@ static int run(const ueff *u, const term *tm, const double *env, double *out)
             break;
         case OP_POW:
             sp--;
-            st[sp - 1] = pow(st[sp - 1], st[sp]);
+            st[sp - 1] = ipow(st[sp - 1], st[sp]);
             break;
         case OP_NEG:
             st[sp - 1] = -st[sp - 1];
