@@ -156,6 +156,21 @@ static void test_window_fit(void **state)
     double dd = diff(td, ref);
     if (!(dd <= 2e-5))
         fail_msg("windowed analysis of a linear step differs from the closed form by %.3g", dd);
+    /* the window's fit as a map (with a warm start: built once, then reused)
+     * is the fit of the laid-out window (without one) to rounding, for a
+     * step with real harmonics, again after the parameter moves */
+    eff.v[id][0] = 40;
+    double complex direct[PREDICT_NHARM], mapped[PREDICT_NHARM];
+    for (int pass = 0; pass < 2; pass++, eff.v[id][0] *= 1.5) {
+        assert_int_equal(steady_point_response(&p, &eff, &pt, NULL, direct, &e), ML_OK);
+        assert_int_equal(steady_point_response(&p, &eff, &pt, &w, mapped, &e), ML_OK);
+        assert_true(w.td_wvalid);
+        assert_true(cabs(direct[2]) > 1e-3 * cabs(direct[0])); /* a third harmonic to compare */
+        for (int k = 0; k < PREDICT_NHARM; k++)
+            if (!(cabs(direct[k] - mapped[k]) <= 1e-9 * cabs(direct[0])))
+                fail_msg("harmonic %d: the mapped fit %.12g%+.12gi, the laid-out window's %.12g%+.12gi", k + 1,
+                         creal(mapped[k]), cimag(mapped[k]), creal(direct[k]), cimag(direct[k]));
+    }
     ueff_free(u);
 }
 
