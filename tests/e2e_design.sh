@@ -137,7 +137,12 @@ EOF2
 ci() { echo "$1" | sed -n "s/.*\"ci95\": {\"$2\": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p" | head -1; }
 width() { set -- $1; awk -v a="${1:-}" -v b="${2:-}" 'BEGIN { if (a == "" || b == "") print ""; else print b - a }'; }
 agree=0
-for seed in 51 52 53 54 55; do
+# under the sanitizers (make asan: a build that checks memory, 3-10 times
+# slower) one seed: the same paths, the statistics are the default build's
+seeds="51 52 53 54 55"
+case "$M" in *asan*) seeds=51 ;; esac
+nseeds=$(echo $seeds | wc -w)
+for seed in $seeds; do
     db="$T/pin$seed.db"
     start_rig --effect eddy_lag:tau_e=0.0006 --seed "$seed"
     "$M" --db "$db" --port "$port" run "$T/pin.txt" >/dev/null 2>&1
@@ -155,7 +160,7 @@ for seed in 51 52 53 54 55; do
         agree=$((agree + 1))
     fi
 done
-check "over 5 seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of 5)" '[ $agree -eq 5 ]'
+check "over $nseeds seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of $nseeds)" '[ $agree -eq $nseeds ]'
 
 # --- refusals: exit 2, nothing stored --------------------------------------
 db="$T/fresh.db"
