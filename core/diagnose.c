@@ -1260,6 +1260,31 @@ ml_status diagnose_run(diag_data *dd, const mount_params *p0, const effect_set *
     }
     if (r->verdict == DIAG_NONE)
         diag_detection_limits(dd, p0, e0, r);
+    /* none or unexplained with the first round's two best candidates each
+     * earning something and within the naming margin of each other: the two
+     * hypotheses an experiment should separate (core/nextexp) */
+    if ((r->verdict == DIAG_NONE || r->verdict == DIAG_UNEXPLAINED) && r->ncand >= 2 && r->cand[0].ok &&
+        r->cand[1].ok && r->cand[0].dbic < -DIAG_DBIC && r->cand[1].dbic < -DIAG_DBIC &&
+        r->cand[1].bic < r->cand[0].bic + DIAG_DBIC) {
+        r->nalt = 0;
+        for (int k = 0; k < 2; k++) {
+            const combo *cb = find_combo(S, 1u << r->cand[k].id);
+            if (!cb || !cb->ok)
+                break;
+            diag_alt *a = &r->alt[r->nalt++];
+            memset(a, 0, sizeof *a);
+            a->mask = cb->mask;
+            a->gap = cb->sc.gap;
+            a->bic = cb->sc.bic;
+            a->p = cb->p;
+            a->eff = cb->eff;
+            a->neffects = 1;
+            a->effects[0].id = r->cand[k].id;
+            memcpy(a->effects[0].v, cb->eff.v[r->cand[k].id], sizeof a->effects[0].v);
+        }
+        if (r->nalt < 2)
+            r->nalt = 0;
+    }
     if (r->verdict == DIAG_UNEXPLAINED) { /* what the best model still misses */
         mount_params pb = *p0;
         effect_set eb = e1;
