@@ -454,6 +454,12 @@ static void draw_review(console *c, int w, int top, int bh)
 
 static void draw_diag(console *c, int w, int top, int bh)
 {
+    view_diag_next *nx = &c->diag.view.next;
+    nx->progress[0] = 0;
+    if (nx->phase == VIEW_NEXT_RUNNING && c->live.force.busy) /* the shell's snapshot of this redraw */
+        snprintf(nx->progress, sizeof nx->progress, "run %d/%d step %d/%d, %.0f s left", c->live.force.run_no,
+                 c->live.force.runs_total, c->live.force.step_no, c->live.force.steps_in_run,
+                 c->live.force.remaining_s);
     int text_h = bh > 26 ? bh - 14 : bh - 8; /* the curves keep their rows */
     int used = view_diag_draw((view_rect){top, 0, w, text_h > 4 ? text_h : bh}, &c->diag.view);
     if (!c->diag.view.have || bh - used < 8)
@@ -682,6 +688,7 @@ void console_init(console *c)
     c->review.stale = 1;
     c->diag.view.status = "no diagnosis yet: Enter diagnoses the opened (review) or the live session";
     c->diag.job.pipe[0] = c->diag.job.pipe[1] = -1;
+    c->diag.next.budget_s = NX_BUDGET_S;
     c->review.job.pipe[0] = c->review.job.pipe[1] = -1;
     c->dirty = 1;
 }
@@ -774,6 +781,7 @@ static int loop(console *c, double t_end)
                 console_say(c, TUI_ERR, "program ended: %s", pe.msg[0] ? pe.msg : ml_status_str(pe.code));
             else if (pg.steps_total > 0)
                 console_say(c, TUI_OK, "sweep done: %d steps", pg.steps_done);
+            console_next_ended(c); /* the next experiment's: diagnose the grown session */
         }
         now = now_s();
         if (t_end > 0 && now >= t_end)
@@ -867,6 +875,7 @@ int console_main(cli_ctx *cx, int argc, char **argv)
         free(c->review.job.notes);
     }
     free(c->diag.job.pts);
+    console_next_free(c);
     close(c->diag.job.pipe[0]);
     close(c->diag.job.pipe[1]);
     close(c->review.job.pipe[0]);

@@ -10,6 +10,9 @@
  * long as the console, since reports and an adopted model borrow it) and
  * registered, switched off, on the model in force of every diagnosis from
  * then on, as `mountlab diagnose --effect FILE` does (ui/cli_diagnose.c).
+ *
+ * The same job proposes the next experiment on the data it prepared
+ * (ui/console_next.c), so the loop never designs either.
  */
 #include <math.h>
 #include <stdio.h>
@@ -42,6 +45,8 @@ static void *diag_worker(void *arg)
         c->diag.job.st = diagnose_prepare(ds, &dd, e);
     if (c->diag.job.st == ML_OK)
         c->diag.job.st = diagnose_run(dd, &c->diag.job.p, &c->diag.job.eff, NULL, &c->diag.job.rep, e);
+    if (c->diag.job.st == ML_OK) /* the next experiment, on the data prepared (console_next.c) */
+        console_next_design(dd, &c->diag.job.rep, &c->diag.job.next);
     /* The session's points, where model and data disagree most visibly. */
     store_detail *det = NULL;
     ml_err de = {0};
@@ -106,6 +111,9 @@ void console_diag_start(console *c, long long session)
     shell_get_model(c->sh, &c->diag.job.p, &c->diag.job.eff, &c->diag.job.model_id); /* the model in force */
     int nwritten = register_files(c, &c->diag.job.eff);
     c->diag.job.session = session;
+    c->diag.job.next.budget_s = c->diag.next.budget_s > 0 ? c->diag.next.budget_s : NX_BUDGET_S;
+    if (c->diag.next.phase == VIEW_NEXT_DONE) /* a new diagnosis: the before/after was the last one's */
+        c->diag.next.phase = VIEW_NEXT_IDLE;
     snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path);
     memset(&c->diag.job.e, 0, sizeof c->diag.job.e);
     if (pthread_create(&c->diag.job.th, NULL, diag_worker, c) != 0) {
@@ -181,7 +189,9 @@ void console_diag_finish(console *c)
     if (c->diag.job.st != ML_OK) {
         snprintf(c->diag.status, sizeof c->diag.status, "diagnosis failed: %s", c->diag.job.e.msg);
         d->status = c->diag.status;
-        rerun_pending(c, sid);
+        console_next_take(c, 0);
+        if (!console_next_after(c))
+            rerun_pending(c, sid);
         return;
     }
     c->diag.rep = c->diag.job.rep;
@@ -261,7 +271,12 @@ void console_diag_finish(console *c)
     d->sel = 0;
     console_diag_select(c);
     console_say(c, TUI_OK, "diagnosis of session %lld: %s", sid, d->verdict);
-    rerun_pending(c, sid);
+    console_next_take(c, 1); /* the proposal beside it; after an experiment, before and after */
+    if (d->next.phase == VIEW_NEXT_DONE)
+        console_say(c, TUI_OK, "diagnosis of session %lld after the next experiment: %s (it was %s)", sid,
+                    d->verdict, d->next.verdict[0]);
+    if (!console_next_after(c))
+        rerun_pending(c, sid);
 }
 
 /* Ask the shell to adopt the proposed model (a new version, parent: the

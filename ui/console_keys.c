@@ -429,6 +429,14 @@ static void k_diag_adopt(console *c, int k)
         c->diag.confirm_adopt = 1;
 }
 
+/* The proposal beside the diagnosis, run on the rig appended to the
+ * diagnosed session (console_next.c: the shell's refusal is shown). */
+static void k_diag_next(console *c, int k)
+{
+    (void)k;
+    console_next_run(c);
+}
+
 /* ---- the table ---------------------------------------------------------- */
 
 #define ANY CONSOLE_KEY_ANY
@@ -479,6 +487,7 @@ const console_key console_keys[] = {
     {CONSOLE_CTX_DIAG, NULL, {TUI_KEY_UP, TUI_KEY_DOWN}, "Up Down", "select a candidate effect (its curve is overlaid: +)", k_diag_sel},
     {CONSOLE_CTX_DIAG, "a", {0}, "a", "adopt the new model (asks first)", k_diag_adopt},
     {CONSOLE_CTX_DIAG, "p", {0}, "p", "write the diagnosed session's HTML report to session-N.html", k_diag_report},
+    {CONSOLE_CTX_DIAG, "n", {0}, "n", "run the next experiment proposed, appended to the diagnosed session (then diagnosed again)", k_diag_next},
     /* modal: each ends with its catch-all */
     {CONSOLE_CTX_CONFIRM, NULL, {ANY}, "y / other", "answer the question (y: yes, any other key: no)", k_confirm},
     {CONSOLE_CTX_CMDLINE, NULL, {ANY}, "text", "Enter runs the line, Esc abandons it, Up/Down walk the history", k_cmdline},

@@ -4,7 +4,9 @@
  * The console is one family of files over one state: console.c (the loop,
  * the live page, drawing and keys), console_review.c (session review: a
  * read-only connection to the store, opened sessions analysed on a worker
- * thread), console_diag.c (the diagnosis on a worker thread) and, below
+ * thread), console_diag.c (the diagnosis on a worker thread),
+ * console_next.c (the next experiment beside it: proposed in the same job,
+ * run appended to the diagnosed session, diagnosed again) and, below
  * them, console_state.c (what they share: the message line, the model's
  * curve, a stored session's points).  console_keys.c is the loop's key
  * table (its handlers are the loop's actions, declared below as console.c's).
@@ -29,6 +31,7 @@
 
 #include "core/diagnose.h"
 #include "core/mount.h"
+#include "core/nextexp.h"
 #include "core/params.h"
 #include "core/ueffs.h"
 #include "db/store.h"
@@ -115,6 +118,30 @@ typedef struct console_review {
     } job;
 } console_review;
 
+/* The next experiment's proposal, made in the diagnosis's job
+ * (console_next.c): nextexp_design on the diagnosed data, and its script. */
+typedef struct console_next_plan {
+    double budget_s; /* asked for, s */
+    ml_status st;    /* ML_OK: plan and script hold the proposal; else e says why there is none */
+    ml_err e;
+    nx_plan plan;
+    char *script; /* nextexp_script's text, malloc'd (NULL without a proposal) */
+} console_next_plan;
+
+/* The next experiment: the proposal beside the report shown, its run
+ * appended to the diagnosed session, and the diagnosis before it. */
+typedef struct console_next {
+    double budget_s;        /* the budget proposals are made within (`:design BUDGET`), s */
+    console_next_plan prop; /* the proposal for the report shown (st, e: why none) */
+    int have;               /* prop was made with the report shown */
+    view_next_phase phase;
+    long long session;   /* the session it was appended to */
+    diag_report before;  /* the diagnosis it was proposed from */
+    nx_plan before_plan; /* and what it expected */
+    char ended[VIEW_NEXT_TEXT];
+    int pending; /* it ended while another diagnosis ran: diagnose the grown session after it */
+} console_next;
+
 /* The diagnosis: a worker thread (seconds of fitting must not stop the loop). */
 typedef struct console_diag {
     view_diag view;
@@ -133,7 +160,9 @@ typedef struct console_diag {
         size_t npts;
         mount_test test;
         double bias_a, lo, hi;
+        console_next_plan next; /* the proposal, made in the same job */
     } job;
+    console_next next;
     int have_rep, confirm_adopt;
     diag_report rep;
     char status[ML_ERR_MSG];
@@ -303,6 +332,32 @@ void console_diag_select(console *c);
  * it beside the catalogue and the files loaded before, and re-run the
  * diagnosis of the session in view; "": list the files; "-": forget them. */
 void console_diag_effect(console *c, const char *arg);
+
+/* console_next.c: the next experiment.  console_next_design runs on the
+ * diagnosis's worker (it touches only out): the proposal for the report r
+ * of dd within out->budget_s.  console_next_take: the job's proposal is
+ * the one beside the report now (ok 0: the diagnosis failed, none), into
+ * the view.  console_next_run (the `n` key, `:next`): its script run on the
+ * rig appended to the diagnosed session (shell_run_appended; a refusal is
+ * shown on the bottom line and nothing moves).  console_next_ended: a
+ * program ended (SHELL_FINISHED): if it was the experiment, diagnose the
+ * grown session; console_next_after: a diagnosis is done, diagnose the
+ * grown session if it waited for it (1: started).  console_next_word:
+ * `:design [BUDGET]`.  console_next_free: at exit. */
+void console_next_design(diag_data *dd, const diag_report *r, console_next_plan *out);
+void console_next_take(console *c, int ok);
+void console_next_run(console *c);
+void console_next_ended(console *c);
+int console_next_after(console *c);
+void console_next_word(console *c, const char *arg);
+void console_next_free(console *c);
+/* The view's words for the proposal p made from r (have, why, goal .. gain;
+ * st != ML_OK: why is e's message), and the before/after of the diagnosis
+ * before (with the proposal p it led to) and after (verdict .. came). */
+void console_next_describe(ml_status st, const ml_err *e, const nx_plan *p, const diag_report *r,
+                           view_diag_next *out);
+void console_next_compare(const diag_report *before, const nx_plan *p, const diag_report *after,
+                          view_diag_next *out);
 
 /* ---- console_words.c: the command line's own words ------------------- */
 

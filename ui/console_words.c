@@ -45,6 +45,12 @@ static void w_help(console *c, const char *arg)
     c->help.scroll = 0;
 }
 static void w_effect(console *c, const char *arg) { console_diag_effect(c, arg); }
+static void w_design(console *c, const char *arg) { console_next_word(c, arg); }
+static void w_next(console *c, const char *arg)
+{
+    (void)arg;
+    console_next_run(c);
+}
 
 static void w_operator(console *c, const char *arg)
 {
@@ -103,6 +109,9 @@ const console_word console_words[] = {
     {"diagnose", "diagnose [ID]", "diagnose session ID (default: the opened or the live one)", w_diagnose},
     {"effect", "effect [FILE | -]", "try FILE's written effect in the diagnosis, re-run; alone: list; -: forget",
      w_effect},
+    {"design", "design [BUDGET]", "propose the next experiment within BUDGET s of rig time (default 60), re-run",
+     w_design},
+    {"next", "next", "run the proposal appended to the diagnosed session (the n key of the diagnosis)", w_next},
     {"compare", "compare A B", "overlay sessions A and B (review)", w_compare},
     {"report", "report [ID]", "write session ID's HTML report (default: the one in view)", w_report},
     {"help", "help", "this page", w_help},

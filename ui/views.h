@@ -225,6 +225,38 @@ typedef struct view_diag_cand {
     char params[96]; /* "tau_e=0.0009 (0.0008..0.0010)" */
 } view_diag_cand;
 
+/* The next experiment beside the diagnosis (ui/console_next.c): the
+ * proposal the diagnosis leads to (core/nextexp.h), its run on the rig
+ * appended to the session, and the diagnosis before and after it. */
+typedef enum view_next_phase {
+    VIEW_NEXT_IDLE,    /* a proposal (or why there is none) beside the report */
+    VIEW_NEXT_RUNNING, /* its script runs on the rig, appended to the session */
+    VIEW_NEXT_REDIAG,  /* it ended: the grown session is being diagnosed */
+    VIEW_NEXT_DONE     /* the diagnosis before and after it, side by side */
+} view_next_phase;
+
+#define VIEW_NEXT_TEXT 240
+
+typedef struct view_diag_next {
+    int have;                  /* 1: a proposal (goal .. gain below) */
+    char why[VIEW_NEXT_TEXT];  /* have 0: why there is none ("" : nothing to say) */
+    char goal[16];             /* nextexp_goal_name: "separate", "pin", "detect" */
+    int nsteps;                /* steps proposed */
+    double seconds, budget_s;  /* its rig time and the budget it was made for, s */
+    char shape[600];           /* the proposal's sentence for people (nx_plan.summary) */
+    char gain[VIEW_NEXT_TEXT]; /* the expected gain, one line */
+    view_next_phase phase;
+    long long session; /* the session it runs or ran appended to */
+    char progress[96]; /* VIEW_NEXT_RUNNING: "run 1/4 step 1/1, 5 s left" */
+    /* VIEW_NEXT_DONE: [0] before, [1] after */
+    char verdict[2][16];
+    double gap_before[2], gap_after[2];
+    char named[2][VIEW_NEXT_TEXT]; /* the verdict's effects with parameters, or its alternatives */
+    char expected[VIEW_NEXT_TEXT]; /* what the proposal expected */
+    char came[VIEW_NEXT_TEXT];     /* what the diagnosis after it says of the same figure */
+    char ended[VIEW_NEXT_TEXT];    /* "" : the experiment ended well; else how it stopped */
+} view_diag_next;
+
 typedef struct view_diag {
     int have; /* 0: no diagnosis yet (text says how) */
     long long session_id;
@@ -248,6 +280,7 @@ typedef struct view_diag {
     view_diag_cand cand[VIEW_DIAG_MAX];
     size_t sel;  /* selected candidate */
     int adopted; /* 1: the new model is in force */
+    view_diag_next next;
 } view_diag;
 
 /* Text part (verdict, where, candidates) in r; returns the rows used, the
