@@ -14,7 +14,10 @@
  * And the command line's words (ui/console_words.c) the same way: the help
  * lists the table, the table runs them, anything else is a script line;
  * `:effect FILE` (issue 21) keeps a good file and refuses a bad one with
- * its FILE:LINE:COL, leaving the files in use as they were.
+ * its FILE:LINE:COL, leaving the files in use as they were.  The next
+ * experiment (issue 23): `n` and `:next` hand the proposal to the shell and
+ * show its refusal, `:design BUDGET` checks its number, and the before and
+ * after of a diagnosis are worded goal by goal.
  */
 #include <math.h>
 #include <setjmp.h>
@@ -22,6 +25,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include <cmocka.h>
@@ -232,6 +236,149 @@ static void test_effect_word(void **state)
     neutral(&con, PAGE_LIVE);
 }
 
+/* The next experiment (issue 23), the keys' and words' side: `n` on the
+ * diagnosis page with nothing proposed says so; with a proposal it asks the
+ * shell to run it appended to the diagnosed session, and the shell's
+ * refusal (here: no store) is shown whole, nothing moves and the page stays
+ * as it was; a proposal refused by core/nextexp says why; while it runs `n`
+ * says so; `:design BUDGET` checks its number and keeps it. */
+static void test_next_key(void **state)
+{
+    (void)state;
+    console *c = &con;
+    console_next *x = &c->diag.next;
+    neutral(c, PAGE_DIAG);
+    assert_true(x->budget_s == NX_BUDGET_S);
+    const console_key *r = console_key_dispatch(c, 'n');
+    assert_non_null(r);
+    assert_int_equal(r->ctx, CONSOLE_CTX_DIAG);
+    assert_non_null(strstr(c->msg, "no diagnosis to propose from"));
+    assert_int_equal(x->phase, VIEW_NEXT_IDLE);
+
+    c->diag.have_rep = 1; /* a report and its proposal, as a job leaves them */
+    c->diag.view.session_id = 1;
+    x->have = 1;
+    x->prop.st = ML_OK;
+    x->prop.script = strdup("set bias 1\nset osc 0.2\nsweep actuator at 20 biases 1 oscs 0.2\n");
+    console_key_dispatch(c, 'n');
+    assert_non_null(strstr(c->msg, "next experiment refused: append: no store is open"));
+    assert_int_equal(c->msg_role, TUI_ERR);
+    assert_int_equal(x->phase, VIEW_NEXT_IDLE);
+    assert_false(shell_busy(c->sh));
+    assert_int_equal(c->page, PAGE_DIAG);
+
+    x->prop.st = ml_err_set(&x->prop.e, ML_EINVAL, "design: nothing yet to test");
+    console_key_dispatch(c, 'n');
+    assert_non_null(strstr(c->msg, "none proposed: design: nothing yet to test"));
+
+    x->phase = VIEW_NEXT_RUNNING;
+    x->session = 1;
+    assert_int_equal(console_word_run(c, "next"), 1); /* the word is the key */
+    assert_non_null(strstr(c->msg, "session 1 is running"));
+    x->phase = VIEW_NEXT_IDLE;
+    console_next_ended(c); /* idle: a program that ends is not the experiment */
+    assert_false(c->diag.job.running);
+    assert_int_equal(x->phase, VIEW_NEXT_IDLE);
+
+    assert_int_equal(console_word_run(c, "design abc"), 1);
+    assert_non_null(strstr(c->msg, "usage: design [BUDGET]"));
+    assert_true(x->budget_s == NX_BUDGET_S);
+    assert_int_equal(console_word_run(c, "design -5"), 1);
+    assert_true(x->budget_s == NX_BUDGET_S);
+    c->diag.have_rep = 0;
+    c->diag.view.session_id = 0;
+    assert_int_equal(console_word_run(c, "design 30"), 1);
+    assert_true(x->budget_s == 30);
+    assert_non_null(strstr(c->msg, "no session to diagnose")); /* it re-runs the diagnosis: none here */
+    x->budget_s = NX_BUDGET_S;
+    x->have = 0;
+    console_next_free(c);
+    neutral(c, PAGE_LIVE);
+}
+
+/* A hand-made pair of reports: an ambiguous one (sensor_delay or eddy_lag)
+ * and the one after the experiment naming sensor_delay. */
+static void ambiguous_then_named(diag_report *before, diag_report *after)
+{
+    memset(before, 0, sizeof *before);
+    memset(after, 0, sizeof *after);
+    before->verdict = DIAG_AMBIGUOUS;
+    before->eff_before = before->eff_after = effects_none();
+    before->gap_before = 53.7, before->gap_after = 0.81;
+    before->nalt = 2;
+    before->alt[0].mask = 1u << EFF_SENSOR_DELAY;
+    before->alt[1].mask = 1u << EFF_EDDY_LAG;
+    before->alt[0].eff = before->alt[1].eff = effects_none();
+    after->verdict = DIAG_EFFECT;
+    after->eff_before = after->eff_after = effects_none();
+    effects_enable(&after->eff_after, EFF_SENSOR_DELAY);
+    after->gap_before = 543, after->gap_after = 0.98;
+    after->neffects = 1;
+    after->effects[0] = (diag_effect){.id = EFF_SENSOR_DELAY, .v = {5e-4}, .ci_lo = {4.9e-4}, .ci_hi = {5.1e-4}};
+    after->ncand = 2;
+    after->cand[0] = (diag_candidate){.id = EFF_SENSOR_DELAY, .ok = 1, .bic = 80};
+    after->cand[1] = (diag_candidate){.id = EFF_EDDY_LAG, .ok = 1, .bic = 5080};
+}
+
+/* The view's words for a proposal and for the before and after (issue 23):
+ * what each goal expected beside what the diagnosis after says of it, and
+ * for an unexplained verdict with nothing close the refusal's reason. */
+static void test_next_words(void **state)
+{
+    (void)state;
+    static diag_report before, after;
+    static nx_plan p;
+    view_diag_next v;
+    ambiguous_then_named(&before, &after);
+    memset(&p, 0, sizeof p);
+    p.goal = NX_SEPARATE, p.a = 0, p.b = 1, p.nsteps = 4, p.seconds = 7.4, p.budget_s = 60;
+    p.dchi2_now_ab = p.dchi2_now_ba = 1.5, p.dchi2_after_ab = 120, p.dchi2_after_ba = 100;
+    snprintf(p.summary, sizeof p.summary, "4 steps, 7.4 s of rig time");
+    memset(&v, 0, sizeof v);
+    console_next_describe(ML_OK, NULL, &p, &before, &v);
+    assert_true(v.have);
+    assert_string_equal(v.goal, "separate");
+    assert_int_equal(v.nsteps, 4);
+    assert_non_null(strstr(v.gain, "sensor_delay vs eddy_lag: chi-square difference 1.5 / 1.5 now -> 120 / 100"));
+    console_next_compare(&before, &p, &after, &v);
+    assert_string_equal(v.verdict[0], "ambiguous");
+    assert_string_equal(v.verdict[1], "effect");
+    assert_true(v.gap_after[0] == 0.81 && v.gap_after[1] == 0.98);
+    assert_string_equal(v.named[0], "sensor_delay | eddy_lag (undecided)");
+    assert_non_null(strstr(v.named[1], "sensor_delay tau_d=0.0005 (0.00049..0.00051)"));
+    assert_non_null(strstr(v.expected, "a BIC difference of about 100")); /* the smaller way */
+    assert_non_null(strstr(v.came, "difference 5e+03, sensor_delay lower; verdict effect"));
+
+    /* pin: the interval expected beside the one fitted after */
+    memset(&p, 0, sizeof p);
+    p.goal = NX_PIN, p.npin = 1;
+    p.pin[0] =
+        (nx_pin){.effect = EFF_SENSOR_DELAY, .idx = 0, .name = "tau_d", .lo_after = 4.95e-4, .hi_after = 5.05e-4};
+    console_next_compare(&after, &p, &after, &v);
+    assert_non_null(strstr(v.expected, "tau_d 95% [0.000495, 0.000505]"));
+    assert_non_null(strstr(v.came, "tau_d 95% [0.00049, 0.00051]"));
+
+    /* detect: the limit expected, and the effect named after */
+    memset(&p, 0, sizeof p);
+    p.goal = NX_DETECT, p.nlim = 1;
+    p.lim[0] =
+        (nx_limit){.id = EFF_SENSOR_DELAY, .shown_before = 1, .before = 1e-3, .shown_after = 1, .after = 2e-4};
+    console_next_compare(&before, &p, &after, &v);
+    assert_non_null(strstr(v.expected, "sensor_delay limit 0.0002"));
+    assert_non_null(strstr(v.came, "sensor_delay named"));
+
+    /* unexplained with nothing close: no proposal, and nextexp's reason */
+    before.verdict = DIAG_UNEXPLAINED;
+    before.nalt = 0;
+    nx_goal g;
+    ml_err e = {0};
+    ml_status st = nextexp_goal(&before, &g, &e);
+    assert_int_not_equal(st, ML_OK);
+    console_next_describe(st, &e, NULL, &before, &v);
+    assert_false(v.have);
+    assert_non_null(strstr(v.why, "nothing yet to test"));
+}
+
 static sweep_setpoints planned(void)
 {
     sweep_progress pg;
@@ -401,6 +548,8 @@ int main(void)
         cmocka_unit_test(test_rows_do_what_they_say),
         cmocka_unit_test(test_words_are_the_table),
         cmocka_unit_test(test_effect_word),
+        cmocka_unit_test(test_next_key),
+        cmocka_unit_test(test_next_words),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
