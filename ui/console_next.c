@@ -100,7 +100,10 @@ static void named_words(const diag_report *r, char *buf, size_t len)
 }
 
 /* The gap a report reached: the proposed model's (unexplained: the best any reached). */
-static double gap_reached(const diag_report *r) { return r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after; }
+static double gap_reached(const diag_report *r)
+{
+    return r->verdict == DIAG_UNEXPLAINED ? r->gap_best : r->gap_after;
+}
 
 static const char *limit_value(int shown, double v, char *buf, size_t len)
 {
