@@ -112,6 +112,7 @@ void console_diag_start(console *c, long long session)
     int nwritten = register_files(c, &c->diag.job.eff);
     c->diag.job.session = session;
     c->diag.job.next.budget_s = c->diag.next.budget_s > 0 ? c->diag.next.budget_s : NX_BUDGET_S;
+    c->diag.job.next.st = ml_err_set(&c->diag.job.next.e, ML_EINVAL, "no proposal: the diagnosis did not end");
     if (c->diag.next.phase == VIEW_NEXT_DONE) /* a new diagnosis: the before/after was the last one's */
         c->diag.next.phase = VIEW_NEXT_IDLE;
     snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path);

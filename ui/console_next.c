@@ -433,7 +433,10 @@ void console_next_word(console *c, const char *arg)
     int same = b == x->budget_s;
     x->budget_s = b;
     if (same && x->have && c->diag.have_rep && !c->diag.job.running) {
-        console_say(c, TUI_OK, "the next experiment within %g s is beside the diagnosis (n: run it)", b);
+        if (x->prop.st == ML_OK)
+            console_say(c, TUI_OK, "the next experiment within %g s is beside the diagnosis (n: run it)", b);
+        else
+            console_say(c, TUI_WARN, "design: none proposed: %s", x->prop.e.msg);
         return;
     }
     if (c->diag.job.running) {

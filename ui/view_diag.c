@@ -65,6 +65,8 @@ static int draw_next(int row, int end, view_rect r, const view_diag_next *x, lon
         if (row < end && x->have)
             tui_printf(row++, r.col + 2, TUI_DIM, r.w - 2, "next: %s, %d steps, %.1f s of rig time (n: run it)",
                        x->goal, x->nsteps, x->seconds);
+        else if (row < end && x->why[0])
+            tui_printf(row++, r.col + 2, TUI_DIM, r.w - 2, "next: none proposed: %s", x->why);
         return row - row0;
     }
     if (x->phase == VIEW_NEXT_RUNNING && row < end) {
