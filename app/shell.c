@@ -1099,6 +1099,8 @@ static sweep_settings present(const shell *sh)
     return pr.now;
 }
 
+void shell_get_settings(const shell *sh, sweep_settings *out) { *out = present(sh); }
+
 ml_status shell_load_script(shell *sh, const char *text, const char *name, ml_err *e)
 {
     if (sh->busy)

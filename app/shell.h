@@ -143,6 +143,11 @@ void shell_stop(shell *sh);
 void shell_set_model(shell *sh, const mount_params *p, const effect_set *eff, long long model_id);
 /* The model in force (any pointer may be NULL). */
 void shell_get_model(const shell *sh, mount_params *p, effect_set *eff, long long *model_id);
+
+/* The settings a script loaded now starts from (the last program's `set`
+ * lines: settle, dwell, set-points), e.g. for the next experiment's plan
+ * (core/nextexp.h, nx_opts.start), whose rig time they decide. */
+void shell_get_settings(const shell *sh, sweep_settings *out);
 void shell_hold(shell *sh);
 void shell_resume(shell *sh);
 

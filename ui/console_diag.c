@@ -112,10 +112,11 @@ void console_diag_start(console *c, long long session)
     int nwritten = register_files(c, &c->diag.job.eff);
     c->diag.job.session = session;
     c->diag.job.next.budget_s = c->diag.next.budget_s > 0 ? c->diag.next.budget_s : NX_BUDGET_S;
+    shell_get_settings(c->sh, &c->diag.job.next.start); /* what the appended script will start from */
     c->diag.job.next.st = ml_err_set(&c->diag.job.next.e, ML_EINVAL, "no proposal: the diagnosis did not end");
     if (c->diag.next.phase == VIEW_NEXT_DONE) /* a new diagnosis: the before/after was the last one's */
         c->diag.next.phase = VIEW_NEXT_IDLE;
-    snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path);
+    snprintf(c->diag.job.db_path, sizeof c->diag.job.db_path, "%s", c->db_path ? c->db_path : "");
     memset(&c->diag.job.e, 0, sizeof c->diag.job.e);
     if (pthread_create(&c->diag.job.th, NULL, diag_worker, c) != 0) {
         console_say(c, TUI_ERR, "diagnose: cannot start a worker thread");

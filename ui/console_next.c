@@ -278,7 +278,7 @@ void console_next_compare(const diag_report *before, const nx_plan *p, const dia
 
 void console_next_design(diag_data *dd, const diag_report *r, console_next_plan *out)
 {
-    nx_opts o = {out->budget_s, -1, NULL};
+    nx_opts o = {out->budget_s, -1, &out->start};
     free(out->script);
     out->script = NULL;
     memset(&out->e, 0, sizeof out->e);

@@ -121,8 +121,9 @@ typedef struct console_review {
 /* The next experiment's proposal, made in the diagnosis's job
  * (console_next.c): nextexp_design on the diagnosed data, and its script. */
 typedef struct console_next_plan {
-    double budget_s; /* asked for, s */
-    ml_status st;    /* ML_OK: plan and script hold the proposal; else e says why there is none */
+    double budget_s;      /* asked for, s */
+    sweep_settings start; /* the shell's settings when asked (settle, dwell): the script runs from them */
+    ml_status st;         /* ML_OK: plan and script hold the proposal; else e says why there is none */
     ml_err e;
     nx_plan plan;
     char *script; /* nextexp_script's text, malloc'd (NULL without a proposal) */
