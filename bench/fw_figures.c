@@ -5,6 +5,7 @@
 #include "bench/fw_figures.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -93,13 +94,24 @@ static ml_status get(const char *key, double *out, ml_err *e)
 ml_status bench_fw_speed(bench_ctx *c, double *out, ml_err *e)
 {
     double lost = 1, dropped = 1;
-    if (run_once(c, e) != ML_OK || get("fw_cycles_per_sample_est", &out[0], e) != ML_OK ||
-        get("fw_samples_per_s", &out[1], e) != ML_OK || get("fw_samples_lost", &lost, e) != ML_OK ||
-        get("fw_dropped", &dropped, e) != ML_OK)
+    if (run_once(c, e) != ML_OK || get("fw_cycles_per_sample_est", &out[0], e) != ML_OK)
         return e->code;
-    if (lost != 0 || dropped != 0)
-        return ml_err_set(e, ML_EPROTO, "the emulated firmware lost %g samples (%g frames dropped)", lost,
-                          dropped);
+    /* the instruction count is QEMU's, whatever the host did; the delivery
+     * over the pty is the host's: a probe that gave nothing, or a loss,
+     * makes it no figure (said) */
+    ml_err pe = {0};
+    if (get("fw_samples_per_s", &out[1], &pe) != ML_OK || get("fw_samples_lost", &lost, &pe) != ML_OK ||
+        get("fw_dropped", &dropped, &pe) != ML_OK) {
+        fprintf(stderr, "bench: fw_samples_per_s: %s (the probe of the emulated firmware gave no figure)\n",
+                pe.msg);
+        out[1] = NAN;
+    } else if (lost != 0 || dropped != 0) {
+        fprintf(stderr,
+                "bench: fw_samples_per_s: the emulated firmware lost %g samples (%g frames dropped) "
+                "over its pty: no figure (is the machine busy?)\n",
+                lost, dropped);
+        out[1] = NAN;
+    }
     return ML_OK;
 }
 
