@@ -11,6 +11,8 @@
 #  - a stiffness sweep with eddy_lag hidden (it cannot show there): `none`;
 #    `design --for eddy_lag --budget 30` expects its limit to fall below the
 #    hidden value; after `run --append` eddy_lag is named within 25%;
+#  - a written effect (examples/effects/cubic_rubber.eff) is a hypothesis:
+#    named from a simulated session, design pins its k3 further;
 #  - refusals, exit 2 and nothing stored: an unknown session, a budget too
 #    small for one step, --for an unknown effect or interference, bad
 #    arguments.
@@ -161,6 +163,20 @@ for seed in $seeds; do
     fi
 done
 check "over $nseeds seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of $nseeds)" '[ $agree -eq $nseeds ]'
+
+# --- a written effect is a hypothesis like the catalogue's ----------------
+X="$(cd "$(dirname "$0")/.." && pwd)/examples/effects"
+db="$T/written.db"
+"$M" simulate --csv "$T/cubic.csv" --plan stiffness --effect-file "$X/cubic_rubber.eff" --effect cubic_rubber:k3=6 \
+    --seed 12 >/dev/null 2>&1
+"$M" --db "$db" import "$T/cubic.csv" >/dev/null
+dj=$("$M" --db "$db" design 1 --effect "$X/cubic_rubber.eff" --budget 20 --json)
+echo "# written: $dj" | cut -c1-500
+cnow=$(echo "$dj" | sed -n 's/.*"ci95_now": {"k3": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p')
+cexp=$(echo "$dj" | sed -n 's/.*"ci95_after": {"k3": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p')
+check "design --effect cubic_rubber.eff: the written effect named is pinned further (k3 95% now [$cnow], expected [$cexp])" \
+    'echo "$dj" | grep -q "\"goal\": \"pin\"" && awk -v a="$cnow" -v b="$cexp" '"'"'BEGIN { split(a, x, " "); split(b, y, " ");
+        exit !(y[1] > x[1] && y[2] < x[2] && y[1] < 6 && y[2] > 6) }'"'"
 
 # --- refusals: exit 2, nothing stored --------------------------------------
 db="$T/fresh.db"
