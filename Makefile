@@ -68,8 +68,10 @@ $(BUILD)/build_version.h: FORCE | deps-build
 	 cmp -s $@.tmp $@ && rm -f $@.tmp || mv $@.tmp $@
 $(BUILD)/ui/cli_help.o: $(BUILD)/build_version.h
 
+# copied beside and renamed into place: a ./mountlab still running (a rig, a
+# console) keeps its old file, and the new one lands ("Text file busy" otherwise)
 mountlab: $(BUILD)/mountlab
-	@cp $< $@
+	@cp $< $@.new && mv -f $@.new $@
 
 $(BUILD)/mountlab: $(BUILD)/main.o $(BUILD)/libmountlab.a
 	$(CC) $(CFLAGS) -o $@ $^ $(PKG_LIBS) $(LDLIBS)
