@@ -1162,8 +1162,11 @@ static void steps_words(const nx_plan *p, char *buf, size_t len)
             }
         if (!cnt || n >= len)
             continue;
-        n += (size_t)snprintf(buf + n, len - n, "%s%d %s step%s at %.3g-%.3g Hz, bias %.3g-%.3g A", n ? "; " : "",
-                              cnt, test_word(want), cnt > 1 ? "s" : "", flo, fhi, blo, bhi);
+        char fr[40], br[40];
+        snprintf(fr, sizeof fr, flo < fhi ? "%.3g-%.3g Hz" : "%.3g Hz", flo, fhi);
+        snprintf(br, sizeof br, blo < bhi ? "%.3g-%.3g A" : "%.3g A", blo, bhi);
+        n += (size_t)snprintf(buf + n, len - n, "%s%d %s step%s at %s, bias %s", n ? "; " : "", cnt,
+                              test_word(want), cnt > 1 ? "s" : "", fr, br);
     }
 }
 
