@@ -32,6 +32,13 @@ n=0; bad=0
 ok() { n=$((n + 1)); echo "ok $n - $1"; }
 nok() { n=$((n + 1)); bad=1; echo "not ok $n - $1"; [ -n "${2:-}" ] && printf '%s\n' "$2" | sed 's/^/#   /'; }
 check() { if eval "$2"; then ok "$1"; else nok "$1" "${3:-}"; fi; }
+skip() { n=$((n + 1)); echo "ok $n - $1 # SKIP under the sanitizers (the default build runs it)"; }
+# Under the sanitizers (make asan: a build that checks memory, 3-10 times
+# slower) the long appended runs are left out: on an overloaded machine the
+# sanitized shell's loop once stalled past the rig's 0.3 s watchdog during a
+# 2 s window (the rig then stops, as it must); the default build runs them
+full=1
+case "$M" in *asan*) full=0 ;; esac
 
 verdict() { echo "$1" | sed -n 's/.*"verdict": "\([a-z]*\)".*/\1/p' | head -1; }
 # names in "effects" (entries with params) of the verdict, before "alternatives"
@@ -121,14 +128,19 @@ after=$(echo "$dj" | sed -n 's/.*"eddy_lag": {"param": "tau_e", "before": [a-z0-
 check "design --for eddy_lag: the limit is expected to fall below the hidden 0.0004 s (to $after)" 'lt "$after" 0.0004'
 secs=$(echo "$dj" | sed -n 's/.*"seconds": \([0-9.e+]*\), "steps".*/\1/p')
 check "design --for eddy_lag: rig time $secs s within the budget of 30 s" 'lt "$secs" 30.000001'
-"$M" --db "$db" design 1 --for eddy_lag --budget 30 -o "$T/next.txt" >/dev/null 2>&1
-"$M" --db "$db" --port "$port" run --append 1 "$T/next.txt" >/dev/null 2>"$T/append.err"
-check "the proposal ran into the session" '[ $? -eq 0 ]' "$(tail -5 "$T/append.err")"
-stop_rig
-j2=$("$M" --db "$db" diagnose 1 --json)
-echo "# after: $j2" | cut -c1-400
-check "after it eddy_lag is named (got '$(named "$j2")', $(verdict "$j2"))" '[ "$(named "$j2")" = eddy_lag ]'
-check "tau_e = $(param "$j2" tau_e) within 25% of 0.0004" 'within "$(param "$j2" tau_e)" 0.0004 0.25'
+if [ $full -eq 1 ]; then
+    "$M" --db "$db" design 1 --for eddy_lag --budget 30 -o "$T/next.txt" >/dev/null 2>&1
+    "$M" --db "$db" --port "$port" run --append 1 "$T/next.txt" >/dev/null 2>"$T/append.err"
+    check "the proposal ran into the session" '[ $? -eq 0 ]' "$(tail -5 "$T/append.err")"
+    stop_rig
+    j2=$("$M" --db "$db" diagnose 1 --json)
+    echo "# after: $j2" | cut -c1-400
+    check "after it eddy_lag is named (got '$(named "$j2")', $(verdict "$j2"))" '[ "$(named "$j2")" = eddy_lag ]'
+    check "tau_e = $(param "$j2" tau_e) within 25% of 0.0004" 'within "$(param "$j2" tau_e)" 0.0004 0.25'
+else
+    stop_rig
+    skip "the proposal for eddy_lag run into the session, then eddy_lag named within 25%"
+fi
 
 # --- the interval expected and the one reported, five seeds ---------------
 cat >"$T/pin.txt" <<'EOF2'
@@ -139,10 +151,8 @@ EOF2
 ci() { echo "$1" | sed -n "s/.*\"ci95\": {\"$2\": \[\([^],]*\), \([^]]*\)\].*/\1 \2/p" | head -1; }
 width() { set -- $1; awk -v a="${1:-}" -v b="${2:-}" 'BEGIN { if (a == "" || b == "") print ""; else print b - a }'; }
 agree=0
-# under the sanitizers (make asan: a build that checks memory, 3-10 times
-# slower) one seed: the same paths, the statistics are the default build's
 seeds="51 52 53 54 55"
-case "$M" in *asan*) seeds=51 ;; esac
+[ $full -eq 1 ] || seeds=""
 nseeds=$(echo $seeds | wc -w)
 for seed in $seeds; do
     db="$T/pin$seed.db"
@@ -162,7 +172,11 @@ for seed in $seeds; do
         agree=$((agree + 1))
     fi
 done
-check "over $nseeds seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of $nseeds)" '[ $agree -eq $nseeds ]'
+if [ $full -eq 1 ]; then
+    check "over $nseeds seeds on the rig, the expected 95% interval of tau_e after the proposal agrees with the one the diagnosis then reports within a factor of 2 ($agree of $nseeds)" '[ $agree -eq 5 ]'
+else
+    skip "over 5 seeds on the rig, the expected 95% interval after the proposal against the one then reported"
+fi
 
 # --- a written effect is a hypothesis like the catalogue's ----------------
 X="$(cd "$(dirname "$0")/.." && pwd)/examples/effects"
