@@ -419,6 +419,28 @@ static void json_pair(json_w *w, const char *key, double lo, double hi)
     json_close_array(w);
 }
 
+/* One named effect: {"name", ["file",] "params", "ci95"}; files: the set
+ * whose written effects give the file (NULL: no "file" member). */
+static void json_effect(json_w *w, const diag_report *r, const diag_effect *de, const effect_set *files)
+{
+    const effect_desc *d = rdesc(r, de->id);
+    json_open_object(w);
+    json_member_str(w, "name", d->name);
+    if (files && de->id >= EFF_COUNT)
+        json_member_str(w, "file", ueff_file(effects_user(files, de->id)));
+    json_write_key(w, "params");
+    json_open_object(w);
+    for (int k = 0; k < d->nparams; k++)
+        json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
+    json_close_object(w);
+    json_write_key(w, "ci95");
+    json_open_object(w);
+    for (int k = 0; k < d->nparams; k++)
+        json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
+    json_close_object(w);
+    json_close_object(w);
+}
+
 static void json_mask(json_w *w, const diag_report *r, const char *key, unsigned mask)
 {
     json_write_key(w, key);
@@ -437,22 +459,7 @@ void diagnose_json_write(const diag_report *r, json_w *w)
     json_open_array(w);
     for (int i = 0; r->verdict == DIAG_EFFECT && i < r->neffects; i++) {
         const diag_effect *de = &r->effects[i];
-        const effect_desc *d = rdesc(r, de->id);
-        json_open_object(w);
-        json_member_str(w, "name", d->name);
-        if (de->id >= EFF_COUNT)
-            json_member_str(w, "file", ueff_file(effects_user(&r->eff_after, de->id)));
-        json_write_key(w, "params");
-        json_open_object(w);
-        for (int k = 0; k < d->nparams; k++)
-            json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
-        json_close_object(w);
-        json_write_key(w, "ci95");
-        json_open_object(w);
-        for (int k = 0; k < d->nparams; k++)
-            json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
-        json_close_object(w);
-        json_close_object(w);
+        json_effect(w, r, de, &r->eff_after);
     }
     json_close_array(w);
     json_write_key(w, "refit");
@@ -552,21 +559,7 @@ void diagnose_json_write(const diag_report *r, json_w *w)
             json_write_key(w, "effects");
             json_open_array(w);
             for (int i = 0; i < a->neffects; i++) {
-                const diag_effect *de = &a->effects[i];
-                const effect_desc *d = rdesc(r, de->id);
-                json_open_object(w);
-                json_member_str(w, "name", d->name);
-                json_write_key(w, "params");
-                json_open_object(w);
-                for (int k = 0; k < d->nparams; k++)
-                    json_member_numf(w, d->p[k].name, DIAG_NUM, de->v[k]);
-                json_close_object(w);
-                json_write_key(w, "ci95");
-                json_open_object(w);
-                for (int k = 0; k < d->nparams; k++)
-                    json_pair(w, d->p[k].name, de->ci_lo[k], de->ci_hi[k]);
-                json_close_object(w);
-                json_close_object(w);
+                json_effect(w, r, &a->effects[i], NULL);
             }
             json_close_array(w);
             json_write_key(w, "refit");
