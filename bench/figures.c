@@ -569,10 +569,16 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
     char rep[4200], cmd[13000];
     snprintf(rep, sizeof rep, "%s/console-bench.txt", c->dir);
     remove(rep);
+    /* a tmux server of its own per repetition: a server told to quit by the
+     * last repetition may still hold a shared socket name as the next one
+     * connects ("server exited unexpectedly") */
+    static int rep_no;
+    char sock[64];
+    snprintf(sock, sizeof sock, "mountlab-bench-%d-%d", (int)getpid(), ++rep_no);
     snprintf(cmd, sizeof cmd,
-             "tmux -L mountlab-bench-%d new-session -d -x 120 -y 40 "
-             "\"'%s' --db '%s/console.db' --exec 'sweep stiffness 5 80 40 log' --bench-seconds %g 2>'%s'\"",
-             (int)getpid(), c->mountlab, c->dir, secs, rep);
+             "tmux -L %s new-session -d -x 120 -y 40 "
+             "\"'%s' --db '%s/console-%d.db' --exec 'sweep stiffness 5 80 40 log' --bench-seconds %g 2>'%s'\"",
+             sock, c->mountlab, c->dir, rep_no, secs, rep);
     if (system(cmd) != 0) {
         ml_err_set(e, ML_EIO, "could not start the console under tmux");
         return failed(e);
@@ -581,9 +587,15 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
     while (now_s() - t0 < secs + 20) {
         struct timespec ts = {0, 200000000};
         nanosleep(&ts, NULL);
+        char probe[200];
+        snprintf(probe, sizeof probe, "tmux -L %s has-session >/dev/null 2>&1", sock);
+        int gone = system(probe) != 0; /* the console quit: what it wrote is all there is */
         FILE *f = fopen(rep, "r");
-        if (!f)
+        if (!f) {
+            if (gone)
+                break;
             continue;
+        }
         char line[512];
         unsigned long frames;
         size_t samples;
@@ -595,14 +607,35 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
                        &wall, &frames, &samples, &cpu, &lmean, &lmax) >= 4)
                 break;
         fclose(f);
-        if (isfinite(cpu))
+        if (isfinite(cpu) || gone)
             break;
     }
-    snprintf(cmd, sizeof cmd, "tmux -L mountlab-bench-%d kill-server >/dev/null 2>&1", (int)getpid());
+    snprintf(cmd, sizeof cmd, "tmux -L %s kill-server >/dev/null 2>&1", sock);
     if (system(cmd) != 0) { /* already gone: the console quit by itself */
     }
+    /* the next repetition starts once this console is gone (its CPU is not
+     * the next one's) */
+    snprintf(cmd, sizeof cmd, "tmux -L %s has-session >/dev/null 2>&1", sock);
+    for (int k = 0; k < 50 && system(cmd) == 0; k++) {
+        struct timespec ts = {0, 100000000};
+        nanosleep(&ts, NULL);
+    }
     if (!isfinite(cpu) || !(wall > 0)) {
-        ml_err_set(e, ML_ETIMEOUT, "the console did not report (see %s)", rep);
+        /* say what the console wrote instead (its error, a sanitizer's
+         * report): the folder is gone when the benchmark ends */
+        char said[200] = "nothing";
+        FILE *f = fopen(rep, "r");
+        if (f) {
+            size_t n = fread(said, 1, sizeof said - 1, f);
+            said[n] = 0;
+            for (char *p = said; *p; p++)
+                if (*p == '\n' || *p == '\r' || *p == '\t')
+                    *p = ' ';
+            if (!n)
+                snprintf(said, sizeof said, "nothing");
+            fclose(f);
+        }
+        ml_err_set(e, ML_ETIMEOUT, "the console did not report (waited %.0f s); it wrote: %s", now_s() - t0, said);
         return failed(e);
     }
     out[0] = 100.0 * cpu / wall;

@@ -36,7 +36,7 @@ typedef struct fig {
     const bench_fig *d;
     double med, min, max;
     double peer;
-    char why[160];
+    char why[400];
 } fig;
 
 static int cmp_double(const void *a, const void *b)
@@ -175,7 +175,7 @@ static void measure(bench_ctx *c, const bench_desc *row, int reps, fig *figs, in
         } else if (!f->why[0]) {
             snprintf(f->why, sizeof f->why, "the measurement gave no value");
         }
-        if (verbose)
+        if (verbose || f->why[0]) /* a failure is said in JSON mode too, on stderr */
             fprintf(stderr, "bench: %-22s %s\n", f->d->key, f->why[0] ? f->why : "done");
     }
 }
