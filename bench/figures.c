@@ -557,6 +557,15 @@ static ml_status bench_store(bench_ctx *c, double *out, ml_err *e)
  * console measures it: from the turn that read samples off the link to the
  * end of the redraw that shows them).  Both from the console's own
  * `--bench-seconds` report. */
+/* `tmux -L sock VERB`, quiet; its exit status (0: done, has-session: the
+ * server is up). */
+static int tmux_on(const char *sock, const char *verb)
+{
+    char cmd[200];
+    snprintf(cmd, sizeof cmd, "tmux -L %s %s >/dev/null 2>&1", sock, verb);
+    return system(cmd);
+}
+
 static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
 {
     if (system("command -v tmux >/dev/null 2>&1") != 0) {
@@ -587,9 +596,7 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
     while (now_s() - t0 < secs + 20) {
         struct timespec ts = {0, 200000000};
         nanosleep(&ts, NULL);
-        char probe[200];
-        snprintf(probe, sizeof probe, "tmux -L %s has-session >/dev/null 2>&1", sock);
-        int gone = system(probe) != 0; /* the console quit: what it wrote is all there is */
+        int gone = tmux_on(sock, "has-session") != 0; /* the console quit: what it wrote is all there is */
         FILE *f = fopen(rep, "r");
         if (!f) {
             if (gone)
@@ -610,13 +617,11 @@ static ml_status bench_console(bench_ctx *c, double *out, ml_err *e)
         if (isfinite(cpu) || gone)
             break;
     }
-    snprintf(cmd, sizeof cmd, "tmux -L %s kill-server >/dev/null 2>&1", sock);
-    if (system(cmd) != 0) { /* already gone: the console quit by itself */
+    if (tmux_on(sock, "kill-server") != 0) { /* already gone: the console quit by itself */
     }
     /* the next repetition starts once this console is gone (its CPU is not
      * the next one's) */
-    snprintf(cmd, sizeof cmd, "tmux -L %s has-session >/dev/null 2>&1", sock);
-    for (int k = 0; k < 50 && system(cmd) == 0; k++) {
+    for (int k = 0; k < 50 && tmux_on(sock, "has-session") == 0; k++) {
         struct timespec ts = {0, 100000000};
         nanosleep(&ts, NULL);
     }
