@@ -7,16 +7,17 @@ pass=0; fail=0; failed=""
 # The slowest program, pure computation (no pty, rig, store or terminal),
 # runs beside everything else instead of before it: the e2e scripts spend
 # most of their time waiting on the rig's clock, and the suite must pass on
-# a busy machine anyway.  At the lowest priority (nice 19), so that the
+# a busy machine anyway.  At a lower priority (nice 10), so that the
 # scripts' rigs, emulated firmware and consoles, which keep real time, go
-# first.  Its result is counted at the end.
+# first; not the lowest, which starves it behind any other work on a busy
+# machine.  Its result is counted at the end.
 BESIDE="test_diagnose"
 bg_out=""; bg_rc=""; bg_name=""; bg_t0=0
 for t in "$@"; do
     name=$(basename "$t")
     case " $BESIDE " in *" $name "*) ;; *) continue ;; esac
     bg_name=$name; bg_out=$(mktemp); bg_rc=$(mktemp); bg_t0=$(date +%s)
-    ( nice -n 19 "$t" >"$bg_out" 2>&1; echo $? >"$bg_rc" ) &
+    ( nice -n 10 "$t" >"$bg_out" 2>&1; echo $? >"$bg_rc" ) &
 done
 export MOUNTLAB_BIN="$(pwd)/$build/mountlab"
 [ -x "$MOUNTLAB_BIN" ] || MOUNTLAB_BIN="$(pwd)/mountlab"

@@ -910,8 +910,23 @@ static void test_scripted_rig_contradictions_refused(void **st)
     sc2.nframes = 3;
     script_start(&sc2);
     /* the frames follow the DESCRIPTOR at once: the handshake itself ends
-       in the loss, for good (a reopen would meet the same rig) */
-    assert_int_equal(link_open(&l, sc2.path, NULL, &e), ML_EPROTO);
+       in the loss, for good (a reopen would meet the same rig); on a busy
+       machine the handshake can finish before the bad frame is read, and
+       then the first polls lose the link with the same message */
+    ml_status os = link_open(&l, sc2.path, NULL, &e);
+    if (os == ML_OK) {
+        link_state ls = link_state_of(l);
+        for (double t0 = link_now(); ls != LINK_LOST && link_now() - t0 < 5;) {
+            struct pollfd p = {link_fd(l), POLLIN, 0};
+            poll(&p, link_fd(l) >= 0, 10);
+            link_poll(l, link_now(), &e);
+            ls = link_state_of(l);
+        }
+        assert_int_equal(ls, LINK_LOST);
+        link_close(l);
+    } else {
+        assert_int_equal(os, ML_EPROTO);
+    }
     assert_non_null(strstr(e.msg, "a SAMPLES frame has 3 channels, the descriptor advertised 4"));
     script_stop(&sc2);
 }
