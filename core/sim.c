@@ -914,10 +914,13 @@ void sim_step(sim *s, sim_sample *out)
         int tries = 0;
         for (;;) {
             rk4_output_step(s, n);
-            if (state_finite(s) || tries++ == 4 || n > SUBSTEP_MAX / 4)
+            if ((state_finite(s) && s->fault == ML_OK) || tries++ == 4 || n > SUBSTEP_MAX / 4)
                 break;
+            /* a term that overflowed on the coarse substeps is no fault if
+             * the finer ones cure it: only the last try's fault stands */
             memcpy(s->z, z0, sizeof z0);
             s->k1_valid = 0;
+            s->fault = ML_OK;
             n *= 4;
         }
         if (!state_finite(s) && s->fault == ML_OK) {

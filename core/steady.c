@@ -25,10 +25,14 @@
 #include "core/ueff.h"
 
 #define NEWTON_MAX 12
-#define NSUB_CAP 400   /* RK4 substeps an output interval, at most (102,400 a period) */
-#define STALL_TOL 1e-5 /* ... or stalled below this (the map's own smoothness) */
-#define TOL 1e-6       /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
-#define SETTLE_S 0.5   /* a clocked effect: settling before the window */
+#define NSUB_CAP 1600            /* RK4 substeps an output interval, at most (409,600 a period) */
+#define REPLAN_MAX 3             /* checks of the substeps' plan on the state a search ends at */
+#define SETTLE_PERIODS 20        /* periods from the linear start before the last try */
+#define FINE_BELOW 64            /* window samples a period below which it is read off a finer period */
+#define FINE_R (8 * STEADY_NPER) /* points of that period */
+#define STALL_TOL 1e-5           /* ... or stalled below this (the map's own smoothness) */
+#define TOL 1e-6                 /* |Phi(x) - x| per state, relative to its amplitude: the outputs to ~1e-6 */
+#define SETTLE_S 0.5             /* a clocked effect: settling before the window */
 
 int steady_needed(const effect_set *eff) { return effects_user_on(eff) != 0; }
 
@@ -178,62 +182,40 @@ static int warm_fits(const predict_warm *w, const effect_set *eff, int m)
     return 1;
 }
 
-/* The periodic state: Newton from the warm or the linear start.  On
- * success z holds it and y the period from it. */
-static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double *z, double (*y)[3], ml_err *e)
+/* One period from z with the substeps the terms ask for (not frozen):
+ * *nsub the most an output interval took, with a margin of a quarter. */
+static ml_status plan_substeps(sim *s, const double *z, const int *idx, int m, double *amp, int *nsub, ml_err *e)
 {
-    int idx[PREDICT_TD_NZ];
-    int m = sim_active_states(s, idx);
-    if (m > PREDICT_TD_M)
-        return ml_err_set(e, ML_EINVAL, "predict: %d moving states (at most %d in the steady-state search)", m,
-                          PREDICT_TD_M);
-    predict_warm local;
-    memset(&local, 0, sizeof local);
-    predict_warm *w = warm ? warm : &local;
-    int have = warm_fits(w, eff, m);
-    if (have) {
-        memcpy(z, w->td_z, sizeof(double) * PREDICT_TD_NZ);
-    } else {
-        sim_warm_start(s);
-        sim_get_state(s, z);
-        w->td_jac = 0;
-    }
-    double amp[PREDICT_TD_NZ] = {0};
+    double x1[PREDICT_TD_NZ];
+    memcpy(x1, z, sizeof x1);
+    sim_freeze_substeps(s, 0);
+    sim_max_substeps(s);
+    ml_status st = one_period(s, x1, NULL, idx, m, amp, e);
+    int nf = sim_max_substeps(s);
+    *nsub = nf + (nf + 3) / 4;
+    return st;
+}
+
+/* Newton on Phi(z) - z = 0 from z, on the substeps frozen in s.  *found
+ * says whether it converged (or stalled at the map's own smoothness); then
+ * z holds the periodic state and y the period from it.  Fails only when the
+ * simulation does. */
+static ml_status newton(sim *s, predict_warm *w, double *z, double (*y)[3], const int *idx, int m, double *amp,
+                        int *found, ml_err *e)
+{
     double x1[PREDICT_TD_NZ], r[PREDICT_TD_M], rprev = INFINITY;
     /* the best state seen: a stick-slip orbit's map is smooth only to about
      * 1e-6 (the transitions' timing), where Newton stalls */
     double best_rn = INFINITY, zbest[PREDICT_TD_NZ];
     double(*ybest)[3] = NULL;
-    if (sim_substeps(s) > NSUB_CAP) /* the catalogue's stiff terms, known before a step is taken */
-        return too_stiff(s, sim_substeps(s), e);
-    if (have && w->td_nsub > 0) {
-        /* the substeps of the solution it starts from: the same discretisation
-         * from one evaluation to the next keeps the result smooth in the
-         * parameters */
-        sim_freeze_substeps(s, w->td_nsub);
-    } else {
-        /* one period with the substeps the terms ask for, then frozen at the
-         * most it took (with a margin): every later period takes the same steps */
+    ml_status st = ML_OK;
+    *found = 0;
+    for (int it = 0; it < NEWTON_MAX && !*found; it++) {
         memcpy(x1, z, sizeof x1);
-        sim_max_substeps(s);
-        ml_status st0 = one_period(s, x1, NULL, idx, m, amp, e);
+        st = one_period(s, x1, y, idx, m, amp, e);
         w->td_periods++;
-        if (st0 != ML_OK)
-            return st0;
-        int nf = sim_max_substeps(s);
-        w->td_nsub = nf + (nf + 3) / 4;
-        if (w->td_nsub > NSUB_CAP)
-            return too_stiff(s, w->td_nsub, e);
-        sim_freeze_substeps(s, w->td_nsub);
-    }
-    for (int it = 0; it < NEWTON_MAX; it++) {
-        memcpy(x1, z, sizeof x1);
-        ml_status st = one_period(s, x1, y, idx, m, amp, e);
-        w->td_periods++;
-        if (st != ML_OK) {
-            free(ybest);
-            return st;
-        }
+        if (st != ML_OK)
+            break;
         double rn = 0;
         for (int j = 0; j < m; j++) {
             double sc = amp[j] > 0 ? amp[j] : sim_state_scale(idx[j]);
@@ -241,8 +223,8 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             rn = fmax(rn, fabs(r[j]) / sc);
         }
         if (!isfinite(rn)) {
-            free(ybest);
-            return ml_err_set(e, ML_ENUMERIC, "predict: the time simulation diverged");
+            st = ml_err_set(e, ML_ENUMERIC, "predict: the time simulation diverged");
+            break;
         }
         if (rn < best_rn && rn >= TOL) {
             best_rn = rn;
@@ -259,19 +241,13 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
                 if (ybest && y)
                     memcpy(y, ybest, sizeof(double[3]) * STEADY_NPER);
             }
-            free(ybest);
-            w->td_valid = 1;
-            w->td_on = eff->on;
-            w->td_m = m;
-            for (int j = 0; j < 4 && j < EFF_USER_MAX; j++)
-                w->td_user[j] = eff->user[j];
-            memcpy(w->td_z, z, sizeof w->td_z);
-            return ML_OK;
+            *found = 1;
+            break;
         }
         /* a stale Jacobian that no longer contracts fast: a fresh one */
         if (!w->td_jac || rn > 0.2 * rprev) {
             double J[PREDICT_TD_M * PREDICT_TD_M], sc[PREDICT_TD_M];
-            for (int j = 0; j < m; j++) {
+            for (int j = 0; j < m && st == ML_OK; j++) {
                 double xp[PREDICT_TD_NZ];
                 memcpy(xp, z, sizeof xp);
                 sc[j] = amp[j] > 0 ? amp[j] : sim_state_scale(idx[j]);
@@ -279,16 +255,14 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
                 xp[idx[j]] += hj;
                 st = one_period(s, xp, NULL, idx, m, NULL, e);
                 w->td_periods++;
-                if (st != ML_OK) {
-                    free(ybest);
-                    return st;
-                }
                 for (int i = 0; i < m; i++)
                     J[i * m + j] = (xp[idx[i]] - x1[idx[i]]) / hj - (i == j);
             }
+            if (st != ML_OK)
+                break;
             if (svd_store(w, J, sc, m) != 0) {
-                free(ybest);
-                return ml_err_set(e, ML_ENUMERIC, "predict: the steady-state search's Jacobian has no SVD");
+                st = ml_err_set(e, ML_ENUMERIC, "predict: the steady-state search's Jacobian has no SVD");
+                break;
             }
             w->td_jac = 1;
         }
@@ -300,14 +274,105 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             z[idx[j]] += r[j];
     }
     free(ybest);
-    w->td_valid = 0;
-    if (have) { /* a stale start can mislead: once more from the linear one */
-        w->td_nsub = 0;
-        return shoot(s, eff, warm, z, y, e);
+    return st;
+}
+
+/* Where a search starts: the last solution, the linear steady state, or the
+ * state the motion settles to after SETTLE_PERIODS periods from it (an orbit
+ * that rattles in a dead band before it settles can lead Newton astray from
+ * the linear start). */
+enum { START_WARM, START_LINEAR, START_SETTLED };
+
+/* The periodic state: Newton from the warm start, then the linear one, then
+ * the settled one, until one converges.  On success z holds it, y the
+ * period from it, and *nsub the substeps an output interval it took.
+ *
+ * The substeps are planned on one period with the rate the terms show, then
+ * frozen (the same discretisation from one evaluation to the next keeps the
+ * result smooth in the parameters).  A written term's rate depends on the
+ * motion: a link that is slack on the plan's period and in contact on the
+ * solution's needs more.  So a search that planned checks the plan on the
+ * state it ends at (converged or not) and, if that period asks for more,
+ * freezes there and searches again (at most REPLAN_MAX times): a plan too
+ * coarse finds orbits of the coarse steps that the equations do not have
+ * (a top floating in its play with no force at all). */
+static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double *z, double (*y)[3], int *nsub,
+                       ml_err *e)
+{
+    int idx[PREDICT_TD_NZ];
+    int m = sim_active_states(s, idx);
+    if (m > PREDICT_TD_M)
+        return ml_err_set(e, ML_EINVAL, "predict: %d moving states (at most %d in the steady-state search)", m,
+                          PREDICT_TD_M);
+    predict_warm local;
+    memset(&local, 0, sizeof local);
+    predict_warm *w = warm ? warm : &local;
+    if (sim_substeps(s) > NSUB_CAP) /* the catalogue's stiff terms, known before a step is taken */
+        return too_stiff(s, sim_substeps(s), e);
+    int adaptive = effects_user_on(eff) != 0; /* a written term's rate follows the motion */
+    double amp[PREDICT_TD_NZ] = {0};
+    int first = warm_fits(w, eff, m) && w->td_nsub > 0 ? START_WARM : START_LINEAR;
+    for (int start = first; start <= START_SETTLED; start++) {
+        ml_status st = ML_OK;
+        if (start == START_WARM) {
+            memcpy(z, w->td_z, sizeof(double) * PREDICT_TD_NZ);
+        } else {
+            sim_warm_start(s);
+            sim_get_state(s, z);
+            w->td_jac = 0;
+        }
+        if (start == START_LINEAR) {
+            st = plan_substeps(s, z, idx, m, amp, &w->td_nsub, e);
+            w->td_periods++;
+        } else if (start == START_SETTLED) {
+            sim_freeze_substeps(s, w->td_nsub);
+            for (int k = 0; k < SETTLE_PERIODS && st == ML_OK; k++)
+                st = one_period(s, z, NULL, idx, m, amp, e);
+            w->td_periods += SETTLE_PERIODS;
+        }
+        if (st != ML_OK)
+            return st;
+        if (w->td_nsub > NSUB_CAP)
+            return too_stiff(s, w->td_nsub, e);
+        sim_freeze_substeps(s, w->td_nsub);
+        int found = 0;
+        for (int replans = 0;; replans++) {
+            st = newton(s, w, z, y, idx, m, amp, &found, e);
+            if (st != ML_OK)
+                return st;
+            if (start == START_WARM || !adaptive || replans == REPLAN_MAX)
+                break;
+            int nf;
+            st = plan_substeps(s, z, idx, m, amp, &nf, e);
+            w->td_periods++;
+            if (st != ML_OK)
+                return st;
+            if (nf <= w->td_nsub) {
+                sim_freeze_substeps(s, w->td_nsub);
+                break;
+            }
+            if (nf > NSUB_CAP)
+                return too_stiff(s, nf, e);
+            w->td_nsub = nf;
+            w->td_jac = 0;
+            sim_freeze_substeps(s, nf);
+        }
+        if (found) {
+            w->td_valid = 1;
+            w->td_on = eff->on;
+            w->td_m = m;
+            for (int j = 0; j < 4 && j < EFF_USER_MAX; j++)
+                w->td_user[j] = eff->user[j];
+            memcpy(w->td_z, z, sizeof w->td_z);
+            *nsub = w->td_nsub;
+            return ML_OK;
+        }
+        w->td_valid = 0;
     }
-    return ml_err_set(
-        e, ML_ENUMERIC,
-        "predict: no periodic steady state found in %d Newton steps (the motion may not be periodic)", NEWTON_MAX);
+    return ml_err_set(e, ML_ENUMERIC,
+                      "predict: no periodic steady state found in %d Newton steps, from the linear start or "
+                      "after %d periods of settling (the motion may not be periodic)",
+                      NEWTON_MAX, SETTLE_PERIODS);
 }
 
 /* Fourier coefficients (phasors, sine reference) of harmonics 1..K of the
@@ -457,6 +522,69 @@ static ml_status window_fit(const predict_point *pt, predict_warm *warm, const d
     return st == ML_OK ? ML_OK : ml_err_prefix(e, "predict: the window's fit: ");
 }
 
+/* A period's readings at phase th (rad, any real): linear between the
+ * FINE_R + 1 points p[0..FINE_R], p[k] at phase 2 pi k / FINE_R. */
+static double period_at(const double *p, double th)
+{
+    double u = th / (2 * M_PI);
+    u = (u - floor(u)) * FINE_R;
+    int i = (int)u;
+    if (i >= FINE_R)
+        i = FINE_R - 1;
+    double a = u - i;
+    return p[i] + a * (p[i + 1] - p[i]);
+}
+
+/* A window with few samples a period (below FINE_BELOW: a 1 kHz session
+ * above 15.6 Hz), where the period's STEADY_KSYNTH harmonics laid out on it
+ * would miss what a kinked orbit's higher harmonics fold onto the fitted
+ * ones: the periodic state z is run for one period on FINE_R points (on
+ * as many substeps a period as its search took, nsub an interval of
+ * STEADY_NPER), each sample is read off it at its own phase (the force
+ * tau_s earlier: sensor_delay), and both channels are fitted as the
+ * measurement's are. */
+static ml_status fine_window(const sim_config *c, const predict_point *pt, const double *z, int nsub, double tau_s,
+                             double complex h[PREDICT_NHARM], ml_err *e)
+{
+    sim *s;
+    ml_status st = sim_new(&s, c, 1.0 / (pt->freq_hz * FINE_R), e);
+    if (st != ML_OK)
+        return st;
+    if (nsub > 0)
+        sim_freeze_substeps(s, (nsub * STEADY_NPER + FINE_R - 1) / FINE_R);
+    int n = pt->win_n;
+    double *pf = malloc(sizeof(double) * (2 * (FINE_R + 1) + 3 * (size_t)n));
+    if (!pf) {
+        sim_free(s);
+        return ml_err_set(e, ML_ENOMEM, "predict: out of memory for a window of %d samples", n);
+    }
+    double *px = pf + FINE_R + 1, *t = px + FINE_R + 1, *yf = t + n, *yx = yf + n;
+    double zz[PREDICT_TD_NZ];
+    memcpy(zz, z, sizeof zz);
+    sim_set_state(s, zz, 0);
+    for (int k = 1; k <= FINE_R; k++) {
+        sim_sample o;
+        sim_step(s, &o);
+        pf[k] = o.force_n;
+        px[k] = pt->test == TEST_ACTUATOR ? o.current_a - pt->bias_a : o.disp_mm;
+    }
+    pf[0] = pf[FINE_R]; /* periodic */
+    px[0] = px[FINE_R];
+    st = sim_status(s, e);
+    sim_free(s);
+    double om = 2 * M_PI * pt->freq_hz;
+    for (int i = 0; i < n && st == ML_OK; i++) {
+        t[i] = pt->win_t0 + i * pt->win_dt;
+        double th = om * t[i] + pt->in_phase;
+        yf[i] = period_at(pf, th - om * tau_s);
+        yx[i] = period_at(px, th);
+    }
+    if (st == ML_OK)
+        st = fit_channels(pt, t, yf, yx, n, h, e);
+    free(pf);
+    return st == ML_OK ? ML_OK : ml_err_prefix(e, "predict: the window's fit: ");
+}
+
 /* A clocked written effect: simulate through SETTLE_S and the window on the
  * session clock, and fit the window. */
 static ml_status run_window(sim_config *c, const predict_point *pt, double complex h[PREDICT_NHARM], ml_err *e)
@@ -527,10 +655,14 @@ ml_status steady_point_response(const mount_params *p, const effect_set *eff, co
             sim_free(s);
             return ml_err_set(e, ML_ENOMEM, "predict: out of memory");
         }
-        st = shoot(s, &c.eff, warm, z, y, e);
+        int nsub = 0;
+        st = shoot(s, &c.eff, warm, z, y, &nsub, e);
         sim_free(s);
         int win = pt->win_n > 2 * PREDICT_NHARM + 1 && pt->win_dt > 0;
-        if (st == ML_OK && win && warm && !effects_is_on(eff, EFF_SENSOR_DELAY)) {
+        if (st == ML_OK && win && pt->win_dt * pt->freq_hz * FINE_BELOW > 1) {
+            double tau = effects_is_on(eff, EFF_SENSOR_DELAY) ? eff->v[EFF_SENSOR_DELAY][0] : 0;
+            st = fine_window(&c, pt, z, nsub, tau, h, e);
+        } else if (st == ML_OK && win && warm && !effects_is_on(eff, EFF_SENSOR_DELAY)) {
             st = window_table(pt, warm, e);
             if (st == ML_OK)
                 period_fit(y, pt->test == TEST_ACTUATOR ? 2 : 1, pt->test == TEST_ACTUATOR ? pt->bias_a : 0, warm,

@@ -44,6 +44,7 @@
 
 #include "core/predict.h"
 #include "core/sim.h"
+#include "core/sine.h"
 #include "core/steady.h"
 #include "core/ueff.h"
 
@@ -297,6 +298,99 @@ static void test_warm_start(void **state)
     ueff_free(u);
 }
 
+/* The reference for a window: the time simulation from the linear start on
+ * the rig's clock (1 kHz here), settled for nset samples, then n samples
+ * taken and fitted as the measurement is (core/sine), h[k] = F_{k+1} / X_1
+ * rotated to the input's phase.  The window's instants are (nset + 1 + i)
+ * dt, the input's phase 0 at t = 0. */
+static void sim_window(const mount_params *p, const effect_set *eff, const predict_point *pt, int nset, int n,
+                       double dt, double complex h[PREDICT_NHARM])
+{
+    sim_config c = sim_config_default();
+    c.p = *p;
+    c.eff = *eff;
+    c.drive.test = pt->test;
+    c.drive.bias_a = pt->bias_a;
+    c.drive.freq_hz = pt->freq_hz;
+    if (pt->test == TEST_STIFFNESS)
+        c.drive.disp_mm = pt->amp;
+    else
+        c.drive.osc_a = pt->amp;
+    sim *s;
+    ml_err e = {0};
+    assert_int_equal(sim_new(&s, &c, dt, &e), ML_OK);
+    sim_warm_start(s);
+    double *t = malloc(sizeof(double) * 3 * (size_t)n), *yf = t + n, *yx = t + 2 * n;
+    sim_sample o;
+    for (int k = 0; k < nset; k++)
+        sim_step(s, &o);
+    for (int i = 0; i < n; i++) {
+        sim_step(s, &o);
+        t[i] = (nset + 1 + i) * dt;
+        yf[i] = o.force_n;
+        yx[i] = pt->test == TEST_ACTUATOR ? o.current_a - pt->bias_a : o.disp_mm;
+    }
+    if (sim_status(s, &e) != ML_OK)
+        fail_msg("simulation: %s", e.msg);
+    sim_free(s);
+    sine_fit ff, fx;
+    assert_int_equal(sine_fit_channel(t, yf, (size_t)n, pt->freq_hz, PREDICT_NHARM, &ff, &e), ML_OK);
+    assert_int_equal(sine_fit_channel(t, yx, (size_t)n, pt->freq_hz, PREDICT_NHARM, &fx, &e), ML_OK);
+    free(t);
+    double complex u = fx.ph[0] / cabs(fx.ph[0]);
+    for (int k = 0; k < PREDICT_NHARM; k++)
+        h[k] = ff.ph[k] / fx.ph[0] * cpow(conj(u), k);
+}
+
+/* Free play in the clamp (examples/effects/free_play.eff at the
+ * independent simulator's truth, outside_free_play): a stiff link, slack
+ * inside its band, on a 1 kHz window at 80 Hz (12.5 samples a period).
+ * The prediction is the simulation sampled as the rig samples it: the
+ * substeps planned where the top floats must not stay frozen once the
+ * orbit is in contact (the prediction was no force at all at 0.41 A), and
+ * the window's few samples a period fold the kinked orbit's high
+ * harmonics onto the fitted ones as the measurement's do. */
+static void test_free_play(void **state)
+{
+    (void)state;
+    mount_params p = params_nominal();
+    ueff *u = load("free_play");
+    effect_set eff = effects_none();
+    int id;
+    ml_err e = {0};
+    assert_int_equal(effects_add_user(&eff, u, &id, &e), ML_OK);
+    assert_int_equal(effects_parse(&eff, "free_play:delta=0.004,k_c=5e4", &e), ML_OK);
+    const double dt = 1e-3;
+    const int nset = 3000, n = 400;
+    struct {
+        mount_test t;
+        double bias, amp, tol;
+    } cases[] = {{TEST_ACTUATOR, 1.0, 0.41, 1e-2}, {TEST_STIFFNESS, 1.0, 0.5, 5e-4}};
+    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        predict_point pt = point(cases[i].t, 80);
+        pt.bias_a = cases[i].bias;
+        pt.amp = cases[i].amp;
+        pt.win_t0 = (nset + 1) * dt;
+        pt.win_dt = dt;
+        pt.win_n = n;
+        pt.in_phase = 0;
+        double complex td[PREDICT_NHARM], ref[PREDICT_NHARM];
+        predict_warm w;
+        memset(&w, 0, sizeof w);
+        if (steady_point_response(&p, &eff, &pt, &w, td, &e) != ML_OK)
+            fail_msg("steady: %s", e.msg);
+        sim_window(&p, &eff, &pt, nset, n, dt, ref);
+        double d = diff(td, ref);
+        fprintf(stderr, "# %s %g: %.6g vs %.6g, d %.3g\n", mount_test_name(cases[i].t), cases[i].amp, cabs(td[0]),
+                cabs(ref[0]), d);
+        if (!(d <= cases[i].tol))
+            fail_msg("%s at 80 Hz, amplitude %g: the prediction |h1| %.6g and the simulated window's %.6g differ "
+                     "by %.3g of the fundamental (tolerance %g)",
+                     mount_test_name(cases[i].t), cases[i].amp, cabs(td[0]), cabs(ref[0]), d, cases[i].tol);
+    }
+    ueff_free(u);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -306,6 +400,7 @@ int main(void)
         cmocka_unit_test(test_interference_file),
         cmocka_unit_test(test_faults),
         cmocka_unit_test(test_warm_start),
+        cmocka_unit_test(test_free_play),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
