@@ -72,6 +72,20 @@ static ueff *load(const char *name)
     return u;
 }
 
+/* eff: effects_none() with the file examples/effects/NAME.eff added and
+ * set by spec ("name:param=value,..."); returns the compiled file. */
+static ueff *written(const char *name, const char *spec, effect_set *eff)
+{
+    ueff *u = load(name);
+    *eff = effects_none();
+    int id;
+    ml_err e = {0};
+    assert_int_equal(effects_add_user(eff, u, &id, &e), ML_OK);
+    if (effects_parse(eff, spec, &e) != ML_OK)
+        fail_msg("%s", e.msg);
+    return u;
+}
+
 static double diff(const double complex *a, const double complex *b)
 {
     double d = 0;
@@ -279,12 +293,9 @@ static void test_warm_start(void **state)
 {
     (void)state;
     mount_params p = params_nominal();
-    ueff *u = load("dahl_rubber");
-    effect_set eff = effects_none();
-    int id;
+    effect_set eff;
+    ueff *u = written("dahl_rubber", "dahl_rubber:k_h=30,F_h=0.3", &eff);
     ml_err e = {0};
-    assert_int_equal(effects_add_user(&eff, u, &id, &e), ML_OK);
-    assert_int_equal(effects_parse(&eff, "dahl_rubber:k_h=30,F_h=0.3", &e), ML_OK);
     predict_point pt = point(TEST_STIFFNESS, 11);
     predict_warm w;
     memset(&w, 0, sizeof w);
@@ -354,12 +365,9 @@ static void test_free_play(void **state)
 {
     (void)state;
     mount_params p = params_nominal();
-    ueff *u = load("free_play");
-    effect_set eff = effects_none();
-    int id;
+    effect_set eff;
+    ueff *u = written("free_play", "free_play:delta=0.004,k_c=5e4", &eff);
     ml_err e = {0};
-    assert_int_equal(effects_add_user(&eff, u, &id, &e), ML_OK);
-    assert_int_equal(effects_parse(&eff, "free_play:delta=0.004,k_c=5e4", &e), ML_OK);
     const double dt = 1e-3;
     const int nset = 3000, n = 400;
     struct {
