@@ -2,72 +2,81 @@
 # runtests.sh BUILD TEST_BIN... - run every cmocka program, then every
 # tests/e2e_*.sh script (each line with its seconds), and print one closing
 # line "N passed, N failed".
-build=$1; shift
-pass=0; fail=0; failed=""
-# The slowest program, pure computation (no pty, rig, store or terminal),
-# runs beside everything else instead of before it: the e2e scripts spend
-# most of their time waiting on the rig's clock, and the suite must pass on
-# a busy machine anyway.  At a lower priority (nice 10), so that the
+#
+# The slowest tests, pure computation on files (no pty, rig, store clock or
+# terminal), run in a second lane beside everything else instead of in
+# line: the other e2e scripts spend most of their time waiting on the rig's
+# clock, and the suite must pass on a busy machine anyway.  The lane runs
+# its tests one after another at a lower priority (nice 10), so that the
 # scripts' rigs, emulated firmware and consoles, which keep real time, go
 # first; not the lowest, which starves it behind any other work on a busy
-# machine.  Its result is counted at the end.
-BESIDE="test_diagnose"
-bg_out=""; bg_rc=""; bg_name=""; bg_t0=0
-for t in "$@"; do
-    name=$(basename "$t")
-    case " $BESIDE " in *" $name "*) ;; *) continue ;; esac
-    bg_name=$name; bg_out=$(mktemp); bg_rc=$(mktemp); bg_t0=$(date +%s)
-    ( nice -n 10 "$t" >"$bg_out" 2>&1; echo $? >"$bg_rc" ) &
-done
+# machine.  Its results are counted at the end.
+build=$1; shift
+BESIDE="test_diagnose e2e_outside"
 export MOUNTLAB_BIN="$(pwd)/$build/mountlab"
 [ -x "$MOUNTLAB_BIN" ] || MOUNTLAB_BIN="$(pwd)/mountlab"
 export MOUNTLAB_TESTDATA="$(cd "$(dirname "$0")/.." && pwd)/tests/data"
-for t in "$@"; do
-    name=$(basename "$t")
-    [ "$name" = "$bg_name" ] && continue
-    out=$(mktemp)
+res=$(mktemp -d) || exit 1
+trap 'rm -rf "$res"' EXIT
+
+# run1 NAME KIND CMD...: run one test (KIND cmocka or tap), print its line
+# (and the tail of its output on failure), and leave "pass fail" in
+# $res/NAME.
+run1() {
+    name=$1 kind=$2; shift 2
+    out=$res/$name.out
     t0=$(date +%s)
-    if "$t" >"$out" 2>&1; then
-        n=$(grep -c '^\[       OK \]' "$out"); pass=$((pass + n))
-        echo "ok   $name ($n, $(($(date +%s) - t0)) s)"
+    if [ "$kind" = cmocka ]; then okpat='^\[       OK \]' badpat='^\[  FAILED  \]'; else okpat='^ok ' badpat='^not ok '; fi
+    if "$@" >"$out" 2>&1; then
+        n=$(grep -c "$okpat" "$out"); [ "$kind" = cmocka ] || [ "$n" -gt 0 ] || n=1
+        echo "$n 0" >"$res/$name"
+        echo "ok   $name ($n, $(($(date +%s) - t0)) s$besides)"
     else
-        n=$(grep -c '^\[  FAILED  \]' "$out"); [ "$n" -gt 0 ] || n=1
-        ok=$(grep -c '^\[       OK \]' "$out"); pass=$((pass + ok))
-        fail=$((fail + n)); failed="$failed $name"
-        echo "FAIL $name"; sed 's/^/    /' "$out" | tail -40
+        n=$(grep -c "$badpat" "$out"); [ "$n" -gt 0 ] || n=1
+        echo "$(grep -c "$okpat" "$out") $n" >"$res/$name"
+        echo "FAIL $name$besides"; sed 's/^/    /' "$out" | tail -40
     fi
-    rm -f "$out"
+}
+beside() { case " $BESIDE " in *" $1 "*) true ;; *) false ;; esac; }
+kind_of() { case "$1" in *.sh) echo tap ;; *) echo cmocka ;; esac; }
+cmd_of() { case "$1" in *.sh) echo sh ;; *) echo ;; esac; }
+
+all=""
+for t in "$@" tests/e2e_*.sh; do [ -f "$t" ] && all="$all $t"; done
+
+# the second lane, in the background; its lines are printed at the end
+lane=$res/lane.txt
+(
+    besides=", beside the others"
+    for t in $all; do
+        name=$(basename "$t" .sh)
+        beside "$name" || continue
+        run1 "$name" "$(kind_of "$t")" nice -n 10 $(cmd_of "$t") "$t"
+    done
+) >"$lane" 2>&1 &
+lanepid=$!
+
+besides=""
+for t in $all; do
+    name=$(basename "$t" .sh)
+    beside "$name" && continue
+    run1 "$name" "$(kind_of "$t")" $(cmd_of "$t") "$t"
 done
-for s in tests/e2e_*.sh; do
-    [ -f "$s" ] || continue
-    name=$(basename "$s" .sh)
-    out=$(mktemp)
-    t0=$(date +%s)
-    if sh "$s" >"$out" 2>&1; then
-        n=$(grep -c '^ok ' "$out"); [ "$n" -gt 0 ] || n=1; pass=$((pass + n))
-        echo "ok   $name ($n, $(($(date +%s) - t0)) s)"
+wait $lanepid
+cat "$lane"
+
+pass=0; fail=0; failed=""
+for t in $all; do
+    name=$(basename "$t" .sh)
+    if [ -f "$res/$name" ]; then
+        read -r p f <"$res/$name"
     else
-        n=$(grep -c '^not ok ' "$out"); [ "$n" -gt 0 ] || n=1
-        ok=$(grep -c '^ok ' "$out"); pass=$((pass + ok))
-        fail=$((fail + n)); failed="$failed $name"
-        echo "FAIL $name"; sed 's/^/    /' "$out" | tail -40
+        p=0 f=1 # the lane died before it ran
+        echo "FAIL $name (not run)"
     fi
-    rm -f "$out"
+    pass=$((pass + p)); fail=$((fail + f))
+    [ "$f" -gt 0 ] && failed="$failed $name"
 done
-if [ -n "$bg_name" ]; then
-    wait
-    out=$bg_out
-    if [ "$(cat "$bg_rc")" = 0 ]; then
-        n=$(grep -c '^\[       OK \]' "$out"); pass=$((pass + n))
-        echo "ok   $bg_name ($n, $(($(date +%s) - bg_t0)) s, beside the others)"
-    else
-        n=$(grep -c '^\[  FAILED  \]' "$out"); [ "$n" -gt 0 ] || n=1
-        ok=$(grep -c '^\[       OK \]' "$out"); pass=$((pass + ok))
-        fail=$((fail + n)); failed="$failed $bg_name"
-        echo "FAIL $bg_name"; sed 's/^/    /' "$out" | tail -40
-    fi
-    rm -f "$bg_out" "$bg_rc"
-fi
 [ -n "$failed" ] && echo "failed:$failed"
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
