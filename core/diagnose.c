@@ -28,6 +28,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <threads.h>
 
 #include "core/diagnose_priv.h"
 #include "core/fit.h"
@@ -285,17 +286,76 @@ static void set_line(diag_data *dd, int on, double amp, double phase)
 
 static int in_subset(const dstep *s, int sub) { return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held); }
 
+/* One thread's share of predict_steps: every nw-th step from w (adjacent
+ * steps cost alike), each to the end; the first failure is kept. */
+typedef struct plane {
+    diag_data *dd;
+    const mount_params *p;
+    const effect_set *eff;
+    int sub, w, nw;
+    size_t fail; /* index of the first failing step, dd->n if none */
+    ml_status st;
+    ml_err e;
+} plane;
+
+static int predict_lane(void *arg)
+{
+    plane *l = arg;
+    l->fail = l->dd->n;
+    l->st = ML_OK;
+    for (size_t i = (size_t)l->w; i < l->dd->n; i += (size_t)l->nw) {
+        dstep *s = &l->dd->s[i];
+        if (!in_subset(s, l->sub))
+            continue;
+        ml_err e = {0};
+        ml_status st = predict_point_response(l->p, l->eff, &s->pt, &s->warm, s->pred, &e);
+        if (st != ML_OK && l->fail == l->dd->n) {
+            l->fail = i;
+            l->st = st;
+            l->e = e;
+        }
+    }
+    return 0;
+}
+
+/* Every step of the subset is predicted, even after one fails, so that the
+ * steps' warm starts, and with them every later answer, are the same for
+ * any number of threads; the failure reported is the first step's. */
 static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, int sub, ml_err *e)
 {
-    for (size_t i = 0; i < dd->n; i++) {
-        dstep *s = &dd->s[i];
-        if (!in_subset(s, sub))
-            continue;
-        ml_status st = predict_point_response(p, eff, &s->pt, &s->warm, s->pred, e);
-        if (st != ML_OK)
-            return st;
+    plane lane[DIAG_MAX_THREADS];
+    thrd_t th[DIAG_MAX_THREADS];
+    int nw = dd->threads < 1 ? 1 : dd->threads, started = 1;
+    if ((size_t)nw > dd->n)
+        nw = dd->n ? (int)dd->n : 1;
+    for (int w = 0; w < nw; w++)
+        lane[w] = (plane){dd, p, eff, sub, w, nw, 0, ML_OK, {0}};
+    for (int w = 1; w < nw; w++, started++)
+        if (thrd_create(&th[w], predict_lane, &lane[w]) != thrd_success)
+            break;
+    if (started < nw) { /* no thread to be had: the rest on this one */
+        for (int w = 1; w < started; w++)
+            thrd_join(th[w], NULL);
+        lane[0] = (plane){dd, p, eff, sub, 0, 1, 0, ML_OK, {0}};
+        nw = started = 1;
     }
-    return ML_OK;
+    predict_lane(&lane[0]);
+    for (int w = 1; w < started; w++)
+        thrd_join(th[w], NULL);
+    const plane *first = NULL;
+    for (int w = 0; w < nw; w++)
+        if (lane[w].st != ML_OK && (!first || lane[w].fail < first->fail))
+            first = &lane[w];
+    if (!first)
+        return ML_OK;
+    if (e)
+        *e = first->e;
+    return first->st;
+}
+
+void diagnose_set_threads(diag_data *dd, int n)
+{
+    dd->threads = n < 1 ? 1 : n > DIAG_MAX_THREADS ? DIAG_MAX_THREADS : n;
 }
 
 ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_set *eff, ml_err *e)

@@ -221,6 +221,13 @@ void diagnose_free(diag_data *dd);
 size_t diagnose_nsteps(const diag_data *dd);   /* steps compared */
 size_t diagnose_nskipped(const diag_data *dd); /* steps left out */
 
+/* The steps' predictions on n threads (C11 threads; clamped to 1 ..
+ * DIAG_MAX_THREADS; 1 after diagnose_prepare).  Each step keeps its own
+ * warm start, so every answer is bit-identical for any n: threads change
+ * the time only. */
+#define DIAG_MAX_THREADS 64
+void diagnose_set_threads(diag_data *dd, int n);
+
 /* The gap of a model on the data: effects.md's (fundamentals + the
  * harmonics the data resolve, full errors), or with fund_only the data
  * README's (fundamentals, output-channel errors). */

@@ -49,6 +49,7 @@ struct diag_data {
     char skip_msg[200];     /* why, for the last of them */
     interfere_line line;    /* the samples' line search */
     double t_first, t_last; /* session clock span of the steps, s */
+    int threads;            /* the steps' predictions on this many threads (>= 1) */
 };
 
 enum { SUB_ALL, SUB_TRAIN, SUB_HELD };

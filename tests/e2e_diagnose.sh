@@ -24,6 +24,13 @@ n=0; bad=0
 ok() { n=$((n + 1)); echo "ok $n - $1"; }
 nok() { n=$((n + 1)); bad=1; echo "not ok $n - $1"; }
 check() { if eval "$2"; then ok "$1"; else nok "$1"; fi; }
+# Under the sanitizers (build-asan, 3-10 times slower) a subset of the
+# synthetic sessions of each kind runs (four catalogue effects, two lines,
+# one misfit): that build checks memory on every path of the workflow, the
+# default build checks the numbers over all of them.
+case "$M" in *asan*) full=0 ;; *) full=1 ;; esac
+skipped=""
+want() { [ $full -eq 1 ] || case " $2 " in *" $1 "*) true ;; *) skipped="$skipped $1"; false ;; esac; }
 
 # session number of an import of FILE
 import() { "$M" --db "$DB" import "$1" --json | sed -n 's/.*"session": \([0-9]*\).*/\1/p'; }
@@ -62,6 +69,16 @@ check "eddy_lag.csv.gz (independent simulator): eddy_lag named, alone" '[ "$(nam
 check "eddy_lag.csv.gz (independent simulator): tau_e = 0.0015 inside its 95% interval ($(ci "$j" tau_e))" 'inside "$j" tau_e 0.0015'
 check "eddy_lag.csv.gz (independent simulator): gap from $(num "$j" gap_before) to $(num "$j" gap_after)" \
     'lt 100 "$(num "$j" gap_before)" && lt "$(num "$j" gap_after)" 1.6'
+# the steps' predictions on any number of threads: the same answer
+sid=$(import "$D/eddy_lag.csv.gz")
+j1=$(MOUNTLAB_THREADS=1 "$M" --db "$DB" diagnose "$sid" --json)
+j3=$(MOUNTLAB_THREADS=3 "$M" --db "$DB" diagnose "$sid" --json)
+check "MOUNTLAB_THREADS=1 and 3: the same report, byte for byte" '[ -n "$j1" ] && [ "$j1" = "$j3" ]'
+for bad in 0 65 2x; do
+    out=$(MOUNTLAB_THREADS=$bad "$M" --db "$DB" diagnose "$sid" --json 2>&1); rc=$?
+    check "MOUNTLAB_THREADS=$bad refused with exit 2, naming it ($out)" \
+        '[ $rc -eq 2 ] && echo "$out" | grep -q "MOUNTLAB_THREADS=$bad: expected a whole number"'
+done
 j=$(diag "$D/turbulent_track.csv.gz"); echo "# turbulent_track: $j"
 check "turbulent_track.csv.gz (independent simulator): turbulent_track named, alone" '[ "$(named "$j")" = turbulent_track ]'
 check "turbulent_track.csv.gz (independent simulator): R_q = 1e-12 inside its 95% interval ($(ci "$j" R_q))" 'inside "$j" R_q 1e-12'
@@ -83,6 +100,7 @@ for spec in square_law:kappa=2.6 core_saturation:i_sat=0.45 magnetic_stiffness:k
     coulomb_friction:F_c=0.025 stiffness_drift:rate=-0.0012 interference:amp=0.05,f_i=60.5,phase=2; do
     seed=$((seed + 1))
     name=${spec%%:*}
+    want "$name" "square_law eddy_lag coulomb_friction interference" || continue
     "$M" simulate --csv "$T/$name.csv" --effect "$spec" --seed $seed
     j=$(diag "$T/$name.csv"); echo "# $spec: $j"
     check "$spec hidden: $name named, alone (got '$(named "$j")')" '[ "$(named "$j")" = "$name" ]'
@@ -110,6 +128,7 @@ done
 for line in 1.2:0.3:0.5 3.3:0.05:-2 10:3:2 25:0.5:1 30.08:3:0 45.95:1:-1 333:0.2:2.5 499.5:0.5:0.3; do
     f=${line%%:*}; rest=${line#*:}; amp=${rest%%:*}; ph=${rest#*:}
     for s in 81 82; do
+        want "line:$f:$s" "line:25:81 line:499.5:81" || continue
         spec="interference:amp=$amp,f_i=$f,phase=$ph"
         "$M" simulate --csv "$T/line.csv" --effect "$spec" --seed $s
         j=$(diag "$T/line.csv"); echo "# $spec seed $s: $(echo "$j" | grep -o '"interference": {[^}]*}')"
@@ -132,8 +151,9 @@ check "a line at 26.1 Hz (near the 5 Hz steps' 5th harmonic) beside eddy_lag: bo
 # --- plain misfits: refit naming the parameter, never an effect --------------
 for pv in "K_r = 200" "G_s = 5.2" "k_s = 7.3"; do
     p=${pv%% *}; v=${pv##* }
-    echo "$pv" > "$T/mis.txt"
     seed=$((seed + 1))
+    want "misfit:$p" "misfit:K_r" || continue
+    echo "$pv" > "$T/mis.txt"
     "$M" simulate --csv "$T/mis_$p.csv" --params "$T/mis.txt" --seed $seed
     j=$(diag "$T/mis_$p.csv"); echo "# $pv: $j"
     refit=$(echo "$j" | sed -n 's/.*"refit": {\([^}]*\)}.*/\1/p')
@@ -143,13 +163,15 @@ for pv in "K_r = 200" "G_s = 5.2" "k_s = 7.3"; do
         'lt "$(awk -v v=$v "BEGIN{print v*0.97}")" "$got" && lt "$got" "$(awk -v v=$v "BEGIN{print v*1.03}")"'
 done
 
-echo "C1 = 2.9e5" > "$T/c1.txt"
-"$M" simulate --csv "$T/c1.csv" --params "$T/c1.txt" --seed 60
-j=$(diag "$T/c1.csv"); echo "# C1 off: $j"
-check "C1 off by 21%: verdict refit" '[ "$(verdict "$j")" = refit ]'
-refit=$(echo "$j" | sed -n 's/.*"refit": {\([^}]*\)}.*/\1/p')
-c1=$(num "$refit" C1)
-check "C1 off by 21%: the refit names C1 = $c1 (truth 2.9e5, within 2%)" 'lt 2.842e5 "$c1" && lt "$c1" 2.958e5'
+if want misfit:C1 ""; then
+    echo "C1 = 2.9e5" > "$T/c1.txt"
+    "$M" simulate --csv "$T/c1.csv" --params "$T/c1.txt" --seed 60
+    j=$(diag "$T/c1.csv"); echo "# C1 off: $j"
+    check "C1 off by 21%: verdict refit" '[ "$(verdict "$j")" = refit ]'
+    refit=$(echo "$j" | sed -n 's/.*"refit": {\([^}]*\)}.*/\1/p')
+    c1=$(num "$refit" C1)
+    check "C1 off by 21%: the refit names C1 = $c1 (truth 2.9e5, within 2%)" 'lt 2.842e5 "$c1" && lt "$c1" 2.958e5'
+fi
 
 "$M" simulate --csv "$T/two.csv" --effect sensor_delay:tau_d=0.0003 --effect core_saturation:i_sat=0.5 --seed 61
 j=$(diag "$T/two.csv"); echo "# two: $j"
@@ -247,4 +269,5 @@ check "no session number: exit 2" '[ $rc -eq 2 ]'
 check "simulate refuses a value outside the effect's range with exit 2" '[ $rc -eq 2 ] && [ ! -s "$T/x.csv" ]'
 "$M" simulate --csv "$T/x.csv" --plan tuning > /dev/null 2>&1; rc=$?
 check "simulate refuses an unknown plan with exit 2" '[ $rc -eq 2 ]'
+[ -n "$skipped" ] && ok "# SKIP under the sanitizers (the default build checks them):$skipped"
 exit $bad

@@ -54,11 +54,15 @@
  * plainly visible in the default plan, and the physics stays sane:
  * magnetic_stiffness keeps the plunger stable at 1.5 A). */
 /* Under AddressSanitizer (make asan, 3-10 times slower) one draw per
- * effect and no triple: that build checks memory, the default build the
- * statistics; CI's 90 minutes hold both. */
+ * effect, one noise seed where there are several, two of the misfits, no
+ * triple and no out-of-catalogue session here (tests/e2e_diagnose.sh runs
+ * one through the sanitized binary): that build checks memory on every
+ * path, the default build the statistics; CI's 90 minutes hold both. */
 #ifdef __SANITIZE_ADDRESS__
+#define SANITIZED 1
 #define SAN_DRAWS(n) 1
 #else
+#define SANITIZED 0
 #define SAN_DRAWS(n) (n)
 #endif
 
@@ -83,12 +87,17 @@ static const struct {
     {"interference", {0.01, 20, -3}, {0.2, 300, 3}, 2},
 };
 
-static diag_report diag_of(const dataset *d)
+/* Every diagnosis here predicts its steps on two threads (the answer is
+ * the same on any number: test_threads_identical). */
+#define TEST_THREADS 2
+
+static diag_report diag_on(const dataset *d, int threads)
 {
     ml_err e = {0};
     diag_data *dd = NULL;
     if (diagnose_prepare(d, &dd, &e) != ML_OK)
         fail_msg("prepare: %s", e.msg);
+    diagnose_set_threads(dd, threads);
     mount_params p = params_nominal();
     effect_set none = effects_none();
     diag_report r;
@@ -98,6 +107,8 @@ static diag_report diag_of(const dataset *d)
     print_message("  -> %s: %s\n", diagnose_verdict_name(r.verdict), r.summary);
     return r;
 }
+
+static diag_report diag_of(const dataset *d) { return diag_on(d, TEST_THREADS); }
 
 static diag_report run_diag_noise(const mount_params *ptrue, const effect_set *hidden, const char *plan_name,
                                   uint64_t seed, double noise)
@@ -162,7 +173,7 @@ static void test_none_without_effect(void **state)
     (void)state;
     mount_params p = params_nominal();
     effect_set none = effects_none();
-    for (uint64_t seed = 101; seed <= 103; seed++) {
+    for (uint64_t seed = 101; seed <= (SANITIZED ? 101 : 103); seed++) {
         print_message("nothing hidden, seed %llu\n", (unsigned long long)seed);
         diag_report r = run_diag(&p, &none, "full", seed);
         assert_int_equal(r.verdict, DIAG_NONE);
@@ -246,8 +257,8 @@ static void test_misfits_refit(void **state)
         double factor;
     } cases[] = {{"K_r", 1.2}, {"B_r", 1.3}, {"G_s", 0.75}, {"k_s", 1.3}, {"C1", 1.25}};
     effect_set none = effects_none();
-    for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++)
-        for (uint64_t seed = 1; seed <= 2; seed++) {
+    for (size_t i = 0; i < (SANITIZED ? 2 : sizeof cases / sizeof cases[0]); i++)
+        for (uint64_t seed = 1; seed <= (SANITIZED ? 1 : 2); seed++) {
             mount_params p = params_nominal();
             int idx = params_find(cases[i].name);
             params_set(&p, idx, params_get(&p, idx) * cases[i].factor);
@@ -292,10 +303,8 @@ static void test_two_effects_both_named(void **state)
 static void test_triple_named(void **state)
 {
     (void)state;
-#ifdef __SANITIZE_ADDRESS__
-    print_message("the triple's search is left to the default build (the sanitizers check memory)\n");
-    return;
-#endif
+    if (SANITIZED)
+        skip(); /* the triple's search is left to the default build (the sanitizers check memory) */
     mount_params p = params_nominal();
     effect_set hid = effects_none();
     assert_int_equal(effects_parse(&hid, "sensor_delay:tau_d=0.0002", NULL), ML_OK);
@@ -409,6 +418,8 @@ static dataset *outside_session(double b2, uint64_t seed)
 static void test_outside_unexplained(void **state)
 {
     (void)state;
+    if (SANITIZED)
+        skip(); /* tests/e2e_diagnose.sh diagnoses such a session through the sanitized binary */
     for (uint64_t seed = 1; seed <= 1; seed++) { /* a second seed in tests/e2e_diagnose.sh */
         print_message("quadratic plunger damping b2 = %g N*s^2/mm^2 (outside the catalogue), seed %llu\n",
                       OUTSIDE_B2, (unsigned long long)seed);
@@ -614,17 +625,58 @@ static int write_outside(const char *path, const char *seed)
     return rc;
 }
 
+/* The steps' predictions on 1 and on 3 threads (more than this machine
+ * may have): the same report, byte for byte, for a closed-form effect (the
+ * independent simulator's eddy_lag) and for one the time-domain predictor
+ * follows from warm start to warm start (dry friction, synthesised). */
+static void test_threads_identical(void **state)
+{
+    (void)state;
+    char path[512];
+    ml_err e = {0};
+    dataset *d[2] = {phasor_testcsv_read_gz(phasor_testcsv_data_path("eddy_lag.csv.gz", path, sizeof path), &e),
+                     NULL};
+    if (!d[0])
+        fail_msg("eddy_lag.csv.gz: %s", e.msg);
+    synth_plan plan;
+    assert_int_equal(synth_plan_named("full", &plan, &e), ML_OK);
+    mount_params p = params_nominal();
+    effect_set hid = effects_none();
+    assert_int_equal(effects_parse(&hid, "coulomb_friction:F_c=0.03", NULL), ML_OK);
+    synth_noise nz = synth_noise_default();
+    assert_int_equal(synth_session(&p, &hid, &plan, &nz, 77, &d[1], &e), ML_OK);
+    for (int k = 0; k < 2; k++) {
+        static char js[2][16384];
+        for (int t = 0; t < 2; t++) {
+            diag_report r = diag_on(d[k], t ? 3 : 1);
+            assert_int_equal(r.verdict, DIAG_EFFECT);
+            assert_true(diagnose_json(&r, js[t], sizeof js[t]) > 0);
+        }
+        print_message("%s: %zu bytes of report on 1 thread and on 3\n", k ? "coulomb_friction 0.03" : "eddy_lag",
+                      strlen(js[0]));
+        assert_string_equal(js[0], js[1]);
+        ds_free(d[k]);
+    }
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 4 && strcmp(argv[1], "--write-outside") == 0)
         return write_outside(argv[2], argv[3]);
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_json_contract),       cmocka_unit_test(test_dead_step_left_out),
-        cmocka_unit_test(test_fit_helper),          cmocka_unit_test(test_shared_gaps),
-        cmocka_unit_test(test_none_without_effect), cmocka_unit_test(test_each_effect_named),
-        cmocka_unit_test(test_misfits_refit),       cmocka_unit_test(test_two_effects_both_named),
-        cmocka_unit_test(test_triple_named),        cmocka_unit_test(test_outside_unexplained),
-        cmocka_unit_test(test_noisy_none_limit),    cmocka_unit_test(test_unrevealable_not_named),
+        cmocka_unit_test(test_json_contract),
+        cmocka_unit_test(test_threads_identical),
+        cmocka_unit_test(test_dead_step_left_out),
+        cmocka_unit_test(test_fit_helper),
+        cmocka_unit_test(test_shared_gaps),
+        cmocka_unit_test(test_none_without_effect),
+        cmocka_unit_test(test_each_effect_named),
+        cmocka_unit_test(test_misfits_refit),
+        cmocka_unit_test(test_two_effects_both_named),
+        cmocka_unit_test(test_triple_named),
+        cmocka_unit_test(test_outside_unexplained),
+        cmocka_unit_test(test_noisy_none_limit),
+        cmocka_unit_test(test_unrevealable_not_named),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -9,7 +9,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
+#include "core/diagnose.h"
 #include "core/params.h"
 #include "db/store.h"
 
@@ -91,6 +93,24 @@ int cli_print_json(json_w *w)
         printf("%s\n", text);
     json_free(w);
     return text ? 0 : cli_fail(&e);
+}
+
+ml_status cli_threads(int *n, ml_err *e)
+{
+    const char *v = getenv("MOUNTLAB_THREADS");
+    if (v && *v) {
+        char *end;
+        errno = 0;
+        long k = strtol(v, &end, 10);
+        if (errno || *end || end == v || k < 1 || k > DIAG_MAX_THREADS)
+            return ml_err_set(e, ML_EINVAL, "MOUNTLAB_THREADS=%s: expected a whole number of threads from 1 to %d",
+                              v, DIAG_MAX_THREADS);
+        *n = (int)k;
+        return ML_OK;
+    }
+    long k = sysconf(_SC_NPROCESSORS_ONLN);
+    *n = k < 1 ? 1 : k > DIAG_MAX_THREADS ? DIAG_MAX_THREADS : (int)k;
+    return ML_OK;
 }
 
 ml_status cli_open_session_store(cli_ctx *c, long long session, store **st, ml_err *e)

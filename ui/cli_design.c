@@ -139,7 +139,11 @@ int cli_design(cli_ctx *c, int argc, char **argv)
             goto fail;
         }
     }
-    if (diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &mp, &eff, NULL, r, &e) != ML_OK)
+    int threads = 1;
+    if (cli_threads(&threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
+        goto fail;
+    diagnose_set_threads(dd, threads);
+    if (diagnose_run(dd, &mp, &eff, NULL, r, &e) != ML_OK)
         goto fail;
     if (nextexp_design(dd, r, &o, p, &e) != ML_OK)
         goto fail;

@@ -198,7 +198,11 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
             goto fail;
         }
     }
-    if (diagnose_prepare(d, &dd, &e) != ML_OK || diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
+    int threads = 1;
+    if (cli_threads(&threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
+        goto fail;
+    diagnose_set_threads(dd, threads);
+    if (diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
         goto fail;
     diagnose_json_write(r, &jw);
     if (!(js = json_finish(&jw, &e)))

@@ -23,6 +23,7 @@
 #include "core/diagnose.h"
 #include "core/phasor.h"
 #include "db/store.h"
+#include "ui/cli.h"
 #include "ui/console_state.h"
 #include "ui/efile.h"
 
@@ -41,10 +42,15 @@ static void *diag_worker(void *arg)
     c->diag.job.st = store_open(&st, c->diag.job.db_path, STORE_READONLY, e);
     if (c->diag.job.st == ML_OK)
         c->diag.job.st = store_load_session(st, c->diag.job.session, &ds, e);
+    int threads = 1;
+    if (c->diag.job.st == ML_OK)
+        c->diag.job.st = cli_threads(&threads, e);
     if (c->diag.job.st == ML_OK)
         c->diag.job.st = diagnose_prepare(ds, &dd, e);
-    if (c->diag.job.st == ML_OK)
+    if (c->diag.job.st == ML_OK) {
+        diagnose_set_threads(dd, threads);
         c->diag.job.st = diagnose_run(dd, &c->diag.job.p, &c->diag.job.eff, NULL, &c->diag.job.rep, e);
+    }
     if (c->diag.job.st == ML_OK) /* the next experiment, on the data prepared (console_next.c) */
         console_next_design(dd, &c->diag.job.rep, &c->diag.job.next);
     /* The session's points, where model and data disagree most visibly. */
