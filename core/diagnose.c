@@ -28,6 +28,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <stdatomic.h>
 #include <threads.h>
 
 #include "core/diagnose_priv.h"
@@ -118,6 +119,7 @@ void diagnose_free(diag_data *dd)
     if (!dd)
         return;
     free(dd->s);
+    free(dd->bak);
     free(dd);
 }
 
@@ -286,14 +288,24 @@ static void set_line(diag_data *dd, int on, double amp, double phase)
 
 static int in_subset(const dstep *s, int sub) { return sub == SUB_ALL || (sub == SUB_TRAIN ? !s->held : s->held); }
 
-/* One thread's share of predict_steps: every nw-th step from w (adjacent
- * steps cost alike), each to the end; the first failure is kept. */
+/* What a step was before a threaded prediction, restored when an earlier
+ * step fails (a single thread never reaches it). */
+struct diag_bak {
+    predict_warm warm;
+    double complex pred[NH];
+    int done;
+};
+
+/* One thread's share of predict_steps: every nw-th step of the subset from
+ * its w-th (adjacent steps cost alike; the subsets interleave), in order,
+ * until one fails or a step before the next is known to have failed. */
 typedef struct plane {
     diag_data *dd;
     const mount_params *p;
     const effect_set *eff;
     int sub, w, nw;
-    size_t fail; /* index of the first failing step, dd->n if none */
+    atomic_size_t *first; /* the first failing step found by any lane, dd->n if none */
+    size_t fail;          /* this lane's failing step, dd->n if none */
     ml_status st;
     ml_err e;
 } plane;
@@ -301,61 +313,93 @@ typedef struct plane {
 static int predict_lane(void *arg)
 {
     plane *l = arg;
-    l->fail = l->dd->n;
+    diag_data *dd = l->dd;
+    l->fail = dd->n;
     l->st = ML_OK;
-    for (size_t i = (size_t)l->w; i < l->dd->n; i += (size_t)l->nw) {
-        dstep *s = &l->dd->s[i];
-        if (!in_subset(s, l->sub))
+    size_t k = 0; /* members of the subset before step i */
+    for (size_t i = 0; i < dd->n; i++) {
+        dstep *s = &dd->s[i];
+        if (!in_subset(s, l->sub) || k++ % (size_t)l->nw != (size_t)l->w)
             continue;
-        ml_err e = {0};
-        ml_status st = predict_point_response(l->p, l->eff, &s->pt, &s->warm, s->pred, &e);
-        if (st != ML_OK && l->fail == l->dd->n) {
+        if (i > atomic_load(l->first))
+            break;
+        if (dd->bak) {
+            dd->bak[i].warm = s->warm;
+            memcpy(dd->bak[i].pred, s->pred, sizeof s->pred);
+            dd->bak[i].done = 1;
+        }
+        ml_status st = predict_point_response(l->p, l->eff, &s->pt, &s->warm, s->pred, &l->e);
+        if (st != ML_OK) {
             l->fail = i;
             l->st = st;
-            l->e = e;
+            size_t cur = atomic_load(l->first);
+            while (i < cur && !atomic_compare_exchange_weak(l->first, &cur, i))
+                ;
+            break;
         }
     }
     return 0;
 }
 
-/* Every step of the subset is predicted, even after one fails, so that the
- * steps' warm starts, and with them every later answer, are the same for
- * any number of threads; the failure reported is the first step's. */
+/* The subset's steps in order, on dd->threads threads, stopping at the
+ * first that fails.  A step after it that another thread had predicted is
+ * put back as it was, so that the steps' warm starts, and with them every
+ * later answer, are the same for any number of threads. */
 static ml_status predict_steps(diag_data *dd, const mount_params *p, const effect_set *eff, int sub, ml_err *e)
 {
     plane lane[DIAG_MAX_THREADS];
     thrd_t th[DIAG_MAX_THREADS];
-    int nw = dd->threads < 1 ? 1 : dd->threads, started = 1;
-    if ((size_t)nw > dd->n)
-        nw = dd->n ? (int)dd->n : 1;
+    atomic_size_t first;
+    atomic_init(&first, dd->n);
+    int nw = dd->bak ? dd->threads : 1, started = 1;
     for (int w = 0; w < nw; w++)
-        lane[w] = (plane){dd, p, eff, sub, w, nw, 0, ML_OK, {0}};
+        lane[w] = (plane){dd, p, eff, sub, w, nw, &first, 0, ML_OK, {0}};
     for (int w = 1; w < nw; w++, started++)
         if (thrd_create(&th[w], predict_lane, &lane[w]) != thrd_success)
             break;
     if (started < nw) { /* no thread to be had: the rest on this one */
+        atomic_store(&first, 0);
         for (int w = 1; w < started; w++)
             thrd_join(th[w], NULL);
-        lane[0] = (plane){dd, p, eff, sub, 0, 1, 0, ML_OK, {0}};
+        for (size_t i = 0; i < dd->n; i++)
+            if (dd->bak[i].done) {
+                dd->s[i].warm = dd->bak[i].warm;
+                memcpy(dd->s[i].pred, dd->bak[i].pred, sizeof dd->s[i].pred);
+                dd->bak[i].done = 0;
+            }
+        atomic_store(&first, dd->n);
+        lane[0] = (plane){dd, p, eff, sub, 0, 1, &first, 0, ML_OK, {0}};
         nw = started = 1;
     }
     predict_lane(&lane[0]);
     for (int w = 1; w < started; w++)
         thrd_join(th[w], NULL);
-    const plane *first = NULL;
+    size_t f = atomic_load(&first);
+    if (dd->bak)
+        for (size_t i = 0; i < dd->n; i++) {
+            if (dd->bak[i].done && i > f) {
+                dd->s[i].warm = dd->bak[i].warm;
+                memcpy(dd->s[i].pred, dd->bak[i].pred, sizeof dd->s[i].pred);
+            }
+            dd->bak[i].done = 0;
+        }
     for (int w = 0; w < nw; w++)
-        if (lane[w].st != ML_OK && (!first || lane[w].fail < first->fail))
-            first = &lane[w];
-    if (!first)
-        return ML_OK;
-    if (e)
-        *e = first->e;
-    return first->st;
+        if (lane[w].fail == f && lane[w].st != ML_OK) {
+            if (e)
+                *e = lane[w].e;
+            return lane[w].st;
+        }
+    return ML_OK;
 }
 
 void diagnose_set_threads(diag_data *dd, int n)
 {
-    dd->threads = n < 1 ? 1 : n > DIAG_MAX_THREADS ? DIAG_MAX_THREADS : n;
+    n = n < 1 ? 1 : n > DIAG_MAX_THREADS ? DIAG_MAX_THREADS : n;
+    if ((size_t)n > dd->n)
+        n = dd->n > 1 ? (int)dd->n : 1;
+    free(dd->bak);
+    dd->bak = n > 1 ? calloc(dd->n, sizeof *dd->bak) : NULL; /* none to be had: one thread */
+    dd->threads = dd->bak ? n : 1;
 }
 
 ml_status diag_predict_all(diag_data *dd, const mount_params *p, const effect_set *eff, ml_err *e)
@@ -687,56 +731,51 @@ static double scan_chi2(fctx *c, effect_id id, const double *v)
 /* Coarse scan of effect id's parameters (others as in c) on c's subset;
  * leaves the best point in c->eff.  A catalogue effect: a grid over its
  * first two parameters.  A written one, whose steps cost a time-domain
- * prediction each: its starting values, then a line through each
- * parameter's range in turn. */
-static void scan_effect_(fctx *c, effect_id id);
+ * prediction each: its starting values, then a 5 x 5 grid when it has two
+ * parameters (a band and the stiffness beyond it interact), else a line
+ * through each parameter's range in turn.  Returns the best chi2. */
+static double scan_effect_(fctx *c, effect_id id);
 
 /* The scan of a catalogue effect is coarse: a sticking plunger there is
  * the balance's describing function's, and whether the fit that follows
  * needs the time-domain predictor is the fit's to find. */
-static void scan_effect(fctx *c, effect_id id)
+static double scan_effect(fctx *c, effect_id id)
 {
     for (size_t i = 0; i < c->dd->n; i++) {
         c->dd->s[i].warm.td_coarse = id < EFF_COUNT;
         c->dd->s[i].warm.td_sticky = 0;
     }
-    scan_effect_(c, id);
+    double best = scan_effect_(c, id);
     for (size_t i = 0; i < c->dd->n; i++)
         c->dd->s[i].warm.td_coarse = c->dd->s[i].warm.td_sticky = 0;
+    return best;
 }
 
-static void scan_effect_(fctx *c, effect_id id)
+static double scan_effect_(fctx *c, effect_id id)
 {
     const effect_desc *d = effects_desc(&c->eff, id);
-    double best = INFINITY, bv[EFFECT_MAX_PARAMS];
-    memcpy(bv, c->eff.v[id], sizeof bv);
-    if (id >= EFF_COUNT) {
-        best = scan_chi2(c, id, bv);
-        int ng = d->nparams == 1 ? 7 : 5;
-        for (int k = 0; k < d->nparams; k++) {
-            double v[EFFECT_MAX_PARAMS];
-            for (int g = 0; g < ng; g++) {
-                memcpy(v, bv, sizeof v);
-                v[k] = range_at(&d->p[k], (g + 0.5) / ng);
-                double chi2 = scan_chi2(c, id, v);
-                if (chi2 < best) {
-                    best = chi2;
-                    memcpy(bv, v, sizeof bv);
-                }
-            }
-        }
-        memcpy(c->eff.v[id], bv, sizeof bv);
-        return;
-    }
-    int np = d->nparams > 2 ? 2 : d->nparams;
-    int ng = np == 1 ? 9 : 6;
-    int total = np == 1 ? ng : ng * ng;
+    double best = INFINITY, v0[EFFECT_MAX_PARAMS], bv[EFFECT_MAX_PARAMS];
+    memcpy(v0, c->eff.v[id], sizeof v0);
+    memcpy(bv, v0, sizeof bv);
+    const int written = id >= EFF_COUNT;
+    /* a grid of ng a side over the first np parameters (from the start's
+     * others), or, for a written effect of other than two, a line of ng
+     * through each parameter in turn (from the best point so far) */
+    const int line = written && d->nparams != 2;
+    const int np = line || d->nparams <= 2 ? d->nparams : 2;
+    const int ng = written ? (d->nparams == 1 ? 7 : 5) : (np == 1 ? 9 : 6);
+    const int total = line ? np * ng : np == 1 ? ng : ng * ng;
+    if (written) /* its own starting values first */
+        best = scan_chi2(c, id, v0);
     for (int g = 0; g < total; g++) {
         double v[EFFECT_MAX_PARAMS];
-        memcpy(v, c->eff.v[id], sizeof v);
-        for (int k = 0; k < np; k++) {
-            int gi = k == 0 ? g % ng : g / ng;
-            v[k] = range_at(&d->p[k], (gi + 0.5) / ng);
+        if (line) {
+            memcpy(v, bv, sizeof v);
+            v[g / ng] = range_at(&d->p[g / ng], (g % ng + 0.5) / ng);
+        } else {
+            memcpy(v, v0, sizeof v);
+            for (int k = 0; k < np; k++)
+                v[k] = range_at(&d->p[k], ((k == 0 ? g % ng : g / ng) + 0.5) / ng);
         }
         double chi2 = scan_chi2(c, id, v);
         if (chi2 < best) {
@@ -745,6 +784,7 @@ static void scan_effect_(fctx *c, effect_id id)
         }
     }
     memcpy(c->eff.v[id], bv, sizeof bv);
+    return best;
 }
 
 static void fctx_init(fctx *c, diag_data *dd, const mount_params *p, const effect_set *eff, int sub)
@@ -798,9 +838,25 @@ static combo *fit_combo(search *S, unsigned mask, const combo *from)
     unsigned fresh = mask & ~(from ? from->mask : 0u);
     add_effects(&c, mask);
     add_gains(&c, S->dd->tests);
+    /* the newcomers scanned at the gains of `from`, and at those of the
+     * model in force: a mechanism that mimics a gain (free play lowers the
+     * force per ampere) has had the baseline's gains move to stand in for
+     * it, and beside them its true values can look worse than none */
+    fctx c2 = c;
+    for (int k = 0; k < c2.np; k++)
+        if (c2.slot[k].effect < 0)
+            params_set(&c2.p, c2.slot[k].idx, params_get(S->p0, c2.slot[k].idx));
+    double best = INFINITY, best2 = INFINITY;
     for (int i = 0; i < EFF_ALL; i++)
         if (fresh >> i & 1u)
-            scan_effect(&c, (effect_id)i);
+            best = scan_effect(&c, (effect_id)i);
+    if (from && fresh && memcmp(&c2.p, &c.p, sizeof c.p)) {
+        for (int i = 0; i < EFF_ALL; i++)
+            if (fresh >> i & 1u)
+                best2 = scan_effect(&c2, (effect_id)i);
+        if (best2 < best)
+            c = c2;
+    }
     fit_result fr;
     ml_err e = {0};
     S->fits++;

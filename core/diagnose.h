@@ -222,9 +222,11 @@ size_t diagnose_nsteps(const diag_data *dd);   /* steps compared */
 size_t diagnose_nskipped(const diag_data *dd); /* steps left out */
 
 /* The steps' predictions on n threads (C11 threads; clamped to 1 ..
- * DIAG_MAX_THREADS; 1 after diagnose_prepare).  Each step keeps its own
- * warm start, so every answer is bit-identical for any n: threads change
- * the time only. */
+ * DIAG_MAX_THREADS and to the steps; 1 after diagnose_prepare, and when
+ * the memory to put steps back is not to be had).  Each step keeps its own
+ * warm start, and a step after one that fails is put back as it was, as
+ * one thread, which stops there, leaves it: every answer is bit-identical
+ * for any n, threads change the time only. */
 #define DIAG_MAX_THREADS 64
 void diagnose_set_threads(diag_data *dd, int n);
 

@@ -50,6 +50,7 @@ struct diag_data {
     interfere_line line;    /* the samples' line search */
     double t_first, t_last; /* session clock span of the steps, s */
     int threads;            /* the steps' predictions on this many threads (>= 1) */
+    struct diag_bak *bak;   /* with threads > 1: each step as it was (diagnose.c) */
 };
 
 enum { SUB_ALL, SUB_TRAIN, SUB_HELD };

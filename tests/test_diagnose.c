@@ -45,8 +45,10 @@
 #include <cmocka.h>
 
 #include "core/diagnose.h"
+#include "core/diagnose_priv.h"
 #include "core/rng.h"
 #include "core/synth.h"
+#include "core/ueffs.h"
 #include "db/rawcsv.h"
 #include "tests/helpers/phasor_testcsv.h"
 
@@ -659,6 +661,69 @@ static void test_threads_identical(void **state)
     }
 }
 
+/* A step that fails part way through the session: the same error on 1
+ * thread and on 3, and every step after it as it was (3 threads predict
+ * some of them before the failure is known; 1 never reaches them): the
+ * steps' warm starts compared field by field, their work counters among
+ * them, and the next evaluations, warm-started from them, to the bit. */
+static void test_threads_failure_identical(void **state)
+{
+    (void)state;
+    static const char text[] = "effect trap\n"
+                               "param g N range 0 1 start 0.01\n"
+                               "param h A range 0 20 start 10\n"
+                               "plunger += g / (i_bias - 1.5 + h)\n";
+    char path[512];
+    ml_err e = {0};
+    dataset *d = phasor_testcsv_read_gz(phasor_testcsv_data_path("eddy_lag.csv.gz", path, sizeof path), &e);
+    if (!d)
+        fail_msg("eddy_lag.csv.gz: %s", e.msg);
+    mount_params p = params_nominal();
+    diag_data *dd[2] = {NULL, NULL};
+    effect_set eff = effects_none();
+    ueffs keep = {0};
+    int id;
+    assert_int_equal(ueffs_add_text(&keep, "trap.eff", text, strlen(text), &eff, &id, &e), ML_OK);
+    effects_enable(&eff, id);
+    char msg[2][sizeof e.msg];
+    for (int t = 0; t < 2; t++) {
+        assert_int_equal(diagnose_prepare(d, &dd[t], &e), ML_OK);
+        diagnose_set_threads(dd[t], t ? 3 : 1);
+        double g;
+        eff.v[id][1] = 10; /* every step solved once: each has a warm start */
+        assert_int_equal(diagnose_gap(dd[t], &p, &eff, 0, &g, &e), ML_OK);
+        eff.v[id][1] = 0; /* 1/0 at the 1.5 A steps */
+        ml_err fe = {0};
+        assert_int_equal(diagnose_gap(dd[t], &p, &eff, 0, &g, &fe), ML_ENUMERIC);
+        snprintf(msg[t], sizeof msg[t], "%s", fe.msg);
+    }
+    print_message("1 thread: %s\n3 threads: %s\n", msg[0], msg[1]);
+    assert_string_equal(msg[0], msg[1]);
+    size_t n = dd[0]->n;
+    for (size_t i = 0; i < n; i++) {
+        const predict_warm *a = &dd[0]->s[i].warm, *b = &dd[1]->s[i].warm;
+        assert_int_equal(a->td_valid, b->td_valid);
+        assert_int_equal(a->td_nsub, b->td_nsub);
+        assert_int_equal(a->td_periods, b->td_periods);
+        assert_memory_equal(a->td_z, b->td_z, sizeof a->td_z);
+        assert_memory_equal(dd[0]->s[i].pred, dd[1]->s[i].pred, sizeof dd[0]->s[i].pred);
+    }
+    double gap[2][2];
+    for (int t = 0; t < 2; t++) {
+        eff.v[id][1] = 10;
+        assert_int_equal(diagnose_gap(dd[t], &p, &eff, 0, &gap[t][0], &e), ML_OK);
+        eff.v[id][0] = 0.02;
+        assert_int_equal(diagnose_gap(dd[t], &p, &eff, 0, &gap[t][1], &e), ML_OK);
+        eff.v[id][0] = 0.01;
+        diagnose_free(dd[t]);
+    }
+    print_message("%zu steps' warm starts alike; the gaps after %.17g %.17g | %.17g %.17g\n", n, gap[0][0],
+                  gap[0][1], gap[1][0], gap[1][1]);
+    assert_memory_equal(gap[0], gap[1], sizeof gap[0]);
+    ueffs_free(&keep);
+    ds_free(d);
+}
+
 int main(int argc, char **argv)
 {
     if (argc == 4 && strcmp(argv[1], "--write-outside") == 0)
@@ -666,6 +731,7 @@ int main(int argc, char **argv)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_json_contract),
         cmocka_unit_test(test_threads_identical),
+        cmocka_unit_test(test_threads_failure_identical),
         cmocka_unit_test(test_dead_step_left_out),
         cmocka_unit_test(test_fit_helper),
         cmocka_unit_test(test_shared_gaps),
