@@ -210,6 +210,9 @@ static ml_status newton(sim *s, predict_warm *w, double *z, double (*y)[3], cons
     double(*ybest)[3] = NULL;
     ml_status st = ML_OK;
     *found = 0;
+    /* the states' scales from this search's own periods: a blow-up or a
+     * stale orbit before it would make every residual look small */
+    memset(amp, 0, sizeof(double) * PREDICT_TD_NZ);
     for (int it = 0; it < NEWTON_MAX && !*found; it++) {
         memcpy(x1, z, sizeof x1);
         st = one_period(s, x1, y, idx, m, amp, e);
@@ -312,6 +315,7 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
     int adaptive = effects_user_on(eff) != 0; /* a written term's rate follows the motion */
     double amp[PREDICT_TD_NZ] = {0};
     int first = warm_fits(w, eff, m) && w->td_nsub > 0 ? START_WARM : START_LINEAR;
+    ml_status last = ML_OK;
     for (int start = first; start <= START_SETTLED; start++) {
         ml_status st = ML_OK;
         if (start == START_WARM) {
@@ -335,12 +339,28 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
         if (w->td_nsub > NSUB_CAP)
             return too_stiff(s, w->td_nsub, e);
         sim_freeze_substeps(s, w->td_nsub);
+        double z0[PREDICT_TD_NZ];
+        memcpy(z0, z, sizeof z0);
         int found = 0;
         for (int replans = 0;; replans++) {
             st = newton(s, w, z, y, idx, m, amp, &found, e);
+            if (st == ML_ENUMERIC && start == START_WARM)
+                break; /* the last solution's substeps too few for these parameters: planned afresh */
+            if (st == ML_ENUMERIC && adaptive && replans < REPLAN_MAX && w->td_nsub < NSUB_CAP) {
+                /* RK4 unstable on the plan (a link slack on the planned
+                 * period, in contact later): four times the substeps, from
+                 * the same start */
+                w->td_nsub = w->td_nsub * 4 < NSUB_CAP ? w->td_nsub * 4 : NSUB_CAP;
+                w->td_jac = 0;
+                sim_freeze_substeps(s, w->td_nsub);
+                memcpy(z, z0, sizeof z0);
+                continue;
+            }
+            if (st == ML_ENUMERIC && start == START_LINEAR)
+                break; /* a Newton step into a state that blows up: the settled start next */
             if (st != ML_OK)
                 return st;
-            if (start == START_WARM || !adaptive || replans == REPLAN_MAX)
+            if (!adaptive || replans == REPLAN_MAX)
                 break;
             int nf;
             st = plan_substeps(s, z, idx, m, amp, &nf, e);
@@ -357,7 +377,8 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
             w->td_jac = 0;
             sim_freeze_substeps(s, nf);
         }
-        if (found) {
+        last = st;
+        if (found && st == ML_OK) {
             w->td_valid = 1;
             w->td_on = eff->on;
             w->td_m = m;
@@ -369,6 +390,8 @@ static ml_status shoot(sim *s, const effect_set *eff, predict_warm *warm, double
         }
         w->td_valid = 0;
     }
+    if (last != ML_OK)
+        return last;
     return ml_err_set(e, ML_ENUMERIC,
                       "predict: no periodic steady state found in %d Newton steps, from the linear start or "
                       "after %d periods of settling (the motion may not be periodic)",

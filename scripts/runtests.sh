@@ -11,8 +11,9 @@
 # scripts' rigs, emulated firmware and consoles, which keep real time, go
 # first; not the lowest, which starves it behind any other work on a busy
 # machine.  Its results are counted at the end.
+# $BESIDE, when set, names the lane's tests instead.
 build=$1; shift
-BESIDE="test_diagnose e2e_outside"
+BESIDE=${BESIDE:-test_diagnose test_nextexp e2e_outside}
 export MOUNTLAB_BIN="$(pwd)/$build/mountlab"
 [ -x "$MOUNTLAB_BIN" ] || MOUNTLAB_BIN="$(pwd)/mountlab"
 export MOUNTLAB_TESTDATA="$(cd "$(dirname "$0")/.." && pwd)/tests/data"

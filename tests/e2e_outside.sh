@@ -16,11 +16,13 @@
 # takes seconds to a minute (the time-domain predictor); under the
 # sanitizers (build-asan, 3-10 times slower) only the fast half runs: that
 # build checks memory, and the default build checks the numbers.
-# Not checked here, because it does not hold yet: outside_free_play with
-# examples/effects/free_play.eff (the time-domain predictor's RK4 does not
-# converge on the stiff, kinked link: gap 3.25 at the true parameters), and
-# a wrong file on it (its search, written candidate and dry friction both
-# in the time domain on the stiff data, takes many minutes).
+# outside_free_play's stiff link makes every time-domain step slow (RK4
+# needs 14 to 54 substeps an interval in contact): its diagnoses take five
+# to ten minutes each on two threads, in the default build only, and the
+# wrong file on it (the written candidate and dry friction both in the time
+# domain on the stiff data) is left out of this suite: it took more than 25
+# minutes of one core, which CI's 90 minutes do not hold; an implicit
+# treatment of the stiff link is what would make it affordable.
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -81,6 +83,9 @@ run "outside_dahl_rubber with cubic_rubber.eff: not named" "$s" '"cubic_rubber" 
 if [ $full -eq 1 ]; then # free play's stiff link makes every time-domain step slow: not under the sanitizers
     s=$(import outside_free_play)
     run "outside_free_play, the catalogue alone: unexplained" "$s" 'j["verdict"] == "unexplained" and not named'
+    run "outside_free_play with free_play.eff: named, delta and k_c within 10% of 0.004 mm and 5e4 N/mm, gap <= 1.3" "$s" \
+        'j["verdict"] == "effect" and list(named) == ["free_play"] and near("free_play", "delta", 0.004) and near("free_play", "k_c", 5e4) and j["gap_after"] <= 1.3' \
+        --effect "$X/free_play.eff"
 fi
 
 # --- dry friction of a real guide: stick-slip, predicted in the time domain -------
