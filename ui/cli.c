@@ -95,7 +95,7 @@ int cli_print_json(json_w *w)
     return text ? 0 : cli_fail(&e);
 }
 
-ml_status cli_threads(int *n, ml_err *e)
+ml_status cli_threads(int spare, int *n, ml_err *e)
 {
     const char *v = getenv("MOUNTLAB_THREADS");
     if (v && *v) {
@@ -108,7 +108,7 @@ ml_status cli_threads(int *n, ml_err *e)
         *n = (int)k;
         return ML_OK;
     }
-    long k = sysconf(_SC_NPROCESSORS_ONLN);
+    long k = sysconf(_SC_NPROCESSORS_ONLN) - spare;
     *n = k < 1 ? 1 : k > DIAG_MAX_THREADS ? DIAG_MAX_THREADS : (int)k;
     return ML_OK;
 }

@@ -86,8 +86,10 @@ ml_status cli_open_session_store(cli_ctx *c, long long session, struct store **s
 
 /* The threads a diagnosis predicts its steps on (core/diagnose.h):
  * $MOUNTLAB_THREADS (a whole number 1..64), else the processors online
- * (at most 64).  A bad value is refused: ML_EINVAL naming the variable. */
-ml_status cli_threads(int *n, ml_err *e);
+ * less `spare` (at least 1, at most 64: the console spares one for its
+ * loop and recorder).  A bad value is refused: ML_EINVAL naming the
+ * variable. */
+ml_status cli_threads(int spare, int *n, ml_err *e);
 
 /* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
 int cli_fail(const ml_err *e);

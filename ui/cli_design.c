@@ -140,7 +140,7 @@ int cli_design(cli_ctx *c, int argc, char **argv)
         }
     }
     int threads = 1;
-    if (cli_threads(&threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
+    if (cli_threads(0, &threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
         goto fail;
     diagnose_set_threads(dd, threads);
     if (diagnose_run(dd, &mp, &eff, NULL, r, &e) != ML_OK)

@@ -44,7 +44,7 @@ static void *diag_worker(void *arg)
         c->diag.job.st = store_load_session(st, c->diag.job.session, &ds, e);
     int threads = 1;
     if (c->diag.job.st == ML_OK)
-        c->diag.job.st = cli_threads(&threads, e);
+        c->diag.job.st = cli_threads(1, &threads, e) /* a processor left to the loop */;
     if (c->diag.job.st == ML_OK)
         c->diag.job.st = diagnose_prepare(ds, &dd, e);
     if (c->diag.job.st == ML_OK) {
