@@ -74,10 +74,10 @@ sid=$(import "$D/eddy_lag.csv.gz")
 j1=$(MOUNTLAB_THREADS=1 "$M" --db "$DB" diagnose "$sid" --json)
 j3=$(MOUNTLAB_THREADS=3 "$M" --db "$DB" diagnose "$sid" --json)
 check "MOUNTLAB_THREADS=1 and 3: the same report, byte for byte" '[ -n "$j1" ] && [ "$j1" = "$j3" ]'
-for bad in 0 65 2x; do
-    out=$(MOUNTLAB_THREADS=$bad "$M" --db "$DB" diagnose "$sid" --json 2>&1); rc=$?
-    check "MOUNTLAB_THREADS=$bad refused with exit 2, naming it ($out)" \
-        '[ $rc -eq 2 ] && echo "$out" | grep -q "MOUNTLAB_THREADS=$bad: expected a whole number"'
+for v in 0 65 2x; do # (not $bad: that is the script's verdict)
+    out=$(MOUNTLAB_THREADS=$v "$M" --db "$DB" diagnose "$sid" --json 2>&1); rc=$?
+    check "MOUNTLAB_THREADS=$v refused with exit 2, naming it ($out)" \
+        '[ $rc -eq 2 ] && echo "$out" | grep -q "MOUNTLAB_THREADS=$v: expected a whole number"'
 done
 j=$(diag "$D/turbulent_track.csv.gz"); echo "# turbulent_track: $j"
 check "turbulent_track.csv.gz (independent simulator): turbulent_track named, alone" '[ "$(named "$j")" = turbulent_track ]'
