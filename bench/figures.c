@@ -32,6 +32,7 @@
 #include "bench/fw_figures.h"
 #include "bench/hooks.h"
 #include "bench/report_ms.h"
+#include "ui/cli.h"
 #include "drivers/link.h"
 #include "drivers/proto.h"
 #include "drivers/rig.h"
@@ -456,15 +457,21 @@ static ml_status bench_ueff(bench_ctx *c, double *out, ml_err *e)
 }
 
 /* A whole diagnosis of the 144-step synthetic session (synth_plan_default;
- * with --quick its 48 stiffness steps) with cubic_rubber hidden (k3 = 6, seed 12) and its file a candidate beside
- * the catalogue; check 8: 1 when the verdict names it. */
+ * with --quick its 48 stiffness steps) with cubic_rubber hidden (k3 = 6,
+ * seed 12) and its file a candidate beside the catalogue, twice: on the
+ * threads `mountlab diagnose` takes (cli_threads: MOUNTLAB_THREADS, else
+ * the processors online), out[0], and on one, out[1] (the whole work of
+ * it; the answers are the same byte for byte, test_threads_identical).
+ * check 8: 1 when both verdicts name it. */
 static dataset *diag_file_ds;
 
 static ml_status bench_diagnose_file(bench_ctx *c, double *out, ml_err *e)
 {
     mount_params p = params_nominal();
     effect_set hidden, model;
-    if (cubic_set(&hidden, 6, 1, e) != ML_OK || cubic_set(&model, 1, 0, e) != ML_OK)
+    int threads = 1;
+    if (cubic_set(&hidden, 6, 1, e) != ML_OK || cubic_set(&model, 1, 0, e) != ML_OK ||
+        cli_threads(0, &threads, e) != ML_OK)
         return failed(e);
     if (!diag_file_ds) {
         /* --quick (the test suite's smoke run, under the sanitizers too): the
@@ -476,11 +483,21 @@ static ml_status bench_diagnose_file(bench_ctx *c, double *out, ml_err *e)
             return failed(e);
     }
     static diag_report rep;
-    double t0 = now_s();
-    if (diagnose_session(diag_file_ds, &p, &model, &rep, e) != ML_OK)
-        return failed(e);
-    out[0] = now_s() - t0;
-    c->check[8] = rep.verdict == DIAG_EFFECT && rep.neffects >= 1 && rep.effects[0].id >= EFF_COUNT;
+    int named = 1;
+    for (int k = 0; k < 2; k++) {
+        diag_data *dd = NULL;
+        double t0 = now_s();
+        if (diagnose_prepare(diag_file_ds, &dd, e) != ML_OK)
+            return failed(e);
+        diagnose_set_threads(dd, k == 0 ? threads : 1);
+        ml_status st = diagnose_run(dd, &p, &model, NULL, &rep, e);
+        diagnose_free(dd);
+        if (st != ML_OK)
+            return failed(e);
+        out[k] = now_s() - t0;
+        named &= rep.verdict == DIAG_EFFECT && rep.neffects >= 1 && rep.effects[0].id >= EFF_COUNT;
+    }
+    c->check[8] = named;
     return ML_OK;
 }
 
@@ -774,8 +791,9 @@ const bench_desc bench_table[] = {
      1,
      bench_anc},
     {{{"diagnose_s", "s", 0, "whole diagnosis, 144-step session, full catalogue"}}, 1, bench_diagnose},
-    {{{"diagnose_file_s", "s", 0, "whole diagnosis, 144-step session, catalogue and one written effect"}},
-     1,
+    {{{"diagnose_file_s", "s", 0, "whole diagnosis, 144-step session, catalogue and one written effect"},
+      {"diagnose_file_1t_s", "s", 0, "the same on one thread"}},
+     2,
      bench_diagnose_file},
     {{{"design_s", "s", 0, "the next experiment for a 144-step session, verdict none, every catalogue effect"}},
      1,

@@ -838,19 +838,26 @@ static combo *fit_combo(search *S, unsigned mask, const combo *from)
     unsigned fresh = mask & ~(from ? from->mask : 0u);
     add_effects(&c, mask);
     add_gains(&c, S->dd->tests);
-    /* the newcomers scanned at the gains of `from`, and at those of the
-     * model in force: a mechanism that mimics a gain (free play lowers the
-     * force per ampere) has had the baseline's gains move to stand in for
-     * it, and beside them its true values can look worse than none */
+    /* the newcomers scanned at the gains of `from`, and, when one of them
+     * moved by more than DIAG_STANDIN, at those of the model in force too: a
+     * mechanism that mimics a gain (free play lowers the force per ampere)
+     * has had the baseline's gains move to stand in for it, and beside them
+     * its true values can look worse than none (free play: G_s 6.4 -> 4.54;
+     * a hardening rubber moves them by a fraction of a percent) */
     fctx c2 = c;
+    double moved = 0;
     for (int k = 0; k < c2.np; k++)
-        if (c2.slot[k].effect < 0)
-            params_set(&c2.p, c2.slot[k].idx, params_get(S->p0, c2.slot[k].idx));
+        if (c2.slot[k].effect < 0) {
+            double x0 = params_get(S->p0, c2.slot[k].idx);
+            double x = params_get(&c.p, c2.slot[k].idx);
+            moved = fmax(moved, x0 != 0 ? fabs(x / x0 - 1) : fabs(x));
+            params_set(&c2.p, c2.slot[k].idx, x0);
+        }
     double best = INFINITY, best2 = INFINITY;
     for (int i = 0; i < EFF_ALL; i++)
         if (fresh >> i & 1u)
             best = scan_effect(&c, (effect_id)i);
-    if (from && fresh && memcmp(&c2.p, &c.p, sizeof c.p)) {
+    if (from && fresh && moved > DIAG_STANDIN) {
         for (int i = 0; i < EFF_ALL; i++)
             if (fresh >> i & 1u)
                 best2 = scan_effect(&c2, (effect_id)i);

@@ -14,7 +14,7 @@ t() { n=$((n + 1)); if [ "$1" = 0 ]; then echo "ok $n - $2"; else echo "not ok $
 errs=$(mktemp); trap 'rm -f "$errs"' EXIT
 out=$("$bin" bench --quick --no-peer --json 2>"$errs"); rc=$?
 t $rc "bench --quick --json exits 0"
-for key in frf_ns_per_point sim_nonlinear_rtf sim_linear_rtf sine_fit_us identify_ms decoder_mb_s link_samples_per_s rig_headroom_rtf anc_converge_s store_samples_per_s store_latency_ms console_cpu_pct console_latency_ms diagnose_s loop_max_ms report_ms fw_cycles_per_sample_est fw_flash_kib fw_ram_kib; do
+for key in frf_ns_per_point sim_nonlinear_rtf sim_linear_rtf sine_fit_us identify_ms decoder_mb_s link_samples_per_s rig_headroom_rtf anc_converge_s store_samples_per_s store_latency_ms console_cpu_pct console_latency_ms diagnose_s diagnose_file_s diagnose_file_1t_s design_s steady_step_ms ueff_eval_ns loop_max_ms report_ms fw_cycles_per_sample_est fw_flash_kib fw_ram_kib; do
     if echo "$out" | grep -Eq "\"$key\": [0-9.eE+-]+"; then t 0 "figure $key is a number"; else
         t 1 "figure $key is a number"
         grep "^bench: $key " "$errs" | sed 's/^/# /'   # why the benchmark gave none
