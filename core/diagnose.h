@@ -69,9 +69,9 @@
 #define DIAG_GAP_CLOSE 1.6   /* a fix must bring the gap at or below this */
 #define DIAG_DBIC 10.0       /* "clearly better": BIC lower by at least this */
 #define DIAG_MOVED_MIN 0.005 /* a refitted parameter "moved" only beyond 3 se and this fraction */
-#define DIAG_STANDIN \
-    0.05                   /* a gain the model extended moved beyond this fraction: a newcomer is
-                              * scanned at the model's gains too (docs/diagnose.md) */
+/* a gain of the model a newcomer extends moved beyond this fraction: the
+ * newcomer is scanned at the model's gains too (docs/diagnose.md) */
+#define DIAG_STANDIN 0.05
 #define DIAG_MAX_EFFECTS 3 /* effects named together at most (interference apart) */
 #define DIAG_BEAM 3        /* combinations carried from one round of the search to the next */
 #define DIAG_MAX_WHERE 12
