@@ -341,6 +341,19 @@ static int predict_lane(void *arg)
     return 0;
 }
 
+/* Steps from `from` on that a lane predicted are put back as they were
+ * before it (warm start and prediction); every step's copy is dropped. */
+static void put_back(diag_data *dd, size_t from)
+{
+    for (size_t i = 0; i < dd->n; i++) {
+        if (dd->bak[i].done && i >= from) {
+            dd->s[i].warm = dd->bak[i].warm;
+            memcpy(dd->s[i].pred, dd->bak[i].pred, sizeof dd->s[i].pred);
+        }
+        dd->bak[i].done = 0;
+    }
+}
+
 /* The subset's steps in order, on dd->threads threads, stopping at the
  * first that fails.  A step after it that another thread had predicted is
  * put back as it was, so that the steps' warm starts, and with them every
@@ -361,12 +374,7 @@ static ml_status predict_steps(diag_data *dd, const mount_params *p, const effec
         atomic_store(&first, 0);
         for (int w = 1; w < started; w++)
             thrd_join(th[w], NULL);
-        for (size_t i = 0; i < dd->n; i++)
-            if (dd->bak[i].done) {
-                dd->s[i].warm = dd->bak[i].warm;
-                memcpy(dd->s[i].pred, dd->bak[i].pred, sizeof dd->s[i].pred);
-                dd->bak[i].done = 0;
-            }
+        put_back(dd, 0);
         atomic_store(&first, dd->n);
         lane[0] = (plane){dd, p, eff, sub, 0, 1, &first, 0, ML_OK, {0}};
         nw = started = 1;
@@ -376,13 +384,7 @@ static ml_status predict_steps(diag_data *dd, const mount_params *p, const effec
         thrd_join(th[w], NULL);
     size_t f = atomic_load(&first);
     if (dd->bak)
-        for (size_t i = 0; i < dd->n; i++) {
-            if (dd->bak[i].done && i > f) {
-                dd->s[i].warm = dd->bak[i].warm;
-                memcpy(dd->s[i].pred, dd->bak[i].pred, sizeof dd->s[i].pred);
-            }
-            dd->bak[i].done = 0;
-        }
+        put_back(dd, f + 1);
     for (int w = 0; w < nw; w++)
         if (lane[w].fail == f && lane[w].st != ML_OK) {
             if (e)

@@ -113,6 +113,16 @@ ml_status cli_threads(int spare, int *n, ml_err *e)
     return ML_OK;
 }
 
+ml_status cli_diagnose_run(const dataset *d, const mount_params *p, const effect_set *eff, diag_data **dd,
+                           diag_report *r, ml_err *e)
+{
+    int threads = 1;
+    if (cli_threads(0, &threads, e) != ML_OK || diagnose_prepare(d, dd, e) != ML_OK)
+        return e->code;
+    diagnose_set_threads(*dd, threads);
+    return diagnose_run(*dd, p, eff, NULL, r, e);
+}
+
 ml_status cli_open_session_store(cli_ctx *c, long long session, store **st, ml_err *e)
 {
     *st = NULL;

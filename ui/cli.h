@@ -12,6 +12,7 @@
 
 #include <stdio.h>
 
+#include "core/diagnose.h"
 #include "core/json.h"
 #include "core/ml_err.h"
 
@@ -90,6 +91,12 @@ ml_status cli_open_session_store(cli_ctx *c, long long session, struct store **s
  * loop and recorder).  A bad value is refused: ML_EINVAL naming the
  * variable. */
 ml_status cli_threads(int spare, int *n, ml_err *e);
+
+/* The diagnosis of d against the model (p, eff) on cli_threads(0)
+ * threads (core/diagnose.h): *dd is prepared (the caller's to
+ * diagnose_free, also when the run fails) and *r the report. */
+ml_status cli_diagnose_run(const dataset *d, const mount_params *p, const effect_set *eff, diag_data **dd,
+                           diag_report *r, ml_err *e);
 
 /* Print "mountlab: <msg>" on stderr and return ml_status_exit(e->code). */
 int cli_fail(const ml_err *e);

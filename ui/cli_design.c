@@ -122,14 +122,8 @@ int cli_design(cli_ctx *c, int argc, char **argv)
     if (store_load_session(st, sid, &d, &e) != ML_OK ||
         store_get_adopted_model(st, &mp, &eff, &model_id, &fl, &e) != ML_OK)
         goto fail;
-    for (int k = 0; k < nfiles; k++) { /* written hypotheses, as `diagnose --effect` */
-        int id;
-        if (efile_add(&fl, files[k], &eff, &id, &e) != ML_OK) {
-            if (e.code != ML_EIO && e.code != ML_ENOMEM)
-                e.code = ML_EINVAL;
-            goto fail;
-        }
-    }
+    if (efile_add_all(&fl, files, nfiles, &eff, &e) != ML_OK) /* written hypotheses, as `diagnose --effect` */
+        goto fail;
     nx_opts o = {budget, -1, NULL};
     if (for_name) {
         o.for_id = effects_find_in(&eff, for_name);
@@ -139,11 +133,7 @@ int cli_design(cli_ctx *c, int argc, char **argv)
             goto fail;
         }
     }
-    int threads = 1;
-    if (cli_threads(0, &threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
-        goto fail;
-    diagnose_set_threads(dd, threads);
-    if (diagnose_run(dd, &mp, &eff, NULL, r, &e) != ML_OK)
+    if (cli_diagnose_run(d, &mp, &eff, &dd, r, &e) != ML_OK)
         goto fail;
     if (nextexp_design(dd, r, &o, p, &e) != ML_OK)
         goto fail;

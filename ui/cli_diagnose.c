@@ -190,19 +190,8 @@ int cli_diagnose(cli_ctx *c, int argc, char **argv)
     if (store_load_session(st, sid, &d, &e) != ML_OK ||
         store_get_adopted_model(st, &p, &eff, &model_id, &fl, &e) != ML_OK)
         goto fail;
-    for (int k = 0; k < nfiles; k++) { /* candidates: registered, switched off */
-        int id;
-        if (efile_add(&fl, files[k], &eff, &id, &e) != ML_OK) {
-            if (e.code != ML_EIO && e.code != ML_ENOMEM)
-                e.code = ML_EINVAL; /* not an effect, or its name is taken: refused */
-            goto fail;
-        }
-    }
-    int threads = 1;
-    if (cli_threads(0, &threads, &e) != ML_OK || diagnose_prepare(d, &dd, &e) != ML_OK)
-        goto fail;
-    diagnose_set_threads(dd, threads);
-    if (diagnose_run(dd, &p, &eff, NULL, r, &e) != ML_OK)
+    /* the files' effects: candidates, registered switched off */
+    if (efile_add_all(&fl, files, nfiles, &eff, &e) != ML_OK || cli_diagnose_run(d, &p, &eff, &dd, r, &e) != ML_OK)
         goto fail;
     diagnose_json_write(r, &jw);
     if (!(js = json_finish(&jw, &e)))

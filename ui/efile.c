@@ -45,4 +45,18 @@ ml_status efile_add_text(efile_list *l, const char *name, const char *text, effe
     return ueffs_add_text(l, name, text, strlen(text), eff, id, e);
 }
 
+ml_status efile_add_all(efile_list *l, const char **paths, int n, effect_set *eff, ml_err *e)
+{
+    for (int k = 0; k < n; k++) {
+        int id;
+        ml_status st = efile_add(l, paths[k], eff, &id, e);
+        if (st != ML_OK) {
+            if (st != ML_EIO && st != ML_ENOMEM)
+                st = e->code = ML_EINVAL;
+            return st;
+        }
+    }
+    return ML_OK;
+}
+
 void efile_list_free(efile_list *l) { ueffs_free(l); }

@@ -44,6 +44,11 @@ ml_status efile_add(efile_list *l, const char *path, effect_set *eff, int *id, m
  * and register it on eff. */
 ml_status efile_add_text(efile_list *l, const char *name, const char *text, effect_set *eff, int *id, ml_err *e);
 
+/* efile_add for each of the n paths: the candidates of `diagnose --effect`
+ * and `design --effect`.  A file that is not an effect, or whose name is
+ * taken, is refused (ML_EINVAL); one that cannot be read stays ML_EIO. */
+ml_status efile_add_all(efile_list *l, const char **paths, int n, effect_set *eff, ml_err *e);
+
 void efile_list_free(efile_list *l);
 
 #endif
