@@ -4,6 +4,7 @@
 #   make run      build and open the console on the virtual rig
 #   make test     build and run every test (unit, pty, SQLite, tmux console)
 #   make asan     the same suite under AddressSanitizer + UBSan
+#   make test-long  the checks beyond CI's time (the wrong file on outside_free_play)
 #   make fuzz     libFuzzer targets for every parser, bounded time
 #   make bench    benchmarks beside the scipy peer
 #   make layers   check the layering walls (also part of make test)
@@ -50,7 +51,7 @@ BENCH_OBJ := $(BENCH_SRC:%.c=$(BUILD)/%.o)
 BENCH_BIN := $(BUILD)/mountlab-bench
 
 .SECONDARY: $(HELPER_OBJ) $(BENCH_OBJ)
-.PHONY: all run test asan fuzz bench layers clean test-unit test-e2e deps-build deps-test install uninstall FORCE
+.PHONY: all run test test-long asan fuzz bench layers clean test-unit test-e2e deps-build deps-test install uninstall FORCE
 .PHONY: all run test asan fuzz bench layers format format-check clean test-unit test-e2e deps-test
 all: mountlab $(BENCH_BIN)
 
@@ -135,6 +136,13 @@ asan:
 fuzz:
 	@scripts/deps.sh fuzz
 	@scripts/fuzz.sh $(or $(FUZZ_SECONDS),20)
+
+# the checks beyond CI's time: tests/e2e_outside.sh with the wrong file on
+# outside_free_play (about 40 minutes of one core)
+test-long: deps-test
+	@$(MAKE) --no-print-directory mountlab
+	@MOUNTLAB_LONG=1 MOUNTLAB_BIN=$(CURDIR)/$(BUILD)/mountlab MOUNTLAB_TESTDATA=$(CURDIR)/tests/data \
+	    sh tests/e2e_outside.sh
 
 bench: mountlab $(BENCH_BIN)
 	@scripts/deps.sh bench

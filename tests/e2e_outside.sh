@@ -20,9 +20,10 @@
 # needs 14 to 54 substeps an interval in contact): its diagnoses take five
 # to ten minutes each on two threads, in the default build only, and the
 # wrong file on it (the written candidate and dry friction both in the time
-# domain on the stiff data) is left out of this suite: it took more than 25
-# minutes of one core, which CI's 90 minutes do not hold; an implicit
-# treatment of the stiff link is what would make it affordable.
+# domain on the stiff data) runs only with MOUNTLAB_LONG=1 (`make
+# test-long`): it takes about 40 minutes of one core, which CI's 90 minutes
+# do not hold; an implicit treatment of the stiff link is what would make
+# it affordable.
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -86,6 +87,15 @@ if [ $full -eq 1 ]; then # free play's stiff link makes every time-domain step s
     run "outside_free_play with free_play.eff: named, delta and k_c within 10% of 0.004 mm and 5e4 N/mm, gap <= 1.3" "$s" \
         'j["verdict"] == "effect" and list(named) == ["free_play"] and near("free_play", "delta", 0.004) and near("free_play", "k_c", 5e4) and j["gap_after"] <= 1.3' \
         --effect "$X/free_play.eff"
+    # the wrong file on it: the written candidate and dry friction both in
+    # the time domain on the stiff data, some 40 minutes of one core, which
+    # CI's 90 minutes do not hold: `make test-long` runs it
+    if [ "${MOUNTLAB_LONG:-0}" = 1 ]; then
+        run "outside_free_play with cubic_rubber.eff (another session's mechanism): not named" "$s" \
+            '"cubic_rubber" not in named' --effect "$X/cubic_rubber.eff"
+    else
+        ok "# SKIP outside_free_play with cubic_rubber.eff: make test-long checks it"
+    fi
 fi
 
 # --- dry friction of a real guide: stick-slip, predicted in the time domain -------
