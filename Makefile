@@ -138,7 +138,7 @@ fuzz:
 	@scripts/fuzz.sh $(or $(FUZZ_SECONDS),20)
 
 # the checks beyond CI's time: tests/e2e_outside.sh with the wrong file on
-# outside_free_play (about 40 minutes of one core)
+# outside_free_play (about 45 minutes of one core)
 test-long: deps-test
 	@$(MAKE) --no-print-directory mountlab
 	@MOUNTLAB_LONG=1 MOUNTLAB_BIN=$(CURDIR)/$(BUILD)/mountlab MOUNTLAB_TESTDATA=$(CURDIR)/tests/data \

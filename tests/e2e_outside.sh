@@ -21,9 +21,10 @@
 # to ten minutes each on two threads, in the default build only, and the
 # wrong file on it (the written candidate and dry friction both in the time
 # domain on the stiff data) runs only with MOUNTLAB_LONG=1 (`make
-# test-long`): it takes about 40 minutes of one core, which CI's 90 minutes
-# do not hold; an implicit treatment of the stiff link is what would make
-# it affordable.
+# test-long`): it took 43 minutes of one core (verdict unexplained,
+# cubic_rubber's gap 33.5 behind dry friction's 31.2), which CI's 90
+# minutes do not hold; an implicit treatment of the stiff link is what
+# would make it affordable.
 set -u
 M=${MOUNTLAB_BIN:-./mountlab}
 D=${MOUNTLAB_TESTDATA:-$(cd "$(dirname "$0")" && pwd)/data}
@@ -88,7 +89,7 @@ if [ $full -eq 1 ]; then # free play's stiff link makes every time-domain step s
         'j["verdict"] == "effect" and list(named) == ["free_play"] and near("free_play", "delta", 0.004) and near("free_play", "k_c", 5e4) and j["gap_after"] <= 1.3' \
         --effect "$X/free_play.eff"
     # the wrong file on it: the written candidate and dry friction both in
-    # the time domain on the stiff data, some 40 minutes of one core, which
+    # the time domain on the stiff data, 43 minutes of one core, which
     # CI's 90 minutes do not hold: `make test-long` runs it
     if [ "${MOUNTLAB_LONG:-0}" = 1 ]; then
         run "outside_free_play with cubic_rubber.eff (another session's mechanism): not named" "$s" \
